@@ -1,0 +1,93 @@
+"""The reduced (constrained) dynamics ``P zeta_dot = xi + Q tau + D w`` (section II.B).
+
+From Pinocchio's unconstrained model ``M(q) vdot + h(q, v) = B tau + J_P0^T F_v + J_e^T F_r``
+and the constant constraint basis ``v = S zeta`` (so ``vdot = S zeta_dot``), projecting
+on ``S^T`` removes the constraint forces ``A^T lambda`` (since ``A S = 0``):
+
+.. math::
+
+    \\underbrace{S^T M S}_{P}\\,\\dot\\zeta
+    = \\underbrace{-S^T h(q, S\\zeta)}_{\\xi}
+    + \\underbrace{S^T B}_{Q}\\,\\tau
+    + \\underbrace{S^T [J_{P0}^T \\; J_e^T]}_{D}\\, w
+
+with ``J_P0``, ``J_e`` the world-aligned planar (x, y) linear Jacobians of P0 and of the
+end point, and ``w = [F_v; F_r]`` both in the world frame. The paper's ``-S^T M_v Sdot eta``
+terms vanish here because ``S`` is constant in Pinocchio's body-frame coordinates.
+The end-point force enters the platform rows as well (exact physics); the paper's
+block-diagonal ``D`` drops that coupling (:func:`block_diagonal_disturbance`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pinocchio as pin
+
+if TYPE_CHECKING:
+    from .model import MobileManipulator
+
+__all__ = ["ReducedDynamics", "reduced_dynamics", "forward_dynamics", "block_diagonal_disturbance"]
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+@dataclass(frozen=True, slots=True)
+class ReducedDynamics:
+    """The reduced model's terms at one state.
+
+    Attributes:
+        P: Reduced mass matrix ``S^T M S`` (4 x 4), symmetric positive definite [kg m^2].
+        xi: ``-S^T h(q, S zeta)`` (4,): Coriolis, centrifugal and gravity terms [N m].
+        Q: Input matrix ``S^T B`` (4 x 4); the identity for the paper's robot.
+        D: Disturbance matrix (4 x 4) mapping ``w = [Fv_x, Fv_y, Fr_x, Fr_y]`` [N] to
+            generalised forces [N m].
+    """
+
+    P: np.ndarray
+    xi: np.ndarray
+    Q: np.ndarray
+    D: np.ndarray
+
+    def accelerations(self, tau: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """``zeta_dot = P^-1 (xi + Q tau + D w)`` [rad/s^2]."""
+        return np.linalg.solve(self.P, self.xi + self.Q @ tau + self.D @ w)
+
+
+def reduced_dynamics(robot: MobileManipulator, q: np.ndarray, zeta: np.ndarray) -> ReducedDynamics:
+    """``P, xi, Q, D`` at ``(q, zeta)`` from CRBA, nonlinear effects and frame Jacobians.
+
+    Refreshes ``robot.data`` at ``(q, S zeta)``. Arguments are not validated here; the
+    :class:`~mm_pin.model.MobileManipulator` methods validate them.
+    """
+    model, data = robot.model, robot.data
+    robot.refresh(q, robot.S @ zeta)
+    ST = robot._ST
+    P = ST @ data.M @ robot.S
+    xi = -(ST @ data.nle)
+    J = np.vstack(
+        (
+            pin.getFrameJacobian(model, data, robot.frame_p0, _LWA)[:2],
+            pin.getFrameJacobian(model, data, robot.frame_end, _LWA)[:2],
+        )
+    )
+    D = ST @ J.T
+    return ReducedDynamics(P, xi, robot.Q, D)
+
+
+def forward_dynamics(
+    robot: MobileManipulator, q: np.ndarray, zeta: np.ndarray, tau: np.ndarray, w: np.ndarray
+) -> np.ndarray:
+    """``zeta_dot = P^-1 (xi + Q tau + D w)`` at ``(q, zeta)`` (unchecked arguments)."""
+    return reduced_dynamics(robot, q, zeta).accelerations(tau, w)
+
+
+def block_diagonal_disturbance(D: np.ndarray) -> np.ndarray:
+    """The paper's block-diagonal ``D``: the exact ``D`` without the end-point force's
+    action on the platform rows (and the platform force's on the arm rows, which is zero)."""
+    out = np.zeros_like(D)
+    out[:2, :2] = D[:2, :2]
+    out[2:, 2:] = D[2:, 2:]
+    return out

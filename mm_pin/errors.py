@@ -1,0 +1,113 @@
+"""The package's exception hierarchy.
+
+Every error raised on purpose by :mod:`mm_pin` derives from :class:`MmPinError`, so a
+caller can catch the whole family at once. Errors that carry data (the offending name,
+the valid names, the condition number of a singular matrix, the state where it
+happened) keep it in attributes as well as in the message.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+import numpy as np
+
+__all__ = [
+    "MmPinError",
+    "ParameterError",
+    "InputError",
+    "UrdfError",
+    "InertiaError",
+    "NameNotFound",
+    "SingularityError",
+    "ResultFileError",
+]
+
+
+class MmPinError(Exception):
+    """Root of every error that mm_pin raises on purpose."""
+
+
+class ParameterError(MmPinError, ValueError):
+    """A physical parameter is invalid (not finite, out of its allowed range).
+
+    Attributes:
+        field: Name of the parameter.
+        value: The rejected value.
+        rule: The rule it breaks, in words.
+    """
+
+    def __init__(self, field: str, value: object, rule: str) -> None:
+        self.field = field
+        self.value = value
+        self.rule = rule
+        super().__init__(f"parameter {field}={value!r} is invalid: {rule}")
+
+
+class InputError(MmPinError, ValueError):
+    """An array argument has the wrong shape or holds NaN or infinite values."""
+
+
+class UrdfError(MmPinError):
+    """A robot description cannot be used: unreadable, incomplete or not of the expected kind."""
+
+
+class InertiaError(UrdfError):
+    """A link's mass or inertia tensor is not physical.
+
+    Attributes:
+        link: Name of the offending link.
+    """
+
+    def __init__(self, link: str, message: str) -> None:
+        self.link = link
+        super().__init__(f"link {link!r}: {message}")
+
+
+class NameNotFound(MmPinError, KeyError):
+    """A joint, link or frame name does not exist; the message lists the names that do.
+
+    Attributes:
+        kind: ``"joint"``, ``"frame"`` or ``"link"``.
+        name: The name asked for.
+        available: The names that exist.
+    """
+
+    def __init__(self, kind: str, name: str, available: Iterable[str]) -> None:
+        self.kind = kind
+        self.name = name
+        self.available = tuple(available)
+        super().__init__(name)
+
+    def __str__(self) -> str:
+        names = ", ".join(repr(n) for n in self.available)
+        return f"{self.kind} {self.name!r} not found; available: {names}"
+
+
+class SingularityError(MmPinError):
+    """The decoupling matrix ``Phi`` is (numerically) singular.
+
+    Attributes:
+        t: Time [s] at which it happened (``nan`` outside a simulation).
+        state: The state ``[x0, y0, phi, theta_r, theta_l, theta1, theta2, zeta...]``.
+        condition_number: Condition number of ``Phi`` at that state.
+        limit: The largest condition number the controller accepts.
+    """
+
+    def __init__(self, t: float, state: np.ndarray, condition_number: float, limit: float) -> None:
+        self.t = float(t)
+        self.state = np.array(state, dtype=float, copy=True)
+        self.condition_number = float(condition_number)
+        self.limit = float(limit)
+        super().__init__(
+            f"decoupling matrix Phi is singular at t={self.t:.6g} s: condition number "
+            f"{self.condition_number:.3e} exceeds {self.limit:.1e} "
+            f"(theta2={self.state[6]:.6g} rad)"
+            if self.state.size > 6
+            else f"decoupling matrix Phi is singular: condition number "
+            f"{self.condition_number:.3e} exceeds {self.limit:.1e}"
+        )
+
+
+class ResultFileError(MmPinError):
+    """A saved result file is missing, truncated or has the wrong columns."""

@@ -1,0 +1,41 @@
+"""Shared factories: robots, parameter sets and random states."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mm_pin import MobileManipulator, PaperParams
+
+#: Parameter sets beyond Table I that exercise every term (d > 0, l1 != l2, arm base off-centre).
+OTHER_PARAMS = {
+    "table1": PaperParams(),
+    "offset_com": PaperParams(d=0.12, l1=0.5, l2=0.3, m1=3.0, m2=2.0, xb=0.08, yb=0.05),
+    "small": PaperParams(r=0.05, b=0.2, l1=0.25, l2=0.35, mc=30.0, Ic=1.5, mw=1.0, Im=0.02, Iw=0.004,
+                         d=0.05, xb=-0.05, yb=0.02),
+}
+
+
+@pytest.fixture(scope="session")
+def robot() -> MobileManipulator:
+    """The paper's robot with Table I parameters."""
+    return MobileManipulator.paper()
+
+
+@pytest.fixture(scope="session", params=sorted(OTHER_PARAMS))
+def any_robot(request: pytest.FixtureRequest) -> MobileManipulator:
+    """The paper's robot for each parameter set of ``OTHER_PARAMS``."""
+    return MobileManipulator.paper(OTHER_PARAMS[request.param])
+
+
+def random_coordinates(rng: np.random.Generator) -> np.ndarray:
+    """Random paper coordinates ``[x0, y0, phi, theta_r, theta_l, theta1, theta2]``."""
+    return np.concatenate((rng.uniform(-2, 2, 2), rng.uniform(-np.pi, np.pi, 5)))
+
+
+def random_states(robot: MobileManipulator, n: int, seed: int = 0):
+    """``n`` random ``(coords, q, zeta)`` triples."""
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        coords = random_coordinates(rng)
+        yield coords, robot.configuration(*coords), rng.normal(scale=2.0, size=4)
