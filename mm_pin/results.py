@@ -1,0 +1,124 @@
+"""The tabular result format: fixed column names, CSV and NPZ files, strict reading.
+
+A result table has one row per sample time and the columns of :data:`COLUMNS` (names
+fixed by the project's conventions; angles accumulated, never wrapped). CSV files are
+plain comma-separated text with a header row, loadable with ``pandas.read_csv``.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ResultFileError
+from .io import atomic_write
+
+__all__ = ["COLUMNS", "write_csv", "read_csv", "write_npz", "read_npz"]
+
+COLUMNS: tuple[str, ...] = (
+    "t", "x0", "y0", "phi", "theta_r", "theta_l", "theta1", "theta2",
+    "dtheta_r", "dtheta_l", "dtheta1", "dtheta2",
+    "y1", "y2", "y3", "y4", "yd1", "yd2", "yd3", "yd4", "e1", "e2", "e3", "e4",
+    "tau_r", "tau_l", "tau1", "tau2", "w1", "w2", "w3", "w4",
+)  # fmt: skip
+
+
+def _check_table(table: dict[str, np.ndarray], origin: str) -> dict[str, np.ndarray]:
+    missing = [c for c in COLUMNS if c not in table]
+    if missing:
+        raise ResultFileError(f"{origin}: missing columns {missing}; expected {list(COLUMNS)}")
+    n = {len(np.atleast_1d(table[c])) for c in COLUMNS}
+    if len(n) != 1:
+        raise ResultFileError(f"{origin}: columns have different lengths {sorted(n)}")
+    out = {c: np.asarray(table[c], dtype=float).reshape(-1) for c in COLUMNS}
+    if out["t"].size == 0:
+        raise ResultFileError(f"{origin}: the table has no rows")
+    if np.any(np.diff(out["t"]) <= 0):
+        raise ResultFileError(f"{origin}: column 't' is not strictly increasing")
+    return out
+
+
+def write_csv(path: str | Path, table: dict[str, np.ndarray], metadata: dict | None = None) -> Path:
+    """Write ``table`` (all :data:`COLUMNS`) to ``path`` atomically as CSV.
+
+    ``metadata`` (JSON-serialisable) goes into one leading ``# {...}`` comment line, which
+    ``pandas.read_csv(path, comment="#")`` skips.
+    """
+    table = _check_table(table, str(path))
+    data = np.column_stack([table[c] for c in COLUMNS])
+    buf = io.StringIO()
+    if metadata:
+        buf.write("# " + json.dumps(metadata, sort_keys=True) + "\n")
+    buf.write(",".join(COLUMNS) + "\n")
+    np.savetxt(buf, data, delimiter=",", fmt="%.17g")
+    text = buf.getvalue()
+    return atomic_write(Path(path), lambda tmp: tmp.write_text(text, encoding="utf-8"))
+
+
+def read_csv(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
+    """Read a result CSV; returns ``(table, metadata)``.
+
+    Raises:
+        ResultFileError: the file is missing, empty, truncated (a short or non-numeric
+            row), has wrong or missing columns, or its times do not increase.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ResultFileError(f"cannot read result file {path}: {exc.strerror}") from exc
+    lines = text.splitlines()
+    metadata: dict = {}
+    if lines and lines[0].startswith("#"):
+        try:
+            metadata = json.loads(lines[0][1:])
+        except json.JSONDecodeError:
+            metadata = {}
+        lines = lines[1:]
+    if not lines:
+        raise ResultFileError(f"{path}: the file is empty")
+    header = [h.strip() for h in lines[0].split(",")]
+    if len(set(header)) != len(header):
+        raise ResultFileError(f"{path}: duplicate column names in the header")
+    rows = [ln for ln in lines[1:] if ln.strip()]
+    values = np.empty((len(rows), len(header)))
+    for i, row in enumerate(rows):
+        cells = row.split(",")
+        if len(cells) != len(header):
+            raise ResultFileError(
+                f"{path}: row {i + 2} has {len(cells)} values, the header has {len(header)} (truncated file?)"
+            )
+        try:
+            values[i] = [float(c) for c in cells]
+        except ValueError as exc:
+            raise ResultFileError(f"{path}: row {i + 2} is not numeric ({exc})") from exc
+    table = {name: values[:, k] for k, name in enumerate(header)}
+    return _check_table(table, str(path)), metadata
+
+
+def write_npz(path: str | Path, table: dict[str, np.ndarray], metadata: dict | None = None) -> Path:
+    """Write ``table`` to ``path`` atomically as a compressed NPZ (metadata as JSON text)."""
+    table = _check_table(table, str(path))
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, metadata=np.array(json.dumps(metadata or {})), **table)
+
+    return atomic_write(Path(path), write)
+
+
+def read_npz(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
+    """Read a result NPZ; returns ``(table, metadata)``; errors as :func:`read_csv`."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            table = {k: npz[k] for k in npz.files if k != "metadata"}
+            metadata = json.loads(str(npz["metadata"])) if "metadata" in npz.files else {}
+    except FileNotFoundError as exc:
+        raise ResultFileError(f"cannot read result file {path}: no such file") from exc
+    except (OSError, ValueError, EOFError) as exc:
+        raise ResultFileError(f"{path}: not a readable NPZ result ({exc})") from exc
+    return _check_table(table, str(path)), metadata
