@@ -22,6 +22,107 @@ def _cmd_model(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Progress:
+    """A progress line on stderr: a bar on a terminal, a few milestones otherwise."""
+
+    def __init__(self, label: str, enabled: bool = True) -> None:
+        self.label = label
+        self.enabled = enabled
+        self.tty = sys.stderr.isatty()
+        self.last = -1
+
+    def __call__(self, t: float, total: float) -> None:
+        if not self.enabled:
+            return
+        pct = int(100 * t / total) if total > 0 else 100
+        if self.tty:
+            if pct != self.last:
+                bar = "#" * (pct // 4)
+                print(f"\r  {self.label:<14} [{bar:<25}] {pct:3d}%  t={t:5.2f} s", end="", file=sys.stderr)
+                if pct >= 100:
+                    print(file=sys.stderr)
+        elif pct // 25 != self.last // 25:
+            print(f"  {self.label}: t={t:.2f} s of {total:g} s", file=sys.stderr)
+        self.last = pct
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    import dataclasses
+    import json
+    from pathlib import Path
+
+    from .io import atomic_write_text
+    from .scenario import CASES, SIMULATION_I, simulation_one, summarize
+
+    force = args.force if len(args.force) == 4 else args.force * 4
+    if len(args.force) not in (1, 4):
+        raise MmPinError("--force takes one number (all four components) or four numbers")
+    scenario = dataclasses.replace(
+        SIMULATION_I, duration=args.duration, kp=args.kp, kv=args.kv, force=tuple(force), window=tuple(args.window)
+    )
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if not args.quiet:
+        print(f"Simulation I: {scenario.duration:g} s, Kp={scenario.kp:g}, Kv={scenario.kv:g}, "
+              f"w={list(scenario.force)} N for {scenario.window[0]:g} < t < {scenario.window[1]:g} s", file=sys.stderr)
+    results = simulation_one(
+        scenario=scenario,
+        cases=CASES,
+        progress_factory=lambda case: _Progress(case, enabled=not args.quiet),
+        dt=args.dt,
+        method=args.method,
+        rtol=args.rtol,
+        atol=args.atol,
+        paper_D=args.paper_D,
+    )
+    written = []
+    for case, res in results.items():
+        written.append(res.save_csv(out / f"simulation1_{case}.csv"))
+        if args.npz:
+            written.append(res.save_npz(out / f"simulation1_{case}.npz"))
+    summary = summarize(results, scenario)
+    written.append(atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n"))
+    if not args.no_figures:
+        from .plots import paper_figures, save_figure
+
+        for name, fig in paper_figures(results, scenario.window).items():
+            written.append(save_figure(fig, out / name))
+    if not args.no_replay:
+        try:
+            from .replay import write_replay_html
+        except ImportError as exc:  # pragma: no cover - meshcat missing
+            print(f"mm-pin: replay skipped ({exc})", file=sys.stderr)
+        else:
+            from .model import MobileManipulator
+
+            written.append(write_replay_html(MobileManipulator.paper(), results["disturbed"].table(),
+                                             out / "replay.html"))
+    print(_summary_table(summary))
+    print(f"\nwrote {len(written)} files to {out}/")
+    ok = all(results[c].completed for c in ("disturbed", "undisturbed"))
+    if not ok:
+        print("mm-pin: error: a decoupled case did not complete; see summary.json", file=sys.stderr)
+    return 0 if ok else 1
+
+
+def _summary_table(summary: dict) -> str:
+    rows = [f"{'case':<14} {'status':<10} {'stop [s]':>8} {'max|e| t>=3s [m]':>17} {'final |e| [m]':>14}"]
+    for name, c in summary["cases"].items():
+        late = c["max_abs_error_after_3s"]
+        final = max(abs(x) for x in c["final_errors"])
+        rows.append(f"{name:<14} {c['status']:<10} {c['stop_time']:8.3f} "
+                    f"{late if late is not None else float('nan'):17.3e} {final:14.3e}")
+    if "max_decoupling_residual_m" in summary:
+        rows.append(f"decoupling residual max|y_disturbed - y_undisturbed| = {summary['max_decoupling_residual_m']:.3e} m")
+    if "uncompensated_max_deviation_m" in summary:
+        rows.append(f"uncompensated deviation max|y_uncompensated - y_undisturbed| = "
+                    f"{summary['uncompensated_max_deviation_m']:.3e} m")
+    if "peak_torque_change_Nm" in summary:
+        change = ", ".join(f"{k}={v:.2f}" for k, v in summary["peak_torque_change_Nm"].items())
+        rows.append(f"peak torque change caused by the disturbance [N m]: {change}")
+    return "\n".join(rows)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``mm-pin``."""
     parser = argparse.ArgumentParser(
@@ -32,6 +133,26 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("model", help="print a summary of the robot model")
     p.add_argument("--urdf", help="a URDF of the same kind (default: the paper's robot)")
     p.set_defaults(func=_cmd_model)
+
+    p = sub.add_parser("simulate", help="run Simulation I (three cases): data, figures, replay")
+    p.add_argument("--out", default="results", help="output folder (default: results/)")
+    p.add_argument("--duration", type=float, default=6.0, help="final time [s] (default 6)")
+    p.add_argument("--kp", type=float, default=25.0, help="proportional gain [1/s^2] (default 25)")
+    p.add_argument("--kv", type=float, default=10.0, help="derivative gain [1/s] (default 10)")
+    p.add_argument("--force", type=float, nargs="+", default=[100.0],
+                   help="disturbance [N]: one value for all of Fv_x Fv_y Fr_x Fr_y, or four (default 100)")
+    p.add_argument("--window", type=float, nargs=2, default=[1.0, 2.0], metavar=("T1", "T2"),
+                   help="the disturbance acts for T1 < t < T2 [s] (default 1 2)")
+    p.add_argument("--dt", type=float, default=0.01, help="sampling interval [s] (default 0.01)")
+    p.add_argument("--method", default="DOP853", help="scipy integrator (default DOP853)")
+    p.add_argument("--rtol", type=float, default=1e-10)
+    p.add_argument("--atol", type=float, default=1e-12)
+    p.add_argument("--paper-D", action="store_true", help="controller uses the paper's block-diagonal D")
+    p.add_argument("--npz", action="store_true", help="also write NPZ files")
+    p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    p.add_argument("--no-replay", action="store_true", help="skip the HTML replay")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.set_defaults(func=_cmd_simulate)
     return parser
 
 

@@ -25,11 +25,16 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.lapack import dposv as _dposv
+
+from .errors import MmPinError
+
+from .outputs import Outputs, output_terms
 
 if TYPE_CHECKING:
     from .model import MobileManipulator
 
-__all__ = ["ReducedDynamics", "reduced_dynamics", "forward_dynamics", "block_diagonal_disturbance"]
+__all__ = ["ReducedDynamics", "reduced_dynamics", "project_dynamics", "solve_spd", "evaluate", "forward_dynamics", "block_diagonal_disturbance"]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -52,8 +57,20 @@ class ReducedDynamics:
     D: np.ndarray
 
     def accelerations(self, tau: np.ndarray, w: np.ndarray) -> np.ndarray:
-        """``zeta_dot = P^-1 (xi + Q tau + D w)`` [rad/s^2]."""
-        return np.linalg.solve(self.P, self.xi + self.Q @ tau + self.D @ w)
+        """``zeta_dot = P^-1 (xi + Q tau + D w)`` [rad/s^2] (Cholesky solve, ``P`` SPD)."""
+        return solve_spd(self.P, self.xi + self.Q @ tau + self.D @ w)
+
+
+def solve_spd(P: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """``P^-1 rhs`` for a symmetric positive definite ``P`` (LAPACK ``dposv``).
+
+    Raises:
+        MmPinError: ``P`` is not positive definite (a non-physical model).
+    """
+    _, x, info = _dposv(P, rhs)
+    if info != 0:
+        raise MmPinError(f"the reduced mass matrix P is not positive definite (LAPACK dposv info={info})")
+    return x
 
 
 def reduced_dynamics(robot: MobileManipulator, q: np.ndarray, zeta: np.ndarray) -> ReducedDynamics:
@@ -62,19 +79,29 @@ def reduced_dynamics(robot: MobileManipulator, q: np.ndarray, zeta: np.ndarray) 
     Refreshes ``robot.data`` at ``(q, S zeta)``. Arguments are not validated here; the
     :class:`~mm_pin.model.MobileManipulator` methods validate them.
     """
-    model, data = robot.model, robot.data
-    robot.refresh(q, robot.S @ zeta)
-    ST = robot._ST
-    P = ST @ data.M @ robot.S
-    xi = -(ST @ data.nle)
+    model, data, S = robot.model, robot.data, robot.S
+    robot.refresh(q, S @ zeta)
     J = np.vstack(
         (
             pin.getFrameJacobian(model, data, robot.frame_p0, _LWA)[:2],
             pin.getFrameJacobian(model, data, robot.frame_end, _LWA)[:2],
         )
     )
-    D = ST @ J.T
-    return ReducedDynamics(P, xi, robot.Q, D)
+    return project_dynamics(robot, J @ S)
+
+
+def project_dynamics(robot: MobileManipulator, JS: np.ndarray) -> ReducedDynamics:
+    """The reduced terms from ``robot.data`` as :meth:`MobileManipulator.refresh` left it.
+
+    Args:
+        robot: The refreshed robot.
+        JS: ``[J_P0; J_e] S`` (4 x 4): world-aligned x, y rows of the frame Jacobians of
+            P0 and of the end point, times ``S``; ``D`` is its transpose.
+    """
+    data = robot.data
+    P = (robot._K @ data.M.ravel(order="K")).reshape(4, 4)
+    xi = -(data.nle @ robot.S)
+    return ReducedDynamics(P, xi, robot.Q, JS.T.copy())
 
 
 def forward_dynamics(
@@ -91,3 +118,23 @@ def block_diagonal_disturbance(D: np.ndarray) -> np.ndarray:
     out[:2, :2] = D[:2, :2]
     out[2:, 2:] = D[2:, 2:]
     return out
+
+
+def evaluate(robot: MobileManipulator, q: np.ndarray, zeta: np.ndarray) -> tuple[ReducedDynamics, Outputs]:
+    """Reduced dynamics and outputs at ``(q, zeta)`` from one refresh of Pinocchio's data.
+
+    The closed loop needs both at every evaluation; this computes each Pinocchio
+    quantity once (the frame Jacobian of the end point serves ``D`` and ``Phi``). Equal to
+    ``(reduced_dynamics(robot, q, zeta), outputs(robot, q, zeta))``. Unchecked arguments.
+    """
+    model, data, S = robot.model, robot.data, robot.S
+    robot.refresh(q, S @ zeta)
+    J = np.vstack(
+        (
+            pin.getFrameJacobian(model, data, robot.frame_p0, _LWA)[:2],
+            pin.getFrameJacobian(model, data, robot.frame_end, _LWA)[:2],
+            pin.getFrameJacobian(model, data, robot.frame_ref, _LWA)[:2],
+        )
+    )
+    JS = J @ S
+    return project_dynamics(robot, JS[:4]), output_terms(robot, q, zeta, JS[4:6], JS[2:4])

@@ -171,13 +171,14 @@ class MobileManipulator:
         self.B = np.zeros((model.nv, 4))
         for k, (iv, s) in enumerate(zip(self._v_idx, self.signs)):
             self.B[iv, k] = s
-        self._il = np.tril_indices(model.nv, -1)
+        self._K = self._projector()
         self.Q = self._ST @ self.B
         self.Q.flags.writeable = False
         # S restricted to the arm columns: the arm's own motion, platform at rest.
         self._S_arm = self.S.copy()
         self._S_arm[:, :2] = 0.0
         self.data_arm = model.createData()
+        self._zero_v = np.zeros(model.nv)
         self._q = pin.neutral(model)
 
     # ------------------------------------------------------------------ construction
@@ -367,6 +368,13 @@ class MobileManipulator:
             out[3 + k] = self.signs[k] * angle
         return out
 
+    def platform_pose(self, q: np.ndarray) -> tuple[float, float, float, float]:
+        """``(cos phi, sin phi, x0, y0)`` read from Pinocchio's ``q`` (unchecked)."""
+        i = self._root_q
+        cphi, sphi = float(q[i + 2]), float(q[i + 3])
+        ax, ay = self.p0_offset
+        return cphi, sphi, float(q[i]) + cphi * ax - sphi * ay, float(q[i + 1]) + sphi * ax + cphi * ay
+
     def lift(self, zeta: np.ndarray) -> np.ndarray:
         """Pinocchio's velocity ``v = S zeta`` (eq. 5) from ``zeta`` [rad/s]."""
         return self.S @ as_vector("zeta", zeta, 4)
@@ -388,16 +396,33 @@ class MobileManipulator:
 
     # ------------------------------------------------------------------ Pinocchio
     def refresh(self, q: np.ndarray, v: np.ndarray) -> None:
-        """Refresh ``data`` at ``(q, v)``: M, nonlinear effects, joint Jacobians, frames.
+        """Refresh ``data`` at ``(q, v)``: one call of ``pinocchio.computeAllTerms``.
 
-        One call of ``pinocchio.computeAllTerms`` (CRBA, RNEA-based nonlinear effects,
-        joint Jacobians, forward kinematics with zero acceleration) and
-        ``updateFramePlacements``; ``data.M`` is then completed from its upper triangle.
+        It runs CRBA (``data.M``), the nonlinear effects (``data.nle``), the joint
+        Jacobians (``data.J``) and forward kinematics with zero joint acceleration
+        (``data.oMi``, ``data.v``, ``data.a``), which is all that the reduced dynamics and
+        the outputs read. Frame placements are updated by the frame functions that read
+        them. Only the upper triangle of ``data.M`` is trusted (see ``_project_mass``).
         """
         pin.computeAllTerms(self.model, self.data, q, v)
-        pin.updateFramePlacements(self.model, self.data)
-        M = self.data.M
-        M[self._il] = M.T[self._il]
+
+    def _projector(self) -> np.ndarray:
+        """``K`` (16 x nv^2) with ``vec(S^T M S) = K @ M.ravel(order="K")`` reading only the
+        upper triangle of ``M``: CRBA's lower triangle is not relied upon."""
+        nv = self.model.nv
+        probe = self.model.createData()
+        pin.crba(self.model, probe, pin.neutral(self.model))
+        fortran = bool(probe.M.flags["F_CONTIGUOUS"]) and not bool(probe.M.flags["C_CONTIGUOUS"])
+        K = np.zeros((16, nv * nv))
+        for i in range(nv):
+            for j in range(i, nv):
+                flat = i + j * nv if fortran else i * nv + j
+                # M_ij = M_ji = U_ij: both (i, j) and (j, i) terms of S^T M S come from U_ij
+                term = np.outer(self.S[i], self.S[j])
+                if i != j:
+                    term = term + np.outer(self.S[j], self.S[i])
+                K[:, flat] = term.reshape(-1)
+        return K
 
     # ------------------------------------------------------------------ dynamics
     def reduced_dynamics(self, q: np.ndarray, zeta: np.ndarray) -> ReducedDynamics:
@@ -417,6 +442,12 @@ class MobileManipulator:
             as_vector("tau", tau, 4),
             as_vector("w", w, 4),
         )
+
+    def evaluate(self, q: np.ndarray, zeta: np.ndarray) -> tuple[ReducedDynamics, Outputs]:
+        """Both :meth:`reduced_dynamics` and :meth:`outputs` from one refresh of ``data``."""
+        from .dynamics import evaluate
+
+        return evaluate(self, as_vector("q", q, self.nq), as_vector("zeta", zeta, 4))
 
     def outputs(self, q: np.ndarray, zeta: np.ndarray) -> Outputs:
         """``y`` (eq. 8), ``Phi`` with ``ydot = Phi zeta``, and the drift ``Phidot zeta``."""

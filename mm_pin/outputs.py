@@ -26,7 +26,7 @@ import pinocchio as pin
 if TYPE_CHECKING:
     from .model import MobileManipulator
 
-__all__ = ["Outputs", "outputs"]
+__all__ = ["Outputs", "outputs", "output_terms"]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -54,27 +54,47 @@ def outputs(robot: MobileManipulator, q: np.ndarray, zeta: np.ndarray, refreshed
         q: Pinocchio configuration.
         zeta: Reduced velocity [rad/s].
         refreshed: ``True`` if ``robot.data`` is already refreshed at ``(q, S zeta)``
-            (as :func:`mm_pin.dynamics.reduced_dynamics` leaves it).
+            by :meth:`MobileManipulator.refresh` (as :func:`mm_pin.dynamics.reduced_dynamics`
+            leaves it), so that only the output terms remain to be computed.
     """
-    model, data = robot.model, robot.data
     if not refreshed:
         robot.refresh(q, robot.S @ zeta)
-    oMp0 = data.oMf[robot.frame_p0]
-    R = oMp0.rotation
-    p_end = data.oMf[robot.frame_end].translation
+    model, data, S = robot.model, robot.data, robot.S
+    J_ref = pin.getFrameJacobian(model, data, robot.frame_ref, _LWA)[:2] @ S
+    J_end = pin.getFrameJacobian(model, data, robot.frame_end, _LWA)[:2] @ S
+    return output_terms(robot, q, zeta, J_ref, J_end)
+
+
+def output_terms(
+    robot: MobileManipulator, q: np.ndarray, zeta: np.ndarray, J_ref: np.ndarray, J_end: np.ndarray
+) -> Outputs:
+    """The outputs from refreshed data and the frames' reduced Jacobians.
+
+    Args:
+        robot: Robot whose data is refreshed at ``(q, S zeta)``.
+        q: Pinocchio configuration.
+        zeta: Reduced velocity [rad/s].
+        J_ref: ``J_{P_r}[0:2] S`` (2 x 4), world-aligned.
+        J_end: ``J_e[0:2] S`` (2 x 4), world-aligned.
+    """
+    model, data = robot.model, robot.data
+    cphi, sphi, p0x, p0y = robot.platform_pose(q)
+    R = np.array(((cphi, -sphi), (sphi, cphi)))  # R(phi): platform frame -> world
     y = np.empty(4)
-    y[:2] = data.oMf[robot.frame_ref].translation[:2]
-    y[2:] = (R.T @ (p_end - oMp0.translation))[:2]
-
     Phi = np.zeros((4, 4))
-    Phi[:2] = pin.getFrameJacobian(model, data, robot.frame_ref, _LWA)[:2] @ robot.S
-    Je = pin.getFrameJacobian(model, data, robot.frame_end, _LWA)[:3]
-    Phi[2:] = (R.T @ (Je @ robot._S_arm))[:2]
-
     drift = np.empty(4)
+
+    # Reference point P_r in the world frame.
+    y[:2] = pin.updateFramePlacement(model, data, robot.frame_ref).translation[:2]
+    Phi[:2] = J_ref
     drift[:2] = pin.getFrameClassicalAcceleration(model, data, robot.frame_ref, _LWA).linear[:2]
+
+    # End point in the platform frame (only the arm's columns move it relative to P0).
+    p_end = pin.updateFramePlacement(model, data, robot.frame_end).translation
+    y[2] = cphi * (p_end[0] - p0x) + sphi * (p_end[1] - p0y)
+    y[3] = -sphi * (p_end[0] - p0x) + cphi * (p_end[1] - p0y)
+    Phi[2:, 2:] = R.T @ J_end[:, 2:]
     arm = robot.data_arm
-    pin.forwardKinematics(model, arm, q, robot._S_arm @ zeta, np.zeros(model.nv))
-    a_end = pin.getFrameClassicalAcceleration(model, arm, robot.frame_end, _LWA).linear
-    drift[2:] = (R.T @ a_end)[:2]
+    pin.forwardKinematics(model, arm, q, robot._S_arm @ zeta, robot._zero_v)
+    drift[2:] = R.T @ pin.getFrameClassicalAcceleration(model, arm, robot.frame_end, _LWA).linear[:2]
     return Outputs(y, Phi, drift)

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
-__all__ = ["Scenario", "SIMULATION_I"]
+__all__ = ["Scenario", "SIMULATION_I", "CASES", "simulation_one", "summarize"]
 
 
 @dataclass(frozen=True)
@@ -35,3 +36,89 @@ class Scenario:
 
 #: The paper's Simulation I with the project's documented gains ``Kp = 25``, ``Kv = 10``.
 SIMULATION_I = Scenario()
+
+
+CASES = ("disturbed", "undisturbed", "uncompensated")
+
+
+def simulation_one(
+    robot=None,
+    scenario: Scenario = SIMULATION_I,
+    *,
+    cases: tuple[str, ...] = CASES,
+    progress_factory=None,
+    **options,
+):
+    """Run Simulation I's cases and return ``{case: SimulationResult}``.
+
+    Cases: ``disturbed`` (decoupling on, the pulse acts), ``undisturbed`` (no pulse),
+    ``uncompensated`` (the pulse acts, the ``gamma(x) w`` term of eq. (13) is off).
+
+    Args:
+        robot: The plant (default: the paper's robot).
+        scenario: Initial state, task, gains, disturbance, duration.
+        cases: Which cases to run.
+        progress_factory: ``case -> progress callback`` (see :func:`mm_pin.simulate.simulate`).
+        **options: Passed to :func:`mm_pin.simulate.simulate` (``dt``, ``rtol``, ``method``...)
+            and ``paper_D``/``cond_limit`` to the controller.
+    """
+    from .control import DecouplingController
+    from .disturbance import Pulse
+    from .errors import InputError
+    from .model import MobileManipulator
+    from .simulate import simulate
+    from .trajectory import Line
+
+    robot = robot if robot is not None else MobileManipulator.paper()
+    unknown = [c for c in cases if c not in CASES]
+    if unknown:
+        raise InputError(f"unknown Simulation I cases {unknown}; choose from {list(CASES)}")
+    controller_opts = {k: options.pop(k) for k in ("paper_D", "cond_limit") if k in options}
+    pulse = Pulse(scenario.force, *scenario.window)
+    task = Line(scenario.line_start, scenario.line_velocity)
+    out = {}
+    for case in cases:
+        controller = DecouplingController(
+            robot, task, kp=scenario.kp, kv=scenario.kv, compensate=(case != "uncompensated"), **controller_opts
+        )
+        out[case] = simulate(
+            robot,
+            controller,
+            disturbance=None if case == "undisturbed" else pulse,
+            initial_coordinates=scenario.initial_coordinates,
+            duration=scenario.duration,
+            progress=progress_factory(case) if progress_factory else None,
+            metadata={"case": case, "scenario": dataclasses.asdict(scenario)},
+            **options,
+        )
+    return out
+
+
+def summarize(results: dict, scenario: Scenario = SIMULATION_I) -> dict:
+    """The numbers of ``summary.json``: statuses, decoupling residual, uncompensated
+    deviation, torque change caused by the disturbance, final errors, quality residuals."""
+    import numpy as np
+
+    summary: dict = {"scenario": dataclasses.asdict(scenario), "cases": {}}
+    for name, res in results.items():
+        summary["cases"][name] = {
+            "status": res.status,
+            "stop_time": res.stop_time,
+            "message": res.message,
+            "final_errors": res.e[-1].tolist(),
+            "max_abs_error_after_3s": (
+                float(np.nanmax(np.abs(res.e[res.t >= 3.0]))) if np.any(res.t >= 3.0) else None
+            ),
+            "power_balance_residual_J": res.power_balance_residual(),
+            "heading_constraint_residual_rad": res.constraint_residual(),
+            "rhs_evaluations": res.nfev,
+            "wall_time_s": res.wall_time,
+        }
+    if "disturbed" in results and "undisturbed" in results:
+        d, u = results["disturbed"], results["undisturbed"]
+        summary["max_decoupling_residual_m"] = d.decoupling_residual(u)
+        summary["peak_torque_change_Nm"] = dict(zip(("tau_r", "tau_l", "tau1", "tau2"),
+                                                    d.max_torque_change(u).tolist()))
+    if "uncompensated" in results and "undisturbed" in results:
+        summary["uncompensated_max_deviation_m"] = results["uncompensated"].decoupling_residual(results["undisturbed"])
+    return summary

@@ -1,0 +1,210 @@
+"""The disturbance-decoupling controller: eq. (11), eq. (13) and a PD outer loop (section III.B).
+
+With the reduced model ``P zeta_dot = xi + Q tau + D w`` and the outputs
+``ydot = Phi zeta``, the law
+
+.. math::
+
+    \\tau = Q^{-1}(P u - \\xi) \\quad (11), \\qquad
+    u = \\Phi^{-1}\\big(v - \\dot\\Phi\\zeta - \\Phi P^{-1} D w\\big) \\quad (13)
+
+gives ``ydd = v`` whatever the measured disturbance ``w``: ``gamma(x) w = -P^-1 D w``
+cancels it. Substituting (13) into (11) gives the form computed here, which needs no
+inverse of ``P``: ``tau = Q^-1 (P Phi^-1 (v - Phidot zeta) - xi - D w)``. The outer loop
+is ``v = ydd_d - Kv edot - Kp e`` with ``e = y - y_d``.
+
+Desired outputs (the project's conventions): for a world task point ``p_d(t)``,
+``y_d[0:2] = p_d`` and ``y_d[2:4] = R(phi)^T (p_d - p0)``; with ``g = p_d - p0`` and
+``J = [[0, -1], [1, 0]]``
+
+.. math::
+
+    \\dot y_d[2{:}4] = R^T\\dot g - \\dot\\phi J R^T g, \\qquad
+    \\ddot y_d[2{:}4] = R^T\\ddot g - 2\\dot\\phi J R^T\\dot g - \\ddot\\phi J R^T g - \\dot\\phi^2 R^T g,
+
+where ``p0dot, phidot`` come from the state and ``p0dd, phidd`` from the platform's
+commanded acceleration ``eta_dot = Phi_v^-1 (v[0:2] - (Phidot zeta)[0:2])``, fixed by the
+platform rows of the law before the arm rows are computed (``Phi`` is block diagonal).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .dynamics import ReducedDynamics, block_diagonal_disturbance, evaluate
+from .errors import InputError, SingularityError
+from .model import MobileManipulator, as_vector
+from .outputs import Outputs
+from .trajectory import Line, Trajectory
+
+__all__ = ["ControlOutput", "DecouplingController", "condition_number_block_diagonal"]
+
+
+@dataclass(frozen=True, slots=True)
+class ControlOutput:
+    """What the controller computed at one instant.
+
+    Attributes:
+        tau: Torques ``[tau_r, tau_l, tau1, tau2]`` [N m].
+        y: Outputs of eq. (8) [m].
+        yd: Desired outputs [m].
+        e: Tracking errors ``y - y_d`` [m].
+        edot: Their rates [m/s].
+        v: Outer-loop input, the commanded ``ydd`` [m/s^2].
+        zeta_dot: The commanded ``Phi^-1 (v - Phidot zeta)`` [rad/s^2] (``u`` without the
+            disturbance term).
+        cond: Condition number of ``Phi``.
+    """
+
+    tau: np.ndarray
+    y: np.ndarray
+    yd: np.ndarray
+    e: np.ndarray
+    edot: np.ndarray
+    v: np.ndarray
+    zeta_dot: np.ndarray
+    cond: float
+
+
+def _block_singular_values(a: float, b: float, c: float, d: float) -> tuple[float, float]:
+    f = a * a + b * b + c * c + d * d
+    det = a * d - b * c
+    root = math.sqrt(max(f * f - 4.0 * det * det, 0.0))
+    return math.sqrt(0.5 * (f + root)), math.sqrt(max(0.5 * (f - root), 0.0))
+
+
+def condition_number_block_diagonal(Phi: np.ndarray) -> float:
+    """Condition number (2-norm) of a 4 x 4 block-diagonal ``Phi`` from its 2 x 2 blocks."""
+    s = (*_block_singular_values(Phi[0, 0], Phi[0, 1], Phi[1, 0], Phi[1, 1]),
+         *_block_singular_values(Phi[2, 2], Phi[2, 3], Phi[3, 2], Phi[3, 3]))
+    smin = min(s)
+    return math.inf if smin == 0.0 else max(s) / smin
+
+
+def _gains(name: str, value: float | np.ndarray) -> np.ndarray:
+    arr = np.broadcast_to(np.asarray(value, dtype=float), (4,)).copy() if np.ndim(value) == 0 else np.asarray(
+        value, dtype=float
+    )
+    if arr.shape != (4,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        raise InputError(f"{name} must be a positive number or four positive numbers, got {value!r}")
+    return arr
+
+
+class DecouplingController:
+    """Input-output linearisation with disturbance decoupling (eqs. 11, 13) and PD tracking.
+
+    Args:
+        robot: The robot.
+        trajectory: The end point's world task ``p_d(t)`` (default: eq. (15)).
+        kp: Proportional gain(s) [1/s^2], a number or one per output.
+        kv: Derivative gain(s) [1/s].
+        compensate: Include the disturbance term ``gamma(x) w`` of eq. (13).
+        paper_D: Use the paper's block-diagonal ``D`` in the law instead of the exact one
+            (the plant always has the exact ``D``): decoupling is then not exact.
+        cond_limit: Largest condition number of ``Phi`` accepted; beyond it
+            :class:`SingularityError` is raised.
+    """
+
+    def __init__(
+        self,
+        robot: MobileManipulator,
+        trajectory: Trajectory | None = None,
+        *,
+        kp: float | np.ndarray = 25.0,
+        kv: float | np.ndarray = 10.0,
+        compensate: bool = True,
+        paper_D: bool = False,
+        cond_limit: float = 1e4,
+    ) -> None:
+        self.robot = robot
+        self.trajectory = trajectory if trajectory is not None else Line()
+        if not callable(self.trajectory):
+            raise InputError("trajectory must be callable: t -> (p, v, a)")
+        self.kp = _gains("kp", kp)
+        self.kv = _gains("kv", kv)
+        self.compensate = bool(compensate)
+        self.paper_D = bool(paper_D)
+        if not (cond_limit > 1.0):
+            raise InputError(f"cond_limit must be > 1, got {cond_limit!r}")
+        self.cond_limit = float(cond_limit)
+        self._q_identity = bool(np.array_equal(robot.Q, np.eye(4)))
+
+    def __call__(self, t: float, coords: np.ndarray, zeta: np.ndarray, w: np.ndarray | None = None) -> ControlOutput:
+        """The control at time ``t`` [s], paper coordinates ``coords``, ``zeta``, measured ``w`` [N]."""
+        coords = as_vector("coords", coords, 7)
+        zeta = as_vector("zeta", zeta, 4)
+        w = np.zeros(4) if w is None else as_vector("w", w, 4)
+        q = self.robot.configuration_from_coordinates(coords)
+        rd, out = evaluate(self.robot, q, zeta)
+        return self.step(float(t), coords, zeta, w, rd, out)
+
+    def step(
+        self, t: float, coords: np.ndarray, zeta: np.ndarray, w: np.ndarray, rd: ReducedDynamics, out: Outputs
+    ) -> ControlOutput:
+        """The control from precomputed dynamics and outputs at the same state (unchecked)."""
+        robot = self.robot
+        Phi, drift = out.Phi, out.Phidot_zeta
+        cond = condition_number_block_diagonal(Phi)
+        if not cond <= self.cond_limit:
+            raise SingularityError(t, np.concatenate((coords, zeta)), cond, self.cond_limit)
+        kp, kv = self.kp, self.kv
+        y = out.y
+        ydot = Phi @ zeta
+        pd, vd, ad = self.trajectory(t)
+
+        # Platform rows: y[0:2] = P_r in the world, y_d[0:2] = p_d.
+        v = np.empty(4)
+        e = np.empty(4)
+        edot = np.empty(4)
+        yd = np.empty(4)
+        yd[:2] = pd
+        e[:2] = y[:2] - pd
+        edot[:2] = ydot[:2] - vd
+        v[:2] = ad - kv[:2] * edot[:2] - kp[:2] * e[:2]
+        acc = np.empty(4)
+        acc[:2] = _solve2(Phi[0, 0], Phi[0, 1], Phi[1, 0], Phi[1, 1], v[0] - drift[0], v[1] - drift[1])
+
+        # Platform motion: P0 moves at `rate` along the heading; commanded accelerations.
+        phi = coords[2]
+        c, s = math.cos(phi), math.sin(phi)
+        rate = 0.5 * robot.r * (zeta[0] + zeta[1])
+        phid = robot.c * (zeta[0] - zeta[1])
+        rated = 0.5 * robot.r * (acc[0] + acc[1])
+        phidd = robot.c * (acc[0] - acc[1])
+        gx, gy = pd[0] - coords[0], pd[1] - coords[1]
+        gdx, gdy = vd[0] - rate * c, vd[1] - rate * s
+        gddx = ad[0] - (rated * c - rate * phid * s)
+        gddy = ad[1] - (rated * s + rate * phid * c)
+        # R^T applied to g, gdot, gddot
+        ux, uy = c * gx + s * gy, -s * gx + c * gy
+        udx, udy = c * gdx + s * gdy, -s * gdx + c * gdy
+        uddx, uddy = c * gddx + s * gddy, -s * gddx + c * gddy
+        # J (a, b) = (-b, a)
+        yd[2], yd[3] = ux, uy
+        yd_dot = (udx + phid * uy, udy - phid * ux)
+        yd_dd = (
+            uddx + 2.0 * phid * udy + phidd * uy - phid * phid * ux,
+            uddy - 2.0 * phid * udx - phidd * ux - phid * phid * uy,
+        )
+        e[2:] = y[2:] - yd[2:]
+        edot[2] = ydot[2] - yd_dot[0]
+        edot[3] = ydot[3] - yd_dot[1]
+        v[2] = yd_dd[0] - kv[2] * edot[2] - kp[2] * e[2]
+        v[3] = yd_dd[1] - kv[3] * edot[3] - kp[3] * e[3]
+        acc[2:] = _solve2(Phi[2, 2], Phi[2, 3], Phi[3, 2], Phi[3, 3], v[2] - drift[2], v[3] - drift[3])
+
+        # eq. (11) with eq. (13): tau = Q^-1 (P Phi^-1 (v - Phidot zeta) - xi - D w)
+        force = rd.P @ acc - rd.xi
+        if self.compensate:
+            D = block_diagonal_disturbance(rd.D) if self.paper_D else rd.D
+            force -= D @ w
+        tau = force if self._q_identity else np.linalg.solve(rd.Q, force)
+        return ControlOutput(tau, y, yd, e, edot, v, acc, cond)
+
+
+def _solve2(a: float, b: float, c: float, d: float, r0: float, r1: float) -> tuple[float, float]:
+    det = a * d - b * c
+    return (d * r0 - b * r1) / det, (a * r1 - c * r0) / det

@@ -1,0 +1,196 @@
+"""The paper's Figures 2-9 for Simulation I, as functions ``(result, ...) -> Figure``.
+
+Nothing here calls ``show()``; :func:`save_figure` writes a figure atomically. The
+figures follow section IV of the seed paper: Fig. 2 the motion, Figs. 3-6 joint and wheel
+angles and rates, Fig. 7 the tracking errors, Figs. 8-9 the computed torques with and
+without the disturbance. :func:`decoupling_figure` adds the comparison of the outputs of
+the three cases.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.patches import Polygon  # noqa: E402
+
+from .io import atomic_write  # noqa: E402
+from .simulate import SimulationResult  # noqa: E402
+
+__all__ = [
+    "end_point_world",
+    "fig2_motion",
+    "fig3_joint_angles",
+    "fig4_joint_rates",
+    "fig5_wheel_angles",
+    "fig6_wheel_rates",
+    "fig7_tracking_errors",
+    "fig8_platform_torques",
+    "fig9_arm_torques",
+    "decoupling_figure",
+    "save_figure",
+    "paper_figures",
+]
+
+
+def end_point_world(result: SimulationResult) -> np.ndarray:
+    """The end point's world path ``p0 + R(phi) y[2:4]`` (N, 2) [m]."""
+    c, s = np.cos(result.coords[:, 2]), np.sin(result.coords[:, 2])
+    vx, vy = result.y[:, 2], result.y[:, 3]
+    return np.column_stack((result.coords[:, 0] + c * vx - s * vy, result.coords[:, 1] + s * vx + c * vy))
+
+
+def _shade(ax, window: tuple[float, float] | None) -> None:
+    if window is not None:
+        ax.axvspan(window[0], window[1], color="0.85", zorder=0, label="disturbance")
+
+
+def _time_plot(result: SimulationResult, series: Sequence[tuple[np.ndarray, str]], ylabel: str, title: str,
+               window: tuple[float, float] | None = None) -> Figure:
+    fig, ax = plt.subplots(figsize=(6.4, 3.6), layout="constrained")
+    _shade(ax, window)
+    for values, label in series:
+        ax.plot(result.t, values, label=label)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    return fig
+
+
+def fig2_motion(result: SimulationResult, *, half_length: float = 0.25, half_width: float = 0.171,
+                every: float = 0.5) -> Figure:
+    """Fig. 2: the platform drawn every ``every`` seconds (dashed squares), P0's path (+),
+    the end point's path (solid) and the desired task line (dashed)."""
+    fig, ax = plt.subplots(figsize=(6.4, 6.0), layout="constrained")
+    step = max(1, int(round(every / (result.t[1] - result.t[0])))) if len(result.t) > 1 else 1
+    corners = np.array([[half_length, half_width], [-half_length, half_width], [-half_length, -half_width],
+                        [half_length, -half_width]])
+    for i in range(0, len(result.t), step):
+        x0, y0, phi = result.coords[i, :3]
+        R = np.array([[np.cos(phi), -np.sin(phi)], [np.sin(phi), np.cos(phi)]])
+        ax.add_patch(Polygon(corners @ R.T + (x0, y0), closed=True, fill=False, ls="--", lw=0.8, color="0.4"))
+        ax.plot(x0, y0, "+", color="tab:blue", ms=8)
+    pe = end_point_world(result)
+    ax.plot(result.coords[:, 0], result.coords[:, 1], color="tab:blue", lw=0.8, label="P0")
+    ax.plot(pe[:, 0], pe[:, 1], "-", color="tab:red", lw=1.5, label="end point")
+    ax.plot(result.yd[:, 0], result.yd[:, 1], "--", color="k", lw=1.0, label="task line")
+    ax.set_aspect("equal")
+    ax.set_xlabel("X [m]")
+    ax.set_ylabel("Y [m]")
+    ax.set_title("Fig. 2 - motion of the mobile manipulator")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper left")
+    return fig
+
+
+def fig3_joint_angles(result: SimulationResult) -> Figure:
+    """Fig. 3: arm joint angles [deg]."""
+    d = np.degrees(result.coords[:, 5:7])
+    return _time_plot(result, [(d[:, 0], "theta1"), (d[:, 1], "theta2")], "angle [deg]",
+                      "Fig. 3 - joint angles of the manipulator")
+
+
+def fig4_joint_rates(result: SimulationResult) -> Figure:
+    """Fig. 4: arm joint rates [rad/s]."""
+    return _time_plot(result, [(result.zeta[:, 2], "dtheta1"), (result.zeta[:, 3], "dtheta2")], "rate [rad/s]",
+                      "Fig. 4 - rates of the joint angles")
+
+
+def fig5_wheel_angles(result: SimulationResult) -> Figure:
+    """Fig. 5: wheel angles [rad] (accumulated)."""
+    return _time_plot(result, [(result.coords[:, 3], "theta_r"), (result.coords[:, 4], "theta_l")], "angle [rad]",
+                      "Fig. 5 - wheel angles of the platform")
+
+
+def fig6_wheel_rates(result: SimulationResult) -> Figure:
+    """Fig. 6: wheel rates [rad/s]."""
+    return _time_plot(result, [(result.zeta[:, 0], "dtheta_r"), (result.zeta[:, 1], "dtheta_l")], "rate [rad/s]",
+                      "Fig. 6 - rates of the wheel angles")
+
+
+def fig7_tracking_errors(result: SimulationResult) -> Figure:
+    """Fig. 7: tracking errors ``e_i = y_i - y_d,i`` [m]."""
+    return _time_plot(result, [(result.e[:, k], f"e{k + 1}") for k in range(4)], "error [m]",
+                      "Fig. 7 - tracking errors")
+
+
+def _torque_figure(disturbed: SimulationResult, undisturbed: SimulationResult, cols: tuple[int, int],
+                   names: tuple[str, str], title: str, window: tuple[float, float] | None) -> Figure:
+    fig, axes = plt.subplots(2, 1, figsize=(6.4, 5.0), sharex=True, layout="constrained")
+    for ax, k, name in zip(axes, cols, names):
+        _shade(ax, window)
+        ax.plot(disturbed.t, disturbed.tau[:, k], label="with disturbance")
+        ax.plot(undisturbed.t, undisturbed.tau[:, k], "--", label="without disturbance")
+        ax.set_ylabel(f"{name} [N m]")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend()
+    axes[0].set_title(title)
+    axes[-1].set_xlabel("t [s]")
+    return fig
+
+
+def fig8_platform_torques(disturbed: SimulationResult, undisturbed: SimulationResult,
+                          window: tuple[float, float] | None = None) -> Figure:
+    """Fig. 8: wheel torques with and without the disturbance (window shaded)."""
+    return _torque_figure(disturbed, undisturbed, (0, 1), ("tau_r", "tau_l"), "Fig. 8 - platform torques", window)
+
+
+def fig9_arm_torques(disturbed: SimulationResult, undisturbed: SimulationResult,
+                     window: tuple[float, float] | None = None) -> Figure:
+    """Fig. 9: arm torques with and without the disturbance (window shaded)."""
+    return _torque_figure(disturbed, undisturbed, (2, 3), ("tau1", "tau2"), "Fig. 9 - manipulator torques", window)
+
+
+def decoupling_figure(results: dict[str, SimulationResult], reference: str = "undisturbed",
+                      window: tuple[float, float] | None = None) -> Figure:
+    """Deviation of each case's outputs from the reference case, ``max_i |y_i - y_ref,i|`` [m], log scale."""
+    fig, ax = plt.subplots(figsize=(6.4, 3.6), layout="constrained")
+    _shade(ax, window)
+    ref = results[reference]
+    for name, res in results.items():
+        if name == reference:
+            continue
+        n = min(len(res.t), len(ref.t))
+        dev = np.max(np.abs(res.y[:n] - ref.y[:n]), axis=1)
+        ax.semilogy(res.t[:n], np.maximum(dev, 1e-16), label=f"{name} (status: {res.status})")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(f"max |y - y_{reference}| [m]")
+    ax.set_title("Decoupling: output deviation caused by the disturbance")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    return fig
+
+
+def save_figure(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
+    """Write ``fig`` as PNG to ``path`` atomically and close it."""
+    try:
+        return atomic_write(Path(path), lambda tmp: fig.savefig(tmp, format="png", dpi=dpi))
+    finally:
+        plt.close(fig)
+
+
+def paper_figures(results: dict[str, SimulationResult], window: tuple[float, float] | None) -> dict[str, Figure]:
+    """Figures 2-9 (and the decoupling comparison) keyed by file name."""
+    dist, undist = results["disturbed"], results["undisturbed"]
+    figs = {
+        "fig2_motion.png": fig2_motion(dist),
+        "fig3_joint_angles.png": fig3_joint_angles(dist),
+        "fig4_joint_rates.png": fig4_joint_rates(dist),
+        "fig5_wheel_angles.png": fig5_wheel_angles(dist),
+        "fig6_wheel_rates.png": fig6_wheel_rates(dist),
+        "fig7_tracking_errors.png": fig7_tracking_errors(dist),
+        "fig8_platform_torques.png": fig8_platform_torques(dist, undist, window),
+        "fig9_arm_torques.png": fig9_arm_torques(dist, undist, window),
+    }
+    if len(results) > 2:
+        figs["fig10_decoupling.png"] = decoupling_figure(results, window=window)
+    return figs

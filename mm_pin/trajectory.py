@@ -1,0 +1,132 @@
+"""Task trajectories ``p_d(t)`` for the end point in the world frame.
+
+A trajectory is any object with ``__call__(t) -> (p, v, a)``: position [m], velocity
+[m/s] and acceleration [m/s^2] of the desired end point, each a length-2 array. The
+desired outputs of eq. (8) are built from it by :mod:`mm_pin.control`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from .errors import InputError
+
+__all__ = ["Trajectory", "Line", "Circle", "FunctionTrajectory"]
+
+Triple = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+@runtime_checkable
+class Trajectory(Protocol):
+    """The protocol of a task trajectory: ``p, v, a = trajectory(t)``."""
+
+    def __call__(self, t: float) -> Triple: ...
+
+
+def _pair(name: str, value: object) -> tuple[float, float]:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (2,) or not np.all(np.isfinite(arr)):
+        raise InputError(f"{name} must be two finite numbers, got {value!r}")
+    return float(arr[0]), float(arr[1])
+
+
+@dataclass(frozen=True)
+class Line:
+    """The straight line of eq. (15): ``p_d(t) = start + velocity * t``.
+
+    Attributes:
+        start: ``p_d(0)`` [m]; the paper's ``(0.6, 0)``.
+        velocity: Constant velocity [m/s]; the paper's ``(1/2, 1/2)``.
+    """
+
+    start: tuple[float, float] = (0.6, 0.0)
+    velocity: tuple[float, float] = (0.5, 0.5)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "start", _pair("start", self.start))
+        object.__setattr__(self, "velocity", _pair("velocity", self.velocity))
+
+    def __call__(self, t: float) -> Triple:
+        (x, y), (vx, vy) = self.start, self.velocity
+        return np.array((x + vx * t, y + vy * t)), np.array((vx, vy)), np.zeros(2)
+
+
+@dataclass(frozen=True)
+class Circle:
+    """A circle ``p_d(t) = centre + radius (cos(w t + phase), sin(w t + phase))``.
+
+    Attributes:
+        centre: Centre [m].
+        radius: Radius [m], > 0.
+        angular_velocity: ``w`` [rad/s] (negative turns clockwise).
+        phase: Angle at ``t = 0`` [rad].
+    """
+
+    centre: tuple[float, float] = (0.6, 0.5)
+    radius: float = 0.5
+    angular_velocity: float = 0.5
+    phase: float = -math.pi / 2
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "centre", _pair("centre", self.centre))
+        if not (math.isfinite(self.radius) and self.radius > 0):
+            raise InputError(f"radius must be finite and > 0, got {self.radius!r}")
+        if not (math.isfinite(self.angular_velocity) and math.isfinite(self.phase)):
+            raise InputError("angular_velocity and phase must be finite")
+
+    def __call__(self, t: float) -> Triple:
+        w, rad = self.angular_velocity, self.radius
+        a = w * t + self.phase
+        c, s = math.cos(a), math.sin(a)
+        return (
+            np.array((self.centre[0] + rad * c, self.centre[1] + rad * s)),
+            np.array((-rad * w * s, rad * w * c)),
+            np.array((-rad * w * w * c, -rad * w * w * s)),
+        )
+
+
+class FunctionTrajectory:
+    """A user trajectory from a function ``f(t) -> (p, v, a)``; the result is checked.
+
+    Args:
+        function: Returns position [m], velocity [m/s], acceleration [m/s^2], each two
+            numbers. The caller is responsible for ``v`` and ``a`` being the derivatives
+            of ``p`` (:meth:`check_derivatives` tests that by finite differences).
+        name: A label for reports.
+    """
+
+    def __init__(self, function: Callable[[float], tuple[object, object, object]], name: str = "user") -> None:
+        if not callable(function):
+            raise InputError("FunctionTrajectory needs a callable f(t) -> (p, v, a)")
+        self.function = function
+        self.name = name
+
+    def __call__(self, t: float) -> Triple:
+        out = self.function(t)
+        try:
+            p, v, a = out  # type: ignore[misc]
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"trajectory {self.name!r} must return (p, v, a), got {out!r}") from exc
+        arrays = []
+        for label, value in (("position", p), ("velocity", v), ("acceleration", a)):
+            arr = np.asarray(value, dtype=float)
+            if arr.shape != (2,) or not np.all(np.isfinite(arr)):
+                raise InputError(f"trajectory {self.name!r} at t={t}: {label} must be two finite numbers, got {value!r}")
+            arrays.append(arr)
+        return arrays[0], arrays[1], arrays[2]
+
+    def check_derivatives(self, times: np.ndarray, h: float = 1e-5) -> float:
+        """Largest relative mismatch between ``v, a`` and central differences of ``p, v``."""
+        worst = 0.0
+        for t in np.asarray(times, dtype=float):
+            p_m, v_m, _ = self(t - h)
+            p_p, v_p, _ = self(t + h)
+            _, v, a = self(t)
+            for num, ana in (((p_p - p_m) / (2 * h), v), ((v_p - v_m) / (2 * h), a)):
+                worst = max(worst, float(np.max(np.abs(num - ana)) / (1.0 + np.max(np.abs(ana)))))
+        return worst
