@@ -142,13 +142,25 @@ class DecouplingController:
         return self.step(float(t), coords, zeta, w, rd, out)
 
     def step(
-        self, t: float, coords: np.ndarray, zeta: np.ndarray, w: np.ndarray, rd: ReducedDynamics, out: Outputs
+        self,
+        t: float,
+        coords: np.ndarray,
+        zeta: np.ndarray,
+        w: np.ndarray,
+        rd: ReducedDynamics,
+        out: Outputs,
+        check: bool = True,
     ) -> ControlOutput:
-        """The control from precomputed dynamics and outputs at the same state (unchecked)."""
+        """The control from precomputed dynamics and outputs at the same state (unchecked).
+
+        With ``check=False`` the singularity test is left to the caller (the simulator
+        applies it to accepted steps only, not to a Runge-Kutta solver's trial stages); an
+        exactly singular ``Phi`` then yields non-finite torques.
+        """
         robot = self.robot
         Phi, drift = out.Phi, out.Phidot_zeta
         cond = condition_number_block_diagonal(Phi)
-        if not cond <= self.cond_limit:
+        if check and not cond <= self.cond_limit:
             raise SingularityError(t, np.concatenate((coords, zeta)), cond, self.cond_limit)
         kp, kv = self.kp, self.kv
         y = out.y
@@ -207,4 +219,6 @@ class DecouplingController:
 
 def _solve2(a: float, b: float, c: float, d: float, r0: float, r1: float) -> tuple[float, float]:
     det = a * d - b * c
+    if det == 0.0:
+        return math.nan, math.nan
     return (d * r0 - b * r1) / det, (a * r1 - c * r0) / det

@@ -99,13 +99,17 @@ def read_csv(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
     return _check_table(table, str(path)), metadata
 
 
-def write_npz(path: str | Path, table: dict[str, np.ndarray], metadata: dict | None = None) -> Path:
-    """Write ``table`` to ``path`` atomically as a compressed NPZ (metadata as JSON text)."""
+def write_npz(
+    path: str | Path, table: dict[str, np.ndarray], metadata: dict | None = None, extra: dict | None = None
+) -> Path:
+    """Write ``table`` (and ``extra`` arrays, stored as ``extra_<name>``) to ``path``
+    atomically as a compressed NPZ; metadata as JSON text."""
     table = _check_table(table, str(path))
+    arrays = {**table, **{f"extra_{k}": np.asarray(v) for k, v in (extra or {}).items()}}
 
     def write(tmp: Path) -> None:
         with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, metadata=np.array(json.dumps(metadata or {})), **table)
+            np.savez_compressed(fh, metadata=np.array(json.dumps(metadata or {})), **arrays)
 
     return atomic_write(Path(path), write)
 

@@ -57,7 +57,9 @@ class SimulationResult:
         energy: Energy delivered by ``tau`` and ``w`` since t0 (N,) [J].
         kinetic: Kinetic energy ``1/2 zeta^T P zeta`` (N,) [J].
         status: ``"completed"``, ``"singular"``, ``"solver_failed"`` or ``"interrupted"``.
-        stop_time: Time of the last sample [s].
+        stop_time: Time the run reached [s]: the final time, or the last accepted solver
+            step before a stop (samples lie on the grid up to it).
+        final_state: The state ``[coords, zeta, E]`` at ``stop_time``.
         message: Why the run stopped (empty when completed).
         metadata: Case name, parameters, gains, options.
         nfev: Right-hand-side evaluations.
@@ -77,6 +79,7 @@ class SimulationResult:
     kinetic: np.ndarray
     status: str = STATUS_COMPLETED
     stop_time: float = math.nan
+    final_state: np.ndarray | None = None
     message: str = ""
     metadata: dict[str, Any] = field(default_factory=dict)
     nfev: int = 0
@@ -141,10 +144,8 @@ class SimulationResult:
 
     def save_npz(self, path: str | Path) -> Path:
         """Write every array (including ``w_measured``, ``energy``, ``kinetic``) as NPZ."""
-        table = self.table()
         extra = {"w_measured": self.w_measured, "energy": self.energy, "kinetic": self.kinetic}
-        table.update({f"extra_{k}": v for k, v in extra.items()})
-        return _results.write_npz(path, table, self._file_metadata())
+        return _results.write_npz(path, self.table(), self._file_metadata(), extra)
 
     @classmethod
     def load(cls, path: str | Path) -> SimulationResult:
@@ -182,6 +183,7 @@ class SimulationResult:
             status=str(meta.get("status", "unknown")),
             stop_time=float(meta.get("stop_time", table["t"][-1])),
             message=str(meta.get("message", "")),
+            final_state=np.asarray(meta["final_state"]) if "final_state" in meta else None,
             metadata={k: v for k, v in meta.items() if k not in {"status", "stop_time", "message", "nfev"}},
             nfev=int(meta.get("nfev", 0)),
         )
@@ -263,7 +265,7 @@ def simulate(
         q = robot.configuration_from_coordinates(coords, out=qbuf)
         rd, out = evaluate(robot, q, zeta)
         tw = inside(t)
-        ctrl = controller.step(t, coords, zeta, meas_w(tw), rd, out)
+        ctrl = controller.step(t, coords, zeta, meas_w(tw), rd, out, check=False)
         generalised = rd.Q @ ctrl.tau + rd.D @ true_w(tw)
         dx = np.empty(12)
         dx[:7] = robot.coordinate_rates(coords, zeta)
@@ -272,6 +274,7 @@ def simulate(
         return dx
 
     x = np.concatenate((coords0, zeta0, [0.0]))
+    x_reached = x
     states[0] = x
     n_done = 1
     status, message = STATUS_COMPLETED, ""
@@ -298,7 +301,10 @@ def simulate(
                         dense = solver.dense_output()
                         states[n_done:k_end] = dense(np.clip(grid[n_done:k_end], t_old, t_new)).T
                     n_done = k_end
-                t_reached = t_new
+                t_reached, x_reached = t_new, solver.y
+                cond = _condition_number(robot, solver.y)
+                if not cond <= controller.cond_limit:
+                    raise SingularityError(t_new, solver.y[:11], cond, controller.cond_limit)
                 if progress is not None:
                     progress(t_new, float(duration))
             if status != STATUS_COMPLETED:
@@ -306,7 +312,7 @@ def simulate(
             x = solver.y
     except SingularityError as exc:
         status = STATUS_SINGULAR
-        message = f"{exc}; last completed step at t={t_reached:.6g} s"
+        message = str(exc)
     except KeyboardInterrupt:
         status, message = STATUS_INTERRUPTED, f"interrupted at t={t_reached:.6g} s"
     wall = time.perf_counter() - start
@@ -332,9 +338,20 @@ def simulate(
     meta.update(metadata or {})
     result = _record(robot, controller, grid[:n_done], states[:n_done], true_w, meas_w)
     result.status, result.message, result.metadata = status, message, meta
-    result.stop_time = float(grid[n_done - 1])
+    result.stop_time = float(duration) if status == STATUS_COMPLETED else float(t_reached)
+    result.final_state = x_reached.copy()
+    meta["final_state"] = x_reached[:11].tolist()
     result.nfev, result.wall_time = nfev, wall
     return result
+
+
+def _condition_number(robot: MobileManipulator, x: np.ndarray) -> float:
+    """Condition number of ``Phi`` at the state ``x``."""
+    from .control import condition_number_block_diagonal
+    from .outputs import outputs
+
+    q = robot.configuration_from_coordinates(x[:7])
+    return condition_number_block_diagonal(outputs(robot, q, x[7:11]).Phi)
 
 
 def _record(
