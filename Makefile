@@ -21,7 +21,7 @@ $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 	touch $@ $(VENV)/.installed
 
 run: $(VENV)/.installed
-	$(BIN)/mm-pin model
+	$(BIN)/mm-pin simulate --out $(OUT)
 
 test: $(VENV)/.installed-test
 	$(BIN)/python -m pytest

@@ -30,7 +30,7 @@ platform rows of the law before the arm rows are computed (``Phi`` is block diag
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -43,8 +43,7 @@ from .trajectory import Line, Trajectory
 __all__ = ["ControlOutput", "DecouplingController", "condition_number_block_diagonal"]
 
 
-@dataclass(frozen=True, slots=True)
-class ControlOutput:
+class ControlOutput(NamedTuple):
     """What the controller computed at one instant.
 
     Attributes:
@@ -78,10 +77,14 @@ def _block_singular_values(a: float, b: float, c: float, d: float) -> tuple[floa
 
 def condition_number_block_diagonal(Phi: np.ndarray) -> float:
     """Condition number (2-norm) of a 4 x 4 block-diagonal ``Phi`` from its 2 x 2 blocks."""
-    s = (*_block_singular_values(Phi[0, 0], Phi[0, 1], Phi[1, 0], Phi[1, 1]),
-         *_block_singular_values(Phi[2, 2], Phi[2, 3], Phi[3, 2], Phi[3, 3]))
-    smin = min(s)
-    return math.inf if smin == 0.0 else max(s) / smin
+    return _condition_number(Phi[0, 0], Phi[0, 1], Phi[1, 0], Phi[1, 1], Phi[2, 2], Phi[2, 3], Phi[3, 2], Phi[3, 3])
+
+
+def _condition_number(a: float, b: float, c: float, d: float, e: float, f: float, g: float, h: float) -> float:
+    smax1, smin1 = _block_singular_values(a, b, c, d)
+    smax2, smin2 = _block_singular_values(e, f, g, h)
+    smin = min(smin1, smin2)
+    return math.inf if smin == 0.0 else max(smax1, smax2) / smin
 
 
 def _gains(name: str, value: float | np.ndarray) -> np.ndarray:
@@ -125,6 +128,7 @@ class DecouplingController:
             raise InputError("trajectory must be callable: t -> (p, v, a)")
         self.kp = _gains("kp", kp)
         self.kv = _gains("kv", kv)
+        self._kp, self._kv = tuple(self.kp.tolist()), tuple(self.kv.tolist())
         self.compensate = bool(compensate)
         self.paper_D = bool(paper_D)
         if not (cond_limit > 1.0):
@@ -158,63 +162,69 @@ class DecouplingController:
         exactly singular ``Phi`` then yields non-finite torques.
         """
         robot = self.robot
-        Phi, drift = out.Phi, out.Phidot_zeta
-        cond = condition_number_block_diagonal(Phi)
+        (p00, p01, _, _), (p10, p11, _, _), (_, _, p22, p23), (_, _, p32, p33) = out.Phi.tolist()
+        cond = _condition_number(p00, p01, p10, p11, p22, p23, p32, p33)
         if check and not cond <= self.cond_limit:
             raise SingularityError(t, np.concatenate((coords, zeta)), cond, self.cond_limit)
-        kp, kv = self.kp, self.kv
-        y = out.y
-        ydot = Phi @ zeta
+        kp0, kp1, kp2, kp3 = self._kp
+        kv0, kv1, kv2, kv3 = self._kv
+        y0, y1, y2, y3 = out.y.tolist()
+        f0, f1, f2, f3 = out.Phidot_zeta.tolist()
+        z0, z1, z2, z3 = zeta.tolist()
+        x0, x1, phi = coords[:3].tolist()
         pd, vd, ad = self.trajectory(t)
+        pdx, pdy = pd.tolist()
+        vdx, vdy = vd.tolist()
+        adx, ady = ad.tolist()
 
         # Platform rows: y[0:2] = P_r in the world, y_d[0:2] = p_d.
-        v = np.empty(4)
-        e = np.empty(4)
-        edot = np.empty(4)
-        yd = np.empty(4)
-        yd[:2] = pd
-        e[:2] = y[:2] - pd
-        edot[:2] = ydot[:2] - vd
-        v[:2] = ad - kv[:2] * edot[:2] - kp[:2] * e[:2]
-        acc = np.empty(4)
-        acc[:2] = _solve2(Phi[0, 0], Phi[0, 1], Phi[1, 0], Phi[1, 1], v[0] - drift[0], v[1] - drift[1])
+        e0, e1 = y0 - pdx, y1 - pdy
+        ed0, ed1 = p00 * z0 + p01 * z1 - vdx, p10 * z0 + p11 * z1 - vdy
+        v0 = adx - kv0 * ed0 - kp0 * e0
+        v1 = ady - kv1 * ed1 - kp1 * e1
+        a0, a1 = _solve2(p00, p01, p10, p11, v0 - f0, v1 - f1)
 
         # Platform motion: P0 moves at `rate` along the heading; commanded accelerations.
-        phi = coords[2]
         c, s = math.cos(phi), math.sin(phi)
-        rate = 0.5 * robot.r * (zeta[0] + zeta[1])
-        phid = robot.c * (zeta[0] - zeta[1])
-        rated = 0.5 * robot.r * (acc[0] + acc[1])
-        phidd = robot.c * (acc[0] - acc[1])
-        gx, gy = pd[0] - coords[0], pd[1] - coords[1]
-        gdx, gdy = vd[0] - rate * c, vd[1] - rate * s
-        gddx = ad[0] - (rated * c - rate * phid * s)
-        gddy = ad[1] - (rated * s + rate * phid * c)
-        # R^T applied to g, gdot, gddot
+        rate = 0.5 * robot.r * (z0 + z1)
+        phid = robot.c * (z0 - z1)
+        rated = 0.5 * robot.r * (a0 + a1)
+        phidd = robot.c * (a0 - a1)
+        gx, gy = pdx - x0, pdy - x1
+        gdx, gdy = vdx - rate * c, vdy - rate * s
+        gddx = adx - (rated * c - rate * phid * s)
+        gddy = ady - (rated * s + rate * phid * c)
+        # R^T applied to g, gdot, gddot; J (a, b) = (-b, a)
         ux, uy = c * gx + s * gy, -s * gx + c * gy
         udx, udy = c * gdx + s * gdy, -s * gdx + c * gdy
         uddx, uddy = c * gddx + s * gddy, -s * gddx + c * gddy
-        # J (a, b) = (-b, a)
-        yd[2], yd[3] = ux, uy
-        yd_dot = (udx + phid * uy, udy - phid * ux)
-        yd_dd = (
-            uddx + 2.0 * phid * udy + phidd * uy - phid * phid * ux,
-            uddy - 2.0 * phid * udx - phidd * ux - phid * phid * uy,
-        )
-        e[2:] = y[2:] - yd[2:]
-        edot[2] = ydot[2] - yd_dot[0]
-        edot[3] = ydot[3] - yd_dot[1]
-        v[2] = yd_dd[0] - kv[2] * edot[2] - kp[2] * e[2]
-        v[3] = yd_dd[1] - kv[3] * edot[3] - kp[3] * e[3]
-        acc[2:] = _solve2(Phi[2, 2], Phi[2, 3], Phi[3, 2], Phi[3, 3], v[2] - drift[2], v[3] - drift[3])
+        yd_dot_x, yd_dot_y = udx + phid * uy, udy - phid * ux
+        yd_dd_x = uddx + 2.0 * phid * udy + phidd * uy - phid * phid * ux
+        yd_dd_y = uddy - 2.0 * phid * udx - phidd * ux - phid * phid * uy
+
+        # Arm rows: y[2:4] = end point in the platform frame.
+        e2, e3 = y2 - ux, y3 - uy
+        ed2, ed3 = p22 * z2 + p23 * z3 - yd_dot_x, p32 * z2 + p33 * z3 - yd_dot_y
+        v2 = yd_dd_x - kv2 * ed2 - kp2 * e2
+        v3 = yd_dd_y - kv3 * ed3 - kp3 * e3
+        a2, a3 = _solve2(p22, p23, p32, p33, v2 - f2, v3 - f3)
 
         # eq. (11) with eq. (13): tau = Q^-1 (P Phi^-1 (v - Phidot zeta) - xi - D w)
+        acc = np.array((a0, a1, a2, a3))
         force = rd.P @ acc - rd.xi
         if self.compensate:
-            D = block_diagonal_disturbance(rd.D) if self.paper_D else rd.D
-            force -= D @ w
+            force -= (block_diagonal_disturbance(rd.D) if self.paper_D else rd.D) @ w
         tau = force if self._q_identity else np.linalg.solve(rd.Q, force)
-        return ControlOutput(tau, y, yd, e, edot, v, acc, cond)
+        return ControlOutput(
+            tau,
+            out.y,
+            np.array((pdx, pdy, ux, uy)),
+            np.array((e0, e1, e2, e3)),
+            np.array((ed0, ed1, ed2, ed3)),
+            np.array((v0, v1, v2, v3)),
+            acc,
+            cond,
+        )
 
 
 def _solve2(a: float, b: float, c: float, d: float, r0: float, r1: float) -> tuple[float, float]:

@@ -20,8 +20,7 @@ block-diagonal ``D`` drops that coupling (:func:`block_diagonal_disturbance`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -39,8 +38,7 @@ __all__ = ["ReducedDynamics", "reduced_dynamics", "project_dynamics", "solve_spd
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
-@dataclass(frozen=True, slots=True)
-class ReducedDynamics:
+class ReducedDynamics(NamedTuple):
     """The reduced model's terms at one state.
 
     Attributes:

@@ -17,8 +17,7 @@ that of the end point under the arm's motion alone, rotated into the platform fr
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -31,8 +30,7 @@ __all__ = ["Outputs", "outputs", "output_terms"]
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
-@dataclass(frozen=True, slots=True)
-class Outputs:
+class Outputs(NamedTuple):
     """Outputs of eq. (8) and their derivatives' ingredients at one state.
 
     Attributes:
