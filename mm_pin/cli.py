@@ -11,14 +11,43 @@ from .errors import MmPinError
 __all__ = ["main", "build_parser"]
 
 
-def _cmd_model(args: argparse.Namespace) -> int:
+def _params(pairs: Sequence[str]):
+    """``PaperParams`` from ``NAME=VALUE`` strings (Table I for the rest)."""
+    import dataclasses
+
+    from .params import PaperParams
+
+    names = [f.name for f in dataclasses.fields(PaperParams)]
+    changes = {}
+    for pair in pairs:
+        name, sep, value = pair.partition("=")
+        if not sep or name not in names:
+            raise MmPinError(f"--param expects NAME=VALUE with NAME one of {names}, got {pair!r}")
+        try:
+            changes[name] = float(value)
+        except ValueError as exc:
+            raise MmPinError(f"--param {name}: {value!r} is not a number") from exc
+    return PaperParams(**changes)
+
+
+def _robot(args: argparse.Namespace):
     from .model import MobileManipulator
 
-    if args.urdf:
-        robot = MobileManipulator.from_urdf(args.urdf)
-    else:
-        robot = MobileManipulator.paper()
-    print(robot.summary())
+    if getattr(args, "urdf", None):
+        return MobileManipulator.from_urdf(args.urdf)
+    return MobileManipulator.paper(_params(args.param))
+
+
+def _cmd_model(args: argparse.Namespace) -> int:
+    print(_robot(args).summary())
+    return 0
+
+
+def _cmd_urdf(args: argparse.Namespace) -> int:
+    from .urdf import write_urdf
+
+    path = write_urdf(args.out, _params(args.param))
+    print(f"wrote {path}")
     return 0
 
 
@@ -54,9 +83,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from .io import atomic_write_text
     from .scenario import CASES, SIMULATION_I, simulation_one, summarize
 
-    force = args.force if len(args.force) == 4 else args.force * 4
     if len(args.force) not in (1, 4):
         raise MmPinError("--force takes one number (all four components) or four numbers")
+    force = args.force if len(args.force) == 4 else args.force * 4
     scenario = dataclasses.replace(
         SIMULATION_I, duration=args.duration, kp=args.kp, kv=args.kv, force=tuple(force), window=tuple(args.window)
     )
@@ -65,7 +94,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(f"Simulation I: {scenario.duration:g} s, Kp={scenario.kp:g}, Kv={scenario.kv:g}, "
               f"w={list(scenario.force)} N for {scenario.window[0]:g} < t < {scenario.window[1]:g} s", file=sys.stderr)
+    robot = _robot(args)
     results = simulation_one(
+        robot,
         scenario=scenario,
         cases=CASES,
         progress_factory=lambda case: _Progress(case, enabled=not args.quiet),
@@ -93,10 +124,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         except ImportError as exc:  # pragma: no cover - meshcat missing
             print(f"mm-pin: replay skipped ({exc})", file=sys.stderr)
         else:
-            from .model import MobileManipulator
-
-            written.append(write_replay_html(MobileManipulator.paper(), results["disturbed"].table(),
-                                             out / "replay.html"))
+            written.append(write_replay_html(robot, results["disturbed"].table(), out / "replay.html"))
     print(_summary_table(summary))
     print(f"\nwrote {len(written)} files to {out}/")
     ok = all(results[c].completed for c in ("disturbed", "undisturbed"))
@@ -132,10 +160,21 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("model", help="print a summary of the robot model")
     p.add_argument("--urdf", help="a URDF of the same kind (default: the paper's robot)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="change a Table I parameter (repeatable), e.g. --param mc=120")
     p.set_defaults(func=_cmd_model)
+
+    p = sub.add_parser("urdf", help="write the robot description for (changed) Table I parameters")
+    p.add_argument("--out", default="mobile_manipulator.urdf", help="output file")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="change a Table I parameter (repeatable), e.g. --param d=0.05")
+    p.set_defaults(func=_cmd_urdf)
 
     p = sub.add_parser("simulate", help="run Simulation I (three cases): data, figures, replay")
     p.add_argument("--out", default="results", help="output folder (default: results/)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="change a Table I parameter (repeatable), e.g. --param mc=120")
+    p.add_argument("--urdf", help="simulate a URDF of the same kind instead of the paper's robot")
     p.add_argument("--duration", type=float, default=6.0, help="final time [s] (default 6)")
     p.add_argument("--kp", type=float, default=25.0, help="proportional gain [1/s^2] (default 25)")
     p.add_argument("--kv", type=float, default=10.0, help="derivative gain [1/s] (default 10)")

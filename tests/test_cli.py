@@ -43,3 +43,15 @@ def test_user_errors_exit_2(tmp_path, capsys):
     assert main(["simulate", "--out", str(tmp_path), "--force", "1", "2", "--quiet", "--no-replay"]) == 2
     with pytest.raises(SystemExit):
         main(["simulate", "--duration", "abc"])
+
+
+def test_param_changes_the_robot(tmp_path, capsys):
+    """``--param`` changes Table I for ``model`` and ``urdf``; a bad one exits 2."""
+    assert main(["model", "--param", "mc=50", "--param", "d=0.02"]) == 0
+    assert "Total mass: 68 kg" in capsys.readouterr().out
+    assert main(["urdf", "--out", str(tmp_path / "r.urdf"), "--param", "b=0.3"]) == 0
+    assert 'xyz="0 0.3 0.075"' in (tmp_path / "r.urdf").read_text()
+    assert main(["model", "--param", "mass=3"]) == 2
+    assert "NAME one of" in capsys.readouterr().err
+    assert main(["model", "--param", "mc=-1"]) == 2
+    assert "mc=-1.0 is invalid" in capsys.readouterr().err
