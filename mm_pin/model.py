@@ -174,10 +174,9 @@ class MobileManipulator:
         self._K = self._projector()
         self.Q = self._ST @ self.B
         self.Q.flags.writeable = False
-        # S restricted to the arm columns: the arm's own motion, platform at rest.
-        self._S_arm = self.S.copy()
-        self._S_arm[:, :2] = 0.0
+        # Data and velocity buffer for the arm's own motion, platform at rest.
         self.data_arm = model.createData()
+        self._v_arm = np.zeros(model.nv)
         self._zero_v = np.zeros(model.nv)
         self._q = pin.neutral(model)
 
@@ -371,9 +370,9 @@ class MobileManipulator:
     def platform_pose(self, q: np.ndarray) -> tuple[float, float, float, float]:
         """``(cos phi, sin phi, x0, y0)`` read from Pinocchio's ``q`` (unchecked)."""
         i = self._root_q
-        cphi, sphi = float(q[i + 2]), float(q[i + 3])
+        x, y, cphi, sphi = q[i : i + 4].tolist()
         ax, ay = self.p0_offset
-        return cphi, sphi, float(q[i]) + cphi * ax - sphi * ay, float(q[i + 1]) + sphi * ax + cphi * ay
+        return cphi, sphi, x + cphi * ax - sphi * ay, y + sphi * ax + cphi * ay
 
     def lift(self, zeta: np.ndarray) -> np.ndarray:
         """Pinocchio's velocity ``v = S zeta`` (eq. 5) from ``zeta`` [rad/s]."""

@@ -76,23 +76,33 @@ def output_terms(
         J_end: ``J_e[0:2] S`` (2 x 4), world-aligned.
     """
     model, data = robot.model, robot.data
-    cphi, sphi, p0x, p0y = robot.platform_pose(q)
-    R = np.array(((cphi, -sphi), (sphi, cphi)))  # R(phi): platform frame -> world
-    y = np.empty(4)
-    Phi = np.zeros((4, 4))
-    drift = np.empty(4)
+    c, s, p0x, p0y = robot.platform_pose(q)  # R(phi) = [[c, -s], [s, c]]: platform -> world
 
-    # Reference point P_r in the world frame.
-    y[:2] = pin.updateFramePlacement(model, data, robot.frame_ref).translation[:2]
-    Phi[:2] = J_ref
-    drift[:2] = pin.getFrameClassicalAcceleration(model, data, robot.frame_ref, _LWA).linear[:2]
+    # Reference point P_r in the world frame: position, Jacobian, drift acceleration.
+    rx, ry, _ = pin.updateFramePlacement(model, data, robot.frame_ref).translation.tolist()
+    (r00, r01, _, _), (r10, r11, _, _) = J_ref.tolist()
+    ax, ay, _ = pin.getFrameClassicalAcceleration(model, data, robot.frame_ref, _LWA).linear.tolist()
 
-    # End point in the platform frame (only the arm's columns move it relative to P0).
-    p_end = pin.updateFramePlacement(model, data, robot.frame_end).translation
-    y[2] = cphi * (p_end[0] - p0x) + sphi * (p_end[1] - p0y)
-    y[3] = -sphi * (p_end[0] - p0x) + cphi * (p_end[1] - p0y)
-    Phi[2:, 2:] = R.T @ J_end[:, 2:]
-    arm = robot.data_arm
-    pin.forwardKinematics(model, arm, q, robot._S_arm @ zeta, robot._zero_v)
-    drift[2:] = R.T @ pin.getFrameClassicalAcceleration(model, arm, robot.frame_end, _LWA).linear[:2]
+    # End point in the platform frame: rotate world quantities by R^T. Only the arm's
+    # columns move it relative to P0; its drift is that of the arm's motion alone.
+    ex, ey, _ = pin.updateFramePlacement(model, data, robot.frame_end).translation.tolist()
+    (_, _, j02, j03), (_, _, j12, j13) = J_end.tolist()
+    arm, v_arm = robot.data_arm, robot._v_arm
+    i2, i3 = robot._v_idx[2], robot._v_idx[3]
+    v_arm[i2] = robot.signs[2] * zeta[2]
+    v_arm[i3] = robot.signs[3] * zeta[3]
+    pin.forwardKinematics(model, arm, q, v_arm, robot._zero_v)
+    bx, by, _ = pin.getFrameClassicalAcceleration(model, arm, robot.frame_end, _LWA).linear.tolist()
+
+    dx, dy = ex - p0x, ey - p0y
+    y = np.array((rx, ry, c * dx + s * dy, c * dy - s * dx))
+    Phi = np.array(
+        (
+            (r00, r01, 0.0, 0.0),
+            (r10, r11, 0.0, 0.0),
+            (0.0, 0.0, c * j02 + s * j12, c * j03 + s * j13),
+            (0.0, 0.0, c * j12 - s * j02, c * j13 - s * j03),
+        )
+    )
+    drift = np.array((ax, ay, c * bx + s * by, c * by - s * bx))
     return Outputs(y, Phi, drift)
