@@ -138,8 +138,8 @@ def _summary_table(summary: dict) -> str:
     for name, c in summary["cases"].items():
         late = c["max_abs_error_after_3s"]
         final = max(abs(x) for x in c["final_errors"])
-        rows.append(f"{name:<14} {c['status']:<10} {c['stop_time']:8.3f} "
-                    f"{late if late is not None else float('nan'):17.3e} {final:14.3e}")
+        late_text = f"{late:17.3e}" if late is not None else f"{'(stopped)':>17}"
+        rows.append(f"{name:<14} {c['status']:<10} {c['stop_time']:8.3f} {late_text} {final:14.3e}")
     if "max_decoupling_residual_m" in summary:
         rows.append(f"decoupling residual max|y_disturbed - y_undisturbed| = {summary['max_decoupling_residual_m']:.3e} m")
     if "uncompensated_max_deviation_m" in summary:
