@@ -77,29 +77,26 @@ def reduced_dynamics(robot: MobileManipulator, q: np.ndarray, zeta: np.ndarray) 
     Refreshes ``robot.data`` at ``(q, S zeta)``. Arguments are not validated here; the
     :class:`~mm_pin.model.MobileManipulator` methods validate them.
     """
-    model, data, S = robot.model, robot.data, robot.S
-    robot.refresh(q, S @ zeta)
-    J = np.vstack(
-        (
-            pin.getFrameJacobian(model, data, robot.frame_p0, _LWA)[:2],
-            pin.getFrameJacobian(model, data, robot.frame_end, _LWA)[:2],
-        )
-    )
-    return project_dynamics(robot, J @ S)
+    model, data = robot.model, robot.data
+    robot.refresh(q, robot.S @ zeta)
+    rows = robot._rows
+    rows[0] = data.nle
+    rows[1:3] = pin.getFrameJacobian(model, data, robot.frame_p0, _LWA)[:2]
+    rows[3:5] = pin.getFrameJacobian(model, data, robot.frame_end, _LWA)[:2]
+    return project_dynamics(robot, robot._ST @ rows[:5].T)
 
 
-def project_dynamics(robot: MobileManipulator, JS: np.ndarray) -> ReducedDynamics:
+def project_dynamics(robot: MobileManipulator, G: np.ndarray) -> ReducedDynamics:
     """The reduced terms from ``robot.data`` as :meth:`MobileManipulator.refresh` left it.
 
     Args:
         robot: The refreshed robot.
-        JS: ``[J_P0; J_e] S`` (4 x 4): world-aligned x, y rows of the frame Jacobians of
-            P0 and of the end point, times ``S``; ``D`` is its transpose.
+        G: ``S^T [h, J_P0^T, J_e^T, ...]`` (4 x 5 or wider): the nonlinear effects and the
+            world-aligned x, y rows of the frame Jacobians of P0 and of the end point,
+            projected on ``S`` in one product. ``xi = -G[:, 0]``, ``D = G[:, 1:5]``.
     """
-    data = robot.data
-    P = (robot._K @ data.M.ravel(order="K")).reshape(4, 4)
-    xi = -(data.nle @ robot.S)
-    return ReducedDynamics(P, xi, robot.Q, JS.T.copy())
+    P = (robot._K @ robot.data.M.ravel(order="K")).reshape(4, 4)
+    return ReducedDynamics(P, -G[:, 0], robot.Q, G[:, 1:5])
 
 
 def forward_dynamics(
@@ -125,14 +122,12 @@ def evaluate(robot: MobileManipulator, q: np.ndarray, zeta: np.ndarray) -> tuple
     quantity once (the frame Jacobian of the end point serves ``D`` and ``Phi``). Equal to
     ``(reduced_dynamics(robot, q, zeta), outputs(robot, q, zeta))``. Unchecked arguments.
     """
-    model, data, S = robot.model, robot.data, robot.S
-    robot.refresh(q, S @ zeta)
-    J = np.vstack(
-        (
-            pin.getFrameJacobian(model, data, robot.frame_p0, _LWA)[:2],
-            pin.getFrameJacobian(model, data, robot.frame_end, _LWA)[:2],
-            pin.getFrameJacobian(model, data, robot.frame_ref, _LWA)[:2],
-        )
-    )
-    JS = J @ S
-    return project_dynamics(robot, JS[:4]), output_terms(robot, q, zeta, JS[4:6], JS[2:4])
+    model, data = robot.model, robot.data
+    robot.refresh(q, robot.S @ zeta)
+    rows = robot._rows
+    rows[0] = data.nle
+    rows[1:3] = pin.getFrameJacobian(model, data, robot.frame_p0, _LWA)[:2]
+    rows[3:5] = pin.getFrameJacobian(model, data, robot.frame_end, _LWA)[:2]
+    rows[5:7] = pin.getFrameJacobian(model, data, robot.frame_ref, _LWA)[:2]
+    G = robot._ST @ rows.T
+    return project_dynamics(robot, G), output_terms(robot, q, zeta, G[:, 5:7].T, G[:, 3:5].T)

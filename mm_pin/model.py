@@ -172,6 +172,9 @@ class MobileManipulator:
         for k, (iv, s) in enumerate(zip(self._v_idx, self.signs)):
             self.B[iv, k] = s
         self._K = self._projector()
+        # Rows projected on S in one product: nonlinear effects, then the x, y rows of the
+        # world-aligned Jacobians of P0, the end point and P_r.
+        self._rows = np.zeros((7, model.nv))
         self.Q = self._ST @ self.B
         self.Q.flags.writeable = False
         # Data and velocity buffer for the arm's own motion, platform at rest.
