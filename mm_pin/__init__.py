@@ -7,6 +7,7 @@ from .dynamics import ReducedDynamics, block_diagonal_disturbance
 from .errors import (
     InertiaError,
     InputError,
+    MissingDependency,
     MmPinError,
     NameNotFound,
     ParameterError,
@@ -29,6 +30,7 @@ __all__ = [
     "ZETA_NAMES",
     "InertiaError",
     "InputError",
+    "MissingDependency",
     "MmPinError",
     "MobileManipulator",
     "NameNotFound",

@@ -481,11 +481,12 @@ def _product_derivatives(factors: list[tuple[np.ndarray, ...]]) -> tuple[np.ndar
     second = np.zeros((6, 6, 4, 4))
     for i, (_, d1, d2) in enumerate(factors):
         left, right = _chain(values[:i]), _chain(values[i + 1 :])
-        first += np.einsum("ij,ajk,kl->ail", left, d1, right)
-        second += np.einsum("ij,abjk,kl->abil", left, d2, right)
+        first += left @ d1 @ right
+        second += left @ d2 @ right
         for j in range(i + 1, len(factors)):
-            mid, far = _chain(values[i + 1 : j]), _chain(values[j + 1 :])
-            cross = np.einsum("ij,ajk,kl,blm,mn->abin", left, d1, mid, factors[j][1], far)
+            head = left @ d1 @ _chain(values[i + 1 : j])  # (6, 4, 4): derivative of factor i
+            tail = factors[j][1] @ _chain(values[j + 1 :])  # (6, 4, 4): derivative of factor j
+            cross = head[:, None] @ tail[None, :]
             second += cross + cross.transpose(1, 0, 2, 3)
     return _chain(values), first, second
 

@@ -6,7 +6,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from .errors import MmPinError
+from .errors import MissingDependency, MmPinError
 
 __all__ = ["main", "build_parser"]
 
@@ -119,12 +119,12 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         for name, fig in paper_figures(results, scenario.window).items():
             written.append(save_figure(fig, out / name))
     if not args.no_replay:
+        from .replay import write_replay_html
+
         try:
-            from .replay import write_replay_html
-        except ImportError as exc:  # pragma: no cover - meshcat missing
-            print(f"mm-pin: replay skipped ({exc})", file=sys.stderr)
-        else:
             written.append(write_replay_html(robot, results["disturbed"].table(), out / "replay.html"))
+        except MissingDependency as exc:  # the data and figures are written; say why there is no replay
+            print(f"mm-pin: replay skipped: {exc}", file=sys.stderr)
     print(_summary_table(summary))
     print(f"\nwrote {len(written)} files to {out}/")
     ok = all(results[c].completed for c in ("disturbed", "undisturbed"))
@@ -141,7 +141,8 @@ def _summary_table(summary: dict) -> str:
         late_text = f"{late:17.3e}" if late is not None else f"{'(stopped)':>17}"
         rows.append(f"{name:<14} {c['status']:<10} {c['stop_time']:8.3f} {late_text} {final:14.3e}")
     if "max_decoupling_residual_m" in summary:
-        rows.append(f"decoupling residual max|y_disturbed - y_undisturbed| = {summary['max_decoupling_residual_m']:.3e} m")
+        residual = summary["max_decoupling_residual_m"]
+        rows.append(f"decoupling residual max|y_disturbed - y_undisturbed| = {residual:.3e} m")
     if "uncompensated_max_deviation_m" in summary:
         rows.append(f"uncompensated deviation max|y_uncompensated - y_undisturbed| = "
                     f"{summary['uncompensated_max_deviation_m']:.3e} m")
@@ -192,6 +193,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-replay", action="store_true", help="skip the HTML replay")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=_cmd_simulate)
+
+    from .replay import add_cli as add_replay
+
+    add_replay(sub)
     return parser
 
 

@@ -27,13 +27,20 @@ import pinocchio as pin
 from scipy.linalg.lapack import dposv as _dposv
 
 from .errors import MmPinError
-
 from .outputs import Outputs, output_terms
 
 if TYPE_CHECKING:
     from .model import MobileManipulator
 
-__all__ = ["ReducedDynamics", "reduced_dynamics", "project_dynamics", "solve_spd", "evaluate", "forward_dynamics", "block_diagonal_disturbance"]
+__all__ = [
+    "ReducedDynamics",
+    "reduced_dynamics",
+    "project_dynamics",
+    "solve_spd",
+    "evaluate",
+    "forward_dynamics",
+    "block_diagonal_disturbance",
+]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 

@@ -21,6 +21,7 @@ __all__ = [
     "NameNotFound",
     "SingularityError",
     "ResultFileError",
+    "MissingDependency",
 ]
 
 
@@ -111,3 +112,7 @@ class SingularityError(MmPinError):
 
 class ResultFileError(MmPinError):
     """A saved result file is missing, truncated or has the wrong columns."""
+
+
+class MissingDependency(MmPinError, ImportError):
+    """An optional package needed for this feature is not installed (the message says how to)."""

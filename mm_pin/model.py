@@ -130,7 +130,7 @@ class MobileManipulator:
             raise UrdfError(
                 f"joints {extra} are neither the wheels nor the arm; lock them (make them fixed) first"
             )
-        for name, jid in zip(self.wheel_joints, jids[:2]):
+        for name, jid in zip(self.wheel_joints, jids[:2], strict=False):
             if model.parents[jid] != root:
                 raise UrdfError(f"wheel joint {name!r} must be attached to the platform (the root link)")
         if model.parents[jids[2]] != root:
@@ -140,7 +140,7 @@ class MobileManipulator:
 
         # Joint axes: wheels about the platform's +-y, arm joints about +-z.
         signs = []
-        for name, jid, axis in zip(names, jids, (1, 1, 2, 2)):
+        for name, jid, axis in zip(names, jids, (1, 1, 2, 2), strict=False):
             s = self._joint_axis_sign(jid, axis)
             if s == 0:
                 raise UrdfError(f"joint {name!r} must turn about the platform's {'xyz'[axis]} axis")
@@ -169,7 +169,7 @@ class MobileManipulator:
         )
         self._ST = np.ascontiguousarray(self.S.T)
         self.B = np.zeros((model.nv, 4))
-        for k, (iv, s) in enumerate(zip(self._v_idx, self.signs)):
+        for k, (iv, s) in enumerate(zip(self._v_idx, self.signs, strict=False)):
             self.B[iv, k] = s
         self._K = self._projector()
         # Rows projected on S in one product: nonlinear effects, then the x, y rows of the
@@ -481,8 +481,7 @@ class MobileManipulator:
             f"Pinocchio: nq = {self.nq}, nv = {self.nv}",
             "Joints: " + ", ".join(f"{n} ({self.model.joints[i].shortname()})"
                                    for i, n in enumerate(self.model.names) if i > 0),
-            "Frames: P0 = {!r}, P_r = {!r}, end point = {!r}".format(
-                self.p0_frame, self.reference_frame, self.end_frame),
+            f"Frames: P0 = {self.p0_frame!r}, P_r = {self.reference_frame!r}, end point = {self.end_frame!r}",
             "All frames: " + ", ".join(f.name for f in self.model.frames),
             f"Total mass: {self.total_mass():.6g} kg",
             "",

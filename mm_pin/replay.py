@@ -29,19 +29,9 @@ ground grid and meshcat's axes at the world origin.
 from __future__ import annotations
 
 import argparse
-import atexit
 import base64
-import contextlib
-import io
 import math
-import os
-import queue
-import subprocess
-import sys
-import tempfile
-import threading
-import time
-import zipfile
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -51,29 +41,23 @@ from typing import IO, TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
-from .errors import InputError, MmPinError, ResultFileError
+from .errors import InputError, MissingDependency, MmPinError
 from .io import atomic_write_text
+from .results import read_result
 
 if TYPE_CHECKING:
     from .model import MobileManipulator
 
 __all__ = [
-    "LOOPBACK",
     "DEFAULT_FPS",
     "ReplayFrames",
     "sample_frames",
     "write_replay_html",
-    "play_live",
     "replay_file",
     "read_result",
-    "LoopbackMeshcatServer",
-    "find_browser",
-    "screenshot_html",
     "add_cli",
 ]
 
-#: The only address the live viewer's sockets listen on.
-LOOPBACK = "127.0.0.1"
 #: Default frame rate of the replay [1/s].
 DEFAULT_FPS = 30.0
 
@@ -96,6 +80,8 @@ _MARKER_RADIUS = 0.03  # [m]
 _SHAFT_RADIUS = 0.012  # [m]
 _HEAD_LENGTH = 0.08  # [m]
 _HEAD_RADIUS = 0.03  # [m]
+_ELEVATION = math.radians(45.0)  # the default camera's view from above the ground
+_BODY_MARGIN = 0.35  # half the platform's footprint, kept in view around P0 [m]
 _LONGEST_ARROW = 0.5  # shaft length of the largest force when force_scale is not given [m]
 _MAX_LINE_POINTS = 1500
 
@@ -103,12 +89,14 @@ _MAX_LINE_POINTS = 1500
 def _meshcat() -> ModuleType:
     """The ``meshcat`` package with the submodules used here, or an error with an install hint."""
     try:
-        import meshcat
-        import meshcat.animation
-        import meshcat.geometry
-        import meshcat.transformations  # noqa: F401
+        with warnings.catch_warnings():  # meshcat 0.3.2 imports a module pyzmq has deprecated
+            warnings.filterwarnings("ignore", "zmq.eventloop.ioloop is deprecated", DeprecationWarning)
+            import meshcat
+            import meshcat.animation
+            import meshcat.geometry
+            import meshcat.transformations  # noqa: F401
     except ImportError as exc:
-        raise MmPinError(
+        raise MissingDependency(
             f"the meshcat replay needs the 'meshcat' package ({exc}); install it with: pip install meshcat"
         ) from exc
     return meshcat
@@ -211,13 +199,32 @@ def _grid_segments(lo: np.ndarray, hi: np.ndarray, margin: float = 1.0) -> np.nd
     xs = np.arange(start[0], stop[0] + 0.5 * _GRID_STEP, _GRID_STEP)
     ys = np.arange(start[1], stop[1] + 0.5 * _GRID_STEP, _GRID_STEP)
     pieces = []
-    for a, b in zip(xs[:-1], xs[1:]):  # cell edges along x, one per grid line y = const
+    for a, b in zip(xs[:-1], xs[1:], strict=True):  # cell edges along x, one per grid line y = const
         for y in ys:
             pieces += [(a, y, 0.0), (b, y, 0.0)]
-    for a, b in zip(ys[:-1], ys[1:]):
+    for a, b in zip(ys[:-1], ys[1:], strict=True):
         for x in xs:
             pieces += [(x, a, 0.0), (x, b, 0.0)]
     return np.array(pieces)
+
+
+def _camera_distance(points: np.ndarray, direction: np.ndarray, aspect: float = 1.6, fill: float = 0.92) -> float:
+    """Distance from the target (the origin) along ``direction`` at which all ``points`` are in view.
+
+    The camera looks at the origin with meshcat's vertical field of view and a window of
+    at least ``aspect`` (width / height); the points fill at most ``fill`` of it. A point
+    ``p`` with coordinates ``(x, y)`` across the view and ``p . direction`` towards the
+    camera is in view when ``|x| <= tan(fov_x / 2) (d - p . direction)`` (and the same for
+    ``y``), which gives the smallest ``d`` in closed form.
+    """
+    forward = -direction
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    tan_y = fill * math.tan(0.5 * _FOV)
+    tan_x = aspect * tan_y
+    need = points @ direction + np.maximum(np.abs(points @ right) / tan_x, np.abs(points @ up) / tan_y)
+    return float(max(need.max(), 0.5))
 
 
 def _set_property(node: Any, key: str, jstype: str, value: Any) -> None:
@@ -231,16 +238,26 @@ def _set_property(node: Any, key: str, jstype: str, value: Any) -> None:
 class _ReplayScene:
     """The replay's scene on one meshcat visualizer, and the robot's pose at each frame."""
 
-    def __init__(self, robot: MobileManipulator, frames: ReplayFrames, table: Mapping[str, Any], vis: Any,
-                 force_scale: float | None) -> None:
+    def __init__(
+        self,
+        robot: MobileManipulator,
+        frames: ReplayFrames,
+        table: Mapping[str, Any],
+        vis: Any,
+        force_scale: float | None,
+    ) -> None:
         mc = _meshcat()
         mg = mc.geometry
         from pinocchio.visualize import MeshcatVisualizer
 
         self.frames = frames
         model = robot.model
+        # Mesh files of a user's URDF are looked up beside it (package:// and relative paths).
+        package_dirs = [str(robot.urdf_path.resolve().parent)] if robot.urdf_path is not None else []
         try:
-            visual_model = pin.buildGeomFromUrdfString(model, robot.urdf_xml, pin.GeometryType.VISUAL)
+            visual_model = pin.buildGeomFromUrdfString(
+                model, robot.urdf_xml, pin.GeometryType.VISUAL, package_dirs=package_dirs
+            )
         except (RuntimeError, ValueError) as exc:
             raise MmPinError(f"cannot read the robot's visual geometry from its URDF: {exc}") from exc
         data = model.createData()
@@ -288,12 +305,14 @@ class _ReplayScene:
                 self.force_angle[k, j] = angle
 
         # Centre the motion on the origin (meshcat's camera orbits the origin).
-        xy = np.vstack((self.p0[:, :2], self.end[:, :2], self.desired[:, :2], desired_line[:, :2],
-                        end_line[:, :2]))
+        xy = np.vstack((self.p0[:, :2], self.end[:, :2], self.desired[:, :2], desired_line[:, :2], end_line[:, :2]))
         lo, hi = xy.min(axis=0), xy.max(axis=0)
         self.shift = -0.5 * (lo + hi)
-        reach = float(np.max(np.linalg.norm(xy + self.shift, axis=1)))
-        self.radius = reach + 0.35  # margin for the platform's body [m]
+        # What the camera must see: every drawn point, and the platform's footprint along its path.
+        body = np.array([[dx, dy] for dx in (-_BODY_MARGIN, _BODY_MARGIN) for dy in (-_BODY_MARGIN, _BODY_MARGIN)])
+        corners = (self.p0[:, None, :2] + body[None]).reshape(-1, 2)
+        seen = np.vstack((xy, corners)) + self.shift
+        self.seen = np.column_stack((seen, np.full(len(seen), self.height)))
         travel = self.p0[-1, :2] - self.p0[0, :2]
         self.heading = math.atan2(travel[1], travel[0]) if np.linalg.norm(travel) > 1e-6 else 0.0
 
@@ -319,8 +338,10 @@ class _ReplayScene:
         # renderers drop when they pass behind the camera).
         vis["/Grid"].set_property("visible", False)
         overlays["grid"].set_object(
-            mg.LineSegments(mg.PointsGeometry(_grid_segments(lo, hi).T.astype(np.float32)),
-                            mg.LineBasicMaterial(color=_COLOURS["grid"]))
+            mg.LineSegments(
+                mg.PointsGeometry(_grid_segments(lo, hi).T.astype(np.float32)),
+                mg.LineBasicMaterial(color=_COLOURS["grid"]),
+            )
         )
         overlays["desired_line"].set_object(line(desired_line, _COLOURS["desired"]))
         overlays["end_path"].set_object(line(end_line, _COLOURS["end_path"]))
@@ -340,6 +361,7 @@ class _ReplayScene:
             cone = mg.Cylinder(_HEAD_LENGTH, radiusTop=0.0, radiusBottom=_HEAD_RADIUS)
             head["mesh"].set_object(mg.Mesh(cone, material))
             head["mesh"].set_transform(_translation((0.5 * _HEAD_LENGTH, 0.0, 0.0)) @ onto_x)
+        self._set_view(vis)
         self.show(0)
 
     @property
@@ -374,14 +396,12 @@ class _ReplayScene:
             self.show(k, anim.at_frame(self.root, float(self.frames.frame[k])))
         return anim
 
-    def set_default_camera(self, vis: Any) -> None:
+    def _set_view(self, vis: Any) -> None:
         """Light background; look at the motion's centre from its right-hand side, from above, framing it all."""
-        elevation = math.radians(50.0)
-        distance = 0.85 * self.radius / math.tan(0.5 * _FOV)
         side = self.heading - math.pi / 2
-        dx = distance * math.cos(elevation) * math.cos(side)
-        dy = distance * math.cos(elevation) * math.sin(side)
-        dz = distance * math.sin(elevation)
+        direction = np.array([math.cos(_ELEVATION) * math.cos(side), math.cos(_ELEVATION) * math.sin(side),
+                              math.sin(_ELEVATION)])  # fmt: skip
+        dx, dy, dz = _camera_distance(self.seen, direction) * direction
         self.viz.setBackgroundColor(col_top=[0.97, 0.97, 0.98], col_bot=[0.80, 0.82, 0.86])
         # meshcat's world axes, moved back to the world origin.
         vis["/Axes"].set_transform(_translation((self.shift[0], self.shift[1], 0.003)))  # above the grid
@@ -407,7 +427,6 @@ class _SceneRecorder:
         self.time_offset = time_offset
         self.tree = SceneTree()
         self.animation: bytes | None = None
-        self.web_url = ""
 
     def send(self, command: Any) -> None:
         import umsgpack
@@ -449,10 +468,20 @@ class _SceneRecorder:
         if self.animation is not None:
             packed.append(self.animation)
         calls = "\n".join(f'mmPinCommand("{base64.b64encode(b).decode("ascii")}");' for b in packed)
-        viewer_js = (Path(_meshcat().__file__).parent / "viewer" / "dist" / "main.min.js").read_text(encoding="utf-8")
-        viewer_js = viewer_js.replace("</script", "<\\/script")
-        return _HTML.format(title=_html_escape(self.title), viewer_js=viewer_js, calls=calls,
-                            time_offset=repr(float(self.time_offset)))
+        viewer_js = _viewer_js()
+        return _HTML.format(
+            title=_html_escape(self.title), viewer_js=viewer_js, calls=calls, time_offset=repr(float(self.time_offset))
+        )
+
+
+def _viewer_js() -> str:
+    """meshcat's bundled viewer script (``viewer/dist/main.min.js``), safe to inline in a ``<script>``."""
+    path = Path(str(_meshcat().__file__)).parent / "viewer" / "dist" / "main.min.js"
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise MmPinError(f"cannot read meshcat's viewer script {path}: {exc.strerror}") from exc
+    return text.replace("</script", "<\\/script")
 
 
 def _html_escape(text: str) -> str:
@@ -539,267 +568,12 @@ def write_replay_html(
     recorder = _SceneRecorder(title, time_offset=float(frames.t[0]))
     vis = mc.Visualizer(window=recorder)
     scene = _ReplayScene(robot, frames, table, vis, force_scale)
-    scene.set_default_camera(vis)
     vis.set_animation(scene.animation(), play=autoplay, repetitions=1)
     html = vis.static_html()
     return atomic_write_text(Path(path), html)
 
 
-# ---------------------------------------------------------------------------- live viewer
-def _serve_loopback(parent_pid: int) -> None:
-    """Entry point of the server subprocess: meshcat's server, listening on :data:`LOOPBACK` only.
-
-    meshcat's ``ZMQWebSocketBridge`` binds its ZMQ socket to its ``host`` but calls
-    tornado's ``Application.listen(port)`` without an address, which listens on every
-    interface; this subclass pins that call to ``127.0.0.1``. The process stops by
-    itself when its parent dies.
-    """
-    import tornado.ioloop
-    from meshcat.servers.zmqserver import ZMQWebSocketBridge
-
-    class LoopbackBridge(ZMQWebSocketBridge):  # type: ignore[misc]
-        def make_app(self) -> Any:
-            app = super().make_app()
-            listen = app.listen
-
-            def listen_on_loopback(port: int, address: str = "", **kwargs: Any) -> Any:
-                return listen(port, address=LOOPBACK, **kwargs)
-
-            app.listen = listen_on_loopback
-            return app
-
-    bridge = LoopbackBridge(host=LOOPBACK)
-    print(f"zmq_url={bridge.zmq_url}", flush=True)
-    print(f"web_url={bridge.web_url}", flush=True)
-    # Nothing more goes to the parent's pipe, which is no longer read.
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    os.dup2(devnull, 1)
-
-    def stop_if_orphaned() -> None:
-        if os.getppid() != parent_pid:
-            bridge.ioloop.stop()
-
-    tornado.ioloop.PeriodicCallback(stop_if_orphaned, 250).start()
-    bridge.run()
-
-
-class LoopbackMeshcatServer:
-    """A meshcat server subprocess whose sockets listen on ``127.0.0.1`` only.
-
-    Use it as a context manager: the process is terminated on exit (also on Ctrl-C and
-    at interpreter exit), and it stops by itself if this process dies.
-
-    Attributes:
-        zmq_url: Where :class:`meshcat.Visualizer` sends commands (``tcp://127.0.0.1:...``).
-        web_url: The viewer's URL (``http://127.0.0.1:.../static/``).
-        process: The server's :class:`subprocess.Popen`.
-    """
-
-    def __init__(self, startup_timeout: float = 30.0) -> None:
-        self.startup_timeout = float(startup_timeout)
-        self.process: subprocess.Popen[bytes] | None = None
-        self.zmq_url = ""
-        self.web_url = ""
-        self._stderr: IO[bytes] | None = None
-        self._sockets: list[Any] = []
-
-    @property
-    def pid(self) -> int:
-        """The server process's id."""
-        if self.process is None:
-            raise MmPinError("the meshcat server is not running")
-        return int(self.process.pid)
-
-    def running(self) -> bool:
-        """Whether the server process is alive."""
-        return self.process is not None and self.process.poll() is None
-
-    def start(self) -> LoopbackMeshcatServer:
-        """Start the server and wait until it reports its URLs.
-
-        Raises:
-            MmPinError: the server did not start within ``startup_timeout`` seconds.
-        """
-        _meshcat()
-        code = f"import sys; from {__name__} import _serve_loopback; _serve_loopback(int(sys.argv[1]))"
-        env = dict(os.environ)
-        package_parent = str(Path(__file__).resolve().parent.parent)
-        env["PYTHONPATH"] = os.pathsep.join(p for p in (package_parent, env.get("PYTHONPATH", "")) if p)
-        self._stderr = tempfile.TemporaryFile()
-        self.process = subprocess.Popen(
-            [sys.executable, "-u", "-c", code, str(os.getpid())],
-            stdin=subprocess.DEVNULL,
-            stdout=subprocess.PIPE,
-            stderr=self._stderr,
-            env=env,
-            start_new_session=True,  # Ctrl-C reaches this process only; it stops the server
-        )
-        atexit.register(self.stop)
-        lines: queue.Queue[str] = queue.Queue()
-        stdout = self.process.stdout
-        assert stdout is not None
-
-        def read() -> None:
-            for raw in iter(stdout.readline, b""):
-                lines.put(raw.decode("utf-8", "replace").strip())
-                if raw.startswith(b"web_url="):
-                    break
-            lines.put("")
-
-        threading.Thread(target=read, daemon=True).start()
-        deadline = time.monotonic() + self.startup_timeout
-        urls: dict[str, str] = {}
-        try:
-            while "web_url" not in urls:
-                try:
-                    line = lines.get(timeout=max(0.0, deadline - time.monotonic()))
-                except queue.Empty:
-                    raise MmPinError(f"the meshcat server did not start within {self.startup_timeout:g} s") from None
-                if not line:
-                    raise MmPinError(f"the meshcat server exited at start-up: {self._error_output()}")
-                key, _, value = line.partition("=")
-                urls[key] = value
-        except BaseException:
-            self.stop()
-            raise
-        self.zmq_url, self.web_url = urls["zmq_url"], urls["web_url"]
-        return self
-
-    def _error_output(self) -> str:
-        if self.process is not None:
-            with contextlib.suppress(subprocess.TimeoutExpired):
-                self.process.wait(timeout=2.0)
-        if self._stderr is None:
-            return ""
-        self._stderr.seek(0)
-        text = self._stderr.read().decode("utf-8", "replace").strip()
-        return text.splitlines()[-1] if text else "(no error output)"
-
-    def visualizer(self) -> Any:
-        """A :class:`meshcat.Visualizer` connected to this server (closed by :meth:`stop`)."""
-        mc = _meshcat()
-        with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL itself
-            vis = mc.Visualizer(zmq_url=self.zmq_url)
-        self._sockets.append(vis.window.zmq_socket)
-        return vis
-
-    def stop(self) -> None:
-        """Close the visualizers' sockets and end the server process (idempotent)."""
-        for sock in self._sockets:
-            sock.close(linger=0)
-        self._sockets.clear()
-        proc, self.process = self.process, None
-        if proc is not None:
-            if proc.poll() is None:
-                proc.terminate()
-                try:
-                    proc.wait(timeout=5.0)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait()
-            if proc.stdout is not None:
-                proc.stdout.close()
-        if self._stderr is not None:
-            self._stderr.close()
-            self._stderr = None
-        atexit.unregister(self.stop)
-
-    def __enter__(self) -> LoopbackMeshcatServer:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
-
-
-def play_live(
-    robot: MobileManipulator,
-    table: Mapping[str, Any],
-    *,
-    speed: float = 1.0,
-    once: bool = False,
-    wait_for_browser: bool = True,
-    fps: float = DEFAULT_FPS,
-    force_scale: float | None = None,
-    out: IO[str] | None = None,
-) -> None:
-    """Play ``table`` in a live meshcat viewer on ``127.0.0.1``, in real time times ``speed``.
-
-    Prints the viewer's URL, waits for a browser to connect (unless
-    ``wait_for_browser`` is false), plays the motion once, then loads the same
-    animation controls as the HTML replay and serves until Ctrl-C (or returns at once
-    if ``once``). The server process ends when this function returns or raises.
-
-    Args:
-        robot: The robot the result belongs to.
-        table: A result table (see :func:`write_replay_html`).
-        speed: Playback speed factor, > 0 (2 plays twice as fast as real time).
-        once: Return after playing once instead of serving until interrupted.
-        wait_for_browser: Start playing only once a browser has opened the URL.
-        fps: Frames per second of the playback [1/s].
-        force_scale: Arrow length per newton [m/N] (see :func:`write_replay_html`).
-        out: Where the URL and progress messages go (standard output by default).
-
-    Raises:
-        InputError: bad ``speed``, ``fps`` or table.
-        MmPinError: the server did not start or stopped unexpectedly.
-    """
-    if not (math.isfinite(speed) and speed > 0):
-        raise InputError(f"speed must be finite and > 0, got {speed}")
-    out = sys.stdout if out is None else out
-    frames = sample_frames(table, fps)
-
-    def say(text: str) -> None:
-        print(text, file=out, flush=True)
-
-    with LoopbackMeshcatServer() as server:
-        try:
-            vis = server.visualizer()
-            scene = _ReplayScene(robot, frames, table, vis, force_scale)
-            scene.set_default_camera(vis)
-            say(f"meshcat viewer (listening on {LOOPBACK} only, server pid {server.pid}): {server.web_url}")
-            if wait_for_browser:
-                say("waiting for a browser to open that URL (Ctrl-C to stop) ...")
-                vis.wait()
-            duration = float(frames.t[-1] - frames.t[0])
-            say(f"playing {duration:g} s of simulation at speed x{speed:g}")
-            start = time.monotonic()
-            for k in range(scene.size):
-                due = start + (frames.t[k] - frames.t[0]) / speed
-                lag = time.monotonic() - due
-                if lag < 0:
-                    time.sleep(-lag)
-                elif lag > 1.0 / fps and k < scene.size - 1:
-                    continue  # behind real time: drop this frame
-                scene.show(k)
-            vis.set_animation(scene.animation(), play=False, repetitions=1)
-            if once:
-                return
-            say("done; the animation controls are in the viewer's panel. Serving until Ctrl-C ...")
-            while server.running():
-                time.sleep(0.2)
-            raise MmPinError("the meshcat server stopped unexpectedly")
-        except KeyboardInterrupt:
-            say("stopped")
-
-
 # ---------------------------------------------------------------------------- files and CLI
-def read_result(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
-    """Read a result file, NPZ if its name ends in ``.npz``, else CSV; returns ``(table, metadata)``.
-
-    Raises:
-        ResultFileError: the file is missing, truncated, or has wrong or missing columns.
-    """
-    from .results import read_csv, read_npz
-
-    path = Path(path)
-    if path.suffix.lower() != ".npz":
-        return read_csv(path)
-    try:
-        return read_npz(path)
-    except zipfile.BadZipFile as exc:  # a truncated NPZ is no longer a zip archive
-        raise ResultFileError(f"{path}: not a readable NPZ result, truncated? ({exc})") from exc
-
-
 def _robot_for(metadata: dict) -> MobileManipulator:
     """The paper's robot, with the parameters stored in the result's metadata if there are any."""
     import dataclasses
@@ -856,6 +630,8 @@ def replay_file(
     if html is not None:
         written = write_replay_html(robot, table, html, fps=fps, title=f"mm_pin replay: {Path(path_in).name}")
     if live:
+        from .viewer import play_live
+
         play_live(robot, table, speed=speed, once=once, wait_for_browser=wait_for_browser, fps=fps, out=out)
     return written
 
@@ -891,6 +667,8 @@ def add_cli(subparsers: Any) -> argparse.ArgumentParser:
     Returns:
         The ``replay`` sub-parser (its handler is in ``func``; it returns an exit code).
     """
+    from .viewer import LOOPBACK
+
     p = subparsers.add_parser(
         "replay",
         help="replay a result in meshcat: a self-contained HTML file or a live viewer",
@@ -909,69 +687,3 @@ def add_cli(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--urdf", help="the robot's URDF, if not the paper's robot")
     p.set_defaults(func=_cmd_replay)
     return p
-
-
-# ---------------------------------------------------------------------------- screenshots
-def find_browser() -> str | None:
-    """A Chromium or Chrome executable on the ``PATH`` (or ``$MM_PIN_BROWSER``), or ``None``."""
-    import shutil
-
-    explicit = os.environ.get("MM_PIN_BROWSER")
-    if explicit:
-        return shutil.which(explicit)
-    for name in ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable", "chrome"):
-        found = shutil.which(name)
-        if found:
-            return found
-    return None
-
-
-def screenshot_html(
-    html: str | Path,
-    png: str | Path,
-    *,
-    t: float | None = None,
-    size: tuple[int, int] = (1280, 720),
-    browser: str | None = None,
-    virtual_time_ms: int = 4000,
-    timeout: float = 60.0,
-) -> Path:
-    """Render a replay HTML file to a PNG with headless Chromium, paused at time ``t`` [s].
-
-    Args:
-        html: A file written by :func:`write_replay_html`.
-        png: The PNG to write.
-        t: Simulation time to show [s]; ``None`` lets the animation play for
-            ``virtual_time_ms`` of the browser's virtual time.
-        size: Window width and height [px].
-        browser: The Chromium executable (default :func:`find_browser`).
-        virtual_time_ms: Virtual time the page gets before the shot [ms].
-        timeout: Wall-clock limit for the browser [s].
-
-    Raises:
-        MmPinError: no browser, or it failed or did not write the PNG.
-    """
-    browser = browser or find_browser()
-    if browser is None:
-        raise MmPinError("no Chromium found for the screenshot; install chromium or set MM_PIN_BROWSER")
-    html, png = Path(html).resolve(), Path(png).resolve()
-    url = html.as_uri() + (f"#t={t:.6g}" if t is not None else "")
-    png.parent.mkdir(parents=True, exist_ok=True)
-    png.unlink(missing_ok=True)
-    with tempfile.TemporaryDirectory(prefix="mm_pin_browser_") as profile:
-        cmd = [
-            browser, "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
-            "--use-angle=swiftshader", "--hide-scrollbars", "--mute-audio",
-            "--disable-background-networking", "--disable-component-update", "--disable-sync",
-            "--disable-default-apps", "--disable-extensions", "--no-first-run", "--no-default-browser-check",
-            "--disable-quic", f"--user-data-dir={profile}", f"--window-size={size[0]},{size[1]}",
-            f"--virtual-time-budget={int(virtual_time_ms)}", f"--screenshot={png}", url,
-        ]  # fmt: skip
-        try:
-            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL)
-        except subprocess.TimeoutExpired as exc:
-            raise MmPinError(f"the browser did not finish the screenshot within {timeout:g} s") from exc
-    if proc.returncode != 0 or not png.exists():
-        tail = "\n".join(proc.stderr.strip().splitlines()[-5:])
-        raise MmPinError(f"the browser failed to write {png.name} (exit code {proc.returncode}): {tail}")
-    return png

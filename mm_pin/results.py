@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import io
 import json
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +17,7 @@ import numpy as np
 from .errors import ResultFileError
 from .io import atomic_write
 
-__all__ = ["COLUMNS", "write_csv", "read_csv", "write_npz", "read_npz"]
+__all__ = ["COLUMNS", "write_csv", "read_csv", "write_npz", "read_npz", "read_result"]
 
 COLUMNS: tuple[str, ...] = (
     "t", "x0", "y0", "phi", "theta_r", "theta_l", "theta1", "theta2",
@@ -70,6 +71,8 @@ def read_csv(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ResultFileError(f"cannot read result file {path}: {exc.strerror}") from exc
+    if text and not text.endswith("\n"):
+        raise ResultFileError(f"{path}: the last line is incomplete (truncated file?)")
     lines = text.splitlines()
     metadata: dict = {}
     if lines and lines[0].startswith("#"):
@@ -123,6 +126,12 @@ def read_npz(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
             metadata = json.loads(str(npz["metadata"])) if "metadata" in npz.files else {}
     except FileNotFoundError as exc:
         raise ResultFileError(f"cannot read result file {path}: no such file") from exc
-    except (OSError, ValueError, EOFError) as exc:
-        raise ResultFileError(f"{path}: not a readable NPZ result ({exc})") from exc
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise ResultFileError(f"{path}: not a readable NPZ result, truncated? ({exc})") from exc
     return _check_table(table, str(path)), metadata
+
+
+def read_result(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
+    """Read a result file: NPZ if its name ends in ``.npz``, else CSV; ``(table, metadata)``."""
+    path = Path(path)
+    return read_npz(path) if path.suffix.lower() == ".npz" else read_csv(path)

@@ -31,6 +31,7 @@ from .disturbance import Disturbance, NoDisturbance
 from .dynamics import evaluate, solve_spd
 from .errors import InputError, MmPinError, ResultFileError, SingularityError
 from .model import COORDINATE_NAMES, MobileManipulator, as_vector
+from .scenario import SIMULATION_I
 
 __all__ = ["SimulationResult", "simulate", "STATUS_COMPLETED", "STATUS_SINGULAR", "STATUS_SOLVER_FAILED"]
 
@@ -155,13 +156,11 @@ class SimulationResult:
             ResultFileError: missing, truncated or malformed file.
         """
         path = Path(path)
-        if path.suffix == ".npz":
-            table, meta = _results.read_npz(path)
+        table, meta = _results.read_result(path)
+        extra: dict[str, np.ndarray] = {}
+        if path.suffix.lower() == ".npz":
             with np.load(path, allow_pickle=False) as npz:
                 extra = {k[6:]: np.asarray(npz[k]) for k in npz.files if k.startswith("extra_")}
-        else:
-            table, meta = _results.read_csv(path)
-            extra = {}
         n = len(table["t"])
 
         def stack(names: list[str]) -> np.ndarray:
@@ -192,7 +191,7 @@ class SimulationResult:
 def _segments(t0: float, t_final: float, disturbances: list[Disturbance]) -> list[tuple[float, float]]:
     cuts = sorted({b for d in disturbances for b in d.breakpoints if t0 < b < t_final})
     edges = [t0, *cuts, t_final]
-    return list(zip(edges[:-1], edges[1:]))
+    return list(zip(edges[:-1], edges[1:], strict=False))
 
 
 def simulate(
@@ -201,7 +200,7 @@ def simulate(
     *,
     disturbance: Disturbance | None = None,
     measured: Disturbance | None = None,
-    initial_coordinates: np.ndarray | tuple[float, ...] = (0.0, -0.15, 0.0, 0.0, 0.0, math.radians(45), math.radians(-15)),
+    initial_coordinates: np.ndarray | tuple[float, ...] = SIMULATION_I.initial_coordinates,
     initial_zeta: np.ndarray | tuple[float, ...] = (0.0, 0.0, 0.0, 0.0),
     duration: float = 6.0,
     dt: float = 0.01,
@@ -219,7 +218,8 @@ def simulate(
         controller: The decoupling controller (its robot should be ``robot``).
         disturbance: True disturbance acting on the plant (default none).
         measured: Disturbance the controller sees (default: the true one).
-        initial_coordinates: ``[x0, y0, phi, theta_r, theta_l, theta1, theta2]`` at t = 0.
+        initial_coordinates: ``[x0, y0, phi, theta_r, theta_l, theta1, theta2]`` at t = 0
+            (default: Simulation I's).
         initial_zeta: ``zeta`` at t = 0 [rad/s].
         duration: Final time [s].
         dt: Sampling interval of the result [s].

@@ -116,7 +116,9 @@ class FunctionTrajectory:
         for label, value in (("position", p), ("velocity", v), ("acceleration", a)):
             arr = np.asarray(value, dtype=float)
             if arr.shape != (2,) or not np.all(np.isfinite(arr)):
-                raise InputError(f"trajectory {self.name!r} at t={t}: {label} must be two finite numbers, got {value!r}")
+                raise InputError(
+                    f"trajectory {self.name!r} at t={t}: {label} must be two finite numbers, got {value!r}"
+                )
             arrays.append(arr)
         return arrays[0], arrays[1], arrays[2]
 

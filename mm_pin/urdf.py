@@ -60,7 +60,9 @@ _COLOURS = {
 
 
 def _f(x: float) -> str:
-    return f"{x:.12g}"
+    """The shortest text that reads back as exactly ``x`` (so no inertia is rounded)."""
+    text = repr(float(x))
+    return text[:-2] if text.endswith(".0") else text
 
 
 def _vec(*xs: float) -> str:

@@ -3,7 +3,6 @@
 import numpy as np
 import pinocchio as pin
 import pytest
-
 from conftest import random_states
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED

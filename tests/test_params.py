@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from mm_pin import ParameterError, PaperParams
+from mm_pin import PaperParams, ParameterError
 
 
 def test_defaults_are_table_one():

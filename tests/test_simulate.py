@@ -97,7 +97,7 @@ def test_quality_residuals(sim1):
 def test_disturbance_window_is_resolved_exactly(sim1):
     """The pulse is off at t = 1 and t = 2 exactly and on strictly between."""
     d = sim1["disturbed"]
-    w = dict(zip(np.round(d.t, 10), d.w[:, 0]))
+    w = dict(zip(np.round(d.t, 10), d.w[:, 0], strict=False))
     assert w[1.0] == 0.0 and w[1.01] == 100.0 and w[1.99] == 100.0 and w[2.0] == 0.0
 
 
@@ -158,6 +158,13 @@ def test_bad_files_raise_result_file_error(sim1, tmp_path):
     (tmp_path / "cut.csv").write_text(text[: len(text) // 2])
     with pytest.raises(ResultFileError, match="truncated"):
         SimulationResult.load(tmp_path / "cut.csv")
+    (tmp_path / "last.csv").write_text(text[:-3])  # cut inside the last number
+    with pytest.raises(ResultFileError, match="incomplete"):
+        SimulationResult.load(tmp_path / "last.csv")
+    npz = sim1["disturbed"].save_npz(tmp_path / "ok.npz").read_bytes()
+    (tmp_path / "cut.npz").write_bytes(npz[: len(npz) // 2])
+    with pytest.raises(ResultFileError, match="NPZ"):
+        SimulationResult.load(tmp_path / "cut.npz")
     (tmp_path / "cols.csv").write_text("t,x0\n0,1\n")
     with pytest.raises(ResultFileError, match="missing columns"):
         SimulationResult.load(tmp_path / "cols.csv")
@@ -169,3 +176,16 @@ def test_bad_simulation_options(kw):
     robot = MobileManipulator.paper()
     with pytest.raises(InputError):
         simulate(robot, DecouplingController(robot), **kw)
+
+
+def test_result_files_are_ordinary_files(sim1, tmp_path):
+    """Atomically written results get the usual permissions (umask applied), not 0600."""
+    import os
+
+    old = os.umask(0o022)
+    try:
+        path = sim1["disturbed"].save_csv(tmp_path / "perm.csv")
+    finally:
+        os.umask(old)
+    assert path.stat().st_mode & 0o777 == 0o644
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary left behind

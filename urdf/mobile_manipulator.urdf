@@ -13,12 +13,12 @@
     </inertial>
     <visual>
       <origin xyz="0 0 0.105" rpy="0 0 0"/>
-      <geometry><box size="0.45 0.292 0.06"/></geometry>
+      <geometry><box size="0.44999999999999996 0.29200000000000004 0.06"/></geometry>
       <material name="platform"/>
     </visual>
     <collision>
       <origin xyz="0 0 0.105" rpy="0 0 0"/>
-      <geometry><box size="0.45 0.292 0.06"/></geometry>
+      <geometry><box size="0.44999999999999996 0.29200000000000004 0.06"/></geometry>
     </collision>
   </link>
   <link name="wheel_right">
@@ -28,16 +28,16 @@
       <inertia ixx="0.135" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.135"/>
     </inertial>
     <visual>
-      <origin xyz="0 0 0" rpy="1.57079632679 0 0"/>
+      <origin xyz="0 0 0" rpy="1.5707963267948966 0 0"/>
       <geometry><cylinder radius="0.075" length="0.04"/></geometry>
       <material name="wheel"/>
     </visual>
     <collision>
-      <origin xyz="0 0 0" rpy="1.57079632679 0 0"/>
+      <origin xyz="0 0 0" rpy="1.5707963267948966 0 0"/>
       <geometry><cylinder radius="0.075" length="0.04"/></geometry>
     </collision>
     <visual>
-      <origin xyz="0 0 0" rpy="1.57079632679 0 0"/>
+      <origin xyz="0 0 0" rpy="1.5707963267948966 0 0"/>
       <geometry><box size="0.12 0.015 0.048"/></geometry>
       <material name="link1"/>
     </visual>
@@ -55,16 +55,16 @@
       <inertia ixx="0.135" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.135"/>
     </inertial>
     <visual>
-      <origin xyz="0 0 0" rpy="1.57079632679 0 0"/>
+      <origin xyz="0 0 0" rpy="1.5707963267948966 0 0"/>
       <geometry><cylinder radius="0.075" length="0.04"/></geometry>
       <material name="wheel"/>
     </visual>
     <collision>
-      <origin xyz="0 0 0" rpy="1.57079632679 0 0"/>
+      <origin xyz="0 0 0" rpy="1.5707963267948966 0 0"/>
       <geometry><cylinder radius="0.075" length="0.04"/></geometry>
     </collision>
     <visual>
-      <origin xyz="0 0 0" rpy="1.57079632679 0 0"/>
+      <origin xyz="0 0 0" rpy="1.5707963267948966 0 0"/>
       <geometry><box size="0.12 0.015 0.048"/></geometry>
       <material name="link1"/>
     </visual>
@@ -79,38 +79,38 @@
     <inertial>
       <origin xyz="0.2 0 0" rpy="0 0 0"/>
       <mass value="4"/>
-      <inertia ixx="0.00045" ixy="0" ixz="0" iyy="0.0533333333333" iyz="0" izz="0.0533333333333"/>
+      <inertia ixx="0.00045" ixy="0" ixz="0" iyy="0.053333333333333344" iyz="0" izz="0.053333333333333344"/>
     </inertial>
     <visual>
-      <origin xyz="0.2 0 0" rpy="0 1.57079632679 0"/>
+      <origin xyz="0.2 0 0" rpy="0 1.5707963267948966 0"/>
       <geometry><cylinder radius="0.015" length="0.4"/></geometry>
       <material name="link1"/>
     </visual>
     <collision>
-      <origin xyz="0.2 0 0" rpy="0 1.57079632679 0"/>
+      <origin xyz="0.2 0 0" rpy="0 1.5707963267948966 0"/>
       <geometry><cylinder radius="0.015" length="0.4"/></geometry>
     </collision>
   </link>
   <joint name="arm_joint1" type="revolute">
     <parent link="platform"/>
     <child link="link1"/>
-    <origin xyz="0.01 -0.01 0.15" rpy="0 0 0"/>
+    <origin xyz="0.01 -0.01 0.15000000000000002" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-6.28318530718" upper="6.28318530718" effort="1000" velocity="100"/>
+    <limit lower="-6.283185307179586" upper="6.283185307179586" effort="1000" velocity="100"/>
   </joint>
   <link name="link2">
     <inertial>
       <origin xyz="0.2 0 0" rpy="0 0 0"/>
       <mass value="4"/>
-      <inertia ixx="0.00045" ixy="0" ixz="0" iyy="0.0533333333333" iyz="0" izz="0.0533333333333"/>
+      <inertia ixx="0.00045" ixy="0" ixz="0" iyy="0.053333333333333344" iyz="0" izz="0.053333333333333344"/>
     </inertial>
     <visual>
-      <origin xyz="0.2 0 0" rpy="0 1.57079632679 0"/>
+      <origin xyz="0.2 0 0" rpy="0 1.5707963267948966 0"/>
       <geometry><cylinder radius="0.015" length="0.4"/></geometry>
       <material name="link2"/>
     </visual>
     <collision>
-      <origin xyz="0.2 0 0" rpy="0 1.57079632679 0"/>
+      <origin xyz="0.2 0 0" rpy="0 1.5707963267948966 0"/>
       <geometry><cylinder radius="0.015" length="0.4"/></geometry>
     </collision>
   </link>
@@ -119,7 +119,7 @@
     <child link="link2"/>
     <origin xyz="0.4 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-6.28318530718" upper="6.28318530718" effort="1000" velocity="100"/>
+    <limit lower="-6.283185307179586" upper="6.283185307179586" effort="1000" velocity="100"/>
   </joint>
   <link name="P0"/>
   <joint name="P0_fixed" type="fixed">
@@ -131,7 +131,7 @@
   <joint name="P_r_fixed" type="fixed">
     <parent link="platform"/>
     <child link="P_r"/>
-    <origin xyz="0.575685424949 -0.01 0.15" rpy="0 0 0"/>
+    <origin xyz="0.575685424949238 -0.01 0.15000000000000002" rpy="0 0 0"/>
   </joint>
   <link name="end_point"/>
   <joint name="end_point_fixed" type="fixed">

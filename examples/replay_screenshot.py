@@ -1,0 +1,62 @@
+"""Screenshot of the meshcat replay, for the docs: docs/img/replay.png.
+
+Run:  python examples/replay_screenshot.py [--result FILE] [--time T] [--out DIR] [--html FILE] [--headless]
+
+Without --result it simulates the disturbed case of Simulation I (a few seconds). It
+writes the replay page (a temporary file unless --html is given) and renders it with
+headless Chromium, paused at --time, into DIR/replay.png. Without Chromium it stops with
+an error, or, with --headless (as the tests run it), just says so.
+"""
+
+import argparse
+import sys
+import tempfile
+from pathlib import Path
+
+from mm_pin import MobileManipulator
+from mm_pin.browser import find_browser, screenshot_html
+from mm_pin.replay import read_result, write_replay_html
+from mm_pin.scenario import simulation_one
+
+DOCS_IMG = Path(__file__).resolve().parent.parent / "docs" / "img"  # default output folder
+TIME = 1.5  # replay time of the shot [s]: the 100 N pulse acts for 1 < t < 2
+SIZE = (1280, 720)  # screenshot [px]
+FPS = 30.0  # replay frame rate [1/s]
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--result", help="a result CSV/NPZ (default: simulate Simulation I, disturbed case)")
+    parser.add_argument("--time", type=float, default=TIME, help=f"replay time of the shot [s] (default {TIME})")
+    parser.add_argument("--out", default=str(DOCS_IMG), help="folder for replay.png (default docs/img)")
+    parser.add_argument("--html", help="also keep the replay page at this path")
+    parser.add_argument("--headless", action="store_true", help="no Chromium is not an error (used by the tests)")
+    args = parser.parse_args()
+
+    # The robot and the motion: a saved result, or Simulation I's disturbed case.
+    robot = MobileManipulator.paper()
+    if args.result:
+        table, _ = read_result(args.result)
+        print(f"result: {args.result}")
+    else:
+        run = simulation_one(robot, cases=("disturbed",))["disturbed"]
+        table = run.table()
+        print(f"Simulation I, disturbed case: {run.status} at t = {run.stop_time:.3f} s")
+
+    with tempfile.TemporaryDirectory() as tmp:
+        # The self-contained replay page.
+        html = write_replay_html(robot, table, args.html or Path(tmp) / "replay.html", fps=FPS)
+        print(f"replay page: {html.stat().st_size / 1e6:.2f} MB" + (f", kept at {html}" if args.html else ""))
+
+        # Headless Chromium opens it paused at the chosen time and saves the shot.
+        browser = find_browser()
+        if browser is None:
+            print("no Chromium found (install chromium or set MM_PIN_BROWSER); no screenshot taken")
+            return 0 if args.headless else 1
+        png = screenshot_html(html, Path(args.out) / "replay.png", t=args.time, size=SIZE, browser=browser)
+    print(f"wrote {png} (t = {args.time:g} s, {SIZE[0]}x{SIZE[1]} px)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,127 @@
+"""The static replay rendered by headless Chromium: the robot is drawn, and it moves.
+
+Skipped when no Chromium is installed, unless ``MM_PIN_REQUIRE_BROWSER=1`` (as in CI),
+which turns a missing browser into a failure.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+# test_replay.py's synthetic motion; pytest puts the tests folder on sys.path.
+from test_replay import PULSE, synthetic_result
+
+from mm_pin.browser import find_browser, screenshot_html
+from mm_pin.replay import write_replay_html
+
+SIZE = (960, 600)  # browser window [px]
+TIMES = (0.5, 1.5, 3.5)  # replay times of the shots [s]; the force acts at 1.5 s only
+
+
+@pytest.fixture(scope="module")
+def browser() -> str:
+    """The Chromium executable, or a skip (a failure with MM_PIN_REQUIRE_BROWSER=1)."""
+    found = find_browser()
+    if found is None:
+        message = "no Chromium/Chrome on PATH (set MM_PIN_BROWSER to its path)"
+        if os.environ.get("MM_PIN_REQUIRE_BROWSER") == "1":
+            pytest.fail(f"MM_PIN_REQUIRE_BROWSER=1 but {message}")
+        pytest.skip(message)
+    return found
+
+
+@pytest.fixture(scope="module")
+def shots(robot, browser, tmp_path_factory) -> dict[float, np.ndarray]:
+    """Screenshots of one replay page opened paused at each of :data:`TIMES` (as HSV arrays)."""
+    from PIL import Image
+
+    folder = tmp_path_factory.mktemp("browser")
+    html = write_replay_html(robot, synthetic_result(), folder / "replay.html")
+
+    out = {}
+    for t in TIMES:
+        png = screenshot_html(html, folder / f"t{t:g}.png", t=t, size=SIZE, browser=browser, timeout=60)
+        out[t] = np.asarray(Image.open(png).convert("RGB").convert("HSV")).astype(int)
+    return out
+
+
+def _mask(hsv: np.ndarray, hue_degrees: tuple[float, float], min_saturation: float = 0.35) -> np.ndarray:
+    """Pixels whose hue lies in ``hue_degrees`` and that are saturated and bright enough to be a coloured surface.
+
+    Hue-based, so that lighting and shading (which change value and saturation) do not matter.
+    """
+    lo, hi = (round(h / 360 * 255) for h in hue_degrees)
+    h, s, v = hsv[..., 0], hsv[..., 1], hsv[..., 2]
+    return (h >= lo) & (h <= hi) & (s >= min_saturation * 255) & (v >= 0.25 * 255)
+
+
+ORANGE = (18.0, 42.0)  # link 1 (0.95, 0.55, 0.10): hue 32 deg; also the wheels' spokes
+GREEN = (110.0, 150.0)  # link 2 (0.20, 0.75, 0.30): hue 131 deg
+BLUE = (212.0, 238.0)  # platform (0.35, 0.45, 0.75): hue 225 deg
+MAGENTA = (300.0, 335.0)  # disturbance arrows: hue 319 deg
+
+
+def test_robot_is_visible(shots):
+    """Every shot shows the platform (blue), link 1 (orange) and link 2 (green), next to each other.
+
+    The thresholds are well above what the 1-pixel world axes (red-orange, green, blue) could add.
+    """
+    for t, hsv in shots.items():
+        masks = {name: _mask(hsv, band) for name, band in (("orange", ORANGE), ("green", GREEN), ("blue", BLUE))}
+        counts = {name: int(mask.sum()) for name, mask in masks.items()}
+        assert counts["blue"] > 2500 and counts["orange"] > 300 and counts["green"] > 250, (t, counts)
+        centres = {name: np.argwhere(mask).mean(axis=0) for name, mask in masks.items()}
+        reach = 0.25 * max(SIZE)  # the arm is about as long as the platform is wide, here ~100 px
+        assert np.linalg.norm(centres["orange"] - centres["blue"]) < reach, (t, centres)
+        assert np.linalg.norm(centres["green"] - centres["blue"]) < reach, (t, centres)
+
+
+def test_robot_moves_between_shots(shots):
+    """The platform's image moves by many pixels between 0.5 s and 3.5 s (it drives 1.5 m)."""
+    centres = {}
+    for t, hsv in shots.items():
+        rows, cols = np.nonzero(_mask(hsv, BLUE))
+        centres[t] = np.array([cols.mean(), rows.mean()])
+    assert np.linalg.norm(centres[3.5] - centres[0.5]) > 100, centres
+    assert np.linalg.norm(centres[1.5] - centres[0.5]) > 30, centres
+
+
+def test_force_arrows_appear_only_while_the_force_acts(shots):
+    """Magenta arrows are drawn at 1.5 s (inside the pulse) and absent at 0.5 s and 3.5 s."""
+    assert PULSE[0] < 1.5 < PULSE[1]
+    # Strongly saturated only: where the red and purple lines cross, their blend is a pale magenta.
+    magenta = {t: int(_mask(hsv, MAGENTA, min_saturation=0.65).sum()) for t, hsv in shots.items()}
+    assert magenta[1.5] > 150 and magenta[0.5] < 10 and magenta[3.5] < 10, magenta
+
+
+def test_live_viewer_shows_the_robot_and_plays_when_a_browser_connects(browser, tmp_path):
+    """``replay --live --once`` waits for a browser; Chromium opening its loopback URL sees the robot, then it plays."""
+    import subprocess
+    import sys
+
+    from PIL import Image
+    from test_replay import _CLI, _gone, _Output, _server_pid
+
+    from mm_pin.results import write_csv
+
+    csv = write_csv(tmp_path / "result.csv", synthetic_result(duration=2.0))
+    cmd = [sys.executable, "-c", _CLI, "replay", str(csv), "--live", "--once", "--speed", "4"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        stdout = _Output(proc)
+        output = stdout.until("waiting for a browser", timeout=60)
+        url = output.split(": ", 1)[1].split()[0]
+        assert url.startswith("http://127.0.0.1:")
+        png = screenshot_html(url, tmp_path / "live.png", size=SIZE, browser=browser, virtual_time_ms=2000)
+        assert proc.wait(timeout=30) == 0, proc.stderr.read() if proc.stderr else ""
+        stdout.until("playing 2 s", timeout=5)
+        assert _gone(_server_pid(output))
+        hsv = np.asarray(Image.open(png).convert("RGB").convert("HSV")).astype(int)
+        assert _mask(hsv, BLUE).sum() > 1000 and _mask(hsv, ORANGE).sum() > 100
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)

@@ -1,0 +1,468 @@
+"""The meshcat replay: self-contained HTML, strict result reading, a loopback-only live viewer."""
+
+from __future__ import annotations
+
+import base64
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from html.parser import HTMLParser
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mm_pin import InputError, MobileManipulator, ResultFileError
+from mm_pin.replay import replay_file, sample_frames, write_replay_html
+from mm_pin.results import COLUMNS, write_csv, write_npz
+from mm_pin.viewer import LOOPBACK, LoopbackMeshcatServer
+
+PULSE = (1.0, 2.0)  # the synthetic force acts for 1 < t < 2 [s]
+FORCE = 100.0  # [N], every component of w while it acts
+
+
+def synthetic_result(duration: float = 4.0, rate: float = 100.0) -> dict[str, np.ndarray]:
+    """A smooth kinematic motion in the result format (not a simulation).
+
+    The platform drives straight at 0.5 m/s along the heading 0.6 rad (so the wheels spin
+    together, ``theta = s / r``), both arm joints swing, the task point moves along the
+    line of Simulation I, and ``w = 100 N`` (each component) for ``1 < t < 2``.
+    """
+    r = 0.075  # wheel radius of Table I [m]
+    t = np.arange(0.0, duration + 0.5 / rate, 1.0 / rate)
+    s = 0.5 * t  # distance driven [m]
+    cols = {c: np.zeros_like(t) for c in COLUMNS}
+    cols["t"] = t
+    cols["phi"] = np.full_like(t, 0.6)
+    cols["x0"], cols["y0"] = s * np.cos(0.6), -0.15 + s * np.sin(0.6)
+    cols["theta_r"] = cols["theta_l"] = s / r
+    cols["dtheta_r"] = cols["dtheta_l"] = np.full_like(t, 0.5 / r)
+    cols["theta1"] = 0.8 + 0.6 * np.sin(1.2 * t)
+    cols["theta2"] = -0.3 - 0.8 * np.sin(0.9 * t)
+    cols["yd1"], cols["yd2"] = 0.6 + t / 2, t / 2
+    acting = (t > PULSE[0]) & (t < PULSE[1])
+    for name in ("w1", "w2", "w3", "w4"):
+        cols[name] = np.where(acting, FORCE, 0.0)
+    return cols
+
+
+@pytest.fixture(scope="module")
+def table() -> dict[str, np.ndarray]:
+    """The synthetic result of :func:`synthetic_result`."""
+    return synthetic_result()
+
+
+@pytest.fixture(scope="module")
+def html_file(robot, table, tmp_path_factory) -> Path:
+    """The synthetic result written as a replay HTML file."""
+    return write_replay_html(robot, table, tmp_path_factory.mktemp("replay") / "replay.html")
+
+
+def _commands(html: str) -> list[dict]:
+    """The meshcat commands embedded in a replay page, decoded."""
+    import umsgpack
+
+    return [umsgpack.unpackb(base64.b64decode(b)) for b in re.findall(r'mmPinCommand\("([A-Za-z0-9+/=]+)"\)', html)]
+
+
+def _tracks(html: str) -> dict[tuple[str, str], list[dict]]:
+    """``{(node path, property): keys}`` of the page's animation."""
+    [anim] = [c for c in _commands(html) if c["type"] == "set_animation"]
+    return {(a["path"], track["name"]): track["keys"] for a in anim["animations"] for track in a["clip"]["tracks"]}
+
+
+class _ResourceFinder(HTMLParser):
+    """Collects every attribute of the page that could make a browser fetch something."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.links: list[tuple[str, str, str]] = []
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        for name, value in attrs:
+            if name in ("src", "href", "srcset", "data", "action", "poster") or tag in ("link", "base"):
+                self.links.append((tag, name, value or ""))
+
+
+# ---------------------------------------------------------------------------- HTML
+def test_html_needs_nothing_from_the_network(html_file):
+    """The page has no src/href attributes at all, and its only absolute URLs are XML namespace names."""
+    text = html_file.read_text(encoding="utf-8")
+    finder = _ResourceFinder()
+    finder.feed(text)
+    assert finder.links == []
+    assert text.count("<script>") == 3 and "<script src" not in text
+    # Absolute URLs: XML namespace names (identifiers, never fetched) and the template of
+    # the websocket URL used by meshcat's viewer.connect(), which the page never calls.
+    urls = set(re.findall(r"(?:https?|wss?)://[^\s\"'`<>()\\]+", text))
+    assert urls <= {"http://www.w3.org/1999/xhtml", "ws://${location.host}"}, urls
+    own_scripts = text.split("</script>")[-3:]
+    assert not any("connect(" in script for script in own_scripts)
+    assert 0.5e6 < html_file.stat().st_size < 2e6  # meshcat's viewer (0.85 MB) and a 4 s replay
+
+
+def test_html_holds_the_animation_of_the_robot(html_file, table):
+    """The animation has one key per frame (30 fps), the platform moves as (x0, y0) does and the wheels spin."""
+    tracks = _tracks(html_file.read_text(encoding="utf-8"))
+    robot_path = "/meshcat/mm_pin/robot/visuals/"
+    for name in ("platform_0", "wheel_right_0", "wheel_left_0", "wheel_right_1", "link1_0", "link2_0"):
+        assert len(tracks[(robot_path + name, ".position")]) == 4 * 30 + 1
+        assert len(tracks[(robot_path + name, ".quaternion")]) == 4 * 30 + 1
+    position = np.array([k["value"] for k in tracks[(robot_path + "platform_0", ".position")]])
+    travelled = np.array([table["x0"][-1] - table["x0"][0], table["y0"][-1] - table["y0"][0]])
+    np.testing.assert_allclose(position[-1, :2] - position[0, :2], travelled, atol=1e-5)
+    np.testing.assert_allclose(np.diff(position[:, 2]), 0.0, atol=1e-6)  # the platform stays on the ground
+    spoke = np.array([k["value"] for k in tracks[(robot_path + "wheel_right_1", ".quaternion")]])
+    assert np.ptp(spoke, axis=0).max() > 0.5  # the spoke turns (26 rad of wheel angle in 4 s)
+    link2 = np.array([k["value"] for k in tracks[(robot_path + "link2_0", ".quaternion")]])
+    assert np.ptp(link2, axis=0).max() > 0.1
+
+
+def test_force_arrows_show_only_while_the_force_acts(html_file):
+    """Each arrow's visibility track is on exactly for the frames with 1 < t < 2."""
+    tracks = _tracks(html_file.read_text(encoding="utf-8"))
+    for name in ("force_P0", "force_end"):
+        keys = tracks[(f"/meshcat/mm_pin/overlays/{name}", ".visible")]
+        t = np.array([k["time"] for k in keys]) / 30.0
+        visible = np.array([k["value"] for k in keys])
+        away_from_edges = np.min(np.abs(t[:, None] - np.array(PULSE)[None, :]), axis=1) > 0.02
+        inside = (t > PULSE[0]) & (t < PULSE[1])
+        np.testing.assert_array_equal(visible[away_from_edges], inside[away_from_edges])
+        assert 28 <= visible.sum() <= 30
+
+
+def test_lines_and_markers_are_drawn(html_file, table):
+    """The desired line runs along (yd1, yd2) and the markers for P0, P_r and p_d are animated."""
+    commands = _commands(html_file.read_text(encoding="utf-8"))
+    objects = {c["path"]: c for c in commands if c["type"] == "set_object"}
+    overlays = "/meshcat/mm_pin/overlays/"
+    for name in ("desired_line", "end_path", "P0", "P_r", "desired_point", "grid"):
+        assert overlays + name in objects
+    line = objects[overlays + "desired_line"]["object"]
+    [geometry] = line["geometries"]
+    points = np.frombuffer(geometry["data"]["attributes"]["position"]["array"].data, dtype=np.float32).reshape(-1, 3)
+    shift = points[0, :2] - [table["yd1"][0], table["yd2"][0]]
+    np.testing.assert_allclose(points[-1, :2] - shift, [table["yd1"][-1], table["yd2"][-1]], atol=1e-5)
+    tracks = _tracks(html_file.read_text(encoding="utf-8"))
+    for name in ("P0", "P_r", "desired_point"):
+        assert len(tracks[(overlays + name, ".position")]) == 4 * 30 + 1
+
+
+def test_sample_frames_interpolates_coordinates_and_holds_forces(table):
+    """Frames are 1/fps apart up to the last sample; coordinates interpolate, the force pulse keeps its edges."""
+    frames = sample_frames(table, fps=7.0)
+    assert frames.t[0] == table["t"][0] and frames.t[-1] == table["t"][-1]
+    assert np.all(np.diff(frames.t)[:-1] == pytest.approx(1 / 7.0))
+    np.testing.assert_allclose(frames.coords[:, 0], np.interp(frames.t, table["t"], table["x0"]))
+    assert set(np.unique(frames.w)) <= {0.0, FORCE}
+    with pytest.raises(InputError, match="fps"):
+        sample_frames(table, fps=0.0)
+    with pytest.raises(InputError, match="lacks the columns"):
+        sample_frames({k: v for k, v in table.items() if k != "theta2"})
+
+
+# ---------------------------------------------------------------------------- result files
+@pytest.fixture()
+def result_csv(table, tmp_path) -> Path:
+    """The synthetic result as a CSV file."""
+    return write_csv(tmp_path / "result.csv", table, {"case": "synthetic"})
+
+
+def test_replay_file_writes_html_from_csv_and_npz(result_csv, table, tmp_path):
+    """``replay_file`` reads CSV and NPZ results and writes the HTML."""
+    out = replay_file(result_csv, html=tmp_path / "a.html")
+    assert out == tmp_path / "a.html" and "set_animation" in str(_commands(out.read_text(encoding="utf-8")))
+    npz = write_npz(tmp_path / "result.npz", table)
+    assert replay_file(npz, html=tmp_path / "b.html").stat().st_size > 0.5e6
+
+
+def test_robot_from_a_urdf_file(result_csv, tmp_path):
+    """A robot loaded from a URDF file (``--urdf``) is drawn from that file's visual geometry."""
+    from mm_pin import PaperParams
+    from mm_pin.urdf import write_urdf
+
+    urdf = write_urdf(tmp_path / "robot.urdf", PaperParams(l1=0.6))
+    args = _parser().parse_args(["replay", str(result_csv), "--html", str(tmp_path / "u.html"), "--urdf", str(urdf)])
+    assert args.func(args) == 0
+    commands = _commands((tmp_path / "u.html").read_text(encoding="utf-8"))
+    [link1] = [c for c in commands if c["type"] == "set_object" and c["path"].endswith("/visuals/link1_0")]
+    assert link1["object"]["geometries"][0]["height"] == pytest.approx(0.6)  # the cylinder of the 0.6 m link
+
+
+def test_missing_file_is_a_result_file_error(tmp_path):
+    """A missing result file gives ResultFileError naming it, and writes no HTML."""
+    with pytest.raises(ResultFileError, match="cannot read result file .*nothere.csv"):
+        replay_file(tmp_path / "nothere.csv", html=tmp_path / "out.html")
+    assert not (tmp_path / "out.html").exists()
+
+
+def test_truncated_csv_is_a_result_file_error(result_csv, tmp_path):
+    """A CSV cut in the middle of a row gives ResultFileError saying so."""
+    text = result_csv.read_text()
+    rows = text.splitlines(keepends=True)
+    cut = len("".join(rows[:-10])) + len(rows[-10]) // 2  # half-way through the tenth row from the end
+    result_csv.write_text(text[:cut])
+    with pytest.raises(ResultFileError, match="truncated"):
+        replay_file(result_csv, html=tmp_path / "out.html")
+    assert not (tmp_path / "out.html").exists()
+
+
+def test_truncated_npz_is_a_result_file_error(table, tmp_path):
+    """An NPZ cut in half gives ResultFileError, not zipfile's error."""
+    path = write_npz(tmp_path / "result.npz", table)
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    with pytest.raises(ResultFileError, match="result.npz"):
+        replay_file(path, html=tmp_path / "out.html")
+
+
+def test_wrong_columns_are_a_result_file_error(result_csv, tmp_path):
+    """A CSV whose header lacks a column gives ResultFileError listing the missing one."""
+    text = result_csv.read_text().replace(",theta1,", ",angle1,", 1)
+    result_csv.write_text(text)
+    with pytest.raises(ResultFileError, match=r"missing columns \['theta1'\]"):
+        replay_file(result_csv, html=tmp_path / "out.html")
+
+
+def test_cli_usage_errors(result_csv, tmp_path):
+    """The replay subcommand rejects live-only options with --html, and needs a mode."""
+    parser = _parser()
+    args = parser.parse_args(["replay", str(result_csv), "--html", str(tmp_path / "x.html"), "--once"])
+    with pytest.raises(InputError, match="--live only"):
+        args.func(args)
+    with pytest.raises(SystemExit):
+        parser.parse_args(["replay", str(result_csv)])
+    with pytest.raises(InputError, match="nothing to do"):
+        replay_file(result_csv)
+    args = parser.parse_args(["replay", str(tmp_path / "missing.csv"), "--html", str(tmp_path / "x.html")])
+    with pytest.raises(ResultFileError):
+        args.func(args)
+
+
+def _parser():
+    from mm_pin.cli import build_parser
+
+    return build_parser()
+
+
+# ---------------------------------------------------------------------------- live viewer
+LINUX_PROC = Path("/proc/net/tcp").exists()
+needs_proc = pytest.mark.skipif(not LINUX_PROC, reason="reads listening sockets from Linux's /proc")
+
+# The CLI, as `mm-pin replay ...` would run it (with Python's default Ctrl-C handling even
+# when the test runner was started with SIGINT ignored).
+_CLI = (
+    "import signal, sys\n"
+    "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
+    "from mm_pin.cli import main\n"
+    "sys.exit(main(sys.argv[1:]))\n"
+)
+
+
+def _hex_address(text: str) -> str:
+    """An address of /proc/net/tcp{,6} ("0100007F" or 32 hex digits) in the usual notation."""
+    import ipaddress
+
+    raw = bytes.fromhex(text)
+    words = b"".join(raw[i : i + 4][::-1] for i in range(0, len(raw), 4))  # host-order 32-bit words
+    return str(ipaddress.ip_address(words))
+
+
+def listening_sockets(pid: int) -> list[tuple[str, int]]:
+    """``(address, port)`` of every TCP socket that process ``pid`` has in the LISTEN state."""
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        try:
+            target = os.readlink(fd)
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    found = []
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        if not Path(table).exists():
+            continue
+        for line in Path(table).read_text().splitlines()[1:]:
+            fields = line.split()
+            local, state, inode = fields[1], fields[3], fields[9]
+            if state == "0A" and inode in inodes:  # 0A = TCP_LISTEN
+                address, port = local.split(":")
+                found.append((_hex_address(address), int(port, 16)))
+    return found
+
+
+def _is_loopback(address: str) -> bool:
+    import ipaddress
+
+    ip = ipaddress.ip_address(address)
+    if ip.version == 6 and ip.ipv4_mapped is not None:
+        ip = ip.ipv4_mapped
+    return ip.is_loopback
+
+
+def _gone(pid: int, timeout: float = 10.0) -> bool:
+    """Whether process ``pid`` has ended (or is a zombie) within ``timeout`` seconds."""
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except (FileNotFoundError, ProcessLookupError):
+            return True
+        if state in ("Z", "X"):
+            return True
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.05)
+
+
+class _Output:
+    """The standard output of a running process, line by line (read by a thread, so never blocking)."""
+
+    def __init__(self, proc: subprocess.Popen) -> None:
+        import queue
+        import threading
+
+        assert proc.stdout is not None
+        self.proc = proc
+        self.text = ""
+        self._lines: queue.Queue[str] = queue.Queue()
+        stdout = proc.stdout
+
+        def read() -> None:
+            for line in stdout:
+                self._lines.put(line)
+            self._lines.put("")
+
+        threading.Thread(target=read, daemon=True).start()
+
+    def until(self, marker: str, timeout: float) -> str:
+        """Everything read so far once a line contains ``marker``; AssertionError after ``timeout`` s."""
+        import queue
+
+        deadline = time.monotonic() + timeout
+        while marker not in self.text:
+            try:
+                line = self._lines.get(timeout=max(0.0, deadline - time.monotonic()))
+            except queue.Empty:
+                raise AssertionError(f"no {marker!r} within {timeout} s; output so far: {self.text!r}") from None
+            if not line:
+                raise AssertionError(f"exited ({self.proc.wait()}) before {marker!r}: {self.text!r}")
+            self.text += line
+        return self.text
+
+
+def _number(pattern: str, text: str) -> int:
+    """The integer that ``pattern``'s group matches in ``text``."""
+    match = re.search(pattern, text)
+    assert match is not None, (pattern, text)
+    return int(match.group(1))
+
+
+def _server_pid(output: str) -> int:
+    return _number(r"server pid (\d+)", output)
+
+
+@needs_proc
+def test_loopback_server_listens_on_loopback_only_and_stops():
+    """Both of the server's listening sockets (ZMQ, HTTP/websocket) are on 127.0.0.1; the process ends on exit."""
+    with LoopbackMeshcatServer() as server:
+        pid = server.pid
+        sockets = listening_sockets(pid)
+        assert len(sockets) >= 2, sockets
+        assert all(_is_loopback(address) for address, _ in sockets), sockets
+        ports = {port for _, port in sockets}
+        assert _number(r":(\d+)/", server.web_url) in ports
+        assert int(server.zmq_url.rsplit(":", 1)[1]) in ports
+        assert server.web_url.startswith(f"http://{LOOPBACK}:")
+    assert _gone(pid)
+
+
+@needs_proc
+def test_server_stops_when_its_owner_is_killed(tmp_path):
+    """If the process that started the server is killed outright, the server ends by itself."""
+    code = (
+        "import time\n"
+        "from mm_pin.viewer import LoopbackMeshcatServer\n"
+        "server = LoopbackMeshcatServer().start()\n"
+        "print('server pid', server.pid, flush=True)\n"
+        "time.sleep(60)\n"
+    )
+    owner = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    pid = None
+    try:
+        pid = _server_pid(_Output(owner).until("server pid", timeout=30))
+        assert not _gone(pid, timeout=0.2)
+        owner.kill()
+        owner.wait(timeout=10)
+        assert _gone(pid, timeout=10)
+    finally:
+        owner.kill()
+        owner.wait(timeout=10)
+        if pid is not None and not _gone(pid, timeout=0):
+            os.kill(pid, signal.SIGKILL)
+
+
+@needs_proc
+def test_live_once_plays_and_exits(result_csv):
+    """``replay --live --once --no-wait`` prints a loopback URL, plays, exits 0 and leaves no server behind."""
+    proc = subprocess.run(
+        [sys.executable, "-c", _CLI, "replay", str(result_csv), "--live", "--once", "--no-wait", "--speed", "8"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert f"http://{LOOPBACK}:" in proc.stdout and "playing 4 s" in proc.stdout
+    assert _gone(_server_pid(proc.stdout))
+
+
+@needs_proc
+@pytest.mark.parametrize(
+    ("options", "marker"),
+    [(["--no-wait"], "Serving until Ctrl-C"), ([], "waiting for a browser")],
+    ids=["after-playing", "waiting-for-a-browser"],
+)
+def test_live_serves_on_loopback_until_interrupted(result_csv, options, marker):
+    """``replay --live`` serves on 127.0.0.1 only; Ctrl-C (while serving or waiting) ends it and its server, exit 0."""
+    cmd = [sys.executable, "-c", _CLI, "replay", str(result_csv), "--live", "--speed", "8", *options]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    pid = None
+    try:
+        output = _Output(proc).until(marker, timeout=60)
+        pid = _server_pid(output)
+        sockets = listening_sockets(pid)
+        assert len(sockets) >= 2 and all(_is_loopback(address) for address, _ in sockets), sockets
+        assert listening_sockets(proc.pid) == []  # the command itself listens on nothing
+        time.sleep(0.5)
+        assert proc.poll() is None  # still serving
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=20) == 0, proc.stderr.read() if proc.stderr else ""
+        assert _gone(pid)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+        if pid is not None and not _gone(pid, timeout=0):
+            os.kill(pid, signal.SIGKILL)
+
+
+def test_live_rejects_a_bad_speed(robot, table):
+    """A speed that is not a positive number is an InputError before any server starts."""
+    from mm_pin.viewer import play_live
+
+    for speed in (0.0, -1.0, float("nan")):
+        with pytest.raises(InputError, match="speed"):
+            play_live(robot, table, speed=speed, once=True, wait_for_browser=False)
+
+
+def test_paper_robot_from_the_result_metadata(table, tmp_path):
+    """A result whose metadata stores the parameters is replayed with that robot (here a wider track)."""
+    from mm_pin import PaperParams
+    from mm_pin.replay import _robot_for
+
+    params = PaperParams(b=0.3)
+    assert _robot_for({"params": params.as_dict()}).b == pytest.approx(0.3)
+    assert _robot_for({"params": {"not_a_field": 1}}).b == pytest.approx(MobileManipulator.paper().b)
+    assert _robot_for({}).b == pytest.approx(MobileManipulator.paper().b)
