@@ -513,8 +513,9 @@ def _wheel_radius_from_xml(xml: str, model: pin.Model, jid: int, joint_name: str
             for tag in ("collision", "visual"):
                 for el in link.iter(tag):
                     cyl = el.find("geometry/cylinder")
-                    if cyl is not None and cyl.get("radius") is not None:
-                        return float(cyl.get("radius"))
+                    radius = cyl.get("radius") if cyl is not None else None
+                    if radius is not None:
+                        return float(radius)
     raise UrdfError(
         f"cannot read the wheel radius: link {link_name!r} has no cylinder geometry; pass wheel_radius="
     )

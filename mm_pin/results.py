@@ -112,7 +112,8 @@ def write_npz(
 
     def write(tmp: Path) -> None:
         with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, metadata=np.array(json.dumps(metadata or {})), **arrays)
+            arrays["metadata"] = np.array(json.dumps(metadata or {}))
+            np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]
 
     return atomic_write(Path(path), write)
 

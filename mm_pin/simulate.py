@@ -29,7 +29,7 @@ from . import results as _results
 from .control import ControlOutput, DecouplingController
 from .disturbance import Disturbance, NoDisturbance
 from .dynamics import evaluate, solve_spd
-from .errors import InputError, MmPinError, ResultFileError, SingularityError
+from .errors import InputError, SingularityError
 from .model import COORDINATE_NAMES, MobileManipulator, as_vector
 from .scenario import SIMULATION_I
 
@@ -389,9 +389,10 @@ def _record(
         zeta=states[:, 7:11].copy(),
         energy=states[:, 11].copy(),
         kinetic=kinetic,
-        **out,
+        y=out["y"],
+        yd=out["yd"],
+        e=out["e"],
+        tau=out["tau"],
+        w=out["w"],
+        w_measured=out["w_measured"],
     )
-
-
-# Re-exported for callers that catch file errors when loading results.
-_ = (MmPinError, ResultFileError)
