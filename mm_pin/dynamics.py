@@ -84,13 +84,21 @@ def reduced_dynamics(robot: MobileManipulator, q: np.ndarray, zeta: np.ndarray) 
     Refreshes ``robot.data`` at ``(q, S zeta)``. Arguments are not validated here; the
     :class:`~mm_pin.model.MobileManipulator` methods validate them.
     """
+    return project_dynamics(robot, _refresh_and_project(robot, q, zeta, with_reference=False))
+
+
+def _refresh_and_project(robot: MobileManipulator, q: np.ndarray, zeta: np.ndarray, with_reference: bool) -> np.ndarray:
+    """Refresh at ``(q, S zeta)``; return ``S^T [h, J_P0^T, J_e^T (, J_Pr^T)]`` (x, y rows)."""
     model, data = robot.model, robot.data
     robot.refresh(q, robot.S @ zeta)
     rows = robot._rows
     rows[0] = data.nle
     rows[1:3] = pin.getFrameJacobian(model, data, robot.frame_p0, _LWA)[:2]
     rows[3:5] = pin.getFrameJacobian(model, data, robot.frame_end, _LWA)[:2]
-    return project_dynamics(robot, robot._ST @ rows[:5].T)
+    if not with_reference:
+        return robot._ST @ rows[:5].T
+    rows[5:7] = pin.getFrameJacobian(model, data, robot.frame_ref, _LWA)[:2]
+    return robot._ST @ rows.T
 
 
 def project_dynamics(robot: MobileManipulator, G: np.ndarray) -> ReducedDynamics:
@@ -129,12 +137,5 @@ def evaluate(robot: MobileManipulator, q: np.ndarray, zeta: np.ndarray) -> tuple
     quantity once (the frame Jacobian of the end point serves ``D`` and ``Phi``). Equal to
     ``(reduced_dynamics(robot, q, zeta), outputs(robot, q, zeta))``. Unchecked arguments.
     """
-    model, data = robot.model, robot.data
-    robot.refresh(q, robot.S @ zeta)
-    rows = robot._rows
-    rows[0] = data.nle
-    rows[1:3] = pin.getFrameJacobian(model, data, robot.frame_p0, _LWA)[:2]
-    rows[3:5] = pin.getFrameJacobian(model, data, robot.frame_end, _LWA)[:2]
-    rows[5:7] = pin.getFrameJacobian(model, data, robot.frame_ref, _LWA)[:2]
-    G = robot._ST @ rows.T
+    G = _refresh_and_project(robot, q, zeta, with_reference=True)
     return project_dynamics(robot, G), output_terms(robot, q, zeta, G[:, 5:7].T, G[:, 3:5].T)
