@@ -17,7 +17,7 @@ import numpy as np
 from .errors import ResultFileError
 from .io import atomic_write
 
-__all__ = ["COLUMNS", "write_csv", "read_csv", "write_npz", "read_npz", "read_result"]
+__all__ = ["COLUMNS", "metadata_path", "write_csv", "read_csv", "write_npz", "read_npz", "read_result"]
 
 COLUMNS: tuple[str, ...] = (
     "t", "x0", "y0", "phi", "theta_r", "theta_l", "theta1", "theta2",
@@ -42,25 +42,35 @@ def _check_table(table: dict[str, np.ndarray], origin: str) -> dict[str, np.ndar
     return out
 
 
-def write_csv(path: str | Path, table: dict[str, np.ndarray], metadata: dict | None = None) -> Path:
-    """Write ``table`` (all :data:`COLUMNS`) to ``path`` atomically as CSV.
+def metadata_path(path: str | Path) -> Path:
+    """The JSON file beside a result CSV that holds its metadata (``run.csv`` -> ``run.json``)."""
+    return Path(path).with_suffix(".json")
 
-    ``metadata`` (JSON-serialisable) goes into one leading ``# {...}`` comment line, which
-    ``pandas.read_csv(path, comment="#")`` skips.
+
+def write_csv(path: str | Path, table: dict[str, np.ndarray], metadata: dict | None = None) -> Path:
+    """Write ``table`` (all :data:`COLUMNS`) to ``path`` atomically as a plain CSV.
+
+    The file is a header row and numbers only, so ``pandas.read_csv(path)`` reads it as it
+    is. ``metadata`` (JSON-serialisable: status, parameters, options) goes beside it into
+    :func:`metadata_path`, written atomically as well.
     """
     table = _check_table(table, str(path))
     data = np.column_stack([table[c] for c in COLUMNS])
     buf = io.StringIO()
-    if metadata:
-        buf.write("# " + json.dumps(metadata, sort_keys=True) + "\n")
     buf.write(",".join(COLUMNS) + "\n")
     np.savetxt(buf, data, delimiter=",", fmt="%.17g")
     text = buf.getvalue()
+    if metadata is not None:
+        meta_text = json.dumps(metadata, indent=1, sort_keys=True) + "\n"
+        atomic_write(metadata_path(path), lambda tmp: tmp.write_text(meta_text, encoding="utf-8"))
     return atomic_write(Path(path), lambda tmp: tmp.write_text(text, encoding="utf-8"))
 
 
 def read_csv(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
     """Read a result CSV; returns ``(table, metadata)``.
+
+    The metadata comes from :func:`metadata_path` if that file exists (else it is empty);
+    a leading ``#`` comment line in the CSV is skipped.
 
     Raises:
         ResultFileError: the file is missing, empty, truncated (a short or non-numeric
@@ -74,13 +84,15 @@ def read_csv(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
     if text and not text.endswith("\n"):
         raise ResultFileError(f"{path}: the last line is incomplete (truncated file?)")
     lines = text.splitlines()
-    metadata: dict = {}
     if lines and lines[0].startswith("#"):
-        try:
-            metadata = json.loads(lines[0][1:])
-        except json.JSONDecodeError:
-            metadata = {}
         lines = lines[1:]
+    metadata: dict = {}
+    meta_file = metadata_path(path)
+    if meta_file.is_file():
+        try:
+            metadata = json.loads(meta_file.read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError) as exc:
+            raise ResultFileError(f"{meta_file}: the result's metadata is not readable JSON ({exc})") from exc
     if not lines:
         raise ResultFileError(f"{path}: the file is empty")
     header = [h.strip() for h in lines[0].split(",")]

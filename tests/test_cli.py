@@ -20,7 +20,7 @@ def test_simulate_writes_data_summary_and_figures(tmp_path, capsys):
     code = main(["simulate", "--out", str(tmp_path), "--duration", "2.5", "--no-replay", "--quiet"])
     assert code == 0
     for case in ("disturbed", "undisturbed", "uncompensated"):
-        header = (tmp_path / f"simulation1_{case}.csv").read_text().splitlines()[1]
+        header = (tmp_path / f"simulation1_{case}.csv").read_text().splitlines()[0]
         assert header == ",".join(COLUMNS)
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["cases"]["disturbed"]["status"] == "completed"

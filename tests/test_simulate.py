@@ -142,7 +142,8 @@ def test_csv_and_npz_round_trip(sim1, tmp_path):
     d = sim1["uncompensated"]
     path = d.save_csv(tmp_path / "r.csv")
     lines = path.read_text().splitlines()
-    assert lines[0].startswith("# ") and lines[1] == ",".join(COLUMNS)
+    assert lines[0] == ",".join(COLUMNS)  # a plain CSV: header, then numbers
+    assert (tmp_path / "r.json").is_file()
     back = SimulationResult.load(path)
     assert back.status == "singular" and back.stop_time == d.stop_time
     assert np.array_equal(back.coords, d.coords) and np.array_equal(back.tau, d.tau, equal_nan=True)
