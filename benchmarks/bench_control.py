@@ -9,7 +9,7 @@ import statistics
 import time
 
 import numpy as np
-from _timing import median_time
+from _timing import median_times
 
 from mm_pin import MobileManipulator
 from mm_pin.control import DecouplingController
@@ -35,9 +35,14 @@ def main() -> None:
         ctrl.step(1.5, coords, zeta, w, rd, out)
 
     rd, out = evaluate(robot, qbuf, zeta)
-    t_full = median_time(full_step)
-    t_eval = median_time(lambda: evaluate(robot, qbuf, zeta))
-    t_law = median_time(lambda: ctrl.step(1.5, coords, zeta, w, rd, out))
+    times = median_times(
+        {
+            "full": full_step,
+            "evaluate": lambda: evaluate(robot, qbuf, zeta),
+            "law": lambda: ctrl.step(1.5, coords, zeta, w, rd, out),
+        }
+    )
+    t_full, t_eval, t_law = times["full"], times["evaluate"], times["law"]
     print(f"controller step (state -> torque, all terms):  {t_full * 1e6:8.2f} us")
     print(f"  of which dynamics + outputs (evaluate):      {t_eval * 1e6:8.2f} us")
     print(f"  of which the law itself (step):              {t_law * 1e6:8.2f} us")

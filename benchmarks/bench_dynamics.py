@@ -1,12 +1,12 @@
 """Speed of the reduced dynamics against the bare Pinocchio calls it makes.
 
 Run:  python benchmarks/bench_dynamics.py
-Prints median times [us] (median of 15 batches of 2000 calls) and the ratios.
+Prints median times [us] (median of 21 interleaved batches of 2000 calls) and the ratios.
 """
 
 import numpy as np
 import pinocchio as pin
-from _timing import median_time
+from _timing import median_times
 
 from mm_pin import MobileManipulator
 from mm_pin.dynamics import forward_dynamics, reduced_dynamics
@@ -33,15 +33,15 @@ def main() -> None:
         pin.getFrameJacobian(m, d, robot.frame_p0, LWA)
         pin.getFrameJacobian(m, d, robot.frame_end, LWA)
 
-    rows = {
-        "pinocchio calls made (computeAllTerms + 2 frame Jacobians)": median_time(pinocchio_calls),
-        "pinocchio minimum (crba + nonLinearEffects + 2 frame Jacobians)": median_time(pinocchio_minimal),
-        "reduced_dynamics": median_time(lambda: reduced_dynamics(robot, q, zeta)),
-        "forward_dynamics": median_time(lambda: forward_dynamics(robot, q, zeta, tau, w)),
-        "MobileManipulator.forward_dynamics (validating)": median_time(
-            lambda: robot.forward_dynamics(q, zeta, tau, w)
-        ),
-    }
+    rows = median_times(
+        {
+            "pinocchio calls made (computeAllTerms + 2 frame Jacobians)": pinocchio_calls,
+            "pinocchio minimum (crba + nonLinearEffects + 2 frame Jacobians)": pinocchio_minimal,
+            "reduced_dynamics": lambda: reduced_dynamics(robot, q, zeta),
+            "forward_dynamics": lambda: forward_dynamics(robot, q, zeta, tau, w),
+            "MobileManipulator.forward_dynamics (validating)": lambda: robot.forward_dynamics(q, zeta, tau, w),
+        }
+    )
     width = max(map(len, rows))
     for name, t in rows.items():
         print(f"{name:<{width}}  {t * 1e6:8.2f} us")
