@@ -113,12 +113,15 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             written.append(res.save_npz(out / f"simulation1_{case}.npz"))
     summary = summarize(results, scenario)
     written.append(atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n"))
-    if not args.no_figures:
+    complete = all(c in results for c in CASES)
+    if not complete:
+        print("mm-pin: interrupted; writing what was computed", file=sys.stderr)
+    if not args.no_figures and complete:
         from .plots import paper_figures, save_figure
 
         for name, fig in paper_figures(results, scenario.window).items():
             written.append(save_figure(fig, out / name))
-    if not args.no_replay:
+    if not args.no_replay and "disturbed" in results:
         from .replay import write_replay_html
 
         try:
@@ -127,6 +130,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             print(f"mm-pin: replay skipped: {exc}", file=sys.stderr)
     print(_summary_table(summary))
     print(f"\nwrote {len(written)} files to {out}/")
+    if not complete or any(r.status == "interrupted" for r in results.values()):
+        return 130
     ok = all(results[c].completed for c in ("disturbed", "undisturbed"))
     if not ok:
         print("mm-pin: error: a decoupled case did not complete; see summary.json", file=sys.stderr)

@@ -91,6 +91,8 @@ def simulation_one(
             metadata={"case": case, "scenario": dataclasses.asdict(scenario)},
             **options,
         )
+        if out[case].status == "interrupted":  # Ctrl-C: keep what was computed, run no more cases
+            break
     return out
 
 

@@ -190,3 +190,17 @@ def test_result_files_are_ordinary_files(sim1, tmp_path):
         os.umask(old)
     assert path.stat().st_mode & 0o777 == 0o644
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary left behind
+
+
+def test_interrupted_run_keeps_its_samples():
+    """Ctrl-C during a run ends it with status 'interrupted' and the samples up to there."""
+    robot = MobileManipulator.paper()
+
+    def stop_after_half_a_second(t, total):
+        if t > 0.5:
+            raise KeyboardInterrupt
+
+    res = simulate(robot, DecouplingController(robot), duration=2.0, progress=stop_after_half_a_second)
+    assert res.status == "interrupted" and "t=" in res.message
+    assert 0.5 < res.stop_time < 2.0 and res.t[-1] <= res.stop_time and len(res.t) > 50
+    assert np.all(np.isfinite(res.tau))
