@@ -68,7 +68,7 @@ def constraint_matrices(
     A[2, iw] = ax
 
     S = np.zeros((nv, len(zeta_v)))
-    for k, (iv, s) in enumerate(zip(zeta_v, signs, strict=False)):
+    for k, (iv, s) in enumerate(zip(zeta_v, signs, strict=True)):
         S[iv, k] = s
     S[iw, 0], S[iw, 1] = c, -c
     S[ivx, 0] = 0.5 * r + ay * c

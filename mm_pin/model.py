@@ -130,7 +130,7 @@ class MobileManipulator:
             raise UrdfError(
                 f"joints {extra} are neither the wheels nor the arm; lock them (make them fixed) first"
             )
-        for name, jid in zip(self.wheel_joints, jids[:2], strict=False):
+        for name, jid in zip(self.wheel_joints, jids[:2], strict=True):
             if model.parents[jid] != root:
                 raise UrdfError(f"wheel joint {name!r} must be attached to the platform (the root link)")
         if model.parents[jids[2]] != root:
@@ -140,7 +140,7 @@ class MobileManipulator:
 
         # Joint axes: wheels about the platform's +-y, arm joints about +-z.
         signs = []
-        for name, jid, axis in zip(names, jids, (1, 1, 2, 2), strict=False):
+        for name, jid, axis in zip(names, jids, (1, 1, 2, 2), strict=True):
             s = self._joint_axis_sign(jid, axis)
             if s == 0:
                 raise UrdfError(f"joint {name!r} must turn about the platform's {'xyz'[axis]} axis")
@@ -169,7 +169,7 @@ class MobileManipulator:
         )
         self._ST = np.ascontiguousarray(self.S.T)
         self.B = np.zeros((model.nv, 4))
-        for k, (iv, s) in enumerate(zip(self._v_idx, self.signs, strict=False)):
+        for k, (iv, s) in enumerate(zip(self._v_idx, self.signs, strict=True)):
             self.B[iv, k] = s
         self._K = self._projector()
         # Rows projected on S in one product: nonlinear effects, then the x, y rows of the

@@ -126,7 +126,7 @@ def fig7_tracking_errors(result: SimulationResult) -> Figure:
 def _torque_figure(disturbed: SimulationResult, undisturbed: SimulationResult, cols: tuple[int, int],
                    names: tuple[str, str], title: str, window: tuple[float, float] | None) -> Figure:
     fig, axes = plt.subplots(2, 1, figsize=(6.4, 5.0), sharex=True, layout="constrained")
-    for ax, k, name in zip(axes, cols, names, strict=False):
+    for ax, k, name in zip(axes, cols, names, strict=True):
         _shade(ax, window)
         ax.plot(disturbed.t, disturbed.tau[:, k], label="with disturbance")
         ax.plot(undisturbed.t, undisturbed.tau[:, k], "--", label="without disturbance")

@@ -120,7 +120,7 @@ def summarize(results: dict, scenario: Scenario = SIMULATION_I) -> dict:
         d, u = results["disturbed"], results["undisturbed"]
         summary["max_decoupling_residual_m"] = d.decoupling_residual(u)
         summary["peak_torque_change_Nm"] = dict(zip(("tau_r", "tau_l", "tau1", "tau2"),
-                                                    d.max_torque_change(u).tolist(), strict=False))
+                                                    d.max_torque_change(u).tolist(), strict=True))
     if "uncompensated" in results and "undisturbed" in results:
         summary["uncompensated_max_deviation_m"] = results["uncompensated"].decoupling_residual(results["undisturbed"])
     return summary

@@ -191,7 +191,7 @@ class SimulationResult:
 def _segments(t0: float, t_final: float, disturbances: list[Disturbance]) -> list[tuple[float, float]]:
     cuts = sorted({b for d in disturbances for b in d.breakpoints if t0 < b < t_final})
     edges = [t0, *cuts, t_final]
-    return list(zip(edges[:-1], edges[1:], strict=False))
+    return list(zip(edges[:-1], edges[1:], strict=True))
 
 
 def simulate(

@@ -97,7 +97,7 @@ def test_quality_residuals(sim1):
 def test_disturbance_window_is_resolved_exactly(sim1):
     """The pulse is off at t = 1 and t = 2 exactly and on strictly between."""
     d = sim1["disturbed"]
-    w = dict(zip(np.round(d.t, 10), d.w[:, 0], strict=False))
+    w = dict(zip(np.round(d.t, 10), d.w[:, 0], strict=True))
     assert w[1.0] == 0.0 and w[1.01] == 100.0 and w[1.99] == 100.0 and w[2.0] == 0.0
 
 
