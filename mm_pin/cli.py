@@ -34,7 +34,9 @@ def _robot(args: argparse.Namespace):
     from .model import MobileManipulator
 
     if getattr(args, "urdf", None):
-        return MobileManipulator.from_urdf(args.urdf)
+        return MobileManipulator.from_urdf(
+            args.urdf, wheel_joints=args.wheel_joints, arm_joints=args.arm_joints, end_frame=args.end_frame
+        )
     return MobileManipulator.paper(_params(args.param))
 
 
@@ -157,6 +159,17 @@ def _summary_table(summary: dict) -> str:
     return "\n".join(rows)
 
 
+def _add_urdf_options(p: argparse.ArgumentParser, what: str) -> None:
+    from .urdf import FRAME_NAMES, JOINT_NAMES
+
+    p.add_argument("--urdf", help=f"{what} a URDF of the same kind instead of the paper's robot")
+    p.add_argument("--wheel-joints", nargs=2, default=list(JOINT_NAMES[:2]), metavar=("RIGHT", "LEFT"),
+                   help="with --urdf: the wheel joints (default %(default)s)")
+    p.add_argument("--arm-joints", nargs=2, default=list(JOINT_NAMES[2:]), metavar=("SHOULDER", "ELBOW"),
+                   help="with --urdf: the arm joints (default %(default)s)")
+    p.add_argument("--end-frame", default=FRAME_NAMES[2], help="with --urdf: the arm's end point (default %(default)s)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``mm-pin``."""
     parser = argparse.ArgumentParser(
@@ -165,7 +178,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("model", help="print a summary of the robot model")
-    p.add_argument("--urdf", help="a URDF of the same kind (default: the paper's robot)")
+    _add_urdf_options(p, "describe")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="change a Table I parameter (repeatable), e.g. --param mc=120")
     p.set_defaults(func=_cmd_model)
@@ -180,7 +193,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="results", help="output folder (default: results/)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="change a Table I parameter (repeatable), e.g. --param mc=120")
-    p.add_argument("--urdf", help="simulate a URDF of the same kind instead of the paper's robot")
+    _add_urdf_options(p, "simulate")
     p.add_argument("--duration", type=float, default=6.0, help="final time [s] (default 6)")
     p.add_argument("--kp", type=float, default=25.0, help="proportional gain [1/s^2] (default 25)")
     p.add_argument("--kv", type=float, default=10.0, help="derivative gain [1/s] (default 10)")

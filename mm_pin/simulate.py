@@ -105,7 +105,13 @@ class SimulationResult:
 
     def power_balance_residual(self) -> float:
         """``max |KE(t) - KE(0) - E(t)|`` [J]: the energy delivered by the inputs and the
-        disturbance against the change of kinetic energy (gravity does no work here)."""
+        disturbance against the change of kinetic energy (gravity does no work here).
+
+        Raises:
+            InputError: the energies are not known (a result loaded from CSV; NPZ keeps them).
+        """
+        if not (np.all(np.isfinite(self.energy)) and np.all(np.isfinite(self.kinetic))):
+            raise InputError("this result has no energy record (CSV files do not store it; use NPZ)")
         return float(np.max(np.abs(self.kinetic - self.kinetic[0] - self.energy)))
 
     def decoupling_residual(self, other: SimulationResult) -> float:

@@ -55,3 +55,21 @@ def test_param_changes_the_robot(tmp_path, capsys):
     assert "NAME one of" in capsys.readouterr().err
     assert main(["model", "--param", "mc=-1"]) == 2
     assert "mc=-1.0 is invalid" in capsys.readouterr().err
+
+
+def test_own_urdf_with_other_names(tmp_path, capsys):
+    """``--urdf`` with ``--wheel-joints``/``--arm-joints``/``--end-frame`` loads a robot whose
+    names differ from the generated ones; a wrong name is reported with the names that exist."""
+    from mm_pin.urdf import build_urdf
+
+    xml = build_urdf()
+    for old, new in (("wheel_right_joint", "rw"), ("wheel_left_joint", "lw"), ("arm_joint1", "shoulder"),
+                     ("arm_joint2", "elbow"), ('"end_point"', '"tool"')):
+        xml = xml.replace(old, new)
+    path = tmp_path / "own.urdf"
+    path.write_text(xml)
+    args = ["model", "--urdf", str(path), "--wheel-joints", "rw", "lw", "--arm-joints", "shoulder", "elbow"]
+    assert main([*args, "--end-frame", "tool"]) == 0
+    assert "Total mass: 112 kg" in capsys.readouterr().out
+    assert main(args) == 2
+    assert "frame 'end_point' not found" in capsys.readouterr().err

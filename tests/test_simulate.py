@@ -149,6 +149,9 @@ def test_csv_and_npz_round_trip(sim1, tmp_path):
     assert np.array_equal(back.coords, d.coords) and np.array_equal(back.tau, d.tau, equal_nan=True)
     back2 = SimulationResult.load(d.save_npz(tmp_path / "r.npz"))
     assert np.array_equal(back2.energy, d.energy) and back2.metadata["case"] == "uncompensated"
+    assert back2.power_balance_residual() == d.power_balance_residual()
+    with pytest.raises(InputError, match="no energy record"):
+        back.power_balance_residual()
 
 
 def test_bad_files_raise_result_file_error(sim1, tmp_path):
