@@ -15,15 +15,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import InputError
+from .model import as_vector
 
 __all__ = ["Disturbance", "NoDisturbance", "Pulse", "Step", "Sinusoid", "FunctionDisturbance", "Sum"]
 
 
 def _force(value: object) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
-    if arr.shape != (4,) or not np.all(np.isfinite(arr)):
-        raise InputError(f"a force must be four finite numbers [Fv_x, Fv_y, Fr_x, Fr_y] in N, got {value!r}")
-    return arr
+    return as_vector("force [Fv_x, Fv_y, Fr_x, Fr_y] (N)", value, 4)
 
 
 class Disturbance:
@@ -147,11 +145,7 @@ class FunctionDisturbance(Disturbance):
         self.name = name
 
     def __call__(self, t: float) -> np.ndarray:
-        value = self.function(t)
-        arr = np.asarray(value, dtype=float)
-        if arr.shape != (4,) or not np.all(np.isfinite(arr)):
-            raise InputError(f"disturbance {self.name!r} at t={t} must return four finite numbers, got {value!r}")
-        return arr
+        return as_vector(f"disturbance {self.name!r} at t={t}", self.function(t), 4)
 
     def __repr__(self) -> str:
         return f"FunctionDisturbance(name={self.name!r}, breakpoints={self.breakpoints})"

@@ -15,6 +15,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from .errors import InputError
+from .model import as_vector
 
 __all__ = ["Trajectory", "Line", "Circle", "FunctionTrajectory"]
 
@@ -29,10 +30,8 @@ class Trajectory(Protocol):
 
 
 def _pair(name: str, value: object) -> tuple[float, float]:
-    arr = np.asarray(value, dtype=float)
-    if arr.shape != (2,) or not np.all(np.isfinite(arr)):
-        raise InputError(f"{name} must be two finite numbers, got {value!r}")
-    return float(arr[0]), float(arr[1])
+    x, y = as_vector(name, value, 2).tolist()
+    return x, y
 
 
 @dataclass(frozen=True)
@@ -112,15 +111,12 @@ class FunctionTrajectory:
             p, v, a = out  # type: ignore[misc]
         except (TypeError, ValueError) as exc:
             raise InputError(f"trajectory {self.name!r} must return (p, v, a), got {out!r}") from exc
-        arrays = []
-        for label, value in (("position", p), ("velocity", v), ("acceleration", a)):
-            arr = np.asarray(value, dtype=float)
-            if arr.shape != (2,) or not np.all(np.isfinite(arr)):
-                raise InputError(
-                    f"trajectory {self.name!r} at t={t}: {label} must be two finite numbers, got {value!r}"
-                )
-            arrays.append(arr)
-        return arrays[0], arrays[1], arrays[2]
+        where = f"trajectory {self.name!r} at t={t}:"
+        return (
+            as_vector(f"{where} position", p, 2),
+            as_vector(f"{where} velocity", v, 2),
+            as_vector(f"{where} acceleration", a, 2),
+        )
 
     def check_derivatives(self, times: np.ndarray, h: float = 1e-5) -> float:
         """Largest relative mismatch between ``v, a`` and central differences of ``p, v``."""
