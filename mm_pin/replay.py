@@ -43,6 +43,7 @@ import pinocchio as pin
 
 from .errors import InputError, MissingDependency, MmPinError
 from .io import atomic_write_text
+from .model import COORDINATE_NAMES, DISTURBANCE_NAMES
 from .results import read_result
 
 if TYPE_CHECKING:
@@ -61,8 +62,8 @@ __all__ = [
 #: Default frame rate of the replay [1/s].
 DEFAULT_FPS = 30.0
 
-_COORDS = ("x0", "y0", "phi", "theta_r", "theta_l", "theta1", "theta2")
-_NEEDED = ("t", *_COORDS, "yd1", "yd2", "w1", "w2", "w3", "w4")
+_COORDS = COORDINATE_NAMES
+_NEEDED = ("t", *_COORDS, "yd1", "yd2", *DISTURBANCE_NAMES)
 
 # Scene layout: everything under one node that is shifted to centre the motion.
 _ROOT = "mm_pin"

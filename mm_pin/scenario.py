@@ -101,6 +101,8 @@ def summarize(results: dict, scenario: Scenario = SIMULATION_I) -> dict:
     deviation, torque change caused by the disturbance, final errors, quality residuals."""
     import numpy as np
 
+    from .model import INPUT_NAMES
+
     summary: dict = {"scenario": dataclasses.asdict(scenario), "cases": {}}
     for name, res in results.items():
         summary["cases"][name] = {
@@ -119,7 +121,7 @@ def summarize(results: dict, scenario: Scenario = SIMULATION_I) -> dict:
     if "disturbed" in results and "undisturbed" in results:
         d, u = results["disturbed"], results["undisturbed"]
         summary["max_decoupling_residual_m"] = d.decoupling_residual(u)
-        summary["peak_torque_change_Nm"] = dict(zip(("tau_r", "tau_l", "tau1", "tau2"),
+        summary["peak_torque_change_Nm"] = dict(zip(INPUT_NAMES,
                                                     d.max_torque_change(u).tolist(), strict=True))
     if "uncompensated" in results and "undisturbed" in results:
         summary["uncompensated_max_deviation_m"] = results["uncompensated"].decoupling_residual(results["undisturbed"])

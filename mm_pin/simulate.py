@@ -30,7 +30,7 @@ from .control import ControlOutput, DecouplingController
 from .disturbance import Disturbance, NoDisturbance
 from .dynamics import evaluate, solve_spd
 from .errors import InputError, SingularityError
-from .model import COORDINATE_NAMES, MobileManipulator, as_vector
+from .model import COORDINATE_NAMES, DISTURBANCE_NAMES, INPUT_NAMES, ZETA_NAMES, MobileManipulator, as_vector
 from .scenario import SIMULATION_I
 
 __all__ = ["SimulationResult", "simulate", "STATUS_COMPLETED", "STATUS_SINGULAR", "STATUS_SOLVER_FAILED"]
@@ -132,12 +132,12 @@ class SimulationResult:
         cols: dict[str, np.ndarray] = {"t": self.t}
         for k, name in enumerate(COORDINATE_NAMES):
             cols[name] = self.coords[:, k]
-        for k, name in enumerate(("dtheta_r", "dtheta_l", "dtheta1", "dtheta2")):
+        for k, name in enumerate(ZETA_NAMES):
             cols[name] = self.zeta[:, k]
         for prefix, arr in (("y", self.y), ("yd", self.yd), ("e", self.e), ("w", self.w)):
             for k in range(4):
                 cols[f"{prefix}{k + 1}"] = arr[:, k]
-        for k, name in enumerate(("tau_r", "tau_l", "tau1", "tau2")):
+        for k, name in enumerate(INPUT_NAMES):
             cols[name] = self.tau[:, k]
         return cols
 
@@ -176,13 +176,13 @@ class SimulationResult:
         return cls(
             t=table["t"],
             coords=stack(list(COORDINATE_NAMES)),
-            zeta=stack(["dtheta_r", "dtheta_l", "dtheta1", "dtheta2"]),
+            zeta=stack(list(ZETA_NAMES)),
             y=stack([f"y{k}" for k in range(1, 5)]),
             yd=stack([f"yd{k}" for k in range(1, 5)]),
             e=stack([f"e{k}" for k in range(1, 5)]),
-            tau=stack(["tau_r", "tau_l", "tau1", "tau2"]),
-            w=stack([f"w{k}" for k in range(1, 5)]),
-            w_measured=extra.get("w_measured", stack([f"w{k}" for k in range(1, 5)])),
+            tau=stack(list(INPUT_NAMES)),
+            w=stack(list(DISTURBANCE_NAMES)),
+            w_measured=extra.get("w_measured", stack(list(DISTURBANCE_NAMES))),
             energy=extra.get("energy", nan),
             kinetic=extra.get("kinetic", nan),
             status=str(meta.get("status", "unknown")),
