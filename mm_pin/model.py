@@ -123,7 +123,6 @@ class MobileManipulator:
         self._root_v = model.joints[root].idx_v
         names = self.wheel_joints + self.arm_joints
         jids = [_joint_id(model, n) for n in names]
-        self._joint_ids = jids
         expected = {root, *jids}
         extra = [model.names[j] for j in range(1, model.njoints) if j not in expected]
         if extra:
