@@ -57,11 +57,13 @@ class InertiaError(UrdfError):
     """A link's mass or inertia tensor is not physical.
 
     Attributes:
-        link: Name of the offending link.
+        link: Name of the (first) offending link.
+        links: Names of every offending link, in document order.
     """
 
-    def __init__(self, link: str, message: str) -> None:
+    def __init__(self, link: str, message: str, links: Iterable[str] | None = None) -> None:
         self.link = link
+        self.links = tuple(links) if links is not None else (link,)
         super().__init__(f"link {link!r}: {message}")
 
 
