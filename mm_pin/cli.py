@@ -32,12 +32,47 @@ def _params(pairs: Sequence[str]):
 
 def _robot(args: argparse.Namespace):
     from .model import MobileManipulator
+    from .robots import robot_from_name
 
+    robot_name = getattr(args, "robot", None)
     if getattr(args, "urdf", None):
+        if robot_name is not None:
+            raise MmPinError("give either --robot or --urdf, not both")
+        if args.param:
+            raise MmPinError("--param changes the paper's generated robot; it cannot change a --urdf file")
         return MobileManipulator.from_urdf(
-            args.urdf, wheel_joints=args.wheel_joints, arm_joints=args.arm_joints, end_frame=args.end_frame
+            args.urdf, wheel_joints=args.wheel_joints, arm_joints=args.arm_joints, end_frame=args.end_frame,
+            locked=_locked(args.lock), reference_point=args.reference_point,
         )
-    return MobileManipulator.paper(_params(args.param))
+    name = robot_name or "paper"
+    if args.param and name not in ("paper",) and not name.endswith("-on-platform"):
+        raise MmPinError(f"--param changes the paper's platform; robot {name!r} does not have it")
+    return robot_from_name(name, _params(args.param) if args.param else None)
+
+
+def _locked(pairs: Sequence[str]) -> dict[str, float]:
+    """``{joint: value}`` from ``NAME=VALUE`` strings."""
+    out = {}
+    for pair in pairs or ():
+        name, sep, value = pair.partition("=")
+        if not sep or not name:
+            raise MmPinError(f"--lock expects JOINT=VALUE, got {pair!r}")
+        try:
+            out[name] = float(value)
+        except ValueError as exc:
+            raise MmPinError(f"--lock {name}: {value!r} is not a number") from exc
+    return out
+
+
+def _cmd_robots(args: argparse.Namespace) -> int:
+    from .robots import ARMS, PRESETS
+
+    print("paper                the seed paper's robot (Table I): planar 2R arm on a differential-drive platform")
+    for name, p in PRESETS.items():
+        print(f"{name:<20} {p.description}")
+    for name, a in ARMS.items():
+        print(f"{name + '-on-platform':<20} {a.description}, on the paper's platform")
+    return 0
 
 
 def _cmd_model(args: argparse.Namespace) -> int:
@@ -83,20 +118,27 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from .io import atomic_write_text
-    from .scenario import CASES, SIMULATION_I, simulation_one, summarize
+    from .scenario import CASES, scenario_for, simulation_one, summarize
 
-    if len(args.force) not in (1, 4):
-        raise MmPinError("--force takes one number (all four components) or four numbers")
-    force = args.force if len(args.force) == 4 else args.force * 4
+    robot = _robot(args)
+    base = scenario_for(robot)
+    k = robot.n_disturbance
+    if args.force is None:
+        force = list(base.force)
+    elif len(args.force) in (1, k):
+        force = args.force if len(args.force) == k else args.force * k
+    else:
+        raise MmPinError(f"--force takes one number (all {k} components) or {k} numbers "
+                         f"({', '.join(robot.names.disturbance)})")
     scenario = dataclasses.replace(
-        SIMULATION_I, duration=args.duration, kp=args.kp, kv=args.kv, force=tuple(force), window=tuple(args.window)
+        base, duration=args.duration, kp=args.kp, kv=args.kv, force=tuple(force), window=tuple(args.window)
     )
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     if not args.quiet:
-        print(f"Simulation I: {scenario.duration:g} s, Kp={scenario.kp:g}, Kv={scenario.kv:g}, "
+        label = "Simulation I" if robot.preset is None else f"Simulation I-like scenario of {robot.preset}"
+        print(f"{label}: {scenario.duration:g} s, Kp={scenario.kp:g}, Kv={scenario.kv:g}, "
               f"w={list(scenario.force)} N for {scenario.window[0]:g} < t < {scenario.window[1]:g} s", file=sys.stderr)
-    robot = _robot(args)
     results = simulation_one(
         robot,
         scenario=scenario,
@@ -123,6 +165,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
         for name, fig in paper_figures(results, scenario.window).items():
             written.append(save_figure(fig, out / name))
+    print(_summary_table(summary))
+    replay_failed = False
     if not args.no_replay and "disturbed" in results:
         from .replay import write_replay_html
 
@@ -130,14 +174,17 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             written.append(write_replay_html(robot, results["disturbed"].table(), out / "replay.html"))
         except MissingDependency as exc:  # the data and figures are written; say why there is no replay
             print(f"mm-pin: replay skipped: {exc}", file=sys.stderr)
-    print(_summary_table(summary))
+        except MmPinError as exc:  # data, figures and summary are written and printed already
+            print(f"mm-pin: error: the replay failed (data, figures and summary.json are written): {exc}",
+                  file=sys.stderr)
+            replay_failed = True
     print(f"\nwrote {len(written)} files to {out}/")
     if not complete or any(r.status == "interrupted" for r in results.values()):
         return 130
     ok = all(results[c].completed for c in ("disturbed", "undisturbed"))
     if not ok:
         print("mm-pin: error: a decoupled case did not complete; see summary.json", file=sys.stderr)
-    return 0 if ok else 1
+    return 0 if ok and not replay_failed else 1
 
 
 def _summary_table(summary: dict) -> str:
@@ -160,14 +207,21 @@ def _summary_table(summary: dict) -> str:
 
 
 def _add_urdf_options(p: argparse.ArgumentParser, what: str) -> None:
+    from .robots import preset_names
     from .urdf import FRAME_NAMES, JOINT_NAMES
 
-    p.add_argument("--urdf", help=f"{what} a URDF of the same kind instead of the paper's robot")
+    p.add_argument("--robot", choices=preset_names(), metavar="NAME",
+                   help=f"{what} a preset robot: {', '.join(preset_names())} (default paper; see mm-pin robots)")
+    p.add_argument("--urdf", help=f"{what} your own robot's URDF (or .xacro) instead of a preset")
     p.add_argument("--wheel-joints", nargs=2, default=list(JOINT_NAMES[:2]), metavar=("RIGHT", "LEFT"),
                    help="with --urdf: the wheel joints (default %(default)s)")
-    p.add_argument("--arm-joints", nargs=2, default=list(JOINT_NAMES[2:]), metavar=("SHOULDER", "ELBOW"),
-                   help="with --urdf: the arm joints (default %(default)s)")
+    p.add_argument("--arm-joints", nargs="+", default=list(JOINT_NAMES[2:]), metavar="JOINT",
+                   help="with --urdf: the arm joints, base first, two or more (default %(default)s)")
     p.add_argument("--end-frame", default=FRAME_NAMES[2], help="with --urdf: the arm's end point (default %(default)s)")
+    p.add_argument("--lock", action="append", default=[], metavar="JOINT=VALUE",
+                   help="with --urdf: lock a joint at a value (repeatable); other joints lock at neutral")
+    p.add_argument("--reference-point", type=float, nargs=2, default=None, metavar=("LX", "LY"),
+                   help="with --urdf: P_r in the platform frame [m]")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -177,6 +231,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Disturbance decoupling for a nonholonomic mobile manipulator (Pinocchio).",
     )
     sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("robots", help="list the preset robots")
+    p.set_defaults(func=_cmd_robots)
+
     p = sub.add_parser("model", help="print a summary of the robot model")
     _add_urdf_options(p, "describe")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
@@ -189,7 +246,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="change a Table I parameter (repeatable), e.g. --param d=0.05")
     p.set_defaults(func=_cmd_urdf)
 
-    p = sub.add_parser("simulate", help="run Simulation I (three cases): data, figures, replay")
+    p = sub.add_parser("simulate", help="run Simulation I (three cases) on a robot: data, figures, replay")
     p.add_argument("--out", default="results", help="output folder (default: results/)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="change a Table I parameter (repeatable), e.g. --param mc=120")
@@ -197,8 +254,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=6.0, help="final time [s] (default 6)")
     p.add_argument("--kp", type=float, default=25.0, help="proportional gain [1/s^2] (default 25)")
     p.add_argument("--kv", type=float, default=10.0, help="derivative gain [1/s] (default 10)")
-    p.add_argument("--force", type=float, nargs="+", default=[100.0],
-                   help="disturbance [N]: one value for all of Fv_x Fv_y Fr_x Fr_y, or four (default 100)")
+    p.add_argument("--force", type=float, nargs="+", default=None,
+                   help="disturbance [N]: one value for all of Fv_x Fv_y Fr_x Fr_y (Fr_z for a spatial arm), or "
+                   "one per component (default: the scenario's, 100 N each for the paper's robot)")
     p.add_argument("--window", type=float, nargs=2, default=[1.0, 2.0], metavar=("T1", "T2"),
                    help="the disturbance acts for T1 < t < T2 [s] (default 1 2)")
     p.add_argument("--dt", type=float, default=0.01, help="sampling interval [s] (default 0.01)")

@@ -34,7 +34,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .dynamics import ReducedDynamics, block_diagonal_disturbance, evaluate
+from .dynamics import ReducedDynamics, block_diagonal_disturbance, evaluate, solve_spd
 from .errors import InputError, SingularityError
 from .model import MobileManipulator, as_vector
 from .outputs import Outputs
@@ -47,8 +47,8 @@ class ControlOutput(NamedTuple):
     """What the controller computed at one instant.
 
     Attributes:
-        tau: Torques ``[tau_r, tau_l, tau1, tau2]`` [N m].
-        y: Outputs of eq. (8) [m].
+        tau: Torques ``[tau_r, tau_l, tau_1 ... tau_n]`` [N m] (N for a prismatic joint).
+        y: Outputs of eq. (8) (and section 2b) [m].
         yd: Desired outputs [m].
         e: Tracking errors ``y - y_d`` [m].
         edot: Their rates [m/s].
@@ -76,8 +76,19 @@ def _block_singular_values(a: float, b: float, c: float, d: float) -> tuple[floa
 
 
 def condition_number_block_diagonal(Phi: np.ndarray) -> float:
-    """Condition number (2-norm) of a 4 x 4 block-diagonal ``Phi`` from its 2 x 2 blocks."""
-    return _condition_number(Phi[0, 0], Phi[0, 1], Phi[1, 0], Phi[1, 1], Phi[2, 2], Phi[2, 3], Phi[3, 2], Phi[3, 3])
+    """Condition number (2-norm) of a block-diagonal ``Phi`` from its blocks.
+
+    The platform block is ``Phi[0:2, 0:2]``, the arm block ``Phi[2:, 2:]``; for a wide arm
+    block (a redundant arm) the ratio uses its ``k`` nonzero singular values, so it measures
+    how far the task rows are from losing rank.
+    """
+    if Phi.shape == (4, 4):
+        return _condition_number(Phi[0, 0], Phi[0, 1], Phi[1, 0], Phi[1, 1],
+                                 Phi[2, 2], Phi[2, 3], Phi[3, 2], Phi[3, 3])
+    smax, smin = _block_singular_values(Phi[0, 0], Phi[0, 1], Phi[1, 0], Phi[1, 1])
+    arm = np.linalg.svd(Phi[2:, 2:], compute_uv=False)
+    top, bottom = max(smax, float(arm[0])), min(smin, float(arm[-1]))
+    return math.inf if bottom == 0.0 else top / bottom
 
 
 def _condition_number(a: float, b: float, c: float, d: float, e: float, f: float, g: float, h: float) -> float:
@@ -87,21 +98,32 @@ def _condition_number(a: float, b: float, c: float, d: float, e: float, f: float
     return math.inf if smin == 0.0 else max(smax1, smax2) / smin
 
 
-def _gains(name: str, value: float | np.ndarray) -> np.ndarray:
-    arr = np.broadcast_to(np.asarray(value, dtype=float), (4,)).copy() if np.ndim(value) == 0 else np.asarray(
-        value, dtype=float
-    )
-    if arr.shape != (4,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-        raise InputError(f"{name} must be a positive number or four positive numbers, got {value!r}")
+def _gains(name: str, value: float | np.ndarray, size: int) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        arr = np.array([np.nan])
+    if arr.ndim == 0:
+        arr = np.full(size, float(arr))
+    if arr.shape != (size,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        raise InputError(f"{name} must be a positive number or {size} positive numbers, got {value!r}")
     return arr
 
 
 class DecouplingController:
     """Input-output linearisation with disturbance decoupling (eqs. 11, 13) and PD tracking.
 
+    For a redundant arm (more arm joints than end-point output rows) the law is
+    ``u = Phi# (v - Phidot zeta) + (I - Phi# Phi) u_posture`` with the dynamically consistent
+    inverse ``Phi# = P^-1 Phi^T (Phi P^-1 Phi^T)^-1`` and the posture law
+    ``u_posture = [0, 0, Kp_post (q_post - q_arm) - Kv_post dq_arm]``; then
+    ``tau = Q^-1 (P u - xi - D w)`` gives ``zeta_dot = u`` exactly: the whole state, not only
+    ``y``, is decoupled from a measured ``w``.
+
     Args:
         robot: The robot.
-        trajectory: The end point's world task ``p_d(t)`` (default: eq. (15)).
+        trajectory: The end point's world task ``p_d(t)`` (default: eq. (15)); 2-D for a
+            planar arm, 3-D for a spatial one.
         kp: Proportional gain(s) [1/s^2], a number or one per output.
         kv: Derivative gain(s) [1/s].
         compensate: Include the disturbance term ``gamma(x) w`` of eq. (13).
@@ -109,6 +131,11 @@ class DecouplingController:
             (the plant always has the exact ``D``): decoupling is then not exact.
         cond_limit: Largest condition number of ``Phi`` accepted; beyond it
             :class:`SingularityError` is raised.
+        posture: Arm joint coordinates the null-space posture law pulls towards (redundant
+            arms); default: the arm part of the initial state of each simulation
+            (:meth:`reset`), else of ``robot.home``.
+        posture_kp: Posture proportional gain(s) [1/s^2], a number or one per arm joint.
+        posture_kv: Posture derivative gain(s) [1/s].
     """
 
     def __init__(
@@ -121,28 +148,64 @@ class DecouplingController:
         compensate: bool = True,
         paper_D: bool = False,
         cond_limit: float = 1e4,
+        posture: np.ndarray | None = None,
+        posture_kp: float | np.ndarray = 4.0,
+        posture_kv: float | np.ndarray = 4.0,
     ) -> None:
         self.robot = robot
         self.trajectory = trajectory if trajectory is not None else Line()
         if not callable(self.trajectory):
             raise InputError("trajectory must be callable: t -> (p, v, a)")
-        self.kp = _gains("kp", kp)
-        self.kv = _gains("kv", kv)
+        m = robot.n_outputs
+        self.kp = _gains("kp", kp, m)
+        self.kv = _gains("kv", kv, m)
         self._kp, self._kv = tuple(self.kp.tolist()), tuple(self.kv.tolist())
         self.compensate = bool(compensate)
         self.paper_D = bool(paper_D)
-        if not (cond_limit > 1.0):
-            raise InputError(f"cond_limit must be > 1, got {cond_limit!r}")
+        try:
+            limit_ok = float(cond_limit) > 1.0
+        except (TypeError, ValueError):
+            limit_ok = False
+        if not limit_ok:
+            raise InputError(f"cond_limit must be a number > 1, got {cond_limit!r}")
         self.cond_limit = float(cond_limit)
-        self._q_identity = bool(np.array_equal(robot.Q, np.eye(4)))
+        self.redundant = robot.n_arm > robot.n_end
+        self.posture_kp = _gains("posture_kp", posture_kp, robot.n_arm)
+        self.posture_kv = _gains("posture_kv", posture_kv, robot.n_arm)
+        self._posture_given = posture is not None
+        self.posture = (as_vector("posture", posture, robot.n_arm) if posture is not None
+                        else np.array(robot.home[5:], dtype=float))
+        p, v, a = self.trajectory(0.0)
+        dims = {np.shape(p), np.shape(v), np.shape(a)}
+        if dims != {(robot.n_end,)}:
+            raise InputError(
+                f"the trajectory must return a position, velocity and acceleration of {robot.n_end} numbers each "
+                f"({'planar arm: x, y' if robot.n_end == 2 else 'spatial arm: x, y, z'}), got shapes {sorted(dims)}"
+            )
+        self._paper_shape = robot.nzeta == 4 and robot.n_outputs == 4
+
+    def reset(self, coords: np.ndarray) -> None:
+        """Start of a run at ``coords``: the default posture becomes their arm part."""
+        if not self._posture_given:
+            self.posture = np.array(coords[5:], dtype=float)
+
+    def describe(self) -> dict[str, object]:
+        """The controller's settings (for result metadata)."""
+        out: dict[str, object] = {"kp": self.kp.tolist(), "kv": self.kv.tolist(), "compensate": self.compensate,
+                                  "paper_D": self.paper_D, "cond_limit": self.cond_limit}
+        if self.redundant:
+            out.update(posture=self.posture.tolist(), posture_kp=self.posture_kp.tolist(),
+                       posture_kv=self.posture_kv.tolist())
+        return out
 
     def __call__(self, t: float, coords: np.ndarray, zeta: np.ndarray, w: np.ndarray | None = None) -> ControlOutput:
-        """The control at time ``t`` [s], paper coordinates ``coords``, ``zeta``, measured ``w`` [N]."""
-        coords = as_vector("coords", coords, 7)
-        zeta = as_vector("zeta", zeta, 4)
-        w = np.zeros(4) if w is None else as_vector("w", w, 4)
-        q = self.robot.configuration_from_coordinates(coords)
-        rd, out = evaluate(self.robot, q, zeta)
+        """The control at time ``t`` [s], coordinates ``coords``, ``zeta``, measured ``w`` [N]."""
+        robot = self.robot
+        coords = as_vector("coords", coords, robot.n_coordinates)
+        zeta = as_vector("zeta", zeta, robot.nzeta)
+        w = np.zeros(robot.n_disturbance) if w is None else as_vector("w", w, robot.n_disturbance)
+        q = robot.configuration_from_coordinates(coords)
+        rd, out = evaluate(robot, q, zeta)
         return self.step(float(t), coords, zeta, w, rd, out)
 
     def step(
@@ -161,6 +224,8 @@ class DecouplingController:
         applies it to accepted steps only, not to a Runge-Kutta solver's trial stages); an
         exactly singular ``Phi`` then yields non-finite torques.
         """
+        if not self._paper_shape:
+            return self._step_general(t, coords, zeta, w, rd, out, check)
         robot = self.robot
         (p00, p01, _, _), (p10, p11, _, _), (_, _, p22, p23), (_, _, p32, p33) = out.Phi.tolist()
         cond = _condition_number(p00, p01, p10, p11, p22, p23, p32, p33)
@@ -184,23 +249,8 @@ class DecouplingController:
         v1 = ady - kv1 * ed1 - kp1 * e1
         a0, a1 = _solve2(p00, p01, p10, p11, v0 - f0, v1 - f1)
 
-        # Platform motion: P0 moves at `rate` along the heading; commanded accelerations.
-        c, s = math.cos(phi), math.sin(phi)
-        rate = 0.5 * robot.r * (z0 + z1)
-        phid = robot.c * (z0 - z1)
-        rated = 0.5 * robot.r * (a0 + a1)
-        phidd = robot.c * (a0 - a1)
-        gx, gy = pdx - x0, pdy - x1
-        gdx, gdy = vdx - rate * c, vdy - rate * s
-        gddx = adx - (rated * c - rate * phid * s)
-        gddy = ady - (rated * s + rate * phid * c)
-        # R^T applied to g, gdot, gddot; J (a, b) = (-b, a)
-        ux, uy = c * gx + s * gy, -s * gx + c * gy
-        udx, udy = c * gdx + s * gdy, -s * gdx + c * gdy
-        uddx, uddy = c * gddx + s * gddy, -s * gddx + c * gddy
-        yd_dot_x, yd_dot_y = udx + phid * uy, udy - phid * ux
-        yd_dd_x = uddx + 2.0 * phid * udy + phidd * uy - phid * phid * ux
-        yd_dd_y = uddy - 2.0 * phid * udx - phidd * ux - phid * phid * uy
+        (ux, uy), (yd_dot_x, yd_dot_y), (yd_dd_x, yd_dd_y) = _arm_targets_xy(
+            robot.r, robot.c, phi, x0, x1, z0, z1, a0, a1, pdx, pdy, vdx, vdy, adx, ady)
 
         # Arm rows: y[2:4] = end point in the platform frame.
         e2, e3 = y2 - ux, y3 - uy
@@ -211,10 +261,7 @@ class DecouplingController:
 
         # eq. (11) with eq. (13): tau = Q^-1 (P Phi^-1 (v - Phidot zeta) - xi - D w)
         acc = np.array((a0, a1, a2, a3))
-        force = rd.P @ acc - rd.xi
-        if self.compensate:
-            force -= (block_diagonal_disturbance(rd.D) if self.paper_D else rd.D) @ w
-        tau = force if self._q_identity else np.linalg.solve(rd.Q, force)
+        tau = self._torque(acc, w, rd)
         return ControlOutput(
             tau,
             out.y,
@@ -225,6 +272,98 @@ class DecouplingController:
             acc,
             cond,
         )
+
+    def _torque(self, acc: np.ndarray, w: np.ndarray, rd: ReducedDynamics) -> np.ndarray:
+        """eq. (11) with eq. (13): ``tau = Q^-1 (P u - xi - D w)``."""
+        force = rd.P @ acc - rd.xi
+        if self.compensate:
+            force -= (block_diagonal_disturbance(rd.D) if self.paper_D else rd.D) @ w
+        return force if self.robot.Q_is_identity else np.linalg.solve(rd.Q, force)
+
+    def _step_general(
+        self,
+        t: float,
+        coords: np.ndarray,
+        zeta: np.ndarray,
+        w: np.ndarray,
+        rd: ReducedDynamics,
+        out: Outputs,
+        check: bool,
+    ) -> ControlOutput:
+        """The law for any arm: ``k`` end-point rows, ``n >= k`` arm joints (section 2b)."""
+        robot = self.robot
+        Phi, y, f = out.Phi, out.y, out.Phidot_zeta
+        cond = condition_number_block_diagonal(Phi)
+        if check and not cond <= self.cond_limit:
+            raise SingularityError(t, np.concatenate((coords, zeta)), cond, self.cond_limit)
+        kp, kv = self.kp, self.kv
+        pd, vd, ad = self.trajectory(t)
+        (p00, p01), (p10, p11) = Phi[:2, :2].tolist()
+        z0, z1 = float(zeta[0]), float(zeta[1])
+        x0, x1, phi = coords[:3].tolist()
+
+        # Platform rows, then its commanded accelerations (Phi is block diagonal).
+        e = np.empty(robot.n_outputs)
+        ed = np.empty(robot.n_outputs)
+        yd = np.empty(robot.n_outputs)
+        yd[:2] = pd[:2]
+        e[:2] = y[:2] - pd[:2]
+        ed[0] = p00 * z0 + p01 * z1 - vd[0]
+        ed[1] = p10 * z0 + p11 * z1 - vd[1]
+        v = np.empty(robot.n_outputs)
+        v[:2] = ad[:2] - kv[:2] * ed[:2] - kp[:2] * e[:2]
+        a0, a1 = _solve2(p00, p01, p10, p11, v[0] - f[0], v[1] - f[1])
+
+        (ux, uy), (dx, dy), (ddx, ddy) = _arm_targets_xy(
+            robot.r, robot.c, phi, x0, x1, z0, z1, a0, a1, pd[0], pd[1], vd[0], vd[1], ad[0], ad[1])
+        yd_dot = [dx, dy]
+        yd_dd = [ddx, ddy]
+        yd[2], yd[3] = ux, uy
+        if robot.n_end == 3:  # height above P0: the platform stays level
+            yd[4] = pd[2] - robot.p0_height
+            yd_dot.append(vd[2])
+            yd_dd.append(ad[2])
+        e[2:] = y[2:] - yd[2:]
+        ed[2:] = Phi[2:, 2:] @ zeta[2:] - yd_dot
+        v[2:] = np.asarray(yd_dd) - kv[2:] * ed[2:] - kp[2:] * e[2:]
+
+        if not self.redundant:
+            acc = np.empty(robot.nzeta)
+            acc[0], acc[1] = a0, a1
+            acc[2:] = np.linalg.solve(Phi[2:, 2:], v[2:] - f[2:])
+        else:
+            u_post = np.zeros(robot.nzeta)
+            u_post[2:] = self.posture_kp * (self.posture - coords[5:]) - self.posture_kv * zeta[2:]
+            Pinv_PhiT = solve_spd(rd.P, np.ascontiguousarray(Phi.T))
+            acc = u_post + Pinv_PhiT @ np.linalg.solve(Phi @ Pinv_PhiT, v - f - Phi @ u_post)
+        return ControlOutput(self._torque(acc, w, rd), y, yd, e, ed, v, acc, cond)
+
+
+def _arm_targets_xy(
+    r: float, c_: float, phi: float, x0: float, x1: float, z0: float, z1: float, a0: float, a1: float,
+    pdx: float, pdy: float, vdx: float, vdy: float, adx: float, ady: float,
+) -> tuple[tuple[float, float], tuple[float, float], tuple[float, float]]:
+    """``y_d[2:4] = R^T (p_d - p0)`` and its first two time derivatives (``DESIGN.md`` section 2).
+
+    P0 moves at ``rate`` along the heading; ``a0, a1`` are the wheels' commanded accelerations.
+    """
+    c, s = math.cos(phi), math.sin(phi)
+    rate = 0.5 * r * (z0 + z1)
+    phid = c_ * (z0 - z1)
+    rated = 0.5 * r * (a0 + a1)
+    phidd = c_ * (a0 - a1)
+    gx, gy = pdx - x0, pdy - x1
+    gdx, gdy = vdx - rate * c, vdy - rate * s
+    gddx = adx - (rated * c - rate * phid * s)
+    gddy = ady - (rated * s + rate * phid * c)
+    # R^T applied to g, gdot, gddot; J (a, b) = (-b, a)
+    ux, uy = c * gx + s * gy, -s * gx + c * gy
+    udx, udy = c * gdx + s * gdy, -s * gdx + c * gdy
+    uddx, uddy = c * gddx + s * gddy, -s * gddx + c * gddy
+    yd_dot = (udx + phid * uy, udy - phid * ux)
+    yd_dd = (uddx + 2.0 * phid * udy + phidd * uy - phid * phid * ux,
+             uddy - 2.0 * phid * udx - phidd * ux - phid * phid * uy)
+    return (ux, uy), yd_dot, yd_dd
 
 
 def _solve2(a: float, b: float, c: float, d: float, r0: float, r1: float) -> tuple[float, float]:

@@ -1,6 +1,8 @@
-"""Disturbances ``w(t) = [Fv_x, Fv_y, Fr_x, Fr_y]`` [N], world-frame forces on P0 and on the end point.
+"""Disturbances ``w(t) = [Fv_x, Fv_y, Fr_x, Fr_y(, Fr_z)]`` [N], world-frame forces on P0 and on the end point.
 
-A disturbance is any object with ``__call__(t) -> w`` (length-4 array) and a
+The force on P0 is horizontal (2 components); the end-point force has 2 components for a
+planar arm (the paper's ``w``, 4 in all) and 3 for a spatial arm (5 in all).
+A disturbance is any object with ``__call__(t) -> w`` (length-4 or 5 array) and a
 ``breakpoints`` tuple: the times where ``w`` jumps, at which the simulator restarts its
 integrator exactly. The simulator keeps apart the *true* disturbance acting on the plant
 and the *measured* one fed to the controller (the paper assumes they are equal).
@@ -21,7 +23,8 @@ __all__ = ["Disturbance", "NoDisturbance", "Pulse", "Step", "Sinusoid", "Functio
 
 
 def _force(value: object) -> np.ndarray:
-    return as_vector("force [Fv_x, Fv_y, Fr_x, Fr_y] (N)", value, 4)
+    size = 5 if isinstance(value, (tuple, list, np.ndarray)) and np.size(value) == 5 else 4
+    return as_vector("force [Fv_x, Fv_y, Fr_x, Fr_y(, Fr_z)] (N)", value, size)
 
 
 class Disturbance:
@@ -42,10 +45,16 @@ class Disturbance:
 
 @dataclass(frozen=True)
 class NoDisturbance(Disturbance):
-    """``w = 0`` at all times."""
+    """``w = 0`` at all times.
+
+    Attributes:
+        size: Number of components (4 for a planar arm, 5 for a spatial one).
+    """
+
+    size: int = 4
 
     def __call__(self, t: float) -> np.ndarray:
-        return np.zeros(4)
+        return np.zeros(self.size)
 
 
 @dataclass(frozen=True)
@@ -74,7 +83,7 @@ class Pulse(Disturbance):
         return (float(self.start), float(self.stop))
 
     def __call__(self, t: float) -> np.ndarray:
-        return self._w.copy() if self.start < t < self.stop else np.zeros(4)
+        return self._w.copy() if self.start < t < self.stop else np.zeros(self._w.size)
 
 
 @dataclass(frozen=True)
@@ -101,7 +110,7 @@ class Step(Disturbance):
         return (float(self.start),)
 
     def __call__(self, t: float) -> np.ndarray:
-        return self._w.copy() if t > self.start else np.zeros(4)
+        return self._w.copy() if t > self.start else np.zeros(self._w.size)
 
 
 @dataclass(frozen=True)
@@ -112,19 +121,22 @@ class Sinusoid(Disturbance):
         amplitude: Per-component amplitude [N].
         frequency: [Hz].
         phase: [rad].
-        offset: Per-component constant [N].
+        offset: Per-component constant [N] (default zero).
     """
 
     amplitude: Sequence[float] = (20.0, 20.0, 10.0, 10.0)
     frequency: float = 1.0
     phase: float = 0.0
-    offset: Sequence[float] = (0.0, 0.0, 0.0, 0.0)
+    offset: Sequence[float] | None = None
     _a: np.ndarray = field(init=False, repr=False, compare=False)
     _o: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_a", _force(self.amplitude))
-        object.__setattr__(self, "_o", _force(self.offset))
+        offset = (0.0,) * self._a.size if self.offset is None else self.offset
+        object.__setattr__(self, "_o", _force(offset))
+        if self._o.size != self._a.size:
+            raise InputError(f"amplitude and offset must have the same size, got {self._a.size} and {self._o.size}")
         object.__setattr__(self, "amplitude", tuple(self._a))
         object.__setattr__(self, "offset", tuple(self._o))
         if not (math.isfinite(self.frequency) and math.isfinite(self.phase)):
@@ -137,15 +149,19 @@ class Sinusoid(Disturbance):
 class FunctionDisturbance(Disturbance):
     """A user disturbance ``f(t) -> w`` with its jump times declared in ``breakpoints``."""
 
-    def __init__(self, function: Callable[[float], object], breakpoints: Sequence[float] = (), name: str = "user"):
+    def __init__(self, function: Callable[[float], object], breakpoints: Sequence[float] = (), name: str = "user",
+                 size: int = 4):
         if not callable(function):
             raise InputError("FunctionDisturbance needs a callable f(t) -> w")
+        if size not in (4, 5):
+            raise InputError(f"a disturbance has 4 (planar arm) or 5 (spatial arm) components, got size={size}")
         self.function = function
+        self.size = int(size)
         self.breakpoints = tuple(sorted(float(b) for b in breakpoints))
         self.name = name
 
     def __call__(self, t: float) -> np.ndarray:
-        return as_vector(f"disturbance {self.name!r} at t={t}", self.function(t), 4)
+        return as_vector(f"disturbance {self.name!r} at t={t}", self.function(t), self.size)
 
     def __repr__(self) -> str:
         return f"FunctionDisturbance(name={self.name!r}, breakpoints={self.breakpoints})"
@@ -162,7 +178,7 @@ class Sum(Disturbance):
         return tuple(sorted({b for p in self.parts for b in p.breakpoints}))
 
     def __call__(self, t: float) -> np.ndarray:
-        total = np.zeros(4)
-        for p in self.parts:
+        total = self.parts[0](t).copy()
+        for p in self.parts[1:]:
             total += p(t)
         return total

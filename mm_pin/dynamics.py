@@ -11,8 +11,10 @@ on ``S^T`` removes the constraint forces ``A^T lambda`` (since ``A S = 0``):
     + \\underbrace{S^T B}_{Q}\\,\\tau
     + \\underbrace{S^T [J_{P0}^T \\; J_e^T]}_{D}\\, w
 
-with ``J_P0``, ``J_e`` the world-aligned planar (x, y) linear Jacobians of P0 and of the
-end point, and ``w = [F_v; F_r]`` both in the world frame. The paper's ``-S^T M_v Sdot eta``
+with ``J_P0`` the world-aligned (x, y) linear Jacobian of P0, ``J_e`` that of the end point
+((x, y) for a planar arm, (x, y, z) for a spatial one), and ``w = [F_v; F_r]`` both in the
+world frame. ``h`` includes gravity (Pinocchio's ``nonLinearEffects``); for the paper's
+planar robot gravity does no work along ``S`` and drops out. The paper's ``-S^T M_v Sdot eta``
 terms vanish here because ``S`` is constant in Pinocchio's body-frame coordinates.
 The end-point force enters the platform rows as well (exact physics); the paper's
 block-diagonal ``D`` drops that coupling (:func:`block_diagonal_disturbance`).
@@ -23,7 +25,6 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
-import pinocchio as pin
 from scipy.linalg.lapack import dposv as _dposv
 
 from .errors import MmPinError
@@ -42,18 +43,17 @@ __all__ = [
     "block_diagonal_disturbance",
 ]
 
-_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-
-
 class ReducedDynamics(NamedTuple):
     """The reduced model's terms at one state.
 
     Attributes:
-        P: Reduced mass matrix ``S^T M S`` (4 x 4), symmetric positive definite [kg m^2].
-        xi: ``-S^T h(q, S zeta)`` (4,): Coriolis, centrifugal and gravity terms [N m].
-        Q: Input matrix ``S^T B`` (4 x 4); the identity for the paper's robot.
-        D: Disturbance matrix (4 x 4) mapping ``w = [Fv_x, Fv_y, Fr_x, Fr_y]`` [N] to
-            generalised forces [N m].
+        P: Reduced mass matrix ``S^T M S`` (nzeta x nzeta), symmetric positive definite
+            [kg m^2] (mixed units for prismatic joints).
+        xi: ``-S^T h(q, S zeta)`` (nzeta,): Coriolis, centrifugal and gravity terms [N m].
+        Q: Input matrix ``S^T B`` (nzeta x nzeta); the identity when every joint's axis
+            has the sign of its coordinate.
+        D: Disturbance matrix (nzeta x k) mapping ``w = [Fv_x, Fv_y, Fr_x, Fr_y(, Fr_z)]``
+            [N] to generalised forces [N m].
     """
 
     P: np.ndarray
@@ -84,21 +84,7 @@ def reduced_dynamics(robot: MobileManipulator, q: np.ndarray, zeta: np.ndarray) 
     Refreshes ``robot.data`` at ``(q, S zeta)``. Arguments are not validated here; the
     :class:`~mm_pin.model.MobileManipulator` methods validate them.
     """
-    return project_dynamics(robot, _refresh_and_project(robot, q, zeta, with_reference=False))
-
-
-def _refresh_and_project(robot: MobileManipulator, q: np.ndarray, zeta: np.ndarray, with_reference: bool) -> np.ndarray:
-    """Refresh at ``(q, S zeta)``; return ``S^T [h, J_P0^T, J_e^T (, J_Pr^T)]`` (x, y rows)."""
-    model, data = robot.model, robot.data
-    robot.refresh(q, robot.S @ zeta)
-    rows = robot._rows
-    rows[0] = data.nle
-    rows[1:3] = pin.getFrameJacobian(model, data, robot.frame_p0, _LWA)[:2]
-    rows[3:5] = pin.getFrameJacobian(model, data, robot.frame_end, _LWA)[:2]
-    if not with_reference:
-        return robot._ST @ rows[:5].T
-    rows[5:7] = pin.getFrameJacobian(model, data, robot.frame_ref, _LWA)[:2]
-    return robot._ST @ rows.T
+    return project_dynamics(robot, robot.refresh_projected(q, zeta, with_reference=False))
 
 
 def project_dynamics(robot: MobileManipulator, G: np.ndarray) -> ReducedDynamics:
@@ -106,12 +92,13 @@ def project_dynamics(robot: MobileManipulator, G: np.ndarray) -> ReducedDynamics
 
     Args:
         robot: The refreshed robot.
-        G: ``S^T [h, J_P0^T, J_e^T, ...]`` (4 x 5 or wider): the nonlinear effects and the
-            world-aligned x, y rows of the frame Jacobians of P0 and of the end point,
-            projected on ``S`` in one product. ``xi = -G[:, 0]``, ``D = G[:, 1:5]``.
+        G: ``S^T [h, J_P0^T, J_e^T, ...]`` (nzeta x (3 + k) or wider) from
+            :meth:`MobileManipulator.refresh_projected`: the nonlinear effects and the
+            world-aligned rows of the frame Jacobians of P0 (x, y) and of the end point
+            (x, y, and z for a spatial arm), projected on ``S`` in one product.
+            ``xi = -G[:, 0]``, ``D = G[:, 1 : 1 + n_disturbance]``.
     """
-    P = (robot._K @ robot.data.M.ravel(order="K")).reshape(4, 4)
-    return ReducedDynamics(P, -G[:, 0], robot.Q, G[:, 1:5])
+    return ReducedDynamics(robot.reduced_mass(), -G[:, 0], robot.Q, G[:, 1 : 1 + robot.n_disturbance])
 
 
 def forward_dynamics(
@@ -123,7 +110,11 @@ def forward_dynamics(
 
 def block_diagonal_disturbance(D: np.ndarray) -> np.ndarray:
     """The paper's block-diagonal ``D``: the exact ``D`` without the end-point force's
-    action on the platform rows (and the platform force's on the arm rows, which is zero)."""
+    action on the platform rows (and the platform force's on the arm rows, which is zero).
+
+    The first two rows (wheels) keep the first two columns (the force on P0); the arm rows
+    keep the end-point force's columns.
+    """
     out = np.zeros_like(D)
     out[:2, :2] = D[:2, :2]
     out[2:, 2:] = D[2:, 2:]
@@ -137,5 +128,6 @@ def evaluate(robot: MobileManipulator, q: np.ndarray, zeta: np.ndarray) -> tuple
     quantity once (the frame Jacobian of the end point serves ``D`` and ``Phi``). Equal to
     ``(reduced_dynamics(robot, q, zeta), outputs(robot, q, zeta))``. Unchecked arguments.
     """
-    G = _refresh_and_project(robot, q, zeta, with_reference=True)
-    return project_dynamics(robot, G), output_terms(robot, q, zeta, G[:, 5:7].T, G[:, 3:5].T)
+    G = robot.refresh_projected(q, zeta, with_reference=True)
+    k = robot.n_end
+    return project_dynamics(robot, G), output_terms(robot, q, zeta, G[:, 3 + k : 5 + k].T, G[:, 3 : 3 + k].T)

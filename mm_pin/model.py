@@ -6,40 +6,64 @@
 :mod:`mm_pin.dynamics` and :mod:`mm_pin.outputs`; the methods here are thin, validating
 wrappers around them.
 
-Coordinates (fixed by the project's conventions):
+Any differential-drive platform carrying a serial arm of ``n >= 2`` joints (revolute or
+prismatic, a torso lift counts) is one of these; the seed paper's robot (``n = 2``, a
+planar arm) is the instance built by :meth:`MobileManipulator.paper`. Coordinates (the
+project's conventions, ``DESIGN.md`` sections 2 and 2b):
 
-* paper coordinates ``[x0, y0, phi, theta_r, theta_l, theta1, theta2]`` (P0's world
-  position [m], heading [rad], wheel angles [rad], arm joint angles [rad]);
-* reduced velocity ``zeta = [dtheta_r, dtheta_l, dtheta1, dtheta2]`` [rad/s];
+* coordinates ``[x0, y0, phi, theta_r, theta_l, q_1 ... q_n]`` (P0's world position [m],
+  heading [rad], wheel angles [rad], arm joints [rad or m]); the paper's robot names its
+  arm joints ``theta1, theta2``;
+* reduced velocity ``zeta = [dtheta_r, dtheta_l, dq_1 ... dq_n]``, length ``2 + n``;
 * Pinocchio's ``q`` (``nq``) and ``v = S zeta`` (``nv``) with a planar root joint.
+
+Geometry is derived from the description, not trusted: P0 is the midpoint of the wheel
+centres (on the floor, ``r`` below them), the wheel axes must be collinear along the
+platform's y axis, the right wheel is the one at ``-y``.
 """
 
 from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
 
 from .constraints import constraint_matrices
 from .errors import InputError, NameNotFound, UrdfError
-from .params import PaperParams
+from .params import SIMULATION_I_START, PaperParams
 from .urdf import FRAME_NAMES, JOINT_NAMES, build_urdf, check_inertials
 
 if TYPE_CHECKING:
     from .dynamics import ReducedDynamics
     from .outputs import Outputs
 
-__all__ = ["MobileManipulator", "COORDINATE_NAMES", "ZETA_NAMES", "INPUT_NAMES", "DISTURBANCE_NAMES"]
+__all__ = [
+    "MobileManipulator",
+    "RobotNames",
+    "COORDINATE_NAMES",
+    "ZETA_NAMES",
+    "INPUT_NAMES",
+    "DISTURBANCE_NAMES",
+    "as_vector",
+]
 
+#: The paper's robot: coordinate, velocity, input and disturbance names (fixed conventions).
 COORDINATE_NAMES = ("x0", "y0", "phi", "theta_r", "theta_l", "theta1", "theta2")
 ZETA_NAMES = ("dtheta_r", "dtheta_l", "dtheta1", "dtheta2")
 INPUT_NAMES = ("tau_r", "tau_l", "tau1", "tau2")
 DISTURBANCE_NAMES = ("w1", "w2", "w3", "w4")
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+#: Tolerance of the geometric checks on the wheels (direction cosines, relative lengths).
+GEOMETRY_TOLERANCE = 1e-6
+#: Largest distance [m] between a given P0 frame and the midpoint of the wheel centres.
+P0_TOLERANCE = 1e-6
 
 
 def as_vector(name: str, value: object, size: int) -> np.ndarray:
@@ -55,6 +79,50 @@ def as_vector(name: str, value: object, size: int) -> np.ndarray:
     return arr
 
 
+@dataclass(frozen=True)
+class RobotNames:
+    """Names of a robot's vectors, in order; result columns are built from them.
+
+    Attributes:
+        coordinates: ``x0, y0, phi, theta_r, theta_l`` and one per arm joint.
+        zeta: ``dtheta_r, dtheta_l`` and one per arm joint.
+        inputs: ``tau_r, tau_l`` and one per arm joint.
+        outputs: ``y1 ... ym``.
+        disturbance: ``w1 ... wk`` (``k = 4`` for a planar arm, 5 for a spatial one).
+    """
+
+    coordinates: tuple[str, ...]
+    zeta: tuple[str, ...]
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+    disturbance: tuple[str, ...]
+
+    @classmethod
+    def for_arm(cls, arm: Sequence[str], n_outputs: int, n_disturbance: int) -> RobotNames:
+        """Names for an arm whose joint coordinates are called ``arm``."""
+        return cls(
+            coordinates=("x0", "y0", "phi", "theta_r", "theta_l", *arm),
+            zeta=("dtheta_r", "dtheta_l", *(f"d{a}" for a in arm)),
+            inputs=("tau_r", "tau_l", *(f"tau_{a}" for a in arm)),
+            outputs=tuple(f"y{k + 1}" for k in range(n_outputs)),
+            disturbance=tuple(f"w{k + 1}" for k in range(n_disturbance)),
+        )
+
+    def as_dict(self) -> dict[str, list[str]]:
+        """The names as plain lists (for JSON metadata)."""
+        return {k: list(getattr(self, k)) for k in ("coordinates", "zeta", "inputs", "outputs", "disturbance")}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Sequence[str]]) -> RobotNames:
+        """The inverse of :meth:`as_dict`."""
+        return cls(**{k: tuple(str(x) for x in data[k])
+                      for k in ("coordinates", "zeta", "inputs", "outputs", "disturbance")})
+
+
+#: The paper's robot's names (its result files keep exactly these columns).
+PAPER_NAMES = RobotNames(COORDINATE_NAMES, ZETA_NAMES, INPUT_NAMES, ("y1", "y2", "y3", "y4"), DISTURBANCE_NAMES)
+
+
 def _joint_id(model: pin.Model, name: str) -> int:
     if not model.existJointName(name):
         raise NameNotFound("joint", name, [n for n in model.names[1:]])
@@ -67,120 +135,273 @@ def _frame_id(model: pin.Model, name: str) -> int:
     return int(model.getFrameId(name))
 
 
-class MobileManipulator:
-    """A differential-drive platform with a planar arm, in Pinocchio, with its constraints.
+def _joint_axis(model: pin.Model, jid: int, root: int) -> np.ndarray:
+    """Unit motion axis of 1-DoF joint ``jid`` in the platform (root body) frame, at ``q = neutral``.
 
-    Build one with :meth:`paper` (the seed paper's robot) or :meth:`from_urdf` (your
-    own description of the same kind). Attributes:
+    A revolute joint gives its angular velocity direction, a prismatic one its linear
+    velocity direction (both for a unit joint rate).
+    """
+    data = model.createData()
+    v = np.zeros(model.nv)
+    v[model.joints[jid].idx_v] = 1.0
+    pin.forwardKinematics(model, data, pin.neutral(model), v)
+    R = data.oMi[root].rotation.T @ data.oMi[jid].rotation
+    motion = data.v[jid]
+    axis = motion.angular if np.linalg.norm(motion.angular) > 0.5 else motion.linear
+    return R @ axis
+
+
+def _is_prismatic(model: pin.Model, jid: int) -> bool:
+    data = model.createData()
+    v = np.zeros(model.nv)
+    v[model.joints[jid].idx_v] = 1.0
+    pin.forwardKinematics(model, data, pin.neutral(model), v)
+    return bool(np.linalg.norm(data.v[jid].angular) < 0.5)
+
+
+class MobileManipulator:
+    """A differential-drive platform with a serial arm, in Pinocchio, with its constraints.
+
+    Build one with :meth:`paper` (the seed paper's robot), :meth:`from_urdf` (your own
+    description), :meth:`example` (a preset from example-robot-data, e.g. TIAGo) or
+    :meth:`paper_platform_with_arm` (an example-robot-data arm on the paper's platform).
 
     Attributes:
-        model: Pinocchio model (planar root joint ``root_joint``).
+        model: Pinocchio model (planar root joint ``root_joint``); joints that are neither
+            wheels nor arm joints are locked out of it.
         data: Pinocchio data, refreshed by :meth:`refresh`.
         r: Wheel radius [m].
         b: Half track [m].
         c: ``r / (2 b)``.
+        n_arm: Number of arm joints ``n``.
+        nzeta: ``2 + n``, the size of ``zeta`` and ``tau``.
+        planar: ``True`` if every arm joint turns about the platform's z axis (eq. 8: the
+            end point's output is 2-D); else the end point's output is 3-D.
+        n_outputs: Size of ``y``: 4 (planar arm) or 5.
+        n_disturbance: Size of ``w``: 2 + 2 (planar arm) or 2 + 3.
+        names: The :class:`RobotNames` of the vectors.
         A: Constraint matrix (3 x nv), ``A v = 0`` on admissible velocities.
         S: Null-space basis (nv x nzeta), ``v = S zeta``; constant, so ``Sdot = 0``.
         B: Actuation matrix (nv x nzeta): generalised force ``B tau``.
+        Q: ``S^T B`` (nzeta x nzeta), read-only.
+        signs: ``+1``/``-1`` per ``zeta`` entry: the Pinocchio joint velocity is ``sign * zeta``.
+        locked: ``{joint: value}`` of the joints locked out of the model.
         params: The :class:`PaperParams` the model was generated from, if any.
-        urdf_xml: The URDF text the model was built from.
+        urdf_xml: The URDF text the model was built from (``None`` for composed models).
+        urdf_path: The file it was read from, if any.
+        package_dirs: Folders where ``package://`` mesh paths are looked up.
+        preset: The preset's name for :meth:`example` / :meth:`paper_platform_with_arm` robots.
+        home: Coordinates of the robot's reference posture (default initial state).
     """
 
     def __init__(
         self,
         model: pin.Model,
         *,
-        urdf_xml: str,
         wheel_joints: Sequence[str],
         arm_joints: Sequence[str],
-        p0_frame: str,
-        reference_frame: str,
         end_frame: str,
         wheel_radius: float,
-        half_track: float,
-        params: PaperParams | None = None,
+        p0_frame: str | None = None,
+        reference_frame: str | None = None,
+        reference_point: Sequence[float] | None = None,
+        half_track: float | None = None,
+        urdf_xml: str | None = None,
         urdf_path: Path | None = None,
+        params: PaperParams | None = None,
+        package_dirs: Sequence[str | Path] = (),
+        locked: Mapping[str, float] | None = None,
+        visual_factory: Callable[[MobileManipulator], pin.GeometryModel] | None = None,
+        home: Sequence[float] | None = None,
+        preset: str | None = None,
+        names: RobotNames | None = None,
+        source: Mapping[str, Any] | None = None,
     ) -> None:
+        wheel_joints, arm_joints = tuple(wheel_joints), tuple(arm_joints)
         if len(wheel_joints) != 2:
             raise UrdfError(f"need exactly two wheel joints (right, left), got {list(wheel_joints)}")
-        if len(arm_joints) != 2:
-            raise UrdfError(f"the output map of eq. (8) needs a 2R arm: two arm joints, got {list(arm_joints)}")
+        if len(arm_joints) < 2:
+            raise UrdfError(f"need at least two arm joints, got {list(arm_joints)}")
+        if len(set(wheel_joints + arm_joints)) != len(wheel_joints + arm_joints):
+            raise UrdfError(f"a joint is named twice in wheel_joints={list(wheel_joints)}, "
+                            f"arm_joints={list(arm_joints)}")
         self.model = model
-        self.data = model.createData()
         self.urdf_xml = urdf_xml
         self.urdf_path = urdf_path
         self.params = params
-        self.r = float(wheel_radius)
-        self.b = float(half_track)
-        self.c = self.r / (2.0 * self.b)
-        self.wheel_joints = tuple(wheel_joints)
-        self.arm_joints = tuple(arm_joints)
+        self.package_dirs = tuple(str(p) for p in package_dirs)
+        self.locked = dict(locked or {})
+        self.preset = preset
+        self.source = dict(source or {})
+        self._visual_factory = visual_factory
+        self.wheel_joints = wheel_joints
+        self.arm_joints = arm_joints
+        self.n_arm = len(arm_joints)
+        self.nzeta = 2 + self.n_arm
 
         root = _joint_id(model, "root_joint")
         if model.joints[root].shortname() != "JointModelPlanar":
             raise UrdfError("the root joint must be pinocchio.JointModelPlanar()")
-        self._root_q = model.joints[root].idx_q
-        self._root_v = model.joints[root].idx_v
-        names = self.wheel_joints + self.arm_joints
-        jids = [_joint_id(model, n) for n in names]
+        self.root_joint = root
+        self.root_q = int(model.joints[root].idx_q)
+        self.root_v = int(model.joints[root].idx_v)
+        jids = [_joint_id(model, n) for n in wheel_joints + arm_joints]
         expected = {root, *jids}
         extra = [model.names[j] for j in range(1, model.njoints) if j not in expected]
         if extra:
-            raise UrdfError(
-                f"joints {extra} are neither the wheels nor the arm; lock them (make them fixed) first"
-            )
-        for name, jid in zip(self.wheel_joints, jids[:2], strict=True):
+            raise UrdfError(f"joints {extra} are neither the wheels nor the arm; lock them (locked={{name: value}})")
+        for name, jid in zip(wheel_joints + arm_joints, jids, strict=True):
+            if model.joints[jid].nv != 1:
+                raise UrdfError(f"joint {name!r} has {model.joints[jid].nv} degrees of freedom; "
+                                "wheels and arm joints must have one (revolute, continuous or prismatic)")
+        self.joint_ids = tuple(jids)
+
+        # ---- wheels: derived geometry -------------------------------------------------
+        for name, jid in zip(wheel_joints, jids[:2], strict=True):
             if model.parents[jid] != root:
-                raise UrdfError(f"wheel joint {name!r} must be attached to the platform (the root link)")
-        if model.parents[jids[2]] != root:
-            raise UrdfError(f"arm joint {self.arm_joints[0]!r} must be attached to the platform")
-        if model.parents[jids[3]] != jids[2]:
-            raise UrdfError(f"arm joint {self.arm_joints[1]!r} must follow {self.arm_joints[0]!r}")
+                raise UrdfError(f"wheel joint {name!r} must be attached to the platform (the root link) "
+                                f"through fixed joints only; its parent joint is {model.names[model.parents[jid]]!r}")
+            if _is_prismatic(model, jid):
+                raise UrdfError(f"wheel joint {name!r} is prismatic; a wheel must turn")
+        c_r = np.array(model.jointPlacements[jids[0]].translation)
+        c_l = np.array(model.jointPlacements[jids[1]].translation)
+        axle = c_l - c_r
+        width = float(np.linalg.norm(axle))
+        if width < 1e-9:
+            raise UrdfError(f"wheel joints {list(wheel_joints)} have the same centre {c_r.tolist()}")
+        a_r, a_l = _joint_axis(model, jids[0], root), _joint_axis(model, jids[1], root)
+        unit = axle / width
+        for name, axis in ((wheel_joints[0], a_r), (wheel_joints[1], a_l)):
+            if abs(abs(float(axis @ unit)) - 1.0) > GEOMETRY_TOLERANCE:
+                raise UrdfError(
+                    f"the wheel axes are not collinear: {name!r} turns about {np.round(axis, 6).tolist()} in the "
+                    f"platform frame, but the line through the wheel centres runs along {np.round(unit, 6).tolist()}"
+                )
+        if abs(abs(unit[1]) - 1.0) > GEOMETRY_TOLERANCE:
+            raise UrdfError(
+                f"the wheel axle must lie along the platform link's y axis (x forward, z up); the line through "
+                f"the wheel centres runs along {np.round(unit, 6).tolist()}"
+            )
+        if unit[1] < 0:
+            raise UrdfError(
+                f"wheel_joints must be (right, left): {wheel_joints[0]!r} is at y={c_r[1]:+.6g} m and "
+                f"{wheel_joints[1]!r} at y={c_l[1]:+.6g} m, so the right wheel (at -y) is {wheel_joints[1]!r}; "
+                "swap them"
+            )
+        self.r = float(wheel_radius)
+        if not (math.isfinite(self.r) and self.r > 0):
+            raise UrdfError(f"wheel_radius must be finite and > 0, got {wheel_radius}")
+        self.b = 0.5 * width
+        if half_track is not None and abs(float(half_track) - self.b) > P0_TOLERANCE:
+            raise UrdfError(f"half_track={half_track} m disagrees with the wheel joints, which are "
+                            f"{2 * self.b:.6g} m apart (half track {self.b:.6g} m)")
+        self.c = self.r / (2.0 * self.b)
+        mid = 0.5 * (c_r + c_l)
+        p0_point = np.array([mid[0], mid[1], mid[2] - self.r])
 
-        # Joint axes: wheels about the platform's +-y, arm joints about +-z.
-        signs = []
-        for name, jid, axis in zip(names, jids, (1, 1, 2, 2), strict=True):
-            s = self._joint_axis_sign(jid, axis)
-            if s == 0:
-                raise UrdfError(f"joint {name!r} must turn about the platform's {'xyz'[axis]} axis")
-            signs.append(s)
-        self.signs = np.array(signs, dtype=float)
-        self._nq_joint = [model.joints[j].nq for j in jids]
-        self._q_idx = [model.joints[j].idx_q for j in jids]
-        self._v_idx = [model.joints[j].idx_v for j in jids]
-
+        if p0_frame is not None and model.existFrame(p0_frame):
+            fid = model.getFrameId(p0_frame)
+            frame = model.frames[fid]
+            where = frame.placement.translation
+            if frame.parentJoint != root:
+                raise UrdfError(f"frame {p0_frame!r} must be fixed to the platform")
+            if np.linalg.norm(where[:2] - mid[:2]) > P0_TOLERANCE:
+                raise UrdfError(
+                    f"frame {p0_frame!r} is at (x, y) = ({where[0]:.6g}, {where[1]:.6g}) m in the platform frame, "
+                    f"but P0, the midpoint of the wheel centres, is at ({mid[0]:.6g}, {mid[1]:.6g}) m; "
+                    f"remove it or pass p0_frame=None to use the derived P0"
+                )
+            if not np.allclose(frame.placement.rotation, np.eye(3), atol=1e-9):
+                raise UrdfError(f"frame {p0_frame!r} must be aligned with the platform link")
+            self.frame_p0 = int(fid)
+        else:
+            name = "P0" if not model.existFrame("P0") else "mm_pin_P0"
+            self.frame_p0 = _add_platform_frame(model, name, p0_point)
+            p0_frame = name
         self.p0_frame = p0_frame
-        self.reference_frame = reference_frame
-        self.end_frame = end_frame
-        self.frame_p0 = _frame_id(model, p0_frame)
-        self.frame_ref = _frame_id(model, reference_frame)
+        p0 = model.frames[self.frame_p0].placement.translation
+        self.p0_offset = (float(p0[0]), float(p0[1]))
+        self.p0_height = float(p0[2])
+
+        # ---- arm ------------------------------------------------------------------------
         self.frame_end = _frame_id(model, end_frame)
-        if model.frames[self.frame_p0].parentJoint != root or model.frames[self.frame_ref].parentJoint != root:
-            raise UrdfError(f"frames {p0_frame!r} and {reference_frame!r} must be fixed to the platform")
-        if model.frames[self.frame_end].parentJoint != jids[3]:
-            raise UrdfError(f"frame {end_frame!r} must be fixed to the last arm link")
-        p0 = model.frames[self.frame_p0].placement
-        if not np.allclose(p0.rotation, np.eye(3), atol=1e-12):
-            raise UrdfError(f"frame {p0_frame!r} must be aligned with the platform link")
-        self.p0_offset = (float(p0.translation[0]), float(p0.translation[1]))
-        self.A, self.S = constraint_matrices(
-            model.nv, self._root_v, self._v_idx, self.signs, self.r, self.b, self.p0_offset
-        )
-        self._ST = np.ascontiguousarray(self.S.T)
-        self.B = np.zeros((model.nv, 4))
-        for k, (iv, s) in enumerate(zip(self._v_idx, self.signs, strict=True)):
+        self.end_frame = end_frame
+        end_joint = model.frames[self.frame_end].parentJoint
+        chain = [j for j in model.supports[end_joint] if j not in (0, root)]
+        if chain != list(jids[2:]):
+            raise UrdfError(
+                f"the arm joints {list(arm_joints)} must be the serial chain from the platform to {end_frame!r}, "
+                f"base first; that chain is {[model.names[j] for j in chain]}"
+            )
+        axes = [_joint_axis(model, j, root) for j in jids[2:]]
+        prismatic = [_is_prismatic(model, j) for j in jids[2:]]
+        self.planar = all(not p and abs(abs(a[2]) - 1.0) < GEOMETRY_TOLERANCE for a, p in zip(axes, prismatic,
+                                                                                               strict=True))
+        self.prismatic = tuple(prismatic)
+        wheel_signs = [1.0 if a[1] > 0 else -1.0 for a in (a_r, a_l)]
+        arm_signs = [float(np.sign(a[2])) if self.planar else 1.0 for a in axes]
+        self.signs = np.array(wheel_signs + arm_signs)
+        self.nq_joint = tuple(int(model.joints[j].nq) for j in jids)
+        self.idx_q = tuple(int(model.joints[j].idx_q) for j in jids)
+        self.idx_v = tuple(int(model.joints[j].idx_v) for j in jids)
+        self.n_end = 2 if self.planar else 3
+        self.n_outputs = 2 + self.n_end
+        self.n_disturbance = 2 + self.n_end
+        if self.n_arm < self.n_end:
+            raise UrdfError(
+                f"the end point of a spatial arm has {self.n_end} output rows (x, y, z in the platform frame), "
+                f"but the arm has only {self.n_arm} joints; add arm joints (e.g. a torso lift)"
+            )
+
+        # ---- reference point P_r ---------------------------------------------------------
+        if reference_point is not None:
+            lx, ly = as_vector("reference_point", reference_point, 2).tolist()
+            self.frame_ref = _add_platform_frame(
+                model, "P_r" if not model.existFrame("P_r") else "mm_pin_P_r",
+                np.array([p0[0] + lx, p0[1] + ly, p0[2]]),
+            )
+        elif reference_frame is not None and model.existFrame(reference_frame):
+            self.frame_ref = int(model.getFrameId(reference_frame))
+            if model.frames[self.frame_ref].parentJoint != root:
+                raise UrdfError(f"frame {reference_frame!r} must be fixed to the platform")
+        else:
+            raise UrdfError("give reference_point=(lx, ly), the reference point P_r in the platform frame [m]")
+        self.reference_frame = model.frames[self.frame_ref].name
+        pr = model.frames[self.frame_ref].placement.translation
+        self.reference_point = (float(pr[0] - p0[0]), float(pr[1] - p0[1]))
+        if abs(self.reference_point[0]) < 1e-6:
+            raise UrdfError(f"the reference point P_r = {self.reference_point} lies on the wheel axle (l_x = 0): "
+                            "the platform rows of Phi are then singular; put it ahead of the axle")
+        if names is not None:
+            self.names = names
+        else:
+            arm_names = ("theta1", "theta2") if self.planar and self.n_arm == 2 else arm_joints
+            self.names = RobotNames.for_arm(arm_names, self.n_outputs, self.n_disturbance)
+
+        # Data only now: frames were added above, and Data sizes its frame arrays at creation.
+        self.data = model.createData()
+
+        # ---- constraints and projections -------------------------------------------------
+        self.A, self.S = constraint_matrices(model.nv, self.root_v, list(self.idx_v), self.signs, self.r, self.b,
+                                             self.p0_offset)
+        self.S_T = np.ascontiguousarray(self.S.T)
+        self.B = np.zeros((model.nv, self.nzeta))
+        for k, (iv, s) in enumerate(zip(self.idx_v, self.signs, strict=True)):
             self.B[iv, k] = s
-        self._K = self._projector()
-        # Rows projected on S in one product: nonlinear effects, then the x, y rows of the
-        # world-aligned Jacobians of P0, the end point and P_r.
-        self._rows = np.zeros((7, model.nv))
-        self.Q = self._ST @ self.B
+        self.mass_projector = self._projector()
+        self.Q = self.S_T @ self.B
         self.Q.flags.writeable = False
-        # Data and velocity buffer for the arm's own motion, platform at rest.
-        self.data_arm = model.createData()
+        self.Q_is_identity = bool(np.array_equal(self.Q, np.eye(self.nzeta)))
+        # nonlinear effects, then the world-aligned rows of the Jacobians of P0 (x, y), the end
+        # point (x, y[, z]) and P_r (x, y), projected on S in one product
+        self._rows = np.zeros((5 + self.n_end, model.nv))
+        self._data_arm = model.createData()
         self._v_arm = np.zeros(model.nv)
         self._zero_v = np.zeros(model.nv)
         self._q = pin.neutral(model)
+        self.home = (np.zeros(5 + self.n_arm) if home is None
+                     else as_vector("home", home, 5 + self.n_arm)).copy()
+        self.home.flags.writeable = False
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -192,7 +413,7 @@ class MobileManipulator:
         """
         p = params if params is not None else PaperParams()
         xml = build_urdf(p)
-        model = cls._build_model(xml, "<generated>")
+        model = _build_model(xml, "<generated>")
         return cls(
             model,
             urdf_xml=xml,
@@ -202,8 +423,10 @@ class MobileManipulator:
             reference_frame=FRAME_NAMES[1],
             end_frame=FRAME_NAMES[2],
             wheel_radius=p.r,
-            half_track=p.b,
             params=p,
+            home=SIMULATION_I_START,
+            names=PAPER_NAMES,
+            source={"kind": "paper", "params": p.as_dict()},
         )
 
     @classmethod
@@ -214,97 +437,107 @@ class MobileManipulator:
         wheel_joints: Sequence[str] = JOINT_NAMES[:2],
         arm_joints: Sequence[str] = JOINT_NAMES[2:],
         end_frame: str = FRAME_NAMES[2],
+        reference_point: Sequence[float] | None = None,
+        locked: Mapping[str, float] | None = None,
+        package_dirs: Sequence[str | Path] | None = None,
         p0_frame: str | None = FRAME_NAMES[0],
         reference_frame: str | None = FRAME_NAMES[1],
         wheel_radius: float | None = None,
         half_track: float | None = None,
+        home: Mapping[str, float] | None = None,
+        xacro_args: Mapping[str, str] | None = None,
     ) -> MobileManipulator:
-        """A robot of the same kind from a URDF file, loaded with a planar root joint.
+        """Any differential-drive mobile manipulator from a URDF (or ``.xacro``) file.
 
         Args:
-            path: The URDF file. Its root link is the platform (x forward, z up).
-            wheel_joints: Names of the right and left wheel joints (in that order).
-            arm_joints: Names of the two arm joints, base first.
+            path: The URDF file, or a ``.xacro`` file (expanded with the ``xacro`` package).
+                Its root link is the platform (x forward, z up); it is loaded with a planar
+                root joint.
+            wheel_joints: Names of the right and left wheel joints (in that order; the right
+                wheel is the one at ``-y``).
+            arm_joints: The controlled joints, base first: the serial chain from the
+                platform to ``end_frame`` (at least two; revolute, continuous or prismatic).
             end_frame: The arm's end point (a link or frame on the last arm link).
-            p0_frame: The axle mid-point P0; if ``None`` or absent from the file, a frame
-                ``P0`` is added at the mid-point of the two wheel joints.
-            reference_frame: The reference point P_r; if ``None`` or absent, a frame
-                ``P_r`` is added at ``(sqrt(l1^2 + l2^2) + xb, yb)`` with ``l1, l2, xb, yb``
-                read from the arm's geometry.
-            wheel_radius: [m]; read from the right wheel's collision (or visual) cylinder
-                when not given.
-            half_track: [m]; half the distance between the wheel joints when not given.
+            reference_point: ``(lx, ly)``, the reference point P_r in the platform frame
+                relative to P0 [m]. Default: the ``P_r`` frame of the file if it has one; else
+                for a planar two-joint arm ``(sqrt(l1^2 + l2^2) + xb, yb)`` (the paper's
+                choice), and for any other arm the end point's (x, y) at the ``home`` posture.
+            locked: ``{joint: value}`` [rad or m] for joints that are neither wheels nor arm
+                joints; every other such joint is locked at its neutral position
+                (``pin.buildReducedModel``).
+            package_dirs: Folders where ``package://`` paths are resolved (default: the
+                file's folder and example-robot-data's share folder, when installed).
+            p0_frame: A frame at P0 to check and use; if absent, ``P0`` is added at the
+                midpoint of the wheel centres, on the floor.
+            reference_frame: The reference point's frame when ``reference_point`` is not given.
+            wheel_radius: [m]; read from the right wheel's cylinder or sphere collision (or
+                visual) geometry when not given.
+            half_track: [m]; checked against the wheel joints when given.
+            home: ``{coordinate or joint name: value}`` of the reference posture (default
+                initial state of the arm, and where the default P_r is taken).
+            xacro_args: Arguments for a ``.xacro`` file.
 
         Raises:
-            UrdfError: the file is missing, unreadable, or not of the expected kind.
+            UrdfError: the file is missing, unreadable, or not of the expected kind
+                (swapped wheels, non-collinear axle, P0 frame off the axle, ...).
             InertiaError: a link's mass or inertia is not physical.
             NameNotFound: a joint or frame name does not exist (the message lists those that do).
         """
+        from .urdf import load_description
+
         path = Path(path)
-        try:
-            xml = path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise UrdfError(f"cannot read URDF {path}: {exc.strerror}") from exc
-        model = cls._build_model(xml, str(path))
-        for name in (*wheel_joints, *arm_joints):
-            _joint_id(model, name)
-        wr, wl = (_joint_id(model, n) for n in wheel_joints)
-        yr = model.jointPlacements[wr].translation
-        yl = model.jointPlacements[wl].translation
-        if half_track is None:
-            half_track = 0.5 * float(np.linalg.norm((yl - yr)[:2]))
+        xml = load_description(path, mappings=dict(xacro_args) if xacro_args else None)
+        dirs = [str(p) for p in package_dirs] if package_dirs is not None else _default_package_dirs(path)
+        full = _build_model(xml, str(path))
+        _check_joint_names(full, xml, wheel_joints, arm_joints)
+        model, locked_values, lock_ids, q_lock = _lock_joints(full, wheel_joints, arm_joints, locked)
         if wheel_radius is None:
-            wheel_radius = _wheel_radius_from_xml(xml, model, wr, wheel_joints[0])
-        for label, value in (("wheel_radius", wheel_radius), ("half_track", half_track)):
-            if not (math.isfinite(value) and value > 0):
-                raise UrdfError(f"{label} must be finite and > 0, got {value}")
-        _frame_id(model, end_frame)
-        if p0_frame is None or not model.existFrame(p0_frame):
-            mid = 0.5 * (yr + yl)
-            p0_frame = _add_platform_frame(model, "P0", np.array([mid[0], mid[1], 0.0]))
-        if reference_frame is None or not model.existFrame(reference_frame):
-            j1, j2 = (_joint_id(model, n) for n in arm_joints)
-            base = model.jointPlacements[j1].translation
-            l1 = float(np.linalg.norm(model.jointPlacements[j2].translation[:2]))
-            l2 = float(np.linalg.norm(model.frames[_frame_id(model, end_frame)].placement.translation[:2]))
-            ref = np.array([math.hypot(l1, l2) + base[0], base[1], base[2]])
-            reference_frame = _add_platform_frame(model, "P_r", ref)
-        return cls(
+            wheel_radius = _wheel_radius_from_xml(xml, wheel_joints[0])
+        robot = cls(
             model,
-            urdf_xml=xml,
             wheel_joints=wheel_joints,
             arm_joints=arm_joints,
-            p0_frame=p0_frame,
-            reference_frame=reference_frame,
             end_frame=end_frame,
             wheel_radius=float(wheel_radius),
-            half_track=float(half_track),
+            p0_frame=p0_frame,
+            reference_frame=reference_frame if reference_point is None else None,
+            reference_point=reference_point if reference_point is not None else
+            _probe_reference_point(model, wheel_joints, arm_joints, end_frame, float(wheel_radius), p0_frame,
+                                   reference_frame, home),
+            half_track=half_track,
+            urdf_xml=xml,
             urdf_path=path,
+            package_dirs=dirs,
+            locked=locked_values,
+            visual_factory=_urdf_visuals(xml, full, lock_ids, q_lock, dirs),
+            source={"kind": "urdf", "path": str(path.resolve()), "wheel_joints": list(wheel_joints),
+                    "arm_joints": list(arm_joints), "end_frame": end_frame, "locked": locked_values,
+                    "reference_point": list(reference_point) if reference_point is not None else None,
+                    "package_dirs": dirs},
         )
+        if home:
+            robot.home = robot.coordinates_from_names(home)
+            robot.home.flags.writeable = False
+        return robot
 
-    @staticmethod
-    def _build_model(xml: str, origin: str) -> pin.Model:
-        check_inertials(xml)
-        try:
-            return pin.buildModelFromXML(xml, pin.JointModelPlanar(), "root_joint")
-        except (RuntimeError, ValueError) as exc:
-            raise UrdfError(f"Pinocchio cannot load the URDF {origin}: {exc}") from exc
+    @classmethod
+    def example(cls, name: str = "tiago") -> MobileManipulator:
+        """A preset robot from example-robot-data (``mm-pin robots`` lists them).
 
-    def _joint_axis_sign(self, jid: int, axis: int) -> int:
-        """``+1``/``-1`` if joint ``jid`` turns about the platform's +-``axis``, else 0."""
-        m, d = self.model, self.model.createData()
-        q = pin.neutral(m)
-        v = np.zeros(m.nv)
-        v[m.joints[jid].idx_v] = 1.0
-        pin.forwardKinematics(m, d, q, v)
-        # Angular velocity of the joint's body, in the platform (root) frame.
-        omega = d.oMi[1].rotation.T @ (d.oMi[jid].rotation @ d.v[jid].angular)
-        unit = np.zeros(3)
-        unit[axis] = 1.0
-        dot = float(omega @ unit)
-        if np.linalg.norm(omega - dot * unit) > 1e-9 or abs(abs(dot) - 1.0) > 1e-9:
-            return 0
-        return 1 if dot > 0 else -1
+        ``"tiago"``: TIAGo without hand: wheels, torso lift and 7 arm joints, head locked,
+        end frame ``arm_tool_link``.
+        """
+        from .robots import example
+
+        return example(name)
+
+    @classmethod
+    def paper_platform_with_arm(cls, arm: str = "panda", params: PaperParams | None = None) -> MobileManipulator:
+        """A fixed-base arm from example-robot-data (``"panda"``, ``"ur5"``, ``"kinova"``)
+        mounted on the paper's platform at ``(xb, yb)`` on its deck (``pin.appendModel``)."""
+        from .robots import paper_platform_with_arm
+
+        return paper_platform_with_arm(arm, params)
 
     # ------------------------------------------------------------------ coordinates
     @property
@@ -317,35 +550,66 @@ class MobileManipulator:
         """Pinocchio's velocity dimension."""
         return int(self.model.nv)
 
-    def configuration(
-        self,
-        x0: float = 0.0,
-        y0: float = 0.0,
-        phi: float = 0.0,
-        theta_r: float = 0.0,
-        theta_l: float = 0.0,
-        theta1: float = 0.0,
-        theta2: float = 0.0,
-    ) -> np.ndarray:
-        """Pinocchio's ``q`` from the paper's coordinates (P0 at ``(x0, y0)`` [m], angles [rad])."""
-        coords = as_vector("configuration", [x0, y0, phi, theta_r, theta_l, theta1, theta2], 7)
-        return self.configuration_from_coordinates(coords)
+    @property
+    def n_coordinates(self) -> int:
+        """``5 + n``: the size of the coordinates ``[x0, y0, phi, theta_r, theta_l, q_1 ... q_n]``."""
+        return 5 + self.n_arm
+
+    @property
+    def n_state(self) -> int:
+        """Size of the simulation state ``[coordinates, zeta]``."""
+        return self.n_coordinates + self.nzeta
+
+    def configuration(self, *values: float, **named: float) -> np.ndarray:
+        """Pinocchio's ``q`` from coordinates given in order and/or by name; the rest are zero.
+
+        For the paper's robot: ``configuration(x0, y0, phi, theta_r, theta_l, theta1, theta2)``
+        (P0 at ``(x0, y0)`` [m], angles [rad]). Names are those of ``names.coordinates``.
+        """
+        if len(values) > self.n_coordinates:
+            raise InputError(f"configuration takes at most {self.n_coordinates} coordinates "
+                             f"{list(self.names.coordinates)}, got {len(values)}")
+        coords = np.zeros(self.n_coordinates)
+        coords[: len(values)] = as_vector("configuration", values, len(values)) if values else []
+        if named:
+            idx = self._coordinate_index(named)
+            for key, value in named.items():
+                if idx[key] < len(values):
+                    raise InputError(f"coordinate {key!r} given twice (by position and by name)")
+                coords[idx[key]] = value
+        return self.configuration_from_coordinates(as_vector("configuration", coords, self.n_coordinates))
+
+    def _coordinate_index(self, named: Mapping[str, float]) -> dict[str, int]:
+        lookup = {n: k for k, n in enumerate(self.names.coordinates)}
+        lookup.update({n: 5 + k for k, n in enumerate(self.arm_joints)})
+        unknown = [k for k in named if k not in lookup]
+        if unknown:
+            raise NameNotFound("coordinate", unknown[0], list(self.names.coordinates))
+        return {k: lookup[k] for k in named}
+
+    def coordinates_from_names(self, named: Mapping[str, float],
+                               base: Sequence[float] | np.ndarray | None = None) -> np.ndarray:
+        """Coordinates with the named entries set (coordinate or arm-joint names), the rest from ``base``."""
+        coords = np.array(self.home if base is None else base, dtype=float)
+        for key, k in self._coordinate_index(named).items():
+            coords[k] = float(named[key])
+        return as_vector("coordinates", coords, self.n_coordinates)
 
     def configuration_from_coordinates(self, coords: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """Pinocchio's ``q`` from ``[x0, y0, phi, theta_r, theta_l, theta1, theta2]`` (unchecked)."""
+        """Pinocchio's ``q`` from ``[x0, y0, phi, theta_r, theta_l, q_1 ... q_n]`` (unchecked)."""
         q = self._q.copy() if out is None else out
         x0, y0, phi = coords[0], coords[1], coords[2]
         cphi, sphi = math.cos(phi), math.sin(phi)
         ax, ay = self.p0_offset
-        i = self._root_q
+        i = self.root_q
         q[i] = x0 - (cphi * ax - sphi * ay)
         q[i + 1] = y0 - (sphi * ax + cphi * ay)
         q[i + 2] = cphi
         q[i + 3] = sphi
-        for k in range(4):
+        for k in range(self.nzeta):
             angle = self.signs[k] * coords[3 + k]
-            j = self._q_idx[k]
-            if self._nq_joint[k] == 2:
+            j = self.idx_q[k]
+            if self.nq_joint[k] == 2:
                 q[j] = math.cos(angle)
                 q[j + 1] = math.sin(angle)
             else:
@@ -353,42 +617,42 @@ class MobileManipulator:
         return q
 
     def coordinates(self, q: np.ndarray) -> np.ndarray:
-        """The paper's coordinates from Pinocchio's ``q`` (angles wrapped to (-pi, pi])."""
+        """The coordinates from Pinocchio's ``q`` (angles of 2-coordinate joints wrapped to (-pi, pi])."""
         q = as_vector("q", q, self.nq)
-        i = self._root_q
+        i = self.root_q
         phi = math.atan2(q[i + 3], q[i + 2])
         cphi, sphi = math.cos(phi), math.sin(phi)
         ax, ay = self.p0_offset
-        out = np.empty(7)
+        out = np.empty(self.n_coordinates)
         out[0] = q[i] + cphi * ax - sphi * ay
         out[1] = q[i + 1] + sphi * ax + cphi * ay
         out[2] = phi
-        for k in range(4):
-            j = self._q_idx[k]
-            angle = math.atan2(q[j + 1], q[j]) if self._nq_joint[k] == 2 else q[j]
+        for k in range(self.nzeta):
+            j = self.idx_q[k]
+            angle = math.atan2(q[j + 1], q[j]) if self.nq_joint[k] == 2 else q[j]
             out[3 + k] = self.signs[k] * angle
         return out
 
     def platform_pose(self, q: np.ndarray) -> tuple[float, float, float, float]:
         """``(cos phi, sin phi, x0, y0)`` read from Pinocchio's ``q`` (unchecked)."""
-        i = self._root_q
+        i = self.root_q
         x, y, cphi, sphi = q[i : i + 4].tolist()
         ax, ay = self.p0_offset
         return cphi, sphi, x + cphi * ax - sphi * ay, y + sphi * ax + cphi * ay
 
     def lift(self, zeta: np.ndarray) -> np.ndarray:
-        """Pinocchio's velocity ``v = S zeta`` (eq. 5) from ``zeta`` [rad/s]."""
-        return self.S @ as_vector("zeta", zeta, 4)
+        """Pinocchio's velocity ``v = S zeta`` (eq. 5) from ``zeta``."""
+        return self.S @ as_vector("zeta", zeta, self.nzeta)
 
     def coordinate_rates(self, coords: np.ndarray, zeta: np.ndarray) -> np.ndarray:
-        """Time derivative of the paper's coordinates under the constraints (unchecked).
+        """Time derivative of the coordinates under the constraints (unchecked).
 
         ``dx0/dt = (r/2)(dtheta_r + dtheta_l) cos(phi)``, ``dy0/dt = ... sin(phi)``,
-        ``dphi/dt = c (dtheta_r - dtheta_l)``, and the joint angles' rates are ``zeta``.
+        ``dphi/dt = c (dtheta_r - dtheta_l)``, and the joint coordinates' rates are ``zeta``.
         """
         phi = coords[2]
         forward = 0.5 * self.r * (zeta[0] + zeta[1])
-        out = np.empty(7)
+        out = np.empty(self.n_coordinates)
         out[0] = forward * math.cos(phi)
         out[1] = forward * math.sin(phi)
         out[2] = self.c * (zeta[0] - zeta[1])
@@ -399,122 +663,302 @@ class MobileManipulator:
     def refresh(self, q: np.ndarray, v: np.ndarray) -> None:
         """Refresh ``data`` at ``(q, v)``: one call of ``pinocchio.computeAllTerms``.
 
-        It runs CRBA (``data.M``), the nonlinear effects (``data.nle``), the joint
-        Jacobians (``data.J``) and forward kinematics with zero joint acceleration
+        It runs CRBA (``data.M``), the nonlinear effects with gravity (``data.nle``), the
+        joint Jacobians (``data.J``) and forward kinematics with zero joint acceleration
         (``data.oMi``, ``data.v``, ``data.a``), which is all that the reduced dynamics and
-        the outputs read. Frame placements are updated by the frame functions that read
-        them. Only the upper triangle of ``data.M`` is trusted (see ``_project_mass``).
+        the outputs read. Only the upper triangle of ``data.M`` is trusted.
         """
         pin.computeAllTerms(self.model, self.data, q, v)
 
+    def refresh_projected(self, q: np.ndarray, zeta: np.ndarray, with_reference: bool = True) -> np.ndarray:
+        """Refresh at ``(q, S zeta)``; return ``S^T [h, J_P0^T, J_e^T (, J_Pr^T)]`` in one product.
+
+        Columns: ``0`` the nonlinear effects ``S^T h``; ``1:3`` P0's world (x, y) rows;
+        ``3:3+k`` the end point's (x, y[, z]); then P_r's (x, y) if ``with_reference``.
+        """
+        model, data = self.model, self.data
+        self.refresh(q, self.S @ zeta)
+        rows, k = self._rows, self.n_end
+        rows[0] = data.nle
+        rows[1:3] = pin.getFrameJacobian(model, data, self.frame_p0, _LWA)[:2]
+        rows[3 : 3 + k] = pin.getFrameJacobian(model, data, self.frame_end, _LWA)[:k]
+        if not with_reference:
+            return self.S_T @ rows[: 3 + k].T
+        rows[3 + k : 5 + k] = pin.getFrameJacobian(model, data, self.frame_ref, _LWA)[:2]
+        return self.S_T @ rows.T
+
+    def reduced_mass(self) -> np.ndarray:
+        """``P = S^T M S`` from ``data.M`` as :meth:`refresh` left it (upper triangle only)."""
+        n = self.nzeta
+        return (self.mass_projector @ self.data.M.ravel(order="K")).reshape(n, n)
+
+    def arm_relative_acceleration(self, q: np.ndarray, zeta: np.ndarray) -> np.ndarray:
+        """World-aligned classical acceleration [m/s^2] of the end point under the arm's own
+        motion (platform at rest, zero joint accelerations): its drift relative to the platform."""
+        v_arm = self._v_arm
+        for k in range(2, self.nzeta):
+            v_arm[self.idx_v[k]] = self.signs[k] * zeta[k]
+        pin.forwardKinematics(self.model, self._data_arm, q, v_arm, self._zero_v)
+        return pin.getFrameClassicalAcceleration(self.model, self._data_arm, self.frame_end, _LWA).linear
+
+    def potential_energy(self, q: np.ndarray) -> float:
+        """Gravity's potential energy at ``q`` [J] (Pinocchio's ``computePotentialEnergy``)."""
+        return float(pin.computePotentialEnergy(self.model, self._data_arm, q))
+
     def _projector(self) -> np.ndarray:
-        """``K`` (16 x nv^2) with ``vec(S^T M S) = K @ M.ravel(order="K")`` reading only the
+        """``K`` (nzeta^2 x nv^2) with ``vec(S^T M S) = K @ M.ravel(order="K")`` reading only the
         upper triangle of ``M``: CRBA's lower triangle is not relied upon."""
-        nv = self.model.nv
+        nv, nz = self.model.nv, self.nzeta
         probe = self.model.createData()
         pin.crba(self.model, probe, pin.neutral(self.model))
         fortran = bool(probe.M.flags["F_CONTIGUOUS"]) and not bool(probe.M.flags["C_CONTIGUOUS"])
-        K = np.zeros((16, nv * nv))
+        K = np.zeros((nz * nz, nv * nv))
         for i in range(nv):
             for j in range(i, nv):
                 flat = i + j * nv if fortran else i * nv + j
-                # M_ij = M_ji = U_ij: both (i, j) and (j, i) terms of S^T M S come from U_ij
                 term = np.outer(self.S[i], self.S[j])
                 if i != j:
                     term = term + np.outer(self.S[j], self.S[i])
                 K[:, flat] = term.reshape(-1)
         return K
 
+    def visual_model(self) -> pin.GeometryModel:
+        """The robot's visual geometry (meshes resolved through ``package_dirs``), on this model.
+
+        Raises:
+            UrdfError: a mesh file cannot be found or read (the message names it and the
+                folders searched).
+        """
+        if self._visual_factory is None:
+            if self.urdf_xml is None:
+                raise UrdfError("this robot has no visual description")
+            self._visual_factory = _urdf_visuals(self.urdf_xml, self.model, [], pin.neutral(self.model),
+                                                 list(self.package_dirs))
+        return self._visual_factory(self)
+
     # ------------------------------------------------------------------ dynamics
     def reduced_dynamics(self, q: np.ndarray, zeta: np.ndarray) -> ReducedDynamics:
         """``P, xi, Q, D`` of ``P zeta_dot = xi + Q tau + D w`` (section II.B) at ``(q, zeta)``."""
         from .dynamics import reduced_dynamics
 
-        return reduced_dynamics(self, as_vector("q", q, self.nq), as_vector("zeta", zeta, 4))
+        return reduced_dynamics(self, as_vector("q", q, self.nq), as_vector("zeta", zeta, self.nzeta))
 
     def forward_dynamics(self, q: np.ndarray, zeta: np.ndarray, tau: np.ndarray, w: np.ndarray) -> np.ndarray:
-        """``zeta_dot = P^-1 (xi + Q tau + D w)`` at ``(q, zeta)`` [rad/s^2]."""
+        """``zeta_dot = P^-1 (xi + Q tau + D w)`` at ``(q, zeta)``."""
         from .dynamics import forward_dynamics
 
         return forward_dynamics(
             self,
             as_vector("q", q, self.nq),
-            as_vector("zeta", zeta, 4),
-            as_vector("tau", tau, 4),
-            as_vector("w", w, 4),
+            as_vector("zeta", zeta, self.nzeta),
+            as_vector("tau", tau, self.nzeta),
+            as_vector("w", w, self.n_disturbance),
         )
 
     def evaluate(self, q: np.ndarray, zeta: np.ndarray) -> tuple[ReducedDynamics, Outputs]:
         """Both :meth:`reduced_dynamics` and :meth:`outputs` from one refresh of ``data``."""
         from .dynamics import evaluate
 
-        return evaluate(self, as_vector("q", q, self.nq), as_vector("zeta", zeta, 4))
+        return evaluate(self, as_vector("q", q, self.nq), as_vector("zeta", zeta, self.nzeta))
 
     def outputs(self, q: np.ndarray, zeta: np.ndarray) -> Outputs:
-        """``y`` (eq. 8), ``Phi`` with ``ydot = Phi zeta``, and the drift ``Phidot zeta``."""
+        """``y`` (eq. 8 and section 2b), ``Phi`` with ``ydot = Phi zeta``, and the drift ``Phidot zeta``."""
         from .outputs import outputs
 
-        return outputs(self, as_vector("q", q, self.nq), as_vector("zeta", zeta, 4))
+        return outputs(self, as_vector("q", q, self.nq), as_vector("zeta", zeta, self.nzeta))
 
     # ------------------------------------------------------------------ reports
     def total_mass(self) -> float:
         """Sum of the link masses [kg]."""
         return float(sum(inertia.mass for inertia in self.model.inertias))
 
-    def summary(self, coords: Sequence[float] | None = None) -> str:
-        """A readable description: parameters, dimensions, names, mass, ``P`` at ``coords``."""
-        from .scenario import SIMULATION_I
+    def describe(self) -> dict[str, Any]:
+        """How to rebuild this robot (stored in result metadata): its kind and arguments."""
+        return dict(self.source)
 
-        c = np.asarray(coords if coords is not None else SIMULATION_I.initial_coordinates, dtype=float)
-        q = self.configuration_from_coordinates(c)
-        rd = self.reduced_dynamics(q, np.zeros(4))
-        lines = ["mm_pin mobile manipulator", ""]
+    def summary(self, coords: Sequence[float] | None = None) -> str:
+        """A readable description: parameters, dimensions, names, locked joints, mass, ``P`` at ``coords``."""
+        c = np.asarray(coords if coords is not None else self.home, dtype=float)
+        q = self.configuration_from_coordinates(as_vector("coords", c, self.n_coordinates))
+        rd = self.reduced_dynamics(q, np.zeros(self.nzeta))
+        lines = ["mm_pin mobile manipulator" + (f" (preset {self.preset!r})" if self.preset else ""), ""]
         if self.params is not None:
             lines.append("Parameters (Table I and arm base):")
             lines += [f"  {k:>3} = {v:g}" for k, v in self.params.as_dict().items()]
-        else:
+        if self.urdf_path is not None:
             lines.append(f"URDF: {self.urdf_path}")
         lines += [
             f"  wheel radius r = {self.r:g} m, half track b = {self.b:g} m, c = r/(2b) = {self.c:.6g}",
             "",
-            f"Pinocchio: nq = {self.nq}, nv = {self.nv}",
-            "Joints: " + ", ".join(f"{n} ({self.model.joints[i].shortname()})"
-                                   for i, n in enumerate(self.model.names) if i > 0),
-            f"Frames: P0 = {self.p0_frame!r}, P_r = {self.reference_frame!r}, end point = {self.end_frame!r}",
-            "All frames: " + ", ".join(f.name for f in self.model.frames),
+            f"Pinocchio: nq = {self.nq}, nv = {self.nv}; zeta has {self.nzeta} entries, y has {self.n_outputs}, "
+            f"w has {self.n_disturbance}",
+            "Wheels (right, left): " + ", ".join(self.wheel_joints),
+            "Arm joints: " + ", ".join(f"{n} ({'prismatic' if p else 'revolute'})"
+                                       for n, p in zip(self.arm_joints, self.prismatic, strict=True)),
+            f"Arm: {'planar (every joint about the platform z axis): eq. (8)' if self.planar else 'spatial'}; "
+            f"end point output rows: {self.n_end}",
+            "Locked joints: " + (", ".join(f"{k} = {v:g}" for k, v in self.locked.items()) or "none"),
+            f"Frames: P0 = {self.p0_frame!r}, P_r = {self.reference_frame!r} at (lx, ly) = "
+            f"({self.reference_point[0]:.6g}, {self.reference_point[1]:.6g}) m, end point = {self.end_frame!r}",
             f"Total mass: {self.total_mass():.6g} kg",
             "",
-            "Initial state (x0, y0, phi, theta_r, theta_l, theta1, theta2) = "
-            + "(" + ", ".join(f"{x:.6g}" for x in c) + ")",
-            "P = S^T M S at that state (rows/cols: theta_r, theta_l, theta1, theta2):",
+            f"State ({', '.join(self.names.coordinates)}) = (" + ", ".join(f"{x:.6g}" for x in c) + ")",
+            f"P = S^T M S at that state (rows/cols: {', '.join(self.names.coordinates[3:])}):",
         ]
         lines += ["  " + " ".join(f"{x:10.5f}" for x in row) for row in rd.P]
         return "\n".join(lines)
 
 
-def _add_platform_frame(model: pin.Model, name: str, translation: np.ndarray) -> str:
-    frame = pin.Frame(name, 1, 0, pin.SE3(np.eye(3), translation), pin.FrameType.OP_FRAME)
-    model.addFrame(frame)
-    return name
+# ---------------------------------------------------------------------------- helpers
+def _build_model(xml: str, origin: str) -> pin.Model:
+    check_inertials(xml)
+    try:
+        return pin.buildModelFromXML(xml, pin.JointModelPlanar(), "root_joint")
+    except (RuntimeError, ValueError) as exc:
+        raise UrdfError(f"Pinocchio cannot load the URDF {origin}: {exc}") from exc
 
 
-def _wheel_radius_from_xml(xml: str, model: pin.Model, jid: int, joint_name: str) -> float:
+def _add_platform_frame(model: pin.Model, name: str, translation: np.ndarray) -> int:
+    root = model.getJointId("root_joint")
+    frame = pin.Frame(name, root, 0, pin.SE3(np.eye(3), np.asarray(translation, dtype=float)),
+                      pin.FrameType.OP_FRAME)
+    return int(model.addFrame(frame))
+
+
+def _default_package_dirs(path: Path) -> list[str]:
+    dirs = [str(path.resolve().parent)]
+    try:
+        from .robots import example_robot_data_dirs
+
+        dirs += example_robot_data_dirs()
+    except Exception:  # example-robot-data is optional for a user's own URDF
+        pass
+    return dirs
+
+
+def _urdf_joint_types(xml: str) -> dict[str, str]:
     root = ET.fromstring(xml)
+    return {j.get("name", ""): j.get("type", "") for j in root.iter("joint")}
+
+
+def _check_joint_names(model: pin.Model, xml: str, wheel_joints: Sequence[str], arm_joints: Sequence[str]) -> None:
+    types = _urdf_joint_types(xml)
+    for name in (*wheel_joints, *arm_joints):
+        if not model.existJointName(name):
+            if types.get(name) == "fixed":
+                raise UrdfError(f"joint {name!r} exists but is fixed in the URDF; a wheel or arm joint must move")
+            raise NameNotFound("joint", name, [n for n in model.names[1:]])
+
+
+def _lock_joints(
+    full: pin.Model, wheel_joints: Sequence[str], arm_joints: Sequence[str], locked: Mapping[str, float] | None
+) -> tuple[pin.Model, dict[str, float], list[int], np.ndarray]:
+    """Lock every joint that is neither a wheel nor an arm joint (``pin.buildReducedModel``)."""
+    locked = dict(locked or {})
+    keep = {"root_joint", *wheel_joints, *arm_joints}
+    for name in locked:
+        if name in keep:
+            raise UrdfError(f"joint {name!r} cannot be locked: it is a wheel or an arm joint")
+        if not full.existJointName(name):
+            raise NameNotFound("joint", name, [n for n in full.names[1:]])
+    q_ref = pin.neutral(full)
+    values: dict[str, float] = {}
+    lock_ids: list[int] = []
+    for jid in range(1, full.njoints):
+        name = full.names[jid]
+        if name in keep:
+            continue
+        joint = full.joints[jid]
+        value = float(locked.get(name, 0.0))
+        if not math.isfinite(value):
+            raise InputError(f"locked value of {name!r} must be finite, got {value}")
+        if joint.nq == 1:
+            q_ref[joint.idx_q] = value
+        elif joint.nq == 2 and joint.nv == 1:
+            q_ref[joint.idx_q] = math.cos(value)
+            q_ref[joint.idx_q + 1] = math.sin(value)
+        elif name in locked:
+            raise UrdfError(f"joint {name!r} has {joint.nq} coordinates; only 1-DoF joints can be locked at a value")
+        values[name] = value
+        lock_ids.append(jid)
+    if not lock_ids:
+        return full, values, lock_ids, q_ref
+    return pin.buildReducedModel(full, lock_ids, q_ref), values, lock_ids, q_ref
+
+
+def _urdf_visuals(
+    xml: str, full: pin.Model, lock_ids: Sequence[int], q_ref: np.ndarray, package_dirs: Sequence[str]
+) -> Callable[[MobileManipulator], pin.GeometryModel]:
+    """A factory of the visual geometry of a URDF robot, reduced like its model."""
+
+    def build(robot: MobileManipulator) -> pin.GeometryModel:
+        try:
+            geom = pin.buildGeomFromUrdfString(full, xml, pin.GeometryType.VISUAL, package_dirs=list(package_dirs))
+        except (RuntimeError, ValueError) as exc:
+            raise UrdfError(f"cannot load the robot's visual geometry: {exc} "
+                            f"(package_dirs searched: {list(package_dirs)})") from exc
+        if lock_ids:
+            _, geoms = pin.buildReducedModel(full, [geom], list(lock_ids), q_ref)
+            geom = geoms[0]
+        return geom
+
+    return build
+
+
+def _wheel_radius_from_xml(xml: str, joint_name: str) -> float:
+    root = ET.fromstring(xml)
+    link_name = None
     for joint in root.iter("joint"):
         if joint.get("name") == joint_name:
             child = joint.find("child")
             link_name = child.get("link") if child is not None else None
             break
-    else:
-        raise NameNotFound("joint", joint_name, [j.get("name", "?") for j in root.iter("joint")])
     for link in root.iter("link"):
         if link.get("name") == link_name:
             for tag in ("collision", "visual"):
                 for el in link.iter(tag):
-                    cyl = el.find("geometry/cylinder")
-                    radius = cyl.get("radius") if cyl is not None else None
-                    if radius is not None:
-                        return float(radius)
+                    for shape in ("cylinder", "sphere"):
+                        geometry = el.find(f"geometry/{shape}")
+                        radius = geometry.get("radius") if geometry is not None else None
+                        if radius is not None:
+                            try:
+                                return float(radius)
+                            except ValueError as exc:
+                                raise UrdfError(f"wheel link {link_name!r}: radius {radius!r} is not a number") from exc
     raise UrdfError(
-        f"cannot read the wheel radius: link {link_name!r} has no cylinder geometry; pass wheel_radius="
+        f"cannot read the wheel radius: link {link_name!r} has no cylinder or sphere geometry; pass wheel_radius="
     )
+
+
+def _probe_reference_point(
+    model: pin.Model,
+    wheel_joints: Sequence[str],
+    arm_joints: Sequence[str],
+    end_frame: str,
+    wheel_radius: float,
+    p0_frame: str | None,
+    reference_frame: str | None,
+    home: Mapping[str, float] | None,
+) -> tuple[float, float] | None:
+    """The default reference point: ``None`` when the file's frame is used, else computed (see from_urdf)."""
+    if reference_frame is not None and model.existFrame(reference_frame):
+        return None
+    # A throw-away robot with a provisional P_r gives the derived P0, the arm's shape and the end point.
+    probe = MobileManipulator(
+        model.copy(), wheel_joints=wheel_joints, arm_joints=arm_joints, end_frame=end_frame,
+        wheel_radius=wheel_radius, p0_frame=p0_frame, reference_point=(1.0, 0.0),
+    )
+    m = probe.model
+    if probe.planar and probe.n_arm == 2:
+        j1, j2 = probe.joint_ids[2:]
+        base = m.jointPlacements[j1].translation
+        l1 = float(np.linalg.norm(m.jointPlacements[j2].translation[:2]))
+        l2 = float(np.linalg.norm(m.frames[probe.frame_end].placement.translation[:2]))
+        ax, ay = probe.p0_offset
+        return (math.hypot(l1, l2) + base[0] - ax, base[1] - ay)
+    coords = probe.coordinates_from_names(home or {}, base=np.zeros(probe.n_coordinates))
+    q = probe.configuration_from_coordinates(coords)
+    data = m.createData()
+    pin.framesForwardKinematics(m, data, q)
+    rel = data.oMf[probe.frame_p0].actInv(data.oMf[probe.frame_end].translation)
+    return (float(rel[0]), float(rel[1]))

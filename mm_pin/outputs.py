@@ -1,7 +1,9 @@
 """The output map of eq. (8), its decoupling matrix ``Phi`` and drift ``Phidot zeta``.
 
 ``y = [wx_r, wy_r, vx_e, vy_e]``: the reference point P_r in the world frame and the
-arm's end point in the platform frame Sigma_v (origin P0). With ``v = S zeta``,
+arm's end point in the platform frame Sigma_v (origin P0). For a spatial arm (a joint not
+about the platform's z axis) the end point's height above P0, ``vz_e``, is a fifth output
+(``DESIGN.md`` section 2b). With ``v = S zeta``,
 
 .. math::
 
@@ -34,9 +36,10 @@ class Outputs(NamedTuple):
     """Outputs of eq. (8) and their derivatives' ingredients at one state.
 
     Attributes:
-        y: ``[wx_r, wy_r, vx_e, vy_e]`` [m].
-        Phi: 4 x 4 decoupling matrix, ``ydot = Phi zeta`` [m/rad]; block diagonal.
-        Phidot_zeta: drift ``Phidot zeta`` (4,) [m/s^2].
+        y: ``[wx_r, wy_r, vx_e, vy_e(, vz_e)]`` [m].
+        Phi: decoupling matrix (m x nzeta), ``ydot = Phi zeta`` [m/rad]; block diagonal
+            (the platform rows see the wheels only, the arm rows the arm only).
+        Phidot_zeta: drift ``Phidot zeta`` (m,) [m/s^2].
     """
 
     y: np.ndarray
@@ -50,7 +53,7 @@ def outputs(robot: MobileManipulator, q: np.ndarray, zeta: np.ndarray, refreshed
     Args:
         robot: The robot.
         q: Pinocchio configuration.
-        zeta: Reduced velocity [rad/s].
+        zeta: Reduced velocity.
         refreshed: ``True`` if ``robot.data`` is already refreshed at ``(q, S zeta)``
             by :meth:`MobileManipulator.refresh` (as :func:`mm_pin.dynamics.reduced_dynamics`
             leaves it), so that only the output terms remain to be computed.
@@ -59,7 +62,7 @@ def outputs(robot: MobileManipulator, q: np.ndarray, zeta: np.ndarray, refreshed
         robot.refresh(q, robot.S @ zeta)
     model, data, S = robot.model, robot.data, robot.S
     J_ref = pin.getFrameJacobian(model, data, robot.frame_ref, _LWA)[:2] @ S
-    J_end = pin.getFrameJacobian(model, data, robot.frame_end, _LWA)[:2] @ S
+    J_end = pin.getFrameJacobian(model, data, robot.frame_end, _LWA)[: robot.n_end] @ S
     return output_terms(robot, q, zeta, J_ref, J_end)
 
 
@@ -71,38 +74,47 @@ def output_terms(
     Args:
         robot: Robot whose data is refreshed at ``(q, S zeta)``.
         q: Pinocchio configuration.
-        zeta: Reduced velocity [rad/s].
-        J_ref: ``J_{P_r}[0:2] S`` (2 x 4), world-aligned.
-        J_end: ``J_e[0:2] S`` (2 x 4), world-aligned.
+        zeta: Reduced velocity.
+        J_ref: ``J_{P_r}[0:2] S`` (2 x nzeta), world-aligned.
+        J_end: ``J_e[0:k] S`` (k x nzeta), world-aligned, ``k = 2`` (planar arm) or 3.
     """
     model, data = robot.model, robot.data
     c, s, p0x, p0y = robot.platform_pose(q)  # R(phi) = [[c, -s], [s, c]]: platform -> world
 
     # Reference point P_r in the world frame: position, Jacobian, drift acceleration.
     rx, ry, _ = pin.updateFramePlacement(model, data, robot.frame_ref).translation.tolist()
-    (r00, r01, _, _), (r10, r11, _, _) = J_ref.tolist()
+    (r00, r01), (r10, r11) = J_ref[:, :2].tolist()
     ax, ay, _ = pin.getFrameClassicalAcceleration(model, data, robot.frame_ref, _LWA).linear.tolist()
 
     # End point in the platform frame: rotate world quantities by R^T. Only the arm's
     # columns move it relative to P0; its drift is that of the arm's motion alone.
-    ex, ey, _ = pin.updateFramePlacement(model, data, robot.frame_end).translation.tolist()
-    (_, _, j02, j03), (_, _, j12, j13) = J_end.tolist()
-    arm, v_arm = robot.data_arm, robot._v_arm
-    i2, i3 = robot._v_idx[2], robot._v_idx[3]
-    v_arm[i2] = robot.signs[2] * zeta[2]
-    v_arm[i3] = robot.signs[3] * zeta[3]
-    pin.forwardKinematics(model, arm, q, v_arm, robot._zero_v)
-    bx, by, _ = pin.getFrameClassicalAcceleration(model, arm, robot.frame_end, _LWA).linear.tolist()
-
+    ex, ey, ez = pin.updateFramePlacement(model, data, robot.frame_end).translation.tolist()
+    bx, by, bz = robot.arm_relative_acceleration(q, zeta).tolist()
     dx, dy = ex - p0x, ey - p0y
-    y = np.array((rx, ry, c * dx + s * dy, c * dy - s * dx))
-    Phi = np.array(
-        (
-            (r00, r01, 0.0, 0.0),
-            (r10, r11, 0.0, 0.0),
-            (0.0, 0.0, c * j02 + s * j12, c * j03 + s * j13),
-            (0.0, 0.0, c * j12 - s * j02, c * j13 - s * j03),
+    if robot.n_end == 2 and robot.nzeta == 4:  # the paper's robot: scalar arithmetic is faster
+        (_, _, j02, j03), (_, _, j12, j13) = J_end.tolist()
+        y = np.array((rx, ry, c * dx + s * dy, c * dy - s * dx))
+        Phi = np.array(
+            (
+                (r00, r01, 0.0, 0.0),
+                (r10, r11, 0.0, 0.0),
+                (0.0, 0.0, c * j02 + s * j12, c * j03 + s * j13),
+                (0.0, 0.0, c * j12 - s * j02, c * j13 - s * j03),
+            )
         )
-    )
-    drift = np.array((ax, ay, c * bx + s * by, c * by - s * bx))
-    return Outputs(y, Phi, drift)
+        drift = np.array((ax, ay, c * bx + s * by, c * by - s * bx))
+        return Outputs(y, Phi, drift)
+    k, n = robot.n_end, robot.nzeta
+    Phi = np.zeros((2 + k, n))
+    Phi[0, :2] = (r00, r01)
+    Phi[1, :2] = (r10, r11)
+    arm = J_end[:, 2:]
+    Phi[2, 2:] = c * arm[0] + s * arm[1]
+    Phi[3, 2:] = c * arm[1] - s * arm[0]
+    ys = [rx, ry, c * dx + s * dy, c * dy - s * dx]
+    drifts = [ax, ay, c * bx + s * by, c * by - s * bx]
+    if k == 3:
+        Phi[4, 2:] = arm[2]
+        ys.append(ez - robot.p0_height)
+        drifts.append(bz)
+    return Outputs(np.array(ys), Phi, np.array(drifts))

@@ -8,7 +8,10 @@ from dataclasses import dataclass
 
 from .errors import ParameterError
 
-__all__ = ["PaperParams"]
+__all__ = ["PaperParams", "SIMULATION_I_START"]
+
+#: Simulation I's start ``(x0, y0, phi, theta_r, theta_l, theta1, theta2)`` [m, rad] (section IV).
+SIMULATION_I_START = (0.0, -0.15, 0.0, 0.0, 0.0, math.radians(45.0), math.radians(-15.0))
 
 _POSITIVE = ("r", "b", "l1", "l2", "m1", "m2", "mc", "mw", "Ic", "Im", "Iw")
 

@@ -22,6 +22,7 @@ from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Polygon  # noqa: E402
 
 from .io import atomic_write  # noqa: E402
+from .model import PAPER_NAMES  # noqa: E402
 from .simulate import SimulationResult  # noqa: E402
 
 __all__ = [
@@ -93,16 +94,20 @@ def fig2_motion(result: SimulationResult, *, half_length: float = 0.25, half_wid
 
 
 def fig3_joint_angles(result: SimulationResult) -> Figure:
-    """Fig. 3: arm joint angles [deg]."""
-    d = np.degrees(result.coords[:, 5:7])
-    return _time_plot(result, [(d[:, 0], "theta1"), (d[:, 1], "theta2")], "angle [deg]",
+    """Fig. 3: arm joint angles, in degrees for the paper's robot (as in the paper), else in
+    the joints' own units [rad, or m for a prismatic joint]."""
+    names = result.names.coordinates[5:]
+    paper = result.names == PAPER_NAMES
+    scale = np.degrees(1.0) if paper else 1.0
+    series = [(scale * result.coords[:, 5 + k], name) for k, name in enumerate(names)]
+    return _time_plot(result, series, "angle [deg]" if paper else "joint coordinate [rad or m]",
                       "Fig. 3 - joint angles of the manipulator")
 
 
 def fig4_joint_rates(result: SimulationResult) -> Figure:
     """Fig. 4: arm joint rates [rad/s]."""
-    return _time_plot(result, [(result.zeta[:, 2], "dtheta1"), (result.zeta[:, 3], "dtheta2")], "rate [rad/s]",
-                      "Fig. 4 - rates of the joint angles")
+    series = [(result.zeta[:, 2 + k], name) for k, name in enumerate(result.names.zeta[2:])]
+    return _time_plot(result, series, "rate [rad/s]", "Fig. 4 - rates of the joint angles")
 
 
 def fig5_wheel_angles(result: SimulationResult) -> Figure:
@@ -119,13 +124,15 @@ def fig6_wheel_rates(result: SimulationResult) -> Figure:
 
 def fig7_tracking_errors(result: SimulationResult) -> Figure:
     """Fig. 7: tracking errors ``e_i = y_i - y_d,i`` [m]."""
-    return _time_plot(result, [(result.e[:, k], f"e{k + 1}") for k in range(4)], "error [m]",
+    return _time_plot(result, [(result.e[:, k], f"e{k + 1}") for k in range(result.e.shape[1])], "error [m]",
                       "Fig. 7 - tracking errors")
 
 
-def _torque_figure(disturbed: SimulationResult, undisturbed: SimulationResult, cols: tuple[int, int],
-                   names: tuple[str, str], title: str, window: tuple[float, float] | None) -> Figure:
-    fig, axes = plt.subplots(2, 1, figsize=(6.4, 5.0), sharex=True, layout="constrained")
+def _torque_figure(disturbed: SimulationResult, undisturbed: SimulationResult, cols: Sequence[int],
+                   names: Sequence[str], title: str, window: tuple[float, float] | None) -> Figure:
+    fig, axes = plt.subplots(len(cols), 1, figsize=(6.4, 2.5 * len(cols)), sharex=True, layout="constrained",
+                             squeeze=False)
+    axes = axes[:, 0]
     for ax, k, name in zip(axes, cols, names, strict=True):
         _shade(ax, window)
         ax.plot(disturbed.t, disturbed.tau[:, k], label="with disturbance")
@@ -147,7 +154,9 @@ def fig8_platform_torques(disturbed: SimulationResult, undisturbed: SimulationRe
 def fig9_arm_torques(disturbed: SimulationResult, undisturbed: SimulationResult,
                      window: tuple[float, float] | None = None) -> Figure:
     """Fig. 9: arm torques with and without the disturbance (window shaded)."""
-    return _torque_figure(disturbed, undisturbed, (2, 3), ("tau1", "tau2"), "Fig. 9 - manipulator torques", window)
+    names = disturbed.names.inputs[2:]
+    return _torque_figure(disturbed, undisturbed, range(2, 2 + len(names)), names, "Fig. 9 - manipulator torques",
+                          window)
 
 
 def decoupling_figure(results: dict[str, SimulationResult], reference: str = "undisturbed",

@@ -1,8 +1,11 @@
 """The tabular result format: fixed column names, CSV and NPZ files, strict reading.
 
-A result table has one row per sample time and the columns of :data:`COLUMNS` (names
-fixed by the project's conventions; angles accumulated, never wrapped). CSV files are
-plain comma-separated text with a header row, loadable with ``pandas.read_csv``.
+A result table has one row per sample time. The paper's robot has the columns of
+:data:`COLUMNS` (names fixed by the project's conventions); a general robot's columns are
+named from its joints (:func:`columns_for`) and listed in the metadata under
+``"columns"``. Angles are accumulated, never wrapped. CSV files are plain comma-separated
+text with a header row, loadable with ``pandas.read_csv``; the metadata is a JSON file
+beside each, written after the data (so it never describes data that is not there).
 """
 
 from __future__ import annotations
@@ -10,14 +13,20 @@ from __future__ import annotations
 import io
 import json
 import zipfile
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .errors import ResultFileError
 from .io import atomic_write
 
-__all__ = ["COLUMNS", "metadata_path", "write_csv", "read_csv", "write_npz", "read_npz", "read_result"]
+if TYPE_CHECKING:
+    from .model import RobotNames
+
+__all__ = ["COLUMNS", "columns_for", "names_of", "metadata_path", "write_csv", "read_csv", "write_npz", "read_npz",
+           "read_result"]
 
 COLUMNS: tuple[str, ...] = (
     "t", "x0", "y0", "phi", "theta_r", "theta_l", "theta1", "theta2",
@@ -27,14 +36,43 @@ COLUMNS: tuple[str, ...] = (
 )  # fmt: skip
 
 
-def _check_table(table: dict[str, np.ndarray], origin: str) -> dict[str, np.ndarray]:
-    missing = [c for c in COLUMNS if c not in table]
+def columns_for(names: RobotNames) -> tuple[str, ...]:
+    """The table columns of a robot with these vector names (:data:`COLUMNS` for the paper's)."""
+    m = len(names.outputs)
+    return ("t", *names.coordinates, *names.zeta, *names.outputs, *(f"yd{k + 1}" for k in range(m)),
+            *(f"e{k + 1}" for k in range(m)), *names.inputs, *names.disturbance)
+
+
+def names_of(metadata: dict) -> RobotNames:
+    """The vector names recorded in a result's metadata (the paper's robot's when absent)."""
+    from .model import PAPER_NAMES, RobotNames
+
+    names = metadata.get("names")
+    if names is None:
+        return PAPER_NAMES
+    try:
+        return RobotNames.from_dict(names)
+    except (KeyError, TypeError, AttributeError) as exc:
+        raise ResultFileError(f"the result's metadata has malformed 'names': {exc}") from exc
+
+
+def _expected_columns(metadata: dict, origin: str) -> tuple[str, ...]:
+    cols = metadata.get("columns")
+    if cols is None:
+        return COLUMNS
+    if not (isinstance(cols, list) and cols and all(isinstance(c, str) for c in cols)):
+        raise ResultFileError(f"{origin}: the metadata's 'columns' must be a list of names")
+    return tuple(cols)
+
+
+def _check_table(table: dict[str, np.ndarray], origin: str, columns: Sequence[str] = COLUMNS) -> dict[str, np.ndarray]:
+    missing = [c for c in columns if c not in table]
     if missing:
-        raise ResultFileError(f"{origin}: missing columns {missing}; expected {list(COLUMNS)}")
-    n = {len(np.atleast_1d(table[c])) for c in COLUMNS}
+        raise ResultFileError(f"{origin}: missing columns {missing}; expected {list(columns)}")
+    n = {len(np.atleast_1d(table[c])) for c in columns}
     if len(n) != 1:
         raise ResultFileError(f"{origin}: columns have different lengths {sorted(n)}")
-    out = {c: np.asarray(table[c], dtype=float).reshape(-1) for c in COLUMNS}
+    out = {c: np.asarray(table[c], dtype=float).reshape(-1) for c in columns}
     if out["t"].size == 0:
         raise ResultFileError(f"{origin}: the table has no rows")
     if np.any(np.diff(out["t"]) <= 0):
@@ -47,23 +85,30 @@ def metadata_path(path: str | Path) -> Path:
     return Path(path).with_suffix(".json")
 
 
-def write_csv(path: str | Path, table: dict[str, np.ndarray], metadata: dict | None = None) -> Path:
-    """Write ``table`` (all :data:`COLUMNS`) to ``path`` atomically as a plain CSV.
+def write_csv(path: str | Path, table: dict[str, np.ndarray], metadata: dict | None = None,
+              columns: Sequence[str] = COLUMNS) -> Path:
+    """Write ``table`` (the given ``columns``, default :data:`COLUMNS`) to ``path`` atomically as a plain CSV.
 
     The file is a header row and numbers only, so ``pandas.read_csv(path)`` reads it as it
     is. ``metadata`` (JSON-serialisable: status, parameters, options) goes beside it into
-    :func:`metadata_path`, written atomically as well.
+    :func:`metadata_path`, written atomically after the data; columns other than
+    :data:`COLUMNS` are listed in it under ``"columns"``.
     """
-    table = _check_table(table, str(path))
-    data = np.column_stack([table[c] for c in COLUMNS])
+    columns = tuple(columns)
+    table = _check_table(table, str(path), columns)
+    data = np.column_stack([table[c] for c in columns])
     buf = io.StringIO()
-    buf.write(",".join(COLUMNS) + "\n")
+    buf.write(",".join(columns) + "\n")
     np.savetxt(buf, data, delimiter=",", fmt="%.17g")
     text = buf.getvalue()
-    if metadata is not None:
-        meta_text = json.dumps(metadata, indent=1, sort_keys=True) + "\n"
+    written = atomic_write(Path(path), lambda tmp: tmp.write_text(text, encoding="utf-8"))
+    if metadata is not None or columns != COLUMNS:
+        meta = dict(metadata or {})
+        if columns != COLUMNS:
+            meta["columns"] = list(columns)
+        meta_text = json.dumps(meta, indent=1, sort_keys=True) + "\n"
         atomic_write(metadata_path(path), lambda tmp: tmp.write_text(meta_text, encoding="utf-8"))
-    return atomic_write(Path(path), lambda tmp: tmp.write_text(text, encoding="utf-8"))
+    return written
 
 
 def read_csv(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
@@ -111,20 +156,27 @@ def read_csv(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
         except ValueError as exc:
             raise ResultFileError(f"{path}: row {i + 2} is not numeric ({exc})") from exc
     table = {name: values[:, k] for k, name in enumerate(header)}
-    return _check_table(table, str(path)), metadata
+    if not isinstance(metadata, dict):
+        raise ResultFileError(f"{meta_file}: the result's metadata must be a JSON object")
+    return _check_table(table, str(path), _expected_columns(metadata, str(path))), metadata
 
 
 def write_npz(
-    path: str | Path, table: dict[str, np.ndarray], metadata: dict | None = None, extra: dict | None = None
+    path: str | Path, table: dict[str, np.ndarray], metadata: dict | None = None, extra: dict | None = None,
+    columns: Sequence[str] = COLUMNS,
 ) -> Path:
     """Write ``table`` (and ``extra`` arrays, stored as ``extra_<name>``) to ``path``
     atomically as a compressed NPZ; metadata as JSON text."""
-    table = _check_table(table, str(path))
+    columns = tuple(columns)
+    table = _check_table(table, str(path), columns)
+    metadata = dict(metadata or {})
+    if columns != COLUMNS:
+        metadata["columns"] = list(columns)
     arrays = {**table, **{f"extra_{k}": np.asarray(v) for k, v in (extra or {}).items()}}
 
     def write(tmp: Path) -> None:
         with open(tmp, "wb") as fh:
-            arrays["metadata"] = np.array(json.dumps(metadata or {}))
+            arrays["metadata"] = np.array(json.dumps(metadata))
             np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]
 
     return atomic_write(Path(path), write)
@@ -141,7 +193,9 @@ def read_npz(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
         raise ResultFileError(f"cannot read result file {path}: no such file") from exc
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         raise ResultFileError(f"{path}: not a readable NPZ result, truncated? ({exc})") from exc
-    return _check_table(table, str(path)), metadata
+    if not isinstance(metadata, dict):
+        raise ResultFileError(f"{path}: the result's metadata must be a JSON object")
+    return _check_table(table, str(path), _expected_columns(metadata, str(path))), metadata
 
 
 def read_result(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:

@@ -1,12 +1,21 @@
-"""Simulation I of the seed paper (section IV) as data: initial state, task, gains, disturbance."""
+"""Simulation I of the seed paper (section IV) as data: initial state, task, gains, disturbance.
+
+The same three cases run on any robot: :func:`scenario_for` gives a preset's own
+Simulation-I-like scenario (a straight 3-D line of the end point for a spatial arm).
+"""
 
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
-__all__ = ["Scenario", "SIMULATION_I", "CASES", "simulation_one", "summarize"]
+from .params import SIMULATION_I_START
+
+if TYPE_CHECKING:
+    from .model import MobileManipulator
+
+__all__ = ["Scenario", "SIMULATION_I", "CASES", "simulation_one", "summarize", "scenario_for"]
 
 
 @dataclass(frozen=True)
@@ -14,20 +23,22 @@ class Scenario:
     """A Simulation-I-like scenario.
 
     Attributes:
-        initial_coordinates: ``(x0, y0, phi, theta_r, theta_l, theta1, theta2)`` [m, rad].
-        line_start: ``p_d(0)`` of the straight task line, eq. (15) [m].
+        initial_coordinates: ``(x0, y0, phi, theta_r, theta_l, q_1 ... q_n)`` [m, rad];
+            the paper's ``(x0, y0, phi, theta_r, theta_l, theta1, theta2)``.
+        line_start: ``p_d(0)`` of the straight task line, eq. (15) [m] (2-D, or 3-D for a
+            spatial arm).
         line_velocity: ``dp_d/dt`` of the task line [m/s].
-        force: ``w`` while the disturbance acts, ``[Fv_x, Fv_y, Fr_x, Fr_y]`` [N].
+        force: ``w`` while the disturbance acts, ``[Fv_x, Fv_y, Fr_x, Fr_y(, Fr_z)]`` [N].
         window: ``(t1, t2)``, the disturbance acts for ``t1 < t < t2`` [s].
         kp: Proportional gain on every output [1/s^2].
         kv: Derivative gain on every output [1/s].
         duration: Length of the run [s].
     """
 
-    initial_coordinates: tuple[float, ...] = (0.0, -0.15, 0.0, 0.0, 0.0, math.radians(45.0), math.radians(-15.0))
-    line_start: tuple[float, float] = (0.6, 0.0)
-    line_velocity: tuple[float, float] = (0.5, 0.5)
-    force: tuple[float, float, float, float] = (100.0, 100.0, 100.0, 100.0)
+    initial_coordinates: tuple[float, ...] = SIMULATION_I_START
+    line_start: tuple[float, ...] = (0.6, 0.0)
+    line_velocity: tuple[float, ...] = (0.5, 0.5)
+    force: tuple[float, ...] = (100.0, 100.0, 100.0, 100.0)
     window: tuple[float, float] = (1.0, 2.0)
     kp: float = 25.0
     kv: float = 10.0
@@ -41,14 +52,30 @@ SIMULATION_I = Scenario()
 CASES = ("disturbed", "undisturbed", "uncompensated")
 
 
+def scenario_for(robot: MobileManipulator) -> Scenario:
+    """The Simulation-I-like scenario of a robot: Simulation I for the paper's robot, a
+    preset's own scenario for a preset (:mod:`mm_pin.robots`), else Simulation I's task and
+    push from the robot's ``home`` state (with a 3-D line and push for a spatial arm)."""
+    if robot.preset is not None:
+        from .robots import preset_scenario
+
+        return preset_scenario(robot)
+    if robot.params is not None and robot.n_arm == 2:
+        return SIMULATION_I
+    if robot.n_end == 2:
+        return dataclasses.replace(SIMULATION_I, initial_coordinates=tuple(robot.home))
+    return dataclasses.replace(SIMULATION_I, initial_coordinates=tuple(robot.home), line_start=(0.6, 0.0, 0.8),
+                               line_velocity=(0.5, 0.5, 0.0), force=(100.0, 100.0, 20.0, 20.0, 20.0))
+
+
 def simulation_one(
-    robot=None,
-    scenario: Scenario = SIMULATION_I,
+    robot: MobileManipulator | None = None,
+    scenario: Scenario | None = None,
     *,
     cases: tuple[str, ...] = CASES,
-    progress_factory=None,
-    **options,
-):
+    progress_factory: Any = None,
+    **options: Any,
+) -> dict:
     """Run Simulation I's cases and return ``{case: SimulationResult}``.
 
     Cases: ``disturbed`` (decoupling on, the pulse acts), ``undisturbed`` (no pulse),
@@ -56,7 +83,8 @@ def simulation_one(
 
     Args:
         robot: The plant (default: the paper's robot).
-        scenario: Initial state, task, gains, disturbance, duration.
+        scenario: Initial state, task, gains, disturbance, duration (default:
+            :func:`scenario_for` the robot, Simulation I for the paper's).
         cases: Which cases to run.
         progress_factory: ``case -> progress callback`` (see :func:`mm_pin.simulate.simulate`).
         **options: Passed to :func:`mm_pin.simulate.simulate` (``dt``, ``rtol``, ``method``...)
@@ -70,10 +98,12 @@ def simulation_one(
     from .trajectory import Line
 
     robot = robot if robot is not None else MobileManipulator.paper()
+    scenario = scenario if scenario is not None else scenario_for(robot)
     unknown = [c for c in cases if c not in CASES]
     if unknown:
         raise InputError(f"unknown Simulation I cases {unknown}; choose from {list(CASES)}")
-    controller_opts = {k: options.pop(k) for k in ("paper_D", "cond_limit") if k in options}
+    controller_opts = {k: options.pop(k) for k in ("paper_D", "cond_limit", "posture", "posture_kp", "posture_kv")
+                       if k in options}
     pulse = Pulse(scenario.force, *scenario.window)
     task = Line(scenario.line_start, scenario.line_velocity)
     out = {}
@@ -101,8 +131,6 @@ def summarize(results: dict, scenario: Scenario = SIMULATION_I) -> dict:
     deviation, torque change caused by the disturbance, final errors, quality residuals."""
     import numpy as np
 
-    from .model import INPUT_NAMES
-
     summary: dict = {"scenario": dataclasses.asdict(scenario), "cases": {}}
     for name, res in results.items():
         summary["cases"][name] = {
@@ -121,7 +149,8 @@ def summarize(results: dict, scenario: Scenario = SIMULATION_I) -> dict:
     if "disturbed" in results and "undisturbed" in results:
         d, u = results["disturbed"], results["undisturbed"]
         summary["max_decoupling_residual_m"] = d.decoupling_residual(u)
-        summary["peak_torque_change_Nm"] = dict(zip(INPUT_NAMES,
+        summary["max_state_decoupling_residual"] = d.state_decoupling_residual(u)
+        summary["peak_torque_change_Nm"] = dict(zip(d.names.inputs,
                                                     d.max_torque_change(u).tolist(), strict=True))
     if "uncompensated" in results and "undisturbed" in results:
         summary["uncompensated_max_deviation_m"] = results["uncompensated"].decoupling_residual(results["undisturbed"])

@@ -1,9 +1,10 @@
 """Closed-loop simulation of the reduced model under the decoupling controller.
 
-The state is ``x = [x0, y0, phi, theta_r, theta_l, theta1, theta2, zeta, E]``: the paper's
+The state is ``x = [x0, y0, phi, theta_r, theta_l, q_1 ... q_n, zeta, E]``: the robot's
 coordinates (angles accumulated, heading continuous), ``zeta``, and the energy ``E``
 delivered by the inputs and disturbances, ``dE/dt = zeta^T (Q tau + D w)``, integrated
-alongside so that the power balance can be checked exactly. The plant is
+alongside so that the power balance (kinetic plus gravity's potential energy) can be
+checked exactly. The plant is
 ``P zeta_dot = xi + Q tau + D w_true`` (exact ``D``); the controller sees ``w_measured``.
 
 Integration uses a scipy Runge-Kutta solver (DOP853 by default, ``rtol=1e-10``,
@@ -17,7 +18,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,8 +31,7 @@ from .control import ControlOutput, DecouplingController
 from .disturbance import Disturbance, NoDisturbance
 from .dynamics import evaluate, solve_spd
 from .errors import InputError, SingularityError
-from .model import COORDINATE_NAMES, DISTURBANCE_NAMES, INPUT_NAMES, ZETA_NAMES, MobileManipulator, as_vector
-from .scenario import SIMULATION_I
+from .model import PAPER_NAMES, MobileManipulator, RobotNames, as_vector
 
 __all__ = ["SimulationResult", "simulate", "STATUS_COMPLETED", "STATUS_SINGULAR", "STATUS_SOLVER_FAILED"]
 
@@ -49,14 +49,15 @@ class SimulationResult:
 
     Attributes:
         t: Sample times [s], shape (N,).
-        coords: ``[x0, y0, phi, theta_r, theta_l, theta1, theta2]`` (N, 7) [m, rad].
-        zeta: ``[dtheta_r, dtheta_l, dtheta1, dtheta2]`` (N, 4) [rad/s].
-        y, yd, e: Outputs, desired outputs, errors (N, 4) [m].
-        tau: Torques (N, 4) [N m].
-        w: True disturbance acting on the plant (N, 4) [N].
-        w_measured: Disturbance fed to the controller (N, 4) [N].
+        coords: ``[x0, y0, phi, theta_r, theta_l, q_1 ... q_n]`` (N, 5 + n) [m, rad].
+        zeta: ``[dtheta_r, dtheta_l, dq_1 ... dq_n]`` (N, 2 + n) [rad/s].
+        y, yd, e: Outputs, desired outputs, errors (N, m) [m].
+        tau: Torques (N, 2 + n) [N m].
+        w: True disturbance acting on the plant (N, k) [N].
+        w_measured: Disturbance fed to the controller (N, k) [N].
         energy: Energy delivered by ``tau`` and ``w`` since t0 (N,) [J].
         kinetic: Kinetic energy ``1/2 zeta^T P zeta`` (N,) [J].
+        potential: Gravity's potential energy (N,) [J].
         status: ``"completed"``, ``"singular"``, ``"solver_failed"`` or ``"interrupted"``.
         stop_time: Time the run reached [s]: the final time, or the last accepted solver
             step before a stop (samples lie on the grid up to it).
@@ -85,6 +86,8 @@ class SimulationResult:
     metadata: dict[str, Any] = field(default_factory=dict)
     nfev: int = 0
     wall_time: float = 0.0
+    potential: np.ndarray | None = None
+    names: RobotNames = PAPER_NAMES
 
     @property
     def completed(self) -> bool:
@@ -104,21 +107,36 @@ class SimulationResult:
         return float(np.max(np.abs(inv - inv[0])))
 
     def power_balance_residual(self) -> float:
-        """``max |KE(t) - KE(0) - E(t)|`` [J]: the energy delivered by the inputs and the
-        disturbance against the change of kinetic energy (gravity does no work here).
+        """``max |KE(t) + PE(t) - KE(0) - PE(0) - E(t)|`` [J]: the energy delivered by the
+        inputs and the disturbance against the change of kinetic and gravity's potential
+        energy (for the paper's planar robot gravity does no work and ``PE`` is constant).
 
         Raises:
             InputError: the energies are not known (a result loaded from CSV; NPZ keeps them).
         """
-        if not (np.all(np.isfinite(self.energy)) and np.all(np.isfinite(self.kinetic))):
+        potential = self.potential if self.potential is not None else np.zeros_like(self.kinetic)
+        if not (np.all(np.isfinite(self.energy)) and np.all(np.isfinite(self.kinetic))
+                and np.all(np.isfinite(potential))):
             raise InputError("this result has no energy record (CSV files do not store it; use NPZ)")
-        return float(np.max(np.abs(self.kinetic - self.kinetic[0] - self.energy)))
+        mechanical = self.kinetic + potential
+        return float(np.max(np.abs(mechanical - mechanical[0] - self.energy)))
+
+    def state_decoupling_residual(self, other: SimulationResult) -> float:
+        """``max |[coords, zeta] - [coords_other, zeta_other]|`` over the common samples: with a
+        redundant arm the law decouples the whole state from a measured disturbance."""
+        n = self._common(other)
+        return float(max(np.max(np.abs(self.coords[:n] - other.coords[:n])),
+                         np.max(np.abs(self.zeta[:n] - other.zeta[:n]))))
+
+    def _common(self, other: SimulationResult) -> int:
+        n = min(len(self.t), len(other.t))
+        if n == 0 or not np.allclose(self.t[:n], other.t[:n], rtol=0, atol=1e-12):
+            raise InputError("comparing two results needs them sampled on the same grid")
+        return n
 
     def decoupling_residual(self, other: SimulationResult) -> float:
         """``max |y - y_other|`` [m] over the samples both runs have (same grid)."""
-        n = min(len(self.t), len(other.t))
-        if n == 0 or not np.allclose(self.t[:n], other.t[:n], rtol=0, atol=1e-12):
-            raise InputError("decoupling_residual needs two results sampled on the same grid")
+        n = self._common(other)
         return float(np.max(np.abs(self.y[:n] - other.y[:n])))
 
     def max_torque_change(self, other: SimulationResult) -> np.ndarray:
@@ -127,32 +145,44 @@ class SimulationResult:
         return np.max(np.abs(self.tau[:n] - other.tau[:n]), axis=0)
 
     # ------------------------------------------------------------------ files
+    @property
+    def columns(self) -> tuple[str, ...]:
+        """The table's column names (:data:`mm_pin.results.COLUMNS` for the paper's robot)."""
+        return _results.columns_for(self.names)
+
     def table(self) -> dict[str, np.ndarray]:
-        """The columns of :data:`mm_pin.results.COLUMNS`."""
+        """The result table: one column per name of :attr:`columns`."""
+        names = self.names
         cols: dict[str, np.ndarray] = {"t": self.t}
-        for k, name in enumerate(COORDINATE_NAMES):
-            cols[name] = self.coords[:, k]
-        for k, name in enumerate(ZETA_NAMES):
-            cols[name] = self.zeta[:, k]
-        for prefix, arr in (("y", self.y), ("yd", self.yd), ("e", self.e), ("w", self.w)):
-            for k in range(4):
+        for name, arr in ((names.coordinates, self.coords), (names.zeta, self.zeta)):
+            for k, col in enumerate(name):
+                cols[col] = arr[:, k]
+        for prefix, arr in (("y", self.y), ("yd", self.yd), ("e", self.e)):
+            for k in range(arr.shape[1]):
                 cols[f"{prefix}{k + 1}"] = arr[:, k]
-        for k, name in enumerate(INPUT_NAMES):
-            cols[name] = self.tau[:, k]
+        for k, col in enumerate(names.inputs):
+            cols[col] = self.tau[:, k]
+        for k, col in enumerate(names.disturbance):
+            cols[col] = self.w[:, k]
         return cols
 
     def _file_metadata(self) -> dict[str, Any]:
-        return {**self.metadata, "status": self.status, "stop_time": self.stop_time, "message": self.message,
+        meta = {**self.metadata, "status": self.status, "stop_time": self.stop_time, "message": self.message,
                 "nfev": self.nfev}
+        if self.names != PAPER_NAMES:
+            meta["names"] = self.names.as_dict()
+        return meta
 
     def save_csv(self, path: str | Path) -> Path:
-        """Write the result table as CSV (atomically); status and metadata in a ``#`` line."""
-        return _results.write_csv(path, self.table(), self._file_metadata())
+        """Write the result table as CSV, and its metadata as JSON beside it (both atomically)."""
+        return _results.write_csv(path, self.table(), self._file_metadata(), columns=self.columns)
 
     def save_npz(self, path: str | Path) -> Path:
-        """Write every array (including ``w_measured``, ``energy``, ``kinetic``) as NPZ."""
+        """Write every array (including ``w_measured`` and the energies) as NPZ."""
         extra = {"w_measured": self.w_measured, "energy": self.energy, "kinetic": self.kinetic}
-        return _results.write_npz(path, self.table(), self._file_metadata(), extra)
+        if self.potential is not None:
+            extra["potential"] = self.potential
+        return _results.write_npz(path, self.table(), self._file_metadata(), extra, columns=self.columns)
 
     @classmethod
     def load(cls, path: str | Path) -> SimulationResult:
@@ -168,28 +198,33 @@ class SimulationResult:
             with np.load(path, allow_pickle=False) as npz:
                 extra = {k[6:]: np.asarray(npz[k]) for k in npz.files if k.startswith("extra_")}
         n = len(table["t"])
+        names = _results.names_of(meta)
 
-        def stack(names: list[str]) -> np.ndarray:
-            return np.column_stack([table[c] for c in names])
+        def stack(cols: Sequence[str]) -> np.ndarray:
+            return np.column_stack([table[c] for c in cols])
 
+        outputs = names.outputs
         nan = np.full(n, np.nan)
         return cls(
             t=table["t"],
-            coords=stack(list(COORDINATE_NAMES)),
-            zeta=stack(list(ZETA_NAMES)),
-            y=stack([f"y{k}" for k in range(1, 5)]),
-            yd=stack([f"yd{k}" for k in range(1, 5)]),
-            e=stack([f"e{k}" for k in range(1, 5)]),
-            tau=stack(list(INPUT_NAMES)),
-            w=stack(list(DISTURBANCE_NAMES)),
-            w_measured=extra.get("w_measured", stack(list(DISTURBANCE_NAMES))),
+            coords=stack(names.coordinates),
+            zeta=stack(names.zeta),
+            y=stack(outputs),
+            yd=stack([f"yd{k + 1}" for k in range(len(outputs))]),
+            e=stack([f"e{k + 1}" for k in range(len(outputs))]),
+            tau=stack(names.inputs),
+            w=stack(names.disturbance),
+            w_measured=extra.get("w_measured", stack(names.disturbance)),
             energy=extra.get("energy", nan),
             kinetic=extra.get("kinetic", nan),
+            potential=extra.get("potential"),
+            names=names,
             status=str(meta.get("status", "unknown")),
             stop_time=float(meta.get("stop_time", table["t"][-1])),
             message=str(meta.get("message", "")),
             final_state=np.asarray(meta["final_state"]) if "final_state" in meta else None,
-            metadata={k: v for k, v in meta.items() if k not in {"status", "stop_time", "message", "nfev"}},
+            metadata={k: v for k, v in meta.items()
+                      if k not in {"status", "stop_time", "message", "nfev", "names", "columns"}},
             nfev=int(meta.get("nfev", 0)),
         )
 
@@ -206,8 +241,8 @@ def simulate(
     *,
     disturbance: Disturbance | None = None,
     measured: Disturbance | None = None,
-    initial_coordinates: np.ndarray | tuple[float, ...] = SIMULATION_I.initial_coordinates,
-    initial_zeta: np.ndarray | tuple[float, ...] = (0.0, 0.0, 0.0, 0.0),
+    initial_coordinates: np.ndarray | Sequence[float] | None = None,
+    initial_zeta: np.ndarray | Sequence[float] | None = None,
     duration: float = 6.0,
     dt: float = 0.01,
     method: str = "DOP853",
@@ -224,9 +259,9 @@ def simulate(
         controller: The decoupling controller (its robot should be ``robot``).
         disturbance: True disturbance acting on the plant (default none).
         measured: Disturbance the controller sees (default: the true one).
-        initial_coordinates: ``[x0, y0, phi, theta_r, theta_l, theta1, theta2]`` at t = 0
-            (default: Simulation I's).
-        initial_zeta: ``zeta`` at t = 0 [rad/s].
+        initial_coordinates: ``[x0, y0, phi, theta_r, theta_l, q_1 ... q_n]`` at t = 0
+            (default: ``robot.home``, Simulation I's start for the paper's robot).
+        initial_zeta: ``zeta`` at t = 0 (default: at rest).
         duration: Final time [s].
         dt: Sampling interval of the result [s].
         method: A scipy ``OdeSolver`` class name (``"DOP853"``, ``"RK45"``, ``"Radau"``...).
@@ -239,22 +274,32 @@ def simulate(
         The result; check ``result.status`` (the run stops early at a singular ``Phi``
         or a solver failure, keeping what it computed).
     """
-    coords0 = as_vector("initial_coordinates", initial_coordinates, 7)
-    zeta0 = as_vector("initial_zeta", initial_zeta, 4)
+    nc, nz = robot.n_coordinates, robot.nzeta
+    coords0 = as_vector("initial_coordinates", robot.home if initial_coordinates is None else initial_coordinates, nc)
+    zeta0 = as_vector("initial_zeta", np.zeros(nz) if initial_zeta is None else initial_zeta, nz)
     for name, value in (("duration", duration), ("dt", dt), ("rtol", rtol), ("atol", atol)):
         if not (math.isfinite(value) and value > 0):
             raise InputError(f"{name} must be finite and > 0, got {value!r}")
     if dt > duration:
         raise InputError(f"dt={dt} must not exceed duration={duration}")
+    if controller.robot is not robot and controller.robot.n_coordinates != nc:
+        raise InputError("the controller's robot does not have the plant's coordinates")
     solver_class = getattr(scipy.integrate, method, None)
     if not (isinstance(solver_class, type) and issubclass(solver_class, scipy.integrate.OdeSolver)):
         raise InputError(f"unknown integration method {method!r}; use e.g. 'DOP853', 'RK45', 'Radau'")
-    true_w = disturbance if disturbance is not None else NoDisturbance()
+    true_w = disturbance if disturbance is not None else NoDisturbance(robot.n_disturbance)
     meas_w = measured if measured is not None else true_w
+    for label, dist in (("disturbance", true_w), ("measured", meas_w)):
+        size = np.size(dist(0.0))
+        if size != robot.n_disturbance:
+            raise InputError(f"{label} has {size} components; this robot's w has {robot.n_disturbance} "
+                             f"({', '.join(robot.names.disturbance)}: force on P0 (x, y), force on the end point)")
+    controller.reset(coords0)
 
     n_samples = int(math.floor(duration / dt + 1e-9)) + 1
     grid = np.arange(n_samples) * dt
-    states = np.empty((n_samples, 12))
+    nx = nc + nz + 1
+    states = np.empty((n_samples, nx))
     n_done = 0
     qbuf = robot.configuration_from_coordinates(coords0)
     segment = [0.0, 0.0]  # the open interval the solver is in; w is evaluated inside it
@@ -267,16 +312,16 @@ def simulate(
     def rhs(t: float, x: np.ndarray) -> np.ndarray:
         nonlocal nfev
         nfev += 1
-        coords, zeta = x[:7], x[7:11]
+        coords, zeta = x[:nc], x[nc : nc + nz]
         q = robot.configuration_from_coordinates(coords, out=qbuf)
         rd, out = evaluate(robot, q, zeta)
         tw = inside(t)
         ctrl = controller.step(t, coords, zeta, meas_w(tw), rd, out, check=False)
         generalised = rd.Q @ ctrl.tau + rd.D @ true_w(tw)
-        dx = np.empty(12)
-        dx[:7] = robot.coordinate_rates(coords, zeta)
-        dx[7:11] = solve_spd(rd.P, rd.xi + generalised)
-        dx[11] = zeta @ generalised
+        dx = np.empty(nx)
+        dx[:nc] = robot.coordinate_rates(coords, zeta)
+        dx[nc : nc + nz] = solve_spd(rd.P, rd.xi + generalised)
+        dx[-1] = zeta @ generalised
         return dx
 
     x = np.concatenate((coords0, zeta0, [0.0]))
@@ -310,7 +355,7 @@ def simulate(
                 t_reached, x_reached = t_new, solver.y
                 cond = _condition_number(robot, solver.y)
                 if not cond <= controller.cond_limit:
-                    raise SingularityError(t_new, solver.y[:11], cond, controller.cond_limit)
+                    raise SingularityError(t_new, solver.y[: nc + nz], cond, controller.cond_limit)
                 if progress is not None:
                     progress(t_new, float(duration))
             if status != STATUS_COMPLETED:
@@ -323,7 +368,7 @@ def simulate(
         status, message = STATUS_INTERRUPTED, f"interrupted at t={t_reached:.6g} s"
     wall = time.perf_counter() - start
 
-    meta = {
+    meta: dict[str, Any] = {
         "c": robot.c,
         "r": robot.r,
         "b": robot.b,
@@ -332,12 +377,10 @@ def simulate(
         "atol": atol,
         "dt": dt,
         "duration": duration,
-        "kp": controller.kp.tolist(),
-        "kv": controller.kv.tolist(),
-        "compensate": controller.compensate,
-        "paper_D": controller.paper_D,
+        **{k: v for k, v in controller.describe().items() if k != "cond_limit"},
         "disturbance": repr(true_w),
         "measured": repr(meas_w),
+        "robot": robot.describe(),
     }
     if robot.params is not None:
         meta["params"] = robot.params.as_dict()
@@ -346,7 +389,7 @@ def simulate(
     result.status, result.message, result.metadata = status, message, meta
     result.stop_time = float(duration) if status == STATUS_COMPLETED else float(t_reached)
     result.final_state = x_reached.copy()
-    meta["final_state"] = x_reached[:11].tolist()
+    meta["final_state"] = x_reached[: nc + nz].tolist()
     result.nfev, result.wall_time = nfev, wall
     return result
 
@@ -356,8 +399,9 @@ def _condition_number(robot: MobileManipulator, x: np.ndarray) -> float:
     from .control import condition_number_block_diagonal
     from .outputs import outputs
 
-    q = robot.configuration_from_coordinates(x[:7])
-    return condition_number_block_diagonal(outputs(robot, q, x[7:11]).Phi)
+    nc = robot.n_coordinates
+    q = robot.configuration_from_coordinates(x[:nc])
+    return condition_number_block_diagonal(outputs(robot, q, x[nc : nc + robot.nzeta]).Phi)
 
 
 def _record(
@@ -369,11 +413,13 @@ def _record(
     meas_w: Disturbance,
 ) -> SimulationResult:
     """Evaluate the controller and the energies at the sampled states."""
-    n = len(t)
-    out = {k: np.empty((n, 4)) for k in ("y", "yd", "e", "tau", "w", "w_measured")}
+    n, nc, nz, m, k = len(t), robot.n_coordinates, robot.nzeta, robot.n_outputs, robot.n_disturbance
+    out = {"y": np.empty((n, m)), "yd": np.empty((n, m)), "e": np.empty((n, m)), "tau": np.empty((n, nz)),
+           "w": np.empty((n, k)), "w_measured": np.empty((n, k))}
     kinetic = np.empty(n)
+    potential = np.empty(n)
     for i in range(n):
-        coords, zeta = states[i, :7], states[i, 7:11]
+        coords, zeta = states[i, :nc], states[i, nc : nc + nz]
         q = robot.configuration_from_coordinates(coords)
         rd, outs = evaluate(robot, q, zeta)
         w_true, w_meas = true_w(t[i]), meas_w(t[i])
@@ -383,22 +429,25 @@ def _record(
             ctrl = None
         if ctrl is None:
             out["y"][i] = outs.y
-            for k in ("yd", "e", "tau"):
-                out[k][i] = np.nan
+            for key in ("yd", "e", "tau"):
+                out[key][i] = np.nan
         else:
             out["y"][i], out["yd"][i], out["e"][i], out["tau"][i] = ctrl.y, ctrl.yd, ctrl.e, ctrl.tau
         out["w"][i], out["w_measured"][i] = w_true, w_meas
         kinetic[i] = 0.5 * zeta @ rd.P @ zeta
+        potential[i] = robot.potential_energy(q)
     return SimulationResult(
         t=t.copy(),
-        coords=states[:, :7].copy(),
-        zeta=states[:, 7:11].copy(),
-        energy=states[:, 11].copy(),
+        coords=states[:, :nc].copy(),
+        zeta=states[:, nc : nc + nz].copy(),
+        energy=states[:, -1].copy(),
         kinetic=kinetic,
+        potential=potential,
         y=out["y"],
         yd=out["yd"],
         e=out["e"],
         tau=out["tau"],
         w=out["w"],
         w_measured=out["w_measured"],
+        names=robot.names,
     )

@@ -1,8 +1,9 @@
 """Task trajectories ``p_d(t)`` for the end point in the world frame.
 
 A trajectory is any object with ``__call__(t) -> (p, v, a)``: position [m], velocity
-[m/s] and acceleration [m/s^2] of the desired end point, each a length-2 array. The
-desired outputs of eq. (8) are built from it by :mod:`mm_pin.control`.
+[m/s] and acceleration [m/s^2] of the desired end point, each a length-2 array (world x, y:
+a planar arm, eq. 8) or a length-3 array (x, y, z: a spatial arm, ``DESIGN.md`` section 2b).
+The desired outputs are built from it by :mod:`mm_pin.control`.
 """
 
 from __future__ import annotations
@@ -29,50 +30,52 @@ class Trajectory(Protocol):
     def __call__(self, t: float) -> Triple: ...
 
 
-def _pair(name: str, value: object) -> tuple[float, float]:
-    x, y = as_vector(name, value, 2).tolist()
-    return x, y
+def _point(name: str, value: object) -> tuple[float, ...]:
+    """A 2-D or 3-D point as a tuple of floats, or :class:`InputError` naming it."""
+    size = int(np.size(value)) if isinstance(value, (tuple, list, np.ndarray)) else 2
+    return tuple(as_vector(name, value, 3 if size == 3 else 2).tolist())
 
 
 @dataclass(frozen=True)
 class Line:
-    """The straight line of eq. (15): ``p_d(t) = start + velocity * t``.
+    """The straight line of eq. (15): ``p_d(t) = start + velocity * t`` (2-D or 3-D).
 
     Attributes:
         start: ``p_d(0)`` [m]; the paper's ``(0.6, 0)``.
-        velocity: Constant velocity [m/s]; the paper's ``(1/2, 1/2)``.
+        velocity: Constant velocity [m/s], of the same size as ``start``; the paper's ``(1/2, 1/2)``.
     """
 
-    start: tuple[float, float] = (0.6, 0.0)
-    velocity: tuple[float, float] = (0.5, 0.5)
+    start: tuple[float, ...] = (0.6, 0.0)
+    velocity: tuple[float, ...] = (0.5, 0.5)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "start", _pair("start", self.start))
-        object.__setattr__(self, "velocity", _pair("velocity", self.velocity))
+        object.__setattr__(self, "start", _point("start", self.start))
+        object.__setattr__(self, "velocity", as_vector("velocity", self.velocity, len(self.start)).tolist())
+        object.__setattr__(self, "velocity", tuple(self.velocity))
 
     def __call__(self, t: float) -> Triple:
-        (x, y), (vx, vy) = self.start, self.velocity
-        return np.array((x + vx * t, y + vy * t)), np.array((vx, vy)), np.zeros(2)
+        start, velocity = np.array(self.start), np.array(self.velocity)
+        return start + velocity * t, velocity, np.zeros(len(start))
 
 
 @dataclass(frozen=True)
 class Circle:
-    """A circle ``p_d(t) = centre + radius (cos(w t + phase), sin(w t + phase))``.
+    """A horizontal circle ``p_d(t) = centre + radius (cos(w t + phase), sin(w t + phase)[, 0])``.
 
     Attributes:
-        centre: Centre [m].
+        centre: Centre [m], 2-D or 3-D (then the circle lies at the centre's height).
         radius: Radius [m], > 0.
         angular_velocity: ``w`` [rad/s] (negative turns clockwise).
         phase: Angle at ``t = 0`` [rad].
     """
 
-    centre: tuple[float, float] = (0.6, 0.5)
+    centre: tuple[float, ...] = (0.6, 0.5)
     radius: float = 0.5
     angular_velocity: float = 0.5
     phase: float = -math.pi / 2
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "centre", _pair("centre", self.centre))
+        object.__setattr__(self, "centre", _point("centre", self.centre))
         if not (math.isfinite(self.radius) and self.radius > 0):
             raise InputError(f"radius must be finite and > 0, got {self.radius!r}")
         if not (math.isfinite(self.angular_velocity) and math.isfinite(self.phase)):
@@ -82,10 +85,12 @@ class Circle:
         w, rad = self.angular_velocity, self.radius
         a = w * t + self.phase
         c, s = math.cos(a), math.sin(a)
+        tail = self.centre[2:]
+        zero = (0.0,) * len(tail)
         return (
-            np.array((self.centre[0] + rad * c, self.centre[1] + rad * s)),
-            np.array((-rad * w * s, rad * w * c)),
-            np.array((-rad * w * w * c, -rad * w * w * s)),
+            np.array((self.centre[0] + rad * c, self.centre[1] + rad * s, *tail)),
+            np.array((-rad * w * s, rad * w * c, *zero)),
+            np.array((-rad * w * w * c, -rad * w * w * s, *zero)),
         )
 
 
@@ -94,8 +99,9 @@ class FunctionTrajectory:
 
     Args:
         function: Returns position [m], velocity [m/s], acceleration [m/s^2], each two
-            numbers. The caller is responsible for ``v`` and ``a`` being the derivatives
-            of ``p`` (:meth:`check_derivatives` tests that by finite differences).
+            numbers (planar arm) or three (spatial arm). The caller is responsible for ``v``
+            and ``a`` being the derivatives of ``p`` (:meth:`check_derivatives` tests that by
+            finite differences).
         name: A label for reports.
     """
 
@@ -112,10 +118,11 @@ class FunctionTrajectory:
         except (TypeError, ValueError) as exc:
             raise InputError(f"trajectory {self.name!r} must return (p, v, a), got {out!r}") from exc
         where = f"trajectory {self.name!r} at t={t}:"
+        size = 3 if np.size(np.asarray(p, dtype=object)) == 3 else 2
         return (
-            as_vector(f"{where} position", p, 2),
-            as_vector(f"{where} velocity", v, 2),
-            as_vector(f"{where} acceleration", a, 2),
+            as_vector(f"{where} position", p, size),
+            as_vector(f"{where} velocity", v, size),
+            as_vector(f"{where} acceleration", a, size),
         )
 
     def check_derivatives(self, times: np.ndarray, h: float = 1e-5) -> float:

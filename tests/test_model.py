@@ -72,18 +72,82 @@ def test_wheel_radius_and_track_from_the_file(tmp_path):
     assert MobileManipulator.from_urdf(path, wheel_radius=0.2).r == 0.2
 
 
-def test_extra_joints_and_wrong_axes_are_rejected(tmp_path):
-    """A joint that is neither wheel nor arm, or a wheel turning about z, is a UrdfError."""
+def _write(tmp_path, name, transform):
+    path = tmp_path / name
+    path.write_text(_edit(transform))
+    return path
 
-    def wheel_about_z(root):
-        for joint in root.iter("joint"):
-            if joint.get("name") == "wheel_left_joint":
-                joint.find("axis").set("xyz", "0 0 1")
 
-    path = tmp_path / "z.urdf"
-    path.write_text(_edit(wheel_about_z))
-    with pytest.raises(UrdfError, match="wheel_left_joint.*y axis"):
+def _joint(root, name):
+    return next(j for j in root.iter("joint") if j.get("name") == name)
+
+
+def test_wrong_wheel_axis_is_rejected(tmp_path):
+    """A wheel turning about z is a UrdfError saying the axes are not collinear."""
+    path = _write(tmp_path, "z.urdf", lambda root: _joint(root, "wheel_left_joint").find("axis").set("xyz", "0 0 1"))
+    with pytest.raises(UrdfError, match="wheel_left_joint.*not collinear|not collinear.*wheel_left_joint"):
         MobileManipulator.from_urdf(path)
+
+
+def test_swapped_wheels_are_rejected(robot):
+    """``wheel_joints=(left, right)`` is a UrdfError naming the wheel that is really on the right."""
+    from mm_pin.urdf import DEFAULT_URDF
+
+    with pytest.raises(UrdfError, match="swap") as info:
+        MobileManipulator.from_urdf(DEFAULT_URDF, wheel_joints=("wheel_left_joint", "wheel_right_joint"))
+    assert "right wheel (at -y) is 'wheel_right_joint'" in str(info.value)
+
+
+def test_off_axle_P0_frame_is_rejected(tmp_path):
+    """A P0 frame 6 cm ahead of the wheel axle is a UrdfError giving both positions."""
+    path = _write(tmp_path, "p0.urdf", lambda root: _joint(root, "P0_fixed").find("origin").set("xyz", "0.06 0 0"))
+    with pytest.raises(UrdfError, match=r"P0.*\(0.06, 0\).*midpoint of the wheel centres.*\(0, 0\)"):
+        MobileManipulator.from_urdf(path)
+    other = MobileManipulator.from_urdf(path, p0_frame=None)  # the derived P0 is used instead
+    assert other.p0_offset == (0.0, 0.0)
+
+
+def test_non_collinear_wheels_are_rejected(tmp_path):
+    """A left wheel 5 cm ahead of the right one (axes parallel, centres off the common axis) is a UrdfError."""
+    path = _write(tmp_path, "skew.urdf",
+                  lambda root: _joint(root, "wheel_left_joint").find("origin").set("xyz", "0.05 0.171 0.075"))
+    with pytest.raises(UrdfError, match="not collinear"):
+        MobileManipulator.from_urdf(path)
+
+
+def test_negative_mass_is_rejected(tmp_path):
+    """A negative link mass is an InertiaError naming the link."""
+    from mm_pin import InertiaError
+
+    def negative(root):
+        link = next(lk for lk in root.iter("link") if lk.get("name") == "link2")
+        link.find("inertial/mass").set("value", "-4")
+
+    with pytest.raises(InertiaError, match="link2.*mass -4"):
+        MobileManipulator.from_urdf(_write(tmp_path, "neg.urdf", negative))
+
+
+def test_unknown_preset_lists_the_presets():
+    """An unknown preset or arm name is a NameNotFound listing those that exist."""
+    from mm_pin import NameNotFound
+
+    with pytest.raises(NameNotFound, match="'tiago'"):
+        MobileManipulator.example("pr2")
+    with pytest.raises(NameNotFound, match="'panda'"):
+        MobileManipulator.paper_platform_with_arm("baxter")
+
+
+def test_fixed_wheel_joint_says_it_is_fixed(tmp_path):
+    """A wheel joint that exists but is fixed is reported as fixed, not as missing."""
+    path = _write(tmp_path, "fixed.urdf", lambda root: _joint(root, "wheel_left_joint").set("type", "fixed"))
+    with pytest.raises(UrdfError, match="'wheel_left_joint' exists but is fixed"):
+        MobileManipulator.from_urdf(path)
+
+
+def test_other_joints_are_locked_and_listed(tmp_path, robot):
+    """A caster joint that is neither wheel nor arm is locked (the model is the paper's plus its mass)
+    and named in the summary; locking a wheel or an unknown joint is an error."""
+    import pinocchio as pin
 
     def caster(root):
         link = ET.SubElement(root, "link", name="caster")
@@ -93,9 +157,28 @@ def test_extra_joints_and_wrong_axes_are_rejected(tmp_path):
         joint = ET.SubElement(root, "joint", name="caster_joint", type="continuous")
         ET.SubElement(joint, "parent", link="platform")
         ET.SubElement(joint, "child", link="caster")
+        ET.SubElement(joint, "origin", xyz="-0.2 0 0.05", rpy="0 0 0")
         ET.SubElement(joint, "axis", xyz="0 0 1")
 
-    path = tmp_path / "caster.urdf"
-    path.write_text(_edit(caster))
-    with pytest.raises(UrdfError, match="caster_joint"):
-        MobileManipulator.from_urdf(path)
+    path = _write(tmp_path, "caster.urdf", caster)
+    other = MobileManipulator.from_urdf(path, locked={"caster_joint": 0.3})
+    assert other.locked == {"caster_joint": 0.3} and other.nv == robot.nv
+    assert "caster_joint = 0.3" in other.summary()
+    assert other.total_mass() == pytest.approx(robot.total_mass() + 1.0)
+    q = other.configuration(0.1, 0.2, 0.3, 0.0, 0.0, 0.4, -0.5)
+    ke = pin.computeKineticEnergy(other.model, other.model.createData(), q, other.lift(np.ones(4)))
+    assert ke > 0
+    with pytest.raises(UrdfError, match="cannot be locked"):
+        MobileManipulator.from_urdf(path, locked={"wheel_left_joint": 0.0})
+    from mm_pin import NameNotFound
+
+    with pytest.raises(NameNotFound, match="nope"):
+        MobileManipulator.from_urdf(path, locked={"nope": 0.0})
+
+
+def test_xacro_description_loads(robot):
+    """The paper's xacro macro file loads to the same reduced model as the generated URDF."""
+    pytest.importorskip("xacro")
+    from mm_pin.urdf import DEFAULT_XACRO
+
+    _same_model(robot, MobileManipulator.from_urdf(DEFAULT_XACRO))

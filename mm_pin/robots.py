@@ -1,0 +1,362 @@
+"""Preset robots from example-robot-data: TIAGo, and fixed-base arms on the paper's platform.
+
+Each preset is data (:class:`Preset`): where its description is, which joints are the
+wheels and the arm, what is locked, the reference point, the home posture and a
+Simulation-I-like scenario (a straight 3-D line of the end point in the world while P_r
+follows it, and a push). ``mm-pin robots`` lists them.
+
+The descriptions come from the ``example-robot-data`` package (PyPI
+``example-robot-data-loaders``, which brings the data); its ``robots`` folder and the share
+folder above it are where ``package://`` mesh paths are resolved.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import MissingDependency, NameNotFound, UrdfError
+from .params import PaperParams
+
+if TYPE_CHECKING:
+    from .model import MobileManipulator
+    from .scenario import Scenario
+
+__all__ = [
+    "Preset",
+    "ArmPreset",
+    "PRESETS",
+    "ARMS",
+    "example",
+    "paper_platform_with_arm",
+    "preset_names",
+    "robot_from_name",
+    "robot_from_metadata",
+    "preset_scenario",
+    "example_robot_data_dirs",
+]
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A mobile manipulator described by an example-robot-data URDF.
+
+    Attributes:
+        name: The preset's name (``MobileManipulator.example(name)``).
+        description: One line for ``mm-pin robots``.
+        urdf: The URDF's path inside example-robot-data's ``robots`` folder.
+        wheel_joints: Right and left wheel joints.
+        arm_joints: The controlled joints, base first.
+        end_frame: The end point.
+        locked: Joints locked at a value [rad or m]; every other joint that is neither a
+            wheel nor an arm joint is locked at its neutral position.
+        home: The home posture ``{joint: value}`` (initial state of the scenario).
+        reference_point: P_r in the platform frame relative to P0 [m].
+        line_start: The scenario's task line at ``t = 0`` (world x, y, z) [m].
+        line_velocity: Its velocity [m/s].
+        force: The scenario's push ``[Fv_x, Fv_y, Fr_x, Fr_y, Fr_z]`` for ``1 < t < 2`` s [N].
+    """
+
+    name: str
+    description: str
+    urdf: str
+    wheel_joints: tuple[str, str]
+    arm_joints: tuple[str, ...]
+    end_frame: str
+    home: dict[str, float]
+    reference_point: tuple[float, float]
+    line_start: tuple[float, float, float]
+    line_velocity: tuple[float, float, float]
+    force: tuple[float, ...]
+    locked: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ArmPreset:
+    """A fixed-base arm from example-robot-data, to mount on the paper's platform.
+
+    Attributes:
+        name: The arm's name (``MobileManipulator.paper_platform_with_arm(name)``).
+        description: One line for ``mm-pin robots``.
+        urdf: The URDF's path inside example-robot-data's ``robots`` folder.
+        arm_joints: The controlled joints, base first (the others, e.g. fingers, are locked).
+        end_frame: The end point.
+        home: The home posture ``{joint: value}``.
+        reference_point: P_r relative to P0 [m].
+        line_start, line_velocity, force: The scenario (see :class:`Preset`).
+    """
+
+    name: str
+    description: str
+    urdf: str
+    arm_joints: tuple[str, ...]
+    end_frame: str
+    home: dict[str, float]
+    reference_point: tuple[float, float]
+    line_start: tuple[float, float, float]
+    line_velocity: tuple[float, float, float]
+    force: tuple[float, ...]
+
+
+PRESETS: dict[str, Preset] = {
+    "tiago": Preset(
+        name="tiago",
+        description="PAL TIAGo without hand: torso lift + 7-joint arm (redundant), head locked",
+        urdf="tiago_description/robots/tiago_no_hand.urdf",
+        wheel_joints=("wheel_right_joint", "wheel_left_joint"),
+        arm_joints=("torso_lift_joint", *(f"arm_{k}_joint" for k in range(1, 8))),
+        end_frame="arm_tool_link",
+        locked={"head_1_joint": 0.0, "head_2_joint": 0.0},
+        home={"torso_lift_joint": 0.15, "arm_1_joint": 1.6, "arm_2_joint": 0.3, "arm_3_joint": -1.6,
+              "arm_4_joint": 1.6, "arm_5_joint": 0.0, "arm_6_joint": 0.5, "arm_7_joint": 0.0},
+        reference_point=(0.5, 0.4),
+        line_start=(0.6, 0.3, 0.9),
+        line_velocity=(0.25, 0.25, 0.0),
+        force=(40.0, 40.0, 10.0, 10.0, 10.0),
+    ),
+}
+
+ARMS: dict[str, ArmPreset] = {
+    "panda": ArmPreset(
+        name="panda",
+        description="Franka Emika Panda (7 joints, redundant; fingers locked)",
+        urdf="panda_description/urdf/panda.urdf",
+        arm_joints=tuple(f"panda_joint{k}" for k in range(1, 8)),
+        end_frame="panda_hand_tcp",
+        home={"panda_joint2": -0.3, "panda_joint4": -2.2, "panda_joint6": 1.9, "panda_joint7": 0.785},
+        reference_point=(0.47, 0.0),
+        line_start=(0.55, -0.1, 0.5),
+        line_velocity=(0.5, 0.5, 0.0),
+        force=(100.0, 100.0, 20.0, 20.0, 20.0),
+    ),
+    "ur5": ArmPreset(
+        name="ur5",
+        description="Universal Robots UR5 (6 joints, redundant for the 3-D end point)",
+        urdf="ur_description/urdf/ur5_robot.urdf",
+        arm_joints=("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
+                    "wrist_3_joint"),
+        end_frame="tool0",
+        home={"shoulder_lift_joint": -1.2, "elbow_joint": 1.6, "wrist_1_joint": -1.9, "wrist_2_joint": -1.57},
+        reference_point=(0.6, 0.1),
+        line_start=(0.7, 0.0, 0.45),
+        line_velocity=(0.5, 0.5, 0.0),
+        force=(100.0, 100.0, 20.0, 20.0, 20.0),
+    ),
+    "kinova": ArmPreset(
+        name="kinova",
+        description="Kinova Jaco j2s6s200 (6 joints; fingers locked)",
+        urdf="kinova_description/robots/kinova.urdf",
+        arm_joints=tuple(f"j2s6s200_joint_{k}" for k in range(1, 7)),
+        end_frame="j2s6s200_end_effector",
+        home={"j2s6s200_joint_1": -1.5708, "j2s6s200_joint_2": 3.6, "j2s6s200_joint_3": 1.0,
+              "j2s6s200_joint_5": 1.0},
+        reference_point=(0.47, 0.0),
+        line_start=(0.55, -0.1, 0.7),
+        line_velocity=(0.5, 0.5, 0.0),
+        force=(100.0, 100.0, 20.0, 20.0, 20.0),
+    ),
+}
+
+
+def example_robot_data_dirs() -> list[str]:
+    """example-robot-data's ``robots`` folder and the share folder above it (for ``package://``).
+
+    Raises:
+        MissingDependency: example-robot-data is not installed.
+    """
+    try:
+        import example_robot_data as erd
+    except ImportError as exc:
+        raise MissingDependency(
+            "the preset robots need example-robot-data; install it with: pip install example-robot-data-loaders"
+        ) from exc
+    robots = os.path.normpath(erd.getModelPath("tiago_description/robots/tiago_no_hand.urdf"))
+    return [robots, os.path.dirname(os.path.dirname(robots))]
+
+
+def _urdf_path(subpath: str) -> str:
+    robots = example_robot_data_dirs()[0]
+    path = os.path.join(robots, subpath)
+    if not os.path.isfile(path):
+        raise UrdfError(f"example-robot-data has no {subpath} (looked in {robots})")
+    return path
+
+
+def preset_names() -> list[str]:
+    """Every name ``mm-pin simulate --robot`` takes: ``paper``, the presets, ``<arm>-on-platform``."""
+    return ["paper", *PRESETS, *(f"{a}-on-platform" for a in ARMS)]
+
+
+def example(name: str = "tiago") -> MobileManipulator:
+    """The preset ``name`` of :data:`PRESETS` (see :meth:`MobileManipulator.example`).
+
+    Raises:
+        NameNotFound: no such preset (the message lists them).
+    """
+    from .model import MobileManipulator
+
+    if name not in PRESETS:
+        raise NameNotFound("preset", name, list(PRESETS))
+    p = PRESETS[name]
+    robot = MobileManipulator.from_urdf(
+        _urdf_path(p.urdf), wheel_joints=p.wheel_joints, arm_joints=p.arm_joints, end_frame=p.end_frame,
+        reference_point=p.reference_point, locked=p.locked, package_dirs=example_robot_data_dirs(), home=p.home,
+    )
+    robot.preset = name
+    robot.source = {"kind": "preset", "name": name}
+    return robot
+
+
+def _unique_names(arm: pin.Model, taken: set[str], prefix: str) -> None:
+    """Prefix the arm's frame and joint names that clash with the platform's (in place)."""
+    for i in range(1, len(arm.frames)):
+        frame = arm.frames[i]
+        if frame.name in taken:
+            frame.name = prefix + frame.name
+            arm.frames[i] = frame
+    for j in range(1, arm.njoints):
+        if arm.names[j] in taken:
+            arm.names[j] = prefix + arm.names[j]
+
+
+def paper_platform_with_arm(arm: str = "panda", params: PaperParams | None = None) -> MobileManipulator:
+    """An example-robot-data arm mounted on the paper's platform (see
+    :meth:`MobileManipulator.paper_platform_with_arm`).
+
+    The platform is the paper's (Table I, without its 2R arm) from
+    :func:`mm_pin.urdf.build_urdf` ``(arm=False)``; the arm's base link is fixed at
+    ``(xb, yb)`` on the deck, at :func:`mm_pin.urdf.arm_mount_height`, with
+    ``pin.appendModel``. Frame and joint names of the arm that clash with the platform's are
+    prefixed with ``"<arm>_"``. Joints of the arm that are not in its preset (fingers) are
+    locked at their neutral positions.
+
+    Raises:
+        NameNotFound: unknown arm (the message lists them).
+    """
+    from .model import MobileManipulator
+    from .urdf import arm_mount_height, build_urdf
+
+    if arm not in ARMS:
+        raise NameNotFound("arm", arm, list(ARMS))
+    spec = ARMS[arm]
+    p = params if params is not None else PaperParams()
+    dirs = example_robot_data_dirs()
+    arm_path = _urdf_path(spec.urdf)
+    from .urdf import check_inertials
+
+    with open(arm_path, encoding="utf-8") as fh:
+        arm_xml = fh.read()
+    check_inertials(arm_xml)
+    platform_xml = build_urdf(p, arm=False)
+    platform = pin.buildModelFromXML(platform_xml, pin.JointModelPlanar(), "root_joint")
+    arm_model = pin.buildModelFromXML(arm_xml)
+    _unique_names(arm_model, {f.name for f in platform.frames} | set(platform.names), f"{arm}_")
+    mount = pin.SE3(np.eye(3), np.array([p.xb, p.yb, arm_mount_height(p)]))
+    fid = platform.getFrameId("platform")
+
+    def compose(with_geometry: bool) -> tuple[pin.Model, pin.GeometryModel | None]:
+        if not with_geometry:
+            return pin.appendModel(platform, arm_model, fid, mount), None
+        try:
+            g_platform = pin.buildGeomFromUrdfString(platform, platform_xml, pin.GeometryType.VISUAL)
+            g_arm = pin.buildGeomFromUrdfString(arm_model, arm_xml, pin.GeometryType.VISUAL, package_dirs=dirs)
+        except (RuntimeError, ValueError) as exc:
+            raise UrdfError(f"cannot load the visual geometry of {arm!r}: {exc} (package_dirs: {dirs})") from exc
+        return pin.appendModel(platform, arm_model, g_platform, g_arm, fid, mount)
+
+    full, _ = compose(False)
+    keep = {"root_joint", "wheel_right_joint", "wheel_left_joint", *spec.arm_joints}
+    lock_ids = [j for j in range(1, full.njoints) if full.names[j] not in keep]
+    q_ref = pin.neutral(full)
+    model = pin.buildReducedModel(full, lock_ids, q_ref) if lock_ids else full
+
+    def visuals(robot: MobileManipulator) -> pin.GeometryModel:
+        composed, geom = compose(True)
+        assert geom is not None
+        if lock_ids:
+            _, reduced = pin.buildReducedModel(composed, [geom], lock_ids, q_ref)
+            geom = reduced[0]
+        return geom
+
+    robot = MobileManipulator(
+        model,
+        wheel_joints=("wheel_right_joint", "wheel_left_joint"),
+        arm_joints=spec.arm_joints,
+        end_frame=spec.end_frame,
+        wheel_radius=p.r,
+        p0_frame="P0",
+        reference_point=spec.reference_point,
+        params=p,
+        package_dirs=dirs,
+        locked={full.names[j]: 0.0 for j in lock_ids},
+        visual_factory=visuals,
+        preset=f"{arm}-on-platform",
+        source={"kind": "arm-on-platform", "arm": arm, "params": p.as_dict()},
+    )
+    robot.home = robot.coordinates_from_names(spec.home)
+    robot.home.flags.writeable = False
+    return robot
+
+
+def robot_from_name(name: str, params: PaperParams | None = None) -> MobileManipulator:
+    """``"paper"``, a preset of :data:`PRESETS`, or ``"<arm>-on-platform"`` (``mm-pin --robot``).
+
+    Raises:
+        NameNotFound: unknown name (the message lists every name).
+    """
+    from .model import MobileManipulator
+
+    if name == "paper":
+        return MobileManipulator.paper(params)
+    if name in PRESETS:
+        return example(name)
+    if name.endswith("-on-platform") and name[: -len("-on-platform")] in ARMS:
+        return paper_platform_with_arm(name[: -len("-on-platform")], params)
+    raise NameNotFound("robot", name, preset_names())
+
+
+def robot_from_metadata(metadata: dict) -> MobileManipulator:
+    """The robot a result was computed with, from its metadata's ``"robot"`` entry
+    (the paper's robot, with the stored parameters, when there is none)."""
+    from .model import MobileManipulator
+
+    source = metadata.get("robot")
+    params = metadata.get("params")
+    names = {f.name for f in dataclasses.fields(PaperParams)}
+    p = PaperParams(**params) if isinstance(params, dict) and params and set(params) <= names else None
+    if not isinstance(source, dict):
+        return MobileManipulator.paper(p)
+    kind = source.get("kind")
+    if kind == "preset":
+        return example(str(source.get("name")))
+    if kind == "arm-on-platform":
+        return paper_platform_with_arm(str(source.get("arm")), p)
+    if kind == "urdf":
+        return MobileManipulator.from_urdf(
+            source["path"], wheel_joints=source["wheel_joints"], arm_joints=source["arm_joints"],
+            end_frame=source["end_frame"], locked=source.get("locked"), reference_point=source.get("reference_point"),
+            package_dirs=source.get("package_dirs"),
+        )
+    return MobileManipulator.paper(p)
+
+
+def preset_scenario(robot: MobileManipulator) -> Scenario:
+    """The Simulation-I-like scenario of a preset robot: its home state at rest, its 3-D task
+    line and push for ``1 < t < 2`` s, gains 25 and 10 on every output, 6 s."""
+    from .scenario import SIMULATION_I
+
+    name = robot.preset or ""
+    spec: Preset | ArmPreset
+    if name in PRESETS:
+        spec = PRESETS[name]
+    elif name.endswith("-on-platform") and name[: -len("-on-platform")] in ARMS:
+        spec = ARMS[name[: -len("-on-platform")]]
+    else:
+        raise NameNotFound("preset", name, preset_names())
+    return dataclasses.replace(SIMULATION_I, initial_coordinates=tuple(robot.home.tolist()),
+                               line_start=spec.line_start, line_velocity=spec.line_velocity, force=spec.force)
