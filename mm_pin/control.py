@@ -85,10 +85,7 @@ def condition_number_block_diagonal(Phi: np.ndarray) -> float:
     if Phi.shape == (4, 4):
         return _condition_number(Phi[0, 0], Phi[0, 1], Phi[1, 0], Phi[1, 1],
                                  Phi[2, 2], Phi[2, 3], Phi[3, 2], Phi[3, 3])
-    smax, smin = _block_singular_values(Phi[0, 0], Phi[0, 1], Phi[1, 0], Phi[1, 1])
-    arm = np.linalg.svd(Phi[2:, 2:], compute_uv=False)
-    top, bottom = max(smax, float(arm[0])), min(smin, float(arm[-1]))
-    return math.inf if bottom == 0.0 else top / bottom
+    return _condition_number_general(Phi[0, 0], Phi[0, 1], Phi[1, 0], Phi[1, 1], Phi[2:, 2:])
 
 
 def _condition_number(a: float, b: float, c: float, d: float, e: float, f: float, g: float, h: float) -> float:
@@ -293,50 +290,87 @@ class DecouplingController:
         """The law for any arm: ``k`` end-point rows, ``n >= k`` arm joints (section 2b)."""
         robot = self.robot
         Phi, y, f = out.Phi, out.y, out.Phidot_zeta
-        cond = condition_number_block_diagonal(Phi)
+        arm_block = Phi[2:, 2:]
+        cond = _condition_number_general(Phi[0, 0], Phi[0, 1], Phi[1, 0], Phi[1, 1], arm_block)
         if check and not cond <= self.cond_limit:
             raise SingularityError(t, np.concatenate((coords, zeta)), cond, self.cond_limit)
-        kp, kv = self.kp, self.kv
+        kp, kv = self._kp, self._kv
         pd, vd, ad = self.trajectory(t)
         (p00, p01), (p10, p11) = Phi[:2, :2].tolist()
         z0, z1 = float(zeta[0]), float(zeta[1])
         x0, x1, phi = coords[:3].tolist()
+        pdl, vdl, adl = pd.tolist(), vd.tolist(), ad.tolist()
 
         # Platform rows, then its commanded accelerations (Phi is block diagonal).
-        e = np.empty(robot.n_outputs)
-        ed = np.empty(robot.n_outputs)
-        yd = np.empty(robot.n_outputs)
-        yd[:2] = pd[:2]
-        e[:2] = y[:2] - pd[:2]
-        ed[0] = p00 * z0 + p01 * z1 - vd[0]
-        ed[1] = p10 * z0 + p11 * z1 - vd[1]
-        v = np.empty(robot.n_outputs)
-        v[:2] = ad[:2] - kv[:2] * ed[:2] - kp[:2] * e[:2]
-        a0, a1 = _solve2(p00, p01, p10, p11, v[0] - f[0], v[1] - f[1])
+        e0, e1 = float(y[0]) - pdl[0], float(y[1]) - pdl[1]
+        ed0, ed1 = p00 * z0 + p01 * z1 - vdl[0], p10 * z0 + p11 * z1 - vdl[1]
+        v0 = adl[0] - kv[0] * ed0 - kp[0] * e0
+        v1 = adl[1] - kv[1] * ed1 - kp[1] * e1
+        f0, f1 = float(f[0]), float(f[1])
+        a0, a1 = _solve2(p00, p01, p10, p11, v0 - f0, v1 - f1)
 
         (ux, uy), (dx, dy), (ddx, ddy) = _arm_targets_xy(
-            robot.r, robot.c, phi, x0, x1, z0, z1, a0, a1, pd[0], pd[1], vd[0], vd[1], ad[0], ad[1])
+            robot.r, robot.c, phi, x0, x1, z0, z1, a0, a1, pdl[0], pdl[1], vdl[0], vdl[1], adl[0], adl[1])
+        yd = [pdl[0], pdl[1], ux, uy]
         yd_dot = [dx, dy]
         yd_dd = [ddx, ddy]
-        yd[2], yd[3] = ux, uy
         if robot.n_end == 3:  # height above P0: the platform stays level
-            yd[4] = pd[2] - robot.p0_height
-            yd_dot.append(vd[2])
-            yd_dd.append(ad[2])
-        e[2:] = y[2:] - yd[2:]
-        ed[2:] = Phi[2:, 2:] @ zeta[2:] - yd_dot
-        v[2:] = np.asarray(yd_dd) - kv[2:] * ed[2:] - kp[2:] * e[2:]
+            yd.append(pdl[2] - robot.p0_height)
+            yd_dot.append(vdl[2])
+            yd_dd.append(adl[2])
+        ydv = np.array(yd)
+        e = y - ydv
+        ed_arm = arm_block @ zeta[2:] - yd_dot
+        ed = np.concatenate(((ed0, ed1), ed_arm))
+        v = np.concatenate(((v0, v1), np.asarray(yd_dd) - self.kv[2:] * ed_arm - self.kp[2:] * e[2:]))
 
         if not self.redundant:
             acc = np.empty(robot.nzeta)
             acc[0], acc[1] = a0, a1
-            acc[2:] = np.linalg.solve(Phi[2:, 2:], v[2:] - f[2:])
+            acc[2:] = np.linalg.solve(arm_block, v[2:] - f[2:])
         else:
             u_post = np.zeros(robot.nzeta)
             u_post[2:] = self.posture_kp * (self.posture - coords[5:]) - self.posture_kv * zeta[2:]
-            Pinv_PhiT = solve_spd(rd.P, np.ascontiguousarray(Phi.T))
-            acc = u_post + Pinv_PhiT @ np.linalg.solve(Phi @ Pinv_PhiT, v - f - Phi @ u_post)
-        return ControlOutput(self._torque(acc, w, rd), y, yd, e, ed, v, acc, cond)
+            Pinv_PhiT = solve_spd(rd.P, Phi.T)
+            acc = u_post + Pinv_PhiT @ solve_spd(Phi @ Pinv_PhiT, v - f - Phi @ u_post)
+        return ControlOutput(self._torque(acc, w, rd), y, ydv, e, ed, v, acc, cond)
+
+
+def _condition_number_general(a: float, b: float, c: float, d: float, arm: np.ndarray) -> float:
+    """Condition number of ``blockdiag([[a, b], [c, d]], arm)`` for a wide ``arm`` block (k x n, k <= 3).
+
+    The arm block's nonzero singular values are the square roots of the eigenvalues of the
+    ``k x k`` Gram matrix ``arm arm^T``, found in closed form (no SVD call in the control loop).
+    """
+    smax, smin = _block_singular_values(a, b, c, d)
+    gram = arm @ arm.T
+    if gram.shape == (2, 2):
+        (g00, g01), (_, g11) = gram.tolist()
+        mean, half = 0.5 * (g00 + g11), math.hypot(0.5 * (g00 - g11), g01)
+        lo, hi = mean - half, mean + half
+    else:
+        lo, hi = _symmetric3_extreme_eigenvalues(gram)
+    top = max(smax, math.sqrt(max(hi, 0.0)))
+    bottom = min(smin, math.sqrt(max(lo, 0.0)))
+    return math.inf if bottom == 0.0 else top / bottom
+
+
+def _symmetric3_extreme_eigenvalues(A: np.ndarray) -> tuple[float, float]:
+    """Smallest and largest eigenvalue of a symmetric 3 x 3 matrix (trigonometric closed form)."""
+    (a00, a01, a02), (_, a11, a12), (_, _, a22) = A.tolist()
+    p1 = a01 * a01 + a02 * a02 + a12 * a12
+    tr = (a00 + a11 + a22) / 3.0
+    if p1 == 0.0:
+        vals = (a00, a11, a22)
+        return min(vals), max(vals)
+    b00, b11, b22 = a00 - tr, a11 - tr, a22 - tr
+    p = math.sqrt((b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * p1) / 6.0)
+    det = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02) + a02 * (a01 * a12 - b11 * a02))
+    r = max(-1.0, min(1.0, det / (2.0 * p ** 3)))
+    angle = math.acos(r) / 3.0
+    hi = tr + 2.0 * p * math.cos(angle)
+    lo = tr + 2.0 * p * math.cos(angle + 2.0 * math.pi / 3.0)
+    return lo, hi
 
 
 def _arm_targets_xy(

@@ -397,6 +397,8 @@ class MobileManipulator:
         self._rows = np.zeros((5 + self.n_end, model.nv))
         self._data_arm = model.createData()
         self._v_arm = np.zeros(model.nv)
+        self._arm_v = np.array(self.idx_v[2:])
+        self._arm_signs = self.signs[2:].copy()
         self._zero_v = np.zeros(model.nv)
         self._q = pin.neutral(model)
         self.home = (np.zeros(5 + self.n_arm) if home is None
@@ -696,8 +698,7 @@ class MobileManipulator:
         """World-aligned classical acceleration [m/s^2] of the end point under the arm's own
         motion (platform at rest, zero joint accelerations): its drift relative to the platform."""
         v_arm = self._v_arm
-        for k in range(2, self.nzeta):
-            v_arm[self.idx_v[k]] = self.signs[k] * zeta[k]
+        v_arm[self._arm_v] = self._arm_signs * zeta[2:]
         pin.forwardKinematics(self.model, self._data_arm, q, v_arm, self._zero_v)
         return pin.getFrameClassicalAcceleration(self.model, self._data_arm, self.frame_end, _LWA).linear
 

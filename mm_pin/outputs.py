@@ -83,7 +83,6 @@ def output_terms(
 
     # Reference point P_r in the world frame: position, Jacobian, drift acceleration.
     rx, ry, _ = pin.updateFramePlacement(model, data, robot.frame_ref).translation.tolist()
-    (r00, r01), (r10, r11) = J_ref[:, :2].tolist()
     ax, ay, _ = pin.getFrameClassicalAcceleration(model, data, robot.frame_ref, _LWA).linear.tolist()
 
     # End point in the platform frame: rotate world quantities by R^T. Only the arm's
@@ -92,6 +91,7 @@ def output_terms(
     bx, by, bz = robot.arm_relative_acceleration(q, zeta).tolist()
     dx, dy = ex - p0x, ey - p0y
     if robot.n_end == 2 and robot.nzeta == 4:  # the paper's robot: scalar arithmetic is faster
+        (r00, r01, _, _), (r10, r11, _, _) = J_ref.tolist()
         (_, _, j02, j03), (_, _, j12, j13) = J_end.tolist()
         y = np.array((rx, ry, c * dx + s * dy, c * dy - s * dx))
         Phi = np.array(
@@ -104,17 +104,15 @@ def output_terms(
         )
         drift = np.array((ax, ay, c * bx + s * by, c * by - s * bx))
         return Outputs(y, Phi, drift)
-    k, n = robot.n_end, robot.nzeta
-    Phi = np.zeros((2 + k, n))
-    Phi[0, :2] = (r00, r01)
-    Phi[1, :2] = (r10, r11)
-    arm = J_end[:, 2:]
-    Phi[2, 2:] = c * arm[0] + s * arm[1]
-    Phi[3, 2:] = c * arm[1] - s * arm[0]
-    ys = [rx, ry, c * dx + s * dy, c * dy - s * dx]
-    drifts = [ax, ay, c * bx + s * by, c * by - s * bx]
+    k = robot.n_end
+    Phi = np.zeros((2 + k, robot.nzeta))
+    Phi[:2, :2] = J_ref[:, :2]
+    Phi[2:4, 2:] = np.array(((c, s), (-s, c))) @ J_end[:2, 2:]
     if k == 3:
-        Phi[4, 2:] = arm[2]
-        ys.append(ez - robot.p0_height)
-        drifts.append(bz)
-    return Outputs(np.array(ys), Phi, np.array(drifts))
+        Phi[4, 2:] = J_end[2, 2:]
+        y = np.array((rx, ry, c * dx + s * dy, c * dy - s * dx, ez - robot.p0_height))
+        drift = np.array((ax, ay, c * bx + s * by, c * by - s * bx, bz))
+    else:
+        y = np.array((rx, ry, c * dx + s * dy, c * dy - s * dx))
+        drift = np.array((ax, ay, c * bx + s * by, c * by - s * bx))
+    return Outputs(y, Phi, drift)

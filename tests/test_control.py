@@ -108,3 +108,17 @@ def test_bad_options_raise(robot, kw):
     """Non-positive or malformed gains and limits raise InputError."""
     with pytest.raises(InputError):
         DecouplingController(robot, **kw)
+
+
+def test_general_condition_number_matches_numpy():
+    """The closed-form condition number of a block-diagonal Phi with a wide 2- or 3-row arm block
+    equals the ratio of numpy's extreme singular values."""
+    rng = np.random.default_rng(37)
+    for k in (2, 3):
+        for _ in range(200):
+            Phi = np.zeros((2 + k, 5 + k))
+            Phi[:2, :2] = rng.normal(size=(2, 2))
+            Phi[2:, 2:] = rng.normal(size=(k, 3 + k)) * rng.uniform(0.01, 3.0)
+            s = np.concatenate((np.linalg.svd(Phi[:2, :2], compute_uv=False),
+                                np.linalg.svd(Phi[2:, 2:], compute_uv=False)))
+            assert condition_number_block_diagonal(Phi) == pytest.approx(s.max() / s.min(), rel=1e-7)
