@@ -16,10 +16,10 @@ import numpy as np
 import pinocchio as pin
 from _timing import median_times
 
+from mm_pin import MobileManipulator
 from mm_pin.control import DecouplingController
 from mm_pin.disturbance import Pulse
 from mm_pin.dynamics import evaluate, reduced_dynamics
-from mm_pin.robots import robot_from_name
 from mm_pin.scenario import scenario_for
 from mm_pin.simulate import simulate
 from mm_pin.trajectory import Line
@@ -29,7 +29,7 @@ ROBOTS = ("paper", "tiago", "panda-on-platform")
 
 
 def measure(name: str, runs: int) -> dict[str, float]:
-    robot = robot_from_name(name)
+    robot = MobileManipulator.from_name(name)
     scenario = scenario_for(robot)
     ctrl = DecouplingController(robot, Line(scenario.line_start, scenario.line_velocity))
     rng = np.random.default_rng(0)

@@ -32,8 +32,6 @@ def _params(pairs: Sequence[str]):
 
 def _robot(args: argparse.Namespace):
     from .model import MobileManipulator
-    from .robots import robot_from_name
-
     robot_name = getattr(args, "robot", None)
     if getattr(args, "urdf", None):
         if robot_name is not None:
@@ -47,7 +45,7 @@ def _robot(args: argparse.Namespace):
     name = robot_name or "paper"
     if args.param and name not in ("paper",) and not name.endswith("-on-platform"):
         raise MmPinError(f"--param changes the paper's platform; robot {name!r} does not have it")
-    return robot_from_name(name, _params(args.param) if args.param else None)
+    return MobileManipulator.from_name(name, _params(args.param) if args.param else None)
 
 
 def _locked(pairs: Sequence[str]) -> dict[str, float]:

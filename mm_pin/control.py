@@ -36,9 +36,10 @@ import numpy as np
 
 from .dynamics import ReducedDynamics, block_diagonal_disturbance, evaluate, solve_spd
 from .errors import InputError, SingularityError
-from .model import MobileManipulator, as_vector
+from .model import MobileManipulator
 from .outputs import Outputs
 from .trajectory import Line, Trajectory
+from .vectors import as_vector
 
 __all__ = ["ControlOutput", "DecouplingController", "condition_number_block_diagonal"]
 

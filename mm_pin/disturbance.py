@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import InputError
-from .model import as_vector
+from .vectors import as_vector
 
 __all__ = ["Disturbance", "NoDisturbance", "Pulse", "Step", "Sinusoid", "FunctionDisturbance", "Sum"]
 

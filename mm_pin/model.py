@@ -27,25 +27,25 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
+from . import robots as _robots
 from .constraints import constraint_matrices
-from .errors import InputError, NameNotFound, UrdfError
+from .dynamics import ReducedDynamics, evaluate, forward_dynamics, reduced_dynamics
+from .errors import InputError, MmPinError, NameNotFound, UrdfError
+from .outputs import Outputs, outputs
 from .params import SIMULATION_I_START, PaperParams
-from .urdf import FRAME_NAMES, JOINT_NAMES, build_urdf, check_inertials
-
-if TYPE_CHECKING:
-    from .dynamics import ReducedDynamics
-    from .outputs import Outputs
+from .urdf import FRAME_NAMES, JOINT_NAMES, build_urdf, check_inertials, load_description
+from .vectors import COORDINATE_NAMES, DISTURBANCE_NAMES, INPUT_NAMES, PAPER_NAMES, ZETA_NAMES, RobotNames, as_vector
 
 __all__ = [
     "MobileManipulator",
     "RobotNames",
+    "PAPER_NAMES",
     "COORDINATE_NAMES",
     "ZETA_NAMES",
     "INPUT_NAMES",
@@ -53,74 +53,11 @@ __all__ = [
     "as_vector",
 ]
 
-#: The paper's robot: coordinate, velocity, input and disturbance names (fixed conventions).
-COORDINATE_NAMES = ("x0", "y0", "phi", "theta_r", "theta_l", "theta1", "theta2")
-ZETA_NAMES = ("dtheta_r", "dtheta_l", "dtheta1", "dtheta2")
-INPUT_NAMES = ("tau_r", "tau_l", "tau1", "tau2")
-DISTURBANCE_NAMES = ("w1", "w2", "w3", "w4")
-
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 #: Tolerance of the geometric checks on the wheels (direction cosines, relative lengths).
 GEOMETRY_TOLERANCE = 1e-6
 #: Largest distance [m] between a given P0 frame and the midpoint of the wheel centres.
 P0_TOLERANCE = 1e-6
-
-
-def as_vector(name: str, value: object, size: int) -> np.ndarray:
-    """``value`` as a finite float vector of length ``size``, or :class:`InputError` naming it."""
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be a numeric vector of length {size}: {exc}") from exc
-    if arr.shape != (size,):
-        raise InputError(f"{name} must have shape ({size},), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise InputError(f"{name} contains NaN or infinite values: {arr}")
-    return arr
-
-
-@dataclass(frozen=True)
-class RobotNames:
-    """Names of a robot's vectors, in order; result columns are built from them.
-
-    Attributes:
-        coordinates: ``x0, y0, phi, theta_r, theta_l`` and one per arm joint.
-        zeta: ``dtheta_r, dtheta_l`` and one per arm joint.
-        inputs: ``tau_r, tau_l`` and one per arm joint.
-        outputs: ``y1 ... ym``.
-        disturbance: ``w1 ... wk`` (``k = 4`` for a planar arm, 5 for a spatial one).
-    """
-
-    coordinates: tuple[str, ...]
-    zeta: tuple[str, ...]
-    inputs: tuple[str, ...]
-    outputs: tuple[str, ...]
-    disturbance: tuple[str, ...]
-
-    @classmethod
-    def for_arm(cls, arm: Sequence[str], n_outputs: int, n_disturbance: int) -> RobotNames:
-        """Names for an arm whose joint coordinates are called ``arm``."""
-        return cls(
-            coordinates=("x0", "y0", "phi", "theta_r", "theta_l", *arm),
-            zeta=("dtheta_r", "dtheta_l", *(f"d{a}" for a in arm)),
-            inputs=("tau_r", "tau_l", *(f"tau_{a}" for a in arm)),
-            outputs=tuple(f"y{k + 1}" for k in range(n_outputs)),
-            disturbance=tuple(f"w{k + 1}" for k in range(n_disturbance)),
-        )
-
-    def as_dict(self) -> dict[str, list[str]]:
-        """The names as plain lists (for JSON metadata)."""
-        return {k: list(getattr(self, k)) for k in ("coordinates", "zeta", "inputs", "outputs", "disturbance")}
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Sequence[str]]) -> RobotNames:
-        """The inverse of :meth:`as_dict`."""
-        return cls(**{k: tuple(str(x) for x in data[k])
-                      for k in ("coordinates", "zeta", "inputs", "outputs", "disturbance")})
-
-
-#: The paper's robot's names (its result files keep exactly these columns).
-PAPER_NAMES = RobotNames(COORDINATE_NAMES, ZETA_NAMES, INPUT_NAMES, ("y1", "y2", "y3", "y4"), DISTURBANCE_NAMES)
 
 
 def _joint_id(model: pin.Model, name: str) -> int:
@@ -485,8 +422,6 @@ class MobileManipulator:
             InertiaError: a link's mass or inertia is not physical.
             NameNotFound: a joint or frame name does not exist (the message lists those that do).
         """
-        from .urdf import load_description
-
         path = Path(path)
         xml = load_description(path, mappings=dict(xacro_args) if xacro_args else None)
         dirs = [str(p) for p in package_dirs] if package_dirs is not None else _default_package_dirs(path)
@@ -529,17 +464,65 @@ class MobileManipulator:
         ``"tiago"``: TIAGo without hand: wheels, torso lift and 7 arm joints, head locked,
         end frame ``arm_tool_link``.
         """
-        from .robots import example
-
-        return example(name)
+        return _robots.build_example(cls, name)
 
     @classmethod
     def paper_platform_with_arm(cls, arm: str = "panda", params: PaperParams | None = None) -> MobileManipulator:
         """A fixed-base arm from example-robot-data (``"panda"``, ``"ur5"``, ``"kinova"``)
         mounted on the paper's platform at ``(xb, yb)`` on its deck (``pin.appendModel``)."""
-        from .robots import paper_platform_with_arm
+        return _robots.build_arm_on_platform(cls, arm, params)
 
-        return paper_platform_with_arm(arm, params)
+    @classmethod
+    def from_name(cls, name: str, params: PaperParams | None = None) -> MobileManipulator:
+        """``"paper"``, a preset (``"tiago"``) or ``"<arm>-on-platform"``: the names ``mm-pin robots`` lists.
+
+        ``params`` changes the paper's robot or platform (Table I by default).
+
+        Raises:
+            NameNotFound: unknown name (the message lists every name).
+        """
+        if name == "paper":
+            return cls.paper(params)
+        if name in _robots.PRESETS:
+            return cls.example(name)
+        arm = _robots.arm_of(name)
+        if arm is not None:
+            return cls.paper_platform_with_arm(arm, params)
+        raise NameNotFound("robot", name, _robots.preset_names())
+
+    @classmethod
+    def from_metadata(cls, metadata: Mapping[str, Any]) -> MobileManipulator:
+        """The robot a result was computed with, from its metadata's ``"robot"`` entry
+        (see :meth:`describe`); the paper's robot with the stored ``"params"`` when there is none.
+
+        Raises:
+            ResultFileError: the entry is malformed.
+        """
+        from .errors import ResultFileError
+
+        source = metadata.get("robot")
+        params = metadata.get("params")
+        fields = set(PaperParams().as_dict())
+        p = PaperParams(**params) if isinstance(params, dict) and params and set(params) <= fields else None
+        if not isinstance(source, dict):
+            return cls.paper(p)
+        kind = source.get("kind")
+        try:
+            if kind == "preset":
+                return cls.example(str(source["name"]))
+            if kind == "arm-on-platform":
+                return cls.paper_platform_with_arm(str(source["arm"]), p)
+            if kind == "urdf":
+                return cls.from_urdf(
+                    source["path"], wheel_joints=source["wheel_joints"], arm_joints=source["arm_joints"],
+                    end_frame=source["end_frame"], locked=source.get("locked"),
+                    reference_point=source.get("reference_point"), package_dirs=source.get("package_dirs"),
+                )
+        except (KeyError, TypeError) as exc:
+            raise ResultFileError(f"the result's metadata describes its robot badly: {source!r}") from exc
+        if kind == "paper":
+            return cls.paper(p)
+        raise ResultFileError(f"the result's metadata names an unknown kind of robot: {kind!r}")
 
     # ------------------------------------------------------------------ coordinates
     @property
@@ -740,14 +723,10 @@ class MobileManipulator:
     # ------------------------------------------------------------------ dynamics
     def reduced_dynamics(self, q: np.ndarray, zeta: np.ndarray) -> ReducedDynamics:
         """``P, xi, Q, D`` of ``P zeta_dot = xi + Q tau + D w`` (section II.B) at ``(q, zeta)``."""
-        from .dynamics import reduced_dynamics
-
         return reduced_dynamics(self, as_vector("q", q, self.nq), as_vector("zeta", zeta, self.nzeta))
 
     def forward_dynamics(self, q: np.ndarray, zeta: np.ndarray, tau: np.ndarray, w: np.ndarray) -> np.ndarray:
         """``zeta_dot = P^-1 (xi + Q tau + D w)`` at ``(q, zeta)``."""
-        from .dynamics import forward_dynamics
-
         return forward_dynamics(
             self,
             as_vector("q", q, self.nq),
@@ -758,14 +737,10 @@ class MobileManipulator:
 
     def evaluate(self, q: np.ndarray, zeta: np.ndarray) -> tuple[ReducedDynamics, Outputs]:
         """Both :meth:`reduced_dynamics` and :meth:`outputs` from one refresh of ``data``."""
-        from .dynamics import evaluate
-
         return evaluate(self, as_vector("q", q, self.nq), as_vector("zeta", zeta, self.nzeta))
 
     def outputs(self, q: np.ndarray, zeta: np.ndarray) -> Outputs:
         """``y`` (eq. 8 and section 2b), ``Phi`` with ``ydot = Phi zeta``, and the drift ``Phidot zeta``."""
-        from .outputs import outputs
-
         return outputs(self, as_vector("q", q, self.nq), as_vector("zeta", zeta, self.nzeta))
 
     # ------------------------------------------------------------------ reports
@@ -829,10 +804,8 @@ def _add_platform_frame(model: pin.Model, name: str, translation: np.ndarray) ->
 def _default_package_dirs(path: Path) -> list[str]:
     dirs = [str(path.resolve().parent)]
     try:
-        from .robots import example_robot_data_dirs
-
-        dirs += example_robot_data_dirs()
-    except Exception:  # example-robot-data is optional for a user's own URDF
+        dirs += _robots.example_robot_data_dirs()
+    except MmPinError:  # example-robot-data is not needed for a user's own URDF
         pass
     return dirs
 

@@ -22,8 +22,8 @@ from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Polygon  # noqa: E402
 
 from .io import atomic_write  # noqa: E402
-from .model import PAPER_NAMES  # noqa: E402
 from .simulate import SimulationResult  # noqa: E402
+from .vectors import PAPER_NAMES  # noqa: E402
 
 __all__ = [
     "end_point_world",

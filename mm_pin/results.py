@@ -15,15 +15,12 @@ import json
 import zipfile
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .errors import ResultFileError
 from .io import atomic_write
-
-if TYPE_CHECKING:
-    from .model import RobotNames
+from .vectors import PAPER_NAMES, RobotNames
 
 __all__ = ["COLUMNS", "columns_for", "names_of", "metadata_path", "write_csv", "read_csv", "write_npz", "read_npz",
            "read_result"]
@@ -45,8 +42,6 @@ def columns_for(names: RobotNames) -> tuple[str, ...]:
 
 def names_of(metadata: dict) -> RobotNames:
     """The vector names recorded in a result's metadata (the paper's robot's when absent)."""
-    from .model import PAPER_NAMES, RobotNames
-
     names = metadata.get("names")
     if names is None:
         return PAPER_NAMES

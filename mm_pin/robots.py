@@ -12,34 +12,35 @@ folder above it are where ``package://`` mesh paths are resolved.
 
 from __future__ import annotations
 
-import dataclasses
 import os
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
 
 from .errors import MissingDependency, NameNotFound, UrdfError
 from .params import PaperParams
+from .urdf import arm_mount_height, build_urdf, check_inertials
 
 if TYPE_CHECKING:
     from .model import MobileManipulator
-    from .scenario import Scenario
 
 __all__ = [
     "Preset",
     "ArmPreset",
     "PRESETS",
     "ARMS",
-    "example",
-    "paper_platform_with_arm",
+    "build_example",
+    "build_arm_on_platform",
     "preset_names",
-    "robot_from_name",
-    "robot_from_metadata",
-    "preset_scenario",
+    "preset_spec",
+    "arm_of",
     "example_robot_data_dirs",
 ]
+
+#: Suffix of the names of arms mounted on the paper's platform (``"panda-on-platform"``).
+ON_PLATFORM = "-on-platform"
 
 
 @dataclass(frozen=True)
@@ -189,21 +190,40 @@ def _urdf_path(subpath: str) -> str:
 
 def preset_names() -> list[str]:
     """Every name ``mm-pin simulate --robot`` takes: ``paper``, the presets, ``<arm>-on-platform``."""
-    return ["paper", *PRESETS, *(f"{a}-on-platform" for a in ARMS)]
+    return ["paper", *PRESETS, *(f"{a}{ON_PLATFORM}" for a in ARMS)]
 
 
-def example(name: str = "tiago") -> MobileManipulator:
-    """The preset ``name`` of :data:`PRESETS` (see :meth:`MobileManipulator.example`).
+def arm_of(name: str) -> str | None:
+    """The arm of a ``"<arm>-on-platform"`` name, or ``None``."""
+    arm = name[: -len(ON_PLATFORM)] if name.endswith(ON_PLATFORM) else None
+    return arm if arm in ARMS else None
+
+
+def preset_spec(name: str) -> Preset | ArmPreset:
+    """The data of a preset (``"tiago"``) or of an arm on the platform (``"panda-on-platform"``).
 
     Raises:
         NameNotFound: no such preset (the message lists them).
     """
-    from .model import MobileManipulator
+    if name in PRESETS:
+        return PRESETS[name]
+    arm = arm_of(name)
+    if arm is None:
+        raise NameNotFound("preset", name, preset_names()[1:])
+    return ARMS[arm]
 
+
+def build_example(cls: Any, name: str = "tiago") -> MobileManipulator:
+    """The preset ``name`` of :data:`PRESETS`, built with ``cls.from_urdf`` (see
+    :meth:`MobileManipulator.example`).
+
+    Raises:
+        NameNotFound: no such preset (the message lists them).
+    """
     if name not in PRESETS:
         raise NameNotFound("preset", name, list(PRESETS))
     p = PRESETS[name]
-    robot = MobileManipulator.from_urdf(
+    robot = cls.from_urdf(
         _urdf_path(p.urdf), wheel_joints=p.wheel_joints, arm_joints=p.arm_joints, end_frame=p.end_frame,
         reference_point=p.reference_point, locked=p.locked, package_dirs=example_robot_data_dirs(), home=p.home,
     )
@@ -224,8 +244,8 @@ def _unique_names(arm: pin.Model, taken: set[str], prefix: str) -> None:
             arm.names[j] = prefix + arm.names[j]
 
 
-def paper_platform_with_arm(arm: str = "panda", params: PaperParams | None = None) -> MobileManipulator:
-    """An example-robot-data arm mounted on the paper's platform (see
+def build_arm_on_platform(cls: Any, arm: str = "panda", params: PaperParams | None = None) -> MobileManipulator:
+    """An example-robot-data arm mounted on the paper's platform, a ``cls`` (see
     :meth:`MobileManipulator.paper_platform_with_arm`).
 
     The platform is the paper's (Table I, without its 2R arm) from
@@ -238,17 +258,12 @@ def paper_platform_with_arm(arm: str = "panda", params: PaperParams | None = Non
     Raises:
         NameNotFound: unknown arm (the message lists them).
     """
-    from .model import MobileManipulator
-    from .urdf import arm_mount_height, build_urdf
-
     if arm not in ARMS:
         raise NameNotFound("arm", arm, list(ARMS))
     spec = ARMS[arm]
     p = params if params is not None else PaperParams()
     dirs = example_robot_data_dirs()
     arm_path = _urdf_path(spec.urdf)
-    from .urdf import check_inertials
-
     with open(arm_path, encoding="utf-8") as fh:
         arm_xml = fh.read()
     check_inertials(arm_xml)
@@ -275,7 +290,7 @@ def paper_platform_with_arm(arm: str = "panda", params: PaperParams | None = Non
     q_ref = pin.neutral(full)
     model = pin.buildReducedModel(full, lock_ids, q_ref) if lock_ids else full
 
-    def visuals(robot: MobileManipulator) -> pin.GeometryModel:
+    def visuals(robot: Any) -> pin.GeometryModel:
         composed, geom = compose(True)
         assert geom is not None
         if lock_ids:
@@ -283,7 +298,7 @@ def paper_platform_with_arm(arm: str = "panda", params: PaperParams | None = Non
             geom = reduced[0]
         return geom
 
-    robot = MobileManipulator(
+    robot = cls(
         model,
         wheel_joints=("wheel_right_joint", "wheel_left_joint"),
         arm_joints=spec.arm_joints,
@@ -295,68 +310,9 @@ def paper_platform_with_arm(arm: str = "panda", params: PaperParams | None = Non
         package_dirs=dirs,
         locked={full.names[j]: 0.0 for j in lock_ids},
         visual_factory=visuals,
-        preset=f"{arm}-on-platform",
+        preset=f"{arm}{ON_PLATFORM}",
         source={"kind": "arm-on-platform", "arm": arm, "params": p.as_dict()},
     )
     robot.home = robot.coordinates_from_names(spec.home)
     robot.home.flags.writeable = False
     return robot
-
-
-def robot_from_name(name: str, params: PaperParams | None = None) -> MobileManipulator:
-    """``"paper"``, a preset of :data:`PRESETS`, or ``"<arm>-on-platform"`` (``mm-pin --robot``).
-
-    Raises:
-        NameNotFound: unknown name (the message lists every name).
-    """
-    from .model import MobileManipulator
-
-    if name == "paper":
-        return MobileManipulator.paper(params)
-    if name in PRESETS:
-        return example(name)
-    if name.endswith("-on-platform") and name[: -len("-on-platform")] in ARMS:
-        return paper_platform_with_arm(name[: -len("-on-platform")], params)
-    raise NameNotFound("robot", name, preset_names())
-
-
-def robot_from_metadata(metadata: dict) -> MobileManipulator:
-    """The robot a result was computed with, from its metadata's ``"robot"`` entry
-    (the paper's robot, with the stored parameters, when there is none)."""
-    from .model import MobileManipulator
-
-    source = metadata.get("robot")
-    params = metadata.get("params")
-    names = {f.name for f in dataclasses.fields(PaperParams)}
-    p = PaperParams(**params) if isinstance(params, dict) and params and set(params) <= names else None
-    if not isinstance(source, dict):
-        return MobileManipulator.paper(p)
-    kind = source.get("kind")
-    if kind == "preset":
-        return example(str(source.get("name")))
-    if kind == "arm-on-platform":
-        return paper_platform_with_arm(str(source.get("arm")), p)
-    if kind == "urdf":
-        return MobileManipulator.from_urdf(
-            source["path"], wheel_joints=source["wheel_joints"], arm_joints=source["arm_joints"],
-            end_frame=source["end_frame"], locked=source.get("locked"), reference_point=source.get("reference_point"),
-            package_dirs=source.get("package_dirs"),
-        )
-    return MobileManipulator.paper(p)
-
-
-def preset_scenario(robot: MobileManipulator) -> Scenario:
-    """The Simulation-I-like scenario of a preset robot: its home state at rest, its 3-D task
-    line and push for ``1 < t < 2`` s, gains 25 and 10 on every output, 6 s."""
-    from .scenario import SIMULATION_I
-
-    name = robot.preset or ""
-    spec: Preset | ArmPreset
-    if name in PRESETS:
-        spec = PRESETS[name]
-    elif name.endswith("-on-platform") and name[: -len("-on-platform")] in ARMS:
-        spec = ARMS[name[: -len("-on-platform")]]
-    else:
-        raise NameNotFound("preset", name, preset_names())
-    return dataclasses.replace(SIMULATION_I, initial_coordinates=tuple(robot.home.tolist()),
-                               line_start=spec.line_start, line_velocity=spec.line_velocity, force=spec.force)

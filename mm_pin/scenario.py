@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from .params import SIMULATION_I_START
+from .robots import preset_spec
 
 if TYPE_CHECKING:
     from .model import MobileManipulator
@@ -53,13 +54,14 @@ CASES = ("disturbed", "undisturbed", "uncompensated")
 
 
 def scenario_for(robot: MobileManipulator) -> Scenario:
-    """The Simulation-I-like scenario of a robot: Simulation I for the paper's robot, a
-    preset's own scenario for a preset (:mod:`mm_pin.robots`), else Simulation I's task and
-    push from the robot's ``home`` state (with a 3-D line and push for a spatial arm)."""
+    """The Simulation-I-like scenario of a robot: Simulation I for the paper's robot; for a
+    preset (:mod:`mm_pin.robots`) its home state at rest, its 3-D task line and its push for
+    ``1 < t < 2`` s with Simulation I's gains and duration; else Simulation I's task and push
+    from the robot's ``home`` state (with a 3-D line and push for a spatial arm)."""
     if robot.preset is not None:
-        from .robots import preset_scenario
-
-        return preset_scenario(robot)
+        spec = preset_spec(robot.preset)
+        return dataclasses.replace(SIMULATION_I, initial_coordinates=tuple(robot.home.tolist()),
+                                   line_start=spec.line_start, line_velocity=spec.line_velocity, force=spec.force)
     if robot.params is not None and robot.n_arm == 2:
         return SIMULATION_I
     if robot.n_end == 2:

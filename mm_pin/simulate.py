@@ -31,7 +31,8 @@ from .control import ControlOutput, DecouplingController
 from .disturbance import Disturbance, NoDisturbance
 from .dynamics import evaluate, solve_spd
 from .errors import InputError, SingularityError
-from .model import PAPER_NAMES, MobileManipulator, RobotNames, as_vector
+from .model import MobileManipulator
+from .vectors import PAPER_NAMES, RobotNames, as_vector
 
 __all__ = ["SimulationResult", "simulate", "STATUS_COMPLETED", "STATUS_SINGULAR", "STATUS_SOLVER_FAILED"]
 

@@ -16,7 +16,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from .errors import InputError
-from .model import as_vector
+from .vectors import as_vector
 
 __all__ = ["Trajectory", "Line", "Circle", "FunctionTrajectory"]
 

@@ -29,9 +29,7 @@ ROBOTS = ("paper", "tiago", "panda-on-platform")
 @pytest.fixture(scope="module", params=ROBOTS)
 def general(request: pytest.FixtureRequest) -> MobileManipulator:
     """The paper's robot, TIAGo and the Panda on the paper's platform."""
-    from mm_pin.robots import robot_from_name
-
-    return robot_from_name(request.param)
+    return MobileManipulator.from_name(request.param)
 
 
 def _states(robot: MobileManipulator, n: int, seed: int):

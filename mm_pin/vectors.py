@@ -1,0 +1,80 @@
+"""Vectors and their names: validation of array arguments, and the names of a robot's vectors.
+
+The paper's robot has fixed names (``DESIGN.md`` section 2); a general robot's are built
+from its joint names (section 2b). Result columns are made from these names.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import InputError
+
+__all__ = ["as_vector", "RobotNames", "PAPER_NAMES", "COORDINATE_NAMES", "ZETA_NAMES", "INPUT_NAMES",
+           "DISTURBANCE_NAMES"]
+
+#: The paper's robot: coordinate, velocity, input and disturbance names (fixed conventions).
+COORDINATE_NAMES = ("x0", "y0", "phi", "theta_r", "theta_l", "theta1", "theta2")
+ZETA_NAMES = ("dtheta_r", "dtheta_l", "dtheta1", "dtheta2")
+INPUT_NAMES = ("tau_r", "tau_l", "tau1", "tau2")
+DISTURBANCE_NAMES = ("w1", "w2", "w3", "w4")
+
+
+def as_vector(name: str, value: object, size: int) -> np.ndarray:
+    """``value`` as a finite float vector of length ``size``, or :class:`InputError` naming it."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name} must be a numeric vector of length {size}: {exc}") from exc
+    if arr.shape != (size,):
+        raise InputError(f"{name} must have shape ({size},), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"{name} contains NaN or infinite values: {arr}")
+    return arr
+
+
+@dataclass(frozen=True)
+class RobotNames:
+    """Names of a robot's vectors, in order; result columns are built from them.
+
+    Attributes:
+        coordinates: ``x0, y0, phi, theta_r, theta_l`` and one per arm joint.
+        zeta: ``dtheta_r, dtheta_l`` and one per arm joint.
+        inputs: ``tau_r, tau_l`` and one per arm joint.
+        outputs: ``y1 ... ym``.
+        disturbance: ``w1 ... wk`` (``k = 4`` for a planar arm, 5 for a spatial one).
+    """
+
+    coordinates: tuple[str, ...]
+    zeta: tuple[str, ...]
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+    disturbance: tuple[str, ...]
+
+    @classmethod
+    def for_arm(cls, arm: Sequence[str], n_outputs: int, n_disturbance: int) -> RobotNames:
+        """Names for an arm whose joint coordinates are called ``arm``."""
+        return cls(
+            coordinates=("x0", "y0", "phi", "theta_r", "theta_l", *arm),
+            zeta=("dtheta_r", "dtheta_l", *(f"d{a}" for a in arm)),
+            inputs=("tau_r", "tau_l", *(f"tau_{a}" for a in arm)),
+            outputs=tuple(f"y{k + 1}" for k in range(n_outputs)),
+            disturbance=tuple(f"w{k + 1}" for k in range(n_disturbance)),
+        )
+
+    def as_dict(self) -> dict[str, list[str]]:
+        """The names as plain lists (for JSON metadata)."""
+        return {k: list(getattr(self, k)) for k in ("coordinates", "zeta", "inputs", "outputs", "disturbance")}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Sequence[str]]) -> RobotNames:
+        """The inverse of :meth:`as_dict`."""
+        return cls(**{k: tuple(str(x) for x in data[k])
+                      for k in ("coordinates", "zeta", "inputs", "outputs", "disturbance")})
+
+
+#: The paper's robot's names (its result files keep exactly these columns).
+PAPER_NAMES = RobotNames(COORDINATE_NAMES, ZETA_NAMES, INPUT_NAMES, ("y1", "y2", "y3", "y4"), DISTURBANCE_NAMES)
