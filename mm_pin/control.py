@@ -303,15 +303,17 @@ class DecouplingController:
         pdl, vdl, adl = pd.tolist(), vd.tolist(), ad.tolist()
 
         # Platform rows, then its commanded accelerations (Phi is block diagonal).
-        e0, e1 = float(y[0]) - pdl[0], float(y[1]) - pdl[1]
+        y0, y1 = y[:2].tolist()
+        e0, e1 = y0 - pdl[0], y1 - pdl[1]
         ed0, ed1 = p00 * z0 + p01 * z1 - vdl[0], p10 * z0 + p11 * z1 - vdl[1]
         v0 = adl[0] - kv[0] * ed0 - kp[0] * e0
         v1 = adl[1] - kv[1] * ed1 - kp[1] * e1
-        f0, f1 = float(f[0]), float(f[1])
+        f0, f1 = f[:2].tolist()
         a0, a1 = _solve2(p00, p01, p10, p11, v0 - f0, v1 - f1)
 
         (ux, uy), (dx, dy), (ddx, ddy) = _arm_targets_xy(
             robot.r, robot.c, phi, x0, x1, z0, z1, a0, a1, pdl[0], pdl[1], vdl[0], vdl[1], adl[0], adl[1])
+        # Arm rows (Python floats: k is 2 or 3, and small NumPy operations cost more than they compute).
         yd = [pdl[0], pdl[1], ux, uy]
         yd_dot = [dx, dy]
         yd_dd = [ddx, ddy]
@@ -319,21 +321,28 @@ class DecouplingController:
             yd.append(pdl[2] - robot.p0_height)
             yd_dot.append(vdl[2])
             yd_dd.append(adl[2])
-        ydv = np.array(yd)
-        e = y - ydv
-        ed_arm = arm_block @ zeta[2:] - yd_dot
-        ed = np.concatenate(((ed0, ed1), ed_arm))
-        v = np.concatenate(((v0, v1), np.asarray(yd_dd) - self.kv[2:] * ed_arm - self.kp[2:] * e[2:]))
+        yl = y.tolist()
+        rate = (arm_block @ zeta[2:]).tolist()
+        e_l, ed_l, v_l = [e0, e1], [ed0, ed1], [v0, v1]
+        for i in range(robot.n_end):
+            ei = yl[2 + i] - yd[2 + i]
+            edi = rate[i] - yd_dot[i]
+            e_l.append(ei)
+            ed_l.append(edi)
+            v_l.append(yd_dd[i] - kv[2 + i] * edi - kp[2 + i] * ei)
+        v = np.array(v_l)
+        target = v - f  # the commanded ydd minus the drift: Phi u = v - Phidot zeta
 
         if not self.redundant:
             acc = np.empty(robot.nzeta)
             acc[0], acc[1] = a0, a1
-            acc[2:] = np.linalg.solve(arm_block, v[2:] - f[2:])
+            acc[2:] = np.linalg.solve(arm_block, target[2:])
         else:
             u_post = np.zeros(robot.nzeta)
             u_post[2:] = self.posture_kp * (self.posture - coords[5:]) - self.posture_kv * zeta[2:]
             Pinv_PhiT = solve_spd(rd.P, Phi.T)
-            acc = u_post + Pinv_PhiT @ solve_spd(Phi @ Pinv_PhiT, v - f - Phi @ u_post)
+            acc = u_post + Pinv_PhiT @ solve_spd(Phi @ Pinv_PhiT, target - Phi @ u_post)
+        ydv, e, ed = np.array(yd), np.array(e_l), np.array(ed_l)
         return ControlOutput(self._torque(acc, w, rd), y, ydv, e, ed, v, acc, cond)
 
 

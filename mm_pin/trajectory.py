@@ -54,8 +54,9 @@ class Line:
         object.__setattr__(self, "velocity", tuple(self.velocity))
 
     def __call__(self, t: float) -> Triple:
-        start, velocity = np.array(self.start), np.array(self.velocity)
-        return start + velocity * t, velocity, np.zeros(len(start))
+        v = self.velocity
+        return (np.array([p + vi * t for p, vi in zip(self.start, v, strict=True)]), np.array(v),
+                np.zeros(len(v)))
 
 
 @dataclass(frozen=True)

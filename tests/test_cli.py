@@ -73,3 +73,55 @@ def test_own_urdf_with_other_names(tmp_path, capsys):
     assert "Total mass: 112 kg" in capsys.readouterr().out
     assert main(args) == 2
     assert "frame 'end_point' not found" in capsys.readouterr().err
+
+
+def test_robots_lists_every_preset(capsys):
+    """``mm-pin robots`` lists the paper's robot, TIAGo and every arm on the platform."""
+    from mm_pin.robots import preset_names
+
+    assert main(["robots"]) == 0
+    out = capsys.readouterr().out
+    for name in preset_names():
+        assert name in out
+
+
+def test_model_of_a_preset(capsys):
+    """``mm-pin model --robot tiago`` reports the locked head, the 8 arm joints and nv = 13."""
+    assert main(["model", "--robot", "tiago"]) == 0
+    out = capsys.readouterr().out
+    assert "nv = 13" in out and "head_1_joint = 0" in out and "torso_lift_joint (prismatic)" in out
+
+
+def test_simulate_a_preset_writes_joint_named_columns(tmp_path, capsys):
+    """``mm-pin simulate --robot panda-on-platform`` writes tables with the Panda's joint names and
+    a summary whose decoupling residual is below 1e-8 m."""
+    code = main(["simulate", "--robot", "panda-on-platform", "--out", str(tmp_path), "--duration", "1.5",
+                 "--no-replay", "--no-figures", "--quiet"])
+    assert code == 0
+    header = (tmp_path / "simulation1_disturbed.csv").read_text().splitlines()[0].split(",")
+    assert "panda_joint7" in header and "tau_panda_joint7" in header and "w5" in header
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["max_decoupling_residual_m"] < 1e-8
+    from mm_pin.simulate import SimulationResult
+
+    loaded = SimulationResult.load(tmp_path / "simulation1_disturbed.csv")
+    assert loaded.coords.shape[1] == 12 and loaded.names.coordinates[-1] == "panda_joint7"
+
+
+def test_bad_robot_options_exit_2(tmp_path, capsys):
+    """An unknown preset, --param on TIAGo, --param with --urdf, a wrong --force size and a bad
+    --lock each exit 2 with a message naming the problem."""
+    with pytest.raises(SystemExit):
+        main(["model", "--robot", "pr2"])
+    assert "invalid choice" in capsys.readouterr().err
+    assert main(["model", "--robot", "tiago", "--param", "mc=50"]) == 2
+    assert "does not have it" in capsys.readouterr().err
+    from mm_pin.urdf import DEFAULT_URDF
+
+    assert main(["model", "--urdf", str(DEFAULT_URDF), "--param", "mc=50"]) == 2
+    assert "cannot change a --urdf file" in capsys.readouterr().err
+    assert main(["simulate", "--robot", "tiago", "--force", "1", "2", "3", "4", "--out", str(tmp_path),
+                 "--quiet"]) == 2
+    assert "5 numbers" in capsys.readouterr().err
+    assert main(["model", "--urdf", str(DEFAULT_URDF), "--lock", "head"]) == 2
+    assert "JOINT=VALUE" in capsys.readouterr().err

@@ -182,3 +182,52 @@ def test_xacro_description_loads(robot):
     from mm_pin.urdf import DEFAULT_XACRO
 
     _same_model(robot, MobileManipulator.from_urdf(DEFAULT_XACRO))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error", "message"),
+    [
+        ({"reference_point": (float("nan"), 0.0)}, "InputError", "reference_point contains NaN"),
+        ({"reference_point": (0.0, 0.3)}, "UrdfError", "lies on the wheel axle"),
+        ({"reference_point": "far"}, "InputError", "reference_point"),
+        ({"arm_joints": ("arm_joint1",)}, "UrdfError", "at least two arm joints"),
+        ({"arm_joints": ("arm_joint2", "arm_joint1")}, "UrdfError", "serial chain"),
+        ({"arm_joints": ("arm_joint1", "arm_joint1")}, "UrdfError", "named twice"),
+        ({"home": {"elbow": 1.0}}, "NameNotFound", "coordinate 'elbow' not found"),
+        ({"wheel_radius": -0.1}, "UrdfError", "wheel_radius must be finite and > 0"),
+        ({"half_track": 0.3}, "UrdfError", "half_track=0.3 m disagrees"),
+        ({"end_frame": "nowhere"}, "NameNotFound", "frame 'nowhere' not found"),
+    ],
+)
+def test_bad_from_urdf_arguments(kwargs, error, message):
+    """Each bad from_urdf argument raises its documented error with a message naming it."""
+    import mm_pin
+    from mm_pin.urdf import DEFAULT_URDF
+
+    with pytest.raises(getattr(mm_pin, error), match=message):
+        MobileManipulator.from_urdf(DEFAULT_URDF, **kwargs)
+
+
+def test_bad_controller_and_simulation_sizes():
+    """A posture, gains or disturbance of the wrong size for a robot raise InputError naming them."""
+    from mm_pin import InputError
+    from mm_pin.control import DecouplingController
+    from mm_pin.disturbance import Pulse
+    from mm_pin.simulate import simulate
+    from mm_pin.trajectory import Line
+
+    robot = MobileManipulator.paper_platform_with_arm("ur5")
+    task = Line((0.7, 0.0, 0.45), (0.1, 0.0, 0.0))
+    with pytest.raises(InputError, match="posture must have shape"):
+        DecouplingController(robot, task, posture=[0.0, 1.0])
+    with pytest.raises(InputError, match="kp must be a positive number or 5"):
+        DecouplingController(robot, task, kp=[1.0, 2.0, 3.0, 4.0])
+    with pytest.raises(InputError, match="posture_kv"):
+        DecouplingController(robot, task, posture_kv=float("nan"))
+    with pytest.raises(InputError, match="3 numbers each"):
+        DecouplingController(robot, Line())
+    ctrl = DecouplingController(robot, task)
+    with pytest.raises(InputError, match="disturbance has 4 components; this robot's w has 5"):
+        simulate(robot, ctrl, disturbance=Pulse(), duration=0.1)
+    with pytest.raises(InputError, match="initial_coordinates must have shape"):
+        simulate(robot, ctrl, initial_coordinates=np.zeros(7), duration=0.1)
