@@ -137,7 +137,7 @@ def _torque_figure(disturbed: SimulationResult, undisturbed: SimulationResult, c
         _shade(ax, window)
         ax.plot(disturbed.t, disturbed.tau[:, k], label="with disturbance")
         ax.plot(undisturbed.t, undisturbed.tau[:, k], "--", label="without disturbance")
-        ax.set_ylabel(f"{name} [N m]")
+        ax.set_ylabel(f"{name} [{'N m' if disturbed.names == PAPER_NAMES else 'N m or N'}]")
         ax.grid(True, alpha=0.3)
     axes[0].legend()
     axes[0].set_title(title)
