@@ -40,12 +40,13 @@ def _robot(args: argparse.Namespace):
             raise MmPinError("--param changes the paper's generated robot; it cannot change a --urdf file")
         return MobileManipulator.from_urdf(
             args.urdf, wheel_joints=args.wheel_joints, arm_joints=args.arm_joints, end_frame=args.end_frame,
-            locked=_locked(args.lock), reference_point=args.reference_point,
+            locked=_locked(args.lock), reference_point=args.reference_point, orientation=args.orientation,
         )
     name = robot_name or "paper"
     if args.param and name not in ("paper",) and not name.endswith("-on-platform"):
         raise MmPinError(f"--param changes the paper's platform; robot {name!r} does not have it")
-    return MobileManipulator.from_name(name, _params(args.param) if args.param else None)
+    return MobileManipulator.from_name(name, _params(args.param) if args.param else None,
+                                       orientation=args.orientation)
 
 
 def _locked(pairs: Sequence[str]) -> dict[str, float]:
@@ -220,6 +221,9 @@ def _add_urdf_options(p: argparse.ArgumentParser, what: str) -> None:
                    help="with --urdf: lock a joint at a value (repeatable); other joints lock at neutral")
     p.add_argument("--reference-point", type=float, nargs=2, default=None, metavar=("LX", "LY"),
                    help="with --urdf: P_r in the platform frame [m]")
+    p.add_argument("--orientation", action="store_true",
+                   help="also control the end frame's orientation relative to the platform (spatial arms of 6+ "
+                   "joints; the target is the initial orientation)")
 
 
 def build_parser() -> argparse.ArgumentParser:

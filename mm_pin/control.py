@@ -33,6 +33,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+import pinocchio as pin
 
 from .dynamics import ReducedDynamics, block_diagonal_disturbance, evaluate, solve_spd
 from .errors import InputError, SingularityError
@@ -134,6 +135,10 @@ class DecouplingController:
             (:meth:`reset`), else of ``robot.home``.
         posture_kp: Posture proportional gain(s) [1/s^2], a number or one per arm joint.
         posture_kv: Posture derivative gain(s) [1/s].
+        orientation_target: For a robot with orientation outputs: the end frame's desired
+            orientation relative to the platform (a 3 x 3 rotation matrix); default: the
+            initial one (:meth:`reset`), else the one at ``robot.home``. Its rows follow
+            ``d(omega_rel)/dt = -Kv omega_rel - Kp log3(R_rel R_d^T)``.
     """
 
     def __init__(
@@ -149,6 +154,7 @@ class DecouplingController:
         posture: np.ndarray | None = None,
         posture_kp: float | np.ndarray = 4.0,
         posture_kv: float | np.ndarray = 4.0,
+        orientation_target: np.ndarray | None = None,
     ) -> None:
         self.robot = robot
         self.trajectory = trajectory if trajectory is not None else Line()
@@ -167,12 +173,25 @@ class DecouplingController:
         if not limit_ok:
             raise InputError(f"cond_limit must be a number > 1, got {cond_limit!r}")
         self.cond_limit = float(cond_limit)
-        self.redundant = robot.n_arm > robot.n_end
+        self.redundant = robot.n_arm > robot.n_outputs - 2
         self.posture_kp = _gains("posture_kp", posture_kp, robot.n_arm)
         self.posture_kv = _gains("posture_kv", posture_kv, robot.n_arm)
         self._posture_given = posture is not None
         self.posture = (as_vector("posture", posture, robot.n_arm) if posture is not None
                         else np.array(robot.home[5:], dtype=float))
+        self._orientation_given = orientation_target is not None
+        self.orientation_target = np.eye(3)
+        if robot.orientation:
+            if orientation_target is None:
+                self.orientation_target = self._relative_orientation(robot.home)
+            else:
+                R = np.asarray(orientation_target, dtype=float)
+                if R.shape != (3, 3) or not np.all(np.isfinite(R)) or not np.allclose(R.T @ R, np.eye(3), atol=1e-9) \
+                        or np.linalg.det(R) <= 0:
+                    raise InputError(f"orientation_target must be a 3 x 3 rotation matrix, got {orientation_target!r}")
+                self.orientation_target = R
+        elif orientation_target is not None:
+            raise InputError("orientation_target needs a robot with orientation outputs (orientation=True)")
         p, v, a = self.trajectory(0.0)
         dims = {np.shape(p), np.shape(v), np.shape(a)}
         if dims != {(robot.n_end,)}:
@@ -183,9 +202,17 @@ class DecouplingController:
         self._paper_shape = robot.nzeta == 4 and robot.n_outputs == 4
 
     def reset(self, coords: np.ndarray) -> None:
-        """Start of a run at ``coords``: the default posture becomes their arm part."""
+        """Start of a run at ``coords``: the default posture (and orientation target) become theirs."""
         if not self._posture_given:
             self.posture = np.array(coords[5:], dtype=float)
+        if self.robot.orientation and not self._orientation_given:
+            self.orientation_target = self._relative_orientation(coords)
+
+    def _relative_orientation(self, coords: np.ndarray) -> np.ndarray:
+        """The end frame's orientation relative to the platform at ``coords``."""
+        robot = self.robot
+        q = robot.configuration_from_coordinates(np.asarray(coords, dtype=float))
+        return robot.orientation_reference @ pin.exp3(robot.outputs(q, np.zeros(robot.nzeta)).y[5:8])
 
     def describe(self) -> dict[str, object]:
         """The controller's settings (for result metadata)."""
@@ -322,7 +349,7 @@ class DecouplingController:
             yd_dot.append(vdl[2])
             yd_dd.append(adl[2])
         yl = y.tolist()
-        rate = (arm_block @ zeta[2:]).tolist()
+        rate = (arm_block[: robot.n_end] @ zeta[2:]).tolist()
         e_l, ed_l, v_l = [e0, e1], [ed0, ed1], [v0, v1]
         for i in range(robot.n_end):
             ei = yl[2 + i] - yd[2 + i]
@@ -330,6 +357,15 @@ class DecouplingController:
             e_l.append(ei)
             ed_l.append(edi)
             v_l.append(yd_dd[i] - kv[2 + i] * edi - kp[2 + i] * ei)
+        if robot.orientation:  # velocity-level rows: omega_rel, error log3(R_rel R_d^T)
+            R_d = self.orientation_target
+            e_o = pin.log3(robot.orientation_reference @ pin.exp3(y[5:8]) @ R_d.T).tolist()
+            omega = (Phi[5:8, 2:] @ zeta[2:]).tolist()
+            yd += pin.log3(robot.orientation_reference.T @ R_d).tolist()
+            for i in range(3):
+                e_l.append(e_o[i])
+                ed_l.append(omega[i])
+                v_l.append(-kv[5 + i] * omega[i] - kp[5 + i] * e_o[i])
         v = np.array(v_l)
         target = v - f  # the commanded ydd minus the drift: Phi u = v - Phidot zeta
 
@@ -347,10 +383,11 @@ class DecouplingController:
 
 
 def _condition_number_general(a: float, b: float, c: float, d: float, arm: np.ndarray) -> float:
-    """Condition number of ``blockdiag([[a, b], [c, d]], arm)`` for a wide ``arm`` block (k x n, k <= 3).
+    """Condition number of ``blockdiag([[a, b], [c, d]], arm)`` for a wide ``arm`` block (k x n).
 
     The arm block's nonzero singular values are the square roots of the eigenvalues of the
-    ``k x k`` Gram matrix ``arm arm^T``, found in closed form (no SVD call in the control loop).
+    ``k x k`` Gram matrix ``arm arm^T``, found in closed form for ``k <= 3`` (no SVD call in
+    the control loop), with ``eigvalsh`` beyond.
     """
     smax, smin = _block_singular_values(a, b, c, d)
     gram = arm @ arm.T
@@ -358,8 +395,11 @@ def _condition_number_general(a: float, b: float, c: float, d: float, arm: np.nd
         (g00, g01), (_, g11) = gram.tolist()
         mean, half = 0.5 * (g00 + g11), math.hypot(0.5 * (g00 - g11), g01)
         lo, hi = mean - half, mean + half
-    else:
+    elif gram.shape == (3, 3):
         lo, hi = _symmetric3_extreme_eigenvalues(gram)
+    else:  # orientation rows as well: no closed form
+        eig = np.linalg.eigvalsh(gram)
+        lo, hi = float(eig[0]), float(eig[-1])
     top = max(smax, math.sqrt(max(hi, 0.0)))
     bottom = min(smin, math.sqrt(max(lo, 0.0)))
     return math.inf if bottom == 0.0 else top / bottom

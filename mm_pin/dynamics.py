@@ -130,4 +130,5 @@ def evaluate(robot: MobileManipulator, q: np.ndarray, zeta: np.ndarray) -> tuple
     """
     G = robot.refresh_projected(q, zeta, with_reference=True)
     k = robot.n_end
-    return project_dynamics(robot, G), output_terms(robot, q, zeta, G[:, 3 + k : 5 + k].T, G[:, 3 : 3 + k].T)
+    J_ang = G[:, 5 + k : 8 + k].T if robot.orientation else None
+    return project_dynamics(robot, G), output_terms(robot, q, zeta, G[:, 3 + k : 5 + k].T, G[:, 3 : 3 + k].T, J_ang)

@@ -114,7 +114,10 @@ class MobileManipulator:
         nzeta: ``2 + n``, the size of ``zeta`` and ``tau``.
         planar: ``True`` if every arm joint turns about the platform's z axis (eq. 8: the
             end point's output is 2-D); else the end point's output is 3-D.
-        n_outputs: Size of ``y``: 4 (planar arm) or 5.
+        n_end: End-point position rows of ``y``: 2 (planar arm) or 3.
+        orientation: ``True`` if ``y`` also has the end frame's orientation relative to the
+            platform (3 rows; see :mod:`mm_pin.outputs`).
+        n_outputs: Size of ``y``: ``2 + n_end`` (+ 3 with ``orientation``).
         n_disturbance: Size of ``w``: 2 + 2 (planar arm) or 2 + 3.
         names: The :class:`RobotNames` of the vectors.
         A: Constraint matrix (3 x nv), ``A v = 0`` on admissible velocities.
@@ -128,7 +131,9 @@ class MobileManipulator:
         urdf_path: The file it was read from, if any.
         package_dirs: Folders where ``package://`` mesh paths are looked up.
         preset: The preset's name for :meth:`example` / :meth:`paper_platform_with_arm` robots.
-        home: Coordinates of the robot's reference posture (default initial state).
+        home: Coordinates of the robot's reference posture (default initial state); see :meth:`set_home`.
+        orientation_reference: With orientation outputs, the end frame's orientation relative
+            to the platform at ``home``: ``y[5:8]`` is the rotation vector from it.
     """
 
     def __init__(
@@ -153,6 +158,7 @@ class MobileManipulator:
         preset: str | None = None,
         names: RobotNames | None = None,
         source: Mapping[str, Any] | None = None,
+        orientation: bool = False,
     ) -> None:
         wheel_joints, arm_joints = tuple(wheel_joints), tuple(arm_joints)
         if len(wheel_joints) != 2:
@@ -282,12 +288,18 @@ class MobileManipulator:
         self.idx_q = tuple(int(model.joints[j].idx_q) for j in jids)
         self.idx_v = tuple(int(model.joints[j].idx_v) for j in jids)
         self.n_end = 2 if self.planar else 3
-        self.n_outputs = 2 + self.n_end
+        self.orientation = bool(orientation)
+        if self.orientation and self.planar:
+            raise UrdfError("orientation outputs need a spatial arm: a planar arm's end frame turns about z only, "
+                            "and its 2 position rows already use its degrees of freedom")
+        self.n_outputs = 2 + self.n_end + (3 if self.orientation else 0)
         self.n_disturbance = 2 + self.n_end
-        if self.n_arm < self.n_end:
+        if self.n_arm < self.n_outputs - 2:
+            what = "x, y, z and the end frame's orientation" if self.orientation else "x, y, z in the platform frame"
             raise UrdfError(
-                f"the end point of a spatial arm has {self.n_end} output rows (x, y, z in the platform frame), "
+                f"the arm's outputs have {self.n_outputs - 2} rows ({what}), "
                 f"but the arm has only {self.n_arm} joints; add arm joints (e.g. a torso lift)"
+                + (" or drop orientation=True" if self.orientation else "")
             )
 
         # ---- reference point P_r ---------------------------------------------------------
@@ -331,16 +343,15 @@ class MobileManipulator:
         self.Q_is_identity = bool(np.array_equal(self.Q, np.eye(self.nzeta)))
         # nonlinear effects, then the world-aligned rows of the Jacobians of P0 (x, y), the end
         # point (x, y[, z]) and P_r (x, y), projected on S in one product
-        self._rows = np.zeros((5 + self.n_end, model.nv))
+        self._rows = np.zeros((5 + self.n_end + (3 if self.orientation else 0), model.nv))
         self._data_arm = model.createData()
         self._v_arm = np.zeros(model.nv)
         self._arm_v = np.array(self.idx_v[2:])
         self._arm_signs = self.signs[2:].copy()
         self._zero_v = np.zeros(model.nv)
         self._q = pin.neutral(model)
-        self.home = (np.zeros(5 + self.n_arm) if home is None
-                     else as_vector("home", home, 5 + self.n_arm)).copy()
-        self.home.flags.writeable = False
+        self.orientation_reference = np.eye(3)
+        self.set_home(np.zeros(5 + self.n_arm) if home is None else home)
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -385,6 +396,7 @@ class MobileManipulator:
         half_track: float | None = None,
         home: Mapping[str, float] | None = None,
         xacro_args: Mapping[str, str] | None = None,
+        orientation: bool = False,
     ) -> MobileManipulator:
         """Any differential-drive mobile manipulator from a URDF (or ``.xacro``) file.
 
@@ -415,6 +427,8 @@ class MobileManipulator:
             home: ``{coordinate or joint name: value}`` of the reference posture (default
                 initial state of the arm, and where the default P_r is taken).
             xacro_args: Arguments for a ``.xacro`` file.
+            orientation: Add the end frame's orientation relative to the platform to the
+                outputs (3 rows; a spatial arm of at least 6 joints).
 
         Raises:
             UrdfError: the file is missing, unreadable, or not of the expected kind
@@ -450,30 +464,34 @@ class MobileManipulator:
             source={"kind": "urdf", "path": str(path.resolve()), "wheel_joints": list(wheel_joints),
                     "arm_joints": list(arm_joints), "end_frame": end_frame, "locked": locked_values,
                     "reference_point": list(reference_point) if reference_point is not None else None,
-                    "package_dirs": dirs},
+                    "package_dirs": dirs, "orientation": bool(orientation)},
+            orientation=orientation,
         )
         if home:
-            robot.home = robot.coordinates_from_names(home)
-            robot.home.flags.writeable = False
+            robot.set_home(robot.coordinates_from_names(home))
         return robot
 
     @classmethod
-    def example(cls, name: str = "tiago") -> MobileManipulator:
+    def example(cls, name: str = "tiago", *, orientation: bool = False) -> MobileManipulator:
         """A preset robot from example-robot-data (``mm-pin robots`` lists them).
 
         ``"tiago"``: TIAGo without hand: wheels, torso lift and 7 arm joints, head locked,
-        end frame ``arm_tool_link``.
+        end frame ``arm_tool_link``. ``orientation=True`` adds the end frame's orientation
+        relative to the platform to the outputs.
         """
-        return _robots.build_example(cls, name)
+        return _robots.build_example(cls, name, orientation=orientation)
 
     @classmethod
-    def paper_platform_with_arm(cls, arm: str = "panda", params: PaperParams | None = None) -> MobileManipulator:
+    def paper_platform_with_arm(cls, arm: str = "panda", params: PaperParams | None = None, *,
+                                orientation: bool = False) -> MobileManipulator:
         """A fixed-base arm from example-robot-data (``"panda"``, ``"ur5"``, ``"kinova"``)
-        mounted on the paper's platform at ``(xb, yb)`` on its deck (``pin.appendModel``)."""
-        return _robots.build_arm_on_platform(cls, arm, params)
+        mounted on the paper's platform at ``(xb, yb)`` on its deck (``pin.appendModel``);
+        ``orientation=True`` adds the end frame's orientation to the outputs."""
+        return _robots.build_arm_on_platform(cls, arm, params, orientation=orientation)
 
     @classmethod
-    def from_name(cls, name: str, params: PaperParams | None = None) -> MobileManipulator:
+    def from_name(cls, name: str, params: PaperParams | None = None, *, orientation: bool = False
+                  ) -> MobileManipulator:
         """``"paper"``, a preset (``"tiago"``) or ``"<arm>-on-platform"``: the names ``mm-pin robots`` lists.
 
         ``params`` changes the paper's robot or platform (Table I by default).
@@ -482,12 +500,14 @@ class MobileManipulator:
             NameNotFound: unknown name (the message lists every name).
         """
         if name == "paper":
+            if orientation:
+                raise UrdfError("orientation outputs need a spatial arm; the paper's arm is planar")
             return cls.paper(params)
         if name in _robots.PRESETS:
-            return cls.example(name)
+            return cls.example(name, orientation=orientation)
         arm = _robots.arm_of(name)
         if arm is not None:
-            return cls.paper_platform_with_arm(arm, params)
+            return cls.paper_platform_with_arm(arm, params, orientation=orientation)
         raise NameNotFound("robot", name, _robots.preset_names())
 
     @classmethod
@@ -508,21 +528,34 @@ class MobileManipulator:
             return cls.paper(p)
         kind = source.get("kind")
         try:
+            orientation = bool(source.get("orientation", False))
             if kind == "preset":
-                return cls.example(str(source["name"]))
+                return cls.example(str(source["name"]), orientation=orientation)
             if kind == "arm-on-platform":
-                return cls.paper_platform_with_arm(str(source["arm"]), p)
+                return cls.paper_platform_with_arm(str(source["arm"]), p, orientation=orientation)
             if kind == "urdf":
                 return cls.from_urdf(
                     source["path"], wheel_joints=source["wheel_joints"], arm_joints=source["arm_joints"],
                     end_frame=source["end_frame"], locked=source.get("locked"),
                     reference_point=source.get("reference_point"), package_dirs=source.get("package_dirs"),
+                    orientation=orientation,
                 )
         except (KeyError, TypeError) as exc:
             raise ResultFileError(f"the result's metadata describes its robot badly: {source!r}") from exc
         if kind == "paper":
             return cls.paper(p)
         raise ResultFileError(f"the result's metadata names an unknown kind of robot: {kind!r}")
+
+    def set_home(self, coords: Sequence[float] | np.ndarray) -> None:
+        """Set the home posture (coordinates); with orientation outputs, the end frame's
+        orientation there becomes the reference of the reported ``y[5:8]``."""
+        home = as_vector("home", coords, self.n_coordinates).copy()
+        home.flags.writeable = False
+        self.home = home
+        if self.orientation:
+            self.orientation_reference = np.eye(3)
+            q = self.configuration_from_coordinates(home)
+            self.orientation_reference = pin.exp3(self.outputs(q, np.zeros(self.nzeta)).y[5:8])
 
     # ------------------------------------------------------------------ coordinates
     @property
@@ -659,17 +692,21 @@ class MobileManipulator:
         """Refresh at ``(q, S zeta)``; return ``S^T [h, J_P0^T, J_e^T (, J_Pr^T)]`` in one product.
 
         Columns: ``0`` the nonlinear effects ``S^T h``; ``1:3`` P0's world (x, y) rows;
-        ``3:3+k`` the end point's (x, y[, z]); then P_r's (x, y) if ``with_reference``.
+        ``3:3+k`` the end point's (x, y[, z]); then, if ``with_reference``, P_r's (x, y) and,
+        with orientation outputs, the end frame's angular rows.
         """
         model, data = self.model, self.data
         self.refresh(q, self.S @ zeta)
         rows, k = self._rows, self.n_end
         rows[0] = data.nle
         rows[1:3] = pin.getFrameJacobian(model, data, self.frame_p0, _LWA)[:2]
-        rows[3 : 3 + k] = pin.getFrameJacobian(model, data, self.frame_end, _LWA)[:k]
+        J_end = pin.getFrameJacobian(model, data, self.frame_end, _LWA)
+        rows[3 : 3 + k] = J_end[:k]
         if not with_reference:
             return self.S_T @ rows[: 3 + k].T
         rows[3 + k : 5 + k] = pin.getFrameJacobian(model, data, self.frame_ref, _LWA)[:2]
+        if self.orientation:
+            rows[5 + k : 8 + k] = J_end[3:]
         return self.S_T @ rows.T
 
     def reduced_mass(self) -> np.ndarray:
@@ -677,13 +714,14 @@ class MobileManipulator:
         n = self.nzeta
         return (self.mass_projector @ self.data.M.ravel(order="K")).reshape(n, n)
 
-    def arm_relative_acceleration(self, q: np.ndarray, zeta: np.ndarray) -> np.ndarray:
-        """World-aligned classical acceleration [m/s^2] of the end point under the arm's own
-        motion (platform at rest, zero joint accelerations): its drift relative to the platform."""
+    def arm_relative_acceleration(self, q: np.ndarray, zeta: np.ndarray) -> pin.Motion:
+        """World-aligned classical acceleration of the end frame under the arm's own motion
+        (platform at rest, zero joint accelerations): its drift relative to the platform
+        (``.linear`` [m/s^2], ``.angular`` [rad/s^2])."""
         v_arm = self._v_arm
         v_arm[self._arm_v] = self._arm_signs * zeta[2:]
         pin.forwardKinematics(self.model, self._data_arm, q, v_arm, self._zero_v)
-        return pin.getFrameClassicalAcceleration(self.model, self._data_arm, self.frame_end, _LWA).linear
+        return pin.getFrameClassicalAcceleration(self.model, self._data_arm, self.frame_end, _LWA)
 
     def potential_energy(self, q: np.ndarray) -> float:
         """Gravity's potential energy at ``q`` [J] (Pinocchio's ``computePotentialEnergy``)."""
@@ -772,7 +810,7 @@ class MobileManipulator:
             "Arm joints: " + ", ".join(f"{n} ({'prismatic' if p else 'revolute'})"
                                        for n, p in zip(self.arm_joints, self.prismatic, strict=True)),
             f"Arm: {'planar (every joint about the platform z axis): eq. (8)' if self.planar else 'spatial'}; "
-            f"end point output rows: {self.n_end}",
+            f"end point output rows: {self.n_end}" + ("; end frame orientation: 3 rows" if self.orientation else ""),
             "Locked joints: " + (", ".join(f"{k} = {v:g}" for k, v in self.locked.items()) or "none"),
             f"Frames: P0 = {self.p0_frame!r}, P_r = {self.reference_frame!r} at (lx, ly) = "
             f"({self.reference_point[0]:.6g}, {self.reference_point[1]:.6g}) m, end point = {self.end_frame!r}",

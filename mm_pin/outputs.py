@@ -3,7 +3,13 @@
 ``y = [wx_r, wy_r, vx_e, vy_e]``: the reference point P_r in the world frame and the
 arm's end point in the platform frame Sigma_v (origin P0). For a spatial arm (a joint not
 about the platform's z axis) the end point's height above P0, ``vz_e``, is a fifth output
-(``DESIGN.md`` section 2b). With ``v = S zeta``,
+(``DESIGN.md`` section 2b). With ``orientation=True`` three more rows describe the end
+frame's orientation relative to the platform: ``y[5:8] = log3(R_ref^T R_v^T R_e)`` (its
+rotation vector from ``robot.orientation_reference``, the orientation at the home posture,
+for reports) and ``Phi[5:8] zeta = omega_rel``, the end frame's angular velocity
+relative to the platform in the platform frame (so these rows are velocity-level: their
+``Phidot zeta`` is the derivative of ``omega_rel`` at ``zeta_dot = 0``, and the controller's
+orientation error is ``log3(R_rel R_d^T)``). With ``v = S zeta``,
 
 .. math::
 
@@ -62,12 +68,18 @@ def outputs(robot: MobileManipulator, q: np.ndarray, zeta: np.ndarray, refreshed
         robot.refresh(q, robot.S @ zeta)
     model, data, S = robot.model, robot.data, robot.S
     J_ref = pin.getFrameJacobian(model, data, robot.frame_ref, _LWA)[:2] @ S
-    J_end = pin.getFrameJacobian(model, data, robot.frame_end, _LWA)[: robot.n_end] @ S
-    return output_terms(robot, q, zeta, J_ref, J_end)
+    J_e = pin.getFrameJacobian(model, data, robot.frame_end, _LWA)
+    J_ang = J_e[3:] @ S if robot.orientation else None
+    return output_terms(robot, q, zeta, J_ref, J_e[: robot.n_end] @ S, J_ang)
 
 
 def output_terms(
-    robot: MobileManipulator, q: np.ndarray, zeta: np.ndarray, J_ref: np.ndarray, J_end: np.ndarray
+    robot: MobileManipulator,
+    q: np.ndarray,
+    zeta: np.ndarray,
+    J_ref: np.ndarray,
+    J_end: np.ndarray,
+    J_ang: np.ndarray | None = None,
 ) -> Outputs:
     """The outputs from refreshed data and the frames' reduced Jacobians.
 
@@ -77,6 +89,7 @@ def output_terms(
         zeta: Reduced velocity.
         J_ref: ``J_{P_r}[0:2] S`` (2 x nzeta), world-aligned.
         J_end: ``J_e[0:k] S`` (k x nzeta), world-aligned, ``k = 2`` (planar arm) or 3.
+        J_ang: ``J_e[3:6] S``, the end frame's world-aligned angular rows (orientation outputs only).
     """
     model, data = robot.model, robot.data
     c, s, p0x, p0y = robot.platform_pose(q)  # R(phi) = [[c, -s], [s, c]]: platform -> world
@@ -88,7 +101,8 @@ def output_terms(
     # End point in the platform frame: rotate world quantities by R^T. Only the arm's
     # columns move it relative to P0; its drift is that of the arm's motion alone.
     ex, ey, ez = pin.updateFramePlacement(model, data, robot.frame_end).translation.tolist()
-    bx, by, bz = robot.arm_relative_acceleration(q, zeta).tolist()
+    arm_acc = robot.arm_relative_acceleration(q, zeta)
+    bx, by, bz = arm_acc.linear.tolist()
     dx, dy = ex - p0x, ey - p0y
     if robot.n_end == 2 and robot.nzeta == 4:  # the paper's robot: scalar arithmetic is faster
         (r00, r01, _, _), (r10, r11, _, _) = J_ref.tolist()
@@ -105,7 +119,7 @@ def output_terms(
         drift = np.array((ax, ay, c * bx + s * by, c * by - s * bx))
         return Outputs(y, Phi, drift)
     k = robot.n_end
-    Phi = np.zeros((2 + k, robot.nzeta))
+    Phi = np.zeros((robot.n_outputs, robot.nzeta))
     Phi[:2, :2] = J_ref[:, :2]
     Phi[2:4, 2:] = np.array(((c, s), (-s, c))) @ J_end[:2, 2:]
     if k == 3:
@@ -115,4 +129,14 @@ def output_terms(
     else:
         y = np.array((rx, ry, c * dx + s * dy, c * dy - s * dx))
         drift = np.array((ax, ay, c * bx + s * by, c * by - s * bx))
+    if not robot.orientation:
+        return Outputs(y, Phi, drift)
+    # Orientation rows: the end frame's angular velocity relative to the platform, in the
+    # platform frame (R_v = Rz(phi)); its drift is the arm-only angular acceleration, rotated.
+    assert J_ang is not None
+    Rv_T = np.array(((c, s, 0.0), (-s, c, 0.0), (0.0, 0.0, 1.0)))
+    Phi[5:8, 2:] = Rv_T @ J_ang[:, 2:]
+    R_rel = Rv_T @ data.oMf[robot.frame_end].rotation
+    y = np.concatenate((y, pin.log3(robot.orientation_reference.T @ R_rel)))
+    drift = np.concatenate((drift, Rv_T @ arm_acc.angular))
     return Outputs(y, Phi, drift)

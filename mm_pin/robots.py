@@ -213,7 +213,7 @@ def preset_spec(name: str) -> Preset | ArmPreset:
     return ARMS[arm]
 
 
-def build_example(cls: Any, name: str = "tiago") -> MobileManipulator:
+def build_example(cls: Any, name: str = "tiago", *, orientation: bool = False) -> MobileManipulator:
     """The preset ``name`` of :data:`PRESETS`, built with ``cls.from_urdf`` (see
     :meth:`MobileManipulator.example`).
 
@@ -226,9 +226,10 @@ def build_example(cls: Any, name: str = "tiago") -> MobileManipulator:
     robot = cls.from_urdf(
         _urdf_path(p.urdf), wheel_joints=p.wheel_joints, arm_joints=p.arm_joints, end_frame=p.end_frame,
         reference_point=p.reference_point, locked=p.locked, package_dirs=example_robot_data_dirs(), home=p.home,
+        orientation=orientation,
     )
     robot.preset = name
-    robot.source = {"kind": "preset", "name": name}
+    robot.source = {"kind": "preset", "name": name, "orientation": bool(orientation)}
     return robot
 
 
@@ -244,7 +245,8 @@ def _unique_names(arm: pin.Model, taken: set[str], prefix: str) -> None:
             arm.names[j] = prefix + arm.names[j]
 
 
-def build_arm_on_platform(cls: Any, arm: str = "panda", params: PaperParams | None = None) -> MobileManipulator:
+def build_arm_on_platform(cls: Any, arm: str = "panda", params: PaperParams | None = None, *,
+                          orientation: bool = False) -> MobileManipulator:
     """An example-robot-data arm mounted on the paper's platform, a ``cls`` (see
     :meth:`MobileManipulator.paper_platform_with_arm`).
 
@@ -311,8 +313,8 @@ def build_arm_on_platform(cls: Any, arm: str = "panda", params: PaperParams | No
         locked={full.names[j]: 0.0 for j in lock_ids},
         visual_factory=visuals,
         preset=f"{arm}{ON_PLATFORM}",
-        source={"kind": "arm-on-platform", "arm": arm, "params": p.as_dict()},
+        source={"kind": "arm-on-platform", "arm": arm, "params": p.as_dict(), "orientation": bool(orientation)},
+        orientation=orientation,
     )
-    robot.home = robot.coordinates_from_names(spec.home)
-    robot.home.flags.writeable = False
+    robot.set_home(robot.coordinates_from_names(spec.home))
     return robot

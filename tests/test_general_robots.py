@@ -229,3 +229,66 @@ def test_uncompensated_push_moves_the_outputs(runs):
     unc = simulate(robot, ctrl, disturbance=Pulse(scenario.force, *scenario.window),
                    initial_coordinates=scenario.initial_coordinates, duration=scenario.duration)
     assert unc.decoupling_residual(res["undisturbed"]) > 1e-3
+
+
+@pytest.fixture(scope="module")
+def tiago_with_orientation() -> MobileManipulator:
+    """TIAGo with the end frame's orientation relative to the platform as 3 more outputs."""
+    from mm_pin.robots import PRESETS, _urdf_path
+
+    spec = PRESETS["tiago"]
+    return MobileManipulator.from_urdf(_urdf_path(spec.urdf), wheel_joints=spec.wheel_joints,
+                                       arm_joints=spec.arm_joints, end_frame=spec.end_frame, locked=spec.locked,
+                                       home=spec.home, reference_point=spec.reference_point, orientation=True)
+
+
+def test_orientation_rows_are_the_relative_angular_velocity(tiago_with_orientation):
+    """With orientation outputs, ``Phi[5:8] zeta`` is the end frame's angular velocity relative to
+    the platform in the platform frame (central difference of ``R_rel = R_ref exp3(y[5:8])``), and
+    ``Phidot_zeta[5:8]`` the derivative of ``Phi[5:8] zeta`` along ``v = S zeta``."""
+    robot = tiago_with_orientation
+    assert robot.n_outputs == 8
+    for _, q, zeta in _states(robot, 5, seed=8):
+        v = robot.lift(zeta)
+
+        def at(s: float, q=q, v=v, zeta=zeta):
+            return robot.outputs(pin.integrate(robot.model, q, s * v), zeta)
+
+        h = 1e-5
+        R_ref = robot.orientation_reference
+        R_plus, R_minus = R_ref @ pin.exp3(at(h).y[5:8]), R_ref @ pin.exp3(at(-h).y[5:8])
+        omega_fd = pin.log3(R_plus @ R_minus.T) / (2 * h)
+        out = at(0.0)
+        assert np.abs(out.Phi[5:8] @ zeta - omega_fd).max() < 1e-7
+        drift_fd = _central(lambda s, zeta=zeta: at(s).Phi[5:8] @ zeta, 1e-3, 1)
+        assert np.abs(out.Phidot_zeta[5:8] - drift_fd).max() < 1e-6
+
+
+def test_orientation_is_decoupled_and_converges(tiago_with_orientation):
+    """An orientation target 0.27 rad away is reached (error below 1e-6 rad in 4 s) while the push
+    is decoupled from every state variable (to 1e-8)."""
+    robot = tiago_with_orientation
+    spec_line = Line((0.6, 0.3, 0.9), (0.25, 0.25, 0.0))
+    probe = DecouplingController(robot, spec_line)
+    target = probe.orientation_target @ pin.exp3(np.array([0.2, -0.1, 0.15]))
+
+    def run(disturbance):
+        ctrl = DecouplingController(robot, spec_line, orientation_target=target)
+        return simulate(robot, ctrl, disturbance=disturbance, duration=4.0)
+
+    d, u = run(Pulse((40.0, 40.0, 10.0, 10.0, 10.0), 1.0, 2.0)), run(None)
+    assert d.completed and u.completed
+    assert d.state_decoupling_residual(u) < 1e-8
+    assert np.abs(d.e[0, 5:]).max() > 0.2 and np.abs(d.e[-1, 5:]).max() < 1e-6
+
+
+def test_bad_orientation_options():
+    """Orientation outputs on a planar arm, or a target that is not a rotation, are errors."""
+    from mm_pin import InputError, UrdfError
+    from mm_pin.urdf import DEFAULT_URDF
+
+    with pytest.raises(UrdfError, match="spatial arm"):
+        MobileManipulator.from_urdf(DEFAULT_URDF, orientation=True)
+    robot = MobileManipulator.paper_platform_with_arm("ur5")
+    with pytest.raises(InputError, match="orientation=True"):
+        DecouplingController(robot, Line((0.7, 0.0, 0.45), (0.1, 0.0, 0.0)), orientation_target=np.eye(3))
