@@ -44,18 +44,15 @@ ON_PLATFORM = "-on-platform"
 
 
 @dataclass(frozen=True)
-class Preset:
-    """A mobile manipulator described by an example-robot-data URDF.
+class ArmPreset:
+    """A fixed-base arm from example-robot-data, to mount on the paper's platform, and its scenario.
 
     Attributes:
-        name: The preset's name (``MobileManipulator.example(name)``).
+        name: The arm's name (``MobileManipulator.paper_platform_with_arm(name)``).
         description: One line for ``mm-pin robots``.
         urdf: The URDF's path inside example-robot-data's ``robots`` folder.
-        wheel_joints: Right and left wheel joints.
-        arm_joints: The controlled joints, base first.
+        arm_joints: The controlled joints, base first (the others, e.g. fingers, are locked).
         end_frame: The end point.
-        locked: Joints locked at a value [rad or m]; every other joint that is neither a
-            wheel nor an arm joint is locked at its neutral position.
         home: The home posture ``{joint: value}`` (initial state of the scenario).
         reference_point: P_r in the platform frame relative to P0 [m].
         line_start: The scenario's task line at ``t = 0`` (world x, y, z) [m].
@@ -66,7 +63,6 @@ class Preset:
     name: str
     description: str
     urdf: str
-    wheel_joints: tuple[str, str]
     arm_joints: tuple[str, ...]
     end_frame: str
     home: dict[str, float]
@@ -74,34 +70,20 @@ class Preset:
     line_start: tuple[float, float, float]
     line_velocity: tuple[float, float, float]
     force: tuple[float, ...]
-    locked: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
-class ArmPreset:
-    """A fixed-base arm from example-robot-data, to mount on the paper's platform.
+class Preset(ArmPreset):
+    """A whole mobile manipulator described by one example-robot-data URDF (its own platform).
 
-    Attributes:
-        name: The arm's name (``MobileManipulator.paper_platform_with_arm(name)``).
-        description: One line for ``mm-pin robots``.
-        urdf: The URDF's path inside example-robot-data's ``robots`` folder.
-        arm_joints: The controlled joints, base first (the others, e.g. fingers, are locked).
-        end_frame: The end point.
-        home: The home posture ``{joint: value}``.
-        reference_point: P_r relative to P0 [m].
-        line_start, line_velocity, force: The scenario (see :class:`Preset`).
+    Attributes (beyond :class:`ArmPreset`'s):
+        wheel_joints: Right and left wheel joints.
+        locked: Joints locked at a value [rad or m]; every other joint that is neither a
+            wheel nor an arm joint is locked at its neutral position.
     """
 
-    name: str
-    description: str
-    urdf: str
-    arm_joints: tuple[str, ...]
-    end_frame: str
-    home: dict[str, float]
-    reference_point: tuple[float, float]
-    line_start: tuple[float, float, float]
-    line_velocity: tuple[float, float, float]
-    force: tuple[float, ...]
+    wheel_joints: tuple[str, str] = ("wheel_right_joint", "wheel_left_joint")
+    locked: dict[str, float] = field(default_factory=dict)
 
 
 PRESETS: dict[str, Preset] = {
