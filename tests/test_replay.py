@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import json
 import os
 import re
 import signal
@@ -15,9 +16,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mm_pin import InputError, MobileManipulator, ResultFileError
+from mm_pin import InputError, MobileManipulator, PaperParams, ResultFileError, UrdfError
 from mm_pin.replay import replay_file, sample_frames, write_replay_html
-from mm_pin.results import COLUMNS, write_csv, write_npz
+from mm_pin.results import COLUMNS, metadata_path, write_csv, write_npz
 from mm_pin.viewer import LOOPBACK, LoopbackMeshcatServer
 
 PULSE = (1.0, 2.0)  # the synthetic force acts for 1 < t < 2 [s]
@@ -227,7 +228,7 @@ def test_wrong_columns_are_a_result_file_error(result_csv, tmp_path):
 
 
 def test_cli_usage_errors(result_csv, tmp_path):
-    """The replay subcommand rejects live-only options with --html, and needs a mode."""
+    """The replay subcommand rejects live-only options with --html, needs a mode, and one robot option at most."""
     parser = _parser()
     args = parser.parse_args(["replay", str(result_csv), "--html", str(tmp_path / "x.html"), "--once"])
     with pytest.raises(InputError, match="--live only"):
@@ -236,6 +237,11 @@ def test_cli_usage_errors(result_csv, tmp_path):
         parser.parse_args(["replay", str(result_csv)])
     with pytest.raises(InputError, match="nothing to do"):
         replay_file(result_csv)
+    args = parser.parse_args(["replay", str(result_csv), "--html", "x.html", "--robot", "tiago", "--urdf", "r.urdf"])
+    with pytest.raises(InputError, match="either --robot or --urdf"):
+        args.func(args)
+    with pytest.raises(SystemExit):
+        parser.parse_args(["replay", str(result_csv), "--html", "x.html", "--robot", "no-such-robot"])
     args = parser.parse_args(["replay", str(tmp_path / "missing.csv"), "--html", str(tmp_path / "x.html")])
     with pytest.raises(ResultFileError):
         args.func(args)
@@ -457,12 +463,268 @@ def test_live_rejects_a_bad_speed(robot, table):
             play_live(robot, table, speed=speed, once=True, wait_for_browser=False)
 
 
+def _wheel_separation(html: Path) -> float:
+    """Distance between the two wheels' centres in the replay's first frame [m]."""
+    tracks = _tracks(html.read_text(encoding="utf-8"))
+    visuals = "/meshcat/mm_pin/robot/visuals/"
+    right, left = (tracks[(visuals + f"wheel_{side}_0", ".position")][0]["value"] for side in ("right", "left"))
+    return float(np.linalg.norm(np.subtract(right, left)))
+
+
 def test_paper_robot_from_the_result_metadata(table, tmp_path):
     """A result whose metadata stores the parameters is replayed with that robot (here a wider track)."""
-    from mm_pin import PaperParams
-    from mm_pin.replay import _robot_for
+    wide = write_csv(tmp_path / "wide.csv", table, {"params": PaperParams(b=0.3).as_dict()})
+    plain = write_csv(tmp_path / "plain.csv", table)
+    assert _wheel_separation(replay_file(wide, html=tmp_path / "wide.html", fps=5.0)) == pytest.approx(0.6, abs=1e-5)
+    separation = _wheel_separation(replay_file(plain, html=tmp_path / "plain.html", fps=5.0))
+    assert separation == pytest.approx(2 * MobileManipulator.paper().b, abs=1e-5)
+    named = replay_file(wide, html=tmp_path / "named.html", fps=5.0, robot="paper")  # as ``--robot paper``
+    assert _wheel_separation(named) == pytest.approx(0.6, abs=1e-5)
 
-    params = PaperParams(b=0.3)
-    assert _robot_for({"params": params.as_dict()}).b == pytest.approx(0.3)
-    assert _robot_for({"params": {"not_a_field": 1}}).b == pytest.approx(MobileManipulator.paper().b)
-    assert _robot_for({}).b == pytest.approx(MobileManipulator.paper().b)
+
+# ---------------------------------------------------------------------------- any robot
+PRESET_DURATION = 1.5  # [s]: the presets' push acts for 1 < t < 2, so it is on for the last frames
+PRESET_FPS = 10.0
+
+
+def _preset_replay(name: str, folder: Path) -> dict:
+    """A short simulation of preset ``name`` saved as CSV, and ``mm-pin replay CSV --html`` of it."""
+    import dataclasses
+
+    from mm_pin.cli import main
+    from mm_pin.scenario import scenario_for, simulation_one
+
+    robot = MobileManipulator.from_name(name)
+    scenario = dataclasses.replace(scenario_for(robot), duration=PRESET_DURATION)
+    result = simulation_one(robot, scenario, cases=("disturbed",))["disturbed"]
+    csv = result.save_csv(folder / f"{name}.csv")
+    html = folder / f"{name}.html"
+    code = main(["replay", str(csv), "--html", str(html), "--fps", str(PRESET_FPS)])
+    return {"robot": robot, "table": result.table(), "csv": csv, "html": html, "code": code}
+
+
+@pytest.fixture(scope="module")
+def tiago_replay(tmp_path_factory) -> dict:
+    """TIAGo (a spatial, redundant arm with STL meshes): its result and its replay."""
+    return _preset_replay("tiago", tmp_path_factory.mktemp("tiago"))
+
+
+@pytest.fixture(scope="module")
+def panda_replay(tmp_path_factory) -> dict:
+    """The Panda on the paper's platform (a composed model with Collada meshes): its result and its replay."""
+    return _preset_replay("panda-on-platform", tmp_path_factory.mktemp("panda"))
+
+
+def _robot_objects(html: str) -> dict[str, dict]:
+    """``{geometry name: set_object command}`` of the robot's visuals in a replay page."""
+    prefix = "/meshcat/mm_pin/robot/visuals/"
+    return {c["path"][len(prefix):]: c for c in _commands(html) if c["type"] == "set_object"
+            and c["path"].startswith(prefix)}
+
+
+def _mesh_bytes(command: dict) -> bytes | None:
+    """The mesh file's content a set_object command carries (STL, OBJ or Collada), or ``None`` for a primitive."""
+    obj = command["object"]
+    inner = obj.get("object", {})
+    if inner.get("type") == "_meshfile_object":  # a Collada file, as text
+        return inner["data"].encode("utf-8")
+    [geometry] = obj["geometries"]
+    if geometry["type"] == "_meshfile":
+        return bytes(getattr(geometry["data"], "data", geometry["data"]))
+    return None
+
+
+@pytest.mark.parametrize("replay", ["tiago_replay", "panda_replay"], ids=["tiago", "panda-on-platform"])
+def test_preset_result_replays_with_its_robot_and_meshes(replay, request):
+    """``mm-pin replay`` of a preset's result draws every visual geometry object of that robot, meshes inlined."""
+    case = request.getfixturevalue(replay)
+    assert case["code"] == 0
+    html = case["html"].read_text(encoding="utf-8")
+    visual_model = case["robot"].visual_model()
+    objects = _robot_objects(html)
+    assert sorted(objects) == sorted(g.name for g in visual_model.geometryObjects)
+    meshes = 0
+    for geometry in visual_model.geometryObjects:
+        carried = _mesh_bytes(objects[geometry.name])
+        if geometry.meshPath.lower().endswith((".stl", ".dae", ".obj")):
+            file = Path(geometry.meshPath)
+            expected = file.read_text().encode("utf-8") if file.suffix.lower() == ".dae" else file.read_bytes()
+            assert carried == expected, geometry.name
+            meshes += 1
+        else:
+            assert carried is None, geometry.name
+    assert meshes >= 10  # TIAGo: 24 STL meshes; the Panda: 11 Collada meshes
+    tracks = _tracks(html)
+    arm = case["robot"].names.coordinates[-1]  # the last arm joint's coordinate column
+    assert np.ptp(case["table"][arm]) > 1e-3  # it moves, so the replay has something to show
+    frames = int(PRESET_DURATION * PRESET_FPS) + 1
+    for name in objects:
+        assert len(tracks[("/meshcat/mm_pin/robot/visuals/" + name, ".quaternion")]) == frames
+
+
+def _rotate(quaternion_xyzw: list[float], v: np.ndarray) -> np.ndarray:
+    """``v`` rotated by a three.js quaternion ``[x, y, z, w]``."""
+    u, w = np.array(quaternion_xyzw[:3]), quaternion_xyzw[3]
+    return v + 2.0 * w * np.cross(u, v) + 2.0 * np.cross(u, np.cross(u, v))
+
+
+def test_end_force_arrow_points_along_the_3d_force(tiago_replay):
+    """Inside the push, the end-point arrow's +x is the 3-D force's direction, and the P0 arrow stays horizontal."""
+    tracks = _tracks(tiago_replay["html"].read_text(encoding="utf-8"))
+    frames = sample_frames(tiago_replay["table"], PRESET_FPS, tiago_replay["robot"].names)
+    overlays = "/meshcat/mm_pin/overlays/"
+    inside = [k for k, t in enumerate(frames.t) if 1.0 < t < 2.0]
+    assert inside, frames.t
+    shaft = {}
+    for k in inside:
+        force_p0, force_end = frames.w[k, :2], frames.w[k, 2:]
+        assert force_end.shape == (3,) and abs(force_end[2]) > 1.0  # a force with a vertical part
+        end = _rotate(tracks[(overlays + "force_end", ".quaternion")][k]["value"], np.array([1.0, 0.0, 0.0]))
+        np.testing.assert_allclose(end, force_end / np.linalg.norm(force_end), atol=1e-6)
+        p0 = _rotate(tracks[(overlays + "force_P0", ".quaternion")][k]["value"], np.array([1.0, 0.0, 0.0]))
+        np.testing.assert_allclose(p0, np.append(force_p0 / np.linalg.norm(force_p0), 0.0), atol=1e-6)
+        assert tracks[(overlays + "force_end", ".visible")][k]["value"] is True
+        for name in ("force_P0", "force_end"):
+            shaft[name] = tracks[(overlays + name + "/shaft", ".scale")][k]["value"][0]
+        # One scale for both arrows: their lengths compare as the forces' 3-D magnitudes do.
+        ratio = np.linalg.norm(force_end) / np.linalg.norm(force_p0)
+        assert shaft["force_end"] / shaft["force_P0"] == pytest.approx(ratio, rel=1e-5)
+
+
+def test_sample_frames_reads_the_robots_own_columns(tiago_replay):
+    """With TIAGo's names, frames hold its 13 coordinates, the 5-component force and the desired height yd5."""
+    table, names = tiago_replay["table"], tiago_replay["robot"].names
+    frames = sample_frames(table, 7.0, names)
+    assert frames.coords.shape[1] == len(names.coordinates) == 13 and frames.n_end == 3
+    column = names.coordinates.index("arm_4_joint")
+    np.testing.assert_allclose(frames.coords[:, column], np.interp(frames.t, table["t"], table["arm_4_joint"]))
+    assert frames.desired_height is not None
+    np.testing.assert_allclose(frames.desired_height, np.interp(frames.t, table["t"], table["yd5"]))
+    with pytest.raises(InputError, match=r"lacks the columns \['theta1', 'theta2'\]"):
+        sample_frames(table, 7.0)  # the paper's names by default
+    with pytest.raises(InputError, match="lacks the columns"):
+        write_replay_html(MobileManipulator.paper(), table, tiago_replay["html"].with_name("wrong.html"))
+
+
+def test_robot_option_overrides_the_recorded_robot(tiago_replay, tmp_path, capsys):
+    """Without the robot in its metadata a TIAGo result is a one-line error; ``--robot tiago`` replays it."""
+    from mm_pin.cli import main
+
+    csv = tmp_path / "anonymous.csv"
+    csv.write_bytes(tiago_replay["csv"].read_bytes())
+    meta = json.loads(metadata_path(tiago_replay["csv"]).read_text(encoding="utf-8"))
+    meta.pop("robot")
+    metadata_path(csv).write_text(json.dumps(meta), encoding="utf-8")
+    html = tmp_path / "anonymous.html"
+    assert main(["replay", str(csv), "--html", str(html), "--fps", "2"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "lacks the columns" in err and not html.exists()
+    assert main(["replay", str(csv), "--html", str(html), "--fps", "2", "--robot", "tiago"]) == 0
+    objects = _robot_objects(html.read_text(encoding="utf-8"))
+    assert len(objects) == tiago_replay["robot"].visual_model().ngeoms
+
+
+def _paper_urdf_with_deck_mesh(folder: Path, mesh: str) -> Path:
+    """The paper's URDF (Table I) whose platform is drawn by the visual mesh file ``mesh``."""
+    from mm_pin.urdf import build_urdf
+
+    xml = build_urdf(PaperParams())
+    deck = re.search(r"<visual>.*?<geometry>(<box [^>]*/>)</geometry>", xml, re.S)
+    assert deck is not None
+    start, stop = deck.span(1)
+    path = folder / "robot.urdf"
+    path.write_text(xml[:start] + f'<mesh filename="{mesh}"/>' + xml[stop:], encoding="utf-8")
+    return path
+
+
+def test_missing_mesh_is_a_urdf_error_naming_the_file(result_csv, table, tmp_path, capsys):
+    """A visual mesh file that does not exist: UrdfError naming it, no HTML; ``mm-pin replay`` exits 2, one line."""
+    from mm_pin.cli import main
+
+    urdf = _paper_urdf_with_deck_mesh(tmp_path, "meshes/no_such_deck.stl")
+    robot = MobileManipulator.from_urdf(urdf)  # the dynamics need no mesh
+    html = tmp_path / "out.html"
+    with pytest.raises(UrdfError, match="no_such_deck.stl"):
+        write_replay_html(robot, table, html)
+    assert not html.exists()
+    assert main(["replay", str(result_csv), "--html", str(html), "--urdf", str(urdf)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("mm-pin: error:") and "no_such_deck.stl" in err and len(err.splitlines()) == 1
+    assert not html.exists()
+
+
+COLLADA_WITH_TEXTURE = """<?xml version="1.0" encoding="utf-8"?>
+<COLLADA xmlns="http://www.collada.org/2005/11/COLLADASchema" version="1.4.1">
+  <asset><unit name="meter" meter="1"/><up_axis>Z_UP</up_axis></asset>
+  <library_images><image id="skin"><init_from>skin.png</init_from></image></library_images>
+  <library_geometries><geometry id="tri"><mesh>
+    <source id="pos"><float_array id="pos-array" count="9">0 0 0 0.2 0 0 0 0.2 0</float_array>
+      <technique_common><accessor source="#pos-array" count="3" stride="3">
+        <param name="X" type="float"/><param name="Y" type="float"/><param name="Z" type="float"/>
+      </accessor></technique_common></source>
+    <vertices id="vtx"><input semantic="POSITION" source="#pos"/></vertices>
+    <triangles count="1"><input semantic="VERTEX" source="#vtx" offset="0"/><p>0 1 2</p></triangles>
+  </mesh></geometry></library_geometries>
+  <library_visual_scenes><visual_scene id="scene"><node id="n"><instance_geometry url="#tri"/></node>
+  </visual_scene></library_visual_scenes>
+  <scene><instance_visual_scene url="#scene"/></scene>
+</COLLADA>
+"""
+
+
+def test_mesh_that_cannot_be_drawn_is_a_urdf_error(table, tmp_path):
+    """A Collada mesh whose texture image is missing (Pinocchio reads it, meshcat cannot): UrdfError naming both."""
+    (tmp_path / "deck.dae").write_text(COLLADA_WITH_TEXTURE, encoding="utf-8")
+    robot = MobileManipulator.from_urdf(_paper_urdf_with_deck_mesh(tmp_path, "deck.dae"))
+    [deck] = [g for g in robot.visual_model().geometryObjects if g.name == "platform_0"]
+    assert deck.meshPath.endswith("deck.dae")  # Pinocchio loads the mesh itself
+    with pytest.raises(UrdfError, match=r"platform_0 \(mesh .*deck\.dae\).*skin\.png"):
+        write_replay_html(robot, table, tmp_path / "out.html")
+    assert not (tmp_path / "out.html").exists()
+
+
+def test_ground_grid_stays_small_for_a_3_km_path():
+    """A 3 km path gets at most 100 grid lines per axis (wider spacing, still on round multiples); 3 m keeps 0.5 m."""
+    import tracemalloc
+
+    from mm_pin.viewer import _grid_segments
+
+    def lines(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return np.unique(points[:, 0]), np.unique(points[:, 1])
+
+    xs, ys = lines(_grid_segments(np.array([0.0, -0.15]), np.array([3.0, 2.0])))
+    assert np.allclose(np.diff(xs), 0.5) and np.allclose(np.diff(ys), 0.5)
+    assert xs[0] <= -1.0 and xs[-1] >= 4.0 and ys[0] <= -1.15 and ys[-1] >= 3.0
+
+    tracemalloc.start()
+    points = _grid_segments(np.array([-20.0, 5.0]), np.array([2980.0, 1505.0]))
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    xs, ys = lines(points)
+    assert len(xs) <= 100 and len(ys) <= 100
+    assert points.shape[0] <= 4 * 99 * 100 and peak < 5e6  # [bytes]; 0.5 m cells would need 144 million points
+    step = float(np.diff(xs)[0])
+    assert step in (50.0, 100.0) and np.allclose(np.diff(xs), step) and np.allclose(np.diff(ys), step)
+    np.testing.assert_allclose(np.round(xs / step) * step, xs)  # lines on multiples of the spacing
+    assert xs[0] <= -21.0 and xs[-1] >= 2981.0 and ys[0] <= 4.0 and ys[-1] >= 1506.0
+    np.testing.assert_array_equal(points[:, 2], 0.0)
+
+
+def test_viewer_does_not_import_replay():
+    """``mm_pin.viewer`` imports nothing from ``mm_pin.replay`` (at module or function level): no import cycle."""
+    import ast
+
+    import mm_pin.viewer
+
+    tree = ast.parse(Path(mm_pin.viewer.__file__).read_text(encoding="utf-8"))
+    imported = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            imported.add(("." * node.level) + (node.module or ""))
+            imported.update(("." * node.level) + alias.name for alias in node.names if not node.module)
+        elif isinstance(node, ast.Import):
+            imported.update(alias.name for alias in node.names)
+    assert ".model" in imported  # the walk sees the module's own imports
+    assert not {".replay", "mm_pin.replay"} & imported, imported
+    code = "import sys, mm_pin.viewer; sys.exit('mm_pin.replay' in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", code], timeout=60).returncode == 0
