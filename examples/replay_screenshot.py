@@ -1,11 +1,13 @@
-"""Screenshot of the meshcat replay, for the docs: docs/img/replay.png.
+"""Screenshot of the meshcat replay, for the docs: docs/img/replay.png (replay_<robot>.png for a preset).
 
-Run:  python examples/replay_screenshot.py [--result FILE] [--time T] [--out DIR] [--html FILE] [--headless]
+Run:  python examples/replay_screenshot.py [--robot NAME] [--result FILE] [--time T] [--out DIR]
+                                           [--html FILE] [--headless]
 
-Without --result it simulates the disturbed case of Simulation I (a few seconds). It
-writes the replay page (a temporary file unless --html is given) and renders it with
-headless Chromium, paused at --time, into DIR/replay.png. Without Chromium it stops with
-an error, or, with --headless (as the tests run it), just says so.
+Without --result it simulates the disturbed case of the robot's Simulation-I-like scenario
+(Simulation I for the paper's robot; a few seconds). It writes the replay page (a temporary
+file unless --html is given) and renders it with headless Chromium, paused at --time, into
+DIR. Without Chromium it stops with an error, or, with --headless (as the tests run it),
+just says so.
 """
 
 import argparse
@@ -26,22 +28,25 @@ FPS = 30.0  # replay frame rate [1/s]
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--result", help="a result CSV/NPZ (default: simulate Simulation I, disturbed case)")
+    parser.add_argument("--robot", default="paper", help="paper (default), tiago, panda-on-platform, ...")
+    parser.add_argument("--result", help="a result CSV/NPZ (default: simulate the disturbed case)")
     parser.add_argument("--time", type=float, default=TIME, help=f"replay time of the shot [s] (default {TIME})")
     parser.add_argument("--out", default=str(DOCS_IMG), help="folder for replay.png (default docs/img)")
     parser.add_argument("--html", help="also keep the replay page at this path")
     parser.add_argument("--headless", action="store_true", help="no Chromium is not an error (used by the tests)")
     args = parser.parse_args()
 
-    # The robot and the motion: a saved result, or Simulation I's disturbed case.
-    robot = MobileManipulator.paper()
+    # The robot and the motion: a saved result (with the robot it names), or the disturbed case.
     if args.result:
-        table, _ = read_result(args.result)
+        table, metadata = read_result(args.result)
+        robot = MobileManipulator.from_metadata(metadata)
         print(f"result: {args.result}")
     else:
+        robot = MobileManipulator.from_name(args.robot)
         run = simulation_one(robot, cases=("disturbed",))["disturbed"]
         table = run.table()
-        print(f"Simulation I, disturbed case: {run.status} at t = {run.stop_time:.3f} s")
+        print(f"{args.robot}, disturbed case: {run.status} at t = {run.stop_time:.3f} s")
+    name = "replay.png" if robot.preset is None else f"replay_{robot.preset}.png"
 
     with tempfile.TemporaryDirectory() as tmp:
         # The self-contained replay page.
@@ -53,7 +58,7 @@ def main() -> int:
         if browser is None:
             print("no Chromium found (install chromium or set MM_PIN_BROWSER); no screenshot taken")
             return 0 if args.headless else 1
-        png = screenshot_html(html, Path(args.out) / "replay.png", t=args.time, size=SIZE, browser=browser)
+        png = screenshot_html(html, Path(args.out) / name, t=args.time, size=SIZE, browser=browser)
     print(f"wrote {png} (t = {args.time:g} s, {SIZE[0]}x{SIZE[1]} px)")
     return 0
 
