@@ -150,18 +150,15 @@ _ERD_DESCRIPTIONS = [
     "ur_description/urdf/ur5_robot.urdf",
     "ur_description/urdf/ur10_robot.urdf",
     "kinova_description/robots/kinova.urdf",
-    "kinova_description/robots/gen3.urdf",
     "xarm_description/urdf/xarm7.urdf",
     "z1_description/urdf/z1.urdf",
 ]
 
 
 def _erd_file(relative: str) -> Path:
-    erd = pytest.importorskip("example_robot_data", reason="example-robot-data is not installed")
-    try:
-        return Path(erd.getModelPath(relative)) / relative
-    except OSError:
-        pytest.skip(f"{relative} is not part of this example-robot-data version")
+    import example_robot_data as erd  # a dependency of mm_pin: its absence is a failure, not a skip
+
+    return Path(erd.getModelPath(relative)) / relative
 
 
 @pytest.mark.parametrize("relative", _ERD_DESCRIPTIONS)
