@@ -92,7 +92,8 @@ class SingularityError(MmPinError):
 
     Attributes:
         t: Time [s] at which it happened (``nan`` outside a simulation).
-        state: The state ``[x0, y0, phi, theta_r, theta_l, theta1, theta2, zeta...]``.
+        state: The state ``[coordinates, zeta]`` (the paper's robot:
+            ``[x0, y0, phi, theta_r, theta_l, theta1, theta2, zeta...]``).
         condition_number: Condition number of ``Phi`` at that state.
         limit: The largest condition number the controller accepts.
     """
@@ -102,14 +103,12 @@ class SingularityError(MmPinError):
         self.state = np.array(state, dtype=float, copy=True)
         self.condition_number = float(condition_number)
         self.limit = float(limit)
-        super().__init__(
-            f"decoupling matrix Phi is singular at t={self.t:.6g} s: condition number "
-            f"{self.condition_number:.3e} exceeds {self.limit:.1e} "
-            f"(theta2={self.state[6]:.6g} rad)"
-            if self.state.size > 6
-            else f"decoupling matrix Phi is singular: condition number "
-            f"{self.condition_number:.3e} exceeds {self.limit:.1e}"
-        )
+        where = f" at t={self.t:.6g} s" if np.isfinite(self.t) else ""
+        message = (f"decoupling matrix Phi is singular{where}: condition number "
+                   f"{self.condition_number:.3e} exceeds {self.limit:.1e}")
+        if self.state.size == 11:  # the paper's robot, whose arm is singular at theta2 = 0
+            message += f" (theta2={self.state[6]:.6g} rad)"
+        super().__init__(message)
 
 
 class ResultFileError(MmPinError):

@@ -54,7 +54,8 @@ CASES = ("disturbed", "undisturbed", "uncompensated")
 
 
 def scenario_for(robot: MobileManipulator) -> Scenario:
-    """The Simulation-I-like scenario of a robot: Simulation I for the paper's robot; for a
+    """The Simulation-I-like scenario of a robot: Simulation I for the paper's robot (and any
+    planar two-joint arm); for a
     preset (:mod:`mm_pin.robots`) its home state at rest, its 3-D task line and its push for
     ``1 < t < 2`` s with Simulation I's gains and duration; else Simulation I's task and push
     from the robot's ``home`` state (with a 3-D line and push for a spatial arm)."""
@@ -62,7 +63,7 @@ def scenario_for(robot: MobileManipulator) -> Scenario:
         spec = preset_spec(robot.preset)
         return dataclasses.replace(SIMULATION_I, initial_coordinates=tuple(robot.home.tolist()),
                                    line_start=spec.line_start, line_velocity=spec.line_velocity, force=spec.force)
-    if robot.params is not None and robot.n_arm == 2:
+    if robot.planar and robot.n_arm == 2:  # the paper's kind of robot: Simulation I as it is
         return SIMULATION_I
     if robot.n_end == 2:
         return dataclasses.replace(SIMULATION_I, initial_coordinates=tuple(robot.home))

@@ -333,6 +333,9 @@ def simulate(
     start = time.perf_counter()
     t_reached = 0.0
     try:
+        cond0 = _condition_number(robot, x)
+        if not cond0 <= controller.cond_limit:  # singular at the start: no step can be taken
+            raise SingularityError(0.0, x[: nc + nz], cond0, controller.cond_limit)
         for lo, hi in _segments(0.0, float(duration), [true_w, meas_w]):
             segment[0], segment[1] = lo, hi
             solver = solver_class(rhs, lo, x, hi, rtol=rtol, atol=atol, max_step=max_step)

@@ -728,3 +728,21 @@ def test_viewer_does_not_import_replay():
     assert not {".replay", "mm_pin.replay"} & imported, imported
     code = "import sys, mm_pin.viewer; sys.exit('mm_pin.replay' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code], timeout=60).returncode == 0
+
+
+def test_simulate_keeps_its_summary_when_the_replay_fails(tmp_path, capsys):
+    """``mm-pin simulate`` with a robot whose mesh is missing writes the data and summary.json and
+    prints the summary table before the replay fails, then says why and exits 1."""
+    import json
+
+    from mm_pin.cli import main
+
+    urdf = _paper_urdf_with_deck_mesh(tmp_path, "meshes/no_such_deck.stl")
+    out = tmp_path / "run"
+    code = main(["simulate", "--urdf", str(urdf), "--out", str(out), "--duration", "1.2", "--no-figures", "--quiet"])
+    assert code == 1
+    captured = capsys.readouterr()
+    assert "decoupling residual" in captured.out
+    assert "the replay failed" in captured.err and "no_such_deck.stl" in captured.err
+    assert json.loads((out / "summary.json").read_text())["max_decoupling_residual_m"] < 1e-8
+    assert (out / "simulation1_disturbed.csv").is_file() and not (out / "replay.html").exists()

@@ -207,3 +207,12 @@ def test_interrupted_run_keeps_its_samples():
     assert res.status == "interrupted" and "t=" in res.message
     assert 0.5 < res.stop_time < 2.0 and res.t[-1] <= res.stop_time and len(res.t) > 50
     assert np.all(np.isfinite(res.tau))
+
+
+def test_singular_start_stops_at_once_with_the_status():
+    """A start at theta2 = 0 (Phi singular) ends at t = 0 with status 'singular' and the condition
+    number in the message, instead of letting the solver fail on NaN torques."""
+    robot = MobileManipulator.paper()
+    res = simulate(robot, DecouplingController(robot), initial_coordinates=(0, 0, 0, 0, 0, 0.5, 0.0), duration=1.0)
+    assert res.status == "singular" and res.stop_time == 0.0 and len(res.t) == 1
+    assert "condition number" in res.message and "t=0 s" in res.message
