@@ -25,7 +25,6 @@ platform's y axis, the right wheel is the one at ``-y``.
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ET
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -33,13 +32,14 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from . import description
 from . import robots as _robots
 from .constraints import constraint_matrices
 from .dynamics import ReducedDynamics, evaluate, forward_dynamics, reduced_dynamics
-from .errors import InputError, MmPinError, NameNotFound, UrdfError
+from .errors import InputError, NameNotFound, UrdfError
 from .outputs import Outputs, outputs
 from .params import SIMULATION_I_START, PaperParams
-from .urdf import FRAME_NAMES, JOINT_NAMES, build_urdf, check_inertials, load_description
+from .urdf import FRAME_NAMES, JOINT_NAMES, build_urdf, load_description
 from .vectors import COORDINATE_NAMES, DISTURBANCE_NAMES, INPUT_NAMES, PAPER_NAMES, ZETA_NAMES, RobotNames, as_vector
 
 __all__ = [
@@ -58,42 +58,6 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 GEOMETRY_TOLERANCE = 1e-6
 #: Largest distance [m] between a given P0 frame and the midpoint of the wheel centres.
 P0_TOLERANCE = 1e-6
-
-
-def _joint_id(model: pin.Model, name: str) -> int:
-    if not model.existJointName(name):
-        raise NameNotFound("joint", name, [n for n in model.names[1:]])
-    return int(model.getJointId(name))
-
-
-def _frame_id(model: pin.Model, name: str) -> int:
-    if not model.existFrame(name):
-        raise NameNotFound("frame", name, [f.name for f in model.frames])
-    return int(model.getFrameId(name))
-
-
-def _joint_axis(model: pin.Model, jid: int, root: int) -> np.ndarray:
-    """Unit motion axis of 1-DoF joint ``jid`` in the platform (root body) frame, at ``q = neutral``.
-
-    A revolute joint gives its angular velocity direction, a prismatic one its linear
-    velocity direction (both for a unit joint rate).
-    """
-    data = model.createData()
-    v = np.zeros(model.nv)
-    v[model.joints[jid].idx_v] = 1.0
-    pin.forwardKinematics(model, data, pin.neutral(model), v)
-    R = data.oMi[root].rotation.T @ data.oMi[jid].rotation
-    motion = data.v[jid]
-    axis = motion.angular if np.linalg.norm(motion.angular) > 0.5 else motion.linear
-    return R @ axis
-
-
-def _is_prismatic(model: pin.Model, jid: int) -> bool:
-    data = model.createData()
-    v = np.zeros(model.nv)
-    v[model.joints[jid].idx_v] = 1.0
-    pin.forwardKinematics(model, data, pin.neutral(model), v)
-    return bool(np.linalg.norm(data.v[jid].angular) < 0.5)
 
 
 class MobileManipulator:
@@ -182,13 +146,13 @@ class MobileManipulator:
         self.n_arm = len(arm_joints)
         self.nzeta = 2 + self.n_arm
 
-        root = _joint_id(model, "root_joint")
+        root = description.joint_id(model, "root_joint")
         if model.joints[root].shortname() != "JointModelPlanar":
             raise UrdfError("the root joint must be pinocchio.JointModelPlanar()")
         self.root_joint = root
         self.root_q = int(model.joints[root].idx_q)
         self.root_v = int(model.joints[root].idx_v)
-        jids = [_joint_id(model, n) for n in wheel_joints + arm_joints]
+        jids = [description.joint_id(model, n) for n in wheel_joints + arm_joints]
         expected = {root, *jids}
         extra = [model.names[j] for j in range(1, model.njoints) if j not in expected]
         if extra:
@@ -204,7 +168,7 @@ class MobileManipulator:
             if model.parents[jid] != root:
                 raise UrdfError(f"wheel joint {name!r} must be attached to the platform (the root link) "
                                 f"through fixed joints only; its parent joint is {model.names[model.parents[jid]]!r}")
-            if _is_prismatic(model, jid):
+            if description.is_prismatic(model, jid):
                 raise UrdfError(f"wheel joint {name!r} is prismatic; a wheel must turn")
         c_r = np.array(model.jointPlacements[jids[0]].translation)
         c_l = np.array(model.jointPlacements[jids[1]].translation)
@@ -212,7 +176,7 @@ class MobileManipulator:
         width = float(np.linalg.norm(axle))
         if width < 1e-9:
             raise UrdfError(f"wheel joints {list(wheel_joints)} have the same centre {c_r.tolist()}")
-        a_r, a_l = _joint_axis(model, jids[0], root), _joint_axis(model, jids[1], root)
+        a_r, a_l = description.joint_axis(model, jids[0], root), description.joint_axis(model, jids[1], root)
         unit = axle / width
         for name, axis in ((wheel_joints[0], a_r), (wheel_joints[1], a_l)):
             if abs(abs(float(axis @ unit)) - 1.0) > GEOMETRY_TOLERANCE:
@@ -259,7 +223,7 @@ class MobileManipulator:
             self.frame_p0 = int(fid)
         else:
             name = "P0" if not model.existFrame("P0") else "mm_pin_P0"
-            self.frame_p0 = _add_platform_frame(model, name, p0_point)
+            self.frame_p0 = description.add_platform_frame(model, name, p0_point)
             p0_frame = name
         self.p0_frame = p0_frame
         p0 = model.frames[self.frame_p0].placement.translation
@@ -267,7 +231,7 @@ class MobileManipulator:
         self.p0_height = float(p0[2])
 
         # ---- arm ------------------------------------------------------------------------
-        self.frame_end = _frame_id(model, end_frame)
+        self.frame_end = description.frame_id(model, end_frame)
         self.end_frame = end_frame
         end_joint = model.frames[self.frame_end].parentJoint
         chain = [j for j in model.supports[end_joint] if j not in (0, root)]
@@ -276,8 +240,8 @@ class MobileManipulator:
                 f"the arm joints {list(arm_joints)} must be the serial chain from the platform to {end_frame!r}, "
                 f"base first; that chain is {[model.names[j] for j in chain]}"
             )
-        axes = [_joint_axis(model, j, root) for j in jids[2:]]
-        prismatic = [_is_prismatic(model, j) for j in jids[2:]]
+        axes = [description.joint_axis(model, j, root) for j in jids[2:]]
+        prismatic = [description.is_prismatic(model, j) for j in jids[2:]]
         self.planar = all(not p and abs(abs(a[2]) - 1.0) < GEOMETRY_TOLERANCE for a, p in zip(axes, prismatic,
                                                                                                strict=True))
         self.prismatic = tuple(prismatic)
@@ -305,7 +269,7 @@ class MobileManipulator:
         # ---- reference point P_r ---------------------------------------------------------
         if reference_point is not None:
             lx, ly = as_vector("reference_point", reference_point, 2).tolist()
-            self.frame_ref = _add_platform_frame(
+            self.frame_ref = description.add_platform_frame(
                 model, "P_r" if not model.existFrame("P_r") else "mm_pin_P_r",
                 np.array([p0[0] + lx, p0[1] + ly, p0[2]]),
             )
@@ -363,7 +327,7 @@ class MobileManipulator:
         """
         p = params if params is not None else PaperParams()
         xml = build_urdf(p)
-        model = _build_model(xml, "<generated>")
+        model = description.build_model(xml, "<generated>")
         return cls(
             model,
             urdf_xml=xml,
@@ -438,12 +402,12 @@ class MobileManipulator:
         """
         path = Path(path)
         xml = load_description(path, mappings=dict(xacro_args) if xacro_args else None)
-        dirs = [str(p) for p in package_dirs] if package_dirs is not None else _default_package_dirs(path)
-        full = _build_model(xml, str(path))
-        _check_joint_names(full, xml, wheel_joints, arm_joints)
-        model, locked_values, lock_ids, q_lock = _lock_joints(full, wheel_joints, arm_joints, locked)
+        dirs = [str(p) for p in package_dirs] if package_dirs is not None else description.default_package_dirs(path)
+        full = description.build_model(xml, str(path))
+        description.check_joint_names(full, xml, wheel_joints, arm_joints)
+        model, locked_values, lock_ids, q_lock = description.lock_joints(full, wheel_joints, arm_joints, locked)
         if wheel_radius is None:
-            wheel_radius = _wheel_radius_from_xml(xml, wheel_joints[0])
+            wheel_radius = description.wheel_radius_from_xml(xml, wheel_joints[0])
         robot = cls(
             model,
             wheel_joints=wheel_joints,
@@ -460,7 +424,7 @@ class MobileManipulator:
             urdf_path=path,
             package_dirs=dirs,
             locked=locked_values,
-            visual_factory=_urdf_visuals(xml, full, lock_ids, q_lock, dirs),
+            visual_factory=description.urdf_visuals(xml, full, lock_ids, q_lock, dirs),
             source={"kind": "urdf", "path": str(path.resolve()), "wheel_joints": list(wheel_joints),
                     "arm_joints": list(arm_joints), "end_frame": end_frame, "locked": locked_values,
                     "reference_point": list(reference_point) if reference_point is not None else None,
@@ -754,7 +718,7 @@ class MobileManipulator:
         if self._visual_factory is None:
             if self.urdf_xml is None:
                 raise UrdfError("this robot has no visual description")
-            self._visual_factory = _urdf_visuals(self.urdf_xml, self.model, [], pin.neutral(self.model),
+            self._visual_factory = description.urdf_visuals(self.urdf_xml, self.model, [], pin.neutral(self.model),
                                                  list(self.package_dirs))
         return self._visual_factory(self)
 
@@ -821,125 +785,6 @@ class MobileManipulator:
         ]
         lines += ["  " + " ".join(f"{x:10.5f}" for x in row) for row in rd.P]
         return "\n".join(lines)
-
-
-# ---------------------------------------------------------------------------- helpers
-def _build_model(xml: str, origin: str) -> pin.Model:
-    check_inertials(xml)
-    try:
-        return pin.buildModelFromXML(xml, pin.JointModelPlanar(), "root_joint")
-    except (RuntimeError, ValueError) as exc:
-        raise UrdfError(f"Pinocchio cannot load the URDF {origin}: {exc}") from exc
-
-
-def _add_platform_frame(model: pin.Model, name: str, translation: np.ndarray) -> int:
-    root = model.getJointId("root_joint")
-    frame = pin.Frame(name, root, 0, pin.SE3(np.eye(3), np.asarray(translation, dtype=float)),
-                      pin.FrameType.OP_FRAME)
-    return int(model.addFrame(frame))
-
-
-def _default_package_dirs(path: Path) -> list[str]:
-    dirs = [str(path.resolve().parent)]
-    try:
-        dirs += _robots.example_robot_data_dirs()
-    except MmPinError:  # example-robot-data is not needed for a user's own URDF
-        pass
-    return dirs
-
-
-def _urdf_joint_types(xml: str) -> dict[str, str]:
-    root = ET.fromstring(xml)
-    return {j.get("name", ""): j.get("type", "") for j in root.iter("joint")}
-
-
-def _check_joint_names(model: pin.Model, xml: str, wheel_joints: Sequence[str], arm_joints: Sequence[str]) -> None:
-    types = _urdf_joint_types(xml)
-    for name in (*wheel_joints, *arm_joints):
-        if not model.existJointName(name):
-            if types.get(name) == "fixed":
-                raise UrdfError(f"joint {name!r} exists but is fixed in the URDF; a wheel or arm joint must move")
-            raise NameNotFound("joint", name, [n for n in model.names[1:]])
-
-
-def _lock_joints(
-    full: pin.Model, wheel_joints: Sequence[str], arm_joints: Sequence[str], locked: Mapping[str, float] | None
-) -> tuple[pin.Model, dict[str, float], list[int], np.ndarray]:
-    """Lock every joint that is neither a wheel nor an arm joint (``pin.buildReducedModel``)."""
-    locked = dict(locked or {})
-    keep = {"root_joint", *wheel_joints, *arm_joints}
-    for name in locked:
-        if name in keep:
-            raise UrdfError(f"joint {name!r} cannot be locked: it is a wheel or an arm joint")
-        if not full.existJointName(name):
-            raise NameNotFound("joint", name, [n for n in full.names[1:]])
-    q_ref = pin.neutral(full)
-    values: dict[str, float] = {}
-    lock_ids: list[int] = []
-    for jid in range(1, full.njoints):
-        name = full.names[jid]
-        if name in keep:
-            continue
-        joint = full.joints[jid]
-        value = float(locked.get(name, 0.0))
-        if not math.isfinite(value):
-            raise InputError(f"locked value of {name!r} must be finite, got {value}")
-        if joint.nq == 1:
-            q_ref[joint.idx_q] = value
-        elif joint.nq == 2 and joint.nv == 1:
-            q_ref[joint.idx_q] = math.cos(value)
-            q_ref[joint.idx_q + 1] = math.sin(value)
-        elif name in locked:
-            raise UrdfError(f"joint {name!r} has {joint.nq} coordinates; only 1-DoF joints can be locked at a value")
-        values[name] = value
-        lock_ids.append(jid)
-    if not lock_ids:
-        return full, values, lock_ids, q_ref
-    return pin.buildReducedModel(full, lock_ids, q_ref), values, lock_ids, q_ref
-
-
-def _urdf_visuals(
-    xml: str, full: pin.Model, lock_ids: Sequence[int], q_ref: np.ndarray, package_dirs: Sequence[str]
-) -> Callable[[MobileManipulator], pin.GeometryModel]:
-    """A factory of the visual geometry of a URDF robot, reduced like its model."""
-
-    def build(robot: MobileManipulator) -> pin.GeometryModel:
-        try:
-            geom = pin.buildGeomFromUrdfString(full, xml, pin.GeometryType.VISUAL, package_dirs=list(package_dirs))
-        except (RuntimeError, ValueError) as exc:
-            raise UrdfError(f"cannot load the robot's visual geometry: {exc} "
-                            f"(package_dirs searched: {list(package_dirs)})") from exc
-        if lock_ids:
-            _, geoms = pin.buildReducedModel(full, [geom], list(lock_ids), q_ref)
-            geom = geoms[0]
-        return geom
-
-    return build
-
-
-def _wheel_radius_from_xml(xml: str, joint_name: str) -> float:
-    root = ET.fromstring(xml)
-    link_name = None
-    for joint in root.iter("joint"):
-        if joint.get("name") == joint_name:
-            child = joint.find("child")
-            link_name = child.get("link") if child is not None else None
-            break
-    for link in root.iter("link"):
-        if link.get("name") == link_name:
-            for tag in ("collision", "visual"):
-                for el in link.iter(tag):
-                    for shape in ("cylinder", "sphere"):
-                        geometry = el.find(f"geometry/{shape}")
-                        radius = geometry.get("radius") if geometry is not None else None
-                        if radius is not None:
-                            try:
-                                return float(radius)
-                            except ValueError as exc:
-                                raise UrdfError(f"wheel link {link_name!r}: radius {radius!r} is not a number") from exc
-    raise UrdfError(
-        f"cannot read the wheel radius: link {link_name!r} has no cylinder or sphere geometry; pass wheel_radius="
-    )
 
 
 def _probe_reference_point(

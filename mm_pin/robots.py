@@ -19,7 +19,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
-from .errors import MissingDependency, NameNotFound, UrdfError
+from .description import example_robot_data_dirs, lock_joints, reduce_geometry
+from .errors import NameNotFound, UrdfError
 from .params import PaperParams
 from .urdf import arm_mount_height, build_urdf, check_inertials
 
@@ -146,22 +147,6 @@ ARMS: dict[str, ArmPreset] = {
 }
 
 
-def example_robot_data_dirs() -> list[str]:
-    """example-robot-data's ``robots`` folder and the share folder above it (for ``package://``).
-
-    Raises:
-        MissingDependency: example-robot-data is not installed.
-    """
-    try:
-        import example_robot_data as erd
-    except ImportError as exc:
-        raise MissingDependency(
-            "the preset robots need example-robot-data; install it with: pip install example-robot-data-loaders"
-        ) from exc
-    robots = os.path.normpath(erd.getModelPath("tiago_description/robots/tiago_no_hand.urdf"))
-    return [robots, os.path.dirname(os.path.dirname(robots))]
-
-
 def _urdf_path(subpath: str) -> str:
     robots = example_robot_data_dirs()[0]
     path = os.path.join(robots, subpath)
@@ -269,22 +254,17 @@ def build_arm_on_platform(cls: Any, arm: str = "panda", params: PaperParams | No
         return pin.appendModel(platform, arm_model, g_platform, g_arm, fid, mount)
 
     full, _ = compose(False)
-    keep = {"root_joint", "wheel_right_joint", "wheel_left_joint", *spec.arm_joints}
-    lock_ids = [j for j in range(1, full.njoints) if full.names[j] not in keep]
-    q_ref = pin.neutral(full)
-    model = pin.buildReducedModel(full, lock_ids, q_ref) if lock_ids else full
+    wheels = ("wheel_right_joint", "wheel_left_joint")
+    model, locked, lock_ids, q_ref = lock_joints(full, wheels, spec.arm_joints, None)  # fingers at neutral
 
     def visuals(robot: Any) -> pin.GeometryModel:
         composed, geom = compose(True)
         assert geom is not None
-        if lock_ids:
-            _, reduced = pin.buildReducedModel(composed, [geom], lock_ids, q_ref)
-            geom = reduced[0]
-        return geom
+        return reduce_geometry(composed, geom, lock_ids, q_ref)
 
     robot = cls(
         model,
-        wheel_joints=("wheel_right_joint", "wheel_left_joint"),
+        wheel_joints=wheels,
         arm_joints=spec.arm_joints,
         end_frame=spec.end_frame,
         wheel_radius=p.r,
@@ -292,7 +272,7 @@ def build_arm_on_platform(cls: Any, arm: str = "panda", params: PaperParams | No
         reference_point=spec.reference_point,
         params=p,
         package_dirs=dirs,
-        locked={full.names[j]: 0.0 for j in lock_ids},
+        locked=locked,
         visual_factory=visuals,
         preset=f"{arm}{ON_PLATFORM}",
         source={"kind": "arm-on-platform", "arm": arm, "params": p.as_dict(), "orientation": bool(orientation)},
