@@ -114,11 +114,14 @@ class _Progress:
 def _cmd_simulate(args: argparse.Namespace) -> int:
     import dataclasses
     import json
+    import math
     from pathlib import Path
 
     from .io import atomic_write_text
     from .scenario import CASES, scenario_for, simulation_one, summarize
 
+    if not (math.isfinite(args.observer_gain) and args.observer_gain > 0):
+        raise MmPinError(f"--observer-gain must be a finite number > 0 [1/s], got {args.observer_gain}")
     robot = _robot(args)
     base = scenario_for(robot)
     k = robot.n_disturbance
@@ -130,7 +133,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         raise MmPinError(f"--force takes one number (all {k} components) or {k} numbers "
                          f"({', '.join(robot.names.disturbance)})")
     scenario = dataclasses.replace(
-        base, duration=args.duration, kp=args.kp, kv=args.kv, force=tuple(force), window=tuple(args.window)
+        base, duration=args.duration, kp=args.kp, kv=args.kv, force=tuple(force), window=tuple(args.window),
+        observer_gain=args.observer_gain,
     )
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -199,6 +203,10 @@ def _summary_table(summary: dict) -> str:
     if "uncompensated_max_deviation_m" in summary:
         rows.append(f"uncompensated deviation max|y_uncompensated - y_undisturbed| = "
                     f"{summary['uncompensated_max_deviation_m']:.3e} m")
+    if "estimated_max_deviation_m" in summary:
+        gain = summary["scenario"]["observer_gain"]
+        rows.append(f"estimated (observer K_O = {gain:g} 1/s, no force measured): max|y_estimated - y_undisturbed| "
+                    f"= {summary['estimated_max_deviation_m']:.3e} m")
     if "peak_torque_change_Nm" in summary:
         change = ", ".join(f"{k}={v:.2f}" for k, v in summary["peak_torque_change_Nm"].items())
         rows.append(f"peak torque change caused by the disturbance [N m]: {change}")
@@ -266,6 +274,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rtol", type=float, default=1e-10)
     p.add_argument("--atol", type=float, default=1e-12)
     p.add_argument("--paper-D", action="store_true", help="controller uses the paper's block-diagonal D")
+    p.add_argument("--observer-gain", type=float, default=100.0, metavar="K",
+                   help="gain K_O [1/s] of the momentum observer of the 'estimated' case (default 100)")
     p.add_argument("--npz", action="store_true", help="also write NPZ files")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--no-replay", action="store_true", help="skip the HTML replay")

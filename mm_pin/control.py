@@ -30,7 +30,7 @@ platform rows of the law before the arm rows are computed (``Phi`` is block diag
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -41,6 +41,9 @@ from .model import MobileManipulator
 from .outputs import Outputs
 from .trajectory import Line, Trajectory
 from .vectors import as_vector
+
+if TYPE_CHECKING:
+    from .observer import MomentumObserver
 
 __all__ = ["ControlOutput", "DecouplingController", "condition_number_block_diagonal"]
 
@@ -139,6 +142,9 @@ class DecouplingController:
             orientation relative to the platform (a 3 x 3 rotation matrix); default: the
             initial one (:meth:`reset`), else the one at ``robot.home``. Its rows follow
             ``d(omega_rel)/dt = -Kv omega_rel - Kp log3(R_rel R_d^T)``.
+        disturbance_estimate: A :class:`~mm_pin.observer.MomentumObserver`: the law then uses
+            its residual ``r`` in place of the measured ``D w`` (no force is measured);
+            :func:`mm_pin.simulate.simulate` integrates the observer with the plant.
     """
 
     def __init__(
@@ -155,6 +161,7 @@ class DecouplingController:
         posture_kp: float | np.ndarray = 4.0,
         posture_kv: float | np.ndarray = 4.0,
         orientation_target: np.ndarray | None = None,
+        disturbance_estimate: MomentumObserver | None = None,
     ) -> None:
         self.robot = robot
         self.trajectory = trajectory if trajectory is not None else Line()
@@ -179,6 +186,17 @@ class DecouplingController:
         self._posture_given = posture is not None
         self.posture = (as_vector("posture", posture, robot.n_arm) if posture is not None
                         else np.array(robot.home[5:], dtype=float))
+        if disturbance_estimate is not None:
+            from .observer import DiscreteMomentumObserver, MomentumObserver
+
+            if isinstance(disturbance_estimate, DiscreteMomentumObserver):
+                raise InputError("the closed loop integrates the continuous observer (MomentumObserver); "
+                                 "a DiscreteMomentumObserver is for a sampled controller's own loop")
+            if not isinstance(disturbance_estimate, MomentumObserver):
+                raise InputError(f"disturbance_estimate must be a MomentumObserver, got {disturbance_estimate!r}")
+            if disturbance_estimate.robot is not robot:
+                raise InputError("the observer is for another robot; build it with the controller's robot")
+        self.disturbance_estimate = disturbance_estimate
         self._orientation_given = orientation_target is not None
         self.orientation_target = np.eye(3)
         if robot.orientation:
@@ -218,20 +236,26 @@ class DecouplingController:
         """The controller's settings (for result metadata)."""
         out: dict[str, object] = {"kp": self.kp.tolist(), "kv": self.kv.tolist(), "compensate": self.compensate,
                                   "paper_D": self.paper_D, "cond_limit": self.cond_limit}
+        if self.disturbance_estimate is not None:
+            out["observer"] = self.disturbance_estimate.describe()
         if self.redundant:
             out.update(posture=self.posture.tolist(), posture_kp=self.posture_kp.tolist(),
                        posture_kv=self.posture_kv.tolist())
         return out
 
-    def __call__(self, t: float, coords: np.ndarray, zeta: np.ndarray, w: np.ndarray | None = None) -> ControlOutput:
-        """The control at time ``t`` [s], coordinates ``coords``, ``zeta``, measured ``w`` [N]."""
+    def __call__(self, t: float, coords: np.ndarray, zeta: np.ndarray, w: np.ndarray | None = None,
+                 estimate: np.ndarray | None = None) -> ControlOutput:
+        """The control at time ``t`` [s], coordinates ``coords``, ``zeta``, measured ``w`` [N]
+        (or, with an observer, its residual ``estimate`` of ``D w`` [N m])."""
         robot = self.robot
         coords = as_vector("coords", coords, robot.n_coordinates)
         zeta = as_vector("zeta", zeta, robot.nzeta)
         w = np.zeros(robot.n_disturbance) if w is None else as_vector("w", w, robot.n_disturbance)
         q = robot.configuration_from_coordinates(coords)
         rd, out = evaluate(robot, q, zeta)
-        return self.step(float(t), coords, zeta, w, rd, out)
+        if estimate is not None:
+            estimate = as_vector("estimate", estimate, robot.nzeta)
+        return self.step(float(t), coords, zeta, w, rd, out, estimate=estimate)
 
     def step(
         self,
@@ -242,15 +266,19 @@ class DecouplingController:
         rd: ReducedDynamics,
         out: Outputs,
         check: bool = True,
+        estimate: np.ndarray | None = None,
     ) -> ControlOutput:
         """The control from precomputed dynamics and outputs at the same state (unchecked).
 
         With ``check=False`` the singularity test is left to the caller (the simulator
         applies it to accepted steps only, not to a Runge-Kutta solver's trial stages); an
-        exactly singular ``Phi`` then yields non-finite torques.
+        exactly singular ``Phi`` then yields non-finite torques. ``estimate`` is the observer's
+        residual ``r``, used in place of ``D w`` when the controller has an observer.
         """
+        if self.disturbance_estimate is not None and self.compensate and estimate is None:
+            raise InputError("this controller compensates the observer's estimate: pass estimate=r (N m)")
         if not self._paper_shape:
-            return self._step_general(t, coords, zeta, w, rd, out, check)
+            return self._step_general(t, coords, zeta, w, rd, out, check, estimate)
         robot = self.robot
         (p00, p01, _, _), (p10, p11, _, _), (_, _, p22, p23), (_, _, p32, p33) = out.Phi.tolist()
         cond = _condition_number(p00, p01, p10, p11, p22, p23, p32, p33)
@@ -286,7 +314,7 @@ class DecouplingController:
 
         # eq. (11) with eq. (13): tau = Q^-1 (P Phi^-1 (v - Phidot zeta) - xi - D w)
         acc = np.array((a0, a1, a2, a3))
-        tau = self._torque(acc, w, rd)
+        tau = self._torque(acc, w, rd, estimate)
         return ControlOutput(
             tau,
             out.y,
@@ -298,11 +326,15 @@ class DecouplingController:
             cond,
         )
 
-    def _torque(self, acc: np.ndarray, w: np.ndarray, rd: ReducedDynamics) -> np.ndarray:
-        """eq. (11) with eq. (13): ``tau = Q^-1 (P u - xi - D w)``."""
+    def _torque(self, acc: np.ndarray, w: np.ndarray, rd: ReducedDynamics,
+                estimate: np.ndarray | None = None) -> np.ndarray:
+        """eq. (11) with eq. (13): ``tau = Q^-1 (P u - xi - D w)``, or ``- r`` with an observer."""
         force = rd.P @ acc - rd.xi
         if self.compensate:
-            force -= (block_diagonal_disturbance(rd.D) if self.paper_D else rd.D) @ w
+            if self.disturbance_estimate is not None:
+                force -= estimate
+            else:
+                force -= (block_diagonal_disturbance(rd.D) if self.paper_D else rd.D) @ w
         return force if self.robot.Q_is_identity else np.linalg.solve(rd.Q, force)
 
     def _step_general(
@@ -314,6 +346,7 @@ class DecouplingController:
         rd: ReducedDynamics,
         out: Outputs,
         check: bool,
+        estimate: np.ndarray | None = None,
     ) -> ControlOutput:
         """The law for any arm: ``k`` end-point rows, ``n >= k`` arm joints (section 2b)."""
         robot = self.robot
@@ -379,7 +412,7 @@ class DecouplingController:
             Pinv_PhiT = solve_spd(rd.P, Phi.T)
             acc = u_post + Pinv_PhiT @ solve_spd(Phi @ Pinv_PhiT, target - Phi @ u_post)
         ydv, e, ed = np.array(yd), np.array(e_l), np.array(ed_l)
-        return ControlOutput(self._torque(acc, w, rd), y, ydv, e, ed, v, acc, cond)
+        return ControlOutput(self._torque(acc, w, rd, estimate), y, ydv, e, ed, v, acc, cond)
 
 
 def _condition_number_general(a: float, b: float, c: float, d: float, arm: np.ndarray) -> float:

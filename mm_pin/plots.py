@@ -36,6 +36,7 @@ __all__ = [
     "fig8_platform_torques",
     "fig9_arm_torques",
     "decoupling_figure",
+    "observer_figure",
     "save_figure",
     "paper_figures",
 ]
@@ -179,6 +180,38 @@ def decoupling_figure(results: dict[str, SimulationResult], reference: str = "un
     return fig
 
 
+def observer_figure(result: SimulationResult, window: tuple[float, float] | None = None) -> Figure:
+    """The momentum observer at work: its residual ``r`` against the true ``D w`` (generalised
+    forces, top), and the force estimate ``w_hat = D^+ r`` against the true ``w`` (bottom).
+
+    Raises:
+        InputError: the result has no observer record.
+    """
+    from .errors import InputError
+
+    if result.observer is None:
+        raise InputError("this result has no observer record (run with disturbance_estimate=MomentumObserver)")
+    obs = result.observer
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(6.4, 6.4), sharex=True, layout="constrained")
+    for ax in (top, bottom):
+        _shade(ax, window)
+        ax.grid(True, alpha=0.3)
+    for k, name in enumerate(result.names.zeta):
+        (line,) = top.plot(result.t, obs["Dw"][:, k], lw=2.0, alpha=0.45, label=f"(D w) on {name}")
+        top.plot(result.t, obs["r"][:, k], "--", color=line.get_color(), lw=1.0)
+    top.set_ylabel("generalised force [N m]")
+    top.set_title("Observer: r (dashed) against the true D w (solid)")
+    top.legend(fontsize="small", ncol=2)
+    for k, name in enumerate(result.names.disturbance):
+        (line,) = bottom.plot(result.t, result.w[:, k], lw=2.0, alpha=0.45, label=f"{name} true")
+        bottom.plot(result.t, obs["w_hat"][:, k], "--", color=line.get_color(), lw=1.0)
+    bottom.set_ylabel("force [N]")
+    bottom.set_xlabel("t [s]")
+    bottom.set_title("Force estimate D^+ r (dashed) against w (solid)")
+    bottom.legend(fontsize="small", ncol=2)
+    return fig
+
+
 def save_figure(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
     """Write ``fig`` as PNG to ``path`` atomically and close it."""
     try:
@@ -202,4 +235,7 @@ def paper_figures(results: dict[str, SimulationResult], window: tuple[float, flo
     }
     if len(results) > 2:
         figs["fig10_decoupling.png"] = decoupling_figure(results, window=window)
+    est = results.get("estimated")
+    if est is not None and est.observer is not None:
+        figs["fig11_observer.png"] = observer_figure(est, window)
     return figs

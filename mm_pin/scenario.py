@@ -10,6 +10,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from .observer import DEFAULT_OBSERVER_GAIN
 from .params import SIMULATION_I_START
 from .robots import preset_spec
 
@@ -34,6 +35,8 @@ class Scenario:
         kp: Proportional gain on every output [1/s^2].
         kv: Derivative gain on every output [1/s].
         duration: Length of the run [s].
+        observer_gain: ``K_O`` [1/s] of the momentum observer in the ``estimated`` case
+            (:data:`mm_pin.observer.DEFAULT_OBSERVER_GAIN`: a 10 ms time constant).
     """
 
     initial_coordinates: tuple[float, ...] = SIMULATION_I_START
@@ -44,13 +47,14 @@ class Scenario:
     kp: float = 25.0
     kv: float = 10.0
     duration: float = 6.0
+    observer_gain: float = DEFAULT_OBSERVER_GAIN
 
 
 #: The paper's Simulation I with the project's documented gains ``Kp = 25``, ``Kv = 10``.
 SIMULATION_I = Scenario()
 
 
-CASES = ("disturbed", "undisturbed", "uncompensated")
+CASES = ("disturbed", "undisturbed", "uncompensated", "estimated")
 
 
 def scenario_for(robot: MobileManipulator) -> Scenario:
@@ -81,8 +85,10 @@ def simulation_one(
 ) -> dict:
     """Run Simulation I's cases and return ``{case: SimulationResult}``.
 
-    Cases: ``disturbed`` (decoupling on, the pulse acts), ``undisturbed`` (no pulse),
-    ``uncompensated`` (the pulse acts, the ``gamma(x) w`` term of eq. (13) is off).
+    Cases: ``disturbed`` (decoupling on, the pulse acts and is measured), ``undisturbed`` (no
+    pulse), ``uncompensated`` (the pulse acts, the ``gamma(x) w`` term of eq. (13) is off),
+    ``estimated`` (the pulse acts, nothing measures it: a momentum observer's estimate of
+    ``D w``, gain ``scenario.observer_gain``, takes the place of ``D w`` in the law).
 
     Args:
         robot: The plant (default: the paper's robot).
@@ -97,6 +103,7 @@ def simulation_one(
     from .disturbance import Pulse
     from .errors import InputError
     from .model import MobileManipulator
+    from .observer import MomentumObserver
     from .simulate import simulate
     from .trajectory import Line
 
@@ -111,8 +118,10 @@ def simulation_one(
     task = Line(scenario.line_start, scenario.line_velocity)
     out = {}
     for case in cases:
+        observer = MomentumObserver(robot, scenario.observer_gain) if case == "estimated" else None
         controller = DecouplingController(
-            robot, task, kp=scenario.kp, kv=scenario.kv, compensate=(case != "uncompensated"), **controller_opts
+            robot, task, kp=scenario.kp, kv=scenario.kv, compensate=(case != "uncompensated"),
+            disturbance_estimate=observer, **controller_opts
         )
         out[case] = simulate(
             robot,
@@ -130,8 +139,9 @@ def simulation_one(
 
 
 def summarize(results: dict, scenario: Scenario = SIMULATION_I) -> dict:
-    """The numbers of ``summary.json``: statuses, decoupling residual, uncompensated
-    deviation, torque change caused by the disturbance, final errors, quality residuals."""
+    """The numbers of ``summary.json``: statuses, decoupling residual, uncompensated and
+    estimated (observer) deviations, torque change caused by the disturbance, final errors,
+    quality residuals."""
     import numpy as np
 
     summary: dict = {"scenario": dataclasses.asdict(scenario), "cases": {}}
@@ -157,4 +167,9 @@ def summarize(results: dict, scenario: Scenario = SIMULATION_I) -> dict:
                                                     d.max_torque_change(u).tolist(), strict=True))
     if "uncompensated" in results and "undisturbed" in results:
         summary["uncompensated_max_deviation_m"] = results["uncompensated"].decoupling_residual(results["undisturbed"])
+    if "estimated" in results and "undisturbed" in results:
+        est = results["estimated"]
+        summary["estimated_max_deviation_m"] = est.decoupling_residual(results["undisturbed"])
+        if est.observer is not None:
+            summary["observer_max_estimate_error_Nm"] = float(np.max(np.abs(est.observer["r"] - est.observer["Dw"])))
     return summary

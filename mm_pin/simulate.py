@@ -32,6 +32,7 @@ from .disturbance import Disturbance, NoDisturbance
 from .dynamics import evaluate, solve_spd
 from .errors import InputError, SingularityError
 from .model import MobileManipulator
+from .observer import force_estimate
 from .vectors import PAPER_NAMES, RobotNames, as_vector
 
 __all__ = ["SimulationResult", "simulate", "STATUS_COMPLETED", "STATUS_SINGULAR", "STATUS_SOLVER_FAILED"]
@@ -59,6 +60,9 @@ class SimulationResult:
         energy: Energy delivered by ``tau`` and ``w`` since t0 (N,) [J].
         kinetic: Kinetic energy ``1/2 zeta^T P zeta`` (N,) [J].
         potential: Gravity's potential energy (N,) [J].
+        observer: With a momentum observer, ``{"r": ..., "Dw": ..., "w_hat": ...}``: its
+            residual ``r`` (N, nzeta) [N m], the true ``D w`` it estimates, and the force
+            estimate ``w_hat = D^+ r`` (N, k) [N] (see :func:`mm_pin.observer.force_estimate`).
         status: ``"completed"``, ``"singular"``, ``"solver_failed"`` or ``"interrupted"``.
         stop_time: Time the run reached [s]: the final time, or the last accepted solver
             step before a stop (samples lie on the grid up to it).
@@ -89,6 +93,7 @@ class SimulationResult:
     wall_time: float = 0.0
     potential: np.ndarray | None = None
     names: RobotNames = PAPER_NAMES
+    observer: dict[str, np.ndarray] | None = None
 
     @property
     def completed(self) -> bool:
@@ -148,8 +153,10 @@ class SimulationResult:
     # ------------------------------------------------------------------ files
     @property
     def columns(self) -> tuple[str, ...]:
-        """The table's column names (:data:`mm_pin.results.COLUMNS` for the paper's robot)."""
-        return _results.columns_for(self.names)
+        """The table's column names (:data:`mm_pin.results.COLUMNS` for the paper's robot; a run
+        with an observer adds ``r1.., Dw1.., w_hat1..``)."""
+        extra = [f"{key}{j + 1}" for key, arr in (self.observer or {}).items() for j in range(arr.shape[1])]
+        return (*_results.columns_for(self.names), *extra)
 
     def table(self) -> dict[str, np.ndarray]:
         """The result table: one column per name of :attr:`columns`."""
@@ -165,6 +172,9 @@ class SimulationResult:
             cols[col] = self.tau[:, k]
         for k, col in enumerate(names.disturbance):
             cols[col] = self.w[:, k]
+        for key, arr in (self.observer or {}).items():
+            for j in range(arr.shape[1]):
+                cols[f"{key}{j + 1}"] = arr[:, j]
         return cols
 
     def _file_metadata(self) -> dict[str, Any]:
@@ -206,6 +216,11 @@ class SimulationResult:
 
         outputs = names.outputs
         nan = np.full(n, np.nan)
+        observer = {}
+        for key in ("r", "Dw", "w_hat"):
+            count = sum(1 for c in table if c.startswith(key) and c[len(key):].isdigit())
+            if count:
+                observer[key] = stack([f"{key}{j + 1}" for j in range(count)])
         return cls(
             t=table["t"],
             coords=stack(names.coordinates),
@@ -220,6 +235,7 @@ class SimulationResult:
             kinetic=extra.get("kinetic", nan),
             potential=extra.get("potential"),
             names=names,
+            observer=observer or None,
             status=str(meta.get("status", "unknown")),
             stop_time=float(meta.get("stop_time", table["t"][-1])),
             message=str(meta.get("message", "")),
@@ -299,7 +315,10 @@ def simulate(
 
     n_samples = int(math.floor(duration / dt + 1e-9)) + 1
     grid = np.arange(n_samples) * dt
-    nx = nc + nz + 1
+    observer = controller.disturbance_estimate
+    n_obs = observer.size if observer is not None else 0
+    ie = nc + nz  # index of the delivered energy E; the observer's integral I follows it
+    nx = nc + nz + 1 + n_obs
     states = np.empty((n_samples, nx))
     n_done = 0
     qbuf = robot.configuration_from_coordinates(coords0)
@@ -317,15 +336,20 @@ def simulate(
         q = robot.configuration_from_coordinates(coords, out=qbuf)
         rd, out = evaluate(robot, q, zeta)
         tw = inside(t)
-        ctrl = controller.step(t, coords, zeta, meas_w(tw), rd, out, check=False)
-        generalised = rd.Q @ ctrl.tau + rd.D @ true_w(tw)
+        r = observer.residual(rd.P @ zeta, p0, x[ie + 1 :]) if observer is not None else None
+        ctrl = controller.step(t, coords, zeta, meas_w(tw), rd, out, check=False, estimate=r)
+        Q_tau = rd.Q @ ctrl.tau
+        generalised = Q_tau + rd.D @ true_w(tw)
         dx = np.empty(nx)
         dx[:nc] = robot.coordinate_rates(coords, zeta)
         dx[nc : nc + nz] = solve_spd(rd.P, rd.xi + generalised)
-        dx[-1] = zeta @ generalised
+        dx[ie] = zeta @ generalised
+        if observer is not None and r is not None:
+            dx[ie + 1 :] = observer.integral_rate(observer.pdot_zeta(q, zeta), rd.xi, Q_tau, r)
         return dx
 
-    x = np.concatenate((coords0, zeta0, [0.0]))
+    p0 = robot.reduced_dynamics(qbuf, zeta0).P @ zeta0 if observer is not None else np.zeros(nz)
+    x = np.concatenate((coords0, zeta0, [0.0], np.zeros(n_obs)))
     x_reached = x
     states[0] = x
     n_done = 1
@@ -389,7 +413,7 @@ def simulate(
     if robot.params is not None:
         meta["params"] = robot.params.as_dict()
     meta.update(metadata or {})
-    result = _record(robot, controller, grid[:n_done], states[:n_done], true_w, meas_w)
+    result = _record(robot, controller, grid[:n_done], states[:n_done], true_w, meas_w, p0)
     result.status, result.message, result.metadata = status, message, meta
     result.stop_time = float(duration) if status == STATUS_COMPLETED else float(t_reached)
     result.final_state = x_reached.copy()
@@ -415,20 +439,29 @@ def _record(
     states: np.ndarray,
     true_w: Disturbance,
     meas_w: Disturbance,
+    p0: np.ndarray,
 ) -> SimulationResult:
-    """Evaluate the controller and the energies at the sampled states."""
+    """Evaluate the controller, the energies and the observer at the sampled states."""
     n, nc, nz, m, k = len(t), robot.n_coordinates, robot.nzeta, robot.n_outputs, robot.n_disturbance
     out = {"y": np.empty((n, m)), "yd": np.empty((n, m)), "e": np.empty((n, m)), "tau": np.empty((n, nz)),
            "w": np.empty((n, k)), "w_measured": np.empty((n, k))}
     kinetic = np.empty(n)
     potential = np.empty(n)
+    observer = controller.disturbance_estimate
+    sizes = {"r": nz, "Dw": nz, "w_hat": k}
+    estimates = {key: np.empty((n, size)) for key, size in sizes.items()} if observer is not None else {}
     for i in range(n):
         coords, zeta = states[i, :nc], states[i, nc : nc + nz]
         q = robot.configuration_from_coordinates(coords)
         rd, outs = evaluate(robot, q, zeta)
         w_true, w_meas = true_w(t[i]), meas_w(t[i])
+        r = None
+        if observer is not None:
+            r = observer.residual(rd.P @ zeta, p0, states[i, nc + nz + 1 :])
+            estimates["r"][i], estimates["Dw"][i] = r, rd.D @ w_true
+            estimates["w_hat"][i] = force_estimate(rd.D, r).w_hat
         try:
-            ctrl: ControlOutput | None = controller.step(float(t[i]), coords, zeta, w_meas, rd, outs)
+            ctrl: ControlOutput | None = controller.step(float(t[i]), coords, zeta, w_meas, rd, outs, estimate=r)
         except SingularityError:
             ctrl = None
         if ctrl is None:
@@ -444,7 +477,7 @@ def _record(
         t=t.copy(),
         coords=states[:, :nc].copy(),
         zeta=states[:, nc : nc + nz].copy(),
-        energy=states[:, -1].copy(),
+        energy=states[:, nc + nz].copy(),
         kinetic=kinetic,
         potential=potential,
         y=out["y"],
@@ -454,4 +487,5 @@ def _record(
         w=out["w"],
         w_measured=out["w_measured"],
         names=robot.names,
+        observer=estimates or None,
     )

@@ -1,0 +1,232 @@
+"""A generalised-momentum observer of the disturbance's generalised force ``D w``.
+
+The law of eqs. (11) and (13) needs the disturbance only through the generalised force it
+produces, ``tau = Q^-1 (P u - xi - D w)``. With the reduced momentum ``p = P(q) zeta`` the
+reduced model ``P zeta_dot = xi + Q tau + D w`` reads
+
+.. math::
+
+    \\dot p = \\dot P \\zeta + \\xi + Q \\tau + D w ,
+
+so the residual
+
+.. math::
+
+    r(t) = K_O \\Big[ p(t) - p(0) - \\int_0^t (\\dot P \\zeta + \\xi + Q \\tau + r)\\, ds \\Big]
+
+obeys ``r_dot = K_O (D w - r)``: a first-order filter of the unknown ``D w`` built from the
+state and the applied torques only (no acceleration, no force sensor). ``Pdot`` must be
+exact: ``P = S^T M S`` with ``S`` constant, so ``Pdot = S^T Mdot S`` and ``Mdot = C + C^T``
+with Pinocchio's Coriolis matrix ``C(q, v)`` (``computeCoriolisMatrix``; the identity
+``Mdot = C + C^T`` holds for the Christoffel ``C`` that Pinocchio computes).
+
+Two forms:
+
+* :class:`MomentumObserver`: the continuous observer. Its state is the integral
+  ``I(t)``; :func:`mm_pin.simulate.simulate` integrates it with the plant when the
+  controller is given ``disturbance_estimate=observer``.
+* :class:`DiscreteMomentumObserver`: what a controller running at a fixed rate (1 kHz by
+  default) computes from sampled ``q, zeta`` and the torques it applied (the integral by the
+  rectangle rule, the torque held over each sample).
+
+What is identifiable: ``r`` estimates the generalised force ``D w``, all the law needs. The
+force itself, ``w_hat = D^+ r``, is determined only where ``D`` has full column rank. For a
+differential-drive platform it never has: the platform force's component across the wheel
+axle's normal, i.e. along the axle (sideways), does no work on any admissible motion (the
+wheels' no-slip constraint absorbs it), so it leaves no trace in ``r``. :func:`force_estimate`
+returns the minimum-norm estimate and which directions are identifiable.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import InputError
+
+if TYPE_CHECKING:
+    from .model import MobileManipulator
+
+__all__ = [
+    "MomentumObserver",
+    "DiscreteMomentumObserver",
+    "ForceEstimate",
+    "force_estimate",
+    "momentum_rate_terms",
+    "pdot_zeta",
+    "DEFAULT_OBSERVER_GAIN",
+    "DEFAULT_OBSERVER_RATE",
+]
+
+#: Default observer gain ``K_O`` [1/s]: a 10 ms time constant, 20 times faster than the PD
+#: loop's double pole at -5 1/s (Kp = 25, Kv = 10), and ``K_O dt = 0.1`` at 1 kHz.
+DEFAULT_OBSERVER_GAIN = 100.0
+#: Default rate of the discrete observer [1/s].
+DEFAULT_OBSERVER_RATE = 1000.0
+
+
+def _gain(value: float | np.ndarray, size: int) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        arr = np.array([np.nan])
+    if arr.ndim == 0:
+        arr = np.full(size, float(arr))
+    if arr.shape != (size,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        raise InputError(f"observer gain must be a positive number or {size} positive numbers [1/s], got {value!r}")
+    return arr
+
+
+def momentum_rate_terms(robot: MobileManipulator, q: np.ndarray, zeta: np.ndarray,
+                        data: pin.Data | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(p, Pdot zeta, xi)`` at ``(q, zeta)``: the momentum and the known part of its rate.
+
+    ``Pdot zeta = S^T (C + C^T) S zeta`` from Pinocchio's Coriolis matrix at ``v = S zeta``,
+    ``p = P zeta`` and ``xi = -S^T h`` (gravity included). Uses ``data`` (a separate
+    ``robot.model.createData()`` by default), never ``robot.data``.
+    """
+    model = robot.model
+    data = data if data is not None else model.createData()
+    v = robot.S @ zeta
+    Pdot_zeta = pdot_zeta(robot, q, zeta, data)
+    pin.crba(model, data, q)
+    M = np.triu(data.M) + np.triu(data.M, 1).T
+    P = robot.S_T @ M @ robot.S
+    h = pin.nonLinearEffects(model, data, q, v)
+    return P @ zeta, Pdot_zeta, -(robot.S_T @ h)
+
+
+def pdot_zeta(robot: MobileManipulator, q: np.ndarray, zeta: np.ndarray, data: pin.Data) -> np.ndarray:
+    """``Pdot zeta = S^T (C + C^T) S zeta`` [N m] with Pinocchio's Coriolis matrix at ``v = S zeta``."""
+    v = robot.S @ zeta
+    C = pin.computeCoriolisMatrix(robot.model, data, q, v)
+    return robot.S_T @ (C @ v + C.T @ v)
+
+
+class ForceEstimate(NamedTuple):
+    """The force ``w`` reconstructed from a generalised force ``r = D w``.
+
+    Attributes:
+        w_hat: Minimum-norm ``w`` with ``D w_hat`` closest to ``r`` [N].
+        identifiable: ``True`` where a unit change of that component of ``w`` changes ``D w``
+            (a diagonal test of ``D^+ D``, 1 - 1e-9); the others are guesses.
+        rank: Rank of ``D``.
+    """
+
+    w_hat: np.ndarray
+    identifiable: np.ndarray
+    rank: int
+
+
+def force_estimate(D: np.ndarray, r: np.ndarray, rcond: float = 1e-9) -> ForceEstimate:
+    """``w_hat = D^+ r`` with what of ``w`` is identifiable from ``D`` (see the module docstring)."""
+    pinv = np.linalg.pinv(D, rcond=rcond)
+    projector = pinv @ D
+    rank = int(np.linalg.matrix_rank(D, tol=rcond * max(1.0, float(np.abs(D).max()))))
+    return ForceEstimate(pinv @ r, np.abs(np.diag(projector) - 1.0) < 1e-9, rank)
+
+
+@dataclass
+class MomentumObserver:
+    """The continuous generalised-momentum observer, ``r_dot = K_O (D w - r)``.
+
+    Its state is ``I(t) = int_0^t (Pdot zeta + xi + Q tau + r) ds``; with ``p0 = p(0)``,
+    ``r = K_O (p - p0 - I)``. :func:`mm_pin.simulate.simulate` integrates ``I`` with the plant
+    (``DecouplingController(..., disturbance_estimate=observer)``).
+
+    Args:
+        robot: The robot whose ``D w`` is observed.
+        gain: ``K_O`` [1/s], a number or one per ``zeta`` entry.
+    """
+
+    robot: MobileManipulator
+    gain: float | np.ndarray = DEFAULT_OBSERVER_GAIN
+
+    def __post_init__(self) -> None:
+        self.K = _gain(self.gain, self.robot.nzeta)
+        self._data = self.robot.model.createData()
+
+    @property
+    def size(self) -> int:
+        """Size of the observer's state (``nzeta``)."""
+        return int(self.robot.nzeta)
+
+    def describe(self) -> dict[str, object]:
+        """The observer's settings (for result metadata)."""
+        return {"kind": "continuous", "gain": self.K.tolist()}
+
+    def terms(self, q: np.ndarray, zeta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(p, Pdot zeta, xi)`` at ``(q, zeta)`` (see :func:`momentum_rate_terms`)."""
+        return momentum_rate_terms(self.robot, q, zeta, self._data)
+
+    def pdot_zeta(self, q: np.ndarray, zeta: np.ndarray) -> np.ndarray:
+        """``Pdot zeta = S^T (C + C^T) S zeta`` alone (the simulator has ``P`` and ``xi`` already)."""
+        return pdot_zeta(self.robot, q, zeta, self._data)
+
+    def residual(self, p: np.ndarray, p0: np.ndarray, integral: np.ndarray) -> np.ndarray:
+        """``r = K_O (p - p0 - I)`` [N m]."""
+        return self.K * (p - p0 - integral)
+
+    def integral_rate(self, Pdot_zeta: np.ndarray, xi: np.ndarray, Q_tau: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """``dI/dt = Pdot zeta + xi + Q tau + r``."""
+        return Pdot_zeta + xi + Q_tau + r
+
+
+class DiscreteMomentumObserver:
+    """The observer a controller runs at a fixed rate from sampled ``q, zeta`` and its torques.
+
+    At each sample ``k`` (period ``dt = 1 / rate``): ``r_k = K_O (p_k - p_0 - I_k)`` and then
+    ``I_{k+1} = I_k + dt (Pdot zeta + xi + Q tau + r)_k`` with the torque ``tau_k`` held over
+    the sample (the controller's zero-order hold). Call :meth:`update` once per sample, in
+    order, with the torque that will be applied until the next one.
+
+    Args:
+        robot: The robot.
+        gain: ``K_O`` [1/s], a number or one per ``zeta`` entry.
+        rate: Samples per second [1/s] (default 1 kHz); ``K_O / rate`` must be below 1 for
+            the rectangle rule to be stable and monotone.
+    """
+
+    def __init__(self, robot: MobileManipulator, gain: float | np.ndarray = DEFAULT_OBSERVER_GAIN,
+                 rate: float = DEFAULT_OBSERVER_RATE) -> None:
+        self.robot = robot
+        self.K = _gain(gain, robot.nzeta)
+        try:
+            rate_ok = math.isfinite(float(rate)) and float(rate) > 0
+        except (TypeError, ValueError):
+            rate_ok = False
+        if not rate_ok:
+            raise InputError(f"observer rate must be a finite number > 0 [1/s], got {rate!r}")
+        self.rate = float(rate)
+        self.dt = 1.0 / self.rate
+        if np.any(self.K * self.dt >= 1.0):
+            raise InputError(f"observer gain {self.K.max():g} 1/s is too large for {self.rate:g} samples/s: "
+                             f"K_O / rate must be < 1")
+        self._data = robot.model.createData()
+        self.reset()
+
+    def describe(self) -> dict[str, object]:
+        """The observer's settings (for result metadata)."""
+        return {"kind": "discrete", "gain": self.K.tolist(), "rate": self.rate}
+
+    def reset(self) -> None:
+        """Forget every sample: the next :meth:`update` starts the observer."""
+        self._p0: np.ndarray | None = None
+        self._integral = np.zeros(self.robot.nzeta)
+        self.r = np.zeros(self.robot.nzeta)
+        self.samples = 0
+
+    def update(self, q: np.ndarray, zeta: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """Take one sample: the residual ``r_k`` [N m], then advance the integral with ``tau_k``."""
+        p, Pdot_zeta, xi = momentum_rate_terms(self.robot, q, zeta, self._data)
+        if self._p0 is None:
+            self._p0 = p
+        r = self.K * (p - self._p0 - self._integral)
+        self._integral = self._integral + self.dt * (Pdot_zeta + xi + self.robot.Q @ tau + r)
+        self.r = r
+        self.samples += 1
+        return r
