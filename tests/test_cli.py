@@ -125,3 +125,21 @@ def test_bad_robot_options_exit_2(tmp_path, capsys):
     assert "5 numbers" in capsys.readouterr().err
     assert main(["model", "--urdf", str(DEFAULT_URDF), "--lock", "head"]) == 2
     assert "JOINT=VALUE" in capsys.readouterr().err
+
+
+def test_observer_gain_option(tmp_path, capsys):
+    """``--observer-gain`` sets the estimated case's gain (recorded in summary.json and the table);
+    a non-positive or NaN gain exits 2 before anything runs."""
+    code = main(["simulate", "--out", str(tmp_path), "--duration", "1.5", "--observer-gain", "300",
+                 "--no-replay", "--no-figures", "--quiet"])
+    assert code == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["scenario"]["observer_gain"] == 300.0 and summary["cases"]["estimated"]["status"] == "completed"
+    assert 0 < summary["estimated_max_deviation_m"] < summary["uncompensated_max_deviation_m"]
+    assert "observer K_O = 300 1/s" in capsys.readouterr().out
+    header = (tmp_path / "simulation1_estimated.csv").read_text().splitlines()[0].split(",")
+    assert header[: len(COLUMNS)] == list(COLUMNS) and "r1" in header
+    for bad in ("0", "-5", "nan"):
+        assert main(["simulate", "--out", str(tmp_path / "x"), "--observer-gain", bad, "--quiet"]) == 2
+        assert "--observer-gain must be" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
