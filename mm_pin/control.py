@@ -40,7 +40,7 @@ from .errors import InputError, SingularityError
 from .model import MobileManipulator
 from .outputs import Outputs
 from .trajectory import Line, Trajectory
-from .vectors import as_vector
+from .vectors import as_vector, positive_gains
 
 if TYPE_CHECKING:
     from .observer import MomentumObserver
@@ -100,18 +100,6 @@ def _condition_number(a: float, b: float, c: float, d: float, e: float, f: float
     return math.inf if smin == 0.0 else max(smax1, smax2) / smin
 
 
-def _gains(name: str, value: float | np.ndarray, size: int) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        arr = np.array([np.nan])
-    if arr.ndim == 0:
-        arr = np.full(size, float(arr))
-    if arr.shape != (size,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-        raise InputError(f"{name} must be a positive number or {size} positive numbers, got {value!r}")
-    return arr
-
-
 class DecouplingController:
     """Input-output linearisation with disturbance decoupling (eqs. 11, 13) and PD tracking.
 
@@ -168,8 +156,8 @@ class DecouplingController:
         if not callable(self.trajectory):
             raise InputError("trajectory must be callable: t -> (p, v, a)")
         m = robot.n_outputs
-        self.kp = _gains("kp", kp, m)
-        self.kv = _gains("kv", kv, m)
+        self.kp = positive_gains("kp", kp, m)
+        self.kv = positive_gains("kv", kv, m)
         self._kp, self._kv = tuple(self.kp.tolist()), tuple(self.kv.tolist())
         self.compensate = bool(compensate)
         self.paper_D = bool(paper_D)
@@ -181,8 +169,8 @@ class DecouplingController:
             raise InputError(f"cond_limit must be a number > 1, got {cond_limit!r}")
         self.cond_limit = float(cond_limit)
         self.redundant = robot.n_arm > robot.n_outputs - 2
-        self.posture_kp = _gains("posture_kp", posture_kp, robot.n_arm)
-        self.posture_kv = _gains("posture_kv", posture_kv, robot.n_arm)
+        self.posture_kp = positive_gains("posture_kp", posture_kp, robot.n_arm)
+        self.posture_kv = positive_gains("posture_kv", posture_kv, robot.n_arm)
         self._posture_given = posture is not None
         self.posture = (as_vector("posture", posture, robot.n_arm) if posture is not None
                         else np.array(robot.home[5:], dtype=float))

@@ -47,6 +47,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import InputError
+from .vectors import positive_gains
 
 if TYPE_CHECKING:
     from .model import MobileManipulator
@@ -67,18 +68,6 @@ __all__ = [
 DEFAULT_OBSERVER_GAIN = 100.0
 #: Default rate of the discrete observer [1/s].
 DEFAULT_OBSERVER_RATE = 1000.0
-
-
-def _gain(value: float | np.ndarray, size: int) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        arr = np.array([np.nan])
-    if arr.ndim == 0:
-        arr = np.full(size, float(arr))
-    if arr.shape != (size,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-        raise InputError(f"observer gain must be a positive number or {size} positive numbers [1/s], got {value!r}")
-    return arr
 
 
 def momentum_rate_terms(robot: MobileManipulator, q: np.ndarray, zeta: np.ndarray,
@@ -147,7 +136,7 @@ class MomentumObserver:
     gain: float | np.ndarray = DEFAULT_OBSERVER_GAIN
 
     def __post_init__(self) -> None:
-        self.K = _gain(self.gain, self.robot.nzeta)
+        self.K = positive_gains("observer gain [1/s]", self.gain, self.robot.nzeta)
         self._data = self.robot.model.createData()
 
     @property
@@ -194,7 +183,7 @@ class DiscreteMomentumObserver:
     def __init__(self, robot: MobileManipulator, gain: float | np.ndarray = DEFAULT_OBSERVER_GAIN,
                  rate: float = DEFAULT_OBSERVER_RATE) -> None:
         self.robot = robot
-        self.K = _gain(gain, robot.nzeta)
+        self.K = positive_gains("observer gain [1/s]", gain, robot.nzeta)
         try:
             rate_ok = math.isfinite(float(rate)) and float(rate) > 0
         except (TypeError, ValueError):

@@ -13,7 +13,7 @@ import numpy as np
 
 from .errors import InputError
 
-__all__ = ["as_vector", "RobotNames", "PAPER_NAMES", "COORDINATE_NAMES", "ZETA_NAMES", "INPUT_NAMES",
+__all__ = ["as_vector", "positive_gains", "RobotNames", "PAPER_NAMES", "COORDINATE_NAMES", "ZETA_NAMES", "INPUT_NAMES",
            "DISTURBANCE_NAMES"]
 
 #: The paper's robot: coordinate, velocity, input and disturbance names (fixed conventions).
@@ -78,3 +78,17 @@ class RobotNames:
 
 #: The paper's robot's names (its result files keep exactly these columns).
 PAPER_NAMES = RobotNames(COORDINATE_NAMES, ZETA_NAMES, INPUT_NAMES, ("y1", "y2", "y3", "y4"), DISTURBANCE_NAMES)
+
+
+def positive_gains(name: str, value: object, size: int) -> np.ndarray:
+    """``value`` (a number, or ``size`` numbers) as ``size`` finite positive gains, or
+    :class:`InputError` naming it."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        arr = np.array([np.nan])
+    if arr.ndim == 0:
+        arr = np.full(size, float(arr))
+    if arr.shape != (size,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        raise InputError(f"{name} must be a positive number or {size} positive numbers, got {value!r}")
+    return arr
