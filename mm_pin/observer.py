@@ -101,8 +101,10 @@ class ForceEstimate(NamedTuple):
 
     Attributes:
         w_hat: Minimum-norm ``w`` with ``D w_hat`` closest to ``r`` [N].
-        identifiable: ``True`` where a unit change of that component of ``w`` changes ``D w``
-            (a diagonal test of ``D^+ D``, 1 - 1e-9); the others are guesses.
+        identifiable: ``True`` where that component of ``w`` is determined by ``D w`` (the
+            diagonal entry of the projector ``D^+ D`` is 1, to 1e-9): ``w_hat`` equals the true
+            component there; elsewhere ``w_hat`` holds only its part in the row space of ``D``
+            (for the platform force: its part along the heading, ``cos^2 phi`` of it for ``Fv_x``).
         rank: Rank of ``D``.
     """
 

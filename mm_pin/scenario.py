@@ -171,5 +171,13 @@ def summarize(results: dict, scenario: Scenario = SIMULATION_I) -> dict:
         est = results["estimated"]
         summary["estimated_max_deviation_m"] = est.decoupling_residual(results["undisturbed"])
         if est.observer is not None:
-            summary["observer_max_estimate_error_Nm"] = float(np.max(np.abs(est.observer["r"] - est.observer["Dw"])))
+            # The estimate lags each jump of D w by a first-order transient (time constant 1/K_O);
+            # its error once settled, 5/K_O after the window's edges, says how good the estimate is.
+            settle = 5.0 / scenario.observer_gain
+            settled = np.ones(len(est.t), dtype=bool)
+            for edge in scenario.window:
+                settled &= ~((est.t >= edge) & (est.t <= edge + settle))
+            error = np.abs(est.observer["r"] - est.observer["Dw"])
+            summary["observer_max_estimate_error_Nm"] = float(np.max(error))
+            summary["observer_settled_estimate_error_Nm"] = float(np.max(error[settled]))
     return summary
