@@ -195,11 +195,9 @@ class MobileManipulator:
                 f"{wheel_joints[1]!r} at y={c_l[1]:+.6g} m, so the right wheel (at -y) is {wheel_joints[1]!r}; "
                 "swap them"
             )
-        self.r = float(wheel_radius)
-        if not (math.isfinite(self.r) and self.r > 0):
-            raise UrdfError(f"wheel_radius must be finite and > 0, got {wheel_radius}")
+        self.r = _positive_length("wheel_radius", wheel_radius)
         self.b = 0.5 * width
-        if half_track is not None and abs(float(half_track) - self.b) > P0_TOLERANCE:
+        if half_track is not None and abs(_positive_length("half_track", half_track) - self.b) > P0_TOLERANCE:
             raise UrdfError(f"half_track={half_track} m disagrees with the wheel joints, which are "
                             f"{2 * self.b:.6g} m apart (half track {self.b:.6g} m)")
         self.c = self.r / (2.0 * self.b)
@@ -406,19 +404,18 @@ class MobileManipulator:
         full = description.build_model(xml, str(path))
         description.check_joint_names(full, xml, wheel_joints, arm_joints)
         model, locked_values, lock_ids, q_lock = description.lock_joints(full, wheel_joints, arm_joints, locked)
-        if wheel_radius is None:
-            wheel_radius = description.wheel_radius_from_xml(xml, wheel_joints[0])
+        radius = _positive_length("wheel_radius", description.wheel_radius_from_xml(xml, wheel_joints[0])
+                                  if wheel_radius is None else wheel_radius)
         robot = cls(
             model,
             wheel_joints=wheel_joints,
             arm_joints=arm_joints,
             end_frame=end_frame,
-            wheel_radius=float(wheel_radius),
+            wheel_radius=radius,
             p0_frame=p0_frame,
             reference_frame=reference_frame if reference_point is None else None,
             reference_point=reference_point if reference_point is not None else
-            _probe_reference_point(model, wheel_joints, arm_joints, end_frame, float(wheel_radius), p0_frame,
-                                   reference_frame, home),
+            _probe_reference_point(model, wheel_joints, arm_joints, end_frame, radius, p0_frame, reference_frame, home),
             half_track=half_track,
             urdf_xml=xml,
             urdf_path=path,
@@ -785,6 +782,17 @@ class MobileManipulator:
         ]
         lines += ["  " + " ".join(f"{x:10.5f}" for x in row) for row in rd.P]
         return "\n".join(lines)
+
+
+def _positive_length(name: str, value: object) -> float:
+    """``value`` as a finite length > 0 [m], or :class:`UrdfError` naming it."""
+    try:
+        length = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        length = math.nan
+    if not (math.isfinite(length) and length > 0):
+        raise UrdfError(f"{name} must be finite and > 0 [m], got {value!r}")
+    return length
 
 
 def _probe_reference_point(

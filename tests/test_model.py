@@ -195,6 +195,8 @@ def test_xacro_description_loads(robot):
         ({"arm_joints": ("arm_joint1", "arm_joint1")}, "UrdfError", "named twice"),
         ({"home": {"elbow": 1.0}}, "NameNotFound", "coordinate 'elbow' not found"),
         ({"wheel_radius": -0.1}, "UrdfError", "wheel_radius must be finite and > 0"),
+        ({"wheel_radius": "big"}, "UrdfError", "wheel_radius must be finite and > 0 .m., got 'big'"),
+        ({"half_track": "x"}, "UrdfError", "half_track must be finite"),
         ({"half_track": 0.3}, "UrdfError", "half_track=0.3 m disagrees"),
         ({"end_frame": "nowhere"}, "NameNotFound", "frame 'nowhere' not found"),
     ],
