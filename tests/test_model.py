@@ -233,3 +233,24 @@ def test_bad_controller_and_simulation_sizes():
         simulate(robot, ctrl, disturbance=Pulse(), duration=0.1)
     with pytest.raises(InputError, match="initial_coordinates must have shape"):
         simulate(robot, ctrl, initial_coordinates=np.zeros(7), duration=0.1)
+
+
+def test_arm_on_platform_is_the_platform_plus_the_arm():
+    """The Panda on the paper's platform weighs the platform's parts plus the Panda's links, its base
+    sits at (xb, yb) on the deck, and clashing arm names get the arm's prefix."""
+    import pinocchio as pin
+
+    from mm_pin import PaperParams
+    from mm_pin.robots import ARMS, _unique_names, _urdf_path
+    from mm_pin.urdf import arm_mount_height
+
+    p = PaperParams()
+    robot = MobileManipulator.paper_platform_with_arm("panda", p)
+    panda = pin.buildModelFromUrdf(_urdf_path(ARMS["panda"].urdf))
+    assert robot.total_mass() == pytest.approx(p.mc + 2 * p.mw + sum(i.mass for i in panda.inertias), rel=1e-12)
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, robot.configuration())
+    base = data.oMf[robot.model.getFrameId("panda_link0")].translation
+    assert np.allclose(base, [p.xb, p.yb, arm_mount_height(p)], atol=1e-12)
+    _unique_names(panda, {"panda_link0", "panda_joint1"}, "panda_")
+    assert panda.existFrame("panda_panda_link0") and panda.names[1] == "panda_panda_joint1"
