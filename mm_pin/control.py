@@ -191,7 +191,10 @@ class DecouplingController:
             if orientation_target is None:
                 self.orientation_target = self._relative_orientation(robot.home)
             else:
-                R = np.asarray(orientation_target, dtype=float)
+                try:
+                    R = np.asarray(orientation_target, dtype=float)
+                except (TypeError, ValueError):
+                    R = np.full(1, np.nan)
                 if R.shape != (3, 3) or not np.all(np.isfinite(R)) or not np.allclose(R.T @ R, np.eye(3), atol=1e-9) \
                         or np.linalg.det(R) <= 0:
                     raise InputError(f"orientation_target must be a 3 x 3 rotation matrix, got {orientation_target!r}")

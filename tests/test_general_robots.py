@@ -292,3 +292,7 @@ def test_bad_orientation_options():
     robot = MobileManipulator.paper_platform_with_arm("ur5")
     with pytest.raises(InputError, match="orientation=True"):
         DecouplingController(robot, Line((0.7, 0.0, 0.45), (0.1, 0.0, 0.0)), orientation_target=np.eye(3))
+    oriented = MobileManipulator.paper_platform_with_arm("ur5", orientation=True)
+    for bad in ("up", np.diag([1.0, 1.0, -1.0]), 2 * np.eye(3), np.eye(2)):
+        with pytest.raises(InputError, match="3 x 3 rotation matrix"):
+            DecouplingController(oriented, Line((0.7, 0.0, 0.45), (0.1, 0.0, 0.0)), orientation_target=bad)
