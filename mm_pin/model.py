@@ -24,6 +24,7 @@ platform's y axis, the right wheel is the one at ``-y``.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -506,6 +507,31 @@ class MobileManipulator:
         if kind == "paper":
             return cls.paper(p)
         raise ResultFileError(f"the result's metadata names an unknown kind of robot: {kind!r}")
+
+    def with_model(self, model: pin.Model, change: Mapping[str, Any]) -> MobileManipulator:
+        """A copy of this robot on ``model``, the same kinematic tree with other inertias (a plant
+        that differs from the controller's model); ``change`` is recorded in :meth:`describe`."""
+        if model.nq != self.model.nq or model.nv != self.model.nv or len(model.frames) != len(self.model.frames):
+            raise UrdfError("with_model needs the same joints and frames, only other inertias")
+        other = copy.copy(self)
+        other.model = model
+        other.data = model.createData()
+        other._data_arm = model.createData()
+        other.source = {**self.source, "modified": [*self.source.get("modified", []), dict(change)]}
+        return other
+
+    def with_payload(self, mass: float, offset: Sequence[float] = (0.0, 0.0, 0.0)) -> MobileManipulator:
+        """This robot carrying a point mass [kg] at ``offset`` [m] from the end frame
+        (:func:`mm_pin.imperfections.with_payload`)."""
+        from .imperfections import with_payload
+
+        return with_payload(self, mass, offset)
+
+    def with_scaled_inertias(self, scale: float, links: Sequence[str] | None = None) -> MobileManipulator:
+        """This robot with link masses and inertias scaled (:func:`mm_pin.imperfections.with_scaled_inertias`)."""
+        from .imperfections import with_scaled_inertias
+
+        return with_scaled_inertias(self, scale, links)
 
     def set_home(self, coords: Sequence[float] | np.ndarray) -> None:
         """Set the home posture (coordinates); with orientation outputs, the end frame's

@@ -208,16 +208,30 @@ class DiscreteMomentumObserver:
         """Forget every sample: the next :meth:`update` starts the observer."""
         self._p0: np.ndarray | None = None
         self._integral = np.zeros(self.robot.nzeta)
+        self._known: np.ndarray | None = None
         self.r = np.zeros(self.robot.nzeta)
         self.samples = 0
 
     def update(self, q: np.ndarray, zeta: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """Take one sample: the residual ``r_k`` [N m], then advance the integral with ``tau_k``."""
+        r = self.measure(q, zeta)
+        self.apply(tau)
+        return r
+
+    def measure(self, q: np.ndarray, zeta: np.ndarray) -> np.ndarray:
+        """The residual ``r_k`` [N m] at sample ``k`` (before its torque is known): a closed loop
+        calls this, computes ``tau_k`` with ``r_k``, then :meth:`apply`."""
         p, Pdot_zeta, xi = momentum_rate_terms(self.robot, q, zeta, self._data)
         if self._p0 is None:
             self._p0 = p
-        r = self.K * (p - self._p0 - self._integral)
-        self._integral = self._integral + self.dt * (Pdot_zeta + xi + self.robot.Q @ tau + r)
-        self.r = r
+        self.r = self.K * (p - self._p0 - self._integral)
+        self._known = Pdot_zeta + xi
+        return self.r
+
+    def apply(self, tau: np.ndarray) -> None:
+        """Advance the integral over one sample with the torque ``tau_k`` held on it."""
+        if self._known is None:
+            raise InputError("call measure(q, zeta) before apply(tau)")
+        self._integral = self._integral + self.dt * (self._known + self.robot.Q @ tau + self.r)
+        self._known = None
         self.samples += 1
-        return r

@@ -29,10 +29,12 @@ import scipy.integrate
 from . import results as _results
 from .control import ControlOutput, DecouplingController
 from .disturbance import Disturbance, NoDisturbance
-from .dynamics import evaluate, solve_spd
+from .dynamics import ReducedDynamics, evaluate, reduced_dynamics, solve_spd
 from .errors import InputError, SingularityError
+from .imperfections import MeasurementNoise, torque_limits
 from .model import MobileManipulator
 from .observer import force_estimate
+from .outputs import Outputs
 from .vectors import PAPER_NAMES, RobotNames, as_vector
 
 __all__ = ["SimulationResult", "simulate", "STATUS_COMPLETED", "STATUS_SINGULAR", "STATUS_SOLVER_FAILED"]
@@ -60,6 +62,8 @@ class SimulationResult:
         energy: Energy delivered by ``tau`` and ``w`` since t0 (N,) [J].
         kinetic: Kinetic energy ``1/2 zeta^T P zeta`` (N,) [J].
         potential: Gravity's potential energy (N,) [J].
+        clipped_fraction: With torque limits, per input the fraction of control evaluations
+            (samples when sampled, recorded samples when continuous) whose torque was clipped.
         observer: With a momentum observer, ``{"r": ..., "Dw": ..., "w_hat": ...}``: its
             residual ``r`` (N, nzeta) [N m], the true ``D w`` it estimates, and the force
             estimate ``w_hat = D^+ r`` (N, k) [N] (see :func:`mm_pin.observer.force_estimate`).
@@ -94,6 +98,7 @@ class SimulationResult:
     potential: np.ndarray | None = None
     names: RobotNames = PAPER_NAMES
     observer: dict[str, np.ndarray] | None = None
+    clipped_fraction: np.ndarray | None = None
 
     @property
     def completed(self) -> bool:
@@ -268,12 +273,18 @@ def simulate(
     max_step: float = math.inf,
     progress: ProgressCallback | None = None,
     metadata: dict[str, Any] | None = None,
+    control_rate: float | None = None,
+    delay: int = 0,
+    noise: MeasurementNoise | None = None,
+    torque_limit: float | Sequence[float] | None = None,
 ) -> SimulationResult:
     """Integrate the closed loop from ``t = 0`` to ``duration`` and sample it every ``dt``.
 
     Args:
-        robot: The plant.
-        controller: The decoupling controller (its robot should be ``robot``).
+        robot: The plant. The controller's own robot is its model of the plant: build the
+            plant with :meth:`MobileManipulator.with_payload` or ``with_scaled_inertias`` of
+            the controller's robot for a model mismatch.
+        controller: The decoupling controller.
         disturbance: True disturbance acting on the plant (default none).
         measured: Disturbance the controller sees (default: the true one).
         initial_coordinates: ``[x0, y0, phi, theta_r, theta_l, q_1 ... q_n]`` at t = 0
@@ -286,6 +297,16 @@ def simulate(
         max_step: Largest solver step [s].
         progress: Called as ``progress(t, duration)`` after each solver step.
         metadata: Extra entries for the result's metadata.
+        control_rate: ``None`` (default): the law acts continuously. A rate [1/s]: the law
+            runs at ``t_k = k / control_rate`` on the measured state and its torque is held
+            until the next sample (zero-order hold); the plant is integrated exactly between
+            samples (the solver restarts at each). An observer is then run in its discrete
+            form at the same rate (:class:`~mm_pin.observer.DiscreteMomentumObserver`).
+        delay: Measurement delay in whole control samples (sampled control only).
+        noise: :class:`~mm_pin.imperfections.MeasurementNoise` on what the sampled controller
+            reads (sampled control only).
+        torque_limit: Per-input limit [N m] (a number for all, or one each): the applied
+            torque is clipped; ``result.clipped_fraction`` tells how often.
 
     Returns:
         The result; check ``result.status`` (the run stops early at a singular ``Phi``
@@ -299,8 +320,10 @@ def simulate(
             raise InputError(f"{name} must be finite and > 0, got {value!r}")
     if dt > duration:
         raise InputError(f"dt={dt} must not exceed duration={duration}")
-    if controller.robot is not robot and controller.robot.n_coordinates != nc:
-        raise InputError("the controller's robot does not have the plant's coordinates")
+    model = controller.robot
+    if model is not robot and (model.names != robot.names or model.nq != robot.nq or model.nv != robot.nv):
+        raise InputError("the controller's robot does not have the plant's joints: a model mismatch may change "
+                         "inertias only (MobileManipulator.with_payload, with_scaled_inertias)")
     solver_class = getattr(scipy.integrate, method, None)
     if not (isinstance(solver_class, type) and issubclass(solver_class, scipy.integrate.OdeSolver)):
         raise InputError(f"unknown integration method {method!r}; use e.g. 'DOP853', 'RK45', 'Radau'")
@@ -311,89 +334,43 @@ def simulate(
         if size != robot.n_disturbance:
             raise InputError(f"{label} has {size} components; this robot's w has {robot.n_disturbance} "
                              f"({', '.join(robot.names.disturbance)}: force on P0 (x, y), force on the end point)")
+    limits = torque_limits(torque_limit, nz)
+    imperfections: dict[str, Any] = {}
+    if control_rate is None:
+        if delay != 0 or noise is not None:
+            raise InputError("delay and noise need sampled control: give control_rate (samples per second)")
+    else:
+        try:
+            rate_ok = math.isfinite(float(control_rate)) and float(control_rate) > 0
+        except (TypeError, ValueError):
+            rate_ok = False
+        if not rate_ok:
+            raise InputError(f"control_rate must be a finite number > 0 [1/s], got {control_rate!r}")
+        if float(control_rate) * duration > 1e7:
+            raise InputError(f"control_rate={control_rate} 1/s over {duration} s is more than 1e7 control samples")
+        if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or delay < 0:
+            raise InputError(f"delay must be a whole number of samples >= 0, got {delay!r}")
+        if noise is not None:
+            if not isinstance(noise, MeasurementNoise):
+                raise InputError(f"noise must be a MeasurementNoise, got {noise!r}")
+            noise.start(nc, nz)
+        imperfections.update(control_rate=float(control_rate), delay=int(delay),
+                             noise=noise.describe() if noise is not None else None)
+    if limits is not None:
+        imperfections["torque_limit"] = limits.tolist()
+    if model is not robot:
+        imperfections["plant"] = robot.describe()
     controller.reset(coords0)
 
     n_samples = int(math.floor(duration / dt + 1e-9)) + 1
     grid = np.arange(n_samples) * dt
-    observer = controller.disturbance_estimate
-    n_obs = observer.size if observer is not None else 0
-    ie = nc + nz  # index of the delivered energy E; the observer's integral I follows it
-    nx = nc + nz + 1 + n_obs
-    states = np.empty((n_samples, nx))
-    n_done = 0
-    qbuf = robot.configuration_from_coordinates(coords0)
-    segment = [0.0, 0.0]  # the open interval the solver is in; w is evaluated inside it
-    nfev = 0
-
-    def inside(t: float) -> float:
-        lo, hi = segment
-        return min(max(t, math.nextafter(lo, hi)), math.nextafter(hi, lo))
-
-    def rhs(t: float, x: np.ndarray) -> np.ndarray:
-        nonlocal nfev
-        nfev += 1
-        coords, zeta = x[:nc], x[nc : nc + nz]
-        q = robot.configuration_from_coordinates(coords, out=qbuf)
-        rd, out = evaluate(robot, q, zeta)
-        tw = inside(t)
-        r = observer.residual(rd.P @ zeta, p0, x[ie + 1 :]) if observer is not None else None
-        ctrl = controller.step(t, coords, zeta, meas_w(tw), rd, out, check=False, estimate=r)
-        Q_tau = rd.Q @ ctrl.tau
-        generalised = Q_tau + rd.D @ true_w(tw)
-        dx = np.empty(nx)
-        dx[:nc] = robot.coordinate_rates(coords, zeta)
-        dx[nc : nc + nz] = solve_spd(rd.P, rd.xi + generalised)
-        dx[ie] = zeta @ generalised
-        if observer is not None and r is not None:
-            dx[ie + 1 :] = observer.integral_rate(observer.pdot_zeta(q, zeta), rd.xi, Q_tau, r)
-        return dx
-
-    p0 = robot.reduced_dynamics(qbuf, zeta0).P @ zeta0 if observer is not None else np.zeros(nz)
-    x = np.concatenate((coords0, zeta0, [0.0], np.zeros(n_obs)))
-    x_reached = x
-    states[0] = x
-    n_done = 1
-    status, message = STATUS_COMPLETED, ""
+    run = _Run(robot, controller, true_w, meas_w, limits, grid, solver_class, dict(rtol=rtol, atol=atol,
+                                                                                    max_step=max_step), progress)
     start = time.perf_counter()
-    t_reached = 0.0
-    try:
-        cond0 = _condition_number(robot, x)
-        if not cond0 <= controller.cond_limit:  # singular at the start: no step can be taken
-            raise SingularityError(0.0, x[: nc + nz], cond0, controller.cond_limit)
-        for lo, hi in _segments(0.0, float(duration), [true_w, meas_w]):
-            segment[0], segment[1] = lo, hi
-            solver = solver_class(rhs, lo, x, hi, rtol=rtol, atol=atol, max_step=max_step)
-            while solver.status == "running":
-                t_old = solver.t
-                msg = solver.step()
-                if solver.status == "failed":
-                    status, message = STATUS_SOLVER_FAILED, f"solver failed at t={solver.t:.6g} s: {msg}"
-                    break
-                t_new = solver.t
-                k_end = n_done
-                while k_end < n_samples and grid[k_end] <= t_new + 1e-12:
-                    k_end += 1
-                if k_end > n_done:
-                    if abs(grid[k_end - 1] - t_new) <= 1e-12 and k_end - n_done == 1:
-                        states[n_done] = solver.y
-                    else:
-                        dense = solver.dense_output()
-                        states[n_done:k_end] = dense(np.clip(grid[n_done:k_end], t_old, t_new)).T
-                    n_done = k_end
-                t_reached, x_reached = t_new, solver.y
-                cond = _condition_number(robot, solver.y)
-                if not cond <= controller.cond_limit:
-                    raise SingularityError(t_new, solver.y[: nc + nz], cond, controller.cond_limit)
-                if progress is not None:
-                    progress(t_new, float(duration))
-            if status != STATUS_COMPLETED:
-                break
-            x = solver.y
-    except SingularityError as exc:
-        status = STATUS_SINGULAR
-        message = str(exc)
-    except KeyboardInterrupt:
-        status, message = STATUS_INTERRUPTED, f"interrupted at t={t_reached:.6g} s"
+    if control_rate is None:
+        run.continuous(coords0, zeta0, float(duration))
+    else:
+        run.sampled(coords0, zeta0, float(duration), float(control_rate), int(delay), noise)
     wall = time.perf_counter() - start
 
     meta: dict[str, Any] = {
@@ -408,17 +385,19 @@ def simulate(
         **{k: v for k, v in controller.describe().items() if k != "cond_limit"},
         "disturbance": repr(true_w),
         "measured": repr(meas_w),
-        "robot": robot.describe(),
+        "robot": model.describe(),
     }
+    if imperfections:
+        meta["imperfections"] = imperfections
     if robot.params is not None:
         meta["params"] = robot.params.as_dict()
     meta.update(metadata or {})
-    result = _record(robot, controller, grid[:n_done], states[:n_done], true_w, meas_w, p0)
-    result.status, result.message, result.metadata = status, message, meta
-    result.stop_time = float(duration) if status == STATUS_COMPLETED else float(t_reached)
-    result.final_state = x_reached.copy()
-    meta["final_state"] = x_reached[: nc + nz].tolist()
-    result.nfev, result.wall_time = nfev, wall
+    result = run.record()
+    result.status, result.message, result.metadata = run.status, run.message, meta
+    result.stop_time = float(duration) if run.status == STATUS_COMPLETED else float(run.t_reached)
+    result.final_state = run.x_reached.copy()
+    meta["final_state"] = run.x_reached[: nc + nz].tolist()
+    result.nfev, result.wall_time = run.nfev, wall
     return result
 
 
@@ -432,60 +411,288 @@ def _condition_number(robot: MobileManipulator, x: np.ndarray) -> float:
     return condition_number_block_diagonal(outputs(robot, q, x[nc : nc + robot.nzeta]).Phi)
 
 
-def _record(
-    robot: MobileManipulator,
-    controller: DecouplingController,
-    t: np.ndarray,
-    states: np.ndarray,
-    true_w: Disturbance,
-    meas_w: Disturbance,
-    p0: np.ndarray,
-) -> SimulationResult:
-    """Evaluate the controller, the energies and the observer at the sampled states."""
-    n, nc, nz, m, k = len(t), robot.n_coordinates, robot.nzeta, robot.n_outputs, robot.n_disturbance
-    out = {"y": np.empty((n, m)), "yd": np.empty((n, m)), "e": np.empty((n, m)), "tau": np.empty((n, nz)),
-           "w": np.empty((n, k)), "w_measured": np.empty((n, k))}
-    kinetic = np.empty(n)
-    potential = np.empty(n)
-    observer = controller.disturbance_estimate
-    sizes = {"r": nz, "Dw": nz, "w_hat": k}
-    estimates = {key: np.empty((n, size)) for key, size in sizes.items()} if observer is not None else {}
-    for i in range(n):
-        coords, zeta = states[i, :nc], states[i, nc : nc + nz]
-        q = robot.configuration_from_coordinates(coords)
-        rd, outs = evaluate(robot, q, zeta)
-        w_true, w_meas = true_w(t[i]), meas_w(t[i])
-        r = None
+class _Run:
+    """One closed-loop run: the plant, the controller (with its own model), the integration and
+    the samples; :meth:`continuous` or :meth:`sampled` fills the states, :meth:`record` the result."""
+
+    def __init__(self, robot: MobileManipulator, controller: DecouplingController, true_w: Disturbance,
+                 meas_w: Disturbance, limits: np.ndarray | None, grid: np.ndarray, solver_class: type,
+                 solver_options: dict[str, float], progress: ProgressCallback | None) -> None:
+        self.robot, self.controller, self.model = robot, controller, controller.robot
+        self.same = self.model is robot
+        self.true_w, self.meas_w, self.limits = true_w, meas_w, limits
+        self.grid, self.solver_class, self.options, self.progress = grid, solver_class, solver_options, progress
+        self.duration = 0.0
+        self.nc, self.nz = robot.n_coordinates, robot.nzeta
+        self.observer = controller.disturbance_estimate
+        self.n_obs = 0
+        self.states = np.empty((0, 0))
+        self.n_done = 0
+        self.nfev = 0
+        self.status, self.message = STATUS_COMPLETED, ""
+        self.t_reached = 0.0
+        self.x_reached = np.empty(0)
+        self.p0 = np.zeros(self.nz)
+        self.segment = [0.0, 0.0]  # the open interval the solver is in; w is evaluated inside it
+        self.qbuf = pin_neutral_like(robot)
+        self.qbuf_model = pin_neutral_like(self.model)
+        self.held: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None
+        self.clipped = np.zeros(self.nz)
+        self.n_controls = 0
+
+    # ---------------------------------------------------------------- shared pieces
+    def inside(self, t: float) -> float:
+        lo, hi = self.segment
+        return min(max(t, math.nextafter(lo, hi)), math.nextafter(hi, lo))
+
+    def clip(self, tau: np.ndarray) -> np.ndarray:
+        if self.limits is None:
+            return tau
+        return np.clip(tau, -self.limits, self.limits)
+
+    def evaluate_model(self, coords: np.ndarray, zeta: np.ndarray, q: np.ndarray, rd: ReducedDynamics,
+                       out: Outputs) -> tuple[np.ndarray, ReducedDynamics, Outputs]:
+        """The controller's model at the state: the plant's terms when they are the same robot."""
+        if self.same:
+            return q, rd, out
+        q_m = self.model.configuration_from_coordinates(coords, out=self.qbuf_model)
+        rd_m, out_m = evaluate(self.model, q_m, zeta)
+        return q_m, rd_m, out_m
+
+    def store(self, solver: Any, t_old: float, t_new: float) -> None:
+        """Samples of the result grid in ``(t_old, t_new]`` from the solver's last step."""
+        grid, n_samples = self.grid, len(self.grid)
+        k_end = self.n_done
+        while k_end < n_samples and grid[k_end] <= t_new + 1e-12:
+            k_end += 1
+        if k_end > self.n_done:
+            if abs(grid[k_end - 1] - t_new) <= 1e-12 and k_end - self.n_done == 1:
+                self.states[self.n_done] = solver.y
+            else:
+                dense = solver.dense_output()
+                self.states[self.n_done : k_end] = dense(np.clip(grid[self.n_done : k_end], t_old, t_new)).T
+            self.n_done = k_end
+
+    def integrate(self, rhs: Callable[[float, np.ndarray], np.ndarray], lo: float, hi: float, x: np.ndarray,
+                  check_singular: bool) -> np.ndarray | None:
+        """Integrate ``rhs`` over ``[lo, hi]`` from ``x``, storing the grid; ``None`` when it stopped."""
+        self.segment[0], self.segment[1] = lo, hi
+        solver = self.solver_class(rhs, lo, x, hi, **self.options)
+        while solver.status == "running":
+            t_old = solver.t
+            msg = solver.step()
+            if solver.status == "failed":
+                self.status, self.message = STATUS_SOLVER_FAILED, f"solver failed at t={solver.t:.6g} s: {msg}"
+                return None
+            self.store(solver, t_old, solver.t)
+            self.t_reached, self.x_reached = solver.t, solver.y
+            if check_singular:
+                cond = _condition_number(self.robot, solver.y)
+                if not cond <= self.controller.cond_limit:
+                    raise SingularityError(solver.t, solver.y[: self.nc + self.nz], cond, self.controller.cond_limit)
+            if self.progress is not None:
+                self.progress(solver.t, self.duration)
+        return np.asarray(solver.y)
+
+    def start(self, coords0: np.ndarray, zeta0: np.ndarray, n_extra: int) -> np.ndarray:
+        nx = self.nc + self.nz + 1 + n_extra
+        self.states = np.empty((len(self.grid), nx))
+        x = np.concatenate((coords0, zeta0, [0.0], np.zeros(n_extra)))
+        self.states[0] = x
+        self.n_done = 1
+        self.x_reached = x
+        return x
+
+    # ---------------------------------------------------------------- continuous control
+    def continuous(self, coords0: np.ndarray, zeta0: np.ndarray, duration: float) -> None:
+        self.duration = duration
+        robot, controller, observer = self.robot, self.controller, self.observer
+        nc, nz = self.nc, self.nz
+        self.n_obs = observer.size if observer is not None else 0
+        ie = nc + nz  # index of the delivered energy E; the observer's integral I follows it
         if observer is not None:
-            r = observer.residual(rd.P @ zeta, p0, states[i, nc + nz + 1 :])
-            estimates["r"][i], estimates["Dw"][i] = r, rd.D @ w_true
-            estimates["w_hat"][i] = force_estimate(rd.D, r).w_hat
+            q0 = self.model.configuration_from_coordinates(coords0)
+            self.p0 = self.model.reduced_dynamics(q0, zeta0).P @ zeta0
+        p0 = self.p0
+
+        def rhs(t: float, x: np.ndarray) -> np.ndarray:
+            self.nfev += 1
+            coords, zeta = x[:nc], x[nc : nc + nz]
+            q = robot.configuration_from_coordinates(coords, out=self.qbuf)
+            rd, out = evaluate(robot, q, zeta)
+            q_m, rd_m, out_m = self.evaluate_model(coords, zeta, q, rd, out)
+            tw = self.inside(t)
+            r = observer.residual(rd_m.P @ zeta, p0, x[ie + 1 :]) if observer is not None else None
+            ctrl = controller.step(t, coords, zeta, self.meas_w(tw), rd_m, out_m, check=False, estimate=r)
+            tau = self.clip(ctrl.tau)
+            Q_tau = rd.Q @ tau
+            generalised = Q_tau + rd.D @ self.true_w(tw)
+            dx = np.empty(len(x))
+            dx[:nc] = robot.coordinate_rates(coords, zeta)
+            dx[nc : nc + nz] = solve_spd(rd.P, rd.xi + generalised)
+            dx[ie] = zeta @ generalised
+            if observer is not None and r is not None:
+                dx[ie + 1 :] = observer.integral_rate(observer.pdot_zeta(q_m, zeta), rd_m.xi, rd_m.Q @ tau, r)
+            return dx
+
+        x: np.ndarray | None = self.start(coords0, zeta0, self.n_obs)
         try:
-            ctrl: ControlOutput | None = controller.step(float(t[i]), coords, zeta, w_meas, rd, outs, estimate=r)
-        except SingularityError:
-            ctrl = None
-        if ctrl is None:
-            out["y"][i] = outs.y
-            for key in ("yd", "e", "tau"):
-                out[key][i] = np.nan
-        else:
-            out["y"][i], out["yd"][i], out["e"][i], out["tau"][i] = ctrl.y, ctrl.yd, ctrl.e, ctrl.tau
-        out["w"][i], out["w_measured"][i] = w_true, w_meas
-        kinetic[i] = 0.5 * zeta @ rd.P @ zeta
-        potential[i] = robot.potential_energy(q)
-    return SimulationResult(
-        t=t.copy(),
-        coords=states[:, :nc].copy(),
-        zeta=states[:, nc : nc + nz].copy(),
-        energy=states[:, nc + nz].copy(),
-        kinetic=kinetic,
-        potential=potential,
-        y=out["y"],
-        yd=out["yd"],
-        e=out["e"],
-        tau=out["tau"],
-        w=out["w"],
-        w_measured=out["w_measured"],
-        names=robot.names,
-        observer=estimates or None,
-    )
+            assert x is not None
+            cond0 = _condition_number(robot, x)
+            if not cond0 <= controller.cond_limit:  # singular at the start: no step can be taken
+                raise SingularityError(0.0, x[: nc + nz], cond0, controller.cond_limit)
+            for lo, hi in _segments(0.0, duration, [self.true_w, self.meas_w]):
+                x = self.integrate(rhs, lo, hi, x, check_singular=True)
+                if x is None:
+                    break
+        except SingularityError as exc:
+            self.status, self.message = STATUS_SINGULAR, str(exc)
+        except KeyboardInterrupt:
+            self.status, self.message = STATUS_INTERRUPTED, f"interrupted at t={self.t_reached:.6g} s"
+
+    # ---------------------------------------------------------------- sampled control
+    def sampled(self, coords0: np.ndarray, zeta0: np.ndarray, duration: float, rate: float, delay: int,
+                noise: MeasurementNoise | None) -> None:
+        from .observer import DiscreteMomentumObserver
+
+        self.duration = duration
+        robot, controller, model = self.robot, self.controller, self.model
+        nc, nz = self.nc, self.nz
+        discrete = (DiscreteMomentumObserver(model, self.observer.K, rate=rate)
+                    if self.observer is not None else None)
+        n_steps = int(math.ceil(duration * rate - 1e-9))
+        times = np.minimum(np.arange(n_steps + 1) / rate, duration)
+        taus = np.full((n_steps, nz), np.nan)
+        rs = np.full((n_steps, nz), np.nan) if discrete is not None else None
+        tau = np.zeros(nz)
+
+        def rhs(t: float, x: np.ndarray) -> np.ndarray:  # the plant under the held torque
+            self.nfev += 1
+            coords, zeta = x[:nc], x[nc : nc + nz]
+            q = robot.configuration_from_coordinates(coords, out=self.qbuf)
+            rd = reduced_dynamics(robot, q, zeta)
+            generalised = rd.Q @ tau + rd.D @ self.true_w(self.inside(t))
+            dx = np.empty(len(x))
+            dx[:nc] = robot.coordinate_rates(coords, zeta)
+            dx[nc : nc + nz] = solve_spd(rd.P, rd.xi + generalised)
+            dx[nc + nz] = zeta @ generalised
+            return dx
+
+        x: np.ndarray | None = self.start(coords0, zeta0, 0)
+        past: list[np.ndarray] = []
+        k = 0
+        try:
+            for k in range(n_steps):
+                assert x is not None
+                t_k = float(times[k])
+                past.append(x[: nc + nz].copy())
+                seen = past[max(0, k - delay)]
+                coords_m, zeta_m = seen[:nc], seen[nc:]
+                if noise is not None:
+                    coords_m, zeta_m = noise.sample(coords_m, zeta_m)
+                q_m = model.configuration_from_coordinates(coords_m, out=self.qbuf_model)
+                rd_m, out_m = evaluate(model, q_m, zeta_m)
+                r = discrete.measure(q_m, zeta_m) if discrete is not None else None
+                ctrl = controller.step(t_k, coords_m, zeta_m, self.meas_w(t_k), rd_m, out_m, estimate=r)
+                tau = self.clip(ctrl.tau)
+                self.n_controls += 1
+                if self.limits is not None:
+                    self.clipped += np.abs(ctrl.tau) > self.limits
+                if discrete is not None:
+                    discrete.apply(tau)
+                    assert rs is not None and r is not None
+                    rs[k] = r
+                taus[k] = tau
+                for lo, hi in _segments(t_k, float(times[k + 1]), [self.true_w]):
+                    x = self.integrate(rhs, lo, hi, x, check_singular=False)
+                    if x is None:
+                        break
+                if x is None:
+                    break
+                self.t_reached = float(times[k + 1])
+        except SingularityError as exc:
+            self.status, self.message = STATUS_SINGULAR, str(exc)
+            self.t_reached = float(times[k])
+            self.n_done = min(self.n_done, int(np.searchsorted(self.grid, self.t_reached + 1e-12)))
+        except KeyboardInterrupt:
+            self.status, self.message = STATUS_INTERRUPTED, f"interrupted at t={self.t_reached:.6g} s"
+        self.held = (times[:-1], taus, rs)
+
+    # ---------------------------------------------------------------- the result
+    def record(self) -> SimulationResult:
+        """Evaluate the controller, the energies and the observer at the sampled states."""
+        robot, controller = self.robot, self.controller
+        t, states = self.grid[: self.n_done], self.states[: self.n_done]
+        n, nc, nz, m, k = len(t), self.nc, self.nz, robot.n_outputs, robot.n_disturbance
+        out = {"y": np.empty((n, m)), "yd": np.empty((n, m)), "e": np.empty((n, m)), "tau": np.empty((n, nz)),
+               "w": np.empty((n, k)), "w_measured": np.empty((n, k))}
+        kinetic = np.empty(n)
+        potential = np.empty(n)
+        observer = self.observer
+        sizes = {"r": nz, "Dw": nz, "w_hat": k}
+        estimates = {key: np.empty((n, size)) for key, size in sizes.items()} if observer is not None else {}
+        held_index = None
+        if self.held is not None:
+            held_index = np.clip(np.searchsorted(self.held[0], t + 1e-12, side="right") - 1, 0,
+                                 max(len(self.held[0]) - 1, 0))
+        clipped_grid = np.zeros(nz)
+        for i in range(n):
+            coords, zeta = states[i, :nc], states[i, nc : nc + nz]
+            q = robot.configuration_from_coordinates(coords)
+            rd, outs = evaluate(robot, q, zeta)
+            q_m, rd_m, outs_m = self.evaluate_model(coords, zeta, q, rd, outs)
+            w_true, w_meas = self.true_w(t[i]), self.meas_w(t[i])
+            r = None
+            if observer is not None:
+                if held_index is not None and self.held is not None and self.held[2] is not None:
+                    r = self.held[2][held_index[i]]
+                else:
+                    r = observer.residual(rd_m.P @ zeta, self.p0, states[i, nc + nz + 1 :])
+                estimates["r"][i], estimates["Dw"][i] = r, rd.D @ w_true
+                estimates["w_hat"][i] = force_estimate(rd.D, np.nan_to_num(r)).w_hat if np.all(np.isfinite(r)) \
+                    else np.nan
+            try:
+                ctrl: ControlOutput | None = controller.step(float(t[i]), coords, zeta, w_meas, rd_m, outs_m,
+                                                             estimate=np.nan_to_num(r) if r is not None else None)
+            except SingularityError:
+                ctrl = None
+            if ctrl is None:
+                out["y"][i] = outs.y
+                for key in ("yd", "e", "tau"):
+                    out[key][i] = np.nan
+            else:
+                out["y"][i], out["yd"][i], out["e"][i] = ctrl.y, ctrl.yd, ctrl.e
+                if held_index is not None and self.held is not None:
+                    out["tau"][i] = self.held[1][held_index[i]]
+                else:
+                    out["tau"][i] = self.clip(ctrl.tau)
+                    if self.limits is not None:
+                        clipped_grid += np.abs(ctrl.tau) > self.limits
+            out["w"][i], out["w_measured"][i] = w_true, w_meas
+            kinetic[i] = 0.5 * zeta @ rd.P @ zeta
+            potential[i] = robot.potential_energy(q)
+        clipped = None
+        if self.limits is not None:
+            clipped = self.clipped / max(self.n_controls, 1) if self.held is not None else clipped_grid / max(n, 1)
+        return SimulationResult(
+            t=t.copy(),
+            coords=states[:, :nc].copy(),
+            zeta=states[:, nc : nc + nz].copy(),
+            energy=states[:, nc + nz].copy(),
+            kinetic=kinetic,
+            potential=potential,
+            y=out["y"],
+            yd=out["yd"],
+            e=out["e"],
+            tau=out["tau"],
+            w=out["w"],
+            w_measured=out["w_measured"],
+            names=robot.names,
+            observer=estimates or None,
+            clipped_fraction=clipped,
+        )
+
+
+def pin_neutral_like(robot: MobileManipulator) -> np.ndarray:
+    """A configuration buffer for ``robot`` (its neutral configuration)."""
+    return robot.configuration_from_coordinates(np.zeros(robot.n_coordinates))

@@ -1,0 +1,154 @@
+"""What a real controller meets: a plant that differs from its model, and noisy measurements.
+
+* **Model mismatch.** The plant and the controller use different robots: the controller keeps
+  the nominal model, the plant is :func:`with_payload` (a point mass at the end point) and/or
+  :func:`with_scaled_inertias` (masses and inertias of all or some links scaled). Pass the
+  plant to :func:`mm_pin.simulate.simulate` and build the controller on the nominal robot.
+* **Measurement noise.** :class:`MeasurementNoise`: seeded Gaussian noise on the coordinates
+  and on ``zeta`` that a sampled controller sees (``simulate(..., control_rate=...)``).
+
+Sampled-data control (a fixed rate with zero-order hold), measurement delay and torque
+saturation are options of :func:`mm_pin.simulate.simulate` itself.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import InputError, NameNotFound
+from .vectors import as_vector
+
+if TYPE_CHECKING:
+    from .model import MobileManipulator
+
+__all__ = ["MeasurementNoise", "with_payload", "with_scaled_inertias", "torque_limits"]
+
+
+def _std(name: str, value: float | Sequence[float], size: int) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        arr = np.array([np.nan])
+    if arr.ndim == 0:
+        arr = np.full(size, float(arr))
+    if arr.shape != (size,) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
+        raise InputError(f"{name} must be a standard deviation >= 0 or {size} of them, got {value!r}")
+    return arr
+
+
+@dataclass
+class MeasurementNoise:
+    """Gaussian measurement noise, seeded: what the sampled controller reads is the true
+    coordinates plus ``N(0, q_std^2)`` and the true ``zeta`` plus ``N(0, zeta_std^2)``.
+
+    Attributes:
+        q_std: Standard deviation per coordinate ``[x0, y0, phi, theta_r, theta_l, q_1 ...]``
+            [m, rad], a number for all.
+        zeta_std: Standard deviation per ``zeta`` entry [rad/s or m/s], a number for all.
+        seed: Seed of the generator (``numpy.random.default_rng``); the same seed gives the
+            same noise.
+    """
+
+    q_std: float | Sequence[float] = 0.0
+    zeta_std: float | Sequence[float] = 0.0
+    seed: int = 0
+    _rng: np.random.Generator | None = field(default=None, init=False, repr=False)
+
+    def start(self, n_coordinates: int, nzeta: int) -> None:
+        """Check the sizes for a robot and restart the generator from the seed."""
+        self._q = _std("q_std", self.q_std, n_coordinates)
+        self._z = _std("zeta_std", self.zeta_std, nzeta)
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise InputError(f"noise seed must be an integer >= 0, got {self.seed!r}")
+        self._rng = np.random.default_rng(int(self.seed))
+
+    def sample(self, coords: np.ndarray, zeta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The measured ``(coords, zeta)``: the true ones plus one draw of the noise."""
+        if self._rng is None:
+            self.start(len(coords), len(zeta))
+        assert self._rng is not None
+        return (coords + self._q * self._rng.standard_normal(len(coords)),
+                zeta + self._z * self._rng.standard_normal(len(zeta)))
+
+    def describe(self) -> dict[str, object]:
+        """The settings (for result metadata)."""
+        return {"q_std": np.atleast_1d(np.asarray(self.q_std, dtype=float)).tolist(),
+                "zeta_std": np.atleast_1d(np.asarray(self.zeta_std, dtype=float)).tolist(), "seed": int(self.seed)}
+
+
+def torque_limits(value: float | Sequence[float] | None, size: int) -> np.ndarray | None:
+    """Per-input torque limits [N m or N] from a number or ``size`` numbers (``None``: unlimited).
+
+    Raises:
+        InputError: a limit is not a number > 0 (``inf`` means unlimited for that input).
+    """
+    if value is None:
+        return None
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        arr = np.array([np.nan])
+    if arr.ndim == 0:
+        arr = np.full(size, float(arr))
+    if arr.shape != (size,) or np.any(np.isnan(arr)) or np.any(arr <= 0):
+        raise InputError(f"torque_limit must be a number > 0 or {size} of them [N m], got {value!r}")
+    return arr
+
+
+def with_payload(robot: MobileManipulator, mass: float, offset: Sequence[float] = (0.0, 0.0, 0.0)) -> MobileManipulator:
+    """The robot carrying a point mass ``mass`` [kg] at ``offset`` [m] from the end frame (in its axes).
+
+    The mass is added to the inertia of the link that carries the end frame. The returned
+    robot is a plant: the controller keeps the nominal ``robot``.
+
+    Raises:
+        InputError: a negative or non-finite mass, or a bad offset.
+    """
+    try:
+        m = float(mass)
+    except (TypeError, ValueError):
+        m = math.nan
+    if not (math.isfinite(m) and m >= 0):
+        raise InputError(f"payload mass must be a finite number >= 0 [kg], got {mass!r}")
+    off = as_vector("payload offset", offset, 3)
+    model = robot.model.copy()
+    frame = model.frames[robot.frame_end]
+    where = frame.placement.act(off)  # in the parent joint's frame
+    model.inertias[frame.parentJoint] = model.inertias[frame.parentJoint] + pin.Inertia(m, where, np.zeros((3, 3)))
+    return robot.with_model(model, {"payload_mass": m, "payload_offset": off.tolist()})
+
+
+def with_scaled_inertias(robot: MobileManipulator, scale: float, links: Sequence[str] | None = None
+                         ) -> MobileManipulator:
+    """The robot with the masses and inertias of ``links`` (joint names; default: every body)
+    multiplied by ``scale`` (centres of mass unchanged): a model error of ``scale - 1``.
+
+    Raises:
+        InputError: a scale that is not a finite number > 0.
+        NameNotFound: an unknown joint name.
+    """
+    try:
+        k = float(scale)
+    except (TypeError, ValueError):
+        k = math.nan
+    if not (math.isfinite(k) and k > 0):
+        raise InputError(f"inertia scale must be a finite number > 0, got {scale!r}")
+    model = robot.model.copy()
+    if links is None:
+        joints = list(range(1, model.njoints))
+    else:
+        joints = []
+        for name in links:
+            if not model.existJointName(name):
+                raise NameNotFound("joint", name, list(model.names[1:]))
+            joints.append(int(model.getJointId(name)))
+    for j in joints:
+        inertia = model.inertias[j]
+        model.inertias[j] = pin.Inertia(k * inertia.mass, inertia.lever, k * inertia.inertia)
+    return robot.with_model(model, {"inertia_scale": k, "links": list(links) if links else "all"})
