@@ -302,7 +302,8 @@ def simulate(
             until the next sample (zero-order hold); the plant is integrated exactly between
             samples (the solver restarts at each). An observer is then run in its discrete
             form at the same rate (:class:`~mm_pin.observer.DiscreteMomentumObserver`).
-        delay: Measurement delay in whole control samples (sampled control only).
+        delay: Measurement delay in whole control samples (sampled control only): the law at
+            ``t_k`` sees the state and the measured force of ``t_{k - delay}``.
         noise: :class:`~mm_pin.imperfections.MeasurementNoise` on what the sampled controller
             reads (sampled control only).
         torque_limit: Per-input limit [N m] (a number for all, or one each): the applied
@@ -593,7 +594,8 @@ class _Run:
                 q_m = model.configuration_from_coordinates(coords_m, out=self.qbuf_model)
                 rd_m, out_m = evaluate(model, q_m, zeta_m)
                 r = discrete.measure(q_m, zeta_m) if discrete is not None else None
-                ctrl = controller.step(t_k, coords_m, zeta_m, self.meas_w(t_k), rd_m, out_m, estimate=r)
+                t_seen = float(times[max(0, k - delay)])  # every sensor, the force's too, is delayed alike
+                ctrl = controller.step(t_k, coords_m, zeta_m, self.meas_w(t_seen), rd_m, out_m, estimate=r)
                 tau = self.clip(ctrl.tau)
                 self.n_controls += 1
                 if self.limits is not None:

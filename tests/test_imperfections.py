@@ -1,0 +1,182 @@
+"""Imperfections a real controller meets: sampled control, delay, noise, saturation, model mismatch."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mm_pin import InputError, MobileManipulator, NameNotFound
+from mm_pin.control import DecouplingController
+from mm_pin.disturbance import Pulse
+from mm_pin.imperfections import MeasurementNoise
+from mm_pin.observer import MomentumObserver
+from mm_pin.simulate import simulate
+
+DURATION = 2.5  # [s]: the pulse acts for 1 < t < 2
+
+
+@pytest.fixture(scope="module")
+def paper() -> MobileManipulator:
+    """The paper's robot."""
+    return MobileManipulator.paper()
+
+
+@pytest.fixture(scope="module")
+def continuous(paper):
+    """Simulation I's disturbed and undisturbed runs with continuous control, 2.5 s."""
+    return (simulate(paper, DecouplingController(paper), disturbance=Pulse(), duration=DURATION),
+            simulate(paper, DecouplingController(paper), duration=DURATION))
+
+
+def _pair(plant, controller_robot, observer_gain=None, **options):
+    """Disturbed and matching undisturbed runs under the same imperfections (a fresh controller each)."""
+    def run(disturbance):
+        observer = MomentumObserver(controller_robot, observer_gain) if observer_gain else None
+        ctrl = DecouplingController(controller_robot, disturbance_estimate=observer)
+        return simulate(plant, ctrl, disturbance=disturbance, duration=DURATION, **options)
+
+    return run(Pulse()), run(None)
+
+
+def test_no_imperfection_changes_nothing(paper):
+    """An unlimited torque limit and a zero payload give bit-identical results to the ideal run, and the
+    full Simulation I run keeps its documented numbers (residual 1.676e-10 m, singular stop at 1.102 s)."""
+    ideal = simulate(paper, DecouplingController(paper), disturbance=Pulse(), duration=DURATION)
+    same = simulate(paper.with_payload(0.0), DecouplingController(paper), disturbance=Pulse(), duration=DURATION,
+                    torque_limit=np.inf)
+    for a, b in ((ideal.y, same.y), (ideal.tau, same.tau), (ideal.coords, same.coords)):
+        assert np.array_equal(a, b)
+    assert np.array_equal(same.clipped_fraction, np.zeros(4))
+    from mm_pin.scenario import simulation_one
+
+    full = simulation_one(paper, cases=("disturbed", "undisturbed", "uncompensated"))
+    assert f"{full['disturbed'].decoupling_residual(full['undisturbed']):.3e}" == "1.676e-10"
+    assert f"{full['uncompensated'].stop_time:.3f}" == "1.102"
+
+
+def test_sampled_control_converges_to_continuous(paper, continuous):
+    """At 250, 500 and 1000 samples/s the outputs approach the continuous run's, about as 1/rate
+    (halving the period halves the gap to within 10 %); at 1 kHz they are within 1e-2 m."""
+    d, _ = continuous
+    gaps = []
+    for rate in (250.0, 500.0, 1000.0):
+        res = simulate(paper, DecouplingController(paper), disturbance=Pulse(), duration=DURATION, control_rate=rate)
+        assert res.completed
+        gaps.append(float(np.abs(res.y - d.y).max()))
+    assert gaps[0] > gaps[1] > gaps[2] and gaps[2] < 1e-2
+    assert 1.8 < gaps[0] / gaps[1] < 2.2 and 1.8 < gaps[1] / gaps[2] < 2.2
+
+
+def test_delay_makes_the_push_felt(paper):
+    """With the measured force, the decoupling residual at 500 samples/s grows with the measurement
+    delay: 0, 2, 4 samples."""
+    residuals = []
+    for delay in (0, 2, 4):
+        d, u = _pair(paper, paper, control_rate=500.0, delay=delay)
+        residuals.append(d.decoupling_residual(u))
+    assert residuals[0] < residuals[1] < residuals[2]
+    assert residuals[2] > 2.0 * residuals[0]
+
+
+def test_unknown_payload_breaks_tracking_not_the_measured_decoupling(paper):
+    """A payload the controller does not know (0.5, 1, 2 kg at the end point): with the measured
+    force the push still cancels exactly (residual < 1e-10 m: the force enters through the kinematic
+    D, which the model has right), while the tracking error grows with the payload; with the
+    observer, which sees the model error as part of D w, the decoupling residual grows with it."""
+    measured, tracking, observed = [], [], []
+    for mass in (0.5, 1.0, 2.0):
+        plant = paper.with_payload(mass)
+        d, u = _pair(plant, paper)
+        measured.append(d.decoupling_residual(u))
+        tracking.append(float(np.abs(u.e[u.t > 1.0]).max()))
+        d_o, u_o = _pair(plant, paper, observer_gain=100.0)
+        observed.append(d_o.decoupling_residual(u_o))
+    assert max(measured) < 1e-10
+    assert tracking[0] < tracking[1] < tracking[2]
+    assert observed[0] < observed[1] < observed[2]
+
+
+def test_known_payload_is_exact_again(paper):
+    """With the payload in the controller's model too, each error follows the PD solution: the
+    late errors equal the ideal robot's to 1e-6 m, and the push is decoupled to 1e-8 m."""
+    plant = paper.with_payload(2.0)
+    d, u = _pair(plant, plant)
+    ideal = simulate(paper, DecouplingController(paper), duration=DURATION)
+    assert d.decoupling_residual(u) < 1e-8
+    assert np.abs(u.e - ideal.e).max() < 1e-6
+
+
+def test_scaled_inertias_change_the_plant_only(paper):
+    """A 10 % inertia error on the plant: the nominal controller tracks worse than on the exact plant,
+    and the plant's total mass is 1.1 times the nominal."""
+    plant = paper.with_scaled_inertias(1.1)
+    assert plant.total_mass() == pytest.approx(1.1 * paper.total_mass())
+    assert paper.total_mass() == pytest.approx(MobileManipulator.paper().total_mass())
+    u = simulate(plant, DecouplingController(paper), duration=DURATION)
+    ideal = simulate(paper, DecouplingController(paper), duration=DURATION)
+    assert np.abs(u.e - ideal.e).max() > 1e-4
+
+
+def test_saturation_clips_and_counts(paper):
+    """With a 30 N m limit the applied torques never exceed it, some are clipped (the fraction is
+    reported per input); sampled at 500/s the same holds for the held torques."""
+    for options in ({}, {"control_rate": 500.0}):
+        res = simulate(paper, DecouplingController(paper), disturbance=Pulse(), duration=DURATION, torque_limit=30.0,
+                       **options)
+        finite = np.isfinite(res.tau)
+        assert np.abs(res.tau[finite]).max() <= 30.0
+        assert res.clipped_fraction is not None and 0.0 < res.clipped_fraction.max() <= 1.0
+        assert res.metadata["imperfections"]["torque_limit"] == [30.0] * 4
+
+
+def test_noise_is_seeded(paper):
+    """The same seed gives the same noisy run; another seed another; the noise reaches the outputs."""
+    def run(seed):
+        noise = MeasurementNoise(q_std=1e-4, zeta_std=1e-3, seed=seed)
+        return simulate(paper, DecouplingController(paper), duration=0.5, control_rate=500.0, noise=noise)
+
+    a, b, c = run(1), run(1), run(2)
+    clean = simulate(paper, DecouplingController(paper), duration=0.5, control_rate=500.0)
+    assert np.array_equal(a.y, b.y) and not np.array_equal(a.y, c.y)
+    assert np.abs(a.y - clean.y).max() > 1e-7
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"control_rate": 0.0}, "control_rate must be a finite number > 0"),
+        ({"control_rate": float("nan")}, "control_rate must be a finite number > 0"),
+        ({"control_rate": "fast"}, "control_rate must be a finite number > 0"),
+        ({"control_rate": 1e9}, "more than 1e7 control samples"),
+        ({"control_rate": 100.0, "delay": -1}, "delay must be a whole number"),
+        ({"control_rate": 100.0, "delay": 1.5}, "delay must be a whole number"),
+        ({"delay": 2}, "need sampled control"),
+        ({"noise": MeasurementNoise(zeta_std=1e-3)}, "need sampled control"),
+        ({"control_rate": 100.0, "noise": MeasurementNoise(zeta_std=-1.0)}, "zeta_std must be a standard deviation"),
+        ({"control_rate": 100.0, "noise": MeasurementNoise(q_std=[1.0, 2.0])}, "q_std must be"),
+        ({"control_rate": 100.0, "noise": MeasurementNoise(seed=-3)}, "seed must be an integer"),
+        ({"control_rate": 100.0, "noise": 0.1}, "noise must be a MeasurementNoise"),
+        ({"torque_limit": 0.0}, "torque_limit must be a number > 0"),
+        ({"torque_limit": [10.0, 10.0]}, "torque_limit must be a number > 0 or 4"),
+        ({"torque_limit": float("nan")}, "torque_limit must be"),
+    ],
+)
+def test_bad_imperfection_options(paper, options, message):
+    """Bad rates, delays, noise, limits are InputErrors naming the option."""
+    with pytest.raises(InputError, match=message):
+        simulate(paper, DecouplingController(paper), duration=0.1, **options)
+
+
+def test_bad_mismatch(paper):
+    """A negative payload, a zero scale, an unknown link, and a plant with other joints are errors."""
+    with pytest.raises(InputError, match="payload mass"):
+        paper.with_payload(-1.0)
+    with pytest.raises(InputError, match="payload offset"):
+        paper.with_payload(1.0, offset=(0.0, 0.0))
+    with pytest.raises(InputError, match="inertia scale"):
+        paper.with_scaled_inertias(0.0)
+    with pytest.raises(NameNotFound, match="nope"):
+        paper.with_scaled_inertias(1.1, links=["nope"])
+    tiago = MobileManipulator.example("tiago")
+    with pytest.raises(InputError, match="does not have the plant's joints"):
+        simulate(tiago, DecouplingController(paper), duration=0.1)
