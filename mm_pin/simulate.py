@@ -475,10 +475,17 @@ class _Run:
             self.n_done = k_end
 
     def integrate(self, rhs: Callable[[float, np.ndarray], np.ndarray], lo: float, hi: float, x: np.ndarray,
-                  check_singular: bool) -> np.ndarray | None:
-        """Integrate ``rhs`` over ``[lo, hi]`` from ``x``, storing the grid; ``None`` when it stopped."""
+                  check_singular: bool, first_step: float | None = None) -> np.ndarray | None:
+        """Integrate ``rhs`` over ``[lo, hi]`` from ``x``, storing the grid; ``None`` when it stopped.
+
+        ``first_step`` (a control sample's length) spares the solver its initial step search; the
+        step is still error-controlled and shortened when the tolerances need it.
+        """
         self.segment[0], self.segment[1] = lo, hi
-        solver = self.solver_class(rhs, lo, x, hi, **self.options)
+        options = dict(self.options)
+        if first_step is not None and getattr(self.solver_class, "__name__", "") not in ("LSODA",):
+            options["first_step"] = min(first_step, hi - lo, options.get("max_step", math.inf))
+        solver = self.solver_class(rhs, lo, x, hi, **options)
         while solver.status == "running":
             t_old = solver.t
             msg = solver.step()
@@ -606,7 +613,7 @@ class _Run:
                     rs[k] = r
                 taus[k] = tau
                 for lo, hi in _segments(t_k, float(times[k + 1]), [self.true_w]):
-                    x = self.integrate(rhs, lo, hi, x, check_singular=False)
+                    x = self.integrate(rhs, lo, hi, x, check_singular=False, first_step=hi - lo)
                     if x is None:
                         break
                 if x is None:
