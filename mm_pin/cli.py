@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 from .errors import MissingDependency, MmPinError
 
@@ -60,6 +61,29 @@ def _locked(pairs: Sequence[str]) -> dict[str, float]:
             out[name] = float(value)
         except ValueError as exc:
             raise MmPinError(f"--lock {name}: {value!r} is not a number") from exc
+    return out
+
+
+def _imperfections(args: argparse.Namespace, robot: Any) -> dict[str, Any]:
+    """``simulation_one`` options from the imperfection flags of ``mm-pin simulate``."""
+    from .imperfections import MeasurementNoise
+
+    out: dict[str, Any] = {}
+    if args.control_rate is not None:
+        out["control_rate"] = args.control_rate
+    if args.delay:
+        out["delay"] = args.delay
+    if args.noise_q or args.noise_zeta:
+        out["noise"] = MeasurementNoise(q_std=args.noise_q, zeta_std=args.noise_zeta, seed=args.noise_seed)
+    if args.torque_limit is not None:
+        out["torque_limit"] = args.torque_limit
+    plant = robot
+    if args.payload_mass:
+        plant = plant.with_payload(args.payload_mass)
+    if args.inertia_scale != 1.0:
+        plant = plant.with_scaled_inertias(args.inertia_scale)
+    if plant is not robot:
+        out["plant"] = plant
     return out
 
 
@@ -142,6 +166,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         label = "Simulation I" if robot.preset is None else f"Simulation I-like scenario of {robot.preset}"
         print(f"{label}: {scenario.duration:g} s, Kp={scenario.kp:g}, Kv={scenario.kv:g}, "
               f"w={list(scenario.force)} N for {scenario.window[0]:g} < t < {scenario.window[1]:g} s", file=sys.stderr)
+    imperfect = _imperfections(args, robot)
     results = simulation_one(
         robot,
         scenario=scenario,
@@ -152,6 +177,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         rtol=args.rtol,
         atol=args.atol,
         paper_D=args.paper_D,
+        **imperfect,
     )
     written = []
     for case, res in results.items():
@@ -276,6 +302,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--paper-D", action="store_true", help="controller uses the paper's block-diagonal D")
     p.add_argument("--observer-gain", type=float, default=100.0, metavar="K",
                    help="gain K_O [1/s] of the momentum observer of the 'estimated' case (default 100)")
+    g = p.add_argument_group("imperfections (default: none)")
+    g.add_argument("--control-rate", type=float, default=None, metavar="HZ",
+                   help="sampled control at this rate [1/s] with zero-order hold (default: continuous)")
+    g.add_argument("--delay", type=int, default=0, metavar="N", help="measurement delay [samples] (sampled)")
+    g.add_argument("--noise-q", type=float, default=0.0, metavar="STD",
+                   help="noise on every measured coordinate [m, rad] (sampled)")
+    g.add_argument("--noise-zeta", type=float, default=0.0, metavar="STD",
+                   help="noise on every measured zeta entry [rad/s] (sampled)")
+    g.add_argument("--noise-seed", type=int, default=0, metavar="SEED", help="seed of the noise (default 0)")
+    g.add_argument("--torque-limit", type=float, default=None, metavar="TAU",
+                   help="clip every applied torque to +-TAU [N m]")
+    g.add_argument("--payload-mass", type=float, default=0.0, metavar="KG",
+                   help="an unknown point mass at the end point of the plant [kg]")
+    g.add_argument("--inertia-scale", type=float, default=1.0, metavar="S",
+                   help="the plant's masses and inertias times S (the controller keeps its model)")
     p.add_argument("--npz", action="store_true", help="also write NPZ files")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--no-replay", action="store_true", help="skip the HTML replay")

@@ -81,6 +81,7 @@ def simulation_one(
     *,
     cases: tuple[str, ...] = CASES,
     progress_factory: Any = None,
+    plant: MobileManipulator | None = None,
     **options: Any,
 ) -> dict:
     """Run Simulation I's cases and return ``{case: SimulationResult}``.
@@ -96,8 +97,12 @@ def simulation_one(
             :func:`scenario_for` the robot, Simulation I for the paper's).
         cases: Which cases to run.
         progress_factory: ``case -> progress callback`` (see :func:`mm_pin.simulate.simulate`).
-        **options: Passed to :func:`mm_pin.simulate.simulate` (``dt``, ``rtol``, ``method``...)
-            and ``paper_D``/``cond_limit`` to the controller.
+        plant: The plant when it differs from the controllers' model ``robot`` (a model
+            mismatch: ``robot.with_payload(...)``, ``robot.with_scaled_inertias(...)``).
+        **options: Passed to :func:`mm_pin.simulate.simulate` (``dt``, ``rtol``, ``method``,
+            ``control_rate``, ``delay``, ``noise``, ``torque_limit``...) and ``paper_D``,
+            ``cond_limit`` and the posture options to the controller. A ``noise`` is restarted
+            from its seed for each case, so every case sees the same draws.
     """
     from .control import DecouplingController
     from .disturbance import Pulse
@@ -124,7 +129,7 @@ def simulation_one(
             disturbance_estimate=observer, **controller_opts
         )
         out[case] = simulate(
-            robot,
+            plant if plant is not None else robot,
             controller,
             disturbance=None if case == "undisturbed" else pulse,
             initial_coordinates=scenario.initial_coordinates,

@@ -30,7 +30,7 @@ from . import results as _results
 from .control import ControlOutput, DecouplingController
 from .disturbance import Disturbance, NoDisturbance
 from .dynamics import ReducedDynamics, evaluate, reduced_dynamics, solve_spd
-from .errors import InputError, SingularityError
+from .errors import InputError, MmPinError, SingularityError
 from .imperfections import MeasurementNoise, torque_limits
 from .model import MobileManipulator
 from .observer import force_estimate
@@ -555,6 +555,8 @@ class _Run:
                     break
         except SingularityError as exc:
             self.status, self.message = STATUS_SINGULAR, str(exc)
+        except MmPinError as exc:  # a non-physical state (the run diverged)
+            self.status, self.message = STATUS_SOLVER_FAILED, f"the run diverged near t={self.t_reached:.6g} s: {exc}"
         except KeyboardInterrupt:
             self.status, self.message = STATUS_INTERRUPTED, f"interrupted at t={self.t_reached:.6g} s"
 
@@ -587,31 +589,35 @@ class _Run:
             return dx
 
         x: np.ndarray | None = self.start(coords0, zeta0, 0)
-        past: list[np.ndarray] = []
+        past: list[np.ndarray] = []  # the true state at each sample: what a delayed sensor reads later
+        r = np.zeros(nz) if discrete is not None else None
         k = 0
         try:
             for k in range(n_steps):
                 assert x is not None
                 t_k = float(times[k])
                 past.append(x[: nc + nz].copy())
-                seen = past[max(0, k - delay)]
+                j = k - delay  # the sample whose measurements arrive now
+                seen = past[max(0, j)]
                 coords_m, zeta_m = seen[:nc], seen[nc:]
                 if noise is not None:
                     coords_m, zeta_m = noise.sample(coords_m, zeta_m)
                 q_m = model.configuration_from_coordinates(coords_m, out=self.qbuf_model)
                 rd_m, out_m = evaluate(model, q_m, zeta_m)
-                r = discrete.measure(q_m, zeta_m) if discrete is not None else None
-                t_seen = float(times[max(0, k - delay)])  # every sensor, the force's too, is delayed alike
+                if discrete is not None and j >= 0:  # the observer follows the measurements, sample by sample
+                    r = discrete.measure(q_m, zeta_m)
+                t_seen = float(times[max(0, j)])  # every sensor, the force's too, is delayed alike
                 ctrl = controller.step(t_k, coords_m, zeta_m, self.meas_w(t_seen), rd_m, out_m, estimate=r)
                 tau = self.clip(ctrl.tau)
                 self.n_controls += 1
                 if self.limits is not None:
                     self.clipped += np.abs(ctrl.tau) > self.limits
-                if discrete is not None:
-                    discrete.apply(tau)
-                    assert rs is not None and r is not None
-                    rs[k] = r
                 taus[k] = tau
+                if discrete is not None and j >= 0:
+                    discrete.apply(taus[j])  # the torque that acted while sample j was measured
+                    assert rs is not None and r is not None
+                if rs is not None and r is not None:
+                    rs[k] = r
                 for lo, hi in _segments(t_k, float(times[k + 1]), [self.true_w]):
                     x = self.integrate(rhs, lo, hi, x, check_singular=False, first_step=hi - lo)
                     if x is None:
@@ -623,6 +629,8 @@ class _Run:
             self.status, self.message = STATUS_SINGULAR, str(exc)
             self.t_reached = float(times[k])
             self.n_done = min(self.n_done, int(np.searchsorted(self.grid, self.t_reached + 1e-12)))
+        except MmPinError as exc:  # a non-physical state (the run diverged)
+            self.status, self.message = STATUS_SOLVER_FAILED, f"the run diverged near t={float(times[k]):.6g} s: {exc}"
         except KeyboardInterrupt:
             self.status, self.message = STATUS_INTERRUPTED, f"interrupted at t={self.t_reached:.6g} s"
         self.held = (times[:-1], taus, rs)

@@ -143,3 +143,18 @@ def test_observer_gain_option(tmp_path, capsys):
         assert main(["simulate", "--out", str(tmp_path / "x"), "--observer-gain", bad, "--quiet"]) == 2
         assert "--observer-gain must be" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+def test_imperfection_options(tmp_path):
+    """``--control-rate``, ``--delay``, ``--noise-zeta``, ``--torque-limit`` and ``--payload-mass``
+    reach the runs (recorded in each case's metadata); delay or noise without a rate exits 2."""
+    code = main(["simulate", "--out", str(tmp_path), "--duration", "1.2", "--control-rate", "500", "--delay", "1",
+                 "--noise-zeta", "1e-3", "--torque-limit", "80", "--payload-mass", "0.5", "--no-replay",
+                 "--no-figures", "--quiet"])
+    assert code == 0
+    meta = json.loads((tmp_path / "simulation1_disturbed.json").read_text())
+    imperfections = meta["imperfections"]
+    assert imperfections["control_rate"] == 500.0 and imperfections["delay"] == 1
+    assert imperfections["noise"]["zeta_std"] == [0.001] and imperfections["torque_limit"] == [80.0] * 4
+    assert imperfections["plant"]["modified"] == [{"payload_mass": 0.5, "payload_offset": [0.0, 0.0, 0.0]}]
+    assert main(["simulate", "--out", str(tmp_path / "x"), "--noise-zeta", "1e-3", "--quiet"]) == 2

@@ -180,3 +180,14 @@ def test_bad_mismatch(paper):
     tiago = MobileManipulator.example("tiago")
     with pytest.raises(InputError, match="does not have the plant's joints"):
         simulate(tiago, DecouplingController(paper), duration=0.1)
+
+
+def test_observer_with_delay_follows_the_delayed_measurements(paper):
+    """A sampled observer with delayed measurements pairs each measurement with the torque applied at
+    its own sample: with 2 samples of delay at 500/s its residual stays within 1.5 times the
+    undelayed one (pairing the delayed state with the current torque made the loop diverge)."""
+    base, _ = _pair(paper, paper, observer_gain=100.0, control_rate=500.0)
+    late, _ = _pair(paper, paper, observer_gain=100.0, control_rate=500.0, delay=2)
+    assert base.completed and late.completed
+    ideal = simulate(paper, DecouplingController(paper), duration=DURATION)
+    assert base.decoupling_residual(ideal) < late.decoupling_residual(ideal) < 1.5 * base.decoupling_residual(ideal)
