@@ -324,8 +324,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_simulate)
 
     from .replay import add_cli as add_replay
+    from .sweep import add_cli as add_sweep
 
     add_replay(sub)
+    add_sweep(sub)
     return parser
 
 

@@ -517,6 +517,8 @@ class MobileManipulator:
         other.model = model
         other.data = model.createData()
         other._data_arm = model.createData()
+        # its own work buffers: the plant and the controller's model are evaluated in turn
+        other._rows, other._v_arm, other._q = self._rows.copy(), self._v_arm.copy(), self._q.copy()
         other.source = {**self.source, "modified": [*self.source.get("modified", []), dict(change)]}
         return other
 

@@ -1,0 +1,1284 @@
+"""Parameter sweeps: many Simulation-I cases from one spec, on a local process pool or a Dask cluster.
+
+A *spec* (a TOML file or a dict) holds ``[base]``, the parameters every case shares, and one
+or more blocks of cases: ``[grid]`` (lists whose cartesian product gives the cases),
+``[[grids]]`` (several such grids, each combined with ``[base]`` on its own, so that one
+imperfection can vary alone) and ``[random]`` (``n`` seeded draws from ranges). Every case
+runs :func:`run_case`: the disturbed run and the matching undisturbed run (same plant, same
+imperfections, same noise seed, no push), and becomes one row of the sweep's table.
+
+:func:`run_sweep` runs the cases serially, on a local
+:class:`concurrent.futures.ProcessPoolExecutor` or through a ``dask.distributed`` scheduler,
+always through :func:`run_case`; rows are sorted by case id, so the table does not depend on
+the executor (only ``wall_time`` does). Each finished row is appended to a journal
+(``journal.jsonl``, one JSON line per row, flushed): an interrupted sweep keeps its finished
+rows, and running it again with the same spec and output folder computes only the missing
+ones. The table goes to ``sweep.csv`` (and ``sweep.parquet`` when pyarrow is installed).
+
+``mm-pin sweep SPEC.toml`` is the command line (:func:`add_cli`). The spec format, the
+executors, resuming and the table's columns: ``docs/sweeps.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import difflib
+import functools
+import hashlib
+import io
+import itertools
+import json
+import math
+import os
+import re
+import sys
+import time
+import uuid
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from .errors import InputError, MissingDependency, MmPinError, ResultFileError
+from .io import atomic_write
+
+if TYPE_CHECKING:
+    from .model import MobileManipulator
+    from .simulate import SimulationResult
+
+__all__ = [
+    "PARAMETERS",
+    "COLUMNS",
+    "RESULT_COLUMNS",
+    "SweepSpec",
+    "SweepInterrupted",
+    "SchedulerError",
+    "ExecutorError",
+    "load_spec",
+    "parse_spec",
+    "normalize_case",
+    "run_case",
+    "run_sweep",
+    "read_table",
+    "write_table",
+    "add_cli",
+    "JOURNAL_NAME",
+    "TABLE_NAME",
+]
+
+#: File names inside a sweep's output folder.
+JOURNAL_NAME = "journal.jsonl"
+TABLE_NAME = "sweep.csv"
+PARQUET_NAME = "sweep.parquet"
+#: Folder (inside the output folder) of the per-case result CSVs written with ``write_results``.
+CASES_DIR = "cases"
+#: Version of the journal format; part of the spec hash.
+JOURNAL_VERSION = 1
+#: Largest number of cases a spec may expand to.
+MAX_CASES = 1_000_000
+#: Seconds to wait for a Dask scheduler to answer before giving up.
+DEFAULT_CONNECT_TIMEOUT = 5.0
+
+_NONE_WORDS = ("none", "null")
+_INSTALL_DISTRIBUTED = "pip install mm_pin[distributed]"
+
+
+# ---------------------------------------------------------------------------------------- parameters
+@dataclass(frozen=True)
+class Parameter:
+    """One parameter of a case.
+
+    Attributes:
+        name: Its name in a spec and its column in the table.
+        kind: ``"number"``, ``"integer"``, ``"name"`` (a robot name), ``"vector"`` (a list of
+            numbers) or ``"limit"`` (a number or a list of numbers).
+        default: Its value when the spec does not give it (``None``: see ``doc``).
+        unit: Its unit, for messages and docs.
+        doc: What it means, in a few words.
+        low: Lower bound of the value (or of every entry), ``None`` for none.
+        strict: The bound is ``> low`` (else ``>= low``).
+        optional: ``None`` (``"none"`` in TOML) is allowed.
+        size: Required length of a vector (``None``: any length >= 1).
+        allow_inf: Infinite values are allowed (a torque limit of ``inf`` means unlimited).
+    """
+
+    name: str
+    kind: str
+    default: Any
+    unit: str
+    doc: str
+    low: float | None = None
+    strict: bool = False
+    optional: bool = False
+    size: int | None = None
+    allow_inf: bool = False
+
+    def rule(self) -> str:
+        """The rule a value must follow, in words."""
+        if self.kind == "name":
+            return "a robot name (mm-pin robots lists them)"
+        bound = "" if self.low is None else f" {'>' if self.strict else '>='} {self.low:g}"
+        unit = f" [{self.unit}]" if self.unit else ""
+        what = {"number": f"a finite number{bound}", "integer": f"an integer{bound}",
+                "vector": (f"a list of {self.size} finite numbers" if self.size else "a list of finite numbers")
+                + (f"{bound}" if bound else ""),
+                "limit": f"a number{bound} or a list of them (inf: unlimited)"}[self.kind]
+        return what + unit + (', or "none"' if self.optional else "")
+
+
+_PARAMETER_LIST = (
+    Parameter("robot", "name", "paper", "", "the robot: paper, tiago, panda-on-platform, ... (mm-pin robots)"),
+    Parameter("kp", "number", 25.0, "1/s^2", "proportional gain on every output", low=0.0, strict=True),
+    Parameter("kv", "number", 10.0, "1/s", "derivative gain on every output", low=0.0, strict=True),
+    Parameter("force_scale", "number", 1.0, "", "factor on the push (the scenario's, or force)"),
+    Parameter("force", "vector", None, "N", "the push w while it acts (default: the robot's scenario's)",
+              optional=True),
+    Parameter("window", "vector", (1.0, 2.0), "s", "(t1, t2): the push acts for t1 < t < t2", low=0.0, size=2),
+    Parameter("duration", "number", 6.0, "s", "length of each run", low=0.0, strict=True),
+    Parameter("dt", "number", 0.01, "s", "sampling interval of the results", low=0.0, strict=True),
+    Parameter("observer_gain", "number", None, "1/s",
+              "gain K_O of the momentum observer; none: the law uses the measured force", low=0.0, strict=True,
+              optional=True),
+    Parameter("control_rate", "number", None, "1/s",
+              "rate of the sampled control law (zero-order hold); none: continuous control", low=0.0, strict=True,
+              optional=True),
+    Parameter("delay", "integer", 0, "samples", "measurement delay in control samples (needs control_rate)",
+              low=0),
+    Parameter("noise_q", "number", 0.0, "m, rad", "standard deviation of the noise on the coordinates "
+              "(needs control_rate)", low=0.0),
+    Parameter("noise_zeta", "number", 0.0, "rad/s", "standard deviation of the noise on zeta (needs control_rate)",
+              low=0.0),
+    Parameter("noise_seed", "integer", 0, "", "seed of the measurement noise", low=0),
+    Parameter("torque_limit", "limit", None, "N m", "torque saturation, one number or one per input; none: "
+              "unlimited", low=0.0, strict=True, optional=True, allow_inf=True),
+    Parameter("payload_mass", "number", 0.0, "kg", "point mass carried at the end point by the plant (not the "
+              "model)", low=0.0),
+    Parameter("payload_offset", "vector", (0.0, 0.0, 0.0), "m", "the payload's offset from the end frame", size=3),
+    Parameter("inertia_scale", "number", 1.0, "", "factor on every link's mass and inertia in the plant (not the "
+              "model)", low=0.0, strict=True),
+)
+
+#: The parameters of a case, by name, in table order.
+PARAMETERS: dict[str, Parameter] = {p.name: p for p in _PARAMETER_LIST}
+
+#: Columns of the table after the parameters, with their meaning.
+RESULT_COLUMNS: dict[str, str] = {
+    "applied_force": "the push w actually applied while it acts [N] (force_scale times force)",
+    "status": "how the disturbed run ended: completed, singular, solver_failed, or error (the case raised)",
+    "undisturbed_status": "how the matching undisturbed run ended",
+    "stop_time": "time the disturbed run reached [s]",
+    "decoupling_residual": "max |y - y_undisturbed| over the samples both runs have [m]",
+    "rms_error": "RMS of the tracking error e over the disturbed run's samples and outputs [m]",
+    "peak_error": "max |e| over the disturbed run [m]",
+    "late_error": "max |e| over the second half of the disturbed run [m] (after the initial transient)",
+    "peak_tau": "max |tau| over the disturbed run and every input [N m]",
+    "clipped_fraction": "largest fraction (over the inputs) of control evaluations whose torque was clipped",
+    "wall_time": "wall time of the case, both runs [s]",
+    "message": "why a run stopped early, or the error of a case that raised (empty otherwise)",
+}
+
+#: Every column of the table, in order.
+COLUMNS: tuple[str, ...] = ("case", "grid", *PARAMETERS, *RESULT_COLUMNS)
+
+_KIND_TYPES = {"number": "float", "integer": "int", "name": "str", "vector": "json", "limit": "json"}
+#: The type of each column: ``int``, ``float``, ``str`` or ``json`` (lists, JSON text in files).
+COLUMN_TYPES: dict[str, str] = {
+    "case": "int", "grid": "str", **{p.name: _KIND_TYPES[p.kind] for p in _PARAMETER_LIST},
+    "applied_force": "json", "status": "str", "undisturbed_status": "str", "stop_time": "float",
+    "decoupling_residual": "float", "rms_error": "float", "peak_error": "float", "late_error": "float",
+    "peak_tau": "float",
+    "clipped_fraction": "float", "wall_time": "float", "message": "str",
+}  # fmt: skip
+
+
+def _robot_names() -> list[str]:
+    from .robots import preset_names
+
+    return preset_names()
+
+
+def _is_number(value: Any) -> bool:
+    import numbers
+
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def _check_value(p: Parameter, value: Any) -> Any:
+    """``value`` checked against ``p`` and normalised (floats, ints, lists); raises InputError."""
+    if p.optional and (value is None or (isinstance(value, str) and value.strip().lower() in _NONE_WORDS)):
+        return None
+
+    def bad(detail: str = "") -> InputError:
+        return InputError(f"parameter {p.name!r} must be {p.rule()}, got {value!r}{detail}")
+
+    def number(x: Any, integer: bool = False) -> float | int:
+        if not _is_number(x):
+            raise bad()
+        if integer:
+            if float(x) != math.floor(float(x)) or not math.isfinite(float(x)):
+                raise bad()
+            v: float | int = int(x)
+        else:
+            v = float(x)
+        if math.isnan(v) or (math.isinf(v) and not p.allow_inf):
+            raise bad()
+        if p.low is not None and (v <= p.low if p.strict else v < p.low):
+            raise bad()
+        return v
+
+    if p.kind == "name":
+        if not isinstance(value, str):
+            raise bad()
+        names = _robot_names()
+        if value not in names:
+            raise InputError(f"parameter 'robot': unknown robot {value!r}; known robots: {', '.join(names)}")
+        return value
+    if p.kind in ("number", "integer"):
+        return number(value, integer=p.kind == "integer")
+    if p.kind == "limit" and _is_number(value):
+        return number(value)
+    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Iterable):
+        raise bad()
+    items = list(value)
+    if not items or (p.size is not None and len(items) != p.size):
+        raise bad()
+    out = [float(number(x)) for x in items]
+    if p.name == "window" and not out[0] < out[1]:
+        raise bad(" (t1 must be < t2)")
+    return out
+
+
+def _unknown(name: str, where: str) -> InputError:
+    close = difflib.get_close_matches(name, list(PARAMETERS), n=1)
+    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    return InputError(f"{where}: unknown parameter {name!r}{hint}; known parameters: {', '.join(PARAMETERS)}")
+
+
+def normalize_case(params: Mapping[str, Any]) -> dict[str, Any]:
+    """Every parameter of a case, checked, with the defaults filled in.
+
+    ``params`` may also hold ``case`` (the case id) and ``grid`` (the label of its block),
+    which are kept.
+
+    Raises:
+        InputError: an unknown parameter, a value of the wrong type or out of range, or
+            options that do not go together (``delay`` or noise without ``control_rate``,
+            ``dt`` longer than ``duration``); the message names the parameter.
+    """
+    if not isinstance(params, Mapping):
+        raise InputError(f"a case must be a table of parameters, got {params!r}")
+    for name in params:
+        if name not in PARAMETERS and name not in ("case", "grid"):
+            raise _unknown(str(name), "case")
+    out: dict[str, Any] = {"case": params.get("case"), "grid": str(params.get("grid", ""))}
+    if out["case"] is not None and not (isinstance(out["case"], int) and not isinstance(out["case"], bool)):
+        raise InputError(f"the case id must be an integer, got {out['case']!r}")
+    for p in _PARAMETER_LIST:
+        out[p.name] = _check_value(p, params[p.name] if p.name in params else p.default)
+    if out["dt"] > out["duration"]:
+        raise InputError(f"parameter 'dt' ({out['dt']:g} s) must not exceed 'duration' ({out['duration']:g} s)")
+    if out["control_rate"] is None:
+        for name in ("delay", "noise_q", "noise_zeta"):
+            if out[name]:
+                what = "a measurement delay is counted in control samples" if name == "delay" else (
+                    "measurement noise is what a sampled law reads")
+                raise InputError(f"parameter {name!r}={out[name]!r} needs 'control_rate' ({what}); "
+                                 "give control_rate [1/s]")
+    return out
+
+
+# ---------------------------------------------------------------------------------------- specs
+@dataclass(frozen=True)
+class SweepSpec:
+    """A checked, expanded sweep spec.
+
+    Attributes:
+        cases: One dict per case: ``case`` (id 0, 1, ...), ``grid`` (its block's label) and
+            every parameter (:func:`normalize_case`).
+        digest: Hash of the cases (hex); a journal records it, so that a sweep resumes only
+            with the same cases.
+        source: Where the spec came from (a file name, or ``"<dict>"``).
+        description: The spec's ``description``, if any.
+    """
+
+    cases: tuple[dict[str, Any], ...]
+    digest: str
+    source: str = "<dict>"
+    description: str = ""
+
+    def __len__(self) -> int:
+        return len(self.cases)
+
+
+_TOP_KEYS = ("description", "base", "grid", "grids", "random")
+
+
+def _toml_loads(text: str, source: str) -> dict[str, Any]:
+    try:
+        import tomllib  # Python >= 3.11
+    except ImportError:  # pragma: no cover - Python 3.10
+        try:
+            import tomli as tomllib  # type: ignore[no-redef]
+        except ImportError as exc:
+            raise MissingDependency("reading a TOML sweep spec on Python 3.10 needs tomli: pip install tomli") from exc
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"sweep spec {source} is not valid TOML: {exc}") from exc
+
+
+def load_spec(spec: str | Path | Mapping[str, Any] | SweepSpec) -> SweepSpec:
+    """A sweep spec from a TOML file, a dict of the same shape, or an expanded spec (returned as is).
+
+    Raises:
+        InputError: the file cannot be read or is not TOML, or the spec is malformed
+            (see :func:`parse_spec`).
+    """
+    if isinstance(spec, SweepSpec):
+        return spec
+    if isinstance(spec, Mapping):
+        return parse_spec(spec)
+    path = Path(spec)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise InputError(f"cannot read sweep spec {path}: {exc.strerror or exc}") from exc
+    return parse_spec(_toml_loads(text, str(path)), source=str(path))
+
+
+def parse_spec(data: Mapping[str, Any], source: str = "<dict>") -> SweepSpec:
+    """Check a spec (``description``, ``base``, ``grid``, ``grids``, ``random``) and expand its cases.
+
+    ``base`` holds fixed parameters. ``grid`` maps parameters to lists of values, and gives
+    their cartesian product (the last parameter varies fastest); ``grids`` is a list of such
+    tables, each expanded on its own with ``base``; a grid's optional ``name`` labels its
+    cases. ``random`` holds ``n`` (cases), ``seed``, an optional ``name`` and, per parameter,
+    ``[low, high]`` (uniform; integers for integer parameters), ``{low, high, log = true}``
+    (log-uniform) or ``{choices = [...]}``. Cases are numbered in the order grid, grids,
+    random.
+
+    Raises:
+        InputError: an unknown key or parameter (the message lists the known ones), an empty
+            grid or list of values, a value of the wrong type or out of range, a spec with no
+            cases; the message names the block and the parameter.
+    """
+    if not isinstance(data, Mapping):
+        raise InputError(f"sweep spec {source}: must be a table, got {type(data).__name__}")
+    where = f"sweep spec {source}"
+    unknown = [k for k in data if k not in _TOP_KEYS]
+    if unknown:
+        extra = [k for k in unknown if k in PARAMETERS]
+        hint = f" (parameters go into [base] or a grid: {extra})" if extra else ""
+        raise InputError(f"{where}: unknown section {unknown[0]!r}{hint}; a spec has {', '.join(_TOP_KEYS)}")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise InputError(f"{where}: description must be text")
+    base_table = data.get("base", {})
+    if not isinstance(base_table, Mapping):
+        raise InputError(f"{where}: [base] must be a table of parameters")
+    base: dict[str, Any] = {}
+    for name, value in base_table.items():
+        if name not in PARAMETERS:
+            raise _unknown(name, f"{where}, [base]")
+        try:
+            base[name] = _check_value(PARAMETERS[name], value)
+        except InputError as exc:
+            raise InputError(f"{where}, [base]: {exc}") from None
+
+    blocks: list[tuple[str, str, Mapping[str, Any]]] = []  # (kind, where, table)
+    if "grid" in data:
+        blocks.append(("grid", "[grid]", data["grid"]))
+    if "grids" in data:
+        grids = data["grids"]
+        if not isinstance(grids, Sequence) or isinstance(grids, (str, bytes)) or not grids:
+            raise InputError(f"{where}: [[grids]] must be a non-empty list of tables")
+        blocks += [("grid", f"[[grids]] #{i + 1}", g) for i, g in enumerate(grids)]
+    if "random" in data:
+        blocks.append(("random", "[random]", data["random"]))
+    if not blocks:
+        raise InputError(f"{where}: no cases: give [grid], [[grids]] or [random] (with [base] for what is fixed)")
+
+    cases: list[dict[str, Any]] = []
+    for kind, block_where, table in blocks:
+        if not isinstance(table, Mapping):
+            hint = " (several grids are [[grids]] tables)" if block_where == "[grid]" else ""
+            raise InputError(f"{where}, {block_where}: must be a table{hint}")
+        label = table.get("name", "")
+        if not isinstance(label, str):
+            raise InputError(f"{where}, {block_where}: name must be text")
+        bw = f"{where}, {block_where}" + (f" {label!r}" if label else "")
+        label = label or (kind if block_where in ("[grid]", "[random]") else f"grids#{block_where.split('#')[1]}")
+        expanded = _expand_grid(table, bw) if kind == "grid" else _expand_random(table, bw)
+        for values in expanded:
+            if len(cases) >= MAX_CASES:
+                raise InputError(f"{where}: more than {MAX_CASES} cases")
+            merged = {**base, **values, "case": len(cases), "grid": label}
+            try:
+                cases.append(normalize_case(merged))
+            except InputError as exc:
+                shown = ", ".join(f"{k}={v!r}" for k, v in values.items())
+                raise InputError(f"{bw}, case {shown}: {exc}") from None
+    payload = json.dumps({"version": JOURNAL_VERSION, "cases": cases}, sort_keys=True, allow_nan=True)
+    digest = hashlib.sha256(payload.encode()).hexdigest()[:20]
+    return SweepSpec(tuple(cases), digest, source, description)
+
+
+def _expand_grid(table: Mapping[str, Any], where: str) -> list[dict[str, Any]]:
+    lists: dict[str, list[Any]] = {}
+    for name, values in table.items():
+        if name == "name":
+            continue
+        if name not in PARAMETERS:
+            raise _unknown(name, where)
+        p = PARAMETERS[name]
+        if isinstance(values, (str, bytes, Mapping)) or not isinstance(values, Sequence):
+            raise InputError(f"{where}: parameter {name!r} must be a list of values, got {values!r} "
+                             "(a fixed value goes into [base])")
+        if not values:
+            raise InputError(f"{where}: parameter {name!r} has an empty list of values")
+        checked = []
+        for value in values:
+            try:
+                checked.append(_check_value(p, value))
+            except InputError as exc:
+                hint = " (in a grid, a list-valued parameter takes a list of lists)" if p.kind in (
+                    "vector", "limit") and _is_number(value) else ""
+                raise InputError(f"{where}: {exc}{hint}") from None
+        lists[name] = checked
+    if not lists:
+        raise InputError(f"{where}: the grid is empty (give at least one parameter with a list of values)")
+    names = list(lists)
+    return [dict(zip(names, combo, strict=True)) for combo in itertools.product(*(lists[n] for n in names))]
+
+
+def _expand_random(table: Mapping[str, Any], where: str) -> list[dict[str, Any]]:
+    import numpy as np
+
+    n, seed = table.get("n"), table.get("seed", 0)
+    if not (isinstance(n, int) and not isinstance(n, bool) and n >= 1):
+        raise InputError(f"{where}: n (the number of cases) must be an integer >= 1, got {n!r}")
+    if not (isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0):
+        raise InputError(f"{where}: seed must be an integer >= 0, got {seed!r}")
+    draws: dict[str, Callable[[np.random.Generator], Any]] = {}
+    for name, spec in table.items():
+        if name in ("n", "seed", "name"):
+            continue
+        if name not in PARAMETERS:
+            raise _unknown(name, where)
+        draws[name] = _sampler(PARAMETERS[name], spec, where)
+    if not draws:
+        raise InputError(f"{where}: no parameter to draw (give e.g. kp = [10, 50])")
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        case = {}
+        for name in sorted(draws):
+            value = draws[name](rng)
+            try:
+                case[name] = _check_value(PARAMETERS[name], value)
+            except InputError as exc:
+                raise InputError(f"{where}: {exc}") from None
+        out.append(case)
+    return out
+
+
+def _sampler(p: Parameter, spec: Any, where: str) -> Callable[[Any], Any]:
+    """A function ``rng -> value`` for a ``[random]`` entry."""
+    form = "[low, high], {low = ..., high = ..., log = true} or {choices = [...]}"
+    if isinstance(spec, Mapping) and "choices" in spec:
+        if set(spec) != {"choices"}:
+            raise InputError(f"{where}: parameter {p.name!r}: a choices table has only 'choices'")
+        choices = spec["choices"]
+        if isinstance(choices, (str, bytes)) or not isinstance(choices, Sequence) or not choices:
+            raise InputError(f"{where}: parameter {p.name!r}: choices must be a non-empty list")
+        for c in choices:
+            try:
+                _check_value(p, c)
+            except InputError as exc:
+                raise InputError(f"{where}: {exc}") from None
+        values = list(choices)
+        return lambda rng: values[int(rng.integers(len(values)))]
+    log = False
+    if isinstance(spec, Mapping):
+        if not set(spec) <= {"low", "high", "log"} or not {"low", "high"} <= set(spec):
+            raise InputError(f"{where}: parameter {p.name!r}: a range is {form}, got {spec!r}")
+        low, high, log = spec["low"], spec["high"], spec.get("log", False)
+        if not isinstance(log, bool):
+            raise InputError(f"{where}: parameter {p.name!r}: log must be true or false")
+    elif isinstance(spec, Sequence) and not isinstance(spec, (str, bytes)) and len(spec) == 2:
+        low, high = spec
+    else:
+        raise InputError(f"{where}: parameter {p.name!r}: a range is {form}, got {spec!r}")
+    if p.kind not in ("number", "integer", "limit"):
+        raise InputError(f"{where}: parameter {p.name!r} is not a number: draw it from {{choices = [...]}}")
+    for bound in (low, high):
+        try:
+            _check_value(p, bound)
+        except InputError as exc:
+            raise InputError(f"{where}: range bound: {exc}") from None
+    lo, hi = float(low), float(high)
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+        raise InputError(f"{where}: parameter {p.name!r}: the range needs finite low <= high, got [{low}, {high}]")
+    if log and lo <= 0:
+        raise InputError(f"{where}: parameter {p.name!r}: a log range needs low > 0, got {low}")
+    if p.kind == "integer":
+        if log:
+            raise InputError(f"{where}: parameter {p.name!r} is an integer: no log range")
+        return lambda rng: int(rng.integers(int(lo), int(hi), endpoint=True))
+    if log:
+        return lambda rng: float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
+    return lambda rng: float(rng.uniform(lo, hi))
+
+
+# ---------------------------------------------------------------------------------------- one case
+@functools.lru_cache(maxsize=8)
+def _nominal_robot(name: str) -> MobileManipulator:
+    """The nominal robot (built once per process and name; nothing in a run changes it)."""
+    from .model import MobileManipulator
+
+    return MobileManipulator.from_name(name)
+
+
+def _clean(value: Any) -> Any:
+    """``value`` as plain JSON-able Python: numpy scalars and arrays converted, NaN as ``None``."""
+    import numpy as np
+
+    if isinstance(value, np.ndarray):
+        return [_clean(v) for v in value.tolist()]
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    return value
+
+
+def _typed(column: str, value: Any) -> Any:
+    """``value`` as its column's type (:data:`COLUMN_TYPES`); a value that is not of it becomes missing."""
+    value = _clean(value)
+    kind = COLUMN_TYPES[column]
+    if kind == "str":
+        return "" if value is None else value if isinstance(value, str) else repr(value)
+    if kind == "json":
+        ok = _is_number(value) or (isinstance(value, list) and all(_is_number(v) for v in value))
+        return value if ok else None
+    if not _is_number(value):
+        return None
+    if kind == "int":
+        return int(value) if math.isfinite(value) and float(value).is_integer() else None
+    return float(value)
+
+
+def _typed_row(row: Mapping[str, Any]) -> dict[str, Any]:
+    """The row's :data:`COLUMNS`, each of its type."""
+    return {c: _typed(c, row.get(c)) for c in COLUMNS}
+
+
+def _row_skeleton(params: Mapping[str, Any]) -> dict[str, Any]:
+    """An ``error`` row with the case's parameters as given (for a case whose parameters are not valid)."""
+    row: dict[str, Any] = dict.fromkeys(COLUMNS)
+    row.update({k: v for k, v in params.items() if k in row})
+    row.update(status="error", undisturbed_status="", message="")
+    return row
+
+
+def run_case(params: Mapping[str, Any], *, write_results: bool = False, out_dir: str | Path = ".") -> dict[str, Any]:
+    """Run one case: the disturbed run and the matching undisturbed one; return its table row.
+
+    The nominal robot (``robot``) is the controller's model; the plant is the nominal robot
+    carrying ``payload_mass`` and/or with its inertias scaled by ``inertia_scale``. The task
+    line, initial state and push are the robot's Simulation-I-like scenario
+    (:func:`mm_pin.scenario.scenario_for`), with ``force``/``force_scale``, ``window``,
+    ``kp``, ``kv``, ``duration`` and ``dt`` from the case. With ``observer_gain`` the law uses
+    a momentum observer's estimate instead of the measured force. Control rate, delay,
+    measurement noise (the same seed in both runs) and torque limit go to
+    :func:`mm_pin.simulate.simulate` (only when set, so that continuous cases need none of
+    them). A case that raises becomes a row with status ``"error"`` and the message.
+
+    Args:
+        params: The case's parameters (:data:`PARAMETERS`; missing ones take their
+            defaults), and optionally ``case`` (id) and ``grid`` (label).
+        write_results: Also write both runs' result files, ``case_<id>_disturbed.csv`` and
+            ``case_<id>_undisturbed.csv`` (each with its JSON metadata), into
+            ``out_dir/cases``.
+        out_dir: The sweep's output folder (on the machine that runs the case).
+
+    Returns:
+        The row: ``case``, ``grid``, every parameter, and :data:`RESULT_COLUMNS`.
+
+    Raises:
+        KeyboardInterrupt: the run was interrupted (the case has no row).
+    """
+    start = time.perf_counter()
+    row = _row_skeleton(params if isinstance(params, Mapping) else {})
+    try:
+        case = normalize_case(params)
+        row.update(case)
+        row.update(_simulate_case(case, Path(out_dir) / CASES_DIR if write_results else None))
+    except KeyboardInterrupt:
+        raise
+    except Exception as exc:  # a case that raises is a row, never a lost sweep
+        row["status"] = "error"
+        row["message"] = f"{type(exc).__name__}: {exc}".strip()
+    row["wall_time"] = time.perf_counter() - start
+    return _typed_row(row)
+
+
+def _simulate_case(case: dict[str, Any], results_dir: Path | None) -> dict[str, Any]:
+    """Both runs of a checked case and the metrics of its row."""
+    import numpy as np
+
+    from .control import DecouplingController
+    from .disturbance import Pulse
+    from .imperfections import MeasurementNoise
+    from .observer import MomentumObserver
+    from .scenario import scenario_for
+    from .simulate import simulate
+    from .trajectory import Line
+
+    nominal = _nominal_robot(case["robot"])
+    plant = nominal
+    if case["payload_mass"] > 0:
+        plant = plant.with_payload(case["payload_mass"], offset=case["payload_offset"])
+    if case["inertia_scale"] != 1.0:
+        plant = plant.with_scaled_inertias(case["inertia_scale"])
+    scenario = scenario_for(nominal)
+    force = np.asarray(case["force"] if case["force"] is not None else scenario.force, dtype=float)
+    if force.shape != (nominal.n_disturbance,):
+        raise InputError(f"parameter 'force' has {force.size} components; robot {case['robot']!r} has "
+                         f"{nominal.n_disturbance} ({', '.join(nominal.names.disturbance)}) [N]")
+    force = force * case["force_scale"]
+    task = Line(scenario.line_start, scenario.line_velocity)
+    options: dict[str, Any] = {"initial_coordinates": scenario.initial_coordinates, "duration": case["duration"],
+                               "dt": case["dt"]}
+    if case["control_rate"] is not None:
+        options["control_rate"] = case["control_rate"]
+    if case["delay"]:
+        options["delay"] = case["delay"]
+    if case["torque_limit"] is not None:
+        options["torque_limit"] = case["torque_limit"]
+    noisy = bool(case["noise_q"] or case["noise_zeta"])
+
+    def run(kind: str, disturbance: Pulse | None) -> SimulationResult:
+        observer = MomentumObserver(nominal, case["observer_gain"]) if case["observer_gain"] is not None else None
+        controller = DecouplingController(nominal, task, kp=case["kp"], kv=case["kv"], disturbance_estimate=observer)
+        extra = dict(options)
+        if noisy:  # a fresh generator from the same seed for each run: both runs see the same noise
+            extra["noise"] = MeasurementNoise(case["noise_q"], case["noise_zeta"], case["noise_seed"])
+        meta = {"case": kind, "sweep": dict(case)}
+        return simulate(plant, controller, disturbance=disturbance, metadata=meta, **extra)
+
+    disturbed = run("disturbed", Pulse(tuple(force.tolist()), *case["window"]))
+    undisturbed = run("undisturbed", None)
+    if "interrupted" in (disturbed.status, undisturbed.status):
+        raise KeyboardInterrupt
+    if results_dir is not None:
+        stem = f"case_{case['case'] if case['case'] is not None else 'x'}"
+        disturbed.save_csv(results_dir / f"{stem}_disturbed.csv")
+        undisturbed.save_csv(results_dir / f"{stem}_undisturbed.csv")
+
+    def finite_max(values: np.ndarray) -> float | None:
+        finite = np.abs(values[np.isfinite(values)])
+        return float(finite.max()) if finite.size else None
+
+    e = disturbed.e[np.all(np.isfinite(disturbed.e), axis=1)] if disturbed.e.size else disturbed.e
+    clipped = getattr(disturbed, "clipped_fraction", None)
+    messages = [f"{kind}: {res.message}" for kind, res in (("disturbed", disturbed), ("undisturbed", undisturbed))
+                if res.message]
+    return {
+        "applied_force": force.tolist(),
+        "status": disturbed.status,
+        "undisturbed_status": undisturbed.status,
+        "stop_time": float(disturbed.stop_time),
+        "decoupling_residual": disturbed.decoupling_residual(undisturbed),
+        "rms_error": float(np.sqrt(np.mean(e**2))) if e.size else None,
+        "peak_error": finite_max(disturbed.e),
+        "late_error": finite_max(disturbed.e[disturbed.t >= 0.5 * case["duration"]]),
+        "peak_tau": finite_max(disturbed.tau),
+        "clipped_fraction": float(np.max(clipped)) if clipped is not None and np.size(clipped) else 0.0,
+        "message": "; ".join(messages),
+    }
+
+
+# ---------------------------------------------------------------------------------------- table files
+def _cell(column: str, value: Any) -> str:
+    if value is None:
+        return ""
+    if COLUMN_TYPES[column] == "json":
+        return json.dumps(value)
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def _parse_cell(column: str, text: str | None) -> Any:
+    kind = COLUMN_TYPES[column]
+    if kind == "str":
+        return text or ""
+    if text is None or text == "":
+        return None
+    if kind == "int":
+        return int(text)
+    if kind == "float":
+        return float(text)
+    return json.loads(text)
+
+
+def write_table(rows: Sequence[Mapping[str, Any]], out_dir: str | Path) -> list[Path]:
+    """Write the rows to ``out_dir/sweep.csv`` and, when pyarrow is installed, ``sweep.parquet``
+    (each atomically: written whole or not at all).
+
+    The CSV has the header :data:`COLUMNS`; an empty cell is a missing value; list values
+    (``force``, ``window``, ``payload_offset``, ``torque_limit``, ``applied_force``) are JSON
+    text. The Parquet file holds the same columns, typed (int64, float64, string; list
+    values as the same JSON text).
+
+    Returns:
+        The files written.
+    """
+    out = Path(out_dir)
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(COLUMNS)
+    for row in rows:
+        writer.writerow([_cell(c, row.get(c)) for c in COLUMNS])
+    text = buf.getvalue()
+    written = [atomic_write(out / TABLE_NAME, lambda tmp: tmp.write_text(text, encoding="utf-8"))]
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        return written
+    types = {"int": pa.int64(), "float": pa.float64(), "str": pa.string(), "json": pa.string()}
+    arrays = {}
+    for c in COLUMNS:
+        kind = COLUMN_TYPES[c]
+        values = [row.get(c) for row in rows]
+        if kind == "json":
+            values = [None if v is None else json.dumps(v) for v in values]
+        elif kind == "str":
+            values = ["" if v is None else str(v) for v in values]
+        elif kind == "float":
+            values = [None if v is None else float(v) for v in values]
+        arrays[c] = pa.array(values, type=types[kind])
+    table = pa.table(arrays)
+    written.append(atomic_write(out / PARQUET_NAME, lambda tmp: pq.write_table(table, str(tmp))))
+    return written
+
+
+def read_table(path: str | Path) -> list[dict[str, Any]]:
+    """Read a sweep table written by :func:`write_table` (``.csv`` or ``.parquet``) into rows.
+
+    Raises:
+        ResultFileError: the file is missing or does not have the columns :data:`COLUMNS`.
+        MissingDependency: a Parquet file without pyarrow.
+    """
+    path = Path(path)
+    if path.suffix.lower() == ".parquet":
+        try:
+            import pyarrow.parquet as pq
+        except ImportError as exc:
+            raise MissingDependency("reading a Parquet table needs pyarrow: pip install pyarrow") from exc
+        try:
+            table = pq.read_table(str(path))
+        except (OSError, ValueError) as exc:
+            raise ResultFileError(f"cannot read sweep table {path}: {exc}") from exc
+        if tuple(table.column_names) != COLUMNS:
+            raise ResultFileError(f"{path}: columns {table.column_names} are not the sweep table's {list(COLUMNS)}")
+        rows = table.to_pylist()
+        out = []
+        for row in rows:
+            item = {}
+            for c in COLUMNS:
+                kind, value = COLUMN_TYPES[c], row[c]
+                item[c] = (json.loads(value) if value is not None else None) if kind == "json" else (
+                    value or "" if kind == "str" else value)
+            out.append(item)
+        return out
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ResultFileError(f"cannot read sweep table {path}: {exc.strerror or exc}") from exc
+    reader = csv.reader(io.StringIO(text))
+    header = next(reader, None)
+    if header is None or tuple(header) != COLUMNS:
+        raise ResultFileError(f"{path}: the header is not the sweep table's columns {list(COLUMNS)}")
+    result = []
+    for i, cells in enumerate(reader):
+        if len(cells) != len(COLUMNS):
+            raise ResultFileError(f"{path}: row {i + 2} has {len(cells)} values, the header {len(COLUMNS)}")
+        try:
+            result.append({c: _parse_cell(c, v) for c, v in zip(COLUMNS, cells, strict=True)})
+        except ValueError as exc:
+            raise ResultFileError(f"{path}: row {i + 2}: {exc}") from exc
+    return result
+
+
+# ---------------------------------------------------------------------------------------- journal
+class _Journal:
+    """The append-only record of finished rows: a header line with the spec's hash, then one JSON row per line."""
+
+    def __init__(self, path: Path, spec: SweepSpec) -> None:
+        self.path = path
+        self.rows: dict[int, dict[str, Any]] = {}
+        self.note = ""  # said when resuming a journal that another mm_pin version began
+        ids = {c["case"] for c in spec.cases}
+        fresh = not path.exists()
+        if not fresh:
+            raw = path.read_bytes()
+            complete = raw[: raw.rfind(b"\n") + 1]  # a line cut short by an interruption is dropped
+            lines = complete.decode("utf-8", errors="replace").splitlines()
+            header = _json_object(lines[0]) if lines else None
+            if header is None or "spec_hash" not in header:
+                raise InputError(f"{path} is not a sweep journal; use another output folder or delete it")
+            rows = [r for r in map(_json_object, lines[1:]) if r is not None]
+            if header["spec_hash"] != spec.digest:
+                if rows:
+                    raise InputError(
+                        f"the output folder {path.parent} holds a sweep of a different spec (journal spec hash "
+                        f"{header['spec_hash']}, this spec {spec.digest}, from {spec.source}); use another output "
+                        f"folder, or delete {path.name} there to start over"
+                    )
+                fresh = True  # a journal without rows holds nothing to keep
+            elif rows and header.get("mm_pin_version") != _version():
+                self.note = (f"sweep: the journal's rows were computed by mm_pin {header.get('mm_pin_version')}, "
+                             f"this is {_version()}")
+            for row in rows:
+                if row.get("case") in ids and row.get("status") != "interrupted":
+                    self.rows[int(row["case"])] = _typed_row(row)
+            if len(complete) != len(raw) and not fresh:
+                with open(path, "r+b") as fh:
+                    fh.truncate(len(complete))
+        if fresh:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps(self._header(spec)) + "\n", encoding="utf-8")
+        self._fh = open(path, "a", encoding="utf-8")  # closed by close()
+
+    @staticmethod
+    def _header(spec: SweepSpec) -> dict[str, Any]:
+        return {"kind": "mm_pin sweep journal", "version": JOURNAL_VERSION, "spec_hash": spec.digest,
+                "cases": len(spec.cases), "source": spec.source, "description": spec.description,
+                "mm_pin_version": _version()}
+
+    def append(self, row: Mapping[str, Any]) -> None:
+        """Record one finished row (flushed at once)."""
+        self._fh.write(json.dumps(row) + "\n")
+        self._fh.flush()
+        self.rows[int(row["case"])] = dict(row)
+
+    def close(self) -> None:
+        """Close the file."""
+        self._fh.close()
+
+
+def _version() -> str:
+    from . import __version__
+
+    return __version__
+
+
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}" + ("" if n == 1 else "s")
+
+
+def _json_object(line: str) -> dict[str, Any] | None:
+    try:
+        value = json.loads(line)
+    except json.JSONDecodeError:
+        return None
+    return value if isinstance(value, dict) else None
+
+
+# ---------------------------------------------------------------------------------------- progress
+class _Progress:
+    """A tqdm bar on a terminal (when tqdm is installed), else a line at each quarter of the cases."""
+
+    def __init__(self, total: int, done: int, enabled: bool) -> None:
+        self.total, self.done, self.enabled = total, done, enabled
+        self.errors = 0
+        self.start = time.perf_counter()
+        self.bar: Any = None
+        self.next_mark = 0
+        if enabled and sys.stderr.isatty():
+            try:
+                from tqdm import tqdm
+
+                self.bar = tqdm(total=total, initial=done, unit="case", desc="sweep", file=sys.stderr,
+                                dynamic_ncols=True)
+            except ImportError:
+                pass
+        self._advance_mark()
+
+    def _advance_mark(self) -> None:
+        while self.next_mark < 4 and self.done >= math.ceil(self.total * (self.next_mark + 1) / 4):
+            self.next_mark += 1
+
+    def say(self, text: str) -> None:
+        """Print a line on stderr (through the bar, when there is one)."""
+        if not self.enabled:
+            return
+        if self.bar is not None:
+            self.bar.write(text, file=sys.stderr)
+        else:
+            print(text, file=sys.stderr, flush=True)
+
+    def update(self, row: Mapping[str, Any]) -> None:
+        """One more case finished."""
+        self.done += 1
+        self.errors += row.get("status") == "error"
+        if not self.enabled:
+            return
+        if self.bar is not None:
+            self.bar.update(1)
+            if self.errors:
+                self.bar.set_postfix(errors=self.errors)
+            return
+        if self.next_mark < 4 and self.done >= math.ceil(self.total * (self.next_mark + 1) / 4):
+            self._advance_mark()
+            elapsed = time.perf_counter() - self.start
+            errors = f", {_count(self.errors, 'error')}" if self.errors else ""
+            print(f"sweep: {self.done}/{self.total} cases ({100 * self.done // max(self.total, 1)}%){errors}, "
+                  f"{elapsed:.1f} s", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        """Close the bar."""
+        if self.bar is not None:
+            self.bar.close()
+
+
+# ---------------------------------------------------------------------------------------- executors
+class SweepInterrupted(KeyboardInterrupt):
+    """A sweep stopped by Ctrl-C; its finished rows are in the journal, and running it again resumes.
+
+    Attributes:
+        done: Cases finished (in the journal).
+        total: Cases of the spec.
+        journal: The journal file.
+    """
+
+    def __init__(self, done: int, total: int, journal: Path) -> None:
+        self.done, self.total, self.journal = done, total, journal
+        super().__init__(f"sweep interrupted after {done} of {total} cases; the finished rows are kept in {journal}; "
+                         "run the same spec with the same output folder to resume")
+
+
+class SchedulerError(MmPinError):
+    """The Dask scheduler cannot be reached (or its address is not one)."""
+
+
+class ExecutorError(MmPinError):
+    """The local process pool broke (a worker died); the journal keeps the finished rows."""
+
+
+_ADDRESS = re.compile(r"^(?:[a-z][a-z0-9+.-]*://)?(?:\[[0-9a-f:]+\]|[^\s/:\[\]]+)(?::\d{1,5})?/?$", re.IGNORECASE)
+
+RowSink = Callable[[dict[str, Any], bool], None]  # (row, journal it)
+
+
+def _lost_row(params: Mapping[str, Any], exc: BaseException) -> dict[str, Any]:
+    """The row of a case whose executor failed (not journaled: a new run retries it)."""
+    row = _row_skeleton(params)
+    row["message"] = f"executor failed: {type(exc).__name__}: {exc}"
+    return _typed_row(row)
+
+
+def _run_serial(todo: Sequence[dict[str, Any]], sink: RowSink, case_kwargs: dict[str, Any]) -> None:
+    for params in todo:
+        sink(run_case(params, **case_kwargs), True)
+
+
+def _ignore_sigint() -> None:
+    """Pool worker initializer: Ctrl-C is the parent's to handle (it stops the workers)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _mp_context() -> Any:
+    import multiprocessing as mp
+
+    if "forkserver" in mp.get_all_start_methods():
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(["mm_pin.sweep", "mm_pin.simulate"])
+        return ctx
+    return mp.get_context("spawn")
+
+
+def _run_pool(todo: Sequence[dict[str, Any]], sink: RowSink, case_kwargs: dict[str, Any], workers: int) -> None:
+    from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    fn = functools.partial(run_case, **case_kwargs)
+    queue: Iterator[dict[str, Any]] = iter(todo)
+    window = 2 * workers
+    pending: dict[Future[dict[str, Any]], dict[str, Any]] = {}
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(), initializer=_ignore_sigint)
+
+    def broken(exc: BaseException) -> ExecutorError:
+        text = " ".join(str(exc).split())
+        text = text if len(text) <= 160 else text[:157] + "..."
+        return ExecutorError(
+            f"the local process pool broke ({type(exc).__name__}: {text}): a worker process died, or could not "
+            "start (a script that runs a sweep on a pool must call it under if __name__ == '__main__':)"
+        )
+
+    try:
+        while True:
+            while len(pending) < window:
+                params = next(queue, None)
+                if params is None:
+                    break
+                try:
+                    pending[pool.submit(fn, params)] = params
+                except (BrokenProcessPool, RuntimeError) as exc:
+                    raise broken(exc) from exc
+            if not pending:
+                break
+            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+            failure: BaseException | None = None
+            for fut in finished:
+                params = pending.pop(fut)
+                try:
+                    row = fut.result()
+                except KeyboardInterrupt:
+                    raise
+                except BrokenProcessPool as exc:
+                    failure = exc
+                except BaseException as exc:  # the case could not be sent to a worker or its row returned
+                    sink(_lost_row(params, exc), False)
+                else:
+                    sink(row, True)
+            if failure is not None:
+                raise broken(failure) from failure
+    except BaseException:
+        for fut in pending:
+            fut.cancel()
+        # Stop the cases that are running: their rows are not journaled, a new run computes them.
+        for process in list(getattr(pool, "_processes", {}).values()):
+            process.terminate()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
+
+
+def _connect(scheduler: str, timeout: float) -> Any:
+    """A ``dask.distributed.Client`` of the scheduler at ``scheduler``."""
+    try:
+        from dask.distributed import Client
+    except ImportError as exc:
+        raise MissingDependency(f"running a sweep on a Dask scheduler needs dask.distributed: "
+                                f"{_INSTALL_DISTRIBUTED}") from exc
+    try:
+        return Client(scheduler, timeout=timeout, set_as_default=False)
+    except (OSError, TimeoutError) as exc:
+        raise SchedulerError(f"cannot reach the Dask scheduler at {scheduler} within {timeout:g} s: {exc}") from exc
+    except ValueError as exc:
+        raise SchedulerError(f"{scheduler!r} is not a Dask scheduler address ({exc})") from exc
+
+
+def _run_dask(todo: Sequence[dict[str, Any]], sink: RowSink, case_kwargs: dict[str, Any], client: Any,
+              say: Callable[[str], None]) -> None:
+    workers = client.scheduler_info().get("workers", {})
+    threads = sum(int(w.get("nthreads", 1)) for w in workers.values())
+    if not workers:
+        say("sweep: the scheduler has no workers yet; the cases wait for them")
+    window = max(8, 2 * threads)
+    queue: Iterator[dict[str, Any]] = iter(todo)
+    pending: dict[Any, dict[str, Any]] = {}
+    token = uuid.uuid4().hex[:8]
+    try:
+        while True:
+            while len(pending) < window:
+                params = next(queue, None)
+                if params is None:
+                    break
+                fut = client.submit(run_case, params, pure=False, key=f"mm_pin-case-{params['case']}-{token}",
+                                    **case_kwargs)
+                pending[fut] = params
+            if not pending:
+                break
+            # Poll the futures' local state: Ctrl-C then lands in the sleep, never inside the client's machinery.
+            finished = [fut for fut in pending if fut.done()]
+            if not finished:
+                time.sleep(0.02)
+                continue
+            for fut in finished:
+                params = pending.pop(fut)
+                if fut.status == "finished":
+                    sink(fut.result(), True)
+                    continue
+                try:
+                    exc: BaseException = fut.exception()
+                except BaseException as error:  # cancelled
+                    exc = error
+                sink(_lost_row(params, exc), False)
+    except BaseException:
+        try:
+            client.cancel(list(pending))
+        except Exception:  # the cluster is gone: there is nothing left to cancel
+            pass
+        raise
+
+
+def run_sweep(
+    spec: str | Path | Mapping[str, Any] | SweepSpec,
+    out_dir: str | Path,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: bool = True,
+    write_results: bool = False,
+    connect_timeout: float = DEFAULT_CONNECT_TIMEOUT,
+) -> list[dict[str, Any]]:
+    """Run every case of a spec not yet in ``out_dir``'s journal; write and return the table.
+
+    Executors: ``workers=1`` runs the cases one after another in this process; more workers
+    (default ``os.cpu_count()``) use a local process pool; ``scheduler`` (an address such as
+    ``tcp://HOST:PORT``) sends them to a Dask cluster, whose workers need mm_pin installed (and
+    a folder they can write for ``write_results``). All run :func:`run_case`.
+
+    Each finished row is appended to ``out_dir/journal.jsonl`` at once; a second run with the
+    same spec and ``out_dir`` computes only the cases the journal lacks. A case whose executor
+    failed (a worker died) is an ``error`` row of this run's table but is not journaled, so the
+    next run retries it.
+
+    Args:
+        spec: A TOML file, a dict or a :class:`SweepSpec`.
+        out_dir: Output folder: journal, ``sweep.csv``, ``sweep.parquet`` (with pyarrow), and
+            ``cases/`` with ``write_results``.
+        workers: Local processes (``1``: serial, in this process); not with ``scheduler``.
+        scheduler: Address of a Dask scheduler.
+        progress: Report progress on stderr (a tqdm bar on a terminal, else a few lines).
+        write_results: Also write each case's two result CSVs into ``out_dir/cases``.
+        connect_timeout: Seconds to wait for the Dask scheduler.
+
+    Returns:
+        The rows, sorted by case id (columns :data:`COLUMNS`).
+
+    Raises:
+        InputError: a bad spec, bad options, or ``out_dir`` holding a different spec's journal.
+        SchedulerError: the scheduler cannot be reached within ``connect_timeout``.
+        MissingDependency: ``scheduler`` without dask.distributed installed.
+        SweepInterrupted: Ctrl-C; the journal keeps the finished rows.
+    """
+    sweep = load_spec(spec)
+    if workers is not None and scheduler is not None:
+        raise InputError("give either workers (a local pool) or scheduler (a Dask cluster), not both")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise InputError(f"workers must be an integer >= 1, got {workers!r}")
+    if scheduler is not None:
+        if not isinstance(scheduler, str) or not _ADDRESS.match(scheduler.strip()):
+            raise InputError(f"scheduler must be an address like tcp://HOST:PORT, got {scheduler!r}")
+        if not (_is_number(connect_timeout) and math.isfinite(connect_timeout) and connect_timeout > 0):
+            raise InputError(f"connect_timeout must be a finite number > 0 [s], got {connect_timeout!r}")
+    out = Path(out_dir)
+    journal = _Journal(out / JOURNAL_NAME, sweep)
+    rows: dict[int, dict[str, Any]] = dict(journal.rows)
+    todo = [c for c in sweep.cases if c["case"] not in rows]
+    report = _Progress(len(sweep), len(rows), progress)
+    case_kwargs: dict[str, Any] = {"write_results": write_results, "out_dir": str(out.resolve())}
+
+    def sink(row: dict[str, Any], keep: bool) -> None:
+        row = json.loads(json.dumps(row))  # the same values whether computed now or read from the journal
+        if keep:
+            journal.append(row)
+        rows[int(row["case"])] = row
+        report.update(row)
+
+    client = None
+    try:
+        n_workers = 0
+        if scheduler is not None and todo:
+            client = _connect(scheduler.strip(), connect_timeout)
+            where = f"on the Dask scheduler at {scheduler}"
+        else:
+            n_workers = min(workers or os.cpu_count() or 1, max(len(todo), 1))
+            where = "in this process" if n_workers == 1 else f"on {n_workers} local processes"
+        resumed = f" ({len(sweep) - len(todo)} already in {journal.path})" if len(todo) < len(sweep) else ""
+        report.say(f"sweep: {len(sweep)} cases{resumed}; {len(todo)} to run {where}")
+        if journal.note:
+            report.say(journal.note)
+        if client is not None:
+            _run_dask(todo, sink, case_kwargs, client, report.say)
+        elif n_workers == 1:
+            _run_serial(todo, sink, case_kwargs)
+        elif todo:
+            _run_pool(todo, sink, case_kwargs, n_workers)
+    except KeyboardInterrupt:
+        report.close()
+        raise SweepInterrupted(len(journal.rows), len(sweep), journal.path) from None
+    except ExecutorError as exc:
+        report.close()
+        raise ExecutorError(f"{exc}; {len(journal.rows)} of {len(sweep)} cases are finished and kept in "
+                            f"{journal.path}: run again to resume") from exc.__cause__
+    finally:
+        journal.close()
+        if client is not None:
+            client.close()
+    report.close()
+    table = [rows[c["case"]] for c in sweep.cases]
+    written = write_table(table, out)
+    errors = sum(r["status"] == "error" for r in table)
+    report.say(f"sweep: {len(table)} cases" + (f", {_count(errors, 'error')}" if errors else "")
+               + f"; wrote {', '.join(str(p) for p in written)}")
+    return table
+
+
+# ---------------------------------------------------------------------------------------- command line
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    out = Path(args.out) if args.out else Path("results") / Path(args.spec).stem
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers must be >= 1, got {args.workers}")
+    try:
+        rows = run_sweep(args.spec, out, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet,
+                         write_results=args.write_results, connect_timeout=args.connect_timeout)
+    except SweepInterrupted as exc:
+        print(f"mm-pin: {exc}", file=sys.stderr)
+        return 130
+    counts: dict[str, int] = {}
+    for row in rows:
+        counts[row["status"]] = counts.get(row["status"], 0) + 1
+    print(f"{len(rows)} cases: " + ", ".join(f"{n} {s}" for s, n in sorted(counts.items())))
+    print(f"table: {out / TABLE_NAME}")
+    errors = [r for r in rows if r["status"] == "error"]
+    for row in errors[:5]:
+        print(f"mm-pin: case {row['case']} ({row['grid']}) raised: {row['message']}", file=sys.stderr)
+    return 1 if errors else 0
+
+
+def add_cli(subparsers: Any) -> argparse.ArgumentParser:
+    """Register ``mm-pin sweep SPEC.toml [--workers N | --scheduler tcp://HOST:PORT] [--out DIR]
+    [--write-results] [--quiet]``.
+
+    The handler (in ``func``) returns 0 when every case has a row without error, 1 when a
+    case raised, 130 when interrupted; a bad spec raises :class:`~mm_pin.errors.MmPinError`
+    (exit code 2 from ``mm-pin``).
+
+    Args:
+        subparsers: The object returned by ``ArgumentParser.add_subparsers()``.
+
+    Returns:
+        The ``sweep`` sub-parser.
+    """
+    p = subparsers.add_parser(
+        "sweep",
+        help="run a parameter sweep of Simulation I (robustness to imperfections) from a TOML spec",
+        description="Run every case of a sweep spec (TOML: [base], [grid] / [[grids]] / [random]) on a local "
+        "process pool or a Dask cluster; write the table sweep.csv (and sweep.parquet with pyarrow). Finished "
+        "cases are journaled: running the same spec into the same folder again resumes.",
+    )
+    p.add_argument("spec", help="the sweep spec (.toml)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None, metavar="N",
+                       help="local worker processes (default: one per CPU; 1 runs in this process)")
+    where.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                       help="run the cases on this Dask scheduler (pip install mm_pin[distributed])")
+    p.add_argument("--out", default=None, metavar="DIR", help="output folder (default results/<spec name>)")
+    p.add_argument("--write-results", action="store_true", help="also write each case's result CSVs into DIR/cases")
+    p.add_argument("--connect-timeout", type=float, default=DEFAULT_CONNECT_TIMEOUT, metavar="S",
+                   help=f"seconds to wait for the scheduler (default {DEFAULT_CONNECT_TIMEOUT:g})")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.set_defaults(func=_cmd_sweep)
+    return p

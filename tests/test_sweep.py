@@ -1,0 +1,312 @@
+"""Parameter sweeps: specs, the rows of run_case, the executors, the journal and resume, the table files, the CLI."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import time
+from pathlib import Path
+
+import pytest
+
+from mm_pin import sweep
+from mm_pin.errors import InputError
+from mm_pin.simulate import SimulationResult
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+RUN_CASE = sweep.run_case
+
+#: Six short measured-force cases (about 0.1 s each).
+FAST = {"base": {"duration": 1.0, "window": [0.3, 0.6]},
+        "grid": {"kp": [16.0, 25.0, 36.0], "force_scale": [0.5, 1.0]}}
+
+#: One case of each kind an executor must carry the same way: measured force, observer, sampled control
+#: with seeded noise and a torque limit, and a case that raises (a force of 3 components for a robot with 4).
+MIXED = {
+    "base": {"duration": 1.0, "window": [0.3, 0.6]},
+    "grids": [
+        {"name": "plain", "observer_gain": ["none", 100.0]},
+        {"name": "sampled", "control_rate": [200.0], "noise_zeta": [1e-3], "noise_seed": [7], "torque_limit": [40.0]},
+        {"name": "raises", "force": [[1.0, 2.0, 3.0]]},
+    ],
+}
+
+
+def _without_wall_time(rows: list[dict]) -> list[dict]:
+    return [{k: v for k, v in row.items() if k != "wall_time"} for row in rows]
+
+
+class _Counting:
+    """``run_case`` that records the case ids it runs and raises KeyboardInterrupt at call ``stop_at``."""
+
+    def __init__(self, stop_at: int | None = None) -> None:
+        self.ids: list[int] = []
+        self.stop_at = stop_at
+
+    def __call__(self, params, **kwargs):
+        if self.stop_at is not None and len(self.ids) == self.stop_at:
+            raise KeyboardInterrupt
+        self.ids.append(params["case"])
+        return RUN_CASE(params, **kwargs)
+
+
+def test_pool_and_dask_cluster_give_identical_tables(tmp_path):
+    """Serial, a local process pool and a Dask LocalCluster give the same table (all but wall_time)."""
+    distributed = pytest.importorskip("dask.distributed")
+    serial = sweep.run_sweep(MIXED, tmp_path / "serial", workers=1, progress=False)
+    pool = sweep.run_sweep(MIXED, tmp_path / "pool", workers=2, progress=False)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as cluster:
+        dask_rows = sweep.run_sweep(MIXED, tmp_path / "dask", scheduler=cluster.scheduler_address, progress=False)
+    assert [r["case"] for r in serial] == list(range(4))
+    assert [r["status"] for r in serial] == ["completed", "completed", "completed", "error"]
+    assert serial[2]["clipped_fraction"] > 0  # the sampled case did meet its torque limit
+    assert _without_wall_time(pool) == _without_wall_time(serial)
+    assert _without_wall_time(dask_rows) == _without_wall_time(serial)
+    for name in ("pool", "dask"):  # and the files agree too
+        assert _without_wall_time(sweep.read_table(tmp_path / name / "sweep.csv")) == _without_wall_time(serial)
+
+
+def test_case_that_raises_becomes_an_error_row(tmp_path):
+    """A case that raises is a row with status 'error' and the message; the other cases still run."""
+    spec = {"base": {"duration": 1.0}, "grid": {"force": [[1.0, 2.0, 3.0], [50.0, 50.0, 50.0, 50.0]]}}
+    rows = sweep.run_sweep(spec, tmp_path, workers=1, progress=False)
+    assert [r["status"] for r in rows] == ["error", "completed"]
+    assert "force" in rows[0]["message"] and "3 components" in rows[0]["message"]
+    assert rows[0]["decoupling_residual"] is None and rows[1]["decoupling_residual"] < 1e-8
+    journal = (tmp_path / sweep.JOURNAL_NAME).read_text().splitlines()
+    assert len(journal) == 3  # the header and both rows: an error is a finished case, not a lost one
+
+
+def test_interrupt_keeps_the_journal_and_resume_skips_finished_cases(tmp_path, monkeypatch):
+    """Ctrl-C keeps the finished rows; running again computes only the others and gives the full table."""
+    first = _Counting(stop_at=2)
+    monkeypatch.setattr(sweep, "run_case", first)
+    with pytest.raises(sweep.SweepInterrupted) as info:
+        sweep.run_sweep(FAST, tmp_path, workers=1, progress=False)
+    assert info.value.done == 2 and info.value.total == 6 and "resume" in str(info.value)
+    assert first.ids == [0, 1]
+    assert not (tmp_path / sweep.TABLE_NAME).exists()
+    kept = [json.loads(line) for line in (tmp_path / sweep.JOURNAL_NAME).read_text().splitlines()[1:]]
+    assert [r["case"] for r in kept] == [0, 1]
+
+    second = _Counting()
+    monkeypatch.setattr(sweep, "run_case", second)
+    rows = sweep.run_sweep(FAST, tmp_path, workers=1, progress=False)
+    assert second.ids == [2, 3, 4, 5]
+    assert [r["wall_time"] for r in rows[:2]] == [r["wall_time"] for r in kept]  # not recomputed
+    fresh = sweep.run_sweep(FAST, tmp_path / "fresh", workers=1, progress=False)
+    assert _without_wall_time(rows) == _without_wall_time(fresh)
+
+
+def test_truncated_journal_resumes_the_missing_rows(tmp_path, monkeypatch):
+    """A journal cut after two rows (and in the middle of a third) resumes with exactly the missing cases."""
+    full = sweep.run_sweep(FAST, tmp_path, workers=2, progress=False)
+    path = tmp_path / sweep.JOURNAL_NAME
+    lines = path.read_text().splitlines(keepends=True)
+    path.write_text("".join(lines[:3]) + lines[3][: len(lines[3]) // 2])
+    done_before = {json.loads(line)["case"] for line in lines[1:3]}
+    counting = _Counting()
+    monkeypatch.setattr(sweep, "run_case", counting)
+    rows = sweep.run_sweep(FAST, tmp_path, workers=1, progress=False)
+    assert sorted(counting.ids) == sorted(set(range(6)) - done_before)
+    assert _without_wall_time(rows) == _without_wall_time(full)
+    assert len(path.read_text().splitlines()) == 7 and path.read_text().endswith("\n")
+
+
+def test_a_different_spec_in_the_same_folder_is_refused(tmp_path):
+    """Resuming into a folder that holds another spec's journal is an InputError that says so."""
+    sweep.run_sweep({"base": {"duration": 1.0}, "grid": {"kp": [25.0]}}, tmp_path, workers=1, progress=False)
+    with pytest.raises(InputError, match="different spec"):
+        sweep.run_sweep({"base": {"duration": 1.0}, "grid": {"kp": [30.0]}}, tmp_path, workers=1, progress=False)
+
+
+@pytest.mark.parametrize(
+    ("spec", "words"),
+    [
+        pytest.param({"grid": {"kpp": [1.0]}}, ["'kpp'", "did you mean 'kp'", "known parameters", "noise_zeta"],
+                     id="unknown-parameter"),
+        pytest.param({"base": {"kp": 25.0}, "grid": {}}, ["[grid]", "empty"], id="empty-grid"),
+        pytest.param({"grid": {"kp": []}}, ["'kp'", "empty list"], id="empty-list"),
+        pytest.param({"base": {"control_rate": 1000.0}, "grid": {"noise_zeta": [1e-3, -1e-3]}},
+                     ["'noise_zeta'", ">= 0"], id="negative-noise"),
+        pytest.param({"grid": {"kp": ["fast"]}}, ["'kp'", "'fast'"], id="text-for-a-number"),
+        pytest.param({"base": {"kv": True}, "grid": {"kp": [25.0]}}, ["[base]", "'kv'", "True"],
+                     id="bool-for-a-number"),
+        pytest.param({"grid": {"delay": [2]}}, ["'delay'", "control_rate"], id="delay-without-rate"),
+        pytest.param({"grid": {"window": [[2.0, 1.0]]}}, ["'window'", "t1 must be < t2"], id="reversed-window"),
+        pytest.param({"grid": {"window": [1.0, 2.0]}}, ["'window'", "list of lists"], id="vector-not-nested"),
+        pytest.param({"grid": {"robot": ["r2d2"]}}, ["'r2d2'", "tiago"], id="unknown-robot"),
+        pytest.param({"grid": {"kp": 25.0}}, ["'kp'", "list of values"], id="grid-value-not-a-list"),
+        pytest.param({"bse": {}, "grid": {"kp": [1.0]}}, ["'bse'", "base"], id="unknown-section"),
+        pytest.param({"base": {"kp": 25.0}}, ["no cases"], id="no-cases"),
+        pytest.param({"random": {"n": 0, "kp": [10, 50]}}, ["n ", ">= 1"], id="random-n-zero"),
+        pytest.param({"random": {"n": 3, "kp": [50, 10]}}, ["'kp'", "low <= high"], id="random-reversed-range"),
+    ],
+)
+def test_bad_spec_is_an_input_error_naming_the_culprit(spec, words, tmp_path):
+    """A bad spec is an InputError whose message names the offending parameter or section."""
+    with pytest.raises(InputError) as info:
+        sweep.run_sweep(spec, tmp_path, workers=1, progress=False)
+    for word in words:
+        assert word in str(info.value)
+    assert not (tmp_path / sweep.JOURNAL_NAME).exists()  # nothing is started for a bad spec
+
+
+def test_bad_toml_file_is_an_input_error(tmp_path):
+    """A spec file that is not TOML, or is missing, is an InputError naming the file."""
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[base\nkp = 1\n")
+    with pytest.raises(InputError, match="bad.toml"):
+        sweep.load_spec(bad)
+    with pytest.raises(InputError, match="missing.toml"):
+        sweep.load_spec(tmp_path / "missing.toml")
+
+
+def test_bad_scheduler_address_fails_fast(tmp_path):
+    """An unreachable scheduler is a SchedulerError within the connect timeout; a malformed one at once."""
+    start = time.perf_counter()
+    with pytest.raises(sweep.SchedulerError, match="127.0.0.1:1"):
+        sweep.run_sweep(FAST, tmp_path, scheduler="tcp://127.0.0.1:1", progress=False, connect_timeout=2.0)
+    assert time.perf_counter() - start < 8.0
+    with pytest.raises(InputError, match="tcp://HOST:PORT"):
+        sweep.run_sweep(FAST, tmp_path, scheduler="not an address", progress=False)
+    with pytest.raises(InputError, match="not both"):
+        sweep.run_sweep(FAST, tmp_path, scheduler="tcp://127.0.0.1:1", workers=2, progress=False)
+
+
+def test_csv_has_the_columns_and_values_of_the_rows(tmp_path):
+    """sweep.csv has the header COLUMNS and reads back to exactly the rows run_sweep returned."""
+    rows = sweep.run_sweep(MIXED, tmp_path, workers=1, progress=False)
+    with open(tmp_path / sweep.TABLE_NAME, newline="") as fh:
+        table = list(csv.reader(fh))
+    assert tuple(table[0]) == sweep.COLUMNS and len(table) == 1 + len(rows)
+    assert all(len(line) == len(sweep.COLUMNS) for line in table)
+    assert sweep.read_table(tmp_path / sweep.TABLE_NAME) == rows
+    assert rows[3]["message"] and rows[3]["status"] == "error" and rows[0]["message"] == ""
+
+
+def test_parquet_equals_csv(tmp_path):
+    """With pyarrow, sweep.parquet holds the same table as sweep.csv, with typed columns."""
+    pq = pytest.importorskip("pyarrow.parquet")
+    rows = sweep.run_sweep(MIXED, tmp_path, workers=1, progress=False)
+    assert sweep.read_table(tmp_path / "sweep.parquet") == sweep.read_table(tmp_path / sweep.TABLE_NAME) == rows
+    schema = pq.read_schema(tmp_path / "sweep.parquet")
+    assert schema.names == list(sweep.COLUMNS)
+    assert str(schema.field("decoupling_residual").type) == "double" and str(schema.field("case").type) == "int64"
+
+
+def test_example_specs_expand_as_documented():
+    """robustness.toml varies each imperfection alone at three levels, measured and observed; sweep_small has 4."""
+    small = sweep.load_spec(EXAMPLES / "sweep_small.toml")
+    assert len(small) == 4
+    spec = sweep.load_spec(EXAMPLES / "robustness.toml")
+    assert len(spec) == 38
+    nominal = spec.cases[0]
+    levels = {"payload": {"payload_mass"}, "inertia": {"inertia_scale"}, "control_rate": {"control_rate"},
+              "delay": {"control_rate", "delay"}, "noise": {"control_rate", "noise_zeta"},
+              "torque_limit": {"torque_limit"}}
+    for grid, varied in levels.items():
+        cases = [c for c in spec.cases if c["grid"] == grid]
+        assert len(cases) == 6
+        for case in cases:
+            changed = {k for k in sweep.PARAMETERS if case[k] != nominal[k]} - {"observer_gain"}
+            assert changed == varied, (grid, changed)
+        main = sorted(varied - {"control_rate"} or varied)[0]
+        assert len({json.dumps(c[main]) for c in cases}) == 3
+        assert sorted({c["observer_gain"] or 0.0 for c in cases}) == [0.0, 100.0]
+    assert {c["robot"] for c in spec.cases} == {"paper"} and {c["duration"] for c in spec.cases} == {6.0}
+
+
+def test_random_block_is_seeded_and_within_its_ranges():
+    """[random] draws the same cases for the same seed, others for another, each within its range."""
+    def spec(seed: int) -> dict:
+        return {"base": {"duration": 1.0},
+                "random": {"n": 20, "seed": seed, "kp": [10.0, 50.0], "delay": [0, 3], "control_rate": [500, 1000],
+                           "observer_gain": {"low": 10.0, "high": 1000.0, "log": True},
+                           "robot": {"choices": ["paper", "tiago"]}}}
+
+    a, b, c = sweep.parse_spec(spec(1)), sweep.parse_spec(spec(1)), sweep.parse_spec(spec(2))
+    assert a.cases == b.cases and a.digest == b.digest
+    assert a.cases != c.cases and a.digest != c.digest
+    assert all(10.0 <= x["kp"] <= 50.0 and 10.0 <= x["observer_gain"] <= 1000.0 for x in a.cases)
+    assert all(isinstance(x["delay"], int) and 0 <= x["delay"] <= 3 for x in a.cases)
+    assert {x["delay"] for x in a.cases} == {0, 1, 2, 3} and {x["robot"] for x in a.cases} == {"paper", "tiago"}
+    assert [x["grid"] for x in a.cases] == ["random"] * 20
+
+
+def test_undisturbed_twin_has_the_same_imperfections():
+    """The undisturbed twin shares the plant, the noise seed and the limit: with no push both runs are identical."""
+    base = {"duration": 1.0, "window": [0.3, 0.6], "control_rate": 200.0, "noise_zeta": 1e-2, "noise_seed": 3,
+            "torque_limit": 30.0, "payload_mass": 1.0}
+    quiet = sweep.run_case({**base, "force_scale": 0.0})
+    pushed = sweep.run_case(base)
+    assert quiet["status"] == pushed["status"] == "completed"
+    assert quiet["decoupling_residual"] < 1e-12  # noise of another seed would move y by far more
+    assert pushed["decoupling_residual"] > 1e-4  # (the push does, under these imperfections)
+    assert quiet["clipped_fraction"] > 0 and quiet["applied_force"] == [0.0] * 4
+    other_seed = sweep.run_case({**base, "noise_seed": 4})
+    assert other_seed["rms_error"] != pushed["rms_error"]
+
+
+def test_run_case_writes_both_results(tmp_path):
+    """run_case(write_results=True) writes the disturbed and undisturbed result files, loadable, with the case."""
+    row = sweep.run_case({"case": 3, "duration": 1.0, "window": [0.3, 0.6]}, write_results=True, out_dir=tmp_path)
+    assert row["status"] == "completed"
+    disturbed = SimulationResult.load(tmp_path / "cases" / "case_3_disturbed.csv")
+    undisturbed = SimulationResult.load(tmp_path / "cases" / "case_3_undisturbed.csv")
+    assert disturbed.decoupling_residual(undisturbed) == pytest.approx(row["decoupling_residual"], abs=1e-12)
+    assert disturbed.metadata["sweep"]["case"] == 3 and undisturbed.metadata["case"] == "undisturbed"
+
+
+def _cli_main(monkeypatch: pytest.MonkeyPatch, argv: list[str]) -> int:
+    """``mm-pin`` itself, with ``sweep`` registered by :func:`mm_pin.sweep.add_cli` if cli.py does not yet."""
+    from mm_pin import cli
+
+    original = cli.build_parser
+
+    def build() -> argparse.ArgumentParser:
+        parser = original()
+        sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        if "sweep" not in sub.choices:
+            sweep.add_cli(sub)
+        return parser
+
+    monkeypatch.setattr(cli, "build_parser", build)
+    return cli.main(argv)
+
+
+def test_cli_small_spec_exits_0_and_writes_the_table(tmp_path, monkeypatch, capsys):
+    """mm-pin sweep examples/sweep_small.toml --workers 1 exits 0 and writes sweep.csv with four rows."""
+    code = _cli_main(monkeypatch, ["sweep", str(EXAMPLES / "sweep_small.toml"), "--workers", "1", "--out",
+                                   str(tmp_path), "--quiet"])
+    assert code == 0
+    rows = sweep.read_table(tmp_path / sweep.TABLE_NAME)
+    assert [r["status"] for r in rows] == ["completed"] * 4
+    assert "4 completed" in capsys.readouterr().out
+
+
+def test_cli_bad_spec_exits_2(tmp_path, monkeypatch, capsys):
+    """mm-pin sweep with a bad spec exits 2 with a one-line message naming the parameter."""
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[grid]\nnoise_zeta = [-1.0]\n")
+    code = _cli_main(monkeypatch, ["sweep", str(bad), "--workers", "1", "--out", str(tmp_path / "out"), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and "noise_zeta" in err and "Traceback" not in err
+    assert not (tmp_path / "out" / sweep.TABLE_NAME).exists()
+
+
+def test_unguarded_script_gets_a_clear_pool_error(tmp_path):
+    """A script that starts a pool sweep without the __main__ guard stops with ExecutorError saying so."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "unguarded.py"
+    script.write_text("from mm_pin.sweep import run_sweep\n"
+                      f"run_sweep({FAST!r}, {str(tmp_path / 'out')!r}, workers=2, progress=False)\n")
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert proc.returncode != 0
+    assert "ExecutorError" in proc.stderr and "if __name__ == '__main__'" in proc.stderr
+    assert "run again to resume" in proc.stderr
+    assert not (tmp_path / "out" / sweep.TABLE_NAME).exists()
