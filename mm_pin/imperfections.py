@@ -22,7 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import InputError, NameNotFound
-from .vectors import as_vector
+from .vectors import as_vector, per_entry
 
 if TYPE_CHECKING:
     from .model import MobileManipulator
@@ -31,15 +31,7 @@ __all__ = ["MeasurementNoise", "with_payload", "with_scaled_inertias", "torque_l
 
 
 def _std(name: str, value: float | Sequence[float], size: int) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        arr = np.array([np.nan])
-    if arr.ndim == 0:
-        arr = np.full(size, float(arr))
-    if arr.shape != (size,) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
-        raise InputError(f"{name} must be a standard deviation >= 0 or {size} of them, got {value!r}")
-    return arr
+    return per_entry(name, value, size, allow_zero=True, what="a standard deviation >= 0")
 
 
 @dataclass
@@ -90,15 +82,7 @@ def torque_limits(value: float | Sequence[float] | None, size: int) -> np.ndarra
     """
     if value is None:
         return None
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        arr = np.array([np.nan])
-    if arr.ndim == 0:
-        arr = np.full(size, float(arr))
-    if arr.shape != (size,) or np.any(np.isnan(arr)) or np.any(arr <= 0):
-        raise InputError(f"torque_limit must be a number > 0 or {size} of them [N m], got {value!r}")
-    return arr
+    return per_entry("torque_limit", value, size, allow_inf=True, what="a number > 0", unit="N m")
 
 
 def with_payload(robot: MobileManipulator, mass: float, offset: Sequence[float] = (0.0, 0.0, 0.0)) -> MobileManipulator:

@@ -39,7 +39,6 @@ returns the minimum-norm estimate and which directions are identifiable.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -47,7 +46,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import InputError
-from .vectors import positive_gains
+from .vectors import positive_gains, positive_number
 
 if TYPE_CHECKING:
     from .model import MobileManipulator
@@ -186,13 +185,7 @@ class DiscreteMomentumObserver:
                  rate: float = DEFAULT_OBSERVER_RATE) -> None:
         self.robot = robot
         self.K = positive_gains("observer gain [1/s]", gain, robot.nzeta)
-        try:
-            rate_ok = math.isfinite(float(rate)) and float(rate) > 0
-        except (TypeError, ValueError):
-            rate_ok = False
-        if not rate_ok:
-            raise InputError(f"observer rate must be a finite number > 0 [1/s], got {rate!r}")
-        self.rate = float(rate)
+        self.rate = positive_number("observer rate", rate, "1/s")
         self.dt = 1.0 / self.rate
         if np.any(self.K * self.dt >= 1.0):
             raise InputError(f"observer gain {self.K.max():g} 1/s is too large for {self.rate:g} samples/s: "

@@ -35,7 +35,7 @@ from .imperfections import MeasurementNoise, torque_limits
 from .model import MobileManipulator
 from .observer import force_estimate
 from .outputs import Outputs
-from .vectors import PAPER_NAMES, RobotNames, as_vector
+from .vectors import PAPER_NAMES, RobotNames, as_vector, positive_number
 
 __all__ = ["SimulationResult", "simulate", "STATUS_COMPLETED", "STATUS_SINGULAR", "STATUS_SOLVER_FAILED"]
 
@@ -341,13 +341,8 @@ def simulate(
         if delay != 0 or noise is not None:
             raise InputError("delay and noise need sampled control: give control_rate (samples per second)")
     else:
-        try:
-            rate_ok = math.isfinite(float(control_rate)) and float(control_rate) > 0
-        except (TypeError, ValueError):
-            rate_ok = False
-        if not rate_ok:
-            raise InputError(f"control_rate must be a finite number > 0 [1/s], got {control_rate!r}")
-        if float(control_rate) * duration > 1e7:
+        control_rate = positive_number("control_rate", control_rate, "1/s")
+        if control_rate * duration > 1e7:
             raise InputError(f"control_rate={control_rate} 1/s over {duration} s is more than 1e7 control samples")
         if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or delay < 0:
             raise InputError(f"delay must be a whole number of samples >= 0, got {delay!r}")

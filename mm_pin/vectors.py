@@ -6,6 +6,7 @@ from its joint names (section 2b). Result columns are made from these names.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -13,8 +14,18 @@ import numpy as np
 
 from .errors import InputError
 
-__all__ = ["as_vector", "positive_gains", "RobotNames", "PAPER_NAMES", "COORDINATE_NAMES", "ZETA_NAMES", "INPUT_NAMES",
-           "DISTURBANCE_NAMES"]
+__all__ = [
+    "as_vector",
+    "per_entry",
+    "positive_gains",
+    "positive_number",
+    "RobotNames",
+    "PAPER_NAMES",
+    "COORDINATE_NAMES",
+    "ZETA_NAMES",
+    "INPUT_NAMES",
+    "DISTURBANCE_NAMES",
+]
 
 #: The paper's robot: coordinate, velocity, input and disturbance names (fixed conventions).
 COORDINATE_NAMES = ("x0", "y0", "phi", "theta_r", "theta_l", "theta1", "theta2")
@@ -80,15 +91,36 @@ class RobotNames:
 PAPER_NAMES = RobotNames(COORDINATE_NAMES, ZETA_NAMES, INPUT_NAMES, ("y1", "y2", "y3", "y4"), DISTURBANCE_NAMES)
 
 
-def positive_gains(name: str, value: object, size: int) -> np.ndarray:
-    """``value`` (a number, or ``size`` numbers) as ``size`` finite positive gains, or
-    :class:`InputError` naming it."""
+def per_entry(name: str, value: object, size: int, *, allow_zero: bool = False, allow_inf: bool = False,
+              what: str = "a positive number", many: str = "of them", unit: str = "") -> np.ndarray:
+    """``value`` (one number for all, or ``size`` numbers) as ``size`` numbers > 0 (>= 0 with
+    ``allow_zero``; ``inf`` allowed with ``allow_inf``), or :class:`InputError` naming it and
+    saying what each entry must be (``"<what> or <size> <many> [<unit>]"``)."""
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
         arr = np.array([np.nan])
     if arr.ndim == 0:
         arr = np.full(size, float(arr))
-    if arr.shape != (size,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-        raise InputError(f"{name} must be a positive number or {size} positive numbers, got {value!r}")
+    finite = ~np.isnan(arr) if allow_inf else np.isfinite(arr)
+    low = arr >= 0 if allow_zero else arr > 0
+    if arr.shape != (size,) or not np.all(finite) or not np.all(low):
+        raise InputError(f"{name} must be {what} or {size} {many}{f' [{unit}]' if unit else ''}, got {value!r}")
     return arr
+
+
+def positive_gains(name: str, value: object, size: int) -> np.ndarray:
+    """``value`` (a number, or ``size`` numbers) as ``size`` finite positive gains, or
+    :class:`InputError` naming it."""
+    return per_entry(name, value, size, what="a positive number", many="positive numbers")
+
+
+def positive_number(name: str, value: object, unit: str = "") -> float:
+    """``value`` as one finite number > 0, or :class:`InputError` naming it (with its ``unit``)."""
+    try:
+        number = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        number = math.nan
+    if not (math.isfinite(number) and number > 0):
+        raise InputError(f"{name} must be a finite number > 0{f' [{unit}]' if unit else ''}, got {value!r}")
+    return number
