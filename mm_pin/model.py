@@ -41,7 +41,16 @@ from .errors import InputError, NameNotFound, UrdfError
 from .outputs import Outputs, outputs
 from .params import SIMULATION_I_START, PaperParams
 from .urdf import FRAME_NAMES, JOINT_NAMES, build_urdf, load_description
-from .vectors import COORDINATE_NAMES, DISTURBANCE_NAMES, INPUT_NAMES, PAPER_NAMES, ZETA_NAMES, RobotNames, as_vector
+from .vectors import (
+    COORDINATE_NAMES,
+    DISTURBANCE_NAMES,
+    INPUT_NAMES,
+    PAPER_NAMES,
+    ZETA_NAMES,
+    RobotNames,
+    as_vector,
+    positive_number,
+)
 
 __all__ = [
     "MobileManipulator",
@@ -814,13 +823,7 @@ class MobileManipulator:
 
 def _positive_length(name: str, value: object) -> float:
     """``value`` as a finite length > 0 [m], or :class:`UrdfError` naming it."""
-    try:
-        length = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        length = math.nan
-    if not (math.isfinite(length) and length > 0):
-        raise UrdfError(f"{name} must be finite and > 0 [m], got {value!r}")
-    return length
+    return positive_number(name, value, "m", error=UrdfError)
 
 
 def _probe_reference_point(

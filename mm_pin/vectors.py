@@ -115,12 +115,12 @@ def positive_gains(name: str, value: object, size: int) -> np.ndarray:
     return per_entry(name, value, size, what="a positive number", many="positive numbers")
 
 
-def positive_number(name: str, value: object, unit: str = "") -> float:
-    """``value`` as one finite number > 0, or :class:`InputError` naming it (with its ``unit``)."""
+def positive_number(name: str, value: object, unit: str = "", error: type[Exception] = InputError) -> float:
+    """``value`` as one finite number > 0, or ``error`` (:class:`InputError`) naming it, with its ``unit``."""
     try:
         number = float(value)  # type: ignore[arg-type]
     except (TypeError, ValueError):
         number = math.nan
     if not (math.isfinite(number) and number > 0):
-        raise InputError(f"{name} must be a finite number > 0{f' [{unit}]' if unit else ''}, got {value!r}")
+        raise error(f"{name} must be a finite number > 0{f' [{unit}]' if unit else ''}, got {value!r}")
     return number
