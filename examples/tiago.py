@@ -1,4 +1,4 @@
-"""TIAGo from example-robot-data: the paper's three cases on a real robot's URDF.
+"""TIAGo from example-robot-data: the paper's three cases and the observer's fourth on a real robot's URDF.
 
 TIAGo without hand: a differential-drive base, a prismatic torso lift and a 7-joint arm
 (8 arm joints for the end point's 3 rows: redundant, with a posture law in the null
