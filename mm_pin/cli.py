@@ -137,11 +137,10 @@ class _Progress:
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     import dataclasses
-    import json
     import math
     from pathlib import Path
 
-    from .io import atomic_write_text
+    from .io import atomic_write_text, json_text
     from .scenario import CASES, scenario_for, simulation_one, summarize
 
     if not (math.isfinite(args.observer_gain) and args.observer_gain > 0):
@@ -185,7 +184,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         if args.npz:
             written.append(res.save_npz(out / f"simulation1_{case}.npz"))
     summary = summarize(results, scenario)
-    written.append(atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n"))
+    written.append(atomic_write_text(out / "summary.json", json_text(summary, indent=2)))
     complete = all(c in results for c in CASES)
     if not complete:
         print("mm-pin: interrupted; writing what was computed", file=sys.stderr)

@@ -39,7 +39,7 @@ from .dynamics import ReducedDynamics, block_diagonal_disturbance, evaluate, sol
 from .errors import InputError, SingularityError
 from .model import MobileManipulator
 from .outputs import Outputs
-from .trajectory import Line, Trajectory
+from .trajectory import Circle, FunctionTrajectory, Line, Trajectory
 from .vectors import as_vector, positive_gains
 
 if TYPE_CHECKING:
@@ -152,9 +152,13 @@ class DecouplingController:
         disturbance_estimate: MomentumObserver | None = None,
     ) -> None:
         self.robot = robot
-        self.trajectory = trajectory if trajectory is not None else Line()
-        if not callable(self.trajectory):
-            raise InputError("trajectory must be callable: t -> (p, v, a)")
+        if trajectory is None:
+            trajectory = Line()
+        elif not callable(trajectory):
+            raise InputError(f"trajectory must be a Trajectory or a function t -> (p, v, a), got {trajectory!r}")
+        elif not isinstance(trajectory, (Line, Circle, FunctionTrajectory)):
+            trajectory = FunctionTrajectory(trajectory)  # checks and converts what a plain function returns
+        self.trajectory = trajectory
         m = robot.n_outputs
         self.kp = positive_gains("kp", kp, m)
         self.kv = positive_gains("kv", kv, m)

@@ -8,7 +8,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-__all__ = ["atomic_write_text", "atomic_write"]
+__all__ = ["atomic_write_text", "atomic_write", "json_text", "json_safe"]
 
 
 def atomic_write(path: Path, write: Callable[[Path], Any]) -> Path:
@@ -40,3 +40,32 @@ def _umask() -> int:
 def atomic_write_text(path: Path, text: str) -> Path:
     """Write ``text`` to ``path`` atomically (UTF-8)."""
     return atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+
+
+def json_safe(value: Any) -> Any:
+    """``value`` with every NaN or infinite float (also in NumPy scalars and arrays) replaced by
+    ``None``: strict JSON has no NaN (``null`` there means "not a number" or "not reached")."""
+    import math
+
+    import numpy as np
+
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return json_safe(value.tolist())
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value
+
+
+def json_text(value: Any, **options: Any) -> str:
+    """Strict JSON text of ``value`` (see :func:`json_safe`), with a final newline."""
+    import json
+
+    return json.dumps(json_safe(value), allow_nan=False, **options) + "\n"

@@ -6,6 +6,8 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from .errors import ParameterError
 
 __all__ = ["PaperParams", "SIMULATION_I_START"]
@@ -60,7 +62,7 @@ class PaperParams:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
+            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
                 raise ParameterError(f.name, value, "must be a real number")
             if not math.isfinite(value):
                 raise ParameterError(f.name, value, "must be finite")

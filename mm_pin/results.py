@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ResultFileError
-from .io import atomic_write
+from .io import atomic_write, json_text
 from .vectors import PAPER_NAMES, RobotNames
 
 __all__ = ["COLUMNS", "columns_for", "names_of", "metadata_path", "write_csv", "read_csv", "write_npz", "read_npz",
@@ -101,7 +101,7 @@ def write_csv(path: str | Path, table: dict[str, np.ndarray], metadata: dict | N
         meta = dict(metadata or {})
         if columns != COLUMNS:
             meta["columns"] = list(columns)
-        meta_text = json.dumps(meta, indent=1, sort_keys=True) + "\n"
+        meta_text = json_text(meta, indent=1, sort_keys=True)
         atomic_write(metadata_path(path), lambda tmp: tmp.write_text(meta_text, encoding="utf-8"))
     return written
 
@@ -171,7 +171,7 @@ def write_npz(
 
     def write(tmp: Path) -> None:
         with open(tmp, "wb") as fh:
-            arrays["metadata"] = np.array(json.dumps(metadata))
+            arrays["metadata"] = np.array(json_text(metadata))
             np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]
 
     return atomic_write(Path(path), write)

@@ -28,7 +28,7 @@ import scipy.integrate
 
 from . import results as _results
 from .control import ControlOutput, DecouplingController
-from .disturbance import Disturbance, NoDisturbance
+from .disturbance import Disturbance, FunctionDisturbance, NoDisturbance
 from .dynamics import ReducedDynamics, evaluate, reduced_dynamics, solve_spd
 from .errors import InputError, MmPinError, SingularityError
 from .imperfections import MeasurementNoise, torque_limits
@@ -242,9 +242,11 @@ class SimulationResult:
             names=names,
             observer=observer or None,
             status=str(meta.get("status", "unknown")),
-            stop_time=float(meta.get("stop_time", table["t"][-1])),
+            stop_time=float(meta.get("stop_time", table["t"][-1]) if meta.get("stop_time", 0.0) is not None
+                            else math.nan),
             message=str(meta.get("message", "")),
-            final_state=np.asarray(meta["final_state"]) if "final_state" in meta else None,
+            final_state=(np.array([math.nan if v is None else v for v in meta["final_state"]], dtype=float)
+                         if isinstance(meta.get("final_state"), list) else None),
             metadata={k: v for k, v in meta.items()
                       if k not in {"status", "stop_time", "message", "nfev", "names", "columns"}},
             nfev=int(meta.get("nfev", 0)),
@@ -313,6 +315,10 @@ def simulate(
         The result; check ``result.status`` (the run stops early at a singular ``Phi``
         or a solver failure, keeping what it computed).
     """
+    if not isinstance(robot, MobileManipulator):
+        raise InputError(f"robot must be a MobileManipulator, got {robot!r}")
+    if not isinstance(controller, DecouplingController):
+        raise InputError(f"controller must be a DecouplingController, got {controller!r}")
     nc, nz = robot.n_coordinates, robot.nzeta
     coords0 = as_vector("initial_coordinates", robot.home if initial_coordinates is None else initial_coordinates, nc)
     zeta0 = as_vector("initial_zeta", np.zeros(nz) if initial_zeta is None else initial_zeta, nz)
@@ -325,11 +331,18 @@ def simulate(
     if model is not robot and (model.names != robot.names or model.nq != robot.nq or model.nv != robot.nv):
         raise InputError("the controller's robot does not have the plant's joints: a model mismatch may change "
                          "inertias only (MobileManipulator.with_payload, with_scaled_inertias)")
-    solver_class = getattr(scipy.integrate, method, None)
-    if not (isinstance(solver_class, type) and issubclass(solver_class, scipy.integrate.OdeSolver)):
-        raise InputError(f"unknown integration method {method!r}; use e.g. 'DOP853', 'RK45', 'Radau'")
-    true_w = disturbance if disturbance is not None else NoDisturbance(robot.n_disturbance)
-    meas_w = measured if measured is not None else true_w
+    solver_class = getattr(scipy.integrate, method, None) if isinstance(method, str) else None
+    if method not in METHODS or not (isinstance(solver_class, type) and issubclass(solver_class,
+                                                                                  scipy.integrate.OdeSolver)):
+        raise InputError(f"unknown integration method {method!r}; choose one of {list(METHODS)}")
+    try:
+        step_ok = float(max_step) > 0
+    except (TypeError, ValueError):
+        step_ok = False
+    if not step_ok:
+        raise InputError(f"max_step must be a number > 0 [s] (inf for no limit), got {max_step!r}")
+    true_w = _as_disturbance("disturbance", disturbance, robot)
+    meas_w = _as_disturbance("measured", measured, robot) if measured is not None else true_w
     for label, dist in (("disturbance", true_w), ("measured", meas_w)):
         size = np.size(dist(0.0))
         if size != robot.n_disturbance:
@@ -397,6 +410,29 @@ def simulate(
     return result
 
 
+#: The scipy solvers ``simulate`` accepts by name.
+METHODS = ("DOP853", "RK45", "RK23", "Radau", "BDF", "LSODA")
+#: Solver steps a run may take before it stops with ``solver_failed``, and the number of steps in
+#: a row shorter than ``COLLAPSED_STEP`` times the duration that stops it too: a motion far too
+#: violent for the tolerances (e.g. a start a billion metres from the task) would otherwise run
+#: for hours with ever shorter steps.
+MAX_SOLVER_STEPS = 5_000_000
+COLLAPSED_STEPS = 1000
+COLLAPSED_STEP = 1e-12
+
+
+def _as_disturbance(label: str, value: object, robot: MobileManipulator) -> Disturbance:
+    """A :class:`Disturbance` from ``value``: one already, ``None`` (no force), or a plain
+    function ``t -> w`` (wrapped, without breakpoints)."""
+    if value is None:
+        return NoDisturbance(robot.n_disturbance)
+    if isinstance(value, Disturbance):
+        return value
+    if callable(value):
+        return FunctionDisturbance(value, size=robot.n_disturbance, name=label)
+    raise InputError(f"{label} must be a Disturbance or a function t -> w (N), got {value!r}")
+
+
 def _condition_number(robot: MobileManipulator, x: np.ndarray) -> float:
     """Condition number of ``Phi`` at the state ``x``."""
     from .control import condition_number_block_diagonal
@@ -425,6 +461,7 @@ class _Run:
         self.states = np.empty((0, 0))
         self.n_done = 0
         self.nfev = 0
+        self.steps = 0
         self.status, self.message = STATUS_COMPLETED, ""
         self.t_reached = 0.0
         self.x_reached = np.empty(0)
@@ -481,12 +518,22 @@ class _Run:
         if first_step is not None and getattr(self.solver_class, "__name__", "") not in ("LSODA",):
             options["first_step"] = min(first_step, hi - lo, options.get("max_step", math.inf))
         solver = self.solver_class(rhs, lo, x, hi, **options)
+        tiny = 0  # consecutive steps shorter than COLLAPSED_STEP of the run
         while solver.status == "running":
+            self.steps += 1
+            if self.steps > MAX_SOLVER_STEPS or tiny > COLLAPSED_STEPS:
+                what = (f"took more than {MAX_SOLVER_STEPS} steps" if self.steps > MAX_SOLVER_STEPS else
+                        f"took {COLLAPSED_STEPS} steps in a row shorter than {COLLAPSED_STEP:g} of the run")
+                self.status = STATUS_SOLVER_FAILED
+                self.message = (f"the solver {what} by t={solver.t:.6g} s: the motion is far too fast for the "
+                                "tolerances (check the initial state, the task and the forces)")
+                return None
             t_old = solver.t
             msg = solver.step()
             if solver.status == "failed":
                 self.status, self.message = STATUS_SOLVER_FAILED, f"solver failed at t={solver.t:.6g} s: {msg}"
                 return None
+            tiny = tiny + 1 if solver.t - t_old < COLLAPSED_STEP * max(self.duration, 1e-300) else 0
             self.store(solver, t_old, solver.t)
             self.t_reached, self.x_reached = solver.t, solver.y
             if check_singular:
@@ -550,8 +597,8 @@ class _Run:
                     break
         except SingularityError as exc:
             self.status, self.message = STATUS_SINGULAR, str(exc)
-        except MmPinError as exc:  # a non-physical state (the run diverged)
-            self.status, self.message = STATUS_SOLVER_FAILED, f"the run diverged near t={self.t_reached:.6g} s: {exc}"
+        except MmPinError as exc:  # a non-physical state, or a trajectory or disturbance that failed
+            self.status, self.message = STATUS_SOLVER_FAILED, f"the run stopped near t={self.t_reached:.6g} s: {exc}"
         except KeyboardInterrupt:
             self.status, self.message = STATUS_INTERRUPTED, f"interrupted at t={self.t_reached:.6g} s"
 
@@ -624,8 +671,8 @@ class _Run:
             self.status, self.message = STATUS_SINGULAR, str(exc)
             self.t_reached = float(times[k])
             self.n_done = min(self.n_done, int(np.searchsorted(self.grid, self.t_reached + 1e-12)))
-        except MmPinError as exc:  # a non-physical state (the run diverged)
-            self.status, self.message = STATUS_SOLVER_FAILED, f"the run diverged near t={float(times[k]):.6g} s: {exc}"
+        except MmPinError as exc:  # a non-physical state, or a trajectory or disturbance that failed
+            self.status, self.message = STATUS_SOLVER_FAILED, f"the run stopped near t={float(times[k]):.6g} s: {exc}"
         except KeyboardInterrupt:
             self.status, self.message = STATUS_INTERRUPTED, f"interrupted at t={self.t_reached:.6g} s"
         self.held = (times[:-1], taus, rs)

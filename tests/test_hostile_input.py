@@ -1,0 +1,150 @@
+"""Hostile-but-fair input: no hang, no traceback, a clear error or a clean status that names the cause.
+
+Every case is bounded in time (``signal.alarm``): a regression that hangs fails instead of
+blocking the suite.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from mm_pin import InputError, MobileManipulator, PaperParams
+from mm_pin.control import DecouplingController
+from mm_pin.disturbance import FunctionDisturbance
+from mm_pin.simulate import simulate
+
+LIMIT_S = 30  # no case may take longer [s]
+
+
+@pytest.fixture(autouse=True)
+def time_limit():
+    """Fail any case that runs longer than LIMIT_S seconds (a hang)."""
+    def fail(signum, frame):
+        raise TimeoutError(f"took longer than {LIMIT_S} s")
+
+    previous = signal.signal(signal.SIGALRM, fail)
+    signal.alarm(LIMIT_S)
+    yield
+    signal.alarm(0)
+    signal.signal(signal.SIGALRM, previous)
+
+
+@pytest.fixture(scope="module")
+def paper() -> MobileManipulator:
+    """The paper's robot."""
+    return MobileManipulator.paper()
+
+
+def test_absurd_start_ends_with_a_status(paper):
+    """A start a billion metres from the task stops within seconds with ``solver_failed`` saying
+    the motion is far too fast, instead of shrinking its steps for hours."""
+    res = simulate(paper, DecouplingController(paper), initial_coordinates=(1e9, 0, 0, 0, 0, 0.7, -0.3), duration=0.2)
+    assert res.status == "solver_failed" and "far too fast" in res.message and len(res.t) >= 1
+
+
+def test_singular_start_ends_with_a_status(paper):
+    """A start at theta2 = 0 ends at t = 0 with status 'singular'."""
+    res = simulate(paper, DecouplingController(paper), initial_coordinates=(0, 0, 0, 0, 0, 0.5, 0.0), duration=1.0)
+    assert res.status == "singular" and res.stop_time == 0.0
+
+
+def test_nan_disturbance_mid_run_keeps_what_was_computed(paper):
+    """A disturbance that returns NaN at t = 0.3 s ends the run there with a status naming it, and
+    the samples before it are kept."""
+    push = FunctionDisturbance(lambda t: [0.0] * 4 if t < 0.3 else [math.nan] * 4, name="broken sensor")
+    res = simulate(paper, DecouplingController(paper), disturbance=push, duration=0.5)
+    assert res.status == "solver_failed" and "broken sensor" in res.message and "NaN" in res.message
+    assert 25 <= len(res.t) <= 31 and np.all(np.isfinite(res.coords))
+
+
+def test_nan_trajectory_mid_run_ends_with_a_status(paper):
+    """A task that returns NaN after t = 0.3 s ends the run with a status naming the trajectory."""
+    def task(t):
+        return ((0.6 + t / 2, t / 2) if t < 0.3 else (math.nan, 0.0)), (0.5, 0.5), (0.0, 0.0)
+
+    res = simulate(paper, DecouplingController(paper, task), duration=0.5)
+    assert res.status == "solver_failed" and "trajectory" in res.message and "NaN" in res.message
+
+
+def test_plain_functions_are_accepted(paper):
+    """A plain function returning lists works as a trajectory, and one returning a list as a
+    disturbance (wrapped and checked)."""
+    ctrl = DecouplingController(paper, lambda t: ([0.6 + t / 2, t / 2], [0.5, 0.5], [0.0, 0.0]))
+    res = simulate(paper, ctrl, disturbance=lambda t: [0.0, 0.0, 10.0, 0.0], duration=0.2)
+    assert res.completed and np.allclose(res.w[:, 2], 10.0)
+
+
+def test_numpy_scalars_are_parameters():
+    """``np.float32(94)`` and ``np.int64(4)`` are accepted as Table I values (stored as floats)."""
+    p = PaperParams(mc=np.float32(94.0), m1=np.int64(4))
+    assert p.mc == 94.0 and isinstance(p.mc, float) and p.m1 == 4.0
+    from mm_pin import ParameterError
+
+    with pytest.raises(ParameterError, match="mc=.* must be a real number"):
+        PaperParams(mc=np.bool_(True))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"method": "OdeSolver"}, "unknown integration method 'OdeSolver'"),
+        ({"method": 3}, "unknown integration method 3"),
+        ({"max_step": 0.0}, "max_step must be a number > 0"),
+        ({"max_step": "big"}, "max_step must be a number > 0"),
+        ({"disturbance": 5.0}, "disturbance must be a Disturbance or a function"),
+    ],
+)
+def test_bad_simulation_options(paper, kwargs, message):
+    """A solver base class, a zero step, a number as disturbance: InputErrors naming them."""
+    with pytest.raises(InputError, match=message):
+        simulate(paper, DecouplingController(paper), duration=0.1, **kwargs)
+
+
+def test_none_robot_or_controller(paper):
+    """``simulate(None, ...)`` and ``simulate(robot, None)`` name what is missing."""
+    with pytest.raises(InputError, match="robot must be a MobileManipulator"):
+        simulate(None, DecouplingController(paper), duration=0.1)
+    with pytest.raises(InputError, match="controller must be a DecouplingController"):
+        simulate(paper, None, duration=0.1)
+
+
+def test_cli_binary_urdf_and_huge_force(tmp_path):
+    """Through the CLI: a binary URDF exits 2 with one line and no traceback; a 1e30 N push ends in
+    bounded time with a summary.json that is valid JSON."""
+    bad = tmp_path / "binary.urdf"
+    bad.write_bytes(bytes([0xFF, 0xFE, 0x00]) + b"<robot>")
+    proc = subprocess.run([sys.executable, "-m", "mm_pin", "model", "--urdf", str(bad)], capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr and proc.stderr.count(chr(10)) == 1
+    proc = subprocess.run([sys.executable, "-m", "mm_pin", "simulate", "--out", str(tmp_path / "r"), "--duration",
+                           "0.3", "--force", "1e30", "--no-replay", "--no-figures", "--quiet"], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode in (0, 1) and "Traceback" not in proc.stderr
+    summary = (tmp_path / "r" / "summary.json").read_text()
+
+    def strict(constant):
+        raise ValueError(f"{constant} is not JSON")
+
+    json.loads(summary, parse_constant=strict)  # valid JSON whatever the numbers: no bare NaN
+    for case in ("disturbed", "estimated"):
+        json.loads((tmp_path / "r" / f"simulation1_{case}.json").read_text(), parse_constant=strict)
+
+
+def test_non_finite_numbers_are_written_as_null(tmp_path):
+    """Metadata and summaries holding NaN or infinity are written as strict JSON, with null there."""
+    from mm_pin.io import json_text
+    from mm_pin.results import COLUMNS, read_csv, write_csv
+
+    text = json_text({"a": math.nan, "b": [1.0, math.inf], "c": np.float64("nan"), "d": np.arange(2)})
+    assert json.loads(text) == {"a": None, "b": [1.0, None], "c": None, "d": [0, 1]}
+    table = {c: np.array([0.0, 1.0]) if c == "t" else np.zeros(2) for c in COLUMNS}
+    write_csv(tmp_path / "r.csv", table, {"stop_time": math.nan})
+    _, meta = read_csv(tmp_path / "r.csv")
+    assert meta == {"stop_time": None}
