@@ -64,6 +64,21 @@ def _locked(pairs: Sequence[str]) -> dict[str, float]:
     return out
 
 
+def _writable_folder(out: Any) -> Any:
+    """``out`` as a folder that exists and can be written to, checked before anything runs."""
+    import tempfile
+
+    if out.exists() and not out.is_dir():
+        raise MmPinError(f"--out {out} is a file, not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out):
+            pass
+    except OSError as exc:
+        raise MmPinError(f"cannot write to the output folder {out}: {exc.strerror}") from exc
+    return out
+
+
 def _imperfections(args: argparse.Namespace, robot: Any) -> dict[str, Any]:
     """``simulation_one`` options from the imperfection flags of ``mm-pin simulate``."""
     from .imperfections import MeasurementNoise
@@ -159,8 +174,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         base, duration=args.duration, kp=args.kp, kv=args.kv, force=tuple(force), window=tuple(args.window),
         observer_gain=args.observer_gain,
     )
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = _writable_folder(Path(args.out))
     if not args.quiet:
         label = "Simulation I" if robot.preset is None else f"Simulation I-like scenario of {robot.preset}"
         print(f"{label}: {scenario.duration:g} s, Kp={scenario.kp:g}, Kv={scenario.kv:g}, "

@@ -118,9 +118,11 @@ def read_csv(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # a BOM (as some spreadsheets save) is accepted
     except OSError as exc:
         raise ResultFileError(f"cannot read result file {path}: {exc.strerror}") from exc
+    except UnicodeDecodeError as exc:
+        raise ResultFileError(f"{path}: not a text result file (not UTF-8: {exc.reason} at byte {exc.start})") from exc
     if text and not text.endswith("\n"):
         raise ResultFileError(f"{path}: the last line is incomplete (truncated file?)")
     lines = text.splitlines()

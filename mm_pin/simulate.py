@@ -372,6 +372,11 @@ def simulate(
     controller.reset(coords0)
 
     n_samples = int(math.floor(duration / dt + 1e-9)) + 1
+    row_bytes = 8 * (2 * (nc + nz + 1) + 3 * robot.n_outputs + 2 * nz + 2 * robot.n_disturbance + 3)
+    if n_samples * row_bytes > MAX_RESULT_BYTES:
+        gigabytes, limit = n_samples * row_bytes / 1e9, MAX_RESULT_BYTES / 1e9
+        raise InputError(f"duration={duration:g} s sampled every dt={dt:g} s is {n_samples} samples, "
+                         f"{gigabytes:.3g} GB of results (the limit is {limit:g} GB); raise dt or shorten the run")
     grid = np.arange(n_samples) * dt
     run = _Run(robot, controller, true_w, meas_w, limits, grid, solver_class, dict(rtol=rtol, atol=atol,
                                                                                     max_step=max_step), progress)
@@ -410,6 +415,8 @@ def simulate(
     return result
 
 
+#: The most memory [bytes] the sampled result of one run may take.
+MAX_RESULT_BYTES = 2e9
 #: The scipy solvers ``simulate`` accepts by name.
 METHODS = ("DOP853", "RK45", "RK23", "Radau", "BDF", "LSODA")
 #: Solver steps a run may take before it stops with ``solver_failed``, and the number of steps in

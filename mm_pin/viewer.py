@@ -177,6 +177,10 @@ def _columns(table: Mapping[str, Any], names: RobotNames) -> dict[str, np.ndarra
     return cols
 
 
+#: The most frames a replay records (memory and page size grow with them).
+MAX_FRAMES = 100_000
+
+
 def sample_frames(table: Mapping[str, Any], fps: float = DEFAULT_FPS, names: RobotNames | None = None) -> ReplayFrames:
     """Sub-sample a result table to ``fps`` frames per second of simulation time.
 
@@ -202,6 +206,9 @@ def sample_frames(table: Mapping[str, Any], fps: float = DEFAULT_FPS, names: Rob
     cols = _columns(table, names)
     t = cols["t"]
     duration = float(t[-1] - t[0])
+    if duration * fps > MAX_FRAMES:
+        raise InputError(f"{duration:g} s at fps={fps:g} would be {duration * fps:.3g} frames; the replay takes at "
+                         f"most {MAX_FRAMES} (lower --fps)")
     n = int(math.floor(duration * fps + 1e-9)) + 1
     times = t[0] + np.arange(n) / fps
     if times[-1] < t[-1] - 1e-9 / fps:

@@ -148,3 +148,52 @@ def test_non_finite_numbers_are_written_as_null(tmp_path):
     write_csv(tmp_path / "r.csv", table, {"stop_time": math.nan})
     _, meta = read_csv(tmp_path / "r.csv")
     assert meta == {"stop_time": None}
+
+
+def test_memory_bombs_are_refused_up_front(paper, tmp_path):
+    """A million-second run and a replay at a billion frames per second are refused before anything
+    is allocated, saying what they would cost."""
+    with pytest.raises(InputError, match=r"GB of results .* raise dt"):
+        simulate(paper, DecouplingController(paper), duration=1e6)
+    from mm_pin.viewer import sample_frames
+
+    table = {"t": np.array([0.0, 2.0]), **{c: np.zeros(2) for c in paper.names.coordinates},
+             "yd1": np.zeros(2), "yd2": np.zeros(2), **{c: np.zeros(2) for c in paper.names.disturbance}}
+    with pytest.raises(InputError, match="frames; the replay takes at most"):
+        sample_frames(table, fps=1e9)
+
+
+def test_out_that_cannot_hold_results_is_refused_before_running(tmp_path, capsys, monkeypatch):
+    """``--out`` naming a file, or a folder that cannot be written (the failure injected: tests run
+    as root here, who may write anywhere), exits 2 before any case runs."""
+    import tempfile
+
+    from mm_pin.cli import main
+
+    a_file = tmp_path / "results.txt"
+    a_file.write_text("not a folder")
+    assert main(["simulate", "--out", str(a_file), "--quiet"]) == 2
+    assert "is a file, not a folder" in capsys.readouterr().err
+
+    def refuse(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(tempfile, "TemporaryFile", refuse)
+    monkeypatch.setattr("mm_pin.scenario.simulation_one", lambda *a, **k: pytest.fail("a case ran"))
+    assert main(["simulate", "--out", str(tmp_path / "r"), "--quiet"]) == 2
+    assert "cannot write to the output folder" in capsys.readouterr().err
+
+
+def test_result_csv_with_a_bom_or_binary_content(tmp_path):
+    """A result CSV saved with a UTF-8 BOM loads; a binary file is a ResultFileError, not a traceback."""
+    from mm_pin import ResultFileError
+    from mm_pin.results import COLUMNS, read_csv, write_csv
+
+    table = {c: np.array([0.0, 1.0]) if c == "t" else np.zeros(2) for c in COLUMNS}
+    path = write_csv(tmp_path / "r.csv", table)
+    path.write_bytes(b"\xef\xbb\xbf" + path.read_bytes())
+    loaded, _ = read_csv(path)
+    assert np.array_equal(loaded["t"], [0.0, 1.0])
+    path.write_bytes(bytes(range(256)))
+    with pytest.raises(ResultFileError, match="not UTF-8"):
+        read_csv(path)
