@@ -759,25 +759,48 @@ class MobileManipulator:
     # ------------------------------------------------------------------ dynamics
     def reduced_dynamics(self, q: np.ndarray, zeta: np.ndarray) -> ReducedDynamics:
         """``P, xi, Q, D`` of ``P zeta_dot = xi + Q tau + D w`` (section II.B) at ``(q, zeta)``."""
-        return reduced_dynamics(self, as_vector("q", q, self.nq), as_vector("zeta", zeta, self.nzeta))
+        return reduced_dynamics(self, self.check_configuration(q), as_vector("zeta", zeta, self.nzeta))
+
+    def check_configuration(self, q: object) -> np.ndarray:
+        """``q`` as a valid Pinocchio configuration of this robot: finite, of size ``nq``, and every
+        ``(cos, sin)`` pair (the planar root, continuous joints) of unit norm to 1e-9.
+
+        Raises:
+            InputError: naming the joint whose pair is not on the unit circle.
+        """
+        q = as_vector("q", q, self.nq)
+        pairs = [("root_joint", self.root_q + 2)]
+        pairs += [(name, j) for name, j, n in zip(self.wheel_joints + self.arm_joints, self.idx_q, self.nq_joint,
+                                                   strict=True) if n == 2]
+        for name, j in pairs:
+            norm = math.hypot(q[j], q[j + 1])
+            if abs(norm - 1.0) > 1e-9:
+                raise InputError(f"q is not a configuration: joint {name!r} has (cos, sin) = "
+                                 f"({q[j]:.6g}, {q[j + 1]:.6g}) of norm {norm:.6g}, not 1 "
+                                 "(build q with configuration())")
+        return q
 
     def forward_dynamics(self, q: np.ndarray, zeta: np.ndarray, tau: np.ndarray, w: np.ndarray) -> np.ndarray:
         """``zeta_dot = P^-1 (xi + Q tau + D w)`` at ``(q, zeta)``."""
-        return forward_dynamics(
+        zeta_dot = forward_dynamics(
             self,
-            as_vector("q", q, self.nq),
+            self.check_configuration(q),
             as_vector("zeta", zeta, self.nzeta),
             as_vector("tau", tau, self.nzeta),
             as_vector("w", w, self.n_disturbance),
         )
+        if not np.all(np.isfinite(zeta_dot)):
+            raise InputError(f"the accelerations are not finite at this state (zeta up to {np.abs(zeta).max():.3g}, "
+                             "tau or w too large for floating point)")
+        return zeta_dot
 
     def evaluate(self, q: np.ndarray, zeta: np.ndarray) -> tuple[ReducedDynamics, Outputs]:
         """Both :meth:`reduced_dynamics` and :meth:`outputs` from one refresh of ``data``."""
-        return evaluate(self, as_vector("q", q, self.nq), as_vector("zeta", zeta, self.nzeta))
+        return evaluate(self, self.check_configuration(q), as_vector("zeta", zeta, self.nzeta))
 
     def outputs(self, q: np.ndarray, zeta: np.ndarray) -> Outputs:
         """``y`` (eq. 8 and section 2b), ``Phi`` with ``ydot = Phi zeta``, and the drift ``Phidot zeta``."""
-        return outputs(self, as_vector("q", q, self.nq), as_vector("zeta", zeta, self.nzeta))
+        return outputs(self, self.check_configuration(q), as_vector("zeta", zeta, self.nzeta))
 
     # ------------------------------------------------------------------ reports
     def total_mass(self) -> float:

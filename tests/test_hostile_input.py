@@ -197,3 +197,15 @@ def test_result_csv_with_a_bom_or_binary_content(tmp_path):
     path.write_bytes(bytes(range(256)))
     with pytest.raises(ResultFileError, match="not UTF-8"):
         read_csv(path)
+
+
+def test_not_a_configuration_and_overflowing_dynamics(paper):
+    """``outputs`` with a planar ``(cos, sin) = (5, 5)`` names the joint; ``forward_dynamics`` at
+    ``zeta = 1e200`` says its result is not finite instead of returning NaN."""
+    q = paper.configuration(0.0, 0.0, 0.0, 0.0, 0.0, 0.5, 0.5)
+    bad = q.copy()
+    bad[2:4] = 5.0
+    with pytest.raises(InputError, match="'root_joint' has .cos, sin. = .5, 5. of norm 7.07"):
+        paper.outputs(bad, np.zeros(4))
+    with pytest.raises(InputError, match="accelerations are not finite"):
+        paper.forward_dynamics(q, np.full(4, 1e200), np.zeros(4), np.zeros(4))
