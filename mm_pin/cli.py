@@ -208,6 +208,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         for name, fig in paper_figures(results, scenario.window).items():
             written.append(save_figure(fig, out / name))
     print(_summary_table(summary))
+    for warning in summary["warnings"]:
+        print(f"mm-pin: warning: {warning}", file=sys.stderr)
     replay_failed = False
     if not args.no_replay and "disturbed" in results:
         from .replay import write_replay_html

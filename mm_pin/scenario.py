@@ -149,7 +149,7 @@ def summarize(results: dict, scenario: Scenario = SIMULATION_I) -> dict:
     quality residuals."""
     import numpy as np
 
-    summary: dict = {"scenario": dataclasses.asdict(scenario), "cases": {}}
+    summary: dict = {"scenario": dataclasses.asdict(scenario), "cases": {}, "warnings": []}
     for name, res in results.items():
         summary["cases"][name] = {
             "status": res.status,
@@ -164,6 +164,11 @@ def summarize(results: dict, scenario: Scenario = SIMULATION_I) -> dict:
             "rhs_evaluations": res.nfev,
             "wall_time_s": res.wall_time,
         }
+    pushed = results.get("disturbed")
+    if pushed is not None and len(pushed.w) and not np.any(pushed.w):
+        summary["warnings"].append(
+            f"the disturbance never acts within the run (window {list(scenario.window)} s, run of "
+            f"{scenario.duration:g} s, force {list(scenario.force)} N): the decoupling residual measures nothing")
     if "disturbed" in results and "undisturbed" in results:
         d, u = results["disturbed"], results["undisturbed"]
         summary["max_decoupling_residual_m"] = d.decoupling_residual(u)

@@ -209,3 +209,15 @@ def test_not_a_configuration_and_overflowing_dynamics(paper):
         paper.outputs(bad, np.zeros(4))
     with pytest.raises(InputError, match="accelerations are not finite"):
         paper.forward_dynamics(q, np.full(4, 1e200), np.zeros(4), np.zeros(4))
+
+
+def test_a_push_outside_the_run_is_flagged(tmp_path, capsys):
+    """A disturbance window after the run's end gives a warning in summary.json and on stderr
+    instead of a silently perfect decoupling residual."""
+    from mm_pin.cli import main
+
+    assert main(["simulate", "--out", str(tmp_path), "--duration", "1.0", "--window", "7", "8", "--no-replay",
+                 "--no-figures", "--quiet"]) == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert any("never acts within the run" in w for w in summary["warnings"])
+    assert "warning: the disturbance never acts" in capsys.readouterr().err
