@@ -64,6 +64,45 @@ def _locked(pairs: Sequence[str]) -> dict[str, float]:
     return out
 
 
+#: The files ``mm-pin simulate`` writes (and removes, from an earlier run, before it writes).
+OUTPUT_PATTERNS = ("simulation1_*.csv", "simulation1_*.json", "simulation1_*.npz", "fig*_*.png", "summary.json",
+                   "replay.html", "manifest.json")
+
+
+def _clear_previous_run(out: Any) -> None:
+    """Remove what an earlier ``mm-pin simulate`` wrote into ``out`` (only its own file names)."""
+    for pattern in OUTPUT_PATTERNS:
+        for path in out.glob(pattern):
+            if path.is_file():
+                path.unlink()
+
+
+def _write_manifest(out: Any, written: Sequence[Any], results: dict, complete: bool) -> Any:
+    """``manifest.json``: every file this run wrote (with its JSON sidecar), its size and SHA-256,
+    and how the run ended; written last, so a folder without one holds an unfinished run."""
+    import datetime
+    import hashlib
+
+    from . import __version__
+    from .io import atomic_write_text, json_text
+    from .results import metadata_path
+
+    files = []
+    for path in written:
+        for item in (path, metadata_path(path)) if path.suffix == ".csv" else (path,):
+            if item.is_file():
+                digest = hashlib.sha256(item.read_bytes()).hexdigest()
+                files.append({"name": item.name, "bytes": item.stat().st_size, "sha256": digest})
+    manifest = {
+        "written": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "mm_pin": __version__,
+        "complete": bool(complete),
+        "cases": {name: res.status for name, res in results.items()},
+        "files": files,
+    }
+    return atomic_write_text(out / "manifest.json", json_text(manifest, indent=1))
+
+
 def _writable_folder(out: Any) -> Any:
     """``out`` as a folder that exists and can be written to, checked before anything runs."""
     import tempfile
@@ -192,6 +231,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         paper_D=args.paper_D,
         **imperfect,
     )
+    _clear_previous_run(out)  # so that the folder never mixes this run's files with an earlier one's
     written = []
     for case, res in results.items():
         written.append(res.save_csv(out / f"simulation1_{case}.csv"))
@@ -222,7 +262,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             print(f"mm-pin: error: the replay failed (data, figures and summary.json are written): {exc}",
                   file=sys.stderr)
             replay_failed = True
-    print(f"\nwrote {len(written)} files to {out}/")
+    manifest = _write_manifest(out, written, results, complete)
+    print(f"\nwrote {len(written)} files to {out}/ (listed in {manifest.name})")
     if not complete or any(r.status == "interrupted" for r in results.values()):
         return 130
     ok = all(results[c].completed for c in ("disturbed", "undisturbed"))

@@ -221,3 +221,28 @@ def test_a_push_outside_the_run_is_flagged(tmp_path, capsys):
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert any("never acts within the run" in w for w in summary["warnings"])
     assert "warning: the disturbance never acts" in capsys.readouterr().err
+
+
+def test_results_folder_never_mixes_two_runs(tmp_path):
+    """A second ``mm-pin simulate`` into the same folder removes the first run's files that it does not
+    write again (a stale replay, stale figures), keeps other files, and its manifest lists exactly what
+    is there, with sizes and SHA-256."""
+    import hashlib
+
+    from mm_pin.cli import main
+
+    assert main(["simulate", "--out", str(tmp_path), "--duration", "1.2", "--no-replay", "--quiet"]) == 0
+    (tmp_path / "replay.html").write_text("a replay of an earlier run")
+    (tmp_path / "notes.txt").write_text("mine")
+    assert main(["simulate", "--out", str(tmp_path), "--duration", "1.2", "--no-replay", "--no-figures",
+                 "--quiet"]) == 0
+    assert not (tmp_path / "replay.html").exists() and not list(tmp_path.glob("fig*.png"))
+    assert (tmp_path / "notes.txt").read_text() == "mine"
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert manifest["complete"] and manifest["cases"]["disturbed"] == "completed"
+    listed = {f["name"]: f for f in manifest["files"]}
+    on_disk = {p.name for p in tmp_path.iterdir()} - {"manifest.json", "notes.txt"}
+    assert set(listed) == on_disk
+    for name, entry in listed.items():
+        data = (tmp_path / name).read_bytes()
+        assert entry["bytes"] == len(data) and entry["sha256"] == hashlib.sha256(data).hexdigest()
