@@ -395,6 +395,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except MmPinError as exc:
         print(f"mm-pin: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("mm-pin: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

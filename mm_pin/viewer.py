@@ -58,6 +58,8 @@ __all__ = [
     "ReplayScene",
     "meshcat_module",
     "LOOPBACK",
+    "LOOPBACK_NAMES",
+    "is_loopback_host",
     "LoopbackMeshcatServer",
     "play_live",
 ]
@@ -598,6 +600,17 @@ class ReplayScene:
 
 
 # ---------------------------------------------------------------------------- live server
+#: The host names the live viewer answers (with any port).
+LOOPBACK_NAMES = ("127.0.0.1", "localhost", "[::1]")
+
+
+def is_loopback_host(host: str) -> bool:
+    """Whether an HTTP ``Host`` header (``name`` or ``name:port``) names this machine's loopback."""
+    host = host.strip().lower()
+    name = host.split("]")[0] + "]" if host.startswith("[") else host.rsplit(":", 1)[0]
+    return name in LOOPBACK_NAMES
+
+
 def _serve_loopback(parent_pid: int) -> None:
     """Entry point of the server subprocess: meshcat's server, listening on :data:`LOOPBACK` only.
 
@@ -607,7 +620,20 @@ def _serve_loopback(parent_pid: int) -> None:
     meshcat's ``wait`` command). The process stops by itself when its parent dies.
     """
     import tornado.ioloop
+    import tornado.web
     from meshcat.servers.zmqserver import ZMQWebSocketBridge
+
+    # Only loopback host names are answered: a page of another site that resolves its own name to
+    # 127.0.0.1 (DNS rebinding) sends its own name as Host and is refused.
+    prepare = tornado.web.RequestHandler.prepare
+
+    def loopback_only(handler: Any) -> Any:
+        if not is_loopback_host(handler.request.host):
+            raise tornado.web.HTTPError(403, "this viewer answers loopback host names only")
+        return prepare(handler)
+
+    # this process serves the viewer and nothing else
+    tornado.web.RequestHandler.prepare = loopback_only  # type: ignore[method-assign,assignment]
 
     class LoopbackBridge(ZMQWebSocketBridge):  # type: ignore[misc]
         def wait_for_websockets(self) -> None:
@@ -804,6 +830,7 @@ def play_live(
         InputError: bad ``speed``, ``fps`` or table.
         UrdfError: a mesh of the robot cannot be found or drawn.
         MmPinError: the server did not start or stopped unexpectedly.
+        KeyboardInterrupt: Ctrl-C, once the server has stopped (``mm-pin`` then exits 130).
     """
     if not (math.isfinite(speed) and speed > 0):
         raise InputError(f"speed must be finite and > 0, got {speed}")
@@ -841,3 +868,4 @@ def play_live(
             raise MmPinError("the meshcat server stopped unexpectedly")
         except KeyboardInterrupt:
             say("stopped")
+            raise  # the server stops on the way out; the command line exits 130

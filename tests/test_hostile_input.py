@@ -246,3 +246,28 @@ def test_results_folder_never_mixes_two_runs(tmp_path):
     for name, entry in listed.items():
         data = (tmp_path / name).read_bytes()
         assert entry["bytes"] == len(data) and entry["sha256"] == hashlib.sha256(data).hexdigest()
+
+
+def test_live_viewer_answers_loopback_host_names_only():
+    """The live viewer refuses a request whose Host header names another site (DNS rebinding) with
+    403, and serves the same request addressed to 127.0.0.1 or localhost."""
+    import http.client
+    import urllib.parse
+
+    from mm_pin.viewer import LoopbackMeshcatServer, is_loopback_host
+
+    assert is_loopback_host("127.0.0.1:7000") and is_loopback_host("localhost") and is_loopback_host("[::1]:80")
+    assert not is_loopback_host("evil.example:7000") and not is_loopback_host("127.0.0.1.evil.example")
+    with LoopbackMeshcatServer() as server:
+        url = urllib.parse.urlsplit(server.web_url)
+
+        def status(host: str) -> int:
+            conn = http.client.HTTPConnection(url.hostname, url.port, timeout=10)
+            try:
+                conn.request("GET", url.path, headers={"Host": host})
+                return conn.getresponse().status
+            finally:
+                conn.close()
+
+        assert status(f"evil.example:{url.port}") == 403
+        assert status(f"127.0.0.1:{url.port}") == 200 and status(f"localhost:{url.port}") == 200

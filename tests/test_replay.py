@@ -431,7 +431,8 @@ def test_live_once_plays_and_exits(result_csv):
     ids=["after-playing", "waiting-for-a-browser"],
 )
 def test_live_serves_on_loopback_until_interrupted(result_csv, options, marker):
-    """``replay --live`` serves on 127.0.0.1 only; Ctrl-C (while serving or waiting) ends it and its server, exit 0."""
+    """``replay --live`` serves on 127.0.0.1 only; Ctrl-C (while serving or waiting) ends it and its server,
+    exit 130 like every command."""
     cmd = [sys.executable, "-c", _CLI, "replay", str(result_csv), "--live", "--speed", "8", *options]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     pid = None
@@ -444,7 +445,7 @@ def test_live_serves_on_loopback_until_interrupted(result_csv, options, marker):
         time.sleep(0.5)
         assert proc.poll() is None  # still serving
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=20) == 0, proc.stderr.read() if proc.stderr else ""
+        assert proc.wait(timeout=20) == 130, proc.stderr.read() if proc.stderr else ""
         assert _gone(pid)
     finally:
         if proc.poll() is None:
