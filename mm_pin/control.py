@@ -40,7 +40,7 @@ from .errors import InputError, SingularityError
 from .model import MobileManipulator
 from .outputs import Outputs
 from .trajectory import Circle, FunctionTrajectory, Line, Trajectory
-from .vectors import as_vector, positive_gains
+from .vectors import as_vector, positive_gains, positive_number
 
 if TYPE_CHECKING:
     from .observer import MomentumObserver
@@ -165,13 +165,7 @@ class DecouplingController:
         self._kp, self._kv = tuple(self.kp.tolist()), tuple(self.kv.tolist())
         self.compensate = bool(compensate)
         self.paper_D = bool(paper_D)
-        try:
-            limit_ok = float(cond_limit) > 1.0
-        except (TypeError, ValueError):
-            limit_ok = False
-        if not limit_ok:
-            raise InputError(f"cond_limit must be a number > 1, got {cond_limit!r}")
-        self.cond_limit = float(cond_limit)
+        self.cond_limit = positive_number("cond_limit", cond_limit, above=1.0, allow_inf=True)
         self.redundant = robot.n_arm > robot.n_outputs - 2
         self.posture_kp = positive_gains("posture_kp", posture_kp, robot.n_arm)
         self.posture_kv = positive_gains("posture_kv", posture_kv, robot.n_arm)

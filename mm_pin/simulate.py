@@ -335,12 +335,7 @@ def simulate(
     if method not in METHODS or not (isinstance(solver_class, type) and issubclass(solver_class,
                                                                                   scipy.integrate.OdeSolver)):
         raise InputError(f"unknown integration method {method!r}; choose one of {list(METHODS)}")
-    try:
-        step_ok = float(max_step) > 0
-    except (TypeError, ValueError):
-        step_ok = False
-    if not step_ok:
-        raise InputError(f"max_step must be a number > 0 [s] (inf for no limit), got {max_step!r}")
+    max_step = positive_number("max_step", max_step, "s", allow_inf=True)
     true_w = _as_disturbance("disturbance", disturbance, robot)
     meas_w = _as_disturbance("measured", measured, robot) if measured is not None else true_w
     for label, dist in (("disturbance", true_w), ("measured", meas_w)):

@@ -115,12 +115,16 @@ def positive_gains(name: str, value: object, size: int) -> np.ndarray:
     return per_entry(name, value, size, what="a positive number", many="positive numbers")
 
 
-def positive_number(name: str, value: object, unit: str = "", error: type[Exception] = InputError) -> float:
-    """``value`` as one finite number > 0, or ``error`` (:class:`InputError`) naming it, with its ``unit``."""
+def positive_number(name: str, value: object, unit: str = "", error: type[Exception] = InputError, *,
+                    above: float = 0.0, allow_inf: bool = False) -> float:
+    """``value`` as one number > ``above`` (finite unless ``allow_inf``), or ``error``
+    (:class:`InputError`) naming it, with its ``unit``."""
     try:
         number = float(value)  # type: ignore[arg-type]
     except (TypeError, ValueError):
         number = math.nan
-    if not (math.isfinite(number) and number > 0):
-        raise error(f"{name} must be a finite number > 0{f' [{unit}]' if unit else ''}, got {value!r}")
+    if not (number > above and (allow_inf or math.isfinite(number))):
+        kind = "a number" if allow_inf else "a finite number"
+        bound = f"{above:g}{f' [{unit}]' if unit else ''}"
+        raise error(f"{name} must be {kind} > {bound}{' (inf for no limit)' if allow_inf else ''}, got {value!r}")
     return number
