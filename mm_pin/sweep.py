@@ -1006,6 +1006,16 @@ def _mp_context() -> Any:
     return mp.get_context("spawn")
 
 
+def _refill(pending: dict[Any, dict[str, Any]], queue: Iterator[dict[str, Any]], window: int,
+            submit: Callable[[dict[str, Any]], Any]) -> None:
+    """Submit cases from ``queue`` until ``window`` futures are pending (or the queue is empty)."""
+    while len(pending) < window:
+        params = next(queue, None)
+        if params is None:
+            return
+        pending[submit(params)] = params
+
+
 def _run_pool(todo: Sequence[dict[str, Any]], sink: RowSink, case_kwargs: dict[str, Any], workers: int) -> None:
     from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
@@ -1026,14 +1036,10 @@ def _run_pool(todo: Sequence[dict[str, Any]], sink: RowSink, case_kwargs: dict[s
 
     try:
         while True:
-            while len(pending) < window:
-                params = next(queue, None)
-                if params is None:
-                    break
-                try:
-                    pending[pool.submit(fn, params)] = params
-                except (BrokenProcessPool, RuntimeError) as exc:
-                    raise broken(exc) from exc
+            try:
+                _refill(pending, queue, window, lambda params: pool.submit(fn, params))
+            except (BrokenProcessPool, RuntimeError) as exc:
+                raise broken(exc) from exc
             if not pending:
                 break
             finished, _ = wait(pending, return_when=FIRST_COMPLETED)
@@ -1088,15 +1094,12 @@ def _run_dask(todo: Sequence[dict[str, Any]], sink: RowSink, case_kwargs: dict[s
     queue: Iterator[dict[str, Any]] = iter(todo)
     pending: dict[Any, dict[str, Any]] = {}
     token = uuid.uuid4().hex[:8]
+    def submit(params: dict[str, Any]) -> Any:
+        return client.submit(run_case, params, pure=False, key=f"mm_pin-case-{params['case']}-{token}", **case_kwargs)
+
     try:
         while True:
-            while len(pending) < window:
-                params = next(queue, None)
-                if params is None:
-                    break
-                fut = client.submit(run_case, params, pure=False, key=f"mm_pin-case-{params['case']}-{token}",
-                                    **case_kwargs)
-                pending[fut] = params
+            _refill(pending, queue, window, submit)
             if not pending:
                 break
             # Poll the futures' local state: Ctrl-C then lands in the sleep, never inside the client's machinery.
