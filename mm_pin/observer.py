@@ -49,6 +49,7 @@ from .errors import InputError
 from .vectors import positive_gains, positive_number
 
 if TYPE_CHECKING:
+    from .dynamics import ReducedDynamics
     from .model import MobileManipulator
 
 __all__ = [
@@ -211,10 +212,15 @@ class DiscreteMomentumObserver:
         self.apply(tau)
         return r
 
-    def measure(self, q: np.ndarray, zeta: np.ndarray) -> np.ndarray:
+    def measure(self, q: np.ndarray, zeta: np.ndarray, dynamics: ReducedDynamics | None = None) -> np.ndarray:
         """The residual ``r_k`` [N m] at sample ``k`` (before its torque is known): a closed loop
-        calls this, computes ``tau_k`` with ``r_k``, then :meth:`apply`."""
-        p, Pdot_zeta, xi = momentum_rate_terms(self.robot, q, zeta, self._data)
+        calls this, computes ``tau_k`` with ``r_k``, then :meth:`apply`. A loop that has the
+        reduced dynamics at ``(q, zeta)`` already passes them, so ``P`` and ``xi`` are not
+        computed twice (only ``Pdot zeta`` is added)."""
+        if dynamics is None:
+            p, Pdot_zeta, xi = momentum_rate_terms(self.robot, q, zeta, self._data)
+        else:
+            p, Pdot_zeta, xi = dynamics.P @ zeta, pdot_zeta(self.robot, q, zeta, self._data), dynamics.xi
         if self._p0 is None:
             self._p0 = p
         self.r = self.K * (p - self._p0 - self._integral)

@@ -649,7 +649,7 @@ class _Run:
                 q_m = model.configuration_from_coordinates(coords_m, out=self.qbuf_model)
                 rd_m, out_m = evaluate(model, q_m, zeta_m)
                 if discrete is not None and j >= 0:  # the observer follows the measurements, sample by sample
-                    r = discrete.measure(q_m, zeta_m)
+                    r = discrete.measure(q_m, zeta_m, rd_m)
                 t_seen = float(times[max(0, j)])  # every sensor, the force's too, is delayed alike
                 ctrl = controller.step(t_k, coords_m, zeta_m, self.meas_w(t_seen), rd_m, out_m, estimate=r)
                 tau = self.clip(ctrl.tau)
