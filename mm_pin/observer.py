@@ -150,10 +150,6 @@ class MomentumObserver:
         """The observer's settings (for result metadata)."""
         return {"kind": "continuous", "gain": self.K.tolist()}
 
-    def terms(self, q: np.ndarray, zeta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(p, Pdot zeta, xi)`` at ``(q, zeta)`` (see :func:`momentum_rate_terms`)."""
-        return momentum_rate_terms(self.robot, q, zeta, self._data)
-
     def pdot_zeta(self, q: np.ndarray, zeta: np.ndarray) -> np.ndarray:
         """``Pdot zeta = S^T (C + C^T) S zeta`` alone (the simulator has ``P`` and ``xi`` already)."""
         return pdot_zeta(self.robot, q, zeta, self._data)

@@ -459,7 +459,6 @@ class _Run:
         self.duration = 0.0
         self.nc, self.nz = robot.n_coordinates, robot.nzeta
         self.observer = controller.disturbance_estimate
-        self.n_obs = 0
         self.states = np.empty((0, 0))
         self.n_done = 0
         self.nfev = 0
@@ -469,8 +468,8 @@ class _Run:
         self.x_reached = np.empty(0)
         self.p0 = np.zeros(self.nz)
         self.segment = [0.0, 0.0]  # the open interval the solver is in; w is evaluated inside it
-        self.qbuf = pin_neutral_like(robot)
-        self.qbuf_model = pin_neutral_like(self.model)
+        self.qbuf = _buffer(robot)
+        self.qbuf_model = _buffer(self.model)
         self.held: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None
         self.clipped = np.zeros(self.nz)
         self.n_controls = 0
@@ -560,7 +559,7 @@ class _Run:
         self.duration = duration
         robot, controller, observer = self.robot, self.controller, self.observer
         nc, nz = self.nc, self.nz
-        self.n_obs = observer.size if observer is not None else 0
+        n_obs = observer.size if observer is not None else 0
         ie = nc + nz  # index of the delivered energy E; the observer's integral I follows it
         if observer is not None:
             q0 = self.model.configuration_from_coordinates(coords0)
@@ -587,7 +586,7 @@ class _Run:
                 dx[ie + 1 :] = observer.integral_rate(observer.pdot_zeta(q_m, zeta), rd_m.xi, rd_m.Q @ tau, r)
             return dx
 
-        x: np.ndarray | None = self.start(coords0, zeta0, self.n_obs)
+        x: np.ndarray | None = self.start(coords0, zeta0, n_obs)
         try:
             assert x is not None
             cond0 = _condition_number(robot, x)
@@ -754,6 +753,6 @@ class _Run:
         )
 
 
-def pin_neutral_like(robot: MobileManipulator) -> np.ndarray:
+def _buffer(robot: MobileManipulator) -> np.ndarray:
     """A configuration buffer for ``robot`` (its neutral configuration)."""
     return robot.configuration_from_coordinates(np.zeros(robot.n_coordinates))
