@@ -67,7 +67,11 @@ class SimulationResult:
         observer: With a momentum observer, ``{"r": ..., "Dw": ..., "w_hat": ...}``: its
             residual ``r`` (N, nzeta) [N m], the true ``D w`` it estimates, and the force
             estimate ``w_hat = D^+ r`` (N, k) [N] (see :func:`mm_pin.observer.force_estimate`).
-        status: ``"completed"``, ``"singular"``, ``"solver_failed"`` or ``"interrupted"``.
+        contact: On a contact-physics plant (:mod:`mm_pin.mujoco_plant`), per wheel contact
+            quantities ``{key: (N, 2)}`` (right, left), keys
+            :data:`CONTACT_KEYS`; columns ``{key}_r`` and ``{key}_l``.
+        status: ``"completed"``, ``"singular"``, ``"solver_failed"`` or ``"interrupted"``
+            (``"unstable"`` on a contact-physics plant).
         stop_time: Time the run reached [s]: the final time, or the last accepted solver
             step before a stop (samples lie on the grid up to it).
         final_state: The state ``[coords, zeta, E]`` at ``stop_time``.
@@ -99,6 +103,7 @@ class SimulationResult:
     names: RobotNames = PAPER_NAMES
     observer: dict[str, np.ndarray] | None = None
     clipped_fraction: np.ndarray | None = None
+    contact: dict[str, np.ndarray] | None = None
 
     @property
     def completed(self) -> bool:
@@ -161,6 +166,7 @@ class SimulationResult:
         """The table's column names (:data:`mm_pin.results.COLUMNS` for the paper's robot; a run
         with an observer adds ``r1.., Dw1.., w_hat1..``)."""
         extra = [f"{key}{j + 1}" for key, arr in (self.observer or {}).items() for j in range(arr.shape[1])]
+        extra += [f"{key}_{side}" for key in (self.contact or {}) for side in _WHEEL_SIDES]
         return (*_results.columns_for(self.names), *extra)
 
     def table(self) -> dict[str, np.ndarray]:
@@ -180,6 +186,9 @@ class SimulationResult:
         for key, arr in (self.observer or {}).items():
             for j in range(arr.shape[1]):
                 cols[f"{key}{j + 1}"] = arr[:, j]
+        for key, arr in (self.contact or {}).items():
+            for j, side in enumerate(_WHEEL_SIDES):
+                cols[f"{key}_{side}"] = arr[:, j]
         return cols
 
     def _file_metadata(self) -> dict[str, Any]:
@@ -226,6 +235,8 @@ class SimulationResult:
             count = sum(1 for c in table if c.startswith(key) and c[len(key):].isdigit())
             if count:
                 observer[key] = stack([f"{key}{j + 1}" for j in range(count)])
+        contact = {key: stack([f"{key}_{side}" for side in _WHEEL_SIDES]) for key in CONTACT_KEYS
+                   if all(f"{key}_{side}" in table for side in _WHEEL_SIDES)}
         return cls(
             t=table["t"],
             coords=stack(names.coordinates),
@@ -241,6 +252,7 @@ class SimulationResult:
             potential=extra.get("potential"),
             names=names,
             observer=observer or None,
+            contact=contact or None,
             status=str(meta.get("status", "unknown")),
             stop_time=float(meta.get("stop_time", table["t"][-1]) if meta.get("stop_time", 0.0) is not None
                             else math.nan),
@@ -251,6 +263,14 @@ class SimulationResult:
                       if k not in {"status", "stop_time", "message", "nfev", "names", "columns"}},
             nfev=int(meta.get("nfev", 0)),
         )
+
+
+#: Suffixes of the per-wheel contact columns: right, left.
+_WHEEL_SIDES = ("r", "l")
+#: Per-wheel quantities of a contact-physics run: the contact point's slip velocity along the
+#: wheel's rolling direction and along its axle [m/s], the normal force [N], the friction force
+#: along the rolling direction and along the axle [N].
+CONTACT_KEYS = ("slip_long", "slip_lat", "normal", "friction_long", "friction_lat")
 
 
 def _segments(t0: float, t_final: float, disturbances: list[Disturbance]) -> list[tuple[float, float]]:
