@@ -66,7 +66,7 @@ def _locked(pairs: Sequence[str]) -> dict[str, float]:
 
 #: The files ``mm-pin simulate`` writes (and removes, from an earlier run, before it writes).
 OUTPUT_PATTERNS = ("simulation1_*.csv", "simulation1_*.json", "simulation1_*.npz", "fig*_*.png", "summary.json",
-                   "replay.html", "manifest.json")
+                   "replay.html", "manifest.json", "mujoco_model.xml")
 
 
 def _clear_previous_run(out: Any) -> None:
@@ -218,26 +218,40 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         label = "Simulation I" if robot.preset is None else f"Simulation I-like scenario of {robot.preset}"
         print(f"{label}: {scenario.duration:g} s, Kp={scenario.kp:g}, Kv={scenario.kv:g}, "
               f"w={list(scenario.force)} N for {scenario.window[0]:g} < t < {scenario.window[1]:g} s", file=sys.stderr)
-    imperfect = _imperfections(args, robot)
-    results = simulation_one(
-        robot,
-        scenario=scenario,
-        cases=CASES,
-        progress_factory=lambda case: _Progress(case, enabled=not args.quiet),
-        dt=args.dt,
-        method=args.method,
-        rtol=args.rtol,
-        atol=args.atol,
-        paper_D=args.paper_D,
-        **imperfect,
-    )
+    ideal: dict = {}
+    if args.plant == "mujoco":
+        results, ideal, plant_xml = _run_mujoco(args, robot, scenario)
+    else:
+        if args.friction is not None or args.timestep is not None:
+            raise MmPinError("--friction and --timestep set the MuJoCo plant: add --plant mujoco")
+        imperfect = _imperfections(args, robot)
+        results = simulation_one(
+            robot,
+            scenario=scenario,
+            cases=CASES,
+            progress_factory=lambda case: _Progress(case, enabled=not args.quiet),
+            dt=args.dt,
+            method=args.method,
+            rtol=args.rtol,
+            atol=args.atol,
+            paper_D=args.paper_D,
+            **imperfect,
+        )
     _clear_previous_run(out)  # so that the folder never mixes this run's files with an earlier one's
     written = []
     for case, res in results.items():
         written.append(res.save_csv(out / f"simulation1_{case}.csv"))
         if args.npz:
             written.append(res.save_npz(out / f"simulation1_{case}.npz"))
-    summary = summarize(results, scenario)
+    for case, res in ideal.items():
+        written.append(res.save_csv(out / f"simulation1_{case}_ideal.csv"))
+    if args.plant == "mujoco":
+        from .mujoco_plant import summarize_mujoco
+
+        written.append(atomic_write_text(out / "mujoco_model.xml", plant_xml))
+        summary = summarize_mujoco(results, ideal, scenario)
+    else:
+        summary = summarize(results, scenario)
     written.append(atomic_write_text(out / "summary.json", json_text(summary, indent=2)))
     complete = all(c in results for c in CASES)
     if not complete:
@@ -247,6 +261,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
         for name, fig in paper_figures(results, scenario.window).items():
             written.append(save_figure(fig, out / name))
+        if args.plant == "mujoco":
+            from .plots import slip_figure
+
+            written.append(save_figure(slip_figure(results, scenario.window), out / "fig12_slip.png"))
     print(_summary_table(summary))
     for warning in summary["warnings"]:
         print(f"mm-pin: warning: {warning}", file=sys.stderr)
@@ -272,6 +290,28 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0 if ok and not replay_failed else 1
 
 
+def _run_mujoco(args: argparse.Namespace, robot: Any, scenario: Any) -> tuple[dict, dict, str]:
+    """Simulation I on the MuJoCo plant and on the ideal model sampled alike."""
+    from .mujoco_plant import ContactSettings, build_mujoco, simulation_one_mujoco
+
+    others = [flag for flag, value in (("--delay", args.delay), ("--noise-q", args.noise_q),
+                                       ("--noise-zeta", args.noise_zeta), ("--torque-limit", args.torque_limit),
+                                       ("--payload-mass", args.payload_mass),
+                                       ("--inertia-scale", args.inertia_scale != 1.0), ("--paper-D", args.paper_D))
+              if value]
+    if others:
+        raise MmPinError(f"{', '.join(others)} cannot be combined with --plant mujoco yet")
+    changes = {k: v for k, v in (("friction", args.friction), ("timestep", args.timestep)) if v is not None}
+    settings = ContactSettings(**changes)
+    rate = 1000.0 if args.control_rate is None else args.control_rate
+    xml = build_mujoco(robot, settings).xml
+    results, ideal = simulation_one_mujoco(
+        robot, scenario, settings=settings, control_rate=rate, dt=args.dt, method=args.method, rtol=args.rtol,
+        atol=args.atol, progress_factory=lambda label: _Progress(label, enabled=not args.quiet),
+    )
+    return results, ideal, xml
+
+
 def _summary_table(summary: dict) -> str:
     rows = [f"{'case':<14} {'status':<10} {'stop [s]':>8} {'max|e| t>=3s [m]':>17} {'final |e| [m]':>14}"]
     for name, c in summary["cases"].items():
@@ -289,6 +329,15 @@ def _summary_table(summary: dict) -> str:
         gain = summary["scenario"]["observer_gain"]
         rows.append(f"estimated (observer K_O = {gain:g} 1/s, no force measured): max|y_estimated - y_undisturbed| "
                     f"= {summary['estimated_max_deviation_m']:.3e} m")
+    if "ideal_max_decoupling_residual_m" in summary:
+        ideal = summary["ideal_max_decoupling_residual_m"]
+        rows.append(f"ideal model sampled alike: decoupling residual = {ideal:.3e} m")
+    for name, c in summary["cases"].items():
+        if "max_output_difference_from_ideal_m" in c:
+            grip = c["contact"]
+            rows.append(f"{name:<14} MuJoCo vs ideal max|dy| = {c['max_output_difference_from_ideal_m']:.3e} m, "
+                        f"peak slip {max(grip['peak_slip_m_s']):.3g} m/s, peak friction use "
+                        f"{max(grip['peak_friction_use']):.3g}" + (", SLIPPED" if grip["slipped"] else ""))
     if "peak_torque_change_Nm" in summary:
         change = ", ".join(f"{k}={v:.2f}" for k, v in summary["peak_torque_change_Nm"].items())
         rows.append(f"peak torque change caused by the disturbance [N m]: {change}")
@@ -373,6 +422,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="an unknown point mass at the end point of the plant [kg]")
     g.add_argument("--inertia-scale", type=float, default=1.0, metavar="S",
                    help="the plant's masses and inertias times S (the controller keeps its model)")
+    g = p.add_argument_group("plant (default: the ideal nonholonomic model)")
+    g.add_argument("--plant", choices=("ideal", "mujoco"), default="ideal",
+                   help="'mujoco': wheels on a floor through friction contact, casters, a free platform "
+                   "(needs mm_pin[mujoco]); the controller is sampled (--control-rate, default 1000) and the "
+                   "ideal model runs too, sampled alike, for comparison (see docs/mujoco.md)")
+    g.add_argument("--friction", type=float, default=None, metavar="MU",
+                   help="with --plant mujoco: wheel-floor friction coefficient (default 1.0)")
+    g.add_argument("--timestep", type=float, default=None, metavar="DT",
+                   help="with --plant mujoco: MuJoCo's time step [s] (default 0.0005)")
     p.add_argument("--npz", action="store_true", help="also write NPZ files")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--no-replay", action="store_true", help="skip the HTML replay")

@@ -37,6 +37,7 @@ __all__ = [
     "fig9_arm_torques",
     "decoupling_figure",
     "observer_figure",
+    "slip_figure",
     "save_figure",
     "paper_figures",
 ]
@@ -209,6 +210,48 @@ def observer_figure(result: SimulationResult, window: tuple[float, float] | None
     bottom.set_xlabel("t [s]")
     bottom.set_title("Force estimate D^+ r (dashed) against w (solid)")
     bottom.legend(fontsize="small", ncol=2)
+    return fig
+
+
+def slip_figure(results: dict[str, SimulationResult], window: tuple[float, float] | None = None,
+                case: str = "disturbed") -> Figure:
+    """The wheels' grip in a contact-physics run (:mod:`mm_pin.mujoco_plant`): each wheel's slip speed
+    (top), friction use ``|F_t| / (mu N)`` (middle, 1 = at the friction limit) and normal force
+    (bottom), for ``case`` and, dashed, the undisturbed case.
+
+    Raises:
+        InputError: the result has no contact record.
+    """
+    from .errors import InputError
+
+    res = results.get(case)
+    if res is None or res.contact is None:
+        raise InputError(f"case {case!r} has no contact record (run it on the MuJoCo plant)")
+    mu = float(res.metadata.get("mujoco", {}).get("friction", np.nan))
+    fig, axes = plt.subplots(3, 1, figsize=(6.4, 7.2), sharex=True, layout="constrained")
+    for ax in axes:
+        _shade(ax, window)
+        ax.grid(True, alpha=0.3)
+    for name, style in ((case, "-"), ("undisturbed", "--")):
+        other = results.get(name)
+        if other is None or other.contact is None or (name == "undisturbed" and name == case):
+            continue
+        c = other.contact
+        for j, side in enumerate(("right", "left")):
+            speed = np.hypot(c["slip_long"][:, j], c["slip_lat"][:, j])
+            use = np.hypot(c["friction_long"][:, j], c["friction_lat"][:, j]) / np.where(
+                c["normal"][:, j] > 0, mu * c["normal"][:, j], np.nan)
+            colour = "C0" if side == "right" else "C1"
+            axes[0].semilogy(other.t, np.maximum(speed, 1e-9), style, color=colour, lw=1.0, label=f"{side}, {name}")
+            axes[1].plot(other.t, use, style, color=colour, lw=1.0)
+            axes[2].plot(other.t, c["normal"][:, j], style, color=colour, lw=1.0)
+    axes[0].set_ylabel("slip speed [m/s]")
+    axes[0].set_title(f"Wheel grip on MuJoCo (friction {mu:g})")
+    axes[0].legend(fontsize="small", ncol=2)
+    axes[1].axhline(1.0, color="k", lw=0.8)
+    axes[1].set_ylabel("friction use |F_t| / (mu N)")
+    axes[2].set_ylabel("normal force [N]")
+    axes[2].set_xlabel("t [s]")
     return fig
 
 

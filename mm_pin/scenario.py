@@ -159,7 +159,9 @@ def summarize(results: dict, scenario: Scenario = SIMULATION_I) -> dict:
             "max_abs_error_after_3s": (
                 float(np.nanmax(np.abs(res.e[res.t >= 3.0]))) if np.any(res.t >= 3.0) else None
             ),
-            "power_balance_residual_J": res.power_balance_residual(),
+            # None where the plant keeps no energy record (contact physics dissipates; see docs/mujoco.md)
+            "power_balance_residual_J": (res.power_balance_residual() if np.all(np.isfinite(res.energy))
+                                         else None),
             "heading_constraint_residual_rad": res.constraint_residual(),
             "rhs_evaluations": res.nfev,
             "wall_time_s": res.wall_time,

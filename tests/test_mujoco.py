@@ -1,0 +1,234 @@
+"""The MuJoCo plant: the same closed loop against contact physics (docs/mujoco.md)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from mm_pin import MobileManipulator
+from mm_pin.control import DecouplingController
+from mm_pin.disturbance import Pulse
+from mm_pin.errors import InputError, MissingDependency
+from mm_pin.scenario import SIMULATION_I, simulation_one
+from mm_pin.simulate import SimulationResult
+from mm_pin.trajectory import Line
+
+mujoco = pytest.importorskip("mujoco")  # in the test extra; CI installs it
+
+from mm_pin import mujoco_plant as mp  # noqa: E402
+
+SHORT = dataclasses.replace(SIMULATION_I, duration=2.5)
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return MobileManipulator.paper()
+
+
+def _controller(robot, scenario=SIMULATION_I, **kw):
+    return DecouplingController(robot, Line(scenario.line_start, scenario.line_velocity), kp=scenario.kp,
+                                kv=scenario.kv, **kw)
+
+
+@pytest.mark.parametrize("name", ["paper", "tiago"])
+def test_mass_properties_equal_pinocchio_body_by_body(name):
+    robot = MobileManipulator.paper() if name == "paper" else MobileManipulator.from_name(name)
+    plant = mp.build_mujoco(robot)
+    props = mp.mass_properties(plant)
+    assert len(props) == robot.model.njoints - 1  # one moving body per Pinocchio joint
+    for p in props:
+        (m_mj, m_pin), (c_mj, c_pin), (i_mj, i_pin) = p["mass"], p["com"], p["inertia"]
+        assert m_mj == pytest.approx(m_pin, rel=1e-12, abs=0), p["joint"]
+        assert np.allclose(c_mj, c_pin, rtol=0, atol=1e-12 * max(1.0, np.abs(c_pin).max())), p["joint"]
+        scale = np.abs(i_pin).max()
+        assert np.abs(i_mj - i_pin).max() <= 1e-12 * scale, p["joint"]
+    total = sum(p["mass"][0] for p in props)
+    assert total == pytest.approx(robot.total_mass(), rel=1e-12)
+
+
+def test_static_load_split_follows_the_lever_rule(paper):
+    """At rest, the wheels and the one loaded caster carry the weight as statics says: the front caster
+    takes W x_com / a, the wheels the rest, shared by the moment about the axle line (x_com, y_com from
+    Pinocchio's centre of mass, an independent computation)."""
+    plant = mp.build_mujoco(paper)
+    data = mujoco.MjData(plant.model)
+    coords = np.array(SIMULATION_I.initial_coordinates)
+    mp._place(plant, data, coords)
+    for _ in range(int(1.0 / plant.settings.timestep)):
+        mujoco.mj_step(plant.model, data)
+    state = mp._State(plant, data)
+    wheels = state.contacts()[:, 2]
+    weight = paper.total_mass() * 9.81
+    q = paper.configuration_from_coordinates(coords)
+    com = pin.centerOfMass(paper.model, paper.model.createData(), q)
+    # CoM in the platform frame relative to P0 (heading 0 at the start, P0 at (x0, y0))
+    x_com, y_com = com[0] - coords[0], com[1] - coords[1]
+    a, b = plant.caster_offset, paper.b
+    assert 0 < x_com < a  # ahead of the axle: the front caster is the loaded one
+    assert wheels.sum() == pytest.approx(weight * (1 - x_com / a), rel=2e-3)
+    assert wheels[1] - wheels[0] == pytest.approx(weight * y_com / b, rel=2e-3)
+
+
+def test_slip_free_mujoco_follows_the_ideal_loop_sampled_alike(paper):
+    """With friction high enough that nothing slips (peak friction use < 1), the MuJoCo loop follows the
+    ideal loop sampled at the same 1 kHz. What remains comes from the soft contacts (the friction's creep
+    and the normal compliance): it shrinks with stiffer wheel contacts. docs/mujoco.md has the numbers."""
+    pulse = Pulse(SHORT.force, *SHORT.window)
+    ideal = {case: simulation_one(paper, SHORT, cases=(case,), control_rate=1000)[case]
+             for case in ("disturbed", "undisturbed")}
+    diffs = []
+    for settings in (mp.ContactSettings(friction=5.0),
+                     mp.ContactSettings(friction=5.0, timestep=2.5e-4, wheel_solref=(0.001, 1.0))):
+        plant = mp.build_mujoco(paper, settings)
+        runs = {case: mp.simulate_mujoco(plant, _controller(paper), disturbance=pulse if case == "disturbed" else None,
+                                         initial_coordinates=SHORT.initial_coordinates, duration=SHORT.duration)
+                for case in ("disturbed", "undisturbed")}
+        for case, res in runs.items():
+            assert res.status == "completed"
+            assert not res.metadata["contact"]["slipped"]
+            assert max(res.metadata["contact"]["peak_friction_use"]) < 1.0
+            assert len(res.t) == len(ideal[case].t)
+        diff = float(np.max(np.abs(runs["disturbed"].y - ideal["disturbed"].y)))
+        diffs.append(diff)
+        assert diff < 1e-3  # measured 3.1e-4 m at the defaults, 2.3e-4 m with the stiffer contacts
+        # the decoupling residual is the sampled law's (the push's edges fall between samples), not the contacts'
+        residual = runs["disturbed"].decoupling_residual(runs["undisturbed"])
+        ideal_residual = ideal["disturbed"].decoupling_residual(ideal["undisturbed"])
+        assert abs(residual - ideal_residual) < 1e-4  # measured 2.4e-5 m
+        assert ideal_residual > 1e-3  # a millimetre-level residual that is the same on both plants
+    assert diffs[1] < diffs[0]  # stiffer contacts: closer to the ideal model
+
+
+def test_first_torques_need_more_grip_than_the_default_friction(paper):
+    """Simulation I's first wheel torques ask for a friction coefficient near 1.3: at the default
+    friction (1.0) the right wheel slips at the start, and the record says so."""
+    plant = mp.build_mujoco(paper)  # default friction
+    res = mp.simulate_mujoco(plant, _controller(paper), initial_coordinates=SHORT.initial_coordinates, duration=0.2)
+    grip = res.metadata["contact"]
+    assert grip["slipped"] and grip["first_slip_s"][0] is not None and grip["first_slip_s"][0] < 0.01
+    assert grip["peak_slip_m_s"][0] > 10 * mp.SLIP_SPEED
+    assert grip["peak_friction_use"][0] == pytest.approx(1.0, abs=1e-6)  # at the edge of the cone
+    # with a friction of 5 the same start uses about a quarter of it: 1.34 / 5
+    strong = mp.simulate_mujoco(mp.build_mujoco(paper, friction=5.0), _controller(paper),
+                                initial_coordinates=SHORT.initial_coordinates, duration=0.2)
+    use = strong.metadata["contact"]["peak_friction_use"][0] * 5.0
+    assert 1.2 < use < 1.5 and not strong.metadata["contact"]["slipped"]
+
+
+def test_push_beyond_the_grip_limit_is_detected_as_slip(paper):
+    """At the default friction a push of 300 N along y at the end point (the grip limit found by
+    mp.slip_force is about 200 N) makes a wheel slide within the window; 100 N does not."""
+    plant = mp.build_mujoco(paper)
+    window = (SHORT.window[0], SHORT.window[1] + 0.2)
+    for force, slips in ((100.0, False), (300.0, True)):
+        res = mp._run_case(paper, SHORT, plant.settings, [0.0, 0.0, 0.0, force], plant=plant)
+        assert mp._slipped(res, window) is slips, force
+        if slips:
+            assert any(a >= 1.0 for a, _ in res.metadata["contact"]["slip_intervals_s"])
+
+
+def test_unstable_run_ends_with_a_status_and_keeps_its_samples(paper):
+    """The observer case at the default friction: the start's slip looks like a disturbance, the
+    observer feeds it back and MuJoCo's state blows up within milliseconds. The run ends 'unstable' with
+    MuJoCo's own words, keeps the finite samples it had, and MuJoCo prints nothing to the terminal."""
+    from mm_pin.observer import MomentumObserver
+
+    plant = mp.build_mujoco(paper)
+    res = mp.simulate_mujoco(plant, _controller(paper, disturbance_estimate=MomentumObserver(paper, 100.0)),
+                             initial_coordinates=SIMULATION_I.initial_coordinates, duration=1.0)
+    assert res.status == mp.STATUS_UNSTABLE
+    assert "MuJoCo" in res.message and res.stop_time < 0.1
+    assert len(res.t) >= 1 and np.all(np.isfinite(res.y)) and np.all(np.isfinite(res.coords))
+    # a run far from the paper's: the uncompensated arm is driven to its singularity and stops with a status
+    unc = mp.simulate_mujoco(mp.build_mujoco(paper, friction=5.0), _controller(paper, compensate=False),
+                             disturbance=Pulse(SIMULATION_I.force, *SIMULATION_I.window),
+                             initial_coordinates=SIMULATION_I.initial_coordinates, duration=3.0)
+    assert unc.status in ("singular", mp.STATUS_UNSTABLE) and 1.0 < unc.stop_time < 1.3
+
+
+def test_result_round_trip_with_contact_columns(paper, tmp_path):
+    res = mp.simulate_mujoco(mp.build_mujoco(paper, friction=5.0), _controller(paper),
+                             initial_coordinates=SIMULATION_I.initial_coordinates, duration=0.3)
+    assert res.contact is not None and set(res.contact) == set(mp.CONTACT_KEYS)
+    assert "slip_long_r" in res.columns and "normal_l" in res.columns
+    back = SimulationResult.load(res.save_csv(tmp_path / "mj.csv"))
+    for key in mp.CONTACT_KEYS:
+        assert np.array_equal(back.contact[key], res.contact[key])
+    assert np.array_equal(back.y, res.y)
+    assert back.metadata["mujoco"]["friction"] == 5.0
+    # at rest (t = 0) the wheels carry the weight less the front caster's share
+    assert 0.8 * paper.total_mass() * 9.81 < res.contact["normal"][0].sum() < paper.total_mass() * 9.81
+
+
+@pytest.mark.parametrize("field, value", [
+    ("friction", float("nan")), ("friction", -1.0), ("friction", 0.0), ("friction", 1e9), ("friction", "abc"),
+    ("timestep", 0.0), ("timestep", 1.0), ("cone", "round"), ("wheel_shape", "cube"),
+    ("wheel_solref", (0.0, 1.0)), ("settle", -1.0), ("iterations", 0),
+])
+def test_bad_settings_are_named(field, value):
+    with pytest.raises(InputError, match=field):
+        mp.ContactSettings(**{field: value})
+
+
+def test_bad_runner_input(paper):
+    plant = mp.build_mujoco(paper)
+    with pytest.raises(InputError, match="whole number of MuJoCo timesteps"):
+        mp.simulate_mujoco(plant, _controller(paper), control_rate=300.0, duration=0.1)
+    with pytest.raises(InputError, match="dt"):
+        mp.simulate_mujoco(plant, _controller(paper), dt=0.0105, duration=0.1)
+    with pytest.raises(InputError, match="plant must be a MujocoPlant"):
+        mp.simulate_mujoco(paper, _controller(paper))
+    with pytest.raises(InputError, match="unknown contact setting"):
+        mp.build_mujoco(paper, grip=2.0)
+
+
+def test_missing_mujoco_gives_an_install_hint(monkeypatch, paper):
+    monkeypatch.setitem(sys.modules, "mujoco", None)  # import mujoco now fails
+    with pytest.raises(MissingDependency, match=r"pip install 'mm_pin\[mujoco\]'"):
+        mp.build_mujoco(paper)
+
+
+def _cli(*args, timeout=120):
+    return subprocess.run([sys.executable, "-m", "mm_pin", *args], capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--plant", "mujoco", "--friction", "-1"], "friction"),
+    (["--plant", "mujoco", "--friction", "nan"], "friction"),
+    (["--plant", "mujoco", "--timestep", "0.0003"], "timestep"),
+    (["--friction", "0.5"], "--plant mujoco"),
+    (["--plant", "bullet"], "invalid choice: 'bullet'"),
+    (["--plant", "mujoco", "--torque-limit", "30"], "--torque-limit cannot be combined"),
+])
+def test_cli_bad_plant_options(tmp_path, args, needle):
+    proc = _cli("simulate", "--out", str(tmp_path / "o"), "--quiet", "--duration", "0.2", *args)
+    assert proc.returncode == 2, proc.stderr
+    assert needle in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_cli_simulate_on_mujoco_then_replay(tmp_path):
+    out = tmp_path / "mj"
+    proc = _cli("simulate", "--plant", "mujoco", "--friction", "5", "--duration", "1.5", "--out", str(out),
+                "--quiet", "--no-figures")
+    assert proc.returncode == 0, proc.stderr
+    assert "WARNING" not in proc.stderr  # MuJoCo's own warnings go to the summary, not the terminal
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["plant"]["plant"] == "mujoco" and summary["plant"]["friction"] == 5.0
+    for case in ("disturbed", "undisturbed"):
+        entry = summary["cases"][case]
+        assert entry["status"] == "completed"
+        assert entry["max_output_difference_from_ideal_m"] < 1e-3
+        assert entry["contact"]["slipped"] is False
+        assert (out / f"simulation1_{case}_ideal.csv").is_file()
+    assert "<mujoco" in (out / "mujoco_model.xml").read_text()
+    names = {f["name"] for f in json.loads((out / "manifest.json").read_text())["files"]}
+    assert {"mujoco_model.xml", "summary.json", "replay.html", "simulation1_disturbed.csv"} <= names
+    replay = _cli("replay", str(out / "simulation1_disturbed.csv"), "--html", str(tmp_path / "r.html"))
+    assert replay.returncode == 0, replay.stderr
+    assert (tmp_path / "r.html").stat().st_size > 1000
