@@ -55,8 +55,26 @@ coordinates = st.tuples(vectors(2, 2.0), vectors(5, math.pi)).map(np.concatenate
 
 
 def along_motion(robot: MobileManipulator, q: np.ndarray, zeta: np.ndarray, s: float) -> np.ndarray:
-    """The configuration reached from ``q`` after time ``s`` at constant ``v = S zeta`` (Lie-group integration)."""
-    return pin.integrate(robot.model, q, s * robot.lift(zeta))
+    """The configuration reached from ``q`` after time ``s`` at constant ``v = S zeta`` (Lie-group integration).
+
+    The planar root's arc is written out without cancellation: Pinocchio's SE(2) exponential
+    forms ``(1 - cos t) / t`` directly, which loses the sideways drift when the turn ``t = omega s``
+    is below ~1e-7 (it returns 0 at ``t = 1e-8``), an error ``|v| eps / |omega|`` that a second
+    difference magnifies by ``1 / h^2``. Here ``1 - cos t = 2 sin^2(t / 2)``.
+    """
+    v = s * robot.lift(zeta)
+    out = pin.integrate(robot.model, q, v)
+    i, k = robot.root_q, robot.root_v
+    vx, vy, t = v[k : k + 3]
+    if t == 0.0:
+        dx, dy = vx, vy
+    else:
+        sin_t, versine = math.sin(t) / t, 2.0 * math.sin(0.5 * t) ** 2 / t
+        dx, dy = sin_t * vx - versine * vy, versine * vx + sin_t * vy
+    x, y, c, sn = q[i : i + 4]
+    out[i], out[i + 1] = x + c * dx - sn * dy, y + sn * dx + c * dy
+    out[i + 2], out[i + 3] = c * math.cos(t) - sn * math.sin(t), sn * math.cos(t) + c * math.sin(t)
+    return out
 
 
 def central_difference(f: Callable[[float], np.ndarray], h: float, order: int) -> tuple[np.ndarray, float]:
