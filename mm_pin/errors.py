@@ -9,6 +9,7 @@ happened) keep it in attributes as well as in the message.
 from __future__ import annotations
 
 from collections.abc import Iterable
+from pathlib import Path
 
 import numpy as np
 
@@ -117,3 +118,17 @@ class ResultFileError(MmPinError):
 
 class MissingDependency(MmPinError, ImportError):
     """An optional package needed for this feature is not installed (the message says how to)."""
+
+
+def cannot_write(what: str, path: Path, exc: OSError) -> InputError:
+    """The :class:`InputError` for ``what`` (``"the URDF"``) that cannot be written to ``path``
+    because of ``exc``, naming the file, or the part of its path that is a file, not a folder."""
+    path = Path(path)
+    if path.is_dir():
+        return InputError(f"cannot write {what} to {path}: it is a folder; name a file")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                return InputError(f"cannot write {what} to {path}: {parent} is a file, not a folder")
+            break
+    return InputError(f"cannot write {what} to {path}: {exc.strerror or exc}")

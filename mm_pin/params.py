@@ -10,12 +10,25 @@ import numpy as np
 
 from .errors import ParameterError
 
-__all__ = ["PaperParams", "SIMULATION_I_START"]
+__all__ = ["PaperParams", "SIMULATION_I_START", "PARAMETER_RANGES"]
 
 #: Simulation I's start ``(x0, y0, phi, theta_r, theta_l, theta1, theta2)`` [m, rad] (section IV).
 SIMULATION_I_START = (0.0, -0.15, 0.0, 0.0, 0.0, math.radians(45.0), math.radians(-15.0))
 
 _POSITIVE = ("r", "b", "l1", "l2", "m1", "m2", "mc", "mw", "Ic", "Im", "Iw")
+
+#: The values a parameter may take, by kind: ``(smallest, largest, unit)``. Far wider than any
+#: mobile manipulator's (a 0.1 mm to 1 km link, a 0.1 g to 1000 t body), they keep out the
+#: absurd values (``mc=1e300``) whose products overflow or whose reduced mass matrix is singular
+#: in floating point. The offsets ``d``, ``xb``, ``yb`` may be 0 and are bounded by the largest length.
+PARAMETER_RANGES = {
+    "length": (1e-4, 1e3, "m"),
+    "mass": (1e-4, 1e6, "kg"),
+    "inertia": (1e-12, 1e12, "kg m^2"),
+}
+_KIND = {"r": "length", "b": "length", "l1": "length", "l2": "length", "d": "length", "xb": "length",
+         "yb": "length", "m1": "mass", "m2": "mass", "mc": "mass", "mw": "mass", "Ic": "inertia", "Im": "inertia",
+         "Iw": "inertia"}
 
 
 @dataclass(frozen=True)
@@ -40,8 +53,9 @@ class PaperParams:
 
     Raises:
         ParameterError: a value is not finite, a mass, length or inertia is not positive,
-            ``d`` is negative, or ``Ic`` is smaller than ``mc d^2`` (the inertia about the
-            centre of mass, ``Ic - mc d^2``, must stay positive).
+            ``d`` is negative, a value lies outside :data:`PARAMETER_RANGES`, or ``Ic`` is
+            smaller than ``mc d^2`` (the inertia about the centre of mass, ``Ic - mc d^2``,
+            must stay positive).
     """
 
     r: float = 0.075
@@ -64,14 +78,26 @@ class PaperParams:
             value = getattr(self, f.name)
             if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
                 raise ParameterError(f.name, value, "must be a real number")
-            if not math.isfinite(value):
+            try:
+                number = float(value)
+            except OverflowError:  # an int beyond the floats
+                number = math.inf
+            if not math.isfinite(number):
                 raise ParameterError(f.name, value, "must be finite")
-            object.__setattr__(self, f.name, float(value))
+            object.__setattr__(self, f.name, number)
         for name in _POSITIVE:
             if getattr(self, name) <= 0.0:
                 raise ParameterError(name, getattr(self, name), "must be > 0")
         if self.d < 0.0:
             raise ParameterError("d", self.d, "must be >= 0")
+        for name, kind in _KIND.items():
+            low, high, unit = PARAMETER_RANGES[kind]
+            value = getattr(self, name)
+            if name in _POSITIVE and value < low:
+                raise ParameterError(name, value, f"must be at least {low:g} {unit} (PARAMETER_RANGES[{kind!r}])")
+            if abs(value) > high:
+                size = "at most" if name in _POSITIVE else "in magnitude at most"
+                raise ParameterError(name, value, f"must be {size} {high:g} {unit} (PARAMETER_RANGES[{kind!r}])")
         if self.Ic <= self.mc * self.d**2:
             raise ParameterError(
                 "Ic", self.Ic, f"must exceed mc*d^2 = {self.mc * self.d**2:.6g} (inertia about the centre of mass)"

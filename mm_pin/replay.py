@@ -27,7 +27,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
 
-from .errors import InputError, MmPinError
+from .errors import InputError, MmPinError, cannot_write
 from .io import atomic_write_text
 from .results import read_result
 from .viewer import DEFAULT_FPS, LOOPBACK, ReplayFrames, ReplayScene, meshcat_module, play_live, sample_frames
@@ -200,10 +200,14 @@ def write_replay_html(
         ``path``.
 
     Raises:
-        InputError: the table lacks a needed column or holds NaN, or ``fps`` is not positive.
+        InputError: the table lacks a needed column or holds NaN, ``fps`` is not positive, or
+            ``path`` is a folder or cannot be written.
         UrdfError: a mesh of the robot cannot be found, read or drawn (nothing is written).
         MissingDependency: meshcat is not installed.
     """
+    path = Path(path)
+    if path.is_dir():
+        raise cannot_write("the replay", path, IsADirectoryError(21, "Is a directory"))
     mc = meshcat_module()
     frames = sample_frames(table, fps, robot.names)
     recorder = _SceneRecorder(title, time_offset=float(frames.t[0]))
@@ -211,7 +215,10 @@ def write_replay_html(
     scene = ReplayScene(robot, frames, table, vis, force_scale)
     vis.set_animation(scene.animation(), play=autoplay, repetitions=1)
     html = vis.static_html()
-    return atomic_write_text(Path(path), html)
+    try:
+        return atomic_write_text(path, html)
+    except OSError as exc:
+        raise cannot_write("the replay", path, exc) from exc
 
 
 # ---------------------------------------------------------------------------- files and CLI

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InertiaError, InputError, MissingDependency, UrdfError
+from .errors import InertiaError, InputError, MissingDependency, UrdfError, cannot_write
 from .params import PaperParams
 
 __all__ = [
@@ -41,6 +41,7 @@ __all__ = [
     "INERTIA_RTOL",
     "INERTIA_ATOL",
     "arm_mount_height",
+    "rod_radius",
     "build_urdf",
     "check_inertials",
     "load_description",
@@ -129,6 +130,19 @@ def _joint(name: str, kind: str, parent: str, child: str, xyz: tuple[float, floa
     return out + "  </joint>\n"
 
 
+def rod_radius(length: float) -> float:
+    """The drawn radius ``rho`` of an arm link of ``length`` [m]: 15 mm, or half the length for a
+    link shorter than 30 mm.
+
+    ``rho`` enters only the drawing and the link's moment about its own axis, ``m rho^2 / 2``,
+    which the planar dynamics never uses (the paper's uniform rods have ``m l^2 / 12`` about
+    their transverse axes whatever ``rho``). A short link must be thinner than 15 mm for its
+    moments to satisfy the triangle inequality ``2 m l^2 / 12 >= m rho^2 / 2``, which needs
+    ``rho <= l / sqrt(3)``.
+    """
+    return min(_ROD_RADIUS, 0.5 * length)
+
+
 def arm_mount_height(params: PaperParams | None = None) -> float:
     """Height of the arm base (the origin of ``arm_joint1``) above P0 [m].
 
@@ -163,7 +177,7 @@ def build_urdf(params: PaperParams | None = None, *, arm: bool = True) -> str:
     ``Ic - mc d^2`` (so that it is ``Ic`` about P0); a wheel has ``Iw`` about its axle and
     ``Im`` about a diameter; a link of length ``l`` and mass ``m`` has ``m l^2 / 12`` about
     its transverse axes (a uniform rod, exactly as in the paper) and ``m rho^2 / 2`` about
-    its own axis (``rho`` the drawn radius). Out-of-plane inertias do not enter the planar
+    its own axis (``rho`` the drawn radius, :func:`rod_radius`). Out-of-plane inertias do not enter the planar
     dynamics; they are chosen to be physical (positive definite, triangle inequality).
 
     Args:
@@ -213,8 +227,9 @@ def build_urdf(params: PaperParams | None = None, *, arm: bool = True) -> str:
     for i, (length, mass, parent, xyz) in enumerate(rods if arm else (), start=1):
         parts.append(f'  <link name="link{i}">\n')
         transverse = mass * length**2 / 12.0
-        parts.append(_inertial(mass, (0.5 * length, 0.0, 0.0), 0.5 * mass * _ROD_RADIUS**2, transverse, transverse))
-        rod = f'<cylinder radius="{_f(_ROD_RADIUS)}" length="{_f(length)}"/>'
+        rho = rod_radius(length)
+        parts.append(_inertial(mass, (0.5 * length, 0.0, 0.0), 0.5 * mass * rho**2, transverse, transverse))
+        rod = f'<cylinder radius="{_f(rho)}" length="{_f(length)}"/>'
         parts.append(_visual_collision(rod, (0.5 * length, 0.0, 0.0), (0.0, math.pi / 2, 0.0), f"link{i}"))
         parts.append("  </link>\n")
         parts.append(_joint(f"arm_joint{i}", "revolute", parent, f"link{i}", xyz, axis=(0.0, 0.0, 1.0),
@@ -232,10 +247,21 @@ def build_urdf(params: PaperParams | None = None, *, arm: bool = True) -> str:
 
 
 def write_urdf(path: str | Path, params: PaperParams | None = None, *, arm: bool = True) -> Path:
-    """Write :func:`build_urdf` output (``params``, ``arm``) to ``path`` atomically; returns the path."""
+    """Write :func:`build_urdf` output (``params``, ``arm``) to ``path`` atomically; returns the path.
+
+    Raises:
+        InputError: ``path`` is a folder, or cannot be written (the message names it and why).
+    """
     from .io import atomic_write_text
 
-    return atomic_write_text(Path(path), build_urdf(params, arm=arm))
+    path = Path(path)
+    text = build_urdf(params, arm=arm)
+    try:
+        if path.is_dir():
+            raise IsADirectoryError(21, "Is a directory")
+        return atomic_write_text(path, text)
+    except OSError as exc:
+        raise cannot_write("the URDF", path, exc) from exc
 
 
 def _parse(xml: str) -> ET.Element:

@@ -271,3 +271,78 @@ def test_live_viewer_answers_loopback_host_names_only():
 
         assert status(f"evil.example:{url.port}") == 403
         assert status(f"127.0.0.1:{url.port}") == 200 and status(f"localhost:{url.port}") == 200
+
+
+def run_cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    """``mm-pin ARGS`` in a subprocess, bounded in time."""
+    return subprocess.run([sys.executable, "-m", "mm_pin", *args], capture_output=True, text=True, timeout=timeout)
+
+
+def assert_refused(proc: subprocess.CompletedProcess, *culprits: str) -> None:
+    """Exit 2, one ``mm-pin: error:`` line naming every culprit, no traceback."""
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("mm-pin: error: "), proc.stderr
+    for culprit in culprits:
+        assert culprit in lines[0], (culprit, lines[0])
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"mc": 1e300}, r"mc=1e\+300 is invalid: must be at most 1e\+06 kg"),
+        ({"l1": 1e300}, r"l1=1e\+300 is invalid: must be at most 1000 m"),  # was an OverflowError
+        ({"r": 1e-300}, r"r=1e-300 is invalid: must be at least 0.0001 m"),  # was a 'singular Phi' at t=0
+        ({"xb": -5e3}, r"xb=-5000.0 is invalid: must be in magnitude at most 1000 m"),
+        ({"Ic": 1e13}, r"Ic=.* must be at most 1e\+12 kg m\^2"),
+        ({"m2": 10**400}, r"m2=1000.* must be finite"),  # an int beyond the floats: was an OverflowError
+    ],
+)
+def test_absurd_parameters_name_the_field(changes, message):
+    """Values no mobile manipulator has are ParameterErrors naming the field, the value and the range."""
+    from mm_pin import ParameterError
+    from mm_pin.params import PARAMETER_RANGES
+
+    with pytest.raises(ParameterError, match=message) as info:
+        PaperParams(**changes)
+    assert info.value.field == next(iter(changes))
+    assert PARAMETER_RANGES["mass"][:2] == (1e-4, 1e6)
+
+
+def test_sane_extremes_are_parameters():
+    """The ends of the ranges are accepted, and a 100 t platform builds a robot."""
+    PaperParams(l1=1e-4, l2=1e3, m1=1e-4, mc=1e6, xb=-1e3)
+    robot = MobileManipulator.paper(PaperParams(mc=1e5, Ic=5e3))
+    assert robot.total_mass() == pytest.approx(1e5 + 18.0)
+
+
+def test_a_short_link_is_drawn_thinner_with_the_rods_inertia(tmp_path):
+    """A 2 cm link (its 15 mm drawn radius used to break the triangle inequality) builds a robot:
+    drawn at half its length, with the uniform rod's m l^2 / 12 exactly; Table I links keep 15 mm."""
+    import xml.etree.ElementTree as ET
+
+    from mm_pin.urdf import build_urdf, rod_radius
+
+    assert rod_radius(0.4) == 0.015 and rod_radius(0.02) == 0.01
+    xml = build_urdf(PaperParams(l1=0.02))
+    link1 = next(link for link in ET.fromstring(xml).iter("link") if link.get("name") == "link1")
+    assert link1.find("visual/geometry/cylinder").get("radius") == "0.01"
+    assert float(link1.find("inertial/inertia").get("izz")) == 4.0 * 0.02**2 / 12.0
+    robot = MobileManipulator.paper(PaperParams(l1=0.02))
+    assert robot.reduced_dynamics(robot.configuration_from_coordinates(robot.home), np.zeros(4)).P.shape == (4, 4)
+    assert_ok = run_cli("urdf", "--out", str(tmp_path / "short.urdf"), "--param", "l1=0.02")
+    assert assert_ok.returncode == 0 and (tmp_path / "short.urdf").read_text() == xml
+
+
+def test_cli_output_file_that_is_a_folder(tmp_path):
+    """``mm-pin urdf --out FOLDER`` and ``replay --html FOLDER`` (tracebacks before), and a path through
+    a file, exit 2 naming the path."""
+    assert_refused(run_cli("urdf", "--out", str(tmp_path)), str(tmp_path), "it is a folder")
+    a_file = tmp_path / "notes.txt"
+    a_file.write_text("x")
+    assert_refused(run_cli("urdf", "--out", str(a_file / "r.urdf")), f"{a_file} is a file, not a folder")
+    from mm_pin.replay import write_replay_html
+
+    with pytest.raises(InputError, match="cannot write the replay to .*: it is a folder"):
+        write_replay_html(MobileManipulator.paper(), {}, tmp_path)
