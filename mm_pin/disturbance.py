@@ -19,12 +19,39 @@ import numpy as np
 from .errors import InputError
 from .vectors import as_vector
 
-__all__ = ["Disturbance", "NoDisturbance", "Pulse", "Step", "Sinusoid", "FunctionDisturbance", "Sum"]
+__all__ = ["Disturbance", "NoDisturbance", "Pulse", "Step", "Sinusoid", "FunctionDisturbance", "Sum", "MAX_FORCE",
+           "check_force"]
+
+#: The largest force component [N] a disturbance may have: 1e6 N, the weight of 100 t, a thousand
+#: times the paper's robot's weight. Beyond it no mobile manipulator stays in one piece, and far
+#: beyond it floating point gives nonsense (a 1e300 N push "decoupled" with 1e299 N m torques).
+MAX_FORCE = 1e6
 
 
-def _force(value: object) -> np.ndarray:
+def check_force(name: str, w: np.ndarray) -> np.ndarray:
+    """``w`` [N] if no component exceeds :data:`MAX_FORCE` in magnitude, else :class:`InputError` naming ``name``."""
+    peak = float(np.max(np.abs(w))) if w.size else 0.0
+    if not peak <= MAX_FORCE:
+        raise InputError(f"{name} has a component of {peak:.3g} N, beyond MAX_FORCE = {MAX_FORCE:g} N (the weight "
+                         "of 100 t): no mobile manipulator survives such a push")
+    return w
+
+
+def _time(name: str, value: object, unit: str = "s") -> float:
+    """``value`` as a finite number, or :class:`InputError` naming it."""
+    try:
+        number = math.nan if isinstance(value, (str, bytes, bool, np.bool_)) else float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError, OverflowError):
+        number = math.nan
+    if not math.isfinite(number):
+        raise InputError(f"{name} must be a finite number [{unit}], got {value!r}")
+    return number
+
+
+def _force(value: object, name: str = "force") -> np.ndarray:
     size = 5 if isinstance(value, (tuple, list, np.ndarray)) and np.size(value) == 5 else 4
-    return as_vector("force [Fv_x, Fv_y, Fr_x, Fr_y(, Fr_z)] (N)", value, size)
+    label = f"{name} [Fv_x, Fv_y, Fr_x, Fr_y(, Fr_z)] (N)"
+    return check_force(label, as_vector(label, value, size))
 
 
 class Disturbance:
@@ -36,6 +63,8 @@ class Disturbance:
         raise NotImplementedError
 
     def __add__(self, other: Disturbance) -> Sum:
+        if not isinstance(other, Disturbance):
+            raise InputError(f"a disturbance can be added to another disturbance only, not to {other!r}")
         return Sum((self, other))
 
     def describe(self) -> str:
@@ -75,8 +104,11 @@ class Pulse(Disturbance):
     def __post_init__(self) -> None:
         object.__setattr__(self, "_w", _force(self.force))
         object.__setattr__(self, "force", tuple(self._w))
-        if not (math.isfinite(self.start) and math.isfinite(self.stop) and self.stop > self.start):
+        start, stop = _time("pulse start", self.start), _time("pulse stop", self.stop)
+        if not stop > start:
             raise InputError(f"pulse window must satisfy start < stop, got ({self.start}, {self.stop})")
+        object.__setattr__(self, "start", start)
+        object.__setattr__(self, "stop", stop)
 
     @property
     def breakpoints(self) -> tuple[float, ...]:  # type: ignore[override]
@@ -102,8 +134,7 @@ class Step(Disturbance):
     def __post_init__(self) -> None:
         object.__setattr__(self, "_w", _force(self.force))
         object.__setattr__(self, "force", tuple(self._w))
-        if not math.isfinite(self.start):
-            raise InputError(f"step time must be finite, got {self.start}")
+        object.__setattr__(self, "start", _time("step time", self.start))
 
     @property
     def breakpoints(self) -> tuple[float, ...]:  # type: ignore[override]
@@ -132,15 +163,15 @@ class Sinusoid(Disturbance):
     _o: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "_a", _force(self.amplitude))
+        object.__setattr__(self, "_a", _force(self.amplitude, "amplitude"))
         offset = (0.0,) * self._a.size if self.offset is None else self.offset
-        object.__setattr__(self, "_o", _force(offset))
+        object.__setattr__(self, "_o", _force(offset, "offset"))
         if self._o.size != self._a.size:
             raise InputError(f"amplitude and offset must have the same size, got {self._a.size} and {self._o.size}")
         object.__setattr__(self, "amplitude", tuple(self._a))
         object.__setattr__(self, "offset", tuple(self._o))
-        if not (math.isfinite(self.frequency) and math.isfinite(self.phase)):
-            raise InputError("frequency and phase must be finite")
+        object.__setattr__(self, "frequency", _time("frequency", self.frequency, "Hz"))
+        object.__setattr__(self, "phase", _time("phase", self.phase, "rad"))
 
     def __call__(self, t: float) -> np.ndarray:
         return self._a * math.sin(2.0 * math.pi * self.frequency * t + self.phase) + self._o
@@ -153,15 +184,18 @@ class FunctionDisturbance(Disturbance):
                  size: int = 4):
         if not callable(function):
             raise InputError("FunctionDisturbance needs a callable f(t) -> w")
-        if size not in (4, 5):
-            raise InputError(f"a disturbance has 4 (planar arm) or 5 (spatial arm) components, got size={size}")
+        if isinstance(size, (bool, np.bool_)) or size not in (4, 5):
+            raise InputError(f"a disturbance has 4 (planar arm) or 5 (spatial arm) components, got size={size!r}")
+        if isinstance(breakpoints, (str, bytes)) or not isinstance(breakpoints, (Sequence, np.ndarray)):
+            raise InputError(f"breakpoints must be a sequence of times [s], got {breakpoints!r}")
         self.function = function
         self.size = int(size)
-        self.breakpoints = tuple(sorted(float(b) for b in breakpoints))
+        self.breakpoints = tuple(sorted(_time("breakpoint", b) for b in breakpoints))
         self.name = name
 
     def __call__(self, t: float) -> np.ndarray:
-        return as_vector(f"disturbance {self.name!r} at t={t}", self.function(t), self.size)
+        label = f"disturbance {self.name!r} at t={t}"
+        return check_force(label, as_vector(label, self.function(t), self.size))
 
     def __repr__(self) -> str:
         return f"FunctionDisturbance(name={self.name!r}, breakpoints={self.breakpoints})"
@@ -172,6 +206,12 @@ class Sum(Disturbance):
     """The sum of several disturbances."""
 
     parts: tuple[Disturbance, ...]
+
+    def __post_init__(self) -> None:
+        parts = tuple(self.parts) if isinstance(self.parts, (tuple, list)) else ()
+        if not parts or not all(isinstance(p, Disturbance) for p in parts):
+            raise InputError(f"Sum needs one or more disturbances, got {self.parts!r}")
+        object.__setattr__(self, "parts", parts)
 
     @property
     def breakpoints(self) -> tuple[float, ...]:  # type: ignore[override]

@@ -17,7 +17,7 @@ import pytest
 
 from mm_pin import InputError, MobileManipulator, PaperParams
 from mm_pin.control import DecouplingController
-from mm_pin.disturbance import FunctionDisturbance
+from mm_pin.disturbance import FunctionDisturbance, Pulse, Sinusoid, Step, Sum
 from mm_pin.simulate import simulate
 
 LIMIT_S = 30  # no case may take longer [s]
@@ -116,16 +116,18 @@ def test_none_robot_or_controller(paper):
 
 
 def test_cli_binary_urdf_and_huge_force(tmp_path):
-    """Through the CLI: a binary URDF exits 2 with one line and no traceback; a 1e30 N push ends in
-    bounded time with a summary.json that is valid JSON."""
+    """Through the CLI: a binary URDF exits 2 with one line and no traceback; a 1e30 N push is refused
+    up front (exit 2, naming MAX_FORCE); a push at MAX_FORCE ends in bounded time with a summary.json
+    that is valid JSON."""
     bad = tmp_path / "binary.urdf"
     bad.write_bytes(bytes([0xFF, 0xFE, 0x00]) + b"<robot>")
     proc = subprocess.run([sys.executable, "-m", "mm_pin", "model", "--urdf", str(bad)], capture_output=True,
                           text=True, timeout=60)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr and proc.stderr.count(chr(10)) == 1
-    proc = subprocess.run([sys.executable, "-m", "mm_pin", "simulate", "--out", str(tmp_path / "r"), "--duration",
-                           "0.3", "--force", "1e30", "--no-replay", "--no-figures", "--quiet"], capture_output=True,
-                          text=True, timeout=120)
+    common = ["--duration", "1.3", "--no-replay", "--no-figures", "--quiet"]
+    assert_refused(run_cli("simulate", "--out", str(tmp_path / "r"), "--force", "1e30", *common),
+                   "1e+30 N", "MAX_FORCE = 1e+06 N")
+    proc = run_cli("simulate", "--out", str(tmp_path / "r"), "--force", "1e6", *common)
     assert proc.returncode in (0, 1) and "Traceback" not in proc.stderr
     summary = (tmp_path / "r" / "summary.json").read_text()
 
@@ -135,6 +137,44 @@ def test_cli_binary_urdf_and_huge_force(tmp_path):
     json.loads(summary, parse_constant=strict)  # valid JSON whatever the numbers: no bare NaN
     for case in ("disturbed", "estimated"):
         json.loads((tmp_path / "r" / f"simulation1_{case}.json").read_text(), parse_constant=strict)
+
+
+def test_forces_beyond_max_force_are_refused(paper):
+    """A 1e300 N Pulse, Step, Sinusoid offset or plain function (which "completed" with 1e299 N m
+    torques) is an InputError naming MAX_FORCE; mid-run, a function's huge value ends the run with a
+    status naming it; a push of 1e6 N is simulated and decoupled."""
+    from mm_pin.disturbance import MAX_FORCE
+
+    assert MAX_FORCE == 1e6
+    for make in (lambda: Pulse((1e300,) * 4), lambda: Step((0, 0, 0, -2e6)), lambda: Sinusoid(offset=(1e7, 0, 0, 0))):
+        with pytest.raises(InputError, match="beyond MAX_FORCE = 1e\\+06 N"):
+            make()
+    push = FunctionDisturbance(lambda t: [0.0] * 4 if t < 0.1 else [1e300] * 4, name="runaway")
+    res = simulate(paper, DecouplingController(paper), disturbance=push, duration=0.2)
+    assert res.status == "solver_failed" and "runaway" in res.message and "MAX_FORCE" in res.message
+    big = simulate(paper, DecouplingController(paper), disturbance=Pulse((1e6,) * 4, 0.1, 0.2), duration=0.3)
+    calm = simulate(paper, DecouplingController(paper), duration=0.3)
+    assert big.completed and big.decoupling_residual(calm) < 1e-9 and np.max(np.abs(big.tau)) > 1e4
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        (lambda: Pulse(start="1"), "pulse start must be a finite number"),
+        (lambda: Step(start=None), "step time must be a finite number"),
+        (lambda: Sinusoid(frequency="x"), "frequency must be a finite"),
+        (lambda: FunctionDisturbance(lambda t: 0, breakpoints=["a"]), "breakpoint must be a finite number"),
+        (lambda: FunctionDisturbance(lambda t: 0, breakpoints=5), "breakpoints must be a sequence"),
+        (lambda: FunctionDisturbance(lambda t: 0, size="4"), "got size='4'"),
+        (lambda: Pulse() + 3, "added to another disturbance only"),
+        (lambda: Sum(()), "Sum needs one or more disturbances"),
+    ],
+)
+def test_bad_disturbance_arguments(make, message):
+    """Strings, None and numbers where a disturbance wants times, breakpoints, sizes or parts: InputErrors
+    naming them (TypeErrors, ValueErrors and IndexErrors before)."""
+    with pytest.raises(InputError, match=message):
+        make()
 
 
 def test_non_finite_numbers_are_written_as_null(tmp_path):
