@@ -232,3 +232,86 @@ def test_cli_simulate_on_mujoco_then_replay(tmp_path):
     replay = _cli("replay", str(out / "simulation1_disturbed.csv"), "--html", str(tmp_path / "r.html"))
     assert replay.returncode == 0, replay.stderr
     assert (tmp_path / "r.html").stat().st_size > 1000
+
+
+def _set_velocity(plant, data, robot, coords, zeta):
+    """MuJoCo's qvel for the nonholonomic velocity v = S zeta at ``coords`` (free joint: world linear
+    velocity of the platform body's origin, angular velocity in the body frame)."""
+    q = robot.configuration_from_coordinates(coords)
+    v = robot.S @ zeta
+    vx, vy, omega = v[robot.root_v : robot.root_v + 3]
+    phi = coords[2]
+    c, s = np.cos(phi), np.sin(phi)
+    data.qvel[:] = 0.0
+    data.qvel[0:3] = [c * vx - s * vy, s * vx + c * vy, 0.0]
+    data.qvel[3:6] = [0.0, 0.0, omega]
+    data.qvel[plant.dof] = robot.signs * zeta
+    return q
+
+
+@pytest.mark.parametrize("name", ["paper", "tiago"])
+def test_state_map_and_end_point_agree_with_pinocchio(name):
+    """Coordinates put into MuJoCo read back the same, and MuJoCo's end point and P0 are Pinocchio's
+    (a heading past pi and nonzero joint angles, so that no convention coincides by accident)."""
+    robot = MobileManipulator.paper() if name == "paper" else MobileManipulator.from_name(name)
+    plant = mp.build_mujoco(robot)
+    data = mujoco.MjData(plant.model)
+    rng = np.random.default_rng(3)
+    coords = np.concatenate(([0.7, -1.3, 3.6], rng.uniform(-1.0, 1.0, robot.n_coordinates - 3)))
+    mp._place(plant, data, coords)
+    mujoco.mj_forward(plant.model, data)
+    state = mp._State(plant, data)
+    state.phi = 3.5  # the previous heading: the reading must continue from it, not wrap
+    assert np.allclose(state.coordinates(), coords, rtol=0, atol=1e-12)
+    q = robot.configuration_from_coordinates(coords)
+    pdata = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, pdata, q)
+    floor = np.array([0.0, 0.0, robot.p0_height])  # Pinocchio's floor is at P0's height, MuJoCo's at z = 0
+    assert np.allclose(state.end_point(), pdata.oMf[robot.frame_end].translation - floor, atol=1e-12)
+    assert np.allclose(state.p0(), pdata.oMf[robot.frame_p0].translation - floor, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["paper", "tiago"])
+def test_push_enters_as_pinocchio_D_w(name):
+    """The push applied with mj_applyFT at P0 and at the end point does the power (D w) . zeta of the
+    reduced model, for any zeta: same points, same frames (D from Pinocchio's frame Jacobians)."""
+    robot = MobileManipulator.paper() if name == "paper" else MobileManipulator.from_name(name)
+    plant = mp.build_mujoco(robot)
+    data = mujoco.MjData(plant.model)
+    rng = np.random.default_rng(5)
+    coords = np.concatenate(([0.2, 0.4, 2.0], rng.uniform(-1.0, 1.0, robot.n_coordinates - 3)))
+    mp._place(plant, data, coords)
+    mujoco.mj_forward(plant.model, data)
+    state = mp._State(plant, data)
+    w = rng.uniform(-100.0, 100.0, robot.n_disturbance)
+    qfrc = np.zeros(plant.model.nv)
+    force = np.zeros(3)
+    force[:2] = w[:2]
+    mujoco.mj_applyFT(plant.model, data, force, np.zeros(3), state.p0(), plant.bodies[robot.root_joint], qfrc)
+    force[:] = 0.0
+    force[: robot.n_end] = w[2 : 2 + robot.n_end]
+    mujoco.mj_applyFT(plant.model, data, force, np.zeros(3), state.end_point(), plant.end_body, qfrc)
+    for _ in range(3):
+        zeta = rng.normal(size=robot.nzeta)
+        q = _set_velocity(plant, data, robot, coords, zeta)
+        D = robot.reduced_dynamics(q, zeta).D
+        assert qfrc @ data.qvel == pytest.approx((D @ w) @ zeta, rel=1e-10, abs=1e-9)
+
+
+@pytest.mark.parametrize("name", ["paper", "tiago"])
+def test_kinetic_energy_equals_the_reduced_model(name):
+    """MuJoCo's kinetic energy at the nonholonomic velocity S zeta equals 1/2 zeta^T P zeta of the
+    reduced model: the MuJoCo bodies carry Pinocchio's inertias on the same kinematic tree."""
+    robot = MobileManipulator.paper() if name == "paper" else MobileManipulator.from_name(name)
+    plant = mp.build_mujoco(robot)
+    plant.model.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_ENERGY
+    data = mujoco.MjData(plant.model)
+    rng = np.random.default_rng(11)
+    coords = np.concatenate(([1.0, 2.0, -2.5], rng.uniform(-1.0, 1.0, robot.n_coordinates - 3)))
+    mp._place(plant, data, coords)
+    for _ in range(3):
+        zeta = rng.normal(size=robot.nzeta)
+        q = _set_velocity(plant, data, robot, coords, zeta)
+        mujoco.mj_forward(plant.model, data)
+        P = robot.reduced_dynamics(q, zeta).P
+        assert data.energy[1] == pytest.approx(0.5 * zeta @ P @ zeta, rel=1e-12)
