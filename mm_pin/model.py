@@ -68,6 +68,15 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 GEOMETRY_TOLERANCE = 1e-6
 #: Largest distance [m] between a given P0 frame and the midpoint of the wheel centres.
 P0_TOLERANCE = 1e-6
+#: Largest condition number of the reduced mass matrix ``P`` at the home posture that a robot
+#: may have. Real robots are far below (the paper's 46, TIAGo's 5e6); beyond it the masses and
+#: inertias are so far apart that solving with ``P`` loses most digits, and near 1e16 the
+#: Cholesky factorisation fails ("P is not positive definite") although ``P`` is physical.
+P_CONDITION_LIMIT = 1e12
+#: The parameters of the paper's robot that enter each row of ``P``, named in diagnoses.
+_WHEEL_ROW = ("r", "b", "mc", "mw", "Ic", "Im", "Iw")
+_PAPER_ROWS = {"dtheta_r": _WHEEL_ROW, "dtheta_l": _WHEEL_ROW, "dtheta1": ("m1", "l1", "m2", "l2"),
+               "dtheta2": ("m2", "l2")}
 
 
 class MobileManipulator:
@@ -324,6 +333,7 @@ class MobileManipulator:
         self._q = pin.neutral(model)
         self.orientation_reference = np.eye(3)
         self.set_home(np.zeros(5 + self.n_arm) if home is None else home)
+        self.check_mass_matrix()
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -529,7 +539,61 @@ class MobileManipulator:
         # its own work buffers: the plant and the controller's model are evaluated in turn
         other._rows, other._v_arm, other._q = self._rows.copy(), self._v_arm.copy(), self._q.copy()
         other.source = {**self.source, "modified": [*self.source.get("modified", []), dict(change)]}
+        other.check_mass_matrix(change)
         return other
+
+    def check_mass_matrix(self, change: Mapping[str, Any] | None = None) -> None:
+        """Check that ``P`` at the home posture can be solved with: every body's mass at most
+        ``PARAMETER_RANGES["mass"]``'s bound, and a condition number of at most :data:`P_CONDITION_LIMIT`.
+
+        Raises:
+            UrdfError: naming the rows of ``P`` (and for the paper's robot the parameters, for a
+                modified plant the ``change``) to blame.
+        """
+        from .params import PARAMETER_RANGES
+
+        low, high, _ = PARAMETER_RANGES["mass"]
+        because = f" (after {', '.join(f'{k}={v!r}' for k, v in change.items())})" if change else ""
+        masses = np.array([inertia.mass for inertia in self.model.inertias[1:]])
+        heavy = int(np.argmax(masses)) if masses.size else 0
+        if masses.size and not (masses[heavy] <= high and low <= masses.sum()):
+            culprit = (f"the body of joint {self.model.names[heavy + 1]!r} has a mass of {masses[heavy]:.3g} kg" if
+                       not masses[heavy] <= high else f"the total mass is {masses.sum():.3g} kg")
+            raise UrdfError(f"{culprit}{because}; masses must lie within {low:g} to {high:g} kg "
+                            "(PARAMETER_RANGES['mass'])")
+        q = self.configuration_from_coordinates(self.home)
+        P = reduced_dynamics(self, q, np.zeros(self.nzeta)).P
+        problem = self.mass_matrix_problem(P, where=" at the home posture")
+        if problem:
+            raise UrdfError(f"{problem}{because}")
+
+    def mass_matrix_problem(self, P: np.ndarray, limit: float = P_CONDITION_LIMIT, where: str = "") -> str:
+        """Why ``P`` cannot be solved with (non-finite, not positive definite, or a condition number
+        above ``limit``), naming the rows (and the paper's parameters) to blame; ``""`` if it can.
+        ``where`` (e.g. ``" at t=1 s"``) follows "the reduced mass matrix P" in the text."""
+        names = self.names.zeta
+        if not np.all(np.isfinite(P)):
+            bad = sorted({names[i] for i in np.argwhere(~np.isfinite(P))[:, 0]})
+            return f"the reduced mass matrix P{where} has non-finite entries in the rows of {', '.join(bad)}"
+        upper = np.triu(P)
+        eig = np.linalg.eigvalsh(upper + np.triu(upper, 1).T)
+        cond = float(eig[-1] / eig[0]) if eig[0] > 0 else math.inf
+        if cond <= limit:
+            return ""
+        diag = np.abs(np.diag(P))
+        lo, hi = int(np.argmin(diag)), int(np.argmax(diag))
+        text = (f"the reduced mass matrix P{where} has condition number {cond:.3g} (more than {limit:.0e}, "
+                "P_CONDITION_LIMIT): "
+                f"its diagonal runs from {diag[lo]:.3g} ({names[lo]}) to {diag[hi]:.3g} ({names[hi]}), masses and "
+                "inertias too far apart for floating point")
+        blame = []
+        for i in (lo, hi):
+            if self.params is not None and names[i] in _PAPER_ROWS:
+                blame.append(f"{names[i]} from " + ", ".join(f"{k}={getattr(self.params, k):g}"
+                                                             for k in _PAPER_ROWS[names[i]]))
+            else:
+                blame.append(f"{names[i]} of joint {self.model.names[self.joint_ids[i]]!r}")
+        return f"{text} ({'; '.join(blame)})"
 
     def with_payload(self, mass: float, offset: Sequence[float] = (0.0, 0.0, 0.0)) -> MobileManipulator:
         """This robot carrying a point mass [kg] at ``offset`` [m] from the end frame

@@ -455,6 +455,29 @@ def _as_disturbance(label: str, value: object, robot: MobileManipulator) -> Dist
     raise InputError(f"{label} must be a Disturbance or a function t -> w (N), got {value!r}")
 
 
+#: A state entry beyond this [m, rad, rad/s] when ``P`` cannot be solved with means that the
+#: motion blew up (a wheel turning at a million rad/s), not that the model is wrong.
+BLOWN_UP = 1e6
+
+
+def _accelerations(robot: MobileManipulator, P: np.ndarray, b: np.ndarray, coords: np.ndarray,
+                   zeta: np.ndarray) -> np.ndarray:
+    """``P^-1 b``; when ``P`` cannot be factorised, an error saying why: a state that blew up, or
+    the rows of ``P`` (the masses and inertias) to blame."""
+    try:
+        return solve_spd(P, b)
+    except MmPinError as exc:
+        names = (*robot.names.coordinates, *robot.names.zeta)
+        state = np.concatenate((coords, zeta))
+        wild = [(n, v) for n, v in zip(names, state, strict=True) if not abs(v) <= BLOWN_UP]
+        if wild:
+            name, value = max(wild, key=lambda item: abs(item[1]) if math.isfinite(item[1]) else math.inf)
+            raise MmPinError(f"the motion blew up: {name} reached {value:.3g} ({len(wild)} state entries beyond "
+                             f"{BLOWN_UP:g}); there {exc}") from exc
+        problem = robot.mass_matrix_problem(P)
+        raise MmPinError(f"{exc}: {problem}" if problem else str(exc)) from exc
+
+
 def _condition_number(robot: MobileManipulator, x: np.ndarray) -> float:
     """Condition number of ``Phi`` at the state ``x``."""
     from .control import condition_number_block_diagonal
@@ -600,7 +623,7 @@ class _Run:
             generalised = Q_tau + rd.D @ self.true_w(tw)
             dx = np.empty(len(x))
             dx[:nc] = robot.coordinate_rates(coords, zeta)
-            dx[nc : nc + nz] = solve_spd(rd.P, rd.xi + generalised)
+            dx[nc : nc + nz] = _accelerations(robot, rd.P, rd.xi + generalised, coords, zeta)
             dx[ie] = zeta @ generalised
             if observer is not None and r is not None:
                 dx[ie + 1 :] = observer.integral_rate(observer.pdot_zeta(q_m, zeta), rd_m.xi, rd_m.Q @ tau, r)
@@ -647,7 +670,7 @@ class _Run:
             generalised = rd.Q @ tau + rd.D @ self.true_w(self.inside(t))
             dx = np.empty(len(x))
             dx[:nc] = robot.coordinate_rates(coords, zeta)
-            dx[nc : nc + nz] = solve_spd(rd.P, rd.xi + generalised)
+            dx[nc : nc + nz] = _accelerations(robot, rd.P, rd.xi + generalised, coords, zeta)
             dx[nc + nz] = zeta @ generalised
             return dx
 

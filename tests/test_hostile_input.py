@@ -386,3 +386,35 @@ def test_cli_output_file_that_is_a_folder(tmp_path):
 
     with pytest.raises(InputError, match="cannot write the replay to .*: it is a folder"):
         write_replay_html(MobileManipulator.paper(), {}, tmp_path)
+
+
+def test_mass_matrix_failures_name_the_quantities_to_blame(paper):
+    """Masses and inertias too far apart for floating point (P used to fail later as "not positive
+    definite (dposv info=2)") are a UrdfError naming the rows of P and the parameters in them; an
+    absurd payload or inertia scale names the change; a 100 kg payload is fine."""
+    from mm_pin import UrdfError
+    from mm_pin.model import P_CONDITION_LIMIT
+
+    assert P_CONDITION_LIMIT == 1e12
+    tiny = PaperParams(l1=1e-4, l2=1e-4, m1=1e-4, m2=1e-4)
+    with pytest.raises(UrdfError, match=r"condition number 9.59e\+12 .*LIMIT.*dtheta2 from m2=0.0001, l2=0"):
+        MobileManipulator.paper(tiny)
+    with pytest.raises(UrdfError, match=r"mass of 1e\+300 kg \(after payload_mass=1e\+300"):
+        paper.with_payload(1e300)
+    with pytest.raises(UrdfError, match=r"total mass is 1.12e-298 kg \(after inertia_scale=1e-300"):
+        paper.with_scaled_inertias(1e-300)
+    assert paper.with_payload(100.0).total_mass() == pytest.approx(212.0)
+    assert_refused(run_cli("model", "--param", "mc=1e300"), "mc=1e+300", "at most 1e+06 kg")
+
+
+def test_a_motion_that_blows_up_says_so(paper):
+    """A sampled loop with a delay that diverges near the singular arm used to end with "P is not
+    positive definite"; the status now says the motion blew up and which entry ran away."""
+    import dataclasses
+
+    from mm_pin.scenario import SIMULATION_I, simulation_one
+
+    run = simulation_one(paper, dataclasses.replace(SIMULATION_I, duration=1.3), cases=("uncompensated",),
+                         control_rate=1000.0, delay=5)["uncompensated"]
+    assert run.status == "solver_failed" and "the motion blew up: dtheta" in run.message
+    assert "beyond 1e+06" in run.message and 1.0 < run.stop_time < 1.3
