@@ -191,11 +191,54 @@ def urdf_visuals(
         try:
             geom = pin.buildGeomFromUrdfString(full, xml, pin.GeometryType.VISUAL, package_dirs=list(package_dirs))
         except (RuntimeError, ValueError) as exc:
-            raise UrdfError(f"cannot load the robot's visual geometry: {exc} "
+            raise UrdfError(f"cannot load the robot's visual geometry: {mesh_failure(str(exc), xml)} "
                             f"(package_dirs searched: {list(package_dirs)})") from exc
         return reduce_geometry(full, geom, lock_ids, q_ref)
 
     return build
+
+
+def mesh_failure(text: str, xml: str) -> str:
+    """One line from the message of a failed geometry load: for a mesh file that the mesh loader
+    (coal's assimp) could not read, its path, the link that names it and why, instead of the
+    loader's C++ source location over six lines; other messages with their lines joined."""
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    for i, line in enumerate(lines):
+        if line.startswith("message: Could not load resource ") or line.startswith("message: No meshes found in file "):
+            path = line.split(" resource ", 1)[1] if " resource " in line else line.split(" in file ", 1)[1]
+            path = path.strip().strip('"')
+            if not os.path.exists(path):
+                why = "the file does not exist"
+            elif line.startswith("message: No meshes found"):
+                why = "it holds no mesh"
+            else:
+                detail = [x for x in lines[i + 1:] if not x.startswith("Hint:") and not x.startswith("Unable to open")]
+                why = detail[0].rstrip(".") if detail else "it cannot be read"
+            link = _link_of_mesh(xml, path)
+            return f"mesh {path}{f' of link {link!r}' if link else ''}: {why}"
+    for line in lines:
+        if line.startswith("Mesh ") and line.endswith("could not be found."):
+            path = line[len("Mesh "):-len(" could not be found.")]
+            link = _link_of_mesh(xml, path)
+            return f"mesh {path}{f' of link {link!r}' if link else ''}: the file is not found"
+    kept = [line for line in lines if not line.startswith(("From file:", "in function:", "at line:"))]
+    return "; ".join(line.removeprefix("message: ") for line in kept)
+
+
+def _link_of_mesh(xml: str, path: str) -> str | None:
+    """The link whose ``<visual>`` mesh file name ends like ``path`` (the loader reports resolved paths)."""
+    try:
+        root = ET.fromstring(xml)
+    except ET.ParseError:
+        return None
+    name = os.path.basename(path)
+    for link in root.iter("link"):
+        for mesh in link.iter("mesh"):
+            filename = mesh.get("filename", "")
+            if filename and (path.endswith(filename.split("://", 1)[-1].lstrip("/")) or
+                             os.path.basename(filename) == name):
+                return link.get("name")
+    return None
 
 
 def wheel_radius_from_xml(xml: str, joint_name: str) -> float:

@@ -418,3 +418,33 @@ def test_a_motion_that_blows_up_says_so(paper):
                          control_rate=1000.0, delay=5)["uncompensated"]
     assert run.status == "solver_failed" and "the motion blew up: dtheta" in run.message
     assert "beyond 1e+06" in run.message and 1.0 < run.stop_time < 1.3
+
+
+@pytest.mark.parametrize(("mesh", "why"), [("/nonexistent/deck.stl", "the file does not exist"),
+                                           ("empty.stl", "File is empty"), ("garbage.obj", "it holds no mesh"),
+                                           ("package://nopkg/deck.stl", "the file is not found")])
+def test_a_mesh_that_cannot_be_loaded_is_one_line(paper, tmp_path, mesh, why):
+    """A missing, empty or garbage mesh (the loader's six lines of C++ source location before) is one
+    UrdfError line naming the file, its link and why; through the CLI too."""
+    import re
+
+    from mm_pin import UrdfError
+    from mm_pin.urdf import build_urdf
+
+    (tmp_path / "empty.stl").write_bytes(b"")
+    (tmp_path / "garbage.obj").write_bytes(bytes(range(256)) * 4)
+    xml = build_urdf(PaperParams())
+    box = re.search(r'<box size="[^"]*"/>', xml).group(0)
+    urdf = tmp_path / "robot.urdf"
+    urdf.write_text(xml.replace(box, f'<mesh filename="{mesh}"/>', 1))
+    robot = MobileManipulator.from_urdf(urdf)
+    with pytest.raises(UrdfError) as info:
+        robot.visual_model()
+    text = str(info.value)
+    assert "\n" not in text and "assimp.cpp" not in text and "in function" not in text
+    assert f"{mesh.rsplit('/', 1)[-1]} of link 'platform': {why}" in text
+    if mesh == "empty.stl":
+        result = tmp_path / "r.csv"
+        simulate(paper, DecouplingController(paper), duration=0.2).save_csv(result)
+        assert_refused(run_cli("replay", str(result), "--html", str(tmp_path / "r.html"), "--urdf", str(urdf)),
+                       "empty.stl of link 'platform': File is empty")
