@@ -100,8 +100,9 @@ def main() -> None:
                    + (" --headless" if quick else "")}
 
     # 1. the least friction for Simulation I (with its push), and what its first torques use at a high friction
-    study["minimum_friction_simulation_I"] = minimum_friction(robot, SIMULATION_I,
-                                                              resolution=0.1 if quick else 0.01)
+    study["minimum_friction_simulation_I"] = minimum_friction(robot, SIMULATION_I, low=1.0 if quick else 0.05,
+                                                              high=2.0 if quick else 5.0,
+                                                              resolution=0.25 if quick else 0.01)
     strong = _run_case(robot, SIMULATION_I, ContactSettings(friction=5.0), SIMULATION_I.force)
     study["friction_needed_by_peak_use"] = 5.0 * max(strong.metadata["contact"]["peak_friction_use"])
 
@@ -111,18 +112,21 @@ def main() -> None:
     for k, name in enumerate(names):
         unit = np.zeros(len(names))
         unit[k] = 1.0
-        study["slip_force_N"][name] = slip_force(robot, short, direction=unit, resolution=50.0 if quick else 2.0)
+        study["slip_force_N"][name] = slip_force(robot, short, direction=unit, high=1200.0 if quick else 2000.0,
+                                                 resolution=300.0 if quick else 2.0)
 
     # 3. residual and tracking error against the push (all four components alike) and against the friction
-    forces = [0.0, 100.0, 300.0] if quick else [0.0, 50.0, 100.0, 150.0, 200.0, 250.0, 300.0, 400.0]
+    forces = [0.0, 300.0] if quick else [0.0, 50.0, 100.0, 150.0, 200.0, 250.0, 300.0, 400.0]
     study["against_force"] = [{"force_N": f, **measures(robot, short, ContactSettings(), [f] * 4)} for f in forces]
-    frictions = [0.8, 1.5] if quick else [0.4, 0.6, 0.8, 1.0, 1.2, 1.4, 2.0, 5.0]
+    frictions = [1.5] if quick else [0.4, 0.6, 0.8, 1.0, 1.2, 1.4, 2.0, 5.0]
     study["against_friction"] = [{"friction": mu, **measures(robot, short, ContactSettings(friction=mu),
                                                               list(SIMULATION_I.force))} for mu in frictions]
 
     # 4. the modelling choices
-    ideal = simulation_one(robot, SIMULATION_I, cases=("disturbed",), control_rate=1000)["disturbed"]
-    study["choices"] = choices(robot, SIMULATION_I, ideal.y) if not quick else {}
+    study["choices"] = {}
+    if not quick:
+        ideal = simulation_one(robot, SIMULATION_I, cases=("disturbed",), control_rate=1000)["disturbed"]
+        study["choices"] = choices(robot, SIMULATION_I, ideal.y)
     study["wall_time_s"] = time.perf_counter() - start
     atomic_write_text(out / "grip_study.json", json_text(study, indent=1))
 
