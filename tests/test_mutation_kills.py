@@ -518,3 +518,145 @@ def test_discrete_observer_steps_by_the_rectangle_rule_from_a_moving_start(robot
     expected = K * (p1 - p0 - (Pdot @ z0 + rd0.xi + rd0.Q @ tau0) / rate)
     assert np.abs(r1 - expected).max() <= K.max() / rate * (bound * np.abs(z0).sum() + 1e-9)
     assert obs.samples == 2
+
+
+def test_payload_is_a_point_mass_at_the_offset_from_the_end_frame(robot):
+    """2 kg at 0.1 m along the end frame's y: link 2 (4 kg, centre at 0.2 m, end point at 0.4 m along its
+    joint frame's x) weighs 6 kg with its centre at ((4 * 0.2 + 2 * 0.4) / 6, 2 * 0.1 / 6, 0); the change
+    is recorded; a mass that is not a number and a malformed offset are InputErrors naming them."""
+    from mm_pin import InputError
+
+    jid = robot.model.getJointId("arm_joint2")
+    plant = robot.with_payload(2.0, (0.0, 0.1, 0.0))
+    link = plant.model.inertias[jid]
+    assert link.mass == pytest.approx(6.0, abs=1e-12)
+    assert np.allclose(link.lever, [1.6 / 6.0, 0.2 / 6.0, 0.0], rtol=0, atol=1e-14)
+    assert plant.total_mass() == pytest.approx(robot.total_mass() + 2.0, abs=1e-12)
+    assert plant.source["modified"][-1] == {"payload_mass": 2.0, "payload_offset": [0.0, 0.1, 0.0]}
+    with pytest.raises(InputError, match="payload mass"):
+        robot.with_payload("two")
+    with pytest.raises(InputError, match="payload offset"):
+        robot.with_payload(1.0, (0.0, 0.1))
+
+
+# --------------------------------------------------------------------------------------------
+# The result's quality measures on hand-made records (exact binary fractions, known answers)
+# --------------------------------------------------------------------------------------------
+
+
+def _record(t, coords, zeta=None, y=None, tau=None, energy=None, kinetic=None, potential=None, c=0.25):
+    from mm_pin.simulate import SimulationResult
+
+    n = len(t)
+    zeros = np.zeros((n, 4))
+    return SimulationResult(
+        t=np.asarray(t, dtype=float), coords=np.asarray(coords, dtype=float),
+        zeta=zeros if zeta is None else np.asarray(zeta, dtype=float), y=zeros if y is None else np.asarray(y),
+        yd=zeros, e=zeros, tau=zeros if tau is None else np.asarray(tau, dtype=float), w=zeros, w_measured=zeros,
+        energy=np.zeros(n) if energy is None else np.asarray(energy, dtype=float),
+        kinetic=np.zeros(n) if kinetic is None else np.asarray(kinetic, dtype=float),
+        potential=None if potential is None else np.asarray(potential, dtype=float), metadata={"c": c})
+
+
+def test_constraint_residual_is_the_drift_of_the_heading_invariant():
+    """``phi - c (theta_r - theta_l)`` minus its first value: a heading that starts at 3 rad and turns
+    past pi keeps the invariant (residual 0), an offset of 2^-10 rad at one sample is found exactly."""
+    t = [0.0, 0.5, 1.0]
+    wheels = np.array([[0.0, 0.0], [8.0, 2.0], [16.0, 4.0]])  # c (theta_r - theta_l) = 0, 1.5, 3 rad
+    phi = 3.0 + 0.25 * (wheels[:, 0] - wheels[:, 1])  # 3 -> 6 rad: past pi, never wrapped
+    coords = np.column_stack((np.zeros(3), np.zeros(3), phi, wheels, np.zeros((3, 2))))
+    assert _record(t, coords).constraint_residual() == 0.0
+    coords[1, 2] += 2.0**-10
+    assert _record(t, coords).constraint_residual() == 2.0**-10
+    assert _record(t, coords).constraint_residual(c=0.5) == 3.0  # another c: 3 rad of drift at t = 1
+
+
+def test_power_balance_residual_on_a_known_record():
+    """``max |KE + PE - KE(0) - PE(0) - E|``: energy in = kinetic gained + potential gained is 0."""
+    from mm_pin import InputError
+
+    t, coords = [0.0, 1.0, 2.0], np.zeros((3, 7))
+    kinetic, potential = [1.0, 3.0, 2.0], [5.0, 4.0, 7.0]
+    balanced = [0.0, 1.0, 3.0]  # (3 + 4) - (1 + 5), (2 + 7) - (1 + 5)
+    assert _record(t, coords, energy=balanced, kinetic=kinetic, potential=potential).power_balance_residual() == 0.0
+    assert _record(t, coords, energy=[0.0, 1.0, 2.5], kinetic=kinetic,
+                   potential=potential).power_balance_residual() == 0.5
+    assert _record(t, coords, energy=[0.0, 2.0, -1.0], kinetic=kinetic).power_balance_residual() == 2.0  # no PE
+    with pytest.raises(InputError, match="no energy record"):
+        _record(t, coords, energy=[0.0, np.nan, 1.0], kinetic=kinetic).power_balance_residual()
+
+
+def test_comparisons_of_two_records():
+    """Decoupling and state residuals take the largest gap over the common samples; the torque change is
+    per input; records on other grids are refused."""
+    from mm_pin import InputError
+
+    t = [0.0, 0.25, 0.5]
+    coords = np.zeros((3, 7))
+    a = _record(t, coords, y=np.zeros((3, 4)), tau=np.zeros((3, 4)))
+    y = np.zeros((3, 4))
+    y[1, 3] = -0.125
+    tau = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, -2.0, 0.5, 0.0], [0.0, 0.0, 0.0, 0.0]])
+    zeta = np.zeros((3, 4))
+    zeta[2, 1] = 0.375
+    moved = coords.copy()
+    moved[1, 2] = -0.25
+    b = _record(t, moved, zeta=zeta, y=y, tau=tau)
+    assert a.decoupling_residual(b) == 0.125 and b.decoupling_residual(a) == 0.125
+    assert a.state_decoupling_residual(b) == 0.375
+    assert b.max_torque_change(a).tolist() == [0.0, 2.0, 0.5, 0.0]
+    shorter = _record(t[:2], moved[:2], zeta=zeta[:2], y=y[:2], tau=tau[:2])
+    assert a.decoupling_residual(shorter) == 0.125  # the common samples only
+    assert a.state_decoupling_residual(shorter) == 0.25
+    with pytest.raises(InputError, match="same grid"):
+        a.decoupling_residual(_record([0.0, 0.25, 0.75], coords))
+    with pytest.raises(InputError, match="same grid"):
+        a.decoupling_residual(_record([0.0, 0.25 + 1e-9, 0.5], coords))
+    assert a.decoupling_residual(_record([0.0, 0.25 + 1e-13, 0.5], coords)) == 0.0  # a rounding gap is the same grid
+
+
+def test_segments_cut_at_the_inner_breakpoints_only():
+    """The integration restarts at every jump strictly inside ``(t0, t_final)``, once per jump time; a
+    window that starts before the run (or after a nonzero start) cuts it only where it jumps inside."""
+    from mm_pin.disturbance import Pulse, Step
+    from mm_pin.simulate import _segments
+
+    assert _segments(0.0, 3.0, [Pulse(start=1.0, stop=2.0), Pulse(start=2.0, stop=3.0), Step(start=0.0)]) == [
+        (0.0, 1.0), (1.0, 2.0), (2.0, 3.0)]
+    assert _segments(0.5, 1.5, [Pulse(start=-1.0, stop=1.0), Step(start=1.5)]) == [(0.5, 1.0), (1.0, 1.5)]
+    assert _segments(0.5, 1.5, [Pulse(start=0.5, stop=1.5)]) == [(0.5, 1.5)]
+    assert _segments(0.0, 1.0, []) == [(0.0, 1.0)]
+
+
+def test_a_run_whose_heading_turns_past_pi(robot):
+    """From phi = 2.9 rad the platform turns past pi (to about 3.75 rad): the heading stays continuous and
+    on its invariant, the recorded outputs equal the Appendix's ``y`` at the recorded coordinates, the
+    desired outputs are ``p_d`` and ``R(phi)^T (p_d - p0)`` written out, and an asymmetric push
+    (30, -20, 10, 15) N leaves the outputs unchanged."""
+    import math
+
+    from mm_pin.control import DecouplingController
+    from mm_pin.disturbance import Pulse
+    from mm_pin.simulate import simulate
+    from mm_pin.trajectory import Circle
+
+    phi0 = 2.9
+    coords = np.array([0.0, 0.0, phi0, 0.0, 0.0, math.radians(45), math.radians(-60)])
+    task = Circle(centre=(0.0, 0.0), radius=0.6, phase=phi0 - 0.2)
+    ctrl = DecouplingController(robot, task)
+    push = simulate(robot, ctrl, initial_coordinates=coords, duration=2.0,
+                    disturbance=Pulse((30, -20, 10, 15), 0.5, 1.0))
+    calm = simulate(robot, ctrl, initial_coordinates=coords, duration=2.0)
+    assert push.completed and push.coords[-1, 2] > math.pi + 0.5
+    assert np.abs(np.diff(push.coords[:, 2])).max() < 0.01 and push.constraint_residual() < 1e-12
+    assert push.decoupling_residual(calm) < 1e-8 and np.abs(push.tau - calm.tau).max() > 1.0
+    p = PaperParams()
+    for i in range(0, len(push.t), 20):
+        c = push.coords[i]
+        qv, qr, phi_0 = ap.split_coordinates(p, c)
+        assert np.abs(push.y[i] - ap.outputs_y(p, qv, qr, phi_0)).max() < 1e-12
+        pd = task(push.t[i])[0]
+        cs, sn = math.cos(c[2]), math.sin(c[2])
+        g = pd - c[:2]
+        assert np.abs(push.yd[i] - [pd[0], pd[1], cs * g[0] + sn * g[1], -sn * g[0] + cs * g[1]]).max() < 1e-14
+        assert np.abs(push.e[i] - (push.y[i] - push.yd[i])).max() < 1e-15
