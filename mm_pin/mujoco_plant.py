@@ -64,6 +64,9 @@ DEFAULT_FRICTION = 1.0
 SLIP_SPEED = 0.01
 #: Largest roll or pitch of the platform [rad] before a run ends as ``unstable`` (tipping).
 MAX_TILT = 0.3
+#: Largest joint rate [rad/s, m/s] before a run ends as ``unstable``: a wheel of 7.5 cm radius at
+#: 1000 rad/s would run at 75 m/s; beyond it the motion has diverged (huge torques near a singularity).
+MAX_JOINT_RATE = 1000.0
 
 
 def _mujoco() -> Any:
@@ -463,7 +466,8 @@ def simulate_mujoco(
     Returns:
         A :class:`~mm_pin.simulate.SimulationResult` with ``contact`` filled. Status
         ``completed``, ``singular`` (the controller's ``Phi``), ``unstable`` (the platform tilted
-        beyond :data:`MAX_TILT`, or MuJoCo's state was not finite or MuJoCo reset it) or
+        beyond :data:`MAX_TILT`, a joint turned faster than :data:`MAX_JOINT_RATE`, or MuJoCo's
+        state was not finite or MuJoCo reset it) or
         ``interrupted``; the samples before the stop are kept.
     """
     mujoco = _mujoco()
@@ -577,6 +581,11 @@ def simulate_mujoco(
             coords, zeta = state.coordinates(), state.zeta()
             if not (np.all(np.isfinite(coords)) and np.all(np.isfinite(zeta))):
                 status, message = STATUS_UNSTABLE, f"MuJoCo's state is not finite at t={t_k:.6g} s"
+                break
+            fastest = float(np.max(np.abs(zeta)))
+            if fastest > MAX_JOINT_RATE:
+                status, message = (STATUS_UNSTABLE, f"a joint turns at {fastest:.3g} rad/s (more than "
+                                   f"{MAX_JOINT_RATE:g}) at t={t_k:.6g} s: the motion diverges")
                 break
             tilt = state.tilt()
             if tilt > MAX_TILT:
