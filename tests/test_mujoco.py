@@ -135,15 +135,15 @@ def test_push_beyond_the_grip_limit_is_detected_as_slip(paper):
 
 def test_unstable_run_ends_with_a_status_and_keeps_its_samples(paper):
     """The observer case at the default friction: the start's slip looks like a disturbance, the
-    observer feeds it back and MuJoCo's state blows up within milliseconds. The run ends 'unstable' with
-    MuJoCo's own words, keeps the finite samples it had, and MuJoCo prints nothing to the terminal."""
+    observer feeds it back and the motion diverges within milliseconds. The run ends 'unstable' saying
+    why and when, and keeps the finite samples it had."""
     from mm_pin.observer import MomentumObserver
 
     plant = mp.build_mujoco(paper)
     res = mp.simulate_mujoco(plant, _controller(paper, disturbance_estimate=MomentumObserver(paper, 100.0)),
                              initial_coordinates=SIMULATION_I.initial_coordinates, duration=1.0)
     assert res.status == mp.STATUS_UNSTABLE
-    assert "MuJoCo" in res.message and res.stop_time < 0.1
+    assert "diverges" in res.message and "t=0.00" in res.message and res.stop_time < 0.1
     assert len(res.t) >= 1 and np.all(np.isfinite(res.y)) and np.all(np.isfinite(res.coords))
     # a run far from the paper's: the uncompensated arm is driven to its singularity and stops with a status
     unc = mp.simulate_mujoco(mp.build_mujoco(paper, friction=5.0), _controller(paper, compensate=False),
