@@ -660,3 +660,21 @@ def test_a_run_whose_heading_turns_past_pi(robot):
         g = pd - c[:2]
         assert np.abs(push.yd[i] - [pd[0], pd[1], cs * g[0] + sn * g[1], -sn * g[0] + cs * g[1]]).max() < 1e-14
         assert np.abs(push.e[i] - (push.y[i] - push.yd[i])).max() < 1e-15
+
+
+def test_continuous_observer_from_a_moving_start_sees_no_force(robot):
+    """Started moving (``p(0) = P zeta(0) != 0``) with no force acting, the continuous observer's residual
+    stays at integration level (it estimates ``D w = 0``); both observers describe themselves exactly."""
+    from mm_pin.control import DecouplingController
+    from mm_pin.observer import DiscreteMomentumObserver, MomentumObserver
+    from mm_pin.simulate import simulate
+
+    obs = MomentumObserver(robot, 80.0)
+    zeta0 = np.array([1.5, 0.5, -0.8, 0.6])
+    res = simulate(robot, DecouplingController(robot, disturbance_estimate=obs), initial_zeta=zeta0, duration=0.3)
+    p0 = robot.reduced_dynamics(robot.configuration(*robot.home), zeta0).P @ zeta0
+    assert res.completed and np.abs(p0).max() > 0.1
+    assert np.abs(res.observer["r"]).max() < 1e-6 and np.array_equal(res.observer["Dw"], np.zeros((31, 4)))
+    assert obs.describe() == {"kind": "continuous", "gain": [80.0] * 4}
+    assert DiscreteMomentumObserver(robot, (10, 20, 30, 40), rate=500.0).describe() == {
+        "kind": "discrete", "gain": [10.0, 20.0, 30.0, 40.0], "rate": 500.0}
