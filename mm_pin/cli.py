@@ -43,6 +43,16 @@ def _robot(args: argparse.Namespace):
             args.urdf, wheel_joints=args.wheel_joints, arm_joints=args.arm_joints, end_frame=args.end_frame,
             locked=_locked(args.lock), reference_point=args.reference_point, orientation=args.orientation,
         )
+    from .urdf import FRAME_NAMES, JOINT_NAMES
+
+    given = [flag for flag, value, default in (
+        ("--wheel-joints", args.wheel_joints, list(JOINT_NAMES[:2])), ("--arm-joints", args.arm_joints,
+                                                                       list(JOINT_NAMES[2:])),
+        ("--end-frame", args.end_frame, FRAME_NAMES[2]), ("--lock", args.lock, []),
+        ("--reference-point", args.reference_point, None)) if value != default]
+    if given:
+        raise MmPinError(f"{', '.join(given)} describe{'s' if len(given) == 1 else ''} a --urdf file's robot; "
+                         "give --urdf too (a preset's joints and frames are fixed)")
     name = robot_name or "paper"
     if args.param and name not in ("paper",) and not name.endswith("-on-platform"):
         raise MmPinError(f"--param changes the paper's platform; robot {name!r} does not have it")
@@ -445,9 +455,24 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _print_library_warnings() -> None:
+    """Print the ``mm_pin`` logger's warnings (a large run announced before it starts) on stderr as
+    ``mm-pin: warning: ...`` (once, whatever the number of calls)."""
+    import logging
+
+    class StderrHandler(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            print(f"mm-pin: warning: {record.getMessage()}", file=sys.stderr)  # the stderr of the moment
+
+    log = logging.getLogger("mm_pin")
+    if not any(type(h).__name__ == "StderrHandler" for h in log.handlers):
+        log.addHandler(StderrHandler(logging.WARNING))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the process exit code (2 for a user error)."""
     args = build_parser().parse_args(argv)
+    _print_library_warnings()
     try:
         return int(args.func(args))
     except MmPinError as exc:

@@ -16,6 +16,7 @@ computed until then, with a status saying why and when.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -37,12 +38,15 @@ from .observer import force_estimate
 from .outputs import Outputs
 from .vectors import PAPER_NAMES, RobotNames, as_vector, positive_number
 
-__all__ = ["SimulationResult", "simulate", "STATUS_COMPLETED", "STATUS_SINGULAR", "STATUS_SOLVER_FAILED"]
+__all__ = ["SimulationResult", "simulate", "estimate_cost", "RunCost", "STATUS_COMPLETED", "STATUS_SINGULAR",
+           "STATUS_SOLVER_FAILED"]
 
 STATUS_COMPLETED = "completed"
 STATUS_SINGULAR = "singular"
 STATUS_SOLVER_FAILED = "solver_failed"
 STATUS_INTERRUPTED = "interrupted"
+
+_log = logging.getLogger("mm_pin")
 
 ProgressCallback = Callable[[float, float], None]
 
@@ -343,8 +347,14 @@ def simulate(
     coords0 = as_vector("initial_coordinates", robot.home if initial_coordinates is None else initial_coordinates, nc)
     zeta0 = as_vector("initial_zeta", np.zeros(nz) if initial_zeta is None else initial_zeta, nz)
     for name, value in (("duration", duration), ("dt", dt), ("rtol", rtol), ("atol", atol)):
-        if not (math.isfinite(value) and value > 0):
+        number = _number(value)
+        if not (math.isfinite(number) and number > 0):
             raise InputError(f"{name} must be finite and > 0, got {value!r}")
+    duration, dt, rtol, atol = float(duration), float(dt), float(rtol), float(atol)
+    if not MIN_RTOL <= rtol <= MAX_TOLERANCE or not atol <= MAX_TOLERANCE:
+        name, value = ("atol", atol) if MIN_RTOL <= rtol <= MAX_TOLERANCE else ("rtol", rtol)
+        raise InputError(f"{name}={value:g} is outside the solvers' useful range: rtol from {MIN_RTOL:.2g} (100 "
+                         f"machine epsilons) and both at most {MAX_TOLERANCE:g} (MIN_RTOL, MAX_TOLERANCE)")
     if dt > duration:
         raise InputError(f"dt={dt} must not exceed duration={duration}")
     model = controller.robot
@@ -372,8 +382,14 @@ def simulate(
         control_rate = positive_number("control_rate", control_rate, "1/s")
         if control_rate * duration > 1e7:
             raise InputError(f"control_rate={control_rate} 1/s over {duration} s is more than 1e7 control samples")
+        if control_rate * duration < 1.0:
+            raise InputError(f"control_rate={control_rate:g} 1/s gives no control sample after t=0 within "
+                             f"duration={duration:g} s; it must be at least 1/duration = {1.0 / duration:.3g} 1/s")
         if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or delay < 0:
             raise InputError(f"delay must be a whole number of samples >= 0, got {delay!r}")
+        if delay >= control_rate * duration:
+            raise InputError(f"delay={delay} samples ({delay / control_rate:.3g} s at {control_rate:g} 1/s) is as long "
+                             f"as the run ({duration:g} s): the controller would never see a measurement")
         if noise is not None:
             if not isinstance(noise, MeasurementNoise):
                 raise InputError(f"noise must be a MeasurementNoise, got {noise!r}")
@@ -386,20 +402,27 @@ def simulate(
         imperfections["plant"] = robot.describe()
     controller.reset(coords0)
 
-    n_samples = int(math.floor(duration / dt + 1e-9)) + 1
-    row_bytes = 8 * (2 * (nc + nz + 1) + 3 * robot.n_outputs + 2 * nz + 2 * robot.n_disturbance + 3)
-    if n_samples * row_bytes > MAX_RESULT_BYTES:
-        gigabytes, limit = n_samples * row_bytes / 1e9, MAX_RESULT_BYTES / 1e9
-        raise InputError(f"duration={duration:g} s sampled every dt={dt:g} s is {n_samples} samples, "
+    cost = estimate_cost(robot, controller, duration, dt, method=method, control_rate=control_rate)
+    if cost.bytes > MAX_RESULT_BYTES:
+        gigabytes, limit = cost.bytes / 1e9, MAX_RESULT_BYTES / 1e9
+        raise InputError(f"duration={duration:g} s sampled every dt={dt:g} s is {cost.samples:.3g} samples, "
                          f"{gigabytes:.3g} GB of results (the limit is {limit:g} GB); raise dt or shorten the run")
+    if cost.min_steps > MAX_SOLVER_STEPS:
+        raise InputError(f"{cost.fastest} makes the closed loop's fastest rate about {cost.rate:.3g} 1/s: {method} "
+                         f"would need at least {cost.min_steps:.3g} steps for {duration:g} s, more than "
+                         f"MAX_SOLVER_STEPS = {MAX_SOLVER_STEPS:.0e}; lower the gains or shorten the run")
+    if cost.bytes > NOTICE_BYTES or cost.seconds > NOTICE_SECONDS:
+        _log.warning("a large run: %s", cost.describe())
+    n_samples = int(cost.samples)
     grid = np.arange(n_samples) * dt
     run = _Run(robot, controller, true_w, meas_w, limits, grid, solver_class, dict(rtol=rtol, atol=atol,
                                                                                     max_step=max_step), progress)
     start = time.perf_counter()
-    if control_rate is None:
-        run.continuous(coords0, zeta0, float(duration))
-    else:
-        run.sampled(coords0, zeta0, float(duration), float(control_rate), int(delay), noise)
+    with np.errstate(all="ignore"):  # a run that overflows ends with a status saying so, not with warnings
+        if control_rate is None:
+            run.continuous(coords0, zeta0, float(duration))
+        else:
+            run.sampled(coords0, zeta0, float(duration), float(control_rate), int(delay), noise)
     wall = time.perf_counter() - start
 
     meta: dict[str, Any] = {
@@ -421,7 +444,8 @@ def simulate(
     if robot.params is not None:
         meta["params"] = robot.params.as_dict()
     meta.update(metadata or {})
-    result = run.record()
+    with np.errstate(all="ignore"):
+        result = run.record()
     result.status, result.message, result.metadata = run.status, run.message, meta
     result.stop_time = float(duration) if run.status == STATUS_COMPLETED else float(run.t_reached)
     result.final_state = run.x_reached.copy()
@@ -432,6 +456,14 @@ def simulate(
 
 #: The most memory [bytes] the sampled result of one run may take.
 MAX_RESULT_BYTES = 2e9
+#: A run estimated to take more memory [bytes] or time [s] than these is announced up front (a
+#: warning of the ``mm_pin`` logger, printed on stderr by the command line): samples, MB, minutes.
+NOTICE_BYTES = 100e6
+NOTICE_SECONDS = 60.0
+#: The solvers' tolerances: scipy raises an ``rtol`` below 100 machine epsilons to that floor, and
+#: tolerances above ``MAX_TOLERANCE`` let the error control accept anything (a run that blows up).
+MIN_RTOL = 100 * np.finfo(float).eps
+MAX_TOLERANCE = 0.1
 #: The scipy solvers ``simulate`` accepts by name.
 METHODS = ("DOP853", "RK45", "RK23", "Radau", "BDF", "LSODA")
 #: Solver steps a run may take before it stops with ``solver_failed``, and the number of steps in
@@ -441,6 +473,87 @@ METHODS = ("DOP853", "RK45", "RK23", "Radau", "BDF", "LSODA")
 MAX_SOLVER_STEPS = 5_000_000
 COLLAPSED_STEPS = 1000
 COLLAPSED_STEP = 1e-12
+
+
+def _number(value: object) -> float:
+    """``value`` as a float, NaN when it is not a number (a string, None, a bool)."""
+    if isinstance(value, (str, bytes, bool, np.bool_)):
+        return math.nan
+    try:
+        return float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError, OverflowError):
+        return math.nan
+
+
+#: Solver steps per second of simulated time of a smooth run (Simulation I takes about 15 with
+#: DOP853 at rtol 1e-10), and right-hand-side evaluations per step of each explicit method.
+BASE_STEPS_PER_SECOND = 15.0
+_EVALUATIONS_PER_STEP = {"DOP853": 12, "RK45": 6, "RK23": 3}
+
+
+@dataclass(frozen=True)
+class RunCost:
+    """What a run will cost, estimated before it starts (:func:`estimate_cost`).
+
+    Attributes:
+        samples: Samples of the result (``duration / dt + 1``).
+        bytes: Memory of the sampled result [bytes] (its CSV file is about 2.5 times larger).
+        seconds: Estimated computing time [s] (within a factor of about 3).
+        rate: The closed loop's fastest rate [1/s]: the largest of ``sqrt(kp)``, ``kv``, the
+            posture gains and the observer gain (continuous control; 0 when sampled).
+        fastest: The gain that sets ``rate``, as ``"kv=10 1/s"``.
+        min_steps: The fewest steps an explicit solver takes under continuous control for
+            ``rate`` (``rate / 4`` per second; 0 for an implicit method or sampled control).
+    """
+
+    samples: float
+    bytes: float
+    seconds: float
+    rate: float = 0.0
+    fastest: str = ""
+    min_steps: float = 0.0
+
+    def describe(self) -> str:
+        """``"6e+06 samples, 1.2 GB of results, about 25 min to compute (estimated)"``."""
+        size = f"{self.bytes / 1e9:.3g} GB" if self.bytes >= 1e9 else f"{self.bytes / 1e6:.3g} MB"
+        minutes = self.seconds / 60.0
+        when = (f"{self.seconds:.0f} s" if minutes < 2 else f"{minutes:.0f} min" if minutes < 120
+                else f"{minutes / 60:.3g} h")
+        return f"{self.samples:.3g} samples, {size} of results, about {when} to compute (estimated)"
+
+
+def estimate_cost(robot: MobileManipulator, controller: DecouplingController, duration: float, dt: float, *,
+                  method: str = "DOP853", control_rate: float | None = None) -> RunCost:
+    """What ``simulate(robot, controller, duration=duration, dt=dt, ...)`` will cost: samples, memory,
+    and a rough computing time from the time of one evaluation of the dynamics here, the solver
+    steps a smooth run takes (:data:`BASE_STEPS_PER_SECOND`, or one per control sample) and, for an
+    explicit method under continuous control, those that the closed loop's fastest rate forces."""
+    nc, nz = robot.n_coordinates, robot.nzeta
+    samples = math.floor(min(duration / dt, 1e300) + 1e-9) + 1.0
+    row_bytes = 8 * (2 * (nc + nz + 1) + 3 * robot.n_outputs + 2 * nz + 2 * robot.n_disturbance + 3)
+    gains = [("kp", math.sqrt(float(np.max(controller.kp))), float(np.max(controller.kp)), "1/s^2"),
+             ("kv", float(np.max(controller.kv)), float(np.max(controller.kv)), "1/s")]
+    if controller.redundant:
+        kp, kv = float(np.max(controller.posture_kp)), float(np.max(controller.posture_kv))
+        gains += [("posture_kp", math.sqrt(kp), kp, "1/s^2"), ("posture_kv", kv, kv, "1/s")]
+    observer = controller.disturbance_estimate
+    if observer is not None:
+        gain = float(np.max(observer.K))
+        gains.append(("observer gain", gain, gain, "1/s"))
+    name, rate, value, unit = max(gains, key=lambda g: g[1])
+    explicit = method in _EVALUATIONS_PER_STEP and control_rate is None
+    stiff = rate * duration if explicit else 0.0  # measured: 0.3 to 3 steps per second per 1/s of rate
+    steps = max(BASE_STEPS_PER_SECOND * duration, stiff, 0.5 * duration * (control_rate or 0.0))
+    q = robot.configuration_from_coordinates(robot.home)
+    zeta = np.zeros(nz)
+    one = math.inf
+    for _ in range(5):  # the fastest of a few: the first calls are slow (cold caches)
+        tic = time.perf_counter()
+        evaluate(robot, q, zeta)
+        one = min(one, time.perf_counter() - tic)
+    per_sample = 5.5 if observer is not None else 3.5  # the record evaluates the law and the energies again
+    seconds = one * (5.0 * _EVALUATIONS_PER_STEP.get(method, 12) * steps + per_sample * samples)
+    return RunCost(samples, samples * row_bytes, seconds, rate, f"{name}={value:g} {unit}", stiff / 4.0)
 
 
 def _as_disturbance(label: str, value: object, robot: MobileManipulator) -> Disturbance:

@@ -448,3 +448,94 @@ def test_a_mesh_that_cannot_be_loaded_is_one_line(paper, tmp_path, mesh, why):
         simulate(paper, DecouplingController(paper), duration=0.2).save_csv(result)
         assert_refused(run_cli("replay", str(result), "--html", str(tmp_path / "r.html"), "--urdf", str(urdf)),
                        "empty.stl of link 'platform': File is empty")
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"duration": "6"}, "duration must be finite and > 0, got '6'"),  # a TypeError before
+        ({"rtol": 1e300}, r"rtol=1e\+300 is outside the solvers' useful range"),  # "P not positive definite" before
+        ({"atol": 1e300}, r"atol=1e\+300 is outside"),
+        ({"rtol": 1e-300}, r"rtol=1e-300 is outside .* from 2.2e-14"),  # scipy's UserWarning before
+        ({"control_rate": 1e-300}, "gives no control sample after t=0"),  # an IndexError before
+        ({"control_rate": 100.0, "delay": 10**9}, "the controller would never see a measurement"),  # "completed"
+        ({"duration": 1e300, "dt": 1e-300}, r"is 1e\+300 samples"),  # an OverflowError before
+    ],
+)
+def test_bad_run_options_are_refused(paper, kwargs, message):
+    """Options that used to end in a traceback, a misleading status or a silently meaningless run."""
+    options = {"duration": 1.0, **kwargs}
+    with pytest.raises(InputError, match=message):
+        simulate(paper, DecouplingController(paper), **options)
+
+
+@pytest.mark.parametrize(("gains", "culprit"),
+                         [({"kv": 1e12}, r"kv=1e\+12 1/s"), ({"kp": 1e300}, r"kp=1e\+300 1/s\^2")])
+def test_absurd_gains_are_refused_before_running(paper, gains, culprit):
+    """A gain that would make the explicit solver take more than MAX_SOLVER_STEPS steps (kv = 1e12 ran for
+    hours; kp = 1e300 failed with "step size less than spacing between numbers") is refused, naming it."""
+    with pytest.raises(InputError, match=culprit + r" makes the closed loop's fastest rate .* MAX_SOLVER_STEPS"):
+        simulate(paper, DecouplingController(paper, **gains), duration=6.0)
+
+
+def test_large_runs_are_announced_up_front(paper, caplog):
+    """A run estimated above 100 MB or a minute says so before it starts (samples, MB, minutes); a small
+    one says nothing; the estimate of Simulation I is within a factor of 10 of its real cost."""
+    import logging
+    import time
+
+    from mm_pin.simulate import NOTICE_BYTES, NOTICE_SECONDS, estimate_cost
+
+    assert (NOTICE_BYTES, NOTICE_SECONDS) == (100e6, 60.0)
+    controller = DecouplingController(paper)
+    big = estimate_cost(paper, controller, 3000.0, 0.01)
+    assert big.samples == 300001 and 130e6 < big.bytes < 135e6 and "3e+05 samples, 132 MB of results" in big.describe()
+    tic = time.perf_counter()
+    with caplog.at_level(logging.WARNING, logger="mm_pin"):
+        simulate(paper, controller, duration=6.0)
+    wall = time.perf_counter() - tic
+    assert not caplog.records
+    assert 0.1 < estimate_cost(paper, controller, 6.0, 0.01).seconds / wall < 10
+
+
+def test_cli_announces_a_large_run(tmp_path):
+    """``mm-pin simulate --duration 3000`` (132 MB per case) prints its estimate on stderr before the
+    first case runs; Ctrl-C then stops it."""
+    proc = subprocess.Popen([sys.executable, "-m", "mm_pin", "simulate", "--out", str(tmp_path), "--duration", "3000",
+                             "--no-replay", "--no-figures", "--quiet"], stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stderr.readline()
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=60)
+    assert line.startswith("mm-pin: warning: a large run: 3e+05 samples, 132 MB of results, about ")
+    assert proc.returncode == 130
+
+
+def test_urdf_only_flags_without_urdf_are_refused(tmp_path):
+    """``--reference-point``, ``--lock``, ``--end-frame`` without ``--urdf`` used to be ignored silently
+    (a NaN reference point "completed"); a reference point a million km away is refused too."""
+    assert_refused(run_cli("model", "--reference-point", "nan", "0"), "--reference-point describes a --urdf")
+    assert_refused(run_cli("model", "--robot", "tiago", "--lock", "a=1", "--end-frame", "x"), "--end-frame, --lock")
+    from mm_pin.urdf import write_urdf
+
+    urdf = write_urdf(tmp_path / "r.urdf")
+    assert_refused(run_cli("model", "--urdf", str(urdf), "--reference-point", "1e9", "0"),
+                   "reference_point=(1e+09, 0) m lies more than 1000 m from P0")
+
+
+def test_sweep_inputs_that_used_to_be_tracebacks(tmp_path):
+    """A binary spec (UnicodeDecodeError), ``--out`` naming a file (FileExistsError), an address
+    without a port (a 10 s hang and a traceback at exit): exit 2 with one line each."""
+    spec = tmp_path / "ok.toml"
+    spec.write_text("[grid]\nkp = [10, 20]\n[base]\nduration = 0.2\n")
+    binary = tmp_path / "bin.toml"
+    binary.write_bytes(bytes(range(128, 256)))
+    a_file = tmp_path / "notes.txt"
+    a_file.write_text("x")
+    assert_refused(run_cli("sweep", str(binary)), "bin.toml is not UTF-8 text")
+    assert_refused(run_cli("sweep", str(spec), "--out", str(a_file), "--quiet"), "notes.txt is a file, not a folder")
+    proc = run_cli("sweep", str(spec), "--out", str(tmp_path / "s"), "--scheduler", "notaurl", timeout=30)
+    assert_refused(proc, "scheduler must be an address like tcp://HOST:PORT, got 'notaurl'")
+    (tmp_path / "j" / "journal.jsonl").mkdir(parents=True)
+    assert_refused(run_cli("sweep", str(spec), "--out", str(tmp_path / "j"), "--quiet"), "journal.jsonl is a folder")
