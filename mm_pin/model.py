@@ -39,6 +39,7 @@ from .constraints import constraint_matrices
 from .dynamics import ReducedDynamics, evaluate, forward_dynamics, reduced_dynamics
 from .errors import InputError, NameNotFound, UrdfError
 from .outputs import Outputs, outputs
+from .params import PARAMETER_RANGES as _PARAMETER_RANGES
 from .params import SIMULATION_I_START, PaperParams
 from .urdf import FRAME_NAMES, JOINT_NAMES, build_urdf, load_description
 from .vectors import (
@@ -286,6 +287,10 @@ class MobileManipulator:
         # ---- reference point P_r ---------------------------------------------------------
         if reference_point is not None:
             lx, ly = as_vector("reference_point", reference_point, 2).tolist()
+            far = _PARAMETER_RANGES["length"][1]
+            if max(abs(lx), abs(ly)) > far:
+                raise InputError(f"reference_point=({lx:g}, {ly:g}) m lies more than {far:g} m from P0 "
+                                 "(PARAMETER_RANGES['length'])")
             self.frame_ref = description.add_platform_frame(
                 model, "P_r" if not model.existFrame("P_r") else "mm_pin_P_r",
                 np.array([p0[0] + lx, p0[1] + ly, p0[2]]),
@@ -550,9 +555,7 @@ class MobileManipulator:
             UrdfError: naming the rows of ``P`` (and for the paper's robot the parameters, for a
                 modified plant the ``change``) to blame.
         """
-        from .params import PARAMETER_RANGES
-
-        low, high, _ = PARAMETER_RANGES["mass"]
+        low, high, _ = _PARAMETER_RANGES["mass"]
         because = f" (after {', '.join(f'{k}={v!r}' for k, v in change.items())})" if change else ""
         masses = np.array([inertia.mass for inertia in self.model.inertias[1:]])
         heavy = int(np.argmax(masses)) if masses.size else 0

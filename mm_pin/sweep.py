@@ -40,7 +40,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from .errors import InputError, MissingDependency, MmPinError, ResultFileError
+from .errors import InputError, MissingDependency, MmPinError, ResultFileError, cannot_write
 from .io import atomic_write
 
 if TYPE_CHECKING:
@@ -344,6 +344,8 @@ def load_spec(spec: str | Path | Mapping[str, Any] | SweepSpec) -> SweepSpec:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise InputError(f"cannot read sweep spec {path}: {exc.strerror or exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise InputError(f"sweep spec {path} is not UTF-8 text (byte {exc.start}: {exc.reason})") from exc
     return parse_spec(_toml_loads(text, str(path)), source=str(path))
 
 
@@ -801,6 +803,8 @@ def read_table(path: str | Path) -> list[dict[str, Any]]:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ResultFileError(f"cannot read sweep table {path}: {exc.strerror or exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise ResultFileError(f"sweep table {path} is not UTF-8 text (byte {exc.start}: {exc.reason})") from exc
     reader = csv.reader(io.StringIO(text))
     header = next(reader, None)
     if header is None or tuple(header) != COLUMNS:
@@ -972,7 +976,7 @@ class ExecutorError(MmPinError):
     """The local process pool broke (a worker died); the journal keeps the finished rows."""
 
 
-_ADDRESS = re.compile(r"^(?:[a-z][a-z0-9+.-]*://)?(?:\[[0-9a-f:]+\]|[^\s/:\[\]]+)(?::\d{1,5})?/?$", re.IGNORECASE)
+_ADDRESS = re.compile(r"^(?:[a-z][a-z0-9+.-]*://)?(?:\[[0-9a-f:]+\]|[^\s/:\[\]]+):\d{1,5}/?$", re.IGNORECASE)
 
 RowSink = Callable[[dict[str, Any], bool], None]  # (row, journal it)
 
@@ -1177,6 +1181,15 @@ def run_sweep(
         if not (_is_number(connect_timeout) and math.isfinite(connect_timeout) and connect_timeout > 0):
             raise InputError(f"connect_timeout must be a finite number > 0 [s], got {connect_timeout!r}")
     out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"the sweep's output folder {out} is a file, not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise cannot_write("the sweep", out / JOURNAL_NAME, exc) from exc
+    for name in (JOURNAL_NAME, TABLE_NAME):
+        if (out / name).is_dir():
+            raise InputError(f"{out / name} is a folder; the sweep writes a file of that name there")
     journal = _Journal(out / JOURNAL_NAME, sweep)
     rows: dict[int, dict[str, Any]] = dict(journal.rows)
     todo = [c for c in sweep.cases if c["case"] not in rows]
