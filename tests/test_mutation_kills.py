@@ -593,10 +593,10 @@ def test_comparisons_of_two_records():
 
     t = [0.0, 0.25, 0.5]
     coords = np.zeros((3, 7))
-    a = _record(t, coords, y=np.zeros((3, 4)), tau=np.zeros((3, 4)))
+    a = _record(t, coords, y=np.zeros((3, 4)), tau=np.full((3, 4), 0.25))
     y = np.zeros((3, 4))
     y[1, 3] = -0.125
-    tau = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, -2.0, 0.5, 0.0], [0.0, 0.0, 0.0, 0.0]])
+    tau = np.array([[0.25, 1.25, 0.25, 0.25], [0.25, -1.75, 0.75, 0.25], [0.25, 0.25, 0.25, 0.25]])
     zeta = np.zeros((3, 4))
     zeta[2, 1] = 0.375
     moved = coords.copy()
@@ -608,6 +608,7 @@ def test_comparisons_of_two_records():
     shorter = _record(t[:2], moved[:2], zeta=zeta[:2], y=y[:2], tau=tau[:2])
     assert a.decoupling_residual(shorter) == 0.125  # the common samples only
     assert a.state_decoupling_residual(shorter) == 0.25
+    assert shorter.max_torque_change(a).tolist() == [0.0, 2.0, 0.5, 0.0]
     with pytest.raises(InputError, match="same grid"):
         a.decoupling_residual(_record([0.0, 0.25, 0.75], coords))
     with pytest.raises(InputError, match="same grid"):
@@ -678,3 +679,38 @@ def test_continuous_observer_from_a_moving_start_sees_no_force(robot):
     assert obs.describe() == {"kind": "continuous", "gain": [80.0] * 4}
     assert DiscreteMomentumObserver(robot, (10, 20, 30, 40), rate=500.0).describe() == {
         "kind": "discrete", "gain": [10.0, 20.0, 30.0, 40.0], "rate": 500.0}
+
+
+def test_csv_metadata_file_and_its_errors(tmp_path):
+    """The JSON beside a CSV: written (sorted keys, one-space indent: stable diffs) when there is
+    metadata or the columns are not the paper's, so a general table reads back without any; absent
+    otherwise. Reading errors name the CSV file."""
+    from mm_pin import ResultFileError
+    from mm_pin.results import COLUMNS, metadata_path, read_csv, write_csv
+
+    write_csv(tmp_path / "m.csv", _table(COLUMNS), {"b": 1, "a": [2.5]})
+    assert metadata_path(tmp_path / "m.csv").read_text(encoding="utf-8") == '{\n "a": [\n  2.5\n ],\n "b": 1\n}\n'
+    write_csv(tmp_path / "plain.csv", _table(COLUMNS))
+    assert not (tmp_path / "plain.json").exists()
+    columns = ("t", "x0", "q_lift")
+    write_csv(tmp_path / "g.csv", _table(columns), columns=columns)
+    back, meta = read_csv(tmp_path / "g.csv")
+    assert meta == {"columns": list(columns)} and list(back) == list(columns)
+    text = write_csv(tmp_path / "cut.csv", _table(COLUMNS)).read_text(encoding="utf-8")
+    header, rest = text.split("\n", 1)
+    (tmp_path / "cut.csv").write_text(header.replace(",w4", "") + "\n" + "\n".join(
+        row.rsplit(",", 1)[0] for row in rest.splitlines()) + "\n", encoding="utf-8")
+    with pytest.raises(ResultFileError, match=r"cut\.csv: missing columns \['w4'\]"):
+        read_csv(tmp_path / "cut.csv")
+    metadata_path(tmp_path / "plain.csv").write_text('{"columns": "t"}', encoding="utf-8")
+    with pytest.raises(ResultFileError, match=r"plain\.csv: the metadata's 'columns' must be a list of names"):
+        read_csv(tmp_path / "plain.csv")
+
+
+def test_noise_description_is_floats():
+    """Standard deviations given as integers are described as floats (JSON metadata of one type)."""
+    from mm_pin.imperfections import MeasurementNoise
+
+    described = MeasurementNoise(q_std=1, zeta_std=[0, 2, 0, 1], seed=4).describe()
+    assert described == {"q_std": [1.0], "zeta_std": [0.0, 2.0, 0.0, 1.0], "seed": 4}
+    assert all(type(x) is float for x in described["q_std"] + described["zeta_std"])
