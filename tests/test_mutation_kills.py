@@ -518,6 +518,14 @@ def test_discrete_observer_steps_by_the_rectangle_rule_from_a_moving_start(robot
     expected = K * (p1 - p0 - (Pdot @ z0 + rd0.xi + rd0.Q @ tau0) / rate)
     assert np.abs(r1 - expected).max() <= K.max() / rate * (bound * np.abs(z0).sum() + 1e-9)
     assert obs.samples == 2
+    # a loop that has the reduced dynamics passes them: the same residuals
+    fed = DiscreteMomentumObserver(robot, K, rate=rate)
+    assert np.array_equal(fed.r, np.zeros(4))  # before any sample
+    with pytest.raises(InputError, match="measure"):
+        fed.apply(tau0)
+    assert np.array_equal(fed.measure(q0, z0, rd0), np.zeros(4))
+    fed.apply(tau0)
+    assert np.abs(fed.measure(q1, z1, rd1) - r1).max() <= 1e-12 * np.abs(r1).max()
 
 
 def test_payload_is_a_point_mass_at_the_offset_from_the_end_frame(robot):
@@ -535,7 +543,7 @@ def test_payload_is_a_point_mass_at_the_offset_from_the_end_frame(robot):
     assert plant.source["modified"][-1] == {"payload_mass": 2.0, "payload_offset": [0.0, 0.1, 0.0]}
     with pytest.raises(InputError, match="payload mass"):
         robot.with_payload("two")
-    with pytest.raises(InputError, match="payload offset"):
+    with pytest.raises(InputError, match=r"^payload offset must have shape \(3,\)"):
         robot.with_payload(1.0, (0.0, 0.1))
 
 
@@ -714,3 +722,18 @@ def test_noise_description_is_floats():
     described = MeasurementNoise(q_std=1, zeta_std=[0, 2, 0, 1], seed=4).describe()
     assert described == {"q_std": [1.0], "zeta_std": [0.0, 2.0, 0.0, 1.0], "seed": 4}
     assert all(type(x) is float for x in described["q_std"] + described["zeta_std"])
+
+
+def test_discrete_observer_gain_and_rate_bounds(robot):
+    """``K_O / rate`` must be below 1: exactly 1 is refused, just below accepted; bad gains and rates
+    are InputErrors naming them with their unit."""
+    from mm_pin import InputError
+    from mm_pin.observer import DiscreteMomentumObserver
+
+    with pytest.raises(InputError, match="K_O / rate must be < 1"):
+        DiscreteMomentumObserver(robot, (10.0, 10.0, 10.0, 1000.0), rate=1000.0)
+    assert DiscreteMomentumObserver(robot, 999.0, rate=1000.0).dt == 1e-3
+    with pytest.raises(InputError, match=r"^observer gain \[1/s\] must be"):
+        DiscreteMomentumObserver(robot, -5.0)
+    with pytest.raises(InputError, match=r"^observer rate must be a finite number > 0 \[1/s\]"):
+        DiscreteMomentumObserver(robot, 5.0, rate=0.0)
