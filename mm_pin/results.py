@@ -133,7 +133,7 @@ def read_csv(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
     if meta_file.is_file():
         try:
             metadata = json.loads(meta_file.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError) as exc:
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise ResultFileError(f"{meta_file}: the result's metadata is not readable JSON ({exc})") from exc
     if not lines:
         raise ResultFileError(f"{path}: the file is empty")

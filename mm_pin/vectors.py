@@ -34,10 +34,18 @@ INPUT_NAMES = ("tau_r", "tau_l", "tau1", "tau2")
 DISTURBANCE_NAMES = ("w1", "w2", "w3", "w4")
 
 
+_kind_names = {"U": "strings", "S": "bytes", "O": "objects (None, or lists of different lengths)", "b": "booleans",
+               "c": "complex numbers"}
+
+
 def as_vector(name: str, value: object, size: int) -> np.ndarray:
-    """``value`` as a finite float vector of length ``size``, or :class:`InputError` naming it."""
+    """``value`` as a finite float vector of length ``size``, or :class:`InputError` naming it
+    (numbers only: strings, even of digits, booleans and ragged nestings are refused)."""
     try:
-        arr = np.asarray(value, dtype=float)
+        raw = np.asarray(value)
+        if raw.dtype.kind not in "iuf":
+            raise TypeError(f"its entries are {_kind_names.get(raw.dtype.kind, str(raw.dtype))}, not numbers")
+        arr = raw.astype(float, copy=False)
     except (TypeError, ValueError) as exc:
         raise InputError(f"{name} must be a numeric vector of length {size}: {exc}") from exc
     if arr.shape != (size,):
