@@ -591,6 +591,15 @@ def _accelerations(robot: MobileManipulator, P: np.ndarray, b: np.ndarray, coord
         raise MmPinError(f"{exc}: {problem}" if problem else str(exc)) from exc
 
 
+def _not_finite(robot: MobileManipulator, t: float, coords: np.ndarray, zeta: np.ndarray) -> MmPinError:
+    """The error for a right-hand side that is not finite at ``t``: the state entry that ran away."""
+    names = (*robot.names.coordinates, *robot.names.zeta)
+    state = np.concatenate((coords, zeta))
+    k = int(np.argmax(np.where(np.isfinite(state), np.abs(state), np.inf)))
+    return MmPinError(f"the state's rates are not finite at t={t:.6g} s: the motion blew up ({names[k]}="
+                      f"{state[k]:.3g})")
+
+
 def _condition_number(robot: MobileManipulator, x: np.ndarray) -> float:
     """Condition number of ``Phi`` at the state ``x``."""
     from .control import condition_number_block_diagonal
@@ -740,6 +749,8 @@ class _Run:
             dx[ie] = zeta @ generalised
             if observer is not None and r is not None:
                 dx[ie + 1 :] = observer.integral_rate(observer.pdot_zeta(q_m, zeta), rd_m.xi, rd_m.Q @ tau, r)
+            if not math.isfinite(dx.sum()):  # else scipy's step size may become NaN and its step loop never end
+                raise _not_finite(robot, t, coords, zeta)
             return dx
 
         x: np.ndarray | None = self.start(coords0, zeta0, n_obs)
@@ -785,6 +796,8 @@ class _Run:
             dx[:nc] = robot.coordinate_rates(coords, zeta)
             dx[nc : nc + nz] = _accelerations(robot, rd.P, rd.xi + generalised, coords, zeta)
             dx[nc + nz] = zeta @ generalised
+            if not math.isfinite(dx.sum()):
+                raise _not_finite(robot, t, coords, zeta)
             return dx
 
         x: np.ndarray | None = self.start(coords0, zeta0, 0)

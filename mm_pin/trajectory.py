@@ -77,10 +77,20 @@ class Circle:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "centre", _point("centre", self.centre))
-        if not (math.isfinite(self.radius) and self.radius > 0):
+        numbers = {}
+        for name in ("radius", "angular_velocity", "phase"):
+            value = getattr(self, name)
+            try:
+                numbers[name] = math.nan if isinstance(value, (str, bytes, bool)) else float(value)
+            except (TypeError, ValueError, OverflowError):
+                numbers[name] = math.nan
+        if not (math.isfinite(numbers["radius"]) and numbers["radius"] > 0):
             raise InputError(f"radius must be finite and > 0, got {self.radius!r}")
-        if not (math.isfinite(self.angular_velocity) and math.isfinite(self.phase)):
-            raise InputError("angular_velocity and phase must be finite")
+        if not (math.isfinite(numbers["angular_velocity"]) and math.isfinite(numbers["phase"])):
+            raise InputError(f"angular_velocity and phase must be finite numbers, got {self.angular_velocity!r} and "
+                             f"{self.phase!r}")
+        for name, number in numbers.items():
+            object.__setattr__(self, name, number)
 
     def __call__(self, t: float) -> Triple:
         w, rad = self.angular_velocity, self.radius

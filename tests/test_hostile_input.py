@@ -19,6 +19,7 @@ from mm_pin import InputError, MobileManipulator, PaperParams
 from mm_pin.control import DecouplingController
 from mm_pin.disturbance import FunctionDisturbance, Pulse, Sinusoid, Step, Sum
 from mm_pin.simulate import simulate
+from mm_pin.trajectory import Circle
 
 LIMIT_S = 30  # no case may take longer [s]
 
@@ -539,3 +540,30 @@ def test_sweep_inputs_that_used_to_be_tracebacks(tmp_path):
     assert_refused(proc, "scheduler must be an address like tcp://HOST:PORT, got 'notaurl'")
     (tmp_path / "j" / "journal.jsonl").mkdir(parents=True)
     assert_refused(run_cli("sweep", str(spec), "--out", str(tmp_path / "j"), "--quiet"), "journal.jsonl is a folder")
+
+
+def test_a_start_too_fast_for_floating_point_ends_at_once(paper):
+    """``initial_zeta = 1e300`` used to hang inside scipy's first step (its step size became NaN); the
+    run now stops at t = 0 saying the motion blew up and where."""
+    res = simulate(paper, DecouplingController(paper), initial_zeta=[1e300] * 4, duration=0.1)
+    assert res.status == "solver_failed" and "not finite at t=0 s: the motion blew up (dtheta_r=1e+300)" in res.message
+
+
+@pytest.mark.parametrize(
+    ("make", "error", "message"),
+    [
+        (lambda: MobileManipulator.paper("x"), InputError, "params must be a PaperParams, got 'x'"),  # AttributeError
+        (lambda: MobileManipulator.from_name(5), KeyError, "robot '5' not found; available: 'paper'"),
+        (lambda: MobileManipulator.from_urdf(None), Exception, "path must be the name of a URDF"),  # TypeError
+        (lambda: Circle(radius="x"), InputError, "radius must be finite"),
+        (lambda: MobileManipulator.paper().set_home(["0"] * 7), InputError, "home must be a numeric vector .* strings"),
+    ],
+)
+def test_wrong_types_through_the_api(make, error, message):
+    """Wrong types where the API wants parameters, names, paths, radii and numbers: MmPinErrors naming them
+    (numeric strings in a vector are refused, as they are for parameters)."""
+    from mm_pin import MmPinError
+
+    with pytest.raises(MmPinError, match=message) as info:
+        make()
+    assert isinstance(info.value, error)
