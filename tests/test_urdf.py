@@ -362,6 +362,9 @@ _XACRO_CASES = {
     ),
     "offset-com-every-arm-field": (_mappings(OTHER_PARAMS["offset_com"]), OTHER_PARAMS["offset_com"]),
     "small-every-field": (_mappings(OTHER_PARAMS["small"]), OTHER_PARAMS["small"]),
+    "short-links": (  # links under 30 mm are drawn thinner: rod_radius(l) = l / 2
+        {"l1": "0.02", "l2": "0.025"}, PaperParams(l1=0.02, l2=0.025)
+    ),
     "rounding-sensitive": (  # mc * d * d and mc * d**2 differ in the last bit here
         {"mc": "117.1", "d": "0.041", "Ic": "8.44"}, PaperParams(mc=117.1, d=0.041, Ic=8.44)
     ),

@@ -112,13 +112,17 @@
   </xacro:macro>
 
   <!-- Arm link i: a uniform rod of length l and mass m along its own +x, on a revolute joint about +z. -->
+  <!-- The drawn radius rho is 15 mm, or half the length for a link shorter than 30 mm (so that
+       the moments m rho^2 / 2 and m l^2 / 12 satisfy the triangle inequality); it enters only the
+       drawing and the moment about the link's own axis, which the planar dynamics never uses. -->
   <xacro:macro name="mm_rod" params="i length mass parent xyz">
+    <xacro:property name="rho" value="${min(rod_radius, 0.5 * length)}"/>
     <link name="link${i}">
       <xacro:mm_inertial mass="${mass}" x="${0.5 * length}" y="0" z="0"
-                         ixx="${0.5 * mass * rod_radius**2}" iyy="${mass * length**2 / 12.0}"
+                         ixx="${0.5 * mass * rho**2}" iyy="${mass * length**2 / 12.0}"
                          izz="${mass * length**2 / 12.0}"/>
       <xacro:mm_shapes xyz="${0.5 * length} 0 0" rpy="0 ${pi / 2} 0" material="link${i}">
-        <cylinder radius="${rod_radius}" length="${length}"/>
+        <cylinder radius="${rho}" length="${length}"/>
       </xacro:mm_shapes>
     </link>
     <joint name="arm_joint${i}" type="revolute">
