@@ -30,8 +30,16 @@ if TYPE_CHECKING:
 __all__ = ["MeasurementNoise", "with_payload", "with_scaled_inertias", "torque_limits"]
 
 
+#: The largest noise standard deviation accepted [m, rad, rad/s]: beyond it a "measurement" says nothing.
+MAX_NOISE_STD = 1e3
+
+
 def _std(name: str, value: float | Sequence[float], size: int) -> np.ndarray:
-    return per_entry(name, value, size, allow_zero=True, what="a standard deviation >= 0")
+    std = per_entry(name, value, size, allow_zero=True, what="a standard deviation >= 0")
+    if np.any(std > MAX_NOISE_STD):
+        raise InputError(f"{name}={value!r} is beyond MAX_NOISE_STD = {MAX_NOISE_STD:g} (m, rad or rad/s): "
+                         "such noise leaves nothing of the measurement")
+    return std
 
 
 @dataclass

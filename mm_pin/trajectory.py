@@ -18,9 +18,12 @@ import numpy as np
 from .errors import InputError
 from .vectors import as_vector
 
-__all__ = ["Trajectory", "Line", "Circle", "FunctionTrajectory"]
+__all__ = ["Trajectory", "Line", "Circle", "FunctionTrajectory", "MAX_TASK_SPEED"]
 
 Triple = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+#: The fastest task line accepted [m/s]: no mobile manipulator follows a point moving faster.
+MAX_TASK_SPEED = 100.0
 
 
 @runtime_checkable
@@ -52,6 +55,10 @@ class Line:
         object.__setattr__(self, "start", _point("start", self.start))
         object.__setattr__(self, "velocity", as_vector("velocity", self.velocity, len(self.start)).tolist())
         object.__setattr__(self, "velocity", tuple(self.velocity))
+        speed = math.hypot(*self.velocity)
+        if speed > MAX_TASK_SPEED:
+            raise InputError(f"the task line's velocity {list(self.velocity)} m/s has a speed of {speed:.3g} m/s, "
+                             f"beyond MAX_TASK_SPEED = {MAX_TASK_SPEED:g} m/s")
 
     def __call__(self, t: float) -> Triple:
         v = self.velocity

@@ -567,3 +567,20 @@ def test_wrong_types_through_the_api(make, error, message):
     with pytest.raises(MmPinError, match=message) as info:
         make()
     assert isinstance(info.value, error)
+
+
+def test_absurd_noise_and_task_speed_are_named(tmp_path):
+    """Noise of 1e300 (it used to end as 'Phi singular, theta2=1.3e300') and a task line at 1e300 m/s are refused."""
+    from mm_pin.imperfections import MAX_NOISE_STD, MeasurementNoise
+    from mm_pin.trajectory import MAX_TASK_SPEED, Line
+
+    with pytest.raises(InputError, match="q_std=1e[+]300 is beyond MAX_NOISE_STD"):
+        MeasurementNoise(q_std=1e300).start(7, 4)
+    MeasurementNoise(q_std=MAX_NOISE_STD).start(7, 4)  # the bound itself is accepted
+    with pytest.raises(InputError, match="beyond MAX_TASK_SPEED"):
+        Line((0.0, 0.0), (1e300, 0.0))
+    assert Line((0.0, 0.0), (MAX_TASK_SPEED, 0.0)).velocity == (MAX_TASK_SPEED, 0.0)
+    proc = subprocess.run([sys.executable, "-m", "mm_pin", "simulate", "--noise-zeta", "1e300", "--control-rate",
+                           "100", "--out", str(tmp_path / "o"), "--quiet"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "zeta_std=1e+300 is beyond MAX_NOISE_STD" in proc.stderr
+    assert "Traceback" not in proc.stderr
