@@ -247,51 +247,57 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             paper_D=args.paper_D,
             **imperfect,
         )
-    _clear_previous_run(out)  # so that the folder never mixes this run's files with an earlier one's
-    written = []
-    for case, res in results.items():
-        written.append(res.save_csv(out / f"simulation1_{case}.csv"))
-        if args.npz:
-            written.append(res.save_npz(out / f"simulation1_{case}.npz"))
-    for case, res in ideal.items():
-        written.append(res.save_csv(out / f"simulation1_{case}_ideal.csv"))
-    if args.plant == "mujoco":
-        from .mujoco_plant import summarize_mujoco
-
-        written.append(atomic_write_text(out / "mujoco_model.xml", plant_xml))
-        summary = summarize_mujoco(results, ideal, scenario)
-    else:
-        summary = summarize(results, scenario)
-    written.append(atomic_write_text(out / "summary.json", json_text(summary, indent=2)))
-    complete = all(c in results for c in CASES)
-    if not complete:
-        print("mm-pin: interrupted; writing what was computed", file=sys.stderr)
-    if not args.no_figures and complete:
-        from .plots import paper_figures, save_figure
-
-        for name, fig in paper_figures(results, scenario.window).items():
-            written.append(save_figure(fig, out / name))
+    written: list = []
+    try:
+        _clear_previous_run(out)  # so that the folder never mixes this run's files with an earlier one's
+        for case, res in results.items():
+            written.append(res.save_csv(out / f"simulation1_{case}.csv"))
+            if args.npz:
+                written.append(res.save_npz(out / f"simulation1_{case}.npz"))
+        for case, res in ideal.items():
+            written.append(res.save_csv(out / f"simulation1_{case}_ideal.csv"))
         if args.plant == "mujoco":
-            from .plots import slip_figure
+            from .mujoco_plant import summarize_mujoco
 
-            written.append(save_figure(slip_figure(results, scenario.window), out / "fig12_slip.png"))
-    print(_summary_table(summary))
-    for warning in summary["warnings"]:
-        print(f"mm-pin: warning: {warning}", file=sys.stderr)
-    replay_failed = False
-    if not args.no_replay and "disturbed" in results:
-        from .replay import write_replay_html
+            written.append(atomic_write_text(out / "mujoco_model.xml", plant_xml))
+            summary = summarize_mujoco(results, ideal, scenario)
+        else:
+            summary = summarize(results, scenario)
+        written.append(atomic_write_text(out / "summary.json", json_text(summary, indent=2)))
+        complete = all(c in results for c in CASES)
+        if not complete:
+            print("mm-pin: interrupted; writing what was computed", file=sys.stderr)
+        if not args.no_figures and complete:
+            from .plots import paper_figures, save_figure
 
-        try:
-            written.append(write_replay_html(robot, results["disturbed"].table(), out / "replay.html"))
-        except MissingDependency as exc:  # the data and figures are written; say why there is no replay
-            print(f"mm-pin: replay skipped: {exc}", file=sys.stderr)
-        except MmPinError as exc:  # data, figures and summary are written and printed already
-            print(f"mm-pin: error: the replay failed (data, figures and summary.json are written): {exc}",
-                  file=sys.stderr)
-            replay_failed = True
-    manifest = _write_manifest(out, written, results, complete)
-    print(f"\nwrote {len(written)} files to {out}/ (listed in {manifest.name})")
+            for name, fig in paper_figures(results, scenario.window).items():
+                written.append(save_figure(fig, out / name))
+            if args.plant == "mujoco":
+                from .plots import slip_figure
+
+                written.append(save_figure(slip_figure(results, scenario.window), out / "fig12_slip.png"))
+        print(_summary_table(summary))
+        for warning in summary["warnings"]:
+            print(f"mm-pin: warning: {warning}", file=sys.stderr)
+        replay_failed = False
+        if not args.no_replay and "disturbed" in results:
+            from .replay import write_replay_html
+
+            try:
+                written.append(write_replay_html(robot, results["disturbed"].table(), out / "replay.html"))
+            except MissingDependency as exc:  # the data and figures are written; say why there is no replay
+                print(f"mm-pin: replay skipped: {exc}", file=sys.stderr)
+            except MmPinError as exc:  # data, figures and summary are written and printed already
+                print(f"mm-pin: error: the replay failed (data, figures and summary.json are written): {exc}",
+                      file=sys.stderr)
+                replay_failed = True
+        manifest = _write_manifest(out, written, results, complete)
+        print(f"\nwrote {len(written)} files to {out}/ (listed in {manifest.name})")
+    except OSError as exc:  # a full disk, a folder gone: the run is computed, the folder is left unfinished
+        names = ", ".join(p.name for p in written) or "none"
+        print(f"mm-pin: error: writing the results to {out} failed ({exc.strerror or exc}); the folder has no "
+              f"manifest.json, which marks it unfinished. Complete files: {names}", file=sys.stderr)
+        return 1
     if not complete or any(r.status == "interrupted" for r in results.values()):
         return 130
     ok = all(results[c].completed for c in ("disturbed", "undisturbed"))

@@ -19,7 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import InputError, MissingDependency, MmPinError, NameNotFound, UrdfError
-from .urdf import check_inertials
+from .urdf import check_inertials, check_numbers
 
 __all__ = [
     "joint_id",
@@ -76,6 +76,7 @@ def is_prismatic(model: pin.Model, jid: int) -> bool:
 
 
 def build_model(xml: str, origin: str) -> pin.Model:
+    check_numbers(xml)
     check_inertials(xml)
     try:
         return pin.buildModelFromXML(xml, pin.JointModelPlanar(), "root_joint")

@@ -44,6 +44,7 @@ __all__ = [
     "rod_radius",
     "build_urdf",
     "check_inertials",
+    "check_numbers",
     "load_description",
     "write_urdf",
 ]
@@ -273,7 +274,36 @@ def _parse(xml: str) -> ET.Element:
         raise UrdfError(f"the URDF's root element is <{root.tag}>, expected <robot>")
     return root
 
+#: The numeric attributes of a URDF that :func:`check_numbers` reads: (element, attribute, how many numbers).
+_NUMBERS = (("origin", "xyz", 3), ("origin", "rpy", 3), ("axis", "xyz", 3), ("cylinder", "radius", 1),
+            ("cylinder", "length", 1), ("sphere", "radius", 1), ("box", "size", 3), ("mesh", "scale", 3),
+            ("limit", "lower", 1), ("limit", "upper", 1), ("limit", "effort", 1), ("limit", "velocity", 1),
+            ("dynamics", "damping", 1), ("dynamics", "friction", 1), ("mimic", "multiplier", 1),
+            ("mimic", "offset", 1))
 
+
+def check_numbers(xml: str) -> None:
+    """Check that every geometric and joint number of the URDF is a finite number (origins, axes,
+    shapes' sizes, limits, dynamics), before Pinocchio's C++ parser reads them: it prints errors on
+    the terminal for a text value, and may drop the element without failing.
+
+    Raises:
+        UrdfError: naming the link or joint, the element, the attribute and the value found.
+    """
+    root = _parse(xml)
+    for owner in (*root.iter("link"), *root.iter("joint")):
+        for element in owner.iter():
+            for tag, attribute, count in _NUMBERS:
+                if element.tag != tag or element.get(attribute) is None:
+                    continue
+                text = element.get(attribute, "")
+                try:
+                    values = [float(v) for v in text.split()]
+                except ValueError:
+                    values = []
+                if len(values) != count or not all(math.isfinite(v) for v in values):
+                    raise UrdfError(f"{owner.tag} {owner.get('name', '?')!r}: <{tag} {attribute}={text!r}> must be "
+                                    f"{'a finite number' if count == 1 else f'{count} finite numbers'}")
 
 
 _INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")

@@ -584,3 +584,76 @@ def test_absurd_noise_and_task_speed_are_named(tmp_path):
                            "100", "--out", str(tmp_path / "o"), "--quiet"], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "zeta_std=1e+300 is beyond MAX_NOISE_STD" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_a_full_disk_leaves_an_unfinished_folder_that_says_so(tmp_path, capsys, monkeypatch):
+    """A write that fails with ENOSPC partway (injected at the third file) ends the command with exit 1
+    and one line naming the failure and the files that are complete; no manifest.json is written, so
+    the folder is marked unfinished, and the complete files load; no temporary file is left behind."""
+    import errno
+    import os
+
+    from mm_pin.cli import main
+    from mm_pin.simulate import SimulationResult
+
+    real_replace = os.replace
+    calls = {"n": 0}
+
+    def replace(src, dst):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", replace)
+    code = main(["simulate", "--out", str(tmp_path), "--duration", "1.2", "--no-replay", "--no-figures", "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert "No space left on device" in err and "no manifest.json" in err and "Traceback" not in err
+    assert "simulation1_disturbed.csv" in err
+    assert not (tmp_path / "manifest.json").exists()
+    assert not list(tmp_path.glob(".*.tmp"))
+    assert SimulationResult.load(tmp_path / "simulation1_disturbed.csv").status == "completed"
+
+
+def test_wheel_description_mistakes_are_named(tmp_path):
+    """A wheel joint that exists but is fixed is reported as fixed (not 'not found'); a text wheel
+    radius, in the file or as an argument, is named as such."""
+    from mm_pin import UrdfError
+    from mm_pin.urdf import build_urdf
+
+    xml = build_urdf(PaperParams())
+    fixed = tmp_path / "fixed.urdf"
+    fixed.write_text(xml.replace('name="wheel_left_joint" type="continuous"', 'name="wheel_left_joint" type="fixed"'))
+    with pytest.raises(UrdfError, match="'wheel_left_joint' exists but is fixed"):
+        MobileManipulator.from_urdf(fixed)
+    good = tmp_path / "good.urdf"
+    good.write_text(xml)
+    with pytest.raises(UrdfError, match="wheel_radius must be a finite number > 0 .m., got 'abc'"):
+        MobileManipulator.from_urdf(good, wheel_radius="abc")
+    text = tmp_path / "text_radius.urdf"
+    text.write_text(xml.replace('<cylinder radius="0.075"', '<cylinder radius="big"', 1))
+    with pytest.raises(UrdfError, match="radius"):
+        MobileManipulator.from_urdf(text)
+
+
+@pytest.mark.parametrize(("old", "new", "message"), [
+    ('<cylinder radius="0.075"', '<cylinder radius="big"', "link 'wheel_right': <cylinder radius='big'>"),
+    ('<axis xyz="0 1 0"/>', '<axis xyz="0 1"/>', "<axis xyz='0 1'> must be 3 finite numbers"),
+    ('<origin xyz="0 -0.171 0.075"', '<origin xyz="0 nan 0.075"', "joint 'wheel_right_joint': <origin xyz='0 nan"),
+    ('<box size="', '<box size="1e999 ', "must be 3 finite numbers"),
+])
+def test_text_or_missing_numbers_in_a_urdf_are_one_line(tmp_path, capfd, old, new, message):
+    """A number urdfdom cannot read (text, too few, NaN, overflow) is a UrdfError naming the link or joint
+    and the attribute, before Pinocchio's parser prints C++ errors or drops the element silently."""
+    from mm_pin import UrdfError
+    from mm_pin.urdf import build_urdf
+
+    xml = build_urdf(PaperParams())
+    assert old in xml
+    path = tmp_path / "bad.urdf"
+    path.write_text(xml.replace(old, new, 1))
+    with pytest.raises(UrdfError) as info:
+        MobileManipulator.from_urdf(path)
+    assert message in str(info.value)
+    assert "Error:" not in capfd.readouterr().err  # nothing from the C++ parser reached the terminal
