@@ -737,3 +737,40 @@ def test_discrete_observer_gain_and_rate_bounds(robot):
         DiscreteMomentumObserver(robot, -5.0)
     with pytest.raises(InputError, match=r"^observer rate must be a finite number > 0 \[1/s\]"):
         DiscreteMomentumObserver(robot, 5.0, rate=0.0)
+
+
+def test_force_estimate_cuts_at_rcond_relative_to_the_largest_entry():
+    """Singular values below ``rcond * max(1, max|D|)`` count as zero, above it they do not: for
+    D = diag(10, 5e-10) the second force is not identifiable (cut at 1e-8); for D = diag(1.5, 1.8e-9)
+    it is (cut at 1.5e-9), with its exact value recovered."""
+    from mm_pin.observer import force_estimate
+
+    w = np.array([3.0, -4.0])
+    low = force_estimate(np.diag([10.0, 5e-10]), np.diag([10.0, 5e-10]) @ w)
+    assert low.rank == 1 and low.identifiable.tolist() == [True, False]
+    assert low.w_hat[0] == pytest.approx(3.0, rel=1e-15) and low.w_hat[1] == 0.0
+    high = force_estimate(np.diag([1.5, 1.8e-9]), np.diag([1.5, 1.8e-9]) @ w)
+    assert high.rank == 2 and high.identifiable.tolist() == [True, True]
+    assert high.w_hat == pytest.approx(w, rel=1e-12)
+
+
+def test_continuous_observer_gain_message(robot):
+    """A bad continuous-observer gain is an InputError naming it with its unit."""
+    from mm_pin import InputError
+    from mm_pin.observer import MomentumObserver
+
+    with pytest.raises(InputError, match=r"^observer gain \[1/s\] must be"):
+        MomentumObserver(robot, (1.0, 2.0, -3.0, 4.0))
+
+
+def test_one_common_sample_is_a_comparison_and_none_is_not():
+    """Two records sharing only t = 0 compare at that sample; an empty record cannot be compared."""
+    from mm_pin import InputError
+
+    y = np.zeros((1, 4))
+    y[0, 2] = 0.5
+    one = _record([0.0], np.zeros((1, 7)), y=y)
+    other = _record([0.0, 0.25], np.zeros((2, 7)))
+    assert one.decoupling_residual(other) == 0.5
+    with pytest.raises(InputError, match="same grid"):
+        other.decoupling_residual(_record([], np.zeros((0, 7)), y=np.zeros((0, 4))))
