@@ -774,3 +774,24 @@ def test_one_common_sample_is_a_comparison_and_none_is_not():
     assert one.decoupling_residual(other) == 0.5
     with pytest.raises(InputError, match="same grid"):
         other.decoupling_residual(_record([], np.zeros((0, 7)), y=np.zeros((0, 4))))
+
+
+def test_torque_limits_clip_both_ways(robot):
+    """With limits (40, 8, 10, 5) N m the recorded torques are the law's torques at the recorded states,
+    clipped to [-limit, limit]: both bounds are met, the counts say how often."""
+    from mm_pin.control import DecouplingController
+    from mm_pin.disturbance import Pulse
+    from mm_pin.simulate import simulate
+
+    limits = np.array([40.0, 8.0, 10.0, 5.0])
+    ctrl = DecouplingController(robot)
+    push = Pulse((30, -20, 10, 15), 0.1, 0.3)
+    res = simulate(robot, ctrl, duration=0.4, torque_limit=limits, disturbance=push)
+    assert res.completed
+    law = np.array([ctrl(t, c, z, w).tau for t, c, z, w in zip(res.t, res.coords, res.zeta, res.w_measured,
+                                                                 strict=True)])
+    assert np.abs(res.tau - np.clip(law, -limits, limits)).max() < 1e-9
+    assert np.all(np.abs(res.tau) <= limits)
+    for k in (1, 2, 3):
+        assert np.any(res.tau[:, k] == limits[k]) and np.any(res.tau[:, k] == -limits[k])
+    assert np.array_equal(res.clipped_fraction, np.mean(np.abs(law) > limits, axis=0))
