@@ -795,3 +795,15 @@ def test_torque_limits_clip_both_ways(robot):
     for k in (1, 2, 3):
         assert np.any(res.tau[:, k] == limits[k]) and np.any(res.tau[:, k] == -limits[k])
     assert np.array_equal(res.clipped_fraction, np.mean(np.abs(law) > limits, axis=0))
+
+
+def test_noise_bound_is_inclusive():
+    """A standard deviation of exactly MAX_NOISE_STD is accepted, the next float above is refused."""
+    import math
+
+    from mm_pin import InputError
+    from mm_pin.imperfections import MAX_NOISE_STD, MeasurementNoise
+
+    MeasurementNoise(q_std=MAX_NOISE_STD, zeta_std=MAX_NOISE_STD).start(7, 4)
+    with pytest.raises(InputError):
+        MeasurementNoise(zeta_std=(0.0, 0.0, math.nextafter(MAX_NOISE_STD, math.inf), 0.0)).start(7, 4)
