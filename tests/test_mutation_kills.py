@@ -807,3 +807,16 @@ def test_noise_bound_is_inclusive():
     MeasurementNoise(q_std=MAX_NOISE_STD, zeta_std=MAX_NOISE_STD).start(7, 4)
     with pytest.raises(InputError):
         MeasurementNoise(zeta_std=(0.0, 0.0, math.nextafter(MAX_NOISE_STD, math.inf), 0.0)).start(7, 4)
+
+
+def test_torque_limits_per_input():
+    """One number for all inputs or one each, ``inf`` for none; anything else is refused with the unit."""
+    from mm_pin import InputError
+    from mm_pin.imperfections import torque_limits
+
+    assert torque_limits(None, 4) is None
+    assert torque_limits(2, 3).tolist() == [2.0, 2.0, 2.0]
+    assert torque_limits([1.5, float("inf")], 2).tolist() == [1.5, float("inf")]
+    for bad in (-1.0, 0.0, [1.0, 2.0], float("nan")):
+        with pytest.raises(InputError, match=r"^torque_limit must be a number > 0 or 3 of them \[N m\], got"):
+            torque_limits(bad, 3)
