@@ -820,3 +820,29 @@ def test_torque_limits_per_input():
     for bad in (-1.0, 0.0, [1.0, 2.0], float("nan")):
         with pytest.raises(InputError, match=r"^torque_limit must be a number > 0 or 3 of them \[N m\], got"):
             torque_limits(bad, 3)
+
+
+def test_law_inverts_an_input_matrix_other_than_the_identity(robot):
+    """``tau = Q^-1 (P u - xi - D w)`` (eq. 11) for an invertible ``Q`` that is not the identity (a gear
+    ratio per input): the plant ``P zeta_dot = xi + Q tau + D w`` then gives ``ydd = v`` exactly."""
+    import copy
+
+    from mm_pin.control import DecouplingController
+
+    geared = copy.copy(robot)
+    geared.Q = np.diag([2.0, 0.5, 1.5, 3.0])
+    geared.Q_is_identity = False
+    ctrl = DecouplingController(geared)
+    rng = np.random.default_rng(95)
+    for _ in range(5):
+        coords = np.concatenate((rng.uniform(-1, 1, 2), rng.uniform(-3, 3, 4), [rng.uniform(0.4, 2.5)]))
+        zeta, w = rng.normal(size=4), rng.normal(scale=50.0, size=4)
+        out = ctrl(0.4, coords, zeta, w)
+        q = geared.configuration(*coords)
+        rd = geared.reduced_dynamics(q, zeta)
+        assert np.array_equal(rd.Q, geared.Q)
+        zeta_dot = np.linalg.solve(rd.P, rd.xi + rd.Q @ out.tau + rd.D @ w)
+        o = geared.outputs(q, zeta)
+        assert np.abs(o.Phi @ zeta_dot + o.Phidot_zeta - out.v).max() < 1e-9 * max(1.0, np.abs(out.v).max())
+        plain = DecouplingController(robot)(0.4, coords, zeta, w).tau
+        assert np.allclose(geared.Q @ out.tau, plain, rtol=1e-12, atol=1e-12)
