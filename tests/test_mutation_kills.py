@@ -846,3 +846,19 @@ def test_law_inverts_an_input_matrix_other_than_the_identity(robot):
         assert np.abs(o.Phi @ zeta_dot + o.Phidot_zeta - out.v).max() < 1e-9 * max(1.0, np.abs(out.v).max())
         plain = DecouplingController(robot)(0.4, coords, zeta, w).tau
         assert np.allclose(geared.Q @ out.tau, plain, rtol=1e-12, atol=1e-12)
+
+
+def test_exactly_singular_phi_gives_non_finite_torques_unchecked(robot):
+    """At theta2 = 0 the arm block of Phi is exactly singular: ``step(check=False)`` (a solver's trial
+    stage) returns non-finite arm accelerations instead of raising; a 2 x 2 system of determinant 1 is
+    solved exactly (x = (1, 1) for [[2, 1], [1, 1]] x = (3, 2))."""
+    from mm_pin.control import DecouplingController, _solve2
+
+    ctrl = DecouplingController(robot)
+    coords, zeta = np.array([0.1, -0.2, 0.3, 0.0, 0.0, 0.7, 0.0]), np.array([0.2, 0.1, 0.3, -0.4])
+    q = robot.configuration(*coords)
+    rd, out = robot.reduced_dynamics(q, zeta), robot.outputs(q, zeta)
+    assert out.Phi[2, 2] * out.Phi[3, 3] - out.Phi[2, 3] * out.Phi[3, 2] == 0.0
+    res = ctrl.step(0.0, coords, zeta, np.zeros(4), rd, out, check=False)
+    assert np.all(np.isfinite(res.zeta_dot[:2])) and np.all(np.isnan(res.zeta_dot[2:]))
+    assert _solve2(2.0, 1.0, 1.0, 1.0, 3.0, 2.0) == (1.0, 1.0)
