@@ -311,19 +311,19 @@ def _run_mujoco(args: argparse.Namespace, robot: Any, scenario: Any) -> tuple[di
     from .mujoco_plant import ContactSettings, build_mujoco, simulation_one_mujoco
 
     others = [flag for flag, value in (("--delay", args.delay), ("--noise-q", args.noise_q),
-                                       ("--noise-zeta", args.noise_zeta), ("--torque-limit", args.torque_limit),
-                                       ("--payload-mass", args.payload_mass),
-                                       ("--inertia-scale", args.inertia_scale != 1.0), ("--paper-D", args.paper_D))
-              if value]
+                                       ("--noise-zeta", args.noise_zeta), ("--paper-D", args.paper_D)) if value]
     if others:
         raise MmPinError(f"{', '.join(others)} cannot be combined with --plant mujoco yet")
     changes = {k: v for k, v in (("friction", args.friction), ("timestep", args.timestep)) if v is not None}
     settings = ContactSettings(**changes)
     rate = 1000.0 if args.control_rate is None else args.control_rate
-    xml = build_mujoco(robot, settings).xml
+    mismatch = _imperfections(args, robot)  # the plant robot (payload, inertia scale) and the torque limit
+    plant = mismatch.get("plant")
+    xml = build_mujoco(plant if plant is not None else robot, settings).xml
     results, ideal = simulation_one_mujoco(
         robot, scenario, settings=settings, control_rate=rate, dt=args.dt, method=args.method, rtol=args.rtol,
-        atol=args.atol, progress_factory=lambda label: _Progress(label, enabled=not args.quiet),
+        atol=args.atol, progress_factory=lambda label: _Progress(label, enabled=not args.quiet), plant=plant,
+        torque_limit=mismatch.get("torque_limit"),
     )
     return results, ideal, xml
 

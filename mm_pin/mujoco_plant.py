@@ -442,6 +442,7 @@ def simulate_mujoco(
     control_rate: float = 1000.0,
     progress: Callable[[float, float], None] | None = None,
     metadata: dict[str, Any] | None = None,
+    torque_limit: float | Sequence[float] | None = None,
 ) -> SimulationResult:
     """Run the closed loop on the MuJoCo plant from ``t = 0`` to ``duration``.
 
@@ -462,6 +463,8 @@ def simulate_mujoco(
         control_rate: Controller samples per second.
         progress: Called as ``progress(t, duration)`` at each recorded sample.
         metadata: Extra entries for the result's metadata.
+        torque_limit: Per-input limit [N m] (a number for all, or one each): the motors' torque is
+            clipped; ``result.clipped_fraction`` tells how often, per input, over the control samples.
 
     Returns:
         A :class:`~mm_pin.simulate.SimulationResult` with ``contact`` filled. Status
@@ -509,6 +512,9 @@ def simulate_mujoco(
         if np.size(dist(0.0)) != robot.n_disturbance:
             raise InputError(f"{label} has {np.size(dist(0.0))} components; this robot's w has "
                              f"{robot.n_disturbance} ({', '.join(robot.names.disturbance)})")
+    from .imperfections import torque_limits
+
+    limits = torque_limits(torque_limit, nz)
     controller.reset(coords0)
 
     mjm = plant.model
@@ -566,6 +572,8 @@ def simulate_mujoco(
                                                                                ("w_hat", k_w))}
                     if discrete is not None else None)
     grip = _Grip()
+    clipped = np.zeros(nz)
+    n_controls = 0
     mujoco_warnings: list[str] = []
     previous_handler = mujoco.get_mju_user_warning()
     mujoco.set_mju_user_warning(lambda text: mujoco_warnings.append(str(text).strip()))  # not on the terminal
@@ -600,15 +608,20 @@ def simulate_mujoco(
             if not np.all(np.isfinite(ctrl.tau)):
                 status, message = STATUS_SOLVER_FAILED, f"the controller's torque is not finite at t={t_k:.6g} s"
                 break
+            tau = ctrl.tau
+            if limits is not None:
+                clipped += np.abs(tau) > limits
+                tau = np.clip(tau, -limits, limits)
+            n_controls += 1
             if discrete is not None:
-                discrete.apply(ctrl.tau)
+                discrete.apply(tau)
             cvals = state.contacts()
             grip.update(t_k, cvals, plant.settings.friction)
             if k % per_sample == 0:
                 i = k // per_sample
                 if i < n_samples:
                     rec["coords"][i], rec["zeta"][i] = coords, zeta
-                    rec["y"][i], rec["yd"][i], rec["e"][i], rec["tau"][i] = ctrl.y, ctrl.yd, ctrl.e, ctrl.tau
+                    rec["y"][i], rec["yd"][i], rec["e"][i], rec["tau"][i] = ctrl.y, ctrl.yd, ctrl.e, tau
                     rec["w"][i], rec["w_measured"][i] = true_w(t_k), w_meas
                     rec["contact"][i] = cvals
                     rec["tilt"][i] = tilt
@@ -622,7 +635,7 @@ def simulate_mujoco(
                         progress(t_k, duration)
             if k == n_steps:
                 break
-            data.ctrl[:] = ctrl.tau
+            data.ctrl[:] = tau
             warnings_before = int(data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
             for s in range(substeps):
                 push(true_w(t_k + (s + 0.5) * ts))  # the force at the middle of each MuJoCo step
@@ -658,6 +671,13 @@ def simulate_mujoco(
     }
     if robot.params is not None:
         meta["params"] = robot.params.as_dict()
+    imperfections: dict[str, Any] = {}
+    if limits is not None:
+        imperfections["torque_limit"] = limits.tolist()
+    if model is not robot:
+        imperfections["plant"] = robot.describe()
+    if imperfections:
+        meta["imperfections"] = imperfections
     meta.update(metadata or {})
     result = SimulationResult(
         t=t_grid[:n].copy(), coords=rec["coords"][:n], zeta=rec["zeta"][:n], y=rec["y"][:n], yd=rec["yd"][:n],
@@ -667,6 +687,7 @@ def simulate_mujoco(
         metadata=meta, nfev=steps, wall_time=wall, names=robot.names,
         observer={key: value[:n] for key, value in observer_rec.items()} if observer_rec is not None else None,
         contact=contact,
+        clipped_fraction=clipped / max(n_controls, 1) if limits is not None else None,
     )
     result.final_state = np.concatenate((state.coordinates(), state.zeta()))
     meta["final_state"] = result.final_state.tolist()
@@ -764,6 +785,8 @@ def simulation_one_mujoco(
     dt: float = 0.01,
     ideal: bool = True,
     progress_factory: Callable[[str], Any] | None = None,
+    plant: MobileManipulator | None = None,
+    torque_limit: float | Sequence[float] | None = None,
     **ideal_options: Any,
 ) -> tuple[dict[str, SimulationResult], dict[str, SimulationResult]]:
     """Simulation I's cases on the MuJoCo plant, and (``ideal=True``) on the ideal model sampled at the
@@ -778,6 +801,9 @@ def simulation_one_mujoco(
         dt: Sampling interval of the results [s].
         ideal: Also run the ideal model.
         progress_factory: ``label -> progress callback``.
+        plant: The robot the MuJoCo model (and the ideal plant) is written from when it differs from
+            the controllers' model ``robot`` (``robot.with_payload(kg)``, ``robot.with_scaled_inertias(s)``).
+        torque_limit: Per-input torque limit [N m] on both plants.
         **ideal_options: For the ideal runs (``method``, ``rtol``, ``atol``).
     """
     import dataclasses
@@ -793,7 +819,7 @@ def simulation_one_mujoco(
     unknown = [c for c in cases if c not in CASES]
     if unknown:
         raise InputError(f"unknown Simulation I cases {unknown}; choose from {list(CASES)}")
-    plant = build_mujoco(robot, settings)
+    mujoco_plant = build_mujoco(plant if plant is not None else robot, settings)
     pulse = Pulse(scenario.force, *scenario.window)
     results: dict[str, SimulationResult] = {}
     for case in cases:
@@ -802,10 +828,10 @@ def simulation_one_mujoco(
                                           kv=scenario.kv, compensate=(case != "uncompensated"),
                                           disturbance_estimate=observer)
         results[case] = simulate_mujoco(
-            plant, controller, disturbance=None if case == "undisturbed" else pulse,
+            mujoco_plant, controller, disturbance=None if case == "undisturbed" else pulse,
             initial_coordinates=scenario.initial_coordinates, duration=scenario.duration, dt=dt,
             control_rate=control_rate, progress=progress_factory(f"{case} (MuJoCo)") if progress_factory else None,
-            metadata={"case": case, "scenario": dataclasses.asdict(scenario)},
+            metadata={"case": case, "scenario": dataclasses.asdict(scenario)}, torque_limit=torque_limit,
         )
         if results[case].status == STATUS_INTERRUPTED:
             return results, {}
@@ -813,7 +839,8 @@ def simulation_one_mujoco(
     if ideal:
         factory = (lambda case: progress_factory(f"{case} (ideal)")) if progress_factory else None
         ideal_results = simulation_one(robot, scenario, cases=cases, progress_factory=factory, dt=dt,
-                                       control_rate=control_rate, **ideal_options)
+                                       control_rate=control_rate, plant=plant, torque_limit=torque_limit,
+                                       **ideal_options)
     return results, ideal_results
 
 

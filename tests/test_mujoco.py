@@ -204,7 +204,8 @@ def _cli(*args, timeout=120):
     (["--plant", "mujoco", "--timestep", "0.0003"], "timestep"),
     (["--friction", "0.5"], "--plant mujoco"),
     (["--plant", "bullet"], "invalid choice: 'bullet'"),
-    (["--plant", "mujoco", "--torque-limit", "30"], "--torque-limit cannot be combined"),
+    (["--plant", "mujoco", "--delay", "1"], "--delay cannot be combined"),
+    (["--plant", "mujoco", "--torque-limit", "-3"], "torque_limit"),
 ])
 def test_cli_bad_plant_options(tmp_path, args, needle):
     proc = _cli("simulate", "--out", str(tmp_path / "o"), "--quiet", "--duration", "0.2", *args)
@@ -315,3 +316,22 @@ def test_kinetic_energy_equals_the_reduced_model(name):
         mujoco.mj_forward(plant.model, data)
         P = robot.reduced_dynamics(q, zeta).P
         assert data.energy[1] == pytest.approx(0.5 * zeta @ P @ zeta, rel=1e-12)
+
+
+def test_payload_and_torque_limit_on_mujoco(paper):
+    """An unknown payload is in the MuJoCo plant (its mass properties are the loaded robot's), not in
+    the controller's model; a torque limit clips every motor torque and says how often."""
+    loaded = paper.with_payload(2.0)
+    plant = mp.build_mujoco(loaded, friction=5.0)
+    assert sum(p["mass"][0] for p in mp.mass_properties(plant)) == pytest.approx(paper.total_mass() + 2.0,
+                                                                                  rel=1e-12)
+    res = mp.simulate_mujoco(plant, _controller(paper), initial_coordinates=SIMULATION_I.initial_coordinates,
+                             duration=0.5, torque_limit=30.0)
+    assert res.status == "completed"
+    assert np.max(np.abs(res.tau)) <= 30.0
+    assert res.clipped_fraction is not None and res.clipped_fraction[0] > 0  # tau_r asks for 52.9 N m at t = 0
+    assert res.metadata["imperfections"]["torque_limit"] == [30.0] * 4
+    assert res.metadata["imperfections"]["plant"] != paper.describe()
+    free = mp.simulate_mujoco(plant, _controller(paper), initial_coordinates=SIMULATION_I.initial_coordinates,
+                              duration=0.5)
+    assert np.max(np.abs(free.tau)) > 50.0 and free.clipped_fraction is None
