@@ -862,3 +862,76 @@ def test_exactly_singular_phi_gives_non_finite_torques_unchecked(robot):
     res = ctrl.step(0.0, coords, zeta, np.zeros(4), rd, out, check=False)
     assert np.all(np.isfinite(res.zeta_dot[:2])) and np.all(np.isnan(res.zeta_dot[2:]))
     assert _solve2(2.0, 1.0, 1.0, 1.0, 3.0, 2.0) == (1.0, 1.0)
+
+
+# --------------------------------------------------------------------------------------------
+# Output maps the paper's robot never takes: a planar three-joint arm, a spatial arm's height
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def planar_3r(tmp_path_factory: pytest.TempPathFactory) -> MobileManipulator:
+    """The paper's robot with a third planar link (a copy of link 2 after it): a redundant planar arm."""
+    import copy
+
+    root = ET.fromstring(build_urdf())
+    link3 = copy.deepcopy(next(x for x in root.iter("link") if x.get("name") == "link2"))
+    link3.set("name", "link3")
+    joint3 = copy.deepcopy(next(x for x in root.iter("joint") if x.get("name") == "arm_joint2"))
+    joint3.set("name", "arm_joint3")
+    joint3.find("parent").set("link", "link2")
+    joint3.find("child").set("link", "link3")
+    root.extend([link3, joint3])
+    next(x for x in root.iter("joint") if x.get("name") == "end_point_fixed").find("parent").set("link", "link3")
+    path = tmp_path_factory.mktemp("r3") / "r3.urdf"
+    path.write_text(ET.tostring(root, encoding="unicode"))
+    return MobileManipulator.from_urdf(path, arm_joints=("arm_joint1", "arm_joint2", "arm_joint3"))
+
+
+def test_planar_three_joint_arm_outputs(planar_3r):
+    """A planar arm with three joints (not the paper's shape): ``y`` from Pinocchio's frame placements
+    written out (P_r in the world; the end point minus P0 rotated by R(phi)^T), ``Phi zeta`` and
+    ``Phidot zeta`` the first and second central differences of ``y`` along ``v = S zeta``."""
+    from test_invariants import along_motion, central_difference
+
+    robot = planar_3r
+    assert (robot.n_end, robot.nzeta, robot.n_outputs) == (2, 5, 4)
+    m, d = robot.model, robot.model.createData()
+    rng = np.random.default_rng(97)
+    for _ in range(4):
+        coords = np.concatenate((rng.uniform(-1, 1, 2), rng.uniform(-3, 3, 3), [0.6, -0.9, 0.7] + rng.normal(
+            scale=0.2, size=3)))
+        zeta = rng.normal(size=5)
+        q = robot.configuration_from_coordinates(coords)
+        out = robot.outputs(q, zeta)
+        pin.framesForwardKinematics(m, d, q)
+        p0 = d.oMf[robot.frame_p0].translation[:2]
+        end = d.oMf[robot.frame_end].translation[:2]
+        c, s = np.cos(coords[2]), np.sin(coords[2])
+        want = np.concatenate((d.oMf[robot.frame_ref].translation[:2], np.array([[c, s], [-s, c]]) @ (end - p0)))
+        assert np.abs(out.y - want).max() < 1e-14
+
+        def y_along(s_: float, q=q, zeta=zeta) -> np.ndarray:
+            return robot.outputs(along_motion(robot, q, zeta, s_), zeta).y
+
+        first, bound1 = central_difference(y_along, 4e-3, 1)
+        second, bound2 = central_difference(y_along, 1e-2, 2)
+        assert np.abs(out.Phi @ zeta - first).max() <= bound1
+        assert np.abs(out.Phidot_zeta - second).max() <= bound2
+        assert np.array_equal(out.Phi[:2, 2:], np.zeros((2, 3))) and np.array_equal(out.Phi[2:, :2], np.zeros((2, 2)))
+
+
+def test_spatial_arm_height_output_is_above_P0():
+    """For the Panda arm on the paper's platform (a spatial arm) the fifth output is the end point's height
+    above P0, read from Pinocchio's frame placements."""
+    from mm_pin.robots import build_arm_on_platform
+
+    robot = build_arm_on_platform(MobileManipulator, "panda")
+    m, d = robot.model, robot.model.createData()
+    for coords, _, _ in random_states(robot, 3, seed=98):
+        full = robot.home.copy()
+        full[:5] = coords[:5]
+        q = robot.configuration_from_coordinates(full)
+        pin.framesForwardKinematics(m, d, q)
+        height = d.oMf[robot.frame_end].translation[2] - d.oMf[robot.frame_p0].translation[2]
+        assert abs(robot.outputs(q, np.zeros(robot.nzeta)).y[4] - height) < 1e-14
