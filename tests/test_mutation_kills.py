@@ -935,3 +935,23 @@ def test_spatial_arm_height_output_is_above_P0():
         pin.framesForwardKinematics(m, d, q)
         height = d.oMf[robot.frame_end].translation[2] - d.oMf[robot.frame_p0].translation[2]
         assert abs(robot.outputs(q, np.zeros(robot.nzeta)).y[4] - height) < 1e-14
+
+
+def test_argument_messages_name_the_argument_and_the_rule():
+    """The shared checks say which argument, what it must be and its unit (the words users read)."""
+    from mm_pin import InputError
+    from mm_pin.vectors import as_vector, positive_gains, positive_number
+
+    cases = [
+        (lambda: positive_gains("kp", -1, 4), r"^kp must be a positive number or 4 positive numbers, got -1$"),
+        (lambda: positive_number("cond_limit", 0.5, above=1.0, allow_inf=True),
+         r"^cond_limit must be a number > 1 \(inf for no limit\), got 0.5$"),
+        (lambda: positive_number("dt", "x", "s"), r"^dt must be a finite number > 0 \[s\], got 'x'$"),
+        (lambda: as_vector("zeta", [1, 2], 4), r"^zeta must have shape \(4,\), got \(2,\)$"),
+        (lambda: as_vector("zeta", [1, float("nan"), 2, 3], 4), r"^zeta contains NaN or infinite values"),
+    ]
+    for call, message in cases:
+        with pytest.raises(InputError, match=message):
+            call()
+    assert positive_number("cond_limit", float("inf"), above=1.0, allow_inf=True) == float("inf")
+    assert positive_gains("kv", [1, 2, 3], 3).tolist() == [1.0, 2.0, 3.0]
