@@ -955,3 +955,5 @@ def test_argument_messages_name_the_argument_and_the_rule():
             call()
     assert positive_number("cond_limit", float("inf"), above=1.0, allow_inf=True) == float("inf")
     assert positive_gains("kv", [1, 2, 3], 3).tolist() == [1.0, 2.0, 3.0]
+    with pytest.raises(InputError, match="^kv must be a positive number"):  # gains are finite
+        positive_gains("kv", [1.0, float("inf"), 3.0], 3)
