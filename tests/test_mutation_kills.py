@@ -955,5 +955,7 @@ def test_argument_messages_name_the_argument_and_the_rule():
             call()
     assert positive_number("cond_limit", float("inf"), above=1.0, allow_inf=True) == float("inf")
     assert positive_gains("kv", [1, 2, 3], 3).tolist() == [1.0, 2.0, 3.0]
-    with pytest.raises(InputError, match="^kv must be a positive number"):  # gains are finite
-        positive_gains("kv", [1.0, float("inf"), 3.0], 3)
+    assert positive_gains("kv", [1, 2, 3], 3).dtype == np.float64
+    for bad in ([1.0, float("inf"), 3.0], "fast"):  # gains are finite numbers
+        with pytest.raises(InputError, match="^kv must be a positive number"):
+            positive_gains("kv", bad, 3)
