@@ -959,3 +959,35 @@ def test_argument_messages_name_the_argument_and_the_rule():
     for bad in ([1.0, float("inf"), 3.0], "fast"):  # gains are finite numbers
         with pytest.raises(InputError, match="^kv must be a positive number"):
             positive_gains("kv", bad, 3)
+
+
+def test_spatial_height_output_does_not_depend_on_where_the_root_frame_sits(tmp_path):
+    """TIAGo described twice: as shipped (its root frame on the floor, P0 height 0) and with a new root
+    link 0.25 m above the floor (P0 height -0.25 m in the root frame). The same robot at the same
+    coordinates has the same outputs, the end point's height above P0 included, and the same Phi."""
+    from mm_pin.description import example_robot_data_dirs
+    from mm_pin.robots import PRESETS
+
+    shipped = MobileManipulator.from_name("tiago")
+    text = open(shipped.urdf_path, encoding="utf-8").read()
+    lifted_root = ('<link name="lifted_root"/>\n  <joint name="lifted_joint" type="fixed">'
+                   '<parent link="lifted_root"/><child link="base_footprint"/>'
+                   '<origin xyz="0 0 -0.25" rpy="0 0 0"/></joint>\n  <link name="base_footprint">')
+    assert text.count('<link name="base_footprint">') == 1
+    path = tmp_path / "tiago_lifted_root.urdf"
+    path.write_text(text.replace('<link name="base_footprint">', lifted_root))
+    p = PRESETS["tiago"]
+    lifted = MobileManipulator.from_urdf(path, wheel_joints=p.wheel_joints, arm_joints=p.arm_joints,
+                                         end_frame=p.end_frame, reference_point=p.reference_point, locked=p.locked,
+                                         package_dirs=example_robot_data_dirs(), home=p.home)
+    assert shipped.p0_height == pytest.approx(0.0, abs=1e-9)
+    assert lifted.p0_height == pytest.approx(-0.25, abs=1e-9)
+    rng = np.random.default_rng(2)
+    for _ in range(3):
+        coords = shipped.home + np.concatenate(([0.3, -0.2, 2.5], rng.uniform(-0.3, 0.3, shipped.n_coordinates - 3)))
+        zeta = rng.normal(size=shipped.nzeta)
+        a = shipped.outputs(shipped.configuration_from_coordinates(coords), zeta)
+        b = lifted.outputs(lifted.configuration_from_coordinates(coords), zeta)
+        assert np.allclose(a.y, b.y, rtol=0, atol=1e-12)
+        assert np.allclose(a.Phi, b.Phi, rtol=0, atol=1e-12)
+        assert np.allclose(a.Phidot_zeta, b.Phidot_zeta, rtol=0, atol=1e-10)
