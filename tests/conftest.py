@@ -1,6 +1,10 @@
-"""Shared factories: robots, parameter sets and random states."""
+"""Shared factories: robots, parameter sets and random states; a time limit for cases that could hang."""
 
 from __future__ import annotations
+
+import contextlib
+import signal
+from collections.abc import Iterator
 
 import numpy as np
 import pytest
@@ -39,3 +43,19 @@ def random_states(robot: MobileManipulator, n: int, seed: int = 0):
     for _ in range(n):
         coords = random_coordinates(rng)
         yield coords, robot.configuration(*coords), rng.normal(scale=2.0, size=4)
+
+
+@contextlib.contextmanager
+def time_limit(seconds: int) -> Iterator[None]:
+    """Raise ``TimeoutError`` in the block if it runs longer than ``seconds`` (a hang fails the test
+    instead of blocking the suite)."""
+    def fail(signum, frame):
+        raise TimeoutError(f"took longer than {seconds} s")
+
+    previous = signal.signal(signal.SIGALRM, fail)
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)

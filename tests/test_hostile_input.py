@@ -14,6 +14,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import time_limit
 
 from mm_pin import InputError, MobileManipulator, PaperParams
 from mm_pin.control import DecouplingController
@@ -25,16 +26,10 @@ LIMIT_S = 30  # no case may take longer [s]
 
 
 @pytest.fixture(autouse=True)
-def time_limit():
+def bounded():
     """Fail any case that runs longer than LIMIT_S seconds (a hang)."""
-    def fail(signum, frame):
-        raise TimeoutError(f"took longer than {LIMIT_S} s")
-
-    previous = signal.signal(signal.SIGALRM, fail)
-    signal.alarm(LIMIT_S)
-    yield
-    signal.alarm(0)
-    signal.signal(signal.SIGALRM, previous)
+    with time_limit(LIMIT_S):
+        yield
 
 
 @pytest.fixture(scope="module")

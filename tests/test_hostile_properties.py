@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import json
 import math
-import signal
 
 import numpy as np
 import pytest
+from conftest import time_limit
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
@@ -31,16 +31,10 @@ KIND = {**{f: "length" for f in ("r", "b", "l1", "l2", "d", "xb", "yb")},
 
 
 @pytest.fixture(autouse=True)
-def time_limit():
+def bounded():
     """Fail an example that runs longer than LIMIT_S seconds (a hang)."""
-    def fail(signum, frame):
-        raise TimeoutError(f"took longer than {LIMIT_S} s")
-
-    previous = signal.signal(signal.SIGALRM, fail)
-    signal.alarm(LIMIT_S)
-    yield
-    signal.alarm(0)
-    signal.signal(signal.SIGALRM, previous)
+    with time_limit(LIMIT_S):
+        yield
 
 
 @pytest.fixture(scope="module")
