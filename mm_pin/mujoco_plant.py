@@ -42,13 +42,13 @@ from .errors import InputError, MissingDependency, MmPinError, SingularityError
 from .model import MobileManipulator
 from .simulate import (
     CONTACT_KEYS,
-    MAX_RESULT_BYTES,
     STATUS_COMPLETED,
     STATUS_INTERRUPTED,
     STATUS_SINGULAR,
     STATUS_SOLVER_FAILED,
     SimulationResult,
-    _as_disturbance,
+    check_result_size,
+    disturbance_pair,
 )
 from .vectors import as_vector, positive_number
 
@@ -502,16 +502,8 @@ def simulate_mujoco(
     if n_steps * substeps > 1e8:
         raise InputError(f"{duration:g} s at a MuJoCo timestep of {ts:g} s is more than 1e8 steps")
     row_bytes = 8 * (2 * (nc + nz) + 3 * robot.n_outputs + 2 * nz + 2 * robot.n_disturbance + 2 * 5 + 4)
-    if n_samples * row_bytes > MAX_RESULT_BYTES:
-        size, limit = n_samples * row_bytes / 1e9, MAX_RESULT_BYTES / 1e9
-        raise InputError(f"duration={duration:g} s sampled every dt={dt:g} s is {n_samples} samples, "
-                         f"{size:.3g} GB of results (the limit is {limit:g} GB)")
-    true_w = _as_disturbance("disturbance", disturbance, robot)
-    meas_w = _as_disturbance("measured", measured, robot) if measured is not None else true_w
-    for label, dist in (("disturbance", true_w), ("measured", meas_w)):
-        if np.size(dist(0.0)) != robot.n_disturbance:
-            raise InputError(f"{label} has {np.size(dist(0.0))} components; this robot's w has "
-                             f"{robot.n_disturbance} ({', '.join(robot.names.disturbance)})")
+    check_result_size(n_samples, n_samples * row_bytes, duration, dt)
+    true_w, meas_w = disturbance_pair(robot, disturbance, measured)
     from .imperfections import torque_limits
 
     limits = torque_limits(torque_limit, nz)

@@ -366,13 +366,7 @@ def simulate(
                                                                                   scipy.integrate.OdeSolver)):
         raise InputError(f"unknown integration method {method!r}; choose one of {list(METHODS)}")
     max_step = positive_number("max_step", max_step, "s", allow_inf=True)
-    true_w = _as_disturbance("disturbance", disturbance, robot)
-    meas_w = _as_disturbance("measured", measured, robot) if measured is not None else true_w
-    for label, dist in (("disturbance", true_w), ("measured", meas_w)):
-        size = np.size(dist(0.0))
-        if size != robot.n_disturbance:
-            raise InputError(f"{label} has {size} components; this robot's w has {robot.n_disturbance} "
-                             f"({', '.join(robot.names.disturbance)}: force on P0 (x, y), force on the end point)")
+    true_w, meas_w = disturbance_pair(robot, disturbance, measured)
     limits = torque_limits(torque_limit, nz)
     imperfections: dict[str, Any] = {}
     if control_rate is None:
@@ -403,10 +397,7 @@ def simulate(
     controller.reset(coords0)
 
     cost = estimate_cost(robot, controller, duration, dt, method=method, control_rate=control_rate)
-    if cost.bytes > MAX_RESULT_BYTES:
-        gigabytes, limit = cost.bytes / 1e9, MAX_RESULT_BYTES / 1e9
-        raise InputError(f"duration={duration:g} s sampled every dt={dt:g} s is {cost.samples:.3g} samples, "
-                         f"{gigabytes:.3g} GB of results (the limit is {limit:g} GB); raise dt or shorten the run")
+    check_result_size(cost.samples, cost.bytes, duration, dt)
     if cost.min_steps > MAX_SOLVER_STEPS:
         raise InputError(f"{cost.fastest} makes the closed loop's fastest rate about {cost.rate:.3g} 1/s: {method} "
                          f"would need at least {cost.min_steps:.3g} steps for {duration:g} s, more than "
@@ -554,6 +545,36 @@ def estimate_cost(robot: MobileManipulator, controller: DecouplingController, du
     per_sample = 5.5 if observer is not None else 3.5  # the record evaluates the law and the energies again
     seconds = one * (5.0 * _EVALUATIONS_PER_STEP.get(method, 12) * steps + per_sample * samples)
     return RunCost(samples, samples * row_bytes, seconds, rate, f"{name}={value:g} {unit}", stiff / 4.0)
+
+
+def check_result_size(samples: float, size: float, duration: float, dt: float) -> None:
+    """Refuse a run whose sampled result would take more than :data:`MAX_RESULT_BYTES`.
+
+    Raises:
+        InputError: saying how many samples and GB it would need.
+    """
+    if size > MAX_RESULT_BYTES:
+        gigabytes, limit = size / 1e9, MAX_RESULT_BYTES / 1e9
+        raise InputError(f"duration={duration:g} s sampled every dt={dt:g} s is {samples:.3g} samples, "
+                         f"{gigabytes:.3g} GB of results (the limit is {limit:g} GB); raise dt or shorten the run")
+
+
+def disturbance_pair(robot: MobileManipulator, disturbance: object, measured: object) -> tuple[Disturbance,
+                                                                                               Disturbance]:
+    """The true disturbance and the one the controller sees (default: the true one), each a
+    :class:`Disturbance` with the robot's number of components.
+
+    Raises:
+        InputError: a disturbance is of the wrong kind or size.
+    """
+    true_w = _as_disturbance("disturbance", disturbance, robot)
+    meas_w = _as_disturbance("measured", measured, robot) if measured is not None else true_w
+    for label, dist in (("disturbance", true_w), ("measured", meas_w)):
+        size = np.size(dist(0.0))
+        if size != robot.n_disturbance:
+            raise InputError(f"{label} has {size} components; this robot's w has {robot.n_disturbance} "
+                             f"({', '.join(robot.names.disturbance)}: force on P0 (x, y), force on the end point)")
+    return true_w, meas_w
 
 
 def _as_disturbance(label: str, value: object, robot: MobileManipulator) -> Disturbance:
