@@ -51,28 +51,30 @@ def frame_id(model: pin.Model, name: str) -> int:
     return int(model.getFrameId(name))
 
 
-def joint_axis(model: pin.Model, jid: int, root: int) -> np.ndarray:
-    """Unit motion axis of 1-DoF joint ``jid`` in the platform (root body) frame, at ``q = neutral``.
-
-    A revolute joint gives its angular velocity direction, a prismatic one its linear
-    velocity direction (both for a unit joint rate).
-    """
+def joint_motion(model: pin.Model, jid: int) -> tuple[np.ndarray, bool]:
+    """The unit motion axis of 1-DoF joint ``jid`` in its own frame, and whether it is prismatic: a
+    revolute joint's angular velocity direction, a prismatic one's linear velocity direction, for a
+    unit joint rate at ``q = neutral``."""
     data = model.createData()
     v = np.zeros(model.nv)
     v[model.joints[jid].idx_v] = 1.0
     pin.forwardKinematics(model, data, pin.neutral(model), v)
-    R = data.oMi[root].rotation.T @ data.oMi[jid].rotation
     motion = data.v[jid]
-    axis = motion.angular if np.linalg.norm(motion.angular) > 0.5 else motion.linear
-    return R @ axis
+    prismatic = bool(np.linalg.norm(motion.angular) < 0.5)
+    return np.array(motion.linear if prismatic else motion.angular), prismatic
+
+
+def joint_axis(model: pin.Model, jid: int, root: int) -> np.ndarray:
+    """Unit motion axis of 1-DoF joint ``jid`` in the platform (root body) frame, at ``q = neutral``
+    (see :func:`joint_motion`)."""
+    data = model.createData()
+    pin.forwardKinematics(model, data, pin.neutral(model))
+    R = data.oMi[root].rotation.T @ data.oMi[jid].rotation
+    return R @ joint_motion(model, jid)[0]
 
 
 def is_prismatic(model: pin.Model, jid: int) -> bool:
-    data = model.createData()
-    v = np.zeros(model.nv)
-    v[model.joints[jid].idx_v] = 1.0
-    pin.forwardKinematics(model, data, pin.neutral(model), v)
-    return bool(np.linalg.norm(data.v[jid].angular) < 0.5)
+    return joint_motion(model, jid)[1]
 
 
 def build_model(xml: str, origin: str) -> pin.Model:

@@ -36,6 +36,7 @@ import numpy as np
 import pinocchio as pin
 
 from .control import DecouplingController
+from .description import joint_motion
 from .disturbance import Disturbance
 from .dynamics import evaluate
 from .errors import InputError, MissingDependency, MmPinError, SingularityError
@@ -263,13 +264,7 @@ def build_mujoco(robot: MobileManipulator, settings: ContactSettings | None = No
         body = ET.SubElement(parent, "body", name=model.names[j], pos=_num(placement.translation),
                              quat=_num(_quat(placement.rotation)))
         body_of[j] = body
-        data = model.createData()
-        v = np.zeros(model.nv)
-        v[model.joints[j].idx_v] = 1.0
-        pin.forwardKinematics(model, data, pin.neutral(model), v)
-        motion = data.v[j]
-        prismatic = float(np.linalg.norm(motion.angular)) < 0.5
-        axis = np.asarray(motion.linear if prismatic else motion.angular)
+        axis, prismatic = joint_motion(model, j)
         ET.SubElement(body, "joint", name=model.names[j], type="slide" if prismatic else "hinge", axis=_num(axis),
                       damping="0", armature="0", frictionloss="0")
         _inertial(body, model.inertias[j], model.names[j])
