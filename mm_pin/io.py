@@ -1,4 +1,5 @@
-"""Atomic file writing: a result is either written whole or not at all."""
+"""Atomic file writing (a result is either written whole or not at all), and reading text files
+with one clear error for a file that cannot be read or is not UTF-8."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-__all__ = ["atomic_write_text", "atomic_write", "json_text", "json_safe"]
+__all__ = ["atomic_write_text", "atomic_write", "json_text", "json_safe", "read_text"]
 
 
 def atomic_write(path: Path, write: Callable[[Path], Any]) -> Path:
@@ -29,6 +30,20 @@ def atomic_write(path: Path, write: Callable[[Path], Any]) -> Path:
         tmp.unlink(missing_ok=True)
         raise
     return path
+
+
+def read_text(path: Path, what: str, error: type[Exception], *, encoding: str = "utf-8",
+              newline: str | None = None) -> str:
+    """The text of ``path``, or ``error`` naming ``what`` and the file: ``cannot read <what> <path>:
+    <reason>`` or ``<what> <path> is not UTF-8 text (byte <n>: <reason>)``. ``newline`` as for
+    :func:`open` (``None``: universal newlines, ``""``: the text as it is)."""
+    try:
+        with open(path, encoding=encoding, newline=newline) as fh:
+            return fh.read()
+    except OSError as exc:
+        raise error(f"cannot read {what} {path}: {exc.strerror or exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise error(f"{what} {path} is not UTF-8 text (byte {exc.start}: {exc.reason})") from exc
 
 
 def _umask() -> int:

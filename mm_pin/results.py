@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ResultFileError
-from .io import atomic_write, json_text
+from .io import atomic_write, json_text, read_text
 from .vectors import PAPER_NAMES, RobotNames
 
 __all__ = ["COLUMNS", "columns_for", "names_of", "metadata_path", "write_csv", "read_csv", "write_npz", "read_npz",
@@ -117,12 +117,7 @@ def read_csv(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
             row), has wrong or missing columns, or its times do not increase.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")  # a BOM (as some spreadsheets save) is accepted
-    except OSError as exc:
-        raise ResultFileError(f"cannot read result file {path}: {exc.strerror}") from exc
-    except UnicodeDecodeError as exc:
-        raise ResultFileError(f"{path}: not a text result file (not UTF-8: {exc.reason} at byte {exc.start})") from exc
+    text = read_text(path, "result file", ResultFileError, encoding="utf-8-sig")  # a BOM (as spreadsheets save) is fine
     if text and not text.endswith("\n"):
         raise ResultFileError(f"{path}: the last line is incomplete (truncated file?)")
     lines = text.splitlines()

@@ -41,7 +41,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from .errors import InputError, MissingDependency, MmPinError, ResultFileError, cannot_write
-from .io import atomic_write
+from .io import atomic_write, read_text
 
 if TYPE_CHECKING:
     from .model import MobileManipulator
@@ -340,12 +340,7 @@ def load_spec(spec: str | Path | Mapping[str, Any] | SweepSpec) -> SweepSpec:
     if isinstance(spec, Mapping):
         return parse_spec(spec)
     path = Path(spec)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise InputError(f"cannot read sweep spec {path}: {exc.strerror or exc}") from exc
-    except UnicodeDecodeError as exc:
-        raise InputError(f"sweep spec {path} is not UTF-8 text (byte {exc.start}: {exc.reason})") from exc
+    text = read_text(path, "sweep spec", InputError)
     return parse_spec(_toml_loads(text, str(path)), source=str(path))
 
 
@@ -799,12 +794,7 @@ def read_table(path: str | Path) -> list[dict[str, Any]]:
                     value or "" if kind == "str" else value)
             out.append(item)
         return out
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ResultFileError(f"cannot read sweep table {path}: {exc.strerror or exc}") from exc
-    except UnicodeDecodeError as exc:
-        raise ResultFileError(f"sweep table {path} is not UTF-8 text (byte {exc.start}: {exc.reason})") from exc
+    text = read_text(path, "sweep table", ResultFileError)
     reader = csv.reader(io.StringIO(text))
     header = next(reader, None)
     if header is None or tuple(header) != COLUMNS:

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InertiaError, InputError, MissingDependency, UrdfError, cannot_write
+from .io import atomic_write_text, read_text
 from .params import PaperParams
 
 __all__ = [
@@ -253,8 +254,6 @@ def write_urdf(path: str | Path, params: PaperParams | None = None, *, arm: bool
     Raises:
         InputError: ``path`` is a folder, or cannot be written (the message names it and why).
     """
-    from .io import atomic_write_text
-
     path = Path(path)
     text = build_urdf(params, arm=arm)
     try:
@@ -416,14 +415,7 @@ def load_description(path: str | Path, *, mappings: Mapping[str, str] | None = N
     if mappings and not is_xacro:
         raise InputError(f"mappings apply to .xacro files only, not to {path}")
     kind = "xacro file" if is_xacro else "URDF"
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise UrdfError(f"cannot read {kind} {path}: {exc.strerror or exc}") from exc
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise UrdfError(f"{kind} {path} is not UTF-8 text: {exc}") from exc
+    text = read_text(path, kind, UrdfError, newline="")  # the text as it is, line ends included
     if not is_xacro:
         return text
     try:
