@@ -16,7 +16,7 @@ import statistics
 import numpy as np
 
 from mm_pin import MobileManipulator
-from mm_pin.mujoco_plant import ContactSettings, _run_case
+from mm_pin.mujoco_plant import ContactSettings, run_case
 from mm_pin.scenario import SIMULATION_I, simulation_one
 
 VARIANTS = {
@@ -42,9 +42,9 @@ def main() -> None:
         settings = ContactSettings(friction=5.0, **change)
         walls = []
         for _ in range(3):
-            pushed = _run_case(robot, scenario, settings, scenario.force)
+            pushed = run_case(robot, scenario, settings, scenario.force)
             walls.append(pushed.wall_time)
-        calm = _run_case(robot, scenario, settings, None)
+        calm = run_case(robot, scenario, settings, None)
         diff = float(np.max(np.abs(pushed.y - ideal["disturbed"].y)))
         slip = max(pushed.metadata["contact"]["peak_slip_m_s"])
         print(f"| {label} | {diff:.2g} | {pushed.decoupling_residual(calm):.4g} | {slip:.2g} | "

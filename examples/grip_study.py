@@ -24,11 +24,11 @@ from mm_pin.io import atomic_write_text, json_text
 from mm_pin.mujoco_plant import (
     DEFAULT_FRICTION,
     ContactSettings,
-    _run_case,
-    _slipped,
     build_mujoco,
     minimum_friction,
+    run_case,
     slip_force,
+    slipped,
 )
 from mm_pin.scenario import SIMULATION_I, simulation_one
 
@@ -36,16 +36,16 @@ from mm_pin.scenario import SIMULATION_I, simulation_one
 def measures(robot, scenario, settings, force):
     """Decoupling residual (pushed against unpushed, both on MuJoCo), tracking error after t = 3 s, slip."""
     plant = build_mujoco(robot, settings)
-    pushed = _run_case(robot, scenario, settings, force, plant=plant)
-    calm = _run_case(robot, scenario, settings, None, plant=plant)
+    pushed = run_case(robot, scenario, settings, force, plant=plant)
+    calm = run_case(robot, scenario, settings, None, plant=plant)
     late = pushed.t >= 3.0
     window = (scenario.window[0], scenario.window[1] + 0.2)
     return {
         "status": pushed.status,
         "residual_m": pushed.decoupling_residual(calm),
         "tracking_error_m": float(np.nanmax(np.abs(pushed.e[late]))) if np.any(late) else None,
-        "slipped_in_window": _slipped(pushed, window),
-        "slipped": _slipped(pushed),
+        "slipped_in_window": slipped(pushed, window),
+        "slipped": slipped(pushed),
         "peak_slip_m_s": max(pushed.metadata["contact"]["peak_slip_m_s"]),
         "peak_friction_use": max(pushed.metadata["contact"]["peak_friction_use"]),
     }
@@ -72,7 +72,7 @@ def choices(robot, scenario, ideal_y):
     }
     rows = {}
     for name, settings in variants.items():
-        res = _run_case(robot, scenario, settings, scenario.force)
+        res = run_case(robot, scenario, settings, scenario.force)
         n = min(len(res.t), len(ideal_y))
         weight = robot.total_mass() * 9.81
         rows[name] = {
@@ -103,7 +103,7 @@ def main() -> None:
     study["minimum_friction_simulation_I"] = minimum_friction(robot, SIMULATION_I, low=1.0 if quick else 0.05,
                                                               high=2.0 if quick else 5.0,
                                                               resolution=0.25 if quick else 0.01)
-    strong = _run_case(robot, SIMULATION_I, ContactSettings(friction=5.0), SIMULATION_I.force)
+    strong = run_case(robot, SIMULATION_I, ContactSettings(friction=5.0), SIMULATION_I.force)
     study["friction_needed_by_peak_use"] = 5.0 * max(strong.metadata["contact"]["peak_friction_use"])
 
     # 2. the push per component at which slip begins, at the default friction

@@ -37,10 +37,13 @@ import pinocchio as pin
 
 from .control import DecouplingController
 from .description import joint_motion
-from .disturbance import Disturbance
+from .disturbance import Disturbance, Pulse
 from .dynamics import evaluate
 from .errors import InputError, MissingDependency, MmPinError, SingularityError
+from .imperfections import torque_limits
 from .model import MobileManipulator
+from .observer import DiscreteMomentumObserver, MomentumObserver, force_estimate
+from .scenario import CASES, scenario_for, simulation_one, summarize
 from .simulate import (
     CONTACT_KEYS,
     STATUS_COMPLETED,
@@ -51,9 +54,11 @@ from .simulate import (
     check_result_size,
     disturbance_pair,
 )
+from .trajectory import Line
 from .vectors import as_vector, positive_number
 
 __all__ = ["ContactSettings", "MujocoPlant", "build_mujoco", "mass_properties", "simulate_mujoco",
+           "simulation_one_mujoco", "summarize_mujoco", "run_case", "slipped", "minimum_friction", "slip_force",
            "STATUS_UNSTABLE", "CONTACT_KEYS", "DEFAULT_FRICTION", "SLIP_SPEED"]
 
 #: The run ended because the platform left its wheels (tipped, lifted off) or MuJoCo's state blew up.
@@ -499,8 +504,6 @@ def simulate_mujoco(
     row_bytes = 8 * (2 * (nc + nz) + 3 * robot.n_outputs + 2 * nz + 2 * robot.n_disturbance + 2 * 5 + 4)
     check_result_size(n_samples, n_samples * row_bytes, duration, dt)
     true_w, meas_w = disturbance_pair(robot, disturbance, measured)
-    from .imperfections import torque_limits
-
     limits = torque_limits(torque_limit, nz)
     controller.reset(coords0)
 
@@ -543,8 +546,6 @@ def simulate_mujoco(
     data.qvel[:] = 0.0
     data.time = 0.0
     mujoco.mj_forward(mjm, data)
-
-    from .observer import DiscreteMomentumObserver
 
     discrete = (DiscreteMomentumObserver(model, controller.disturbance_estimate.K, rate=control_rate)
                 if controller.disturbance_estimate is not None else None)
@@ -614,8 +615,6 @@ def simulate_mujoco(
                     rec["tilt"][i] = tilt
                     if observer_rec is not None and r is not None:
                         observer_rec["r"][i], observer_rec["Dw"][i] = r, rd.D @ true_w(t_k)
-                        from .observer import force_estimate
-
                         observer_rec["w_hat"][i] = force_estimate(rd.D, r).w_hat
                     n_done, t_reached = i + 1, t_k
                     if progress is not None:
@@ -793,13 +792,6 @@ def simulation_one_mujoco(
         torque_limit: Per-input torque limit [N m] on both plants.
         **ideal_options: For the ideal runs (``method``, ``rtol``, ``atol``).
     """
-    import dataclasses
-
-    from .disturbance import Pulse
-    from .observer import MomentumObserver
-    from .scenario import CASES, scenario_for, simulation_one
-    from .trajectory import Line
-
     robot = robot if robot is not None else MobileManipulator.paper()
     scenario = scenario if scenario is not None else scenario_for(robot)
     cases = tuple(CASES if cases is None else cases)
@@ -818,7 +810,7 @@ def simulation_one_mujoco(
             mujoco_plant, controller, disturbance=None if case == "undisturbed" else pulse,
             initial_coordinates=scenario.initial_coordinates, duration=scenario.duration, dt=dt,
             control_rate=control_rate, progress=progress_factory(f"{case} (MuJoCo)") if progress_factory else None,
-            metadata={"case": case, "scenario": dataclasses.asdict(scenario)}, torque_limit=torque_limit,
+            metadata={"case": case, "scenario": asdict(scenario)}, torque_limit=torque_limit,
         )
         if results[case].status == STATUS_INTERRUPTED:
             return results, {}
@@ -837,8 +829,6 @@ def summarize_mujoco(results: dict[str, SimulationResult], ideal: dict[str, Simu
     largest output difference from the ideal model's run, the grip record (peak slip, friction use,
     least normal force, when a wheel slid) and the platform's largest tilt; the ideal model's
     decoupling residual beside MuJoCo's."""
-    from .scenario import summarize
-
     summary = summarize(results, scenario)
     summary["plant"] = next(iter(results.values())).metadata.get("mujoco") if results else None
     for case, res in results.items():
@@ -861,12 +851,9 @@ def summarize_mujoco(results: dict[str, SimulationResult], ideal: dict[str, Simu
 
 
 # ---------------------------------------------------------------------------------------------- grip study
-def _run_case(robot: MobileManipulator, scenario: Any, settings: ContactSettings, force: Sequence[float] | None,
+def run_case(robot: MobileManipulator, scenario: Any, settings: ContactSettings, force: Sequence[float] | None,
               control_rate: float = 1000.0, plant: MujocoPlant | None = None) -> SimulationResult:
     """One decoupled run of ``scenario`` on MuJoCo with the push ``force`` (``None``: no push)."""
-    from .disturbance import Pulse
-    from .trajectory import Line
-
     plant = plant if plant is not None else build_mujoco(robot, settings)
     controller = DecouplingController(robot, Line(scenario.line_start, scenario.line_velocity), kp=scenario.kp,
                                       kv=scenario.kv)
@@ -875,7 +862,7 @@ def _run_case(robot: MobileManipulator, scenario: Any, settings: ContactSettings
                            duration=scenario.duration, control_rate=control_rate)
 
 
-def _slipped(result: SimulationResult, window: tuple[float, float] | None = None) -> bool:
+def slipped(result: SimulationResult, window: tuple[float, float] | None = None) -> bool:
     """Did a wheel slide faster than :data:`SLIP_SPEED` (within ``window`` when given; a run that did not
     complete counts as slipping)?"""
     if result.status != STATUS_COMPLETED:
@@ -896,15 +883,13 @@ def minimum_friction(robot: MobileManipulator | None = None, scenario: Any = Non
     Raises:
         InputError: it slips even at ``high``, or not even at ``low``.
     """
-    from .scenario import scenario_for
-
     robot = robot if robot is not None else MobileManipulator.paper()
     scenario = scenario if scenario is not None else scenario_for(robot)
     settings = settings if settings is not None else ContactSettings()
     force = scenario.force if with_push else None
 
     def slips(mu: float) -> bool:
-        return _slipped(_run_case(robot, scenario, replace(settings, friction=mu), force))
+        return slipped(run_case(robot, scenario, replace(settings, friction=mu), force))
 
     if slips(high):
         raise InputError(f"the wheels slip even with friction {high}")
@@ -927,8 +912,6 @@ def slip_force(robot: MobileManipulator | None = None, scenario: Any = None, *, 
     Raises:
         InputError: it slips in the window without any push (lower the task's demands or raise the friction).
     """
-    from .scenario import scenario_for
-
     robot = robot if robot is not None else MobileManipulator.paper()
     scenario = scenario if scenario is not None else scenario_for(robot)
     settings = replace(settings if settings is not None else ContactSettings(), friction=friction)
@@ -937,7 +920,7 @@ def slip_force(robot: MobileManipulator | None = None, scenario: Any = None, *, 
     window = (scenario.window[0], scenario.window[1] + 0.2)
 
     def slips(f: float) -> bool:
-        return _slipped(_run_case(robot, scenario, settings, (f * unit).tolist(), plant=plant), window)
+        return slipped(run_case(robot, scenario, settings, (f * unit).tolist(), plant=plant), window)
 
     if slips(0.0):
         raise InputError(f"a wheel slips within the window with no push at friction {friction}")

@@ -127,8 +127,8 @@ def test_push_beyond_the_grip_limit_is_detected_as_slip(paper):
     plant = mp.build_mujoco(paper)
     window = (SHORT.window[0], SHORT.window[1] + 0.2)
     for force, slips in ((100.0, False), (300.0, True)):
-        res = mp._run_case(paper, SHORT, plant.settings, [0.0, 0.0, 0.0, force], plant=plant)
-        assert mp._slipped(res, window) is slips, force
+        res = mp.run_case(paper, SHORT, plant.settings, [0.0, 0.0, 0.0, force], plant=plant)
+        assert mp.slipped(res, window) is slips, force
         if slips:
             assert any(a >= 1.0 for a, _ in res.metadata["contact"]["slip_intervals_s"])
 
