@@ -351,7 +351,9 @@ def _summary_table(summary: dict) -> str:
     for name, c in summary["cases"].items():
         if "max_output_difference_from_ideal_m" in c:
             grip = c["contact"]
-            rows.append(f"{name:<14} MuJoCo vs ideal max|dy| = {c['max_output_difference_from_ideal_m']:.3e} m, "
+            until = c["compared_until_s"]
+            span = "" if c["status"] == "completed" else f" (until t={until:.3g} s, where the run stopped)"
+            rows.append(f"{name:<14} MuJoCo vs ideal max|dy| = {c['max_output_difference_from_ideal_m']:.3e} m{span}, "
                         f"peak slip {max(grip['peak_slip_m_s']):.3g} m/s, peak friction use "
                         f"{max(grip['peak_friction_use']):.3g}" + (", SLIPPED" if grip["slipped"] else ""))
     if "peak_torque_change_Nm" in summary:

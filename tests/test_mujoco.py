@@ -335,3 +335,18 @@ def test_payload_and_torque_limit_on_mujoco(paper):
     free = mp.simulate_mujoco(plant, _controller(paper), initial_coordinates=SIMULATION_I.initial_coordinates,
                               duration=0.5)
     assert np.max(np.abs(free.tau)) > 50.0 and free.clipped_fraction is None
+
+
+def test_summary_says_when_a_comparison_stops_early(paper):
+    """The observer case at the default friction stops at once: its comparison with the ideal run covers
+    t = 0 only, and the printed table says so instead of showing a bare 0 m."""
+    from mm_pin.cli import _summary_table
+
+    scenario = dataclasses.replace(SIMULATION_I, duration=0.3)
+    results, ideal = mp.simulation_one_mujoco(paper, scenario, cases=("estimated", "undisturbed"))
+    summary = mp.summarize_mujoco(results, ideal, scenario)
+    entry = summary["cases"]["estimated"]
+    assert entry["status"] == mp.STATUS_UNSTABLE and entry["compared_until_s"] == 0.0
+    assert "(until t=0 s, where the run stopped)" in _summary_table(summary)
+    assert "where the run stopped" not in [r for r in _summary_table(summary).splitlines()
+                                           if r.startswith("undisturbed") and "MuJoCo" in r][0]
