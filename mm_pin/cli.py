@@ -265,9 +265,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             summary = summarize(results, scenario)
         written.append(atomic_write_text(out / "summary.json", json_text(summary, indent=2)))
         complete = all(c in results for c in CASES)
+        failure = summary.get("failure", "")
         if not complete:
             print("mm-pin: interrupted; writing what was computed", file=sys.stderr)
-        if not args.no_figures and complete:
+        if not args.no_figures and complete and not failure:  # no figures of a run that measured nothing
             from .plots import paper_figures, save_figure
 
             for name, fig in paper_figures(results, scenario.window).items():
@@ -280,7 +281,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         for warning in summary["warnings"]:
             print(f"mm-pin: warning: {warning}", file=sys.stderr)
         replay_failed = False
-        if not args.no_replay and "disturbed" in results:
+        if not args.no_replay and "disturbed" in results and not failure:
             from .replay import write_replay_html
 
             try:
@@ -300,6 +301,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         return 1
     if not complete or any(r.status == "interrupted" for r in results.values()):
         return 130
+    if failure:  # the last line says why the run measured nothing
+        print(f"mm-pin: error: {failure}", file=sys.stderr)
+        return 1
     ok = all(results[c].completed for c in ("disturbed", "undisturbed"))
     if not ok:
         print("mm-pin: error: a decoupled case did not complete; see summary.json", file=sys.stderr)
@@ -335,6 +339,9 @@ def _summary_table(summary: dict) -> str:
         final = max(abs(x) for x in c["final_errors"])
         late_text = f"{late:17.3e}" if late is not None else f"{'(stopped)':>17}"
         rows.append(f"{name:<14} {c['status']:<10} {c['stop_time']:8.3f} {late_text} {final:14.3e}")
+    if summary.get("failure"):  # no comparison of runs that did not reach the push: zeros and NaN would mislead
+        rows.append("decoupling residual: not measured (a decoupled case stopped before the push; see the last line)")
+        return "\n".join(rows)
     if "max_decoupling_residual_m" in summary:
         residual = summary["max_decoupling_residual_m"]
         rows.append(f"decoupling residual max|y_disturbed - y_undisturbed| = {residual:.3e} m")

@@ -17,7 +17,7 @@ from .robots import preset_spec
 if TYPE_CHECKING:
     from .model import MobileManipulator
 
-__all__ = ["Scenario", "SIMULATION_I", "CASES", "simulation_one", "summarize", "scenario_for"]
+__all__ = ["Scenario", "SIMULATION_I", "CASES", "simulation_one", "summarize", "scenario_for", "run_failure"]
 
 
 @dataclass(frozen=True)
@@ -143,6 +143,34 @@ def simulation_one(
     return out
 
 
+#: The decoupled cases whose comparison is the run's point: if either stops before the push, nothing is measured.
+DECOUPLED_CASES = ("disturbed", "undisturbed")
+
+
+def run_failure(results: dict, scenario: Scenario = SIMULATION_I) -> str:
+    """Why a run measured nothing, in one line, or ``""``: a decoupled case (``disturbed`` or
+    ``undisturbed``) that stopped (``singular``, ``solver_failed``) at ``t = 0`` or before its push
+    begins (``t <= window[0]``), where the two cases cannot differ yet and their decoupling
+    residual of 0 m would read like a success. The line gives the case, the time, the reason and
+    what to change."""
+    t1, t2 = scenario.window
+    for case in DECOUPLED_CASES:
+        res = results.get(case)
+        if res is None or res.completed or res.status == "interrupted":
+            continue
+        stop = float(res.stop_time)
+        if stop > t1:
+            continue
+        when = "at t = 0" if stop <= 0.0 else f"at t = {stop:.3g} s, before its push ({t1:g} < t < {t2:g} s)"
+        if res.status == "singular":
+            hint = ("choose a start posture away from the arm's singularities and a task the arm can reach from it "
+                    "(a scenario file's [start] and [task], see mm-pin init)")
+        else:
+            hint = "lower the gains or the push, or choose another start posture"
+        return f"the {case} case stopped {res.status} {when}: {res.message}; {hint}"
+    return ""
+
+
 def summarize(results: dict, scenario: Scenario = SIMULATION_I) -> dict:
     """The numbers of ``summary.json``: statuses, decoupling residual, uncompensated and
     estimated (observer) deviations, torque change caused by the disturbance, final errors,
@@ -166,8 +194,9 @@ def summarize(results: dict, scenario: Scenario = SIMULATION_I) -> dict:
             "rhs_evaluations": res.nfev,
             "wall_time_s": res.wall_time,
         }
+    summary["failure"] = run_failure(results, scenario)
     pushed = results.get("disturbed")
-    if pushed is not None and len(pushed.w) and not np.any(pushed.w):
+    if pushed is not None and len(pushed.w) and not np.any(pushed.w) and not summary["failure"]:
         summary["warnings"].append(
             f"the disturbance never acts within the run (window {list(scenario.window)} s, run of "
             f"{scenario.duration:g} s, force {list(scenario.force)} N): the decoupling residual measures nothing")

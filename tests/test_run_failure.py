@@ -1,0 +1,58 @@
+"""A run that measures nothing says so: a decoupled case stopped at t = 0 or before its push."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import pytest
+
+from mm_pin import MobileManipulator
+from mm_pin.cli import main
+from mm_pin.scenario import SIMULATION_I, run_failure, simulation_one, summarize
+
+#: Simulation I from a stretched arm (theta2 = 0): Phi's arm block is singular at t = 0.
+SINGULAR_START = dataclasses.replace(SIMULATION_I, initial_coordinates=(0.0, -0.15, 0.0, 0.0, 0.0, math.pi / 4, 0.0))
+
+
+@pytest.fixture(scope="module")
+def paper() -> MobileManipulator:
+    return MobileManipulator.paper()
+
+
+def test_a_singular_start_is_a_failure_with_its_reason(paper):
+    """Both decoupled cases stop singular at t = 0; the failure line names the case, the time, the
+    condition number and what to change, and the push-window warning does not blame the window."""
+    results = simulation_one(paper, SINGULAR_START, cases=("disturbed", "undisturbed"))
+    assert results["disturbed"].status == "singular" and results["disturbed"].stop_time == 0.0
+    line = run_failure(results, SINGULAR_START)
+    assert line.startswith("the disturbed case stopped singular at t = 0: decoupling matrix Phi is singular")
+    assert "condition number" in line and "choose a start posture" in line and "\n" not in line
+    summary = summarize(results, SINGULAR_START)
+    assert summary["failure"] == line and summary["warnings"] == []
+
+
+def test_a_completed_run_is_no_failure(paper):
+    """A run that completes (here a short one) has an empty failure line."""
+    short = dataclasses.replace(SIMULATION_I, duration=0.3)
+    results = simulation_one(paper, short, cases=("disturbed", "undisturbed"))
+    assert run_failure(results, short) == ""
+
+
+def test_cli_exits_nonzero_with_the_reason_last_and_draws_nothing(tmp_path, capsys, monkeypatch):
+    """``mm-pin simulate`` of a run singular at t = 0 exits 1, its last stderr line is the reason,
+    the table says the residual is not measured, and no figure or replay is written."""
+    import mm_pin.scenario
+
+    monkeypatch.setattr(mm_pin.scenario, "scenario_for", lambda robot: SINGULAR_START)
+    code = main(["simulate", "--out", str(tmp_path), "--quiet"])
+    captured = capsys.readouterr()
+    assert code == 1
+    last = captured.err.strip().splitlines()[-1]
+    assert last.startswith("mm-pin: error: the disturbed case stopped singular at t = 0")
+    assert "not measured" in captured.out and "0.000e+00" not in captured.out
+    assert not list(tmp_path.glob("fig*.png")) and not (tmp_path / "replay.html").exists()
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["failure"] == last.removeprefix("mm-pin: error: ")
+    assert (tmp_path / "manifest.json").is_file()
