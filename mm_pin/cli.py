@@ -42,6 +42,9 @@ def _robot(args: argparse.Namespace):
         return MobileManipulator.from_urdf(
             args.urdf, wheel_joints=args.wheel_joints, arm_joints=args.arm_joints, end_frame=args.end_frame,
             locked=_locked(args.lock), reference_point=args.reference_point, orientation=args.orientation,
+            xacro_args=xacro_args(args.xacro_arg) or None, package_dirs=args.package_dir or None,
+            wheel_radius=args.wheel_radius, **({"wheel_axis_tolerance": args.wheel_axis_tolerance}
+                                                if args.wheel_axis_tolerance is not None else {}),
         )
     from .urdf import FRAME_NAMES, JOINT_NAMES
 
@@ -49,7 +52,9 @@ def _robot(args: argparse.Namespace):
         ("--wheel-joints", args.wheel_joints, list(JOINT_NAMES[:2])), ("--arm-joints", args.arm_joints,
                                                                        list(JOINT_NAMES[2:])),
         ("--end-frame", args.end_frame, FRAME_NAMES[2]), ("--lock", args.lock, []),
-        ("--reference-point", args.reference_point, None)) if value != default]
+        ("--reference-point", args.reference_point, None), ("--xacro-arg", args.xacro_arg, []),
+        ("--package-dir", args.package_dir, []), ("--wheel-radius", args.wheel_radius, None),
+        ("--wheel-axis-tolerance", args.wheel_axis_tolerance, None)) if value != default]
     if given:
         raise MmPinError(f"{', '.join(given)} describe{'s' if len(given) == 1 else ''} a --urdf file's robot; "
                          "give --urdf too (a preset's joints and frames are fixed)")
@@ -58,6 +63,17 @@ def _robot(args: argparse.Namespace):
         raise MmPinError(f"--param changes the paper's platform; robot {name!r} does not have it")
     return MobileManipulator.from_name(name, _params(args.param) if args.param else None,
                                        orientation=args.orientation)
+
+
+def xacro_args(pairs: Sequence[str]) -> dict[str, str]:
+    """``{name: value}`` from xacro's ``NAME:=VALUE`` strings (``--xacro-arg``)."""
+    out = {}
+    for pair in pairs or ():
+        name, sep, value = pair.partition(":=")
+        if not sep or not name.strip():
+            raise MmPinError(f"--xacro-arg expects NAME:=VALUE (as on xacro's command line), got {pair!r}")
+        out[name.strip()] = value
+    return out
 
 
 def _locked(pairs: Sequence[str]) -> dict[str, float]:
@@ -385,6 +401,16 @@ def _add_urdf_options(p: argparse.ArgumentParser, what: str) -> None:
                    help="with --urdf: lock a joint at a value (repeatable); other joints lock at neutral")
     p.add_argument("--reference-point", type=float, nargs=2, default=None, metavar=("LX", "LY"),
                    help="with --urdf: P_r in the platform frame [m]")
+    p.add_argument("--xacro-arg", action="append", default=[], metavar="NAME:=VALUE",
+                   help="with a .xacro --urdf: a xacro argument (repeatable)")
+    p.add_argument("--package-dir", action="append", default=[], metavar="DIR",
+                   help="with --urdf: a folder searched recursively for ROS packages (package.xml), for $(find pkg) "
+                   "and package://pkg/... (repeatable; then ROS_PACKAGE_PATH and AMENT_PREFIX_PATH)")
+    p.add_argument("--wheel-radius", type=float, default=None, metavar="R",
+                   help="with --urdf: the wheel radius for both wheels [m] (default: read from the wheels' geometry)")
+    p.add_argument("--wheel-axis-tolerance", type=float, default=None, metavar="RAD",
+                   help="with --urdf: the largest angle accepted between the wheel axes and the axle [rad] "
+                   "(default 1e-4)")
     p.add_argument("--orientation", action="store_true",
                    help="also control the end frame's orientation relative to the platform (spatial arms of 6+ "
                    "joints; the target is the initial orientation)")

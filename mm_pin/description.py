@@ -8,18 +8,23 @@ joint in the platform frame, and adding frames fixed to the platform.
 
 from __future__ import annotations
 
+import copy
+import logging
 import math
 import os
 import xml.etree.ElementTree as ET
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
 
 from .errors import InputError, MissingDependency, MmPinError, NameNotFound, UrdfError
 from .urdf import check_inertials, check_numbers
+
+if TYPE_CHECKING:
+    from .packages import PackageIndex
 
 __all__ = [
     "joint_id",
@@ -36,6 +41,9 @@ __all__ = [
     "lock_joints",
     "urdf_visuals",
     "wheel_radius_from_xml",
+    "wheel_radii",
+    "resolve_meshes",
+    "drop_locked_inertials",
 ]
 
 
@@ -185,20 +193,165 @@ def lock_joints(
     return pin.buildReducedModel(full, lock_ids, q_ref), values, lock_ids, q_ref
 
 
-def urdf_visuals(
-    xml: str, full: pin.Model, lock_ids: Sequence[int], q_ref: np.ndarray, package_dirs: Sequence[str]
-) -> Callable[[Any], pin.GeometryModel]:
-    """A factory of the visual geometry of a URDF robot, reduced like its model."""
+def mesh_file(filename: str, package_dirs: Sequence[str], packages: PackageIndex | None = None) -> Path | None:
+    """The file a URDF ``<mesh filename=...>`` names, if it exists: ``package://pkg/rest`` as
+    Pinocchio looks it up (``<dir>/pkg/rest`` for each of ``package_dirs``), else in the package
+    ``pkg`` of ``packages``; ``file://`` and absolute paths as they are; a relative path in
+    ``package_dirs``, then in the current folder."""
+    if filename.startswith("package://"):
+        rest = filename[len("package://"):]
+        candidates = [Path(d) / rest for d in package_dirs]
+        found = packages.resolve(filename) if packages is not None else None
+        candidates += [found] if found is not None else []
+    elif filename.startswith("file://"):
+        candidates = [Path(filename[len("file://"):])]
+    elif os.path.isabs(filename):
+        candidates = [Path(filename)]
+    else:
+        candidates = [Path(d) / filename for d in package_dirs] + [Path(filename)]
+    for candidate in candidates:
+        if candidate.is_file():
+            return candidate.resolve()
+    return None
 
-    def build(robot: Any) -> pin.GeometryModel:
+
+def _placeholder(link: ET.Element) -> ET.Element:
+    """A primitive ``<geometry>`` for a link whose mesh is missing: its collision shape when that is a
+    box, cylinder or sphere, else a box of the size its inertia implies (a uniform box of its mass
+    with those principal moments), else a 5 cm cube."""
+    for collision in link.iter("collision"):
+        geometry = collision.find("geometry")
+        if geometry is not None and any(geometry.find(k) is not None for k in ("box", "cylinder", "sphere")):
+            return copy.deepcopy(geometry)
+    size = [0.05, 0.05, 0.05]
+    inertial = link.find("inertial")
+    if inertial is not None and inertial.find("mass") is not None and inertial.find("inertia") is not None:
         try:
-            geom = pin.buildGeomFromUrdfString(full, xml, pin.GeometryType.VISUAL, package_dirs=list(package_dirs))
+            mass = float(inertial.find("mass").get("value", "0"))  # type: ignore[union-attr]
+            i = inertial.find("inertia")
+            ixx, iyy, izz = (float(i.get(k, "0")) for k in ("ixx", "iyy", "izz"))  # type: ignore[union-attr]
+            sides = [6.0 * (a + b - c) / mass for a, b, c in ((iyy, izz, ixx), (ixx, izz, iyy), (ixx, iyy, izz))]
+            if mass > 0 and all(math.isfinite(x) and x > 0 for x in sides):
+                size = [min(max(math.sqrt(x), 0.005), 2.0) for x in sides]
+        except (ValueError, ZeroDivisionError):
+            pass
+    geometry = ET.Element("geometry")
+    ET.SubElement(geometry, "box", size=" ".join(f"{x:.6g}" for x in size))
+    return geometry
+
+
+def resolve_meshes(xml: str, package_dirs: Sequence[str], packages: PackageIndex | None = None,
+                   placeholders: bool = False) -> tuple[str, list[str]]:
+    """``xml`` with every visual mesh that exists named by its absolute path, and the mesh file
+    names that do not exist. With ``placeholders``, a missing mesh's geometry becomes a primitive
+    (:func:`_placeholder`); else it is left as it is, for Pinocchio's loader to report."""
+    root = ET.fromstring(xml)
+    missing: list[str] = []
+    changed = False
+    for link in root.iter("link"):
+        for visual in link.findall("visual"):
+            geometry = visual.find("geometry")
+            mesh = geometry.find("mesh") if geometry is not None else None
+            if geometry is None or mesh is None or not mesh.get("filename"):
+                continue
+            filename = mesh.get("filename", "")
+            found = mesh_file(filename, package_dirs, packages)
+            if found is not None:
+                mesh.set("filename", str(found))
+                changed = True
+            else:
+                missing.append(filename)
+                if placeholders:
+                    visual.remove(geometry)
+                    visual.append(_placeholder(link))
+                    changed = True
+    return (ET.tostring(root, encoding="unicode") if changed else xml), missing
+
+
+def urdf_visuals(
+    xml: str, full: pin.Model, lock_ids: Sequence[int], q_ref: np.ndarray, package_dirs: Sequence[str],
+    packages: PackageIndex | None = None,
+) -> Callable[..., pin.GeometryModel]:
+    """A factory of the visual geometry of a URDF robot, reduced like its model:
+    ``build(robot, placeholders=False)``; with ``placeholders`` a missing mesh file is drawn as a
+    primitive and named in one warning of the ``mm_pin`` logger (:func:`resolve_meshes`)."""
+
+    def build(robot: Any, placeholders: bool = False) -> pin.GeometryModel:
+        resolved, missing = resolve_meshes(xml, package_dirs, packages, placeholders)
+        if missing and placeholders:
+            logging.getLogger("mm_pin").warning(
+                "%d mesh file%s not found, drawn as placeholders (the link's collision shape or a box of its "
+                "size): %s (looked in %s)", len(missing), "" if len(missing) == 1 else "s", ", ".join(missing),
+                packages.where_looked() if packages is not None else f"package_dirs {list(package_dirs)}")
+        try:
+            geom = pin.buildGeomFromUrdfString(full, resolved, pin.GeometryType.VISUAL,
+                                               package_dirs=list(package_dirs))
         except (RuntimeError, ValueError) as exc:
             raise UrdfError(f"cannot load the robot's visual geometry: {mesh_failure(str(exc), xml)} "
                             f"(package_dirs searched: {list(package_dirs)})") from exc
         return reduce_geometry(full, geom, lock_ids, q_ref)
 
     return build
+
+
+def drop_locked_inertials(xml: str, kept_joints: Sequence[str]) -> tuple[str, list[str]]:
+    """``xml`` without the unphysical ``<inertial>`` of links that do not move on their own, and a
+    note per link dropped.
+
+    A link whose joint to its parent is fixed, or movable but not in ``kept_joints`` (the
+    wheels and the arm: every other joint is locked), is welded into the first link above it
+    whose joint is kept (or into the root). When that body carries a valid, positive mass, a
+    dummy inertia on the welded link (a gripper finger's mass 0 with a tensor of 1, say) would
+    only add garbage to it; its inertial is dropped (the link then has no mass) and a note says
+    so. Links on a kept joint are never dropped, and neither is a bad link welded into a body of
+    no valid mass: :func:`mm_pin.urdf.check_inertials` reports those.
+    """
+    from .urdf import _inertial_problems, _parse
+
+    root = _parse(xml)
+    links = {link.get("name", ""): link for link in root.iter("link")}
+    parent_of: dict[str, tuple[str, str, str]] = {}  # child link -> (parent link, joint, joint type)
+    for joint in root.iter("joint"):
+        parent, child = joint.find("parent"), joint.find("child")
+        if parent is not None and child is not None:
+            parent_of[child.get("link", "")] = (parent.get("link", ""), joint.get("name", ""), joint.get("type", ""))
+    kept = set(kept_joints)
+
+    def problems(name: str) -> list[str]:
+        inertial = links[name].find("inertial") if name in links else None
+        return _inertial_problems(inertial) if inertial is not None else []
+
+    def body_of(name: str) -> str:
+        """The link that ``name`` is welded into (itself if its joint is kept or it is the root)."""
+        seen = set()
+        while name in parent_of and parent_of[name][1] not in kept and name not in seen:
+            seen.add(name)
+            name = parent_of[name][0]
+        return name
+
+    def carries_mass(name: str) -> bool:
+        inertial = links[name].find("inertial") if name in links else None
+        if inertial is None or problems(name):
+            return False
+        mass = inertial.find("mass")
+        return mass is not None and float(mass.get("value", "0")) > 0
+
+    notes = []
+    for name, link in links.items():
+        bad = problems(name)
+        if not bad or name not in parent_of or parent_of[name][1] in kept:
+            continue
+        body = body_of(name)
+        if body == name or not carries_mass(body):
+            continue
+        _, joint_name, kind = parent_of[name]
+        how = "fixed" if kind == "fixed" else "locked"
+        inertial = link.find("inertial")
+        assert inertial is not None
+        link.remove(inertial)
+        notes.append(f"link {name!r} ({how} joint {joint_name!r}, welded into {body!r}): its inertia is not physical "
+                     f"({'; '.join(bad)}); dropped, the link counts as massless")
+    return (ET.tostring(root, encoding="unicode") if notes else xml), notes
 
 
 def mesh_failure(text: str, xml: str) -> str:
@@ -242,6 +395,95 @@ def _link_of_mesh(xml: str, path: str) -> str | None:
                              os.path.basename(filename) == name):
                 return link.get("name")
     return None
+
+
+#: Largest relative difference of a mesh's two extents across the wheel axis for it to count as a disc.
+DISC_TOLERANCE = 0.02
+
+
+def _rpy_matrix(text: str | None) -> np.ndarray:
+    r, p, y = (float(v) for v in (text or "0 0 0").split())
+    return np.array(pin.rpy.rpyToMatrix(r, p, y))
+
+
+def _mesh_disc_radius(element: ET.Element, axis: np.ndarray, package_dirs: Sequence[str],
+                      packages: PackageIndex | None) -> tuple[float | None, str]:
+    """The radius of the disc that a ``<visual>``/``<collision>`` mesh is (from its bounding box across
+    ``axis``, the joint axis in the link frame), or ``(None, why not)``."""
+    mesh = element.find("geometry/mesh")
+    if mesh is None:
+        return None, "no mesh"
+    filename = mesh.get("filename", "")
+    found = mesh_file(filename, package_dirs, packages)
+    if found is None:
+        return None, f"mesh {filename} not found"
+    try:
+        import trimesh
+
+        loaded = trimesh.load(str(found), force="mesh")
+        vertices = np.array(getattr(loaded, "vertices", []), dtype=float)
+    except Exception as exc:  # any loader failure: the radius is then asked for
+        return None, f"mesh {filename} cannot be read ({exc})"
+    if vertices.size == 0:
+        return None, f"mesh {filename} is empty"
+    scale = np.array([float(v) for v in mesh.get("scale", "1 1 1").split()])
+    origin = element.find("origin")
+    rotation = _rpy_matrix(origin.get("rpy") if origin is not None else None)
+    offset = np.array([float(v) for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()])
+    points = (vertices * scale) @ rotation.T + offset
+    axis = axis / np.linalg.norm(axis)
+    u = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(axis, u)
+    extents = [float(np.ptp(points @ d)) for d in (u, v, axis)]
+    across = 0.5 * (extents[0] + extents[1])
+    if across <= 0 or abs(extents[0] - extents[1]) > DISC_TOLERANCE * across or extents[2] >= across:
+        return None, (f"mesh {filename} is not a disc about the wheel axis (extents {extents[0]:.4g} x "
+                      f"{extents[1]:.4g} m across it, {extents[2]:.4g} m along it)")
+    return 0.5 * across, f"from the bounding box of mesh {filename} (a disc {across:.4g} m across)"
+
+
+def wheel_radii(xml: str, joint_names: Sequence[str], package_dirs: Sequence[str] = (),
+                packages: PackageIndex | None = None) -> list[tuple[float | None, str]]:
+    """``(radius [m] or None, how it was found or why not)`` of each wheel joint's child link: its
+    cylinder or sphere (collision first, then visual), else a mesh that is a disc about the joint
+    axis (:data:`DISC_TOLERANCE`)."""
+    root = ET.fromstring(xml)
+    links = {link.get("name"): link for link in root.iter("link")}
+    out: list[tuple[float | None, str]] = []
+    for joint_name in joint_names:
+        joint = next((j for j in root.iter("joint") if j.get("name") == joint_name), None)
+        child = joint.find("child") if joint is not None else None
+        link = links.get(child.get("link")) if child is not None else None
+        if joint is None or link is None:
+            out.append((None, f"joint {joint_name!r} has no child link"))
+            continue
+        axis_el = joint.find("axis")
+        axis = np.array([float(v) for v in (axis_el.get("xyz", "1 0 0") if axis_el is not None else "1 0 0").split()])
+        found: tuple[float | None, str] | None = None
+        reasons = []
+        for tag in ("collision", "visual"):
+            for el in link.iter(tag):
+                for shape in ("cylinder", "sphere"):
+                    geometry = el.find(f"geometry/{shape}")
+                    radius = geometry.get("radius") if geometry is not None else None
+                    if radius is not None and found is None:
+                        try:
+                            found = (float(radius), f"the {shape} of its {tag}")
+                        except ValueError as exc:
+                            raise UrdfError(f"wheel link {link.get('name')!r}: radius {radius!r} is not a number"
+                                            ) from exc
+        if found is None:
+            for tag in ("collision", "visual"):
+                for el in link.iter(tag):
+                    disc, how = _mesh_disc_radius(el, axis, package_dirs, packages)
+                    if disc is not None and found is None:
+                        found = (disc, how)
+                    reasons.append(how)
+        out.append(found if found is not None else
+                   (None, f"link {link.get('name')!r} has no cylinder, sphere or disc mesh"
+                    + (f" ({'; '.join(dict.fromkeys(reasons))})" if reasons else "")))
+    return out
 
 
 def wheel_radius_from_xml(xml: str, joint_name: str) -> float:

@@ -19,6 +19,7 @@ __all__ = [
     "InputError",
     "UrdfError",
     "InertiaError",
+    "PackageNotFound",
     "NameNotFound",
     "SingularityError",
     "ResultFileError",
@@ -66,6 +67,27 @@ class InertiaError(UrdfError):
         self.link = link
         self.links = tuple(links) if links is not None else (link,)
         super().__init__(f"link {link!r}: {message}")
+
+
+class PackageNotFound(UrdfError):
+    """A ROS package named by ``$(find pkg)`` or ``package://pkg/...`` is nowhere to be found.
+
+    Attributes:
+        name: The package.
+        looked: Where it was looked for, in words.
+        needed_by: What named it (``$(find pkg) in robot.urdf.xacro``), or ``""``.
+        available: The packages that were found.
+    """
+
+    def __init__(self, name: str, looked: str, needed_by: str = "", available: Iterable[str] = ()) -> None:
+        self.name = name
+        self.looked = looked
+        self.needed_by = needed_by
+        self.available = tuple(available)
+        found = f"; packages found: {', '.join(self.available)}" if self.available else ""
+        super().__init__(f"ROS package {name!r} not found{f' (needed by {needed_by})' if needed_by else ''}: "
+                         f"looked for package.xml in {looked}{found}; give the folder holding it with "
+                         "--package-dir (package_dirs=)")
 
 
 class NameNotFound(MmPinError, KeyError):

@@ -67,6 +67,13 @@ __all__ = [
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 #: Tolerance of the geometric checks on the wheels (direction cosines, relative lengths).
 GEOMETRY_TOLERANCE = 1e-6
+#: Largest angle [rad] between a wheel's axis and the line through the wheel centres, and between
+#: that line and the platform's y axis (horizontal, across the platform), that the model accepts;
+#: within it the model takes the axes as exactly collinear along y. A file's ``rpy="-1.57 0 0"``
+#: for -pi/2 is 0.8 mrad off and refused; ``-1.5708`` is 3.7e-6 rad off and accepted.
+WHEEL_AXIS_TOLERANCE = 1e-4
+#: Largest difference [m] between the left and right wheel radii read from a description.
+WHEEL_RADIUS_TOLERANCE = 1e-5
 #: Largest distance [m] between a given P0 frame and the midpoint of the wheel centres.
 P0_TOLERANCE = 1e-6
 #: Largest condition number of the reduced mass matrix ``P`` at the home posture that a robot
@@ -143,6 +150,8 @@ class MobileManipulator:
         names: RobotNames | None = None,
         source: Mapping[str, Any] | None = None,
         orientation: bool = False,
+        wheel_axis_tolerance: float = WHEEL_AXIS_TOLERANCE,
+        notes: Sequence[str] = (),
     ) -> None:
         wheel_joints, arm_joints = tuple(wheel_joints), tuple(arm_joints)
         if len(wheel_joints) != 2:
@@ -160,6 +169,7 @@ class MobileManipulator:
         self.locked = dict(locked or {})
         self.preset = preset
         self.source = dict(source or {})
+        self.notes = list(notes)
         self._visual_factory = visual_factory
         self.wheel_joints = wheel_joints
         self.arm_joints = arm_joints
@@ -198,17 +208,28 @@ class MobileManipulator:
             raise UrdfError(f"wheel joints {list(wheel_joints)} have the same centre {c_r.tolist()}")
         a_r, a_l = description.joint_axis(model, jids[0], root), description.joint_axis(model, jids[1], root)
         unit = axle / width
+        tolerance = positive_number("wheel_axis_tolerance", wheel_axis_tolerance, "rad", error=UrdfError)
+        hint = (f"fix the description's wheel joint origins (rpy) or axes, or accept it with wheel_axis_tolerance= "
+                f"(--wheel-axis-tolerance) [rad], now {tolerance:g}; the model then takes the axes as collinear")
+        worst = 0.0
         for name, axis in ((wheel_joints[0], a_r), (wheel_joints[1], a_l)):
-            if abs(abs(float(axis @ unit)) - 1.0) > GEOMETRY_TOLERANCE:
+            angle = math.atan2(float(np.linalg.norm(np.cross(axis, unit))), abs(float(axis @ unit)))
+            worst = max(worst, angle)
+            if angle > tolerance:
                 raise UrdfError(
                     f"the wheel axes are not collinear: {name!r} turns about {np.round(axis, 6).tolist()} in the "
-                    f"platform frame, but the line through the wheel centres runs along {np.round(unit, 6).tolist()}"
+                    f"platform frame, {angle * 1e3:.3g} mrad off the line through the wheel centres "
+                    f"({np.round(unit, 6).tolist()}); {hint}"
                 )
-        if abs(abs(unit[1]) - 1.0) > GEOMETRY_TOLERANCE:
+        tilt = math.atan2(math.hypot(unit[0], unit[2]), abs(unit[1]))
+        if tilt > tolerance:
             raise UrdfError(
                 f"the wheel axle must lie along the platform link's y axis (x forward, z up); the line through "
-                f"the wheel centres runs along {np.round(unit, 6).tolist()}"
+                f"the wheel centres runs along {np.round(unit, 6).tolist()}, {tilt * 1e3:.3g} mrad off it; {hint}"
             )
+        if max(worst, tilt) > 1e-9:
+            self.notes.append(f"wheel axes within {max(worst, tilt):.2g} rad of collinear along y (tolerance "
+                              f"{tolerance:g} rad): taken as exactly collinear")
         if unit[1] < 0:
             raise UrdfError(
                 f"wheel_joints must be (right, left): {wheel_joints[0]!r} is at y={c_r[1]:+.6g} m and "
@@ -386,6 +407,7 @@ class MobileManipulator:
         home: Mapping[str, float] | None = None,
         xacro_args: Mapping[str, str] | None = None,
         orientation: bool = False,
+        wheel_axis_tolerance: float = WHEEL_AXIS_TOLERANCE,
     ) -> MobileManipulator:
         """Any differential-drive mobile manipulator from a URDF (or ``.xacro``) file.
 
@@ -405,36 +427,63 @@ class MobileManipulator:
             locked: ``{joint: value}`` [rad or m] for joints that are neither wheels nor arm
                 joints; every other such joint is locked at its neutral position
                 (``pin.buildReducedModel``).
-            package_dirs: Folders where ``package://`` paths are resolved (default: the
-                file's folder and example-robot-data's share folder, when installed).
+            package_dirs: Folders where ROS packages are looked for: each is searched
+                recursively for ``package.xml`` files (for xacro's ``$(find pkg)`` and
+                ``package://pkg/...``), and ``package://pkg/x`` is also looked up as
+                ``<dir>/pkg/x``. After them come ``ROS_PACKAGE_PATH`` and ``AMENT_PREFIX_PATH``
+                (:class:`mm_pin.packages.PackageIndex`). Default: the folder above the package
+                holding the file (or the file's folder), and example-robot-data's folders when
+                installed.
             p0_frame: A frame at P0 to check and use; if absent, ``P0`` is added at the
                 midpoint of the wheel centres, on the floor.
             reference_frame: The reference point's frame when ``reference_point`` is not given.
-            wheel_radius: [m]; read from the right wheel's cylinder or sphere collision (or
-                visual) geometry when not given.
+            wheel_radius: [m], used for both wheels. When not given, each wheel's radius is
+                read from its cylinder or sphere collision (or visual) geometry, else from the
+                bounding box of a mesh that is a disc about its axis; the two must agree within
+                :data:`WHEEL_RADIUS_TOLERANCE`, and how they were found is in :attr:`notes`.
             half_track: [m]; checked against the wheel joints when given.
             home: ``{coordinate or joint name: value}`` of the reference posture (default
                 initial state of the arm, and where the default P_r is taken).
             xacro_args: Arguments for a ``.xacro`` file.
             orientation: Add the end frame's orientation relative to the platform to the
                 outputs (3 rows; a spatial arm of at least 6 joints).
+            wheel_axis_tolerance: The largest angle [rad] accepted between the wheel axes and
+                the line through the wheel centres, and between that line and the platform's y
+                axis (:data:`WHEEL_AXIS_TOLERANCE`).
+
+        Links whose joint is fixed or locked and whose inertia is not physical (dummy
+        inertias of gripper fingers) are dropped when the body they are welded into carries
+        a valid mass (:func:`mm_pin.description.drop_locked_inertials`); :attr:`notes` says so.
 
         Raises:
             UrdfError: the file is missing, unreadable, or not of the expected kind
                 (swapped wheels, non-collinear axle, P0 frame off the axle, ...).
-            InertiaError: a link's mass or inertia is not physical.
+            InertiaError: a link's mass or inertia is not physical (and it is not a fixed or
+                locked link welded into a body of valid mass).
             NameNotFound: a joint or frame name does not exist (the message lists those that do).
+            PackageNotFound: a ROS package the file names is not found (the message says where
+                it was looked for).
         """
+        from .packages import PackageIndex
+        from .urdf import default_search_dirs
+
         if not isinstance(path, (str, Path)):
             raise UrdfError(f"path must be the name of a URDF or .xacro file, got {path!r}")
         path = Path(path)
-        xml = load_description(path, mappings=dict(xacro_args) if xacro_args else None)
-        dirs = [str(p) for p in package_dirs] if package_dirs is not None else description.default_package_dirs(path)
+        given_dirs = [str(p) for p in package_dirs] if package_dirs is not None else None
+        packages = PackageIndex([*(given_dirs or []), *default_search_dirs(path)])
+        xml = load_description(path, mappings=dict(xacro_args) if xacro_args else None, packages=packages)
+        dirs = given_dirs if given_dirs is not None else description.default_package_dirs(path)
+        xml, notes = description.drop_locked_inertials(xml, [*wheel_joints, *arm_joints])
         full = description.build_model(xml, str(path))
         description.check_joint_names(full, xml, wheel_joints, arm_joints)
         model, locked_values, lock_ids, q_lock = description.lock_joints(full, wheel_joints, arm_joints, locked)
-        radius = _positive_length("wheel_radius", description.wheel_radius_from_xml(xml, wheel_joints[0])
-                                  if wheel_radius is None else wheel_radius)
+        if wheel_radius is None:
+            radius, how = _wheel_radius(xml, wheel_joints, dirs, packages)
+            notes.append(how)
+        else:
+            radius = _positive_length("wheel_radius", wheel_radius)
+            notes.append(f"wheel radius {radius:g} m given, used for both wheels")
         robot = cls(
             model,
             wheel_joints=wheel_joints,
@@ -444,18 +493,25 @@ class MobileManipulator:
             p0_frame=p0_frame,
             reference_frame=reference_frame if reference_point is None else None,
             reference_point=reference_point if reference_point is not None else
-            _probe_reference_point(model, wheel_joints, arm_joints, end_frame, radius, p0_frame, reference_frame, home),
+            _probe_reference_point(model, wheel_joints, arm_joints, end_frame, radius, p0_frame, reference_frame, home,
+                                   wheel_axis_tolerance),
             half_track=half_track,
             urdf_xml=xml,
             urdf_path=path,
             package_dirs=dirs,
             locked=locked_values,
-            visual_factory=description.urdf_visuals(xml, full, lock_ids, q_lock, dirs),
+            visual_factory=description.urdf_visuals(xml, full, lock_ids, q_lock, dirs, packages),
             source={"kind": "urdf", "path": str(path.resolve()), "wheel_joints": list(wheel_joints),
                     "arm_joints": list(arm_joints), "end_frame": end_frame, "locked": locked_values,
                     "reference_point": list(reference_point) if reference_point is not None else None,
-                    "package_dirs": dirs, "orientation": bool(orientation)},
+                    "package_dirs": given_dirs, "orientation": bool(orientation),
+                    "xacro_args": {str(k): str(v) for k, v in (xacro_args or {}).items()},
+                    "wheel_radius": float(wheel_radius) if wheel_radius is not None else None,
+                    "home": {str(k): float(v) for k, v in (home or {}).items()},
+                    "wheel_axis_tolerance": float(wheel_axis_tolerance)},
             orientation=orientation,
+            wheel_axis_tolerance=wheel_axis_tolerance,
+            notes=notes,
         )
         if home:
             robot.set_home(robot.coordinates_from_names(home))
@@ -530,7 +586,9 @@ class MobileManipulator:
                     source["path"], wheel_joints=source["wheel_joints"], arm_joints=source["arm_joints"],
                     end_frame=source["end_frame"], locked=source.get("locked"),
                     reference_point=source.get("reference_point"), package_dirs=source.get("package_dirs"),
-                    orientation=orientation,
+                    orientation=orientation, xacro_args=source.get("xacro_args") or None,
+                    wheel_radius=source.get("wheel_radius"), home=source.get("home") or None,
+                    wheel_axis_tolerance=source.get("wheel_axis_tolerance", WHEEL_AXIS_TOLERANCE),
                 )
         except (KeyError, TypeError) as exc:
             raise ResultFileError(f"the result's metadata describes its robot badly: {source!r}") from exc
@@ -914,7 +972,33 @@ class MobileManipulator:
             f"P = S^T M S at that state (rows/cols: {', '.join(self.names.coordinates[3:])}):",
         ]
         lines += ["  " + " ".join(f"{x:10.5f}" for x in row) for row in rd.P]
+        if self.notes:
+            lines += ["", "Notes:"] + [f"  - {note}" for note in self.notes]
         return "\n".join(lines)
+
+
+def _wheel_radius(xml: str, wheel_joints: Sequence[str], package_dirs: Sequence[str],
+                  packages: Any) -> tuple[float, str]:
+    """The wheel radius [m] read from both wheels' geometry (:func:`mm_pin.description.wheel_radii`)
+    and how it was found; both must be found and agree within :data:`WHEEL_RADIUS_TOLERANCE`.
+
+    Raises:
+        UrdfError: a radius cannot be read, or the two differ (the message gives both and what to pass).
+    """
+    (r_right, how_right), (r_left, how_left) = description.wheel_radii(xml, wheel_joints, package_dirs, packages)
+    if r_right is None or r_left is None:
+        name, why = (wheel_joints[0], how_right) if r_right is None else (wheel_joints[1], how_left)
+        raise UrdfError(f"cannot read the radius of wheel {name!r}: {why}; pass wheel_radius= (--wheel-radius) [m]")
+    if abs(r_right - r_left) > WHEEL_RADIUS_TOLERANCE:
+        raise UrdfError(
+            f"the wheel radii differ: {wheel_joints[0]!r} {r_right:.6g} m, {wheel_joints[1]!r} {r_left:.6g} m "
+            f"(by {abs(r_right - r_left) * 1e3:.3g} mm, more than WHEEL_RADIUS_TOLERANCE = "
+            f"{WHEEL_RADIUS_TOLERANCE:g} m); "
+            "the model has one radius: pass wheel_radius= (--wheel-radius) [m] to use one for both"
+        )
+    radius = _positive_length("wheel_radius", r_right)
+    how = how_right if how_right == how_left else f"{how_right} (right), {how_left} (left)"
+    return radius, f"wheel radius {radius:.6g} m, read from each wheel: {how}"
 
 
 def _positive_length(name: str, value: object) -> float:
@@ -931,6 +1015,7 @@ def _probe_reference_point(
     p0_frame: str | None,
     reference_frame: str | None,
     home: Mapping[str, float] | None,
+    wheel_axis_tolerance: float = WHEEL_AXIS_TOLERANCE,
 ) -> tuple[float, float] | None:
     """The default reference point: ``None`` when the file's frame is used, else computed (see from_urdf)."""
     if reference_frame is not None and model.existFrame(reference_frame):
@@ -939,6 +1024,7 @@ def _probe_reference_point(
     probe = MobileManipulator(
         model.copy(), wheel_joints=wheel_joints, arm_joints=arm_joints, end_frame=end_frame,
         wheel_radius=wheel_radius, p0_frame=p0_frame, reference_point=(1.0, 0.0),
+        wheel_axis_tolerance=wheel_axis_tolerance,
     )
     m = probe.model
     if probe.planar and probe.n_arm == 2:

@@ -26,12 +26,16 @@ import math
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .errors import InertiaError, InputError, MissingDependency, UrdfError, cannot_write
+from .errors import InertiaError, InputError, MissingDependency, PackageNotFound, UrdfError, cannot_write
 from .io import atomic_write_text, read_text
 from .params import PaperParams
+
+if TYPE_CHECKING:
+    from .packages import PackageIndex
 
 __all__ = [
     "DEFAULT_URDF",
@@ -388,7 +392,8 @@ def check_inertials(xml: str) -> None:
     raise InertiaError(first, message, links=[name for name, _ in bad])
 
 
-def load_description(path: str | Path, *, mappings: Mapping[str, str] | None = None) -> str:
+def load_description(path: str | Path, *, mappings: Mapping[str, str] | None = None,
+                     packages: PackageIndex | None = None) -> str:
     """The URDF text of a robot description file: a URDF as it is, or a xacro file expanded.
 
     A file whose name ends in ``.xacro`` (e.g. ``mobile_manipulator.urdf.xacro``) is
@@ -400,6 +405,9 @@ def load_description(path: str | Path, *, mappings: Mapping[str, str] | None = N
     Args:
         path: The ``.urdf`` or ``.xacro`` file.
         mappings: xacro arguments; only for a ``.xacro`` file.
+        packages: Where xacro's ``$(find pkg)`` looks (:class:`~mm_pin.packages.PackageIndex`;
+            default: the packages around the file and those of ``ROS_PACKAGE_PATH`` and
+            ``AMENT_PREFIX_PATH``). No ROS installation is needed.
 
     Returns:
         The URDF document as text.
@@ -409,6 +417,8 @@ def load_description(path: str | Path, *, mappings: Mapping[str, str] | None = N
         MissingDependency: the file is a xacro file and the xacro package is not installed.
         UrdfError: the file cannot be read, is not UTF-8, or xacro cannot expand it; the
             message names the file.
+        PackageNotFound: a ``$(find pkg)`` names a package that is not found (the message
+            says where it was looked for).
     """
     path = Path(path)
     is_xacro = path.name.lower().endswith(".xacro")
@@ -422,9 +432,27 @@ def load_description(path: str | Path, *, mappings: Mapping[str, str] | None = N
         import xacro
     except ImportError as exc:
         raise MissingDependency(f"expanding {path} needs the xacro package: pip install xacro") from exc
+    from .packages import PackageIndex, xacro_find
+
     args = {str(key): str(value) for key, value in (mappings or {}).items()}  # xacro adds its defaults to it
+    index = packages if packages is not None else PackageIndex(default_search_dirs(path))
     try:
-        doc = xacro.process_file(str(path), mappings=args)
+        with xacro_find(index, path.name):
+            doc = xacro.process_file(str(path), mappings=args)
     except Exception as exc:  # XacroException, but also XML parse and evaluation errors
+        cause: BaseException | None = exc
+        while cause is not None:  # a package not found, however deep xacro wrapped it
+            if isinstance(cause, PackageNotFound):
+                raise cause from None
+            cause = cause.__cause__ or cause.__context__
         raise UrdfError(f"xacro cannot expand {path}: {exc}") from exc
     return str(doc.toprettyxml(indent="  "))
+
+
+def default_search_dirs(path: str | Path) -> list[str]:
+    """Where the packages of a description are looked for by default: the folder above the package
+    that holds ``path`` (its workspace, for sibling packages), else the file's own folder."""
+    from .packages import enclosing_package
+
+    package = enclosing_package(Path(path))
+    return [str(package.parent)] if package is not None else [str(Path(path).resolve().parent)]

@@ -1,0 +1,149 @@
+"""ROS descriptions without ROS: package lookup, xacro arguments, honest wheel geometry, dummy inertias."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import pytest
+from ros_tree import ARM_JOINTS, WHEEL_JOINTS, make_tree
+
+from mm_pin import MobileManipulator, UrdfError
+from mm_pin.cli import main
+from mm_pin.errors import InertiaError, PackageNotFound
+from mm_pin.packages import PackageIndex
+
+URDF_FLAGS = ["--wheel-joints", *WHEEL_JOINTS, "--arm-joints", *ARM_JOINTS, "--end-frame", "tool_link"]
+
+
+@pytest.fixture()
+def tree(tmp_path):
+    """The xacro file of the test package tree (see ``ros_tree.py``)."""
+    return make_tree(tmp_path)
+
+
+def _load(path, **kwargs):
+    return MobileManipulator.from_urdf(path, wheel_joints=WHEEL_JOINTS, arm_joints=ARM_JOINTS, end_frame="tool_link",
+                                       **kwargs)
+
+
+def test_index_finds_packages_by_their_package_xml_name(tree, tmp_path):
+    """A package is named by package.xml's <name>, not by its folder; ignored and hidden folders are skipped."""
+    src = tmp_path / "ws" / "src"
+    (src / ".hidden" / "x").mkdir(parents=True)
+    (src / ".hidden" / "x" / "package.xml").write_text("<package><name>hidden_pkg</name></package>")
+    (src / "skipped").mkdir()
+    (src / "skipped" / "COLCON_IGNORE").write_text("")
+    (src / "skipped" / "package.xml").write_text("<package><name>skipped_pkg</name></package>")
+    index = PackageIndex([src], environ={})
+    assert index.packages() == {"demo_description": src / "demo_description", "demo_gripper": src / "gripper-pkg"}
+    assert index.resolve("package://demo_gripper/urdf/gripper.xacro") == src / "gripper-pkg" / "urdf" / "gripper.xacro"
+    assert index.resolve("package://nothere/a.stl") is None
+
+
+def test_ros_package_path_and_ament_prefix_path_are_honoured(tree, tmp_path):
+    """ROS_PACKAGE_PATH folders are crawled; AMENT_PREFIX_PATH prefixes are read through the ament index."""
+    src = tmp_path / "ws" / "src"
+    assert PackageIndex(environ={"ROS_PACKAGE_PATH": str(src)}).find("demo_gripper") == src / "gripper-pkg"
+    prefix = tmp_path / "install"
+    (prefix / "share" / "ament_index" / "resource_index" / "packages").mkdir(parents=True)
+    (prefix / "share" / "ament_index" / "resource_index" / "packages" / "installed_pkg").write_text("")
+    (prefix / "share" / "installed_pkg").mkdir()
+    assert PackageIndex(environ={"AMENT_PREFIX_PATH": str(prefix)}).find("installed_pkg") == (
+        prefix / "share" / "installed_pkg")
+
+
+def test_find_and_package_uris_resolve_without_ros(tree):
+    """The xacro file's $(find) of two packages (one in a folder of another name) expands with no ROS
+    installed, and its package:// wheel meshes give the radius (a disc of 0.1 m)."""
+    robot = _load(tree)
+    assert robot.r == pytest.approx(0.1, rel=1e-6)  # the STL's rim vertices are at 0.1 m, written with 6 decimals
+    assert any("bounding box of mesh package://demo_description/meshes/wheel.stl" in n for n in robot.notes)
+
+
+def test_a_package_not_found_names_it_and_where_it_looked(tree, tmp_path, capsys, monkeypatch):
+    """A $(find) of a package that is nowhere is one line naming the package and the places searched, exit 2;
+    --package-dir pointing at it fixes it."""
+    monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
+    monkeypatch.delenv("AMENT_PREFIX_PATH", raising=False)
+    moved = tmp_path / "elsewhere"
+    shutil.move(str(tmp_path / "ws" / "src" / "gripper-pkg"), str(moved))
+    with pytest.raises(PackageNotFound) as info:
+        _load(tree)
+    assert info.value.name == "demo_gripper" and "ROS_PACKAGE_PATH (unset)" in str(info.value)
+    assert main(["model", "--urdf", str(tree), *URDF_FLAGS]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "ROS package 'demo_gripper' not found" in err and "--package-dir" in err
+    assert main(["model", "--urdf", str(tree), *URDF_FLAGS, "--package-dir", str(moved)]) == 0
+
+
+def test_xacro_args_from_the_command_line(tree, capsys):
+    """``--xacro-arg upper_arm:=0.45`` reaches the file (the default P_r, the stretched arm's end point,
+    moves out by 0.1 m); a malformed one exits 2."""
+    assert main(["model", "--urdf", str(tree), *URDF_FLAGS, "--xacro-arg", "upper_arm:=0.45"]) == 0
+    assert "(lx, ly) = (0.91, 0) m" in capsys.readouterr().out  # 0.81 m with the default 0.35 m
+    assert main(["model", "--urdf", str(tree), *URDF_FLAGS, "--xacro-arg", "upper_arm=0.45"]) == 2
+    assert "NAME:=VALUE" in capsys.readouterr().err
+    assert main(["model", "--xacro-arg", "a:=1"]) == 2
+    assert "give --urdf too" in capsys.readouterr().err
+
+
+def test_wheel_axes_off_by_a_rounded_rpy_are_refused_with_the_angle(tree):
+    """A right wheel rolled by 0.8 mrad (a file's 1.57 for pi/2) is refused naming the angle and the
+    tolerance to pass; with a wider tolerance it loads and the note says the axes were taken as collinear."""
+    with pytest.raises(UrdfError, match=r"0\.8 mrad off the line through the wheel centres.*wheel_axis_tolerance"):
+        _load(tree, xacro_args={"wheel_tilt": "0.0008"})
+    robot = _load(tree, xacro_args={"wheel_tilt": "0.0008"}, wheel_axis_tolerance=1e-3)
+    assert any("taken as exactly collinear" in n for n in robot.notes)
+    assert _load(tree, xacro_args={"wheel_tilt": "3.7e-6"}).r > 0  # a 1.5708 for pi/2 is within the tolerance
+
+
+def test_unequal_wheel_radii_are_refused_with_both(tree, capsys):
+    """Radii 0.1002 and 0.1 m are refused giving both; --wheel-radius uses one for both (said in the notes)."""
+    with pytest.raises(UrdfError, match=r"'wheel_right_joint' 0\.1002 m, 'wheel_left_joint' 0\.1 m .*wheel_radius="):
+        _load(tree, xacro_args={"right_radius": "0.1002"})
+    assert main(["model", "--urdf", str(tree), *URDF_FLAGS, "--xacro-arg", "right_radius:=0.1002",
+                 "--wheel-radius", "0.1001"]) == 0
+    out = capsys.readouterr().out
+    assert "wheel radius r = 0.1001 m" in out and "0.1001 m given, used for both wheels" in out
+
+
+def test_a_wheel_joint_that_is_not_a_wheel(tree, capsys):
+    """Naming the head's joint as a wheel is one line naming it, exit 2."""
+    assert main(["model", "--urdf", str(tree), "--wheel-joints", "wheel_right_joint", "head_pan_joint",
+                 "--arm-joints", *ARM_JOINTS, "--end-frame", "tool_link"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "head_pan_joint" in err
+
+
+def test_dummy_inertias_of_locked_fingers_are_dropped_and_said(tree):
+    """The fingers' mass-0, tensor-1 inertials are dropped (they are locked, welded into the forearm, which
+    has a valid mass), each with a note; the same inertial on an arm link is still an InertiaError."""
+    robot = _load(tree)
+    dropped = [n for n in robot.notes if "dropped, the link counts as massless" in n]
+    assert len(dropped) == 2 and all("welded into 'forearm_link'" in n for n in dropped)
+    text = tree.read_text().replace('<inertial><origin xyz="0.15 0 0"/><mass value="1.5"/>',
+                                    '<inertial><origin xyz="0.15 0 0"/><mass value="0"/>')
+    tree.write_text(text)
+    with pytest.raises(InertiaError) as info:
+        _load(tree)
+    assert "forearm_link" in info.value.links
+
+
+def test_replay_of_a_urdf_result_keeps_xacro_args_wheel_radius_and_package_dirs(tree, tmp_path):
+    """The result's metadata holds the xacro arguments, the given wheel radius and package folders, and
+    the robot rebuilt from it has the same radius and P_r."""
+    from mm_pin.control import DecouplingController
+    from mm_pin.simulate import SimulationResult, simulate
+    from mm_pin.trajectory import Line
+
+    robot = _load(tree, xacro_args={"upper_arm": "0.4"}, wheel_radius=0.0995,
+                  package_dirs=[str(tmp_path / "ws" / "src")], home={"shoulder_pitch_joint": 0.3, "elbow_joint": 0.8})
+    run = simulate(robot, DecouplingController(robot, Line((0.9, 0.0, 0.5), (0.0, 0.0, 0.0))), duration=0.02)
+    run.save_csv(tmp_path / "r.csv")
+    meta = json.loads((tmp_path / "r.json").read_text())
+    source = meta["robot"]
+    assert source["xacro_args"] == {"upper_arm": "0.4"} and source["wheel_radius"] == 0.0995
+    assert source["package_dirs"] == [str(tmp_path / "ws" / "src")]
+    again = MobileManipulator.from_metadata(SimulationResult.load(tmp_path / "r.csv").metadata)
+    assert again.r == robot.r and again.reference_point == robot.reference_point
