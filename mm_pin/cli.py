@@ -92,7 +92,16 @@ def _locked(pairs: Sequence[str]) -> dict[str, float]:
 
 #: The files ``mm-pin simulate`` writes (and removes, from an earlier run, before it writes).
 OUTPUT_PATTERNS = ("simulation1_*.csv", "simulation1_*.json", "simulation1_*.npz", "fig*_*.png", "summary.json",
-                   "replay.html", "manifest.json", "mujoco_model.xml")
+                   "replay.html", "manifest.json", "mujoco_model.xml", "scenario.toml")
+
+#: ``mm-pin simulate`` flags whose values a scenario file sets: refused beside ``--scenario``.
+SCENARIO_FLAGS = ("robot", "urdf", "wheel_joints", "arm_joints", "end_frame", "lock", "reference_point", "xacro_arg",
+                  "package_dir", "wheel_radius", "wheel_axis_tolerance", "orientation", "param", "duration", "kp",
+                  "kv", "force", "window", "dt", "method", "rtol", "atol", "observer_gain", "plant", "friction",
+                  "timestep", "control_rate", "payload_mass", "inertia_scale")
+#: Flags the scenario schema has no key for yet: refused beside ``--scenario`` (the stored scenario
+#: would not reproduce the run).
+NOT_IN_SCENARIO = ("delay", "noise_q", "noise_zeta", "noise_seed", "torque_limit", "paper_D")
 
 
 def _clear_previous_run(out: Any) -> None:
@@ -225,20 +234,25 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
     if not (math.isfinite(args.observer_gain) and args.observer_gain > 0):
         raise MmPinError(f"--observer-gain must be a finite number > 0 [1/s], got {args.observer_gain}")
-    robot = _robot(args)
-    base = scenario_for(robot)
-    k = robot.n_disturbance
-    if args.force is None:
-        force = list(base.force)
-    elif len(args.force) in (1, k):
-        force = args.force if len(args.force) == k else args.force * k
+    spec = None
+    task = None
+    if args.scenario is not None:
+        spec, robot, scenario, task = _from_scenario_file(args)
     else:
-        raise MmPinError(f"--force takes one number (all {k} components) or {k} numbers "
-                         f"({', '.join(robot.names.disturbance)})")
-    scenario = dataclasses.replace(
-        base, duration=args.duration, kp=args.kp, kv=args.kv, force=tuple(force), window=tuple(args.window),
-        observer_gain=args.observer_gain,
-    )
+        robot = _robot(args)
+        base = scenario_for(robot)
+        k = robot.n_disturbance
+        if args.force is None:
+            force = list(base.force)
+        elif len(args.force) in (1, k):
+            force = args.force if len(args.force) == k else args.force * k
+        else:
+            raise MmPinError(f"--force takes one number (all {k} components) or {k} numbers "
+                             f"({', '.join(robot.names.disturbance)})")
+        scenario = dataclasses.replace(
+            base, duration=args.duration, kp=args.kp, kv=args.kv, force=tuple(force), window=tuple(args.window),
+            observer_gain=args.observer_gain,
+        )
     out = _writable_folder(Path(args.out))
     if not args.quiet:
         label = "Simulation I" if robot.preset is None else f"Simulation I-like scenario of {robot.preset}"
@@ -246,6 +260,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
               f"w={list(scenario.force)} N for {scenario.window[0]:g} < t < {scenario.window[1]:g} s", file=sys.stderr)
     ideal: dict = {}
     if args.plant == "mujoco":
+        if task is not None:
+            raise MmPinError(f"{args.scenario}: a {spec.task['kind'] if spec else ''} task cannot run on the MuJoCo "
+                             "plant yet (a line can)")
         results, ideal, plant_xml = _run_mujoco(args, robot, scenario)
     else:
         if args.friction is not None or args.timestep is not None:
@@ -261,6 +278,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             rtol=args.rtol,
             atol=args.atol,
             paper_D=args.paper_D,
+            task=task,
             **imperfect,
         )
     written: list = []
@@ -272,6 +290,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                 written.append(res.save_npz(out / f"simulation1_{case}.npz"))
         for case, res in ideal.items():
             written.append(res.save_csv(out / f"simulation1_{case}_ideal.csv"))
+        written.append(_write_scenario(out, args, spec, robot, scenario))
         if args.plant == "mujoco":
             from .mujoco_plant import summarize_mujoco
 
@@ -324,6 +343,54 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if not ok:
         print("mm-pin: error: a decoupled case did not complete; see summary.json", file=sys.stderr)
     return 0 if ok and not replay_failed else 1
+
+
+def _from_scenario_file(args: argparse.Namespace) -> tuple[Any, Any, Any, Any]:
+    """``(spec, robot, scenario, task)`` of ``--scenario FILE``; the run options of ``args`` are set
+    from the file (``dt``, ``method``, ``rtol``, ``atol``, the plant's). ``task`` is ``None`` for a line."""
+    from .scenario_file import load_scenario
+
+    defaults = build_parser().parse_args(["simulate"])
+    given = [f"--{name.replace('_', '-')}" for name in (*SCENARIO_FLAGS, *NOT_IN_SCENARIO)
+             if getattr(args, name) != getattr(defaults, name)]
+    if given:
+        them = "it" if len(given) == 1 else "them"
+        raise MmPinError(f"{', '.join(given)} cannot be combined with --scenario: set {them} in the scenario file"
+                         " (see docs/robots.md; noise, delay, --torque-limit and --paper-D have "
+                         "no scenario key yet)")
+    spec = load_scenario(args.scenario)
+    for key in ("dt", "method", "rtol", "atol"):
+        if key in spec.run:
+            setattr(args, key, spec.run[key])
+    args.plant = spec.plant.get("kind", "ideal")
+    for key in ("friction", "timestep", "control_rate"):
+        setattr(args, key, spec.plant.get(key))
+    args.payload_mass = spec.plant.get("payload_mass", 0.0)
+    args.inertia_scale = spec.plant.get("inertia_scale", 1.0)
+    robot = spec.build_robot()
+    scenario = spec.scenario(robot)
+    task = spec.trajectory(robot, scenario) if spec.task.get("kind", "line") != "line" else None
+    return spec, robot, scenario, task
+
+
+def _write_scenario(out: Any, args: argparse.Namespace, spec: Any, robot: Any, scenario: Any) -> Any:
+    """``scenario.toml``: the complete case of this run (rerun it with ``--scenario``), paths relative to ``out``."""
+    from .io import atomic_write_text
+    from .scenario_file import scenario_from_run, to_toml
+
+    run = {"dt": args.dt, "method": args.method, "rtol": args.rtol, "atol": args.atol}
+    plant = {"kind": args.plant, "friction": args.friction, "timestep": args.timestep,
+             "control_rate": args.control_rate, "payload_mass": args.payload_mass or None,
+             "inertia_scale": args.inertia_scale if args.inertia_scale != 1.0 else None}
+    doc = (spec.complete(robot, scenario, run=run, plant=plant, relative_to=out) if spec is not None else
+           scenario_from_run(robot, scenario, run=run, plant=plant, relative_to=out))
+    header = ["The complete case of this run. Rerun it with: mm-pin simulate --scenario scenario.toml --out FOLDER",
+              "Relative paths are resolved from this file's folder."]
+    extra = [f"--{name.replace('_', '-')}" for name in NOT_IN_SCENARIO
+             if getattr(args, name) not in (None, 0, 0.0, False)]
+    if extra:
+        header.append(f"This run also used {', '.join(extra)}, which this schema does not hold yet.")
+    return atomic_write_text(out / "scenario.toml", to_toml(doc, header="\n".join(header)))
 
 
 def _run_mujoco(args: argparse.Namespace, robot: Any, scenario: Any) -> tuple[dict, dict, str]:
@@ -440,6 +507,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("simulate", help="run Simulation I (three cases) on a robot: data, figures, replay")
     p.add_argument("--out", default="results", help="output folder (default: results/)")
+    p.add_argument("--scenario", default=None, metavar="FILE.toml",
+                   help="the whole case from a scenario file (robot, start, task, push, gains, run, plant; see "
+                   "docs/robots.md), or the name of a shipped one (paper, tiago, panda-on-platform, ...); every run "
+                   "writes its complete scenario to OUT/scenario.toml")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="change a Table I parameter (repeatable), e.g. --param mc=120")
     _add_urdf_options(p, "simulate")

@@ -478,6 +478,10 @@ class MobileManipulator:
         full = description.build_model(xml, str(path))
         description.check_joint_names(full, xml, wheel_joints, arm_joints)
         model, locked_values, lock_ids, q_lock = description.lock_joints(full, wheel_joints, arm_joints, locked)
+        if model.existFrame(end_frame) and model.frames[model.getFrameId(end_frame)].parentJoint == \
+                model.getJointId("root_joint"):
+            raise UrdfError(f"end frame {end_frame!r} is on the platform (fixed to the root link, not moved by "
+                            f"the arm joints {list(arm_joints)}); name a link or frame on the arm's last link")
         if wheel_radius is None:
             radius, how = _wheel_radius(xml, wheel_joints, dirs, packages)
             notes.append(how)

@@ -82,6 +82,7 @@ def simulation_one(
     cases: tuple[str, ...] = CASES,
     progress_factory: Any = None,
     plant: MobileManipulator | None = None,
+    task: Any = None,
     **options: Any,
 ) -> dict:
     """Run Simulation I's cases and return ``{case: SimulationResult}``.
@@ -99,6 +100,8 @@ def simulation_one(
         progress_factory: ``case -> progress callback`` (see :func:`mm_pin.simulate.simulate`).
         plant: The plant when it differs from the controllers' model ``robot`` (a model
             mismatch: ``robot.with_payload(...)``, ``robot.with_scaled_inertias(...)``).
+        task: The desired trajectory ``p_d(t)`` (a :mod:`mm_pin.trajectory` object) instead of
+            the scenario's line (a scenario file's circle or hold-still task).
         **options: Passed to :func:`mm_pin.simulate.simulate` (``dt``, ``rtol``, ``method``,
             ``control_rate``, ``delay``, ``noise``, ``torque_limit``...) and ``paper_D``,
             ``cond_limit`` and the posture options to the controller. A ``noise`` is restarted
@@ -120,7 +123,7 @@ def simulation_one(
     controller_opts = {k: options.pop(k) for k in ("paper_D", "cond_limit", "posture", "posture_kp", "posture_kv")
                        if k in options}
     pulse = Pulse(scenario.force, *scenario.window)
-    task = Line(scenario.line_start, scenario.line_velocity)
+    task = task if task is not None else Line(scenario.line_start, scenario.line_velocity)
     out = {}
     for case in cases:
         observer = MomentumObserver(robot, scenario.observer_gain) if case == "estimated" else None

@@ -1,0 +1,150 @@
+"""Scenario files: the schema, its errors, the shipped presets, and reruns from a result's scenario.toml."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from ros_tree import ARM_JOINTS, make_tree
+
+from mm_pin import MobileManipulator
+from mm_pin.cli import main
+from mm_pin.robots import preset_names
+from mm_pin.scenario import scenario_for
+from mm_pin.scenario_file import PRESET_FOLDER, ScenarioError, load_scenario, parse_scenario, to_toml
+
+
+def _write(tmp_path, text: str, name: str = "case.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize("name", preset_names())
+def test_shipped_preset_scenarios_are_the_presets_cases(name):
+    """Each preset's shipped scenario file gives exactly the Simulation-I-like case of ``--robot NAME``."""
+    spec = load_scenario(name)
+    robot = spec.build_robot()
+    reference = MobileManipulator.from_name(name)
+    assert spec.scenario(robot) == scenario_for(reference)
+    assert list(robot.home) == list(reference.home)
+    assert (PRESET_FOLDER / f"{name}.toml").is_file()
+
+
+@pytest.mark.parametrize(("text", "culprit"), [
+    ("[robot]\npreset = \"paper\"\n[gains]\nkpp = 3\n", "case.toml:4: [gains] kpp: unknown key of [gains] 'kpp' "
+                                                      "(did you mean 'kp'?)"),
+    ("[robt]\npreset = \"paper\"\n", "case.toml:1: [robt]: unknown table 'robt' (did you mean 'robot'?)"),
+    ("[robot]\nurdf = \"r.urdf\"\nwheel_joint = [\"a\", \"b\"]\n",
+     "case.toml:3: [robot] wheel_joint: unknown key of [robot] 'wheel_joint' (did you mean 'wheel_joints'?)"),
+    ("[gains]\nkp = \"25\"\n", "case.toml:2: [gains] kp: must be a finite number, got the string '25'"),
+    ("[push]\nwindow = [2, 1]\n", "case.toml:2: [push] window: must be [t1, t2] with t1 < t2"),
+    ("[task]\nkind = \"cirle\"\n", "[task] kind: 'cirle' is not one of 'line', 'circle', 'hold' (did you mean "
+                                    "'circle'?)"),
+    ("[task]\nkind = \"hold\"\nvelocity = [1, 0]\n", "[task] velocity: is not a key of a hold task"),
+    ("[controller]\nkind = \"QP\"\n", "[controller] kind: 'QP' is not one of 'closed-form', 'qp'"),
+    ("[controller]\nsingularity = \"ignore\"\n", "[controller] singularity: 'ignore' is not one of 'stop', 'damped'"),
+    ("[limits]\ntorque_limit = {arm_joint1 = -3}\n", "[limits] torque_limit.arm_joint1: must be a finite number > 0"),
+    ("[limits]\nvelocity_scale = true\n", "[limits] velocity_scale: must be a finite number, got the boolean true"),
+    ("[robot]\npreset = \"paper\"\nend_frame = \"tool\"\n", "[robot] end_frame: describes a urdf robot"),
+    ("[plant]\nfriction = 0.8\n", "[plant] friction: sets the MuJoCo plant"),
+    ("[gains\nkp = 1\n", "case.toml:1: not valid TOML"),
+])
+def test_bad_scenarios_are_one_line_naming_file_line_and_key(tmp_path, text, culprit):
+    """Unknown or misspelled tables and keys (with the closest name), wrong types and values, invalid TOML:
+    one ScenarioError line naming the file, the line and the key."""
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(_write(tmp_path, text))
+    message = str(info.value)
+    assert "\n" not in message and culprit in message
+
+
+def test_reserved_controller_and_limits_tables_are_kept(tmp_path):
+    """[controller] and [limits] are checked and stored on the scenario (the run does not use them yet);
+    a relative limits file is resolved from the scenario's folder."""
+    spec = load_scenario(_write(tmp_path, "[controller]\nkind = \"qp\"\nsingularity = \"damped\"\n[limits]\n"
+                                "source = \"limits/mine.toml\"\ntorque_limit = {arm_joint1 = 30, arm_joint2 = 20}\n"
+                                "velocity_scale = 0.8\nfriction = 0.6\n"))
+    assert spec.controller == {"kind": "qp", "singularity": "damped"}
+    assert spec.limits == {"source": str(tmp_path / "limits" / "mine.toml"),
+                           "torque_limit": {"arm_joint1": 30.0, "arm_joint2": 20.0}, "velocity_scale": 0.8,
+                           "friction": 0.6}
+    default = parse_scenario({})
+    assert default.controller == {"kind": "closed-form", "singularity": "stop"} and default.limits == {"source": "none"}
+
+
+def test_start_outside_the_limits_and_unknown_names(tmp_path):
+    """A start posture beyond a joint's <limit> and an unknown coordinate name are one line each, naming the key."""
+    tree = make_tree(tmp_path)
+    robot = (f"[robot]\nurdf = \"{tree.relative_to(tmp_path)}\"\narm_joints = {list(ARM_JOINTS)!r}\n"
+             "end_frame = \"tool_link\"\n").replace("'", '"')
+    spec = load_scenario(_write(tmp_path, robot + "[start]\nelbow_joint = 3.0\n"))
+    with pytest.raises(ScenarioError, match=r"case.toml:6: \[start\] elbow_joint: elbow_joint = 3 is outside the "
+                                            r"joint's limits \[-2.6, 2.6\]"):
+        spec.build_robot()
+    spec = load_scenario(_write(tmp_path, robot + "[start]\nelbow = 1.0\n"))
+    with pytest.raises(ScenarioError, match=r"\[start\] elbow: unknown coordinate or arm joint 'elbow' \(did you "
+                                            r"mean 'elbow_joint'\?\)"):
+        spec.build_robot()
+
+
+def test_robot_errors_name_the_robot_key(tmp_path):
+    """An end frame on the platform and a wheel joint that is not a wheel are refused naming the key."""
+    tree = make_tree(tmp_path)
+    head = (f"[robot]\nurdf = \"{tree.relative_to(tmp_path)}\"\narm_joints = {list(ARM_JOINTS)!r}\n").replace("'", '"')
+    with pytest.raises(ScenarioError, match=r"\[robot\] end_frame: end frame 'base_link' is on the platform"):
+        load_scenario(_write(tmp_path, head + "end_frame = \"base_link\"\n")).build_robot()
+    with pytest.raises(ScenarioError, match=r"\[robot\] wheel_joints: .*head_pan_joint"):
+        load_scenario(_write(tmp_path, head + "end_frame = \"tool_link\"\n"
+                             "wheel_joints = [\"wheel_right_joint\", \"head_pan_joint\"]\n")).build_robot()
+
+
+def test_cli_scenario_errors_exit_2(tmp_path, capsys):
+    """``mm-pin simulate --scenario`` with a misspelled key, or with a flag the file sets, exits 2 in one line."""
+    path = _write(tmp_path, "[run]\nduraton = 1\n")
+    assert main(["simulate", "--scenario", str(path), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "(did you mean 'duration'?)" in err
+    assert main(["simulate", "--scenario", "paper", "--kp", "3", "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    assert "--kp cannot be combined with --scenario" in capsys.readouterr().err
+
+
+def test_a_result_stores_its_scenario_and_a_rerun_reproduces_it(tmp_path, capsys):
+    """``mm-pin simulate --scenario`` writes scenario.toml; rerunning that file elsewhere gives the same
+    outputs sample for sample, and a hold-still task runs (its residual is the decoupling's)."""
+    tree = make_tree(tmp_path)
+    text = to_toml({
+        "robot": {"urdf": str(tree.relative_to(tmp_path)), "arm_joints": list(ARM_JOINTS), "end_frame": "tool_link",
+                  "xacro_args": {"upper_arm": "0.4"}},
+        "start": {"shoulder_pitch_joint": -0.4, "elbow_joint": 1.2},
+        "task": {"kind": "hold"},
+        "push": {"force": [20.0, 10.0, 5.0, 5.0, 5.0], "window": [0.2, 0.4]},
+        "run": {"duration": 0.6},
+    })
+    first = tmp_path / "first"
+    assert main(["simulate", "--scenario", str(_write(tmp_path, text)), "--out", str(first), "--quiet",
+                 "--no-figures", "--no-replay"]) == 0
+    stored = (first / "scenario.toml").read_text()
+    assert 'urdf = "../ws/src/demo_description/urdf/robot.urdf.xacro"' in stored and 'kind = "hold"' in stored
+    second = tmp_path / "second"
+    assert main(["simulate", "--scenario", str(first / "scenario.toml"), "--out", str(second), "--quiet",
+                 "--no-figures", "--no-replay"]) == 0
+    a = (first / "simulation1_disturbed.csv").read_text()
+    b = (second / "simulation1_disturbed.csv").read_text()
+    assert a == b  # the same case computed twice on one machine: the same numbers
+    summary = json.loads((first / "summary.json").read_text())
+    assert summary["max_decoupling_residual_m"] < 1e-8  # integration tolerance of a 0.6 s run
+    assert (second / "scenario.toml").read_text().replace("second", "first") == stored.replace("second", "first")
+
+
+def test_every_run_stores_a_scenario_that_reruns_it(tmp_path):
+    """A run without --scenario (here the paper's, shortened) also writes scenario.toml, and it reruns the same case."""
+    first = tmp_path / "a"
+    assert main(["simulate", "--duration", "1.2", "--kp", "16", "--out", str(first), "--quiet", "--no-figures",
+                 "--no-replay"]) == 0
+    spec = load_scenario(first / "scenario.toml")
+    assert spec.gains == {"kp": 16.0, "kv": 10.0} and spec.run["duration"] == 1.2
+    second = tmp_path / "b"
+    assert main(["simulate", "--scenario", str(first / "scenario.toml"), "--out", str(second), "--quiet",
+                 "--no-figures", "--no-replay"]) == 0
+    assert (first / "simulation1_disturbed.csv").read_text() == (second / "simulation1_disturbed.csv").read_text()
