@@ -1,4 +1,5 @@
-"""Shared factories: robots, parameter sets and random states; a time limit for cases that could hang."""
+"""Shared factories: robots, parameter sets and random states; Simulation I's runs, computed once;
+a hang guard for cases that could hang."""
 
 from __future__ import annotations
 
@@ -10,6 +11,12 @@ import numpy as np
 import pytest
 
 from mm_pin import MobileManipulator, PaperParams
+
+#: A hang guard [s]: the longest a case, or a subprocess the tests start, may take before it counts
+#: as hung. Minutes, not seconds: a loaded two-core machine runs the suite several times slower than
+#: a quiet one, and a guard only has to tell a hang from a slow run. What a case may cost is bounded
+#: by counts (solver steps, evaluations), not by wall time.
+HANG_LIMIT_S = 600
 
 #: Parameter sets beyond Table I that exercise every term (d > 0, l1 != l2, arm base off-centre).
 OTHER_PARAMS = {
@@ -24,6 +31,15 @@ OTHER_PARAMS = {
 def robot() -> MobileManipulator:
     """The paper's robot with Table I parameters."""
     return MobileManipulator.paper()
+
+
+@pytest.fixture(scope="session")
+def simulation_one_runs() -> dict:
+    """Simulation I's four cases on the paper's robot (``simulation_one()``), run once for the session
+    and shared by the tests that read them (they must not change the results)."""
+    from mm_pin.scenario import simulation_one
+
+    return simulation_one()
 
 
 @pytest.fixture(scope="session", params=sorted(OTHER_PARAMS))
@@ -46,9 +62,9 @@ def random_states(robot: MobileManipulator, n: int, seed: int = 0):
 
 
 @contextlib.contextmanager
-def time_limit(seconds: int) -> Iterator[None]:
+def time_limit(seconds: int = HANG_LIMIT_S) -> Iterator[None]:
     """Raise ``TimeoutError`` in the block if it runs longer than ``seconds`` (a hang fails the test
-    instead of blocking the suite)."""
+    instead of blocking the suite). A hang guard only: keep ``seconds`` at minutes."""
     def fail(signum, frame):
         raise TimeoutError(f"took longer than {seconds} s")
 

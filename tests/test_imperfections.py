@@ -38,20 +38,23 @@ def _pair(plant, controller_robot, observer_gain=None, **options):
     return run(Pulse()), run(None)
 
 
-def test_no_imperfection_changes_nothing(paper):
+def test_no_imperfection_changes_nothing(paper, continuous, simulation_one_runs):
     """An unlimited torque limit and a zero payload give bit-identical results to the ideal run, and the
-    full Simulation I run keeps its documented numbers (residual 1.676e-10 m, singular stop at 1.102 s)."""
-    ideal = simulate(paper, DecouplingController(paper), disturbance=Pulse(), duration=DURATION)
+    full Simulation I run keeps the README's numbers: a decoupling residual at the rounding level
+    (1.7e-10 m) and the singular stop of the uncompensated case at t = 1.102 s."""
+    ideal, _ = continuous
     same = simulate(paper.with_payload(0.0), DecouplingController(paper), disturbance=Pulse(), duration=DURATION,
                     torque_limit=np.inf)
     for a, b in ((ideal.y, same.y), (ideal.tau, same.tau), (ideal.coords, same.coords)):
         assert np.array_equal(a, b)
     assert np.array_equal(same.clipped_fraction, np.zeros(4))
-    from mm_pin.scenario import simulation_one
-
-    full = simulation_one(paper, cases=("disturbed", "undisturbed", "uncompensated"))
-    assert f"{full['disturbed'].decoupling_residual(full['undisturbed']):.3e}" == "1.676e-10"
-    assert f"{full['uncompensated'].stop_time:.3f}" == "1.102"
+    full = simulation_one_runs
+    # rounding of a 6 s run: 1.65e-10 and 1.68e-10 m on two CPUs; its last digits depend on the CPU,
+    # the BLAS build and the backend, so a bound (3 times the README's 1.7e-10 m), not the digits
+    assert full["disturbed"].decoupling_residual(full["undisturbed"]) < 5e-10
+    # the first accepted solver step past cond(Phi) = 1e4 (1.10187 s here): the README's 1.102 s to
+    # the millisecond it is given to; rounding moves it by far less
+    assert abs(full["uncompensated"].stop_time - 1.102) < 1e-3
 
 
 def test_sampled_control_converges_to_continuous(paper, continuous):
@@ -96,24 +99,24 @@ def test_unknown_payload_breaks_tracking_not_the_measured_decoupling(paper):
     assert observed[0] < observed[1] < observed[2]
 
 
-def test_known_payload_is_exact_again(paper):
+def test_known_payload_is_exact_again(paper, continuous):
     """With the payload in the controller's model too, each error follows the PD solution: the
     late errors equal the ideal robot's to 1e-6 m, and the push is decoupled to 1e-8 m."""
     plant = paper.with_payload(2.0)
     d, u = _pair(plant, plant)
-    ideal = simulate(paper, DecouplingController(paper), duration=DURATION)
+    _, ideal = continuous
     assert d.decoupling_residual(u) < 1e-8
     assert np.abs(u.e - ideal.e).max() < 1e-6
 
 
-def test_scaled_inertias_change_the_plant_only(paper):
+def test_scaled_inertias_change_the_plant_only(paper, continuous):
     """A 10 % inertia error on the plant: the nominal controller tracks worse than on the exact plant,
     and the plant's total mass is 1.1 times the nominal."""
     plant = paper.with_scaled_inertias(1.1)
     assert plant.total_mass() == pytest.approx(1.1 * paper.total_mass())
     assert paper.total_mass() == pytest.approx(MobileManipulator.paper().total_mass())
     u = simulate(plant, DecouplingController(paper), duration=DURATION)
-    ideal = simulate(paper, DecouplingController(paper), duration=DURATION)
+    _, ideal = continuous
     assert np.abs(u.e - ideal.e).max() > 1e-4
 
 
@@ -182,12 +185,15 @@ def test_bad_mismatch(paper):
         simulate(tiago, DecouplingController(paper), duration=0.1)
 
 
-def test_observer_with_delay_follows_the_delayed_measurements(paper):
+def test_observer_with_delay_follows_the_delayed_measurements(paper, continuous):
     """A sampled observer with delayed measurements pairs each measurement with the torque applied at
     its own sample: with 2 samples of delay at 500/s its residual stays within 1.5 times the
     undelayed one (pairing the delayed state with the current torque made the loop diverge)."""
-    base, _ = _pair(paper, paper, observer_gain=100.0, control_rate=500.0)
-    late, _ = _pair(paper, paper, observer_gain=100.0, control_rate=500.0, delay=2)
+    def pushed(delay):
+        ctrl = DecouplingController(paper, disturbance_estimate=MomentumObserver(paper, 100.0))
+        return simulate(paper, ctrl, disturbance=Pulse(), duration=DURATION, control_rate=500.0, delay=delay)
+
+    base, late = pushed(0), pushed(2)
     assert base.completed and late.completed
-    ideal = simulate(paper, DecouplingController(paper), duration=DURATION)
+    _, ideal = continuous
     assert base.decoupling_residual(ideal) < late.decoupling_residual(ideal) < 1.5 * base.decoupling_residual(ideal)

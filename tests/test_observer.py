@@ -80,11 +80,13 @@ def test_constant_generalised_force_is_tracked_as_a_first_order_filter():
 
 
 @pytest.fixture(scope="module")
-def gain_sweep(paper):
-    """Simulation I's undisturbed and uncompensated runs, and the estimated case for three gains."""
-    base = simulation_one(paper, cases=("undisturbed", "uncompensated"))
-    estimated = {}
-    for K in (30.0, 100.0, 300.0):
+def gain_sweep(paper, simulation_one_runs):
+    """Simulation I's undisturbed and uncompensated runs, and the estimated case for three gains (the
+    default 100 1/s is Simulation I's own estimated case, shared through conftest)."""
+    assert SIMULATION_I.observer_gain == 100.0
+    base = simulation_one_runs
+    estimated = {100.0: base["estimated"]}
+    for K in (30.0, 300.0):
         scenario = dataclasses.replace(SIMULATION_I, observer_gain=K)
         estimated[K] = simulation_one(paper, scenario, cases=("estimated",))["estimated"]
     return base, estimated

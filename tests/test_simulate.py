@@ -9,15 +9,15 @@ from mm_pin import InputError, MobileManipulator, ResultFileError
 from mm_pin.control import DecouplingController
 from mm_pin.disturbance import FunctionDisturbance, NoDisturbance, Pulse, Sinusoid, Step
 from mm_pin.results import COLUMNS
-from mm_pin.scenario import SIMULATION_I, simulation_one
+from mm_pin.scenario import SIMULATION_I
 from mm_pin.simulate import SimulationResult, simulate
 from mm_pin.trajectory import Circle, FunctionTrajectory
 
 
 @pytest.fixture(scope="module")
-def sim1():
-    """Simulation I's three cases, run once for this module."""
-    return simulation_one()
+def sim1(simulation_one_runs):
+    """Simulation I's cases, run once for the session (conftest)."""
+    return simulation_one_runs
 
 
 def _pd_error(t, e0, ed0, kp, kv):
