@@ -10,6 +10,7 @@ import os
 
 import numpy as np
 import pytest
+from conftest import HANG_LIMIT_S
 
 # test_replay.py's synthetic motion; pytest puts the tests folder on sys.path.
 from test_replay import PULSE, synthetic_result
@@ -43,7 +44,8 @@ def shots(robot, browser, tmp_path_factory) -> dict[float, np.ndarray]:
 
     out = {}
     for t in TIMES:
-        png = screenshot_html(html, folder / f"t{t:g}.png", t=t, size=SIZE, browser=browser, timeout=60)
+        png = screenshot_html(html, folder / f"t{t:g}.png", t=t, size=SIZE, browser=browser,
+                             timeout=HANG_LIMIT_S)
         out[t] = np.asarray(Image.open(png).convert("RGB").convert("HSV")).astype(int)
     return out
 
@@ -112,16 +114,17 @@ def test_live_viewer_shows_the_robot_and_plays_when_a_browser_connects(browser, 
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         stdout = _Output(proc)
-        output = stdout.until("waiting for a browser", timeout=60)
+        output = stdout.until("waiting for a browser", timeout=HANG_LIMIT_S)
         url = output.split(": ", 1)[1].split()[0]
         assert url.startswith("http://127.0.0.1:")
-        png = screenshot_html(url, tmp_path / "live.png", size=SIZE, browser=browser, virtual_time_ms=2000)
-        assert proc.wait(timeout=30) == 0, proc.stderr.read() if proc.stderr else ""
-        stdout.until("playing 2 s", timeout=5)
+        png = screenshot_html(url, tmp_path / "live.png", size=SIZE, browser=browser, virtual_time_ms=2000,
+                              timeout=HANG_LIMIT_S)
+        assert proc.wait(timeout=HANG_LIMIT_S) == 0, proc.stderr.read() if proc.stderr else ""
+        stdout.until("playing 2 s", timeout=HANG_LIMIT_S)
         assert _gone(_server_pid(output))
         hsv = np.asarray(Image.open(png).convert("RGB").convert("HSV")).astype(int)
         assert _mask(hsv, BLUE).sum() > 1000 and _mask(hsv, ORANGE).sum() > 100
     finally:
         if proc.poll() is None:
             proc.kill()
-            proc.wait(timeout=10)
+            proc.wait(timeout=HANG_LIMIT_S)

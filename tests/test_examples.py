@@ -5,6 +5,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import HANG_LIMIT_S
 
 EXAMPLES = sorted((Path(__file__).resolve().parent.parent / "examples").glob("*.py"))
 
@@ -15,6 +16,6 @@ def test_example_runs_headless(script, tmp_path):
     args = [sys.executable, str(script), "--headless"]
     if "--out" in script.read_text():
         args += ["--out", str(tmp_path)]
-    proc = subprocess.run(args, capture_output=True, text=True, timeout=240, cwd=tmp_path)
+    proc = subprocess.run(args, capture_output=True, text=True, timeout=HANG_LIMIT_S, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip()

@@ -1,20 +1,22 @@
 """Hostile-but-fair input: no hang, no traceback, a clear error or a clean status that names the cause.
 
-Every case is bounded in time (``signal.alarm``): a regression that hangs fails instead of
-blocking the suite.
+Every case has a hang guard (``signal.alarm`` after conftest's ``HANG_LIMIT_S``, minutes): a
+regression that hangs fails instead of blocking the suite. What a case may cost is checked by
+counts (solver steps, samples), not by seconds of wall time, which a loaded machine stretches.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import re
 import signal
 import subprocess
 import sys
 
 import numpy as np
 import pytest
-from conftest import time_limit
+from conftest import HANG_LIMIT_S, time_limit
 
 from mm_pin import InputError, MobileManipulator, PaperParams
 from mm_pin.control import DecouplingController
@@ -22,13 +24,11 @@ from mm_pin.disturbance import FunctionDisturbance, Pulse, Sinusoid, Step, Sum
 from mm_pin.simulate import simulate
 from mm_pin.trajectory import Circle
 
-LIMIT_S = 30  # no case may take longer [s]
-
 
 @pytest.fixture(autouse=True)
 def bounded():
-    """Fail any case that runs longer than LIMIT_S seconds (a hang)."""
-    with time_limit(LIMIT_S):
+    """Fail any case that runs longer than HANG_LIMIT_S seconds (a hang)."""
+    with time_limit(HANG_LIMIT_S):
         yield
 
 
@@ -118,7 +118,7 @@ def test_cli_binary_urdf_and_huge_force(tmp_path):
     bad = tmp_path / "binary.urdf"
     bad.write_bytes(bytes([0xFF, 0xFE, 0x00]) + b"<robot>")
     proc = subprocess.run([sys.executable, "-m", "mm_pin", "model", "--urdf", str(bad)], capture_output=True,
-                          text=True, timeout=60)
+                          text=True, timeout=HANG_LIMIT_S)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr and proc.stderr.count(chr(10)) == 1
     common = ["--duration", "1.3", "--no-replay", "--no-figures", "--quiet"]
     assert_refused(run_cli("simulate", "--out", str(tmp_path / "r"), "--force", "1e30", *common),
@@ -298,7 +298,7 @@ def test_live_viewer_answers_loopback_host_names_only():
         url = urllib.parse.urlsplit(server.web_url)
 
         def status(host: str) -> int:
-            conn = http.client.HTTPConnection(url.hostname, url.port, timeout=10)
+            conn = http.client.HTTPConnection(url.hostname, url.port, timeout=HANG_LIMIT_S)
             try:
                 conn.request("GET", url.path, headers={"Host": host})
                 return conn.getresponse().status
@@ -309,9 +309,10 @@ def test_live_viewer_answers_loopback_host_names_only():
         assert status(f"127.0.0.1:{url.port}") == 200 and status(f"localhost:{url.port}") == 200
 
 
-def run_cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
-    """``mm-pin ARGS`` in a subprocess, bounded in time."""
-    return subprocess.run([sys.executable, "-m", "mm_pin", *args], capture_output=True, text=True, timeout=timeout)
+def run_cli(*args: str) -> subprocess.CompletedProcess:
+    """``mm-pin ARGS`` in a subprocess, with the hang guard."""
+    return subprocess.run([sys.executable, "-m", "mm_pin", *args], capture_output=True, text=True,
+                          timeout=HANG_LIMIT_S)
 
 
 def assert_refused(proc: subprocess.CompletedProcess, *culprits: str) -> None:
@@ -393,8 +394,12 @@ def test_mass_matrix_failures_name_the_quantities_to_blame(paper):
 
     assert P_CONDITION_LIMIT == 1e12
     tiny = PaperParams(l1=1e-4, l2=1e-4, m1=1e-4, m2=1e-4)
-    with pytest.raises(UrdfError, match=r"condition number 9.59e\+12 .*LIMIT.*dtheta2 from m2=0.0001, l2=0"):
+    with pytest.raises(UrdfError, match=r"condition number \S+ .*LIMIT.*dtheta2 from m2=0.0001, l2=0") as info:
         MobileManipulator.paper(tiny)
+    # the condition number it names: 9.59e12 here; the rounding of a condition number near 1e13 is
+    # about cond * eps = 2e-3 of it, so its third digit is not asserted
+    cond = float(re.search(r"condition number (\S+) ", str(info.value)).group(1))
+    assert P_CONDITION_LIMIT < cond and abs(cond - 9.59e12) < 0.05e12
     with pytest.raises(UrdfError, match=r"mass of 1e\+300 kg \(after payload_mass=1e\+300"):
         paper.with_payload(1e300)
     with pytest.raises(UrdfError, match=r"total mass is 1.12e-298 kg \(after inertia_scale=1e-300"):
@@ -474,24 +479,44 @@ def test_absurd_gains_are_refused_before_running(paper, gains, culprit):
         simulate(paper, DecouplingController(paper, **gains), duration=6.0)
 
 
-def test_large_runs_are_announced_up_front(paper, caplog):
+def test_large_runs_are_announced_up_front(paper, caplog, monkeypatch):
     """A run estimated above 100 MB or a minute says so before it starts (samples, MB, minutes); a small
-    one says nothing; the estimate of Simulation I is within a factor of 10 of its real cost."""
+    one says nothing; the estimate of Simulation I is within a factor of 10 of its real cost, both
+    counted in evaluations of the dynamics: the estimate is a number of them (each solver step also
+    priced for the law and the solver's own work) times the time of one, so it is at least the
+    evaluations the run makes, and less than 10 times as many. (Its seconds against the run's wall
+    time would depend on how loaded the machine is.)"""
     import logging
-    import time
+    import types
 
+    import mm_pin.control
+    import mm_pin.simulate
     from mm_pin.simulate import NOTICE_BYTES, NOTICE_SECONDS, estimate_cost
 
     assert (NOTICE_BYTES, NOTICE_SECONDS) == (100e6, 60.0)
     controller = DecouplingController(paper)
     big = estimate_cost(paper, controller, 3000.0, 0.01)
     assert big.samples == 300001 and 130e6 < big.bytes < 135e6 and "3e+05 samples, 132 MB of results" in big.describe()
-    tic = time.perf_counter()
-    with caplog.at_level(logging.WARNING, logger="mm_pin"):
-        simulate(paper, controller, duration=6.0)
-    wall = time.perf_counter() - tic
-    assert not caplog.records
-    assert 0.1 < estimate_cost(paper, controller, 6.0, 0.01).seconds / wall < 10
+    calls = {"n": 0}
+
+    def counted(real):
+        def evaluate(*args, **kwargs):
+            calls["n"] += 1
+            return real(*args, **kwargs)
+        return evaluate
+
+    with monkeypatch.context() as patch:  # every evaluation of the dynamics the run makes, counted
+        patch.setattr(mm_pin.simulate, "evaluate", counted(mm_pin.simulate.evaluate))
+        patch.setattr(mm_pin.control, "evaluate", counted(mm_pin.control.evaluate))
+        with caplog.at_level(logging.WARNING, logger="mm_pin"):
+            res = simulate(paper, controller, duration=6.0)
+        spent = calls["n"]
+    assert res.completed and not caplog.records
+    with monkeypatch.context() as patch:  # a clock that ticks once per evaluation: the estimate in evaluations
+        patch.setattr(mm_pin.simulate, "time", types.SimpleNamespace(perf_counter=lambda: float(calls["n"])))
+        patch.setattr(mm_pin.simulate, "evaluate", counted(mm_pin.simulate.evaluate))
+        estimated = estimate_cost(paper, controller, 6.0, 0.01).seconds
+    assert spent > res.nfev and spent <= estimated < 10 * spent, (estimated, spent)  # 7.5e3 and 1.6e3
 
 
 def test_cli_announces_a_large_run(tmp_path):
@@ -503,7 +528,7 @@ def test_cli_announces_a_large_run(tmp_path):
         line = proc.stderr.readline()
     finally:
         proc.send_signal(signal.SIGINT)
-        proc.communicate(timeout=60)
+        proc.communicate(timeout=HANG_LIMIT_S)
     assert line.startswith("mm-pin: warning: a large run: 3e+05 samples, 132 MB of results, about ")
     assert proc.returncode == 130
 
@@ -531,7 +556,7 @@ def test_sweep_inputs_that_used_to_be_tracebacks(tmp_path):
     a_file.write_text("x")
     assert_refused(run_cli("sweep", str(binary)), "bin.toml is not UTF-8 text")
     assert_refused(run_cli("sweep", str(spec), "--out", str(a_file), "--quiet"), "notes.txt is a file, not a folder")
-    proc = run_cli("sweep", str(spec), "--out", str(tmp_path / "s"), "--scheduler", "notaurl", timeout=30)
+    proc = run_cli("sweep", str(spec), "--out", str(tmp_path / "s"), "--scheduler", "notaurl")
     assert_refused(proc, "scheduler must be an address like tcp://HOST:PORT, got 'notaurl'")
     (tmp_path / "j" / "journal.jsonl").mkdir(parents=True)
     assert_refused(run_cli("sweep", str(spec), "--out", str(tmp_path / "j"), "--quiet"), "journal.jsonl is a folder")
@@ -576,7 +601,8 @@ def test_absurd_noise_and_task_speed_are_named(tmp_path):
         Line((0.0, 0.0), (1e300, 0.0))
     assert Line((0.0, 0.0), (MAX_TASK_SPEED, 0.0)).velocity == (MAX_TASK_SPEED, 0.0)
     proc = subprocess.run([sys.executable, "-m", "mm_pin", "simulate", "--noise-zeta", "1e300", "--control-rate",
-                           "100", "--out", str(tmp_path / "o"), "--quiet"], capture_output=True, text=True, timeout=60)
+                           "100", "--out", str(tmp_path / "o"), "--quiet"], capture_output=True, text=True,
+                          timeout=HANG_LIMIT_S)
     assert proc.returncode == 2 and "zeta_std=1e+300 is beyond MAX_NOISE_STD" in proc.stderr
     assert "Traceback" not in proc.stderr
 

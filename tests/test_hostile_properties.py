@@ -1,7 +1,9 @@
 """Hostile input, generated: bad parameters, vectors and result files always give an MmPinError
 naming the culprit (never another exception type, never a hang), and good values are accepted.
 
-Every example is bounded in time (``signal.alarm``); the whole file runs in a few seconds.
+Each test has a hang guard (``signal.alarm`` after conftest's ``HANG_LIMIT_S``, minutes, for all
+its examples together) and no per-example deadline: a loaded machine stretches wall time, a hang
+never ends.
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import time_limit
+from conftest import HANG_LIMIT_S, time_limit
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
@@ -21,7 +23,6 @@ from mm_pin.params import PARAMETER_RANGES
 from mm_pin.results import COLUMNS, metadata_path, read_csv, write_csv
 from mm_pin.vectors import as_vector
 
-LIMIT_S = 10  # no example may take longer [s]
 FAST = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 FIELDS = ("r", "b", "l1", "l2", "m1", "m2", "mc", "mw", "Ic", "Im", "Iw", "d", "xb", "yb")
@@ -32,8 +33,8 @@ KIND = {**{f: "length" for f in ("r", "b", "l1", "l2", "d", "xb", "yb")},
 
 @pytest.fixture(autouse=True)
 def bounded():
-    """Fail an example that runs longer than LIMIT_S seconds (a hang)."""
-    with time_limit(LIMIT_S):
+    """Fail a test whose examples run longer than HANG_LIMIT_S seconds in all (a hang)."""
+    with time_limit(HANG_LIMIT_S):
         yield
 
 

@@ -10,6 +10,7 @@ import sys
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import HANG_LIMIT_S
 
 from mm_pin import MobileManipulator
 from mm_pin.control import DecouplingController
@@ -194,8 +195,9 @@ def test_missing_mujoco_gives_an_install_hint(monkeypatch, paper):
         mp.build_mujoco(paper)
 
 
-def _cli(*args, timeout=120):
-    return subprocess.run([sys.executable, "-m", "mm_pin", *args], capture_output=True, text=True, timeout=timeout)
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "mm_pin", *args], capture_output=True, text=True,
+                          timeout=HANG_LIMIT_S)
 
 
 @pytest.mark.parametrize("args, needle", [

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import HANG_LIMIT_S
 
 from mm_pin import InputError, MobileManipulator, PaperParams, ResultFileError, UrdfError
 from mm_pin.replay import replay_file, sample_frames, write_replay_html
@@ -308,7 +309,7 @@ def _is_loopback(address: str) -> bool:
     return ip.is_loopback
 
 
-def _gone(pid: int, timeout: float = 10.0) -> bool:
+def _gone(pid: int, timeout: float = HANG_LIMIT_S) -> bool:
     """Whether process ``pid`` has ended (or is a zombie) within ``timeout`` seconds."""
     deadline = time.monotonic() + timeout
     while True:
@@ -393,19 +394,19 @@ def test_server_stops_when_its_owner_is_killed(tmp_path):
         "from mm_pin.viewer import LoopbackMeshcatServer\n"
         "server = LoopbackMeshcatServer().start()\n"
         "print('server pid', server.pid, flush=True)\n"
-        "time.sleep(60)\n"
+        "time.sleep(3600)\n"
     )
     owner = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     pid = None
     try:
-        pid = _server_pid(_Output(owner).until("server pid", timeout=30))
+        pid = _server_pid(_Output(owner).until("server pid", timeout=HANG_LIMIT_S))
         assert not _gone(pid, timeout=0.2)
         owner.kill()
-        owner.wait(timeout=10)
-        assert _gone(pid, timeout=10)
+        owner.wait(timeout=HANG_LIMIT_S)
+        assert _gone(pid)
     finally:
         owner.kill()
-        owner.wait(timeout=10)
+        owner.wait(timeout=HANG_LIMIT_S)
         if pid is not None and not _gone(pid, timeout=0):
             os.kill(pid, signal.SIGKILL)
 
@@ -417,7 +418,7 @@ def test_live_once_plays_and_exits(result_csv):
         [sys.executable, "-c", _CLI, "replay", str(result_csv), "--live", "--once", "--no-wait", "--speed", "8"],
         capture_output=True,
         text=True,
-        timeout=60,
+        timeout=HANG_LIMIT_S,
     )
     assert proc.returncode == 0, proc.stderr
     assert f"http://{LOOPBACK}:" in proc.stdout and "playing 4 s" in proc.stdout
@@ -437,7 +438,7 @@ def test_live_serves_on_loopback_until_interrupted(result_csv, options, marker):
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     pid = None
     try:
-        output = _Output(proc).until(marker, timeout=60)
+        output = _Output(proc).until(marker, timeout=HANG_LIMIT_S)
         pid = _server_pid(output)
         sockets = listening_sockets(pid)
         assert len(sockets) >= 2 and all(_is_loopback(address) for address, _ in sockets), sockets
@@ -445,12 +446,12 @@ def test_live_serves_on_loopback_until_interrupted(result_csv, options, marker):
         time.sleep(0.5)
         assert proc.poll() is None  # still serving
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=20) == 130, proc.stderr.read() if proc.stderr else ""
+        assert proc.wait(timeout=HANG_LIMIT_S) == 130, proc.stderr.read() if proc.stderr else ""
         assert _gone(pid)
     finally:
         if proc.poll() is None:
             proc.kill()
-            proc.wait(timeout=10)
+            proc.wait(timeout=HANG_LIMIT_S)
         if pid is not None and not _gone(pid, timeout=0):
             os.kill(pid, signal.SIGKILL)
 
@@ -728,7 +729,7 @@ def test_viewer_does_not_import_replay():
     assert ".model" in imported  # the walk sees the module's own imports
     assert not {".replay", "mm_pin.replay"} & imported, imported
     code = "import sys, mm_pin.viewer; sys.exit('mm_pin.replay' in sys.modules)"
-    assert subprocess.run([sys.executable, "-c", code], timeout=60).returncode == 0
+    assert subprocess.run([sys.executable, "-c", code], timeout=HANG_LIMIT_S).returncode == 0
 
 
 def test_simulate_keeps_its_summary_when_the_replay_fails(tmp_path, capsys):

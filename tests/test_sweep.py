@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import HANG_LIMIT_S
 
 from mm_pin import sweep
 from mm_pin.errors import InputError
@@ -58,7 +59,8 @@ def test_pool_and_dask_cluster_give_identical_tables(tmp_path):
     pool = sweep.run_sweep(MIXED, tmp_path / "pool", workers=2, progress=False)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                                   dashboard_address=None) as cluster:
-        dask_rows = sweep.run_sweep(MIXED, tmp_path / "dask", scheduler=cluster.scheduler_address, progress=False)
+        dask_rows = sweep.run_sweep(MIXED, tmp_path / "dask", scheduler=cluster.scheduler_address, progress=False,
+                                    connect_timeout=HANG_LIMIT_S)  # the scheduler is up: a loaded machine is slow
     assert [r["case"] for r in serial] == list(range(4))
     assert [r["status"] for r in serial] == ["completed", "completed", "completed", "error"]
     assert serial[2]["clipped_fraction"] > 0  # the sampled case did meet its torque limit
@@ -164,12 +166,23 @@ def test_bad_toml_file_is_an_input_error(tmp_path):
         sweep.load_spec(tmp_path / "missing.toml")
 
 
-def test_bad_scheduler_address_fails_fast(tmp_path):
-    """An unreachable scheduler is a SchedulerError within the connect timeout; a malformed one at once."""
+def test_bad_scheduler_address_fails_fast(tmp_path, monkeypatch):
+    """An unreachable scheduler is a SchedulerError after the connect timeout, which the Dask client is
+    given (so it is the client, not a wall clock here, that bounds the wait); a malformed one at once."""
+    distributed = pytest.importorskip("dask.distributed")
+    given = []
+
+    def client(*args, **kwargs):
+        given.append(kwargs.get("timeout"))
+        return real_client(*args, **kwargs)
+
+    real_client = distributed.Client
+    monkeypatch.setattr(distributed, "Client", client)
     start = time.perf_counter()
-    with pytest.raises(sweep.SchedulerError, match="127.0.0.1:1"):
+    with pytest.raises(sweep.SchedulerError, match=r"127.0.0.1:1 within 2 s"):
         sweep.run_sweep(FAST, tmp_path, scheduler="tcp://127.0.0.1:1", progress=False, connect_timeout=2.0)
-    assert time.perf_counter() - start < 8.0
+    assert given == [2.0]
+    assert time.perf_counter() - start < HANG_LIMIT_S  # a hang guard only: minutes on any machine
     with pytest.raises(InputError, match="tcp://HOST:PORT"):
         sweep.run_sweep(FAST, tmp_path, scheduler="not an address", progress=False)
     with pytest.raises(InputError, match="not both"):
@@ -305,7 +318,8 @@ def test_unguarded_script_gets_a_clear_pool_error(tmp_path):
     script = tmp_path / "unguarded.py"
     script.write_text("from mm_pin.sweep import run_sweep\n"
                       f"run_sweep({FAST!r}, {str(tmp_path / 'out')!r}, workers=2, progress=False)\n")
-    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=HANG_LIMIT_S,
+                          cwd=tmp_path)
     assert proc.returncode != 0
     assert "ExecutorError" in proc.stderr and "if __name__ == '__main__'" in proc.stderr
     assert "run again to resume" in proc.stderr
