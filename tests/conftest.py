@@ -9,8 +9,15 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, settings
 
 from mm_pin import MobileManipulator, PaperParams
+
+# Hypothesis with no wall-clock limit: no per-example deadline and no "too slow" health check (data
+# generation timed against the clock), both of which a loaded machine trips. A test that sets its own
+# suppress_health_check replaces this list, so it names too_slow again.
+settings.register_profile("mm_pin", deadline=None, suppress_health_check=[HealthCheck.too_slow])
+settings.load_profile("mm_pin")
 
 #: A hang guard [s]: the longest a case, or a subprocess the tests start, may take before it counts
 #: as hung. Minutes, not seconds: a loaded two-core machine runs the suite several times slower than

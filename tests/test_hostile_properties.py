@@ -23,7 +23,8 @@ from mm_pin.params import PARAMETER_RANGES
 from mm_pin.results import COLUMNS, metadata_path, read_csv, write_csv
 from mm_pin.vectors import as_vector
 
-FAST = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+FAST = settings(max_examples=150, deadline=None,
+                suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 
 FIELDS = ("r", "b", "l1", "l2", "m1", "m2", "mc", "mw", "Ic", "Im", "Iw", "d", "xb", "yb")
 POSITIVE = ("r", "b", "l1", "l2", "m1", "m2", "mc", "mw", "Ic", "Im", "Iw")
