@@ -294,7 +294,7 @@ def test_live_viewer_answers_loopback_host_names_only():
 
     assert is_loopback_host("127.0.0.1:7000") and is_loopback_host("localhost") and is_loopback_host("[::1]:80")
     assert not is_loopback_host("evil.example:7000") and not is_loopback_host("127.0.0.1.evil.example")
-    with LoopbackMeshcatServer() as server:
+    with LoopbackMeshcatServer(startup_timeout=HANG_LIMIT_S) as server:
         url = urllib.parse.urlsplit(server.web_url)
 
         def status(host: str) -> int:

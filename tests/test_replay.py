@@ -374,7 +374,7 @@ def _server_pid(output: str) -> int:
 @needs_proc
 def test_loopback_server_listens_on_loopback_only_and_stops():
     """Both of the server's listening sockets (ZMQ, HTTP/websocket) are on 127.0.0.1; the process ends on exit."""
-    with LoopbackMeshcatServer() as server:
+    with LoopbackMeshcatServer(startup_timeout=HANG_LIMIT_S) as server:
         pid = server.pid
         sockets = listening_sockets(pid)
         assert len(sockets) >= 2, sockets
@@ -392,7 +392,7 @@ def test_server_stops_when_its_owner_is_killed(tmp_path):
     code = (
         "import time\n"
         "from mm_pin.viewer import LoopbackMeshcatServer\n"
-        "server = LoopbackMeshcatServer().start()\n"
+        f"server = LoopbackMeshcatServer(startup_timeout={HANG_LIMIT_S}).start()\n"
         "print('server pid', server.pid, flush=True)\n"
         "time.sleep(3600)\n"
     )
