@@ -144,7 +144,7 @@ class MobileManipulator:
         params: PaperParams | None = None,
         package_dirs: Sequence[str | Path] = (),
         locked: Mapping[str, float] | None = None,
-        visual_factory: Callable[[MobileManipulator], pin.GeometryModel] | None = None,
+        visual_factory: Callable[..., pin.GeometryModel] | None = None,
         home: Sequence[float] | None = None,
         preset: str | None = None,
         names: RobotNames | None = None,
@@ -877,19 +877,25 @@ class MobileManipulator:
                 K[:, flat] = term.reshape(-1)
         return K
 
-    def visual_model(self) -> pin.GeometryModel:
-        """The robot's visual geometry (meshes resolved through ``package_dirs``), on this model.
+    def visual_model(self, placeholders: bool = False) -> pin.GeometryModel:
+        """The robot's visual geometry (meshes resolved through ``package_dirs`` and the ROS
+        packages found, :mod:`mm_pin.packages`), on this model.
+
+        Args:
+            placeholders: Draw a mesh file that does not exist as a primitive (the link's
+                collision shape, or a box of its size) and name every missing file in one
+                warning of the ``mm_pin`` logger, instead of raising (the replay does this).
 
         Raises:
-            UrdfError: a mesh file cannot be found or read (the message names it and the
-                folders searched).
+            UrdfError: a mesh file cannot be found (without ``placeholders``) or read (the
+                message names it and the folders searched).
         """
         if self._visual_factory is None:
             if self.urdf_xml is None:
                 raise UrdfError("this robot has no visual description")
             self._visual_factory = description.urdf_visuals(self.urdf_xml, self.model, [], pin.neutral(self.model),
                                                  list(self.package_dirs))
-        return self._visual_factory(self)
+        return self._visual_factory(self, placeholders=placeholders) if placeholders else self._visual_factory(self)
 
     # ------------------------------------------------------------------ dynamics
     def reduced_dynamics(self, q: np.ndarray, zeta: np.ndarray) -> ReducedDynamics:

@@ -192,7 +192,8 @@ def write_replay_html(
         path: The HTML file to write.
         fps: Frames per second of the recorded animation [1/s].
         force_scale: Arrow length per newton [m/N]; by default the largest force's
-            arrow shaft is 0.5 m long.
+            arrow shaft is 0.35 times the diagonal of the robot's bounding box (0.5 m when it
+            has no geometry), so that the arrows scale with the robot.
         autoplay: Start playing when the page opens.
         title: The page's title.
 

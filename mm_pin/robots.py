@@ -257,7 +257,7 @@ def build_arm_on_platform(cls: Any, arm: str = "panda", params: PaperParams | No
     wheels = ("wheel_right_joint", "wheel_left_joint")
     model, locked, lock_ids, q_ref = lock_joints(full, wheels, spec.arm_joints, None)  # fingers at neutral
 
-    def visuals(robot: Any) -> pin.GeometryModel:
+    def visuals(robot: Any, placeholders: bool = False) -> pin.GeometryModel:  # example-robot-data has every mesh
         composed, geom = compose(True)
         assert geom is not None
         return reduce_geometry(composed, geom, lock_ids, q_ref)

@@ -91,7 +91,11 @@ _HEAD_RADIUS = 0.03  # [m]
 _ELEVATION = math.radians(45.0)  # the default camera's view from above the ground
 _BODY_MARGIN = 0.35  # half the platform's footprint, kept in view around P0 [m]
 _ABOVE_ROBOT = 0.15  # height of a spatial arm's P0 marker above the robot's top [m]
-_LONGEST_ARROW = 0.5  # shaft length of the largest force when force_scale is not given [m]
+#: Shaft length of the largest force [m] when force_scale is not given and the robot has no geometry.
+_LONGEST_ARROW = 0.5
+#: Shaft length of the largest force, as a fraction of the diagonal of the robot's bounding box at the first
+#: frame, when force_scale is not given: 0.39 m for the paper's robot (a 1.12 m diagonal), 0.59 m for TIAGo (1.69 m).
+_ARROW_FRACTION = 0.35
 _MAX_LINE_POINTS = 1500
 
 
@@ -394,8 +398,9 @@ class ReplayScene:
         frames: The frames to show (:func:`sample_frames` with ``robot.names``).
         table: The result table the frames come from (its lines are drawn from all rows).
         vis: The :class:`meshcat.Visualizer` to draw on.
-        force_scale: Arrow length per newton [m/N]; ``None``: the largest force's arrow
-            shaft is 0.5 m long.
+        force_scale: Arrow length per newton [m/N]; by default the largest force's
+            arrow shaft is 0.35 times the diagonal of the robot's bounding box (0.5 m when it
+            has no geometry), so that the arrows scale with the robot.
 
     Raises:
         InputError: the frames do not fit the robot, or a bad ``force_scale``.
@@ -419,7 +424,7 @@ class ReplayScene:
         if frames.coords.shape[1] != robot.n_coordinates or frames.w.shape[1] != robot.n_disturbance:
             raise InputError(f"the frames have {frames.coords.shape[1]} coordinates and {frames.w.shape[1]} "
                              f"disturbance components; the robot has {robot.n_coordinates} and {robot.n_disturbance}")
-        visual_model = robot.visual_model()  # UrdfError naming a missing mesh
+        visual_model = robot.visual_model(placeholders=True)  # a missing mesh: a placeholder and one warning
         self.frames = frames
         model = robot.model
         data = model.createData()
@@ -463,8 +468,12 @@ class ReplayScene:
         forces = _frame_forces(frames.w)
         magnitude = np.linalg.norm(forces, axis=2)
         largest = float(magnitude.max())
-        if force_scale is None:
-            force_scale = _LONGEST_ARROW / largest if largest > 0 else 0.0
+        if force_scale is None:  # the longest arrow a fixed fraction of the robot's size, so it never hides it
+            body = _geometry_corners(model, visual_model, self.q[:1])
+            size = float(np.linalg.norm(np.ptp(body, axis=0))) if len(body) else 0.0
+            longest = _ARROW_FRACTION * size if size > 0 else _LONGEST_ARROW
+            self.longest_arrow = longest
+            force_scale = longest / largest if largest > 0 else 0.0
         elif not (math.isfinite(force_scale) and force_scale >= 0):
             raise InputError(f"force_scale must be finite and >= 0 [m/N], got {force_scale}")
         self.force_visible = magnitude > 1e-9 * max(1.0, largest)

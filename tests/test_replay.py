@@ -639,20 +639,29 @@ def _paper_urdf_with_deck_mesh(folder: Path, mesh: str) -> Path:
     return path
 
 
-def test_missing_mesh_is_a_urdf_error_naming_the_file(result_csv, table, tmp_path, capsys):
-    """A visual mesh file that does not exist: UrdfError naming it, no HTML; ``mm-pin replay`` exits 2, one line."""
+def test_missing_mesh_is_a_placeholder_and_one_warning(result_csv, table, tmp_path, capsys, caplog):
+    """A visual mesh file that does not exist is drawn as the link's collision box, and one warning names
+    it; ``mm-pin replay`` writes the page and prints that warning. Without placeholders (the API's
+    default) it is a UrdfError naming the file."""
+    import logging
+
     from mm_pin.cli import main
 
     urdf = _paper_urdf_with_deck_mesh(tmp_path, "meshes/no_such_deck.stl")
     robot = MobileManipulator.from_urdf(urdf)  # the dynamics need no mesh
-    html = tmp_path / "out.html"
     with pytest.raises(UrdfError, match="no_such_deck.stl"):
+        robot.visual_model()
+    html = tmp_path / "out.html"
+    with caplog.at_level(logging.WARNING, logger="mm_pin"):
         write_replay_html(robot, table, html)
-    assert not html.exists()
-    assert main(["replay", str(result_csv), "--html", str(html), "--urdf", str(urdf)]) == 2
-    err = capsys.readouterr().err.strip()
-    assert err.startswith("mm-pin: error:") and "no_such_deck.stl" in err and len(err.splitlines()) == 1
-    assert not html.exists()
+    warnings = [r.getMessage() for r in caplog.records if "not found" in r.getMessage()]
+    assert len(warnings) == 1 and "meshes/no_such_deck.stl" in warnings[0] and html.is_file()
+    assert any(g.name.startswith("platform") and "Box" in type(g.geometry).__name__
+               for g in robot.visual_model(placeholders=True).geometryObjects)
+    capsys.readouterr()  # the warnings above, if an earlier command installed the stderr handler
+    assert main(["replay", str(result_csv), "--html", str(tmp_path / "cli.html"), "--urdf", str(urdf)]) == 0
+    err = capsys.readouterr().err
+    assert err.count("mm-pin: warning: 1 mesh file not found") == 1 and "no_such_deck.stl" in err
 
 
 COLLADA_WITH_TEXTURE = """<?xml version="1.0" encoding="utf-8"?>
@@ -733,12 +742,14 @@ def test_viewer_does_not_import_replay():
 
 
 def test_simulate_keeps_its_summary_when_the_replay_fails(tmp_path, capsys):
-    """``mm-pin simulate`` with a robot whose mesh is missing writes the data and summary.json and
-    prints the summary table before the replay fails, then says why and exits 1."""
+    """``mm-pin simulate`` with a robot whose mesh cannot be read (an empty file) writes the data and
+    summary.json and prints the summary table before the replay fails, then says why and exits 1."""
     import json
 
     from mm_pin.cli import main
 
+    (tmp_path / "meshes").mkdir()
+    (tmp_path / "meshes" / "no_such_deck.stl").write_bytes(b"")
     urdf = _paper_urdf_with_deck_mesh(tmp_path, "meshes/no_such_deck.stl")
     out = tmp_path / "run"
     code = main(["simulate", "--urdf", str(urdf), "--out", str(out), "--duration", "1.2", "--no-figures", "--quiet"])
