@@ -200,6 +200,34 @@ def _cmd_urdf(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_init(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .detect import detect, scenario_document
+    from .errors import cannot_write
+    from .io import atomic_write_text
+    from .scenario_file import to_toml
+
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        raise MmPinError(f"--out {out} exists; give --force to replace it")
+    given = xacro_args(args.xacro_arg)
+    found = detect(args.urdf, xacro_args=given or None, package_dirs=args.package_dir or None)
+    doc, comments, header = scenario_document(found, out, given or None, args.package_dir or None)
+    try:
+        atomic_write_text(out, to_toml(doc, header=header, comments=comments))
+    except OSError as exc:
+        raise cannot_write("the scenario", out, exc) from exc
+    print(f"wheels (right, left): {', '.join(found.wheel_joints)}")
+    print(f"arm joints: {', '.join(found.arm_joints)}; end frame: {found.end_frame}")
+    print(f"locked: {', '.join(f'{k} = {v:g}' for k, v in found.locked.items()) or 'none'}")
+    print(f"start: {', '.join(f'{k} = {v:g}' for k, v in found.start.items())}; cond(Phi) = {found.cond_phi:.3g}")
+    for choice in found.choices:
+        print(f"mm-pin: note: took the first of the {choice}", file=sys.stderr)
+    print(f"wrote {out}; edit it, then: mm-pin simulate --scenario {out} --out results/")
+    return 0
+
+
 class _Progress:
     """A progress line on stderr: a bar on a terminal, a few milestones otherwise."""
 
@@ -498,6 +526,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="change a Table I parameter (repeatable), e.g. --param mc=120")
     p.set_defaults(func=_cmd_model)
+
+    p = sub.add_parser("init", help="write a commented scenario file for a robot description: wheels, arm, end "
+                       "frame, locks, start posture, task and push detected")
+    p.add_argument("--urdf", required=True, help="the robot's URDF or .xacro file")
+    p.add_argument("--xacro-arg", action="append", default=[], metavar="NAME:=VALUE",
+                   help="a xacro argument (repeatable)")
+    p.add_argument("--package-dir", action="append", default=[], metavar="DIR",
+                   help="a folder searched recursively for ROS packages (repeatable)")
+    p.add_argument("--out", required=True, metavar="FILE.toml", help="the scenario file to write")
+    p.add_argument("--force", action="store_true", help="replace --out if it exists")
+    p.set_defaults(func=_cmd_init)
 
     p = sub.add_parser("urdf", help="write the robot description for (changed) Table I parameters")
     p.add_argument("--out", default="mobile_manipulator.urdf", help="output file")

@@ -1,0 +1,97 @@
+"""``mm-pin init``: a commented scenario from a description, then simulate and replay it (the worked example)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from ros_tree import ARM_JOINTS, WHEEL_JOINTS, make_tree
+
+from mm_pin.cli import main
+from mm_pin.detect import detect
+from mm_pin.scenario_file import load_scenario
+
+
+@pytest.fixture()
+def tree(tmp_path):
+    return make_tree(tmp_path)
+
+
+def test_init_detects_wheels_arm_end_frame_and_locks(tree):
+    """The driven wheels (right at -y), the 3-joint arm without the fingers, tool_link, and every other joint
+    locked: fingers, caster swivel and wheel, head."""
+    found = detect(tree)
+    assert found.wheel_joints == WHEEL_JOINTS and found.arm_joints == ARM_JOINTS and found.end_frame == "tool_link"
+    assert set(found.locked) == {"finger_left_joint", "finger_right_joint", "caster_swivel_joint",
+                                 "caster_wheel_joint", "head_pan_joint"}
+    assert found.choices == []
+
+
+def test_init_start_is_inside_the_limits_and_well_conditioned(tree):
+    """The start posture lies inside 10-90 % of each joint's range; cond(Phi) there is far from the 1e4 stop."""
+    found = detect(tree)
+    limits = {"shoulder_yaw_joint": (-2.8, 2.8), "shoulder_pitch_joint": (-1.6, 1.6), "elbow_joint": (-2.6, 2.6)}
+    for name, (lo, hi) in limits.items():
+        span = hi - lo
+        assert lo + 0.1 * span - 1e-4 <= found.start[name] <= hi - 0.1 * span + 1e-4  # rounded to 1e-4 rad
+    assert 1.0 <= found.cond_phi < 100.0  # 6.3 for this robot; the controller stops above 1e4
+    assert found.force[0] == pytest.approx(0.1 * 38.6 * 9.81, abs=0.1)  # 10 % of the robot's weight, 1 decimal
+
+
+def test_init_simulate_replay(tree, tmp_path, capsys):
+    """The worked example of docs/robots.md: init writes a commented scenario, simulate --scenario runs it
+    with a decoupling residual at the integration tolerance, and the replay draws the missing head mesh as a
+    placeholder with one warning."""
+    case = tmp_path / "demo.toml"
+    assert main(["init", "--urdf", str(tree), "--out", str(case)]) == 0
+    text = case.read_text()
+    assert "# init: wheel_right_joint (right, at -y)" in text and "cond(Phi)" in text
+    assert 'urdf = "ws/src/demo_description/urdf/robot.urdf.xacro"' in text  # relative to the scenario's folder
+    spec = load_scenario(case)
+    assert spec.robot["end_frame"] == "tool_link"
+    out = tmp_path / "results"
+    capsys.readouterr()
+    assert main(["simulate", "--scenario", str(case), "--out", str(out), "--quiet", "--no-figures"]) == 0
+    captured = capsys.readouterr()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["max_decoupling_residual_m"] < 1e-8  # integration tolerance of a 4 s run (1e-11 measured)
+    assert all(c["status"] == "completed" for c in summary["cases"].values())
+    assert captured.err.count("mesh file not found") == 1 and "head.stl" in captured.err
+    assert (out / "replay.html").is_file()
+    assert main(["replay", str(out / "simulation1_disturbed.csv"), "--html", str(tmp_path / "again.html")]) == 0
+
+
+def test_init_refuses_to_overwrite_and_reports_bad_descriptions(tree, tmp_path, capsys, monkeypatch):
+    """An existing --out needs --force; a description without wheels and a package that is not found are one
+    line each, exit 2."""
+    case = tmp_path / "demo.toml"
+    case.write_text("")
+    assert main(["init", "--urdf", str(tree), "--out", str(case)]) == 2
+    assert "--force" in capsys.readouterr().err
+    from mm_pin.urdf import build_urdf
+
+    no_wheels = tmp_path / "no_wheels.urdf"
+    no_wheels.write_text(build_urdf().replace('type="continuous"', 'type="fixed"'))
+    assert main(["init", "--urdf", str(no_wheels), "--out", str(tmp_path / "x.toml")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "no pair of wheel joints found" in err
+    monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
+    monkeypatch.delenv("AMENT_PREFIX_PATH", raising=False)
+    (tmp_path / "ws" / "src" / "gripper-pkg" / "package.xml").unlink()
+    assert main(["init", "--urdf", str(tree), "--out", str(tmp_path / "y.toml")]) == 2
+    assert "ROS package 'demo_gripper' not found" in capsys.readouterr().err
+
+
+def test_init_on_the_papers_robot_finds_its_structure(tmp_path):
+    """On the paper's generated URDF: its wheels, its 2R arm and end_point; a planar arm's line is 2-D."""
+    from mm_pin.urdf import build_urdf
+
+    path = tmp_path / "paper.urdf"
+    path.write_text(build_urdf())
+    found = detect(path)
+    assert found.wheel_joints == ("wheel_right_joint", "wheel_left_joint")
+    assert found.arm_joints == ("arm_joint1", "arm_joint2") and found.end_frame == "end_point"
+    assert len(found.line_start) == 2 and len(found.force) == 4
+    assert math.isfinite(found.cond_phi) and abs(np.sin(found.start["arm_joint2"])) > 0.1  # away from theta2 = 0
