@@ -14,8 +14,9 @@ into Pinocchio with a planar root and decides, saying why:
 * the **end frame**: on the arm's last link, preferring a name such as ``tool``, ``tcp``, ``ee``,
   else the frame farthest from the last arm joint;
 * a **start posture** inside the joint limits (10 % to 90 % of each range) that keeps the end
-  point ahead of the axle and above the floor, with the smallest condition number of ``Phi``
-  among a deterministic set of candidates (the middle of the ranges and 400 draws);
+  point ahead of the axle and above the floor: among a deterministic set of candidates (the
+  middle of the ranges and 400 draws), of those whose condition number of ``Phi`` is within
+  :data:`START_COND_SLACK` of the smallest, the one nearest the middle of the ranges;
 * a **task** the arm can reach from there: a straight horizontal line starting at the end point
   (so P_r, which starts there, and the end point agree), at a speed of half the half-track per
   second along the world's x and y;
@@ -40,17 +41,21 @@ import pinocchio as pin
 
 from . import description
 from .errors import UrdfError
+from .model import WHEEL_AXIS_TOLERANCE, WHEEL_RADIUS_TOLERANCE
 
 __all__ = ["Detection", "detect", "scenario_document", "GRIPPER_WORDS", "END_WORDS"]
 
 #: Name fragments of gripper joints (locked) and of end frames (preferred).
 GRIPPER_WORDS = ("finger", "gripper", "hand", "jaw", "knuckle", "thumb", "palm")
-END_WORDS = ("tcp", "tool", "ee", "end_effector", "endeffector", "grasp", "end", "tip", "flange")
+END_WORDS = ("tcp", "tool", "ee", "end_effector", "endeffector", "grasp", "end", "tip", "flange", "gripper")
 #: Largest travel [m] of a prismatic joint counted as a gripper's.
 GRIPPER_TRAVEL = 0.1
 #: Candidate start postures drawn (plus the middle of the ranges); the seed keeps them the same.
 START_DRAWS = 400
 START_SEED = 0
+#: A start posture is chosen among those whose cond(Phi) is at most this factor above the lowest
+#: found: the one nearest the middle of the joint ranges (a natural posture, far from the limits).
+START_COND_SLACK = 1.5
 
 
 @dataclass
@@ -70,6 +75,7 @@ class Detection:
     wheel_radius: float | None
     notes: dict[str, list[str]] = field(default_factory=dict)
     choices: list[str] = field(default_factory=list)
+    wheel_axis_tolerance: float | None = None
 
     def note(self, key: str, text: str) -> None:
         self.notes.setdefault(key, []).append(text)
@@ -136,26 +142,38 @@ def detect(path: str | Path, *, xacro_args: Mapping[str, str] | None = None,
             unit = axle / width
             angles = [math.atan2(float(np.linalg.norm(np.cross(description.joint_axis(full, j, root), unit))),
                                  abs(float(description.joint_axis(full, j, root) @ unit))) for j in (a, b)]
-            if max(angles) < 0.05 and abs(unit[1]) > 0.99:
+            tilt = math.atan2(math.hypot(unit[0], unit[2]), abs(unit[1]))
+            if max(*angles, tilt) < 0.05:
                 right, left = (a, b) if ca[1] < cb[1] else (b, a)
-                pairs.append((width, full.names[right], full.names[left]))
+                pairs.append((width, full.names[right], full.names[left], max(*angles, tilt)))
     if not pairs:
         seen = [full.names[j] for j in on_platform] or ["none"]
         raise UrdfError(f"{path}: no pair of wheel joints found (joints on the platform: {', '.join(seen)}; a pair "
                         "turns about one horizontal axle, across the platform's x axis); write the scenario's "
                         "[robot] wheel_joints yourself")
     pairs.sort(key=lambda p: -p[0])
-    _, right, left = pairs[0]
+    _, right, left, off = pairs[0]
     wheel_notes = [f"{right} (right, at -y) and {left} (left): the widest pair of wheel-like joints on one axle, "
                    f"{pairs[0][0]:.4g} m apart"]
+    axis_tolerance = None
+    if off > WHEEL_AXIS_TOLERANCE:
+        axis_tolerance = float(f"{2 * off:.1g}")
+        wheel_notes.append(f"their axes are {off * 1e3:.3g} mrad off one horizontal axle (a rounded rpy in the file?), "
+                           f"beyond the default tolerance of {WHEEL_AXIS_TOLERANCE:g} rad: wheel_axis_tolerance "
+                           "accepts it, and the model takes them as collinear; better, fix the file, remove the key")
     if len(pairs) > 1:
-        choices.append("wheel pairs seen: " + "; ".join(f"[{r!r}, {le!r}] {w:.4g} m apart" for w, r, le in pairs))
+        choices.append("wheel pairs seen: " + "; ".join(f"[{r!r}, {le!r}] {w:.4g} m apart" for w, r, le, _ in pairs))
     radius_pair = [radii[right], radii[left]]
     wheel_radius = None
-    if any(r is None for r, _ in radius_pair):
+    (r_right, _), (r_left, _) = radius_pair
+    if r_right is None or r_left is None:
         why = next(h for r, h in radius_pair if r is None)
-        wheel_notes.append(f"the wheel radius cannot be read ({why}): set wheel_radius [m]")
+        wheel_notes.append(f"the wheel radius cannot be read ({why}): set wheel_radius [m]; 0.1 m is a guess")
         wheel_radius = 0.1
+    elif abs(r_right - r_left) > WHEEL_RADIUS_TOLERANCE:
+        wheel_radius = round(0.5 * (r_right + r_left), 6)
+        wheel_notes.append(f"the wheels' radii differ ({right} {r_right:.6g} m, {left} {r_left:.6g} m) and the model "
+                           f"has one: wheel_radius is their mean, {wheel_radius:g} m; check which the robot has")
     notes["robot.wheel_joints"] = wheel_notes
 
     # ---- arm chain ---------------------------------------------------------------------------
@@ -189,11 +207,8 @@ def detect(path: str | Path, *, xacro_args: Mapping[str, str] | None = None,
     data = full.createData()
     pin.framesForwardKinematics(full, data, pin.neutral(full))
     last = arm[-1]
-    welded = {last}
-    for j in range(1, full.njoints):  # joints below the last arm joint (a gripper) are locked: their frames weld on
-        if last in full.supports[j] and j != last:
-            welded.add(j)
-    on_last = [f for f in range(1, len(full.frames)) if full.frames[f].parentJoint in welded
+    # frames fixed to the last arm link (not those on a finger beyond it, which a locked gripper joint moves)
+    on_last = [f for f in range(1, len(full.frames)) if full.frames[f].parentJoint == last
                and full.frames[f].type in (pin.FrameType.BODY, pin.FrameType.OP_FRAME)]
     origin = data.oMi[last].translation
 
@@ -232,11 +247,13 @@ def detect(path: str | Path, *, xacro_args: Mapping[str, str] | None = None,
     # ---- start posture ----------------------------------------------------------------------
     robot = MobileManipulator.from_urdf(path, wheel_joints=(right, left), arm_joints=arm_names, end_frame=end_frame,
                                         locked=locked, package_dirs=given or None, xacro_args=xacro_args,
-                                        wheel_radius=wheel_radius)
+                                        wheel_radius=wheel_radius,
+                                        wheel_axis_tolerance=axis_tolerance or WHEEL_AXIS_TOLERANCE)
     start, cond = _start_posture(robot)
     notes["start"] = [f"inside the joint limits (10 % to 90 % of each range), end point ahead of the axle and above "
-                      f"the floor; cond(Phi) = {cond:.3g} there, the smallest of {START_DRAWS + 1} candidate postures "
-                      f"(the controller stops above 1e4)"]
+                      f"the floor; of {START_DRAWS + 1} candidate postures, the one nearest the middle of the ranges "
+                      f"among those within {START_COND_SLACK:g} times the smallest cond(Phi); cond(Phi) = {cond:.3g} "
+                      "there (the controller stops above 1e4)"]
 
     # ---- task and push -----------------------------------------------------------------------
     robot.set_home(robot.coordinates_from_names(start, base=np.zeros(robot.n_coordinates)))
@@ -259,7 +276,8 @@ def detect(path: str | Path, *, xacro_args: Mapping[str, str] | None = None,
                      f"the arm's weight ({arm_mass:.3g} kg) on the end point: {end_push:g} N per component"]
     return Detection(path=path, wheel_joints=(right, left), arm_joints=arm_names, end_frame=end_frame, locked=locked,
                      start=start, cond_phi=cond, line_start=tuple(float(x) for x in point),
-                     line_velocity=velocity, force=force, wheel_radius=wheel_radius, notes=notes, choices=choices)
+                     line_velocity=velocity, force=force, wheel_radius=wheel_radius, notes=notes, choices=choices,
+                     wheel_axis_tolerance=axis_tolerance)
 
 
 def _gripper_like(model: pin.Model, jid: int, types: Mapping[str, str]) -> bool:
@@ -292,7 +310,7 @@ def _start_posture(robot: Any) -> tuple[dict[str, float], float]:
     lows_a, highs_a = np.array(lows), np.array(highs)
     candidates = [0.5 * (lows_a + highs_a)] + list(rng.uniform(lows_a, highs_a, size=(START_DRAWS, robot.n_arm)))
     data = model.createData()
-    best, best_cond = None, math.inf
+    scored: list[tuple[float, np.ndarray]] = []
     zeta = np.zeros(robot.nzeta)
     for arm in candidates:
         coords = np.zeros(robot.n_coordinates)
@@ -303,13 +321,19 @@ def _start_posture(robot: Any) -> tuple[dict[str, float], float]:
         p0 = data.oMf[robot.frame_p0].translation
         if end[0] - p0[0] < 0.05 or end[2] < 0.05:
             continue
-        cond = float(np.linalg.cond(robot.outputs(q, zeta).Phi))
-        if cond < best_cond:
-            best, best_cond = arm, cond
-    if best is None:
+        scored.append((float(np.linalg.cond(robot.outputs(q, zeta).Phi)), arm))
+    if not scored:
         raise UrdfError("no start posture inside the joint limits puts the end point ahead of the axle and above the "
                         "floor; write the scenario's [start] yourself")
-    return {name: round(float(v), 4) for name, v in zip(robot.arm_joints, best, strict=True)}, best_cond
+    # of the postures within START_COND_SLACK of the best condition number, the one nearest the middle of the ranges
+    lowest = min(c for c, _ in scored)
+    middle, half = 0.5 * (lows_a + highs_a), np.maximum(0.5 * (highs_a - lows_a), 1e-9)
+    cond, best = min(((c, a) for c, a in scored if c <= START_COND_SLACK * lowest),
+                     key=lambda item: float(np.linalg.norm((item[1] - middle) / half)))
+    rounded = {name: round(float(v), 4) for name, v in zip(robot.arm_joints, best, strict=True)}
+    coords = np.zeros(robot.n_coordinates)
+    coords[5:] = list(rounded.values())
+    return rounded, float(np.linalg.cond(robot.outputs(robot.configuration_from_coordinates(coords), zeta).Phi))
 
 
 def scenario_document(found: Detection, out: Path, xacro_args: Mapping[str, str] | None = None,
@@ -328,6 +352,8 @@ def scenario_document(found: Detection, out: Path, xacro_args: Mapping[str, str]
         robot["package_dirs"] = [_relative(str(Path(d).resolve()), folder) for d in package_dirs]
     if found.wheel_radius is not None:
         robot["wheel_radius"] = found.wheel_radius
+    if found.wheel_axis_tolerance is not None:
+        robot["wheel_axis_tolerance"] = found.wheel_axis_tolerance
     doc = {
         "robot": robot,
         "start": dict(found.start),

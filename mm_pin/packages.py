@@ -79,7 +79,7 @@ class PackageIndex:
 
     def __init__(self, package_dirs: Sequence[str | Path] = (), environ: Mapping[str, str] | None = None) -> None:
         env = os.environ if environ is None else environ
-        self.package_dirs = tuple(str(d) for d in package_dirs)
+        self.package_dirs = tuple(dict.fromkeys(str(d) for d in package_dirs))  # each once, in order
         self.ros_package_path = tuple(p for p in env.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p)
         self.ament_prefixes = tuple(p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p)
         self._found: dict[str, Path] | None = None
@@ -89,15 +89,16 @@ class PackageIndex:
         if self._found is None:
             found: dict[str, Path] = {}
             for root in (*self.package_dirs, *self.ros_package_path):
-                if os.path.isdir(root):
-                    for name, folder in _crawl(Path(root)):
+                if os.path.isdir(root):  # absolute folders: xacro resolves its includes from the including file
+                    for name, folder in _crawl(Path(root).resolve()):
                         found.setdefault(name, folder)
             for prefix in self.ament_prefixes:
-                marker = Path(prefix) / "share" / "ament_index" / "resource_index" / "packages"
+                share = Path(prefix).resolve() / "share"
+                marker = share / "ament_index" / "resource_index" / "packages"
                 if marker.is_dir():
                     for entry in sorted(marker.iterdir()):
-                        if (Path(prefix) / "share" / entry.name).is_dir():
-                            found.setdefault(entry.name, Path(prefix) / "share" / entry.name)
+                        if (share / entry.name).is_dir():
+                            found.setdefault(entry.name, share / entry.name)
             self._found = found
         return self._found
 

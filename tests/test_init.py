@@ -57,7 +57,8 @@ def test_init_simulate_replay(tree, tmp_path, capsys):
     captured = capsys.readouterr()
     summary = json.loads((out / "summary.json").read_text())
     assert summary["max_decoupling_residual_m"] < 1e-8  # integration tolerance of a 4 s run (1e-11 measured)
-    assert all(c["status"] == "completed" for c in summary["cases"].values())
+    # the uncompensated case may stop singular, as the paper's does; the decoupled and observed ones complete
+    assert all(summary["cases"][c]["status"] == "completed" for c in ("disturbed", "undisturbed", "estimated"))
     assert captured.err.count("mesh file not found") == 1 and "head.stl" in captured.err
     assert (out / "replay.html").is_file()
     assert main(["replay", str(out / "simulation1_disturbed.csv"), "--html", str(tmp_path / "again.html")]) == 0
@@ -95,3 +96,16 @@ def test_init_on_the_papers_robot_finds_its_structure(tmp_path):
     assert found.arm_joints == ("arm_joint1", "arm_joint2") and found.end_frame == "end_point"
     assert len(found.line_start) == 2 and len(found.force) == 4
     assert math.isfinite(found.cond_phi) and abs(np.sin(found.start["arm_joint2"])) > 0.1  # away from theta2 = 0
+
+
+def test_init_accepts_rounded_axes_and_unequal_radii_and_says_so(tree, tmp_path):
+    """A right wheel rolled by 0.8 mrad (a file's 1.57 for pi/2) and radii 0.1002 / 0.1 m: init writes a
+    wheel_axis_tolerance and the mean radius, each with a note, and the scenario loads."""
+    case = tmp_path / "demo.toml"
+    assert main(["init", "--urdf", str(tree), "--xacro-arg", "wheel_tilt:=0.0008", "--xacro-arg",
+                 "right_radius:=0.1002", "--out", str(case)]) == 0
+    text = case.read_text()
+    assert "0.8 mrad off one horizontal axle" in text and "wheel_axis_tolerance = 0.002" in text
+    assert "radii differ (wheel_right_joint 0.1002 m, wheel_left_joint 0.1 m)" in text
+    robot = load_scenario(case).build_robot()
+    assert robot.r == pytest.approx(0.1001, abs=1e-9)  # the mean, rounded to 1e-6 m
