@@ -483,7 +483,7 @@ class MobileManipulator:
             raise UrdfError(f"end frame {end_frame!r} is on the platform (fixed to the root link, not moved by "
                             f"the arm joints {list(arm_joints)}); name a link or frame on the arm's last link")
         if wheel_radius is None:
-            radius, how = _wheel_radius(xml, wheel_joints, dirs, packages)
+            radius, how = _wheel_radius(xml, full, wheel_joints, dirs, packages)
             notes.append(how)
         else:
             radius = _positive_length("wheel_radius", wheel_radius)
@@ -987,15 +987,43 @@ class MobileManipulator:
         return "\n".join(lines)
 
 
-def _wheel_radius(xml: str, wheel_joints: Sequence[str], package_dirs: Sequence[str],
+def _check_wheels_turn_about_an_axle(model: pin.Model, wheel_joints: Sequence[str]) -> None:
+    """When a wheel's radius cannot be read or the radii differ: each wheel joint is a revolute joint
+    on the platform whose axis is roughly horizontal (within 0.1 rad; :class:`MobileManipulator` checks the axle to
+    :data:`WHEEL_AXIS_TOLERANCE`), so that a joint that is no wheel is named as such. ``model`` is the
+    description's full model, before any joint is locked.
+
+    Raises:
+        UrdfError: naming the joint and what it is instead.
+    """
+    root = model.getJointId("root_joint")
+    for name in wheel_joints:
+        jid = description.joint_id(model, name)
+        if model.joints[jid].nv != 1 or description.is_prismatic(model, jid):
+            raise UrdfError(f"wheel joint {name!r} is not a wheel: it is not a revolute or continuous joint")
+        if model.parents[jid] != root:
+            raise UrdfError(f"wheel joint {name!r} is not a wheel of the platform: in the description it hangs on "
+                            f"joint {model.names[model.parents[jid]]!r} (a caster's swivel?), not on the root link "
+                            "through fixed joints")
+        axis = description.joint_axis(model, jid, root)
+        if abs(float(axis[2])) > math.sin(0.1):
+            raise UrdfError(f"wheel joint {name!r} is not a wheel: it turns about {np.round(axis, 6).tolist()} in the "
+                            "platform frame, not about a horizontal axle; wheel_joints names the right and left "
+                            "driven wheels")
+
+
+def _wheel_radius(xml: str, full: pin.Model, wheel_joints: Sequence[str], package_dirs: Sequence[str],
                   packages: Any) -> tuple[float, str]:
     """The wheel radius [m] read from both wheels' geometry (:func:`mm_pin.description.wheel_radii`)
     and how it was found; both must be found and agree within :data:`WHEEL_RADIUS_TOLERANCE`.
 
     Raises:
-        UrdfError: a radius cannot be read, or the two differ (the message gives both and what to pass).
+        UrdfError: a radius cannot be read, or the two differ (the message gives both and what to pass),
+            or, first, a wheel joint is no wheel at all (:func:`_check_wheels_turn_about_an_axle`).
     """
     (r_right, how_right), (r_left, how_left) = description.wheel_radii(xml, wheel_joints, package_dirs, packages)
+    if r_right is None or r_left is None or abs(r_right - r_left) > WHEEL_RADIUS_TOLERANCE:
+        _check_wheels_turn_about_an_axle(full, wheel_joints)  # a joint that is no wheel: say that instead
     if r_right is None or r_left is None:
         name, why = (wheel_joints[0], how_right) if r_right is None else (wheel_joints[1], how_left)
         raise UrdfError(f"cannot read the radius of wheel {name!r}: {why}; pass wheel_radius= (--wheel-radius) [m]")

@@ -113,7 +113,10 @@ def test_a_wheel_joint_that_is_not_a_wheel(tree, capsys):
     assert main(["model", "--urdf", str(tree), "--wheel-joints", "wheel_right_joint", "head_pan_joint",
                  "--arm-joints", *ARM_JOINTS, "--end-frame", "tool_link"]) == 2
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "head_pan_joint" in err
+    assert len(err.splitlines()) == 1 and "wheel joint 'head_pan_joint' is not a wheel: it turns about" in err
+    assert main(["model", "--urdf", str(tree), "--wheel-joints", "wheel_right_joint", "caster_wheel_joint",
+                 "--arm-joints", *ARM_JOINTS, "--end-frame", "tool_link"]) == 2
+    assert "'caster_wheel_joint' is not a wheel of the platform" in capsys.readouterr().err
 
 
 def test_dummy_inertias_of_locked_fingers_are_dropped_and_said(tree):
