@@ -109,3 +109,34 @@ def test_init_accepts_rounded_axes_and_unequal_radii_and_says_so(tree, tmp_path)
     assert "radii differ (wheel_right_joint 0.1002 m, wheel_left_joint 0.1 m)" in text
     robot = load_scenario(case).build_robot()
     assert robot.r == pytest.approx(0.1001, abs=1e-9)  # the mean, rounded to 1e-6 m
+
+
+def test_init_lists_the_choices_it_could_not_make(tree, tmp_path, capsys):
+    """A second pair of wheels of the same track, 0.2 m ahead (a skid-steer base): init takes the first pair,
+    says so on the terminal and in the file's header, and lists both."""
+    import copy
+    import xml.etree.ElementTree as ET
+
+    from mm_pin.urdf import load_description
+
+    root = ET.fromstring(load_description(tree))
+    for side in ("right", "left"):
+        joint = next(j for j in root.iter("joint") if j.get("name") == f"wheel_{side}_joint")
+        link = next(k for k in root.iter("link") if k.get("name") == f"wheel_{side}_link")
+        twin, twin_link = copy.deepcopy(joint), copy.deepcopy(link)
+        twin.set("name", f"front_{side}_joint")
+        twin.find("child").set("link", f"front_{side}_link")
+        origin = twin.find("origin")
+        x, y, z = origin.get("xyz").split()
+        origin.set("xyz", f"0.2 {y} {z}")
+        twin_link.set("name", f"front_{side}_link")
+        root.append(twin)
+        root.append(twin_link)
+    path = tmp_path / "ws" / "src" / "demo_description" / "urdf" / "skid.urdf"
+    path.write_text(ET.tostring(root, encoding="unicode"))
+    case = tmp_path / "skid.toml"
+    assert main(["init", "--urdf", str(path), "--out", str(case)]) == 0
+    err = capsys.readouterr().err
+    assert "took the first of the wheel pairs seen" in err and "front_right_joint" in err
+    header = case.read_text().split("[robot]")[0]
+    assert "init could not decide alone" in header and "'front_left_joint'" in header
