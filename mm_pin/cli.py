@@ -318,7 +318,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                 written.append(res.save_npz(out / f"simulation1_{case}.npz"))
         for case, res in ideal.items():
             written.append(res.save_csv(out / f"simulation1_{case}_ideal.csv"))
-        written.append(_write_scenario(out, args, spec, robot, scenario))
+        scenario_path, document = _write_scenario(out, args, spec, robot, scenario)
+        written.append(scenario_path)
         if args.plant == "mujoco":
             from .mujoco_plant import summarize_mujoco
 
@@ -326,6 +327,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             summary = summarize_mujoco(results, ideal, scenario)
         else:
             summary = summarize(results, scenario)
+        summary["scenario_document"] = document  # the complete case, as in scenario.toml
+        summary["robot_notes"] = list(robot.notes)  # what loading the description assumed (radius, dropped inertias)
         written.append(atomic_write_text(out / "summary.json", json_text(summary, indent=2)))
         complete = all(c in results for c in CASES)
         failure = summary.get("failure", "")
@@ -401,8 +404,9 @@ def _from_scenario_file(args: argparse.Namespace) -> tuple[Any, Any, Any, Any]:
     return spec, robot, scenario, task
 
 
-def _write_scenario(out: Any, args: argparse.Namespace, spec: Any, robot: Any, scenario: Any) -> Any:
-    """``scenario.toml``: the complete case of this run (rerun it with ``--scenario``), paths relative to ``out``."""
+def _write_scenario(out: Any, args: argparse.Namespace, spec: Any, robot: Any, scenario: Any) -> tuple[Any, dict]:
+    """``scenario.toml``: the complete case of this run (rerun it with ``--scenario``), paths relative to
+    ``out``; returns its path and the document."""
     from .io import atomic_write_text
     from .scenario_file import scenario_from_run, to_toml
 
@@ -418,7 +422,7 @@ def _write_scenario(out: Any, args: argparse.Namespace, spec: Any, robot: Any, s
              if getattr(args, name) not in (None, 0, 0.0, False)]
     if extra:
         header.append(f"This run also used {', '.join(extra)}, which this schema does not hold yet.")
-    return atomic_write_text(out / "scenario.toml", to_toml(doc, header="\n".join(header)))
+    return atomic_write_text(out / "scenario.toml", to_toml(doc, header="\n".join(header))), doc
 
 
 def _run_mujoco(args: argparse.Namespace, robot: Any, scenario: Any) -> tuple[dict, dict, str]:

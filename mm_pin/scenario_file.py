@@ -279,6 +279,8 @@ class CaseScenario:
                                 plant=self.plant if plant is None else plant, relative_to=relative_to)
         task = dict(self.task)
         if task.get("kind", "line") != "line":
+            if task.get("kind") == "hold" and task.get("point") is None:  # the point it held, written out
+                task["point"] = [float(x) for x in self.trajectory(robot, scenario)(0.0)[0]]
             doc["task"] = {k: _plain(v) for k, v in task.items() if v is not None}
         doc["controller"] = dict(self.controller)
         doc["limits"] = {k: (_relative(v, relative_to) if k == "source" and v not in ("urdf", "none") else v)

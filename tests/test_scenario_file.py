@@ -126,6 +126,7 @@ def test_a_result_stores_its_scenario_and_a_rerun_reproduces_it(tmp_path, capsys
                  "--no-figures", "--no-replay"]) == 0
     stored = (first / "scenario.toml").read_text()
     assert 'urdf = "../ws/src/demo_description/urdf/robot.urdf.xacro"' in stored and 'kind = "hold"' in stored
+    assert "point = [" in stored  # the held point, written out
     second = tmp_path / "second"
     assert main(["simulate", "--scenario", str(first / "scenario.toml"), "--out", str(second), "--quiet",
                  "--no-figures", "--no-replay"]) == 0
@@ -134,6 +135,9 @@ def test_a_result_stores_its_scenario_and_a_rerun_reproduces_it(tmp_path, capsys
     assert a == b  # the same case computed twice on one machine: the same numbers
     summary = json.loads((first / "summary.json").read_text())
     assert summary["max_decoupling_residual_m"] < 1e-8  # integration tolerance of a 0.6 s run
+    task = summary["scenario_document"]["task"]
+    assert task["kind"] == "hold" and len(task["point"]) == 3
+    assert any("bounding box of mesh" in note for note in summary["robot_notes"])
     assert (second / "scenario.toml").read_text().replace("second", "first") == stored.replace("second", "first")
 
 
