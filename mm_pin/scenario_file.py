@@ -356,6 +356,9 @@ def parse_scenario(data: Mapping[str, Any], source: str | Path | None = None, te
             raise err(f"robot.{urdf_only[0]}", "describes a urdf robot; a preset's joints and frames are fixed")
     elif "params" in r:
         raise err("robot.params", "changes the paper's generated robot; it cannot change a urdf file")
+    preset = r.get("preset", "paper")
+    if "params" in r and isinstance(preset, str) and preset != "paper" and not preset.endswith("-on-platform"):
+        raise err("robot.params", f"changes the paper's platform; preset {preset!r} does not have it")
     robot["params"] = get.numbers_table("robot", "params") if "params" in r else None
     robot["wheel_joints"] = get.strings("robot", "wheel_joints", size=2)
     robot["arm_joints"] = get.strings("robot", "arm_joints")

@@ -49,6 +49,8 @@ def test_shipped_preset_scenarios_are_the_presets_cases(name):
     ("[robot]\npreset = \"paper\"\nend_frame = \"tool\"\n", "[robot] end_frame: describes a urdf robot"),
     ("[plant]\nfriction = 0.8\n", "[plant] friction: sets the MuJoCo plant"),
     ("[gains\nkp = 1\n", "case.toml:1: not valid TOML"),
+    ("[robot]\npreset = \"tiago\"\nparams = {mc = 50}\n", "[robot] params: changes the paper's platform; preset "
+                                                         "'tiago' does not have it"),
 ])
 def test_bad_scenarios_are_one_line_naming_file_line_and_key(tmp_path, text, culprit):
     """Unknown or misspelled tables and keys (with the closest name), wrong types and values, invalid TOML:
@@ -152,3 +154,15 @@ def test_every_run_stores_a_scenario_that_reruns_it(tmp_path):
     assert main(["simulate", "--scenario", str(first / "scenario.toml"), "--out", str(second), "--quiet",
                  "--no-figures", "--no-replay"]) == 0
     assert (first / "simulation1_disturbed.csv").read_text() == (second / "simulation1_disturbed.csv").read_text()
+
+
+def test_circle_task_and_paper_params(tmp_path):
+    """A circle task gives a Circle of the file's centre, radius and rate; params change the paper's robot."""
+    from mm_pin.trajectory import Circle
+
+    spec = load_scenario(_write(tmp_path, "[robot]\npreset = \"paper\"\nparams = {mc = 120}\n[task]\n"
+                                "kind = \"circle\"\ncentre = [0.8, 0.2]\nradius = 0.3\nangular_velocity = 0.4\n"))
+    robot = spec.build_robot()
+    assert robot.params.mc == 120.0
+    task = spec.trajectory(robot, spec.scenario(robot))
+    assert task == Circle((0.8, 0.2), 0.3, 0.4)
