@@ -470,7 +470,8 @@ class MobileManipulator:
         if not isinstance(path, (str, Path)):
             raise UrdfError(f"path must be the name of a URDF or .xacro file, got {path!r}")
         path = Path(path)
-        given_dirs = [str(p) for p in package_dirs] if package_dirs is not None else None
+        # absolute, so that the result's metadata rebuilds the robot from any current folder
+        given_dirs = [str(Path(p).resolve()) for p in package_dirs] if package_dirs is not None else None
         packages = PackageIndex([*(given_dirs or []), *default_search_dirs(path)])
         xml = load_description(path, mappings=dict(xacro_args) if xacro_args else None, packages=packages)
         dirs = given_dirs if given_dirs is not None else description.default_package_dirs(path)
