@@ -298,7 +298,13 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         raise InputError("--speed, --once and --no-wait apply to --live only")
     if args.urdf and args.robot:
         raise InputError("give either --robot or --urdf, not both")
-    robot: MobileManipulator | str | None = MobileManipulator.from_urdf(args.urdf) if args.urdf else args.robot
+    if not args.urdf and (args.xacro_arg or args.package_dir):
+        raise InputError("--xacro-arg and --package-dir apply to --urdf only")
+    from .cli import xacro_args
+
+    robot: MobileManipulator | str | None = (
+        MobileManipulator.from_urdf(args.urdf, xacro_args=xacro_args(args.xacro_arg) or None,
+                                    package_dirs=args.package_dir or None) if args.urdf else args.robot)
     written = replay_file(
         args.result,
         html=args.html,
@@ -345,5 +351,9 @@ def add_cli(subparsers: Any) -> argparse.ArgumentParser:
                    help=f"replay with this preset robot: {', '.join(preset_names())} (default: the robot "
                    "recorded in the result's metadata)")
     p.add_argument("--urdf", help="replay with the robot of this URDF (paper joint names), not the recorded one")
+    p.add_argument("--xacro-arg", action="append", default=[], metavar="NAME:=VALUE",
+                   help="with a .xacro --urdf: a xacro argument (repeatable)")
+    p.add_argument("--package-dir", action="append", default=[], metavar="DIR",
+                   help="with --urdf: a folder searched recursively for ROS packages (repeatable)")
     p.set_defaults(func=_cmd_replay)
     return p

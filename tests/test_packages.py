@@ -150,3 +150,10 @@ def test_replay_of_a_urdf_result_keeps_xacro_args_wheel_radius_and_package_dirs(
     assert source["package_dirs"] == [str(tmp_path / "ws" / "src")]
     again = MobileManipulator.from_metadata(SimulationResult.load(tmp_path / "r.csv").metadata)
     assert again.r == robot.r and again.reference_point == robot.reference_point
+
+
+def test_replay_package_flags_need_urdf(tmp_path, capsys):
+    """``mm-pin replay --package-dir`` without ``--urdf`` exits 2 saying so (the recorded robot keeps its own)."""
+    assert main(["replay", str(tmp_path / "r.csv"), "--html", str(tmp_path / "r.html"), "--package-dir",
+                 str(tmp_path)]) == 2
+    assert "--xacro-arg and --package-dir apply to --urdf only" in capsys.readouterr().err
