@@ -38,6 +38,12 @@ def _pair(plant, controller_robot, observer_gain=None, **options):
     return run(Pulse()), run(None)
 
 
+@pytest.fixture(scope="module")
+def sampled_500(paper):
+    """The measured-force pair sampled at 500/s without delay (shared by the rate and the delay tests)."""
+    return _pair(paper, paper, control_rate=500.0)
+
+
 def test_no_imperfection_changes_nothing(paper, continuous, simulation_one_runs):
     """An unlimited torque limit and a zero payload give bit-identical results to the ideal run, and the
     full Simulation I run keeps the README's numbers: a decoupling residual at the rounding level
@@ -57,25 +63,26 @@ def test_no_imperfection_changes_nothing(paper, continuous, simulation_one_runs)
     assert abs(full["uncompensated"].stop_time - 1.102) < 1e-3
 
 
-def test_sampled_control_converges_to_continuous(paper, continuous):
+def test_sampled_control_converges_to_continuous(paper, continuous, sampled_500):
     """At 250, 500 and 1000 samples/s the outputs approach the continuous run's, about as 1/rate
     (halving the period halves the gap to within 10 %); at 1 kHz they are within 1e-2 m."""
     d, _ = continuous
     gaps = []
     for rate in (250.0, 500.0, 1000.0):
-        res = simulate(paper, DecouplingController(paper), disturbance=Pulse(), duration=DURATION, control_rate=rate)
+        res = (sampled_500[0] if rate == 500.0 else
+               simulate(paper, DecouplingController(paper), disturbance=Pulse(), duration=DURATION, control_rate=rate))
         assert res.completed
         gaps.append(float(np.abs(res.y - d.y).max()))
     assert gaps[0] > gaps[1] > gaps[2] and gaps[2] < 1e-2
     assert 1.8 < gaps[0] / gaps[1] < 2.2 and 1.8 < gaps[1] / gaps[2] < 2.2
 
 
-def test_delay_makes_the_push_felt(paper):
+def test_delay_makes_the_push_felt(paper, sampled_500):
     """With the measured force, the decoupling residual at 500 samples/s grows with the measurement
     delay: 0, 2, 4 samples."""
     residuals = []
     for delay in (0, 2, 4):
-        d, u = _pair(paper, paper, control_rate=500.0, delay=delay)
+        d, u = sampled_500 if delay == 0 else _pair(paper, paper, control_rate=500.0, delay=delay)
         residuals.append(d.decoupling_residual(u))
     assert residuals[0] < residuals[1] < residuals[2]
     assert residuals[2] > 2.0 * residuals[0]
