@@ -4,6 +4,7 @@ a hang guard for cases that could hang."""
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
 from collections.abc import Iterator
 
@@ -24,6 +25,19 @@ settings.load_profile("mm_pin")
 #: a quiet one, and a guard only has to tell a hang from a slow run. What a case may cost is bounded
 #: by counts (solver steps, evaluations), not by wall time.
 HANG_LIMIT_S = 600
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_auto_num_workers(config: pytest.Config) -> int | None:
+    """Workers for ``-n auto`` (pyproject's addopts): one per core (pytest-xdist's own count) for a run
+    of the whole suite (``make test``, a bare ``pytest``); none, so the tests run in this process, for a
+    run that names files or tests (a developer's, mutmut's), where starting workers costs more than it
+    saves, and on a single core."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if config.args_source != pytest.Config.ArgsSource.TESTPATHS or cores < 2:
+        return 0
+    return None
+
 
 #: Parameter sets beyond Table I that exercise every term (d > 0, l1 != l2, arm base off-centre).
 OTHER_PARAMS = {
