@@ -1,0 +1,446 @@
+"""Tasks as objects: each gives, at one state, its rows ``A zeta_dot = b`` (``DESIGN.md`` section 2c).
+
+A task of dimension ``d`` has a value ``y`` (``d``), a desired value ``y_d``, an error
+``e = y - y_d`` and its rate ``edot``, a Jacobian ``J`` with respect to ``zeta`` and a drift
+``Jdot zeta``, so that ``ydd = J zeta_dot + Jdot zeta``. With the PD law
+``ydd* = ydd_d - Kv edot - Kp e`` its rows are
+
+.. math::
+
+    J\\,\\dot\\zeta = \\ddot y^* - \\dot J\\zeta \\quad\\Longleftrightarrow\\quad A\\,\\dot\\zeta = b .
+
+A task whose desired value depends on the platform's own acceleration (the paper's end point
+in the platform frame: ``y_d[2:4] = R^T (p_d - p0)``, whose second derivative contains
+``p0dd`` and ``phidd``) moves that dependence into ``A``'s wheel columns, so that ``A`` and
+``b`` depend on the state only. The limit-aware controller (:mod:`mm_pin.qp`) stacks tasks
+and solves for ``zeta_dot``; the paper's outputs of eq. (8) are the two tasks
+:class:`PlatformPointTask` and :class:`EndPointInPlatformTask`.
+
+Every task reads one :class:`TaskContext`: the robot's data refreshed at ``(q, S zeta)``
+(as :func:`mm_pin.dynamics.evaluate` leaves it), the outputs ``out`` of the same state and
+the time.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import InputError
+from .trajectory import Circle, FunctionTrajectory, Line, Trajectory
+from .vectors import as_vector, positive_gains
+
+if TYPE_CHECKING:
+    from .model import MobileManipulator
+    from .outputs import Outputs
+
+__all__ = [
+    "TaskContext",
+    "TaskRows",
+    "Task",
+    "PlatformPointTask",
+    "EndPointInPlatformTask",
+    "OrientationInPlatformTask",
+    "EndPointWorldTask",
+    "FrameOrientationTask",
+    "HeadingTask",
+    "PostureTask",
+    "paper_tasks",
+]
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+#: A gain: one number for every row, or one per row.
+Gains = float | Sequence[float] | np.ndarray
+
+
+@dataclass
+class TaskContext:
+    """What every task reads at one instant.
+
+    Attributes:
+        robot: The controller's model of the robot; ``robot.data`` refreshed at ``(q, S zeta)``.
+        t: Time [s].
+        coords: Coordinates ``[x0, y0, phi, theta_r, theta_l, q_1 ... q_n]``.
+        zeta: Reduced velocity.
+        q: Pinocchio configuration of ``coords``.
+        out: :class:`~mm_pin.outputs.Outputs` at the same state.
+    """
+
+    robot: MobileManipulator
+    t: float
+    coords: np.ndarray
+    zeta: np.ndarray
+    q: np.ndarray
+    out: Outputs
+
+
+class TaskRows(NamedTuple):
+    """One task's rows at one instant: ``A zeta_dot = b``, and its value and error.
+
+    Attributes:
+        A: (d, nzeta) rows on ``zeta_dot``.
+        b: (d,) right-hand side.
+        y, yd, e, edot: The task's value, desired value, error and error rate (d,).
+    """
+
+    A: np.ndarray
+    b: np.ndarray
+    y: np.ndarray
+    yd: np.ndarray
+    e: np.ndarray
+    edot: np.ndarray
+
+
+def _trajectory(value: object) -> Trajectory:
+    if value is None:
+        return Line()
+    if isinstance(value, (Line, Circle, FunctionTrajectory)):
+        return value
+    if callable(value):
+        return FunctionTrajectory(value)
+    raise InputError(f"trajectory must be a Trajectory or a function t -> (p, v, a), got {value!r}")
+
+
+class Task(ABC):
+    """A task: ``dim`` rows, PD gains, and :meth:`compute` giving its rows at a state.
+
+    Args:
+        kp: Proportional gain(s) [1/s^2], one number or one per row.
+        kv: Derivative gain(s) [1/s].
+    """
+
+    name = "task"
+
+    def __init__(self, dim: int, kp: Gains, kv: Gains) -> None:
+        self.dim = int(dim)
+        self.kp = positive_gains(f"{self.name} kp", kp, self.dim)
+        self.kv = positive_gains(f"{self.name} kv", kv, self.dim)
+
+    @abstractmethod
+    def compute(self, ctx: TaskContext) -> TaskRows:
+        """The task's rows at ``ctx``."""
+
+    def _rows(self, J: np.ndarray, drift: np.ndarray, y: np.ndarray, yd: np.ndarray, yd_dot: np.ndarray,
+              yd_dd: np.ndarray, zeta: np.ndarray, error: np.ndarray | None = None) -> TaskRows:
+        e = y - yd if error is None else error
+        edot = J @ zeta - yd_dot
+        target = yd_dd - self.kv * edot - self.kp * e
+        return TaskRows(J, target - drift, y, yd, e, edot)
+
+    def check(self, robot: MobileManipulator) -> None:  # noqa: B027 - optional hook
+        """Raise :class:`InputError` if the task cannot be used with ``robot``."""
+
+    def describe(self) -> dict[str, object]:
+        return {"task": self.name, "kp": self.kp.tolist(), "kv": self.kv.tolist()}
+
+
+class PlatformPointTask(Task):
+    """The reference point P_r in the world frame follows ``p_d(t)`` (eq. 8, rows 1-2).
+
+    ``y = P_r`` (world x, y), ``J = Phi[0:2]`` (the wheels' columns only), drift
+    ``(Phidot zeta)[0:2]``.
+    """
+
+    name = "platform_point"
+
+    def __init__(self, trajectory: Trajectory | None = None, kp: Gains = 25.0,
+                 kv: Gains = 10.0) -> None:
+        super().__init__(2, kp, kv)
+        self.trajectory = _trajectory(trajectory)
+
+    def compute(self, ctx: TaskContext) -> TaskRows:
+        pd, vd, ad = self.trajectory(ctx.t)
+        out = ctx.out
+        return self._rows(out.Phi[:2], out.Phidot_zeta[:2], out.y[:2], pd[:2], vd[:2], ad[:2], ctx.zeta)
+
+
+class EndPointInPlatformTask(Task):
+    """The end point in the platform frame follows ``R^T (p_d - p0)`` (eq. 8, rows 3-4; and the
+    height above P0 for a spatial arm, section 2b).
+
+    The desired value's second derivative depends on the platform's acceleration
+    (``DESIGN.md`` section 2): with the wheels' accelerations ``a = zeta_dot[0:2]``,
+    ``ydd_d[2:4] = base + G a`` with
+    ``G = [[-r/2 + c u_y, -r/2 - c u_y], [-c u_x, c u_x]]`` (``u = y_d[2:4]``, ``c = r / 2b``);
+    the rows carry ``-G`` in the wheel columns. When the platform rows are met exactly, these
+    rows are eq. (13)'s arm rows.
+    """
+
+    name = "end_point_in_platform"
+
+    def __init__(self, trajectory: Trajectory | None = None, kp: Gains = 25.0,
+                 kv: Gains = 10.0, dim: int = 2) -> None:
+        super().__init__(dim, kp, kv)
+        self.trajectory = _trajectory(trajectory)
+
+    def compute(self, ctx: TaskContext) -> TaskRows:
+        from .control import _arm_targets_xy
+
+        robot, out, k = ctx.robot, ctx.out, self.dim
+        pd, vd, ad = self.trajectory(ctx.t)
+        x0, x1, phi = ctx.coords[:3].tolist()
+        z0, z1 = float(ctx.zeta[0]), float(ctx.zeta[1])
+        (ux, uy), (dx, dy), (ddx, ddy) = _arm_targets_xy(robot.r, robot.c, phi, x0, x1, z0, z1, 0.0, 0.0,
+                                                         float(pd[0]), float(pd[1]), float(vd[0]), float(vd[1]),
+                                                         float(ad[0]), float(ad[1]))
+        yd = [ux, uy]
+        yd_dot = [dx, dy]
+        yd_dd = [ddx, ddy]
+        if k == 3:
+            yd.append(float(pd[2]) - robot.p0_height)
+            yd_dot.append(float(vd[2]))
+            yd_dd.append(float(ad[2]))
+        J = np.array(out.Phi[2 : 2 + k])
+        rows = self._rows(J, out.Phidot_zeta[2 : 2 + k], out.y[2 : 2 + k], np.array(yd), np.array(yd_dot),
+                          np.array(yd_dd), ctx.zeta)
+        c = robot.c
+        G = np.array(((-0.5 * robot.r + c * uy, -0.5 * robot.r - c * uy), (-c * ux, c * ux)))
+        A = rows.A.copy()
+        A[:2, :2] -= G
+        return rows._replace(A=A)
+
+    def check(self, robot: MobileManipulator) -> None:
+        if self.dim != robot.n_end:
+            raise InputError(f"end_point_in_platform has {self.dim} rows; this robot's end point has {robot.n_end}")
+
+
+class OrientationInPlatformTask(Task):
+    """The end frame's orientation relative to the platform holds ``R_d`` (section 2b's rows
+    ``y[5:8]``): velocity-level rows ``omega_rel``, error ``log3(R_rel R_d^T)``.
+
+    Args:
+        target: The desired relative orientation (3 x 3); ``None``: the robot's
+            ``orientation_reference`` (its home orientation).
+    """
+
+    name = "orientation_in_platform"
+
+    def __init__(self, target: np.ndarray | None = None, kp: Gains = 25.0,
+                 kv: Gains = 10.0) -> None:
+        super().__init__(3, kp, kv)
+        self.target = None if target is None else _rotation("target", target)
+
+    def compute(self, ctx: TaskContext) -> TaskRows:
+        robot, out = ctx.robot, ctx.out
+        R_d = robot.orientation_reference if self.target is None else self.target
+        R_rel = robot.orientation_reference @ pin.exp3(out.y[5:8])
+        e = pin.log3(R_rel @ R_d.T)
+        J = np.array(out.Phi[5:8])
+        omega = J @ ctx.zeta
+        target = -self.kv * omega - self.kp * e
+        return TaskRows(J, target - out.Phidot_zeta[5:8], out.y[5:8], pin.log3(robot.orientation_reference.T @ R_d),
+                        e, omega)
+
+    def check(self, robot: MobileManipulator) -> None:
+        if not robot.orientation:
+            raise InputError("orientation_in_platform needs a robot with orientation outputs (orientation=True)")
+
+
+class EndPointWorldTask(Task):
+    """The end point's position **in the world frame** follows ``p_d(t)``: 2 rows (x, y) or 3 (x, y, z).
+
+    ``J = J_e[0:d] S`` (world-aligned Jacobian of the end frame, all columns: the platform
+    carries the end point), drift the frame's classical acceleration at ``zeta_dot = 0``. The
+    height row is measured from the floor (the world's z = 0).
+
+    Args:
+        trajectory: ``p_d(t)`` in the world [m] (2-D or 3-D, ``dim`` numbers).
+        frame: The frame to move (default: the robot's end frame).
+    """
+
+    name = "end_point_world"
+
+    def __init__(self, trajectory: Trajectory | None = None, kp: Gains = 25.0,
+                 kv: Gains = 10.0, dim: int = 2, frame: str | None = None) -> None:
+        if dim not in (2, 3):
+            raise InputError(f"end_point_world has 2 or 3 rows, got dim={dim!r}")
+        super().__init__(dim, kp, kv)
+        self.trajectory = _trajectory(trajectory)
+        self.frame = frame
+        self._fid: int | None = None
+
+    def check(self, robot: MobileManipulator) -> None:
+        from . import description
+
+        self._fid = robot.frame_end if self.frame is None else description.frame_id(robot.model, self.frame)
+
+    def compute(self, ctx: TaskContext) -> TaskRows:
+        robot, k = ctx.robot, self.dim
+        if self._fid is None:
+            self.check(robot)
+        assert self._fid is not None
+        model, data = robot.model, robot.data
+        p = pin.updateFramePlacement(model, data, self._fid).translation[:k]
+        J = pin.getFrameJacobian(model, data, self._fid, _LWA)[:k] @ robot.S
+        drift = pin.getFrameClassicalAcceleration(model, data, self._fid, _LWA).linear[:k]
+        pd, vd, ad = self.trajectory(ctx.t)
+        if np.shape(pd) != (k,):
+            raise InputError(f"end_point_world with {k} rows needs a {k}-D trajectory, got {np.shape(pd)}")
+        return self._rows(J, drift, np.array(p), pd, vd, ad, ctx.zeta)
+
+
+class FrameOrientationTask(Task):
+    """A frame's orientation in the world (or relative to the platform) holds ``R_d``.
+
+    Velocity-level rows: the frame's angular velocity ``omega`` (world-aligned, or relative to
+    the platform in the platform frame), error ``log3(R R_d^T)``, drift its angular
+    acceleration at ``zeta_dot = 0``.
+
+    Args:
+        frame: The frame (default: the robot's end frame).
+        target: ``R_d`` (3 x 3); ``None``: the frame's orientation when the controller is reset.
+        in_platform: Orientation relative to the platform instead of the world.
+    """
+
+    name = "frame_orientation"
+
+    def __init__(self, frame: str | None = None, target: np.ndarray | None = None, kp: Gains = 25.0,
+                 kv: Gains = 10.0, in_platform: bool = False) -> None:
+        super().__init__(3, kp, kv)
+        self.frame = frame
+        self.in_platform = bool(in_platform)
+        self._given = target is not None
+        self.target = np.eye(3) if target is None else _rotation("target", target)
+        self._fid: int | None = None
+
+    def check(self, robot: MobileManipulator) -> None:
+        from . import description
+
+        self._fid = robot.frame_end if self.frame is None else description.frame_id(robot.model, self.frame)
+
+    def reset(self, robot: MobileManipulator, coords: np.ndarray) -> None:
+        """Hold the orientation of ``coords`` unless a target was given."""
+        if self._given:
+            return
+        if self._fid is None:
+            self.check(robot)
+        data = robot.model.createData()
+        q = robot.configuration_from_coordinates(np.asarray(coords, dtype=float))
+        pin.framesForwardKinematics(robot.model, data, q)
+        self.target = self._orientation(robot, data.oMf[self._fid].rotation, float(coords[2]))
+
+    def _orientation(self, robot: MobileManipulator, R: np.ndarray, phi: float) -> np.ndarray:
+        if not self.in_platform:
+            return np.array(R)
+        c, s = math.cos(phi), math.sin(phi)
+        Rv = np.array(((c, -s, 0.0), (s, c, 0.0), (0.0, 0.0, 1.0)))
+        return Rv.T @ R
+
+    def compute(self, ctx: TaskContext) -> TaskRows:
+        robot = ctx.robot
+        if self._fid is None:
+            self.check(robot)
+        assert self._fid is not None
+        model, data = robot.model, robot.data
+        R = pin.updateFramePlacement(model, data, self._fid).rotation
+        J = pin.getFrameJacobian(model, data, self._fid, _LWA)[3:] @ robot.S
+        drift = pin.getFrameClassicalAcceleration(model, data, self._fid, _LWA).angular
+        phi = float(ctx.coords[2])
+        if self.in_platform:
+            # omega_rel = R_v^T (omega - phidot z); d/dt adds -phidot z x (R_v^T omega_rel)
+            c, s = math.cos(phi), math.sin(phi)
+            Rv_T = np.array(((c, s, 0.0), (-s, c, 0.0), (0.0, 0.0, 1.0)))
+            Jphi = np.zeros(robot.nzeta)
+            Jphi[0], Jphi[1] = robot.c, -robot.c
+            J = J.copy()
+            J[2] -= Jphi
+            omega_rel_world = J @ ctx.zeta
+            phid = float(Jphi @ ctx.zeta)
+            drift = Rv_T @ (drift - phid * np.cross((0.0, 0.0, 1.0), omega_rel_world))
+            J = Rv_T @ J
+        Rc = self._orientation(robot, R, phi)
+        e = pin.log3(Rc @ self.target.T)
+        omega = J @ ctx.zeta
+        target = -self.kv * omega - self.kp * e
+        return TaskRows(J, target - drift, pin.log3(Rc), pin.log3(self.target), e, omega)
+
+
+class HeadingTask(Task):
+    """The platform's heading follows ``phi_d(t)``: one row, ``phidot = c (zeta_r - zeta_l)``, no drift.
+
+    Args:
+        heading: ``phi_d`` [rad] (a number), or a function ``t -> (phi, phidot, phiddot)``.
+    """
+
+    name = "heading"
+
+    def __init__(self, heading: float | Callable[[float], tuple[float, float, float]] = 0.0,
+                 kp: Gains = 25.0, kv: Gains = 10.0) -> None:
+        super().__init__(1, kp, kv)
+        if callable(heading):
+            self.heading = heading
+        else:
+            value = float(as_vector("heading", [heading], 1)[0])
+            self.heading = lambda t: (value, 0.0, 0.0)
+
+    def compute(self, ctx: TaskContext) -> TaskRows:
+        robot = ctx.robot
+        J = np.zeros((1, robot.nzeta))
+        J[0, 0], J[0, 1] = robot.c, -robot.c
+        phi, phid, phidd = (float(v) for v in self.heading(ctx.t))
+        return self._rows(J, np.zeros(1), ctx.coords[2:3].copy(), np.array([phi]), np.array([phid]),
+                          np.array([phidd]), ctx.zeta)
+
+
+class PostureTask(Task):
+    """The arm joints pull towards a posture: ``zeta_dot[2:] = Kp (q_post - q) - Kv zeta[2:]``.
+
+    The limit-aware controller uses it in its second stage (``P``-weighted; the wheels' target
+    acceleration is 0), as eq. (13)'s redundant form does.
+
+    Args:
+        posture: Arm joint coordinates [rad or m]; ``None``: the posture when the controller is reset.
+    """
+
+    name = "posture"
+
+    def __init__(self, n_arm: int, posture: Sequence[float] | None = None, kp: Gains = 4.0,
+                 kv: Gains = 4.0) -> None:
+        super().__init__(n_arm, kp, kv)
+        self.posture = None if posture is None else as_vector("posture", posture, n_arm)
+
+    def target(self, coords: np.ndarray, zeta: np.ndarray) -> np.ndarray:
+        """``u_posture``: 0 for the wheels, the PD law for the arm joints."""
+        posture = coords[5:] if self.posture is None else self.posture
+        u = np.zeros(len(zeta))
+        u[2:] = self.kp * (posture - coords[5:]) - self.kv * zeta[2:]
+        return u
+
+    def compute(self, ctx: TaskContext) -> TaskRows:
+        n = ctx.robot.nzeta
+        J = np.zeros((self.dim, n))
+        J[:, 2:] = np.eye(self.dim)
+        u = self.target(ctx.coords, ctx.zeta)
+        posture = ctx.coords[5:] if self.posture is None else self.posture
+        q_arm = ctx.coords[5:]
+        return TaskRows(J, u[2:], q_arm.copy(), np.array(posture), q_arm - posture, ctx.zeta[2:].copy())
+
+
+def _rotation(name: str, value: object) -> np.ndarray:
+    try:
+        R = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        R = np.full(1, np.nan)
+    if R.shape != (3, 3) or not np.all(np.isfinite(R)) or not np.allclose(R.T @ R, np.eye(3), atol=1e-9) \
+            or np.linalg.det(R) <= 0:
+        raise InputError(f"{name} must be a 3 x 3 rotation matrix, got {value!r}")
+    return R
+
+
+def paper_tasks(robot: MobileManipulator, trajectory: Trajectory | None, kp: np.ndarray, kv: np.ndarray,
+                orientation_target: np.ndarray | None = None) -> list[Task]:
+    """The outputs of eq. (8) (and section 2b) as tasks: P_r in the world, the end point in the
+    platform frame, and with orientation outputs the end frame's relative orientation; ``kp``
+    and ``kv`` per output row."""
+    k = robot.n_end
+    tasks: list[Task] = [PlatformPointTask(trajectory, kp[:2], kv[:2]),
+                         EndPointInPlatformTask(trajectory, kp[2 : 2 + k], kv[2 : 2 + k], dim=k)]
+    if robot.orientation:
+        tasks.append(OrientationInPlatformTask(orientation_target, kp[2 + k :], kv[2 + k :]))
+    return tasks

@@ -1,0 +1,182 @@
+"""The limit-aware controller: the closed-form law where no bound is active, every limit kept where
+one is, and the push still cancelled through the dynamics equality."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mm_pin import InputError, MobileManipulator
+from mm_pin.control import DecouplingController
+from mm_pin.disturbance import Pulse
+from mm_pin.dynamics import evaluate
+from mm_pin.limits import limit_usage, limits_of
+from mm_pin.qp import LimitAwareController, make_controller
+from mm_pin.scenario import scenario_for
+from mm_pin.simulate import SimulationResult, simulate
+from mm_pin.trajectory import Line
+
+
+def _case(name: str) -> tuple[MobileManipulator, Line, Pulse, tuple[float, ...]]:
+    robot = MobileManipulator.from_name(name)
+    sc = scenario_for(robot)
+    return robot, Line(sc.line_start, sc.line_velocity), Pulse(sc.force, *sc.window), sc.initial_coordinates
+
+
+@pytest.fixture(scope="module")
+def tiago_case():
+    return _case("tiago")
+
+
+@pytest.mark.parametrize("name", ["paper", "tiago", "panda-on-platform"])
+def test_qp_equals_the_closed_form_at_random_states(name: str) -> None:
+    """With no bound active the QP's torques (solved, not short-cut) equal eqs. (11) + (13) (with the
+    P-weighted inverse and its null-space posture for the redundant arms) to 1e-9 relative."""
+    robot, task, _, start = _case(name)
+    closed = DecouplingController(robot, task)
+    qp = LimitAwareController(robot, task, limits="none", always_solve=True)
+    closed.reset(np.array(start))
+    qp.reset(np.array(start))
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        coords = np.array(start) + rng.normal(0.0, 0.1, robot.n_coordinates)
+        zeta = rng.normal(0.0, 0.5, robot.nzeta)
+        w = rng.normal(0.0, 50.0, robot.n_disturbance)
+        rd, out = evaluate(robot, robot.configuration_from_coordinates(coords), zeta)
+        a = closed.step(0.3, coords, zeta, w, rd, out)
+        b = qp.step(0.3, coords, zeta, w, rd, out)
+        assert qp.last["solver"] == "qp"
+        assert np.max(np.abs(a.tau - b.tau)) <= 1e-9 * np.max(np.abs(a.tau))
+        assert np.max(np.abs(a.zeta_dot - b.zeta_dot)) <= 1e-9 * max(1.0, np.max(np.abs(a.zeta_dot)))
+
+
+@pytest.mark.parametrize("name", ["paper", "tiago", "panda-on-platform"])
+def test_qp_equals_the_closed_form_over_a_whole_run(name: str) -> None:
+    """Over every sample of a pushed run with limits off, the solved QP's torques equal the closed-form
+    law's at the same states to 1e-9 relative, and the run is the closed-form run's."""
+    robot, task, push, start = _case(name)
+    qp = LimitAwareController(robot, task, limits="none", always_solve=True)
+    run = simulate(robot, qp, disturbance=push, initial_coordinates=start, duration=2.5)
+    assert run.completed
+    closed = DecouplingController(robot, task)
+    closed.reset(np.array(start))
+    worst = 0.0
+    for i in range(len(run.t)):
+        coords, zeta = run.coords[i], run.zeta[i]
+        rd, out = evaluate(robot, robot.configuration_from_coordinates(coords), zeta)
+        tau = closed.step(float(run.t[i]), coords, zeta, run.w[i], rd, out).tau
+        worst = max(worst, float(np.max(np.abs(tau - run.tau[i])) / np.max(np.abs(tau))))
+    assert worst <= 1e-9
+    reference = simulate(robot, DecouplingController(robot, task), disturbance=push, initial_coordinates=start,
+                         duration=2.5)
+    assert run.state_decoupling_residual(reference) < 1e-8  # integration of the same law, to its tolerance
+
+
+def test_qp_short_cut_is_the_closed_form(robot: MobileManipulator) -> None:
+    """Where the closed-form law is inside every bound the controller returns it as it is: Simulation I
+    with the URDF's limits is the closed-form run, sample for sample."""
+    qp = LimitAwareController(robot)
+    a = simulate(robot, qp, disturbance=Pulse((100.0,) * 4, 1.0, 2.0), duration=2.5)
+    b = simulate(robot, DecouplingController(robot), disturbance=Pulse((100.0,) * 4, 1.0, 2.0), duration=2.5)
+    assert qp.counts["qp"] == 0 and qp.counts["closed-form"] > 0
+    assert np.array_equal(a.tau, b.tau) and np.array_equal(a.coords, b.coords)
+
+
+def test_tiago_stays_within_every_urdf_limit(tiago_case) -> None:
+    """TIAGo with its URDF limits: every joint within its effort, velocity and position limit at every
+    sample, while the closed-form law breaks them; the push is still decoupled where the bounds are the
+    same in both runs."""
+    robot, task, push, start = tiago_case
+    limits = limits_of(robot)
+    runs = {}
+    for pushed in (True, False):
+        ctrl = LimitAwareController(robot, task, limits=limits)
+        runs[pushed] = simulate(robot, ctrl, disturbance=push if pushed else None, initial_coordinates=start,
+                                duration=1.3)  # bounds active from the start; the push from t = 1 s
+        assert runs[pushed].completed, runs[pushed].message
+        assert ctrl.counts["qp"] > 0
+    for run in runs.values():
+        usage = limit_usage(limits, run.coords, run.zeta, run.tau)
+        assert np.nanmax(usage.effort) <= 1.0 + 1e-6
+        assert np.nanmax(usage.velocity) <= 1.0 + 1e-6
+        assert np.min(usage.position_margin[2:]) >= -1e-6
+        assert run.bounds is not None and run.bounds["tau_active"].any()
+    assert runs[True].decoupling_residual(runs[False]) < 1e-8
+    closed = simulate(robot, DecouplingController(robot, task), disturbance=push, initial_coordinates=start,
+                      duration=1.3)
+    assert limit_usage(limits, closed.coords, closed.zeta, closed.tau).violations()
+
+
+def test_low_torque_limit_completes_where_clipping_goes_singular(robot: MobileManipulator) -> None:
+    """Simulation I at 25 N m: the clipped closed-form law drives the arm into its singularity; the QP
+    keeps the torques within 25 N m and completes."""
+    limits = limits_of(robot).with_effort(25.0)
+    push = Pulse((100.0,) * 4, 1.0, 2.0)
+    clipped = simulate(robot, DecouplingController(robot), disturbance=push, torque_limit=25.0, duration=3.0)
+    assert clipped.status == "singular"  # at t = 1.17 s
+    run = simulate(robot, LimitAwareController(robot, limits=limits), disturbance=push, duration=3.0)
+    assert run.completed
+    assert np.max(np.abs(run.tau)) <= 25.0 * (1 + 1e-6)
+
+
+def test_damped_mode_passes_the_singularity(robot: MobileManipulator) -> None:
+    """The uncompensated Simulation I case stops singular in "stop" mode and completes in "damped" mode,
+    passing near theta2 = 0, with the damping recorded where it acted."""
+    push = Pulse((100.0,) * 4, 1.0, 2.0)
+    stop = simulate(robot, LimitAwareController(robot, compensate=False), disturbance=push, duration=2.0)
+    assert stop.status == "singular"
+    ctrl = LimitAwareController(robot, compensate=False, singularity="damped")
+    run = simulate(robot, ctrl, disturbance=push, duration=3.0)  # the stop-mode run is singular at 1.10 s
+    assert run.completed
+    assert np.min(np.abs(run.coords[:, 6])) < 0.05
+    assert run.bounds is not None
+    damped = run.bounds["damping"][:, 0] > 0
+    assert damped.any() and not damped[run.t < 1.0].any()  # no damping before the push
+
+
+def test_bounds_record_round_trips_through_csv(robot: MobileManipulator, tmp_path) -> None:
+    """The per-sample bound record is saved as columns and read back."""
+    limits = limits_of(robot).with_effort(40.0)
+    run = simulate(robot, LimitAwareController(robot, limits=limits), disturbance=Pulse((100.0,) * 4, 1.0, 2.0),
+                   duration=2.0)
+    path = run.save_csv(tmp_path / "qp.csv")
+    back = SimulationResult.load(path)
+    assert back.bounds is not None
+    for key, arr in run.bounds.items():
+        np.testing.assert_array_equal(back.bounds[key], arr)
+    assert run.bounds["tau_active"].any()
+
+
+@pytest.mark.parametrize(("options", "words"), [
+    ({"singularity": "sometimes"}, ["singularity", "stop"]),
+    ({"grip": 0.0}, ["mu"]),
+    ({"grip": -1.0}, ["mu"]),
+    ({"period": float("nan")}, ["period"]),
+    ({"limits": 3}, ["limits"]),
+    ({"tasks": []}, ["tasks"]),
+    ({"tasks": ["end point"]}, ["tasks"]),
+])
+def test_bad_options_are_input_errors(robot: MobileManipulator, options: dict, words: list[str]) -> None:
+    """Bad options of the limit-aware controller are one InputError naming the option."""
+    with pytest.raises(InputError) as info:
+        LimitAwareController(robot, **options)
+    for word in words:
+        assert word in str(info.value)
+
+
+def test_start_outside_the_limits_is_refused_before_the_run(tiago_case) -> None:
+    """A start beyond a joint's range is refused at the start of the run, naming the joint."""
+    robot, task, push, start = tiago_case
+    coords = np.array(start)
+    coords[3 + robot.nzeta - 1] = 3.0  # arm_7_joint, range +-2.09 rad
+    with pytest.raises(InputError, match="arm_7_joint"):
+        simulate(robot, LimitAwareController(robot, task), initial_coordinates=coords, duration=0.1)
+
+
+def test_closed_form_refuses_qp_options(robot: MobileManipulator) -> None:
+    """make_controller names the QP-only options given to the closed-form law, and unknown kinds."""
+    with pytest.raises(InputError, match="limits"):
+        make_controller("closed-form", robot, limits="urdf")
+    with pytest.raises(InputError, match="closed-form"):
+        make_controller("mpc", robot)
+    assert isinstance(make_controller("qp", robot), LimitAwareController)

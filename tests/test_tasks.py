@@ -1,0 +1,160 @@
+"""Tasks as objects: their Jacobians and drifts against finite differences along the constrained
+motion, the paper's outputs as tasks, and the decoupling property of other task stacks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from mm_pin import InputError, MobileManipulator
+from mm_pin.disturbance import Pulse
+from mm_pin.dynamics import evaluate
+from mm_pin.qp import LimitAwareController
+from mm_pin.simulate import simulate
+from mm_pin.tasks import (
+    EndPointInPlatformTask,
+    EndPointWorldTask,
+    FrameOrientationTask,
+    HeadingTask,
+    PlatformPointTask,
+    TaskContext,
+)
+from mm_pin.trajectory import Line
+
+EPS = 1e-6  # [s] finite-difference step along the motion
+
+
+def _context(robot: MobileManipulator, coords: np.ndarray, zeta: np.ndarray, t: float = 0.4) -> TaskContext:
+    q = robot.configuration_from_coordinates(coords)
+    _, out = evaluate(robot, q, zeta)
+    return TaskContext(robot, t, coords, zeta, q, out)
+
+
+def _advance(robot: MobileManipulator, coords: np.ndarray, zeta: np.ndarray, h: float) -> np.ndarray:
+    """Coordinates after ``h`` [s] at constant ``zeta`` (second order: the heading turns meanwhile)."""
+    mid = coords + 0.5 * h * robot.coordinate_rates(coords, zeta)
+    return coords + h * robot.coordinate_rates(mid, zeta)
+
+
+def _value(task, robot, coords, zeta):
+    rows = task.compute(_context(robot, coords, zeta))
+    return rows
+
+
+@pytest.fixture(scope="module")
+def tiago() -> MobileManipulator:
+    return MobileManipulator.example("tiago")
+
+
+def _state(robot: MobileManipulator, seed: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    coords = np.array(robot.home, dtype=float) + rng.normal(0.0, 0.05, robot.n_coordinates)
+    return coords, rng.normal(0.0, 0.5, robot.nzeta)
+
+
+@pytest.mark.parametrize("make", [
+    lambda r: EndPointWorldTask(Line((0.5, 0.0, 0.8), (0.1, 0.0, 0.0)), dim=3),
+    lambda r: EndPointWorldTask(Line((0.5, 0.0), (0.1, 0.0)), dim=2),
+    lambda r: PlatformPointTask(Line((0.5, 0.0, 0.8), (0.1, 0.0, 0.0))),
+    lambda r: HeadingTask(0.3),
+])
+def test_position_task_jacobian_is_the_rate_of_its_value(tiago: MobileManipulator, make) -> None:
+    """A position task's J zeta equals the finite-difference rate of its value y along the constrained
+    motion, and its drift the rate of J zeta at constant zeta (J zeta_dot + drift = ydd)."""
+    task = make(tiago)
+    task.check(tiago)
+    coords, zeta = _state(tiago)
+    rows = _value(task, tiago, coords, zeta)
+    ahead = _value(task, tiago, _advance(tiago, coords, zeta, EPS), zeta)
+    behind = _value(task, tiago, _advance(tiago, coords, zeta, -EPS), zeta)
+    rate = (ahead.y - behind.y) / (2 * EPS)
+    assert np.max(np.abs(rows.A @ zeta - rate)) < 1e-6
+    acc = (ahead.A @ zeta - behind.A @ zeta) / (2 * EPS)  # d(J zeta)/dt at constant zeta: the drift
+    drift = _pd_target(task, rows) - rows.b  # b = ydd* - drift
+    assert np.max(np.abs(drift - acc)) < 1e-5
+
+
+def _pd_target(task, rows) -> np.ndarray:
+    """``ydd* = ydd_d - Kv edot - Kp e`` of a task with a Line/constant target (ydd_d = 0 here)."""
+    return -task.kv * rows.edot - task.kp * rows.e
+
+
+@pytest.mark.parametrize("in_platform", [False, True])
+def test_orientation_task_jacobian_is_the_angular_velocity(tiago: MobileManipulator, in_platform: bool) -> None:
+    """A frame-orientation task's J zeta is the frame's angular velocity (in the world, or relative to
+    the platform in its frame), from finite differences of the rotation: log3(R(t+h) R(t-h)^T) / 2h."""
+    task = FrameOrientationTask(in_platform=in_platform)
+    task.check(tiago)
+    coords, zeta = _state(tiago)
+
+    def rotation(c: np.ndarray) -> np.ndarray:
+        return pin.exp3(_value(task, tiago, c, zeta).y)
+
+    rows = _value(task, tiago, coords, zeta)
+    Ra, Rb = rotation(_advance(tiago, coords, zeta, EPS)), rotation(_advance(tiago, coords, zeta, -EPS))
+    omega = pin.log3(Ra @ Rb.T) / (2 * EPS)
+    assert np.max(np.abs(rows.A @ zeta - omega)) < 1e-6
+    ahead = _value(task, tiago, _advance(tiago, coords, zeta, EPS), zeta)
+    behind = _value(task, tiago, _advance(tiago, coords, zeta, -EPS), zeta)
+    acc = (ahead.A @ zeta - behind.A @ zeta) / (2 * EPS)
+    drift = _pd_target(task, rows) - rows.b
+    assert np.max(np.abs(drift - acc)) < 1e-5
+
+
+def test_paper_outputs_are_the_two_tasks(robot: MobileManipulator) -> None:
+    """The platform-point and end-point-in-platform tasks give eq. (8)'s y, y_d and e, and with the
+    platform rows met their arm rows are eq. (13)'s (the closed-form law's zeta_dot solves them)."""
+    from mm_pin.control import DecouplingController
+
+    coords = np.array([0.1, -0.1, 0.2, 0.0, 0.0, 0.8, -0.4])
+    zeta = np.array([0.5, 0.2, -0.3, 0.4])
+    ctx = _context(robot, coords, zeta, t=0.7)
+    law = DecouplingController(robot).step(0.7, coords, zeta, np.zeros(4), *evaluate(
+        robot, robot.configuration_from_coordinates(coords), zeta))
+    rows = [PlatformPointTask(), EndPointInPlatformTask()]
+    computed = [r.compute(ctx) for r in rows]
+    assert np.allclose(np.concatenate([c.y for c in computed]), law.y, atol=1e-14)
+    assert np.allclose(np.concatenate([c.yd for c in computed]), law.yd, atol=1e-14)
+    for c in computed:
+        assert np.max(np.abs(c.A @ law.zeta_dot - c.b)) < 1e-10
+
+
+@pytest.mark.parametrize("name", ["paper", "tiago"])
+def test_world_end_point_task_decouples_the_push(name: str) -> None:
+    """The end point held on a line in the world (with the heading, or with its orientation for the
+    spatial arm) under a push: the whole state, and so the task, is identical with and without it
+    (limits off: nothing active), to the integration tolerance."""
+    robot = MobileManipulator.from_name(name)
+    home = np.array(robot.home, dtype=float)
+    q = robot.configuration_from_coordinates(home)
+    pin.framesForwardKinematics(robot.model, robot.data, q)
+    p = robot.data.oMf[robot.frame_end].translation
+    if robot.n_end == 2:
+        tasks = [EndPointWorldTask(Line((p[0], p[1]), (0.2, 0.1)), dim=2), HeadingTask(0.0)]
+        push = Pulse((40.0, 20.0, 20.0, -20.0), 0.5, 1.0)
+    else:
+        tasks = [EndPointWorldTask(Line(tuple(p), (0.2, 0.1, 0.0)), dim=3), FrameOrientationTask()]
+        push = Pulse((40.0, 20.0, 10.0, -10.0, 5.0), 0.5, 1.0)
+    runs = []
+    for w in (push, None):
+        ctrl = LimitAwareController(robot, limits="none", tasks=tasks, always_solve=True)
+        runs.append(simulate(robot, ctrl, disturbance=w, duration=1.5))
+        assert runs[-1].completed, runs[-1].message
+    assert runs[0].state_decoupling_residual(runs[1]) < 1e-8
+    # the task is tracked: the end point ends on the line
+    end = runs[0].coords[-1]
+    q_end = robot.configuration_from_coordinates(end)
+    pin.framesForwardKinematics(robot.model, robot.data, q_end)
+    target = tasks[0].trajectory(1.5)[0]
+    assert np.linalg.norm(robot.data.oMf[robot.frame_end].translation[: robot.n_end] - target) < 0.05
+
+
+def test_tasks_check_the_robot(robot: MobileManipulator) -> None:
+    """A task that does not fit the robot is refused when the controller is built, naming it."""
+    with pytest.raises(InputError, match="end_point_in_platform"):
+        LimitAwareController(robot, tasks=[EndPointInPlatformTask(dim=3)])
+    with pytest.raises(InputError, match="2 or 3"):
+        EndPointWorldTask(dim=4)
+    with pytest.raises(InputError, match="rotation"):
+        FrameOrientationTask(target=np.ones((3, 3)))
