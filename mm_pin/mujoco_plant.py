@@ -43,6 +43,7 @@ from .errors import InputError, MissingDependency, MmPinError, SingularityError
 from .imperfections import torque_limits
 from .model import MobileManipulator
 from .observer import DiscreteMomentumObserver, MomentumObserver, force_estimate
+from .qp import make_controller
 from .scenario import CASES, scenario_for, simulation_one, summarize
 from .simulate import (
     CONTACT_KEYS,
@@ -773,6 +774,8 @@ def simulation_one_mujoco(
     progress_factory: Callable[[str], Any] | None = None,
     plant: MobileManipulator | None = None,
     torque_limit: float | Sequence[float] | None = None,
+    controller: str = "closed-form",
+    controller_options: dict[str, Any] | None = None,
     **ideal_options: Any,
 ) -> tuple[dict[str, SimulationResult], dict[str, SimulationResult]]:
     """Simulation I's cases on the MuJoCo plant, and (``ideal=True``) on the ideal model sampled at the
@@ -790,6 +793,9 @@ def simulation_one_mujoco(
         plant: The robot the MuJoCo model (and the ideal plant) is written from when it differs from
             the controllers' model ``robot`` (``robot.with_payload(kg)``, ``robot.with_scaled_inertias(s)``).
         torque_limit: Per-input torque limit [N m] on both plants.
+        controller: ``"closed-form"`` or ``"qp"`` (:func:`mm_pin.qp.make_controller`), with
+            ``controller_options``; the limit-aware controller's effort limits become the motors'
+            torque limits on both plants (so the plant cannot exceed what the controller plans for).
         **ideal_options: For the ideal runs (``method``, ``rtol``, ``atol``).
     """
     robot = robot if robot is not None else MobileManipulator.paper()
@@ -800,14 +806,20 @@ def simulation_one_mujoco(
         raise InputError(f"unknown Simulation I cases {unknown}; choose from {list(CASES)}")
     mujoco_plant = build_mujoco(plant if plant is not None else robot, settings)
     pulse = Pulse(scenario.force, *scenario.window)
+    if controller == "qp" and torque_limit is None:
+        from .limits import limits_of
+
+        limits = (controller_options or {}).get("limits", "urdf")
+        effort = (limits if not isinstance(limits, (str, type(None))) else limits_of(robot, limits or "none")).effort
+        torque_limit = None if np.all(np.isinf(effort)) else [float(e) for e in effort]
     results: dict[str, SimulationResult] = {}
     for case in cases:
         observer = MomentumObserver(robot, scenario.observer_gain) if case == "estimated" else None
-        controller = DecouplingController(robot, Line(scenario.line_start, scenario.line_velocity), kp=scenario.kp,
-                                          kv=scenario.kv, compensate=(case != "uncompensated"),
-                                          disturbance_estimate=observer)
+        law = make_controller(controller, robot, Line(scenario.line_start, scenario.line_velocity), kp=scenario.kp,
+                              kv=scenario.kv, compensate=(case != "uncompensated"), disturbance_estimate=observer,
+                              **(controller_options or {}))
         results[case] = simulate_mujoco(
-            mujoco_plant, controller, disturbance=None if case == "undisturbed" else pulse,
+            mujoco_plant, law, disturbance=None if case == "undisturbed" else pulse,
             initial_coordinates=scenario.initial_coordinates, duration=scenario.duration, dt=dt,
             control_rate=control_rate, progress=progress_factory(f"{case} (MuJoCo)") if progress_factory else None,
             metadata={"case": case, "scenario": asdict(scenario)}, torque_limit=torque_limit,
@@ -819,7 +831,7 @@ def simulation_one_mujoco(
         factory = (lambda case: progress_factory(f"{case} (ideal)")) if progress_factory else None
         ideal_results = simulation_one(robot, scenario, cases=cases, progress_factory=factory, dt=dt,
                                        control_rate=control_rate, plant=plant, torque_limit=torque_limit,
-                                       **ideal_options)
+                                       controller=controller, controller_options=controller_options, **ideal_options)
     return results, ideal_results
 
 

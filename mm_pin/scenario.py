@@ -102,16 +102,18 @@ def simulation_one(
             mismatch: ``robot.with_payload(...)``, ``robot.with_scaled_inertias(...)``).
         task: The desired trajectory ``p_d(t)`` (a :mod:`mm_pin.trajectory` object) instead of
             the scenario's line (a scenario file's circle or hold-still task).
-        **options: Passed to :func:`mm_pin.simulate.simulate` (``dt``, ``rtol``, ``method``,
+        **options: ``controller="closed-form" | "qp"`` (:func:`mm_pin.qp.make_controller`) with
+            ``controller_options`` (the limit-aware controller's ``limits``, ``grip``,
+            ``singularity``...); the rest passed to :func:`mm_pin.simulate.simulate` (``dt``, ``rtol``, ``method``,
             ``control_rate``, ``delay``, ``noise``, ``torque_limit``...) and ``paper_D``,
             ``cond_limit`` and the posture options to the controller. A ``noise`` is restarted
             from its seed for each case, so every case sees the same draws.
     """
-    from .control import DecouplingController
     from .disturbance import Pulse
     from .errors import InputError
     from .model import MobileManipulator
     from .observer import MomentumObserver
+    from .qp import make_controller
     from .simulate import simulate
     from .trajectory import Line
 
@@ -122,13 +124,15 @@ def simulation_one(
         raise InputError(f"unknown Simulation I cases {unknown}; choose from {list(CASES)}")
     controller_opts = {k: options.pop(k) for k in ("paper_D", "cond_limit", "posture", "posture_kp", "posture_kv")
                        if k in options}
+    kind = options.pop("controller", "closed-form")
+    controller_opts.update(options.pop("controller_options", None) or {})
     pulse = Pulse(scenario.force, *scenario.window)
     task = task if task is not None else Line(scenario.line_start, scenario.line_velocity)
     out = {}
     for case in cases:
         observer = MomentumObserver(robot, scenario.observer_gain) if case == "estimated" else None
-        controller = DecouplingController(
-            robot, task, kp=scenario.kp, kv=scenario.kv, compensate=(case != "uncompensated"),
+        controller = make_controller(
+            kind, robot, task, kp=scenario.kp, kv=scenario.kv, compensate=(case != "uncompensated"),
             disturbance_estimate=observer, **controller_opts
         )
         out[case] = simulate(

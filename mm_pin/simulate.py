@@ -71,6 +71,11 @@ class SimulationResult:
         observer: With a momentum observer, ``{"r": ..., "Dw": ..., "w_hat": ...}``: its
             residual ``r`` (N, nzeta) [N m], the true ``D w`` it estimates, and the force
             estimate ``w_hat = D^+ r`` (N, k) [N] (see :func:`mm_pin.observer.force_estimate`).
+        bounds: With the limit-aware controller (:mod:`mm_pin.qp`), per sample what its step did:
+            ``{"tau_active": (N, nzeta), "acc_active": (N, nzeta), "damping": (N, 1)}``: 1 where a
+            torque bound (or grip bound) or an acceleration bound from a velocity or position
+            limit was active, and the damping ``lambda^2`` of the singularity-robust mode;
+            columns ``tau_active1..``, ``acc_active1..``, ``damping1``.
         contact: On a contact-physics plant (:mod:`mm_pin.mujoco_plant`), per wheel contact
             quantities ``{key: (N, 2)}`` (right, left), keys
             :data:`CONTACT_KEYS`; columns ``{key}_r`` and ``{key}_l``.
@@ -108,6 +113,7 @@ class SimulationResult:
     observer: dict[str, np.ndarray] | None = None
     clipped_fraction: np.ndarray | None = None
     contact: dict[str, np.ndarray] | None = None
+    bounds: dict[str, np.ndarray] | None = None
 
     @property
     def completed(self) -> bool:
@@ -169,7 +175,8 @@ class SimulationResult:
     def columns(self) -> tuple[str, ...]:
         """The table's column names (:data:`mm_pin.results.COLUMNS` for the paper's robot; a run
         with an observer adds ``r1.., Dw1.., w_hat1..``)."""
-        extra = [f"{key}{j + 1}" for key, arr in (self.observer or {}).items() for j in range(arr.shape[1])]
+        extra = [f"{key}{j + 1}" for group in (self.observer, self.bounds) for key, arr in (group or {}).items()
+                 for j in range(arr.shape[1])]
         extra += [f"{key}_{side}" for key in (self.contact or {}) for side in _WHEEL_SIDES]
         return (*_results.columns_for(self.names), *extra)
 
@@ -187,9 +194,10 @@ class SimulationResult:
             cols[col] = self.tau[:, k]
         for k, col in enumerate(names.disturbance):
             cols[col] = self.w[:, k]
-        for key, arr in (self.observer or {}).items():
-            for j in range(arr.shape[1]):
-                cols[f"{key}{j + 1}"] = arr[:, j]
+        for group in (self.observer, self.bounds):
+            for key, arr in (group or {}).items():
+                for j in range(arr.shape[1]):
+                    cols[f"{key}{j + 1}"] = arr[:, j]
         for key, arr in (self.contact or {}).items():
             for j, side in enumerate(_WHEEL_SIDES):
                 cols[f"{key}_{side}"] = arr[:, j]
@@ -239,6 +247,11 @@ class SimulationResult:
             count = sum(1 for c in table if c.startswith(key) and c[len(key):].isdigit())
             if count:
                 observer[key] = stack([f"{key}{j + 1}" for j in range(count)])
+        bounds = {}
+        for key in BOUND_KEYS:
+            count = sum(1 for c in table if c.startswith(key) and c[len(key):].isdigit())
+            if count:
+                bounds[key] = stack([f"{key}{j + 1}" for j in range(count)])
         contact = {key: stack([f"{key}_{side}" for side in _WHEEL_SIDES]) for key in CONTACT_KEYS
                    if all(f"{key}_{side}" in table for side in _WHEEL_SIDES)}
         return cls(
@@ -257,6 +270,7 @@ class SimulationResult:
             names=names,
             observer=observer or None,
             contact=contact or None,
+            bounds=bounds or None,
             status=str(meta.get("status", "unknown")),
             stop_time=float(meta.get("stop_time", table["t"][-1]) if meta.get("stop_time", 0.0) is not None
                             else math.nan),
@@ -269,6 +283,8 @@ class SimulationResult:
         )
 
 
+#: The limit-aware controller's per-sample record (:attr:`SimulationResult.bounds`).
+BOUND_KEYS = ("tau_active", "acc_active", "damping")
 #: Suffixes of the per-wheel contact columns: right, left.
 _WHEEL_SIDES = ("r", "l")
 #: Per-wheel quantities of a contact-physics run: the contact point's slip velocity along the
@@ -886,6 +902,9 @@ class _Run:
             held_index = np.clip(np.searchsorted(self.held[0], t + 1e-12, side="right") - 1, 0,
                                  max(len(self.held[0]) - 1, 0))
         clipped_grid = np.zeros(nz)
+        logs = getattr(controller, "last", None) is not None
+        bounds = {"tau_active": np.zeros((n, nz)), "acc_active": np.zeros((n, nz)), "damping": np.zeros((n, 1))} \
+            if logs else None
         for i in range(n):
             coords, zeta = states[i, :nc], states[i, nc : nc + nz]
             q = robot.configuration_from_coordinates(coords)
@@ -906,6 +925,10 @@ class _Run:
                                                              estimate=np.nan_to_num(r) if r is not None else None)
             except SingularityError:
                 ctrl = None
+            if bounds is not None:
+                last = controller.last if ctrl is not None else {}  # type: ignore[attr-defined]
+                for key in bounds:
+                    bounds[key][i] = last.get(key, np.nan) if key != "damping" else [last.get(key, np.nan)]
             if ctrl is None:
                 out["y"][i] = outs.y
                 for key in ("yd", "e", "tau"):
@@ -940,6 +963,7 @@ class _Run:
             names=robot.names,
             observer=estimates or None,
             clipped_fraction=clipped,
+            bounds=bounds,
         )
 
 

@@ -352,3 +352,23 @@ def test_summary_says_when_a_comparison_stops_early(paper):
     assert "(until t=0 s, where the run stopped)" in _summary_table(summary)
     assert "where the run stopped" not in [r for r in _summary_table(summary).splitlines()
                                            if r.startswith("undisturbed") and "MuJoCo" in r][0]
+
+
+def test_grip_bound_keeps_the_wheels_from_slipping():
+    """At friction 1.0 the closed-form law's first wheel torques exceed the grip and the right wheel slips;
+    the limit-aware controller with the grip bound at mu = 1.0 keeps both wheels below the slip speed,
+    and the observer case (which reads a slip as a push and goes unstable) completes."""
+    from mm_pin.limits import GripBound
+    from mm_pin.mujoco_plant import ContactSettings, simulation_one_mujoco, slipped
+    from mm_pin.scenario import SIMULATION_I
+
+    scenario = dataclasses.replace(SIMULATION_I, duration=1.5)  # the start and the push's onset
+    settings = ContactSettings(friction=1.0)
+    closed, _ = simulation_one_mujoco(None, scenario, settings=settings, ideal=False, cases=("disturbed",))
+    assert slipped(closed["disturbed"])
+    options = {"limits": "urdf", "grip": GripBound(1.0), "period": 1e-3}
+    qp, _ = simulation_one_mujoco(None, scenario, settings=settings, ideal=False, cases=("disturbed", "estimated"),
+                                  controller="qp", controller_options=options)
+    for case, res in qp.items():
+        assert res.completed, (case, res.message)
+        assert not slipped(res), case
