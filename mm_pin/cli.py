@@ -98,10 +98,11 @@ OUTPUT_PATTERNS = ("simulation1_*.csv", "simulation1_*.json", "simulation1_*.npz
 SCENARIO_FLAGS = ("robot", "urdf", "wheel_joints", "arm_joints", "end_frame", "lock", "reference_point", "xacro_arg",
                   "package_dir", "wheel_radius", "wheel_axis_tolerance", "orientation", "param", "duration", "kp",
                   "kv", "force", "window", "dt", "method", "rtol", "atol", "observer_gain", "plant", "friction",
-                  "timestep", "control_rate", "payload_mass", "inertia_scale")
+                  "timestep", "control_rate", "payload_mass", "inertia_scale", "controller", "singularity", "limits",
+                  "velocity_limit", "grip", "torque_limit")
 #: Flags the scenario schema has no key for yet: refused beside ``--scenario`` (the stored scenario
 #: would not reproduce the run).
-NOT_IN_SCENARIO = ("delay", "noise_q", "noise_zeta", "noise_seed", "torque_limit", "paper_D")
+NOT_IN_SCENARIO = ("delay", "noise_q", "noise_zeta", "noise_seed", "paper_D")
 
 
 def _clear_previous_run(out: Any) -> None:
@@ -153,6 +154,62 @@ def _writable_folder(out: Any) -> Any:
     return out
 
 
+def _limits(args: argparse.Namespace, robot: Any) -> Any:
+    """The joint limits of ``--limits``, ``--velocity-limit`` and (with the QP) ``--torque-limit``."""
+    from .limits import limits_of
+
+    limits = limits_of(robot, args.limits)
+    table = getattr(args, "effort_table", None)
+    if table:  # a scenario's per-joint torque limits
+        limits = limits.with_table({joint: {"effort": value} for joint, value in table.items()},
+                                   source=f"{limits.source}+torque_limit")
+    if args.velocity_limit != 1.0:
+        limits = limits.scaled(velocity=args.velocity_limit)
+    if args.controller == "qp" and args.torque_limit is not None:
+        limits = limits.with_effort(args.torque_limit)
+    return limits
+
+
+def _controller(args: argparse.Namespace, robot: Any) -> tuple[dict[str, Any], Any]:
+    """``simulation_one``'s controller options from the flags, and the limits the run reports against."""
+    limits = _limits(args, robot)
+    if args.controller == "closed-form":
+        if args.grip is not None or args.singularity != "stop":
+            raise MmPinError("--grip and --singularity are options of the limit-aware controller: "
+                             "add --controller qp")
+        return {}, limits
+    from .limits import GripBound
+
+    options: dict[str, Any] = {"limits": limits, "singularity": args.singularity}
+    if args.grip is not None:
+        options["grip"] = GripBound(args.grip)
+    if args.control_rate is not None:
+        options["period"] = 1.0 / args.control_rate
+    return {"controller": "qp", "controller_options": options}, limits
+
+
+def _limit_report(results: dict, limits: Any, summary: dict, qp: bool) -> None:
+    """Add each case's limit usage to ``summary`` (``"limits"``) and, for the closed-form law, one
+    warning for the limits the disturbed case broke."""
+    import numpy as np
+
+    from .limits import limit_usage
+
+    report = {}
+    for case, res in results.items():
+        entry = limit_usage(limits, res.coords, res.zeta, res.tau).describe()
+        if res.bounds is not None and len(res.t):
+            entry["qp_active"] = {"torque": float(np.mean(res.bounds["tau_active"].any(axis=1))),
+                                  "acceleration": float(np.mean(res.bounds["acc_active"].any(axis=1))),
+                                  "damping": float(np.mean(res.bounds["damping"][:, 0] > 0))}
+        report[case] = entry
+    summary["limits"] = {"source": limits.source, "controller": "qp" if qp else "closed-form", "cases": report}
+    broken = report.get("disturbed", {}).get("violations", [])
+    if broken and not qp:
+        summary["warnings"].append(f"the closed-form law broke the {limits.source} limits (--controller qp keeps "
+                                   f"them): {'; '.join(broken)}")
+
+
 def _imperfections(args: argparse.Namespace, robot: Any) -> dict[str, Any]:
     """``simulation_one`` options from the imperfection flags of ``mm-pin simulate``."""
     from .imperfections import MeasurementNoise
@@ -164,7 +221,7 @@ def _imperfections(args: argparse.Namespace, robot: Any) -> dict[str, Any]:
         out["delay"] = args.delay
     if args.noise_q or args.noise_zeta:
         out["noise"] = MeasurementNoise(q_std=args.noise_q, zeta_std=args.noise_zeta, seed=args.noise_seed)
-    if args.torque_limit is not None:
+    if args.torque_limit is not None and args.controller != "qp":
         out["torque_limit"] = args.torque_limit
     plant = robot
     if args.payload_mass:
@@ -296,6 +353,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         if args.friction is not None or args.timestep is not None:
             raise MmPinError("--friction and --timestep set the MuJoCo plant: add --plant mujoco")
         imperfect = _imperfections(args, robot)
+        control, limits = _controller(args, robot)
         results = simulation_one(
             robot,
             scenario=scenario,
@@ -308,6 +366,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             paper_D=args.paper_D,
             task=task,
             **imperfect,
+            **control,
         )
     written: list = []
     try:
@@ -325,8 +384,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
             written.append(atomic_write_text(out / "mujoco_model.xml", plant_xml))
             summary = summarize_mujoco(results, ideal, scenario)
+            _limit_report(results, _limits(args, robot), summary, args.controller == "qp")
         else:
             summary = summarize(results, scenario)
+            _limit_report(results, limits, summary, args.controller == "qp")
         summary["scenario_document"] = document  # the complete case, as in scenario.toml
         summary["robot_notes"] = list(robot.notes)  # what loading the description assumed (radius, dropped inertias)
         written.append(atomic_write_text(out / "summary.json", json_text(summary, indent=2)))
@@ -343,6 +404,11 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                 from .plots import slip_figure
 
                 written.append(save_figure(slip_figure(results, scenario.window), out / "fig12_slip.png"))
+            from .plots import limits_figure
+
+            report_limits = limits if args.plant != "mujoco" else _limits(args, robot)
+            written.append(save_figure(limits_figure(results["disturbed"], report_limits, scenario.window),
+                                       out / "fig13_limits.png"))
         print(_summary_table(summary))
         for warning in summary["warnings"]:
             print(f"mm-pin: warning: {warning}", file=sys.stderr)
@@ -398,6 +464,13 @@ def _from_scenario_file(args: argparse.Namespace) -> tuple[Any, Any, Any, Any]:
         setattr(args, key, spec.plant.get(key))
     args.payload_mass = spec.plant.get("payload_mass", 0.0)
     args.inertia_scale = spec.plant.get("inertia_scale", 1.0)
+    args.controller = spec.controller.get("kind", "closed-form")
+    args.singularity = spec.controller.get("singularity", "stop")
+    args.limits = spec.limits.get("source", "urdf")
+    torque = spec.limits.get("torque_limit")
+    args.torque_limit, args.effort_table = (None, torque) if isinstance(torque, dict) else (torque, None)
+    args.velocity_limit = spec.limits.get("velocity_scale", 1.0)
+    args.grip = spec.limits.get("friction")
     robot = spec.build_robot()
     scenario = spec.scenario(robot)
     task = spec.trajectory(robot, scenario) if spec.task.get("kind", "line") != "line" else None
@@ -408,7 +481,7 @@ def _write_scenario(out: Any, args: argparse.Namespace, spec: Any, robot: Any, s
     """``scenario.toml``: the complete case of this run (rerun it with ``--scenario``), paths relative to
     ``out``; returns its path and the document."""
     from .io import atomic_write_text
-    from .scenario_file import scenario_from_run, to_toml
+    from .scenario_file import relative_path, scenario_from_run, to_toml
 
     run = {"dt": args.dt, "method": args.method, "rtol": args.rtol, "atol": args.atol}
     plant = {"kind": args.plant, "friction": args.friction, "timestep": args.timestep,
@@ -416,6 +489,18 @@ def _write_scenario(out: Any, args: argparse.Namespace, spec: Any, robot: Any, s
              "inertia_scale": args.inertia_scale if args.inertia_scale != 1.0 else None}
     doc = (spec.complete(robot, scenario, run=run, plant=plant, relative_to=out) if spec is not None else
            scenario_from_run(robot, scenario, run=run, plant=plant, relative_to=out))
+    doc["controller"] = {"kind": args.controller, "singularity": args.singularity}
+    limits = doc.get("limits", {}) if spec is not None else {}
+    if spec is None and args.limits not in ("urdf", "none"):
+        limits["source"] = relative_path(args.limits, out)
+    elif spec is None:
+        limits["source"] = args.limits
+    if spec is None:
+        for key, value in (("torque_limit", args.torque_limit), ("friction", args.grip),
+                           ("velocity_scale", args.velocity_limit if args.velocity_limit != 1.0 else None)):
+            if value is not None:
+                limits[key] = value
+    doc["limits"] = limits
     header = ["The complete case of this run. Rerun it with: mm-pin simulate --scenario scenario.toml --out FOLDER",
               "Relative paths are resolved from this file's folder."]
     extra = [f"--{name.replace('_', '-')}" for name in NOT_IN_SCENARIO
@@ -439,10 +524,13 @@ def _run_mujoco(args: argparse.Namespace, robot: Any, scenario: Any) -> tuple[di
     mismatch = _imperfections(args, robot)  # the plant robot (payload, inertia scale) and the torque limit
     plant = mismatch.get("plant")
     xml = build_mujoco(plant if plant is not None else robot, settings).xml
+    control, _ = _controller(args, robot)
+    if control:
+        control["controller_options"]["period"] = 1.0 / rate
     results, ideal = simulation_one_mujoco(
         robot, scenario, settings=settings, control_rate=rate, dt=args.dt, method=args.method, rtol=args.rtol,
         atol=args.atol, progress_factory=lambda label: _Progress(label, enabled=not args.quiet), plant=plant,
-        torque_limit=mismatch.get("torque_limit"),
+        torque_limit=mismatch.get("torque_limit"), **control,
     )
     return results, ideal, xml
 
@@ -481,7 +569,32 @@ def _summary_table(summary: dict) -> str:
     if "peak_torque_change_Nm" in summary:
         change = ", ".join(f"{k}={v:.2f}" for k, v in summary["peak_torque_change_Nm"].items())
         rows.append(f"peak torque change caused by the disturbance [N m]: {change}")
+    rows.extend(_limits_table(summary))
     return "\n".join(rows)
+
+
+def _limits_table(summary: dict) -> list[str]:
+    """The disturbed case's use of each limit: peak fractions, the least position margin, time at a bound."""
+    limits = summary.get("limits")
+    case = limits.get("cases", {}).get("disturbed") if limits else None
+    if not limits or not case:
+        return []
+
+    def frac(v: float | None) -> str:
+        return f"{v:8.3f}" if v is not None else f"{'-':>8}"
+
+    rows = [f"limits ({limits['source']}, {limits['controller']}), disturbed case: peak |tau|/effort, peak "
+            "|zeta|/velocity, least position margin, share of samples at a bound (torque / velocity / position)",
+            f"  {'joint':<22} {'effort':>8} {'velocity':>8} {'margin':>9}  at bound"]
+    for joint, u in case["joints"].items():
+        margin = f"{u['position_margin']:9.3g}" if u["position_margin"] is not None else f"{'-':>9}"
+        rows.append(f"  {joint:<22} {frac(u['effort'])} {frac(u['velocity'])} {margin}  "
+                    f"{u['effort_active']:.2f} / {u['velocity_active']:.2f} / {u['position_active']:.2f}")
+    if "qp_active" in case:
+        a = case["qp_active"]
+        rows.append(f"  the QP had a torque bound active at {a['torque']:.1%} of the samples, an acceleration bound "
+                    f"(velocity or position limit) at {a['acceleration']:.1%}, damping at {a['damping']:.1%}")
+    return rows
 
 
 def _add_urdf_options(p: argparse.ArgumentParser, what: str) -> None:
@@ -582,11 +695,24 @@ def build_parser() -> argparse.ArgumentParser:
                    help="noise on every measured zeta entry [rad/s] (sampled)")
     g.add_argument("--noise-seed", type=int, default=0, metavar="SEED", help="seed of the noise (default 0)")
     g.add_argument("--torque-limit", type=float, default=None, metavar="TAU",
-                   help="clip every applied torque to +-TAU [N m]")
+                   help="clip every applied torque to +-TAU [N m]; with --controller qp: every effort limit is TAU "
+                   "(the QP keeps the torques within it instead of clipping)")
     g.add_argument("--payload-mass", type=float, default=0.0, metavar="KG",
                    help="an unknown point mass at the end point of the plant [kg]")
     g.add_argument("--inertia-scale", type=float, default=1.0, metavar="S",
                    help="the plant's masses and inertias times S (the controller keeps its model)")
+    g = p.add_argument_group("limits and controller (docs/limits.md)")
+    g.add_argument("--controller", choices=("closed-form", "qp"), default="closed-form",
+                   help="'closed-form': eqs. (11) + (13), limits reported only; 'qp': the limit-aware QP "
+                   "(mm_pin.qp), the closed-form law wherever no bound is active")
+    g.add_argument("--limits", default="urdf", metavar="urdf|none|FILE",
+                   help="the joint limits: the description's (default), none, or a TOML file of overrides")
+    g.add_argument("--velocity-limit", type=float, default=1.0, metavar="S",
+                   help="scale every velocity limit by S (default 1)")
+    g.add_argument("--grip", type=float, default=None, metavar="MU",
+                   help="with --controller qp: bound each wheel torque by 0.9 MU N r (static wheel loads N)")
+    g.add_argument("--singularity", choices=("stop", "damped"), default="stop",
+                   help="with --controller qp: stop at a singular Phi (default) or pass it with damping")
     g = p.add_argument_group("plant (default: the ideal nonholonomic model)")
     g.add_argument("--plant", choices=("ideal", "mujoco"), default="ideal",
                    help="'mujoco': wheels on a floor through friction contact, casters, a free platform "

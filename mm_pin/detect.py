@@ -340,16 +340,16 @@ def scenario_document(found: Detection, out: Path, xacro_args: Mapping[str, str]
                       package_dirs: Sequence[str] | None = None) -> tuple[dict, dict[str, str], str]:
     """The scenario of a detection: ``(document, comments, header)`` for :func:`mm_pin.scenario_file.to_toml`,
     paths relative to the folder of ``out``."""
-    from .scenario_file import _relative
+    from .scenario_file import relative_path
 
     folder = Path(out).resolve().parent
-    robot: dict[str, Any] = {"urdf": _relative(str(found.path.resolve()), folder),
+    robot: dict[str, Any] = {"urdf": relative_path(str(found.path.resolve()), folder),
                              "wheel_joints": list(found.wheel_joints), "arm_joints": list(found.arm_joints),
                              "end_frame": found.end_frame, "locked": dict(found.locked)}
     if xacro_args:
         robot["xacro_args"] = dict(xacro_args)
     if package_dirs:
-        robot["package_dirs"] = [_relative(str(Path(d).resolve()), folder) for d in package_dirs]
+        robot["package_dirs"] = [relative_path(str(Path(d).resolve()), folder) for d in package_dirs]
     if found.wheel_radius is not None:
         robot["wheel_radius"] = found.wheel_radius
     if found.wheel_axis_tolerance is not None:

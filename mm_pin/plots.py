@@ -22,6 +22,7 @@ from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Polygon  # noqa: E402
 
 from .io import atomic_write  # noqa: E402
+from .limits import Limits  # noqa: E402
 from .simulate import SimulationResult  # noqa: E402
 from .vectors import PAPER_NAMES  # noqa: E402
 
@@ -38,6 +39,7 @@ __all__ = [
     "decoupling_figure",
     "observer_figure",
     "slip_figure",
+    "limits_figure",
     "save_figure",
     "paper_figures",
 ]
@@ -252,6 +254,36 @@ def slip_figure(results: dict[str, SimulationResult], window: tuple[float, float
     axes[1].set_ylabel("friction use |F_t| / (mu N)")
     axes[2].set_ylabel("normal force [N]")
     axes[2].set_xlabel("t [s]")
+    return fig
+
+
+def limits_figure(result: SimulationResult, limits: Limits, window: tuple[float, float] | None = None) -> Figure:
+    """Limit usage per joint over time: ``|tau| / effort`` (top), ``|zeta| / velocity`` (middle) and the
+    position margin to the nearer end of the range (bottom) for every joint that has that limit; the line
+    at 1 (top, middle) and at 0 (bottom) is the limit."""
+    from .limits import usage_series
+
+    series = usage_series(limits, result.coords, result.zeta, result.tau)
+    fig, axes = plt.subplots(3, 1, figsize=(6.4, 7.6), sharex=True, layout="constrained")
+    for ax in axes:
+        _shade(ax, window)
+        ax.grid(True, alpha=0.3)
+    for ax, key, has in ((axes[0], "effort", np.isfinite(limits.effort)), (axes[1], "velocity",
+                         np.isfinite(limits.velocity)), (axes[2], "position_margin",
+                                                         np.isfinite(limits.upper - limits.lower))):
+        for k, joint in enumerate(limits.joints):
+            if has[k]:
+                ax.plot(result.t, series[key][:, k], lw=1.0, label=joint)
+    axes[0].axhline(1.0, color="k", lw=0.8)
+    axes[1].axhline(1.0, color="k", lw=0.8)
+    axes[2].axhline(0.0, color="k", lw=0.8)
+    axes[0].set_ylabel("|tau| / effort limit")
+    axes[1].set_ylabel("|zeta| / velocity limit")
+    axes[2].set_ylabel("position margin [rad or m]")
+    axes[2].set_xlabel("t [s]")
+    controller = result.metadata.get("controller", "closed-form")
+    axes[0].set_title(f"Limit usage ({limits.source} limits, {controller} controller)")
+    axes[0].legend(fontsize="x-small", ncol=3)
     return fig
 
 

@@ -17,12 +17,14 @@ Simulation-I-like default, :func:`mm_pin.scenario.scenario_for`)::
     [observer]    gain [1/s]
     [plant]       kind = "ideal" | "mujoco", friction, timestep [s], control_rate [1/s],
                   payload_mass [kg], inertia_scale
-    [controller]  kind = "closed-form" | "qp", singularity = "stop" | "damped"     (reserved)
+    [controller]  kind = "closed-form" | "qp", singularity = "stop" | "damped"
     [limits]      source = "urdf" | "none" | "<file>", torque_limit = number or {joint = number},
-                  velocity_scale, friction (grip coefficient mu)                   (reserved)
+                  velocity_scale, friction (grip coefficient mu)
 
-``[controller]`` and ``[limits]`` are read, checked and kept on the :class:`CaseScenario`;
-the run uses the closed-form law without limits until the limit-aware controller is wired in.
+``[controller]`` and ``[limits]`` are what ``mm-pin simulate --controller``, ``--singularity``,
+``--limits``, ``--torque-limit``, ``--velocity-limit`` and ``--grip`` set (docs/limits.md): the
+closed-form law reports its use of the limits (default: the description's), the limit-aware QP
+keeps them.
 
 Relative paths (``urdf``, ``package_dirs``, a ``limits.source`` file) are resolved from the
 folder of the scenario file, never from the current folder, so a scenario moves with its robot;
@@ -53,8 +55,8 @@ if TYPE_CHECKING:
     from .model import MobileManipulator
     from .scenario import Scenario
 
-__all__ = ["CaseScenario", "ScenarioError", "load_scenario", "parse_scenario", "preset_scenario", "to_toml",
-           "SCHEMA", "PRESET_FOLDER", "scenario_from_run"]
+__all__ = ["CaseScenario", "ScenarioError", "load_scenario", "parse_scenario", "preset_scenario", "relative_path",
+           "to_toml", "SCHEMA", "PRESET_FOLDER", "scenario_from_run"]
 
 #: The shipped scenario files of the presets (``mm-pin simulate --scenario tiago``).
 PRESET_FOLDER = Path(__file__).with_name("scenarios")
@@ -109,8 +111,8 @@ class CaseScenario:
         run: ``duration``, ``dt``, ``method``, ``rtol``, ``atol``.
         observer_gain: ``[observer] gain`` [1/s].
         plant: The ``[plant]`` table (``kind`` always set).
-        controller: ``kind`` and ``singularity`` (reserved for the limit-aware controller).
-        limits: ``source``, ``torque_limit``, ``velocity_scale``, ``friction`` (reserved).
+        controller: ``kind`` and ``singularity`` (:mod:`mm_pin.qp`).
+        limits: ``source``, ``torque_limit``, ``velocity_scale``, ``friction`` (:mod:`mm_pin.limits`).
         source: The file read, or ``None``.
     """
 
@@ -123,7 +125,7 @@ class CaseScenario:
     observer_gain: float | None = None
     plant: Mapping[str, Any] = field(default_factory=lambda: {"kind": "ideal"})
     controller: Mapping[str, str] = field(default_factory=lambda: {"kind": "closed-form", "singularity": "stop"})
-    limits: Mapping[str, Any] = field(default_factory=lambda: {"source": "none"})
+    limits: Mapping[str, Any] = field(default_factory=lambda: {"source": "urdf"})
     source: Path | None = None
     text: str = field(default="", repr=False, compare=False)
 
@@ -283,7 +285,7 @@ class CaseScenario:
                 task["point"] = [float(x) for x in self.trajectory(robot, scenario)(0.0)[0]]
             doc["task"] = {k: _plain(v) for k, v in task.items() if v is not None}
         doc["controller"] = dict(self.controller)
-        doc["limits"] = {k: (_relative(v, relative_to) if k == "source" and v not in ("urdf", "none") else v)
+        doc["limits"] = {k: (relative_path(v, relative_to) if k == "source" and v not in ("urdf", "none") else v)
                          for k, v in self.limits.items() if v is not None}
         return doc
 
@@ -410,7 +412,7 @@ def parse_scenario(data: Mapping[str, Any], source: str | Path | None = None, te
                   "sets the MuJoCo plant: add kind = \"mujoco\"")
     controller = {"kind": get.choice("controller", "kind", CONTROLLER_KINDS) or "closed-form",
                   "singularity": get.choice("controller", "singularity", SINGULARITY_POLICIES) or "stop"}
-    limits: dict[str, Any] = {"source": get.string("limits", "source") or "none"}
+    limits: dict[str, Any] = {"source": get.string("limits", "source") or "urdf"}
     if limits["source"] not in ("urdf", "none"):
         limits["source"] = str(_absolute(limits["source"], base))
     tl = data.get("limits", {}).get("torque_limit")
@@ -569,7 +571,7 @@ def _absolute(path: str, base: Path) -> Path:
     return expanded if expanded.is_absolute() else (base / expanded).resolve()
 
 
-def _relative(path: str | None, folder: Path | None) -> str | None:
+def relative_path(path: str | None, folder: Path | None) -> str | None:
     """``path`` relative to ``folder`` (with ``/``), or as it is when there is no folder or no relative way."""
     if path is None or folder is None:
         return path
@@ -596,7 +598,7 @@ def scenario_from_run(robot: MobileManipulator, scenario: Scenario, *, run: Mapp
     kind = source.get("kind")
     r: dict[str, Any] = {}
     if kind == "urdf":
-        r["urdf"] = _relative(source["path"], relative_to)
+        r["urdf"] = relative_path(source["path"], relative_to)
         r["wheel_joints"] = list(source["wheel_joints"])
         r["arm_joints"] = list(source["arm_joints"])
         r["end_frame"] = source["end_frame"]
@@ -605,7 +607,7 @@ def scenario_from_run(robot: MobileManipulator, scenario: Scenario, *, run: Mapp
         if source.get("xacro_args"):
             r["xacro_args"] = dict(source["xacro_args"])
         if source.get("package_dirs"):
-            r["package_dirs"] = [_relative(d, relative_to) for d in source["package_dirs"]]
+            r["package_dirs"] = [relative_path(d, relative_to) for d in source["package_dirs"]]
         if source.get("wheel_radius") is not None:
             r["wheel_radius"] = source["wheel_radius"]
         if source.get("wheel_axis_tolerance") is not None:
@@ -635,7 +637,7 @@ def scenario_from_run(robot: MobileManipulator, scenario: Scenario, *, run: Mapp
         "observer": {"gain": float(scenario.observer_gain)},
         "plant": {k: v for k, v in (plant or {"kind": "ideal"}).items() if v is not None},
         "controller": {"kind": "closed-form", "singularity": "stop"},
-        "limits": {"source": "none"},
+        "limits": {"source": "urdf"},
     }
     return doc
 

@@ -158,3 +158,51 @@ def test_imperfection_options(tmp_path):
     assert imperfections["noise"]["zeta_std"] == [0.001] and imperfections["torque_limit"] == [80.0] * 4
     assert imperfections["plant"]["modified"] == [{"payload_mass": 0.5, "payload_offset": [0.0, 0.0, 0.0]}]
     assert main(["simulate", "--out", str(tmp_path / "x"), "--noise-zeta", "1e-3", "--quiet"]) == 2
+
+
+def test_simulate_with_the_qp_keeps_the_torque_limit(tmp_path, capsys):
+    """``--controller qp --torque-limit 25``: every case's torques within 25 N m (the summary's peak
+    |tau|/effort at most 1), the QP's activity in the table, and the choice kept in scenario.toml."""
+    code = main(["simulate", "--controller", "qp", "--torque-limit", "25", "--duration", "1.5", "--out",
+                 str(tmp_path), "--no-replay", "--no-figures", "--quiet"])
+    assert code == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    limits = summary["limits"]
+    assert limits["controller"] == "qp"
+    for case in ("disturbed", "undisturbed"):
+        peaks = [u["effort"] for u in limits["cases"][case]["joints"].values()]
+        assert max(peaks) <= 1.0 + 1e-6 and limits["cases"][case]["violations"] == []
+    assert limits["cases"]["disturbed"]["qp_active"]["torque"] > 0
+    assert "the QP had a torque bound active" in capsys.readouterr().out
+    text = (tmp_path / "scenario.toml").read_text()
+    assert 'kind = "qp"' in text and "torque_limit = 25" in text
+
+
+def test_closed_form_warns_when_it_breaks_a_urdf_limit(tmp_path, capsys):
+    """TIAGo under the closed-form law: one warning line naming the joints whose URDF limits it broke."""
+    code = main(["simulate", "--robot", "tiago", "--duration", "2.0", "--out", str(tmp_path), "--no-replay",
+                 "--no-figures", "--quiet"])
+    assert code == 0
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if "broke the urdf limits" in line]
+    assert len(lines) == 1 and "wheel_right_joint" in lines[0] and "--controller qp" in lines[0]
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["limits"]["cases"]["disturbed"]["joints"]["wheel_left_joint"]["effort"] > 1.0
+
+
+@pytest.mark.parametrize(("argv", "words"), [
+    (["--grip", "1.0"], ["--grip", "--controller qp"]),
+    (["--singularity", "damped"], ["--singularity", "--controller qp"]),
+    (["--controller", "qp", "--grip", "0"], ["mu"]),
+    (["--controller", "qp", "--limits", "nowhere.toml"], ["nowhere.toml"]),
+    (["--velocity-limit", "-1"], ["velocity scale"]),
+    (["--controller", "qp", "--torque-limit", "nan"], ["torque_limit"]),
+])
+def test_bad_limit_options_exit_2(tmp_path, capsys, argv, words):
+    """Bad limit and controller flags: exit 2 with one line naming the flag or value, before any run."""
+    code = main(["simulate", *argv, "--duration", "0.5", "--out", str(tmp_path), "--quiet"])
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    for word in words:
+        assert word in err[0]

@@ -61,9 +61,9 @@ def test_bad_scenarios_are_one_line_naming_file_line_and_key(tmp_path, text, cul
     assert "\n" not in message and culprit in message
 
 
-def test_reserved_controller_and_limits_tables_are_kept(tmp_path):
-    """[controller] and [limits] are checked and stored on the scenario (the run does not use them yet);
-    a relative limits file is resolved from the scenario's folder."""
+def test_controller_and_limits_tables_are_kept(tmp_path):
+    """[controller] and [limits] are checked and stored on the scenario; a relative limits file is resolved
+    from the scenario's folder; without them a case runs the closed-form law against the URDF's limits."""
     spec = load_scenario(_write(tmp_path, "[controller]\nkind = \"qp\"\nsingularity = \"damped\"\n[limits]\n"
                                 "source = \"limits/mine.toml\"\ntorque_limit = {arm_joint1 = 30, arm_joint2 = 20}\n"
                                 "velocity_scale = 0.8\nfriction = 0.6\n"))
@@ -72,7 +72,7 @@ def test_reserved_controller_and_limits_tables_are_kept(tmp_path):
                            "torque_limit": {"arm_joint1": 30.0, "arm_joint2": 20.0}, "velocity_scale": 0.8,
                            "friction": 0.6}
     default = parse_scenario({})
-    assert default.controller == {"kind": "closed-form", "singularity": "stop"} and default.limits == {"source": "none"}
+    assert default.controller == {"kind": "closed-form", "singularity": "stop"} and default.limits == {"source": "urdf"}
 
 
 def test_start_outside_the_limits_and_unknown_names(tmp_path):
