@@ -91,8 +91,8 @@ class Parameter:
 
     Attributes:
         name: Its name in a spec and its column in the table.
-        kind: ``"number"``, ``"integer"``, ``"name"`` (a robot name), ``"vector"`` (a list of
-            numbers) or ``"limit"`` (a number or a list of numbers).
+        kind: ``"number"``, ``"integer"``, ``"name"`` (a robot name), ``"choice"`` (one of
+            ``choices``), ``"vector"`` (a list of numbers) or ``"limit"`` (a number or a list of numbers).
         default: Its value when the spec does not give it (``None``: see ``doc``).
         unit: Its unit, for messages and docs.
         doc: What it means, in a few words.
@@ -101,6 +101,7 @@ class Parameter:
         optional: ``None`` (``"none"`` in TOML) is allowed.
         size: Required length of a vector (``None``: any length >= 1).
         allow_inf: Infinite values are allowed (a torque limit of ``inf`` means unlimited).
+        choices: The values a ``"choice"`` takes.
     """
 
     name: str
@@ -113,11 +114,14 @@ class Parameter:
     optional: bool = False
     size: int | None = None
     allow_inf: bool = False
+    choices: tuple[str, ...] = ()
 
     def rule(self) -> str:
         """The rule a value must follow, in words."""
         if self.kind == "name":
             return "a robot name (mm-pin robots lists them)"
+        if self.kind == "choice":
+            return "one of " + ", ".join(repr(c) for c in self.choices)
         bound = "" if self.low is None else f" {'>' if self.strict else '>='} {self.low:g}"
         unit = f" [{self.unit}]" if self.unit else ""
         what = {"number": f"a finite number{bound}", "integer": f"an integer{bound}",
@@ -151,7 +155,12 @@ _PARAMETER_LIST = (
               low=0.0),
     Parameter("noise_seed", "integer", 0, "", "seed of the measurement noise", low=0),
     Parameter("torque_limit", "limit", None, "N m", "torque saturation, one number or one per input; none: "
-              "unlimited", low=0.0, strict=True, optional=True, allow_inf=True),
+              "unlimited (with controller = 'qp': the effort limits the QP keeps)", low=0.0, strict=True,
+              optional=True, allow_inf=True),
+    Parameter("controller", "choice", "closed-form", "", "the law: 'closed-form' (eqs. 11 + 13) or 'qp' (the "
+              "limit-aware QP of mm_pin.qp, with the robot's URDF limits)", choices=("closed-form", "qp")),
+    Parameter("grip", "number", None, "", "with controller = 'qp': the grip bound's friction coefficient mu; "
+              "none: no grip bound", low=0.0, strict=True, optional=True),
     Parameter("payload_mass", "number", 0.0, "kg", "point mass carried at the end point by the plant (not the "
               "model)", low=0.0),
     Parameter("payload_offset", "vector", (0.0, 0.0, 0.0), "m", "the payload's offset from the end frame", size=3),
@@ -181,7 +190,7 @@ RESULT_COLUMNS: dict[str, str] = {
 #: Every column of the table, in order.
 COLUMNS: tuple[str, ...] = ("case", "grid", *PARAMETERS, *RESULT_COLUMNS)
 
-_KIND_TYPES = {"number": "float", "integer": "int", "name": "str", "vector": "json", "limit": "json"}
+_KIND_TYPES = {"number": "float", "integer": "int", "name": "str", "choice": "str", "vector": "json", "limit": "json"}
 #: The type of each column: ``int``, ``float``, ``str`` or ``json`` (lists, JSON text in files).
 COLUMN_TYPES: dict[str, str] = {
     "case": "int", "grid": "str", **{p.name: _KIND_TYPES[p.kind] for p in _PARAMETER_LIST},
@@ -233,6 +242,10 @@ def _check_value(p: Parameter, value: Any) -> Any:
         names = _robot_names()
         if value not in names:
             raise InputError(f"parameter 'robot': unknown robot {value!r}; known robots: {', '.join(names)}")
+        return value
+    if p.kind == "choice":
+        if value not in p.choices:
+            raise bad()
         return value
     if p.kind in ("number", "integer"):
         return number(value, integer=p.kind == "integer")
@@ -627,10 +640,10 @@ def _simulate_case(case: dict[str, Any], results_dir: Path | None) -> dict[str, 
     """Both runs of a checked case and the metrics of its row."""
     import numpy as np
 
-    from .control import DecouplingController
     from .disturbance import Pulse
     from .imperfections import MeasurementNoise
     from .observer import MomentumObserver
+    from .qp import make_controller
     from .scenario import scenario_for
     from .simulate import simulate
     from .trajectory import Line
@@ -654,13 +667,26 @@ def _simulate_case(case: dict[str, Any], results_dir: Path | None) -> dict[str, 
         options["control_rate"] = case["control_rate"]
     if case["delay"]:
         options["delay"] = case["delay"]
-    if case["torque_limit"] is not None:
+    qp_options: dict[str, Any] | None = None
+    if case["controller"] == "qp":
+        from .limits import GripBound, limits_of
+
+        limits = limits_of(nominal)
+        if case["torque_limit"] is not None:
+            limits = limits.with_effort(case["torque_limit"])
+        qp_options = {"limits": limits, "grip": GripBound(case["grip"]) if case["grip"] is not None else None}
+        if case["control_rate"] is not None:
+            qp_options["period"] = 1.0 / case["control_rate"]
+    elif case["grip"] is not None:
+        raise InputError("parameter 'grip' is a bound of the limit-aware controller: set controller = 'qp'")
+    elif case["torque_limit"] is not None:
         options["torque_limit"] = case["torque_limit"]
     noisy = bool(case["noise_q"] or case["noise_zeta"])
 
     def run(kind: str, disturbance: Pulse | None) -> SimulationResult:
         observer = MomentumObserver(nominal, case["observer_gain"]) if case["observer_gain"] is not None else None
-        controller = DecouplingController(nominal, task, kp=case["kp"], kv=case["kv"], disturbance_estimate=observer)
+        controller = make_controller(case["controller"], nominal, task, kp=case["kp"], kv=case["kv"],
+                                     disturbance_estimate=observer, **(qp_options or {}))
         extra = dict(options)
         if noisy:  # a fresh generator from the same seed for each run: both runs see the same noise
             extra["noise"] = MeasurementNoise(case["noise_q"], case["noise_zeta"], case["noise_seed"])

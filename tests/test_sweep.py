@@ -324,3 +324,18 @@ def test_unguarded_script_gets_a_clear_pool_error(tmp_path):
     assert "ExecutorError" in proc.stderr and "if __name__ == '__main__'" in proc.stderr
     assert "run again to resume" in proc.stderr
     assert not (tmp_path / "out" / sweep.TABLE_NAME).exists()
+
+
+def test_a_qp_case_keeps_its_torque_limit():
+    """A case with controller = 'qp' runs the limit-aware controller: its peak torque stays within the
+    case's torque limit (which the QP keeps instead of clipping), and grip without it is refused."""
+    from mm_pin.sweep import run_case
+
+    row = run_case({"controller": "qp", "torque_limit": 30.0, "duration": 1.5})
+    assert row["status"] == "completed", row["message"]
+    assert row["peak_tau"] <= 30.0 * (1 + 1e-6)
+    assert row["clipped_fraction"] == 0.0
+    bad = run_case({"grip": 1.0, "duration": 0.5})
+    assert bad["status"] == "error" and "controller = 'qp'" in bad["message"]
+    wrong = run_case({"controller": "mpc", "duration": 0.5})
+    assert wrong["status"] == "error" and "'closed-form', 'qp'" in wrong["message"]
