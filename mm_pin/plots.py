@@ -273,7 +273,7 @@ def limits_figure(result: SimulationResult, limits: Limits, window: tuple[float,
                                                          np.isfinite(limits.upper - limits.lower))):
         for k, joint in enumerate(limits.joints):
             if has[k]:
-                ax.plot(result.t, series[key][:, k], lw=1.0, label=joint)
+                ax.plot(result.t, series[key][:, k], lw=1.0, color=f"C{k % 10}", label=joint)
     axes[0].axhline(1.0, color="k", lw=0.8)
     axes[1].axhline(1.0, color="k", lw=0.8)
     axes[2].axhline(0.0, color="k", lw=0.8)
@@ -283,7 +283,8 @@ def limits_figure(result: SimulationResult, limits: Limits, window: tuple[float,
     axes[2].set_xlabel("t [s]")
     controller = result.metadata.get("controller", "closed-form")
     axes[0].set_title(f"Limit usage ({limits.source} limits, {controller} controller)")
-    axes[0].legend(fontsize="x-small", ncol=3)
+    handles = [plt.Line2D([], [], color=f"C{k % 10}", lw=1.0, label=joint) for k, joint in enumerate(limits.joints)]
+    axes[0].legend(handles=handles, fontsize="x-small", ncol=3)
     return fig
 
 
