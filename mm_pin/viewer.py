@@ -82,7 +82,11 @@ _COLOURS = {
     "p_ref": 0x18B7CC,  # P_r marker (cyan)
     "force": 0xD81B9C,  # disturbance arrows (magenta)
     "grid": 0xA8ACB4,  # ground grid (grey)
+    "limit": 0xFF3B1F,  # a joint at one of its limits (orange-red)
 }
+#: A joint counts as at its limit in the replay when its speed or torque reaches this share of the
+#: limit, or its coordinate comes this share of its range from an end (or goes beyond).
+LIMIT_SHARE = 0.999
 _MARKER_RADIUS = 0.03  # [m]
 _SHAFT_RADIUS = 0.012  # [m]
 _MAST_RADIUS = 0.005  # [m]
@@ -382,6 +386,33 @@ def _geometry_corners(model: pin.Model, visual_model: pin.GeometryModel, configu
     return np.vstack(out) if out else np.empty((0, 3))
 
 
+def _limit_flags(robot: MobileManipulator, frames: ReplayFrames, table: Mapping[str, Any]
+                 ) -> tuple[list[str], np.ndarray]:
+    """The joints that reach one of their description's limits somewhere in the replay, and per frame
+    which of them is at it (``(n_frames, n_joints)`` booleans): a coordinate within ``1 - LIMIT_SHARE``
+    of its range from an end, a speed or a torque of ``LIMIT_SHARE`` of its limit or more. Speeds and
+    torques are read from the table where it has them (a table without them marks positions only)."""
+    from .limits import limits_of
+
+    limits = limits_of(robot)
+    n = len(frames.t)
+    flags = np.zeros((n, robot.nzeta), dtype=bool)
+    span = limits.upper - limits.lower
+    with np.errstate(invalid="ignore"):
+        margin = np.minimum(frames.coords[:, 3:] - limits.lower, limits.upper - frames.coords[:, 3:])
+        flags |= np.isfinite(span) & (margin <= (1.0 - LIMIT_SHARE) * np.where(np.isfinite(span), span, 0.0))
+    t = np.asarray(table["t"], dtype=float).reshape(-1)
+    for names, bound in ((robot.names.zeta, limits.velocity), (robot.names.inputs, limits.effort)):
+        if not all(c in table for c in names):
+            continue
+        for k, col in enumerate(names):
+            values = np.asarray(table[col], dtype=float).reshape(-1)
+            if np.isfinite(bound[k]) and values.size == t.size and np.all(np.isfinite(values)):
+                flags[:, k] |= np.abs(np.interp(frames.t, t, values)) >= LIMIT_SHARE * bound[k]
+    used = np.flatnonzero(flags.any(axis=0))
+    return [limits.joints[k] for k in used], flags[:, used]
+
+
 def _frame_forces(w: np.ndarray) -> np.ndarray:
     """The disturbance ``(n, 4 or 5)`` as the two forces ``(n, 2, 3)``: on P0 (horizontal), on the end point."""
     forces = np.zeros((len(w), 2, 3))
@@ -558,6 +589,13 @@ class ReplayScene:
             cone = mg.Cylinder(_HEAD_LENGTH, radiusTop=0.0, radiusBottom=_HEAD_RADIUS)
             head["mesh"].set_object(mg.Mesh(cone, material))
             head["mesh"].set_transform(_translation((0.5 * _HEAD_LENGTH, 0.0, 0.0)) @ onto_x)
+        # A marker on every joint at one of its URDF limits (position, speed, torque), frame by frame.
+        self.limit_joints, self.at_limit = _limit_flags(robot, frames, table)
+        for name in self.limit_joints:
+            overlays[f"limit_{name}"].set_object(ball(1.3 * _MARKER_RADIUS, _COLOURS["limit"]))
+        self._joint_ids = [robot.joint_ids[robot.wheel_joints.index(j)] if j in robot.wheel_joints
+                           else robot.joint_ids[2 + robot.arm_joints.index(j)] for j in self.limit_joints]
+        self._data = data
         self._set_view(vis)
         self.show(0)
 
@@ -579,6 +617,12 @@ class ReplayScene:
         overlays["P0"].set_transform(_translation(self.p0[k]))
         overlays["P0_mast"].set_transform(_translation((self.p0[k, 0], self.p0[k, 1], 0.0)))
         overlays["P_r"].set_transform(_translation(self.p_ref[k]))
+        if self.limit_joints:
+            pin.forwardKinematics(self.viz.model, self._data, self.q[k])
+            for j, (name, jid) in enumerate(zip(self.limit_joints, self._joint_ids, strict=True)):
+                marker = overlays[f"limit_{name}"]
+                marker.set_transform(_translation(self._data.oMi[jid].translation))
+                _set_property(marker, "visible", "boolean", bool(self.at_limit[k, j]))
         for j, (name, origin) in enumerate((("force_P0", self.p0[k]), ("force_end", self.end[k]))):
             arrow = overlays[name]
             length = float(self.force_length[k, j])

@@ -759,3 +759,25 @@ def test_simulate_keeps_its_summary_when_the_replay_fails(tmp_path, capsys):
     assert "the replay failed" in captured.err and "no_such_deck.stl" in captured.err
     assert json.loads((out / "summary.json").read_text())["max_decoupling_residual_m"] < 1e-8
     assert (out / "simulation1_disturbed.csv").is_file() and not (out / "replay.html").exists()
+
+
+def test_a_joint_at_its_limit_is_marked(tiago_replay, html_file):
+    """TIAGo under the closed-form law drives its wheels past their effort limit from the start: the
+    replay has a limit marker on each wheel joint, visible exactly on the frames where its recorded
+    torque (interpolated to the frame) is at 0.999 of the limit or more; the paper's robot, whose
+    Simulation I stays far inside its URDF limits, has none."""
+    from mm_pin.limits import limits_of
+
+    robot, table = tiago_replay["robot"], tiago_replay["table"]
+    tracks = _tracks(tiago_replay["html"].read_text(encoding="utf-8"))
+    effort = limits_of(robot).effort
+    for k, joint in enumerate(robot.wheel_joints):
+        keys = tracks[(f"/meshcat/mm_pin/overlays/limit_{joint}", ".visible")]
+        t = np.array([key["time"] for key in keys]) / PRESET_FPS
+        visible = np.array([key["value"] for key in keys])
+        tau = np.abs(np.interp(t, table["t"], table[robot.names.inputs[k]]))
+        clear = np.abs(tau / effort[k] - 0.999) > 0.01  # frames not on the edge of the marker's rule
+        np.testing.assert_array_equal(visible[clear], (tau >= 0.999 * effort[k])[clear])
+        assert visible.any()
+    paper = [path for path, _ in _tracks(html_file.read_text(encoding="utf-8")) if "/overlays/limit_" in path]
+    assert paper == []
