@@ -6,8 +6,9 @@
    QP's, per joint, and the output deviation while a bound was active.
 3. MuJoCo at friction 1.0: the closed-form law against the QP with the grip bound mu = 1.0.
 
-Run: ``python examples/limits_study.py [--out DIR] [--skip-mujoco]``; prints Markdown tables and
-writes them, as JSON, to ``DIR/limits_study.json``.
+Run: ``python examples/limits_study.py [--out DIR] [--skip-mujoco] [--headless]``; prints Markdown
+tables and writes them, as JSON, to ``DIR/limits_study.json``. ``--headless`` (as the tests run it) is
+a quick version: 2.5 s and 1.3 s runs, no MuJoCo.
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ def _late_error(run) -> float | None:
     return float(np.nanmax(np.abs(run.e[late])))
 
 
-def torque_limit_table() -> list[dict]:
+def torque_limit_table(duration: float = 6.0) -> list[dict]:
     robot = MobileManipulator.paper()
     push = Pulse((100.0,) * 4, 1.0, 2.0)
     rows = []
@@ -51,10 +52,10 @@ def torque_limit_table() -> list[dict]:
             for pushed in (True, False):
                 if kind == "qp":
                     ctrl = LimitAwareController(robot, limits=limits)
-                    runs[pushed] = simulate(robot, ctrl, disturbance=push if pushed else None)
+                    runs[pushed] = simulate(robot, ctrl, disturbance=push if pushed else None, duration=duration)
                 else:
                     runs[pushed] = simulate(robot, DecouplingController(robot), disturbance=push if pushed else None,
-                                            torque_limit=limit)
+                                            torque_limit=limit, duration=duration)
             a, b = runs[True], runs[False]
             active = (float(np.mean(a.bounds["tau_active"].any(axis=1))) if a.bounds is not None
                       else float(np.mean(np.any(np.abs(a.tau) >= limit * (1 - 1e-9), axis=1))))
@@ -64,7 +65,7 @@ def torque_limit_table() -> list[dict]:
     return rows
 
 
-def tiago_table() -> dict:
+def tiago_table(duration: float = 6.0) -> dict:
     robot = MobileManipulator.example("tiago")
     sc = scenario_for(robot)
     task, push = Line(sc.line_start, sc.line_velocity), Pulse(sc.force, *sc.window)
@@ -76,7 +77,7 @@ def tiago_table() -> dict:
             ctrl = DecouplingController(robot, task) if kind == "closed-form" else LimitAwareController(robot, task)
             start = time.perf_counter()
             runs[pushed] = simulate(robot, ctrl, disturbance=push if pushed else None,
-                                    initial_coordinates=sc.initial_coordinates)
+                                    initial_coordinates=sc.initial_coordinates, duration=duration)
             out[f"{kind}_wall_s_{'pushed' if pushed else 'unpushed'}"] = time.perf_counter() - start
         a, b = runs[True], runs[False]
         usage = limit_usage(limits, a.coords, a.zeta, a.tau)
@@ -114,8 +115,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="results/limits", help="folder for limits_study.json")
     parser.add_argument("--skip-mujoco", action="store_true")
+    parser.add_argument("--headless", action="store_true", help="a quick version (the tests): short runs, no MuJoCo")
     args = parser.parse_args()
-    report: dict = {"torque_limits": torque_limit_table()}
+    report: dict = {"torque_limits": torque_limit_table(2.5 if args.headless else 6.0)}
     print("| torque limit [N m] | controller | status | residual [m] | late error [m] | bound active | peak |tau| |")
     print("|---|---|---|---|---|---|---|")
     for r in report["torque_limits"]:
@@ -123,7 +125,7 @@ def main() -> None:
         status = r["status"] if r["status"] == "completed" else f"{r['status']} at {r['stop_time']:.3f} s"
         print(f"| {r['torque_limit']:g} | {r['controller']} | {status} | {r['residual']:.3g} | {late} | "
               f"{r['bound_active']:.1%} | {r['peak_tau']:.2f} |")
-    report["tiago"] = tiago_table()
+    report["tiago"] = tiago_table(1.3 if args.headless else 6.0)
     t = report["tiago"]
     print("\n| TIAGo joint | closed form: effort, velocity, margin | QP: effort, velocity, margin |")
     print("|---|---|---|")
@@ -140,7 +142,7 @@ def main() -> None:
     print(f"\nTIAGo QP: residual {q['residual']:.3g} m over the run; bounds active at {q['share_active']:.1%} of the "
           f"samples; residual where no bound was active in either run {q['residual_where_inactive']}, where one was "
           f"{q['residual_where_active']}; closed-form residual {t['closed-form']['residual']:.3g} m")
-    if not args.skip_mujoco:
+    if not (args.skip_mujoco or args.headless):
         report["mujoco"] = mujoco_table()
         print("\n| MuJoCo, friction 1.0 | case | status | peak slip [m/s] |")
         print("|---|---|---|---|")
