@@ -733,9 +733,14 @@ class LoopbackMeshcatServer:
         zmq_url: Where :class:`meshcat.Visualizer` sends commands (``tcp://127.0.0.1:...``).
         web_url: The viewer's URL (``http://127.0.0.1:.../static/``).
         process: The server's :class:`subprocess.Popen`.
+
+    Args:
+        startup_timeout: How long the server may take to start [s]: minutes, since a loaded
+            machine starts a Python process many times slower than a quiet one, and the wait only
+            has to tell a server that will never start from a slow one.
     """
 
-    def __init__(self, startup_timeout: float = 30.0) -> None:
+    def __init__(self, startup_timeout: float = 180.0) -> None:
         self.startup_timeout = float(startup_timeout)
         self.process: subprocess.Popen[bytes] | None = None
         self.zmq_url = ""
