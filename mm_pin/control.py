@@ -40,7 +40,7 @@ from .errors import InputError, SingularityError
 from .model import MobileManipulator
 from .outputs import Outputs
 from .trajectory import Circle, FunctionTrajectory, Line, Trajectory
-from .vectors import as_vector, positive_gains, positive_number
+from .vectors import as_vector, positive_gains, positive_number, rotation_matrix
 
 if TYPE_CHECKING:
     from .observer import MomentumObserver
@@ -189,14 +189,7 @@ class DecouplingController:
             if orientation_target is None:
                 self.orientation_target = self._relative_orientation(robot.home)
             else:
-                try:
-                    R = np.asarray(orientation_target, dtype=float)
-                except (TypeError, ValueError):
-                    R = np.full(1, np.nan)
-                if R.shape != (3, 3) or not np.all(np.isfinite(R)) or not np.allclose(R.T @ R, np.eye(3), atol=1e-9) \
-                        or np.linalg.det(R) <= 0:
-                    raise InputError(f"orientation_target must be a 3 x 3 rotation matrix, got {orientation_target!r}")
-                self.orientation_target = R
+                self.orientation_target = rotation_matrix("orientation_target", orientation_target)
         elif orientation_target is not None:
             raise InputError("orientation_target needs a robot with orientation outputs (orientation=True)")
         p, v, a = self.trajectory(0.0)

@@ -34,7 +34,7 @@ import pinocchio as pin
 
 from .errors import InputError
 from .trajectory import Circle, FunctionTrajectory, Line, Trajectory
-from .vectors import as_vector, positive_gains
+from .vectors import as_vector, positive_gains, rotation_matrix
 
 if TYPE_CHECKING:
     from .model import MobileManipulator
@@ -224,7 +224,7 @@ class OrientationInPlatformTask(Task):
     def __init__(self, target: np.ndarray | None = None, kp: Gains = 25.0,
                  kv: Gains = 10.0) -> None:
         super().__init__(3, kp, kv)
-        self.target = None if target is None else _rotation("target", target)
+        self.target = None if target is None else rotation_matrix("target", target)
 
     def compute(self, ctx: TaskContext) -> TaskRows:
         robot, out = ctx.robot, ctx.out
@@ -306,7 +306,7 @@ class FrameOrientationTask(Task):
         self.frame = frame
         self.in_platform = bool(in_platform)
         self._given = target is not None
-        self.target = np.eye(3) if target is None else _rotation("target", target)
+        self.target = np.eye(3) if target is None else rotation_matrix("target", target)
         self._fid: int | None = None
 
     def check(self, robot: MobileManipulator) -> None:
@@ -420,17 +420,6 @@ class PostureTask(Task):
         posture = ctx.coords[5:] if self.posture is None else self.posture
         q_arm = ctx.coords[5:]
         return TaskRows(J, u[2:], q_arm.copy(), np.array(posture), q_arm - posture, ctx.zeta[2:].copy())
-
-
-def _rotation(name: str, value: object) -> np.ndarray:
-    try:
-        R = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        R = np.full(1, np.nan)
-    if R.shape != (3, 3) or not np.all(np.isfinite(R)) or not np.allclose(R.T @ R, np.eye(3), atol=1e-9) \
-            or np.linalg.det(R) <= 0:
-        raise InputError(f"{name} must be a 3 x 3 rotation matrix, got {value!r}")
-    return R
 
 
 def paper_tasks(robot: MobileManipulator, trajectory: Trajectory | None, kp: np.ndarray, kv: np.ndarray,

@@ -19,6 +19,7 @@ __all__ = [
     "per_entry",
     "positive_gains",
     "positive_number",
+    "rotation_matrix",
     "RobotNames",
     "PAPER_NAMES",
     "COORDINATE_NAMES",
@@ -136,3 +137,16 @@ def positive_number(name: str, value: object, unit: str = "", error: type[Except
         bound = f"{above:g}{f' [{unit}]' if unit else ''}"
         raise error(f"{name} must be {kind} > {bound}{' (inf for no limit)' if allow_inf else ''}, got {value!r}")
     return number
+
+
+def rotation_matrix(name: str, value: object) -> np.ndarray:
+    """``value`` as a 3 x 3 rotation matrix (finite, orthonormal to 1e-9, determinant +1), or
+    :class:`InputError` naming it."""
+    try:
+        R = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        R = np.full(1, np.nan)
+    if R.shape != (3, 3) or not np.all(np.isfinite(R)) or not np.allclose(R.T @ R, np.eye(3), atol=1e-9) \
+            or np.linalg.det(R) <= 0:
+        raise InputError(f"{name} must be a 3 x 3 rotation matrix, got {value!r}")
+    return R
