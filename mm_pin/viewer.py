@@ -591,8 +591,10 @@ class ReplayScene:
             head["mesh"].set_transform(_translation((0.5 * _HEAD_LENGTH, 0.0, 0.0)) @ onto_x)
         # A marker on every joint at one of its URDF limits (position, speed, torque), frame by frame.
         self.limit_joints, self.at_limit = _limit_flags(robot, frames, table)
+        # Drawn over the robot (no depth test, in the transparent pass): a joint sits inside its links.
+        on_top = mg.MeshLambertMaterial(color=_COLOURS["limit"], transparent=True, opacity=0.9, depthTest=False)
         for name in self.limit_joints:
-            overlays[f"limit_{name}"].set_object(ball(1.3 * _MARKER_RADIUS, _COLOURS["limit"]))
+            overlays[f"limit_{name}"].set_object(mg.Mesh(mg.Sphere(1.3 * _MARKER_RADIUS), on_top))
         self._joint_ids = [robot.joint_ids[robot.wheel_joints.index(j)] if j in robot.wheel_joints
                            else robot.joint_ids[2 + robot.arm_joints.index(j)] for j in self.limit_joints]
         self._data = data
