@@ -27,6 +27,13 @@ So when the closed-form law's accelerations and torques lie inside every bound, 
 the QP's solution: the controller then returns them without solving (``always_solve=False``,
 the default); the tests solve the QP anyway and compare.
 
+**As solved.** ``tau`` is eliminated through the dynamics equality (``Q`` is invertible), so each
+stage runs over ``zeta_dot`` with the torque bounds as the rows ``Q^-1 P``. The acceleration
+bounds carry a slack of weight :data:`VIOLATION_WEIGHT` in stage 1: they give way, by their least
+violation, only where the torque bounds leave no motion that keeps them. Stage 2 moves in the
+null space of the task rows (``zeta_dot = zeta_dot_1 + N s``), which keeps stage 1's task
+accelerations exactly. Every answer is polished on proxsuite's active set (a direct KKT solve).
+
 **Bounds.** ``|tau_k| <= effort_k`` (and the grip bound ``margin mu N r`` for the wheels);
 velocity and position limits become acceleration bounds over the look-ahead ``period`` ``h``
 (the control period), as in the viability method for discrete-time torque control
