@@ -15,9 +15,11 @@ from .errors import (
     SingularityError,
     UrdfError,
 )
+from .limits import GripBound, Limits, limits_of
 from .model import COORDINATE_NAMES, DISTURBANCE_NAMES, INPUT_NAMES, ZETA_NAMES, MobileManipulator
 from .outputs import Outputs
 from .params import PaperParams
+from .qp import LimitAwareController
 from .scenario import SIMULATION_I, Scenario
 from .urdf import build_urdf, check_inertials
 
@@ -28,8 +30,11 @@ __all__ = [
     "DISTURBANCE_NAMES",
     "INPUT_NAMES",
     "ZETA_NAMES",
+    "GripBound",
     "InertiaError",
     "InputError",
+    "LimitAwareController",
+    "Limits",
     "MissingDependency",
     "MmPinError",
     "MobileManipulator",
@@ -46,5 +51,6 @@ __all__ = [
     "block_diagonal_disturbance",
     "build_urdf",
     "check_inertials",
+    "limits_of",
     "__version__",
 ]
