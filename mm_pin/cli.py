@@ -384,7 +384,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
             written.append(atomic_write_text(out / "mujoco_model.xml", plant_xml))
             summary = summarize_mujoco(results, ideal, scenario)
-            _limit_report(results, _limits(args, robot), summary, args.controller == "qp")
+            limits = _limits(args, robot)
+            _limit_report(results, limits, summary, args.controller == "qp")
         else:
             summary = summarize(results, scenario)
             _limit_report(results, limits, summary, args.controller == "qp")
@@ -406,8 +407,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                 written.append(save_figure(slip_figure(results, scenario.window), out / "fig12_slip.png"))
             from .plots import limits_figure
 
-            report_limits = limits if args.plant != "mujoco" else _limits(args, robot)
-            written.append(save_figure(limits_figure(results["disturbed"], report_limits, scenario.window),
+            written.append(save_figure(limits_figure(results["disturbed"], limits, scenario.window),
                                        out / "fig13_limits.png"))
         print(_summary_table(summary))
         for warning in summary["warnings"]:
