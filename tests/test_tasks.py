@@ -158,3 +158,25 @@ def test_tasks_check_the_robot(robot: MobileManipulator) -> None:
         EndPointWorldTask(dim=4)
     with pytest.raises(InputError, match="rotation"):
         FrameOrientationTask(target=np.ones((3, 3)))
+
+
+def test_orientation_in_platform_task_decouples_the_push() -> None:
+    """TIAGo with orientation outputs: the QP's default stack (P_r, the end point in the platform frame and
+    the end frame's orientation relative to the platform), solved with limits off, keeps the pushed and the
+    unpushed runs identical (whole state, to the integration tolerance) and equal to the closed-form law's run."""
+    from mm_pin.control import DecouplingController
+    from mm_pin.scenario import scenario_for
+
+    robot = MobileManipulator.example("tiago", orientation=True)
+    sc = scenario_for(robot)
+    task, push = Line(sc.line_start, sc.line_velocity), Pulse(sc.force, 0.3, 0.8)
+    runs = []
+    for w in (push, None):
+        ctrl = LimitAwareController(robot, task, limits="none", always_solve=True)
+        assert any(t.name == "orientation_in_platform" for t in ctrl.tasks)
+        runs.append(simulate(robot, ctrl, disturbance=w, initial_coordinates=sc.initial_coordinates, duration=1.0))
+        assert runs[-1].completed, runs[-1].message
+    assert runs[0].state_decoupling_residual(runs[1]) < 1e-8
+    closed = simulate(robot, DecouplingController(robot, task), disturbance=push,
+                      initial_coordinates=sc.initial_coordinates, duration=1.0)
+    assert runs[0].state_decoupling_residual(closed) < 1e-8
