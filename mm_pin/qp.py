@@ -382,7 +382,12 @@ class LimitAwareController(DecouplingController):
         if self.disturbance_estimate is not None and self.compensate and estimate is None:
             raise InputError("this controller compensates the observer's estimate: pass estimate=r (N m)")
         robot = self.robot
-        cond = condition_number_block_diagonal(out.Phi)
+        base = None  # the closed-form law, which is the answer wherever it is inside every bound
+        if self._default_tasks and not self.always_solve:
+            base = DecouplingController.step(self, t, coords, zeta, w, rd, out, check=False, estimate=estimate)
+            cond = base.cond
+        else:
+            cond = condition_number_block_diagonal(out.Phi)
         if self.singularity == "stop" and check and not cond <= self.cond_limit:
             raise SingularityError(t, np.concatenate((coords, zeta)), cond, self.cond_limit)
         lam2 = 0.0
@@ -391,11 +396,10 @@ class LimitAwareController(DecouplingController):
                 else self.damping ** 2
         tau_max = self.torque_bounds()
         acc_lo, acc_hi = self.acceleration_bounds(coords, zeta)
-        if self._default_tasks and lam2 == 0.0 and not self.always_solve and math.isfinite(cond):
-            base = DecouplingController.step(self, t, coords, zeta, w, rd, out, check=False, estimate=estimate)
-            if _inside(base.tau, -tau_max, tau_max) and _inside(base.zeta_dot, acc_lo, acc_hi):
-                self._note("closed-form", np.zeros(len(zeta), bool), np.zeros(len(zeta), bool), 0.0, 0.0)
-                return base
+        if base is not None and lam2 == 0.0 and math.isfinite(cond) and _inside(base.tau, -tau_max, tau_max) \
+                and _inside(base.zeta_dot, acc_lo, acc_hi):
+            self._note("closed-form", np.zeros(len(zeta), bool), np.zeros(len(zeta), bool), 0.0, 0.0)
+            return base
         ctx = TaskContext(robot, t, coords, zeta, robot.configuration_from_coordinates(coords), out)
         rows = [task.compute(ctx) for task in self.tasks]
         A = np.vstack([r.A for r in rows])
