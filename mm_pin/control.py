@@ -45,7 +45,7 @@ from .vectors import as_vector, positive_gains, positive_number, rotation_matrix
 if TYPE_CHECKING:
     from .observer import MomentumObserver
 
-__all__ = ["ControlOutput", "DecouplingController", "condition_number_block_diagonal"]
+__all__ = ["ControlOutput", "DecouplingController", "arm_targets_xy", "condition_number_block_diagonal"]
 
 
 class ControlOutput(NamedTuple):
@@ -284,7 +284,7 @@ class DecouplingController:
         v1 = ady - kv1 * ed1 - kp1 * e1
         a0, a1 = _solve2(p00, p01, p10, p11, v0 - f0, v1 - f1)
 
-        (ux, uy), (yd_dot_x, yd_dot_y), (yd_dd_x, yd_dd_y) = _arm_targets_xy(
+        (ux, uy), (yd_dot_x, yd_dot_y), (yd_dd_x, yd_dd_y) = arm_targets_xy(
             robot.r, robot.c, phi, x0, x1, z0, z1, a0, a1, pdx, pdy, vdx, vdy, adx, ady)
 
         # Arm rows: y[2:4] = end point in the platform frame.
@@ -353,7 +353,7 @@ class DecouplingController:
         f0, f1 = f[:2].tolist()
         a0, a1 = _solve2(p00, p01, p10, p11, v0 - f0, v1 - f1)
 
-        (ux, uy), (dx, dy), (ddx, ddy) = _arm_targets_xy(
+        (ux, uy), (dx, dy), (ddx, ddy) = arm_targets_xy(
             robot.r, robot.c, phi, x0, x1, z0, z1, a0, a1, pdl[0], pdl[1], vdl[0], vdl[1], adl[0], adl[1])
         # Arm rows (Python floats: k is 2 or 3, and small NumPy operations cost more than they compute).
         yd = [pdl[0], pdl[1], ux, uy]
@@ -438,7 +438,7 @@ def _symmetric3_extreme_eigenvalues(A: np.ndarray) -> tuple[float, float]:
     return lo, hi
 
 
-def _arm_targets_xy(
+def arm_targets_xy(
     r: float, c_: float, phi: float, x0: float, x1: float, z0: float, z1: float, a0: float, a1: float,
     pdx: float, pdy: float, vdx: float, vdy: float, adx: float, ady: float,
 ) -> tuple[tuple[float, float], tuple[float, float], tuple[float, float]]:

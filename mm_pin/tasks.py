@@ -180,13 +180,13 @@ class EndPointInPlatformTask(Task):
         self.trajectory = _trajectory(trajectory)
 
     def compute(self, ctx: TaskContext) -> TaskRows:
-        from .control import _arm_targets_xy
+        from .control import arm_targets_xy
 
         robot, out, k = ctx.robot, ctx.out, self.dim
         pd, vd, ad = self.trajectory(ctx.t)
         x0, x1, phi = ctx.coords[:3].tolist()
         z0, z1 = float(ctx.zeta[0]), float(ctx.zeta[1])
-        (ux, uy), (dx, dy), (ddx, ddy) = _arm_targets_xy(robot.r, robot.c, phi, x0, x1, z0, z1, 0.0, 0.0,
+        (ux, uy), (dx, dy), (ddx, ddy) = arm_targets_xy(robot.r, robot.c, phi, x0, x1, z0, z1, 0.0, 0.0,
                                                          float(pd[0]), float(pd[1]), float(vd[0]), float(vd[1]),
                                                          float(ad[0]), float(ad[1]))
         yd = [ux, uy]
