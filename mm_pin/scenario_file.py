@@ -90,10 +90,14 @@ class ScenarioError(InputError):
         line: The line of the key in the file (1-based), or ``None``.
     """
 
-    def __init__(self, source: str, key: str, line: int | None, message: str) -> None:
-        self.source, self.key, self.line = source, key, line
+    def __init__(self, source: str, key: str, line: int | None, message: str, prefix: str = "") -> None:
+        self.source, self.key, self.line, self.prefix = source, key, line, prefix
         where = f"{source}:{line}" if line else source
         table, _, rest = key.partition(".")
+        if table:
+            table = prefix + table
+        elif prefix:  # the whole embedded document: the table that holds it
+            table = prefix.rstrip(".")
         what = f"[{table}] {rest}: " if rest else (f"[{table}]: " if table else "")
         super().__init__(f"{where}: {what}{message}")
 
@@ -114,6 +118,9 @@ class CaseScenario:
         controller: ``kind`` and ``singularity`` (:mod:`mm_pin.qp`).
         limits: ``source``, ``torque_limit``, ``velocity_scale``, ``friction`` (:mod:`mm_pin.limits`).
         source: The file read, or ``None``.
+        prefix: Where the document sits in its file: ``""`` for a scenario file, ``"scenario."``
+            for the ``[scenario]`` table of a sweep spec (errors then name ``[scenario.push]``
+            and its line).
     """
 
     robot: Mapping[str, Any] = field(default_factory=lambda: {"preset": "paper"})
@@ -128,11 +135,13 @@ class CaseScenario:
     limits: Mapping[str, Any] = field(default_factory=lambda: {"source": "urdf"})
     source: Path | None = None
     text: str = field(default="", repr=False, compare=False)
+    prefix: str = field(default="", repr=False, compare=False)
 
     # ------------------------------------------------------------------ errors
     def error(self, key: str, message: str) -> ScenarioError:
         """A :class:`ScenarioError` at ``key`` (``"start.elbow_joint"``) of this file."""
-        return ScenarioError(str(self.source or "<dict>"), key, _line_of(self.text, key), message)
+        return ScenarioError(str(self.source or "<dict>"), key, _line_of(self.text, key, self.prefix), message,
+                             prefix=self.prefix)
 
     # ------------------------------------------------------------------ building
     def build_robot(self) -> MobileManipulator:
@@ -323,13 +332,16 @@ def preset_scenario(name: str) -> CaseScenario:
     return load_scenario(path)
 
 
-def parse_scenario(data: Mapping[str, Any], source: str | Path | None = None, text: str = "") -> CaseScenario:
+def parse_scenario(data: Mapping[str, Any], source: str | Path | None = None, text: str = "",
+                   prefix: str = "") -> CaseScenario:
     """A :class:`CaseScenario` from a TOML document's dict (see the module's docstring for the keys).
 
     Relative paths are resolved from ``source``'s folder (the current folder for a dict).
+    ``prefix`` is where the document sits inside ``text`` (``"scenario."`` for a sweep spec's
+    ``[scenario]`` table), for the tables and lines that errors name.
     """
     src = Path(source) if source is not None else None
-    probe = CaseScenario(source=src, text=text)
+    probe = CaseScenario(source=src, text=text, prefix=prefix)
 
     def err(key: str, message: str) -> ScenarioError:
         return probe.error(key, message)
@@ -426,6 +438,7 @@ def parse_scenario(data: Mapping[str, Any], source: str | Path | None = None, te
         observer_gain=get.number("observer", "gain", positive=True), plant={k: v for k, v in plant.items()
                                                                             if v is not None},
         controller=controller, limits={k: v for k, v in limits.items() if v is not None}, source=src, text=text,
+        prefix=prefix,
     )
 
 
@@ -530,19 +543,21 @@ def _unknown(name: str, known: Sequence[str], what: str) -> str:
     return f"unknown {what} {name!r}{_suggest(name, known)}; known: {', '.join(known)}"
 
 
-def _line_of(text: str, key: str) -> int | None:
-    """The 1-based line where dotted ``key`` (``table.key[.sub]``) is set in TOML ``text``, if found."""
+def _line_of(text: str, key: str, prefix: str = "") -> int | None:
+    """The 1-based line where dotted ``key`` (``table.key[.sub]``) is set in TOML ``text``, if found;
+    ``prefix`` (``"scenario."``) is the table that holds the document inside ``text``."""
     if not text or not key:
         return None
     parts = key.split(".")
-    table, name = (parts[0], parts[1]) if len(parts) > 1 else ("", parts[0])
+    table, name = (prefix + parts[0], parts[1]) if len(parts) > 1 else (prefix.rstrip("."), parts[0])
+    own_header = f"{table}.{name}" if table else name
     current = ""
     header = re.compile(r"^\s*\[\s*([^\]\s]+)\s*\]")
     for number, line in enumerate(text.splitlines(), start=1):
         m = header.match(line)
         if m:
             current = m.group(1)
-            if not table and current == name:
+            if current == own_header:
                 return number
             continue
         if current == table and re.match(rf"^\s*[\"']?{re.escape(name)}[\"']?\s*=", line):
