@@ -45,12 +45,14 @@ from .io import atomic_write, read_text
 
 if TYPE_CHECKING:
     from .model import MobileManipulator
+    from .scenario_file import CaseScenario
     from .simulate import SimulationResult
 
 __all__ = [
     "PARAMETERS",
     "COLUMNS",
     "RESULT_COLUMNS",
+    "SCENARIO_KEYS",
     "SweepSpec",
     "SweepInterrupted",
     "SchedulerError",
@@ -201,6 +203,46 @@ COLUMN_TYPES: dict[str, str] = {
 }  # fmt: skip
 
 
+#: Where each parameter sits in a scenario file (:mod:`mm_pin.scenario_file`), for a spec whose base
+#: case is a scenario: the scenario's value is the parameter's default, and a case's value replaces it.
+#: ``None``: the scenario schema has no such key; the parameter keeps its own default. ``robot`` is the
+#: scenario's robot and cannot be swept beside a scenario; ``force = "none"`` is the scenario's push,
+#: which ``force_scale`` multiplies; ``torque_limit`` takes the scenario's when it is one number (a
+#: per-joint table stays in the limits the QP keeps); ``[observer] gain`` is ``mm-pin simulate``'s
+#: estimated case, not the sweep's ``observer_gain`` (``"none"``: the measured force, the scenario's
+#: disturbed case).
+SCENARIO_KEYS: dict[str, str | None] = {
+    "robot": "robot", "kp": "gains.kp", "kv": "gains.kv", "force_scale": None, "force": "push.force",
+    "window": "push.window", "duration": "run.duration", "dt": "run.dt", "observer_gain": None,
+    "control_rate": "plant.control_rate", "delay": None, "noise_q": None, "noise_zeta": None, "noise_seed": None,
+    "torque_limit": "limits.torque_limit", "controller": "controller.kind", "grip": "limits.friction",
+    "payload_mass": "plant.payload_mass", "payload_offset": None, "inertia_scale": "plant.inertia_scale",
+}
+
+
+def scenario_label(scenario: CaseScenario) -> str:
+    """The ``robot`` column of a case whose base is ``scenario``: its preset's name, or its URDF's file name."""
+    urdf = scenario.robot.get("urdf")
+    return Path(urdf).name if urdf else str(scenario.robot.get("preset") or "paper")
+
+
+def scenario_defaults(scenario: CaseScenario) -> dict[str, Any]:
+    """The parameters a scenario sets (:data:`SCENARIO_KEYS`), as a case's values: the defaults of a spec
+    whose base case is ``scenario``."""
+    out: dict[str, Any] = {"robot": scenario_label(scenario)}
+    sections = {"gains": scenario.gains, "push": {"window": scenario.push.get("window")}, "run": scenario.run,
+                "plant": scenario.plant, "controller": scenario.controller, "limits": scenario.limits}
+    for name, key in SCENARIO_KEYS.items():
+        if key is None or name in ("robot", "force"):
+            continue
+        table, _, entry = key.partition(".")
+        value = sections[table].get(entry)
+        if value is None or isinstance(value, Mapping):  # not set, or a per-joint torque table
+            continue
+        out[name] = list(value) if isinstance(value, (list, tuple)) else value
+    return out
+
+
 def _robot_names() -> list[str]:
     from .robots import preset_names
 
@@ -268,16 +310,18 @@ def _unknown(name: str, where: str) -> InputError:
     return InputError(f"{where}: unknown parameter {name!r}{hint}; known parameters: {', '.join(PARAMETERS)}")
 
 
-def normalize_case(params: Mapping[str, Any]) -> dict[str, Any]:
+def normalize_case(params: Mapping[str, Any], scenario: CaseScenario | None = None) -> dict[str, Any]:
     """Every parameter of a case, checked, with the defaults filled in.
 
     ``params`` may also hold ``case`` (the case id) and ``grid`` (the label of its block),
-    which are kept.
+    which are kept. With ``scenario`` (the spec's base case), the defaults are the scenario's
+    values (:func:`scenario_defaults`) and ``robot`` is its robot.
 
     Raises:
         InputError: an unknown parameter, a value of the wrong type or out of range, or
             options that do not go together (``delay`` or noise without ``control_rate``,
-            ``dt`` longer than ``duration``); the message names the parameter.
+            ``dt`` longer than ``duration``, ``robot`` other than the scenario's); the message
+            names the parameter.
     """
     if not isinstance(params, Mapping):
         raise InputError(f"a case must be a table of parameters, got {params!r}")
@@ -287,8 +331,16 @@ def normalize_case(params: Mapping[str, Any]) -> dict[str, Any]:
     out: dict[str, Any] = {"case": params.get("case"), "grid": str(params.get("grid", ""))}
     if out["case"] is not None and not (isinstance(out["case"], int) and not isinstance(out["case"], bool)):
         raise InputError(f"the case id must be an integer, got {out['case']!r}")
+    defaults = {p.name: p.default for p in _PARAMETER_LIST}
+    if scenario is not None:
+        defaults.update(scenario_defaults(scenario))
+        label = defaults["robot"]
+        if params.get("robot", label) != label:
+            raise InputError(f"parameter 'robot' is the base scenario's ({label!r}, its [robot] table), got "
+                             f"{params['robot']!r}: a spec with a scenario sweeps that robot only")
     for p in _PARAMETER_LIST:
-        out[p.name] = _check_value(p, params[p.name] if p.name in params else p.default)
+        value = params[p.name] if p.name in params else defaults[p.name]
+        out[p.name] = value if scenario is not None and p.name == "robot" else _check_value(p, value)
     if out["dt"] > out["duration"]:
         raise InputError(f"parameter 'dt' ({out['dt']:g} s) must not exceed 'duration' ({out['duration']:g} s)")
     if out["control_rate"] is None:
@@ -313,18 +365,21 @@ class SweepSpec:
             with the same cases.
         source: Where the spec came from (a file name, or ``"<dict>"``).
         description: The spec's ``description``, if any.
+        scenario: The base case (the spec's ``scenario``), or ``None``: the robot's
+            Simulation-I-like scenario (:func:`mm_pin.scenario.scenario_for`).
     """
 
     cases: tuple[dict[str, Any], ...]
     digest: str
     source: str = "<dict>"
     description: str = ""
+    scenario: CaseScenario | None = None
 
     def __len__(self) -> int:
         return len(self.cases)
 
 
-_TOP_KEYS = ("description", "base", "grid", "grids", "random")
+_TOP_KEYS = ("description", "scenario", "base", "grid", "grids", "random")
 
 
 def _toml_loads(text: str, source: str) -> dict[str, Any]:
@@ -339,6 +394,44 @@ def _toml_loads(text: str, source: str) -> dict[str, Any]:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"sweep spec {source} is not valid TOML: {exc}") from exc
+    except RecursionError:  # arrays or tables nested thousands deep
+        raise InputError(f"sweep spec {source} is nested too deeply to be a sweep spec") from None
+
+
+def _spec_scenario(value: Any, source: str, text: str) -> CaseScenario:
+    """The base case a spec's ``scenario`` names (a scenario file, relative to the spec's folder, or a
+    preset's name) or holds (a ``[scenario]`` table of the scenario schema)."""
+    from .scenario_file import PRESET_FOLDER, _line_of, load_scenario, parse_scenario
+
+    line = _line_of(text, "scenario")
+    where = f"sweep spec {source}" + (f":{line}" if line else "")
+    spec_path = None if source == "<dict>" else Path(source)
+    if isinstance(value, Mapping):
+        return parse_scenario(value, source=spec_path, text=text, prefix="scenario.")
+    if not isinstance(value, str) or not value.strip():
+        raise InputError(f"{where}: scenario must be a scenario file (relative to the spec's folder), a preset's "
+                         f"name or a [scenario] table of the scenario schema, got {value!r}")
+    folder = spec_path.resolve().parent if spec_path is not None else Path.cwd()
+    path = Path(os.path.expanduser(value))
+    path = path if path.is_absolute() else folder / path
+    presets = sorted(p.stem for p in PRESET_FOLDER.glob("*.toml"))
+    if not path.is_file():
+        if not Path(value).suffix and value in presets:
+            path = PRESET_FOLDER / f"{value}.toml"
+        else:
+            what = "a folder" if path.is_dir() else "no such file"
+            raise InputError(f"{where}: scenario {value!r}: {what} ({path}; a relative path is read from the spec's "
+                             f"folder), nor a preset's scenario ({', '.join(presets)})")
+    try:
+        return load_scenario(path)
+    except InputError as exc:
+        raise InputError(f"{where}: scenario {value!r}: {exc}") from None
+
+
+def _scenario_identity(scenario: CaseScenario) -> dict[str, Any]:
+    """What a base scenario sets, as JSON-able data (part of the spec's hash)."""
+    fields = ("robot", "start", "task", "push", "gains", "run", "observer_gain", "plant", "controller", "limits")
+    return json.loads(json.dumps({f: getattr(scenario, f) for f in fields}, sort_keys=True, default=list))
 
 
 def load_spec(spec: str | Path | Mapping[str, Any] | SweepSpec) -> SweepSpec:
@@ -354,24 +447,37 @@ def load_spec(spec: str | Path | Mapping[str, Any] | SweepSpec) -> SweepSpec:
         return parse_spec(spec)
     path = Path(spec)
     text = read_text(path, "sweep spec", InputError)
-    return parse_spec(_toml_loads(text, str(path)), source=str(path))
+    return parse_spec(_toml_loads(text, str(path)), source=str(path), text=text)
 
 
-def parse_spec(data: Mapping[str, Any], source: str = "<dict>") -> SweepSpec:
-    """Check a spec (``description``, ``base``, ``grid``, ``grids``, ``random``) and expand its cases.
+def parse_spec(data: Mapping[str, Any], source: str = "<dict>", text: str = "") -> SweepSpec:
+    """Check a spec (``description``, ``scenario``, ``base``, ``grid``, ``grids``, ``random``) and
+    expand its cases.
 
-    ``base`` holds fixed parameters. ``grid`` maps parameters to lists of values, and gives
-    their cartesian product (the last parameter varies fastest); ``grids`` is a list of such
-    tables, each expanded on its own with ``base``; a grid's optional ``name`` labels its
-    cases. ``random`` holds ``n`` (cases), ``seed``, an optional ``name`` and, per parameter,
-    ``[low, high]`` (uniform; integers for integer parameters), ``{low, high, log = true}``
-    (log-uniform) or ``{choices = [...]}``. Cases are numbered in the order grid, grids,
-    random.
+    ``scenario`` is the base case: a scenario file (a path relative to the spec's folder), a
+    preset's shipped scenario (``"tiago"``), or a table of the scenario schema
+    (:mod:`mm_pin.scenario_file`); the parameters it sets (:data:`SCENARIO_KEYS`) are the
+    defaults of every case. ``base`` holds fixed parameters. ``grid`` maps parameters to lists
+    of values, and gives their cartesian product (the last parameter varies fastest);
+    ``grids`` is a list of such tables, each expanded on its own with ``base``; a grid's
+    optional ``name`` labels its cases. ``random`` holds ``n`` (cases), ``seed``, an optional
+    ``name`` and, per parameter, ``[low, high]`` (uniform; integers for integer parameters),
+    ``{low, high, log = true}`` (log-uniform) or ``{choices = [...]}``. Cases are numbered in
+    the order grid, grids, random. The number of cases is counted before any is expanded
+    (the product of a grid's list lengths, a random block's ``n``): more than
+    :data:`MAX_CASES` is refused before anything is built.
+
+    Args:
+        data: The spec's tables.
+        source: The file it came from (relative paths of ``scenario`` are read from its
+            folder), or ``"<dict>"`` (from the current folder).
+        text: The file's text, for the lines that errors in a ``[scenario]`` table name.
 
     Raises:
         InputError: an unknown key or parameter (the message lists the known ones), an empty
             grid or list of values, a value of the wrong type or out of range, a spec with no
-            cases; the message names the block and the parameter.
+            cases or too many; the message names the block and the parameter (and, in the
+            scenario, the file, the line and the key).
     """
     if not isinstance(data, Mapping):
         raise InputError(f"sweep spec {source}: must be a table, got {type(data).__name__}")
@@ -384,6 +490,10 @@ def parse_spec(data: Mapping[str, Any], source: str = "<dict>") -> SweepSpec:
     description = data.get("description", "")
     if not isinstance(description, str):
         raise InputError(f"{where}: description must be text")
+    scenario = _spec_scenario(data["scenario"], source, text) if "scenario" in data else None
+    if scenario is not None and scenario.plant.get("kind", "ideal") != "ideal":
+        raise scenario.error("plant.kind", f"{scenario.plant['kind']!r}: a sweep runs the ideal plant (the MuJoCo "
+                             "plant runs with mm-pin simulate --scenario)")
     base_table = data.get("base", {})
     if not isinstance(base_table, Mapping):
         raise InputError(f"{where}: [base] must be a table of parameters")
@@ -409,7 +519,8 @@ def parse_spec(data: Mapping[str, Any], source: str = "<dict>") -> SweepSpec:
     if not blocks:
         raise InputError(f"{where}: no cases: give [grid], [[grids]] or [random] (with [base] for what is fixed)")
 
-    cases: list[dict[str, Any]] = []
+    labelled: list[tuple[str, str, str, Mapping[str, Any]]] = []  # (kind, where, label, table)
+    total = 0
     for kind, block_where, table in blocks:
         if not isinstance(table, Mapping):
             hint = " (several grids are [[grids]] tables)" if block_where == "[grid]" else ""
@@ -419,19 +530,46 @@ def parse_spec(data: Mapping[str, Any], source: str = "<dict>") -> SweepSpec:
             raise InputError(f"{where}, {block_where}: name must be text")
         bw = f"{where}, {block_where}" + (f" {label!r}" if label else "")
         label = label or (kind if block_where in ("[grid]", "[random]") else f"grids#{block_where.split('#')[1]}")
+        total += _grid_size(table, bw) if kind == "grid" else _random_size(table, bw)
+        if total > MAX_CASES:  # counted, not expanded: a 1000 x 1000 x 1000 grid is refused at once
+            raise InputError(f"{where}: {block_where} brings the spec to {total:.3g} cases, more than MAX_CASES = "
+                             f"{MAX_CASES}; split the sweep into several specs or use fewer values")
+        labelled.append((kind, bw, label, table))
+    cases: list[dict[str, Any]] = []
+    for kind, bw, label, table in labelled:
         expanded = _expand_grid(table, bw) if kind == "grid" else _expand_random(table, bw)
         for values in expanded:
-            if len(cases) >= MAX_CASES:
-                raise InputError(f"{where}: more than {MAX_CASES} cases")
             merged = {**base, **values, "case": len(cases), "grid": label}
             try:
-                cases.append(normalize_case(merged))
+                cases.append(normalize_case(merged, scenario))
             except InputError as exc:
                 shown = ", ".join(f"{k}={v!r}" for k, v in values.items())
                 raise InputError(f"{bw}, case {shown}: {exc}") from None
-    payload = json.dumps({"version": JOURNAL_VERSION, "cases": cases}, sort_keys=True, allow_nan=True)
+    content: dict[str, Any] = {"version": JOURNAL_VERSION, "cases": cases}
+    if scenario is not None:  # (a spec without one keeps the hash it always had)
+        content["scenario"] = _scenario_identity(scenario)
+    payload = json.dumps(content, sort_keys=True, allow_nan=True)
     digest = hashlib.sha256(payload.encode()).hexdigest()[:20]
-    return SweepSpec(tuple(cases), digest, source, description)
+    return SweepSpec(tuple(cases), digest, source, description, scenario)
+
+
+def _grid_size(table: Mapping[str, Any], where: str) -> int:
+    """The number of cases a grid gives: the product of its list lengths (nothing expanded)."""
+    size = 1
+    for name, values in table.items():
+        if name != "name" and isinstance(values, Sequence) and not isinstance(values, (str, bytes)):
+            size *= len(values)
+    return size
+
+
+def _random_size(table: Mapping[str, Any], where: str) -> int:
+    """A random block's ``n``, checked (nothing drawn)."""
+    n = table.get("n")
+    if isinstance(n, float) and math.isfinite(n) and n.is_integer() and n > MAX_CASES:
+        return int(n)  # n = 1e9 (a TOML float): refused by the case limit, not as a float
+    if not (isinstance(n, int) and not isinstance(n, bool) and n >= 1):
+        raise InputError(f"{where}: n (the number of cases) must be an integer >= 1, got {n!r}")
+    return n
 
 
 def _expand_grid(table: Mapping[str, Any], where: str) -> list[dict[str, Any]]:
@@ -465,9 +603,7 @@ def _expand_grid(table: Mapping[str, Any], where: str) -> list[dict[str, Any]]:
 def _expand_random(table: Mapping[str, Any], where: str) -> list[dict[str, Any]]:
     import numpy as np
 
-    n, seed = table.get("n"), table.get("seed", 0)
-    if not (isinstance(n, int) and not isinstance(n, bool) and n >= 1):
-        raise InputError(f"{where}: n (the number of cases) must be an integer >= 1, got {n!r}")
+    n, seed = _random_size(table, where), table.get("seed", 0)
     if not (isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0):
         raise InputError(f"{where}: seed must be an integer >= 0, got {seed!r}")
     draws: dict[str, Callable[[np.random.Generator], Any]] = {}
@@ -550,6 +686,34 @@ def _nominal_robot(name: str) -> MobileManipulator:
     return MobileManipulator.from_name(name)
 
 
+#: Robots of base scenarios built in this process, by the hash of what the scenario sets.
+_SCENARIO_ROBOTS: dict[str, MobileManipulator] = {}
+
+
+def _scenario_robot(scenario: CaseScenario) -> MobileManipulator:
+    """The robot of a base scenario, its home at the scenario's start (built once per process and scenario)."""
+    key = hashlib.sha256(json.dumps(_scenario_identity(scenario), sort_keys=True).encode()).hexdigest()
+    if key not in _SCENARIO_ROBOTS:
+        if len(_SCENARIO_ROBOTS) >= 8:
+            _SCENARIO_ROBOTS.pop(next(iter(_SCENARIO_ROBOTS)))
+        _SCENARIO_ROBOTS[key] = scenario.build_robot()
+    return _SCENARIO_ROBOTS[key]
+
+
+def as_scenario(scenario: CaseScenario | str | Path | Mapping[str, Any] | None) -> CaseScenario | None:
+    """A base scenario from a :class:`~mm_pin.scenario_file.CaseScenario`, a scenario file or preset
+    name (:func:`~mm_pin.scenario_file.load_scenario`), or a dict of the scenario schema."""
+    from .scenario_file import CaseScenario, load_scenario, parse_scenario
+
+    if scenario is None or isinstance(scenario, CaseScenario):
+        return scenario
+    if isinstance(scenario, Mapping):
+        return parse_scenario(scenario)
+    if isinstance(scenario, (str, Path)):
+        return load_scenario(scenario)
+    raise InputError(f"scenario must be a scenario file, a preset's name or a scenario table, got {scenario!r}")
+
+
 def _clean(value: Any) -> Any:
     """``value`` as plain JSON-able Python: numpy scalars and arrays converted, NaN as ``None``."""
     import numpy as np
@@ -594,22 +758,29 @@ def _row_skeleton(params: Mapping[str, Any]) -> dict[str, Any]:
     return row
 
 
-def run_case(params: Mapping[str, Any], *, write_results: bool = False, out_dir: str | Path = ".") -> dict[str, Any]:
+def run_case(params: Mapping[str, Any], *, scenario: CaseScenario | str | Path | Mapping[str, Any] | None = None,
+             write_results: bool = False, out_dir: str | Path = ".") -> dict[str, Any]:
     """Run one case: the disturbed run and the matching undisturbed one; return its table row.
 
     The nominal robot (``robot``) is the controller's model; the plant is the nominal robot
     carrying ``payload_mass`` and/or with its inertias scaled by ``inertia_scale``. The task
     line, initial state and push are the robot's Simulation-I-like scenario
-    (:func:`mm_pin.scenario.scenario_for`), with ``force``/``force_scale``, ``window``,
-    ``kp``, ``kv``, ``duration`` and ``dt`` from the case. With ``observer_gain`` the law uses
-    a momentum observer's estimate instead of the measured force. Control rate, delay,
-    measurement noise (the same seed in both runs) and torque limit go to
-    :func:`mm_pin.simulate.simulate` (only when set, so that continuous cases need none of
-    them). A case that raises becomes a row with status ``"error"`` and the message.
+    (:func:`mm_pin.scenario.scenario_for`), or the base ``scenario``'s robot, start, task and
+    push, with ``force``/``force_scale``, ``window``, ``kp``, ``kv``, ``duration`` and ``dt``
+    from the case. The law is eqs. (11) + (13) with the PD outer loop (or the limit-aware QP,
+    ``controller = "qp"``); with ``observer_gain`` it uses a momentum observer's estimate
+    instead of the measured force. Control rate, delay, measurement noise (the same seed in
+    both runs) and torque limit go to :func:`mm_pin.simulate.simulate` (only when set, so
+    that continuous cases need none of them). A case that raises becomes a row with status
+    ``"error"`` and the message.
 
     Args:
         params: The case's parameters (:data:`PARAMETERS`; missing ones take their
-            defaults), and optionally ``case`` (id) and ``grid`` (label).
+            defaults, the scenario's with ``scenario``), and optionally ``case`` (id) and
+            ``grid`` (label).
+        scenario: The base case (:func:`as_scenario`): with no parameter changed, the case
+            runs what ``mm-pin simulate --scenario`` runs as its disturbed and undisturbed
+            cases. Which parameter replaces which key: :data:`SCENARIO_KEYS`.
         write_results: Also write both runs' result files, ``case_<id>_disturbed.csv`` and
             ``case_<id>_undisturbed.csv`` (each with its JSON metadata), into
             ``out_dir/cases``.
@@ -620,13 +791,15 @@ def run_case(params: Mapping[str, Any], *, write_results: bool = False, out_dir:
 
     Raises:
         KeyboardInterrupt: the run was interrupted (the case has no row).
+        InputError: ``scenario`` cannot be read (a bad case is an error row, a bad base is not).
     """
     start = time.perf_counter()
+    base = as_scenario(scenario)
     row = _row_skeleton(params if isinstance(params, Mapping) else {})
     try:
-        case = normalize_case(params)
+        case = normalize_case(params, base)
         row.update(case)
-        row.update(_simulate_case(case, Path(out_dir) / CASES_DIR if write_results else None))
+        row.update(_simulate_case(case, Path(out_dir) / CASES_DIR if write_results else None, base))
     except KeyboardInterrupt:
         raise
     except Exception as exc:  # a case that raises is a row, never a lost sweep
@@ -636,8 +809,26 @@ def run_case(params: Mapping[str, Any], *, write_results: bool = False, out_dir:
     return _typed_row(row)
 
 
-def _simulate_case(case: dict[str, Any], results_dir: Path | None) -> dict[str, Any]:
-    """Both runs of a checked case and the metrics of its row."""
+def _scenario_limits(robot: MobileManipulator, base: CaseScenario) -> Any:
+    """The joint limits of a base scenario's ``[limits]`` (as ``mm-pin simulate --scenario`` reads them),
+    before a case's ``torque_limit``."""
+    from .limits import limits_of
+
+    try:
+        limits = limits_of(robot, base.limits.get("source", "urdf"))
+    except InputError as exc:
+        raise base.error("limits.source", str(exc)) from exc
+    table = base.limits.get("torque_limit")
+    if isinstance(table, Mapping):  # per-joint effort limits
+        limits = limits.with_table({joint: {"effort": value} for joint, value in table.items()},
+                                   source=f"{limits.source}+torque_limit")
+    scale = base.limits.get("velocity_scale", 1.0)
+    return limits.scaled(velocity=scale) if scale != 1.0 else limits
+
+
+def _simulate_case(case: dict[str, Any], results_dir: Path | None, base: CaseScenario | None = None
+                   ) -> dict[str, Any]:
+    """Both runs of a checked case (on ``base``, the spec's scenario, when there is one) and the metrics of its row."""
     import numpy as np
 
     from .disturbance import Pulse
@@ -648,37 +839,52 @@ def _simulate_case(case: dict[str, Any], results_dir: Path | None) -> dict[str, 
     from .simulate import simulate
     from .trajectory import Line
 
-    nominal = _nominal_robot(case["robot"])
+    run_options: dict[str, Any] = {}
+    if base is None:
+        nominal = _nominal_robot(case["robot"])
+        scenario = scenario_for(nominal)
+        task = Line(scenario.line_start, scenario.line_velocity)
+    else:
+        if base.plant.get("kind", "ideal") != "ideal":
+            raise base.error("plant.kind", "a sweep runs the ideal plant")
+        nominal = _scenario_robot(base)
+        scenario = base.scenario(nominal)
+        task = base.trajectory(nominal, scenario)
+        run_options = {k: base.run[k] for k in ("method", "rtol", "atol") if k in base.run}
     plant = nominal
     if case["payload_mass"] > 0:
         plant = plant.with_payload(case["payload_mass"], offset=case["payload_offset"])
     if case["inertia_scale"] != 1.0:
         plant = plant.with_scaled_inertias(case["inertia_scale"])
-    scenario = scenario_for(nominal)
     force = np.asarray(case["force"] if case["force"] is not None else scenario.force, dtype=float)
     if force.shape != (nominal.n_disturbance,):
         raise InputError(f"parameter 'force' has {force.size} components; robot {case['robot']!r} has "
                          f"{nominal.n_disturbance} ({', '.join(nominal.names.disturbance)}) [N]")
     force = force * case["force_scale"]
-    task = Line(scenario.line_start, scenario.line_velocity)
     options: dict[str, Any] = {"initial_coordinates": scenario.initial_coordinates, "duration": case["duration"],
-                               "dt": case["dt"]}
+                               "dt": case["dt"], **run_options}
     if case["control_rate"] is not None:
         options["control_rate"] = case["control_rate"]
     if case["delay"]:
         options["delay"] = case["delay"]
     qp_options: dict[str, Any] | None = None
+    singularity = base.controller.get("singularity", "stop") if base is not None else "stop"
     if case["controller"] == "qp":
         from .limits import GripBound, limits_of
 
-        limits = limits_of(nominal)
+        limits = limits_of(nominal) if base is None else _scenario_limits(nominal, base)
         if case["torque_limit"] is not None:
             limits = limits.with_effort(case["torque_limit"])
         qp_options = {"limits": limits, "grip": GripBound(case["grip"]) if case["grip"] is not None else None}
+        if base is not None:
+            qp_options["singularity"] = singularity
         if case["control_rate"] is not None:
             qp_options["period"] = 1.0 / case["control_rate"]
     elif case["grip"] is not None:
         raise InputError("parameter 'grip' is a bound of the limit-aware controller: set controller = 'qp'")
+    elif singularity != "stop":
+        raise InputError(f"the scenario's [controller] singularity = {singularity!r} is an option of the "
+                         "limit-aware controller: set controller = 'qp'")
     elif case["torque_limit"] is not None:
         options["torque_limit"] = case["torque_limit"]
     noisy = bool(case["noise_q"] or case["noise_zeta"])
@@ -1211,6 +1417,8 @@ def run_sweep(
     todo = [c for c in sweep.cases if c["case"] not in rows]
     report = _Progress(len(sweep), len(rows), progress)
     case_kwargs: dict[str, Any] = {"write_results": write_results, "out_dir": str(out.resolve())}
+    if sweep.scenario is not None:
+        case_kwargs["scenario"] = sweep.scenario
 
     def sink(row: dict[str, Any], keep: bool) -> None:
         row = json.loads(json.dumps(row))  # the same values whether computed now or read from the journal

@@ -1,0 +1,266 @@
+"""Sweeps whose base case is a scenario: a case with nothing swept is ``mm-pin simulate --scenario`` of it,
+a swept parameter is the scenario with that key changed, and bad scenarios are one error naming file, line and key."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import HANG_LIMIT_S, time_limit
+from ros_tree import ARM_JOINTS, make_tree
+
+from mm_pin import sweep
+from mm_pin.cli import main
+from mm_pin.errors import InputError
+from mm_pin.scenario_file import ScenarioError, load_scenario, to_toml
+from mm_pin.simulate import SimulationResult
+
+#: A paper's-robot case that differs from Simulation I in every table a sweep reads: start, a circle
+#: task, push, window, gains, duration, sampling, and a payload the law does not know.
+PAPER_CASE = {
+    "robot": {"preset": "paper"},
+    "start": {"theta1": 0.9, "theta2": -0.5},
+    "task": {"kind": "circle", "centre": [0.7, 0.1], "radius": 0.15, "angular_velocity": 1.0},
+    "push": {"force": [30.0, -20.0, 40.0, 10.0], "window": [0.3, 0.6]},
+    "gains": {"kp": 16.0, "kv": 8.0},
+    "run": {"duration": 1.0, "dt": 0.02},
+    "plant": {"payload_mass": 0.5},
+}
+
+#: The same runs computed along two paths (the sweep's case, simulate's disturbed case) may differ
+#: by rounding only; a parameter that does not reach the case, or reaches the wrong key, moves the
+#: outputs by millimetres (a 2 kg payload moves them by more than 1e-4 m, see the test below).
+SAME_RUN_M = 1e-9
+
+
+@pytest.fixture(autouse=True)
+def bounded():
+    """A hang guard (minutes): a regression that hangs fails instead of blocking the suite."""
+    with time_limit(HANG_LIMIT_S):
+        yield
+
+
+def _simulate(tmp_path, scenario_file, name: str) -> tuple[SimulationResult, SimulationResult]:
+    """``mm-pin simulate --scenario FILE``'s disturbed and undisturbed results."""
+    out = tmp_path / name
+    assert main(["simulate", "--scenario", str(scenario_file), "--out", str(out), "--quiet", "--no-figures",
+                 "--no-replay"]) == 0
+    return (SimulationResult.load(out / "simulation1_disturbed.csv"),
+            SimulationResult.load(out / "simulation1_undisturbed.csv"))
+
+
+def _case(out, case: int) -> tuple[SimulationResult, SimulationResult]:
+    return (SimulationResult.load(out / "cases" / f"case_{case}_disturbed.csv"),
+            SimulationResult.load(out / "cases" / f"case_{case}_undisturbed.csv"))
+
+
+def _assert_same_run(a: SimulationResult, b: SimulationResult) -> None:
+    assert a.status == b.status and a.y.shape == b.y.shape and len(a.t) > 10
+    assert np.max(np.abs(a.t - b.t)) <= 1e-12
+    for name in ("y", "coords", "zeta", "tau"):
+        assert np.max(np.abs(getattr(a, name) - getattr(b, name))) <= SAME_RUN_M, name
+
+
+def _paper_scenario(tmp_path) -> object:
+    path = tmp_path / "case.toml"
+    path.write_text(to_toml(PAPER_CASE))
+    return path
+
+
+def _qp_scenario(tmp_path) -> object:
+    """The limit-aware controller with the damped singularity policy (from a start 5 mrad off the
+    stretched-out singularity, where the 'stop' policy stops at once), a per-joint torque table, velocity
+    limits scaled until they bind, and the solver's tolerances: what a sweep takes from [controller],
+    [limits] and [run]."""
+    path = tmp_path / "case.toml"
+    path.write_text(to_toml({
+        **PAPER_CASE,
+        "start": {"theta1": 0.9, "theta2": 0.005},
+        "run": {"duration": 0.6, "dt": 0.02, "rtol": 1e-8, "atol": 1e-10},
+        "controller": {"kind": "qp", "singularity": "damped"},
+        "limits": {"torque_limit": {"arm_joint1": 9.0, "arm_joint2": 7.0}, "velocity_scale": 0.02},
+    }))
+    return path
+
+
+def _ros_scenario(tmp_path) -> object:
+    """A URDF robot from a ROS-like tree ($(find), xacro arguments, mesh wheels), its path relative to the file."""
+    tree = make_tree(tmp_path)
+    path = tmp_path / "case.toml"
+    path.write_text(to_toml({
+        "robot": {"urdf": str(tree.relative_to(tmp_path)), "arm_joints": list(ARM_JOINTS), "end_frame": "tool_link",
+                  "xacro_args": {"upper_arm": "0.4"}},
+        "start": {"shoulder_pitch_joint": -0.4, "elbow_joint": 1.2},
+        "task": {"kind": "hold"},
+        "push": {"force": [20.0, 10.0, 5.0, 5.0, 5.0], "window": [0.2, 0.4]},
+        "run": {"duration": 0.6},
+    }))
+    return path
+
+
+@pytest.mark.parametrize("make", [_paper_scenario, _qp_scenario, _ros_scenario],
+                         ids=["paper-circle-payload", "qp-limits-tolerances", "urdf-hold"])
+def test_a_case_with_nothing_swept_is_simulate_of_its_scenario(tmp_path, make):
+    """``scenario = "case.toml"`` (relative to the spec) with a grid that changes nothing runs what
+    ``mm-pin simulate --scenario case.toml`` runs: the same disturbed and undisturbed outputs, states and
+    torques, and the row's residual is theirs."""
+    scenario_file = make(tmp_path)
+    spec = tmp_path / "spec.toml"
+    spec.write_text('scenario = "case.toml"\n[grid]\nforce_scale = [1.0]\n')
+    rows = sweep.run_sweep(spec, tmp_path / "sweep", workers=1, progress=False, write_results=True)
+    assert rows[0]["status"] == "completed", rows[0]["message"]
+    disturbed, undisturbed = _simulate(tmp_path, scenario_file, "simulate")
+    case_disturbed, case_undisturbed = _case(tmp_path / "sweep", 0)
+    _assert_same_run(case_disturbed, disturbed)
+    _assert_same_run(case_undisturbed, undisturbed)
+    assert abs(rows[0]["decoupling_residual"] - disturbed.decoupling_residual(undisturbed)) <= SAME_RUN_M
+    assert rows[0]["stop_time"] == pytest.approx(load_scenario(scenario_file).run["duration"])
+    assert rows[0]["applied_force"] == list(load_scenario(scenario_file).push["force"])  # the scenario's push
+
+
+@pytest.mark.parametrize(("parameter", "value", "table", "key"), [
+    ("payload_mass", 2.0, "plant", "payload_mass"),
+    ("kp", 36.0, "gains", "kp"),
+    ("kv", 5.0, "gains", "kv"),
+    ("window", [0.2, 0.7], "push", "window"),
+    ("force", [-50.0, 10.0, 0.0, 60.0], "push", "force"),
+    ("duration", 0.8, "run", "duration"),
+    ("dt", 0.01, "run", "dt"),
+    ("inertia_scale", 1.2, "plant", "inertia_scale"),
+    ("control_rate", 250.0, "plant", "control_rate"),
+    ("torque_limit", 6.0, "limits", "torque_limit"),
+])
+def test_a_swept_parameter_is_the_scenario_with_that_key_changed(tmp_path, parameter, value, table, key):
+    """A grid over a scenario's parameter gives, for each value, the run of the scenario file with the key
+    that parameter maps to (SCENARIO_KEYS) set to that value, and the value changes the outputs."""
+    assert sweep.SCENARIO_KEYS[parameter] == f"{table}.{key}"
+    scenario_file = _paper_scenario(tmp_path)
+    default = load_scenario(scenario_file)
+    base_value = sweep.scenario_defaults(default).get(parameter, sweep.PARAMETERS[parameter].default)
+    if parameter == "force":
+        base_value = list(default.push["force"])
+    spec = {"scenario": str(scenario_file), "grid": {parameter: [base_value, value]}}
+    rows = sweep.run_sweep(spec, tmp_path / "sweep", workers=1, progress=False, write_results=True)
+    assert [r[parameter] for r in rows] == [base_value, value]
+    changed = {table: {k: v for k, v in PAPER_CASE.get(table, {}).items()} for table in PAPER_CASE}
+    changed.setdefault(table, {})[key] = value
+    other = tmp_path / "changed.toml"
+    other.write_text(to_toml(changed))
+    disturbed, undisturbed = _simulate(tmp_path, other, "simulate")
+    swept, swept_twin = _case(tmp_path / "sweep", 1)
+    _assert_same_run(swept, disturbed)
+    _assert_same_run(swept_twin, undisturbed)
+    unchanged, _ = _case(tmp_path / "sweep", 0)
+    if parameter in ("dt", "duration"):  # other samples of the same motion
+        assert len(swept.t) != len(unchanged.t) and swept.t[-1] == pytest.approx(rows[1]["stop_time"])
+        assert swept.t[-1] == pytest.approx(value if parameter == "duration" else 1.0)
+        step = 2 if parameter == "dt" else 1
+        n = min(len(swept.t[::step]), len(unchanged.t))
+        assert np.max(np.abs(swept.y[::step][:n] - unchanged.y[:n])) <= 1e-6  # the integrator's tolerance
+    else:  # the outputs, or (for the push, which the law cancels from y) the torques, differ
+        n = min(len(unchanged.t), len(swept.t))
+        change = max(np.max(np.abs(swept.y[:n] - unchanged.y[:n])), np.max(np.abs(swept.tau[:n] - unchanged.tau[:n])))
+        assert change > 1e-4  # the value did reach the case
+
+
+def test_a_scenario_table_in_the_spec_and_a_preset_name(tmp_path):
+    """A [scenario] table of the same schema inside the spec is the same base case as the file it would
+    be; ``scenario = "paper"`` is the shipped Simulation I scenario, whose cases equal a spec without one."""
+    text = to_toml(PAPER_CASE).replace("\n[", "\n[scenario.").replace("[robot]", "[scenario.robot]", 1)
+    assert text.count("[scenario.") == len(PAPER_CASE)
+    embedded = tmp_path / "embedded.toml"
+    embedded.write_text(text + "\n[grid]\nkp = [16.0, 25.0]\n")
+    by_file = tmp_path / "by_file.toml"
+    _paper_scenario(tmp_path)
+    by_file.write_text('scenario = "case.toml"\n[grid]\nkp = [16.0, 25.0]\n')
+    a, b = sweep.load_spec(embedded), sweep.load_spec(by_file)
+    assert a.cases == b.cases and a.digest == b.digest
+    rows = [sweep.run_case(c, scenario=a.scenario) for c in a.cases]
+    assert [r["status"] for r in rows] == ["completed"] * 2
+
+    plain = {"base": {"duration": 1.0, "window": [0.3, 0.6]}, "grid": {"kp": [16.0, 25.0]}}
+    preset = {**plain, "scenario": "paper"}
+    with_scenario = sweep.run_sweep(preset, tmp_path / "preset", workers=1, progress=False)
+    without = sweep.run_sweep(plain, tmp_path / "plain", workers=1, progress=False)
+    for x, y in zip(with_scenario, without, strict=True):
+        assert {k: v for k, v in x.items() if k != "wall_time"} == {k: v for k, v in y.items() if k != "wall_time"}
+    assert sweep.parse_spec(preset).digest != sweep.parse_spec(plain).digest  # a journal knows which it holds
+
+
+def test_a_changed_scenario_file_is_a_different_spec(tmp_path):
+    """The spec's hash covers its scenario: editing the scenario file refuses to resume into the old journal."""
+    scenario_file = _paper_scenario(tmp_path)
+    spec = tmp_path / "spec.toml"
+    spec.write_text('scenario = "case.toml"\n[grid]\nforce_scale = [1.0]\n[base]\nduration = 0.2\n')
+    sweep.run_sweep(spec, tmp_path / "out", workers=1, progress=False)
+    scenario_file.write_text(scenario_file.read_text().replace("kp = 16.0", "kp = 17.0"))
+    with pytest.raises(InputError, match="different spec"):
+        sweep.run_sweep(spec, tmp_path / "out", workers=1, progress=False)
+
+
+def _line(text: str, start: str) -> int:
+    return next(i for i, line in enumerate(text.splitlines(), start=1) if line.startswith(start))
+
+
+@pytest.mark.parametrize(("spec_text", "case_text", "words"), [
+    pytest.param('[scenario.robot]\npreset = "paper"\n[scenario.gains]\nkpp = 3.0\n[grid]\nkp = [1.0]\n', None,
+                 ["spec.toml:{kpp}: [scenario.gains] kpp: unknown key of [gains] 'kpp' (did you mean 'kp'?)"],
+                 id="embedded-unknown-key"),
+    pytest.param('[scenario.robt]\npreset = "paper"\n[grid]\nkp = [1.0]\n', None,
+                 ["spec.toml:{[scenario.robt]}: [scenario.robt]: unknown table 'robt' (did you mean 'robot'?)"],
+                 id="embedded-unknown-table"),
+    pytest.param('[scenario.push]\nwindow = "soon"\n[grid]\nkp = [1.0]\n', None,
+                 ["spec.toml:{window}: [scenario.push] window: must be a list of finite numbers, got the string "
+                  "'soon'"], id="embedded-wrong-type"),
+    pytest.param('scenario = "case.toml"\n[grid]\nkp = [1.0]\n', "[gains]\nkp = 25.0\nkvv = 3.0\n",
+                 ["spec.toml:{scenario}: scenario 'case.toml'", "case.toml:3: [gains] kvv: unknown key of [gains] "
+                  "'kvv' (did you mean 'kv'?)"], id="file-unknown-key"),
+    pytest.param('scenario = "case.toml"\n[grid]\nkp = [1.0]\n', "[run]\nduration = true\n",
+                 ["case.toml:2: [run] duration: must be a finite number, got the boolean true"], id="file-wrong-type"),
+    pytest.param('description = "x"\nscenario = "nope.toml"\n[grid]\nkp = [1.0]\n', None,
+                 ["spec.toml:{scenario}: scenario 'nope.toml': no such file", "nope.toml", "spec's folder",
+                  "tiago"], id="missing-file"),
+    pytest.param('scenario = 5\n[grid]\nkp = [1.0]\n', None,
+                 ["spec.toml:{scenario}: scenario must be a scenario file", "got 5"], id="scenario-not-a-name"),
+    pytest.param('[scenario.plant]\nkind = "mujoco"\n[grid]\nkp = [1.0]\n', None,
+                 ["spec.toml:{kind}: [scenario.plant] kind: 'mujoco': a sweep runs the ideal plant"], id="mujoco"),
+    pytest.param('scenario = "tiago"\n[grid]\nrobot = ["paper"]\n', None,
+                 ["parameter 'robot' is the base scenario's ('tiago'", "got 'paper'"], id="robot-beside-scenario"),
+    pytest.param('scenario = "tiago"\n[scenario.gains]\nkp = 1.0\n', None,
+                 ["spec.toml", "not valid TOML"], id="scenario-twice"),
+])
+def test_bad_scenarios_in_a_spec_name_file_line_and_key(tmp_path, spec_text, case_text, words):
+    """An embedded or named scenario with an unknown key (and the closest one), a wrong type, a missing file,
+    the MuJoCo plant or a swept robot: one InputError line naming the file, the line and the key."""
+    spec = tmp_path / "spec.toml"
+    spec.write_text(spec_text)
+    if case_text is not None:
+        (tmp_path / "case.toml").write_text(case_text)
+    with pytest.raises(InputError) as info:
+        sweep.run_sweep(spec, tmp_path / "out", workers=1, progress=False)
+    message = str(info.value)
+    assert "\n" not in message
+    for word in words:
+        for name in ("kpp", "[scenario.robt]", "window", "scenario", "kind"):
+            if "{" + name + "}" in word:
+                word = word.replace("{" + name + "}", str(_line(spec_text, name)))
+        assert word in message, (word, message)
+    assert not (tmp_path / "out").exists()  # nothing is started for a bad spec
+
+
+def test_embedded_scenario_errors_are_scenario_errors(tmp_path):
+    """An error inside a spec's [scenario] table is a ScenarioError whose key and line are the table's."""
+    spec = tmp_path / "spec.toml"
+    spec.write_text('description = "d"\n\n[scenario.gains]\nkp = -1.0\n\n[grid]\nkv = [1.0]\n')
+    with pytest.raises(ScenarioError) as info:
+        sweep.load_spec(spec)
+    assert info.value.key == "gains.kp" and info.value.line == 4 and "must be > 0" in str(info.value)
+
+
+def test_cli_bad_scenario_in_a_spec_exits_2(tmp_path, capsys):
+    """mm-pin sweep with a misspelled key in its scenario exits 2 with one line naming it."""
+    spec = tmp_path / "spec.toml"
+    spec.write_text('[scenario.run]\nduraton = 1.0\n[grid]\nkp = [1.0]\n')
+    code = main(["sweep", str(spec), "--workers", "1", "--out", str(tmp_path / "out"), "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1
+    assert "spec.toml:2: [scenario.run] duraton" in err and "did you mean 'duration'" in err
