@@ -8,12 +8,15 @@ joint in the platform frame, and adding frames fixed to the platform.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import logging
 import math
 import os
+import sys
+import tempfile
 import xml.etree.ElementTree as ET
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -32,6 +35,9 @@ __all__ = [
     "joint_axis",
     "is_prismatic",
     "build_model",
+    "check_tree",
+    "check_controlled_joints",
+    "WHEEL_FREE_RANGE",
     "add_platform_frame",
     "default_package_dirs",
     "example_robot_data_dirs",
@@ -59,11 +65,12 @@ def frame_id(model: pin.Model, name: str) -> int:
     return int(model.getFrameId(name))
 
 
-def joint_motion(model: pin.Model, jid: int) -> tuple[np.ndarray, bool]:
+def joint_motion(model: pin.Model, jid: int, data: pin.Data | None = None) -> tuple[np.ndarray, bool]:
     """The unit motion axis of 1-DoF joint ``jid`` in its own frame, and whether it is prismatic: a
     revolute joint's angular velocity direction, a prismatic one's linear velocity direction, for a
-    unit joint rate at ``q = neutral``."""
-    data = model.createData()
+    unit joint rate at ``q = neutral``. ``data`` is a workspace of ``model`` to reuse (probing many
+    joints with one: a ``pin.Data`` of a 100-joint model costs far more than the probe)."""
+    data = model.createData() if data is None else data
     v = np.zeros(model.nv)
     v[model.joints[jid].idx_v] = 1.0
     pin.forwardKinematics(model, data, pin.neutral(model), v)
@@ -72,26 +79,130 @@ def joint_motion(model: pin.Model, jid: int) -> tuple[np.ndarray, bool]:
     return np.array(motion.linear if prismatic else motion.angular), prismatic
 
 
-def joint_axis(model: pin.Model, jid: int, root: int) -> np.ndarray:
+def joint_axis(model: pin.Model, jid: int, root: int, data: pin.Data | None = None) -> np.ndarray:
     """Unit motion axis of 1-DoF joint ``jid`` in the platform (root body) frame, at ``q = neutral``
-    (see :func:`joint_motion`)."""
-    data = model.createData()
+    (see :func:`joint_motion`; ``data`` a workspace to reuse)."""
+    data = model.createData() if data is None else data
     pin.forwardKinematics(model, data, pin.neutral(model))
     R = data.oMi[root].rotation.T @ data.oMi[jid].rotation
-    return R @ joint_motion(model, jid)[0]
+    return R @ joint_motion(model, jid, data)[0]
 
 
-def is_prismatic(model: pin.Model, jid: int) -> bool:
-    return joint_motion(model, jid)[1]
+def is_prismatic(model: pin.Model, jid: int, data: pin.Data | None = None) -> bool:
+    return joint_motion(model, jid, data)[1]
+
+
+def check_tree(xml: str) -> None:
+    """Check that the URDF's links form one tree, before urdfdom's C++ parser reads it (it prints its
+    own lines on the terminal and Pinocchio then reports only "not a valid URDF model", or loads a
+    model without the joints that break the tree).
+
+    Raises:
+        UrdfError: a joint naming a link that does not exist, a link with two parents (naming the
+            link and both joints), or not exactly one root link (naming them).
+    """
+    root = ET.fromstring(xml)
+    links = [link.get("name", "") for link in root.findall("link")]
+    known = set(links)
+    parent_of: dict[str, str] = {}
+    for joint in root.findall("joint"):
+        name = joint.get("name", "")
+        parent, child = joint.find("parent"), joint.find("child")
+        ends = {"parent": parent.get("link") if parent is not None else None,
+                "child": child.get("link") if child is not None else None}
+        for role, link in ends.items():
+            if link is None:
+                raise UrdfError(f"joint {name!r} has no <{role} link=...>")
+            if link not in known:
+                raise UrdfError(f"joint {name!r} names the {role} link {link!r}, which the description does not have")
+        child_link = str(ends["child"])
+        if child_link in parent_of:
+            raise UrdfError(f"link {child_link!r} has two parents: joints {parent_of[child_link]!r} and {name!r}; "
+                            "a URDF is a tree (close a loop with a constraint, not a second joint)")
+        parent_of[child_link] = name
+    roots = [link for link in links if link not in parent_of]
+    if len(roots) != 1:
+        shown = ", ".join(repr(r) for r in sorted(roots))
+        raise UrdfError(f"the description has {len(roots)} root links ({shown or 'every link has a parent: a loop'}); "
+                        "it must be one tree whose root is the platform: join the others to it with a joint")
+
+
+def check_controlled_joints(xml: str, wheel_joints: Sequence[str], arm_joints: Sequence[str]) -> None:
+    """Check what the model cannot honour for the joints it controls: a wheel with a position range
+    (a wheel turns without end: a ``continuous`` joint, or a ``revolute`` one with no range of its
+    own), and a ``<mimic>`` coupling that involves a wheel or an arm joint (the model controls each
+    of them on its own, so the coupling would be dropped silently; a mimic between two locked joints,
+    a gripper's fingers, is kept as the two locked values).
+
+    Raises:
+        UrdfError: naming the joint and its range, or both joints of the coupling.
+    """
+    root = ET.fromstring(xml)
+    controlled = {*wheel_joints, *arm_joints}
+    for joint in root.findall("joint"):
+        name = joint.get("name", "")
+        limit = joint.find("limit")
+        if name in wheel_joints and joint.get("type") == "revolute" and limit is not None:
+            lower, upper = float(limit.get("lower", "0")), float(limit.get("upper", "0"))
+            if lower < upper and upper - lower < WHEEL_FREE_RANGE:
+                raise UrdfError(f"wheel joint {name!r} is limited to [{lower:g}, {upper:g}] rad, and any run turns a "
+                                "wheel far past that: make it a continuous joint (a wheel turns without end)")
+        mimic = joint.find("mimic")
+        if mimic is not None:
+            source = mimic.get("joint", "")
+            if name in controlled or source in controlled:
+                how = f"multiplier={mimic.get('multiplier', '1')}, offset={mimic.get('offset', '0')}"
+                raise UrdfError(f"joint {name!r} mimics {source!r} (<mimic {how}>), and the model controls "
+                                f"{' and '.join(repr(j) for j in (name, source) if j in controlled)} on its own, "
+                                "which would drop the coupling: control only one of them and lock the other, or "
+                                "remove the <mimic> tag")
+
+
+#: A revolute wheel joint whose position range is narrower than this [rad] is refused (a description
+#: that means "unlimited" writes a range of many turns).
+WHEEL_FREE_RANGE = 1e3
 
 
 def build_model(xml: str, origin: str) -> pin.Model:
     check_numbers(xml)
     check_inertials(xml)
+    check_tree(xml)
     try:
-        return pin.buildModelFromXML(xml, pin.JointModelPlanar(), "root_joint")
+        with quiet_stderr() as noise:
+            return pin.buildModelFromXML(xml, pin.JointModelPlanar(), "root_joint")
     except (RuntimeError, ValueError) as exc:
-        raise UrdfError(f"Pinocchio cannot load the URDF {origin}: {exc}") from exc
+        said = " ".join(noise.text().split())
+        raise UrdfError(f"Pinocchio cannot load the URDF {origin}: {exc}{f' ({said})' if said else ''}") from exc
+
+
+class _Captured:
+    def __init__(self) -> None:
+        self.data = b""
+
+    def text(self) -> str:
+        return self.data.decode("utf-8", "replace").strip()
+
+
+@contextlib.contextmanager
+def quiet_stderr() -> Iterator[_Captured]:
+    """Capture what C++ code writes on file descriptor 2 (urdfdom's "Error: ..." lines) while the
+    block runs; the text is in the yielded object's :meth:`text` afterwards, to put in an error."""
+    captured = _Captured()
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):  # no real descriptor 2 (an embedded interpreter): nothing to capture
+        yield captured
+        return
+    with tempfile.TemporaryFile() as sink:
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield captured
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            captured.data = sink.read(1 << 16)
 
 
 def add_platform_frame(model: pin.Model, name: str, translation: np.ndarray) -> int:
@@ -176,9 +287,14 @@ def lock_joints(
         if name in keep:
             continue
         joint = full.joints[jid]
-        value = float(locked.get(name, 0.0))
-        if not math.isfinite(value):
-            raise InputError(f"locked value of {name!r} must be finite, got {value}")
+        value = locked_value(name, locked.get(name, 0.0))
+        if joint.nq == 1 and name in locked:
+            lower, upper = float(full.lowerPositionLimit[joint.idx_q]), float(full.upperPositionLimit[joint.idx_q])
+            unit = "m" if is_prismatic(full, jid) else "rad"
+            if lower < upper and not lower <= value <= upper:
+                raise UrdfError(f"joint {name!r} cannot be locked at {value:g} {unit}: outside its limits "
+                                f"[{lower:g}, {upper:g}] {unit} (the description's <limit>); choose a value "
+                                "inside them")
         if joint.nq == 1:
             q_ref[joint.idx_q] = value
         elif joint.nq == 2 and joint.nv == 1:
@@ -191,6 +307,20 @@ def lock_joints(
     if not lock_ids:
         return full, values, lock_ids, q_ref
     return pin.buildReducedModel(full, lock_ids, q_ref), values, lock_ids, q_ref
+
+
+def locked_value(name: str, value: object) -> float:
+    """The value [rad or m] a joint ``name`` is locked at, or :class:`InputError` for a value that is not a
+    finite number (a bool or a string included)."""
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise InputError(f"locked value of {name!r} must be a finite number, got {value!r}")
+    try:
+        number = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        number = math.nan
+    if not math.isfinite(number):
+        raise InputError(f"locked value of {name!r} must be a finite number, got {value!r}")
+    return number
 
 
 def mesh_file(filename: str, package_dirs: Sequence[str], packages: PackageIndex | None = None) -> Path | None:

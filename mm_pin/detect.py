@@ -109,10 +109,7 @@ def detect(path: str | Path, *, xacro_args: Mapping[str, str] | None = None,
     packages = PackageIndex([*given, *default_search_dirs(path)])
     xml = load_description(path, mappings=dict(xacro_args) if xacro_args else None, packages=packages)
     dirs = given or description.default_package_dirs(path)
-    try:
-        full = pin.buildModelFromXML(xml, pin.JointModelPlanar(), "root_joint")
-    except (RuntimeError, ValueError) as exc:
-        raise UrdfError(f"Pinocchio cannot load the URDF {path}: {exc}") from exc
+    full = description.build_model(xml, str(path))
     root_el = ET.fromstring(xml)
     children = _child_links(root_el)
     types = description.urdf_joint_types(xml)

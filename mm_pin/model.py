@@ -65,6 +65,10 @@ __all__ = [
 ]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+#: The largest mass-matrix projector (``MobileManipulator.mass_projector``, nzeta^2 nv^2 entries)
+#: kept as a dense array; a larger one is sparse.
+DENSE_PROJECTOR_ENTRIES = 1_000_000
+
 #: Tolerance of the geometric checks on the wheels (direction cosines, relative lengths).
 GEOMETRY_TOLERANCE = 1e-6
 #: Largest angle [rad] between a wheel's axis and the line through the wheel centres, and between
@@ -194,11 +198,12 @@ class MobileManipulator:
         self.joint_ids = tuple(jids)
 
         # ---- wheels: derived geometry -------------------------------------------------
+        probe = model.createData()  # one workspace for every joint probe (frames are not read)
         for name, jid in zip(wheel_joints, jids[:2], strict=True):
             if model.parents[jid] != root:
                 raise UrdfError(f"wheel joint {name!r} must be attached to the platform (the root link) "
                                 f"through fixed joints only; its parent joint is {model.names[model.parents[jid]]!r}")
-            if description.is_prismatic(model, jid):
+            if description.is_prismatic(model, jid, probe):
                 raise UrdfError(f"wheel joint {name!r} is prismatic; a wheel must turn")
         c_r = np.array(model.jointPlacements[jids[0]].translation)
         c_l = np.array(model.jointPlacements[jids[1]].translation)
@@ -206,7 +211,7 @@ class MobileManipulator:
         width = float(np.linalg.norm(axle))
         if width < 1e-9:
             raise UrdfError(f"wheel joints {list(wheel_joints)} have the same centre {c_r.tolist()}")
-        a_r, a_l = description.joint_axis(model, jids[0], root), description.joint_axis(model, jids[1], root)
+        a_r, a_l = (description.joint_axis(model, j, root, probe) for j in jids[:2])
         unit = axle / width
         tolerance = positive_number("wheel_axis_tolerance", wheel_axis_tolerance, "rad", error=UrdfError)
         hint = (f"fix the description's wheel joint origins (rpy) or axes, or accept it with wheel_axis_tolerance= "
@@ -279,8 +284,8 @@ class MobileManipulator:
                 f"the arm joints {list(arm_joints)} must be the serial chain from the platform to {end_frame!r}, "
                 f"base first; that chain is {[model.names[j] for j in chain]}"
             )
-        axes = [description.joint_axis(model, j, root) for j in jids[2:]]
-        prismatic = [description.is_prismatic(model, j) for j in jids[2:]]
+        axes = [description.joint_axis(model, j, root, probe) for j in jids[2:]]
+        prismatic = [description.is_prismatic(model, j, probe) for j in jids[2:]]
         self.planar = all(not p and abs(abs(a[2]) - 1.0) < GEOMETRY_TOLERANCE for a, p in zip(axes, prismatic,
                                                                                                strict=True))
         self.prismatic = tuple(prismatic)
@@ -489,6 +494,7 @@ class MobileManipulator:
         else:
             radius = _positive_length("wheel_radius", wheel_radius)
             notes.append(f"wheel radius {radius:g} m given, used for both wheels")
+        description.check_controlled_joints(xml, wheel_joints, arm_joints)  # after the wheels' geometry is checked
         robot = cls(
             model,
             wheel_joints=wheel_joints,
@@ -861,22 +867,36 @@ class MobileManipulator:
         """Gravity's potential energy at ``q`` [J] (Pinocchio's ``computePotentialEnergy``)."""
         return float(pin.computePotentialEnergy(self.model, self._data_arm, q))
 
-    def _projector(self) -> np.ndarray:
+    def _projector(self) -> Any:
         """``K`` (nzeta^2 x nv^2) with ``vec(S^T M S) = K @ M.ravel(order="K")`` reading only the
-        upper triangle of ``M``: CRBA's lower triangle is not relied upon."""
+        upper triangle of ``M``: CRBA's lower triangle is not relied upon.
+
+        Built from the nonzeros of ``S`` (a few per row). ``K`` has nzeta^2 nv^2 entries, almost all
+        zero: a dense array up to :data:`DENSE_PROJECTOR_ENTRIES` (the paper's robot, TIAGo; its
+        products are those of the dense loop this replaced, so ``P`` is unchanged to the last bit),
+        a sparse one above (a 100-joint arm's dense ``K`` would hold 1.3e8 numbers, 1 GB)."""
+        import scipy.sparse
+
         nv, nz = self.model.nv, self.nzeta
         probe = self.model.createData()
         pin.crba(self.model, probe, pin.neutral(self.model))
         fortran = bool(probe.M.flags["F_CONTIGUOUS"]) and not bool(probe.M.flags["C_CONTIGUOUS"])
-        K = np.zeros((nz * nz, nv * nv))
+        nonzero = [np.flatnonzero(self.S[i]) for i in range(nv)]
+        rows: list[int] = []
+        cols: list[int] = []
+        values: list[float] = []
         for i in range(nv):
             for j in range(i, nv):
                 flat = i + j * nv if fortran else i * nv + j
-                term = np.outer(self.S[i], self.S[j])
-                if i != j:
-                    term = term + np.outer(self.S[j], self.S[i])
-                K[:, flat] = term.reshape(-1)
-        return K
+                pairs = [(i, j)] if i == j else [(i, j), (j, i)]
+                for a_row, b_row in pairs:  # the entries of outer(S[a_row], S[b_row])
+                    for a in nonzero[a_row]:
+                        for b in nonzero[b_row]:
+                            rows.append(int(a) * nz + int(b))
+                            cols.append(flat)
+                            values.append(float(self.S[a_row, a] * self.S[b_row, b]))
+        K = scipy.sparse.csr_matrix((values, (rows, cols)), shape=(nz * nz, nv * nv))  # duplicates summed
+        return K.toarray() if nz * nz * nv * nv <= DENSE_PROJECTOR_ENTRIES else K
 
     def visual_model(self, placeholders: bool = False) -> pin.GeometryModel:
         """The robot's visual geometry (meshes resolved through ``package_dirs`` and the ROS
