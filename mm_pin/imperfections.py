@@ -22,7 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import InputError, NameNotFound
-from .vectors import as_vector, per_entry
+from .vectors import as_vector, per_entry, real_number
 
 if TYPE_CHECKING:
     from .model import MobileManipulator
@@ -102,10 +102,7 @@ def with_payload(robot: MobileManipulator, mass: float, offset: Sequence[float] 
     Raises:
         InputError: a negative or non-finite mass, or a bad offset.
     """
-    try:
-        m = float(mass)
-    except (TypeError, ValueError):
-        m = math.nan
+    m = real_number(mass)  # a bool or a string is not a mass
     if not (math.isfinite(m) and m >= 0):
         raise InputError(f"payload mass must be a finite number >= 0 [kg], got {mass!r}")
     off = as_vector("payload offset", offset, 3)
@@ -125,10 +122,7 @@ def with_scaled_inertias(robot: MobileManipulator, scale: float, links: Sequence
         InputError: a scale that is not a finite number > 0.
         NameNotFound: an unknown joint name.
     """
-    try:
-        k = float(scale)
-    except (TypeError, ValueError):
-        k = math.nan
+    k = real_number(scale)  # a bool or a string is not a scale
     if not (math.isfinite(k) and k > 0):
         raise InputError(f"inertia scale must be a finite number > 0, got {scale!r}")
     model = robot.model.copy()

@@ -56,7 +56,7 @@ from .simulate import (
     disturbance_pair,
 )
 from .trajectory import Line
-from .vectors import as_vector, positive_number
+from .vectors import as_vector, positive_number, real_number
 
 __all__ = ["ContactSettings", "MujocoPlant", "build_mujoco", "mass_properties", "simulate_mujoco",
            "simulation_one_mujoco", "summarize_mujoco", "run_case", "slipped", "minimum_friction", "slip_force",
@@ -140,11 +140,14 @@ class ContactSettings:
             positive_number("caster_offset", self.caster_offset, "m")
         positive_number("caster_radius", self.caster_radius, "m")
         positive_number("wheel_width", self.wheel_width, "m")
-        if not (isinstance(self.settle, (int, float)) and math.isfinite(self.settle) and 0 <= self.settle <= 10):
-            raise InputError(f"settle must be between 0 and 10 s, got {self.settle!r}")
-        if isinstance(self.iterations, bool) or not isinstance(self.iterations, int) or self.iterations < 1:
-            raise InputError(f"iterations must be a whole number >= 1, got {self.iterations!r}")
+        if not 0 <= real_number(self.settle) <= 10:
+            raise InputError(f"settle must be a number between 0 and 10 s, got {self.settle!r}")
+        for name, low in (("iterations", 1), ("noslip_iterations", 0)):
+            value = getattr(self, name)
+            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < low:
+                raise InputError(f"{name} must be a whole number >= {low}, got {value!r}")
         positive_number("tolerance", self.tolerance, "")
+        positive_number("impratio", self.impratio, "")
 
 
 @dataclass

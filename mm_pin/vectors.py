@@ -19,6 +19,7 @@ __all__ = [
     "per_entry",
     "positive_gains",
     "positive_number",
+    "real_number",
     "rotation_matrix",
     "RobotNames",
     "PAPER_NAMES",
@@ -39,6 +40,14 @@ _kind_names = {"U": "strings", "S": "bytes", "O": "objects (None, or lists of di
                "c": "complex numbers"}
 
 
+def _mixes_in_non_numbers(value: object) -> bool:
+    """Whether a list or tuple holds a bool or a string among numbers (NumPy would make ``[True, 2]``
+    an array of integers and ``[True, 0.5]`` one of floats)."""
+    if isinstance(value, (list, tuple)):
+        return any(isinstance(v, (bool, np.bool_, str, bytes)) or _mixes_in_non_numbers(v) for v in value)
+    return False
+
+
 def as_vector(name: str, value: object, size: int) -> np.ndarray:
     """``value`` as a finite float vector of length ``size``, or :class:`InputError` naming it
     (numbers only: strings, even of digits, booleans and ragged nestings are refused)."""
@@ -46,6 +55,8 @@ def as_vector(name: str, value: object, size: int) -> np.ndarray:
         raw = np.asarray(value)
         if raw.dtype.kind not in "iuf":
             raise TypeError(f"its entries are {_kind_names.get(raw.dtype.kind, str(raw.dtype))}, not numbers")
+        if _mixes_in_non_numbers(value):
+            raise TypeError("it mixes booleans or strings with numbers")
         arr = raw.astype(float, copy=False)
     except (TypeError, ValueError) as exc:
         raise InputError(f"{name} must be a numeric vector of length {size}: {exc}") from exc
@@ -106,7 +117,9 @@ def per_entry(name: str, value: object, size: int, *, allow_zero: bool = False, 
     ``allow_zero``; ``inf`` allowed with ``allow_inf``), or :class:`InputError` naming it and
     saying what each entry must be (``"<what> or <size> <many> [<unit>]"``)."""
     try:
-        arr = np.asarray(value, dtype=float)
+        raw = np.asarray(value)
+        numbers = raw.dtype.kind in "iuf" and not _mixes_in_non_numbers(value)  # no bool, no string
+        arr = raw.astype(float) if numbers else np.array([np.nan])
     except (TypeError, ValueError):
         arr = np.array([np.nan])
     if arr.ndim == 0:
@@ -124,14 +137,22 @@ def positive_gains(name: str, value: object, size: int) -> np.ndarray:
     return per_entry(name, value, size, what="a positive number", many="positive numbers")
 
 
+def real_number(value: object) -> float:
+    """``value`` as a float when it is a real number (Python's or NumPy's), else NaN: a bool, a string
+    (even of digits), bytes or ``None`` is not a number here."""
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        return math.nan
+    try:
+        return float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError, OverflowError):
+        return math.nan
+
+
 def positive_number(name: str, value: object, unit: str = "", error: type[Exception] = InputError, *,
                     above: float = 0.0, allow_inf: bool = False) -> float:
     """``value`` as one number > ``above`` (finite unless ``allow_inf``), or ``error``
     (:class:`InputError`) naming it, with its ``unit``."""
-    try:
-        number = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        number = math.nan
+    number = real_number(value)
     if not (number > above and (allow_inf or math.isfinite(number))):
         kind = "a number" if allow_inf else "a finite number"
         bound = f"{above:g}{f' [{unit}]' if unit else ''}"
