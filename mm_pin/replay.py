@@ -29,8 +29,17 @@ from typing import IO, TYPE_CHECKING, Any
 
 from .errors import InputError, MmPinError, cannot_write
 from .io import atomic_write_text
-from .results import read_result
-from .viewer import DEFAULT_FPS, LOOPBACK, ReplayFrames, ReplayScene, meshcat_module, play_live, sample_frames
+from .results import check_manifest, check_recorded_outputs, read_result
+from .viewer import (
+    DEFAULT_FPS,
+    DEFAULT_MAX_FRAMES,
+    LOOPBACK,
+    ReplayFrames,
+    ReplayScene,
+    meshcat_module,
+    play_live,
+    sample_frames,
+)
 
 if TYPE_CHECKING:
     from .model import MobileManipulator
@@ -172,7 +181,7 @@ def write_replay_html(
     table: Mapping[str, Any],
     path: str | Path,
     *,
-    fps: float = DEFAULT_FPS,
+    fps: float | None = None,
     force_scale: float | None = None,
     autoplay: bool = True,
     title: str = "mm_pin replay",
@@ -190,7 +199,9 @@ def write_replay_html(
             at least ``t``, the coordinates, ``yd1``, ``yd2``, the disturbance and, for a
             spatial arm, ``yd5``).
         path: The HTML file to write.
-        fps: Frames per second of the recorded animation [1/s].
+        fps: Frames per second of the recorded animation [1/s]; by default 30, lowered for a
+            result longer than 100 s to keep at most 3000 frames, with a warning
+            (:func:`mm_pin.viewer.replay_rate`).
         force_scale: Arrow length per newton [m/N]; by default the largest force's
             arrow shaft is 0.35 times the diagonal of the robot's bounding box (0.5 m when it
             has no geometry), so that the arrows scale with the robot.
@@ -242,7 +253,7 @@ def replay_file(
     *,
     once: bool = False,
     wait_for_browser: bool = True,
-    fps: float = DEFAULT_FPS,
+    fps: float | None = None,
     robot: MobileManipulator | str | None = None,
     out: IO[str] | None = None,
 ) -> Path | None:
@@ -255,7 +266,7 @@ def replay_file(
         speed: Live playback speed factor.
         once: Live: return after playing once.
         wait_for_browser: Live: wait for a browser before playing.
-        fps: Frames per second [1/s].
+        fps: Frames per second [1/s] (default: see :func:`write_replay_html`).
         robot: The robot, or the name of a preset (:func:`mm_pin.robots.preset_names`;
             the paper's platform gets the parameters stored in the file). By default the
             robot recorded in the file's metadata (:meth:`MobileManipulator.from_metadata`):
@@ -268,7 +279,9 @@ def replay_file(
 
     Raises:
         ResultFileError: the result file is missing, truncated or has wrong columns, or its
-            metadata describes the robot badly.
+            metadata describes the robot badly; it differs from what its folder's
+            ``manifest.json`` recorded; or its coordinates do not give its recorded outputs ``y``
+            (:func:`mm_pin.results.check_recorded_outputs`: a swapped or edited column).
         InputError: neither ``html`` nor ``live`` was asked for, or a bad argument.
         UrdfError: the robot or one of its meshes cannot be loaded.
         NameNotFound: an unknown robot name.
@@ -277,11 +290,13 @@ def replay_file(
 
     if html is None and not live:
         raise InputError("nothing to do: give an HTML file to write, or live=True")
+    check_manifest(path_in)
     table, metadata = read_result(path_in)
     if robot is None:
         robot = MobileManipulator.from_metadata(metadata)
     elif isinstance(robot, str):
         robot = MobileManipulator.from_name(robot, _stored_params(metadata))
+    check_recorded_outputs(robot, table, str(path_in))  # a swapped column would replay another motion
     written = None
     if html is not None:
         title = f"mm_pin replay: {Path(path_in).name}"
@@ -346,7 +361,9 @@ def add_cli(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--speed", type=float, default=None, help="live playback speed factor (default 1)")
     p.add_argument("--once", action="store_true", help="live: exit after playing once instead of serving on")
     p.add_argument("--no-wait", action="store_true", help="live: play at once, without waiting for a browser")
-    p.add_argument("--fps", type=float, default=DEFAULT_FPS, help=f"frames per second (default {DEFAULT_FPS:g})")
+    p.add_argument("--fps", type=float, default=None,
+                   help=f"frames per second (default {DEFAULT_FPS:g}, lowered for a result longer than "
+                        f"{DEFAULT_MAX_FRAMES / DEFAULT_FPS:g} s to keep at most {DEFAULT_MAX_FRAMES} frames)")
     p.add_argument("--robot", choices=preset_names(), metavar="NAME",
                    help=f"replay with this preset robot: {', '.join(preset_names())} (default: the robot "
                    "recorded in the result's metadata)")

@@ -23,7 +23,7 @@ from .io import atomic_write, json_text, read_text
 from .vectors import PAPER_NAMES, RobotNames
 
 __all__ = ["COLUMNS", "columns_for", "names_of", "metadata_path", "write_csv", "read_csv", "write_npz", "read_npz",
-           "read_result"]
+           "read_result", "check_recorded_outputs", "check_manifest", "OUTPUT_TOLERANCE", "OUTPUT_CHECK_ROWS"]
 
 COLUMNS: tuple[str, ...] = (
     "t", "x0", "y0", "phi", "theta_r", "theta_l", "theta1", "theta2",
@@ -194,3 +194,83 @@ def read_result(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
     """Read a result file: NPZ if its name ends in ``.npz``, else CSV; ``(table, metadata)``."""
     path = Path(path)
     return read_npz(path) if path.suffix.lower() == ".npz" else read_csv(path)
+
+
+#: The largest difference [m or rad] accepted between a result's recorded outputs ``y`` and the
+#: outputs computed again from its recorded coordinates. Both come from the same coordinates through
+#: the same kinematics and agree to rounding (about 1e-12 m); a swapped or edited coordinate column
+#: moves them by centimetres.
+OUTPUT_TOLERANCE = 1e-6
+
+#: The rows of a result at which :func:`check_recorded_outputs` computes the outputs again (evenly
+#: spread, first and last included): a check of bounded cost for a result of any length.
+OUTPUT_CHECK_ROWS = 200
+
+
+def check_recorded_outputs(robot: object, table: dict[str, np.ndarray], origin: str,
+                           tolerance: float = OUTPUT_TOLERANCE) -> None:
+    """Check that a result's coordinates give its recorded outputs ``y``: the outputs are computed
+    again from the coordinates with ``robot``'s model at :data:`OUTPUT_CHECK_ROWS` rows and compared
+    with the columns ``y1 ... ym``, where those are finite.
+
+    Raises:
+        ResultFileError: naming the file, the output, the time and both values, when they differ by
+            more than ``tolerance`` (a swapped or edited coordinate column, or another robot's file).
+    """
+    from .outputs import outputs
+
+    names = robot.names  # type: ignore[attr-defined]
+    columns = [c for c in names.outputs if c in table]
+    if not columns or any(c not in table for c in names.coordinates):
+        return
+    t = np.asarray(table["t"], dtype=float)
+    rows = np.unique(np.linspace(0, t.size - 1, min(t.size, OUTPUT_CHECK_ROWS)).round().astype(int))
+    coords = np.column_stack([np.asarray(table[c], dtype=float) for c in names.coordinates])
+    recorded = np.column_stack([np.asarray(table[c], dtype=float) for c in columns])
+    zeta = np.zeros(robot.nzeta)  # type: ignore[attr-defined]
+    for i in rows:
+        if not (np.all(np.isfinite(coords[i])) and np.all(np.isfinite(recorded[i]))):
+            continue
+        y = outputs(robot, robot.configuration_from_coordinates(coords[i]), zeta).y  # type: ignore[arg-type, attr-defined]
+        gap = np.abs(y[: len(columns)] - recorded[i])
+        k = int(np.argmax(gap))
+        if gap[k] > tolerance:
+            raise ResultFileError(
+                f"{origin}: its coordinates do not give its recorded outputs: at t={t[i]:.6g} s {columns[k]} is "
+                f"{recorded[i, k]:.6g} recorded but {y[k]:.6g} from its coordinates (by {gap[k]:.3g}, more than "
+                f"{tolerance:g}, OUTPUT_TOLERANCE); a coordinate column was swapped or edited, or the file belongs "
+                "to another robot"
+            )
+
+
+def check_manifest(path: str | Path) -> None:
+    """Check a result file (and its JSON metadata) against the ``manifest.json`` of its folder, when
+    there is one that lists it with its size and SHA-256 (``mm-pin simulate`` writes it last).
+
+    Raises:
+        ResultFileError: the file's size or hash differs from what the manifest recorded (it was
+            edited or replaced after the run).
+    """
+    import hashlib
+
+    path = Path(path)
+    manifest = path.parent / "manifest.json"
+    try:
+        listed = json.loads(manifest.read_text(encoding="utf-8")).get("files", [])
+        recorded = {str(f["name"]): f for f in listed if isinstance(f, dict) and "name" in f}
+    except (OSError, ValueError, AttributeError, TypeError):
+        return  # no manifest, or not one of ours: nothing to compare with
+    for item in (path, metadata_path(path)):
+        entry = recorded.get(item.name)
+        if entry is None or not item.is_file():
+            continue
+        data = item.read_bytes()
+        if "bytes" in entry and len(data) != entry["bytes"]:
+            change = f"{len(data)} bytes, {entry['bytes']} when written"
+        elif "sha256" in entry and hashlib.sha256(data).hexdigest() != entry["sha256"]:
+            change = "its SHA-256 differs from the one written"
+        else:
+            continue
+        raise ResultFileError(f"{item} is not the file the run wrote ({change}, manifest.json): it was edited or "
+                              "replaced after the run; rerun it, or remove the file's entry from manifest.json to "
+                              "use it as it is")

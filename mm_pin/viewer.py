@@ -25,6 +25,7 @@ from __future__ import annotations
 import atexit
 import contextlib
 import io
+import logging
 import math
 import os
 import queue
@@ -47,6 +48,8 @@ from numpy.typing import ArrayLike
 
 from .errors import InputError, MissingDependency, MmPinError, UrdfError
 from .model import PAPER_NAMES, RobotNames
+
+_log = logging.getLogger("mm_pin")
 
 if TYPE_CHECKING:
     from .model import MobileManipulator
@@ -190,8 +193,46 @@ def _columns(table: Mapping[str, Any], names: RobotNames) -> dict[str, np.ndarra
 #: The most frames a replay records (memory and page size grow with them).
 MAX_FRAMES = 100_000
 
+#: The most frames a replay records when no ``fps`` is given: a longer result is recorded at a lower
+#: rate, said in a warning of the ``mm_pin`` logger before the page is built. A frame costs about 2 kB
+#: of page and a few milliseconds to build for the paper's robot (more for mesh robots): 3000 frames
+#: are 100 s at 30 frames per second, a page of about 6 MB.
+DEFAULT_MAX_FRAMES = 3000
 
-def sample_frames(table: Mapping[str, Any], fps: float = DEFAULT_FPS, names: RobotNames | None = None) -> ReplayFrames:
+
+def replay_rate(duration: float, fps: float | None) -> float:
+    """The frames per second [1/s] a replay of ``duration`` [s] records: ``fps`` as given (checked,
+    at most :data:`MAX_FRAMES` frames, announced above :data:`DEFAULT_MAX_FRAMES`), or by default
+    :data:`DEFAULT_FPS` lowered so that the replay has at most :data:`DEFAULT_MAX_FRAMES` frames
+    (announced).
+
+    Raises:
+        InputError: ``fps`` is not a finite number > 0, or would make more than :data:`MAX_FRAMES`.
+    """
+    if fps is None:
+        if duration * DEFAULT_FPS + 1 <= DEFAULT_MAX_FRAMES:
+            return DEFAULT_FPS
+        rate = (DEFAULT_MAX_FRAMES - 1) / duration
+        _log.warning("the replay of %g s is recorded at %.3g frames per second, not %g: at most %d frames "
+                     "(DEFAULT_MAX_FRAMES) keep the page small and quick to build; give fps= (--fps) for more",
+                     duration, rate, DEFAULT_FPS, DEFAULT_MAX_FRAMES)
+        return rate
+    if isinstance(fps, (bool, np.bool_)) or not isinstance(fps, (int, float, np.integer, np.floating)) \
+            or not (math.isfinite(fps) and fps > 0):
+        raise InputError(f"fps must be a finite number > 0, got {fps!r}")
+    if duration * fps > MAX_FRAMES:
+        raise InputError(f"{duration:g} s at fps={fps:g} would be {duration * fps:.3g} frames; the replay takes at "
+                         f"most {MAX_FRAMES} (lower --fps)")
+    frames = int(math.floor(duration * fps + 1e-9)) + 1
+    if frames > DEFAULT_MAX_FRAMES:
+        _log.warning("the replay of %g s at fps=%g records %d frames (more than DEFAULT_MAX_FRAMES = %d): the page "
+                     "grows by about 2 kB a frame for the paper's robot (more with meshes) and takes minutes to "
+                     "build", duration, fps, frames, DEFAULT_MAX_FRAMES)
+    return float(fps)
+
+
+def sample_frames(table: Mapping[str, Any], fps: float | None = None,
+                  names: RobotNames | None = None) -> ReplayFrames:
     """Sub-sample a result table to ``fps`` frames per second of simulation time.
 
     Coordinates and the desired point are interpolated linearly (angles are accumulated,
@@ -202,7 +243,8 @@ def sample_frames(table: Mapping[str, Any], fps: float = DEFAULT_FPS, names: Rob
     Args:
         table: A result table (at least the columns ``t``, the coordinates, ``yd1``,
             ``yd2``, the disturbance and, for a spatial arm, ``yd5``).
-        fps: Frames per second [1/s], > 0.
+        fps: Frames per second [1/s], > 0; by default :data:`DEFAULT_FPS`, lowered for a long
+            result to keep at most :data:`DEFAULT_MAX_FRAMES` frames (:func:`replay_rate`).
         names: The names of the robot's coordinates and disturbance
             (:attr:`mm_pin.MobileManipulator.names`); default the paper's robot's
             (``x0 ... theta2``, ``w1..w4``).
@@ -210,15 +252,11 @@ def sample_frames(table: Mapping[str, Any], fps: float = DEFAULT_FPS, names: Rob
     Raises:
         InputError: a column is missing or not finite, or ``fps`` is not positive.
     """
-    if not (math.isfinite(fps) and fps > 0):
-        raise InputError(f"fps must be finite and > 0, got {fps}")
     names = PAPER_NAMES if names is None else names
     cols = _columns(table, names)
     t = cols["t"]
     duration = float(t[-1] - t[0])
-    if duration * fps > MAX_FRAMES:
-        raise InputError(f"{duration:g} s at fps={fps:g} would be {duration * fps:.3g} frames; the replay takes at "
-                         f"most {MAX_FRAMES} (lower --fps)")
+    fps = replay_rate(duration, fps)
     n = int(math.floor(duration * fps + 1e-9)) + 1
     times = t[0] + np.arange(n) / fps
     if times[-1] < t[-1] - 1e-9 / fps:
@@ -865,7 +903,7 @@ def play_live(
     speed: float = 1.0,
     once: bool = False,
     wait_for_browser: bool = True,
-    fps: float = DEFAULT_FPS,
+    fps: float | None = None,
     force_scale: float | None = None,
     out: IO[str] | None = None,
 ) -> None:
@@ -882,7 +920,7 @@ def play_live(
         speed: Playback speed factor, > 0 (2 plays twice as fast as real time).
         once: Return after playing once instead of serving until interrupted.
         wait_for_browser: Start playing only once a browser has opened the URL.
-        fps: Frames per second of the playback [1/s].
+        fps: Frames per second of the playback [1/s] (default: see :func:`sample_frames`).
         force_scale: Arrow length per newton [m/N] (see :class:`ReplayScene`).
         out: Where the URL and progress messages go (standard output by default).
 
@@ -916,7 +954,7 @@ def play_live(
                 lag = time.monotonic() - due
                 if lag < 0:
                     time.sleep(-lag)
-                elif lag > 1.0 / fps and k < scene.size - 1:
+                elif lag > 1.0 / frames.fps and k < scene.size - 1:
                     continue  # behind real time: drop this frame
                 scene.show(k)
             vis.set_animation(scene.animation(), play=False, repetitions=1)

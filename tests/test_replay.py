@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import base64
 import json
+import math
 import os
 import re
 import signal
@@ -26,7 +27,7 @@ PULSE = (1.0, 2.0)  # the synthetic force acts for 1 < t < 2 [s]
 FORCE = 100.0  # [N], every component of w while it acts
 
 
-def synthetic_result(duration: float = 4.0, rate: float = 100.0) -> dict[str, np.ndarray]:
+def synthetic_result(duration: float = 4.0, rate: float = 100.0, l1: float = 0.4) -> dict[str, np.ndarray]:
     """A smooth kinematic motion in the result format (not a simulation).
 
     The platform drives straight at 0.5 m/s along the heading 0.6 rad (so the wheels spin
@@ -45,6 +46,13 @@ def synthetic_result(duration: float = 4.0, rate: float = 100.0) -> dict[str, np
     cols["theta1"] = 0.8 + 0.6 * np.sin(1.2 * t)
     cols["theta2"] = -0.3 - 0.8 * np.sin(0.9 * t)
     cols["yd1"], cols["yd2"] = 0.6 + t / 2, t / 2
+    # the outputs of eq. (8) for Table I (l2 = 0.4, arm base (0.01, -0.01); l1 = 0.4 unless given), in closed
+    # form: a result's recorded y are those of its coordinates, which the replay checks
+    lx, ly = math.hypot(l1, 0.4) + 0.01, -0.01
+    c, s_ = np.cos(cols["phi"]), np.sin(cols["phi"])
+    cols["y1"], cols["y2"] = cols["x0"] + c * lx - s_ * ly, cols["y0"] + s_ * lx + c * ly
+    a1, a12 = cols["theta1"], cols["theta1"] + cols["theta2"]
+    cols["y3"], cols["y4"] = 0.01 + l1 * np.cos(a1) + 0.4 * np.cos(a12), -0.01 + l1 * np.sin(a1) + 0.4 * np.sin(a12)
     acting = (t > PULSE[0]) & (t < PULSE[1])
     for name in ("w1", "w2", "w3", "w4"):
         cols[name] = np.where(acting, FORCE, 0.0)
@@ -181,12 +189,13 @@ def test_replay_file_writes_html_from_csv_and_npz(result_csv, table, tmp_path):
     assert replay_file(npz, html=tmp_path / "b.html").stat().st_size > 0.5e6
 
 
-def test_robot_from_a_urdf_file(result_csv, tmp_path):
+def test_robot_from_a_urdf_file(tmp_path):
     """A robot loaded from a URDF file (``--urdf``) is drawn from that file's visual geometry."""
     from mm_pin import PaperParams
     from mm_pin.urdf import write_urdf
 
     urdf = write_urdf(tmp_path / "robot.urdf", PaperParams(l1=0.6))
+    result_csv = write_csv(tmp_path / "result.csv", synthetic_result(l1=0.6), {"case": "synthetic"})
     args = _parser().parse_args(["replay", str(result_csv), "--html", str(tmp_path / "u.html"), "--urdf", str(urdf)])
     assert args.func(args) == 0
     commands = _commands((tmp_path / "u.html").read_text(encoding="utf-8"))

@@ -1,0 +1,300 @@
+"""Hostile input on the surfaces added since the first pass: robot descriptions, numbers of every
+public API, replays and result folders, checks that came too late, faults while writing, the
+100-joint chain.
+
+Every case has a hang guard (conftest's ``HANG_LIMIT_S``, minutes); what a case may cost is checked
+by counts (frames, ``pin.Data`` constructions, cases run), never by seconds of wall time.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from conftest import HANG_LIMIT_S, time_limit
+
+from mm_pin import InputError, MobileManipulator, ResultFileError, UrdfError
+from mm_pin.control import DecouplingController
+from mm_pin.simulate import simulate
+from mm_pin.urdf import build_urdf
+
+
+@pytest.fixture(autouse=True)
+def bounded():
+    """Fail any case that runs longer than HANG_LIMIT_S seconds (a hang)."""
+    with time_limit(HANG_LIMIT_S):
+        yield
+
+
+@pytest.fixture(scope="module")
+def paper() -> MobileManipulator:
+    return MobileManipulator.paper()
+
+
+def run_cli(*args: str) -> subprocess.CompletedProcess:
+    """``mm-pin ARGS`` in a subprocess, with the hang guard."""
+    return subprocess.run([sys.executable, "-m", "mm_pin", *args], capture_output=True, text=True,
+                          timeout=HANG_LIMIT_S)
+
+
+def one_error_line(stderr: str) -> str:
+    """The single ``mm-pin: error:`` line of ``stderr`` (and nothing else on it, no traceback)."""
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("mm-pin: error: ") and "Traceback" not in stderr, stderr
+    return lines[0]
+
+
+def write(tmp_path: Path, name: str, text: str) -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+PAPER_XML = build_urdf()
+
+
+# ----------------------------------------------------------------------------- 1. accepted and wrong
+def test_wheels_of_different_radii_are_refused_naming_both(tmp_path):
+    """A right wheel of 0.09 m beside a left one of 0.075 m (only the right one was read once) is refused
+    with both radii; ``wheel_radius=`` takes one for both."""
+    path = write(tmp_path, "radii.urdf", PAPER_XML.replace('<cylinder radius="0.075"', '<cylinder radius="0.09"', 2))
+    with pytest.raises(UrdfError, match=r"'wheel_right_joint' 0\.09 m, 'wheel_left_joint' 0\.075 m"):
+        MobileManipulator.from_urdf(path)
+    assert MobileManipulator.from_urdf(path, wheel_radius=0.08).r == 0.08
+
+
+def test_a_wheel_with_position_limits_is_refused(tmp_path):
+    """A "revolute" wheel limited to [-1, 1] rad (driven far past it by any run) is an error naming the
+    joint and its range; a continuous wheel with effort and speed limits only loads."""
+    limited = PAPER_XML.replace('name="wheel_right_joint" type="continuous"',
+                                'name="wheel_right_joint" type="revolute"')
+    limited = limited.replace('<axis xyz="0 1 0"/>',
+                              '<axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="10" velocity="5"/>', 1)
+    with pytest.raises(UrdfError, match=r"wheel joint 'wheel_right_joint' is limited to \[-1, 1\] rad.*continuous"):
+        MobileManipulator.from_urdf(write(tmp_path, "limited.urdf", limited))
+    free = PAPER_XML.replace('<axis xyz="0 1 0"/>', '<axis xyz="0 1 0"/><limit effort="10" velocity="5"/>', 1)
+    assert MobileManipulator.from_urdf(write(tmp_path, "free.urdf", free)).r == 0.075
+
+
+def test_a_joint_locked_outside_its_limits_names_it(tmp_path):
+    """Locking a joint at 3 rad when its range is [-2.5, 2.5] is an error naming the joint, the value and
+    the range; a value inside locks."""
+    xml = PAPER_XML.replace("</robot>", '<link name="flag"><inertial><mass value="0.1"/><inertia ixx="1e-4" ixy="0" '
+                            'ixz="0" iyy="1e-4" iyz="0" izz="1e-4"/></inertial></link><joint name="flag_joint" '
+                            'type="revolute"><parent link="platform"/><child link="flag"/><axis xyz="0 0 1"/>'
+                            '<limit lower="-2.5" upper="2.5" effort="1" velocity="1"/></joint></robot>')
+    path = write(tmp_path, "flag.urdf", xml)
+    with pytest.raises(UrdfError, match=r"'flag_joint' cannot be locked at 3 rad: outside its limits \[-2\.5, 2\.5\]"):
+        MobileManipulator.from_urdf(path, locked={"flag_joint": 3.0})
+    assert MobileManipulator.from_urdf(path, locked={"flag_joint": 2.0}).locked == {"flag_joint": 2.0}
+
+
+def test_an_arm_joint_that_mimics_another_is_refused_naming_both(tmp_path):
+    """``<mimic joint="arm_joint1">`` on arm_joint2 (the tag was dropped and the joint controlled as if
+    free) is refused naming both joints; a mimic between two locked joints (a gripper's fingers) loads."""
+    xml = PAPER_XML.replace('<joint name="arm_joint2" type="revolute">',
+                            '<joint name="arm_joint2" type="revolute"><mimic joint="arm_joint1" multiplier="-1"/>')
+    with pytest.raises(UrdfError, match=r"'arm_joint2' mimics 'arm_joint1'"):
+        MobileManipulator.from_urdf(write(tmp_path, "mimic.urdf", xml))
+    fingers = "".join(
+        f'<link name="f{i}"><inertial><mass value="0.1"/><inertia ixx="1e-4" ixy="0" ixz="0" iyy="1e-4" iyz="0" '
+        f'izz="1e-4"/></inertial></link><joint name="f{i}_joint" type="prismatic"><parent link="link2"/>'
+        f'<child link="f{i}"/><axis xyz="0 1 0"/><limit lower="0" upper="0.04" effort="1" velocity="1"/>'
+        + ('<mimic joint="f1_joint"/>' if i == 2 else "") + "</joint>" for i in (1, 2))
+    gripper = write(tmp_path, "gripper.urdf", PAPER_XML.replace("</robot>", fingers + "</robot>"))
+    assert set(MobileManipulator.from_urdf(gripper).locked) == {"f1_joint", "f2_joint"}
+
+
+@pytest.mark.parametrize("value", [True, "100", b"100", np.bool_(True)])
+def test_booleans_and_strings_are_not_numbers(paper, value):
+    """``torque_limit=True`` (it became 1 N m), an observer gain of ``"100"``, and every other public
+    number given a bool or a string: an InputError naming the parameter."""
+    from mm_pin.imperfections import MeasurementNoise, with_payload, with_scaled_inertias
+    from mm_pin.mujoco_plant import ContactSettings
+    from mm_pin.observer import DiscreteMomentumObserver, MomentumObserver
+    from mm_pin.scenario import Scenario, simulation_one
+
+    ctrl = DecouplingController(paper)
+    cases = [
+        ("torque_limit", lambda: simulate(paper, ctrl, duration=0.1, torque_limit=value)),
+        ("control_rate", lambda: simulate(paper, ctrl, duration=0.1, control_rate=value)),
+        ("max_step", lambda: simulate(paper, ctrl, duration=0.1, max_step=value)),
+        ("duration", lambda: simulate(paper, ctrl, duration=value)),
+        ("observer gain", lambda: MomentumObserver(paper, value)),
+        ("observer gain", lambda: DiscreteMomentumObserver(paper, value)),
+        ("observer rate", lambda: DiscreteMomentumObserver(paper, 10.0, rate=value)),
+        ("q_std", lambda: simulate(paper, ctrl, duration=0.1, control_rate=100, noise=MeasurementNoise(q_std=value))),
+        ("payload mass", lambda: with_payload(paper, value)),
+        ("inertia scale", lambda: with_scaled_inertias(paper, value)),
+        ("kp", lambda: DecouplingController(paper, kp=value)),
+        ("kp", lambda: simulation_one(paper, Scenario(kp=value), cases=("disturbed",))),
+        ("observer gain", lambda: simulation_one(paper, Scenario(observer_gain=value), cases=("estimated",))),
+    ]
+    for field in ("friction", "timestep", "caster_radius", "wheel_width", "tolerance", "impratio", "settle"):
+        cases.append((field, lambda field=field: ContactSettings(**{field: value})))
+    for name, make in cases:
+        with pytest.raises(InputError, match=name):
+            make()
+
+
+@pytest.mark.parametrize(("field", "value"), [("impratio", math.nan), ("impratio", -1.0), ("noslip_iterations", -1),
+                                              ("noslip_iterations", 2.5), ("iterations", True), ("settle", math.nan),
+                                              ("caster_offset", "0.2"), ("wheel_solref", ("0.002", 1.0))])
+def test_contact_settings_of_the_wrong_type_or_nan(field, value):
+    """A ContactSettings field of the wrong type, NaN or out of range is an InputError naming it, before
+    MuJoCo sees it (MuJoCo printed its own warning on the terminal)."""
+    from mm_pin.mujoco_plant import ContactSettings
+
+    with pytest.raises(InputError, match=field):
+        ContactSettings(**{field: value})
+
+
+def test_a_link_with_two_parents_is_named(tmp_path):
+    """A second joint onto link2 (reported as 'arm_joint2 not found') names the link and both joints."""
+    xml = PAPER_XML.replace("</robot>", '<joint name="extra" type="fixed"><parent link="platform"/><child '
+                            'link="link2"/></joint></robot>')
+    with pytest.raises(UrdfError, match=r"link 'link2' has two parents: joints 'arm_joint2' and 'extra'"):
+        MobileManipulator.from_urdf(write(tmp_path, "two_parents.urdf", xml))
+
+
+def test_two_roots_are_one_clear_error_and_no_cxx_noise(tmp_path, capfd):
+    """A description with a second, unconnected tree is one UrdfError naming both roots; urdfdom's C++
+    lines do not reach the terminal."""
+    xml = PAPER_XML.replace("</robot>", '<link name="lonely"/><link name="orphan"/><joint name="oj" type="fixed">'
+                            '<parent link="lonely"/><child link="orphan"/></joint></robot>')
+    with pytest.raises(UrdfError, match=r"2 root links.*'lonely'.*'platform'"):
+        MobileManipulator.from_urdf(write(tmp_path, "two_roots.urdf", xml))
+    captured = capfd.readouterr()
+    assert "urdf_parser" not in captured.err and "Error:" not in captured.err, captured.err
+
+
+# ----------------------------------------------------------------------------- 2. replay and results
+@pytest.fixture(scope="module")
+def short_run(paper, tmp_path_factory):
+    """A 1.2 s disturbed run written by ``mm-pin simulate`` (its CSV and manifest.json)."""
+    from mm_pin.cli import main
+
+    out = tmp_path_factory.mktemp("run")
+    assert main(["simulate", "--out", str(out), "--duration", "1.2", "--no-replay", "--no-figures", "--quiet"]) == 0
+    return out
+
+
+def test_swapped_joint_columns_are_found_by_the_recorded_outputs(short_run, tmp_path):
+    """A result whose theta1 and theta2 columns were swapped (a valid file of another motion) is refused
+    by the replay: the coordinates no longer give the recorded outputs y."""
+    from mm_pin.replay import replay_file
+
+    lines = (short_run / "simulation1_disturbed.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    i, j = header.index("theta1"), header.index("theta2")
+    header[i], header[j] = header[j], header[i]
+    swapped = tmp_path / "swapped.csv"
+    swapped.write_text("\n".join([",".join(header), *lines[1:]]) + "\n")
+    meta = tmp_path / "swapped.json"
+    meta.write_text((short_run / "simulation1_disturbed.json").read_text())
+    with pytest.raises(ResultFileError, match=r"swapped.csv: its coordinates do not give its recorded outputs: at t=0 "
+                                              r"s y[34] is"):
+        replay_file(swapped, html=tmp_path / "r.html")
+    assert not (tmp_path / "r.html").exists()
+    assert replay_file(short_run / "simulation1_disturbed.csv", html=tmp_path / "ok.html").exists()
+
+
+def test_an_edited_file_disagrees_with_the_manifest(short_run, tmp_path):
+    """A result edited after the run (one digit of x0 changed at a row, too little for the output check)
+    is refused by the replay because its size or hash differs from what manifest.json recorded."""
+    import shutil
+
+    from mm_pin.replay import replay_file
+
+    folder = tmp_path / "copy"
+    shutil.copytree(short_run, folder)
+    csv = folder / "simulation1_undisturbed.csv"
+    lines = csv.read_text().splitlines()
+    cells = lines[5].split(",")
+    cells[1] = cells[1][:-1] + ("1" if cells[1][-1] != "1" else "2")
+    lines[5] = ",".join(cells)
+    csv.write_text("\n".join(lines) + "\n")
+    with pytest.raises(ResultFileError, match=r"simulation1_undisturbed.csv .*manifest.json"):
+        replay_file(csv, html=tmp_path / "r.html")
+
+
+def _long_table(rows: int, duration: float) -> dict:
+    from mm_pin.results import COLUMNS
+
+    t = np.linspace(0.0, duration, rows)
+    table = {c: np.zeros(rows) for c in COLUMNS}
+    table.update(t=t, x0=0.001 * t, theta1=0.7 + 0.1 * np.sin(t), theta2=-0.3 + 0.1 * np.cos(t), yd1=0.6 + 0.001 * t)
+    return table
+
+
+def test_a_long_replay_is_decimated_and_announced(paper, tmp_path, caplog):
+    """A 300,000-row, 3000 s result (280 s and a 132 MB page at 30 frames per second) is recorded at most
+    DEFAULT_MAX_FRAMES frames by default, said in one warning before the page is built; an explicit fps
+    is kept, and announced when it exceeds the default budget."""
+    from mm_pin.replay import write_replay_html
+    from mm_pin.viewer import DEFAULT_MAX_FRAMES, sample_frames
+
+    table = _long_table(300_000, 3000.0)
+    with caplog.at_level(logging.WARNING, logger="mm_pin"):
+        frames = sample_frames(table)
+    assert len(frames.t) <= DEFAULT_MAX_FRAMES <= 5000
+    assert frames.t[0] == 0.0 and frames.t[-1] == 3000.0
+    assert len(caplog.records) == 1 and "3000 s" in caplog.text and "fps" in caplog.text
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="mm_pin"):
+        assert len(sample_frames(_long_table(601, 6.0)).t) == 181 and not caplog.records  # Simulation I: 30 fps
+        explicit = sample_frames(table, fps=2.0)
+    assert len(explicit.t) == 6001 and "6001 frames" in caplog.text
+    page = write_replay_html(paper, table, tmp_path / "long.html")
+    assert page.stat().st_size < 12e6  # about 2 kB a frame for the paper's robot
+
+
+# ----------------------------------------------------------------------------- 5. the 100-joint chain
+def chain_urdf(n: int) -> str:
+    """The paper's robot with a chain of ``n`` revolute joints (1 cm links) after its arm."""
+    parts, parent = [], "link2"
+    for i in range(n):
+        parts.append(f'<link name="c{i}"><inertial><mass value="0.1"/><origin xyz="0.01 0 0"/><inertia ixx="1e-4" '
+                     f'ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="1e-4"/></inertial></link><joint name="cj{i}" '
+                     f'type="revolute"><parent link="{parent}"/><child link="c{i}"/><origin xyz="0.01 0 0"/><axis '
+                     'xyz="0 0 1"/><limit lower="-1" upper="1" effort="10" velocity="1"/></joint>')
+        parent = f"c{i}"
+    return PAPER_XML.replace("</robot>", "".join(parts) + "</robot>")
+
+
+def test_a_100_joint_chain_loads_with_a_bounded_number_of_workspaces(tmp_path, monkeypatch):
+    """Loading a robot whose arm is a 102-joint chain makes a bounded number of ``pin.Data`` (one per
+    joint probe made it 26-48 s and 1.1 GB), and its mass-matrix projection holds O(nv^2) numbers, not
+    nv^4 (1e8 for nv = 107)."""
+    path = write(tmp_path, "chain.urdf", chain_urdf(100))
+    made = {"n": 0}
+    real = pin.Model.createData
+
+    def counted(model):
+        made["n"] += 1
+        return real(model)
+
+    monkeypatch.setattr(pin.Model, "createData", counted)
+    arm = ["arm_joint1", "arm_joint2", *(f"cj{i}" for i in range(100))]
+    robot = MobileManipulator.from_urdf(path, arm_joints=arm, end_frame="c99")
+    assert robot.n_arm == 102 and made["n"] <= 12, made
+    held = sum(np.asarray(v).size for v in vars(robot).values() if isinstance(v, np.ndarray))
+    assert held < 50 * robot.model.nv ** 2, held
+    # the projection still reads only the upper triangle of CRBA's M and gives S^T M S
+    from mm_pin.dynamics import reduced_dynamics
+
+    rng = np.random.default_rng(0)
+    coords = np.concatenate((rng.uniform(-1, 1, 5), rng.uniform(-0.9, 0.9, 102)))
+    q = robot.configuration_from_coordinates(coords)
+    P = reduced_dynamics(robot, q, np.zeros(robot.nzeta)).P
+    M = pin.crba(robot.model, robot.model.createData(), q)
+    M = np.triu(M) + np.triu(M, 1).T
+    assert np.allclose(P, robot.S.T @ M @ robot.S, rtol=0, atol=1e-12 * np.abs(M).max())
+    assert json.dumps(robot.describe())  # the source is plain data
