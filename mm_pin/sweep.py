@@ -411,7 +411,7 @@ def _spec_scenario(value: Any, source: str, text: str) -> CaseScenario:
     if not isinstance(value, str) or not value.strip():
         raise InputError(f"{where}: scenario must be a scenario file (relative to the spec's folder), a preset's "
                          f"name or a [scenario] table of the scenario schema, got {value!r}")
-    folder = spec_path.resolve().parent if spec_path is not None else Path.cwd()
+    folder = spec_path.parent if spec_path is not None else Path()
     path = Path(os.path.expanduser(value))
     path = path if path.is_absolute() else folder / path
     presets = sorted(p.stem for p in PRESET_FOLDER.glob("*.toml"))
