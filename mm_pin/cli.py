@@ -154,6 +154,47 @@ def _writable_folder(out: Any) -> Any:
     return out
 
 
+def _check_observer_sampling(args: argparse.Namespace, gain: float) -> None:
+    """The estimated case's observer runs at the control rate (1 kHz on the MuJoCo plant by default):
+    its bound ``K_O / rate < 1`` is checked before the first case, in the flags' words."""
+    from .observer import SUGGESTED_GAIN_PER_RATE
+
+    rate = args.control_rate if args.control_rate is not None else (1000.0 if args.plant == "mujoco" else None)
+    if rate is not None and rate > 0 and gain / rate >= 1.0:
+        flag = f"--control-rate {rate:g}" if args.control_rate is not None else f"the MuJoCo plant's {rate:g} samples/s"
+        raise MmPinError(f"{flag} is too slow for the estimated case's observer gain {gain:g} 1/s (K_O / rate "
+                         f"must be < 1, it is {gain / rate:.3g}): --observer-gain {SUGGESTED_GAIN_PER_RATE * rate:g} "
+                         f"works (K_O / rate = {SUGGESTED_GAIN_PER_RATE:g}, the default's ratio at 1 kHz)")
+
+
+def _output_names(args: argparse.Namespace) -> list[str]:
+    """The files ``mm-pin simulate`` writes into its folder (figures and replay included, when asked)."""
+    from .scenario import CASES
+
+    names = [f"simulation1_{case}.csv" for case in CASES] + [f"simulation1_{case}.json" for case in CASES]
+    if args.npz:
+        names += [f"simulation1_{case}.npz" for case in CASES]
+    if args.plant == "mujoco":
+        names += [f"simulation1_{case}_ideal.{ext}" for case in CASES for ext in ("csv", "json")]
+        names.append("mujoco_model.xml")
+    names += ["scenario.toml", "summary.json", "manifest.json"]
+    if not args.no_figures:
+        names += [f"fig{k}_{name}.png" for k, name in enumerate(
+            ("motion", "joint_angles", "joint_rates", "wheel_angles", "wheel_rates", "tracking_errors",
+             "platform_torques", "arm_torques", "decoupling", "observer", "slip", "limits"), start=2)]
+    if not args.no_replay:
+        names.append("replay.html")
+    return names
+
+
+def _check_output_names(out: Any, args: argparse.Namespace) -> None:
+    """Refuse, before anything runs, a folder where the run will write one of its files."""
+    taken = [name for name in _output_names(args) if (out / name).is_dir()]
+    if taken:
+        raise MmPinError(f"{out} holds folders where the run writes its files: {', '.join(taken)}; move them or "
+                         "give another --out")
+
+
 def _limits(args: argparse.Namespace, robot: Any) -> Any:
     """The joint limits of ``--limits``, ``--velocity-limit`` and (with the QP) ``--torque-limit``."""
     from .limits import limits_of
@@ -221,6 +262,7 @@ def _imperfections(args: argparse.Namespace, robot: Any) -> dict[str, Any]:
         out["delay"] = args.delay
     if args.noise_q or args.noise_zeta:
         out["noise"] = MeasurementNoise(q_std=args.noise_q, zeta_std=args.noise_zeta, seed=args.noise_seed)
+        out["noise"].start(robot.n_coordinates, robot.nzeta)  # its checks now; each case restarts it from its seed
     if args.torque_limit is not None and args.controller != "qp":
         out["torque_limit"] = args.torque_limit
     plant = robot
@@ -339,6 +381,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             observer_gain=args.observer_gain,
         )
     out = _writable_folder(Path(args.out))
+    _check_output_names(out, args)
     if not args.quiet:
         label = "Simulation I" if robot.preset is None else f"Simulation I-like scenario of {robot.preset}"
         print(f"{label}: {scenario.duration:g} s, Kp={scenario.kp:g}, Kv={scenario.kv:g}, "
@@ -348,12 +391,14 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         if task is not None:
             raise MmPinError(f"{args.scenario}: a {spec.task['kind'] if spec else ''} task cannot run on the MuJoCo "
                              "plant yet (a line can)")
+        _check_observer_sampling(args, scenario.observer_gain)
         results, ideal, plant_xml = _run_mujoco(args, robot, scenario)
     else:
         if args.friction is not None or args.timestep is not None:
             raise MmPinError("--friction and --timestep set the MuJoCo plant: add --plant mujoco")
         imperfect = _imperfections(args, robot)
         control, limits = _controller(args, robot)
+        _check_observer_sampling(args, scenario.observer_gain)  # before the first case, not the last
         results = simulation_one(
             robot,
             scenario=scenario,
@@ -455,7 +500,10 @@ def _from_scenario_file(args: argparse.Namespace) -> tuple[Any, Any, Any, Any]:
         raise MmPinError(f"{', '.join(given)} cannot be combined with --scenario: set {them} in the scenario file"
                          " (see docs/robots.md; noise, delay, --torque-limit and --paper-D have "
                          "no scenario key yet)")
-    spec = load_scenario(args.scenario)
+    try:
+        spec = load_scenario(args.scenario)
+    except RecursionError as exc:  # arrays or tables nested thousands deep: the TOML parser recursed
+        raise MmPinError(f"{args.scenario}: not a scenario: its TOML is nested too deeply to read") from exc
     for key in ("dt", "method", "rtol", "atol"):
         if key in spec.run:
             setattr(args, key, spec.run[key])

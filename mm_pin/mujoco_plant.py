@@ -25,6 +25,7 @@ MuJoCo is an optional dependency: ``pip install 'mm_pin[mujoco]'``.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 import xml.etree.ElementTree as ET
@@ -42,7 +43,7 @@ from .dynamics import evaluate
 from .errors import InputError, MissingDependency, MmPinError, SingularityError
 from .imperfections import torque_limits
 from .model import MobileManipulator
-from .observer import DiscreteMomentumObserver, MomentumObserver, force_estimate
+from .observer import DiscreteMomentumObserver, MomentumObserver, check_sampling, force_estimate
 from .qp import make_controller
 from .scenario import CASES, scenario_for, simulation_one, summarize
 from .simulate import (
@@ -60,7 +61,10 @@ from .vectors import as_vector, positive_number, real_number
 
 __all__ = ["ContactSettings", "MujocoPlant", "build_mujoco", "mass_properties", "simulate_mujoco",
            "simulation_one_mujoco", "summarize_mujoco", "run_case", "slipped", "minimum_friction", "slip_force",
-           "STATUS_UNSTABLE", "CONTACT_KEYS", "DEFAULT_FRICTION", "SLIP_SPEED"]
+           "STATUS_UNSTABLE", "CONTACT_KEYS", "DEFAULT_FRICTION", "SLIP_SPEED", "MujocoCost", "estimate_mujoco_steps",
+           "announce_mujoco_run", "MUJOCO_STEP_SECONDS", "CONTROL_SAMPLE_SECONDS"]
+
+_log = logging.getLogger("mm_pin")
 
 #: The run ended because the platform left its wheels (tipped, lifted off) or MuJoCo's state blew up.
 STATUS_UNSTABLE = "unstable"
@@ -447,6 +451,7 @@ def simulate_mujoco(
     progress: Callable[[float, float], None] | None = None,
     metadata: dict[str, Any] | None = None,
     torque_limit: float | Sequence[float] | None = None,
+    announce: bool = True,
 ) -> SimulationResult:
     """Run the closed loop on the MuJoCo plant from ``t = 0`` to ``duration``.
 
@@ -469,6 +474,8 @@ def simulate_mujoco(
         metadata: Extra entries for the result's metadata.
         torque_limit: Per-input limit [N m] (a number for all, or one each): the motors' torque is
             clipped; ``result.clipped_fraction`` tells how often, per input, over the control samples.
+        announce: Announce a run estimated to take more than a minute before its first step
+            (:func:`announce_mujoco_run`); :func:`simulation_one_mujoco` announces its cases at once.
 
     Returns:
         A :class:`~mm_pin.simulate.SimulationResult` with ``contact`` filled. Status
@@ -505,6 +512,8 @@ def simulate_mujoco(
     n_steps = int(round(duration * control_rate))
     if n_steps * substeps > 1e8:
         raise InputError(f"{duration:g} s at a MuJoCo timestep of {ts:g} s is more than 1e8 steps")
+    if announce:
+        announce_mujoco_run(estimate_mujoco_steps(duration, plant.settings, control_rate))
     row_bytes = 8 * (2 * (nc + nz) + 3 * robot.n_outputs + 2 * nz + 2 * robot.n_disturbance + 2 * 5 + 4)
     check_result_size(n_samples, n_samples * row_bytes, duration, dt)
     true_w, meas_w = disturbance_pair(robot, disturbance, measured)
@@ -765,6 +774,48 @@ def _place(plant: MujocoPlant, data: Any, coords: np.ndarray, height: float | No
 
 
 # ---------------------------------------------------------------------------------------------- Simulation I
+#: Rough cost of one MuJoCo step of the paper's robot [s] and of one control sample (the law, the
+#: model's dynamics, the observer) [s], measured on one core (a 1 s run: 15,000 steps at a 0.1 ms
+#: timestep and 1000 control samples took 1.1 s); estimates are within a factor of a few.
+MUJOCO_STEP_SECONDS = 1.5e-5
+CONTROL_SAMPLE_SECONDS = 1e-3
+
+
+@dataclass(frozen=True)
+class MujocoCost:
+    """What a MuJoCo run will cost: its MuJoCo ``steps`` (the settling included), its control
+    ``samples`` and an estimate of the ``seconds`` it takes (:data:`MUJOCO_STEP_SECONDS`,
+    :data:`CONTROL_SAMPLE_SECONDS`)."""
+
+    steps: float
+    samples: float
+    seconds: float
+    timestep: float
+
+
+def estimate_mujoco_steps(duration: float, settings: ContactSettings | None = None,
+                          control_rate: float = 1000.0) -> MujocoCost:
+    """The cost of a run of ``duration`` [s] on a MuJoCo plant with ``settings``, before it starts."""
+    settings = settings if settings is not None else ContactSettings()
+    steps = (settings.settle + duration) / settings.timestep
+    samples = duration * control_rate
+    return MujocoCost(steps=steps, samples=samples, timestep=settings.timestep,
+                      seconds=steps * MUJOCO_STEP_SECONDS + samples * CONTROL_SAMPLE_SECONDS)
+
+
+def announce_mujoco_run(cost: MujocoCost, cases: int = 1) -> None:
+    """A warning of the ``mm_pin`` logger (printed on stderr by the command line) when ``cases`` runs
+    of ``cost`` are estimated to take more than :data:`mm_pin.simulate.NOTICE_SECONDS`."""
+    from .simulate import NOTICE_SECONDS
+
+    seconds = cost.seconds * cases
+    if seconds > NOTICE_SECONDS:
+        each = f" ({cases} cases)" if cases > 1 else ""
+        _log.warning("a long MuJoCo run: %.2g MuJoCo steps%s at a timestep of %g s, about %s to compute "
+                     "(estimated); a longer timestep (--timestep) shortens it", cost.steps * cases, each,
+                     cost.timestep, f"{seconds / 60:.0f} min" if seconds >= 120 else f"{seconds:.0f} s")
+
+
 def simulation_one_mujoco(
     robot: MobileManipulator | None = None,
     scenario: Any = None,
@@ -808,6 +859,11 @@ def simulation_one_mujoco(
     if unknown:
         raise InputError(f"unknown Simulation I cases {unknown}; choose from {list(CASES)}")
     mujoco_plant = build_mujoco(plant if plant is not None else robot, settings)
+    if "estimated" in cases:  # its observer runs at the control rate: checked before the first case
+        check_sampling(MomentumObserver(robot, scenario.observer_gain).K,
+                       positive_number("control_rate", control_rate, "1/s"))
+    announce_mujoco_run(estimate_mujoco_steps(positive_number("duration", scenario.duration, "s"),
+                                              mujoco_plant.settings, control_rate), cases=len(cases))
     pulse = Pulse(scenario.force, *scenario.window)
     if controller == "qp" and torque_limit is None:
         from .limits import limits_of
@@ -825,7 +881,7 @@ def simulation_one_mujoco(
             mujoco_plant, law, disturbance=None if case == "undisturbed" else pulse,
             initial_coordinates=scenario.initial_coordinates, duration=scenario.duration, dt=dt,
             control_rate=control_rate, progress=progress_factory(f"{case} (MuJoCo)") if progress_factory else None,
-            metadata={"case": case, "scenario": asdict(scenario)}, torque_limit=torque_limit,
+            metadata={"case": case, "scenario": asdict(scenario)}, torque_limit=torque_limit, announce=False,
         )
         if results[case].status == STATUS_INTERRUPTED:
             return results, {}

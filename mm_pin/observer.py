@@ -61,6 +61,8 @@ __all__ = [
     "pdot_zeta",
     "DEFAULT_OBSERVER_GAIN",
     "DEFAULT_OBSERVER_RATE",
+    "SUGGESTED_GAIN_PER_RATE",
+    "check_sampling",
 ]
 
 #: Default observer gain ``K_O`` [1/s]: a 10 ms time constant, 20 times faster than the PD
@@ -68,6 +70,24 @@ __all__ = [
 DEFAULT_OBSERVER_GAIN = 100.0
 #: Default rate of the discrete observer [1/s].
 DEFAULT_OBSERVER_RATE = 1000.0
+
+
+#: ``K_O / rate`` of the default gain at the default rate: what :func:`check_sampling` suggests.
+SUGGESTED_GAIN_PER_RATE = DEFAULT_OBSERVER_GAIN / DEFAULT_OBSERVER_RATE
+
+
+def check_sampling(gain: float | np.ndarray, rate: float) -> None:
+    """Check the discrete observer's sampling bound ``K_O / rate < 1`` (the rectangle rule is stable
+    and monotone only below it) before a run starts.
+
+    Raises:
+        InputError: naming the gain, the rate and a gain that works (``0.1 rate``, the default's
+            ratio at 1 kHz).
+    """
+    largest = float(np.max(gain))
+    if largest / rate >= 1.0:
+        raise InputError(f"observer gain {largest:g} 1/s is too large for {rate:g} samples/s: K_O / rate must be "
+                         f"< 1 (it is {largest / rate:.3g}); a gain of {SUGGESTED_GAIN_PER_RATE * rate:g} 1/s works")
 
 
 def momentum_rate_terms(robot: MobileManipulator, q: np.ndarray, zeta: np.ndarray,
@@ -184,9 +204,7 @@ class DiscreteMomentumObserver:
         self.K = positive_gains("observer gain [1/s]", gain, robot.nzeta)
         self.rate = positive_number("observer rate", rate, "1/s")
         self.dt = 1.0 / self.rate
-        if np.any(self.K * self.dt >= 1.0):
-            raise InputError(f"observer gain {self.K.max():g} 1/s is too large for {self.rate:g} samples/s: "
-                             f"K_O / rate must be < 1")
+        check_sampling(self.K, self.rate)
         self._data = robot.model.createData()
         self.reset()
 

@@ -112,10 +112,11 @@ def simulation_one(
     from .disturbance import Pulse
     from .errors import InputError
     from .model import MobileManipulator
-    from .observer import MomentumObserver
+    from .observer import MomentumObserver, check_sampling
     from .qp import make_controller
     from .simulate import simulate
     from .trajectory import Line
+    from .vectors import positive_gains, positive_number
 
     robot = robot if robot is not None else MobileManipulator.paper()
     scenario = scenario if scenario is not None else scenario_for(robot)
@@ -128,6 +129,9 @@ def simulation_one(
     controller_opts.update(options.pop("controller_options", None) or {})
     pulse = Pulse(scenario.force, *scenario.window)
     task = task if task is not None else Line(scenario.line_start, scenario.line_velocity)
+    if "estimated" in cases and options.get("control_rate") is not None:  # before the first case, not the last
+        check_sampling(positive_gains("observer gain [1/s]", scenario.observer_gain, robot.nzeta),
+                       positive_number("control_rate", options["control_rate"], "1/s"))
     out = {}
     for case in cases:
         observer = MomentumObserver(robot, scenario.observer_gain) if case == "estimated" else None

@@ -34,7 +34,7 @@ from .dynamics import ReducedDynamics, evaluate, reduced_dynamics, solve_spd
 from .errors import InputError, MmPinError, SingularityError
 from .imperfections import MeasurementNoise, torque_limits
 from .model import MobileManipulator
-from .observer import force_estimate
+from .observer import MomentumObserver, check_sampling, force_estimate
 from .outputs import Outputs
 from .vectors import PAPER_NAMES, RobotNames, as_vector, positive_number
 
@@ -400,6 +400,9 @@ def simulate(
         if delay >= control_rate * duration:
             raise InputError(f"delay={delay} samples ({delay / control_rate:.3g} s at {control_rate:g} 1/s) is as long "
                              f"as the run ({duration:g} s): the controller would never see a measurement")
+        observer = getattr(controller, "disturbance_estimate", None)
+        if isinstance(observer, MomentumObserver):  # run as a discrete observer at the control rate
+            check_sampling(observer.K, control_rate)
         if noise is not None:
             if not isinstance(noise, MeasurementNoise):
                 raise InputError(f"noise must be a MeasurementNoise, got {noise!r}")
