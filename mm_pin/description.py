@@ -190,11 +190,17 @@ def quiet_stderr() -> Iterator[_Captured]:
     captured = _Captured()
     try:
         sys.stderr.flush()
-        saved = os.dup(2)
-    except (OSError, ValueError):  # no real descriptor 2 (an embedded interpreter): nothing to capture
+        sink = tempfile.TemporaryFile()
+    except (OSError, ValueError):  # no temporary file (or no stderr to flush): nothing is captured
         yield captured
         return
-    with tempfile.TemporaryFile() as sink:
+    try:
+        saved = os.dup(2)
+    except OSError:  # no real descriptor 2 (an embedded interpreter)
+        sink.close()
+        yield captured
+        return
+    with sink:
         os.dup2(sink.fileno(), 2)
         try:
             yield captured

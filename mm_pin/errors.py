@@ -24,6 +24,7 @@ __all__ = [
     "SingularityError",
     "ResultFileError",
     "MissingDependency",
+    "FileWriteError",
 ]
 
 
@@ -140,6 +141,25 @@ class ResultFileError(MmPinError):
 
 class MissingDependency(MmPinError, ImportError):
     """An optional package needed for this feature is not installed (the message says how to)."""
+
+
+class FileWriteError(MmPinError, OSError):
+    """A file could not be written (a full disk, a folder that went away): one line naming the file
+    and the reason. It is also an ``OSError`` with the original ``errno`` and ``strerror``; the
+    written file is either whole or absent, and an earlier file of that name is left untouched.
+
+    Attributes:
+        path: The file that was being written.
+    """
+
+    def __init__(self, path: Path, exc: OSError) -> None:
+        super().__init__(exc.errno, exc.strerror or str(exc))
+        self.path = Path(path)
+        self.filename = str(path)
+
+    def __str__(self) -> str:
+        return (f"cannot write {self.path}: {self.strerror}; nothing of it was written (an earlier {self.path.name} "
+                "is untouched)")
 
 
 def cannot_write(what: str, path: Path, exc: OSError) -> InputError:

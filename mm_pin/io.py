@@ -15,17 +15,31 @@ __all__ = ["atomic_write_text", "atomic_write", "json_text", "json_safe", "read_
 def atomic_write(path: Path, write: Callable[[Path], Any]) -> Path:
     """Call ``write(tmp)`` on a temporary file beside ``path``, then rename it onto ``path``.
 
-    A failure leaves any earlier ``path`` untouched and removes the temporary file.
+    A failure leaves any earlier ``path`` untouched and removes the temporary file; an ``OSError``
+    (a full disk) becomes a :class:`~mm_pin.errors.FileWriteError` naming ``path``.
     """
+    from .errors import FileWriteError
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        os.close(fd)
+    except FileWriteError:
+        raise
+    except OSError as exc:
+        raise FileWriteError(path, exc) from exc
     tmp = Path(tmp_name)
     try:
         write(tmp)
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; results are ordinary files
         os.replace(tmp, path)
+    except FileWriteError:
+        tmp.unlink(missing_ok=True)
+        raise
+    except OSError as exc:  # a full disk, a folder gone: one line naming the file (also an OSError)
+        tmp.unlink(missing_ok=True)
+        raise FileWriteError(path, exc) from exc
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise

@@ -8,6 +8,7 @@ by counts (frames, ``pin.Data`` constructions, cases run), never by seconds of w
 
 from __future__ import annotations
 
+import errno
 import json
 import logging
 import math
@@ -254,6 +255,115 @@ def test_a_long_replay_is_decimated_and_announced(paper, tmp_path, caplog):
     assert len(explicit.t) == 6001 and "6001 frames" in caplog.text
     page = write_replay_html(paper, table, tmp_path / "long.html")
     assert page.stat().st_size < 12e6  # about 2 kB a frame for the paper's robot
+
+
+# ----------------------------------------------------------------------------- 3. found too late
+def test_observer_sampling_bound_is_checked_before_any_case(paper, monkeypatch):
+    """``K_O / rate >= 1`` (the default gain at 100 samples/s) is refused before the first case runs, by
+    simulation_one (the command line: the next test)."""
+    import mm_pin.simulate
+    from mm_pin.observer import DEFAULT_OBSERVER_GAIN
+    from mm_pin.scenario import simulation_one
+
+    assert DEFAULT_OBSERVER_GAIN >= 100  # else 100 samples/s would be fine
+    ran = []
+    monkeypatch.setattr(mm_pin.simulate, "simulate", lambda *a, **k: ran.append(1) or pytest.fail("a case ran"))
+    with pytest.raises(InputError, match=r"K_O / rate"):
+        simulation_one(paper, control_rate=100.0)
+    assert not ran
+
+
+def test_cli_control_rate_names_the_observer_gain_that_works(tmp_path):
+    """``--control-rate 100`` with the default observer gain fails at once, naming --observer-gain and a
+    gain that satisfies the bound; that gain then runs."""
+    import re
+
+    proc = run_cli("simulate", "--control-rate", "100", "--duration", "1.2", "--out", str(tmp_path / "a"),
+                   "--no-replay", "--no-figures", "--quiet")
+    line = one_error_line(proc.stderr)
+    assert proc.returncode == 2 and "--observer-gain" in line and "--control-rate 100" in line
+    assert not (tmp_path / "a" / "simulation1_disturbed.csv").exists()
+    gain = float(re.search(r"--observer-gain ([0-9.e+]+) works", line).group(1))
+    assert 0 < gain / 100 < 1
+    ok = run_cli("simulate", "--control-rate", "100", "--observer-gain", repr(gain), "--duration", "1.2",
+                 "--out", str(tmp_path / "b"), "--no-replay", "--no-figures", "--quiet")
+    assert ok.returncode in (0, 1) and "Traceback" not in ok.stderr and "K_O" not in ok.stderr
+
+
+@pytest.mark.parametrize("taken", ["simulation1_estimated.csv", "summary.json", "replay.html", "fig2_motion.png"])
+def test_an_output_name_taken_by_a_folder_is_found_before_the_run(tmp_path, capsys, monkeypatch, taken):
+    """A folder where the run will write a file (the last CSV, the summary, the replay, a figure) is
+    refused before any case runs, naming it."""
+    from mm_pin.cli import main
+
+    (tmp_path / taken).mkdir()
+    monkeypatch.setattr("mm_pin.scenario.simulation_one", lambda *a, **k: pytest.fail("a case ran"))
+    assert main(["simulate", "--out", str(tmp_path), "--quiet"]) == 2
+    assert f"{taken}" in capsys.readouterr().err
+
+
+def test_a_mujoco_timestep_that_makes_an_hours_run_is_announced(paper, caplog, monkeypatch):
+    """A MuJoCo timestep of 0.1 us over 6 s and four cases (2.6e8 steps) is announced with its step count
+    before the first step; the default timestep is not."""
+    pytest.importorskip("mujoco")
+    import mm_pin.mujoco_plant as mp
+
+    estimate = mp.estimate_mujoco_steps(6.0, mp.ContactSettings(timestep=1e-7))
+    assert estimate.steps == pytest.approx(6.5e7, rel=1e-6)  # (settle 0.5 s + 6 s) / 0.1 us
+    with caplog.at_level(logging.WARNING, logger="mm_pin"):
+        mp.announce_mujoco_run(mp.estimate_mujoco_steps(6.0), cases=4)
+        assert not caplog.records
+        class FirstCase(Exception):
+            pass
+
+        def first_case(*args, **kwargs):
+            raise FirstCase
+
+        monkeypatch.setattr(mp, "simulate_mujoco", first_case)
+        with pytest.raises(FirstCase):  # stopped at the first case, after the announcement
+            mp.simulation_one_mujoco(paper, settings=mp.ContactSettings(timestep=1e-7), ideal=False)
+    assert "2.6e+08 MuJoCo steps (4 cases) at a timestep of 1e-07 s" in caplog.text
+
+
+# ----------------------------------------------------------------------------- 4. tracebacks and noise
+def test_a_full_disk_while_saving_is_one_line_naming_the_file(paper, tmp_path, monkeypatch):
+    """ENOSPC while a result, a replay or a URDF is written: an error of one line naming the file; the
+    earlier file is untouched and no temporary file is left."""
+    import os
+
+    from mm_pin.errors import MmPinError
+    from mm_pin.replay import write_replay_html
+    from mm_pin.urdf import write_urdf
+
+    res = simulate(paper, DecouplingController(paper), duration=0.1)
+    target = tmp_path / "run.csv"
+    res.save_csv(target)
+    before = target.read_bytes()
+    real_write = os.write
+
+    def full(fd, data):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(Path, "write_text", lambda self, *a, **k: full(0, b""))
+    monkeypatch.setattr(os, "write", full)
+    for save, name in ((lambda: res.save_csv(target), "run.csv"),
+                       (lambda: write_replay_html(paper, res.table(), tmp_path / "r.html"), "r.html"),
+                       (lambda: write_urdf(tmp_path / "robot.urdf"), "robot.urdf")):
+        with pytest.raises(MmPinError) as info:
+            save()
+        message = str(info.value)
+        assert name in message and "No space left on device" in message and "\n" not in message
+    monkeypatch.setattr(os, "write", real_write)
+    assert target.read_bytes() == before and not list(tmp_path.glob(".*.tmp"))
+
+
+def test_a_toml_nesting_bomb_is_one_line(tmp_path):
+    """A scenario file of 100,000 nested arrays (RecursionError in the TOML parser) is one error line
+    naming the file, exit 2."""
+    bomb = write(tmp_path, "bomb.toml", "x = " + "[" * 100_000 + "]" * 100_000)
+    proc = run_cli("simulate", "--scenario", str(bomb), "--out", str(tmp_path / "r"))
+    assert proc.returncode == 2 and "bomb.toml" in one_error_line(proc.stderr)
+    assert "nested too deeply" in proc.stderr
 
 
 # ----------------------------------------------------------------------------- 5. the 100-joint chain
