@@ -46,8 +46,14 @@ def screenshot_html(
             ``virtual_time_ms`` of the browser's virtual time.
         size: Window width and height [px].
         browser: The Chromium executable (default :func:`find_browser`).
-        virtual_time_ms: Virtual time the page gets before the shot [ms].
-        timeout: Wall-clock limit for the browser [s].
+        virtual_time_ms: Time the page gets before the shot [ms]. For a file this is the
+            browser's virtual time (deterministic, independent of the machine's load). A
+            live viewer's page gets it as real time instead: its websocket keeps virtual
+            time from advancing once the server has gone, so a virtual budget can wait
+            for ever on a loaded machine. The live page keeps its last frame after the
+            server stops, so a generous value costs only that wait.
+        timeout: Wall-clock limit for the browser [s]; past it the browser and all its
+            processes are killed.
 
     Raises:
         MmPinError: no browser, or it failed or did not write the PNG.
@@ -56,29 +62,63 @@ def screenshot_html(
     browser = browser or find_browser()
     if browser is None:
         raise MmPinError("no Chromium found for the screenshot; install chromium or set MM_PIN_BROWSER")
-    if isinstance(html, str) and html.startswith(("http://", "https://")):
+    live = isinstance(html, str) and html.startswith(("http://", "https://"))
+    if live:
         if t is not None:
             raise InputError("a live viewer cannot be opened at a time t; pass t=None")
-        url = html
+        url = str(html)
+        wait = f"--timeout={int(virtual_time_ms)}"
     else:
         url = Path(html).resolve().as_uri() + (f"#t={t:.6g}" if t is not None else "")
+        wait = f"--virtual-time-budget={int(virtual_time_ms)}"
     png = Path(png).resolve()
     png.parent.mkdir(parents=True, exist_ok=True)
     png.unlink(missing_ok=True)
-    with tempfile.TemporaryDirectory(prefix="mm_pin_browser_") as profile:
+    with tempfile.TemporaryDirectory(prefix="mm_pin_browser_", ignore_cleanup_errors=True) as profile:
         cmd = [
             browser, "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
             "--use-angle=swiftshader", "--hide-scrollbars", "--mute-audio",
             "--disable-background-networking", "--disable-component-update", "--disable-sync",
             "--disable-default-apps", "--disable-extensions", "--no-first-run", "--no-default-browser-check",
             "--disable-quic", f"--user-data-dir={profile}", f"--window-size={size[0]},{size[1]}",
-            f"--virtual-time-budget={int(virtual_time_ms)}", f"--screenshot={png}", url,
+            wait, f"--screenshot={png}", url,
         ]  # fmt: skip
-        try:
-            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL)
-        except subprocess.TimeoutExpired as exc:
-            raise MmPinError(f"the browser did not finish the screenshot within {timeout:g} s") from exc
-    if proc.returncode != 0 or not png.exists():
-        tail = "\n".join(proc.stderr.strip().splitlines()[-5:])
-        raise MmPinError(f"the browser failed to write {png.name} (exit code {proc.returncode}): {tail}")
+        returncode, stderr = _run_browser(cmd, timeout)
+    if returncode is None:
+        raise MmPinError(f"the browser did not finish the screenshot within {timeout:g} s")
+    if returncode != 0 or not png.exists():
+        tail = "\n".join(stderr.strip().splitlines()[-5:])
+        raise MmPinError(f"the browser failed to write {png.name} (exit code {returncode}): {tail}")
     return png
+
+
+def _run_browser(cmd: list[str], timeout: float) -> tuple[int | None, str]:
+    """Run the browser in its own process group; ``(None, stderr)`` if it outlived ``timeout``.
+
+    Chromium starts renderer, GPU and zygote processes. On a timeout the whole group is
+    killed, so that none is left writing into the profile folder or holding the port.
+    """
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL,
+                            text=True, start_new_session=True)  # fmt: skip
+    try:
+        _, stderr = proc.communicate(timeout=timeout)
+        return proc.returncode, stderr
+    except subprocess.TimeoutExpired:
+        _kill_group(proc)
+        _, stderr = proc.communicate()
+        return None, stderr
+    finally:
+        if proc.poll() is None:  # interrupted (KeyboardInterrupt): leave nothing running
+            _kill_group(proc)
+            proc.wait()
+        else:
+            _kill_group(proc)  # the main process exited; reap any helper it left behind
+
+
+def _kill_group(proc: subprocess.Popen) -> None:
+    import signal
+
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass

@@ -117,7 +117,9 @@ def test_live_viewer_shows_the_robot_and_plays_when_a_browser_connects(browser, 
         output = stdout.until("waiting for a browser", timeout=HANG_LIMIT_S)
         url = output.split(": ", 1)[1].split()[0]
         assert url.startswith("http://127.0.0.1:")
-        png = screenshot_html(url, tmp_path / "live.png", size=SIZE, browser=browser, virtual_time_ms=2000,
+        # 8 s of real time for the live page (virtual time stalls on its websocket): the
+        # played motion lasts 0.5 s and the page keeps its last frame after the server stops.
+        png = screenshot_html(url, tmp_path / "live.png", size=SIZE, browser=browser, virtual_time_ms=8000,
                               timeout=HANG_LIMIT_S)
         assert proc.wait(timeout=HANG_LIMIT_S) == 0, proc.stderr.read() if proc.stderr else ""
         stdout.until("playing 2 s", timeout=HANG_LIMIT_S)
@@ -128,3 +130,35 @@ def test_live_viewer_shows_the_robot_and_plays_when_a_browser_connects(browser, 
         if proc.poll() is None:
             proc.kill()
             proc.wait(timeout=HANG_LIMIT_S)
+
+
+def test_a_browser_that_never_finishes_is_killed_with_its_children(tmp_path):
+    """Past ``timeout`` the browser's whole process group is killed and the error says so.
+
+    A stand-in "browser" starts a child that would sleep for ten minutes and waits for it,
+    as Chromium's main process waits for its renderers. No real browser is needed.
+    """
+    import stat
+
+    from mm_pin.errors import MmPinError
+
+    pidfile = tmp_path / "child.pid"
+    fake = tmp_path / "fake-browser"
+    fake.write_text(f"#!/bin/sh\nsleep 600 &\necho $! > {pidfile}\nwait\n")
+    fake.chmod(fake.stat().st_mode | stat.S_IXUSR)
+    with pytest.raises(MmPinError, match="did not finish the screenshot within 2 s"):
+        screenshot_html(tmp_path / "page.html", tmp_path / "shot.png", browser=str(fake), timeout=2.0)
+    child = int(pidfile.read_text())
+    for _ in range(int(HANG_LIMIT_S * 10)):  # the kill is asynchronous: wait until the child is reaped
+        try:
+            with open(f"/proc/{child}/stat") as f:
+                if f.read().split(") ", 1)[1].startswith("Z"):
+                    break  # a zombie awaiting its (killed) parent's reaper: it is dead
+        except FileNotFoundError:
+            break
+        import time
+
+        time.sleep(0.1)
+    else:
+        pytest.fail(f"the browser's child {child} outlived the timeout")
+    assert not (tmp_path / "shot.png").exists()
