@@ -29,6 +29,7 @@ import hashlib
 import io
 import itertools
 import json
+import logging
 import math
 import os
 import re
@@ -83,6 +84,7 @@ MAX_CASES = 1_000_000
 DEFAULT_CONNECT_TIMEOUT = 5.0
 
 _NONE_WORDS = ("none", "null")
+_log = logging.getLogger("mm_pin")
 _INSTALL_DISTRIBUTED = "pip install mm_pin[distributed]"
 
 
@@ -1050,7 +1052,7 @@ class _Journal:
         self.path = path
         self.rows: dict[int, dict[str, Any]] = {}
         self.note = ""  # said when resuming a journal that another mm_pin version began
-        ids = {c["case"] for c in spec.cases}
+        self.ignored: list[str] = []  # one warning per journal line that is not a valid row of this spec
         fresh = not path.exists()
         if not fresh:
             raw = path.read_bytes()
@@ -1071,9 +1073,15 @@ class _Journal:
             elif rows and header.get("mm_pin_version") != _version():
                 self.note = (f"sweep: the journal's rows were computed by mm_pin {header.get('mm_pin_version')}, "
                              f"this is {_version()}")
-            for row in rows:
-                if row.get("case") in ids and row.get("status") != "interrupted":
+            cases = {c["case"]: json.loads(json.dumps(c)) for c in spec.cases}
+            for number, line in enumerate(lines[1:], start=2):
+                row = _json_object(line)
+                problem = ("not a JSON object" if line.strip() else None) if row is None else _row_problem(row, cases)
+                if problem is None and row is not None:
                     self.rows[int(row["case"])] = _typed_row(row)
+                elif problem is not None:  # a hand-edited or foreign line is never taken as a result
+                    self.ignored.append(f"sweep: ignored line {number} of {path}: {problem}; it is not taken as a "
+                                        "result (its case runs again unless another line holds it)")
             if len(complete) != len(raw) and not fresh:
                 with open(path, "r+b") as fh:
                     fh.truncate(len(complete))
@@ -1097,6 +1105,50 @@ class _Journal:
     def close(self) -> None:
         """Close the file."""
         self._fh.close()
+
+
+#: How a run ends (``status`` of a row): what a journal row may hold.
+ROW_STATUSES = ("completed", "singular", "solver_failed", "error")
+
+
+def _of_column_type(column: str, value: Any) -> bool:
+    """Whether ``value`` is of the column's type as a row holds it (``None``: a missing metric, an unset option)."""
+    kind = COLUMN_TYPES[column]
+    if kind == "str":
+        return isinstance(value, str)
+    if kind == "int":
+        return isinstance(value, int) and not isinstance(value, bool)
+    if value is None:
+        return True
+    if kind == "float":
+        return _is_number(value)
+    return _is_number(value) or (isinstance(value, list) and all(_is_number(v) for v in value))
+
+
+def _row_problem(row: Mapping[str, Any], cases: Mapping[int, Mapping[str, Any]]) -> str | None:
+    """Why a journal row is not a result of the spec whose cases are ``cases`` (by id), or ``None``: a
+    column missing or extra, a value not of its column's type, a case the spec does not have, a
+    parameter other than the spec's case's, a status no run ends with."""
+    missing = [c for c in COLUMNS if c not in row]
+    if missing:
+        more = f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""
+        return f"it lacks the column {missing[0]!r}{more}"
+    extra = [k for k in row if k not in COLUMNS]
+    if extra:
+        return f"it has a column {extra[0]!r} the table does not have"
+    for column in COLUMNS:
+        value = row[column]
+        if not _of_column_type(column, value):
+            return f"column {column!r} holds {value!r}, not a value of type {COLUMN_TYPES[column]}"
+    case = cases.get(row["case"])
+    if case is None:
+        return f"case {row['case']} is not a case of this spec"
+    for name in ("grid", *PARAMETERS):
+        if row[name] != case[name]:
+            return f"column {name!r} is {row[name]!r}, the spec's case {row['case']} has {case[name]!r}"
+    if row["status"] not in ROW_STATUSES:
+        return f"status {row['status']!r} is not one a run ends with ({', '.join(ROW_STATUSES)})"
+    return None
 
 
 def _version() -> str:
@@ -1184,10 +1236,22 @@ class SweepInterrupted(KeyboardInterrupt):
         journal: The journal file.
     """
 
-    def __init__(self, done: int, total: int, journal: Path) -> None:
+    def __init__(self, done: int, total: int, journal: Path, signum: int | None = None) -> None:
+        import signal
+
         self.done, self.total, self.journal = done, total, journal
-        super().__init__(f"sweep interrupted after {done} of {total} cases; the finished rows are kept in {journal}; "
+        #: The signal that stopped the sweep (SIGINT for Ctrl-C, SIGTERM), or None.
+        self.signum = signum
+        how = "terminated (SIGTERM)" if signum == signal.SIGTERM else "interrupted"
+        super().__init__(f"sweep {how} after {done} of {total} cases; the finished rows are kept in {journal}; "
                          "run the same spec with the same output folder to resume")
+
+    @property
+    def exit_code(self) -> int:
+        """The command line's exit code: 128 + the signal's number (130 for Ctrl-C, 143 for SIGTERM)."""
+        import signal
+
+        return 128 + int(self.signum if self.signum is not None else signal.SIGINT)
 
 
 class SchedulerError(MmPinError):
@@ -1302,12 +1366,75 @@ def _connect(scheduler: str, timeout: float) -> Any:
     except ImportError as exc:
         raise MissingDependency(f"running a sweep on a Dask scheduler needs dask.distributed: "
                                 f"{_INSTALL_DISTRIBUTED}") from exc
+    _probe_scheduler(scheduler, timeout)
     try:
         return Client(scheduler, timeout=timeout, set_as_default=False)
     except (OSError, TimeoutError) as exc:
         raise SchedulerError(f"cannot reach the Dask scheduler at {scheduler} within {timeout:g} s: {exc}") from exc
     except ValueError as exc:
         raise SchedulerError(f"{scheduler!r} is not a Dask scheduler address ({exc})") from exc
+
+
+def _probe_scheduler(scheduler: str, timeout: float) -> None:
+    """Ask the server at ``scheduler`` who it is, within ``timeout`` seconds: a Dask ``Client`` waits
+    forever for the handshake of a server that accepts the connection but is not a Dask scheduler (an
+    HTTP server, a database), whatever its own timeout. The question runs in a thread with its own
+    event loop (so that a caller's running loop is not disturbed) and is bounded by ``asyncio.wait_for``."""
+    import asyncio
+    import threading
+
+    from distributed.comm import connect
+
+    scheme = scheduler.split("://")[0].lower() if "://" in scheduler else "tcp"
+    if scheme != "tcp":  # tls://, ucx://...: their security settings are the Client's
+        return
+    outcome: dict[str, Any] = {}
+
+    async def ask() -> Any:
+        comm = await connect(scheduler, timeout=timeout)
+        outcome["connected"] = True
+        try:
+            await comm.write({"op": "identity", "reply": True})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    def run() -> None:
+        try:
+            outcome["reply"] = asyncio.run(asyncio.wait_for(ask(), timeout))
+        except BaseException as exc:  # reported below, in the caller's thread
+            outcome["error"] = exc
+
+    thread = threading.Thread(target=run, name="mm_pin-scheduler-probe", daemon=True)
+    thread.start()
+    thread.join(timeout + 5.0)  # wait_for ends the question at timeout; the margin is the loop's own teardown
+    reply, error = outcome.get("reply"), outcome.get("error")
+    if isinstance(reply, Mapping) and reply.get("type") == "Scheduler":
+        return
+    if reply is not None:
+        kind = reply.get("type") if isinstance(reply, Mapping) else type(reply).__name__
+        raise SchedulerError(f"{scheduler} is a Dask {kind}, not a scheduler: give the scheduler's address")
+    if outcome.get("connected") or _accepts_tcp(scheduler, min(timeout, 2.0)):
+        detail = f" ({type(error).__name__}: {error})" if error is not None and str(error) else ""
+        raise SchedulerError(f"something at {scheduler} accepts connections but does not answer as a Dask scheduler "
+                             f"within {timeout:g} s{detail}; is it another service's port?")
+    detail = f": {error}" if error is not None and str(error) else ""
+    raise SchedulerError(f"cannot reach the Dask scheduler at {scheduler} within {timeout:g} s{detail}")
+
+
+def _accepts_tcp(address: str, timeout: float) -> bool:
+    """Whether a TCP connection to ``[tcp://]HOST:PORT`` opens within ``timeout`` seconds."""
+    import socket
+
+    scheme, _, rest = address.rpartition("://")
+    if scheme not in ("", "tcp"):
+        return False
+    host, _, port = rest.rstrip("/").rpartition(":")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout):
+            return True
+    except (OSError, ValueError):
+        return False
 
 
 def _run_dask(todo: Sequence[dict[str, Any]], sink: RowSink, case_kwargs: dict[str, Any], client: Any,
@@ -1351,6 +1478,33 @@ def _run_dask(todo: Sequence[dict[str, Any]], sink: RowSink, case_kwargs: dict[s
         raise
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where Ctrl-C's KeyboardInterrupt would be, so that the sweep stops the same way."""
+
+
+def _stop_on_sigterm(received: dict[str, int]) -> Callable[[], None]:
+    """Handle SIGTERM as Ctrl-C while a sweep runs (in the main thread; elsewhere nothing changes): the
+    executors then stop their workers, and the journal is kept; ``received["signum"]`` records it (a
+    simulation that catches the interrupt re-raises a plain KeyboardInterrupt). Returns what restores the
+    old handler."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+
+    def terminate(signum: int, frame: Any) -> None:
+        received["signum"] = signum
+        raise _Terminated
+
+    previous = signal.signal(signal.SIGTERM, terminate)
+
+    def restore() -> None:
+        signal.signal(signal.SIGTERM, previous)
+
+    return restore
+
+
 def run_sweep(
     spec: str | Path | Mapping[str, Any] | SweepSpec,
     out_dir: str | Path,
@@ -1390,7 +1544,8 @@ def run_sweep(
         InputError: a bad spec, bad options, or ``out_dir`` holding a different spec's journal.
         SchedulerError: the scheduler cannot be reached within ``connect_timeout``.
         MissingDependency: ``scheduler`` without dask.distributed installed.
-        SweepInterrupted: Ctrl-C; the journal keeps the finished rows.
+        SweepInterrupted: Ctrl-C, or SIGTERM (handled as Ctrl-C while the sweep runs in the main
+            thread: the pool's workers are stopped); the journal keeps the finished rows.
     """
     sweep = load_spec(spec)
     if workers is not None and scheduler is not None:
@@ -1428,6 +1583,8 @@ def run_sweep(
         report.update(row)
 
     client = None
+    received: dict[str, int] = {}
+    restore = _stop_on_sigterm(received)
     try:
         n_workers = 0
         if scheduler is not None and todo:
@@ -1440,6 +1597,8 @@ def run_sweep(
         report.say(f"sweep: {len(sweep)} cases{resumed}; {len(todo)} to run {where}")
         if journal.note:
             report.say(journal.note)
+        for warning in journal.ignored:
+            _log.warning(warning)
         if client is not None:
             _run_dask(todo, sink, case_kwargs, client, report.say)
         elif n_workers == 1:
@@ -1448,12 +1607,16 @@ def run_sweep(
             _run_pool(todo, sink, case_kwargs, n_workers)
     except KeyboardInterrupt:
         report.close()
-        raise SweepInterrupted(len(journal.rows), len(sweep), journal.path) from None
+        import signal
+
+        raise SweepInterrupted(len(journal.rows), len(sweep), journal.path,
+                               received.get("signum", signal.SIGINT)) from None
     except ExecutorError as exc:
         report.close()
         raise ExecutorError(f"{exc}; {len(journal.rows)} of {len(sweep)} cases are finished and kept in "
                             f"{journal.path}: run again to resume") from exc.__cause__
     finally:
+        restore()
         journal.close()
         if client is not None:
             client.close()
@@ -1476,7 +1639,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                          write_results=args.write_results, connect_timeout=args.connect_timeout)
     except SweepInterrupted as exc:
         print(f"mm-pin: {exc}", file=sys.stderr)
-        return 130
+        return exc.exit_code
     counts: dict[str, int] = {}
     for row in rows:
         counts[row["status"]] = counts.get(row["status"], 0) + 1
@@ -1493,7 +1656,7 @@ def add_cli(subparsers: Any) -> argparse.ArgumentParser:
     [--write-results] [--quiet]``.
 
     The handler (in ``func``) returns 0 when every case has a row without error, 1 when a
-    case raised, 130 when interrupted; a bad spec raises :class:`~mm_pin.errors.MmPinError`
+    case raised, 130 when interrupted (143 for SIGTERM); a bad spec raises :class:`~mm_pin.errors.MmPinError`
     (exit code 2 from ``mm-pin``).
 
     Args:

@@ -167,17 +167,19 @@ def test_bad_toml_file_is_an_input_error(tmp_path):
 
 
 def test_bad_scheduler_address_fails_fast(tmp_path, monkeypatch):
-    """An unreachable scheduler is a SchedulerError after the connect timeout, which the Dask client is
-    given (so it is the client, not a wall clock here, that bounds the wait); a malformed one at once."""
-    distributed = pytest.importorskip("dask.distributed")
+    """An unreachable scheduler is a SchedulerError after the connect timeout, which Dask's connection is
+    given (so it is Dask, not a wall clock here, that bounds the wait); a malformed one at once."""
+    pytest.importorskip("dask.distributed")
+    import distributed.comm
+
     given = []
 
-    def client(*args, **kwargs):
+    def connect(*args, **kwargs):
         given.append(kwargs.get("timeout"))
-        return real_client(*args, **kwargs)
+        return real_connect(*args, **kwargs)
 
-    real_client = distributed.Client
-    monkeypatch.setattr(distributed, "Client", client)
+    real_connect = distributed.comm.connect
+    monkeypatch.setattr(distributed.comm, "connect", connect)
     start = time.perf_counter()
     with pytest.raises(sweep.SchedulerError, match=r"127.0.0.1:1 within 2 s"):
         sweep.run_sweep(FAST, tmp_path, scheduler="tcp://127.0.0.1:1", progress=False, connect_timeout=2.0)

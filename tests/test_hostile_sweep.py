@@ -1,0 +1,263 @@
+"""Hostile input to sweeps: a scheduler address that is not a Dask scheduler, specs too large to expand,
+SIGTERM to a sweep on a process pool, and hand-edited journal rows.
+
+Every case has a hang guard (conftest's ``HANG_LIMIT_S``, minutes); what a case may cost is bounded by
+counts (cases expanded, draws), not by seconds of wall time.
+"""
+
+from __future__ import annotations
+
+import http.server
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from conftest import HANG_LIMIT_S, time_limit
+
+from mm_pin import sweep
+from mm_pin.errors import InputError
+
+#: Three short measured-force cases (a fraction of a second each).
+SMALL = {"base": {"duration": 0.4, "window": [0.1, 0.2]}, "grid": {"kp": [16.0, 25.0, 36.0]}}
+
+
+@pytest.fixture(autouse=True)
+def bounded():
+    """Fail any case that runs longer than HANG_LIMIT_S seconds (a hang)."""
+    with time_limit(HANG_LIMIT_S):
+        yield
+
+
+def _run_cli(*args: str, **kwargs) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "mm_pin", *args], capture_output=True, text=True,
+                          timeout=HANG_LIMIT_S, **kwargs)
+
+
+# ------------------------------------------------------------------------------------------ scheduler
+@pytest.fixture
+def http_server():
+    """A plain HTTP server on a free local port (it accepts connections and speaks HTTP, not Dask)."""
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), http.server.SimpleHTTPRequestHandler)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    yield f"tcp://127.0.0.1:{server.server_address[1]}"
+    server.shutdown()
+    server.server_close()
+
+
+def test_a_scheduler_address_that_is_not_a_dask_scheduler_fails_within_the_timeout(tmp_path, http_server):
+    """An address where an HTTP server accepts the connection used to hang forever despite the connect
+    timeout; it is a SchedulerError saying that something answers there but not as a Dask scheduler."""
+    pytest.importorskip("dask.distributed")
+    with pytest.raises(sweep.SchedulerError) as info:
+        sweep.run_sweep(SMALL, tmp_path, scheduler=http_server, progress=False, connect_timeout=2.0)
+    message = str(info.value)
+    assert http_server.split("//")[1] in message and "not answer as a Dask scheduler" in message
+    assert "within 2 s" in message
+    assert not (tmp_path / sweep.TABLE_NAME).exists()
+
+
+def test_cli_scheduler_that_is_an_http_server_exits_2_in_one_line(tmp_path, http_server):
+    """``mm-pin sweep --scheduler`` of an HTTP server exits 2 with one line, no traceback, no hang."""
+    pytest.importorskip("dask.distributed")
+    spec = tmp_path / "spec.toml"
+    spec.write_text("[base]\nduration = 0.4\n[grid]\nkp = [16.0]\n")
+    proc = _run_cli("sweep", str(spec), "--out", str(tmp_path / "out"), "--scheduler", http_server,
+                    "--connect-timeout", "2", "--quiet")
+    assert proc.returncode == 2, proc.stderr
+    lines = [line for line in proc.stderr.strip().splitlines() if line.startswith("mm-pin")]
+    assert "Traceback" not in proc.stderr and len(lines) == 1
+    assert lines[0].startswith("mm-pin: error: ") and "not answer as a Dask scheduler" in lines[0]
+
+
+# ------------------------------------------------------------------------------------------ case limit
+class _NoExpansion:
+    """Stands for the expanders: counts calls and fails the test if a block is expanded or drawn."""
+
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def __call__(self, *args, **kwargs):
+        self.calls += 1
+        raise AssertionError("a block was expanded before the case limit was checked")
+
+
+@pytest.mark.parametrize(("spec", "count"), [
+    pytest.param({"grid": {"kp": list(range(1, 1001)), "kv": list(range(1, 1001)),
+                           "duration": list(range(1, 1001))}}, "1e+09", id="grid-1000-cubed"),
+    pytest.param({"random": {"n": 1e9, "kp": [10.0, 50.0]}}, "1e+09", id="random-n-1e9-float"),
+    pytest.param({"random": {"n": 10**9, "kp": [10.0, 50.0]}}, "1e+09", id="random-n-1e9-integer"),
+    pytest.param({"grids": [{"kp": list(range(1, 801)), "kv": list(range(1, 801))},
+                            {"kp": list(range(1, 801)), "kv": list(range(1, 801))}]}, "1.28e+06",
+                 id="two-grids-together"),
+    pytest.param({"grid": {"kp": list(range(1, 1001)), "kv": list(range(1, 1001))},
+                  "random": {"n": 1, "kp": [10.0, 50.0]}}, "1e+06", id="grid-then-random"),
+])
+def test_too_many_cases_are_refused_before_anything_is_expanded(spec, count, monkeypatch, tmp_path):
+    """A spec of more than MAX_CASES cases (one block or several together) is refused by counting: no
+    grid is expanded and nothing is drawn (a 1000 x 1000 x 1000 grid used to fill gigabytes first)."""
+    no_grid, no_draw = _NoExpansion(), _NoExpansion()
+    monkeypatch.setattr(sweep, "_expand_grid", no_grid)
+    monkeypatch.setattr(sweep, "_expand_random", no_draw)
+    with pytest.raises(InputError) as info:
+        sweep.run_sweep(spec, tmp_path, workers=1, progress=False)
+    assert f"{count} cases, more than MAX_CASES = {sweep.MAX_CASES}" in str(info.value)
+    assert no_grid.calls == no_draw.calls == 0
+    assert not (tmp_path / sweep.JOURNAL_NAME).exists()
+
+
+def test_the_case_limit_itself_is_counted_exactly():
+    """MAX_CASES cases are not more than MAX_CASES: the count is the product, compared with '>'."""
+    side = int(round(sweep.MAX_CASES ** 0.5))
+    assert side * side == sweep.MAX_CASES
+    where = "spec"
+    assert sweep._grid_size({"kp": list(range(side)), "kv": list(range(side)), "name": "g"}, where) == sweep.MAX_CASES
+    assert sweep._random_size({"n": 7, "kp": [1, 2]}, where) == 7
+    with pytest.raises(InputError, match="n .the number of cases. must be an integer >= 1, got 2.5"):
+        sweep._random_size({"n": 2.5}, where)
+
+
+def test_a_toml_nesting_bomb_is_one_input_error(tmp_path):
+    """Arrays nested 100,000 deep used to end in a RecursionError traceback; the spec is refused in one line."""
+    bomb = tmp_path / "bomb.toml"
+    bomb.write_text("x = " + "[" * 100_000 + "]" * 100_000 + "\n")
+    with pytest.raises(InputError, match="bomb.toml"):
+        sweep.load_spec(bomb)
+
+
+# ------------------------------------------------------------------------------------------ SIGTERM
+def _descendants(pid: int) -> set[int]:
+    """The live descendants of ``pid`` (from /proc)."""
+    children: dict[int, list[int]] = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            stat = Path(f"/proc/{entry}/stat").read_text()
+        except OSError:
+            continue
+        fields = stat[stat.rfind(")") + 2:].split()
+        if fields[0] != "Z":
+            children.setdefault(int(fields[1]), []).append(int(entry))
+    out: set[int] = set()
+    todo = [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            if child not in out:
+                out.add(child)
+                todo.append(child)
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat[stat.rfind(")") + 2:].split()[0] != "Z"
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process tree from /proc")
+def test_sigterm_stops_a_pool_sweep_and_leaves_no_process_behind(tmp_path):
+    """SIGTERM (what timeout, Slurm, systemd and docker stop send) to ``mm-pin sweep --workers 2`` stops it as
+    Ctrl-C does: the journal is kept, the message says where it stopped, the exit code is 128 + 15, and no
+    pool worker, forkserver or resource tracker is left running; the same command then resumes."""
+    spec = tmp_path / "spec.toml"
+    spec.write_text("[base]\nduration = 2.0\ncontrol_rate = 1000.0\n[grid]\nkp = [16.0, 25.0, 36.0, 49.0]\n")
+    # (cases of seconds each: some are running when the signal comes)
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "mm_pin", "sweep", str(spec), "--workers", "2", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        started = proc.stderr.readline()  # "sweep: 4 cases; 4 to run on 2 local processes", then the pool starts
+        assert "to run on 2 local processes" in started, started
+        seen: set[int] = set()
+        while len(seen) < 3:  # the forkserver and the two workers (and the resource tracker) are up
+            assert proc.poll() is None, proc.stderr.read()
+            seen |= _descendants(proc.pid)
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=HANG_LIMIT_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert "Traceback" not in err
+    assert "terminated" in err and "journal.jsonl" in err and "resume" in err
+    while any(_alive(pid) for pid in seen):  # orphans would stay: the hang guard fails the test then
+        time.sleep(0.1)
+    header = json.loads((out / sweep.JOURNAL_NAME).read_text().splitlines()[0])
+    assert header["cases"] == 4
+    resumed = _run_cli("sweep", str(spec), "--workers", "1", "--out", str(out), "--quiet")
+    assert resumed.returncode == 0, resumed.stderr
+    assert len(sweep.read_table(out / sweep.TABLE_NAME)) == 4
+
+
+# ------------------------------------------------------------------------------------------ journal
+def _edit(journal: Path, line: int, change) -> None:
+    """Apply ``change`` to the row on 1-based ``line`` of the journal (the header is line 1)."""
+    lines = journal.read_text().splitlines()
+    row = json.loads(lines[line - 1])
+    change(row)
+    lines[line - 1] = json.dumps(row)
+    journal.write_text("\n".join(lines) + "\n")
+
+
+@pytest.mark.parametrize(("change", "reason"), [
+    pytest.param(lambda row: row.update(decoupling_residual="small"), "column 'decoupling_residual'",
+                 id="wrong-type-result"),
+    pytest.param(lambda row: row.update(kp=99.0), "column 'kp' is 99.0", id="parameter-not-the-spec's"),
+    pytest.param(lambda row: row.update(case=99), "case 99 is not a case of this spec", id="case-not-in-spec"),
+    pytest.param(lambda row: row.update(extra=1), "column 'extra'", id="extra-column"),
+    pytest.param(lambda row: row.pop("status"), "lacks the column 'status'", id="missing-column"),
+    pytest.param(lambda row: row.update(status="done"), "status 'done'", id="unknown-status"),
+    pytest.param(lambda row: row.update(case="1"), "column 'case'", id="case-as-text"),
+    pytest.param(lambda row: row.update(stop_time=True), "column 'stop_time'", id="bool-for-a-number"),
+])
+def test_hand_edited_journal_rows_are_ignored_with_their_line(tmp_path, monkeypatch, caplog, change, reason):
+    """A journal row edited by hand (a wrong type, a parameter the spec's case does not have, a case the spec
+    lacks, a column too many or too few, a status no run gives) is not taken as a result: resuming says
+    which line it ignored and why, runs that case again, and the table equals a fresh sweep's."""
+    sweep.run_sweep(SMALL, tmp_path, workers=1, progress=False)
+    journal = tmp_path / sweep.JOURNAL_NAME
+    _edit(journal, 3, change)  # the row of case 1
+    ran: list[int] = []
+    real = sweep.run_case
+
+    def counting(params, **kwargs):
+        ran.append(params["case"])
+        return real(params, **kwargs)
+
+    monkeypatch.setattr(sweep, "run_case", counting)
+    with caplog.at_level("WARNING", logger="mm_pin"):
+        rows = sweep.run_sweep(SMALL, tmp_path, workers=1, progress=False)  # said even without progress output
+    assert ran == [1]
+    notes = [r.getMessage() for r in caplog.records if "ignored line" in r.getMessage()]
+    assert len(notes) == 1 and "ignored line 3 " in notes[0], notes
+    assert reason in notes[0] and str(journal) in notes[0], notes
+    fresh = sweep.run_sweep(SMALL, tmp_path / "fresh", workers=1, progress=False)
+    assert [{k: v for k, v in r.items() if k != "wall_time"} for r in rows] == \
+        [{k: v for k, v in r.items() if k != "wall_time"} for r in fresh]
+    assert len(journal.read_text().splitlines()) == 5  # nothing deleted: the edited line stays, the case appended
+
+
+def test_a_journal_line_that_is_not_a_row_is_named_on_the_command_line(tmp_path):
+    """A complete journal line that is not a JSON object (a hand-written note) is named in a warning of
+    ``mm-pin sweep`` (even with --quiet), not dropped silently, and the finished rows are kept."""
+    spec = tmp_path / "spec.toml"
+    spec.write_text("[base]\nduration = 0.4\nwindow = [0.1, 0.2]\n[grid]\nkp = [16.0, 25.0]\n")
+    out = tmp_path / "out"
+    assert _run_cli("sweep", str(spec), "--workers", "1", "--out", str(out), "--quiet").returncode == 0
+    journal = out / sweep.JOURNAL_NAME
+    journal.write_text(journal.read_text() + "my note: case 1 looked odd\n")
+    proc = _run_cli("sweep", str(spec), "--workers", "1", "--out", str(out), "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    warnings = [line for line in proc.stderr.splitlines() if line.startswith("mm-pin: warning: sweep: ignored")]
+    assert len(warnings) == 1 and "line 4" in warnings[0] and "not a JSON object" in warnings[0], proc.stderr
+    assert len(sweep.read_table(out / sweep.TABLE_NAME)) == 2
