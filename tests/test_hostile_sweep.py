@@ -76,6 +76,16 @@ def test_cli_scheduler_that_is_an_http_server_exits_2_in_one_line(tmp_path, http
     assert lines[0].startswith("mm-pin: error: ") and "not answer as a Dask scheduler" in lines[0]
 
 
+def test_a_dask_worker_address_is_not_taken_for_the_scheduler(tmp_path):
+    """A worker's address (a Dask server, but not the scheduler) is a SchedulerError saying which it is."""
+    distributed = pytest.importorskip("dask.distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as cluster:
+        worker = next(iter(cluster.workers.values())).worker_address
+        with pytest.raises(sweep.SchedulerError, match="is a Dask Worker, not a scheduler"):
+            sweep.run_sweep(SMALL, tmp_path, scheduler=worker, progress=False, connect_timeout=HANG_LIMIT_S)
+
+
 # ------------------------------------------------------------------------------------------ case limit
 class _NoExpansion:
     """Stands for the expanders: counts calls and fails the test if a block is expanded or drawn."""
