@@ -264,3 +264,17 @@ def test_cli_bad_scenario_in_a_spec_exits_2(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1
     assert "spec.toml:2: [scenario.run] duraton" in err and "did you mean 'duration'" in err
+
+
+def test_the_example_scenario_spec_expands_as_documented():
+    """examples/sweep_scenario.toml: TIAGo's shipped scenario, 3 payloads x 2 estimators, its duration
+    replaced by [base], everything else the scenario's."""
+    from pathlib import Path
+
+    spec = sweep.load_spec(Path(__file__).resolve().parent.parent / "examples" / "sweep_scenario.toml")
+    tiago = load_scenario("tiago")
+    assert len(spec) == 6 and spec.scenario == tiago
+    assert {c["robot"] for c in spec.cases} == {"tiago"} and {c["duration"] for c in spec.cases} == {2.0}
+    assert sorted({c["payload_mass"] for c in spec.cases}) == [0.0, 1.0, 2.0]
+    assert all(c["kp"] == tiago.gains["kp"] and c["window"] == list(tiago.push["window"]) for c in spec.cases)
+
