@@ -180,3 +180,122 @@ def test_closed_form_refuses_qp_options(robot: MobileManipulator) -> None:
     with pytest.raises(InputError, match="closed-form"):
         make_controller("mpc", robot)
     assert isinstance(make_controller("qp", robot), LimitAwareController)
+
+
+def _lexicographic_oracle(ctrl: LimitAwareController, coords, zeta, w, rd, out) -> np.ndarray:
+    """``(zeta_dot, tau)`` of ``min 1/2 (zeta_dot - u)^T P (zeta_dot - u)`` over both variables subject to
+    ``P zeta_dot - Q tau = xi + D w``, the tasks ``A zeta_dot = b`` and ``|tau| <= effort``, solved by
+    proxsuite as one QP with equalities: the two stages' optimum wherever the tasks are reachable,
+    formulated independently of the controller (``tau`` kept as a variable, no active-set guess)."""
+    import proxsuite
+
+    from mm_pin.tasks import TaskContext
+
+    ctx = TaskContext(ctrl.robot, 0.3, coords, zeta, ctrl.robot.configuration_from_coordinates(coords), out)
+    rows = [task.compute(ctx) for task in ctrl.tasks]
+    A, b = np.vstack([r.A for r in rows]), np.concatenate([r.b for r in rows])
+    u = ctrl.posture_task.target(coords, zeta)
+    n = len(zeta)
+    H = np.zeros((2 * n, 2 * n))
+    H[:n, :n] = rd.P
+    H[n:, n:] = 1e-14 * np.eye(n)  # tau is fixed by the dynamics equality; keeps H definite
+    g = np.concatenate((-rd.P @ u, np.zeros(n)))
+    E = np.block([[rd.P, -rd.Q], [A, np.zeros((len(b), n))]])
+    e = np.concatenate((rd.xi + ctrl._known_push(w, rd, None), b))  # the push the law cancels
+    C = np.hstack((np.zeros((n, n)), np.eye(n)))
+    tau_max = np.asarray(ctrl.limits.effort)
+    qp = proxsuite.proxqp.dense.QP(2 * n, len(e), n)
+    qp.settings.eps_abs, qp.settings.eps_rel, qp.settings.verbose = 0.0, 1e-12, False
+    qp.settings.max_iter = 100000
+    qp.init(H, g, E, e, C, -tau_max, tau_max)
+    qp.solve()
+    assert qp.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+    return np.array(qp.results.x)
+
+
+@pytest.mark.parametrize("name", ["tiago", "panda-on-platform"])
+def test_direct_active_set_answer_is_the_lexicographic_optimum(name: str) -> None:
+    """Where the tasks stay reachable under active torque bounds, the answer found directly on a
+    guessed active set (no solver iterations) is the optimum of the two stages, as an independent
+    one-QP formulation finds it (1e-6 relative: that solver's tolerance), and keeps every bound."""
+    robot, task, _, start = _case(name)
+    rng = np.random.default_rng(7)
+    direct_used = 0
+    for _ in range(8):
+        coords = np.array(start) + rng.normal(0.0, 0.05, robot.n_coordinates)
+        zeta = rng.normal(0.0, 0.1, robot.nzeta)
+        w = rng.normal(0.0, 20.0, robot.n_disturbance)
+        rd, out = evaluate(robot, robot.configuration_from_coordinates(coords), zeta)
+        closed = DecouplingController(robot, task)
+        closed.reset(coords)
+        tau0 = closed.step(0.3, coords, zeta, w, rd, out).tau
+        limits = limits_of(robot, "none").with_effort(0.9 * np.max(np.abs(tau0)))  # the largest torque bound
+        ctrl = LimitAwareController(robot, task, limits=limits)
+        ctrl.reset(coords)
+        for _ in range(2):  # guesses: the bounds the unbounded law breaks, then the first answer's active set
+            before = ctrl.direct
+            a = ctrl.step(0.3, coords, zeta, w, rd, out)
+            if ctrl.direct == before:
+                continue  # answered by the proxsuite stages
+            direct_used += 1
+            assert ctrl.last["tau_active"].any()
+            assert np.max(np.abs(a.tau) / limits.effort) <= 1.0 + 1e-9
+            x = _lexicographic_oracle(ctrl, coords, zeta, w, rd, out)
+            n = robot.nzeta
+            assert np.max(np.abs(a.zeta_dot - x[:n])) <= 1e-6 * max(1.0, np.max(np.abs(x[:n])))
+            assert np.max(np.abs(a.tau - x[n:])) <= 1e-6 * np.max(np.abs(x[n:]))
+    assert direct_used >= 4  # the guesses were right at half the states or more
+
+
+def test_a_guessed_active_set_is_accepted_only_if_it_is_the_optimum() -> None:
+    """``_verified``: on the active set of proxsuite's answer it returns that answer; on a set with a
+    row too many or too few it returns nothing (a multiplier of the wrong sign, or a row past its bound)."""
+    proxsuite = pytest.importorskip("proxsuite")
+    from mm_pin.qp import _active_rows, _verified
+
+    rng = np.random.default_rng(3)
+    checked = 0
+    for _ in range(30):
+        n, m = 6, 8
+        L = rng.normal(size=(n, n))
+        H, g = L @ L.T + 0.1 * np.eye(n), rng.normal(size=n)
+        C = rng.normal(size=(m, n))
+        lo, hi = -rng.uniform(0.05, 0.5, m), rng.uniform(0.05, 0.5, m)
+        qp = proxsuite.proxqp.dense.QP(n, 0, m)
+        qp.settings.eps_abs, qp.settings.eps_rel, qp.settings.verbose = 1e-12, 0.0, False
+        qp.init(H, g, np.zeros((0, n)), np.zeros(0), C, lo, hi)
+        qp.solve()
+        x, z = np.array(qp.results.x), np.array(qp.results.z)
+        at_lo, at_hi = _active_rows(C, lo, hi, x, z)
+        if not (at_lo | at_hi).any():
+            continue
+        checked += 1
+        got = _verified(H, g, C, lo, hi, at_lo, at_hi)
+        assert got is not None and np.max(np.abs(got - x)) <= 1e-8 * max(1.0, np.max(np.abs(x)))
+        k = int(np.flatnonzero(at_lo | at_hi)[0])
+        fewer_lo, fewer_hi = at_lo.copy(), at_hi.copy()
+        fewer_lo[k] = fewer_hi[k] = False  # drop an active row: the answer passes its bound
+        assert _verified(H, g, C, lo, hi, fewer_lo, fewer_hi) is None
+        j = int(np.flatnonzero(~(at_lo | at_hi))[0]) if (~(at_lo | at_hi)).any() else None
+        if j is not None:  # hold an inactive row at the bound it is far from: its multiplier has the wrong sign
+            more_lo, more_hi = at_lo.copy(), at_hi.copy()
+            far_from_hi = hi[j] - C[j] @ x > C[j] @ x - lo[j]
+            (more_hi if far_from_hi else more_lo)[j] = True
+            assert _verified(H, g, C, lo, hi, more_lo, more_hi) is None
+    assert checked >= 10
+
+
+def test_large_equality_multipliers_do_not_excuse_a_wrong_bound_multiplier() -> None:
+    """The sign test of the bound rows' multipliers is relative to those multipliers, not to the
+    equalities' (the task rows' multipliers grow with the accelerations and may be 1e8 times larger):
+    ``min |x|^2 / 2`` with ``x_0 = 1e8`` and ``x_1 <= 1e-3`` has ``x_1 = 0``, and holding ``x_1`` at
+    1e-3 (multiplier -1e-3 at an upper bound) is refused."""
+    from mm_pin.qp import _verified
+
+    H, g = np.eye(3), np.zeros(3)
+    E, e = np.array([[1.0, 0.0, 0.0]]), np.array([1e8])
+    C, lo, hi = np.array([[0.0, 1.0, 0.0]]), np.array([-1.0]), np.array([1e-3])
+    none = np.zeros(1, bool)
+    free = _verified(H, g, C, lo, hi, none, none, E, e)
+    assert free is not None and np.allclose(free, [1e8, 0.0, 0.0])
+    assert _verified(H, g, C, lo, hi, none, np.ones(1, bool), E, e) is None
