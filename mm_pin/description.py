@@ -163,9 +163,12 @@ def check_controlled_joints(xml: str, wheel_joints: Sequence[str], arm_joints: S
 WHEEL_FREE_RANGE = 1e3
 
 
-def build_model(xml: str, origin: str) -> pin.Model:
+def build_model(xml: str, origin: str, *, inertials: bool = True) -> pin.Model:
+    """Pinocchio's model of ``xml`` on a planar root joint, after the checks of its numbers, tree and
+    (unless ``inertials=False``, for reading a structure whose locked links are judged later) inertials."""
     check_numbers(xml)
-    check_inertials(xml)
+    if inertials:
+        check_inertials(xml)
     check_tree(xml)
     try:
         with quiet_stderr() as noise:

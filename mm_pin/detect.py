@@ -109,7 +109,8 @@ def detect(path: str | Path, *, xacro_args: Mapping[str, str] | None = None,
     packages = PackageIndex([*given, *default_search_dirs(path)])
     xml = load_description(path, mappings=dict(xacro_args) if xacro_args else None, packages=packages)
     dirs = given or description.default_package_dirs(path)
-    full = description.build_model(xml, str(path))
+    # the inertias are checked when the scenario is built, where links that end up locked are skipped
+    full = description.build_model(xml, str(path), inertials=False)
     root_el = ET.fromstring(xml)
     children = _child_links(root_el)
     types = description.urdf_joint_types(xml)
