@@ -321,6 +321,9 @@ def load_scenario(path: str | Path) -> CaseScenario:
     except tomllib.TOMLDecodeError as exc:
         match = re.search(r"line (\d+)", str(exc))
         raise ScenarioError(str(path), "", int(match.group(1)) if match else None, f"not valid TOML: {exc}") from exc
+    except RecursionError as exc:  # arrays or tables nested thousands deep
+        raise ScenarioError(str(path), "", None, "not a scenario: its arrays or tables are nested too deeply "
+                            "for the TOML reader") from exc
     return parse_scenario(data, source=path, text=text)
 
 

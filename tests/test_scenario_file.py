@@ -166,3 +166,12 @@ def test_circle_task_and_paper_params(tmp_path):
     assert robot.params.mc == 120.0
     task = spec.trajectory(robot, spec.scenario(robot))
     assert task == Circle((0.8, 0.2), 0.3, 0.4)
+
+
+def test_a_toml_nesting_bomb_is_a_scenario_error_from_the_api(tmp_path):
+    """``load_scenario`` of 100,000 nested arrays raises a ScenarioError naming the file, not the TOML
+    reader's RecursionError (the command line's one-line error rests on this)."""
+    bomb = tmp_path / "bomb.toml"
+    bomb.write_text("x = " + "[" * 100_000 + "]" * 100_000)
+    with pytest.raises(ScenarioError, match=r"bomb\.toml.*nested too deeply"):
+        load_scenario(bomb)
