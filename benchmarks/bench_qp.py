@@ -70,27 +70,20 @@ def _times(name: str) -> dict[str, float]:
 
 def _run_steps(name: str, controller: str) -> tuple[list[float], dict[str, int]]:
     """Wall time [s] of every controller step of one run of robot ``name``, and the QP's path counts."""
-    import statistics
-
     from mm_pin.scenario import simulation_one
 
     cls = LimitAwareController if controller == "qp" else DecouplingController
     inner = cls.step
     times: list[float] = []
     seen: list[object] = []
-    paths: list[str] = []
 
     def timed(self, *args, **kwargs):  # type: ignore[no-untyped-def]
-        direct = getattr(self, "direct", 0)
         t0 = time.perf_counter()
         try:
             return inner(self, *args, **kwargs)
         finally:
             times.append(time.perf_counter() - t0)
             seen.append(self)
-            if controller == "qp":
-                solver = self.last.get("solver", "?")
-                paths.append("direct" if self.direct > direct else "stages" if solver != "closed-form" else solver)
 
     cls.step = timed  # type: ignore[method-assign]
     try:
@@ -106,10 +99,6 @@ def _run_steps(name: str, controller: str) -> tuple[list[float], dict[str, int]]
         stages = (*ctrl._stage1.values(), *ctrl._stage2.values())  # type: ignore[attr-defined]
         counts["proxsuite"] = sum(st.solves for st in stages)
         counts["stage_direct"] = sum(st.direct for st in stages)
-        for path in ("closed-form", "direct", "stages"):
-            mine = [t for t, p in zip(times, paths, strict=True) if p == path]
-            counts[f"median_{path}"] = statistics.median(mine) * 1e6 if mine else float("nan")  # type: ignore[assignment]
-            counts[f"n_{path}"] = len(mine)
     return times, counts
 
 
@@ -127,9 +116,6 @@ def _runs(name: str = "tiago") -> None:
     print(f"  QP steps: short cut {counts['closed-form']}, QP {counts['qp']} (directly on a guessed active set "
           f"{counts['direct']}), relaxed {counts['relaxed']}; stage solves by proxsuite {counts['proxsuite']}, "
           f"stage answers on a guessed active set {counts['stage_direct']}")
-    by_path = (f"{path} {counts[f'median_{path}']:.1f} ({counts[f'n_{path}']})"
-               for path in ("closed-form", "direct", "stages"))
-    print("  median step by path [us] (calls): " + ", ".join(by_path))
 
 
 def main() -> None:
