@@ -13,19 +13,11 @@ dynamics and outputs already evaluated at the state, as the simulator calls it) 
   closed-form law's largest torque there).
 
 The four are timed in turns (``_timing.median_times``) so that the machine's load affects them alike.
-
-Then, for TIAGo, every controller step of whole runs (``disturbed`` case of its scenario, continuous
-control) is timed: the closed-form law without limits, and the QP with TIAGo's URDF limits (as
-``mm-pin simulate --robot tiago --controller qp --limits urdf``). It prints the median step of each run,
-their ratio, and how the QP's steps were answered: by the closed-form short cut, directly on a
-guessed active set (no solver iterations), or by proxsuite. ``--no-run`` skips this part (a minute).
 """
 
 from __future__ import annotations
 
 import functools
-import sys
-import time
 
 import numpy as np
 from _timing import median_times
@@ -68,64 +60,12 @@ def _times(name: str) -> dict[str, float]:
     return {k: v * 1e6 for k, v in median_times(fns, number=NUMBER, repeat=REPEAT).items()}
 
 
-def _run_steps(name: str, controller: str) -> tuple[list[float], dict[str, int]]:
-    """Wall time [s] of every controller step of one run of robot ``name``, and the QP's path counts."""
-    from mm_pin.scenario import simulation_one
-
-    cls = LimitAwareController if controller == "qp" else DecouplingController
-    inner = cls.step
-    times: list[float] = []
-    seen: list[object] = []
-
-    def timed(self, *args, **kwargs):  # type: ignore[no-untyped-def]
-        t0 = time.perf_counter()
-        try:
-            return inner(self, *args, **kwargs)
-        finally:
-            times.append(time.perf_counter() - t0)
-            seen.append(self)
-
-    cls.step = timed  # type: ignore[method-assign]
-    try:
-        options = {"controller_options": {"limits": "urdf"}} if controller == "qp" else {}
-        simulation_one(MobileManipulator.from_name(name), cases=("disturbed",), controller=controller, **options)
-    finally:
-        cls.step = inner  # type: ignore[method-assign]
-    counts: dict[str, int] = {}
-    if controller == "qp":
-        ctrl = seen[-1]
-        counts = dict(ctrl.counts)  # type: ignore[attr-defined]
-        counts["direct"] = ctrl.direct  # type: ignore[attr-defined]
-        stages = (*ctrl._stage1.values(), *ctrl._stage2.values())  # type: ignore[attr-defined]
-        counts["proxsuite"] = sum(st.solves for st in stages)
-        counts["stage_direct"] = sum(st.direct for st in stages)
-    return times, counts
-
-
-def _runs(name: str = "tiago") -> None:
-    import statistics
-
-    closed, _ = _run_steps(name, "closed-form")
-    qp, counts = _run_steps(name, "qp")
-    mc, mq = statistics.median(closed) * 1e6, statistics.median(qp) * 1e6
-    print(f"\nwhole runs of {name} (disturbed case): median step [us], all steps timed")
-    print(f"  closed form, no limits:   {mc:8.1f}  ({len(closed)} steps)")
-    print(f"  QP, URDF limits:          {mq:8.1f}  ({len(qp)} steps)   QP / closed form: {mq / mc:.1f}x")
-    print(f"  QP mean step:             {statistics.fmean(qp) * 1e6:8.1f}   closed-form mean: "
-          f"{statistics.fmean(closed) * 1e6:.1f}")
-    print(f"  QP steps: short cut {counts['closed-form']}, QP {counts['qp']} (directly on a guessed active set "
-          f"{counts['direct']}), relaxed {counts['relaxed']}; stage solves by proxsuite {counts['proxsuite']}, "
-          f"stage answers on a guessed active set {counts['stage_direct']}")
-
-
 def main() -> None:
     print(f"{'robot':<20} {'closed form':>12} {'QP short cut':>13} {'QP solved':>10} {'QP, bounds active':>18}  [us]")
     for name in ROBOTS:
         us = _times(name)
         print(f"{name:<20} {us['closed']:12.1f} {us['short']:13.1f} {us['solved']:10.1f} {us['active']:18.1f}"
               f"   (solved / closed form: {us['solved'] / us['closed']:.1f}x)")
-    if "--no-run" not in sys.argv[1:]:
-        _runs()
 
 
 if __name__ == "__main__":

@@ -116,10 +116,6 @@ class _Stage:
         self.initialised = False
         self.warm = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
         self.iterations = 0
-        #: The rows at their lower and upper bounds in the last answer (``None``: no guess yet).
-        self.guess: tuple[np.ndarray, np.ndarray] | None = None
-        #: How many answers came from the guessed active set directly, and how many from proxsuite.
-        self.direct = self.solves = 0
 
     def _new(self) -> Any:
         qp = _proxsuite().proxqp.dense.QP(self.size[0], 0, self.size[1])
@@ -130,19 +126,7 @@ class _Stage:
         return qp
 
     def solve(self, H: np.ndarray, g: np.ndarray, C: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
-        """``argmin 1/2 x^T H x + g^T x`` subject to ``lo <= C x <= hi``; ``None`` when proxsuite fails.
-
-        The active set of the last solve is tried first: the KKT system on it is solved directly
-        and its answer is returned when it satisfies every KKT condition (each row within its
-        bounds, each multiplier of the right sign), which makes it *the* optimum of this convex
-        QP. Along a trajectory the active set changes only now and then, so most steps need no
-        iterations; when the check fails, proxsuite finds the new active set (warm-started).
-        """
-        if self.initialised and self.guess is not None and len(self.guess[0]) == len(lo):
-            x = _verified(H, g, C, lo, hi, *self.guess)
-            if x is not None:
-                self.iterations, self.direct = 0, self.direct + 1
-                return x
+        """``argmin 1/2 x^T H x + g^T x`` subject to ``lo <= C x <= hi``; ``None`` when proxsuite fails."""
         qp = self.qp
         A, b = self._no_eq
         if self.initialised and self.warm_start:
@@ -150,7 +134,7 @@ class _Stage:
             qp.update(H, g, A, b, C, lo, hi)
             qp.solve()
             if self._ok():
-                return self._polished(H, g, C, lo, hi, np.array(qp.results.x), np.array(qp.results.z))
+                return _polish(H, g, C, lo, hi, np.array(qp.results.x), np.array(qp.results.z))
         # a cold start: the first solve, a stage whose variables change meaning between calls,
         # or a warm start that failed
         self.qp = qp = self._new()
@@ -159,21 +143,12 @@ class _Stage:
         self.initialised = self._ok()
         x, z = np.array(qp.results.x), np.array(qp.results.z)
         if self.initialised:
-            return self._polished(H, g, C, lo, hi, x, z)
-        self.guess = None
+            return _polish(H, g, C, lo, hi, x, z)
         # proxsuite stopped short (an ill-conditioned stage near a singular Phi): its last iterate's
         # active set, solved exactly, is the answer when it keeps every bound
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(z))):
             x, z = np.zeros(len(g)), np.zeros(len(lo))  # no iterate to read: try the unconstrained optimum
         return _polish(H, g, C, lo, hi, x, z, strict=True)
-
-    def _polished(self, H: np.ndarray, g: np.ndarray, C: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                  x: np.ndarray, z: np.ndarray) -> np.ndarray:
-        """proxsuite's answer polished on its active set, which becomes the next solve's first guess."""
-        self.solves += 1
-        at_lo, at_hi = _active_rows(C, lo, hi, x, z)
-        self.guess = (at_lo, at_hi)
-        return _polish(H, g, C, lo, hi, x, z)
 
     def _ok(self) -> bool:
         res = self.qp.results
@@ -198,7 +173,13 @@ def _polish(H: np.ndarray, g: np.ndarray, C: np.ndarray, lo: np.ndarray, hi: np.
     point leaves a bound (a wrong guess of the active set) the solver's own ``x`` is kept
     (``None`` with ``strict``: the solver's ``x`` is not to be trusted either).
     """
-    at_lo, at_hi = _active_rows(C, lo, hi, x, z)
+    cx = C @ x
+    # active: a multiplier clearly nonzero (or the row exactly at its bound). Snapping rows that are
+    # merely near a bound onto it would make the answer jump by that distance between calls.
+    zs = 1e-9 * max(1.0, float(np.max(np.abs(z)))) if len(z) else 0.0
+    touch = 1e-13 * np.maximum(1.0, np.abs(cx))
+    at_lo = np.isfinite(lo) & ((z < -zs) | (cx - lo <= touch))
+    at_hi = np.isfinite(hi) & ((z > zs) | (hi - cx <= touch)) & ~at_lo
     active = at_lo | at_hi
     n, m = len(x), int(active.sum())
     Ca = C[active]
@@ -222,73 +203,6 @@ def _polish(H: np.ndarray, g: np.ndarray, C: np.ndarray, lo: np.ndarray, hi: np.
     if np.any(cy < lo - slack) or np.any(cy > hi + slack):
         return fallback
     return out
-
-
-def _active_rows(C: np.ndarray, lo: np.ndarray, hi: np.ndarray, x: np.ndarray,
-                 z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The rows of ``C`` at their lower and at their upper bound in a solver's answer ``(x, z)``.
-
-    Active: a multiplier clearly nonzero, or the row exactly at its bound. Snapping rows that
-    are merely near a bound onto it would make the answer jump by that distance between calls.
-    """
-    cx = C @ x
-    zs = 1e-9 * max(1.0, float(np.max(np.abs(z)))) if len(z) else 0.0
-    touch = 1e-13 * np.maximum(1.0, np.abs(cx))
-    at_lo = np.isfinite(lo) & ((z < -zs) | (cx - lo <= touch))
-    at_hi = np.isfinite(hi) & ((z > zs) | (hi - cx <= touch)) & ~at_lo
-    return at_lo, at_hi
-
-
-def _dgesv(K: np.ndarray, rhs: np.ndarray) -> Any:
-    """LAPACK's ``dgesv`` (LU with partial pivoting, as ``numpy.linalg.solve``) without numpy's wrapper."""
-    from scipy.linalg import lapack
-
-    return lapack.dgesv(K, rhs)
-
-
-def _verified(H: np.ndarray, g: np.ndarray, C: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-              at_lo: np.ndarray, at_hi: np.ndarray, E: np.ndarray | None = None,
-              e: np.ndarray | None = None) -> np.ndarray | None:
-    """The optimum of ``min 1/2 x^T H x + g^T x, lo <= C x <= hi (, E x = e)`` if ``(at_lo, at_hi)`` is its active set.
-
-    Solves the KKT system with the equalities and the guessed rows, ``H x + E^T mu + C_a^T nu = -g``,
-    ``E x = e`` and ``C_a x = c``, and accepts the answer only when it satisfies every KKT
-    condition of the convex QP: the other rows within their bounds, the multipliers ``nu <= 0``
-    on rows at their lower bound and ``nu >= 0`` at their upper bound (``mu`` is free), and the
-    linear system solved to rounding (a guessed active set with dependent rows fails this).
-    ``None`` otherwise.
-    """
-    idx = np.flatnonzero(at_lo | at_hi)
-    n, k = len(g), 0 if E is None else len(E)
-    m = k + idx.size
-    if m > n:
-        return None
-    bound = np.where(at_lo[idx], lo[idx], hi[idx])
-    if not np.isfinite(bound).all():
-        return None
-    Ca = C[idx] if E is None else np.vstack((E, C[idx]))
-    K = np.zeros((n + m, n + m))
-    K[:n, :n] = H
-    K[:n, n:] = Ca.T
-    K[n:, :n] = Ca
-    rhs = np.concatenate((-g, bound) if E is None else (-g, e, bound))  # type: ignore[arg-type]
-    _, _, sol, info = _dgesv(K, rhs)
-    if info != 0 or not np.isfinite(sol).all():
-        return None
-    big = max(1.0, float(abs(rhs).max()), float(abs(K).max()) * float(abs(sol).max()))
-    if float(abs(K @ sol - rhs).max()) > 1e-12 * big:
-        return None  # a (nearly) singular system: its answer is not to be trusted
-    x = sol[:n]
-    cx = C @ x
-    slack = 1e-9 * np.maximum(1.0, abs(cx))
-    if (cx < lo - slack).any() or (cx > hi + slack).any():
-        return None
-    if idx.size:
-        nu = sol[n + k:]  # the bound rows' multipliers (the equalities' are free, and may be far larger)
-        nu_tol = 1e-10 * max(1.0, float(abs(nu).max()))
-        if (np.where(at_lo[idx], -nu, nu) < -nu_tol).any():
-            return None
-    return x
 
 
 class LimitAwareController(DecouplingController):
@@ -384,10 +298,6 @@ class LimitAwareController(DecouplingController):
         self._stage1: dict[tuple[int, int], _Stage] = {}
         self._stage2: dict[tuple[int, int], _Stage] = {}
         self._wheel_grip = np.full(2, np.inf)
-        #: The bound rows (torque rows, then acceleration rows) active in the last answer.
-        self._guess: tuple[np.ndarray, np.ndarray] | None = None
-        #: Steps answered on a guessed active set (:meth:`_direct`), without proxsuite.
-        self.direct = 0
         self.last: dict[str, Any] = {}
         self.counts = {"closed-form": 0, "qp": 0, "relaxed": 0, "damped": 0}
 
@@ -408,7 +318,6 @@ class LimitAwareController(DecouplingController):
         self.counts = dict.fromkeys(self.counts, 0)
         for stage in (*self._stage1.values(), *self._stage2.values()):
             stage.initialised = False
-        self._guess, self.direct = None, 0
 
     def describe(self) -> dict[str, object]:
         out = super().describe()
@@ -496,15 +405,13 @@ class LimitAwareController(DecouplingController):
         A = np.vstack([r.A for r in rows])
         b = np.concatenate([r.b for r in rows])
         push = self._known_push(w, rd, estimate)
-        x, solver = self._solve(A, b, rd, push, tau_max, acc_lo, acc_hi, lam2, coords, zeta,
-                                None if base is None else base.zeta_dot)
+        x, solver = self._solve(A, b, rd, push, tau_max, acc_lo, acc_hi, lam2, coords, zeta)
         n = robot.nzeta
         acc, tau = x[:n], x[n:]
         tau_active = np.isfinite(tau_max) & (np.abs(tau) >= tau_max * (1.0 - ACTIVE_TOLERANCE) - ACTIVE_TOLERANCE)
         acc_active = (np.isfinite(acc_lo) & (acc - acc_lo <= ACTIVE_TOLERANCE * np.maximum(1.0, np.abs(acc_lo)))) | \
             (np.isfinite(acc_hi) & (acc_hi - acc <= ACTIVE_TOLERANCE * np.maximum(1.0, np.abs(acc_hi))))
-        task_error = A @ acc - b
-        self._note(solver, tau_active, acc_active, lam2, float(np.sqrt(task_error @ task_error)))
+        self._note(solver, tau_active, acc_active, lam2, float(np.linalg.norm(A @ acc - b)))
         y = np.concatenate([r.y for r in rows])
         if self._default_tasks:
             yd = np.concatenate([r.yd for r in rows])
@@ -513,7 +420,7 @@ class LimitAwareController(DecouplingController):
         else:  # another task stack: the result's outputs stay the robot's eq. (8) outputs
             y = out.y
             yd = e = edot = np.full(robot.n_outputs, np.nan)
-        return ControlOutput(tau, y, yd, e, edot, task_error, acc, cond)
+        return ControlOutput(tau, y, yd, e, edot, A @ acc - b, acc, cond)
 
     def _note(self, solver: str, tau_active: np.ndarray, acc_active: np.ndarray, lam2: float, residual: float) -> None:
         self.counts[solver] += 1
@@ -524,13 +431,8 @@ class LimitAwareController(DecouplingController):
 
     def _solve(self, A: np.ndarray, b: np.ndarray, rd: ReducedDynamics, push: np.ndarray, tau_max: np.ndarray,
                acc_lo: np.ndarray, acc_hi: np.ndarray, lam2: float, coords: np.ndarray,
-               zeta: np.ndarray, unbounded: np.ndarray | None = None) -> tuple[np.ndarray, str]:
+               zeta: np.ndarray) -> tuple[np.ndarray, str]:
         """Both stages; returns ``x = (zeta_dot, tau)`` and which path gave it.
-
-        First, where the tasks can be kept exactly (a redundant stack, no damping), the answer is
-        sought directly on a guessed active set (:meth:`_direct`): the last step's, then the
-        bounds that the law without bounds (``unbounded``, when known) breaks. Otherwise, or when
-        neither guess passes the KKT check, the two stages are solved with proxsuite.
 
         The dynamics equality gives ``tau = Q^-1 (P zeta_dot - xi - f_w)`` (``Q`` is invertible:
         every ``zeta`` entry is driven), so each stage is solved over ``zeta_dot`` alone with
@@ -540,29 +442,17 @@ class LimitAwareController(DecouplingController):
         accelerations exactly and always has ``s = 0`` as a feasible point.
         """
         n = self.robot.nzeta
-        if self.robot.Q_is_identity:
-            M, c0 = rd.P, rd.xi + push
-        else:
-            Qinv = np.linalg.inv(rd.Q)
-            M, c0 = Qinv @ rd.P, Qinv @ (rd.xi + push)
+        Qinv = np.eye(n) if self.robot.Q_is_identity else np.linalg.inv(rd.Q)
+        M = Qinv @ rd.P
+        c0 = Qinv @ (rd.xi + push)
         # Only the bounds that exist become rows; each torque row is scaled by its limit.
         kt = np.isfinite(tau_max)
         ka = np.isfinite(acc_lo) | np.isfinite(acc_hi)
         nt, na = int(kt.sum()), int(ka.sum())
         scale = tau_max[kt]
         Ct = M[kt] / scale[:, None]
-        lo_t, hi_t = (c0[kt] - scale) / scale, (c0[kt] + scale) / scale
-        C = np.zeros((nt + na, n))
-        C[:nt] = Ct
-        C[np.arange(nt, nt + na), np.flatnonzero(ka)] = 1.0
-        Ca = C[nt:]
-        lo_c = np.concatenate((lo_t, acc_lo[ka]))
-        hi_c = np.concatenate((hi_t, acc_hi[ka]))
-        u = self.posture_task.target(coords, zeta) if self._two_stages else None
-        if u is not None and lam2 == 0.0:
-            acc = self._direct(A, b, rd.P, u, C, lo_c, hi_c, unbounded)
-            if acc is not None:
-                return np.concatenate((acc, M @ acc - c0)), "qp"
+        lo_t, hi_t = (c0[kt] - tau_max[kt]) / scale, (c0[kt] + tau_max[kt]) / scale
+        Ca = np.eye(n)[ka]
         # stage 1 over (zeta_dot, s): torque rows hard, acceleration rows softened by s (na entries)
         H = np.zeros((n + na, n + na))
         H[:n, :n] = A.T @ A
@@ -589,6 +479,7 @@ class LimitAwareController(DecouplingController):
                 raise QpInfeasible(f"the QP found no motion within the torque bounds at coords="
                                    f"{np.round(coords, 6).tolist()}, zeta={np.round(zeta, 6).tolist()}")
             acc = acc_t
+        C = np.vstack((Ct, Ca))
         lo[nt:] = np.minimum(acc_lo[ka], acc[ka])  # stage 2 keeps what stage 1 had to give up, no more
         hi[nt:] = np.maximum(acc_hi[ka], acc[ka])
         if self._two_stages and lam2 == 0.0:
@@ -596,7 +487,7 @@ class LimitAwareController(DecouplingController):
             rank = int(np.sum(sv > sv[0] * 1e-12)) if sv.size and sv[0] > 0 else 0
             N = vt[rank:].T
             if N.shape[1]:
-                assert u is not None
+                u = self.posture_task.target(coords, zeta)
                 H2 = N.T @ rd.P @ N
                 g2 = N.T @ rd.P @ (acc - u)
                 base = C @ acc
@@ -604,44 +495,7 @@ class LimitAwareController(DecouplingController):
                 if step is not None:
                     acc = acc + N @ step
         tau = M @ acc - c0
-        if solver == "qp":  # the rows this answer holds at a bound: the next step's first guess
-            cx = C @ acc
-            touch = 1e-12 * np.maximum(1.0, np.abs(cx))
-            at_lo = np.abs(cx - lo_c) <= touch
-            self._guess = (at_lo, (np.abs(hi_c - cx) <= touch) & ~at_lo)
         return np.concatenate((acc, tau)), solver
-
-    def _direct(self, A: np.ndarray, b: np.ndarray, P: np.ndarray, u: np.ndarray, C: np.ndarray,
-                lo: np.ndarray, hi: np.ndarray, unbounded: np.ndarray | None) -> np.ndarray | None:
-        """The lexicographic optimum, without proxsuite, when the tasks can be kept exactly.
-
-        If ``A zeta_dot = b`` is reachable within the bounds, stage 1's optimum value is zero and
-        the two stages reduce to one QP: ``min 1/2 (zeta_dot - u)^T P (zeta_dot - u)`` subject to
-        ``A zeta_dot = b`` and the bounds (rows ``lo <= C zeta_dot <= hi``). Its answer on a
-        guessed active set is accepted only if it satisfies every KKT condition (:func:`_verified`),
-        and is then the exact optimum of both stages. Guesses: the last answer's active set, then
-        the rows the law without bounds breaks. ``None`` when neither holds (the tasks may then not
-        be reachable: the stages are solved in full).
-        """
-        guesses = []
-        if self._guess is not None and len(self._guess[0]) == len(lo):
-            guesses.append(self._guess)
-        if unbounded is not None:
-            cx = C @ unbounded
-            broken = (cx < lo, cx > hi)
-            if not guesses or not (np.array_equal(broken[0], guesses[0][0]) and
-                                   np.array_equal(broken[1], guesses[0][1])):
-                guesses.append(broken)
-        elif not guesses:
-            guesses.append((np.zeros(len(lo), bool), np.zeros(len(lo), bool)))
-        for at_lo, at_hi in guesses:
-            acc = _verified(P, -(P @ u), C, lo, hi, at_lo, at_hi, A, b)
-            if acc is not None:
-                self._guess = (at_lo, at_hi)
-                self.direct += 1
-                return acc
-        self._guess = None
-        return None
 
     def _stage(self, stages: dict[tuple[int, int], _Stage], n: int, n_in: int) -> _Stage:
         """The QP of this size, made on first use; stage 1 is warm-started, stage 2 (whose null-space
