@@ -361,7 +361,7 @@ def scenario_document(found: Detection, out: Path, xacro_args: Mapping[str, str]
         "gains": {"kp": 25.0, "kv": 10.0},
         "run": {"duration": 4.0},
         "controller": {"kind": "closed-form", "singularity": "stop"},
-        "limits": {"source": "none"},
+        "limits": {"source": "urdf"},  # the closed-form law reports the limits it breaks; the QP keeps them
     }
     comments = {f"{k}": "init: " + "\ninit: ".join(v) for k, v in found.notes.items() if v}
     comments["robot"] = "The robot. Paths are relative to this file's folder."

@@ -140,3 +140,11 @@ def test_init_lists_the_choices_it_could_not_make(tree, tmp_path, capsys):
     assert "took the first of the wheel pairs seen" in err and "front_right_joint" in err
     header = case.read_text().split("[robot]")[0]
     assert "init could not decide alone" in header and "'front_left_joint'" in header
+
+
+def test_init_reports_against_the_descriptions_limits(tree, tmp_path):
+    """The scenario ``init`` writes measures the run against the URDF's own limits (``[limits] source =
+    "urdf"``, the command line's default), so that a closed-form run says when it breaks them."""
+    out = tmp_path / "case.toml"
+    assert main(["init", "--urdf", str(tree), "--out", str(out)]) == 0
+    assert load_scenario(out).limits["source"] == "urdf"
