@@ -354,14 +354,26 @@ def mesh_file(filename: str, package_dirs: Sequence[str], packages: PackageIndex
     return None
 
 
-def _placeholder(link: ET.Element) -> ET.Element:
-    """A primitive ``<geometry>`` for a link whose mesh is missing: its collision shape when that is a
-    box, cylinder or sphere, else a box of the size its inertia implies (a uniform box of its mass
-    with those principal moments), else a 5 cm cube."""
+def _placeholder(link: ET.Element, package_dirs: Sequence[str] = (), packages: PackageIndex | None = None
+                 ) -> tuple[ET.Element, ET.Element | None]:
+    """A ``<geometry>`` for a link whose visual mesh is missing, and the ``<origin>`` to draw it at
+    (``None``: the visual's own): the link's collision shape when it is a box, cylinder or sphere, or a
+    mesh whose file exists (drawn at the collision's origin); else a box of the size its inertia
+    implies (a uniform box of its mass with those principal moments); else a 5 cm cube."""
     for collision in link.iter("collision"):
         geometry = collision.find("geometry")
-        if geometry is not None and any(geometry.find(k) is not None for k in ("box", "cylinder", "sphere")):
-            return copy.deepcopy(geometry)
+        if geometry is None:
+            continue
+        origin = collision.find("origin")
+        origin = copy.deepcopy(origin) if origin is not None else ET.Element("origin")
+        if any(geometry.find(k) is not None for k in ("box", "cylinder", "sphere")):
+            return copy.deepcopy(geometry), origin
+        mesh = geometry.find("mesh")
+        found = mesh_file(mesh.get("filename", ""), package_dirs, packages) if mesh is not None else None
+        if found is not None:
+            shape = copy.deepcopy(geometry)
+            shape.find("mesh").set("filename", str(found))  # type: ignore[union-attr]
+            return shape, origin
     size = [0.05, 0.05, 0.05]
     inertial = link.find("inertial")
     if inertial is not None and inertial.find("mass") is not None and inertial.find("inertia") is not None:
@@ -376,7 +388,7 @@ def _placeholder(link: ET.Element) -> ET.Element:
             pass
     geometry = ET.Element("geometry")
     ET.SubElement(geometry, "box", size=" ".join(f"{x:.6g}" for x in size))
-    return geometry
+    return geometry, None
 
 
 def resolve_meshes(xml: str, package_dirs: Sequence[str], packages: PackageIndex | None = None,
@@ -401,8 +413,13 @@ def resolve_meshes(xml: str, package_dirs: Sequence[str], packages: PackageIndex
             else:
                 missing.append(filename)
                 if placeholders:
+                    shape, origin = _placeholder(link, package_dirs, packages)
                     visual.remove(geometry)
-                    visual.append(_placeholder(link))
+                    visual.append(shape)
+                    if origin is not None:  # the collision shape, where the collision puts it
+                        for old_origin in visual.findall("origin"):
+                            visual.remove(old_origin)
+                        visual.insert(0, origin)
                     changed = True
     return (ET.tostring(root, encoding="unicode") if changed else xml), missing
 

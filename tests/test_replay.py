@@ -790,3 +790,35 @@ def test_a_joint_at_its_limit_is_marked(tiago_replay, html_file):
         assert visible.any()
     paper = [path for path, _ in _tracks(html_file.read_text(encoding="utf-8")) if "/overlays/limit_" in path]
     assert paper == []
+
+
+def test_a_missing_visual_mesh_is_drawn_as_the_collision_shape_where_the_collision_is(tmp_path):
+    """A link whose visual mesh is missing is drawn with its collision geometry, a mesh whose file exists
+    included, at the collision's origin; a link with no usable collision shape gets a box."""
+    import xml.etree.ElementTree as ET
+
+    from ros_tree import box_stl
+
+    from mm_pin.description import resolve_meshes
+
+    (tmp_path / "base_collision.stl").write_text(box_stl(0.5, 0.4, 0.3))
+    xml = """<robot name="r">
+      <link name="base"><visual><origin xyz="0 0 0.5"/><geometry><mesh filename="gone.dae"/></geometry></visual>
+        <collision><origin xyz="0.1 0 0.2" rpy="0 0 0.3"/>
+          <geometry><mesh filename="base_collision.stl" scale="2 2 2"/></geometry></collision></link>
+      <link name="arm"><visual><geometry><mesh filename="gone_too.dae"/></geometry></visual>
+        <collision><origin xyz="0 0 0.05"/>
+          <geometry><cylinder radius="0.02" length="0.3"/></geometry></collision></link>
+      <link name="hand"><visual><geometry><mesh filename="gone_as_well.dae"/></geometry></visual>
+        <collision><geometry><mesh filename="also_missing.stl"/></geometry></collision></link>
+    </robot>"""
+    out, missing = resolve_meshes(xml, [str(tmp_path)], placeholders=True)
+    assert missing == ["gone.dae", "gone_too.dae", "gone_as_well.dae"]
+    links = {link.get("name"): link.find("visual") for link in ET.fromstring(out).iter("link")}
+    base = links["base"]
+    assert base.find("geometry/mesh").get("filename") == str((tmp_path / "base_collision.stl").resolve())
+    assert base.find("geometry/mesh").get("scale") == "2 2 2"
+    assert [o.attrib for o in base.findall("origin")] == [{"xyz": "0.1 0 0.2", "rpy": "0 0 0.3"}]
+    assert links["arm"].find("geometry/cylinder") is not None
+    assert links["arm"].find("origin").get("xyz") == "0 0 0.05"
+    assert links["hand"].find("geometry/box") is not None  # its collision mesh is missing too
