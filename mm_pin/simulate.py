@@ -478,11 +478,15 @@ MAX_TOLERANCE = 0.1
 METHODS = ("DOP853", "RK45", "RK23", "Radau", "BDF", "LSODA")
 #: Solver steps a run may take before it stops with ``solver_failed``, and the number of steps in
 #: a row shorter than ``COLLAPSED_STEP`` times the duration that stops it too: a motion far too
-#: violent for the tolerances (e.g. a start a billion metres from the task) would otherwise run
-#: for hours with ever shorter steps.
+#: violent for the tolerances (e.g. a start a billion metres from the task), or a control that
+#: switches back and forth at a state (a sliding mode: a 2 N m switching torque on the paper's
+#: robot held DOP853 at 2.5e-10 s steps), would otherwise run for hours with tiny steps. In the
+#: presets' runs the shortest step is 3.3e-5 s, except on the approach to a singular Phi: Simulation
+#: I's uncompensated case takes 11 steps under the guard (the shortest 1.4e-9 s) before it stops
+#: ``singular`` (``python benchmarks/solver_steps.py``).
 MAX_SOLVER_STEPS = 5_000_000
 COLLAPSED_STEPS = 1000
-COLLAPSED_STEP = 1e-12
+COLLAPSED_STEP = 1e-9
 
 
 def _number(value: object) -> float:
@@ -732,7 +736,8 @@ class _Run:
                         f"took {COLLAPSED_STEPS} steps in a row shorter than {COLLAPSED_STEP:g} of the run")
                 self.status = STATUS_SOLVER_FAILED
                 self.message = (f"the solver {what} by t={solver.t:.6g} s: the motion is far too fast for the "
-                                "tolerances (check the initial state, the task and the forces)")
+                                "tolerances, or the control switches back and forth there (check the initial "
+                                "state, the task, the forces and the controller)")
                 return None
             t_old = solver.t
             msg = solver.step()

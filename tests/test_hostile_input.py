@@ -678,3 +678,26 @@ def test_text_or_missing_numbers_in_a_urdf_are_one_line(tmp_path, capfd, old, ne
         MobileManipulator.from_urdf(path)
     assert message in str(info.value)
     assert "Error:" not in capfd.readouterr().err  # nothing from the C++ parser reached the terminal
+
+
+class _Chattering(DecouplingController):
+    """The closed-form law plus a small switching torque on the first arm joint, ``-2 N m sign(zeta_3 -
+    0.05)``: the joint's rate slides on 0.05 rad/s, and its torque switches at every crossing."""
+
+    def step(self, t, coords, zeta, w, rd, out, check=True, estimate=None):  # type: ignore[no-untyped-def]
+        ctrl = super().step(t, coords, zeta, w, rd, out, check=check, estimate=estimate)
+        tau = np.array(ctrl.tau)
+        tau[2] -= 2.0 * np.sign(zeta[2] - 0.05)
+        return ctrl._replace(tau=tau)
+
+
+def test_a_chattering_control_ends_with_a_status(paper):
+    """A control that switches back and forth (a sliding mode) makes the adaptive solver take steps of
+    about 2.5e-10 s, above the 1e-12-of-the-run collapse it was stopped at before: the run then crawled
+    for hours. It now stops with ``solver_failed`` after COLLAPSED_STEPS such steps, and says where."""
+    from mm_pin.simulate import COLLAPSED_STEPS
+
+    res = simulate(paper, _Chattering(paper), duration=2.0)
+    assert res.status == "solver_failed" and "shorter than" in res.message and "switches" in res.message
+    assert res.nfev < 40 * (COLLAPSED_STEPS + 2000)  # DOP853's 12 evaluations per step, and the run up to it
+    assert 0.0 < res.stop_time < 1.0 and len(res.t) >= 1  # the samples up to the stop are kept
