@@ -35,6 +35,7 @@ def screenshot_html(
     browser: str | None = None,
     virtual_time_ms: int = 4000,
     timeout: float = 60.0,
+    live_wait_ms: int = 10000,
 ) -> Path:
     """Render a replay to a PNG with headless Chromium, paused at time ``t`` [s].
 
@@ -46,14 +47,14 @@ def screenshot_html(
             ``virtual_time_ms`` of the browser's virtual time.
         size: Window width and height [px].
         browser: The Chromium executable (default :func:`find_browser`).
-        virtual_time_ms: Time the page gets before the shot [ms]. For a file this is the
-            browser's virtual time (deterministic, independent of the machine's load). A
-            live viewer's page gets it as real time instead: its websocket keeps virtual
-            time from advancing once the server has gone, so a virtual budget can wait
-            for ever on a loaded machine. The live page keeps its last frame after the
-            server stops, so a generous value costs only that wait.
+        virtual_time_ms: Virtual time the page gets before the shot [ms] (deterministic,
+            independent of the machine's load).
         timeout: Wall-clock limit for the browser [s]; past it the browser and all its
             processes are killed.
+        live_wait_ms: For a live viewer's URL, the real time after which the page is shot even
+            if its virtual time has not run out [ms]. Its websocket can keep virtual time from
+            advancing once the server has gone, so a virtual budget alone may wait for ever on a
+            loaded machine; the page keeps its last frame after the server stops.
 
     Raises:
         MmPinError: no browser, or it failed or did not write the PNG.
@@ -67,10 +68,10 @@ def screenshot_html(
         if t is not None:
             raise InputError("a live viewer cannot be opened at a time t; pass t=None")
         url = str(html)
-        wait = f"--timeout={int(virtual_time_ms)}"
+        wait = [f"--virtual-time-budget={int(virtual_time_ms)}", f"--timeout={int(live_wait_ms)}"]
     else:
         url = Path(html).resolve().as_uri() + (f"#t={t:.6g}" if t is not None else "")
-        wait = f"--virtual-time-budget={int(virtual_time_ms)}"
+        wait = [f"--virtual-time-budget={int(virtual_time_ms)}"]
     png = Path(png).resolve()
     png.parent.mkdir(parents=True, exist_ok=True)
     png.unlink(missing_ok=True)
@@ -81,7 +82,7 @@ def screenshot_html(
             "--disable-background-networking", "--disable-component-update", "--disable-sync",
             "--disable-default-apps", "--disable-extensions", "--no-first-run", "--no-default-browser-check",
             "--disable-quic", f"--user-data-dir={profile}", f"--window-size={size[0]},{size[1]}",
-            wait, f"--screenshot={png}", url,
+            *wait, f"--screenshot={png}", url,
         ]  # fmt: skip
         returncode, stderr = _run_browser(cmd, timeout)
     if returncode is None:

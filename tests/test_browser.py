@@ -117,9 +117,9 @@ def test_live_viewer_shows_the_robot_and_plays_when_a_browser_connects(browser, 
         output = stdout.until("waiting for a browser", timeout=HANG_LIMIT_S)
         url = output.split(": ", 1)[1].split()[0]
         assert url.startswith("http://127.0.0.1:")
-        # 8 s of real time for the live page (virtual time stalls on its websocket): the
-        # played motion lasts 0.5 s and the page keeps its last frame after the server stops.
-        png = screenshot_html(url, tmp_path / "live.png", size=SIZE, browser=browser, virtual_time_ms=8000,
+        # 2 s of virtual time, or 10 s of real time where a loaded machine stalls virtual time on the
+        # page's websocket: the played motion lasts 0.5 s and the page keeps its last frame.
+        png = screenshot_html(url, tmp_path / "live.png", size=SIZE, browser=browser, virtual_time_ms=2000,
                               timeout=HANG_LIMIT_S)
         assert proc.wait(timeout=HANG_LIMIT_S) == 0, proc.stderr.read() if proc.stderr else ""
         stdout.until("playing 2 s", timeout=HANG_LIMIT_S)
