@@ -96,3 +96,11 @@ def time_limit(seconds: int = HANG_LIMIT_S) -> Iterator[None]:
     finally:
         signal.alarm(0)
         signal.signal(signal.SIGALRM, previous)
+
+
+@pytest.fixture()
+def hang_guard() -> Iterator[None]:
+    """Fail the test if it runs longer than :data:`HANG_LIMIT_S` seconds (a hang); the hostile suites
+    apply it to every test (``pytestmark = pytest.mark.usefixtures("hang_guard")``)."""
+    with time_limit(HANG_LIMIT_S):
+        yield

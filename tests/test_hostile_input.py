@@ -16,7 +16,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import HANG_LIMIT_S, time_limit
+from conftest import HANG_LIMIT_S
 
 from mm_pin import InputError, MobileManipulator, PaperParams
 from mm_pin.control import DecouplingController
@@ -24,12 +24,7 @@ from mm_pin.disturbance import FunctionDisturbance, Pulse, Sinusoid, Step, Sum
 from mm_pin.simulate import simulate
 from mm_pin.trajectory import Circle
 
-
-@pytest.fixture(autouse=True)
-def bounded():
-    """Fail any case that runs longer than HANG_LIMIT_S seconds (a hang)."""
-    with time_limit(HANG_LIMIT_S):
-        yield
+pytestmark = pytest.mark.usefixtures("hang_guard")  # every test fails past HANG_LIMIT_S (a hang)
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,6 @@ import math
 
 import numpy as np
 import pytest
-from conftest import HANG_LIMIT_S, time_limit
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
@@ -32,11 +31,7 @@ KIND = {**{f: "length" for f in ("r", "b", "l1", "l2", "d", "xb", "yb")},
         **{f: "mass" for f in ("m1", "m2", "mc", "mw")}, **{f: "inertia" for f in ("Ic", "Im", "Iw")}}
 
 
-@pytest.fixture(autouse=True)
-def bounded():
-    """Fail a test whose examples run longer than HANG_LIMIT_S seconds in all (a hang)."""
-    with time_limit(HANG_LIMIT_S):
-        yield
+pytestmark = pytest.mark.usefixtures("hang_guard")  # every test fails past HANG_LIMIT_S (a hang)
 
 
 @pytest.fixture(scope="module")

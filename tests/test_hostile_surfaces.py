@@ -19,19 +19,14 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import HANG_LIMIT_S, time_limit
+from conftest import HANG_LIMIT_S
 
 from mm_pin import InputError, MobileManipulator, ResultFileError, UrdfError
 from mm_pin.control import DecouplingController
 from mm_pin.simulate import simulate
 from mm_pin.urdf import build_urdf
 
-
-@pytest.fixture(autouse=True)
-def bounded():
-    """Fail any case that runs longer than HANG_LIMIT_S seconds (a hang)."""
-    with time_limit(HANG_LIMIT_S):
-        yield
+pytestmark = pytest.mark.usefixtures("hang_guard")  # every test fails past HANG_LIMIT_S (a hang)
 
 
 @pytest.fixture(scope="module")

@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import HANG_LIMIT_S, time_limit
+from conftest import HANG_LIMIT_S
 
 from mm_pin import sweep
 from mm_pin.errors import InputError
@@ -27,11 +27,7 @@ from mm_pin.errors import InputError
 SMALL = {"base": {"duration": 0.4, "window": [0.1, 0.2]}, "grid": {"kp": [16.0, 25.0, 36.0]}}
 
 
-@pytest.fixture(autouse=True)
-def bounded():
-    """Fail any case that runs longer than HANG_LIMIT_S seconds (a hang)."""
-    with time_limit(HANG_LIMIT_S):
-        yield
+pytestmark = pytest.mark.usefixtures("hang_guard")  # every test fails past HANG_LIMIT_S (a hang)
 
 
 def _run_cli(*args: str, **kwargs) -> subprocess.CompletedProcess:
