@@ -206,3 +206,16 @@ def make_tree(root: Path, *, with_missing_mesh: bool = True) -> Path:
     path = desc / "urdf" / "robot.urdf.xacro"
     path.write_text(ROBOT)
     return path
+
+
+def hold_scenario(urdf: str) -> dict:
+    """A scenario document for the tree's robot (``urdf`` relative to the scenario's folder): a start
+    posture, a hold-still task and a short push, 0.6 s; the case the scenario and sweep tests rerun."""
+    return {
+        "robot": {"urdf": urdf, "arm_joints": list(ARM_JOINTS), "end_frame": "tool_link",
+                  "xacro_args": {"upper_arm": "0.4"}},
+        "start": {"shoulder_pitch_joint": -0.4, "elbow_joint": 1.2},
+        "task": {"kind": "hold"},
+        "push": {"force": [20.0, 10.0, 5.0, 5.0, 5.0], "window": [0.2, 0.4]},
+        "run": {"duration": 0.6},
+    }

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from ros_tree import ARM_JOINTS, make_tree
+from ros_tree import ARM_JOINTS, hold_scenario, make_tree
 
 from mm_pin import MobileManipulator
 from mm_pin.cli import main
@@ -115,14 +115,7 @@ def test_a_result_stores_its_scenario_and_a_rerun_reproduces_it(tmp_path, capsys
     """``mm-pin simulate --scenario`` writes scenario.toml; rerunning that file elsewhere gives the same
     outputs sample for sample, and a hold-still task runs (its residual is the decoupling's)."""
     tree = make_tree(tmp_path)
-    text = to_toml({
-        "robot": {"urdf": str(tree.relative_to(tmp_path)), "arm_joints": list(ARM_JOINTS), "end_frame": "tool_link",
-                  "xacro_args": {"upper_arm": "0.4"}},
-        "start": {"shoulder_pitch_joint": -0.4, "elbow_joint": 1.2},
-        "task": {"kind": "hold"},
-        "push": {"force": [20.0, 10.0, 5.0, 5.0, 5.0], "window": [0.2, 0.4]},
-        "run": {"duration": 0.6},
-    })
+    text = to_toml(hold_scenario(str(tree.relative_to(tmp_path))))
     first = tmp_path / "first"
     assert main(["simulate", "--scenario", str(_write(tmp_path, text)), "--out", str(first), "--quiet",
                  "--no-figures", "--no-replay"]) == 0

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import HANG_LIMIT_S, time_limit
-from ros_tree import ARM_JOINTS, make_tree
+from ros_tree import hold_scenario, make_tree
 
 from mm_pin import sweep
 from mm_pin.cli import main
@@ -86,14 +86,7 @@ def _ros_scenario(tmp_path) -> object:
     """A URDF robot from a ROS-like tree ($(find), xacro arguments, mesh wheels), its path relative to the file."""
     tree = make_tree(tmp_path)
     path = tmp_path / "case.toml"
-    path.write_text(to_toml({
-        "robot": {"urdf": str(tree.relative_to(tmp_path)), "arm_joints": list(ARM_JOINTS), "end_frame": "tool_link",
-                  "xacro_args": {"upper_arm": "0.4"}},
-        "start": {"shoulder_pitch_joint": -0.4, "elbow_joint": 1.2},
-        "task": {"kind": "hold"},
-        "push": {"force": [20.0, 10.0, 5.0, 5.0, 5.0], "window": [0.2, 0.4]},
-        "run": {"duration": 0.6},
-    }))
+    path.write_text(to_toml(hold_scenario(str(tree.relative_to(tmp_path)))))
     return path
 
 
