@@ -1,11 +1,15 @@
 """The decoupling controller: linearisation, decoupling, eq. (13) literally, singularity."""
 
+import copy
+import math
+
 import numpy as np
 import pytest
 from conftest import random_coordinates
+from test_invariants import central_difference
 
-from mm_pin import InputError, SingularityError
-from mm_pin.control import DecouplingController, condition_number_block_diagonal
+from mm_pin import InputError, MobileManipulator, SingularityError
+from mm_pin.control import DecouplingController, _solve2, condition_number_block_diagonal
 from mm_pin.dynamics import block_diagonal_disturbance
 from mm_pin.trajectory import Circle
 
@@ -122,3 +126,106 @@ def test_general_condition_number_matches_numpy():
             s = np.concatenate((np.linalg.svd(Phi[:2, :2], compute_uv=False),
                                 np.linalg.svd(Phi[2:, 2:], compute_uv=False)))
             assert condition_number_block_diagonal(Phi) == pytest.approx(s.max() / s.min(), rel=1e-7)
+
+
+# The arm rows' desired outputs and their derivatives, at headings where R != R^T
+
+
+def _second_order_curve(robot: MobileManipulator, coords: np.ndarray, zeta: np.ndarray, wheel_acc: np.ndarray):
+    """P0 and the heading along ``s`` to second order: velocities from the state, accelerations from the
+    commanded wheel accelerations (rigid-body kinematics of the differential drive, written out here)."""
+    r, c = robot.r, robot.c
+    phi, phid, phidd = coords[2], c * (zeta[0] - zeta[1]), c * (wheel_acc[0] - wheel_acc[1])
+    speed, speed_d = 0.5 * r * (zeta[0] + zeta[1]), 0.5 * r * (wheel_acc[0] + wheel_acc[1])
+    heading = np.array([np.cos(phi), np.sin(phi)])
+    normal = np.array([-np.sin(phi), np.cos(phi)])
+    p0d = speed * heading
+    p0dd = speed_d * heading + speed * phid * normal
+
+    def at(s: float) -> tuple[np.ndarray, float]:
+        return coords[:2] + s * p0d + 0.5 * s * s * p0dd, phi + s * phid + 0.5 * s * s * phidd
+
+    return at
+
+
+def test_arm_targets_and_their_derivatives_are_those_of_the_task_seen_from_the_platform(robot):
+    """``y_d[2:4] = R(phi)^T (p_d - p0)``: its first and second time derivatives, read back from the
+    controller's ``edot = Phi zeta - yd_dot`` and ``v = yd_dd - Kv edot - Kp e``, equal central differences
+    of that formula along the motion the state and the commanded platform acceleration give
+    (headings and task points all round the circle, so no term hides behind ``R = R^T``)."""
+    task = Circle(centre=(0.4, -0.3), radius=0.7)
+    kp, kv = np.array([4.0, 9.0, 16.0, 25.0]), np.array([3.0, 5.0, 7.0, 11.0])
+    ctrl = DecouplingController(robot, task, kp=kp, kv=kv)
+    rng = np.random.default_rng(81)
+    for phi in (0.9, 2.4, -2.0, 4.0):
+        coords = np.array([0.3, -0.2, phi, 0.1, -0.2, 0.7, -1.1]) + rng.normal(scale=0.05, size=7)
+        zeta, t = rng.normal(scale=2.0, size=4), rng.uniform(0.0, 5.0)
+        out = ctrl(t, coords, zeta)
+        Phi = robot.outputs(robot.configuration(*coords), zeta).Phi
+        yd_dot = Phi @ zeta - out.edot
+        yd_dd = out.v + kv * out.edot + kp * out.e
+        curve = _second_order_curve(robot, coords, zeta, out.zeta_dot[:2])
+
+        def yd_arm(s: float, curve=curve, t=t) -> np.ndarray:
+            p0, heading = curve(s)
+            c, sn = np.cos(heading), np.sin(heading)
+            return np.array([[c, sn], [-sn, c]]) @ (task(t + s)[0] - p0)
+
+        first, bound1 = central_difference(yd_arm, 1e-3, 1)
+        second, bound2 = central_difference(yd_arm, 1e-2, 2)
+        assert np.abs(out.yd[2:] - yd_arm(0.0)).max() < 1e-14
+        assert np.abs(yd_dot[2:] - first).max() <= bound1 + 1e-12
+        assert np.abs(yd_dd[2:] - second).max() <= bound2 + 1e-9
+        # the platform rows: y_d = p_d with the task's own derivatives
+        assert np.allclose(yd_dot[:2], task(t)[1], rtol=0, atol=1e-12)
+        assert np.allclose(yd_dd[:2], task(t)[2], rtol=0, atol=1e-10)
+
+
+# The condition-number limit at its boundary; an input matrix other than the identity; an exactly singular Phi
+
+
+def test_cond_limit_is_the_largest_condition_number_accepted(robot):
+    """``cond_limit`` itself is accepted, the next float below it is not (a ``<=``, not a ``<``)."""
+    coords, zeta = np.array([0.1, 0.2, 2.5, 0.0, 0.0, 0.4, 0.05]), np.array([0.3, -0.2, 0.5, 0.1])
+    cond = DecouplingController(robot)(0.0, coords, zeta).cond
+    Phi = robot.outputs(robot.configuration(*coords), zeta).Phi
+    assert cond == pytest.approx(np.linalg.cond(Phi), rel=1e-9) and cond > 10.0
+    assert DecouplingController(robot, cond_limit=cond)(0.0, coords, zeta).cond == cond
+    with pytest.raises(SingularityError):
+        DecouplingController(robot, cond_limit=math.nextafter(cond, 0.0))(0.0, coords, zeta)
+
+
+def test_law_inverts_an_input_matrix_other_than_the_identity(robot):
+    """``tau = Q^-1 (P u - xi - D w)`` (eq. 11) for an invertible ``Q`` that is not the identity (a gear
+    ratio per input): the plant ``P zeta_dot = xi + Q tau + D w`` then gives ``ydd = v`` exactly."""
+    geared = copy.copy(robot)
+    geared.Q = np.diag([2.0, 0.5, 1.5, 3.0])
+    geared.Q_is_identity = False
+    ctrl = DecouplingController(geared)
+    rng = np.random.default_rng(95)
+    for _ in range(5):
+        coords = np.concatenate((rng.uniform(-1, 1, 2), rng.uniform(-3, 3, 4), [rng.uniform(0.4, 2.5)]))
+        zeta, w = rng.normal(size=4), rng.normal(scale=50.0, size=4)
+        out = ctrl(0.4, coords, zeta, w)
+        q = geared.configuration(*coords)
+        rd = geared.reduced_dynamics(q, zeta)
+        assert np.array_equal(rd.Q, geared.Q)
+        zeta_dot = np.linalg.solve(rd.P, rd.xi + rd.Q @ out.tau + rd.D @ w)
+        o = geared.outputs(q, zeta)
+        assert np.abs(o.Phi @ zeta_dot + o.Phidot_zeta - out.v).max() < 1e-9 * max(1.0, np.abs(out.v).max())
+        plain = DecouplingController(robot)(0.4, coords, zeta, w).tau
+        assert np.allclose(geared.Q @ out.tau, plain, rtol=1e-12, atol=1e-12)
+
+
+def test_exactly_singular_phi_gives_non_finite_torques_unchecked(robot):
+    """At theta2 = 0 the arm block of Phi is exactly singular: ``step(check=False)`` (a solver's trial
+    stage) returns non-finite arm accelerations instead of raising; a 2 x 2 system of determinant 1 is
+    solved exactly (x = (1, 1) for [[2, 1], [1, 1]] x = (3, 2))."""
+    ctrl = DecouplingController(robot)
+    coords, zeta = np.array([0.1, -0.2, 0.3, 0.0, 0.0, 0.7, 0.0]), np.array([0.2, 0.1, 0.3, -0.4])
+    q = robot.configuration(*coords)
+    rd, out = robot.reduced_dynamics(q, zeta), robot.outputs(q, zeta)
+    assert out.Phi[2, 2] * out.Phi[3, 3] - out.Phi[2, 3] * out.Phi[3, 2] == 0.0
+    res = ctrl.step(0.0, coords, zeta, np.zeros(4), rd, out, check=False)
+    assert np.all(np.isfinite(res.zeta_dot[:2])) and np.all(np.isnan(res.zeta_dot[2:]))
+    assert _solve2(2.0, 1.0, 1.0, 1.0, 3.0, 2.0) == (1.0, 1.0)

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from mm_pin import InputError, MobileManipulator, NameNotFound
 from mm_pin.control import DecouplingController
 from mm_pin.disturbance import Pulse
-from mm_pin.imperfections import MeasurementNoise
+from mm_pin.imperfections import MAX_NOISE_STD, MeasurementNoise, torque_limits
 from mm_pin.observer import MomentumObserver
 from mm_pin.simulate import simulate
 
@@ -204,3 +206,107 @@ def test_observer_with_delay_follows_the_delayed_measurements(paper, continuous)
     assert base.completed and late.completed
     _, ideal = continuous
     assert base.decoupling_residual(ideal) < late.decoupling_residual(ideal) < 1.5 * base.decoupling_residual(ideal)
+
+
+# The noise is exactly the documented draw; model errors on named links and at a given point; torque
+# limits clip exactly, on both sides; the options' bounds
+
+
+def test_noise_is_the_documented_gaussian_draw():
+    """``sample`` adds ``q_std * N(0, 1)`` then ``zeta_std * N(0, 1)`` from ``numpy.random.default_rng(seed)``,
+    starting itself on first use; ``start`` restarts the stream; seeds are integers >= 0 (0 included)."""
+    coords, zeta = np.linspace(-1.0, 1.0, 7), np.array([0.5, -0.5, 2.0, 3.0])
+    q_std, z_std = np.array([1e-3, 2e-3, 3e-3, 0.0, 0.0, 4e-3, 5e-3]), 0.25
+    for seed in (0, 7):
+        rng = np.random.default_rng(seed)
+        first = (coords + q_std * rng.standard_normal(7), zeta + z_std * rng.standard_normal(4))
+        second = (coords + q_std * rng.standard_normal(7), zeta + z_std * rng.standard_normal(4))
+        noise = MeasurementNoise(q_std=q_std, zeta_std=z_std, seed=seed)
+        for want in (first, second):
+            got = noise.sample(coords, zeta)
+            assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+        noise.start(7, 4)
+        assert np.array_equal(noise.sample(coords, zeta)[1], first[1])
+    assert MeasurementNoise(q_std=0.5, zeta_std=(1, 2, 3, 4), seed=3).describe() == {
+        "q_std": [0.5], "zeta_std": [1.0, 2.0, 3.0, 4.0], "seed": 3}
+    for bad in (-1, True, 1.5):
+        with pytest.raises(InputError, match="seed"):
+            MeasurementNoise(seed=bad).start(7, 4)
+
+
+def test_noise_description_is_floats():
+    """Standard deviations given as integers are described as floats (JSON metadata of one type)."""
+    described = MeasurementNoise(q_std=1, zeta_std=[0, 2, 0, 1], seed=4).describe()
+    assert described == {"q_std": [1.0], "zeta_std": [0.0, 2.0, 0.0, 1.0], "seed": 4}
+    assert all(type(x) is float for x in described["q_std"] + described["zeta_std"])
+
+
+def test_noise_bound_is_inclusive():
+    """A standard deviation of exactly MAX_NOISE_STD is accepted, the next float above is refused."""
+    MeasurementNoise(q_std=MAX_NOISE_STD, zeta_std=MAX_NOISE_STD).start(7, 4)
+    with pytest.raises(InputError):
+        MeasurementNoise(zeta_std=(0.0, 0.0, math.nextafter(MAX_NOISE_STD, math.inf), 0.0)).start(7, 4)
+
+
+def test_scaled_inertias_change_the_named_links_only(robot):
+    """Scaling the elbow's link by 2 adds exactly m2 = 4 kg and doubles that link's rotational inertia
+    only; a scale below 1 is a valid model error; the change is recorded with the link names."""
+    jid = robot.model.getJointId("arm_joint2")
+    heavy = robot.with_scaled_inertias(2.0, ["arm_joint2"])
+    assert heavy.total_mass() == pytest.approx(robot.total_mass() + 4.0, abs=1e-12)
+    assert np.allclose(heavy.model.inertias[jid].inertia, 2.0 * robot.model.inertias[jid].inertia, rtol=0, atol=1e-15)
+    others = [j for j in range(robot.model.njoints) if j != jid]
+    assert all(heavy.model.inertias[j] == robot.model.inertias[j] for j in others)
+    assert heavy.source["modified"][-1] == {"inertia_scale": 2.0, "links": ["arm_joint2"]}
+    light = robot.with_scaled_inertias(0.5)
+    assert light.total_mass() == pytest.approx(0.5 * robot.total_mass(), rel=1e-14)
+    assert light.source["modified"][-1] == {"inertia_scale": 0.5, "links": "all"}
+    for bad in ("heavy", 0.0, -1.0, float("inf")):
+        with pytest.raises(InputError, match="inertia scale"):
+            robot.with_scaled_inertias(bad)
+    with pytest.raises(NameNotFound):
+        robot.with_scaled_inertias(2.0, ["no_such_joint"])
+
+
+def test_payload_is_a_point_mass_at_the_offset_from_the_end_frame(robot):
+    """2 kg at 0.1 m along the end frame's y: link 2 (4 kg, centre at 0.2 m, end point at 0.4 m along its
+    joint frame's x) weighs 6 kg with its centre at ((4 * 0.2 + 2 * 0.4) / 6, 2 * 0.1 / 6, 0); the change
+    is recorded; a mass that is not a number and a malformed offset are InputErrors naming them."""
+    jid = robot.model.getJointId("arm_joint2")
+    plant = robot.with_payload(2.0, (0.0, 0.1, 0.0))
+    link = plant.model.inertias[jid]
+    assert link.mass == pytest.approx(6.0, abs=1e-12)
+    assert np.allclose(link.lever, [1.6 / 6.0, 0.2 / 6.0, 0.0], rtol=0, atol=1e-14)
+    assert plant.total_mass() == pytest.approx(robot.total_mass() + 2.0, abs=1e-12)
+    assert plant.source["modified"][-1] == {"payload_mass": 2.0, "payload_offset": [0.0, 0.1, 0.0]}
+    with pytest.raises(InputError, match="payload mass"):
+        robot.with_payload("two")
+    with pytest.raises(InputError, match=r"^payload offset must have shape \(3,\)"):
+        robot.with_payload(1.0, (0.0, 0.1))
+
+
+def test_torque_limits_clip_both_ways(robot):
+    """With limits (40, 8, 10, 5) N m the recorded torques are the law's torques at the recorded states,
+    clipped to [-limit, limit]: both bounds are met, the counts say how often."""
+    limits = np.array([40.0, 8.0, 10.0, 5.0])
+    ctrl = DecouplingController(robot)
+    push = Pulse((30, -20, 10, 15), 0.1, 0.3)
+    res = simulate(robot, ctrl, duration=0.4, torque_limit=limits, disturbance=push)
+    assert res.completed
+    law = np.array([ctrl(t, c, z, w).tau for t, c, z, w in zip(res.t, res.coords, res.zeta, res.w_measured,
+                                                                 strict=True)])
+    assert np.abs(res.tau - np.clip(law, -limits, limits)).max() < 1e-9
+    assert np.all(np.abs(res.tau) <= limits)
+    for k in (1, 2, 3):
+        assert np.any(res.tau[:, k] == limits[k]) and np.any(res.tau[:, k] == -limits[k])
+    assert np.array_equal(res.clipped_fraction, np.mean(np.abs(law) > limits, axis=0))
+
+
+def test_torque_limits_are_one_for_all_inputs_or_one_each():
+    """One number for all inputs or one each, ``inf`` for none; anything else is refused with the unit."""
+    assert torque_limits(None, 4) is None
+    assert torque_limits(2, 3).tolist() == [2.0, 2.0, 2.0]
+    assert torque_limits([1.5, float("inf")], 2).tolist() == [1.5, float("inf")]
+    for bad in (-1.0, 0.0, [1.0, 2.0], float("nan")):
+        with pytest.raises(InputError, match=r"^torque_limit must be a number > 0 or 3 of them \[N m\], got"):
+            torque_limits(bad, 3)

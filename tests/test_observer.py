@@ -7,6 +7,8 @@ import dataclasses
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import random_states
+from test_invariants import along_motion, central_difference
 
 from mm_pin import InputError, MobileManipulator
 from mm_pin.control import DecouplingController
@@ -173,3 +175,84 @@ def test_estimated_case_files_carry_the_observer_record(paper, tmp_path):
     loaded = SimulationResult.load(path)
     for key in ("r", "Dw", "w_hat"):
         assert np.array_equal(loaded.observer[key], res.observer[key])
+
+
+# Both observers from a moving start (the discrete one's algebra sample by sample); the options' bounds;
+# the rank cut of the force estimate
+
+
+def test_discrete_observer_steps_by_the_rectangle_rule_from_a_moving_start(robot):
+    """From a moving state (``p(0) != 0``): ``r_0 = 0`` exactly, and
+    ``r_1 = K (p_1 - p_0 - dt (Pdot zeta_0 + xi_0 + Q tau_0 + r_0))`` with ``p = P zeta`` and ``Pdot zeta``
+    from a central difference of ``P`` along ``v = S zeta`` (not from the Coriolis matrix the observer uses);
+    ``apply`` needs a ``measure`` before each call; ``samples`` counts the applied torques."""
+    K, rate = np.array([20.0, 30.0, 40.0, 50.0]), 200.0
+    obs = DiscreteMomentumObserver(robot, K, rate=rate)
+    (c0, q0, z0), (c1, q1, z1) = random_states(robot, 2, seed=91)
+    tau0 = np.array([1.5, -2.0, 0.7, 0.3])
+    rd0, rd1 = robot.reduced_dynamics(q0, z0), robot.reduced_dynamics(q1, z1)
+    p0, p1 = rd0.P @ z0, rd1.P @ z1
+    assert np.abs(p0).max() > 0.5
+    Pdot, bound = central_difference(lambda s: robot.reduced_dynamics(along_motion(robot, q0, z0, s), z0).P, 4e-3, 1)
+    r0 = obs.measure(q0, z0)
+    assert np.array_equal(r0, np.zeros(4))
+    obs.apply(tau0)
+    with pytest.raises(InputError, match="measure"):
+        obs.apply(tau0)
+    r1 = obs.update(q1, z1, tau0)
+    expected = K * (p1 - p0 - (Pdot @ z0 + rd0.xi + rd0.Q @ tau0) / rate)
+    assert np.abs(r1 - expected).max() <= K.max() / rate * (bound * np.abs(z0).sum() + 1e-9)
+    assert obs.samples == 2
+    # a loop that has the reduced dynamics passes them: the same residuals
+    fed = DiscreteMomentumObserver(robot, K, rate=rate)
+    assert np.array_equal(fed.r, np.zeros(4))  # before any sample
+    with pytest.raises(InputError, match="measure"):
+        fed.apply(tau0)
+    assert np.array_equal(fed.measure(q0, z0, rd0), np.zeros(4))
+    fed.apply(tau0)
+    assert np.abs(fed.measure(q1, z1, rd1) - r1).max() <= 1e-12 * np.abs(r1).max()
+
+
+def test_continuous_observer_from_a_moving_start_sees_no_force(robot):
+    """Started moving (``p(0) = P zeta(0) != 0``) with no force acting, the continuous observer's residual
+    stays at integration level (it estimates ``D w = 0``); both observers describe themselves exactly."""
+    obs = MomentumObserver(robot, 80.0)
+    zeta0 = np.array([1.5, 0.5, -0.8, 0.6])
+    res = simulate(robot, DecouplingController(robot, disturbance_estimate=obs), initial_zeta=zeta0, duration=0.3)
+    p0 = robot.reduced_dynamics(robot.configuration(*robot.home), zeta0).P @ zeta0
+    assert res.completed and np.abs(p0).max() > 0.1
+    assert np.abs(res.observer["r"]).max() < 1e-6 and np.array_equal(res.observer["Dw"], np.zeros((31, 4)))
+    assert obs.describe() == {"kind": "continuous", "gain": [80.0] * 4}
+    assert DiscreteMomentumObserver(robot, (10, 20, 30, 40), rate=500.0).describe() == {
+        "kind": "discrete", "gain": [10.0, 20.0, 30.0, 40.0], "rate": 500.0}
+
+
+def test_discrete_observer_needs_gain_over_rate_below_one(robot):
+    """``K_O / rate`` must be below 1: exactly 1 is refused, just below accepted; bad gains and rates
+    are InputErrors naming them with their unit."""
+    with pytest.raises(InputError, match="K_O / rate must be < 1"):
+        DiscreteMomentumObserver(robot, (10.0, 10.0, 10.0, 1000.0), rate=1000.0)
+    assert DiscreteMomentumObserver(robot, 999.0, rate=1000.0).dt == 1e-3
+    with pytest.raises(InputError, match=r"^observer gain \[1/s\] must be"):
+        DiscreteMomentumObserver(robot, -5.0)
+    with pytest.raises(InputError, match=r"^observer rate must be a finite number > 0 \[1/s\]"):
+        DiscreteMomentumObserver(robot, 5.0, rate=0.0)
+
+
+def test_bad_continuous_observer_gain_is_named_with_its_unit(robot):
+    """A bad continuous-observer gain is an InputError naming it with its unit."""
+    with pytest.raises(InputError, match=r"^observer gain \[1/s\] must be"):
+        MomentumObserver(robot, (1.0, 2.0, -3.0, 4.0))
+
+
+def test_force_estimate_cuts_at_rcond_relative_to_the_largest_entry():
+    """Singular values below ``rcond * max(1, max|D|)`` count as zero, above it they do not: for
+    D = diag(10, 5e-10) the second force is not identifiable (cut at 1e-8); for D = diag(1.5, 1.8e-9)
+    it is (cut at 1.5e-9), with its exact value recovered."""
+    w = np.array([3.0, -4.0])
+    low = force_estimate(np.diag([10.0, 5e-10]), np.diag([10.0, 5e-10]) @ w)
+    assert low.rank == 1 and low.identifiable.tolist() == [True, False]
+    assert low.w_hat[0] == pytest.approx(3.0, rel=1e-15) and low.w_hat[1] == 0.0
+    high = force_estimate(np.diag([1.5, 1.8e-9]), np.diag([1.5, 1.8e-9]) @ w)
+    assert high.rank == 2 and high.identifiable.tolist() == [True, True]
+    assert high.w_hat == pytest.approx(w, rel=1e-12)

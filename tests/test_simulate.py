@@ -4,13 +4,15 @@ import math
 
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
 
-from mm_pin import InputError, MobileManipulator, ResultFileError
+from mm_pin import InputError, MobileManipulator, PaperParams, ResultFileError
+from mm_pin import appendix as ap
 from mm_pin.control import DecouplingController
 from mm_pin.disturbance import FunctionDisturbance, NoDisturbance, Pulse, Sinusoid, Step
 from mm_pin.results import COLUMNS
 from mm_pin.scenario import SIMULATION_I
-from mm_pin.simulate import SimulationResult, simulate
+from mm_pin.simulate import SimulationResult, _segments, simulate
 from mm_pin.trajectory import Circle, FunctionTrajectory
 
 
@@ -216,3 +218,168 @@ def test_singular_start_stops_at_once_with_the_status():
     res = simulate(robot, DecouplingController(robot), initial_coordinates=(0, 0, 0, 0, 0, 0.5, 0.0), duration=1.0)
     assert res.status == "singular" and res.stop_time == 0.0 and len(res.t) == 1
     assert "condition number" in res.message and "t=0 s" in res.message
+
+
+# The integrator's restart at a disturbance's jump, and where the run is cut into segments
+
+
+#: A push that jumps on at JUMP_TIME (mostly on the platform, so the uncompensated arm stays regular).
+JUMP_FORCE = np.array([300.0, -200.0, 4.0, -3.0])
+JUMP_TIME = 0.25
+
+
+def _jump(t: float) -> np.ndarray:
+    """Zero before the jump, JUMP_FORCE after, and 50 times it at the jump instant itself: no integration
+    stage may evaluate the force exactly there (each segment's force is taken strictly inside it)."""
+    if t < JUMP_TIME:
+        return np.zeros(4)
+    return 50.0 * JUMP_FORCE if t == JUMP_TIME else JUMP_FORCE
+
+
+def test_restart_at_a_jump_matches_a_piecewise_reference(robot):
+    """An uncompensated run through a force jump equals scipy's ``solve_ivp`` run separately on each
+    side of the jump (at 1e-13); the same jump left undeclared costs the solver twice the evaluations
+    and ten times the error."""
+    ctrl = DecouplingController(robot, compensate=False)
+
+    def rhs(t: float, x: np.ndarray, w: np.ndarray) -> np.ndarray:
+        coords, zeta = x[:7], x[7:11]
+        q = robot.configuration_from_coordinates(coords)
+        rd = robot.reduced_dynamics(q, zeta)
+        generalised = rd.Q @ ctrl(t, coords, zeta, w).tau + rd.D @ w
+        return np.concatenate((robot.coordinate_rates(coords, zeta), np.linalg.solve(rd.P, rd.xi + generalised),
+                               [zeta @ generalised]))
+
+    opts = dict(method="DOP853", rtol=1e-13, atol=1e-13, dense_output=True)
+    x0 = np.concatenate((robot.home, np.zeros(4), [0.0]))
+    before = solve_ivp(rhs, (0.0, JUMP_TIME), x0, args=(np.zeros(4),), **opts)
+    after = solve_ivp(rhs, (JUMP_TIME, 0.6), before.y[:, -1], args=(JUMP_FORCE,), **opts)
+    runs = {}
+    for declared in (True, False):
+        res = simulate(robot, ctrl, disturbance=FunctionDisturbance(_jump, (JUMP_TIME,) if declared else ()),
+                       duration=0.6, rtol=1e-12, atol=1e-12)
+        assert res.completed and len(res.t) == 61
+        ref = np.array([before.sol(t) if t <= JUMP_TIME else after.sol(t) for t in res.t])
+        runs[declared] = (np.abs(np.column_stack((res.coords, res.zeta, res.energy)) - ref).max(), res.nfev)
+    assert runs[True][0] < 1e-10 < runs[False][0]
+    assert runs[True][1] < 0.75 * runs[False][1]
+
+
+def test_segments_cut_at_the_inner_breakpoints_only():
+    """The integration restarts at every jump strictly inside ``(t0, t_final)``, once per jump time; a
+    window that starts before the run (or after a nonzero start) cuts it only where it jumps inside."""
+    assert _segments(0.0, 3.0, [Pulse(start=1.0, stop=2.0), Pulse(start=2.0, stop=3.0), Step(start=0.0)]) == [
+        (0.0, 1.0), (1.0, 2.0), (2.0, 3.0)]
+    assert _segments(0.5, 1.5, [Pulse(start=-1.0, stop=1.0), Step(start=1.5)]) == [(0.5, 1.0), (1.0, 1.5)]
+    assert _segments(0.5, 1.5, [Pulse(start=0.5, stop=1.5)]) == [(0.5, 1.5)]
+    assert _segments(0.0, 1.0, []) == [(0.0, 1.0)]
+
+
+# The result's quality measures on hand-made records (exact binary fractions, known answers)
+
+
+def _record(t, coords, zeta=None, y=None, tau=None, energy=None, kinetic=None, potential=None, c=0.25):
+    n = len(t)
+    zeros = np.zeros((n, 4))
+    return SimulationResult(
+        t=np.asarray(t, dtype=float), coords=np.asarray(coords, dtype=float),
+        zeta=zeros if zeta is None else np.asarray(zeta, dtype=float), y=zeros if y is None else np.asarray(y),
+        yd=zeros, e=zeros, tau=zeros if tau is None else np.asarray(tau, dtype=float), w=zeros, w_measured=zeros,
+        energy=np.zeros(n) if energy is None else np.asarray(energy, dtype=float),
+        kinetic=np.zeros(n) if kinetic is None else np.asarray(kinetic, dtype=float),
+        potential=None if potential is None else np.asarray(potential, dtype=float), metadata={"c": c})
+
+
+def test_constraint_residual_is_the_drift_of_the_heading_invariant():
+    """``phi - c (theta_r - theta_l)`` minus its first value: a heading that starts at 3 rad and turns
+    past pi keeps the invariant (residual 0), an offset of 2^-10 rad at one sample is found exactly."""
+    t = [0.0, 0.5, 1.0]
+    wheels = np.array([[0.0, 0.0], [8.0, 2.0], [16.0, 4.0]])  # c (theta_r - theta_l) = 0, 1.5, 3 rad
+    phi = 3.0 + 0.25 * (wheels[:, 0] - wheels[:, 1])  # 3 -> 6 rad: past pi, never wrapped
+    coords = np.column_stack((np.zeros(3), np.zeros(3), phi, wheels, np.zeros((3, 2))))
+    assert _record(t, coords).constraint_residual() == 0.0
+    coords[1, 2] += 2.0**-10
+    assert _record(t, coords).constraint_residual() == 2.0**-10
+    assert _record(t, coords).constraint_residual(c=0.5) == 3.0  # another c: 3 rad of drift at t = 1
+
+
+def test_power_balance_residual_is_the_gap_between_energy_in_and_energy_gained():
+    """``max |KE + PE - KE(0) - PE(0) - E|``: energy in = kinetic gained + potential gained is 0."""
+    t, coords = [0.0, 1.0, 2.0], np.zeros((3, 7))
+    kinetic, potential = [1.0, 3.0, 2.0], [5.0, 4.0, 7.0]
+    balanced = [0.0, 1.0, 3.0]  # (3 + 4) - (1 + 5), (2 + 7) - (1 + 5)
+    assert _record(t, coords, energy=balanced, kinetic=kinetic, potential=potential).power_balance_residual() == 0.0
+    assert _record(t, coords, energy=[0.0, 1.0, 2.5], kinetic=kinetic,
+                   potential=potential).power_balance_residual() == 0.5
+    assert _record(t, coords, energy=[0.0, 2.0, -1.0], kinetic=kinetic).power_balance_residual() == 2.0  # no PE
+    with pytest.raises(InputError, match="no energy record"):
+        _record(t, coords, energy=[0.0, np.nan, 1.0], kinetic=kinetic).power_balance_residual()
+
+
+def test_record_comparisons_take_the_largest_gap_over_the_common_samples():
+    """Decoupling and state residuals take the largest gap over the common samples; the torque change is
+    per input; records on other grids are refused."""
+    t = [0.0, 0.25, 0.5]
+    coords = np.zeros((3, 7))
+    a = _record(t, coords, y=np.zeros((3, 4)), tau=np.full((3, 4), 0.25))
+    y = np.zeros((3, 4))
+    y[1, 3] = -0.125
+    tau = np.array([[0.25, 1.25, 0.25, 0.25], [0.25, -1.75, 0.75, 0.25], [0.25, 0.25, 0.25, 0.25]])
+    zeta = np.zeros((3, 4))
+    zeta[2, 1] = 0.375
+    moved = coords.copy()
+    moved[1, 2] = -0.25
+    b = _record(t, moved, zeta=zeta, y=y, tau=tau)
+    assert a.decoupling_residual(b) == 0.125 and b.decoupling_residual(a) == 0.125
+    assert a.state_decoupling_residual(b) == 0.375
+    assert b.max_torque_change(a).tolist() == [0.0, 2.0, 0.5, 0.0]
+    shorter = _record(t[:2], moved[:2], zeta=zeta[:2], y=y[:2], tau=tau[:2])
+    assert a.decoupling_residual(shorter) == 0.125  # the common samples only
+    assert a.state_decoupling_residual(shorter) == 0.25
+    assert shorter.max_torque_change(a).tolist() == [0.0, 2.0, 0.5, 0.0]
+    with pytest.raises(InputError, match="same grid"):
+        a.decoupling_residual(_record([0.0, 0.25, 0.75], coords))
+    with pytest.raises(InputError, match="same grid"):
+        a.decoupling_residual(_record([0.0, 0.25 + 1e-9, 0.5], coords))
+    assert a.decoupling_residual(_record([0.0, 0.25 + 1e-13, 0.5], coords)) == 0.0  # a rounding gap is the same grid
+
+
+def test_one_common_sample_is_a_comparison_and_none_is_not():
+    """Two records sharing only t = 0 compare at that sample; an empty record cannot be compared."""
+    y = np.zeros((1, 4))
+    y[0, 2] = 0.5
+    one = _record([0.0], np.zeros((1, 7)), y=y)
+    other = _record([0.0, 0.25], np.zeros((2, 7)))
+    assert one.decoupling_residual(other) == 0.5
+    with pytest.raises(InputError, match="same grid"):
+        other.decoupling_residual(_record([], np.zeros((0, 7)), y=np.zeros((0, 4))))
+
+
+# A heading past pi, where R(phi) != R(phi)^T and the angle is never wrapped
+
+
+def test_a_run_whose_heading_turns_past_pi_stays_continuous_and_decoupled(robot):
+    """From phi = 2.9 rad the platform turns past pi (to about 3.75 rad): the heading stays continuous and
+    on its invariant, the recorded outputs equal the Appendix's ``y`` at the recorded coordinates, the
+    desired outputs are ``p_d`` and ``R(phi)^T (p_d - p0)`` written out, and an asymmetric push
+    (30, -20, 10, 15) N leaves the outputs unchanged."""
+    phi0 = 2.9
+    coords = np.array([0.0, 0.0, phi0, 0.0, 0.0, math.radians(45), math.radians(-60)])
+    task = Circle(centre=(0.0, 0.0), radius=0.6, phase=phi0 - 0.2)
+    ctrl = DecouplingController(robot, task)
+    push = simulate(robot, ctrl, initial_coordinates=coords, duration=2.0,
+                    disturbance=Pulse((30, -20, 10, 15), 0.5, 1.0))
+    calm = simulate(robot, ctrl, initial_coordinates=coords, duration=2.0)
+    assert push.completed and push.coords[-1, 2] > math.pi + 0.5
+    assert np.abs(np.diff(push.coords[:, 2])).max() < 0.01 and push.constraint_residual() < 1e-12
+    assert push.decoupling_residual(calm) < 1e-8 and np.abs(push.tau - calm.tau).max() > 1.0
+    p = PaperParams()
+    for i in range(0, len(push.t), 20):
+        c = push.coords[i]
+        qv, qr, phi_0 = ap.split_coordinates(p, c)
+        assert np.abs(push.y[i] - ap.outputs_y(p, qv, qr, phi_0)).max() < 1e-12
+        pd = task(push.t[i])[0]
+        cs, sn = math.cos(c[2]), math.sin(c[2])
+        g = pd - c[:2]
+        assert np.abs(push.yd[i] - [pd[0], pd[1], cs * g[0] + sn * g[1], -sn * g[0] + cs * g[1]]).max() < 1e-14
+        assert np.abs(push.e[i] - (push.y[i] - push.yd[i])).max() < 1e-15

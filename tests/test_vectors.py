@@ -1,0 +1,48 @@
+"""Shared conventions of the vectors: a general robot's vector names (DESIGN.md section 2b: result
+columns use the joint names) and the argument checks' messages (which argument, the rule, the unit)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mm_pin import InputError
+from mm_pin.vectors import RobotNames, as_vector, positive_gains, positive_number
+
+
+def test_general_robot_names_follow_the_convention():
+    """``for_arm`` spells every name as the conventions fix them; ``as_dict``/``from_dict`` round-trip."""
+    names = RobotNames.for_arm(("torso", "elbow"), 5, 5)
+    expected = {
+        "coordinates": ["x0", "y0", "phi", "theta_r", "theta_l", "torso", "elbow"],
+        "zeta": ["dtheta_r", "dtheta_l", "dtorso", "delbow"],
+        "inputs": ["tau_r", "tau_l", "tau_torso", "tau_elbow"],
+        "outputs": ["y1", "y2", "y3", "y4", "y5"],
+        "disturbance": ["w1", "w2", "w3", "w4", "w5"],
+    }
+    assert names.as_dict() == expected
+    assert RobotNames.from_dict(expected) == names
+    assert names.coordinates == tuple(expected["coordinates"])  # tuples, not lists
+    assert RobotNames.for_arm(("theta1", "theta2"), 4, 4).as_dict()["zeta"] == ["dtheta_r", "dtheta_l", "dtheta1",
+                                                                                "dtheta2"]
+
+
+def test_argument_messages_name_the_argument_and_the_rule():
+    """The shared checks say which argument, what it must be and its unit (the words users read)."""
+    cases = [
+        (lambda: positive_gains("kp", -1, 4), r"^kp must be a positive number or 4 positive numbers, got -1$"),
+        (lambda: positive_number("cond_limit", 0.5, above=1.0, allow_inf=True),
+         r"^cond_limit must be a number > 1 \(inf for no limit\), got 0.5$"),
+        (lambda: positive_number("dt", "x", "s"), r"^dt must be a finite number > 0 \[s\], got 'x'$"),
+        (lambda: as_vector("zeta", [1, 2], 4), r"^zeta must have shape \(4,\), got \(2,\)$"),
+        (lambda: as_vector("zeta", [1, float("nan"), 2, 3], 4), r"^zeta contains NaN or infinite values"),
+    ]
+    for call, message in cases:
+        with pytest.raises(InputError, match=message):
+            call()
+    assert positive_number("cond_limit", float("inf"), above=1.0, allow_inf=True) == float("inf")
+    assert positive_gains("kv", [1, 2, 3], 3).tolist() == [1.0, 2.0, 3.0]
+    assert positive_gains("kv", [1, 2, 3], 3).dtype == np.float64
+    for bad in ([1.0, float("inf"), 3.0], "fast"):  # gains are finite numbers
+        with pytest.raises(InputError, match="^kv must be a positive number"):
+            positive_gains("kv", bad, 3)
