@@ -32,7 +32,19 @@ stage runs over ``zeta_dot`` with the torque bounds as the rows ``Q^-1 P``. The 
 bounds carry a slack of weight :data:`VIOLATION_WEIGHT` in stage 1: they give way, by their least
 violation, only where the torque bounds leave no motion that keeps them. Stage 2 moves in the
 null space of the task rows (``zeta_dot = zeta_dot_1 + N s``), which keeps stage 1's task
-accelerations exactly. Every answer is polished on proxsuite's active set (a direct KKT solve).
+accelerations exactly.
+
+**Active sets.** Where the bounds allow the task, both stages are one problem: ``min 1/2
+(zeta_dot - u_p)^T P (zeta_dot - u_p)`` s.t. ``A zeta_dot = b`` and the bounds (stage 1's optimum
+is then the task, nothing relaxed), which is tried first. Every problem is first solved from the
+last step's active set, as a direct KKT solve that is then checked for optimality: every other row
+within its bounds, every held row's multiplier of the right sign (a strictly convex QP has one
+point that passes, its optimum); a failed check corrects the set a few times
+(:data:`GUESSES`), as a primal-dual active-set method does. Only then does proxsuite solve, and
+its answer is polished the same way from the active set it found (its own ``x`` is kept when
+that fails). Consecutive control steps are close, so the guess is nearly always the answer, and
+the answer is a smooth function of the state while the active set holds, which is what an
+adaptive integrator of the closed loop needs.
 
 **Bounds.** ``|tau_k| <= effort_k`` (and the grip bound ``margin mu N r`` for the wheels);
 velocity and position limits become acceleration bounds over the look-ahead ``period`` ``h``
@@ -56,9 +68,10 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any, overload
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from scipy.linalg.lapack import dgesv as _dgesv
 
 from .control import ControlOutput, DecouplingController, condition_number_block_diagonal
 from .dynamics import ReducedDynamics, block_diagonal_disturbance
@@ -90,6 +103,15 @@ VIOLATION_WEIGHT = 1e6
 REGULARIZATION = 1e-12
 #: A bound counts as active when the solution is within this (relative) distance of it.
 ACTIVE_TOLERANCE = 1e-7
+#: Tries of an active-set guess (the last step's, then its corrections) before proxsuite solves.
+GUESSES = 4
+#: A row off the active set is within its bounds when it is no further past them than this
+#: (relative): rounding-level, so that a row joins the set as soon as it reaches its bound.
+PRIMAL_TOLERANCE = 1e-11
+#: A held row's multiplier may have the wrong sign by this much (relative to the largest multiplier
+#: and gradient) before the row leaves the set: at a degenerate point (a row at its bound with a
+#: zero multiplier) both sets give the same ``x`` to rounding, and either is taken.
+DUAL_TOLERANCE = 1e-10
 
 
 class QpInfeasible(MmPinError):
@@ -105,104 +127,194 @@ def _proxsuite() -> Any:
 
 
 class _Stage:
-    """One dense proxsuite QP of fixed size, re-initialised and warm-started at every solve."""
+    """One dense QP of fixed size: ``argmin 1/2 x^T H x + g^T x`` s.t. ``E x = e``, ``lo <= C x <= hi``.
 
-    def __init__(self, n: int, n_in: int, eps: float, warm_start: bool = True) -> None:
+    Each solve first tries the active set of the last one (the rows that were at a bound), as a
+    direct KKT solve checked for optimality (:func:`_active_set_solve`); consecutive control steps
+    are close, so the guess, or a few corrections of it, is usually the answer. Only when that
+    fails does proxsuite solve (warm-started), and its answer is polished on its own active set.
+    """
+
+    def __init__(self, n: int, n_eq: int, n_in: int, eps: float, warm_start: bool = True,
+                 guess: bool = True) -> None:
         proxqp = _proxsuite().proxqp
-        self.size, self.eps, self.warm_start = (n, n_in), eps, warm_start
+        self.size, self.eps, self.warm_start, self.guess = (n, n_eq, n_in), eps, warm_start, guess
         self.qp = self._new()
-        self._no_eq = (np.zeros((0, n)), np.zeros(0))
         self.solved = proxqp.QPSolverOutput.PROXQP_SOLVED
         self.initialised = False
         self.warm = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
         self.iterations = 0
+        self.at_lo, self.at_hi = np.zeros(n_in, bool), np.zeros(n_in, bool)
+        self.guessed = self.solver_calls = 0
+
+    def reset(self) -> None:
+        """Forget the last solve (a new run): the next guess is "no bound active"."""
+        self.initialised = False
+        self.at_lo[:], self.at_hi[:] = False, False
 
     def _new(self) -> Any:
-        qp = _proxsuite().proxqp.dense.QP(self.size[0], 0, self.size[1])
+        qp = _proxsuite().proxqp.dense.QP(*self.size)
         qp.settings.eps_abs = self.eps
         qp.settings.eps_rel = 0.0
         qp.settings.verbose = False
         qp.settings.max_iter = MAX_ITERATIONS
         return qp
 
-    def solve(self, H: np.ndarray, g: np.ndarray, C: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
-        """``argmin 1/2 x^T H x + g^T x`` subject to ``lo <= C x <= hi``; ``None`` when proxsuite fails."""
+    def solve(self, H: np.ndarray, g: np.ndarray, C: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+              E: np.ndarray | None = None, e: np.ndarray | None = None, guess_only: bool = False) -> np.ndarray | None:
+        """The solution; ``None`` when no answer was found (with ``guess_only``: when the guesses failed)."""
+        if E is None or e is None:
+            E, e = np.zeros((0, len(g))), np.zeros(0)
+        if self.guess:
+            found = _active_set_solve(H, g, E, e, C, lo, hi, self.at_lo, self.at_hi)
+            if found is not None:
+                self.guessed += 1
+                x, self.at_lo, self.at_hi = found
+                return x
+        if guess_only:
+            return None
+        self.solver_calls += 1
         qp = self.qp
-        A, b = self._no_eq
         if self.initialised and self.warm_start:
             qp.settings.initial_guess = self.warm
-            qp.update(H, g, A, b, C, lo, hi)
+            qp.update(H, g, E, e, C, lo, hi)
             qp.solve()
             if self._ok():
-                return _polish(H, g, C, lo, hi, np.array(qp.results.x), np.array(qp.results.z))
+                return self._polish(H, g, E, e, C, lo, hi, np.array(qp.results.x), np.array(qp.results.z))
         # a cold start: the first solve, a stage whose variables change meaning between calls,
         # or a warm start that failed
         self.qp = qp = self._new()
-        qp.init(H, g, A, b, C, lo, hi)
+        qp.init(H, g, E, e, C, lo, hi)
         qp.solve()
         self.initialised = self._ok()
         x, z = np.array(qp.results.x), np.array(qp.results.z)
         if self.initialised:
-            return _polish(H, g, C, lo, hi, x, z)
+            return self._polish(H, g, E, e, C, lo, hi, x, z)
         # proxsuite stopped short (an ill-conditioned stage near a singular Phi): its last iterate's
         # active set, solved exactly, is the answer when it keeps every bound
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(z))):
             x, z = np.zeros(len(g)), np.zeros(len(lo))  # no iterate to read: try the unconstrained optimum
-        return _polish(H, g, C, lo, hi, x, z, strict=True)
+        return self._polish(H, g, E, e, C, lo, hi, x, z, strict=True)
 
     def _ok(self) -> bool:
         res = self.qp.results
         self.iterations = int(res.info.iter)
         return bool(res.info.status == self.solved and np.all(np.isfinite(res.x)))
 
+    def _polish(self, H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarray, C: np.ndarray, lo: np.ndarray,
+                hi: np.ndarray, x: np.ndarray, z: np.ndarray, strict: bool = False) -> np.ndarray | None:
+        """The QP's solution to rounding precision, from the active set proxsuite found.
 
-@overload
-def _polish(H: np.ndarray, g: np.ndarray, C: np.ndarray, lo: np.ndarray, hi: np.ndarray, x: np.ndarray,
-            z: np.ndarray) -> np.ndarray: ...
-@overload
-def _polish(H: np.ndarray, g: np.ndarray, C: np.ndarray, lo: np.ndarray, hi: np.ndarray, x: np.ndarray,
-            z: np.ndarray, strict: bool) -> np.ndarray | None: ...
-def _polish(H: np.ndarray, g: np.ndarray, C: np.ndarray, lo: np.ndarray, hi: np.ndarray, x: np.ndarray,
-            z: np.ndarray, strict: bool = False) -> np.ndarray | None:
-    """The QP's solution to rounding precision on the active set that proxsuite found.
+        The rows with a multiplier clearly nonzero (or exactly at their bound) start the
+        active-set solve. An iterative solver's answer is only as smooth as its tolerance; the
+        polished one is a smooth function of the state while the active set holds, which is what
+        an adaptive integrator of the closed loop needs. When no checked optimum is found from
+        there, proxsuite's own ``x`` is the answer (with ``strict``, proxsuite did not converge:
+        the polished point when it keeps every bound, else ``None``).
+        """
+        cx = C @ x
+        # snapping rows that are merely near a bound onto it would make the answer jump by that
+        # distance between calls: only multipliers decide, and rows exactly at their bound
+        zs = 1e-9 * max(1.0, float(np.max(np.abs(z)))) if len(z) else 0.0
+        touch = 1e-13 * np.maximum(1.0, np.abs(cx))
+        at_lo = np.isfinite(lo) & ((z < -zs) | (cx - lo <= touch))
+        at_hi = np.isfinite(hi) & ((z > zs) | (hi - cx <= touch)) & ~at_lo
+        found = _active_set_solve(H, g, E, e, C, lo, hi, at_lo, at_hi)
+        if found is not None:
+            out, self.at_lo, self.at_hi = found
+            return out
+        self.at_lo, self.at_hi = at_lo, at_hi
+        if not strict:
+            return x
+        point = _kkt(H, g, E, e, C, lo, hi, at_lo, at_hi)[0]
+        if point is None:
+            return None
+        cy = C @ point
+        slack = 1e-9 * np.maximum(1.0, np.abs(cy))
+        return None if np.any(cy < lo - slack) or np.any(cy > hi + slack) else point
 
-    The rows of ``C`` at a bound (or with a nonzero multiplier ``z``) become equalities and
-    the KKT system of what remains is solved directly. An iterative solver's answer is only as
-    smooth as its tolerance; this one is a smooth function of the state while the active set
-    holds, which is what an adaptive integrator of the closed loop needs. When the polished
-    point leaves a bound (a wrong guess of the active set) the solver's own ``x`` is kept
-    (``None`` with ``strict``: the solver's ``x`` is not to be trusted either).
-    """
-    cx = C @ x
-    # active: a multiplier clearly nonzero (or the row exactly at its bound). Snapping rows that are
-    # merely near a bound onto it would make the answer jump by that distance between calls.
-    zs = 1e-9 * max(1.0, float(np.max(np.abs(z)))) if len(z) else 0.0
-    touch = 1e-13 * np.maximum(1.0, np.abs(cx))
-    at_lo = np.isfinite(lo) & ((z < -zs) | (cx - lo <= touch))
-    at_hi = np.isfinite(hi) & ((z > zs) | (hi - cx <= touch)) & ~at_lo
+
+def _kkt(H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarray, C: np.ndarray, lo: np.ndarray,
+         hi: np.ndarray, at_lo: np.ndarray, at_hi: np.ndarray) -> tuple[np.ndarray | None, np.ndarray]:
+    """``(x, lambda)`` of the equality-constrained QP with the rows ``at_lo``/``at_hi`` held at their
+    bounds (``lambda`` per row of ``C``, 0 off the set; ``x`` is ``None`` when not finite, or when the
+    system is singular and its least-norm solution misses ``E x = e``)."""
+    n, k = len(g), len(e)
     active = at_lo | at_hi
-    n, m = len(x), int(active.sum())
-    Ca = C[active]
-    K = np.zeros((n + m, n + m))
+    m = int(np.count_nonzero(active))
+    K = np.zeros((n + k + m, n + k + m))
     K[:n, :n] = H
-    K[:n, n:], K[n:, :n] = Ca.T, Ca
-    rhs = np.concatenate((-g, np.where(at_lo, lo, hi)[active]))
-    dependent = m > 0 and (m > n or np.linalg.matrix_rank(Ca) < m)
-    try:
-        if dependent:  # more active rows than they have directions (a degenerate vertex)
-            raise np.linalg.LinAlgError
-        sol = np.linalg.solve(K, rhs)
-    except np.linalg.LinAlgError:  # the least-norm solution, multipliers shared among dependent rows
+    K[:n, n:n + k], K[n:n + k, :n] = E.T, E
+    if m:
+        Cw = C[active]
+        K[:n, n + k:], K[n + k:, :n] = Cw.T, Cw
+        rhs = np.concatenate((-g, e, np.where(at_lo, lo, hi)[active]))
+    else:
+        rhs = np.concatenate((-g, e))
+    info = 1
+    if k + m <= n:  # else more rows than directions (a degenerate vertex)
+        _, _, sol, info = _dgesv(K, rhs, overwrite_a=1)
+    if info != 0:  # singular: the least-norm solution, multipliers shared among dependent rows
         sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
-    out = sol[:n]
-    fallback = None if strict else x
-    if not np.all(np.isfinite(out)):
-        return fallback
-    cy = C @ out
-    slack = 1e-9 * np.maximum(1.0, np.abs(cy))
-    if np.any(cy < lo - slack) or np.any(cy > hi + slack):
-        return fallback
-    return out
+        if k and not _equalities_met(E, e, sol[:n]):
+            return None, np.zeros(len(lo))
+    lam = np.zeros(len(lo))
+    if m:
+        lam[active] = sol[n + k:]
+    x = sol[:n]
+    return (x if math.isfinite(float(sol.sum())) else None), lam
+
+
+def _active_set_solve(H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarray, C: np.ndarray,
+                      lo: np.ndarray, hi: np.ndarray, at_lo: np.ndarray,
+                      at_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The QP's optimum from a guessed active set, checked: ``(x, at_lo, at_hi)`` or ``None``.
+
+    A KKT solve with the guessed rows held at their bounds is the optimum of the (strictly convex)
+    QP exactly when it keeps every other row within its bounds, meets ``E x = e``, and every held
+    row's multiplier has the sign that pushes away from its bound. Where one of these fails the
+    guess is corrected, as in a primal-dual active-set method: rows past a bound join, rows pulling
+    toward theirs leave; at most :data:`GUESSES` tries. A row whose bounds are equal is always held.
+    """
+    if not len(lo):  # no inequalities: the KKT solve is the optimum
+        x = _kkt(H, g, E, e, C, lo, hi, at_lo, at_hi)[0]
+        return None if x is None else (x, at_lo, at_hi)
+    if not (at_lo.any() or at_hi.any()):  # the guess "no bound active": the optimum if it keeps every bound
+        x = _kkt(H, g, E, e, C, lo, hi, at_lo, at_hi)[0]
+        if x is None:
+            return None
+        cx = C @ x
+        tol = PRIMAL_TOLERANCE * np.maximum(1.0, np.abs(cx))
+        if (lo - cx <= tol).all() and (cx - hi <= tol).all():
+            return x, at_lo, at_hi
+    fixed = lo == hi
+    free = None
+    if fixed.any():
+        at_lo, at_hi, free = at_lo | fixed, at_hi & ~fixed, ~fixed
+    gscale = float(np.abs(g).max()) if len(g) else 0.0
+    for _ in range(GUESSES):
+        x, lam = _kkt(H, g, E, e, C, lo, hi, at_lo, at_hi)
+        if x is None:
+            return None
+        cx = C @ x
+        tol = PRIMAL_TOLERANCE * np.maximum(1.0, np.abs(cx))
+        off = ~(at_lo | at_hi)
+        past_lo, past_hi = (lo - cx > tol) & off, (cx - hi > tol) & off
+        # a held row's multiplier, signed so that a negative one pulls the row toward its bound
+        push = np.where(at_lo, -lam, lam)
+        pulling = push < -DUAL_TOLERANCE * max(1.0, float(np.abs(lam).max()), gscale)
+        if free is not None:
+            pulling &= free
+        if not (past_lo.any() or past_hi.any() or pulling.any()):
+            return x, at_lo, at_hi
+        at_lo = (at_lo & ~pulling) | past_lo
+        at_hi = (at_hi & ~pulling) | past_hi
+    return None
+
+
+def _equalities_met(E: np.ndarray, e: np.ndarray, x: np.ndarray) -> bool:
+    """``E x = e`` to rounding (a rank-deficient ``E`` whose ``e`` it cannot reach fails)."""
+    return not len(e) or float(np.max(np.abs(E @ x - e))) <= PRIMAL_TOLERANCE * max(1.0, float(np.max(np.abs(e))))
 
 
 class LimitAwareController(DecouplingController):
@@ -226,6 +338,9 @@ class LimitAwareController(DecouplingController):
         damping_threshold: ``cond(Phi)`` beyond which damping starts (``"damped"`` only).
         always_solve: Solve the QP even when the closed-form law is inside every bound (the
             answer is the same; for tests and benchmarks).
+        guess_active_set: Try the last step's active set (checked for optimality) before proxsuite
+            solves; ``False`` has proxsuite solve every stage (the answer is the same; for tests
+            and benchmarks).
         eps: proxsuite's absolute tolerance.
 
     Attributes:
@@ -246,6 +361,7 @@ class LimitAwareController(DecouplingController):
         damping: float = 0.05,
         damping_threshold: float = 100.0,
         always_solve: bool = False,
+        guess_active_set: bool = True,
         eps: float = 1e-9,
         **options: Any,
     ) -> None:
@@ -268,8 +384,13 @@ class LimitAwareController(DecouplingController):
         ranged = np.isfinite(lim.lower) & np.isfinite(lim.upper)
         ranged[:2] = False  # the wheels turn freely
         self._with_range = np.flatnonzero(ranged)
-        self._lower, self._upper = np.array(lim.lower)[ranged], np.array(lim.upper)[ranged]
-        self._decel = np.array(lim.acceleration)[ranged]
+        # per entry and end (row 0 the upper end, row 1 the lower end mirrored), for acceleration_bounds
+        self._sign2 = np.array([[1.0], [-1.0]])
+        self._vmax2 = np.stack((self._vmax, self._vmax))
+        self._bound2 = np.full((2, robot.nzeta), np.inf)
+        self._bound2[0, ranged], self._bound2[1, ranged] = np.array(lim.upper)[ranged], -np.array(lim.lower)[ranged]
+        decel = np.where(ranged, np.array(lim.acceleration), 1.0)  # 1: any finite deceleration, room is inf there
+        self._decel2 = np.stack((decel, decel))
         if grip is not None and not isinstance(grip, GripBound):
             grip = GripBound(grip)  # type: ignore[arg-type]
         self.grip = grip
@@ -280,6 +401,7 @@ class LimitAwareController(DecouplingController):
         if singularity == "damped":
             self.cond_limit = math.inf  # the simulator's singularity stop is off: damping handles it
         self.always_solve = bool(always_solve)
+        self.guess_active_set = bool(guess_active_set)
         self.eps = positive_number("eps", eps)
         self._default_tasks = tasks is None
         if tasks is None:
@@ -295,11 +417,35 @@ class LimitAwareController(DecouplingController):
         self.posture_task = PostureTask(robot.n_arm, None, self.posture_kp, self.posture_kv)
         n = robot.nzeta
         self._two_stages = self.n_rows < n
-        self._stage1: dict[tuple[int, int], _Stage] = {}
-        self._stage2: dict[tuple[int, int], _Stage] = {}
+        self._stage1: dict[tuple[int, int, int], _Stage] = {}
+        self._stage2: dict[tuple[int, int, int], _Stage] = {}
+        self._kept: dict[tuple[int, int, int], _Stage] = {}  # the task kept as an equality
+        self._task_kept = True  # whether the last step kept the task exactly (then try that first)
+        self._try_closed_form = True  # whether the last step had no bound active
         self._wheel_grip = np.full(2, np.inf)
         self.last: dict[str, Any] = {}
         self.counts = {"closed-form": 0, "qp": 0, "relaxed": 0, "damped": 0}
+        self._refresh_bounds()
+
+    def _refresh_bounds(self) -> None:
+        """The torque bounds, and which bounds exist: fixed over a run (the grip bound is set at reset)."""
+        n = self.robot.nzeta
+        self._tau_max = self.torque_bounds()
+        self._kt = np.isfinite(self._tau_max)
+        self._tscale = self._tau_max[self._kt]
+        self._ka = np.zeros(n, bool)
+        self._ka[self._with_velocity] = True
+        self._ka[self._with_range] = True
+        self._Ca = np.eye(n)[self._ka]
+        self._all_torques = bool(self._kt.all())
+        self._inv_scale = (1.0 / self._tscale)[:, None]
+        # the rows of every stage's inequalities: the torque rows (filled per step), the acceleration rows
+        self._C = np.vstack((np.zeros((len(self._tscale), n)), self._Ca))
+        # |tau| at or beyond this is at its bound (ACTIVE_TOLERANCE); inf where there is no bound
+        self._tau_at = self._tau_max * (1.0 - ACTIVE_TOLERANCE) - ACTIVE_TOLERANCE
+        self._neg_tau_max = -self._tau_max
+        self._no_bound = np.zeros(n, bool)  # "no bound active" in ``last`` (read-only)
+        self._no_bound.flags.writeable = False
 
     # ---------------------------------------------------------------- set-up
     def reset(self, coords: np.ndarray) -> None:
@@ -315,9 +461,11 @@ class LimitAwareController(DecouplingController):
             self.tasks[-1].target = self.orientation_target  # type: ignore[attr-defined]
         self.limits.check_state(coords, np.zeros(self.robot.nzeta))
         self._wheel_grip = self.grip.torques(self.robot, coords) if self.grip is not None else np.full(2, np.inf)
+        self._refresh_bounds()
         self.counts = dict.fromkeys(self.counts, 0)
-        for stage in (*self._stage1.values(), *self._stage2.values()):
-            stage.initialised = False
+        for stage in (*self._stage1.values(), *self._stage2.values(), *self._kept.values()):
+            stage.reset()
+        self._task_kept = self._try_closed_form = True
 
     def describe(self) -> dict[str, object]:
         out = super().describe()
@@ -336,25 +484,22 @@ class LimitAwareController(DecouplingController):
 
     def acceleration_bounds(self, coords: np.ndarray, zeta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(lower, upper)`` on ``zeta_dot`` from the velocity, position and viability bounds (module docstring)."""
-        h, vmax = self.period, self._vmax
-        lower, upper = np.full(len(zeta), -np.inf), np.full(len(zeta), np.inf)
-        kv = self._with_velocity
-        lower[kv] = (-vmax[kv] - zeta[kv]) / h
-        upper[kv] = (vmax[kv] - zeta[kv]) / h
-        kp = self._with_range
-        if kp.size:
-            p, v, a = coords[3 + kp], zeta[kp], self._decel
-            room_hi, room_lo = self._upper - p, p - self._lower
-            hi_p = np.minimum(2.0 * (room_hi - h * v) / (h * h), _viable(room_hi, v, a, h))
-            lo_p = np.maximum(2.0 * (-room_lo - h * v) / (h * h), -_viable(room_lo, -v, a, h))
-            lo_all, hi_all = np.maximum(lower[kp], lo_p), np.minimum(upper[kp], hi_p)
-            crossed = lo_all > hi_all
+        # Both ends at once, each written as an upper bound: row 0 on zeta_dot, row 1 on -zeta_dot
+        # (lower = -row 1). A joint without a limit has inf there, which the arithmetic keeps.
+        h = self.period
+        sz = self._sign2 * zeta
+        ends = (self._vmax2 - sz) / h  # velocity: |zeta + h zeta_dot| <= v_max
+        if self._with_range.size:
+            room = self._bound2 - self._sign2 * coords[3:]  # to the upper end; from the lower end
+            position = np.minimum((room - h * sz) * (2.0 / (h * h)), _viable(room, sz, self._decel2, h))
+            np.minimum(ends, position, out=ends)
+            crossed = ends[0] + ends[1] < 0.0
             if crossed.any():  # outside a bound already: the position side wins, then their midpoint
-                lo_all[crossed], hi_all[crossed] = lo_p[crossed], hi_p[crossed]
-                still = lo_all > hi_all
-                mid = 0.5 * (lo_all + hi_all)
-                lo_all[still], hi_all[still] = mid[still], mid[still]
-            lower[kp], upper[kp] = lo_all, hi_all
+                ends[:, crossed] = position[:, crossed]
+                still = ends[0] + ends[1] < 0.0
+                mid = 0.5 * (ends[0, still] - ends[1, still])
+                ends[0, still], ends[1, still] = mid, -mid
+        lower, upper = -ends[1], ends[0]
         return lower, upper
 
     # ---------------------------------------------------------------- the law
@@ -383,7 +528,8 @@ class LimitAwareController(DecouplingController):
             raise InputError("this controller compensates the observer's estimate: pass estimate=r (N m)")
         robot = self.robot
         base = None  # the closed-form law, which is the answer wherever it is inside every bound
-        if self._default_tasks and not self.always_solve:
+        # (tried first unless the last step had a bound active: then the QP is likely needed again)
+        if self._default_tasks and not self.always_solve and self._try_closed_form:
             base = DecouplingController.step(self, t, coords, zeta, w, rd, out, check=False, estimate=estimate)
             cond = base.cond
         else:
@@ -394,13 +540,13 @@ class LimitAwareController(DecouplingController):
         if self.singularity == "damped" and cond > self.damping_threshold:
             lam2 = self.damping ** 2 * (1.0 - (self.damping_threshold / cond) ** 2) if math.isfinite(cond) \
                 else self.damping ** 2
-        tau_max = self.torque_bounds()
+        tau_max = self._tau_max
         acc_lo, acc_hi = self.acceleration_bounds(coords, zeta)
-        if base is not None and lam2 == 0.0 and math.isfinite(cond) and _inside(base.tau, -tau_max, tau_max) \
+        if base is not None and lam2 == 0.0 and math.isfinite(cond) and _inside(base.tau, self._neg_tau_max, tau_max) \
                 and _inside(base.zeta_dot, acc_lo, acc_hi):
-            self._note("closed-form", np.zeros(len(zeta), bool), np.zeros(len(zeta), bool), 0.0, 0.0)
+            self._note("closed-form", self._no_bound, self._no_bound, 0.0, 0.0)
             return base
-        ctx = TaskContext(robot, t, coords, zeta, robot.configuration_from_coordinates(coords), out)
+        ctx = TaskContext(robot, t, coords, zeta, None, out)
         rows = [task.compute(ctx) for task in self.tasks]
         A = np.vstack([r.A for r in rows])
         b = np.concatenate([r.b for r in rows])
@@ -408,10 +554,13 @@ class LimitAwareController(DecouplingController):
         x, solver = self._solve(A, b, rd, push, tau_max, acc_lo, acc_hi, lam2, coords, zeta)
         n = robot.nzeta
         acc, tau = x[:n], x[n:]
-        tau_active = np.isfinite(tau_max) & (np.abs(tau) >= tau_max * (1.0 - ACTIVE_TOLERANCE) - ACTIVE_TOLERANCE)
-        acc_active = (np.isfinite(acc_lo) & (acc - acc_lo <= ACTIVE_TOLERANCE * np.maximum(1.0, np.abs(acc_lo)))) | \
-            (np.isfinite(acc_hi) & (acc_hi - acc <= ACTIVE_TOLERANCE * np.maximum(1.0, np.abs(acc_hi))))
-        self._note(solver, tau_active, acc_active, lam2, float(np.linalg.norm(A @ acc - b)))
+        tau_active = np.abs(tau) >= self._tau_at
+        ka = self._ka  # both bounds finite there, both infinite elsewhere
+        acc_active = ((acc - acc_lo <= ACTIVE_TOLERANCE * np.maximum(1.0, np.abs(acc_lo))) |
+                      (acc_hi - acc <= ACTIVE_TOLERANCE * np.maximum(1.0, np.abs(acc_hi)))) & ka
+        residual = A @ acc - b
+        self._note(solver, tau_active, acc_active, lam2, math.sqrt(float(residual @ residual)))
+        self._try_closed_form = not (lam2 > 0 or tau_active.any() or acc_active.any())
         y = np.concatenate([r.y for r in rows])
         if self._default_tasks:
             yd = np.concatenate([r.yd for r in rows])
@@ -420,7 +569,7 @@ class LimitAwareController(DecouplingController):
         else:  # another task stack: the result's outputs stay the robot's eq. (8) outputs
             y = out.y
             yd = e = edot = np.full(robot.n_outputs, np.nan)
-        return ControlOutput(tau, y, yd, e, edot, A @ acc - b, acc, cond)
+        return ControlOutput(tau, y, yd, e, edot, residual, acc, cond)
 
     def _note(self, solver: str, tau_active: np.ndarray, acc_active: np.ndarray, lam2: float, residual: float) -> None:
         self.counts[solver] += 1
@@ -442,17 +591,30 @@ class LimitAwareController(DecouplingController):
         accelerations exactly and always has ``s = 0`` as a feasible point.
         """
         n = self.robot.nzeta
-        Qinv = np.eye(n) if self.robot.Q_is_identity else np.linalg.inv(rd.Q)
-        M = Qinv @ rd.P
-        c0 = Qinv @ (rd.xi + push)
-        # Only the bounds that exist become rows; each torque row is scaled by its limit.
-        kt = np.isfinite(tau_max)
-        ka = np.isfinite(acc_lo) | np.isfinite(acc_hi)
-        nt, na = int(kt.sum()), int(ka.sum())
-        scale = tau_max[kt]
-        Ct = M[kt] / scale[:, None]
-        lo_t, hi_t = (c0[kt] - tau_max[kt]) / scale, (c0[kt] + tau_max[kt]) / scale
-        Ca = np.eye(n)[ka]
+        if self.robot.Q_is_identity:
+            M, c0 = rd.P, rd.xi + push
+        else:  # (M | c0) = Q^-1 (P | xi + f_w), one factorisation
+            _, _, sol, info = _dgesv(rd.Q, np.column_stack((rd.P, rd.xi + push)))
+            if info != 0:
+                raise QpInfeasible(f"the input matrix Q is singular at coords={np.round(coords, 6).tolist()}")
+            M, c0 = sol[:, :n], sol[:, n]
+        # Only the bounds that exist become rows (which do is fixed per run, _refresh_bounds); each
+        # torque row is scaled by its limit.
+        kt, ka = self._kt, self._ka
+        nt, na = len(self._tscale), len(self._Ca)
+        scale = self._tscale
+        C = self._C.copy()
+        Ct = C[:nt]
+        np.multiply(M if self._all_torques else M[kt], self._inv_scale, out=Ct)
+        c0t = c0 if self._all_torques else c0[kt]
+        lo_t, hi_t = (c0t - scale) / scale, (c0t + scale) / scale
+        Ca = self._Ca
+        lo = np.concatenate((lo_t, acc_lo[ka]))
+        hi = np.concatenate((hi_t, acc_hi[ka]))
+        if lam2 == 0.0 and self._task_kept and self.guess_active_set:
+            acc = self._keep_task(A, b, rd.P, C, lo, hi, coords, zeta)
+            if acc is not None:
+                return np.concatenate((acc, M @ acc - c0)), "qp"
         # stage 1 over (zeta_dot, s): torque rows hard, acceleration rows softened by s (na entries)
         H = np.zeros((n + na, n + na))
         H[:n, :n] = A.T @ A
@@ -465,21 +627,23 @@ class LimitAwareController(DecouplingController):
         H[n:, n:] = VIOLATION_WEIGHT * np.eye(na)
         g = np.concatenate((-A.T @ b, np.zeros(na)))
         C1 = np.vstack((np.hstack((Ct, np.zeros((nt, na)))), np.hstack((Ca, np.eye(na)))))
-        lo = np.concatenate((lo_t, acc_lo[ka]))
-        hi = np.concatenate((hi_t, acc_hi[ka]))
         x = self._stage(self._stage1, n + na, nt + na).solve(H, g, C1, lo, hi)
         if x is not None:
             acc = x[:n]
             violated = np.abs(x[n:]) > ACTIVE_TOLERANCE * np.maximum(1.0, np.abs(acc[ka]))
             solver = "relaxed" if violated.any() else "qp"
+            # try the task as an equality again once stage 1 keeps it
+            self._task_kept = solver == "qp" and float(np.linalg.norm(A @ acc - b)) <= \
+                ACTIVE_TOLERANCE * max(1.0, float(np.linalg.norm(b)))
         else:  # proxsuite gave up (a far-off trial state of the integrator): the torque bounds alone
             solver = "relaxed"
+            self._task_kept = False
             acc_t = self._stage(self._stage1, n, nt).solve(H[:n, :n], g[:n], Ct, lo_t, hi_t)
             if acc_t is None:
                 raise QpInfeasible(f"the QP found no motion within the torque bounds at coords="
                                    f"{np.round(coords, 6).tolist()}, zeta={np.round(zeta, 6).tolist()}")
             acc = acc_t
-        C = np.vstack((Ct, Ca))
+        lo, hi = lo.copy(), hi.copy()
         lo[nt:] = np.minimum(acc_lo[ka], acc[ka])  # stage 2 keeps what stage 1 had to give up, no more
         hi[nt:] = np.maximum(acc_hi[ka], acc[ka])
         if self._two_stages and lam2 == 0.0:
@@ -497,21 +661,43 @@ class LimitAwareController(DecouplingController):
         tau = M @ acc - c0
         return np.concatenate((acc, tau)), solver
 
-    def _stage(self, stages: dict[tuple[int, int], _Stage], n: int, n_in: int) -> _Stage:
+    def _stage(self, stages: dict[tuple[int, int, int], _Stage], n: int, n_in: int, n_eq: int = 0) -> _Stage:
         """The QP of this size, made on first use; stage 1 is warm-started, stage 2 (whose null-space
         coordinates change meaning from one call to the next) is not."""
-        stage = stages.get((n, n_in))
+        stage = stages.get((n, n_eq, n_in))
         if stage is None:
-            stage = stages[(n, n_in)] = _Stage(n, n_in, self.eps, warm_start=stages is self._stage1)
+            stage = stages[(n, n_eq, n_in)] = _Stage(n, n_eq, n_in, self.eps, warm_start=stages is not self._stage2,
+                                                     guess=self.guess_active_set)
         return stage
+
+    def _keep_task(self, A: np.ndarray, b: np.ndarray, P: np.ndarray, C: np.ndarray, lo: np.ndarray,
+                   hi: np.ndarray, coords: np.ndarray, zeta: np.ndarray) -> np.ndarray | None:
+        """Both stages at once where the bounds allow the task: ``min 1/2 (zeta_dot - u_p)^T P (zeta_dot - u_p)``
+        s.t. ``A zeta_dot = b`` and the bounds, from the last active set (``None`` when that finds no
+        checked optimum: then the task may not be feasible, and the two stages decide).
+
+        Where this problem is feasible, stage 1's optimum is ``A zeta_dot = b`` with no bound
+        relaxed, and stage 2 over what is left is this problem: so its checked optimum is the
+        lexicographic solution (to stage 1's rounding-level regularisation).
+        """
+        n, k = len(zeta), len(b)
+        if k > n:
+            return None
+        if k < n:
+            u = self.posture_task.target(coords, zeta)
+            g = -(P @ u)
+        else:  # the task fixes zeta_dot: the metric does not matter
+            g = np.zeros(n)
+        return self._stage(self._kept, n, len(lo), k).solve(P, g, C, lo, hi, A, b, guess_only=True)
 
 
 def _viable(room: np.ndarray, v: np.ndarray, a: np.ndarray, h: float) -> np.ndarray:
     """Largest ``zeta_dot`` after which a joint ``room`` from its limit, moving at ``v``, can still
     stop inside it with the deceleration ``a`` (``-a`` where it cannot: brake), per joint."""
     # v'^2 + a h v' + 2 a (h v / 2 - room) <= 0 for v' = v + h zeta_dot
-    disc = a * a * h * h - 8.0 * a * (0.5 * h * v - room)
-    v_next = 0.5 * (-a * h + np.sqrt(np.maximum(disc, 0.0)))
+    ah = a * h
+    disc = ah * ah - 8.0 * a * (0.5 * h * v - room)
+    v_next = 0.5 * (np.sqrt(np.maximum(disc, 0.0)) - ah)
     return np.where(disc >= 0.0, (v_next - v) / h, -a)
 
 
@@ -525,7 +711,7 @@ def make_controller(kind: str, robot: MobileManipulator, trajectory: Trajectory 
     (:class:`LimitAwareController`) with ``options``; the QP's own options are refused for the closed form."""
     if kind == "closed-form":
         qp_only = sorted(set(options) & {"limits", "grip", "tasks", "period", "singularity", "damping",
-                                         "damping_threshold", "always_solve", "eps"})
+                                         "damping_threshold", "always_solve", "guess_active_set", "eps"})
         if qp_only:
             raise InputError(f"{qp_only} are options of the limit-aware controller: choose controller='qp'")
         return DecouplingController(robot, trajectory, **options)

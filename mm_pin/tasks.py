@@ -26,7 +26,6 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
@@ -59,7 +58,6 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 Gains = float | Sequence[float] | np.ndarray
 
 
-@dataclass
 class TaskContext:
     """What every task reads at one instant.
 
@@ -68,16 +66,25 @@ class TaskContext:
         t: Time [s].
         coords: Coordinates ``[x0, y0, phi, theta_r, theta_l, q_1 ... q_n]``.
         zeta: Reduced velocity.
-        q: Pinocchio configuration of ``coords``.
+        q: Pinocchio configuration of ``coords`` (given, or made from ``coords`` on first read:
+            the paper's tasks do not need it).
         out: :class:`~mm_pin.outputs.Outputs` at the same state.
     """
 
-    robot: MobileManipulator
-    t: float
-    coords: np.ndarray
-    zeta: np.ndarray
-    q: np.ndarray
-    out: Outputs
+    __slots__ = ("robot", "t", "coords", "zeta", "_q", "out")
+
+    def __init__(self, robot: MobileManipulator, t: float, coords: np.ndarray, zeta: np.ndarray,
+                 q: np.ndarray | None, out: Outputs) -> None:
+        self.robot, self.t, self.coords, self.zeta, self._q, self.out = robot, t, coords, zeta, q, out
+
+    @property
+    def q(self) -> np.ndarray:
+        if self._q is None:
+            self._q = self.robot.configuration_from_coordinates(self.coords)
+        return self._q
+
+    def __repr__(self) -> str:
+        return f"TaskContext(t={self.t!r}, coords={self.coords!r}, zeta={self.zeta!r})"
 
 
 class TaskRows(NamedTuple):
@@ -183,26 +190,27 @@ class EndPointInPlatformTask(Task):
         from .control import arm_targets_xy
 
         robot, out, k = ctx.robot, ctx.out, self.dim
-        pd, vd, ad = self.trajectory(ctx.t)
+        pd, vd, ad = (v.tolist() for v in self.trajectory(ctx.t))
         x0, x1, phi = ctx.coords[:3].tolist()
-        z0, z1 = float(ctx.zeta[0]), float(ctx.zeta[1])
+        z0, z1 = ctx.zeta[:2].tolist()
         (ux, uy), (dx, dy), (ddx, ddy) = arm_targets_xy(robot.r, robot.c, phi, x0, x1, z0, z1, 0.0, 0.0,
-                                                         float(pd[0]), float(pd[1]), float(vd[0]), float(vd[1]),
-                                                         float(ad[0]), float(ad[1]))
+                                                         pd[0], pd[1], vd[0], vd[1], ad[0], ad[1])
         yd = [ux, uy]
         yd_dot = [dx, dy]
         yd_dd = [ddx, ddy]
         if k == 3:
-            yd.append(float(pd[2]) - robot.p0_height)
-            yd_dot.append(float(vd[2]))
-            yd_dd.append(float(ad[2]))
-        J = np.array(out.Phi[2 : 2 + k])
+            yd.append(pd[2] - robot.p0_height)
+            yd_dot.append(vd[2])
+            yd_dd.append(ad[2])
+        J = out.Phi[2 : 2 + k]
         rows = self._rows(J, out.Phidot_zeta[2 : 2 + k], out.y[2 : 2 + k], np.array(yd), np.array(yd_dot),
                           np.array(yd_dd), ctx.zeta)
-        c = robot.c
-        G = np.array(((-0.5 * robot.r + c * uy, -0.5 * robot.r - c * uy), (-c * ux, c * ux)))
-        A = rows.A.copy()
-        A[:2, :2] -= G
+        c, half_r = robot.c, 0.5 * robot.r
+        A = J.copy()  # -G in the wheel columns, G = [[-r/2 + c u_y, -r/2 - c u_y], [-c u_x, c u_x]]
+        A[0, 0] += half_r - c * uy
+        A[0, 1] += half_r + c * uy
+        A[1, 0] += c * ux
+        A[1, 1] -= c * ux
         return rows._replace(A=A)
 
     def check(self, robot: MobileManipulator) -> None:

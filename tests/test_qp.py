@@ -14,6 +14,7 @@ from mm_pin.limits import limit_usage, limits_of
 from mm_pin.qp import LimitAwareController, make_controller
 from mm_pin.scenario import scenario_for
 from mm_pin.simulate import SimulationResult, simulate
+from mm_pin.tasks import TaskContext
 from mm_pin.trajectory import Line
 
 
@@ -180,3 +181,99 @@ def test_closed_form_refuses_qp_options(robot: MobileManipulator) -> None:
     with pytest.raises(InputError, match="closed-form"):
         make_controller("mpc", robot)
     assert isinstance(make_controller("qp", robot), LimitAwareController)
+
+
+def _pushed_states(robot: MobileManipulator, start: tuple[float, ...], count: int, seed: int):
+    """``count`` random states near ``start`` with a push: ``(coords, zeta, w, rd, out)``."""
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        coords = np.array(start) + rng.normal(0.0, 0.1, robot.n_coordinates)
+        zeta = rng.normal(0.0, 0.5, robot.nzeta)
+        w = rng.normal(0.0, 50.0, robot.n_disturbance)
+        yield (coords, zeta, w, *evaluate(robot, robot.configuration_from_coordinates(coords), zeta))
+
+
+@pytest.mark.parametrize("name", ["paper", "tiago", "panda-on-platform"])
+def test_guessed_active_set_gives_proxsuites_answer_with_bounds_active(name: str) -> None:
+    """With torque bounds active (every effort limit at 40 % of the law's largest torque), the step
+    from the last step's active set (checked for optimality) is the answer proxsuite finds when it
+    solves every stage: the same optimum, to proxsuite's tolerance."""
+    robot, task, _, start = _case(name)
+    states = list(_pushed_states(robot, start, 12, seed=2))
+    closed = DecouplingController(robot, task)
+    closed.reset(np.array(start))
+    peak = max(np.max(np.abs(closed.step(0.3, *s).tau)) for s in states)
+    limits = limits_of(robot, "urdf").with_effort(0.4 * peak)
+    guessed = LimitAwareController(robot, task, limits=limits)
+    solved = LimitAwareController(robot, task, limits=limits, guess_active_set=False)
+    active = 0
+    for ctrl in (guessed, solved):
+        ctrl.reset(np.array(start))
+    for coords, zeta, w, rd, out in states:
+        a = guessed.step(0.3, coords, zeta, w, rd, out)
+        b = solved.step(0.3, coords, zeta, w, rd, out)
+        assert guessed.last["solver"] == solved.last["solver"]
+        active += bool(guessed.last["tau_active"].any())
+        scale = max(1.0, float(np.max(np.abs(b.tau))))
+        assert np.max(np.abs(a.tau - b.tau)) <= 1e-6 * scale
+        assert np.max(np.abs(a.zeta_dot - b.zeta_dot)) <= 1e-6 * max(1.0, float(np.max(np.abs(b.zeta_dot))))
+    assert active >= len(states) // 2  # the comparison is of steps where bounds act
+    stages = [*guessed._kept.values(), *guessed._stage1.values(), *guessed._stage2.values()]
+    assert sum(s.guessed for s in stages) > 0
+    assert sum(s.solver_calls for s in (*solved._kept.values(), *solved._stage1.values(),
+                                        *solved._stage2.values())) >= len(states)
+
+
+def _oracle(robot: MobileManipulator, A: np.ndarray, b: np.ndarray, rd, push: np.ndarray, tau_max: np.ndarray,
+            u: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """The task kept as an equality, solved as one proxsuite QP over ``x = (zeta_dot, tau)`` with the
+    dynamics ``P zeta_dot - Q tau = xi + f_w`` as rows (nothing eliminated, no guess, no polish):
+    ``min 1/2 (zeta_dot - u)^T P (zeta_dot - u)`` s.t. ``A zeta_dot = b``, ``|tau| <= tau_max``.
+    ``None`` when proxsuite finds it infeasible."""
+    import proxsuite
+
+    n = robot.nzeta
+    H = np.zeros((2 * n, 2 * n))
+    H[:n, :n] = rd.P
+    H[n:, n:] = 1e-14 * np.eye(n)  # tau is fixed by the dynamics rows; a tiny weight keeps H definite
+    g = np.concatenate((-(rd.P @ u), np.zeros(n)))
+    E = np.vstack((np.hstack((A, np.zeros((len(b), n)))), np.hstack((rd.P, -rd.Q))))
+    e = np.concatenate((b, rd.xi + push))
+    C = np.hstack((np.zeros((n, n)), np.eye(n)))
+    qp = proxsuite.proxqp.dense.QP(2 * n, len(e), n)
+    qp.settings.eps_abs, qp.settings.eps_rel, qp.settings.max_iter = 1e-12, 0.0, 100000
+    qp.init(H, g, E, e, C, -tau_max, tau_max)
+    qp.solve()
+    if qp.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
+        return None
+    return qp.results.x[:n].copy(), qp.results.x[n:].copy()
+
+
+@pytest.mark.parametrize("name", ["tiago", "panda-on-platform"])
+def test_bounded_step_is_the_optimum_of_the_unreduced_qp(name: str) -> None:
+    """Where the torque bounds act but leave the task feasible, the controller's step is the optimum
+    of the QP written out with ``tau`` as a variable and the dynamics as equality rows, solved by
+    proxsuite at 1e-12 alone: an independent formulation of stage 1 + stage 2."""
+    robot, task, _, start = _case(name)
+    states = list(_pushed_states(robot, start, 24, seed=3))
+    closed = DecouplingController(robot, task)
+    closed.reset(np.array(start))
+    peak = max(np.max(np.abs(closed.step(0.3, *s).tau)) for s in states)
+    ctrl = LimitAwareController(robot, task, limits=limits_of(robot, "none").with_effort(0.6 * peak))
+    ctrl.reset(np.array(start))
+    compared = 0
+    for coords, zeta, w, rd, out in states:
+        step = ctrl.step(0.3, coords, zeta, w, rd, out)
+        if not ctrl.last["tau_active"].any() or ctrl.last["task_residual"] > 1e-9:
+            continue  # no bound acts, or the task cannot be kept: not this comparison
+        rows = [t.compute(TaskContext(robot, 0.3, coords, zeta, None, out)) for t in ctrl.tasks]
+        A = np.vstack([r.A for r in rows])
+        b = np.concatenate([r.b for r in rows])
+        u = ctrl.posture_task.target(coords, zeta)
+        found = _oracle(robot, A, b, rd, rd.D @ w, ctrl.torque_bounds(), u)
+        assert found is not None
+        acc, tau = found
+        assert np.max(np.abs(step.zeta_dot - acc)) <= 1e-6 * max(1.0, float(np.max(np.abs(acc))))
+        assert np.max(np.abs(step.tau - tau)) <= 1e-6 * max(1.0, float(np.max(np.abs(tau))))
+        compared += 1
+    assert compared >= 3
