@@ -2,9 +2,10 @@
 
 Run:  python benchmarks/solver_steps.py
 For each preset and case: the status, the shortest step the solver took [s], and how many steps were
-shorter than ``simulate.COLLAPSED_STEP`` times the duration (the guard stops a run after
-``COLLAPSED_STEPS`` of them in a row). The steps are read from the progress callback, which the
-simulator calls after every solver step.
+shorter than ``simulate.COLLAPSED_STEP`` times the duration (the collapse guard stops a run after
+``COLLAPSED_STEPS`` of them in a row) and than the crawling step (a run whose last ``CRAWLING_STEPS``
+steps were that short on average stops too). The steps are read from the progress callback, which
+the simulator calls after every solver step.
 """
 
 from __future__ import annotations
@@ -13,12 +14,20 @@ import numpy as np
 
 from mm_pin import MobileManipulator
 from mm_pin.scenario import scenario_for, simulation_one
-from mm_pin.simulate import COLLAPSED_STEP, COLLAPSED_STEPS
+from mm_pin.simulate import (
+    COLLAPSED_STEP,
+    COLLAPSED_STEPS,
+    CRAWLING_STEP,
+    CRAWLING_STEP_SECONDS,
+    CRAWLING_STEPS,
+)
 
 
 def main() -> None:
-    print(f"guard: {COLLAPSED_STEPS} steps in a row shorter than {COLLAPSED_STEP:g} of the run")
-    print(f"{'robot':<20} {'case':<14} {'status':<11} {'shortest step [s]':>18} {'steps under the guard':>22}")
+    print(f"guards: {COLLAPSED_STEPS} steps in a row shorter than {COLLAPSED_STEP:g} of the run (collapse); "
+          f"{CRAWLING_STEPS} shorter than {CRAWLING_STEP:g} of the run and {CRAWLING_STEP_SECONDS:g} s (crawl)")
+    print(f"{'robot':<20} {'case':<14} {'status':<11} {'shortest step [s]':>18} {'under the collapse':>19} "
+          f"{'under the crawl':>16}")
     for name in ("paper", "tiago", "panda-on-platform"):
         robot = MobileManipulator.from_name(name)
         duration = scenario_for(robot).duration
@@ -33,7 +42,8 @@ def main() -> None:
             steps = np.diff(at)
             steps = steps[steps > 0]
             under = int(np.sum(steps < COLLAPSED_STEP * duration))
-            print(f"{name:<20} {case:<14} {results[case].status:<11} {steps.min():18.3g} {under:22d}")
+            crawling = int(np.sum(steps < min(CRAWLING_STEP * duration, CRAWLING_STEP_SECONDS)))
+            print(f"{name:<20} {case:<14} {results[case].status:<11} {steps.min():18.3g} {under:19d} {crawling:16d}")
 
 
 if __name__ == "__main__":

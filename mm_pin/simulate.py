@@ -16,6 +16,7 @@ computed until then, with a status saying why and when.
 
 from __future__ import annotations
 
+import collections
 import logging
 import math
 import time
@@ -487,6 +488,15 @@ METHODS = ("DOP853", "RK45", "RK23", "Radau", "BDF", "LSODA")
 MAX_SOLVER_STEPS = 5_000_000
 COLLAPSED_STEPS = 1000
 COLLAPSED_STEP = 1e-9
+#: A run crawls when its last ``CRAWLING_STEPS`` steps took it less far than that many steps of
+#: ``CRAWLING_STEP`` of the run (and of ``CRAWLING_STEP_SECONDS``) would: at that pace it would need
+#: millions of steps (a control stiff or switching beyond what the solver follows, e.g. a limit-aware
+#: controller whose active set changes between trial states); it stops ``solver_failed`` too. The
+#: presets' steps are above both (the shortest 3.3e-5 s), but for the 59 before Simulation I's
+#: uncompensated case stops ``singular`` (``python benchmarks/solver_steps.py``).
+CRAWLING_STEPS = 2000
+CRAWLING_STEP = 1e-6
+CRAWLING_STEP_SECONDS = 1e-5
 
 
 def _number(value: object) -> float:
@@ -729,11 +739,19 @@ class _Run:
             options["first_step"] = min(first_step, hi - lo, options.get("max_step", math.inf))
         solver = self.solver_class(rhs, lo, x, hi, **options)
         tiny = 0  # consecutive steps shorter than COLLAPSED_STEP of the run
+        crawl = min(CRAWLING_STEP * self.duration, CRAWLING_STEP_SECONDS)
+        recent = collections.deque([solver.t], maxlen=CRAWLING_STEPS + 1)  # the times of the last steps
         while solver.status == "running":
             self.steps += 1
-            if self.steps > MAX_SOLVER_STEPS or tiny > COLLAPSED_STEPS:
-                what = (f"took more than {MAX_SOLVER_STEPS} steps" if self.steps > MAX_SOLVER_STEPS else
-                        f"took {COLLAPSED_STEPS} steps in a row shorter than {COLLAPSED_STEP:g} of the run")
+            crawling = len(recent) > CRAWLING_STEPS and solver.t - recent[0] < CRAWLING_STEPS * crawl
+            if self.steps > MAX_SOLVER_STEPS or tiny > COLLAPSED_STEPS or crawling:
+                if self.steps > MAX_SOLVER_STEPS:
+                    what = f"took more than {MAX_SOLVER_STEPS} steps"
+                elif tiny > COLLAPSED_STEPS:
+                    what = f"took {COLLAPSED_STEPS} steps in a row shorter than {COLLAPSED_STEP:g} of the run"
+                else:
+                    what = (f"advanced {solver.t - recent[0]:.3g} s in its last {CRAWLING_STEPS} steps "
+                            f"(steps shorter than {crawl:.3g} s on average)")
                 self.status = STATUS_SOLVER_FAILED
                 self.message = (f"the solver {what} by t={solver.t:.6g} s: the motion is far too fast for the "
                                 "tolerances, or the control switches back and forth there (check the initial "
@@ -745,6 +763,7 @@ class _Run:
                 self.status, self.message = STATUS_SOLVER_FAILED, f"solver failed at t={solver.t:.6g} s: {msg}"
                 return None
             tiny = tiny + 1 if solver.t - t_old < COLLAPSED_STEP * max(self.duration, 1e-300) else 0
+            recent.append(solver.t)
             self.store(solver, t_old, solver.t)
             self.t_reached, self.x_reached = solver.t, solver.y
             if check_singular:

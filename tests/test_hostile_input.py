@@ -696,3 +696,28 @@ def test_a_chattering_control_ends_with_a_status(paper):
     assert res.status == "solver_failed" and "shorter than" in res.message and "switches" in res.message
     assert res.nfev < 40 * (COLLAPSED_STEPS + 2000)  # DOP853's 12 evaluations per step, and the run up to it
     assert 0.0 < res.stop_time < 1.0 and len(res.t) >= 1  # the samples up to the stop are kept
+
+
+class _Stiff(DecouplingController):
+    """The closed-form law plus a steep but smooth feedback on the first arm joint's rate,
+    ``-2 N m tanh((zeta_3 - 0.05) / 1e-7)``: a mode so fast that the explicit solver can follow it only
+    with steps of a fraction of a microsecond (stiff, not switching: no step is near the collapse guard)."""
+
+    def step(self, t, coords, zeta, w, rd, out, check=True, estimate=None):  # type: ignore[no-untyped-def]
+        ctrl = super().step(t, coords, zeta, w, rd, out, check=check, estimate=estimate)
+        tau = np.array(ctrl.tau)
+        tau[2] -= 2.0 * np.tanh((zeta[2] - 0.05) / 1e-7)
+        return ctrl._replace(tau=tau)
+
+
+def test_a_crawling_run_ends_with_a_status(paper):
+    """A run whose solver steps stay under a microsecond (here a stiff control) would need millions of
+    steps: it stops with ``solver_failed`` once its last CRAWLING_STEPS steps were that short on average,
+    says where, and keeps its samples."""
+    from mm_pin.simulate import COLLAPSED_STEPS, CRAWLING_STEPS
+
+    res = simulate(paper, _Stiff(paper), duration=2.0)
+    assert res.status == "solver_failed" and "shorter than" in res.message and "switches" in res.message
+    assert f"in its last {CRAWLING_STEPS} steps" in res.message and f"took {COLLAPSED_STEPS} steps" not in res.message
+    assert res.nfev < 13 * (CRAWLING_STEPS + 3000)  # DOP853's 12 evaluations per step, and the run up to it
+    assert 0.0 < res.stop_time < 1.0 and len(res.t) >= 1
