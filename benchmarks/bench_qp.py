@@ -110,10 +110,11 @@ def _run_times(name: str) -> str:
     stages = [*qp._kept.values(), *qp._stage1.values(), *qp._stage2.values()]
     guessed = sum(s.guessed for s in stages)
     solver_calls = sum(s.solver_calls for s in stages)
+    unpolished = sum(s.unpolished for s in stages)
     (tc, nc, sc_), (tq, nq, sq) = out["closed"], out["qp"]
     return (f"{name:<20} closed form {tc:7.1f} us ({nc} calls, {sc_})   QP {tq:7.1f} us ({nq} calls, {sq}): "
             f"{tq / tc:.1f}x; steps {qp.counts}; stage solves from the guessed active set {guessed}, "
-            f"by proxsuite {solver_calls}")
+            f"by proxsuite {solver_calls} (its own answer kept, unpolished: {unpolished})")
 
 
 def main() -> None:

@@ -145,7 +145,7 @@ class _Stage:
         self.warm = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
         self.iterations = 0
         self.at_lo, self.at_hi = np.zeros(n_in, bool), np.zeros(n_in, bool)
-        self.guessed = self.solver_calls = 0
+        self.guessed = self.solver_calls = self.unpolished = 0
 
     def reset(self) -> None:
         """Forget the last solve (a new run): the next guess is "no bound active"."""
@@ -224,6 +224,7 @@ class _Stage:
             out, self.at_lo, self.at_hi = found
             return out
         self.at_lo, self.at_hi = at_lo, at_hi
+        self.unpolished += 1
         if not strict:
             return x
         point = _kkt(H, g, E, e, C, lo, hi, at_lo, at_hi)[0]
