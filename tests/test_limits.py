@@ -56,6 +56,63 @@ def test_missing_limits_are_none_and_listed(robot: MobileManipulator) -> None:
     assert limits_of(robot, "none").describe()["joints"]["arm_joint1"]["effort"] is None
 
 
+def test_zero_limits_are_none_and_the_deceleration_is_a_share_of_effort_over_inertia(
+        robot: MobileManipulator, tmp_path) -> None:
+    """An effort or velocity of 0 in the description is a placeholder: no limit, listed as missing. The
+    viability bound's deceleration is half the effort over the joint's own inertia ``P_kk`` at the home
+    posture (10 rad/s^2 without an effort limit); the limits say they come from the URDF."""
+    from mm_pin.limits import DECELERATION_SHARE, DEFAULT_DECELERATION
+    from mm_pin.model import PaperParams
+    from mm_pin.urdf import build_urdf
+
+    xml = build_urdf(PaperParams())
+    tag = '<limit lower="-6.283185307179586" upper="6.283185307179586" effort="1000" velocity="100"/>'
+    assert xml.count(tag) == 2
+    path = tmp_path / "zero_effort.urdf"
+    path.write_text(xml.replace(tag, tag.replace('effort="1000"', 'effort="0"'), 1))
+    edited = MobileManipulator.from_urdf(path)
+    limits = limits_of(edited)
+    assert limits.source == "urdf"
+    assert math.isinf(limits.effort[2]) and limits.effort[3] == 1000.0
+    assert ("arm_joint1", "effort") in limits.missing and ("arm_joint2", "effort") not in limits.missing
+    P = edited.reduced_dynamics(edited.configuration_from_coordinates(edited.home), np.zeros(4)).P
+    assert DECELERATION_SHARE == 0.5 and DEFAULT_DECELERATION == 10.0
+    assert limits.acceleration[3] == pytest.approx(0.5 * 1000.0 / P[3, 3], rel=1e-12)
+    assert limits.acceleration[2] == 10.0 and limits.acceleration[0] == 10.0  # no effort limit there
+
+
+def test_a_joint_without_a_usable_range_has_none_said_once(robot: MobileManipulator, tmp_path, caplog) -> None:
+    """A continuous arm joint, or a range as wide as 1e10, has no position limit: its range is
+    (-inf, inf), and the placeholder range is listed as missing; one INFO line lists every missing
+    limit; the limits' arrays are read-only."""
+    import logging
+
+    from mm_pin.model import PaperParams
+    from mm_pin.urdf import build_urdf
+
+    xml = build_urdf(PaperParams())
+    tag = '<limit lower="-6.283185307179586" upper="6.283185307179586" effort="1000" velocity="100"/>'
+    first = xml.index(tag)
+    joint_start = xml.rindex("<joint", 0, first)
+    second = xml.index(tag, first + len(tag))
+    wide = tag.replace('"-6.283185307179586"', '"-1e10"').replace('"6.283185307179586"', '"1e10"')
+    edited = xml[:joint_start] + xml[joint_start:first].replace('type="revolute"', 'type="continuous"') + \
+        xml[first:second] + wide + xml[second + len(tag):]
+    path = tmp_path / "no_ranges.urdf"
+    path.write_text(edited)
+    other = MobileManipulator.from_urdf(path)
+    with caplog.at_level(logging.INFO, logger="mm_pin"):
+        limits = limits_of(other)
+    # the continuous joint has no range by nature (not listed); the 1e10 one is a placeholder (listed)
+    assert [m for m in limits.missing if m[1] == "position"] == [("arm_joint2", "position")]
+    assert limits.lower[2:].tolist() == [-math.inf] * 2 and limits.upper[2:].tolist() == [math.inf] * 2
+    lines = [r.getMessage() for r in caplog.records if "gives no" in r.getMessage()]
+    assert lines == ["the description gives no " + ", ".join(f"{kind} limit for {j}" for j, kind in limits.missing)]
+    assert lines[0].startswith("the description gives no effort limit for wheel_right_joint, velocity limit for")
+    with pytest.raises(ValueError):
+        limits.effort[2] = 1.0
+
+
 def test_limit_file_overrides_named_joints(tiago: MobileManipulator, tmp_path) -> None:
     """A TOML file changes the joints it names and keeps the URDF's limits of the others."""
     path = tmp_path / "limits.toml"
@@ -133,6 +190,113 @@ def test_usage_is_fractions_of_each_limit(robot: MobileManipulator) -> None:
     assert len(lines) == 1 and "arm_joint1" in lines[0] and "1.2" in lines[0]
 
 
+def test_grip_usage_is_each_wheels_peak_over_its_grip(robot: MobileManipulator) -> None:
+    """The grip figure is, per wheel, the largest |tau| of the samples with finite torques over that
+    wheel's grip bound; a singular sample (NaN torques) is left out; no grip, no figure."""
+    limits = limits_of(robot, "none")
+    n = 4
+    coords, zeta = np.zeros((n, robot.n_coordinates)), np.zeros((n, robot.nzeta))
+    tau = np.zeros((n, robot.nzeta))
+    tau[:, 0] = [1.0, -3.0, math.nan, 2.0]   # right wheel: peak 3 of the finite rows (the NaN row dropped)
+    tau[:, 1] = [0.5, 1.0, 100.0, -1.5]      # left wheel: 1.5 (the 100 N m sits in the dropped row)
+    tau[:, 2] = [7.0, 0.0, 0.0, 0.0]         # an arm joint: not a wheel
+    usage = limit_usage(limits, coords, zeta, tau, grip=np.array([4.0, 2.0]))
+    assert usage.grip == (0.75, 0.75)
+    assert limit_usage(limits, coords, zeta, tau).grip is None
+    nan_only = np.full((1, robot.nzeta), math.nan)
+    assert limit_usage(limits, coords[:1], zeta[:1], nan_only, grip=np.array([4.0, 2.0])).grip == (0.0, 0.0)
+
+
+def test_position_is_active_within_the_last_share_of_its_range(robot: MobileManipulator) -> None:
+    """A joint counts as at its position bound when its margin is at most ``1 - ACTIVE_FRACTION`` of its
+    range (the boundary included); a joint without a range never is."""
+    from mm_pin.limits import ACTIVE_FRACTION
+
+    limits = limits_of(robot, "none").with_values(arm_joint1={"lower": -1.0, "upper": 1.0})
+    edge = (1.0 - ACTIVE_FRACTION) * 2.0  # the margin at which a sample starts to count
+    coords = np.zeros((4, robot.n_coordinates))
+    coords[:, 5] = [1.0 - edge, 1.0 - 2.0 * edge, -1.0 + edge, 0.0]
+    coords[:, 6] = [5.0, 5.0, 5.0, 5.0]      # arm_joint2 has no range here
+    zeros = np.zeros((4, robot.nzeta))
+    usage = limit_usage(limits, coords, zeros, zeros)
+    assert usage.position_active[2] == pytest.approx(0.5)
+    assert usage.position_active[3] == 0.0 and usage.position_margin[3] == math.inf
+
+
+def test_scaled_limits_multiply_effort_and_velocity_only(tiago: MobileManipulator) -> None:
+    """``scaled`` multiplies every effort and velocity limit by its factor and leaves the ranges and
+    decelerations alone; the source says so; factors of 1 return the limits themselves; a factor <= 0,
+    NaN or not a number is an InputError naming it."""
+    urdf = limits_of(tiago)
+    both = urdf.scaled(effort=2.0, velocity=0.5)
+    assert np.array_equal(both.effort, urdf.effort * 2.0) and np.array_equal(both.velocity, urdf.velocity * 0.5)
+    assert np.array_equal(both.lower, urdf.lower) and np.array_equal(both.upper, urdf.upper)
+    assert np.array_equal(both.acceleration, urdf.acceleration)
+    assert both.source == "urdf, effort x2, velocity x0.5"
+    assert np.array_equal(urdf.scaled(velocity=3.0).effort, urdf.effort)
+    assert np.array_equal(urdf.scaled(effort=3.0).velocity, urdf.velocity)
+    assert urdf.scaled() is urdf
+    for kind in ("effort", "velocity"):
+        for bad in (0.0, -2.0, math.nan, "2", True):
+            with pytest.raises(InputError, match=f"^{kind} scale must be"):
+                urdf.scaled(**{kind: bad})  # type: ignore[arg-type]
+
+
+def test_with_effort_sets_one_torque_limit_for_all_or_one_each(robot: MobileManipulator) -> None:
+    """``with_effort`` replaces the effort limits (one number for every entry, or one each, inf for none)
+    and nothing else; a wrong count or a value <= 0 is an InputError naming ``torque_limit`` and its unit."""
+    urdf = limits_of(robot)
+    one = urdf.with_effort(25.0)
+    assert np.array_equal(one.effort, np.full(4, 25.0)) and one.source == "urdf, torque_limit"
+    assert np.array_equal(one.velocity, urdf.velocity) and np.array_equal(one.lower, urdf.lower)
+    each = urdf.with_effort([1.0, 2.0, math.inf, 4.0])
+    assert each.effort.tolist() == [1.0, 2.0, math.inf, 4.0]
+    for bad in ([1.0, 2.0], 0.0, -1.0, math.nan):
+        with pytest.raises(InputError, match=r"^torque_limit .*\[N m\]"):
+            urdf.with_effort(bad)  # type: ignore[arg-type]
+
+
+def test_limits_describe_every_joint_with_its_units(tiago: MobileManipulator) -> None:
+    """The JSON description: per joint its five limits (None for none) and the units of a revolute
+    joint (N m, rad/s, rad) or of the prismatic torso (N, m/s, m), the source and the missing list."""
+    limits = limits_of(tiago)
+    doc = limits.describe()
+    assert doc["source"] == "urdf" and doc["missing"] == [list(m) for m in limits.missing]
+    k5, torso = limits.index("arm_5_joint"), limits.index("torso_lift_joint")
+    arm5 = doc["joints"]["arm_5_joint"]
+    assert arm5 == {"effort": float(limits.effort[k5]), "velocity": 1.95, "lower": float(limits.lower[k5]),
+                    "upper": float(limits.upper[k5]), "acceleration": float(limits.acceleration[k5]),
+                    "units": {"effort": "N m", "velocity": "rad/s", "position": "rad"}}
+    assert doc["joints"]["torso_lift_joint"]["units"] == {"effort": "N", "velocity": "m/s", "position": "m"}
+    assert doc["joints"]["torso_lift_joint"]["upper"] == float(limits.upper[torso])
+    assert doc["joints"]["wheel_right_joint"]["lower"] is None and doc["joints"]["wheel_left_joint"]["upper"] is None
+    assert doc["joints"]["wheel_right_joint"]["units"]["velocity"] == "rad/s"
+
+
+def test_usage_description_and_one_line_per_broken_limit(robot: MobileManipulator) -> None:
+    """Every broken limit is one line naming the joint (or wheel), the peak and the kind; limits kept
+    to within the tolerance are not; the JSON description carries the figures and those lines."""
+    from mm_pin.limits import LimitUsage
+
+    joints = limits_of(robot).joints
+    usage = LimitUsage(joints, np.array([np.nan, 0.5, 1.25, 1.0 + 1e-7]), np.array([np.nan, 2.0, 0.5, 1.0]),
+                       np.array([np.inf, np.inf, -0.125, 0.0]), np.array([0.0, 0.0, 0.5, 0.25]),
+                       np.array([0.0, 0.75, 0.0, 0.0]), np.array([0.0, 0.0, 0.125, 1.0]), (1.5, 0.5))
+    assert usage.violations() == ["wheel_left_joint: speed reached 2 x its velocity limit",
+                                  "arm_joint1: |tau| reached 1.25 x its effort limit",
+                                  "arm_joint1: 0.125 beyond its position range",
+                                  "right wheel: |tau| reached 1.5 x its grip bound"]
+    assert usage.violations(tolerance=1e-8)[-2] == "arm_joint2: |tau| reached 1 x its effort limit"
+    doc = usage.describe()
+    assert doc["joints"]["arm_joint1"] == {"effort": 1.25, "velocity": 0.5, "position_margin": -0.125,
+                                           "effort_active": 0.5, "velocity_active": 0.0, "position_active": 0.125}
+    assert doc["joints"]["wheel_right_joint"]["effort"] is None
+    assert doc["joints"]["wheel_right_joint"]["position_margin"] is None
+    assert doc["joints"]["wheel_left_joint"]["velocity_active"] == 0.75
+    assert doc["joints"]["arm_joint2"]["position_active"] == 1.0
+    assert doc["grip"] == [1.5, 0.5] and doc["violations"] == usage.violations()
+
+
 def test_static_wheel_loads_balance_the_weight(tiago: MobileManipulator) -> None:
     """The wheels' and the caster's loads add up to the weight, and the wheels' difference balances the
     roll moment of the centre of mass (computed here from Pinocchio's centerOfMass)."""
@@ -150,6 +314,59 @@ def test_static_wheel_loads_balance_the_weight(tiago: MobileManipulator) -> None
     assert tiago.b * (n_l - n_r) == pytest.approx(weight * yc, rel=1e-9, abs=1e-9)
     grip = GripBound(0.8, margin=0.5)
     assert grip.torques(tiago, coords) == pytest.approx(0.5 * 0.8 * tiago.r * np.array([n_r, n_l]))
+
+
+def test_static_wheel_loads_do_not_depend_on_where_the_platform_stands(tiago: MobileManipulator) -> None:
+    """The loads are those of the posture alone: the platform moved to (3, -2) m and turned by 2.5 rad
+    carries the same loads as at the origin (the centre of mass is taken relative to P0, in the
+    platform's frame)."""
+    coords = tiago.home.copy()
+    coords[5 + 2] += 0.4
+    moved = coords.copy()
+    moved[:3] = (3.0, -2.0, 2.5)
+    assert static_wheel_loads(tiago, moved) == pytest.approx(static_wheel_loads(tiago, coords), rel=1e-9)
+
+
+def test_caster_offset_sets_the_casters_share(tiago: MobileManipulator) -> None:
+    """A caster ``caster_offset`` from the axle carries ``m g |x_c| / caster_offset`` of the weight, and
+    all of it (no more) when the centre of mass lies beyond the caster; an offset <= 0 is refused."""
+    coords = tiago.home.copy()
+    coords[5 + 2] += 0.4
+    q = tiago.configuration_from_coordinates(coords)
+    com = pin.centerOfMass(tiago.model, tiago.model.createData(), q)
+    c, s, x0, y0 = tiago.platform_pose(q)
+    xc = abs(c * (com[0] - x0) + s * (com[1] - y0))
+    weight = tiago.total_mass() * GRAVITY
+    wide = 4.0 * xc
+    n_r, n_l = static_wheel_loads(tiago, coords, caster_offset=wide)
+    assert n_r + n_l == pytest.approx(weight * (1.0 - xc / wide), rel=1e-12)
+    n_r, n_l = static_wheel_loads(tiago, coords, caster_offset=0.5 * xc)  # the centre of mass beyond it
+    assert n_r + n_l == pytest.approx(0.0, abs=1e-9 * weight)
+    for bad in (0.0, -0.1, math.nan):
+        with pytest.raises(InputError, match=r"^caster_offset must be a finite number > 0 \[m\]"):
+            static_wheel_loads(tiago, coords, caster_offset=bad)
+
+
+def test_grip_bound_from_given_loads_or_the_static_ones(tiago: MobileManipulator) -> None:
+    """``margin mu N r`` per wheel: with the normal loads given, those (numbers or a sequence, as floats);
+    without, the static loads with the bound's caster offset; an int or NumPy mu and a margin of exactly
+    1 are accepted; a wheel without load is refused, and the description lists every field."""
+    coords = tiago.home.copy()
+    given = GripBound(np.float64(0.5), normal_loads=(100, 200), margin=1.0)
+    assert given.normal_loads == (100.0, 200.0) and isinstance(given.normal_loads[0], float)
+    assert given.torques(tiago, coords) == pytest.approx(0.5 * tiago.r * np.array([100.0, 200.0]), rel=1e-15)
+    assert GripBound(1).mu == 1.0 and GripBound(np.int64(2)).mu == 2.0
+    wide = 3.0 * tiago.b
+    static = GripBound(0.8, margin=0.5, caster_offset=wide)
+    loads = np.array(static_wheel_loads(tiago, coords, caster_offset=wide))
+    assert static.torques(tiago, coords) == pytest.approx(0.5 * 0.8 * tiago.r * loads, rel=1e-15)
+    assert static.describe() == {"mu": 0.8, "normal_loads": None, "margin": 0.5, "caster_offset": wide}
+    assert given.describe()["normal_loads"] == [100.0, 200.0]
+    for bad in ((100.0,), (100.0, -1.0), (100.0, math.nan)):
+        with pytest.raises(InputError, match=r"^normal_loads .*\[N\]"):
+            GripBound(1.0, normal_loads=bad)  # type: ignore[arg-type]
+    with pytest.raises(InputError, match="carries no load"):
+        GripBound(1.0, caster_offset=1e-6).torques(tiago, coords)  # the casters carry all the weight
 
 
 @pytest.mark.parametrize("mu", [0.0, -1.0, math.nan, math.inf, "1", True])
