@@ -143,7 +143,6 @@ class _Stage:
         self.solved = proxqp.QPSolverOutput.PROXQP_SOLVED
         self.initialised = False
         self.warm = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
-        self.iterations = 0
         self.at_lo, self.at_hi = np.zeros(n_in, bool), np.zeros(n_in, bool)
         self.guessed = self.solver_calls = self.unpolished = 0
 
@@ -198,7 +197,6 @@ class _Stage:
 
     def _ok(self) -> bool:
         res = self.qp.results
-        self.iterations = int(res.info.iter)
         return bool(res.info.status == self.solved and np.all(np.isfinite(res.x)))
 
     def _polish(self, H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarray, C: np.ndarray, lo: np.ndarray,
@@ -280,20 +278,23 @@ def _active_set_solve(H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarray
     if not len(lo):  # no inequalities: the KKT solve is the optimum
         x = _kkt(H, g, E, e, C, lo, hi, at_lo, at_hi)[0]
         return None if x is None else (x, at_lo, at_hi)
+    tries = GUESSES
     if not (at_lo.any() or at_hi.any()):  # the guess "no bound active": the optimum if it keeps every bound
         x = _kkt(H, g, E, e, C, lo, hi, at_lo, at_hi)[0]
         if x is None:
             return None
         cx = C @ x
         tol = PRIMAL_TOLERANCE * np.maximum(1.0, np.abs(cx))
-        if (lo - cx <= tol).all() and (cx - hi <= tol).all():
+        at_lo, at_hi = lo - cx > tol, cx - hi > tol  # the rows it breaks join (the first correction)
+        if not (at_lo.any() or at_hi.any()):
             return x, at_lo, at_hi
+        tries -= 1
     fixed = lo == hi
     free = None
     if fixed.any():
         at_lo, at_hi, free = at_lo | fixed, at_hi & ~fixed, ~fixed
     gscale = float(np.abs(g).max()) if len(g) else 0.0
-    for _ in range(GUESSES):
+    for _ in range(tries):
         x, lam = _kkt(H, g, E, e, C, lo, hi, at_lo, at_hi)
         if x is None:
             return None
@@ -552,7 +553,7 @@ class LimitAwareController(DecouplingController):
         A = np.vstack([r.A for r in rows])
         b = np.concatenate([r.b for r in rows])
         push = self._known_push(w, rd, estimate)
-        x, solver = self._solve(A, b, rd, push, tau_max, acc_lo, acc_hi, lam2, coords, zeta)
+        x, solver = self._solve(A, b, rd, push, acc_lo, acc_hi, lam2, coords, zeta)
         n = robot.nzeta
         acc, tau = x[:n], x[n:]
         tau_active = np.abs(tau) >= self._tau_at
@@ -579,7 +580,7 @@ class LimitAwareController(DecouplingController):
         self.last = {"solver": solver, "tau_active": tau_active, "acc_active": acc_active, "damping": lam2,
                      "task_residual": residual}
 
-    def _solve(self, A: np.ndarray, b: np.ndarray, rd: ReducedDynamics, push: np.ndarray, tau_max: np.ndarray,
+    def _solve(self, A: np.ndarray, b: np.ndarray, rd: ReducedDynamics, push: np.ndarray,
                acc_lo: np.ndarray, acc_hi: np.ndarray, lam2: float, coords: np.ndarray,
                zeta: np.ndarray) -> tuple[np.ndarray, str]:
         """Both stages; returns ``x = (zeta_dot, tau)`` and which path gave it.
