@@ -114,6 +114,11 @@ PRIMAL_TOLERANCE = 1e-11
 DUAL_TOLERANCE = 1e-10
 
 
+#: How many entries of a (small) boolean array are true: a C call, where ``ndarray.any()`` costs a
+#: Python-level reduction (several times as long on the few entries of a control step).
+_count = np.count_nonzero
+
+
 class QpInfeasible(MmPinError):
     """The bounds admit no motion at this state, even with the acceleration bounds relaxed."""
 
@@ -143,13 +148,22 @@ class _Stage:
         self.solved = proxqp.QPSolverOutput.PROXQP_SOLVED
         self.initialised = False
         self.warm = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
-        self.at_lo, self.at_hi = np.zeros(n_in, bool), np.zeros(n_in, bool)
+        # the rows held at their lower / upper bounds by the last solve, and whether there are none
+        self._none = np.zeros(n_in, bool)
+        self._none.flags.writeable = False
+        self.at_lo = self.at_hi = self._none
+        self.empty = True
         self.guessed = self.solver_calls = self.unpolished = 0
 
     def reset(self) -> None:
         """Forget the last solve (a new run): the next guess is "no bound active"."""
         self.initialised = False
-        self.at_lo[:], self.at_hi[:] = False, False
+        self._hold(self._none, self._none)
+
+    def _hold(self, at_lo: np.ndarray, at_hi: np.ndarray) -> None:
+        """The active set the next solve starts from."""
+        self.empty = not (_count(at_lo) or _count(at_hi))
+        self.at_lo, self.at_hi = (self._none, self._none) if self.empty else (at_lo, at_hi)
 
     def _new(self) -> Any:
         qp = _proxsuite().proxqp.dense.QP(*self.size)
@@ -165,10 +179,12 @@ class _Stage:
         if E is None or e is None:
             E, e = np.zeros((0, len(g))), np.zeros(0)
         if self.guess:
-            found = _active_set_solve(H, g, E, e, C, lo, hi, self.at_lo, self.at_hi)
+            found = _active_set_solve(H, g, E, e, C, lo, hi, self.at_lo, self.at_hi, self.empty)
             if found is not None:
                 self.guessed += 1
-                x, self.at_lo, self.at_hi = found
+                x, at_lo, at_hi = found
+                if at_lo is not self.at_lo or at_hi is not self.at_hi:  # the guess was corrected
+                    self._hold(at_lo, at_hi)
                 return x
         if guess_only:
             return None
@@ -217,11 +233,12 @@ class _Stage:
         touch = 1e-13 * np.maximum(1.0, np.abs(cx))
         at_lo = np.isfinite(lo) & ((z < -zs) | (cx - lo <= touch))
         at_hi = np.isfinite(hi) & ((z > zs) | (hi - cx <= touch)) & ~at_lo
-        found = _active_set_solve(H, g, E, e, C, lo, hi, at_lo, at_hi)
+        found = _active_set_solve(H, g, E, e, C, lo, hi, at_lo, at_hi, False)
         if found is not None:
-            out, self.at_lo, self.at_hi = found
+            out, at_lo, at_hi = found
+            self._hold(at_lo, at_hi)
             return out
-        self.at_lo, self.at_hi = at_lo, at_hi
+        self._hold(at_lo, at_hi)
         self.unpolished += 1
         if not strict:
             return x
@@ -261,12 +278,30 @@ def _kkt(H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarray, C: np.ndarr
     if m:
         lam[active] = sol[n + k:]
     x = sol[:n]
-    return (x if math.isfinite(float(sol.sum())) else None), lam
+    return (x if math.isfinite(sum(sol.tolist())) else None), lam
+
+
+def _unbounded_optimum(H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarray) -> np.ndarray | None:
+    """``x`` of ``min 1/2 x^T H x + g^T x`` s.t. ``E x = e`` (no inequality held): one LAPACK solve of
+    the KKT system, or :func:`_kkt`'s least-norm treatment when that system is singular."""
+    n, k = len(g), len(e)
+    if k:
+        K = np.empty((n + k, n + k))
+        K[:n, :n], K[:n, n:], K[n:, :n], K[n:, n:] = H, E.T, E, 0.0
+        rhs = np.concatenate((-g, e))
+    else:
+        K, rhs = np.array(H), -g
+    _, _, sol, info = _dgesv(K, rhs, overwrite_a=1, overwrite_b=1)
+    if info != 0:
+        none = np.zeros(0, bool)
+        return _kkt(H, g, E, e, np.zeros((0, n)), np.zeros(0), np.zeros(0), none, none)[0]
+    x = sol[:n]
+    return x if math.isfinite(sum(x.tolist())) else None
 
 
 def _active_set_solve(H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarray, C: np.ndarray,
-                      lo: np.ndarray, hi: np.ndarray, at_lo: np.ndarray,
-                      at_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+                      lo: np.ndarray, hi: np.ndarray, at_lo: np.ndarray, at_hi: np.ndarray,
+                      empty: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """The QP's optimum from a guessed active set, checked: ``(x, at_lo, at_hi)`` or ``None``.
 
     A KKT solve with the guessed rows held at their bounds is the optimum of the (strictly convex)
@@ -274,24 +309,27 @@ def _active_set_solve(H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarray
     row's multiplier has the sign that pushes away from its bound. Where one of these fails the
     guess is corrected, as in a primal-dual active-set method: rows past a bound join, rows pulling
     toward theirs leave; at most :data:`GUESSES` tries. A row whose bounds are equal is always held.
+    ``empty`` says that the guess holds no row (``at_lo``, ``at_hi`` all false).
     """
     if not len(lo):  # no inequalities: the KKT solve is the optimum
-        x = _kkt(H, g, E, e, C, lo, hi, at_lo, at_hi)[0]
+        x = _unbounded_optimum(H, g, E, e)
         return None if x is None else (x, at_lo, at_hi)
     tries = GUESSES
-    if not (at_lo.any() or at_hi.any()):  # the guess "no bound active": the optimum if it keeps every bound
-        x = _kkt(H, g, E, e, C, lo, hi, at_lo, at_hi)[0]
+    if empty:  # the guess "no bound active": the optimum if it keeps every bound
+        x = _unbounded_optimum(H, g, E, e)
         if x is None:
             return None
         cx = C @ x
+        if _inside(cx, lo, hi):  # no tolerance needed
+            return x, at_lo, at_hi
         tol = PRIMAL_TOLERANCE * np.maximum(1.0, np.abs(cx))
         at_lo, at_hi = lo - cx > tol, cx - hi > tol  # the rows it breaks join (the first correction)
-        if not (at_lo.any() or at_hi.any()):
+        if not (_count(at_lo) or _count(at_hi)):
             return x, at_lo, at_hi
         tries -= 1
     fixed = lo == hi
     free = None
-    if fixed.any():
+    if _count(fixed):
         at_lo, at_hi, free = at_lo | fixed, at_hi & ~fixed, ~fixed
     gscale = float(np.abs(g).max()) if len(g) else 0.0
     for _ in range(tries):
@@ -307,7 +345,7 @@ def _active_set_solve(H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarray
         pulling = push < -DUAL_TOLERANCE * max(1.0, float(np.abs(lam).max()), gscale)
         if free is not None:
             pulling &= free
-        if not (past_lo.any() or past_hi.any() or pulling.any()):
+        if not (_count(past_lo) or _count(past_hi) or _count(pulling)):
             return x, at_lo, at_hi
         at_lo = (at_lo & ~pulling) | past_lo
         at_hi = (at_hi & ~pulling) | past_hi
@@ -393,6 +431,7 @@ class LimitAwareController(DecouplingController):
         self._bound2[0, ranged], self._bound2[1, ranged] = np.array(lim.upper)[ranged], -np.array(lim.lower)[ranged]
         decel = np.where(ranged, np.array(lim.acceleration), 1.0)  # 1: any finite deceleration, room is inf there
         self._decel2 = np.stack((decel, decel))
+        self._period_terms: tuple[Any, ...] = (math.nan,)
         if grip is not None and not isinstance(grip, GripBound):
             grip = GripBound(grip)  # type: ignore[arg-type]
         self.grip = grip
@@ -439,6 +478,7 @@ class LimitAwareController(DecouplingController):
         self._ka[self._with_velocity] = True
         self._ka[self._with_range] = True
         self._Ca = np.eye(n)[self._ka]
+        self._all_accelerations = bool(self._ka.all())
         self._all_torques = bool(self._kt.all())
         self._inv_scale = (1.0 / self._tscale)[:, None]
         # the rows of every stage's inequalities: the torque rows (filled per step), the acceleration rows
@@ -486,23 +526,42 @@ class LimitAwareController(DecouplingController):
 
     def acceleration_bounds(self, coords: np.ndarray, zeta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(lower, upper)`` on ``zeta_dot`` from the velocity, position and viability bounds (module docstring)."""
-        # Both ends at once, each written as an upper bound: row 0 on zeta_dot, row 1 on -zeta_dot
-        # (lower = -row 1). A joint without a limit has inf there, which the arithmetic keeps.
+        ends = self._acceleration_ends(coords, zeta)
+        return -ends[1], ends[0]
+
+    def _acceleration_ends(self, coords: np.ndarray, zeta: np.ndarray) -> np.ndarray:
+        """Both ends of :meth:`acceleration_bounds` as upper bounds, (2, nzeta): row 0 on ``zeta_dot``,
+        row 1 on ``-zeta_dot`` (lower = -row 1). A joint without a limit has inf there, which the
+        arithmetic keeps."""
         h = self.period
+        k = self._period_terms if self._period_terms[0] == h else self._terms_of(h)
         sz = self._sign2 * zeta
-        ends = (self._vmax2 - sz) / h  # velocity: |zeta + h zeta_dot| <= v_max
+        ends = k[1] - sz * k[2]  # velocity: |zeta + h zeta_dot| <= v_max
         if self._with_range.size:
             room = self._bound2 - self._sign2 * coords[3:]  # to the upper end; from the lower end
-            position = np.minimum((room - h * sz) * (2.0 / (h * h)), _viable(room, sz, self._decel2, h))
+            position = (room - h * sz) * k[3]  # p + h zeta + h^2 zeta_dot / 2 <= p_max
+            # viability: after the step, moving at v' = v + h zeta_dot, the joint can still stop inside
+            # the range with the deceleration a: v'^2 + a h v' + 2 a (h v / 2 - room) <= 0, whose root
+            # is v' = (sqrt(disc) - a h) / 2 with disc = (a h)^2 + 8 a (room - h v / 2)
+            disc = k[5] + k[6] * (room - 0.5 * h * sz)
+            viable = (np.sqrt(np.maximum(disc, 0.0)) - k[4] - 2.0 * sz) * (0.5 / h)
+            if _count(disc < 0.0):  # no speed after the step can stop inside the range: brake
+                viable = np.where(disc >= 0.0, viable, -self._decel2)
+            np.minimum(position, viable, out=position)
             np.minimum(ends, position, out=ends)
             crossed = ends[0] + ends[1] < 0.0
-            if crossed.any():  # outside a bound already: the position side wins, then their midpoint
+            if _count(crossed):  # outside a bound already: the position side wins, then their midpoint
                 ends[:, crossed] = position[:, crossed]
                 still = ends[0] + ends[1] < 0.0
                 mid = 0.5 * (ends[0, still] - ends[1, still])
                 ends[0, still], ends[1, still] = mid, -mid
-        lower, upper = -ends[1], ends[0]
-        return lower, upper
+        return ends
+
+    def _terms_of(self, h: float) -> tuple[Any, ...]:
+        """The terms of :meth:`acceleration_bounds` that depend on the period ``h`` only (kept until it changes)."""
+        a = self._decel2
+        self._period_terms = (h, self._vmax2 / h, 1.0 / h, 2.0 / (h * h), a * h, (a * h) ** 2, 8.0 * a)
+        return self._period_terms
 
     # ---------------------------------------------------------------- the law
     def _known_push(self, w: np.ndarray, rd: ReducedDynamics, estimate: np.ndarray | None) -> np.ndarray:
@@ -543,35 +602,35 @@ class LimitAwareController(DecouplingController):
             lam2 = self.damping ** 2 * (1.0 - (self.damping_threshold / cond) ** 2) if math.isfinite(cond) \
                 else self.damping ** 2
         tau_max = self._tau_max
-        acc_lo, acc_hi = self.acceleration_bounds(coords, zeta)
+        ends = self._acceleration_ends(coords, zeta)
+        acc_lo, acc_hi = -ends[1], ends[0]
         if base is not None and lam2 == 0.0 and math.isfinite(cond) and _inside(base.tau, self._neg_tau_max, tau_max) \
                 and _inside(base.zeta_dot, acc_lo, acc_hi):
             self._note("closed-form", self._no_bound, self._no_bound, 0.0, 0.0)
             return base
         ctx = TaskContext(robot, t, coords, zeta, None, out)
         rows = [task.compute(ctx) for task in self.tasks]
-        A = np.vstack([r.A for r in rows])
+        A = np.concatenate([r.A for r in rows])
         b = np.concatenate([r.b for r in rows])
         push = self._known_push(w, rd, estimate)
-        x, solver = self._solve(A, b, rd, push, acc_lo, acc_hi, lam2, coords, zeta)
-        n = robot.nzeta
-        acc, tau = x[:n], x[n:]
+        acc, tau, solver = self._solve(A, b, rd, push, acc_lo, acc_hi, lam2, coords, zeta)
         tau_active = np.abs(tau) >= self._tau_at
-        ka = self._ka  # both bounds finite there, both infinite elsewhere
-        acc_active = ((acc - acc_lo <= ACTIVE_TOLERANCE * np.maximum(1.0, np.abs(acc_lo))) |
-                      (acc_hi - acc <= ACTIVE_TOLERANCE * np.maximum(1.0, np.abs(acc_hi)))) & ka
+        # an acceleration bound is active within ACTIVE_TOLERANCE of either end (the rows with a bound only)
+        tol = np.abs(ends)
+        np.maximum(tol, 1.0, out=tol)
+        tol *= ACTIVE_TOLERANCE
+        near = ends - self._sign2 * acc <= tol
+        acc_active = (near[0] | near[1]) & self._ka
         residual = A @ acc - b
         self._note(solver, tau_active, acc_active, lam2, math.sqrt(float(residual @ residual)))
-        self._try_closed_form = not (lam2 > 0 or tau_active.any() or acc_active.any())
-        y = np.concatenate([r.y for r in rows])
-        if self._default_tasks:
+        self._try_closed_form = not (lam2 > 0 or _count(tau_active) or _count(acc_active))
+        if self._default_tasks:  # the tasks' values are the outputs y of eq. (8), in their order
             yd = np.concatenate([r.yd for r in rows])
             e = np.concatenate([r.e for r in rows])
             edot = np.concatenate([r.edot for r in rows])
         else:  # another task stack: the result's outputs stay the robot's eq. (8) outputs
-            y = out.y
             yd = e = edot = np.full(robot.n_outputs, np.nan)
-        return ControlOutput(tau, y, yd, e, edot, residual, acc, cond)
+        return ControlOutput(tau, out.y, yd, e, edot, residual, acc, cond)
 
     def _note(self, solver: str, tau_active: np.ndarray, acc_active: np.ndarray, lam2: float, residual: float) -> None:
         self.counts[solver] += 1
@@ -582,8 +641,8 @@ class LimitAwareController(DecouplingController):
 
     def _solve(self, A: np.ndarray, b: np.ndarray, rd: ReducedDynamics, push: np.ndarray,
                acc_lo: np.ndarray, acc_hi: np.ndarray, lam2: float, coords: np.ndarray,
-               zeta: np.ndarray) -> tuple[np.ndarray, str]:
-        """Both stages; returns ``x = (zeta_dot, tau)`` and which path gave it.
+               zeta: np.ndarray) -> tuple[np.ndarray, np.ndarray, str]:
+        """Both stages; returns ``(zeta_dot, tau)`` and which path gave it.
 
         The dynamics equality gives ``tau = Q^-1 (P zeta_dot - xi - f_w)`` (``Q`` is invertible:
         every ``zeta`` entry is driven), so each stage is solved over ``zeta_dot`` alone with
@@ -602,21 +661,23 @@ class LimitAwareController(DecouplingController):
             M, c0 = sol[:, :n], sol[:, n]
         # Only the bounds that exist become rows (which do is fixed per run, _refresh_bounds); each
         # torque row is scaled by its limit.
-        kt, ka = self._kt, self._ka
+        ka = self._ka
         nt, na = len(self._tscale), len(self._Ca)
-        scale = self._tscale
         C = self._C.copy()
         Ct = C[:nt]
-        np.multiply(M if self._all_torques else M[kt], self._inv_scale, out=Ct)
-        c0t = c0 if self._all_torques else c0[kt]
-        lo_t, hi_t = (c0t - scale) / scale, (c0t + scale) / scale
-        Ca = self._Ca
-        lo = np.concatenate((lo_t, acc_lo[ka]))
-        hi = np.concatenate((hi_t, acc_hi[ka]))
+        np.multiply(M if self._all_torques else M[self._kt], self._inv_scale, out=Ct)
+        # |tau / tau_max| <= 1 with tau / tau_max = Ct zeta_dot - c0 / tau_max
+        c0t = (c0 if self._all_torques else c0[self._kt]) * self._inv_scale[:, 0]
+        lo, hi = np.empty(nt + na), np.empty(nt + na)
+        np.subtract(c0t, 1.0, out=lo[:nt])
+        np.add(c0t, 1.0, out=hi[:nt])
+        lo[nt:], hi[nt:] = (acc_lo, acc_hi) if self._all_accelerations else (acc_lo[ka], acc_hi[ka])
         if lam2 == 0.0 and self._task_kept and self.guess_active_set:
             acc = self._keep_task(A, b, rd.P, C, lo, hi, coords, zeta)
             if acc is not None:
-                return np.concatenate((acc, M @ acc - c0)), "qp"
+                return acc, M @ acc - c0, "qp"
+        lo_t, hi_t = lo[:nt], hi[:nt]
+        Ca = self._Ca
         # stage 1 over (zeta_dot, s): torque rows hard, acceleration rows softened by s (na entries)
         H = np.zeros((n + na, n + na))
         H[:n, :n] = A.T @ A
@@ -633,7 +694,7 @@ class LimitAwareController(DecouplingController):
         if x is not None:
             acc = x[:n]
             violated = np.abs(x[n:]) > ACTIVE_TOLERANCE * np.maximum(1.0, np.abs(acc[ka]))
-            solver = "relaxed" if violated.any() else "qp"
+            solver = "relaxed" if _count(violated) else "qp"
             # try the task as an equality again once stage 1 keeps it
             self._task_kept = solver == "qp" and float(np.linalg.norm(A @ acc - b)) <= \
                 ACTIVE_TOLERANCE * max(1.0, float(np.linalg.norm(b)))
@@ -660,8 +721,7 @@ class LimitAwareController(DecouplingController):
                 step = self._stage(self._stage2, N.shape[1], nt + na).solve(H2, g2, C @ N, lo - base, hi - base)
                 if step is not None:
                     acc = acc + N @ step
-        tau = M @ acc - c0
-        return np.concatenate((acc, tau)), solver
+        return acc, M @ acc - c0, solver
 
     def _stage(self, stages: dict[tuple[int, int, int], _Stage], n: int, n_in: int, n_eq: int = 0) -> _Stage:
         """The QP of this size, made on first use; stage 1 is warm-started, stage 2 (whose null-space
@@ -693,18 +753,9 @@ class LimitAwareController(DecouplingController):
         return self._stage(self._kept, n, len(lo), k).solve(P, g, C, lo, hi, A, b, guess_only=True)
 
 
-def _viable(room: np.ndarray, v: np.ndarray, a: np.ndarray, h: float) -> np.ndarray:
-    """Largest ``zeta_dot`` after which a joint ``room`` from its limit, moving at ``v``, can still
-    stop inside it with the deceleration ``a`` (``-a`` where it cannot: brake), per joint."""
-    # v'^2 + a h v' + 2 a (h v / 2 - room) <= 0 for v' = v + h zeta_dot
-    ah = a * h
-    disc = ah * ah - 8.0 * a * (0.5 * h * v - room)
-    v_next = 0.5 * (np.sqrt(np.maximum(disc, 0.0)) - ah)
-    return np.where(disc >= 0.0, (v_next - v) / h, -a)
-
-
 def _inside(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
-    return bool(((x >= lo) & (x <= hi)).all())
+    """Every entry of ``x`` within ``[lo, hi]`` (a NaN is not)."""
+    return _count((x >= lo) & (x <= hi)) == len(x)
 
 
 def make_controller(kind: str, robot: MobileManipulator, trajectory: Trajectory | None = None,

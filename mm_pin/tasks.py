@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 import pinocchio as pin
 
+from .control import arm_targets_xy
 from .errors import InputError
 from .trajectory import Circle, FunctionTrajectory, Line, Trajectory
 from .vectors import as_vector, positive_gains, rotation_matrix
@@ -71,17 +72,33 @@ class TaskContext:
         out: :class:`~mm_pin.outputs.Outputs` at the same state.
     """
 
-    __slots__ = ("robot", "t", "coords", "zeta", "_q", "out")
+    __slots__ = ("robot", "t", "coords", "zeta", "_q", "out", "_reference")
 
     def __init__(self, robot: MobileManipulator, t: float, coords: np.ndarray, zeta: np.ndarray,
                  q: np.ndarray | None, out: Outputs) -> None:
         self.robot, self.t, self.coords, self.zeta, self._q, self.out = robot, t, coords, zeta, q, out
+        self._reference: tuple[Trajectory, tuple[list[float], list[float], list[float]]] | None = None
 
     @property
     def q(self) -> np.ndarray:
         if self._q is None:
             self._q = self.robot.configuration_from_coordinates(self.coords)
         return self._q
+
+    def reference(self, trajectory: Trajectory) -> tuple[list[float], list[float], list[float]]:
+        """``trajectory(t)`` as lists of floats ``(p_d, v_d, a_d)``, evaluated once per context for
+        the tasks that share a trajectory (the paper's two tasks follow the same ``p_d``)."""
+        last = self._reference
+        if last is not None and last[0] is trajectory:
+            return last[1]
+        if isinstance(trajectory, Line):
+            value = trajectory.lists(self.t)
+        else:
+            pd, vd, ad = trajectory(self.t)
+            value = (np.asarray(pd, dtype=float).tolist(), np.asarray(vd, dtype=float).tolist(),
+                     np.asarray(ad, dtype=float).tolist())
+        self._reference = (trajectory, value)
+        return value
 
     def __repr__(self) -> str:
         return f"TaskContext(t={self.t!r}, coords={self.coords!r}, zeta={self.zeta!r})"
@@ -129,6 +146,11 @@ class Task(ABC):
         self.kp = positive_gains(f"{self.name} kp", kp, self.dim)
         self.kv = positive_gains(f"{self.name} kv", kv, self.dim)
 
+    @property
+    def _gains(self) -> tuple[list[float], list[float]]:
+        """``(kp, kv)`` as lists of floats, for the tasks computed in Python floats."""
+        return self.kp.tolist(), self.kv.tolist()
+
     @abstractmethod
     def compute(self, ctx: TaskContext) -> TaskRows:
         """The task's rows at ``ctx``."""
@@ -162,9 +184,19 @@ class PlatformPointTask(Task):
         self.trajectory = _trajectory(trajectory)
 
     def compute(self, ctx: TaskContext) -> TaskRows:
-        pd, vd, ad = self.trajectory(ctx.t)
+        # Python floats: two rows, whose Jacobian has the wheels' columns only (Phi is block diagonal)
+        pd, vd, ad = ctx.reference(self.trajectory)
         out = ctx.out
-        return self._rows(out.Phi[:2], out.Phidot_zeta[:2], out.y[:2], pd[:2], vd[:2], ad[:2], ctx.zeta)
+        J = out.Phi[:2]
+        (p00, p01), (p10, p11) = J[:, :2].tolist()
+        y0, y1 = out.y[:2].tolist()
+        f0, f1 = out.Phidot_zeta[:2].tolist()
+        z0, z1 = ctx.zeta[:2].tolist()
+        (kp0, kp1), (kv0, kv1) = self._gains
+        e0, e1 = y0 - pd[0], y1 - pd[1]
+        ed0, ed1 = p00 * z0 + p01 * z1 - vd[0], p10 * z0 + p11 * z1 - vd[1]
+        b = np.array((ad[0] - kv0 * ed0 - kp0 * e0 - f0, ad[1] - kv1 * ed1 - kp1 * e1 - f1))
+        return TaskRows(J, b, out.y[:2], np.array(pd[:2]), np.array((e0, e1)), np.array((ed0, ed1)))
 
 
 class EndPointInPlatformTask(Task):
@@ -187,10 +219,8 @@ class EndPointInPlatformTask(Task):
         self.trajectory = _trajectory(trajectory)
 
     def compute(self, ctx: TaskContext) -> TaskRows:
-        from .control import arm_targets_xy
-
         robot, out, k = ctx.robot, ctx.out, self.dim
-        pd, vd, ad = (v.tolist() for v in self.trajectory(ctx.t))
+        pd, vd, ad = ctx.reference(self.trajectory)
         x0, x1, phi = ctx.coords[:3].tolist()
         z0, z1 = ctx.zeta[:2].tolist()
         (ux, uy), (dx, dy), (ddx, ddy) = arm_targets_xy(robot.r, robot.c, phi, x0, x1, z0, z1, 0.0, 0.0,
@@ -202,16 +232,23 @@ class EndPointInPlatformTask(Task):
             yd.append(pd[2] - robot.p0_height)
             yd_dot.append(vd[2])
             yd_dd.append(ad[2])
+        # Python floats per row (k is 2 or 3); the rate from the arm's columns (Phi is block diagonal)
         J = out.Phi[2 : 2 + k]
-        rows = self._rows(J, out.Phidot_zeta[2 : 2 + k], out.y[2 : 2 + k], np.array(yd), np.array(yd_dot),
-                          np.array(yd_dd), ctx.zeta)
+        y = out.y[2 : 2 + k]
+        rate = (J[:, 2:] @ ctx.zeta[2:]).tolist()
+        kp, kv = self._gains
+        e = [yi - ydi for yi, ydi in zip(y.tolist(), yd, strict=True)]
+        edot = [ri - vi for ri, vi in zip(rate, yd_dot, strict=True)]
+        b = [a - kvi * edi - kpi * ei - fi
+             for a, kvi, edi, kpi, ei, fi in zip(yd_dd, kv, edot, kp, e, out.Phidot_zeta[2 : 2 + k].tolist(),
+                                                 strict=True)]
         c, half_r = robot.c, 0.5 * robot.r
         A = J.copy()  # -G in the wheel columns, G = [[-r/2 + c u_y, -r/2 - c u_y], [-c u_x, c u_x]]
         A[0, 0] += half_r - c * uy
         A[0, 1] += half_r + c * uy
         A[1, 0] += c * ux
         A[1, 1] -= c * ux
-        return rows._replace(A=A)
+        return TaskRows(A, np.array(b), y, np.array(yd), np.array(e), np.array(edot))
 
     def check(self, robot: MobileManipulator) -> None:
         if self.dim != robot.n_end:

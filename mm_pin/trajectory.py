@@ -65,6 +65,11 @@ class Line:
         return (np.array([p + vi * t for p, vi in zip(self.start, v, strict=True)]), np.array(v),
                 np.zeros(len(v)))
 
+    def lists(self, t: float) -> tuple[list[float], list[float], list[float]]:
+        """``self(t)`` as lists of floats (for callers that compute in Python floats)."""
+        v = self.velocity
+        return [p + vi * t for p, vi in zip(self.start, v, strict=True)], list(v), [0.0] * len(v)
+
 
 @dataclass(frozen=True)
 class Circle:
