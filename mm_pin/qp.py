@@ -331,21 +331,31 @@ def _active_set_solve(H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarray
     free = None
     if _count(fixed):
         at_lo, at_hi, free = at_lo | fixed, at_hi & ~fixed, ~fixed
-    gscale = float(np.abs(g).max()) if len(g) else 0.0
     for _ in range(tries):
         x, lam = _kkt(H, g, E, e, C, lo, hi, at_lo, at_hi)
         if x is None:
             return None
         cx = C @ x
-        tol = PRIMAL_TOLERANCE * np.maximum(1.0, np.abs(cx))
         off = ~(at_lo | at_hi)
-        past_lo, past_hi = (lo - cx > tol) & off, (cx - hi > tol) & off
+        if _count(((cx < lo) | (cx > hi)) & off):  # some row off the set is past a bound: by more than rounding?
+            tol = PRIMAL_TOLERANCE * np.maximum(1.0, np.abs(cx))
+            past_lo, past_hi = (lo - cx > tol) & off, (cx - hi > tol) & off
+            past = bool(_count(past_lo) or _count(past_hi))
+        else:
+            past_lo = past_hi = off & False
+            past = False
         # a held row's multiplier, signed so that a negative one pulls the row toward its bound
         push = np.where(at_lo, -lam, lam)
-        pulling = push < -DUAL_TOLERANCE * max(1.0, float(np.abs(lam).max()), gscale)
-        if free is not None:
-            pulling &= free
-        if not (_count(past_lo) or _count(past_hi) or _count(pulling)):
+        pulling = push < 0.0
+        if _count(pulling):  # by more than rounding?
+            scale = max(1.0, float(np.abs(lam).max()), float(np.abs(g).max()) if len(g) else 0.0)
+            pulling = push < -DUAL_TOLERANCE * scale
+            if free is not None:
+                pulling &= free
+            pull = bool(_count(pulling))
+        else:
+            pull = False
+        if not (past or pull):
             return x, at_lo, at_hi
         at_lo = (at_lo & ~pulling) | past_lo
         at_hi = (at_hi & ~pulling) | past_hi
@@ -746,8 +756,8 @@ class LimitAwareController(DecouplingController):
         if k > n:
             return None
         if k < n:
-            u = self.posture_task.target(coords, zeta)
-            g = -(P @ u)
+            g = P @ self.posture_task.target(coords, zeta)
+            np.negative(g, out=g)
         else:  # the task fixes zeta_dot: the metric does not matter
             g = np.zeros(n)
         return self._stage(self._kept, n, len(lo), k).solve(P, g, C, lo, hi, A, b, guess_only=True)
