@@ -131,6 +131,27 @@ def _proxsuite() -> Any:
     return proxsuite
 
 
+class _Held:
+    """The rows of ``lo <= C x <= hi`` that an active-set solve holds at a bound, in the forms its
+    KKT solve and check read (made once per set: consecutive steps usually keep the same one)."""
+
+    __slots__ = ("at_lo", "at_hi", "index", "lower", "sign", "off", "m")
+
+    def __init__(self, at_lo: np.ndarray, at_hi: np.ndarray) -> None:
+        held = at_lo | at_hi
+        self.at_lo, self.at_hi = at_lo, at_hi
+        self.index = np.flatnonzero(held)  # the held rows, in order
+        self.m = len(self.index)
+        self.lower = at_lo[self.index]  # per held row: at its lower bound (else its upper one)
+        self.sign = np.where(self.lower, -1.0, 1.0)  # a multiplier times this is >= 0 at the optimum
+        self.off = ~held
+
+    @classmethod
+    def none(cls, rows: int) -> _Held:
+        """No row held."""
+        return cls(np.zeros(rows, bool), np.zeros(rows, bool))
+
+
 class _Stage:
     """One dense QP of fixed size: ``argmin 1/2 x^T H x + g^T x`` s.t. ``E x = e``, ``lo <= C x <= hi``.
 
@@ -148,22 +169,18 @@ class _Stage:
         self.solved = proxqp.QPSolverOutput.PROXQP_SOLVED
         self.initialised = False
         self.warm = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
-        # the rows held at their lower / upper bounds by the last solve, and whether there are none
-        self._none = np.zeros(n_in, bool)
-        self._none.flags.writeable = False
-        self.at_lo = self.at_hi = self._none
-        self.empty = True
+        self._none = _Held.none(n_in)
+        self.held = self._none  # the rows the last solve held at a bound: the next one's guess
         self.guessed = self.solver_calls = self.unpolished = 0
 
     def reset(self) -> None:
         """Forget the last solve (a new run): the next guess is "no bound active"."""
         self.initialised = False
-        self._hold(self._none, self._none)
+        self.held = self._none
 
-    def _hold(self, at_lo: np.ndarray, at_hi: np.ndarray) -> None:
+    def _hold(self, held: _Held) -> None:
         """The active set the next solve starts from."""
-        self.empty = not (_count(at_lo) or _count(at_hi))
-        self.at_lo, self.at_hi = (self._none, self._none) if self.empty else (at_lo, at_hi)
+        self.held = held if held.m else self._none
 
     def _new(self) -> Any:
         qp = _proxsuite().proxqp.dense.QP(*self.size)
@@ -179,12 +196,12 @@ class _Stage:
         if E is None or e is None:
             E, e = np.zeros((0, len(g))), np.zeros(0)
         if self.guess:
-            found = _active_set_solve(H, g, E, e, C, lo, hi, self.at_lo, self.at_hi, self.empty)
+            found = _active_set_solve(H, g, E, e, C, lo, hi, self.held)
             if found is not None:
                 self.guessed += 1
-                x, at_lo, at_hi = found
-                if at_lo is not self.at_lo or at_hi is not self.at_hi:  # the guess was corrected
-                    self._hold(at_lo, at_hi)
+                x, held = found
+                if held is not self.held:  # the guess was corrected
+                    self._hold(held)
                 return x
         if guess_only:
             return None
@@ -233,16 +250,17 @@ class _Stage:
         touch = 1e-13 * np.maximum(1.0, np.abs(cx))
         at_lo = np.isfinite(lo) & ((z < -zs) | (cx - lo <= touch))
         at_hi = np.isfinite(hi) & ((z > zs) | (hi - cx <= touch)) & ~at_lo
-        found = _active_set_solve(H, g, E, e, C, lo, hi, at_lo, at_hi, False)
+        held = _Held(at_lo, at_hi)
+        found = _active_set_solve(H, g, E, e, C, lo, hi, held)
         if found is not None:
-            out, at_lo, at_hi = found
-            self._hold(at_lo, at_hi)
+            out, held = found
+            self._hold(held)
             return out
-        self._hold(at_lo, at_hi)
+        self._hold(held)
         self.unpolished += 1
         if not strict:
             return x
-        point = _kkt(H, g, E, e, C, lo, hi, at_lo, at_hi)[0]
+        point = _kkt(H, g, E, e, C, lo, hi, held)[0]
         if point is None:
             return None
         cy = C @ point
@@ -251,20 +269,19 @@ class _Stage:
 
 
 def _kkt(H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarray, C: np.ndarray, lo: np.ndarray,
-         hi: np.ndarray, at_lo: np.ndarray, at_hi: np.ndarray) -> tuple[np.ndarray | None, np.ndarray]:
-    """``(x, lambda)`` of the equality-constrained QP with the rows ``at_lo``/``at_hi`` held at their
-    bounds (``lambda`` per row of ``C``, 0 off the set; ``x`` is ``None`` when not finite, or when the
-    system is singular and its least-norm solution misses ``E x = e``)."""
-    n, k = len(g), len(e)
-    active = at_lo | at_hi
-    m = int(np.count_nonzero(active))
+         hi: np.ndarray, held: _Held) -> tuple[np.ndarray | None, np.ndarray]:
+    """``(x, mu)`` of the equality-constrained QP with the rows ``held`` at their bounds (``mu`` the
+    multipliers of the held rows, in ``held.index`` order; ``x`` is ``None`` when not finite, or when
+    the system is singular and its least-norm solution misses ``E x = e``)."""
+    n, k, m = len(g), len(e), held.m
     K = np.zeros((n + k + m, n + k + m))
     K[:n, :n] = H
     K[:n, n:n + k], K[n:n + k, :n] = E.T, E
     if m:
-        Cw = C[active]
+        index = held.index
+        Cw = C[index]
         K[:n, n + k:], K[n + k:, :n] = Cw.T, Cw
-        rhs = np.concatenate((-g, e, np.where(at_lo, lo, hi)[active]))
+        rhs = np.concatenate((-g, e, np.where(held.lower, lo[index], hi[index])))
     else:
         rhs = np.concatenate((-g, e))
     info = 1
@@ -273,12 +290,9 @@ def _kkt(H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarray, C: np.ndarr
     if info != 0:  # singular: the least-norm solution, multipliers shared among dependent rows
         sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
         if k and not _equalities_met(E, e, sol[:n]):
-            return None, np.zeros(len(lo))
-    lam = np.zeros(len(lo))
-    if m:
-        lam[active] = sol[n + k:]
+            return None, np.zeros(m)
     x = sol[:n]
-    return (x if math.isfinite(sum(sol.tolist())) else None), lam
+    return (x if math.isfinite(sum(sol.tolist())) else None), sol[n + k:]
 
 
 def _unbounded_optimum(H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarray) -> np.ndarray | None:
@@ -293,72 +307,76 @@ def _unbounded_optimum(H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarra
         K, rhs = np.array(H), -g
     _, _, sol, info = _dgesv(K, rhs, overwrite_a=1, overwrite_b=1)
     if info != 0:
-        none = np.zeros(0, bool)
-        return _kkt(H, g, E, e, np.zeros((0, n)), np.zeros(0), np.zeros(0), none, none)[0]
+        return _kkt(H, g, E, e, np.zeros((0, n)), np.zeros(0), np.zeros(0), _Held.none(0))[0]
     x = sol[:n]
     return x if math.isfinite(sum(x.tolist())) else None
 
 
 def _active_set_solve(H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarray, C: np.ndarray,
-                      lo: np.ndarray, hi: np.ndarray, at_lo: np.ndarray, at_hi: np.ndarray,
-                      empty: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """The QP's optimum from a guessed active set, checked: ``(x, at_lo, at_hi)`` or ``None``.
+                      lo: np.ndarray, hi: np.ndarray, held: _Held) -> tuple[np.ndarray, _Held] | None:
+    """The QP's optimum from a guessed active set ``held``, checked: ``(x, the rows held there)`` or ``None``.
 
     A KKT solve with the guessed rows held at their bounds is the optimum of the (strictly convex)
     QP exactly when it keeps every other row within its bounds, meets ``E x = e``, and every held
     row's multiplier has the sign that pushes away from its bound. Where one of these fails the
     guess is corrected, as in a primal-dual active-set method: rows past a bound join, rows pulling
     toward theirs leave; at most :data:`GUESSES` tries. A row whose bounds are equal is always held.
-    ``empty`` says that the guess holds no row (``at_lo``, ``at_hi`` all false).
     """
     if not len(lo):  # no inequalities: the KKT solve is the optimum
         x = _unbounded_optimum(H, g, E, e)
-        return None if x is None else (x, at_lo, at_hi)
+        return None if x is None else (x, held)
     tries = GUESSES
-    if empty:  # the guess "no bound active": the optimum if it keeps every bound
+    if not held.m:  # the guess "no bound active": the optimum if it keeps every bound
         x = _unbounded_optimum(H, g, E, e)
         if x is None:
             return None
         cx = C @ x
         if _inside(cx, lo, hi):  # no tolerance needed
-            return x, at_lo, at_hi
+            return x, held
         tol = PRIMAL_TOLERANCE * np.maximum(1.0, np.abs(cx))
         at_lo, at_hi = lo - cx > tol, cx - hi > tol  # the rows it breaks join (the first correction)
         if not (_count(at_lo) or _count(at_hi)):
-            return x, at_lo, at_hi
+            return x, held
+        held = _Held(at_lo, at_hi)
         tries -= 1
     fixed = lo == hi
     free = None
     if _count(fixed):
-        at_lo, at_hi, free = at_lo | fixed, at_hi & ~fixed, ~fixed
+        free = ~fixed
+        held = _Held(held.at_lo | fixed, held.at_hi & free)
     for _ in range(tries):
-        x, lam = _kkt(H, g, E, e, C, lo, hi, at_lo, at_hi)
+        x, mu = _kkt(H, g, E, e, C, lo, hi, held)
         if x is None:
             return None
         cx = C @ x
-        off = ~(at_lo | at_hi)
+        off = held.off
         if _count(((cx < lo) | (cx > hi)) & off):  # some row off the set is past a bound: by more than rounding?
             tol = PRIMAL_TOLERANCE * np.maximum(1.0, np.abs(cx))
             past_lo, past_hi = (lo - cx > tol) & off, (cx - hi > tol) & off
             past = bool(_count(past_lo) or _count(past_hi))
         else:
-            past_lo = past_hi = off & False
             past = False
         # a held row's multiplier, signed so that a negative one pulls the row toward its bound
-        push = np.where(at_lo, -lam, lam)
+        push = mu * held.sign
         pulling = push < 0.0
         if _count(pulling):  # by more than rounding?
-            scale = max(1.0, float(np.abs(lam).max()), float(np.abs(g).max()) if len(g) else 0.0)
+            scale = max(1.0, float(np.abs(mu).max()), float(np.abs(g).max()) if len(g) else 0.0)
             pulling = push < -DUAL_TOLERANCE * scale
             if free is not None:
-                pulling &= free
+                pulling &= free[held.index]
             pull = bool(_count(pulling))
         else:
             pull = False
         if not (past or pull):
-            return x, at_lo, at_hi
-        at_lo = (at_lo & ~pulling) | past_lo
-        at_hi = (at_hi & ~pulling) | past_hi
+            return x, held
+        at_lo, at_hi = held.at_lo, held.at_hi
+        if pull:
+            leaving = held.index[pulling]
+            at_lo, at_hi = at_lo.copy(), at_hi.copy()
+            at_lo[leaving] = at_hi[leaving] = False
+        if past:
+            at_lo, at_hi = at_lo | past_lo, at_hi | past_hi
+        held = _Held(at_lo, at_hi)
     return None
 
 
