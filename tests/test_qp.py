@@ -277,3 +277,54 @@ def test_bounded_step_is_the_optimum_of_the_unreduced_qp(name: str) -> None:
         assert np.max(np.abs(step.tau - tau)) <= 1e-6 * max(1.0, float(np.max(np.abs(tau))))
         compared += 1
     assert compared >= 3
+
+
+def _upper_side_holds(p: float, v: float, a: float, h: float, v_max: float, p_max: float, decel: float) -> bool:
+    """The bounds of the module docstring on the upper side, written out for one joint and one
+    acceleration ``a``: the speed after the step, the position after it, and the stop from there."""
+    v_next = v + h * a
+    p_next = p + h * (v + v_next) / 2.0
+    slack = 1e-9 * max(1.0, abs(p_max), v_max)
+    return v_next <= v_max + slack and p_next <= p_max + slack and \
+        p_next + v_next * v_next / (2.0 * decel) <= p_max + slack
+
+
+@pytest.mark.parametrize("name", ["tiago", "panda-on-platform"])
+def test_acceleration_bounds_are_the_largest_viable_accelerations(name: str) -> None:
+    """Each joint's bounds on ``zeta_dot`` keep its speed, its position after one period, and its
+    stop from there within the URDF's limits, and are the largest such (a little more breaks one):
+    at random states inside the ranges, each side checked by the written-out conditions, the lower
+    side by mirroring the joint."""
+    robot, task, _, start = _case(name)
+    ctrl = LimitAwareController(robot, task, limits="urdf", period=0.01)
+    lim, h = ctrl.limits, ctrl.period
+    lower_q, upper_q = np.array(lim.lower), np.array(lim.upper)
+    v_max, decel = np.array(lim.velocity), np.array(lim.acceleration)
+    ranged = np.flatnonzero(np.isfinite(lower_q) & np.isfinite(upper_q))
+    ranged = ranged[ranged >= 2]
+    assert ranged.size >= 6 and np.isfinite(v_max[ranged]).all()
+    rng = np.random.default_rng(11)
+    checked = 0
+    for _ in range(60):
+        coords = np.array(start, dtype=float)
+        share = rng.uniform(0.02, 0.98, ranged.size)
+        coords[3 + ranged] = lower_q[ranged] + (upper_q[ranged] - lower_q[ranged]) * share
+        zeta = np.where(np.isfinite(v_max), v_max, 3.0) * rng.uniform(-0.9, 0.9, robot.nzeta)
+        lo, hi = ctrl.acceleration_bounds(coords, zeta)
+        # the wheels turn freely: their speed alone bounds them (none without a velocity limit)
+        np.testing.assert_allclose(hi[:2], (v_max[:2] - zeta[:2]) / h, rtol=1e-12)
+        np.testing.assert_allclose(lo[:2], (-v_max[:2] - zeta[:2]) / h, rtol=1e-12)
+        for j in ranged:
+            p, v = float(coords[3 + j]), float(zeta[j])
+            if hi[j] <= lo[j]:  # not viable from here: both ends at one value (module docstring)
+                assert hi[j] == lo[j]
+                continue
+            for bound, sign in ((hi[j], 1.0), (lo[j], -1.0)):  # the lower side as the mirrored joint's upper
+                far = upper_q[j] if sign > 0 else -lower_q[j]
+                args = (sign * p, sign * v)
+                a = sign * bound
+                step = 1e-6 * max(1.0, abs(a))
+                assert _upper_side_holds(*args, a, h, v_max[j], far, decel[j]), (j, sign, a)
+                assert not _upper_side_holds(*args, a + step, h, v_max[j], far, decel[j]), (j, sign, a)
+                checked += 1
+    assert checked > 500

@@ -20,7 +20,7 @@ from mm_pin.tasks import (
     PlatformPointTask,
     TaskContext,
 )
-from mm_pin.trajectory import Line
+from mm_pin.trajectory import Circle, FunctionTrajectory, Line
 
 EPS = 1e-6  # [s] finite-difference step along the motion
 
@@ -118,6 +118,46 @@ def test_paper_outputs_are_the_two_tasks(robot: MobileManipulator) -> None:
     assert np.allclose(np.concatenate([c.yd for c in computed]), law.yd, atol=1e-14)
     for c in computed:
         assert np.max(np.abs(c.A @ law.zeta_dot - c.b)) < 1e-10
+
+
+@pytest.mark.parametrize("trajectory", [Line((0.6, 0.0), (0.5, 0.5)), Circle(),
+                                        Line((0.2, 0.1, 0.9), (0.1, -0.2, 0.3))])
+def test_tasks_sharing_a_trajectory_read_it_once_per_instant(trajectory) -> None:
+    """Both paper tasks follow one ``p_d``: a context evaluates it once for them, and their rows are
+    the same whether it is given as its own type or as a user function of the same numbers."""
+    robot = MobileManipulator.paper() if len(trajectory(0.0)[0]) == 2 else MobileManipulator.example("tiago")
+    coords, zeta = _state(robot)
+    calls: list[float] = []
+
+    def user(t: float):
+        calls.append(t)
+        return trajectory(t)
+
+    ctx = _context(robot, coords, zeta, t=0.7)
+    k = robot.n_end
+    own = [PlatformPointTask(trajectory, kp=[9.0, 16.0], kv=[6.0, 8.0]),
+           EndPointInPlatformTask(trajectory, kp=np.arange(1.0, k + 1), kv=np.arange(2.0, k + 2), dim=k)]
+    wrapped = FunctionTrajectory(user)
+    through = [PlatformPointTask(wrapped, kp=[9.0, 16.0], kv=[6.0, 8.0]),
+               EndPointInPlatformTask(wrapped, kp=np.arange(1.0, k + 1), kv=np.arange(2.0, k + 2), dim=k)]
+    mine = [task.compute(ctx) for task in own]
+    theirs = [task.compute(ctx) for task in through]
+    assert calls == [0.7]
+    for a, b in zip(mine, theirs, strict=True):
+        for field in a._fields:
+            np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
+    p, v, acc = trajectory(0.7)
+    np.testing.assert_array_equal(mine[0].yd, p[:2])
+    # the platform rows are the PD law on P_r, written with NumPy arrays; the end point's error is y - y_d
+    out, plat, end = ctx.out, mine[0], mine[1]
+    edot = out.Phi[:2] @ zeta - v[:2]
+    np.testing.assert_allclose(plat.edot, edot, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(plat.b, acc[:2] - own[0].kv * edot - own[0].kp * (out.y[:2] - p[:2])
+                               - out.Phidot_zeta[:2], rtol=1e-13, atol=1e-12)
+    np.testing.assert_allclose(end.e, out.y[2 : 2 + k] - end.yd, rtol=1e-13, atol=1e-14)
+    np.testing.assert_array_equal(end.A[:, 2:], out.Phi[2 : 2 + k, 2:])
+    if isinstance(trajectory, Line):
+        assert [list(x) for x in trajectory.lists(0.7)] == [x.tolist() for x in trajectory(0.7)]
 
 
 @pytest.mark.parametrize("name", ["paper", "tiago"])
