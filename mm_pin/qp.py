@@ -135,16 +135,17 @@ class _Held:
     """The rows of ``lo <= C x <= hi`` that an active-set solve holds at a bound, in the forms its
     KKT solve and check read (made once per set: consecutive steps usually keep the same one)."""
 
-    __slots__ = ("at_lo", "at_hi", "index", "lower", "sign", "off", "m")
+    __slots__ = ("at_lo", "at_hi", "lower", "upper", "index", "sign", "off", "m")
 
     def __init__(self, at_lo: np.ndarray, at_hi: np.ndarray) -> None:
-        held = at_lo | at_hi
         self.at_lo, self.at_hi = at_lo, at_hi
-        self.index = np.flatnonzero(held)  # the held rows, in order
+        # the held rows: those at their lower bound, then those at their upper bound
+        self.lower, self.upper = np.flatnonzero(at_lo), np.flatnonzero(at_hi)
+        self.index = np.concatenate((self.lower, self.upper))
         self.m = len(self.index)
-        self.lower = at_lo[self.index]  # per held row: at its lower bound (else its upper one)
-        self.sign = np.where(self.lower, -1.0, 1.0)  # a multiplier times this is >= 0 at the optimum
-        self.off = ~held
+        # a multiplier times this is >= 0 at the optimum
+        self.sign = np.concatenate((np.full(len(self.lower), -1.0), np.ones(len(self.upper))))
+        self.off = ~(at_lo | at_hi)
 
     @classmethod
     def none(cls, rows: int) -> _Held:
@@ -281,7 +282,7 @@ def _kkt(H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarray, C: np.ndarr
         index = held.index
         Cw = C[index]
         K[:n, n + k:], K[n + k:, :n] = Cw.T, Cw
-        rhs = np.concatenate((-g, e, np.where(held.lower, lo[index], hi[index])))
+        rhs = np.concatenate((-g, e, lo[held.lower], hi[held.upper]))
     else:
         rhs = np.concatenate((-g, e))
     info = 1
