@@ -66,6 +66,7 @@ never stops.
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
@@ -85,7 +86,7 @@ if TYPE_CHECKING:
     from .outputs import Outputs
     from .trajectory import Trajectory
 
-__all__ = ["LimitAwareController", "QpInfeasible", "SINGULARITY_MODES", "CONTROLLERS", "make_controller"]
+__all__ = ["LimitAwareController", "QpInfeasible", "SINGULARITY_MODES", "CONTROLLERS", "QP_OPTIONS", "make_controller"]
 
 #: ``singularity=`` values.
 SINGULARITY_MODES = ("stop", "damped")
@@ -787,13 +788,17 @@ def _inside(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
     return _count((x >= lo) & (x <= hi)) == len(x)
 
 
+#: The options of :class:`LimitAwareController` that the closed-form law does not take.
+QP_OPTIONS = frozenset(inspect.signature(LimitAwareController.__init__).parameters) - \
+    frozenset(inspect.signature(DecouplingController.__init__).parameters) - {"options"}
+
+
 def make_controller(kind: str, robot: MobileManipulator, trajectory: Trajectory | None = None,
                     **options: Any) -> DecouplingController:
     """``"closed-form"`` (:class:`~mm_pin.control.DecouplingController`) or ``"qp"``
     (:class:`LimitAwareController`) with ``options``; the QP's own options are refused for the closed form."""
     if kind == "closed-form":
-        qp_only = sorted(set(options) & {"limits", "grip", "tasks", "period", "singularity", "damping",
-                                         "damping_threshold", "always_solve", "guess_active_set", "eps"})
+        qp_only = sorted(set(options) & QP_OPTIONS)
         if qp_only:
             raise InputError(f"{qp_only} are options of the limit-aware controller: choose controller='qp'")
         return DecouplingController(robot, trajectory, **options)

@@ -156,8 +156,8 @@ class Task(ABC):
         """The task's rows at ``ctx``."""
 
     def _rows(self, J: np.ndarray, drift: np.ndarray, y: np.ndarray, yd: np.ndarray, yd_dot: np.ndarray,
-              yd_dd: np.ndarray, zeta: np.ndarray, error: np.ndarray | None = None) -> TaskRows:
-        e = y - yd if error is None else error
+              yd_dd: np.ndarray, zeta: np.ndarray) -> TaskRows:
+        e = y - yd
         edot = J @ zeta - yd_dot
         target = yd_dd - self.kv * edot - self.kp * e
         return TaskRows(J, target - drift, y, yd, e, edot)

@@ -174,10 +174,14 @@ def test_start_outside_the_limits_is_refused_before_the_run(tiago_case) -> None:
         simulate(robot, LimitAwareController(robot, task), initial_coordinates=coords, duration=0.1)
 
 
-def test_closed_form_refuses_qp_options(robot: MobileManipulator) -> None:
-    """make_controller names the QP-only options given to the closed-form law, and unknown kinds."""
-    with pytest.raises(InputError, match="limits"):
-        make_controller("closed-form", robot, limits="urdf")
+@pytest.mark.parametrize("option", ["limits", "grip", "tasks", "period", "singularity", "damping",
+                                    "damping_threshold", "always_solve", "guess_active_set", "eps"])
+def test_closed_form_refuses_qp_options(robot: MobileManipulator, option: str) -> None:
+    """make_controller names each QP-only option given to the closed-form law (an InputError, not the
+    TypeError of an unknown keyword), takes the shared ones, and refuses unknown kinds."""
+    with pytest.raises(InputError, match=f"'{option}'.*controller='qp'"):
+        make_controller("closed-form", robot, **{option: None})
+    assert type(make_controller("closed-form", robot, kp=9.0, kv=6.0)) is DecouplingController
     with pytest.raises(InputError, match="closed-form"):
         make_controller("mpc", robot)
     assert isinstance(make_controller("qp", robot), LimitAwareController)

@@ -220,3 +220,103 @@ def test_orientation_in_platform_task_decouples_the_push() -> None:
     closed = simulate(robot, DecouplingController(robot, task), disturbance=push,
                       initial_coordinates=sc.initial_coordinates, duration=1.0)
     assert runs[0].state_decoupling_residual(closed) < 1e-8
+
+
+def test_task_defaults_are_the_laws_gains_and_planar_rows() -> None:
+    """Every task's default gains are the closed-form law's (kp 25, kv 10); the world end point has 2
+    rows, the frame orientation is in the world, and the heading holds 0."""
+    from mm_pin.control import DecouplingController
+    from mm_pin.tasks import OrientationInPlatformTask
+
+    law = DecouplingController(MobileManipulator.paper())
+    for task in (PlatformPointTask(), EndPointInPlatformTask(), OrientationInPlatformTask(), EndPointWorldTask(),
+                 FrameOrientationTask(), HeadingTask()):
+        described = task.describe()
+        assert described["kp"] == [law.kp[0]] * task.dim == [25.0] * task.dim, described
+        assert described["kv"] == [law.kv[0]] * task.dim == [10.0] * task.dim, described
+    assert EndPointWorldTask().dim == 2 and EndPointInPlatformTask().dim == 2
+    assert FrameOrientationTask().in_platform is False
+    assert HeadingTask().heading(3.0) == (0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("kind", ["end_point_world", "frame_orientation"])
+def test_tasks_follow_the_frame_they_name(tiago: MobileManipulator, kind: str) -> None:
+    """A task given a frame by name reads that frame's placement (found at first compute when not
+    checked), not the end frame's; an unknown name is an error naming it."""
+    from mm_pin.errors import NameNotFound
+
+    coords, zeta = _state(tiago)
+    ctx = _context(tiago, coords, zeta)
+    name = "arm_4_link"
+    data = tiago.model.createData()
+    pin.framesForwardKinematics(tiago.model, data, ctx.q)
+    placement = data.oMf[tiago.model.getFrameId(name)]
+    if kind == "end_point_world":
+        line = Line((0.5, 0.0, 0.8), (0.1, 0.0, 0.0))
+        named, default = EndPointWorldTask(line, dim=3, frame=name), EndPointWorldTask(line, dim=3)
+        expected = placement.translation
+    else:
+        named, default = FrameOrientationTask(frame=name), FrameOrientationTask()
+        expected = pin.log3(placement.rotation)
+    rows = named.compute(ctx)  # no check() first
+    np.testing.assert_allclose(rows.y, expected, atol=1e-12)
+    assert np.max(np.abs(default.compute(ctx).y - expected)) > 1e-3
+    with pytest.raises(NameNotFound, match="no_such_link"):
+        EndPointWorldTask(frame="no_such_link").check(tiago)
+
+
+def test_frame_orientation_holds_its_target_or_the_orientation_at_reset(tiago: MobileManipulator) -> None:
+    """Without a target the task holds the frame's orientation at reset (relative to the platform, with
+    the heading of those coordinates, when ``in_platform``); a given target stays through reset, and the
+    task's error is log3(R R_d^T) against it."""
+    coords, zeta = _state(tiago)
+    ctx = _context(tiago, coords, zeta)
+    data = tiago.model.createData()
+    pin.framesForwardKinematics(tiago.model, data, ctx.q)
+    R = data.oMf[tiago.frame_end].rotation
+    c, s = np.cos(coords[2]), np.sin(coords[2])
+    Rv = np.array(((c, -s, 0.0), (s, c, 0.0), (0.0, 0.0, 1.0)))
+    for in_platform, held in ((False, R), (True, Rv.T @ R)):
+        task = FrameOrientationTask(in_platform=in_platform)
+        task.reset(tiago, coords)
+        np.testing.assert_allclose(task.target, held, atol=1e-12)
+        rows = task.compute(ctx)
+        np.testing.assert_allclose(rows.e, 0.0, atol=1e-12)
+        np.testing.assert_allclose(rows.yd, pin.log3(held), atol=1e-12)
+    turn = pin.exp3(np.array([0.0, 0.0, 0.2]))
+    task = FrameOrientationTask(target=R @ turn)
+    task.reset(tiago, coords)  # a given target is kept
+    np.testing.assert_allclose(task.target, R @ turn, atol=1e-14)
+    np.testing.assert_allclose(task.compute(ctx).e, pin.log3(R @ (R @ turn).T), atol=1e-12)
+
+
+def test_orientation_in_platform_task_with_a_target() -> None:
+    """The relative-orientation task's error is log3(R_rel R_d^T) against a given target (the robot's
+    home orientation when none is given), its desired value the target's rotation vector."""
+    from mm_pin.tasks import OrientationInPlatformTask
+
+    robot = MobileManipulator.example("tiago", orientation=True)
+    coords, zeta = _state(robot)
+    ctx = _context(robot, coords, zeta)
+    R_rel = robot.orientation_reference @ pin.exp3(ctx.out.y[5:8])
+    R_d = R_rel @ pin.exp3(np.array([0.1, -0.2, 0.05]))
+    rows = OrientationInPlatformTask(target=R_d).compute(ctx)
+    np.testing.assert_allclose(rows.e, pin.log3(R_rel @ R_d.T), atol=1e-12)
+    np.testing.assert_allclose(rows.yd, pin.log3(robot.orientation_reference.T @ R_d), atol=1e-12)
+    np.testing.assert_array_equal(rows.y, ctx.out.y[5:8])
+    home = OrientationInPlatformTask().compute(ctx)
+    np.testing.assert_allclose(home.e, pin.log3(R_rel @ robot.orientation_reference.T), atol=1e-12)
+    with pytest.raises(InputError, match="orientation"):
+        OrientationInPlatformTask().check(MobileManipulator.example("tiago"))
+
+
+def test_heading_task_follows_a_function_of_time(tiago: MobileManipulator) -> None:
+    """A heading given as a function of time is read at the context's time: error phi - phi_d, rate
+    c (zeta_r - zeta_l) - phidot_d."""
+    coords, zeta = _state(tiago)
+    ctx = _context(tiago, coords, zeta, t=0.4)
+    task = HeadingTask(lambda t: (0.5 * t, 0.5, 0.0), kp=4.0, kv=3.0)
+    rows = task.compute(ctx)
+    np.testing.assert_allclose(rows.e, [coords[2] - 0.2], atol=1e-14)
+    np.testing.assert_allclose(rows.edot, [tiago.c * (zeta[0] - zeta[1]) - 0.5], atol=1e-14)
+    np.testing.assert_allclose(rows.b, -3.0 * rows.edot - 4.0 * rows.e, atol=1e-14)
