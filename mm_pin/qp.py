@@ -270,28 +270,34 @@ class _Stage:
         return None if np.any(cy < lo - slack) or np.any(cy > hi + slack) else point
 
 
+def _kkt_matrix(H: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """``[[H, rows^T], [rows, 0]]``: the KKT matrix of ``H`` with the equality ``rows``."""
+    n, r = len(H), len(rows)
+    K = np.zeros((n + r, n + r))
+    K[:n, :n] = H
+    K[:n, n:], K[n:, :n] = rows.T, rows
+    return K
+
+
 def _kkt(H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarray, C: np.ndarray, lo: np.ndarray,
          hi: np.ndarray, held: _Held) -> tuple[np.ndarray | None, np.ndarray]:
     """``(x, mu)`` of the equality-constrained QP with the rows ``held`` at their bounds (``mu`` the
     multipliers of the held rows, in ``held.index`` order; ``x`` is ``None`` when not finite, or when
-    the system is singular and its least-norm solution misses ``E x = e``)."""
+    the system is singular and its least-norm solution misses ``E x = e`` or a held row)."""
     n, k, m = len(g), len(e), held.m
-    K = np.zeros((n + k + m, n + k + m))
-    K[:n, :n] = H
-    K[:n, n:n + k], K[n:n + k, :n] = E.T, E
     if m:
-        index = held.index
-        Cw = C[index]
-        K[:n, n + k:], K[n + k:, :n] = Cw.T, Cw
+        rows = np.concatenate((E, C[held.index]))
         rhs = np.concatenate((-g, e, lo[held.lower], hi[held.upper]))
     else:
-        rhs = np.concatenate((-g, e))
+        rows, rhs = E, np.concatenate((-g, e))
     info = 1
     if k + m <= n:  # else more rows than directions (a degenerate vertex)
-        _, _, sol, info = _dgesv(K, rhs, overwrite_a=1)
+        _, _, sol, info = _dgesv(_kkt_matrix(H, rows), rhs, overwrite_a=1)
     if info != 0:  # singular: the least-norm solution, multipliers shared among dependent rows
-        sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
-        if k and not _equalities_met(E, e, sol[:n]):
+        sol = np.linalg.lstsq(_kkt_matrix(H, rows), rhs, rcond=None)[0]
+        # a point of the set only if it meets every row held as an equality (dependent rows that
+        # agree); rows that contradict each other leave a least-squares compromise, no point
+        if (k or m) and not _equalities_met(rows, rhs[n:], sol[:n]):
             return None, np.zeros(m)
     x = sol[:n]
     return (x if math.isfinite(sum(sol.tolist())) else None), sol[n + k:]
@@ -301,12 +307,7 @@ def _unbounded_optimum(H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarra
     """``x`` of ``min 1/2 x^T H x + g^T x`` s.t. ``E x = e`` (no inequality held): one LAPACK solve of
     the KKT system, or :func:`_kkt`'s least-norm treatment when that system is singular."""
     n, k = len(g), len(e)
-    if k:
-        K = np.empty((n + k, n + k))
-        K[:n, :n], K[:n, n:], K[n:, :n], K[n:, n:] = H, E.T, E, 0.0
-        rhs = np.concatenate((-g, e))
-    else:
-        K, rhs = np.array(H), -g
+    K, rhs = (_kkt_matrix(H, E), np.concatenate((-g, e))) if k else (np.array(H), -g)
     _, _, sol, info = _dgesv(K, rhs, overwrite_a=1, overwrite_b=1)
     if info != 0:
         return _kkt(H, g, E, e, np.zeros((0, n)), np.zeros(0), np.zeros(0), _Held.none(0))[0]
@@ -383,7 +384,7 @@ def _active_set_solve(H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarray
 
 
 def _equalities_met(E: np.ndarray, e: np.ndarray, x: np.ndarray) -> bool:
-    """``E x = e`` to rounding (a rank-deficient ``E`` whose ``e`` it cannot reach fails)."""
+    """``E x = e`` to rounding (a rank-deficient or overdetermined ``E`` whose ``e`` it cannot reach fails)."""
     return not len(e) or float(np.max(np.abs(E @ x - e))) <= PRIMAL_TOLERANCE * max(1.0, float(np.max(np.abs(e))))
 
 
