@@ -278,7 +278,8 @@ def lock_joints(
 
     Returns:
         ``(model, values, lock_ids, q_ref)``: the reduced model, ``{joint: value}`` of the
-        locked joints (``locked``'s values, else 0 = neutral), their ids in ``full`` and the
+        locked joints (``locked``'s values, else :func:`default_lock`: 0 = neutral, or a 1-DoF
+        joint's lower limit when 0 is outside its limits, with a warning), their ids in ``full`` and the
         configuration of ``full`` they are locked at.
     """
     locked = dict(locked or {})
@@ -297,13 +298,19 @@ def lock_joints(
             continue
         joint = full.joints[jid]
         value = locked_value(name, locked.get(name, 0.0))
-        if joint.nq == 1 and name in locked:
+        if joint.nq == 1:
             lower, upper = float(full.lowerPositionLimit[joint.idx_q]), float(full.upperPositionLimit[joint.idx_q])
             unit = "m" if is_prismatic(full, jid) else "rad"
-            if lower < upper and not lower <= value <= upper:
+            outside = lower < upper and not lower <= value <= upper
+            if outside and name in locked:
                 raise UrdfError(f"joint {name!r} cannot be locked at {value:g} {unit}: outside its limits "
                                 f"[{lower:g}, {upper:g}] {unit} (the description's <limit>); choose a value "
                                 "inside them")
+            if outside:  # the default 0 is outside the range: as mm-pin init does, its lower limit, said once
+                value = default_lock(lower, upper)
+                logging.getLogger("mm_pin").warning(
+                    "joint %r is locked at %g %s, its lower limit (0 is outside its limits [%g, %g] %s); "
+                    "pass locked={%r: value} to choose", name, value, unit, lower, upper, unit, name)
         if joint.nq == 1:
             q_ref[joint.idx_q] = value
         elif joint.nq == 2 and joint.nv == 1:
@@ -316,6 +323,14 @@ def lock_joints(
     if not lock_ids:
         return full, values, lock_ids, q_ref
     return pin.buildReducedModel(full, lock_ids, q_ref), values, lock_ids, q_ref
+
+
+def default_lock(lower: float, upper: float) -> float:
+    """The value a 1-DoF joint with limits ``[lower, upper]`` is locked at when none is given: 0
+    (Pinocchio's neutral), or the lower limit when a finite range excludes 0."""
+    if math.isfinite(lower) and math.isfinite(upper) and lower < upper and not lower <= 0.0 <= upper:
+        return float(lower)
+    return 0.0
 
 
 def locked_value(name: str, value: object) -> float:

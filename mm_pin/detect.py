@@ -231,9 +231,8 @@ def detect(path: str | Path, *, xacro_args: Mapping[str, str] | None = None,
         joint = full.joints[j]
         value = 0.0
         if joint.nq == 1:
-            lo, hi = full.lowerPositionLimit[joint.idx_q], full.upperPositionLimit[joint.idx_q]
-            if math.isfinite(lo) and math.isfinite(hi) and lo < hi and not lo <= 0.0 <= hi:
-                value = float(lo)
+            value = description.default_lock(float(full.lowerPositionLimit[joint.idx_q]),
+                                             float(full.upperPositionLimit[joint.idx_q]))
         locked[name] = value
         kind = ("a wheel or caster (passive)" if j in candidates or "caster" in name.lower() or full.parents[j] == root
                 and "wheel" in children.get(name, "").lower() else

@@ -92,6 +92,33 @@ def test_a_joint_locked_outside_its_limits_names_it(tmp_path):
     assert MobileManipulator.from_urdf(path, locked={"flag_joint": 2.0}).locked == {"flag_joint": 2.0}
 
 
+def test_a_default_lock_outside_the_range_takes_its_lower_limit_and_says_so(tmp_path, caplog):
+    """A joint left to its default lock (0) whose range [0.2, 0.6] excludes 0 is locked at its lower
+    limit, as mm-pin init writes it, in the model (its frame turned by 0.2 rad), with one warning naming
+    it; one whose range holds 0 stays at 0 without a word."""
+    def flag(lower: float, upper: float) -> str:
+        return PAPER_XML.replace("</robot>", '<link name="flag"><inertial><mass value="0.1"/><inertia ixx="1e-4" '
+                                 'ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="1e-4"/></inertial></link><joint name='
+                                 '"flag_joint" type="revolute"><parent link="platform"/><child link="flag"/>'
+                                 f'<axis xyz="0 0 1"/><limit lower="{lower}" upper="{upper}" effort="1" velocity="1"/>'
+                                 '</joint></robot>')
+    with caplog.at_level(logging.WARNING, logger="mm_pin"):
+        robot = MobileManipulator.from_urdf(write(tmp_path, "flag.urdf", flag(0.2, 0.6)))
+    assert robot.locked == {"flag_joint": 0.2}
+    said = [r.getMessage() for r in caplog.records if "flag_joint" in r.getMessage()]
+    assert len(said) == 1 and "0.2 rad, its lower limit" in said[0] and "[0.2, 0.6]" in said[0], said
+    model = robot.model
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, pin.neutral(model))
+    platform, flag_frame = data.oMf[model.getFrameId("platform")], data.oMf[model.getFrameId("flag")]
+    relative = platform.rotation.T @ flag_frame.rotation
+    assert abs(math.atan2(relative[1, 0], relative[0, 0]) - 0.2) < 1e-12
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="mm_pin"):
+        assert MobileManipulator.from_urdf(write(tmp_path, "zero.urdf", flag(-0.2, 0.6))).locked == {"flag_joint": 0.0}
+    assert not [r for r in caplog.records if "flag_joint" in r.getMessage()]
+
+
 def test_an_arm_joint_that_mimics_another_is_refused_naming_both(tmp_path):
     """``<mimic joint="arm_joint1">`` on arm_joint2 (the tag was dropped and the joint controlled as if
     free) is refused naming both joints; a mimic between two locked joints (a gripper's fingers) loads."""
