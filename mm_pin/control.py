@@ -40,7 +40,7 @@ from .errors import InputError, SingularityError
 from .model import MobileManipulator
 from .outputs import Outputs
 from .trajectory import Circle, FunctionTrajectory, Line, Trajectory
-from .vectors import as_vector, positive_gains, positive_number, rotation_matrix
+from .vectors import as_vector, flag, positive_gains, positive_number, rotation_matrix
 
 if TYPE_CHECKING:
     from .observer import MomentumObserver
@@ -163,8 +163,8 @@ class DecouplingController:
         self.kp = positive_gains("kp", kp, m)
         self.kv = positive_gains("kv", kv, m)
         self._kp, self._kv = tuple(self.kp.tolist()), tuple(self.kv.tolist())
-        self.compensate = bool(compensate)
-        self.paper_D = bool(paper_D)
+        self.compensate = flag("compensate", compensate)
+        self.paper_D = flag("paper_D", paper_D)
         self.cond_limit = positive_number("cond_limit", cond_limit, above=1.0, allow_inf=True)
         self.redundant = robot.n_arm > robot.n_outputs - 2
         self.posture_kp = positive_gains("posture_kp", posture_kp, robot.n_arm)

@@ -50,6 +50,7 @@ from .vectors import (
     ZETA_NAMES,
     RobotNames,
     as_vector,
+    flag,
     positive_number,
 )
 
@@ -296,7 +297,7 @@ class MobileManipulator:
         self.idx_q = tuple(int(model.joints[j].idx_q) for j in jids)
         self.idx_v = tuple(int(model.joints[j].idx_v) for j in jids)
         self.n_end = 2 if self.planar else 3
-        self.orientation = bool(orientation)
+        self.orientation = flag("orientation", orientation)
         if self.orientation and self.planar:
             raise UrdfError("orientation outputs need a spatial arm: a planar arm's end frame turns about z only, "
                             "and its 2 position rows already use its degrees of freedom")

@@ -79,7 +79,7 @@ from .dynamics import ReducedDynamics, block_diagonal_disturbance
 from .errors import InputError, MissingDependency, MmPinError, SingularityError
 from .limits import GripBound, Limits, limits_of
 from .tasks import PostureTask, Task, TaskContext, paper_tasks
-from .vectors import positive_number
+from .vectors import flag, positive_number
 
 if TYPE_CHECKING:
     from .model import MobileManipulator
@@ -472,8 +472,8 @@ class LimitAwareController(DecouplingController):
         self.damping_threshold = positive_number("damping_threshold", damping_threshold, above=1.0)
         if singularity == "damped":
             self.cond_limit = math.inf  # the simulator's singularity stop is off: damping handles it
-        self.always_solve = bool(always_solve)
-        self.guess_active_set = bool(guess_active_set)
+        self.always_solve = flag("always_solve", always_solve)
+        self.guess_active_set = flag("guess_active_set", guess_active_set)
         self.eps = positive_number("eps", eps)
         self._default_tasks = tasks is None
         if tasks is None:

@@ -34,7 +34,7 @@ import pinocchio as pin
 from .control import arm_targets_xy
 from .errors import InputError
 from .trajectory import Circle, FunctionTrajectory, Line, Trajectory
-from .vectors import as_vector, positive_gains, rotation_matrix
+from .vectors import as_vector, flag, positive_gains, rotation_matrix
 
 if TYPE_CHECKING:
     from .model import MobileManipulator
@@ -349,7 +349,7 @@ class FrameOrientationTask(Task):
                  kv: Gains = 10.0, in_platform: bool = False) -> None:
         super().__init__(3, kp, kv)
         self.frame = frame
-        self.in_platform = bool(in_platform)
+        self.in_platform = flag("in_platform", in_platform)
         self._given = target is not None
         self.target = np.eye(3) if target is None else rotation_matrix("target", target)
         self._fid: int | None = None

@@ -148,6 +148,14 @@ def real_number(value: object) -> float:
         return math.nan
 
 
+def flag(name: str, value: object) -> bool:
+    """``value`` when it is a bool (Python's or NumPy's), else :class:`InputError` naming it: a string
+    (``"false"`` would count as true), a number or ``None`` is not a flag here."""
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    raise InputError(f"{name} must be True or False, got {value!r}")
+
+
 def positive_number(name: str, value: object, unit: str = "", error: type[Exception] = InputError, *,
                     above: float = 0.0, allow_inf: bool = False) -> float:
     """``value`` as one number > ``above`` (finite unless ``allow_inf``), or ``error``

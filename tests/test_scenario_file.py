@@ -168,3 +168,13 @@ def test_a_toml_nesting_bomb_is_a_scenario_error_from_the_api(tmp_path):
     bomb.write_text("x = " + "[" * 100_000 + "]" * 100_000)
     with pytest.raises(ScenarioError, match=r"bomb\.toml.*nested too deeply"):
         load_scenario(bomb)
+
+
+def test_orientation_must_be_a_toml_boolean(tmp_path):
+    """``orientation = "false"`` (a string, which Python would take as true) is refused naming the line
+    and key; ``orientation = false`` builds the robot without orientation rows."""
+    with pytest.raises(ScenarioError, match=r"case.toml:3: \[robot\] orientation: must be true or false, got the "
+                                            r"string 'false'"):
+        load_scenario(_write(tmp_path, '[robot]\npreset = "tiago"\norientation = "false"\n')).build_robot()
+    robot = load_scenario(_write(tmp_path, '[robot]\npreset = "tiago"\norientation = false\n')).build_robot()
+    assert robot.orientation is False

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from mm_pin import InputError
-from mm_pin.vectors import RobotNames, as_vector, positive_gains, positive_number
+from mm_pin.vectors import RobotNames, as_vector, flag, positive_gains, positive_number
 
 
 def test_general_robot_names_follow_the_convention():
@@ -46,3 +46,27 @@ def test_argument_messages_name_the_argument_and_the_rule():
     for bad in ([1.0, float("inf"), 3.0], "fast"):  # gains are finite numbers
         with pytest.raises(InputError, match="^kv must be a positive number"):
             positive_gains("kv", bad, 3)
+
+
+@pytest.mark.parametrize("value", ["false", "True", 0, 1, 1.0, None, np.array([True])])
+def test_flags_are_booleans_only(value) -> None:
+    """A flag is True or False (NumPy's too): a string ("false" would count as true), a number or None
+    is an InputError naming the flag, in every public flag."""
+    from mm_pin import MobileManipulator
+    from mm_pin.control import DecouplingController
+    from mm_pin.qp import LimitAwareController
+    from mm_pin.tasks import FrameOrientationTask
+
+    assert flag("x", np.bool_(True)) is True and flag("x", False) is False
+    robot = MobileManipulator.paper()
+    makers = {
+        "compensate": lambda v: DecouplingController(robot, compensate=v),
+        "paper_D": lambda v: DecouplingController(robot, paper_D=v),
+        "always_solve": lambda v: LimitAwareController(robot, always_solve=v),
+        "guess_active_set": lambda v: LimitAwareController(robot, guess_active_set=v),
+        "in_platform": lambda v: FrameOrientationTask(in_platform=v),
+        "orientation": lambda v: MobileManipulator.paper_platform_with_arm("panda", orientation=v),
+    }
+    for name, make in makers.items():
+        with pytest.raises(InputError, match=f"{name} must be True or False, got"):
+            make(value)
