@@ -180,10 +180,6 @@ class _Stage:
         self.initialised = False
         self.held = self._none
 
-    def _hold(self, held: _Held) -> None:
-        """The active set the next solve starts from."""
-        self.held = held if held.m else self._none
-
     def _new(self) -> Any:
         qp = _proxsuite().proxqp.dense.QP(*self.size)
         qp.settings.eps_abs = self.eps
@@ -202,8 +198,7 @@ class _Stage:
             if found is not None:
                 self.guessed += 1
                 x, held = found
-                if held is not self.held:  # the guess was corrected
-                    self._hold(held)
+                self.held = held  # the guess, or its correction: the next solve's guess
                 return x
         if guess_only:
             return None
@@ -256,9 +251,9 @@ class _Stage:
         found = _active_set_solve(H, g, E, e, C, lo, hi, held)
         if found is not None:
             out, held = found
-            self._hold(held)
+            self.held = held
             return out
-        self._hold(held)
+        self.held = held
         self.unpolished += 1
         if not strict:
             return x

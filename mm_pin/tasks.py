@@ -243,11 +243,11 @@ class EndPointInPlatformTask(Task):
              for a, kvi, edi, kpi, ei, fi in zip(yd_dd, kv, edot, kp, e, out.Phidot_zeta[2 : 2 + k].tolist(),
                                                  strict=True)]
         c, half_r = robot.c, 0.5 * robot.r
-        A = J.copy()  # -G in the wheel columns, G = [[-r/2 + c u_y, -r/2 - c u_y], [-c u_x, c u_x]]
-        A[0, 0] += half_r - c * uy
-        A[0, 1] += half_r + c * uy
-        A[1, 0] += c * ux
-        A[1, 1] -= c * ux
+        # -G in the wheel columns (Phi's are zero there: it is block diagonal),
+        # G = [[-r/2 + c u_y, -r/2 - c u_y], [-c u_x, c u_x]]
+        A = J.copy()
+        A[0, 0], A[0, 1] = half_r - c * uy, half_r + c * uy
+        A[1, 0], A[1, 1] = c * ux, -c * ux
         return TaskRows(A, np.array(b), y, np.array(yd), np.array(e), np.array(edot))
 
     def check(self, robot: MobileManipulator) -> None:

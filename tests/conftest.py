@@ -69,6 +69,26 @@ def any_robot(request: pytest.FixtureRequest) -> MobileManipulator:
     return MobileManipulator.paper(OTHER_PARAMS[request.param])
 
 
+def lifted_tiago(folder) -> MobileManipulator:
+    """TIAGo with a new root link 0.25 m above the floor (its P0 height -0.25 m in the root frame),
+    written into ``folder``: the same robot as the preset, described from another root."""
+    from mm_pin.description import example_robot_data_dirs
+    from mm_pin.robots import PRESETS
+
+    shipped = MobileManipulator.from_name("tiago")
+    text = open(shipped.urdf_path, encoding="utf-8").read()
+    lifted_root = ('<link name="lifted_root"/>\n  <joint name="lifted_joint" type="fixed">'
+                   '<parent link="lifted_root"/><child link="base_footprint"/>'
+                   '<origin xyz="0 0 -0.25" rpy="0 0 0"/></joint>\n  <link name="base_footprint">')
+    assert text.count('<link name="base_footprint">') == 1
+    path = folder / "tiago_lifted_root.urdf"
+    path.write_text(text.replace('<link name="base_footprint">', lifted_root))
+    p = PRESETS["tiago"]
+    return MobileManipulator.from_urdf(path, wheel_joints=p.wheel_joints, arm_joints=p.arm_joints,
+                                       end_frame=p.end_frame, reference_point=p.reference_point, locked=p.locked,
+                                       package_dirs=example_robot_data_dirs(), home=p.home)
+
+
 def random_coordinates(rng: np.random.Generator) -> np.ndarray:
     """Random paper coordinates ``[x0, y0, phi, theta_r, theta_l, theta1, theta2]``."""
     return np.concatenate((rng.uniform(-2, 2, 2), rng.uniform(-np.pi, np.pi, 5)))

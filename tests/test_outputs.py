@@ -6,13 +6,12 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import random_states
+from conftest import lifted_tiago, random_states
 from test_invariants import along_motion, central_difference
 
 from mm_pin import MobileManipulator, build_urdf
-from mm_pin.description import example_robot_data_dirs
 from mm_pin.dynamics import evaluate
-from mm_pin.robots import PRESETS, build_arm_on_platform
+from mm_pin.robots import build_arm_on_platform
 
 
 def _y_along(robot, q, zeta, h):
@@ -149,17 +148,7 @@ def test_spatial_height_output_does_not_depend_on_where_the_root_frame_sits(tmp_
     link 0.25 m above the floor (P0 height -0.25 m in the root frame). The same robot at the same
     coordinates has the same outputs, the end point's height above P0 included, and the same Phi."""
     shipped = MobileManipulator.from_name("tiago")
-    text = open(shipped.urdf_path, encoding="utf-8").read()
-    lifted_root = ('<link name="lifted_root"/>\n  <joint name="lifted_joint" type="fixed">'
-                   '<parent link="lifted_root"/><child link="base_footprint"/>'
-                   '<origin xyz="0 0 -0.25" rpy="0 0 0"/></joint>\n  <link name="base_footprint">')
-    assert text.count('<link name="base_footprint">') == 1
-    path = tmp_path / "tiago_lifted_root.urdf"
-    path.write_text(text.replace('<link name="base_footprint">', lifted_root))
-    p = PRESETS["tiago"]
-    lifted = MobileManipulator.from_urdf(path, wheel_joints=p.wheel_joints, arm_joints=p.arm_joints,
-                                         end_frame=p.end_frame, reference_point=p.reference_point, locked=p.locked,
-                                         package_dirs=example_robot_data_dirs(), home=p.home)
+    lifted = lifted_tiago(tmp_path)
     assert shipped.p0_height == pytest.approx(0.0, abs=1e-9)
     assert lifted.p0_height == pytest.approx(-0.25, abs=1e-9)
     rng = np.random.default_rng(2)

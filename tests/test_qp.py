@@ -393,6 +393,7 @@ def test_stage_answers_are_the_optimum_of_random_qps(guess: bool) -> None:
             np.testing.assert_allclose(x, oracle, atol=1e-8, err_msg=f"case {case}, step {step}")
         assert stage.guessed + stage.solver_calls == 12
         assert stage.guessed > 6 if guess else stage.solver_calls == 12
+        assert stage.initialised == (stage.solver_calls > 0)  # proxsuite converged: warm starts follow
         assert stage.unpolished == 0  # well-conditioned: every proxsuite answer polished to the optimum
         stage.reset()
         assert stage.held.m == 0 and not stage.initialised
@@ -445,3 +446,20 @@ def test_kkt_of_dependent_equalities_is_the_least_norm_point_or_none() -> None:
     np.testing.assert_allclose(x, -g + t * np.array([1.0, 1.0, 0.0]), atol=1e-12)
     x, _ = _kkt(H, g, E, np.array([1.0, 2.0]), np.zeros((0, 3)), np.zeros(0), np.zeros(0), none)
     assert x is None
+
+
+def test_describe_records_the_qp_settings(robot: MobileManipulator) -> None:
+    """A result's metadata names the QP and every setting that shapes its answer: limits, grip,
+    period, singularity mode (with its damping when damped) and the tasks."""
+    from mm_pin.limits import GripBound
+
+    ctrl = LimitAwareController(robot, limits="urdf", grip=0.8, period=0.02)
+    out = ctrl.describe()
+    assert out["controller"] == "qp" and out["period"] == 0.02 and out["singularity"] == "stop"
+    assert out["limits"] == ctrl.limits.describe() and out["grip"] == GripBound(0.8).describe()
+    assert out["tasks"] == [t.describe() for t in ctrl.tasks] and len(out["tasks"]) == 2
+    assert "damping" not in out and out["kp"] == ctrl.kp.tolist()  # the law's own settings stay
+    damped = LimitAwareController(robot, limits="none", singularity="damped", damping=0.1,
+                                  damping_threshold=50.0).describe()
+    assert damped["grip"] is None and damped["singularity"] == "damped"
+    assert damped["damping"] == 0.1 and damped["damping_threshold"] == 50.0

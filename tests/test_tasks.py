@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import lifted_tiago
 
 from mm_pin import InputError, MobileManipulator
 from mm_pin.disturbance import Pulse
@@ -102,22 +103,37 @@ def test_orientation_task_jacobian_is_the_angular_velocity(tiago: MobileManipula
     assert np.max(np.abs(drift - acc)) < 1e-5
 
 
-def test_paper_outputs_are_the_two_tasks(robot: MobileManipulator) -> None:
-    """The platform-point and end-point-in-platform tasks give eq. (8)'s y, y_d and e, and with the
-    platform rows met their arm rows are eq. (13)'s (the closed-form law's zeta_dot solves them)."""
+@pytest.mark.parametrize("name, trajectory", [
+    ("paper", Line()),
+    ("paper", Circle((0.4, 0.3), 0.5, 0.8, 0.3)),  # unequal velocity components, an acceleration
+    ("tiago", Line((0.9, 0.1, 0.7), (0.3, -0.2, 0.15))),  # the height row: p_d's z rises
+    ("tiago", Circle((0.8, 0.2, 0.75), 0.4, -0.6, 1.0)),
+    ("tiago-lifted", Line((0.9, 0.1, 0.45), (0.3, -0.2, 0.15))),  # P0 0.25 m below the root frame
+])
+def test_paper_outputs_are_the_two_tasks(name: str, trajectory, tmp_path) -> None:
+    """The platform-point and end-point-in-platform tasks give eq. (8)'s y, y_d and e (the height
+    above P0 for a spatial arm), and with the platform rows met their arm rows are eq. (13)'s (the
+    closed-form law's zeta_dot solves them), for trajectories whose velocity and acceleration
+    components all differ."""
     from mm_pin.control import DecouplingController
 
-    coords = np.array([0.1, -0.1, 0.2, 0.0, 0.0, 0.8, -0.4])
-    zeta = np.array([0.5, 0.2, -0.3, 0.4])
+    robot = lifted_tiago(tmp_path) if name == "tiago-lifted" else MobileManipulator.from_name(name)
+    coords, zeta = (np.array([0.1, -0.1, 0.2, 0.0, 0.0, 0.8, -0.4]), np.array([0.5, 0.2, -0.3, 0.4])) \
+        if name == "paper" else _state(robot)
     ctx = _context(robot, coords, zeta, t=0.7)
-    law = DecouplingController(robot).step(0.7, coords, zeta, np.zeros(4), *evaluate(
+    law = DecouplingController(robot, trajectory).step(0.7, coords, zeta, np.zeros(robot.n_disturbance), *evaluate(
         robot, robot.configuration_from_coordinates(coords), zeta))
-    rows = [PlatformPointTask(), EndPointInPlatformTask()]
+    k = robot.n_end
+    rows = [PlatformPointTask(trajectory), EndPointInPlatformTask(trajectory, dim=k)]
     computed = [r.compute(ctx) for r in rows]
-    assert np.allclose(np.concatenate([c.y for c in computed]), law.y, atol=1e-14)
-    assert np.allclose(np.concatenate([c.yd for c in computed]), law.yd, atol=1e-14)
+    np.testing.assert_allclose(np.concatenate([c.y for c in computed]), law.y, atol=1e-14)
+    np.testing.assert_allclose(np.concatenate([c.yd for c in computed]), law.yd, atol=1e-14)
+    np.testing.assert_allclose(np.concatenate([c.e for c in computed]), law.e, atol=1e-14)
+    np.testing.assert_allclose(np.concatenate([c.edot for c in computed]), law.edot, atol=1e-13)
     for c in computed:
         assert np.max(np.abs(c.A @ law.zeta_dot - c.b)) < 1e-10
+    if k == 3:  # the height row: the end point's height above P0 follows p_d's
+        assert computed[1].yd[2] == pytest.approx(trajectory(0.7)[0][2] - robot.p0_height, abs=1e-14)
 
 
 @pytest.mark.parametrize("trajectory", [Line((0.6, 0.0), (0.5, 0.5)), Circle(),
