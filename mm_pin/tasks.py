@@ -368,9 +368,9 @@ class FrameOrientationTask(Task):
         data = robot.model.createData()
         q = robot.configuration_from_coordinates(np.asarray(coords, dtype=float))
         pin.framesForwardKinematics(robot.model, data, q)
-        self.target = self._orientation(robot, data.oMf[self._fid].rotation, float(coords[2]))
+        self.target = self._orientation(data.oMf[self._fid].rotation, float(coords[2]))
 
-    def _orientation(self, robot: MobileManipulator, R: np.ndarray, phi: float) -> np.ndarray:
+    def _orientation(self, R: np.ndarray, phi: float) -> np.ndarray:
         if not self.in_platform:
             return np.array(R)
         c, s = math.cos(phi), math.sin(phi)
@@ -399,7 +399,7 @@ class FrameOrientationTask(Task):
             phid = float(Jphi @ ctx.zeta)
             drift = Rv_T @ (drift - phid * np.cross((0.0, 0.0, 1.0), omega_rel_world))
             J = Rv_T @ J
-        Rc = self._orientation(robot, R, phi)
+        Rc = self._orientation(R, phi)
         e = pin.log3(Rc @ self.target.T)
         omega = J @ ctx.zeta
         target = -self.kv * omega - self.kp * e

@@ -182,6 +182,10 @@ def test_closed_form_refuses_qp_options(robot: MobileManipulator, option: str) -
     with pytest.raises(InputError, match=f"'{option}'.*controller='qp'"):
         make_controller("closed-form", robot, **{option: None})
     assert type(make_controller("closed-form", robot, kp=9.0, kv=6.0)) is DecouplingController
+    line = Line((0.7, 0.1), (0.2, 0.3))
+    qp = make_controller("qp", robot, line, kp=9.0, period=0.02)
+    assert isinstance(qp, LimitAwareController) and qp.trajectory is line and qp.period == 0.02
+    assert qp.kp.tolist() == [9.0] * 4
     with pytest.raises(InputError, match="closed-form"):
         make_controller("mpc", robot)
     assert isinstance(make_controller("qp", robot), LimitAwareController)

@@ -320,6 +320,13 @@ def test_orientation_in_platform_task_with_a_target() -> None:
     np.testing.assert_allclose(rows.e, pin.log3(R_rel @ R_d.T), atol=1e-12)
     np.testing.assert_allclose(rows.yd, pin.log3(robot.orientation_reference.T @ R_d), atol=1e-12)
     np.testing.assert_array_equal(rows.y, ctx.out.y[5:8])
+    # velocity-level PD rows: omega_rel = Phi[5:8] zeta, b = -kv omega - kp e - drift
+    task = OrientationInPlatformTask(target=R_d, kp=[4.0, 9.0, 16.0], kv=[2.0, 3.0, 5.0])
+    rows = task.compute(ctx)
+    omega = ctx.out.Phi[5:8] @ zeta
+    np.testing.assert_allclose(rows.edot, omega, atol=1e-14)
+    np.testing.assert_allclose(rows.b, -task.kv * omega - task.kp * rows.e - ctx.out.Phidot_zeta[5:8], atol=1e-12)
+    np.testing.assert_array_equal(rows.A, ctx.out.Phi[5:8])
     home = OrientationInPlatformTask().compute(ctx)
     np.testing.assert_allclose(home.e, pin.log3(R_rel @ robot.orientation_reference.T), atol=1e-12)
     with pytest.raises(InputError, match="orientation"):
@@ -336,3 +343,34 @@ def test_heading_task_follows_a_function_of_time(tiago: MobileManipulator) -> No
     np.testing.assert_allclose(rows.e, [coords[2] - 0.2], atol=1e-14)
     np.testing.assert_allclose(rows.edot, [tiago.c * (zeta[0] - zeta[1]) - 0.5], atol=1e-14)
     np.testing.assert_allclose(rows.b, -3.0 * rows.edot - 4.0 * rows.e, atol=1e-14)
+    np.testing.assert_allclose(rows.yd, [0.2], atol=1e-15)
+
+
+def test_posture_target_is_the_arm_pd_law_and_zero_for_the_wheels(tiago: MobileManipulator) -> None:
+    """``u_posture = [0, 0, Kp (q_post - q) - Kv zeta_arm]``: with no posture given it holds the joints
+    where they are (only the damping acts)."""
+    from mm_pin.tasks import PostureTask
+
+    coords, zeta = _state(tiago)
+    n_arm = tiago.n_arm
+    held = PostureTask(n_arm, None, kp=4.0, kv=3.0).target(coords, zeta)
+    np.testing.assert_array_equal(held[:2], 0.0)
+    np.testing.assert_allclose(held[2:], -3.0 * zeta[2:], atol=1e-15)
+    posture = coords[5:] + np.linspace(-0.2, 0.3, n_arm)
+    pulled = PostureTask(n_arm, posture, kp=4.0, kv=3.0).target(coords, zeta)
+    np.testing.assert_allclose(pulled[2:], 4.0 * (posture - coords[5:]) - 3.0 * zeta[2:], atol=1e-14)
+
+
+@pytest.mark.parametrize("make, words", [
+    (lambda: FrameOrientationTask(target=np.eye(2)), "target"),
+    (lambda: FrameOrientationTask(target=2.0 * np.eye(3)), "target"),
+    (lambda: HeadingTask("north"), "heading"),
+    (lambda: HeadingTask(float("nan")), "heading"),
+    (lambda: EndPointWorldTask(dim=4), "dim"),
+    (lambda: PlatformPointTask(kp=-1.0), "platform_point kp"),
+    (lambda: EndPointInPlatformTask(kv=[1.0, 2.0, 3.0]), "end_point_in_platform kv"),
+])
+def test_bad_task_arguments_name_themselves(make, words: str) -> None:
+    """A task's bad argument is an InputError naming it."""
+    with pytest.raises(InputError, match=words):
+        make()
