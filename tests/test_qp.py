@@ -432,6 +432,11 @@ def test_stage_polish_of_a_stopped_solver_keeps_only_feasible_points() -> None:
         mine = np.array([0.3, -0.2])
         assert stage._polish(H, g, E, e, C, lo, hi, mine, np.array([-1.0, -1.0])) is mine
         assert stage.unpolished == 2
+        # strict, from an iterate whose set holds x0 at its lower bound only: that set's point
+        # (-1, 2) breaks x1 <= 1, and it is refused
+        assert stage._polish(H, g, E, e, C, lo, hi, np.array([-1.0, 0.0]), np.array([-1.0, 0.0]),
+                             strict=True) is None
+        assert stage.unpolished == 3
     finally:
         qp.GUESSES = guesses
 

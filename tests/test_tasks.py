@@ -362,10 +362,11 @@ def test_posture_target_is_the_arm_pd_law_and_zero_for_the_wheels(tiago: MobileM
 
 
 @pytest.mark.parametrize("make, words", [
-    (lambda: FrameOrientationTask(target=np.eye(2)), "target"),
-    (lambda: FrameOrientationTask(target=2.0 * np.eye(3)), "target"),
-    (lambda: HeadingTask("north"), "heading"),
-    (lambda: HeadingTask(float("nan")), "heading"),
+    (lambda: FrameOrientationTask(target=np.eye(2)), r"\btarget\b"),
+    (lambda: FrameOrientationTask(target=2.0 * np.eye(3)), r"\btarget\b"),
+    (lambda: __import__("mm_pin.tasks").tasks.OrientationInPlatformTask(target=np.ones((3, 3))), r"\btarget\b"),
+    (lambda: HeadingTask("north"), r"\bheading\b"),
+    (lambda: HeadingTask(float("nan")), r"\bheading\b"),
     (lambda: EndPointWorldTask(dim=4), "dim"),
     (lambda: PlatformPointTask(kp=-1.0), "platform_point kp"),
     (lambda: EndPointInPlatformTask(kv=[1.0, 2.0, 3.0]), "end_point_in_platform kv"),
