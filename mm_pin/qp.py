@@ -56,6 +56,11 @@ velocity and position limits become acceleration bounds over the look-ahead ``pe
 - viability: after the step the joint can still stop inside the range with the deceleration
   ``a_max`` (``Limits.acceleration``): ``p' + v'^2 / (2 a_max) <= p_max`` with
   ``v' = zeta + h zeta_dot``, ``p' = p + h (zeta + v') / 2``; solved for ``zeta_dot`` in closed form.
+  Where no ``zeta_dot`` meets it (the joint is too fast to stop in time), the bound is ``-a_max``:
+  brake as hard as allowed;
+- where the bounds of one joint cross (no acceleration keeps them all: a joint past its range, or
+  braking that the velocity bound forbids), the position and stop bounds win over the velocity
+  bound; where those cross too, both ends are their midpoint.
 
 **Singularities.** ``singularity="stop"`` raises :class:`~mm_pin.errors.SingularityError`
 beyond ``cond_limit`` as the closed-form law does; ``"damped"`` adds the damping
@@ -576,7 +581,10 @@ class LimitAwareController(DecouplingController):
             np.minimum(position, viable, out=position)
             np.minimum(ends, position, out=ends)
             crossed = ends[0] + ends[1] < 0.0
-            if _count(crossed):  # outside a bound already: the position side wins, then their midpoint
+            if _count(crossed):
+                # no acceleration keeps them all (a joint past its range, or braking that the velocity
+                # bound forbids): the position and stop bounds win over the velocity bound, and where
+                # those cross too (too far out to come back and still stop), their midpoint
                 ends[:, crossed] = position[:, crossed]
                 still = ends[0] + ends[1] < 0.0
                 mid = 0.5 * (ends[0, still] - ends[1, still])

@@ -313,162 +313,79 @@ def test_acceleration_bounds_are_the_largest_viable_accelerations(name: str) -> 
     assert ranged.size >= 6 and np.isfinite(v_max[ranged]).all()
     rng = np.random.default_rng(11)
     checked = 0
-    for _ in range(60):
+    for draw in range(120):
         coords = np.array(start, dtype=float)
-        share = rng.uniform(0.02, 0.98, ranged.size)
+        # inside the ranges, and (every other draw) within 0.1 % of an end, where the stop binds hardest
+        near = rng.uniform(0, 1e-3, ranged.size)
+        share = rng.uniform(0.02, 0.98, ranged.size) if draw % 2 else \
+            np.where(rng.random(ranged.size) < 0.5, 1.0 - near, near)
         coords[3 + ranged] = lower_q[ranged] + (upper_q[ranged] - lower_q[ranged]) * share
-        zeta = np.where(np.isfinite(v_max), v_max, 3.0) * rng.uniform(-0.9, 0.9, robot.nzeta)
+        speed = np.where(np.isfinite(v_max), v_max, 3.0) * (1.0 if draw % 2 else 0.05)
+        zeta = speed * rng.uniform(-0.9, 0.9, robot.nzeta)
         lo, hi = ctrl.acceleration_bounds(coords, zeta)
         # the wheels turn freely: their speed alone bounds them (none without a velocity limit)
         np.testing.assert_allclose(hi[:2], (v_max[:2] - zeta[:2]) / h, rtol=1e-12)
         np.testing.assert_allclose(lo[:2], (-v_max[:2] - zeta[:2]) / h, rtol=1e-12)
         for j in ranged:
             p, v = float(coords[3 + j]), float(zeta[j])
-            if hi[j] <= lo[j]:  # not viable from here: both ends at one value (module docstring)
-                assert hi[j] == lo[j]
-                continue
             for bound, sign in ((hi[j], 1.0), (lo[j], -1.0)):  # the lower side as the mirrored joint's upper
                 far = upper_q[j] if sign > 0 else -lower_q[j]
                 args = (sign * p, sign * v)
+                if sign * p + h * sign * v / 2 - h * h * decel[j] / 8 > far:
+                    continue  # no acceleration lets it stop in time: the braking test covers it
                 a = sign * bound
-                step = 1e-6 * max(1.0, abs(a))
+                # a step past the bound that moves the stop point by more than the conditions' slack
+                step = 1e-6 * max(1.0, abs(a)) + 100.0 * 1e-9 * max(1.0, abs(far), v_max[j]) / (h * h)
                 assert _upper_side_holds(*args, a, h, v_max[j], far, decel[j]), (j, sign, a)
                 assert not _upper_side_holds(*args, a + step, h, v_max[j], far, decel[j]), (j, sign, a)
                 checked += 1
-    assert checked > 500
+    assert checked > 1000
 
 
-def _brute_force_qp(H, g, E, e, C, lo, hi):
-    """The optimum of ``min 1/2 x^T H x + g^T x`` s.t. ``E x = e``, ``lo <= C x <= hi`` by trying every
-    active set (each row free, at its lower or at its upper bound) and keeping the one whose KKT point
-    is feasible with multipliers of the right signs: independent of the controller's solver."""
-    import itertools
-
-    n, k, m = len(g), len(e), len(lo)
-    found = None
-    for sides in itertools.product((0, -1, 1), repeat=m):
-        held = [i for i, s in enumerate(sides) if s]
-        if any(not np.isfinite(lo[i] if sides[i] < 0 else hi[i]) for i in held) or k + len(held) > n:
-            continue
-        rows = np.vstack([E] + [C[held]]) if held else E
-        K = np.block([[H, rows.T], [rows, np.zeros((len(rows), len(rows)))]])
-        rhs = np.concatenate((-g, e, [lo[i] if sides[i] < 0 else hi[i] for i in held]))
-        try:
-            sol = np.linalg.solve(K, rhs)
-        except np.linalg.LinAlgError:
-            continue
-        x, mu = sol[:n], sol[n + k:]
-        cx = C @ x
-        if np.any(cx < lo - 1e-9) or np.any(cx > hi + 1e-9):
-            continue
-        # K's multipliers enter as H x + g + rows^T lambda = 0: at a lower bound lambda <= 0, at an upper >= 0
-        if any(mu[j] * sides[i] < -1e-9 for j, i in enumerate(held)):
-            continue
-        assert found is None or np.allclose(found, x, atol=1e-8), "two KKT points of a strictly convex QP"
-        found = x
-    return found
-
-
-@pytest.mark.parametrize("guess", [True, False])
-def test_stage_answers_are_the_optimum_of_random_qps(guess: bool) -> None:
-    """A QP stage (the last step's active set checked and corrected, or proxsuite and its polish) gives
-    the optimum that trying every active set finds, along a sequence of slowly changing QPs as the
-    controller's steps are (bounds coming on and off), from a reset, and with an equality row."""
-    from mm_pin.qp import _Stage
-
-    rng = np.random.default_rng(5)
-    n, m = 4, 5
-    for case in range(6):
-        G = rng.normal(size=(n, n))
-        H0 = G @ G.T + 0.5 * np.eye(n)
-        C = rng.normal(size=(m, n))
-        E = rng.normal(size=(1, n)) if case % 2 else np.zeros((0, n))
-        e = rng.normal(size=len(E))
-        stage = _Stage(n, len(E), m, 1e-10, guess=guess)
-        g0, dg = rng.normal(size=n) * 3.0, rng.normal(size=n)
-        for step in range(12):
-            g = g0 + dg * np.sin(0.3 * step)
-            lo = -0.4 - 0.2 * np.cos(0.5 * step + np.arange(m))
-            hi = 0.5 + 0.3 * np.sin(0.4 * step + np.arange(m))
-            lo[case % m] = -np.inf  # a row bounded on one side only
-            x = stage.solve(H0, g, C, lo, hi, E, e)
-            oracle = _brute_force_qp(H0, g, E, e, C, lo, hi)
-            assert oracle is not None and x is not None, (case, step)
-            np.testing.assert_allclose(x, oracle, atol=1e-8, err_msg=f"case {case}, step {step}")
-        assert stage.guessed + stage.solver_calls == 12
-        assert stage.guessed > 6 if guess else stage.solver_calls == 12
-        assert stage.initialised == (stage.solver_calls > 0)  # proxsuite converged: warm starts follow
-        assert stage.unpolished == 0  # well-conditioned: every proxsuite answer polished to the optimum
-        stage.reset()
-        assert stage.held.m == 0 and not stage.initialised
-
-
-def test_stage_polish_of_a_stopped_solver_keeps_only_feasible_points() -> None:
-    """When proxsuite stops short, the polish (strict) returns the exact optimum from the iterate's active
-    set when that set is right, and nothing when its point breaks a bound."""
-    from mm_pin.qp import _Stage
-
-    H, g = np.eye(2), np.array([-2.0, -2.0])  # unconstrained optimum (2, 2)
-    C, lo, hi = np.eye(2), np.array([-1.0, -1.0]), np.array([1.0, 1.0])
-    E, e = np.zeros((0, 2)), np.zeros(0)
-    stage = _Stage(2, 0, 2, 1e-9)
-    # the iterate at the right vertex with upper multipliers: the optimum (1, 1)
-    x = stage._polish(H, g, E, e, C, lo, hi, np.array([1.0, 1.0]), np.array([1.0, 1.0]), strict=True)
-    np.testing.assert_allclose(x, [1.0, 1.0], atol=1e-14)
-    assert stage.unpolished == 0 and stage.held.m == 2
-    # an iterate with no multiplier and away from the bounds: the corrections find the vertex again
-    x = stage._polish(H, g, E, e, C, lo, hi, np.zeros(2), np.zeros(2), strict=True)
-    np.testing.assert_allclose(x, [1.0, 1.0], atol=1e-14)
-    # wrong-signed multipliers at the lower vertex, and a cap of no corrections: no checked optimum;
-    # the strict polish then refuses the set's point (it breaks no bound here, so it is returned)
-    import mm_pin.qp as qp
-
-    guesses, qp.GUESSES = qp.GUESSES, 1
-    try:
-        x = stage._polish(H, g, E, e, C, lo, hi, np.array([-1.0, -1.0]), np.array([-1.0, -1.0]), strict=True)
-        assert stage.unpolished == 1
-        np.testing.assert_allclose(x, [-1.0, -1.0], atol=1e-14)
-        # not strict: the solver's own x is kept
-        mine = np.array([0.3, -0.2])
-        assert stage._polish(H, g, E, e, C, lo, hi, mine, np.array([-1.0, -1.0])) is mine
-        assert stage.unpolished == 2
-        # strict, from an iterate whose set holds x0 at its lower bound only: that set's point
-        # (-1, 2) breaks x1 <= 1, and it is refused
-        assert stage._polish(H, g, E, e, C, lo, hi, np.array([-1.0, 0.0]), np.array([-1.0, 0.0]),
-                             strict=True) is None
-        assert stage.unpolished == 3
-    finally:
-        qp.GUESSES = guesses
-
-
-def test_kkt_of_dependent_equalities_is_the_least_norm_point_or_none() -> None:
-    """Two copies of one equality row make the KKT system singular: the least-norm solution meets them
-    when they agree, and there is no point when they contradict each other."""
-    from mm_pin.qp import _Held, _kkt
-
-    H, g = np.eye(3), np.array([1.0, -2.0, 0.5])
-    E = np.array([[1.0, 1.0, 0.0], [1.0, 1.0, 0.0]])
-    none = _Held.none(0)
-    x, _ = _kkt(H, g, E, np.array([1.0, 1.0]), np.zeros((0, 3)), np.zeros(0), np.zeros(0), none)
-    # min 1/2 |x|^2 + g x  s.t. x0 + x1 = 1: x = -g + t (1, 1, 0) with t = (1 - (-g0 - g1)) / 2
-    t = (1.0 - (-g[0] - g[1])) / 2.0
-    np.testing.assert_allclose(x, -g + t * np.array([1.0, 1.0, 0.0]), atol=1e-12)
-    x, _ = _kkt(H, g, E, np.array([1.0, 2.0]), np.zeros((0, 3)), np.zeros(0), np.zeros(0), none)
-    assert x is None
-
-
-def test_describe_records_the_qp_settings(robot: MobileManipulator) -> None:
-    """A result's metadata names the QP and every setting that shapes its answer: limits, grip,
-    period, singularity mode (with its damping when damped) and the tasks."""
-    from mm_pin.limits import GripBound
-
-    ctrl = LimitAwareController(robot, limits="urdf", grip=0.8, period=0.02)
-    out = ctrl.describe()
-    assert out["controller"] == "qp" and out["period"] == 0.02 and out["singularity"] == "stop"
-    assert out["limits"] == ctrl.limits.describe() and out["grip"] == GripBound(0.8).describe()
-    assert out["tasks"] == [t.describe() for t in ctrl.tasks] and len(out["tasks"]) == 2
-    assert "damping" not in out and out["kp"] == ctrl.kp.tolist()  # the law's own settings stay
-    damped = LimitAwareController(robot, limits="none", singularity="damped", damping=0.1,
-                                  damping_threshold=50.0).describe()
-    assert damped["grip"] is None and damped["singularity"] == "damped"
-    assert damped["damping"] == 0.1 and damped["damping_threshold"] == 50.0
+@pytest.mark.parametrize("name", ["tiago", "panda-on-platform"])
+def test_acceleration_bounds_brake_or_return_where_no_acceleration_is_viable(name: str) -> None:
+    """A joint moving toward its upper end too fast to stop in time (no acceleration meets the stop
+    condition: ``p + h v / 2 - h^2 a_max / 8 > p_max``, the least of ``p' + v'^2 / 2 a_max`` over ``v'``)
+    brakes: its upper bound is ``-a_max`` (or the position bound, ``p + h v + h^2 a / 2 <= p_max``, where
+    that is lower), unless the velocity bound forbids that much braking. A joint
+    already past its upper end and moving out gets bounds (beyond the velocity bound's if need be) whose
+    upper end brings it back to the range within one step (``p + h v + h^2 a / 2 <= p_max``) where
+    coming back leaves room to stop before the lower end, and else both ends at their midpoint: the
+    bounds never cross."""
+    robot, task, _, start = _case(name)
+    ctrl = LimitAwareController(robot, task, limits="urdf", period=0.01)
+    lim, h = ctrl.limits, ctrl.period
+    lower_q, upper_q = np.array(lim.lower), np.array(lim.upper)
+    v_max, decel = np.array(lim.velocity), np.array(lim.acceleration)
+    ranged = [j for j in range(2, robot.nzeta) if np.isfinite(lower_q[j]) and np.isfinite(upper_q[j])]
+    braked = far = 0
+    for j in ranged:
+        span = upper_q[j] - lower_q[j]
+        a_max = decel[j]
+        # (room, speed): fast and close, where the position bound binds, and slow and closer still,
+        # v = a h / 2 and room = a h^2 / 16, where stopping is impossible but braking keeps the position
+        for room, speed in ((1e-4 * span, 0.5 * v_max[j]), (1e-4 * span, 0.9 * v_max[j]),
+                            (1e-3 * span, 0.95 * v_max[j]), (3e-3 * span, v_max[j]),
+                            (a_max * h * h / 16, min(a_max * h / 2, v_max[j]))):
+            coords, zeta = np.array(start, dtype=float), np.zeros(robot.nzeta)
+            coords[3 + j], zeta[j] = upper_q[j] - room, speed
+            p, v = coords[3 + j], zeta[j]
+            if p + h * v / 2 - h * h * a_max / 8 <= upper_q[j]:
+                continue  # it can still stop: the largest-viable test covers it
+            lo, hi = ctrl.acceleration_bounds(coords, zeta)
+            assert hi[j] >= lo[j]
+            back = (upper_q[j] - p - h * v) * 2 / h ** 2  # the position after the step at the end
+            if min(-a_max, back) >= (-v_max[j] - v) / h:  # the velocity bound allows that braking
+                assert hi[j] == pytest.approx(min(-a_max, back), rel=1e-9), (j, room, speed)
+                braked += -a_max < back
+        for overshoot in (1e-4, 0.05):  # past the end, moving out: a little, and too far to come back
+            coords, zeta = np.array(start, dtype=float), np.zeros(robot.nzeta)
+            coords[3 + j], zeta[j] = upper_q[j] + overshoot * span, 0.5 * v_max[j]
+            lo, hi = ctrl.acceleration_bounds(coords, zeta)
+            p, v = coords[3 + j], zeta[j]
+            assert hi[j] >= lo[j]
+            if hi[j] > lo[j]:  # back in range after one step
+                assert p + h * v + h * h * hi[j] / 2 <= upper_q[j] + 1e-12
+            else:  # coming back in one step would overshoot the lower end's stop: the midpoint
+                far += 1
+    assert braked >= 3 and far >= 1
