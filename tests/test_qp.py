@@ -389,3 +389,147 @@ def test_acceleration_bounds_brake_or_return_where_no_acceleration_is_viable(nam
             else:  # coming back in one step would overshoot the lower end's stop: the midpoint
                 far += 1
     assert braked >= 3 and far >= 1
+
+
+def _brute_force_qp(H, g, E, e, C, lo, hi):
+    """The optimum of ``min 1/2 x^T H x + g^T x`` s.t. ``E x = e``, ``lo <= C x <= hi`` by trying every
+    active set (each row free, at its lower or at its upper bound) and keeping the one whose KKT point
+    is feasible with multipliers of the right signs: independent of the controller's solver."""
+    import itertools
+
+    n, k, m = len(g), len(e), len(lo)
+    found = None
+    for sides in itertools.product((0, -1, 1), repeat=m):
+        held = [i for i, s in enumerate(sides) if s]
+        if any(not np.isfinite(lo[i] if sides[i] < 0 else hi[i]) for i in held) or k + len(held) > n:
+            continue
+        rows = np.vstack([E] + [C[held]]) if held else E
+        K = np.block([[H, rows.T], [rows, np.zeros((len(rows), len(rows)))]])
+        rhs = np.concatenate((-g, e, [lo[i] if sides[i] < 0 else hi[i] for i in held]))
+        try:
+            sol = np.linalg.solve(K, rhs)
+        except np.linalg.LinAlgError:
+            continue
+        x, mu = sol[:n], sol[n + k:]
+        cx = C @ x
+        if np.any(cx < lo - 1e-9) or np.any(cx > hi + 1e-9):
+            continue
+        # K's multipliers enter as H x + g + rows^T lambda = 0: at a lower bound lambda <= 0, at an upper >= 0
+        if any(mu[j] * sides[i] < -1e-9 for j, i in enumerate(held)):
+            continue
+        assert found is None or np.allclose(found, x, atol=1e-8), "two KKT points of a strictly convex QP"
+        found = x
+    return found
+
+
+@pytest.mark.parametrize("guess", [True, False])
+def test_stage_answers_are_the_optimum_of_random_qps(guess: bool) -> None:
+    """A QP stage (the last step's active set checked and corrected, or proxsuite and its polish) gives
+    the optimum that trying every active set finds, along a sequence of slowly changing QPs as the
+    controller's steps are (bounds coming on and off), from a reset, and with an equality row."""
+    from mm_pin.qp import _Stage
+
+    rng = np.random.default_rng(5)
+    n, m = 4, 5
+    for case in range(6):
+        G = rng.normal(size=(n, n))
+        H0 = G @ G.T + 0.5 * np.eye(n)
+        C = rng.normal(size=(m, n))
+        E = rng.normal(size=(1, n)) if case % 2 else np.zeros((0, n))
+        e = rng.normal(size=len(E))
+        stage = _Stage(n, len(E), m, 1e-10, guess=guess)
+        g0, dg = rng.normal(size=n) * 3.0, rng.normal(size=n)
+        for step in range(12):
+            g = g0 + dg * np.sin(0.3 * step)
+            lo = -0.4 - 0.2 * np.cos(0.5 * step + np.arange(m))
+            hi = 0.5 + 0.3 * np.sin(0.4 * step + np.arange(m))
+            lo[case % m] = -np.inf  # a row bounded on one side only
+            x = stage.solve(H0, g, C, lo, hi, E, e)
+            oracle = _brute_force_qp(H0, g, E, e, C, lo, hi)
+            assert oracle is not None and x is not None, (case, step)
+            np.testing.assert_allclose(x, oracle, atol=1e-8, err_msg=f"case {case}, step {step}")
+        assert stage.guessed + stage.solver_calls == 12
+        assert stage.guessed > 6 if guess else stage.solver_calls == 12
+        assert stage.initialised == (stage.solver_calls > 0)  # proxsuite converged: warm starts follow
+        assert stage.unpolished == 0  # well-conditioned: every proxsuite answer polished to the optimum
+        stage.reset()
+        assert stage.held.m == 0 and not stage.initialised
+
+
+def test_stage_polish_of_a_stopped_solver_keeps_only_feasible_points() -> None:
+    """When proxsuite stops short, the polish (strict) returns the exact optimum from the iterate's active
+    set when that set is right, and nothing when its point breaks a bound."""
+    from mm_pin.qp import _Stage
+
+    H, g = np.eye(2), np.array([-2.0, -2.0])  # unconstrained optimum (2, 2)
+    C, lo, hi = np.eye(2), np.array([-1.0, -1.0]), np.array([1.0, 1.0])
+    E, e = np.zeros((0, 2)), np.zeros(0)
+    stage = _Stage(2, 0, 2, 1e-9)
+    # the iterate at the right vertex with upper multipliers: the optimum (1, 1)
+    x = stage._polish(H, g, E, e, C, lo, hi, np.array([1.0, 1.0]), np.array([1.0, 1.0]), strict=True)
+    np.testing.assert_allclose(x, [1.0, 1.0], atol=1e-14)
+    assert stage.unpolished == 0 and stage.held.m == 2
+    # an iterate with no multiplier and away from the bounds: the corrections find the vertex again
+    x = stage._polish(H, g, E, e, C, lo, hi, np.zeros(2), np.zeros(2), strict=True)
+    np.testing.assert_allclose(x, [1.0, 1.0], atol=1e-14)
+    # wrong-signed multipliers at the lower vertex, and a cap of no corrections: no checked optimum;
+    # the strict polish then refuses the set's point (it breaks no bound here, so it is returned)
+    import mm_pin.qp as qp
+
+    guesses, qp.GUESSES = qp.GUESSES, 1
+    try:
+        x = stage._polish(H, g, E, e, C, lo, hi, np.array([-1.0, -1.0]), np.array([-1.0, -1.0]), strict=True)
+        assert stage.unpolished == 1
+        np.testing.assert_allclose(x, [-1.0, -1.0], atol=1e-14)
+        # not strict: the solver's own x is kept
+        mine = np.array([0.3, -0.2])
+        assert stage._polish(H, g, E, e, C, lo, hi, mine, np.array([-1.0, -1.0])) is mine
+        assert stage.unpolished == 2
+        # strict, from an iterate whose set holds x0 at its lower bound only: that set's point
+        # (-1, 2) breaks x1 <= 1, and it is refused
+        assert stage._polish(H, g, E, e, C, lo, hi, np.array([-1.0, 0.0]), np.array([-1.0, 0.0]),
+                             strict=True) is None
+        assert stage.unpolished == 3
+    finally:
+        qp.GUESSES = guesses
+
+
+def test_kkt_of_dependent_equalities_is_the_least_norm_point_or_none() -> None:
+    """Two copies of one equality row make the KKT system singular: the least-norm solution meets them
+    when they agree, and there is no point when they contradict each other."""
+    from mm_pin.qp import _Held, _kkt, _unbounded_optimum
+
+    H, g = np.eye(3), np.array([1.0, -2.0, 0.5])
+    E = np.array([[1.0, 1.0, 0.0], [1.0, 1.0, 0.0]])
+    none = _Held.none(0)
+    x, _ = _kkt(H, g, E, np.array([1.0, 1.0]), np.zeros((0, 3)), np.zeros(0), np.zeros(0), none)
+    # min 1/2 |x|^2 + g x  s.t. x0 + x1 = 1: x = -g + t (1, 1, 0) with t = (1 - (-g0 - g1)) / 2
+    t = (1.0 - (-g[0] - g[1])) / 2.0
+    np.testing.assert_allclose(x, -g + t * np.array([1.0, 1.0, 0.0]), atol=1e-12)
+    x, _ = _kkt(H, g, E, np.array([1.0, 2.0]), np.zeros((0, 3)), np.zeros(0), np.zeros(0), none)
+    assert x is None
+    # the same through the no-bound solve (its singular KKT system handed to the least-norm path)
+    np.testing.assert_allclose(_unbounded_optimum(H, g, E, np.array([1.0, 1.0])),
+                               -g + t * np.array([1.0, 1.0, 0.0]), atol=1e-12)
+    assert _unbounded_optimum(H, g, E, np.array([1.0, 2.0])) is None
+    # and without equalities: the unconstrained optimum -H^-1 g
+    H2 = np.array([[2.0, 0.5, 0.0], [0.5, 1.0, 0.2], [0.0, 0.2, 3.0]])
+    np.testing.assert_allclose(_unbounded_optimum(H2, g, np.zeros((0, 3)), np.zeros(0)), -np.linalg.solve(H2, g),
+                               atol=1e-14)
+
+
+def test_describe_records_the_qp_settings(robot: MobileManipulator) -> None:
+    """A result's metadata names the QP and every setting that shapes its answer: limits, grip,
+    period, singularity mode (with its damping when damped) and the tasks."""
+    from mm_pin.limits import GripBound
+
+    ctrl = LimitAwareController(robot, limits="urdf", grip=0.8, period=0.02)
+    out = ctrl.describe()
+    assert out["controller"] == "qp" and out["period"] == 0.02 and out["singularity"] == "stop"
+    assert out["limits"] == ctrl.limits.describe() and out["grip"] == GripBound(0.8).describe()
+    assert out["tasks"] == [t.describe() for t in ctrl.tasks] and len(out["tasks"]) == 2
+    assert "damping" not in out and out["kp"] == ctrl.kp.tolist()  # the law's own settings stay
+    damped = LimitAwareController(robot, limits="none", singularity="damped", damping=0.1,
+                                  damping_threshold=50.0).describe()
+    assert damped["grip"] is None and damped["singularity"] == "damped"
+    assert damped["damping"] == 0.1 and damped["damping_threshold"] == 50.0
