@@ -375,3 +375,18 @@ def test_bad_task_arguments_name_themselves(make, words: str) -> None:
     """A task's bad argument is an InputError naming it."""
     with pytest.raises(InputError, match=words):
         make()
+
+
+def test_paper_tasks_take_the_laws_gains_per_row_and_the_orientation_target() -> None:
+    """``paper_tasks`` splits the law's per-output gains among its tasks (P_r's two rows, the end
+    point's, the orientation's) and hands the orientation target to the orientation task."""
+    from mm_pin.tasks import OrientationInPlatformTask, paper_tasks
+
+    robot = MobileManipulator.example("tiago", orientation=True)
+    kp, kv = np.arange(1.0, 9.0), np.arange(11.0, 19.0)
+    target = pin.exp3(np.array([0.1, 0.2, -0.3]))
+    tasks = paper_tasks(robot, Line((0.9, 0.1, 0.7), (0.3, -0.2, 0.15)), kp, kv, target)
+    assert [type(t) for t in tasks] == [PlatformPointTask, EndPointInPlatformTask, OrientationInPlatformTask]
+    assert [t.kp.tolist() for t in tasks] == [kp[:2].tolist(), kp[2:5].tolist(), kp[5:].tolist()]
+    assert [t.kv.tolist() for t in tasks] == [kv[:2].tolist(), kv[2:5].tolist(), kv[5:].tolist()]
+    np.testing.assert_array_equal(tasks[2].target, target)
