@@ -248,6 +248,7 @@ def test_task_defaults_are_the_laws_gains_and_planar_rows() -> None:
     for task in (PlatformPointTask(), EndPointInPlatformTask(), OrientationInPlatformTask(), EndPointWorldTask(),
                  FrameOrientationTask(), HeadingTask()):
         described = task.describe()
+        assert described["task"] == task.name
         assert described["kp"] == [law.kp[0]] * task.dim == [25.0] * task.dim, described
         assert described["kv"] == [law.kv[0]] * task.dim == [10.0] * task.dim, described
     assert EndPointWorldTask().dim == 2 and EndPointInPlatformTask().dim == 2
@@ -348,8 +349,17 @@ def test_heading_task_follows_a_function_of_time(tiago: MobileManipulator) -> No
 
 def test_posture_target_is_the_arm_pd_law_and_zero_for_the_wheels(tiago: MobileManipulator) -> None:
     """``u_posture = [0, 0, Kp (q_post - q) - Kv zeta_arm]``: with no posture given it holds the joints
-    where they are (only the damping acts)."""
+    where they are (only the damping acts). Its default gains are the law's posture gains (4, 4), and
+    its rows ``zeta_dot_arm = u_posture[2:]`` on the arm's columns."""
+    from mm_pin.control import DecouplingController
     from mm_pin.tasks import PostureTask
+
+    law = DecouplingController(tiago, Line((0.9, 0.1, 0.7), (0.3, -0.2, 0.15)))
+    default = PostureTask(tiago.n_arm)
+    assert default.kp.tolist() == law.posture_kp.tolist() == [4.0] * tiago.n_arm
+    assert default.kv.tolist() == law.posture_kv.tolist() == [4.0] * tiago.n_arm
+    with pytest.raises(InputError, match=r"\bposture\b"):
+        PostureTask(tiago.n_arm, [0.1, 0.2])
 
     coords, zeta = _state(tiago)
     n_arm = tiago.n_arm
@@ -359,6 +369,13 @@ def test_posture_target_is_the_arm_pd_law_and_zero_for_the_wheels(tiago: MobileM
     posture = coords[5:] + np.linspace(-0.2, 0.3, n_arm)
     pulled = PostureTask(n_arm, posture, kp=4.0, kv=3.0).target(coords, zeta)
     np.testing.assert_allclose(pulled[2:], 4.0 * (posture - coords[5:]) - 3.0 * zeta[2:], atol=1e-14)
+    rows = PostureTask(n_arm, posture, kp=4.0, kv=3.0).compute(_context(tiago, coords, zeta))
+    np.testing.assert_array_equal(rows.A, np.hstack((np.zeros((n_arm, 2)), np.eye(n_arm))))
+    np.testing.assert_allclose(rows.b, pulled[2:], atol=1e-15)
+    np.testing.assert_array_equal(rows.y, coords[5:])
+    np.testing.assert_array_equal(rows.yd, posture)
+    np.testing.assert_allclose(rows.e, coords[5:] - posture, atol=1e-15)
+    np.testing.assert_array_equal(rows.edot, zeta[2:])
 
 
 @pytest.mark.parametrize("make, words", [
