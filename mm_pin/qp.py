@@ -285,16 +285,21 @@ def _kkt(H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarray, C: np.ndarr
     multipliers of the held rows, in ``held.index`` order; ``x`` is ``None`` when not finite, or when
     the system is singular and its least-norm solution misses ``E x = e`` or a held row)."""
     n, k, m = len(g), len(e), held.m
+    K = np.zeros((n + k + m, n + k + m))  # _kkt_matrix(H, [E; C_held]), built in place
+    K[:n, :n] = H
+    K[:n, n:n + k], K[n:n + k, :n] = E.T, E
     if m:
-        rows = np.concatenate((E, C[held.index]))
+        Cw = C[held.index]
+        K[:n, n + k:], K[n + k:, :n] = Cw.T, Cw
         rhs = np.concatenate((-g, e, lo[held.lower], hi[held.upper]))
     else:
-        rows, rhs = E, np.concatenate((-g, e))
+        rhs = np.concatenate((-g, e))
     info = 1
     if k + m <= n:  # else more rows than directions (a degenerate vertex)
-        _, _, sol, info = _dgesv(_kkt_matrix(H, rows), rhs, overwrite_a=1)
+        _, _, sol, info = _dgesv(K, rhs, overwrite_a=1)
     if info != 0:  # singular: the least-norm solution, multipliers shared among dependent rows
-        sol = np.linalg.lstsq(_kkt_matrix(H, rows), rhs, rcond=None)[0]
+        rows = np.concatenate((E, C[held.index])) if m else E
+        sol = np.linalg.lstsq(_kkt_matrix(H, rows), rhs, rcond=None)[0]  # (K may hold dgesv's factors)
         # a point of the set only if it meets every row held as an equality (dependent rows that
         # agree); rows that contradict each other leave a least-squares compromise, no point
         if (k or m) and not _equalities_met(rows, rhs[n:], sol[:n]):
@@ -780,7 +785,7 @@ class LimitAwareController(DecouplingController):
         if k > n:
             return None
         if k < n:
-            g = P @ self.posture_task.target(coords, zeta)
+            g = P[:, 2:] @ self.posture_task.arm_target(coords, zeta)  # P u_p, u_p = (0, 0, arm target)
             np.negative(g, out=g)
         else:  # the task fixes zeta_dot: the metric does not matter
             g = np.zeros(n)

@@ -452,10 +452,15 @@ class PostureTask(Task):
 
     def target(self, coords: np.ndarray, zeta: np.ndarray) -> np.ndarray:
         """``u_posture``: 0 for the wheels, the PD law for the arm joints."""
-        posture = coords[5:] if self.posture is None else self.posture
         u = np.zeros(len(zeta))
-        u[2:] = self.kp * (posture - coords[5:]) - self.kv * zeta[2:]
+        u[2:] = self.arm_target(coords, zeta)
         return u
+
+    def arm_target(self, coords: np.ndarray, zeta: np.ndarray) -> np.ndarray:
+        """``u_posture[2:]``, the arm joints' PD law ``Kp (q_post - q) - Kv zeta_arm``."""
+        if self.posture is None:
+            return -self.kv * zeta[2:]
+        return self.kp * (self.posture - coords[5:]) - self.kv * zeta[2:]
 
     def compute(self, ctx: TaskContext) -> TaskRows:
         n = ctx.robot.nzeta
