@@ -270,22 +270,13 @@ class _Stage:
         return None if np.any(cy < lo - slack) or np.any(cy > hi + slack) else point
 
 
-def _kkt_matrix(H: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """``[[H, rows^T], [rows, 0]]``: the KKT matrix of ``H`` with the equality ``rows``."""
-    n, r = len(H), len(rows)
-    K = np.zeros((n + r, n + r))
-    K[:n, :n] = H
-    K[:n, n:], K[n:, :n] = rows.T, rows
-    return K
-
-
 def _kkt(H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarray, C: np.ndarray, lo: np.ndarray,
          hi: np.ndarray, held: _Held) -> tuple[np.ndarray | None, np.ndarray]:
     """``(x, mu)`` of the equality-constrained QP with the rows ``held`` at their bounds (``mu`` the
     multipliers of the held rows, in ``held.index`` order; ``x`` is ``None`` when not finite, or when
     the system is singular and its least-norm solution misses ``E x = e`` or a held row)."""
     n, k, m = len(g), len(e), held.m
-    K = np.zeros((n + k + m, n + k + m))  # _kkt_matrix(H, [E; C_held]), built in place
+    K = np.zeros((n + k + m, n + k + m))  # [[H, W^T], [W, 0]] with W = [E; the held rows of C]
     K[:n, :n] = H
     K[:n, n:n + k], K[n:n + k, :n] = E.T, E
     if m:
@@ -296,28 +287,15 @@ def _kkt(H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarray, C: np.ndarr
         rhs = np.concatenate((-g, e))
     info = 1
     if k + m <= n:  # else more rows than directions (a degenerate vertex)
-        _, _, sol, info = _dgesv(K, rhs, overwrite_a=1)
+        _, _, sol, info = _dgesv(K, rhs)  # K is kept (a C-ordered array is copied for LAPACK anyway)
     if info != 0:  # singular: the least-norm solution, multipliers shared among dependent rows
-        rows = np.concatenate((E, C[held.index])) if m else E
-        sol = np.linalg.lstsq(_kkt_matrix(H, rows), rhs, rcond=None)[0]  # (K may hold dgesv's factors)
+        sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
         # a point of the set only if it meets every row held as an equality (dependent rows that
         # agree); rows that contradict each other leave a least-squares compromise, no point
-        if (k or m) and not _equalities_met(rows, rhs[n:], sol[:n]):
+        if (k or m) and not _equalities_met(K[n:, :n], rhs[n:], sol[:n]):
             return None, np.zeros(m)
     x = sol[:n]
     return (x if math.isfinite(sum(sol.tolist())) else None), sol[n + k:]
-
-
-def _unbounded_optimum(H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarray) -> np.ndarray | None:
-    """``x`` of ``min 1/2 x^T H x + g^T x`` s.t. ``E x = e`` (no inequality held): one LAPACK solve of
-    the KKT system, or :func:`_kkt`'s least-norm treatment when that system is singular."""
-    n, k = len(g), len(e)
-    K, rhs = (_kkt_matrix(H, E), np.concatenate((-g, e))) if k else (np.array(H), -g)
-    _, _, sol, info = _dgesv(K, rhs, overwrite_a=1, overwrite_b=1)
-    if info != 0:
-        return _kkt(H, g, E, e, np.zeros((0, n)), np.zeros(0), np.zeros(0), _Held.none(0))[0]
-    x = sol[:n]
-    return x if math.isfinite(sum(x.tolist())) else None
 
 
 def _active_set_solve(H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarray, C: np.ndarray,
@@ -331,11 +309,11 @@ def _active_set_solve(H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarray
     toward theirs leave; at most :data:`GUESSES` tries. A row whose bounds are equal is always held.
     """
     if not len(lo):  # no inequalities: the KKT solve is the optimum
-        x = _unbounded_optimum(H, g, E, e)
+        x = _kkt(H, g, E, e, C, lo, hi, held)[0]
         return None if x is None else (x, held)
     tries = GUESSES
     if not held.m:  # the guess "no bound active": the optimum if it keeps every bound
-        x = _unbounded_optimum(H, g, E, e)
+        x = _kkt(H, g, E, e, C, lo, hi, held)[0]
         if x is None:
             return None
         cx = C @ x

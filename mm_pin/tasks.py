@@ -33,7 +33,7 @@ import pinocchio as pin
 
 from .control import arm_targets_xy
 from .errors import InputError
-from .trajectory import Circle, FunctionTrajectory, Line, Trajectory
+from .trajectory import Circle, FunctionTrajectory, Line, Lists, Trajectory
 from .vectors import as_vector, flag, positive_gains, rotation_matrix
 
 if TYPE_CHECKING:
@@ -77,7 +77,7 @@ class TaskContext:
     def __init__(self, robot: MobileManipulator, t: float, coords: np.ndarray, zeta: np.ndarray,
                  q: np.ndarray | None, out: Outputs) -> None:
         self.robot, self.t, self.coords, self.zeta, self._q, self.out = robot, t, coords, zeta, q, out
-        self._reference: tuple[Trajectory, tuple[list[float], list[float], list[float]]] | None = None
+        self._reference: tuple[Trajectory, Lists] | None = None
 
     @property
     def q(self) -> np.ndarray:
@@ -85,18 +85,13 @@ class TaskContext:
             self._q = self.robot.configuration_from_coordinates(self.coords)
         return self._q
 
-    def reference(self, trajectory: Trajectory) -> tuple[list[float], list[float], list[float]]:
+    def reference(self, trajectory: Line | Circle | FunctionTrajectory) -> Lists:
         """``trajectory(t)`` as lists of floats ``(p_d, v_d, a_d)``, evaluated once per context for
         the tasks that share a trajectory (the paper's two tasks follow the same ``p_d``)."""
         last = self._reference
         if last is not None and last[0] is trajectory:
             return last[1]
-        if isinstance(trajectory, Line):
-            value = trajectory.lists(self.t)
-        else:
-            pd, vd, ad = trajectory(self.t)
-            value = (np.asarray(pd, dtype=float).tolist(), np.asarray(vd, dtype=float).tolist(),
-                     np.asarray(ad, dtype=float).tolist())
+        value = trajectory.lists(self.t)
         self._reference = (trajectory, value)
         return value
 
@@ -121,7 +116,7 @@ class TaskRows(NamedTuple):
     edot: np.ndarray
 
 
-def _trajectory(value: object) -> Trajectory:
+def _trajectory(value: object) -> Line | Circle | FunctionTrajectory:
     if value is None:
         return Line()
     if isinstance(value, (Line, Circle, FunctionTrajectory)):

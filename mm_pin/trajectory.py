@@ -21,6 +21,8 @@ from .vectors import as_vector
 __all__ = ["Trajectory", "Line", "Circle", "FunctionTrajectory", "MAX_TASK_SPEED"]
 
 Triple = tuple[np.ndarray, np.ndarray, np.ndarray]
+#: ``(p, v, a)`` as lists of floats.
+Lists = tuple[list[float], list[float], list[float]]
 
 #: The fastest task line accepted [m/s]: no mobile manipulator follows a point moving faster.
 MAX_TASK_SPEED = 100.0
@@ -61,11 +63,10 @@ class Line:
                              f"beyond MAX_TASK_SPEED = {MAX_TASK_SPEED:g} m/s")
 
     def __call__(self, t: float) -> Triple:
-        v = self.velocity
-        return (np.array([p + vi * t for p, vi in zip(self.start, v, strict=True)]), np.array(v),
-                np.zeros(len(v)))
+        p, v, a = self.lists(t)
+        return np.array(p), np.array(v), np.array(a)
 
-    def lists(self, t: float) -> tuple[list[float], list[float], list[float]]:
+    def lists(self, t: float) -> Lists:
         """``self(t)`` as lists of floats (for callers that compute in Python floats)."""
         v = self.velocity
         return [p + vi * t for p, vi in zip(self.start, v, strict=True)], list(v), [0.0] * len(v)
@@ -105,16 +106,19 @@ class Circle:
             object.__setattr__(self, name, number)
 
     def __call__(self, t: float) -> Triple:
+        p, v, a = self.lists(t)
+        return np.array(p), np.array(v), np.array(a)
+
+    def lists(self, t: float) -> Lists:
+        """``self(t)`` as lists of floats (for callers that compute in Python floats)."""
         w, rad = self.angular_velocity, self.radius
         a = w * t + self.phase
         c, s = math.cos(a), math.sin(a)
-        tail = self.centre[2:]
-        zero = (0.0,) * len(tail)
-        return (
-            np.array((self.centre[0] + rad * c, self.centre[1] + rad * s, *tail)),
-            np.array((-rad * w * s, rad * w * c, *zero)),
-            np.array((-rad * w * w * c, -rad * w * w * s, *zero)),
-        )
+        tail = list(self.centre[2:])
+        zero = [0.0] * len(tail)
+        return ([self.centre[0] + rad * c, self.centre[1] + rad * s, *tail],
+                [-rad * w * s, rad * w * c, *zero],
+                [-rad * w * w * c, -rad * w * w * s, *zero])
 
 
 class FunctionTrajectory:
@@ -147,6 +151,11 @@ class FunctionTrajectory:
             as_vector(f"{where} velocity", v, size),
             as_vector(f"{where} acceleration", a, size),
         )
+
+    def lists(self, t: float) -> Lists:
+        """``self(t)``, checked, as lists of floats (for callers that compute in Python floats)."""
+        p, v, a = self(t)
+        return p.tolist(), v.tolist(), a.tolist()
 
     def check_derivatives(self, times: np.ndarray, h: float = 1e-5) -> float:
         """Largest relative mismatch between ``v, a`` and central differences of ``p, v``."""

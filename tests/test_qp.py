@@ -497,7 +497,7 @@ def test_stage_polish_of_a_stopped_solver_keeps_only_feasible_points() -> None:
 def test_kkt_of_dependent_equalities_is_the_least_norm_point_or_none() -> None:
     """Two copies of one equality row make the KKT system singular: the least-norm solution meets them
     when they agree, and there is no point when they contradict each other."""
-    from mm_pin.qp import _Held, _kkt, _unbounded_optimum
+    from mm_pin.qp import _active_set_solve, _Held, _kkt
 
     H, g = np.eye(3), np.array([1.0, -2.0, 0.5])
     E = np.array([[1.0, 1.0, 0.0], [1.0, 1.0, 0.0]])
@@ -508,14 +508,17 @@ def test_kkt_of_dependent_equalities_is_the_least_norm_point_or_none() -> None:
     np.testing.assert_allclose(x, -g + t * np.array([1.0, 1.0, 0.0]), atol=1e-12)
     x, _ = _kkt(H, g, E, np.array([1.0, 2.0]), np.zeros((0, 3)), np.zeros(0), np.zeros(0), none)
     assert x is None
-    # the same through the no-bound solve (its singular KKT system handed to the least-norm path)
-    np.testing.assert_allclose(_unbounded_optimum(H, g, E, np.array([1.0, 1.0])),
-                               -g + t * np.array([1.0, 1.0, 0.0]), atol=1e-12)
-    assert _unbounded_optimum(H, g, E, np.array([1.0, 2.0])) is None
+    # the same through the active-set solve of a QP without inequalities
+    no_rows = (np.zeros((0, 3)), np.zeros(0), np.zeros(0), none)
+    found = _active_set_solve(H, g, E, np.array([1.0, 1.0]), *no_rows)
+    assert found is not None
+    np.testing.assert_allclose(found[0], -g + t * np.array([1.0, 1.0, 0.0]), atol=1e-12)
+    assert _active_set_solve(H, g, E, np.array([1.0, 2.0]), *no_rows) is None
     # and without equalities: the unconstrained optimum -H^-1 g
     H2 = np.array([[2.0, 0.5, 0.0], [0.5, 1.0, 0.2], [0.0, 0.2, 3.0]])
-    np.testing.assert_allclose(_unbounded_optimum(H2, g, np.zeros((0, 3)), np.zeros(0)), -np.linalg.solve(H2, g),
-                               atol=1e-14)
+    found = _active_set_solve(H2, g, np.zeros((0, 3)), np.zeros(0), *no_rows)
+    assert found is not None
+    np.testing.assert_allclose(found[0], -np.linalg.solve(H2, g), atol=1e-14)
 
 
 def test_describe_records_the_qp_settings(robot: MobileManipulator) -> None:
