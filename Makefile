@@ -1,5 +1,5 @@
 # Two commands do all the set-up on a fresh machine with Python 3.10+:
-#   make run    creates .venv if missing, installs mm_pin, runs the main job
+#   make run    creates .venv if missing, installs mm_pin with its compiled backend, runs the main job
 #   make test   creates .venv if missing, installs mm_pin with its test extra, runs the suite
 PYTHON ?= python3
 VENV ?= .venv
@@ -13,7 +13,7 @@ $(BIN)/python:
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e .
+	$(BIN)/python -m pip install --quiet -e '.[fast]'
 	touch $@
 
 $(VENV)/.installed-test: pyproject.toml | $(BIN)/python

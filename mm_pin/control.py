@@ -30,7 +30,8 @@ platform rows of the law before the arm rows are computed (``Phi`` is block diag
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, NamedTuple
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -266,47 +267,16 @@ class DecouplingController:
         cond = _condition_number(p00, p01, p10, p11, p22, p23, p32, p33)
         if check and not cond <= self.cond_limit:
             raise SingularityError(t, np.concatenate((coords, zeta)), cond, self.cond_limit)
-        kp0, kp1, kp2, kp3 = self._kp
-        kv0, kv1, kv2, kv3 = self._kv
-        y0, y1, y2, y3 = out.y.tolist()
-        f0, f1, f2, f3 = out.Phidot_zeta.tolist()
-        z0, z1, z2, z3 = zeta.tolist()
-        x0, x1, phi = coords[:3].tolist()
-        pd, vd, ad = self.trajectory(t)
-        pdx, pdy = pd.tolist()
-        vdx, vdy = vd.tolist()
-        adx, ady = ad.tolist()
-
-        # Platform rows: y[0:2] = P_r in the world, y_d[0:2] = p_d.
-        e0, e1 = y0 - pdx, y1 - pdy
-        ed0, ed1 = p00 * z0 + p01 * z1 - vdx, p10 * z0 + p11 * z1 - vdy
-        v0 = adx - kv0 * ed0 - kp0 * e0
-        v1 = ady - kv1 * ed1 - kp1 * e1
-        a0, a1 = _solve2(p00, p01, p10, p11, v0 - f0, v1 - f1)
-
-        (ux, uy), (yd_dot_x, yd_dot_y), (yd_dd_x, yd_dd_y) = arm_targets_xy(
-            robot.r, robot.c, phi, x0, x1, z0, z1, a0, a1, pdx, pdy, vdx, vdy, adx, ady)
-
-        # Arm rows: y[2:4] = end point in the platform frame.
-        e2, e3 = y2 - ux, y3 - uy
-        ed2, ed3 = p22 * z2 + p23 * z3 - yd_dot_x, p32 * z2 + p33 * z3 - yd_dot_y
-        v2 = yd_dd_x - kv2 * ed2 - kp2 * e2
-        v3 = yd_dd_y - kv3 * ed3 - kp3 * e3
-        a2, a3 = _solve2(p22, p23, p32, p33, v2 - f2, v3 - f3)
+        a0, a1, yd, e, ed, v = outer_loop(FLOAT_OPS, out.Phi.tolist(), out.y.tolist(), out.Phidot_zeta.tolist(),
+                                          zeta.tolist(), coords[:3].tolist(), self.trajectory.lists(t), self._kp,
+                                          self._kv, robot.r, robot.c, robot.p0_height)
+        f2, f3 = out.Phidot_zeta[2:].tolist()
+        a2, a3 = _solve2(p22, p23, p32, p33, v[2] - f2, v[3] - f3)
 
         # eq. (11) with eq. (13): tau = Q^-1 (P Phi^-1 (v - Phidot zeta) - xi - D w)
         acc = np.array((a0, a1, a2, a3))
         tau = self._torque(acc, w, rd, estimate)
-        return ControlOutput(
-            tau,
-            out.y,
-            np.array((pdx, pdy, ux, uy)),
-            np.array((e0, e1, e2, e3)),
-            np.array((ed0, ed1, ed2, ed3)),
-            np.array((v0, v1, v2, v3)),
-            acc,
-            cond,
-        )
+        return ControlOutput(tau, out.y, np.array(yd), np.array(e), np.array(ed), np.array(v), acc, cond)
 
     def _torque(self, acc: np.ndarray, w: np.ndarray, rd: ReducedDynamics,
                 estimate: np.ndarray | None = None) -> np.ndarray:
@@ -337,41 +307,10 @@ class DecouplingController:
         cond = _condition_number_general(Phi[0, 0], Phi[0, 1], Phi[1, 0], Phi[1, 1], arm_block)
         if check and not cond <= self.cond_limit:
             raise SingularityError(t, np.concatenate((coords, zeta)), cond, self.cond_limit)
+        a0, a1, yd, e_l, ed_l, v_l = outer_loop(FLOAT_OPS, Phi.tolist(), y.tolist(), f.tolist(), zeta.tolist(),
+                                                coords[:3].tolist(), self.trajectory.lists(t), self._kp, self._kv,
+                                                robot.r, robot.c, robot.p0_height)
         kp, kv = self._kp, self._kv
-        pd, vd, ad = self.trajectory(t)
-        (p00, p01), (p10, p11) = Phi[:2, :2].tolist()
-        z0, z1 = float(zeta[0]), float(zeta[1])
-        x0, x1, phi = coords[:3].tolist()
-        pdl, vdl, adl = pd.tolist(), vd.tolist(), ad.tolist()
-
-        # Platform rows, then its commanded accelerations (Phi is block diagonal).
-        y0, y1 = y[:2].tolist()
-        e0, e1 = y0 - pdl[0], y1 - pdl[1]
-        ed0, ed1 = p00 * z0 + p01 * z1 - vdl[0], p10 * z0 + p11 * z1 - vdl[1]
-        v0 = adl[0] - kv[0] * ed0 - kp[0] * e0
-        v1 = adl[1] - kv[1] * ed1 - kp[1] * e1
-        f0, f1 = f[:2].tolist()
-        a0, a1 = _solve2(p00, p01, p10, p11, v0 - f0, v1 - f1)
-
-        (ux, uy), (dx, dy), (ddx, ddy) = arm_targets_xy(
-            robot.r, robot.c, phi, x0, x1, z0, z1, a0, a1, pdl[0], pdl[1], vdl[0], vdl[1], adl[0], adl[1])
-        # Arm rows (Python floats: k is 2 or 3, and small NumPy operations cost more than they compute).
-        yd = [pdl[0], pdl[1], ux, uy]
-        yd_dot = [dx, dy]
-        yd_dd = [ddx, ddy]
-        if robot.n_end == 3:  # height above P0: the platform stays level
-            yd.append(pdl[2] - robot.p0_height)
-            yd_dot.append(vdl[2])
-            yd_dd.append(adl[2])
-        yl = y.tolist()
-        rate = (arm_block[: robot.n_end] @ zeta[2:]).tolist()
-        e_l, ed_l, v_l = [e0, e1], [ed0, ed1], [v0, v1]
-        for i in range(robot.n_end):
-            ei = yl[2 + i] - yd[2 + i]
-            edi = rate[i] - yd_dot[i]
-            e_l.append(ei)
-            ed_l.append(edi)
-            v_l.append(yd_dd[i] - kv[2 + i] * edi - kp[2 + i] * ei)
         if robot.orientation:  # velocity-level rows: omega_rel, error log3(R_rel R_d^T)
             R_d = self.orientation_target
             e_o = pin.log3(robot.orientation_reference @ pin.exp3(y[5:8]) @ R_d.T).tolist()
@@ -446,7 +385,12 @@ def arm_targets_xy(
 
     P0 moves at ``rate`` along the heading; ``a0, a1`` are the wheels' commanded accelerations.
     """
-    c, s = math.cos(phi), math.sin(phi)
+    return _arm_targets(math.cos(phi), math.sin(phi), r, c_, x0, x1, z0, z1, a0, a1, pdx, pdy, vdx, vdy, adx, ady)
+
+
+def _arm_targets(c: Any, s: Any, r: float, c_: float, x0: Any, x1: Any, z0: Any, z1: Any, a0: Any, a1: Any,
+                 pdx: Any, pdy: Any, vdx: Any, vdy: Any, adx: Any, ady: Any) -> tuple[tuple[Any, Any], ...]:
+    """:func:`arm_targets_xy` from ``cos phi, sin phi``, on Python floats or CasADi symbols alike."""
     rate = 0.5 * r * (z0 + z1)
     phid = c_ * (z0 - z1)
     rated = 0.5 * r * (a0 + a1)
@@ -465,8 +409,97 @@ def arm_targets_xy(
     return (ux, uy), yd_dot, yd_dd
 
 
+class Ops(NamedTuple):
+    """The scalar operations :func:`outer_loop` needs: Python's on floats, CasADi's on symbols."""
+
+    cos: Callable[[Any], Any]
+    sin: Callable[[Any], Any]
+    solve2: Callable[..., tuple[Any, Any]]
+
+
+def outer_loop(ops: Ops, Phi: Sequence[Sequence[Any]], y: Sequence[Any], f: Sequence[Any], zeta: Sequence[Any],
+               pose: Sequence[Any], reference: Sequence[Sequence[Any]], kp: Sequence[Any], kv: Sequence[Any],
+               r: float, c: float, p0_height: float) -> tuple[Any, Any, list[Any], list[Any], list[Any], list[Any]]:
+    """The PD outer loop of the position rows and the platform's commanded accelerations.
+
+    One implementation for both backends: the Pinocchio path calls it on Python floats
+    (:data:`FLOAT_OPS`), :mod:`mm_pin.kernel` on CasADi symbols, from which it generates C.
+
+    .. math::
+
+        v = \\ddot y_d - K_v \\dot e - K_p e, \\qquad
+        \\dot\\eta = \\Phi_v^{-1}(v_{0:2} - (\\dot\\Phi\\zeta)_{0:2})
+
+    with ``y_d`` from the world task point (``DESIGN.md`` sections 2 and 2b: the arm rows'
+    targets need the platform's commanded acceleration, so the platform rows come first).
+
+    Args:
+        ops: The scalar operations.
+        Phi: ``Phi`` as rows (at least ``2 + k`` of them).
+        y, f: The outputs and the drift ``Phidot zeta`` (at least ``2 + k`` entries).
+        zeta: The reduced velocity.
+        pose: ``(x0, y0, phi)``.
+        reference: ``(p_d, pdot_d, pddot_d)``, ``k`` entries each (2: planar arm, 3: spatial).
+        kp, kv: Gains per output row.
+        r, c: Wheel radius [m] and ``r / (2 b)``.
+        p0_height: Height of P0 in the platform frame [m] (spatial arms' height row).
+
+    Returns:
+        ``(a0, a1, yd, e, edot, v)``: the wheels' commanded accelerations and, for the
+        ``2 + k`` position rows, the desired outputs, the errors, their rates and ``v``.
+    """
+    pd, vd, ad = reference
+    x0, x1, phi = pose
+    k = len(pd)
+    z0, z1 = zeta[0], zeta[1]
+    p00, p01, p10, p11 = Phi[0][0], Phi[0][1], Phi[1][0], Phi[1][1]
+    # Platform rows: y[0:2] = P_r in the world, y_d[0:2] = p_d.
+    e0, e1 = y[0] - pd[0], y[1] - pd[1]
+    ed0, ed1 = p00 * z0 + p01 * z1 - vd[0], p10 * z0 + p11 * z1 - vd[1]
+    v0 = ad[0] - kv[0] * ed0 - kp[0] * e0
+    v1 = ad[1] - kv[1] * ed1 - kp[1] * e1
+    a0, a1 = ops.solve2(p00, p01, p10, p11, v0 - f[0], v1 - f[1])
+    (ux, uy), (dx, dy), (ddx, ddy) = _arm_targets(ops.cos(phi), ops.sin(phi), r, c, x0, x1, z0, z1, a0, a1,
+                                                  pd[0], pd[1], vd[0], vd[1], ad[0], ad[1])
+    # Arm rows: the end point in the platform frame (and its height above P0: the platform stays level).
+    yd = [pd[0], pd[1], ux, uy]
+    yd_dot = [dx, dy]
+    yd_dd = [ddx, ddy]
+    if k == 3:
+        yd.append(pd[2] - p0_height)
+        yd_dot.append(vd[2])
+        yd_dd.append(ad[2])
+    e, ed, v = [e0, e1], [ed0, ed1], [v0, v1]
+    n = len(zeta)
+    for i in range(k):
+        row = Phi[2 + i]
+        rate = row[2] * zeta[2]
+        for j in range(3, n):
+            rate = rate + row[j] * zeta[j]
+        ei = y[2 + i] - yd[2 + i]
+        edi = rate - yd_dot[i]
+        e.append(ei)
+        ed.append(edi)
+        v.append(yd_dd[i] - kv[2 + i] * edi - kp[2 + i] * ei)
+    return a0, a1, yd, e, ed, v
+
+
 def _solve2(a: float, b: float, c: float, d: float, r0: float, r1: float) -> tuple[float, float]:
     det = a * d - b * c
     if det == 0.0:
         return math.nan, math.nan
     return (d * r0 - b * r1) / det, (a * r1 - c * r0) / det
+
+
+#: :func:`outer_loop` on Python floats.
+FLOAT_OPS = Ops(math.cos, math.sin, _solve2)
+
+
+def _solve2_symbolic(a: Any, b: Any, c: Any, d: Any, r0: Any, r1: Any) -> tuple[Any, Any]:
+    det = a * d - b * c  # a zero determinant gives non-finite values, as in C
+    return (d * r0 - b * r1) / det, (a * r1 - c * r0) / det
+
+
+def symbolic_ops(ca: Any) -> Ops:
+    """:func:`outer_loop`'s operations on CasADi symbols (``ca`` is the ``casadi`` module)."""
+    return Ops(ca.cos, ca.sin, _solve2_symbolic)

@@ -34,6 +34,7 @@ from .disturbance import Disturbance, FunctionDisturbance, NoDisturbance
 from .dynamics import ReducedDynamics, evaluate, reduced_dynamics, solve_spd
 from .errors import InputError, MmPinError, SingularityError
 from .imperfections import MeasurementNoise, torque_limits
+from .kernel import ClosedLoop, closed_loop
 from .model import MobileManipulator
 from .observer import MomentumObserver, check_sampling, force_estimate
 from .outputs import Outputs
@@ -320,6 +321,7 @@ def simulate(
     delay: int = 0,
     noise: MeasurementNoise | None = None,
     torque_limit: float | Sequence[float] | None = None,
+    backend: str = "auto",
 ) -> SimulationResult:
     """Integrate the closed loop from ``t = 0`` to ``duration`` and sample it every ``dt``.
 
@@ -351,6 +353,10 @@ def simulate(
             reads (sampled control only).
         torque_limit: Per-input limit [N m] (a number for all, or one each): the applied
             torque is clipped; ``result.clipped_fraction`` tells how often.
+        backend: ``"auto"`` (default): the compiled kernel (:mod:`mm_pin.kernel`) where it is
+            available and covers the case, else the Pinocchio path; ``"reference"``: the
+            Pinocchio path; ``"fast"``: the kernel, or an :class:`InputError` saying why not.
+            Both give the same motion to the integration's tolerance (``docs/speed.md``).
 
     Returns:
         The result; check ``result.status`` (the run stops early at a singular ``Phi``
@@ -416,7 +422,8 @@ def simulate(
         imperfections["plant"] = robot.describe()
     controller.reset(coords0)
 
-    cost = estimate_cost(robot, controller, duration, dt, method=method, control_rate=control_rate)
+    fast = closed_loop(robot, controller, backend, limits, sampled=control_rate is not None)
+    cost = estimate_cost(robot, controller, duration, dt, method=method, control_rate=control_rate, fast=fast)
     check_result_size(cost.samples, cost.bytes, duration, dt)
     if cost.min_steps > MAX_SOLVER_STEPS:
         raise InputError(f"{cost.fastest} makes the closed loop's fastest rate about {cost.rate:.3g} 1/s: {method} "
@@ -427,7 +434,8 @@ def simulate(
     n_samples = int(cost.samples)
     grid = np.arange(n_samples) * dt
     run = _Run(robot, controller, true_w, meas_w, limits, grid, solver_class, dict(rtol=rtol, atol=atol,
-                                                                                    max_step=max_step), progress)
+                                                                                    max_step=max_step), progress,
+               fast)
     start = time.perf_counter()
     with np.errstate(all="ignore"):  # a run that overflows ends with a status saying so, not with warnings
         if control_rate is None:
@@ -449,6 +457,7 @@ def simulate(
         "disturbance": repr(true_w),
         "measured": repr(meas_w),
         "robot": model.describe(),
+        "backend": "fast" if fast is not None else "reference",
     }
     if imperfections:
         meta["imperfections"] = imperfections
@@ -547,11 +556,13 @@ class RunCost:
 
 
 def estimate_cost(robot: MobileManipulator, controller: DecouplingController, duration: float, dt: float, *,
-                  method: str = "DOP853", control_rate: float | None = None) -> RunCost:
+                  method: str = "DOP853", control_rate: float | None = None,
+                  fast: ClosedLoop | None = None) -> RunCost:
     """What ``simulate(robot, controller, duration=duration, dt=dt, ...)`` will cost: samples, memory,
-    and a rough computing time from the time of one evaluation of the dynamics here, the solver
-    steps a smooth run takes (:data:`BASE_STEPS_PER_SECOND`, or one per control sample) and, for an
-    explicit method under continuous control, those that the closed loop's fastest rate forces."""
+    and a rough computing time from the time of one evaluation of the dynamics here (of the compiled
+    closed loop ``fast``, if the run uses it), the solver steps a smooth run takes
+    (:data:`BASE_STEPS_PER_SECOND`, or one per control sample) and, for an explicit method under
+    continuous control, those that the closed loop's fastest rate forces."""
     nc, nz = robot.n_coordinates, robot.nzeta
     samples = math.floor(min(duration / dt, 1e300) + 1e-9) + 1.0
     row_bytes = 8 * (2 * (nc + nz + 1) + 3 * robot.n_outputs + 2 * nz + 2 * robot.n_disturbance + 3)
@@ -570,13 +581,21 @@ def estimate_cost(robot: MobileManipulator, controller: DecouplingController, du
     steps = max(BASE_STEPS_PER_SECOND * duration, stiff, 0.5 * duration * (control_rate or 0.0))
     q = robot.configuration_from_coordinates(robot.home)
     zeta = np.zeros(nz)
+    x = np.concatenate((robot.home, zeta, [0.0]))
+    w = np.zeros(robot.n_disturbance)
     one = math.inf
     for _ in range(5):  # the fastest of a few: the first calls are slow (cold caches)
         tic = time.perf_counter()
-        evaluate(robot, q, zeta)
+        if fast is not None:
+            fast.rhs(0.0, x, w, w)
+        else:
+            evaluate(robot, q, zeta)
         one = min(one, time.perf_counter() - tic)
-    per_sample = 5.5 if observer is not None else 3.5  # the record evaluates the law and the energies again
-    seconds = one * (5.0 * _EVALUATIONS_PER_STEP.get(method, 12) * steps + per_sample * samples)
+    if fast is not None:  # one closed-loop rate; the solver's own work is about as much again
+        seconds = one * (2.0 * _EVALUATIONS_PER_STEP.get(method, 12) * steps + 1.5 * samples)
+    else:
+        per_sample = 5.5 if observer is not None else 3.5  # the record evaluates the law and the energies again
+        seconds = one * (5.0 * _EVALUATIONS_PER_STEP.get(method, 12) * steps + per_sample * samples)
     return RunCost(samples, samples * row_bytes, seconds, rate, f"{name}={value:g} {unit}", stiff / 4.0)
 
 
@@ -670,8 +689,10 @@ class _Run:
 
     def __init__(self, robot: MobileManipulator, controller: DecouplingController, true_w: Disturbance,
                  meas_w: Disturbance, limits: np.ndarray | None, grid: np.ndarray, solver_class: type,
-                 solver_options: dict[str, float], progress: ProgressCallback | None) -> None:
+                 solver_options: dict[str, float], progress: ProgressCallback | None,
+                 fast: ClosedLoop | None = None) -> None:
         self.robot, self.controller, self.model = robot, controller, controller.robot
+        self.fast = fast
         self.same = self.model is robot
         self.true_w, self.meas_w, self.limits = true_w, meas_w, limits
         self.grid, self.solver_class, self.options, self.progress = grid, solver_class, solver_options, progress
@@ -711,6 +732,12 @@ class _Run:
         q_m = self.model.configuration_from_coordinates(coords, out=self.qbuf_model)
         rd_m, out_m = evaluate(self.model, q_m, zeta)
         return q_m, rd_m, out_m
+
+    def condition(self, x: np.ndarray) -> float:
+        """Condition number of ``Phi`` at the state ``x`` (from the kernel on the fast path)."""
+        if self.fast is not None:
+            return self.fast.condition(x[: self.nc + self.nz + 1])
+        return _condition_number(self.robot, x)
 
     def store(self, solver: Any, t_old: float, t_new: float) -> None:
         """Samples of the result grid in ``(t_old, t_new]`` from the solver's last step."""
@@ -767,7 +794,7 @@ class _Run:
             self.store(solver, t_old, solver.t)
             self.t_reached, self.x_reached = solver.t, solver.y
             if check_singular:
-                cond = _condition_number(self.robot, solver.y)
+                cond = self.condition(solver.y)
                 if not cond <= self.controller.cond_limit:
                     raise SingularityError(solver.t, solver.y[: self.nc + self.nz], cond, self.controller.cond_limit)
             if self.progress is not None:
@@ -817,10 +844,22 @@ class _Run:
                 raise _not_finite(robot, t, coords, zeta)
             return dx
 
+        if self.fast is not None:
+            fast, reference_rhs = self.fast, rhs
+
+            def rhs(t: float, x: np.ndarray) -> np.ndarray:  # noqa: F811 - the compiled closed loop
+                self.nfev += 1
+                tw = self.inside(t)
+                dx = fast.rhs(t, x, self.meas_w(tw), self.true_w(tw))
+                if not math.isfinite(dx.sum()):  # the Pinocchio path says why (a blown-up state, a bad P)
+                    self.nfev -= 1
+                    return reference_rhs(t, x)
+                return dx
+
         x: np.ndarray | None = self.start(coords0, zeta0, n_obs)
         try:
             assert x is not None
-            cond0 = _condition_number(robot, x)
+            cond0 = self.condition(x)
             if not cond0 <= controller.cond_limit:  # singular at the start: no step can be taken
                 raise SingularityError(0.0, x[: nc + nz], cond0, controller.cond_limit)
             for lo, hi in _segments(0.0, duration, [self.true_w, self.meas_w]):
@@ -912,6 +951,22 @@ class _Run:
         self.held = (times[:-1], taus, rs)
 
     # ---------------------------------------------------------------- the result
+    def record_fast(self, i: int, t: float, x: np.ndarray, out: dict[str, np.ndarray], kinetic: np.ndarray,
+                    potential: np.ndarray, clipped: np.ndarray) -> None:
+        """Sample ``i`` of the result from the compiled kernel (what :meth:`record` does with Pinocchio)."""
+        assert self.fast is not None
+        w_true, w_meas = self.true_w(t), self.meas_w(t)
+        out["w"][i], out["w_measured"][i] = w_true, w_meas
+        cond, kinetic[i], potential[i] = self.fast.sample_into(t, x, w_meas, out["tau"][i], out["y"][i],
+                                                               out["yd"][i], out["e"][i])
+        if not cond <= self.controller.cond_limit:
+            for key in ("yd", "e", "tau"):  # the controller raises SingularityError there
+                out[key][i] = np.nan
+            return
+        if self.limits is not None:
+            clipped += np.abs(out["tau"][i]) > self.limits
+            out["tau"][i] = self.clip(out["tau"][i])
+
     def record(self) -> SimulationResult:
         """Evaluate the controller, the energies and the observer at the sampled states."""
         robot, controller = self.robot, self.controller
@@ -933,6 +988,9 @@ class _Run:
         bounds = {"tau_active": np.zeros((n, nz)), "acc_active": np.zeros((n, nz)), "damping": np.zeros((n, 1))} \
             if logs else None
         for i in range(n):
+            if self.fast is not None:
+                self.record_fast(i, float(t[i]), states[i, : nc + nz + 1], out, kinetic, potential, clipped_grid)
+                continue
             coords, zeta = states[i, :nc], states[i, nc : nc + nz]
             q = robot.configuration_from_coordinates(coords)
             rd, outs = evaluate(robot, q, zeta)

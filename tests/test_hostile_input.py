@@ -504,7 +504,7 @@ def test_large_runs_are_announced_up_front(paper, caplog, monkeypatch):
         patch.setattr(mm_pin.simulate, "evaluate", counted(mm_pin.simulate.evaluate))
         patch.setattr(mm_pin.control, "evaluate", counted(mm_pin.control.evaluate))
         with caplog.at_level(logging.WARNING, logger="mm_pin"):
-            res = simulate(paper, controller, duration=6.0)
+            res = simulate(paper, controller, duration=6.0, backend="reference")
         spent = calls["n"]
     assert res.completed and not caplog.records
     with monkeypatch.context() as patch:  # a clock that ticks once per evaluation: the estimate in evaluations

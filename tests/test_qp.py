@@ -78,7 +78,8 @@ def test_qp_short_cut_is_the_closed_form(robot: MobileManipulator) -> None:
     with the URDF's limits is the closed-form run, sample for sample."""
     qp = LimitAwareController(robot)
     a = simulate(robot, qp, disturbance=Pulse((100.0,) * 4, 1.0, 2.0), duration=2.5)
-    b = simulate(robot, DecouplingController(robot), disturbance=Pulse((100.0,) * 4, 1.0, 2.0), duration=2.5)
+    b = simulate(robot, DecouplingController(robot), disturbance=Pulse((100.0,) * 4, 1.0, 2.0), duration=2.5,
+                 backend="reference")  # the same evaluation path as the QP's
     assert qp.counts["qp"] == 0 and qp.counts["closed-form"] > 0
     assert np.array_equal(a.tau, b.tau) and np.array_equal(a.coords, b.coords)
 

@@ -1,0 +1,717 @@
+"""The compiled backend: the closed loop of one robot as generated C, built and cached on first use.
+
+The rigid-body terms (:mod:`mm_pin.symbolic`), the decoupling law (the same
+:func:`mm_pin.control.outer_loop` the Pinocchio path runs, here on CasADi symbols), the torque of
+eqs. (11) and (13), a torque limit's clipping and the plant's forward dynamics become one CasADi
+expression graph per robot structure; CasADi writes it as C, ``gcc`` compiles it with a small
+CPython wrapper into an extension module, and the module is cached on disk, named by a hash of
+its source (so a payload, scaled inertias or another robot of the same structure reuse it: the
+inertial parameters are inputs). Why this design and what it gains: ``docs/speed.md``.
+
+The Pinocchio path stays the reference. :func:`kernel_for` returns a kernel only after comparing
+its terms with Pinocchio's at random states (relative :data:`TERMS_TOLERANCE`); a robot or
+feature the kernel does not cover gets ``None`` and a reason (:func:`why_not`). Without CasADi,
+a C compiler or a writable cache folder the reference path runs, silently.
+
+Environment: ``MM_PIN_KERNEL_CACHE`` (the cache folder; default
+``$XDG_CACHE_HOME/mm_pin/kernels``, else ``~/.cache/mm_pin/kernels``), ``MM_PIN_BACKEND``
+(``reference`` turns the kernel off everywhere), ``CC`` (the compiler, default ``gcc``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import importlib.machinery
+import importlib.util
+import logging
+import math
+import os
+import shutil
+import subprocess
+import sysconfig
+import tempfile
+import weakref
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, NamedTuple
+
+import numpy as np
+
+from .dynamics import ReducedDynamics
+from .errors import InputError
+from .outputs import Outputs
+
+if TYPE_CHECKING:
+    from .model import MobileManipulator
+
+__all__ = ["Kernel", "ClosedLoop", "closed_loop", "kernel_for", "why_not", "available", "cache_folder", "BACKENDS",
+           "TERMS_TOLERANCE", "KERNEL_VERSION"]
+
+_log = logging.getLogger("mm_pin")
+
+#: The values of ``backend=`` (``simulate``, the command line, sweeps): ``auto`` takes the compiled
+#: kernel where it is available and covers the case, ``reference`` the Pinocchio path, ``fast``
+#: the kernel or an error saying why not.
+BACKENDS = ("auto", "fast", "reference")
+#: Largest relative difference (to the largest entry of each term) between a kernel's terms and
+#: Pinocchio's at the random states checked before the kernel is used.
+TERMS_TOLERANCE = 1e-12
+#: Changes whenever the generated code's layout changes, so that old cached modules are not loaded.
+KERNEL_VERSION = 1
+#: Random states compared with the Pinocchio path before a kernel is used.
+CHECK_STATES = 8
+#: The longest a compilation may take [s] before it is given up (and the reference path used).
+COMPILE_TIMEOUT = 600.0
+
+_MODULES: dict[str, Any] = {}  # loaded extension modules by hash
+_KERNELS: weakref.WeakKeyDictionary[Any, Kernel | None] = weakref.WeakKeyDictionary()
+_REASONS: weakref.WeakKeyDictionary[Any, str] = weakref.WeakKeyDictionary()
+_SAID: set[str] = set()
+_QUIET: weakref.WeakKeyDictionary[Any, bool] = weakref.WeakKeyDictionary()
+
+
+def cache_folder() -> Path:
+    """Where compiled kernels are kept (``MM_PIN_KERNEL_CACHE``, else the user's cache folder)."""
+    given = os.environ.get("MM_PIN_KERNEL_CACHE")
+    if given:
+        return Path(given)
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "mm_pin" / "kernels"
+
+
+def available() -> str | None:
+    """``None`` if kernels can be built here, else why not (no CasADi, no compiler, no headers)."""
+    if os.environ.get("MM_PIN_BACKEND", "").strip().lower() == "reference":
+        return "MM_PIN_BACKEND=reference"
+    try:
+        import casadi  # noqa: F401
+    except ImportError:
+        return "CasADi is not installed (pip install 'mm_pin[fast]')"
+    if shutil.which(_compiler()) is None:
+        return f"no C compiler ({_compiler()!r} is not on PATH; set CC)"
+    if not (Path(sysconfig.get_paths()["include"]) / "Python.h").exists():
+        return "Python's C headers (Python.h) are not installed"
+    return None
+
+
+def _compiler() -> str:
+    return os.environ.get("CC") or "gcc"
+
+
+def why_not(robot: MobileManipulator) -> str | None:
+    """Why ``robot`` has no kernel (after :func:`kernel_for` tried), or ``None``."""
+    return _REASONS.get(robot)
+
+
+def _quiet(robot: MobileManipulator) -> bool:
+    """``robot`` has no kernel for a reason of the environment (nothing to report)."""
+    return _QUIET.get(robot, False)
+
+
+def kernel_for(robot: MobileManipulator) -> Kernel | None:
+    """The checked kernel of ``robot``, built (or loaded from the cache) on first use; ``None``
+    when there is none (:func:`why_not` says why). Cached per robot object."""
+    if robot in _KERNELS:
+        return _KERNELS[robot]
+    kernel: Kernel | None = None
+    reason = available()
+    if reason is None:
+        from .symbolic import unsupported
+
+        reason = unsupported(robot)
+    if reason is None:
+        try:
+            kernel = Kernel(robot)
+            reason = kernel.check()
+        except _BuildError as exc:
+            reason = str(exc)
+            _QUIET[robot] = exc.quiet
+        if reason is not None:
+            kernel = None
+    if reason is not None:
+        _REASONS[robot] = reason
+    _KERNELS[robot] = kernel
+    return kernel
+
+
+def say_once(reason: str) -> None:
+    """Log why the reference path runs, once per reason and process."""
+    if reason not in _SAID:
+        _SAID.add(reason)
+        _log.warning("the compiled backend is not used: %s; the Pinocchio path runs", reason)
+
+
+class _BuildError(RuntimeError):
+    """A kernel could not be built or loaded; ``quiet`` for what the environment lacks (a writable
+    cache folder), which falls back silently, not for a build that failed."""
+
+    def __init__(self, message: str, quiet: bool = False) -> None:
+        super().__init__(message)
+        self.quiet = quiet
+
+
+class _Spec(NamedTuple):
+    """One generated function: its name, the sizes of its arrays and of CasADi's work arrays."""
+
+    key: str
+    sizes_in: list[int]
+    sizes_out: list[int]
+    sz_arg: int
+    sz_res: int
+    sz_iw: int
+    sz_w: int
+
+
+class Kernel:
+    """The compiled closed loop of one robot: its terms, the law and the plant, in C.
+
+    Functions (each takes and fills contiguous float64 arrays):
+
+    * ``terms(coords, zeta, params)``: ``P, xi, D, y, Phi, Phidot_zeta`` and the potential energy;
+    * ``rhs(x, ref, w_measured, w_true, settings, params_model, params_plant) -> dx``: the
+      closed loop's state rate (``x = [coords, zeta, E]``; ``E`` the energy delivered);
+    * ``sample(...)``: the controller's outputs at one state (torque, ``y``, ``y_d``, ``e``...)
+      and the plant's energies, for the recorded samples.
+
+    Args:
+        robot: The robot; only its structure enters the code, its inertias are inputs.
+    """
+
+    def __init__(self, robot: MobileManipulator) -> None:
+        import casadi
+
+        from .symbolic import SymbolicTerms, inertial_parameters
+
+        self.robot = robot
+        self.symbolic = SymbolicTerms(robot)
+        self.params = inertial_parameters(robot.model)
+        self.geometry = self.symbolic.geometry
+        self.n_params, self.n_geometry = len(self.params), len(self.geometry)
+        nc, nz, m, nd = robot.n_coordinates, robot.nzeta, robot.n_outputs, robot.n_disturbance
+        self.n_settings = 2 * m + 3 * robot.n_arm + 2 + nz
+        ng, npar, nx, nref = self.n_geometry, self.n_params, nc + nz + 1, 3 * robot.n_end
+        self.sizes = {
+            "terms": ([nc, nz, npar, ng], [nz * nz, nz, nz * nd, m, m * nz, m, 1]),
+            "rhs": ([nx, nref, nd, nd, self.n_settings, npar, npar, ng], [nx]),
+            "sample": ([nx, nref, nd, self.n_settings, npar, npar, ng], [nz, nz, m, m, m, m, m, m * nz, 2, 1]),
+            "cond": ([nx, ng], [1]),
+        }
+        key = f"mm_pin kernel {KERNEL_VERSION}|casadi {casadi.__version__}|{self.symbolic.structure}"
+        self.name = f"mmk_{hashlib.sha256(key.encode()).hexdigest()[:20]}"
+        self.module = _load(self.name, self._generate)
+        self._terms, self._rhs, self._sample, self._cond = (self.module.terms, self.module.rhs, self.module.sample,
+                                                            self.module.cond)
+        self._t_out = [np.empty(n) for n in self.sizes["terms"][1]]
+        self._s_out = [np.empty(n) for n in self.sizes["sample"][1]]
+
+    # ------------------------------------------------------------------ generation
+    def _generate(self) -> tuple[str, list[_Spec]]:
+        import casadi as ca
+
+        from .control import outer_loop, symbolic_ops
+
+        robot = self.robot
+        sym = self.symbolic
+        nc, nz, m, nd, k, n = (robot.n_coordinates, robot.nzeta, robot.n_outputs, robot.n_disturbance,
+                               robot.n_end, robot.n_arm)
+        SX = ca.SX
+        coords, zeta, params = SX.sym("coords", nc), SX.sym("zeta", nz), SX.sym("params", self.n_params)
+        geometry = SX.sym("geometry", self.n_geometry)
+        T = sym.terms(ca, coords, zeta, params, geometry)
+        f_terms = ca.Function("mmk_terms", [coords, zeta, params, geometry],
+                              _dense(ca, [ca.vec(T["P"]), T["xi"], ca.vec(T["D"]), T["y"], ca.vec(T["Phi"]),
+                                          T["Phidot_zeta"], T["potential"]]))
+
+        x, ref = SX.sym("x", nc + nz + 1), SX.sym("ref", 3 * k)
+        w_meas, w_true = SX.sym("w_measured", nd), SX.sym("w_true", nd)
+        settings = SX.sym("settings", self.n_settings)
+        p_model, p_plant = SX.sym("params_model", self.n_params), SX.sym("params_plant", self.n_params)
+        xc, xz = x[:nc], x[nc : nc + nz]
+        Tm = sym.terms(ca, xc, xz, p_model, geometry)
+        Tp = sym.terms(ca, xc, xz, p_plant, geometry)
+        r, c_ = Tm["r"], Tm["c"]
+        kp, kv = settings[:m], settings[m : 2 * m]
+        post_kp, post_kv, posture = settings[2 * m : 2 * m + n], settings[2 * m + n : 2 * m + 2 * n], \
+            settings[2 * m + 2 * n : 2 * m + 3 * n]
+        compensate, paper_D = settings[2 * m + 3 * n], settings[2 * m + 3 * n + 1]
+        limit = settings[2 * m + 3 * n + 2 :]
+
+        CASADI_OPS = symbolic_ops(ca)
+        Phi = Tm["Phi"]
+        rows = [[Phi[i, j] for j in range(nz)] for i in range(m)]
+        a0, a1, yd, e, ed, v = outer_loop(
+            CASADI_OPS, rows, [Tm["y"][i] for i in range(m)], [Tm["Phidot_zeta"][i] for i in range(m)],
+            [xz[i] for i in range(nz)], [xc[0], xc[1], xc[2]],
+            [[ref[i] for i in range(k)], [ref[k + i] for i in range(k)], [ref[2 * k + i] for i in range(k)]],
+            [kp[i] for i in range(m)], [kv[i] for i in range(m)], r, c_, Tm["p0_height"])
+        v_vec = ca.vertcat(*v)
+        target = v_vec - Tm["Phidot_zeta"]
+        redundant = n > m - 2
+        if not redundant:
+            if k == 2 and n == 2:  # the paper's arm: the same 2 x 2 formula as the Pinocchio path
+                a2, a3 = CASADI_OPS.solve2(Phi[2, 2], Phi[2, 3], Phi[3, 2], Phi[3, 3], target[2], target[3])
+                acc = ca.vertcat(a0, a1, a2, a3)
+            else:
+                acc = ca.vertcat(a0, a1, ca.solve(Phi[2:, 2:], target[2:]))
+        else:
+            u_post = ca.vertcat(0, 0, post_kp * (posture - xc[5:]) - post_kv * xz[2:])
+            Pinv_PhiT = _cholesky_solve(ca, Tm["P"], Phi.T)
+            acc = u_post + ca.mtimes(Pinv_PhiT, _cholesky_solve(ca, ca.mtimes(Phi, Pinv_PhiT),
+                                                                target - ca.mtimes(Phi, u_post)))
+        D = Tm["D"]
+        D_paper = SX.zeros(nz, nd)
+        D_paper[:2, :2] = D[:2, :2]
+        D_paper[2:, 2:] = D[2:, 2:]
+        D_law = D - paper_D * (D - D_paper)
+        force = ca.mtimes(Tm["P"], acc) - Tm["xi"] - compensate * ca.mtimes(D_law, w_meas)
+        tau = force if robot.Q_is_identity else ca.mtimes(ca.DM(np.linalg.inv(robot.Q)), force)
+        applied = ca.if_else(tau > limit, limit, ca.if_else(tau < -limit, -limit, tau))
+
+        generalised = ca.mtimes(ca.DM(robot.Q), applied) + ca.mtimes(Tp["D"], w_true)
+        zeta_dot = _cholesky_solve(ca, Tp["P"], Tp["xi"] + generalised)
+        phi = xc[2]
+        forward = 0.5 * r * (xz[0] + xz[1])
+        dx = ca.vertcat(forward * ca.cos(phi), forward * ca.sin(phi), c_ * (xz[0] - xz[1]), xz, zeta_dot,
+                        ca.dot(xz, generalised))
+        f_rhs = ca.Function("mmk_rhs", [x, ref, w_meas, w_true, settings, p_model, p_plant, geometry],
+                            _dense(ca, [dx]))
+        kinetic = 0.5 * ca.dot(xz, ca.mtimes(Tp["P"], xz))
+        f_sample = ca.Function("mmk_sample", [x, ref, w_meas, settings, p_model, p_plant, geometry],
+                               _dense(ca, [tau, acc, Tm["y"], ca.vertcat(*yd), ca.vertcat(*e), ca.vertcat(*ed),
+                                           v_vec, ca.vec(Phi), ca.vertcat(kinetic, Tp["potential"]),
+                                           _condition_number(ca, Phi, k, n)]))
+        f_cond = ca.Function("mmk_cond", [x, geometry], _dense(ca, [_condition_number(ca, Phi, k, n)]))
+        folder = Path(tempfile.mkdtemp(prefix="mmk_gen_"))
+        try:
+            cg = ca.CodeGenerator("kernel.c", {"with_header": False, "casadi_int": "long long int"})
+            for f in (f_terms, f_rhs, f_sample, f_cond):
+                cg.add(f)
+            cg.generate(str(folder) + os.sep)
+            body = (folder / "kernel.c").read_text()
+        finally:
+            shutil.rmtree(folder, ignore_errors=True)
+        functions = []
+        for key, f in (("terms", f_terms), ("rhs", f_rhs), ("sample", f_sample), ("cond", f_cond)):
+            sizes_in, sizes_out = self.sizes[key]
+            assert [f.nnz_in(i) for i in range(f.n_in())] == sizes_in, key
+            assert [f.nnz_out(i) for i in range(f.n_out())] == sizes_out, key
+            functions.append(_Spec(key, sizes_in, sizes_out, int(f.sz_arg()), int(f.sz_res()), int(f.sz_iw()),
+                                   int(f.sz_w())))
+        header = f"/* mm_pin kernel, layout {KERNEL_VERSION}, robot structure of {nc} coordinates */\n"
+        return header + body, functions
+
+    # ------------------------------------------------------------------ evaluation
+    def terms(self, coords: np.ndarray, zeta: np.ndarray, params: np.ndarray | None = None
+              ) -> tuple[ReducedDynamics, Outputs, float]:
+        """``(ReducedDynamics, Outputs, potential energy)`` at ``(coords, zeta)`` (unchecked)."""
+        robot, out = self.robot, self._t_out
+        nz, m, nd = robot.nzeta, robot.n_outputs, robot.n_disturbance
+        self._terms(np.ascontiguousarray(coords, dtype=float), np.ascontiguousarray(zeta, dtype=float),
+                    self.params if params is None else params, self.geometry, *out)
+        P, xi, D, y, Phi, drift, potential = (a.copy() for a in out)
+        return (ReducedDynamics(P.reshape(nz, nz, order="F"), xi, robot.Q, D.reshape(nz, nd, order="F")),
+                Outputs(y, Phi.reshape(m, nz, order="F"), drift), float(potential[0]))
+
+    def rhs(self, x: np.ndarray, ref: np.ndarray, w_measured: np.ndarray, w_true: np.ndarray,
+            settings: np.ndarray, params_model: np.ndarray, params_plant: np.ndarray, dx: np.ndarray) -> None:
+        """The closed loop's rate ``dx`` at ``x = [coords, zeta, E]`` (all contiguous float64)."""
+        self._rhs(x, ref, w_measured, w_true, settings, params_model, params_plant, self.geometry, dx)
+
+    def sample(self, x: np.ndarray, ref: np.ndarray, w_measured: np.ndarray, settings: np.ndarray,
+               params_model: np.ndarray, params_plant: np.ndarray) -> dict[str, np.ndarray]:
+        """The controller's outputs at ``x`` (``tau`` before clipping, ``acc``, ``y``, ``yd``, ``e``,
+        ``edot``, ``v``, ``Phi``) and the plant's kinetic and potential energies."""
+        out = self._s_out
+        self._sample(x, ref, w_measured, settings, params_model, params_plant, self.geometry, *out)
+        keys = ("tau", "zeta_dot", "y", "yd", "e", "edot", "v", "Phi", "energy", "cond")
+        values = {key: a.copy() for key, a in zip(keys, out, strict=True)}
+        values["Phi"] = values["Phi"].reshape(self.robot.n_outputs, self.robot.nzeta, order="F")
+        return values
+
+    def settings(self, controller: Any, limits: np.ndarray | None) -> np.ndarray:
+        """The ``settings`` input of a :class:`~mm_pin.control.DecouplingController`: gains, posture,
+        ``compensate``, ``paper_D`` and the torque limits (infinite for none)."""
+        nz = self.robot.nzeta
+        lim = np.full(nz, math.inf) if limits is None else np.asarray(limits, dtype=float)
+        return np.concatenate((controller.kp, controller.kv, controller.posture_kp, controller.posture_kv,
+                               controller.posture, [float(controller.compensate), float(controller.paper_D)], lim))
+
+    # ------------------------------------------------------------------ the check
+    def check(self, states: int = CHECK_STATES, seed: int = 0) -> str | None:
+        """Compare the terms with Pinocchio's at random states; ``None`` if every one agrees within
+        :data:`TERMS_TOLERANCE` (relative to its largest entry), else what differs and where."""
+        from .dynamics import evaluate
+
+        robot = self.robot
+        rng = np.random.default_rng(seed)
+        for _ in range(states):
+            coords = np.asarray(robot.home, dtype=float) + rng.uniform(-1.0, 1.0, robot.n_coordinates)
+            zeta = rng.uniform(-2.0, 2.0, robot.nzeta)
+            q = robot.configuration_from_coordinates(coords)
+            rd, out = evaluate(robot, q, zeta)
+            rd_k, out_k, potential = self.terms(coords, zeta)
+            pairs = {"P": (rd.P, rd_k.P), "xi": (rd.xi, rd_k.xi), "D": (rd.D, rd_k.D), "y": (out.y, out_k.y),
+                     "Phi": (out.Phi, out_k.Phi), "Phidot_zeta": (out.Phidot_zeta, out_k.Phidot_zeta),
+                     "potential": (np.array([robot.potential_energy(q)]), np.array([potential]))}
+            for name, (ref, got) in pairs.items():
+                scale = max(float(np.max(np.abs(ref))), 1e-300)
+                err = float(np.max(np.abs(got - ref))) / scale
+                if not err <= TERMS_TOLERANCE:
+                    return (f"its {name} differs from Pinocchio's by {err:.2g} (relative) at coordinates "
+                            f"{np.round(coords, 6).tolist()}, more than {TERMS_TOLERANCE:g}")
+        return None
+
+
+def _condition_number(ca: Any, Phi: Any, k: int, n: int) -> Any:
+    """The condition number of the block-diagonal ``Phi``, by the closed forms of
+    :func:`mm_pin.control.condition_number_block_diagonal` (checked against it by the tests)."""
+
+    def singular_values(a: Any, b: Any, c: Any, d: Any) -> tuple[Any, Any]:
+        f = a * a + b * b + c * c + d * d
+        det = a * d - b * c
+        root = ca.sqrt(ca.fmax(f * f - 4.0 * det * det, 0.0))
+        return ca.sqrt(0.5 * (f + root)), ca.sqrt(ca.fmax(0.5 * (f - root), 0.0))
+
+    smax, smin = singular_values(Phi[0, 0], Phi[0, 1], Phi[1, 0], Phi[1, 1])
+    if k == 2 and n == 2:
+        smax2, smin2 = singular_values(Phi[2, 2], Phi[2, 3], Phi[3, 2], Phi[3, 3])
+        return ca.fmax(smax, smax2) / ca.fmin(smin, smin2)
+    arm = Phi[2 : 2 + k, 2:]
+    gram = ca.mtimes(arm, arm.T)
+    if k == 2:
+        mean = 0.5 * (gram[0, 0] + gram[1, 1])
+        half = ca.hypot(0.5 * (gram[0, 0] - gram[1, 1]), gram[0, 1])
+        lo, hi = mean - half, mean + half
+    else:
+        a00, a01, a02, a11, a12, a22 = gram[0, 0], gram[0, 1], gram[0, 2], gram[1, 1], gram[1, 2], gram[2, 2]
+        p1 = a01 * a01 + a02 * a02 + a12 * a12
+        tr = (a00 + a11 + a22) / 3.0
+        b00, b11, b22 = a00 - tr, a11 - tr, a22 - tr
+        p = ca.sqrt((b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * p1) / 6.0)
+        det = b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02) + a02 * (a01 * a12 - b11 * a02)
+        r = ca.fmax(-1.0, ca.fmin(1.0, det / (2.0 * p**3)))
+        angle = ca.acos(r) / 3.0
+        diagonal = p1 == 0.0
+        hi = ca.if_else(diagonal, ca.fmax(a00, ca.fmax(a11, a22)), tr + 2.0 * p * ca.cos(angle))
+        lo = ca.if_else(diagonal, ca.fmin(a00, ca.fmin(a11, a22)), tr + 2.0 * p * ca.cos(angle + 2.0 * math.pi / 3.0))
+    top = ca.fmax(smax, ca.sqrt(ca.fmax(hi, 0.0)))
+    bottom = ca.fmin(smin, ca.sqrt(ca.fmax(lo, 0.0)))
+    return top / bottom
+
+
+def _dense(ca: Any, outputs: list[Any]) -> list[Any]:
+    """Every output as a dense column: the wrapper's arrays hold every entry, structural zeros too."""
+    return [ca.densify(ca.vec(ca.SX(o))) for o in outputs]
+
+
+def _cholesky_solve(ca: Any, A: Any, B: Any) -> Any:
+    """``A^-1 B`` for a symmetric positive definite ``A`` (Cholesky, on symbols)."""
+    n = A.shape[0]
+    L = [[None] * n for _ in range(n)]
+    for j in range(n):
+        s = A[j, j]
+        for p in range(j):
+            s = s - L[j][p] * L[j][p]
+        L[j][j] = ca.sqrt(s)
+        for i in range(j + 1, n):
+            s = A[i, j]
+            for p in range(j):
+                s = s - L[i][p] * L[j][p]
+            L[i][j] = s / L[j][j]
+    cols = []
+    for c in range(B.shape[1]):
+        z: list[Any] = [None] * n
+        for i in range(n):
+            s = B[i, c]
+            for p in range(i):
+                s = s - L[i][p] * z[p]
+            z[i] = s / L[i][i]
+        xs: list[Any] = [None] * n
+        for i in reversed(range(n)):
+            s = z[i]
+            for p in range(i + 1, n):
+                s = s - L[p][i] * xs[p]
+            xs[i] = s / L[i][i]
+        cols.append(ca.vertcat(*xs))
+    return ca.horzcat(*cols)
+
+
+# ---------------------------------------------------------------------- building and loading
+_WRAPPER = r"""
+#include <Python.h>
+#include <string.h>
+
+static casadi_real mmk_w[%(w)d];
+static casadi_int mmk_iw[%(iw)d];
+static const casadi_real* mmk_arg[%(arg)d];
+static casadi_real* mmk_res[%(res)d];
+
+static int mmk_call(int (*f)(const casadi_real**, casadi_real**, casadi_int*, casadi_real*, int),
+                    const char* name, int n_in, const Py_ssize_t* sizes_in, int n_out,
+                    const Py_ssize_t* sizes_out, PyObject* const* args, Py_ssize_t nargs) {
+    Py_buffer views[32];
+    const casadi_real** arg = mmk_arg;
+    casadi_real** res = mmk_res;
+    int n = n_in + n_out, got = 0, ok = 1;
+    if (nargs != n) {
+        PyErr_Format(PyExc_TypeError, "%%s takes %%d arrays, got %%zd", name, n, nargs);
+        return 0;
+    }
+    for (int i = 0; i < n; i++) {
+        int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (i >= n_in ? PyBUF_WRITABLE : 0);
+        Py_ssize_t size = i < n_in ? sizes_in[i] : sizes_out[i - n_in];
+        if (PyObject_GetBuffer(args[i], &views[i], flags) != 0) { ok = 0; break; }
+        got++;
+        if (views[i].itemsize != 8 || views[i].format == NULL || strcmp(views[i].format, "d") != 0
+            || views[i].len != size * 8) {
+            PyErr_Format(PyExc_ValueError, "%%s: array %%d must be %%zd contiguous float64 numbers", name, i, size);
+            ok = 0;
+            break;
+        }
+        if (i < n_in) arg[i] = (const casadi_real*) views[i].buf;
+        else res[i - n_in] = (casadi_real*) views[i].buf;
+    }
+    if (ok && f(arg, res, mmk_iw, mmk_w, 0) != 0) {
+        PyErr_Format(PyExc_RuntimeError, "%%s failed", name);
+        ok = 0;
+    }
+    for (int i = 0; i < got; i++) PyBuffer_Release(&views[i]);
+    return ok;
+}
+%(functions)s
+static PyMethodDef mmk_methods[] = {
+%(table)s    {NULL, NULL, 0, NULL}
+};
+
+static struct PyModuleDef mmk_module = {PyModuleDef_HEAD_INIT, "%(name)s", NULL, -1, mmk_methods};
+
+PyMODINIT_FUNC PyInit_%(name)s(void) { return PyModule_Create(&mmk_module); }
+"""
+
+_FUNCTION = r"""
+static const Py_ssize_t mmk_%(key)s_in[] = {%(sizes_in)s};
+static const Py_ssize_t mmk_%(key)s_out[] = {%(sizes_out)s};
+static PyObject* py_%(key)s(PyObject* self, PyObject* const* args, Py_ssize_t nargs) {
+    if (!mmk_call(mmk_%(key)s, "%(key)s", %(n_in)d, mmk_%(key)s_in, %(n_out)d, mmk_%(key)s_out, args, nargs))
+        return NULL;
+    Py_RETURN_NONE;
+}
+"""
+
+
+def _wrapper(name: str, functions: list[_Spec]) -> str:
+    parts, table = [], []
+    for spec in functions:
+        parts.append(_FUNCTION % {"key": spec.key, "sizes_in": ", ".join(map(str, spec.sizes_in)),
+                                  "sizes_out": ", ".join(map(str, spec.sizes_out)), "n_in": len(spec.sizes_in),
+                                  "n_out": len(spec.sizes_out)})
+        table.append(f'    {{"{spec.key}", (PyCFunction)(void(*)(void))py_{spec.key}, METH_FASTCALL, NULL}},\n')
+    return _WRAPPER % {
+        "w": max(1, *(f.sz_w for f in functions)), "iw": max(1, *(f.sz_iw for f in functions)),
+        "arg": max(1, *(max(f.sz_arg, len(f.sizes_in)) for f in functions)),
+        "res": max(1, *(max(f.sz_res, len(f.sizes_out)) for f in functions)),
+        "functions": "".join(parts), "table": "".join(table), "name": name,
+    }
+
+
+def _load(name: str, generate: Callable[[], tuple[str, list[_Spec]]]) -> Any:
+    """The extension module ``name``: already loaded, from the cache, or generated and compiled into it.
+
+    A cached module is loaded only if its SHA-256 is the one written beside it when it was built: a
+    damaged file (a full disk, a build killed halfway, an edit) would crash the process that maps it,
+    so it is built again instead."""
+    if name in _MODULES:
+        return _MODULES[name]
+    suffix = importlib.machinery.EXTENSION_SUFFIXES[0]
+    folder = cache_folder()
+    path = folder / f"{name}{suffix}"
+    if not _intact(path):
+        with _lock(folder, name):
+            if not _intact(path):  # another process may have built it meanwhile
+                _compile(name, *generate(), folder, path)
+    try:
+        module = _import(name, path)
+    except ImportError as exc:
+        raise _BuildError(f"the compiled kernel {path} cannot be loaded: {exc}") from exc
+    _MODULES[name] = module
+    return module
+
+
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _intact(path: Path) -> bool:
+    """``path`` exists and has the checksum recorded when it was built."""
+    try:
+        return path.with_suffix(".sha256").read_text().strip() == _digest(path)
+    except OSError:
+        return False
+
+
+def _import(name: str, path: Path) -> Any:
+    loader = importlib.machinery.ExtensionFileLoader(name, str(path))
+    spec = importlib.util.spec_from_file_location(name, str(path), loader=loader)
+    if spec is None:
+        raise ImportError(f"no module spec for {path}")
+    module = importlib.util.module_from_spec(spec)
+    loader.exec_module(module)
+    return module
+
+
+@contextlib.contextmanager
+def _lock(folder: Path, name: str) -> Iterator[None]:
+    """Hold ``folder/name.lock`` (one process compiles a kernel; the others wait, then load it)."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        handle = open(folder / f"{name}.lock", "a")  # noqa: SIM115 - held for the block
+    except OSError as exc:
+        raise _BuildError(f"the kernel cache {folder} is not writable ({exc.strerror})", quiet=True) from exc
+    try:
+        import fcntl
+
+        fcntl.flock(handle, fcntl.LOCK_EX)
+    except (ImportError, OSError):
+        pass  # no locks here: two processes may compile the same kernel, each atomically
+    try:
+        yield
+    finally:
+        handle.close()
+
+
+def _compile(name: str, source: str, functions: list[_Spec], folder: Path, path: Path) -> None:
+    """Compile into a private folder, then move the module into place in one step (atomic)."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        work = Path(tempfile.mkdtemp(prefix=f".{name}_", dir=folder))
+    except OSError as exc:
+        raise _BuildError(f"the kernel cache {folder} is not writable ({exc.strerror})", quiet=True) from exc
+    try:
+        c_file = work / f"{name}.c"
+        c_file.write_text(source + _wrapper(name, functions))
+        target = work / path.name
+        command = [_compiler(), "-O1", "-shared", "-fPIC", "-fno-math-errno", "-o", str(target), str(c_file),
+                   f"-I{sysconfig.get_paths()['include']}", "-lm"]
+        try:
+            done = subprocess.run(command, capture_output=True, text=True, timeout=COMPILE_TIMEOUT, check=False)
+        except (OSError, subprocess.TimeoutExpired) as exc:
+            raise _BuildError(f"the kernel could not be compiled ({exc})") from exc
+        if done.returncode != 0:
+            first = (done.stderr.strip().splitlines() or ["no message"])[0]
+            raise _BuildError(f"the kernel did not compile ({_compiler()} exit {done.returncode}: {first})")
+        checksum = work / "checksum"
+        checksum.write_text(_digest(target))
+        os.replace(target, path)
+        os.replace(checksum, path.with_suffix(".sha256"))
+    except OSError as exc:
+        raise _BuildError(f"the kernel could not be written to {folder} ({exc})", quiet=True) from exc
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def check_backend(backend: object) -> str:
+    """``backend`` as one of :data:`BACKENDS`, or an :class:`InputError` naming the choices."""
+    if not isinstance(backend, str) or backend not in BACKENDS:
+        raise InputError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
+    return backend
+
+
+class ClosedLoop:
+    """One run's closed loop on a kernel: the controller's settings, the model's and the plant's
+    inertial parameters, and the buffers the calls reuse.
+
+    Args:
+        kernel: The kernel of the controller's model (the plant has the same structure).
+        controller: A :class:`~mm_pin.control.DecouplingController` (no observer).
+        plant_params: The plant's inertial parameters (the model's for no mismatch).
+        limits: The torque limits [N m] the applied torque is clipped to, or ``None``.
+    """
+
+    def __init__(self, kernel: Kernel, controller: Any, plant_params: np.ndarray, limits: np.ndarray | None) -> None:
+        self.kernel = kernel
+        self.controller = controller
+        self.trajectory = controller.trajectory
+        self.settings = kernel.settings(controller, limits)
+        self.params_model, self.params_plant = kernel.params, np.ascontiguousarray(plant_params, dtype=float)
+        self.ref = np.empty(3 * kernel.robot.n_end)
+        self._rhs, self._sample, self._cond = kernel._rhs, kernel._sample, kernel._cond
+        self._geometry = kernel.geometry
+        sizes = kernel.sizes["sample"][1]
+        self._scratch = [np.empty(sizes[i]) for i in (1, 5, 6, 7, 8, 9)]  # acc, edot, v, Phi, energy, cond
+        self._c = np.empty(1)
+
+    def reference(self, t: float) -> np.ndarray:
+        """The task's ``(p_d, pdot_d, pddot_d)`` at ``t`` in the kernel's ``ref`` input."""
+        p, v, a = self.trajectory.lists(t)
+        self.ref[:] = p + v + a
+        return self.ref
+
+    def rhs(self, t: float, x: np.ndarray, w_measured: np.ndarray, w_true: np.ndarray) -> np.ndarray:
+        """The closed loop's ``dx`` at ``(t, x)`` under the measured and the true force [N]."""
+        dx = np.empty(len(x))
+        self._rhs(np.ascontiguousarray(x, dtype=float), self.reference(t),
+                  np.ascontiguousarray(w_measured, dtype=float), np.ascontiguousarray(w_true, dtype=float),
+                  self.settings, self.params_model, self.params_plant, self._geometry, dx)
+        return dx
+
+    def sample_into(self, t: float, x: np.ndarray, w_measured: np.ndarray, tau: np.ndarray, y: np.ndarray,
+                    yd: np.ndarray, e: np.ndarray) -> tuple[float, float, float]:
+        """The controller's torque (before clipping), ``y``, ``y_d`` and ``e`` at ``(t, x)``, written into
+        the given rows; returns ``(cond(Phi), kinetic energy, potential energy)`` (the plant's)."""
+        s = self._scratch
+        self._sample(np.ascontiguousarray(x, dtype=float), self.reference(t),
+                     np.ascontiguousarray(w_measured, dtype=float), self.settings, self.params_model,
+                     self.params_plant, self._geometry, tau, s[0], y, yd, e, s[1], s[2], s[3], s[4], s[5])
+        return float(s[5][0]), float(s[4][0]), float(s[4][1])
+
+    def condition(self, x: np.ndarray) -> float:
+        """Condition number of the model's ``Phi`` at the state ``x = [coords, zeta, E]``."""
+        self._cond(np.ascontiguousarray(x, dtype=float), self._geometry, self._c)
+        return float(self._c[0])
+
+
+def closed_loop(plant: MobileManipulator, controller: Any, backend: str, limits: np.ndarray | None,
+                sampled: bool = False) -> ClosedLoop | None:
+    """The compiled closed loop of a run, or ``None`` for the Pinocchio path.
+
+    ``backend="auto"`` falls back to the Pinocchio path where the kernel is unavailable (silently)
+    or does not cover the case (with one line saying why); ``"fast"`` raises instead.
+
+    Raises:
+        InputError: ``backend`` is not one of :data:`BACKENDS`, or ``"fast"`` cannot run the case.
+    """
+    from .control import DecouplingController
+
+    backend = check_backend(backend)
+    if backend == "reference":
+        return None
+    model = controller.robot
+    unavailable = available()
+    reason = unavailable
+    if reason is None:
+        if type(controller) is not DecouplingController:
+            reason = f"the {type(controller).__name__} is not in the compiled kernel"
+        elif controller.disturbance_estimate is not None:
+            reason = "the disturbance observer is not in the compiled kernel"
+        elif sampled:
+            reason = "sampled control is not in the compiled kernel"
+    kernel = None
+    quiet = unavailable is not None
+    if reason is None:
+        kernel = kernel_for(model)
+        reason = why_not(model) if kernel is None else None
+        quiet = kernel is None and _quiet(model)
+    if kernel is not None and plant is not model:
+        other = kernel_for(plant)
+        if other is None or other.name != kernel.name:
+            reason = "the plant's kinematic structure differs from the controller's model"
+    if reason is not None:
+        if backend == "fast":
+            raise InputError(f"backend='fast' cannot run this case: {reason}; use backend='auto' or 'reference'")
+        if not quiet:
+            say_once(reason)
+        return None
+    assert kernel is not None
+    plant_params = kernel.params if plant is model else kernel_for(plant).params  # type: ignore[union-attr]
+    return ClosedLoop(kernel, controller, plant_params, limits)

@@ -1,0 +1,350 @@
+"""The compiled backend (mm_pin.kernel, mm_pin.symbolic) against the Pinocchio path it must equal.
+
+Skipped where no kernel can be built here (no CasADi, no C compiler), unless ``MM_PIN_REQUIRE_KERNEL=1``
+(as in CI), which turns the skip into a failure.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import OTHER_PARAMS
+
+from mm_pin import MobileManipulator, PaperParams
+from mm_pin import kernel as K
+from mm_pin.control import DecouplingController, condition_number_block_diagonal
+from mm_pin.disturbance import Pulse
+from mm_pin.dynamics import evaluate
+from mm_pin.errors import InputError
+from mm_pin.scenario import SIMULATION_I, scenario_for
+from mm_pin.simulate import simulate
+from mm_pin.trajectory import Circle, Line
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _kernels_here() -> None:
+    why = K.available()
+    if why is not None:
+        if os.environ.get("MM_PIN_REQUIRE_KERNEL") == "1":
+            pytest.fail(f"MM_PIN_REQUIRE_KERNEL=1 but no kernel can be built: {why}")
+        pytest.skip(f"no compiled backend here: {why}")
+
+
+def _relative(got: np.ndarray, ref: np.ndarray) -> float:
+    return float(np.max(np.abs(np.asarray(got) - np.asarray(ref)))) / max(float(np.max(np.abs(ref))), 1e-300)
+
+
+PRESETS: dict[str, MobileManipulator] = {}
+
+
+def preset(name: str) -> MobileManipulator:
+    if name not in PRESETS:
+        PRESETS[name] = (MobileManipulator.paper(OTHER_PARAMS[name]) if name in OTHER_PARAMS
+                         else MobileManipulator.from_name(name))
+    return PRESETS[name]
+
+
+NAMES = [*sorted(OTHER_PARAMS), "tiago", "panda-on-platform"]
+
+
+def _controller(robot: MobileManipulator, **options) -> DecouplingController:
+    sc = scenario_for(robot)
+    return DecouplingController(robot, Line(sc.line_start, sc.line_velocity), **options)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_terms_equal_pinocchios_at_random_states(name):
+    """P, xi, D, y, Phi, Phidot zeta and the potential energy from the generated code equal Pinocchio's
+    to 1e-12 of each term's largest entry (measured: 5e-15 at most), far from home as well."""
+    robot = preset(name)
+    kernel = K.kernel_for(robot)
+    assert kernel is not None, K.why_not(robot)
+    rng = np.random.default_rng(7)
+    for _ in range(10):
+        coords = robot.home + rng.uniform(-3.0, 3.0, robot.n_coordinates)
+        zeta = rng.uniform(-5.0, 5.0, robot.nzeta)
+        q = robot.configuration_from_coordinates(coords)
+        rd, out = evaluate(robot, q, zeta)
+        rd_k, out_k, potential = kernel.terms(coords, zeta)
+        for ref, got in ((rd.P, rd_k.P), (rd.xi, rd_k.xi), (rd.D, rd_k.D), (out.y, out_k.y), (out.Phi, out_k.Phi),
+                         (out.Phidot_zeta, out_k.Phidot_zeta)):
+            assert ref.shape == got.shape and _relative(got, ref) < 1e-12
+        assert abs(potential - robot.potential_energy(q)) <= 1e-12 * max(abs(potential), 1.0)
+
+
+def test_one_kernel_serves_every_robot_of_a_structure():
+    """Geometry and inertias are inputs: the paper's robot with other Table I parameters and with a
+    payload shares one compiled module; TIAGo has its own; and a payload's terms are the payload's."""
+    kernels = [K.kernel_for(preset(n)) for n in sorted(OTHER_PARAMS)]
+    assert len({k.name for k in kernels}) == 1
+    heavy = preset("table1").with_payload(3.0, (0.05, 0.0, 0.0))
+    k_heavy = K.kernel_for(heavy)
+    assert k_heavy.name == kernels[0].name and k_heavy.module is kernels[0].module
+    assert not np.array_equal(k_heavy.params, K.kernel_for(preset("table1")).params)
+    assert K.kernel_for(preset("tiago")).name != kernels[0].name
+    coords, zeta = heavy.home + 0.2, np.full(4, 0.5)
+    rd = evaluate(heavy, heavy.configuration_from_coordinates(coords), zeta)[0]
+    assert _relative(k_heavy.terms(coords, zeta)[0].P, rd.P) < 1e-12
+
+
+CASES = {
+    "decoupled": {},
+    "uncompensated": {"compensate": False},
+    "paper_D": {"paper_D": True},
+    "gains": {"kp": [9.0, 16.0, 25.0, 36.0, 49.0], "kv": [6.0, 8.0, 10.0, 12.0, 14.0]},
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+@pytest.mark.parametrize("name", ["offset_com", "tiago", "panda-on-platform"])
+def test_closed_loop_rate_equals_the_law_and_the_plant(name, case):
+    """The kernel's state rate is the Pinocchio path's: the torque of DecouplingController.step (eqs. 11
+    and 13, the PD loop, the redundant arm's posture law), clipped to the limits, through the plant's
+    forward dynamics; for a plant with a payload the controller's model and the plant differ. The
+    accelerations agree to cond(P) 1e-16 (relative), the torques to 1e-12."""
+    robot = preset(name)
+    options = dict(CASES[case])
+    m = robot.n_outputs
+    for key in ("kp", "kv"):
+        if key in options:
+            options[key] = options[key][:m]
+    controller = _controller(robot, **options)
+    plant = robot.with_payload(2.0, (0.02, 0.01, 0.0))
+    limits = np.linspace(5.0, 40.0, robot.nzeta)
+    rng = np.random.default_rng(3)
+    for plant_, lim in ((robot, None), (plant, None), (robot, limits)):
+        loop = K.closed_loop(plant_, controller, "fast", lim)
+        for _ in range(6):
+            coords = robot.home + rng.uniform(-0.3, 0.3, robot.n_coordinates)
+            zeta = rng.uniform(-1.0, 1.0, robot.nzeta)
+            w = rng.uniform(-50.0, 50.0, robot.n_disturbance)
+            w_true = w + rng.uniform(-5.0, 5.0, robot.n_disturbance)
+            t = float(rng.uniform(0.0, 3.0))
+            x = np.concatenate((coords, zeta, [0.0]))
+            dx = loop.rhs(t, x, w, w_true)
+            ctrl = controller(t, coords, zeta, w)
+            tau = ctrl.tau if lim is None else np.clip(ctrl.tau, -lim, lim)
+            qp = plant_.configuration_from_coordinates(coords)
+            rd = plant_.reduced_dynamics(qp, zeta)
+            zeta_dot = plant_.forward_dynamics(qp, zeta, tau, w_true)
+            nc, nz = robot.n_coordinates, robot.nzeta
+            assert _relative(dx[nc : nc + nz], zeta_dot) < np.linalg.cond(rd.P) * 1e-16 * 10
+            assert _relative(dx[:nc], plant_.coordinate_rates(coords, zeta)) < 1e-14
+            power = zeta @ (rd.Q @ tau + rd.D @ w_true)
+            assert abs(dx[-1] - power) <= 1e-11 * max(1.0, abs(power))
+            row = {key: np.empty(size) for key, size in (("tau", nz), ("y", m), ("yd", m), ("e", m))}
+            cond, kinetic, potential = loop.sample_into(t, x, w, row["tau"], row["y"], row["yd"], row["e"])
+            assert _relative(row["tau"], ctrl.tau) < 1e-12
+            for key in ("y", "yd", "e"):
+                assert np.max(np.abs(row[key] - getattr(ctrl, key))) < 1e-12
+            assert abs(cond - ctrl.cond) <= 1e-10 * ctrl.cond
+            assert abs(cond - loop.condition(x)) <= 1e-12 * cond
+            assert abs(kinetic - 0.5 * zeta @ rd.P @ zeta) <= 1e-12 * max(kinetic, 1.0)
+            assert abs(potential - plant_.potential_energy(qp)) <= 1e-12 * max(abs(potential), 1.0)
+
+
+def test_condition_number_near_singular_arms():
+    """The kernel's cond(Phi) follows the Python closed forms up to a singular arm (theta2 -> 0), where
+    both grow without bound; an exactly singular Phi is infinite (or not finite) on both."""
+    robot = preset("table1")
+    loop = K.closed_loop(robot, DecouplingController(robot), "fast", None)
+    for theta2 in (1.0, 0.1, 1e-3, 1e-6):
+        coords = robot.configuration_from_coordinates(np.array([0, 0, 0.3, 0, 0, 0.7, theta2]))
+        coords = robot.coordinates(coords)
+        x = np.concatenate((coords, np.zeros(4), [0.0]))
+        out = evaluate(robot, robot.configuration_from_coordinates(coords), np.zeros(4))[1]
+        ref = condition_number_block_diagonal(out.Phi)
+        assert abs(loop.condition(x) - ref) <= 1e-8 * ref
+    x = np.concatenate((np.array([0, 0, 0.3, 0, 0, 0.7, 0.0]), np.zeros(4), [0.0]))
+    assert not np.isfinite(loop.condition(x)) or loop.condition(x) > 1e15
+
+
+def test_simulation_one_on_both_backends():
+    """Simulation I's cases on the compiled backend: the states within 1e-8 of the Pinocchio path's
+    (measured 3e-10), the decoupling residual below 2e-10 m (a bound, not digits), the uncompensated
+    case singular at the same time; the result says which backend ran."""
+    robot = preset("table1")
+    start = SIMULATION_I.initial_coordinates
+    runs = {}
+    for backend in ("reference", "fast"):
+        runs[backend] = {
+            "disturbed": simulate(robot, DecouplingController(robot), disturbance=Pulse(), backend=backend,
+                                  initial_coordinates=start),
+            "undisturbed": simulate(robot, DecouplingController(robot), backend=backend, initial_coordinates=start),
+            "uncompensated": simulate(robot, DecouplingController(robot, compensate=False), disturbance=Pulse(),
+                                      backend=backend, initial_coordinates=start),
+        }
+    ref, fast = runs["reference"], runs["fast"]
+    for key in ("disturbed", "undisturbed"):
+        a, b = ref[key], fast[key]
+        assert b.metadata["backend"] == "fast" and a.metadata["backend"] == "reference"
+        assert a.completed and b.completed
+        assert np.max(np.abs(a.coords - b.coords)) < 1e-8 and np.max(np.abs(a.zeta - b.zeta)) < 1e-8
+        assert np.max(np.abs(a.tau - b.tau)) < 1e-6 and np.max(np.abs(a.y - b.y)) < 1e-8
+        assert np.max(np.abs(a.kinetic - b.kinetic)) < 1e-7 and np.max(np.abs(a.energy - b.energy)) < 1e-7
+        assert b.power_balance_residual() < 1e-8
+    assert fast["disturbed"].decoupling_residual(fast["undisturbed"]) < 2e-10
+    a, b = ref["uncompensated"], fast["uncompensated"]
+    assert a.status == b.status == "singular" and abs(a.stop_time - b.stop_time) < 1e-6
+    assert len(a.t) == len(b.t) and np.all(np.isnan(b.tau[-1])) == np.all(np.isnan(a.tau[-1]))
+
+
+@pytest.mark.parametrize("name", ["tiago", "panda-on-platform"])
+def test_whole_cases_of_general_robots_agree(name):
+    """A disturbed case of TIAGo (redundant, spatial) and of the Panda on the platform: the same motion
+    on both backends (states within 1e-8; measured 1.4e-10 and 6e-13)."""
+    robot = preset(name)
+    sc = scenario_for(robot)
+    results = [simulate(robot, _controller(robot), disturbance=Pulse(sc.force, *sc.window), duration=2.5,
+                        initial_coordinates=sc.initial_coordinates, backend=b) for b in ("reference", "fast")]
+    a, b = results
+    assert a.completed and b.completed
+    assert np.max(np.abs(a.coords - b.coords)) < 1e-8 and np.max(np.abs(a.zeta - b.zeta)) < 1e-8
+
+
+def test_clipped_torques_agree():
+    """Simulation I under a 30 N m limit (clipping on three inputs, then singular): the same clipped
+    fractions, status and motion on both backends (states within 1e-8; measured 9e-10, where the
+    Pinocchio path moves by 2e-10 between rtol 1e-10 and 1e-11); the singular stop within 1e-4 s (measured
+    1.3e-5 s: the Pinocchio path's own stop moves by 7e-6 s between those tolerances, as the steps shrink
+    on the approach). TIAGo's clipped runs are not compared: there the reference path itself moves by
+    metres between those two tolerances."""
+    robot = preset("table1")
+    a, b = (simulate(robot, DecouplingController(robot), disturbance=Pulse(), duration=3.0, torque_limit=30.0,
+                     backend=backend) for backend in ("reference", "fast"))
+    assert a.status == b.status == "singular" and abs(a.stop_time - b.stop_time) < 1e-4
+    assert np.array_equal(a.clipped_fraction, b.clipped_fraction) and a.clipped_fraction.max() > 0.05
+    before = a.t < 1.15  # the last samples are on the approach to the singular arm, where zeta runs away
+    assert np.max(np.abs(a.coords - b.coords)) < 1e-8 and np.max(np.abs(a.zeta - b.zeta)[before]) < 1e-8
+
+
+def test_circle_and_mismatch_run_on_the_kernel():
+    """A circle task and a controller whose model lacks the plant's payload: the same run on both."""
+    robot = preset("table1")
+    plant = robot.with_payload(4.0, (0.0, 0.0, 0.0))
+    results = [simulate(plant, DecouplingController(robot, Circle()), disturbance=Pulse(), duration=3.0, backend=b)
+               for b in ("reference", "fast")]
+    a, b = results
+    assert b.metadata["backend"] == "fast"
+    assert np.max(np.abs(a.coords - b.coords)) < 1e-8 and np.max(np.abs(a.e - b.e)) < 1e-8
+
+
+def test_what_the_kernel_does_not_cover_runs_on_pinocchio_with_one_line(caplog):
+    """The limit-aware QP, the observer, sampled control and orientation outputs run on the Pinocchio
+    path under backend='auto', each saying why once; backend='fast' refuses them; a bad backend name is
+    an InputError naming the choices."""
+    from mm_pin.observer import MomentumObserver
+    from mm_pin.qp import LimitAwareController
+
+    robot = preset("table1")
+    K._SAID.clear()
+    with caplog.at_level(logging.WARNING, logger="mm_pin"):
+        for _ in range(2):
+            res = simulate(robot, LimitAwareController(robot), duration=0.2)
+            assert res.metadata["backend"] == "reference"
+    lines = [r.getMessage() for r in caplog.records if "compiled backend" in r.getMessage()]
+    assert len(lines) == 1 and "LimitAwareController" in lines[0]
+    observer = MomentumObserver(robot)
+    cases = [dict(controller=LimitAwareController(robot)),
+             dict(controller=DecouplingController(robot, disturbance_estimate=observer)),
+             dict(controller=DecouplingController(robot), control_rate=100.0)]
+    for case in cases:
+        assert simulate(robot, duration=0.1, **case).metadata["backend"] == "reference"
+        with pytest.raises(InputError, match="backend='fast' cannot run this case"):
+            simulate(robot, duration=0.1, backend="fast", **case)
+    for bad in ("Fast", "", None, 1, "numba"):
+        with pytest.raises(InputError, match=r"backend must be one of \['auto', 'fast', 'reference'\]"):
+            simulate(robot, DecouplingController(robot), duration=0.1, backend=bad)
+    tiago = MobileManipulator.example("tiago", orientation=True)
+    assert K.kernel_for(tiago) is None and "orientation" in K.why_not(tiago)
+
+
+def test_no_compiler_or_no_cache_is_the_reference_path_silently(tmp_path, monkeypatch, caplog):
+    """Without a compiler, with an unwritable cache or with MM_PIN_BACKEND=reference, a case runs on the
+    Pinocchio path and says nothing (backend='fast' says why it cannot)."""
+    robot = MobileManipulator.paper(PaperParams(l1=0.45))  # not built in this process yet
+    blocked = tmp_path / "file"
+    blocked.write_text("not a folder")
+    for env in ({"CC": str(tmp_path / "no-such-compiler")}, {"MM_PIN_KERNEL_CACHE": str(blocked / "kernels")},
+                {"MM_PIN_BACKEND": "reference"}):
+        with monkeypatch.context() as patch:
+            for key, value in env.items():
+                patch.setenv(key, value)
+            K._KERNELS.clear()
+            K._MODULES.clear()
+            with caplog.at_level(logging.WARNING, logger="mm_pin"):
+                res = simulate(robot, DecouplingController(robot), duration=0.2)
+            assert res.metadata["backend"] == "reference" and not caplog.records, env
+            K._KERNELS.clear()
+            with pytest.raises(InputError, match="backend='fast' cannot run this case"):
+                simulate(robot, DecouplingController(robot), duration=0.2, backend="fast")
+    K._KERNELS.clear()
+
+
+def test_a_damaged_cache_file_is_built_again(tmp_path):
+    """A truncated module in the cache (a full disk, a killed build) is compiled again on first use.
+    (In other processes: a process never maps a file that is replaced, so this one keeps its modules.)"""
+    script = ("from mm_pin import MobileManipulator, PaperParams, kernel\n"
+              "k = kernel.kernel_for(MobileManipulator.paper(PaperParams(l2=0.35)))\n"
+              "print(k is not None and k.check() is None)")
+    env = {**os.environ, "MM_PIN_KERNEL_CACHE": str(tmp_path)}
+    first = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True)
+    assert first.stdout.strip() == "True"
+    (path,) = tmp_path.glob("mmk_*.so")
+    damaged = tmp_path / "damaged"
+    damaged.write_bytes(path.read_bytes()[:1000])
+    os.replace(damaged, path)
+    again = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True)
+    assert again.stdout.strip() == "True" and path.stat().st_size > 1000
+
+
+def test_a_kernel_that_disagrees_with_pinocchio_is_not_used():
+    """The check before use names the term that differs: a kernel fed a wrong geometry is refused."""
+    robot = preset("table1")
+    kernel = K.kernel_for(robot)
+    good = kernel.geometry.copy()
+    try:
+        kernel.geometry[0] *= 1.0 + 1e-9
+        message = kernel.check()
+        assert message is not None and "differs from Pinocchio's" in message
+    finally:
+        kernel.geometry[:] = good
+    assert kernel.check() is None
+
+
+def test_the_module_refuses_wrong_arrays():
+    """The compiled functions take contiguous float64 arrays of their sizes only: anything else is an
+    error naming the array, never a read past its end."""
+    robot = preset("table1")
+    kernel = K.kernel_for(robot)
+    out = [np.empty(n) for n in kernel.sizes["terms"][1]]
+    coords, zeta = np.zeros(robot.n_coordinates), np.zeros(robot.nzeta)
+    with pytest.raises(ValueError, match="array 0 must be 7 contiguous float64"):
+        kernel._terms(np.zeros(6), zeta, kernel.params, kernel.geometry, *out)
+    with pytest.raises(ValueError, match="array 1 must be 4 contiguous float64"):
+        kernel._terms(coords, zeta.astype(np.float32), kernel.params, kernel.geometry, *out)
+    with pytest.raises(ValueError):
+        kernel._terms(coords, np.zeros(8)[::2], kernel.params, kernel.geometry, *out)
+    with pytest.raises(TypeError, match="terms takes 11 arrays, got 3"):
+        kernel._terms(coords, zeta, kernel.params)
+    frozen = out[0].copy()
+    frozen.flags.writeable = False
+    with pytest.raises((ValueError, BufferError)):
+        kernel._terms(coords, zeta, kernel.params, kernel.geometry, frozen, *out[1:])
+
+
+def test_a_blown_up_run_ends_alike_on_both_backends():
+    """A state that runs away ends the run with the Pinocchio path's status and message on both."""
+    robot = preset("table1")
+    results = [simulate(robot, DecouplingController(robot, kp=1e6, kv=2e3, cond_limit=np.inf),
+                        initial_coordinates=[0, 0, 0, 0, 0, 0.7, 1e-9], duration=0.05, backend=b)
+               for b in ("reference", "fast")]
+    number = re.compile(r"[-+]?\d+(\.\d+)?(e[-+]?\d+)?")
+    assert results[0].status == results[1].status
+    assert number.sub("#", results[0].message) == number.sub("#", results[1].message)
