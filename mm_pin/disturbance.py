@@ -62,6 +62,10 @@ class Disturbance:
     def __call__(self, t: float) -> np.ndarray:  # pragma: no cover - abstract
         raise NotImplementedError
 
+    def samples(self, times: np.ndarray) -> np.ndarray:
+        """``w`` at each of ``times`` [s], one row each (a sampled controller's measurements)."""
+        return np.array([self(float(t)) for t in np.asarray(times, dtype=float)]).reshape(len(times), -1)
+
     def __add__(self, other: Disturbance) -> Sum:
         if not isinstance(other, Disturbance):
             raise InputError(f"a disturbance can be added to another disturbance only, not to {other!r}")
@@ -84,6 +88,9 @@ class NoDisturbance(Disturbance):
 
     def __call__(self, t: float) -> np.ndarray:
         return np.zeros(self.size)
+
+    def samples(self, times: np.ndarray) -> np.ndarray:
+        return np.zeros((len(times), self.size))
 
 
 @dataclass(frozen=True)
@@ -117,6 +124,10 @@ class Pulse(Disturbance):
     def __call__(self, t: float) -> np.ndarray:
         return self._w.copy() if self.start < t < self.stop else np.zeros(self._w.size)
 
+    def samples(self, times: np.ndarray) -> np.ndarray:
+        t = np.asarray(times, dtype=float)
+        return np.where(((self.start < t) & (t < self.stop))[:, None], self._w, 0.0)
+
 
 @dataclass(frozen=True)
 class Step(Disturbance):
@@ -142,6 +153,9 @@ class Step(Disturbance):
 
     def __call__(self, t: float) -> np.ndarray:
         return self._w.copy() if t > self.start else np.zeros(self._w.size)
+
+    def samples(self, times: np.ndarray) -> np.ndarray:
+        return np.where((np.asarray(times, dtype=float) > self.start)[:, None], self._w, 0.0)
 
 
 @dataclass(frozen=True)
@@ -221,4 +235,10 @@ class Sum(Disturbance):
         total = self.parts[0](t).copy()
         for p in self.parts[1:]:
             total += p(t)
+        return total
+
+    def samples(self, times: np.ndarray) -> np.ndarray:
+        total = self.parts[0].samples(times).copy()
+        for p in self.parts[1:]:
+            total += p.samples(times)
         return total

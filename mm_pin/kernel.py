@@ -58,7 +58,7 @@ BACKENDS = ("auto", "fast", "reference")
 #: Pinocchio's at the random states checked before the kernel is used.
 TERMS_TOLERANCE = 1e-12
 #: Changes whenever the generated code's layout changes, so that old cached modules are not loaded.
-KERNEL_VERSION = 1
+KERNEL_VERSION = 5
 #: Random states compared with the Pinocchio path before a kernel is used.
 CHECK_STATES = 8
 #: The longest a compilation may take [s] before it is given up (and the reference path used).
@@ -196,12 +196,14 @@ class Kernel:
             "rhs": ([nx, nref, nd, nd, self.n_settings, npar, npar, ng], [nx]),
             "sample": ([nx, nref, nd, self.n_settings, npar, npar, ng], [nz, nz, m, m, m, m, m, m * nz, 2, 1]),
             "cond": ([nx, ng], [1]),
+            "plant": ([nx, nz, nd, npar, ng], [nx]),
         }
         key = f"mm_pin kernel {KERNEL_VERSION}|casadi {casadi.__version__}|{self.symbolic.structure}"
         self.name = f"mmk_{hashlib.sha256(key.encode()).hexdigest()[:20]}"
         self.module = _load(self.name, self._generate)
         self._terms, self._rhs, self._sample, self._cond = (self.module.terms, self.module.rhs, self.module.sample,
                                                             self.module.cond)
+        self._plant, self._dop853, self._sampled = self.module.plant, self.module.dop853, self.module.sampled
         self._t_out = [np.empty(n) for n in self.sizes["terms"][1]]
         self._s_out = [np.empty(n) for n in self.sizes["sample"][1]]
 
@@ -282,24 +284,31 @@ class Kernel:
                                            v_vec, ca.vec(Phi), ca.vertcat(kinetic, Tp["potential"]),
                                            _condition_number(ca, Phi, k, n)]))
         f_cond = ca.Function("mmk_cond", [x, geometry], _dense(ca, [_condition_number(ca, Phi, k, n)]))
+        # the plant alone under a held torque (sampled control): P zeta_dot = xi + Q tau + D w
+        held = SX.sym("tau", nz)
+        pushed = ca.mtimes(ca.DM(robot.Q), held) + ca.mtimes(Tp["D"], w_true)
+        plant_dx = ca.vertcat(forward * ca.cos(phi), forward * ca.sin(phi), c_ * (xz[0] - xz[1]), xz,
+                              _cholesky_solve(ca, Tp["P"], Tp["xi"] + pushed), ca.dot(xz, pushed))
+        f_plant = ca.Function("mmk_plant", [x, held, w_true, p_plant, geometry], _dense(ca, [plant_dx]))
         folder = Path(tempfile.mkdtemp(prefix="mmk_gen_"))
         try:
             cg = ca.CodeGenerator("kernel.c", {"with_header": False, "casadi_int": "long long int"})
-            for f in (f_terms, f_rhs, f_sample, f_cond):
+            for f in (f_terms, f_rhs, f_sample, f_cond, f_plant):
                 cg.add(f)
             cg.generate(str(folder) + os.sep)
             body = (folder / "kernel.c").read_text()
         finally:
             shutil.rmtree(folder, ignore_errors=True)
         functions = []
-        for key, f in (("terms", f_terms), ("rhs", f_rhs), ("sample", f_sample), ("cond", f_cond)):
+        for key, f in (("terms", f_terms), ("rhs", f_rhs), ("sample", f_sample), ("cond", f_cond),
+                       ("plant", f_plant)):
             sizes_in, sizes_out = self.sizes[key]
             assert [f.nnz_in(i) for i in range(f.n_in())] == sizes_in, key
             assert [f.nnz_out(i) for i in range(f.n_out())] == sizes_out, key
             functions.append(_Spec(key, sizes_in, sizes_out, int(f.sz_arg()), int(f.sz_res()), int(f.sz_iw()),
                                    int(f.sz_w())))
         header = f"/* mm_pin kernel, layout {KERNEL_VERSION}, robot structure of {nc} coordinates */\n"
-        return header + body, functions
+        return header + body + _stepper(functions), functions
 
     # ------------------------------------------------------------------ evaluation
     def terms(self, coords: np.ndarray, zeta: np.ndarray, params: np.ndarray | None = None
@@ -438,14 +447,171 @@ def _cholesky_solve(ca: Any, A: Any, B: Any) -> Any:
 
 
 # ---------------------------------------------------------------------- building and loading
-_WRAPPER = r"""
+_SAMPLED = r"""
+/* The sampled closed loop, samples k_start .. k_end - 1: the law on the (delayed, noisy) measured state,
+   the torque clipped and held, the plant integrated to the next sample by DOP853 steps of the whole
+   interval (halved until the error estimate accepts them), split where the true force jumps. */
+static PyObject* py_sampled(PyObject* self, PyObject* const* args, Py_ssize_t nargs) {
+    Py_buffer v[14];
+    int got = 0, ok = 1;
+    if (nargs != 14) {
+        PyErr_Format(PyExc_TypeError, "sampled takes 14 arrays, got %%zd", nargs);
+        return NULL;
+    }
+    for (int i = 0; i < 14; i++) {
+        int writable = (i == 0 || i == 10 || i == 12 || i == 13);
+        if (PyObject_GetBuffer(args[i], &v[i], PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0))
+            != 0) { ok = 0; break; }
+        got++;
+        if (v[i].itemsize != 8 || v[i].format == NULL || strcmp(v[i].format, "d") != 0) {
+            PyErr_Format(PyExc_ValueError, "sampled: array %%d must hold contiguous float64 numbers", i);
+            ok = 0;
+            break;
+        }
+    }
+    Py_ssize_t n = 0, nb = 0;
+    if (ok) {
+        n = v[1].len / 8 - 1;
+        nb = v[4].len / 8;
+        Py_ssize_t expect[14] = {(n + 1) * %(nx)d, n + 1, n * %(nref)d, n * %(nd)d, nb, n * %(nm)d, %(nset)d,
+                                 %(npar)d, %(npar)d, %(ng)d, n * %(nz)d, 11, 6, %(nz)d};
+        Py_ssize_t pieces = v[5].len / 8;
+        (void) pieces;
+        for (int i = 0; i < 14 && ok; i++) {
+            if (i == 4) continue;
+            if (i == 5) continue;
+            if (v[i].len != expect[i] * 8) {
+                PyErr_Format(PyExc_ValueError, "sampled: array %%d must be %%zd float64 numbers", i, expect[i]);
+                ok = 0;
+            }
+        }
+        if (ok && v[5].len != (nb + 1) * %(nd)d * 8 + n * %(nm)d * 8) {
+            PyErr_Format(PyExc_ValueError, "sampled: array 5 must hold the pieces' forces and the noise");
+            ok = 0;
+        }
+    }
+    if (ok) {
+        double* states = (double*) v[0].buf;
+        const double* times = (const double*) v[1].buf;
+        const double* refs = (const double*) v[2].buf;
+        const double* wm = (const double*) v[3].buf;
+        const double* cuts = (const double*) v[4].buf;
+        const double* wpieces = (const double*) v[5].buf;
+        const double* noise = wpieces + (nb + 1) * %(nd)d;
+        const double* settings = (const double*) v[6].buf;
+        const double* pm = (const double*) v[7].buf;
+        const double* pp = (const double*) v[8].buf;
+        const double* geometry = (const double*) v[9].buf;
+        double* taus = (double*) v[10].buf;
+        const double* ctl = (const double*) v[11].buf;
+        double* info = (double*) v[12].buf;
+        double* clipped = (double*) v[13].buf;
+        Py_ssize_t k_start = (Py_ssize_t) ctl[0], k_end = (Py_ssize_t) ctl[1], delay = (Py_ssize_t) ctl[2];
+        double rtol = ctl[3], atol = ctl[4], max_step = ctl[5], min_step = ctl[6], max_steps = ctl[7];
+        double cond_limit = ctl[8], steps = ctl[9], collapsed = ctl[10], nfev = 0.0;
+        int tiny = 0;
+        const double* limit = settings + %(nset)d - %(nz)d;
+        static double xm[%(nx)d], tau[%(nz)d], s_acc[%(nz)d], s_y[%(m)d], s_yd[%(m)d], s_e[%(m)d], s_ed[%(m)d];
+        static double s_v[%(m)d], s_phi[%(mnz)d], s_energy[2], s_cond[1];
+        static double x[%(nx)d], f0[%(nx)d], x_new[%(nx)d], f_new[%(nx)d];
+        int status = 0;
+        Py_ssize_t k = k_start, piece = 0;
+        double t_reached = times[k_start];
+        while (piece < nb && cuts[piece] <= times[k_start]) piece++;
+        for (; k < k_end && status == 0; k++) {
+            Py_ssize_t j = k - delay;
+            const double* seen = states + (j > 0 ? j : 0) * %(nx)d;
+            for (int i = 0; i < %(nm)d; i++) xm[i] = seen[i] + noise[k * %(nm)d + i];
+            xm[%(nm)d] = 0.0;
+            mmk_arg[0] = xm; mmk_arg[1] = refs + k * %(nref)d; mmk_arg[2] = wm + k * %(nd)d; mmk_arg[3] = settings;
+            mmk_arg[4] = pm; mmk_arg[5] = pp; mmk_arg[6] = geometry;
+            mmk_res[0] = tau; mmk_res[1] = s_acc; mmk_res[2] = s_y; mmk_res[3] = s_yd; mmk_res[4] = s_e;
+            mmk_res[5] = s_ed; mmk_res[6] = s_v; mmk_res[7] = s_phi; mmk_res[8] = s_energy; mmk_res[9] = s_cond;
+            if (mmk_sample(mmk_arg, mmk_res, mmk_iw, mmk_w, 0) != 0) { status = 2; break; }
+            info[5] = s_cond[0];
+            if (!(s_cond[0] <= cond_limit)) { status = 1; break; }
+            for (int i = 0; i < %(nz)d; i++) {
+                double a = tau[i];
+                if (a > limit[i]) { a = limit[i]; clipped[i] += 1.0; }
+                else if (a < -limit[i]) { a = -limit[i]; clipped[i] += 1.0; }
+                tau[i] = a;
+                taus[k * %(nz)d + i] = a;
+            }
+            for (int i = 0; i < %(nx)d; i++) x[i] = states[k * %(nx)d + i];
+            double t = times[k], t_next = times[k + 1];
+            while (t < t_next && status == 0) {
+                while (piece < nb && cuts[piece] <= t) piece++;
+                double hi = (piece < nb && cuts[piece] < t_next) ? cuts[piece] : t_next;
+                const double* w = wpieces + piece * %(nd)d;
+                mmk_arg[0] = x; mmk_arg[1] = tau; mmk_arg[2] = w; mmk_arg[3] = pp; mmk_arg[4] = geometry;
+                mmk_res[0] = f0;
+                if (mmk_plant(mmk_arg, mmk_res, mmk_iw, mmk_w, 0) != 0) { status = 2; break; }
+                nfev += 1.0;
+                /* scipy's DOP853 from t to hi, started with the whole interval: its step-size rule */
+                double h_abs = hi - t;
+                while (t < hi && status == 0) {
+                    if (h_abs > max_step) h_abs = max_step;
+                    double spacing = 10.0 * fabs(nextafter(t, INFINITY) - t);
+                    int accepted = 0, rejected = 0;
+                    while (!accepted) {
+                        if (h_abs < spacing) { status = 5; break; }
+                        double h = h_abs, t_new = t + h;
+                        if (t_new > hi) t_new = hi;
+                        h = t_new - t;
+                        h_abs = fabs(h);
+                        int failed = 0;
+                        double err = mmk_dop853_step(x, h, tau, w, pp, geometry, rtol, atol, x_new, f0, f_new, &failed);
+                        nfev += 12.0;
+                        double sum = 0.0;
+                        for (int i = 0; i < %(nx)d; i++) sum += x_new[i] + f_new[i];
+                        if (failed || !isfinite(sum) || !isfinite(err)) { status = 2; break; }
+                        if (err < 1.0) {
+                            double factor = err == 0.0 ? 10.0 : fmin(10.0, 0.9 * pow(err, -1.0 / 8.0));
+                            if (rejected) factor = fmin(1.0, factor);
+                            h_abs *= factor;
+                            accepted = 1;
+                            steps += 1.0;
+                            tiny = (t_new - t < min_step) ? tiny + 1 : 0;
+                            t = t_new;
+                            for (int i = 0; i < %(nx)d; i++) { x[i] = x_new[i]; f0[i] = f_new[i]; }
+                        } else {
+                            h_abs *= fmax(0.2, 0.9 * pow(err, -1.0 / 8.0));
+                            rejected = 1;
+                        }
+                    }
+                    if (status == 0 && steps > max_steps) status = 4;
+                    if (status == 0 && tiny > collapsed) status = 3;
+                }
+                if (status != 0) { t_reached = t; break; }
+                t = hi;
+                t_reached = t;
+            }
+            if (status != 0) break;
+            for (int i = 0; i < %(nx)d; i++) states[(k + 1) * %(nx)d + i] = x[i];
+        }
+        info[0] = status; info[1] = (double) k; info[2] = steps; info[3] = nfev; info[4] = t_reached;
+        if (status != 0) for (int i = 0; i < %(nx)d; i++) states[(k + 1) * %(nx)d + i] = x[i];
+    }
+    for (int i = 0; i < got; i++) PyBuffer_Release(&v[i]);
+    if (!ok) return NULL;
+    Py_RETURN_NONE;
+}
+"""
+
+_PRELUDE = r"""
 #include <Python.h>
 #include <string.h>
+#include <math.h>
+#define casadi_real double
+#define casadi_int long long int
 
 static casadi_real mmk_w[%(w)d];
 static casadi_int mmk_iw[%(iw)d];
 static const casadi_real* mmk_arg[%(arg)d];
 static casadi_real* mmk_res[%(res)d];
+"""
+
+_WRAPPER = r"""
 
 static int mmk_call(int (*f)(const casadi_real**, casadi_real**, casadi_int*, casadi_real*, int),
                     const char* name, int n_in, const Py_ssize_t* sizes_in, int n_out,
@@ -480,8 +646,45 @@ static int mmk_call(int (*f)(const casadi_real**, casadi_real**, casadi_int*, ca
     return ok;
 }
 %(functions)s
+/* dop853(x, tau, w, params, geometry, settings[3] = (h, rtol, atol), f0, x_new, f_new, info[2]) */
+static PyObject* py_dop853(PyObject* self, PyObject* const* args, Py_ssize_t nargs) {
+    static const Py_ssize_t sizes[] = {%(nx)d, %(nz)d, %(nd)d, %(npar)d, %(ng)d, 3, %(nx)d, %(nx)d, %(nx)d, 2};
+    Py_buffer views[10];
+    int got = 0, ok = 1;
+    if (nargs != 10) {
+        PyErr_Format(PyExc_TypeError, "dop853 takes 10 arrays, got %%zd", nargs);
+        return NULL;
+    }
+    for (int i = 0; i < 10; i++) {
+        int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (i >= 7 ? PyBUF_WRITABLE : 0);
+        if (PyObject_GetBuffer(args[i], &views[i], flags) != 0) { ok = 0; break; }
+        got++;
+        if (views[i].itemsize != 8 || views[i].format == NULL || strcmp(views[i].format, "d") != 0
+            || views[i].len != sizes[i] * 8) {
+            PyErr_Format(PyExc_ValueError, "dop853: array %%d must be %%zd contiguous float64 numbers", i, sizes[i]);
+            ok = 0;
+            break;
+        }
+    }
+    if (ok) {
+        const double* st = (const double*) views[5].buf;
+        double* info = (double*) views[9].buf;
+        int failed = 0;
+        info[0] = mmk_dop853_step((const double*) views[0].buf, st[0], (const double*) views[1].buf,
+                                  (const double*) views[2].buf, (const double*) views[3].buf,
+                                  (const double*) views[4].buf, st[1], st[2], (double*) views[7].buf,
+                                  (const double*) views[6].buf, (double*) views[8].buf, &failed);
+        info[1] = failed;
+    }
+    for (int i = 0; i < got; i++) PyBuffer_Release(&views[i]);
+    if (!ok) return NULL;
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef mmk_methods[] = {
-%(table)s    {NULL, NULL, 0, NULL}
+%(table)s    {"dop853", (PyCFunction)(void(*)(void))py_dop853, METH_FASTCALL, NULL},
+    {"sampled", (PyCFunction)(void(*)(void))py_sampled, METH_FASTCALL, NULL},
+    {NULL, NULL, 0, NULL}
 };
 
 static struct PyModuleDef mmk_module = {PyModuleDef_HEAD_INIT, "%(name)s", NULL, -1, mmk_methods};
@@ -500,18 +703,94 @@ static PyObject* py_%(key)s(PyObject* self, PyObject* const* args, Py_ssize_t na
 """
 
 
+def _stepper(functions: list[_Spec]) -> str:
+    """C for one Dormand-Prince 8(5,3) step of the plant under a held torque and force, with the error
+    norm scipy's ``DOP853`` computes (the method's published coefficients, as scipy tabulates them),
+    and the sampled closed loop built on it."""
+    from scipy.integrate._ivp import dop853_coefficients as dop
+
+    def table(name: str, values: np.ndarray) -> str:
+        return f"static const double {name}[] = {{{', '.join(repr(float(v)) for v in np.ravel(values))}}};\n"
+
+    spec = {f.key: f for f in functions}
+    nx, nz, nd = spec["plant"].sizes_in[:3]
+    nref, n_settings, npar, ng = (spec["sample"].sizes_in[i] for i in (1, 3, 4, 6))
+    m, mnz = spec["sample"].sizes_out[2], spec["sample"].sizes_out[7]
+    stages = dop.N_STAGES
+    A = dop.A[:stages, :stages]
+    sizes = {"nx": nx, "nz": nz, "nd": nd, "nref": nref, "nset": n_settings, "npar": npar, "ng": ng, "m": m,
+             "mnz": mnz, "stages": stages, "nm": nx - 1}
+    return (table("mmk_A", A) + table("mmk_B", dop.B) + table("mmk_E3", dop.E3) + table("mmk_E5", dop.E5)
+            + _STEPPER % sizes + _SAMPLED % sizes)
+
+
+_STEPPER = r"""
+/* x_new = one DOP853 step of length h from x (tau, w and the parameters held); returns the error norm */
+static double mmk_dop853_step(const casadi_real* x, double h, const casadi_real* tau, const casadi_real* w,
+                              const casadi_real* params, const casadi_real* geometry, double rtol, double atol,
+                              casadi_real* x_new, const casadi_real* f0, casadi_real* f_new, int* failed) {
+    static casadi_real K[%(stages)d + 1][%(nx)d];
+    static casadi_real y[%(nx)d];
+    const casadi_real** arg = mmk_arg;
+    casadi_real** res = mmk_res;
+    int n = %(nx)d;
+    for (int i = 0; i < n; i++) K[0][i] = f0[i];
+    for (int s = 1; s <= %(stages)d; s++) {
+        const casadi_real* src;
+        if (s < %(stages)d) {
+            for (int i = 0; i < n; i++) {
+                double dy = 0.0;
+                for (int j = 0; j < s; j++) dy += K[j][i] * mmk_A[s * %(stages)d + j];
+                y[i] = x[i] + h * dy;
+            }
+            src = y;
+        } else {
+            for (int i = 0; i < n; i++) {
+                double dy = 0.0;
+                for (int j = 0; j < %(stages)d; j++) dy += K[j][i] * mmk_B[j];
+                x_new[i] = x[i] + h * dy;
+            }
+            src = x_new;
+        }
+        arg[0] = src; arg[1] = tau; arg[2] = w; arg[3] = params; arg[4] = geometry;
+        res[0] = K[s];
+        if (mmk_plant(arg, res, mmk_iw, mmk_w, 0) != 0) { *failed = 1; return INFINITY; }
+    }
+    for (int i = 0; i < n; i++) f_new[i] = K[%(stages)d][i];
+    double e5 = 0.0, e3 = 0.0;
+    for (int i = 0; i < n; i++) {
+        double a = fabs(x[i]), b = fabs(x_new[i]);
+        double scale = atol + (a > b ? a : b) * rtol;
+        double s5 = 0.0, s3 = 0.0;
+        for (int j = 0; j <= %(stages)d; j++) { s5 += K[j][i] * mmk_E5[j]; s3 += K[j][i] * mmk_E3[j]; }
+        s5 /= scale; s3 /= scale;
+        e5 += s5 * s5; e3 += s3 * s3;
+    }
+    if (e5 == 0.0 && e3 == 0.0) return 0.0;
+    return fabs(h) * e5 / sqrt((e5 + 0.01 * e3) * n);
+}
+"""
+
+
 def _wrapper(name: str, functions: list[_Spec]) -> str:
+    plant = next(f for f in functions if f.key == "plant")
+    dims = (plant.sizes_in[0], plant.sizes_in[1], plant.sizes_in[2], plant.sizes_in[3], plant.sizes_in[4])
     parts, table = [], []
     for spec in functions:
         parts.append(_FUNCTION % {"key": spec.key, "sizes_in": ", ".join(map(str, spec.sizes_in)),
                                   "sizes_out": ", ".join(map(str, spec.sizes_out)), "n_in": len(spec.sizes_in),
                                   "n_out": len(spec.sizes_out)})
         table.append(f'    {{"{spec.key}", (PyCFunction)(void(*)(void))py_{spec.key}, METH_FASTCALL, NULL}},\n')
-    return _WRAPPER % {
+    return _WRAPPER % {"functions": "".join(parts), "table": "".join(table), "name": name,
+                       **dict(zip(("nx", "nz", "nd", "npar", "ng"), dims, strict=True))}
+
+
+def _prelude(functions: list[_Spec]) -> str:
+    """The includes and the work arrays every generated function shares (one call at a time: the GIL)."""
+    return _PRELUDE % {
         "w": max(1, *(f.sz_w for f in functions)), "iw": max(1, *(f.sz_iw for f in functions)),
-        "arg": max(1, *(max(f.sz_arg, len(f.sizes_in)) for f in functions)),
-        "res": max(1, *(max(f.sz_res, len(f.sizes_out)) for f in functions)),
-        "functions": "".join(parts), "table": "".join(table), "name": name,
+        "arg": max(8, *(max(f.sz_arg, len(f.sizes_in)) for f in functions)),
+        "res": max(4, *(max(f.sz_res, len(f.sizes_out)) for f in functions)),
     }
 
 
@@ -589,7 +868,7 @@ def _compile(name: str, source: str, functions: list[_Spec], folder: Path, path:
         raise _BuildError(f"the kernel cache {folder} is not writable ({exc.strerror})", quiet=True) from exc
     try:
         c_file = work / f"{name}.c"
-        c_file.write_text(source + _wrapper(name, functions))
+        c_file.write_text(_prelude(functions) + source + _wrapper(name, functions))
         target = work / path.name
         command = [_compiler(), "-O1", "-shared", "-fPIC", "-fno-math-errno", "-o", str(target), str(c_file),
                    f"-I{sysconfig.get_paths()['include']}", "-lm"]
@@ -636,6 +915,7 @@ class ClosedLoop:
         self.params_model, self.params_plant = kernel.params, np.ascontiguousarray(plant_params, dtype=float)
         self.ref = np.empty(3 * kernel.robot.n_end)
         self._rhs, self._sample, self._cond = kernel._rhs, kernel._sample, kernel._cond
+        self._plant, self._dop853, self._sampled = kernel._plant, kernel._dop853, kernel._sampled
         self._geometry = kernel.geometry
         sizes = kernel.sizes["sample"][1]
         self._scratch = [np.empty(sizes[i]) for i in (1, 5, 6, 7, 8, 9)]  # acc, edot, v, Phi, energy, cond
@@ -664,6 +944,55 @@ class ClosedLoop:
                      np.ascontiguousarray(w_measured, dtype=float), self.settings, self.params_model,
                      self.params_plant, self._geometry, tau, s[0], y, yd, e, s[1], s[2], s[3], s[4], s[5])
         return float(s[5][0]), float(s[4][0]), float(s[4][1])
+
+    def control(self, t: float, coords: np.ndarray, zeta: np.ndarray, w_measured: np.ndarray,
+                check: bool = True) -> Any:
+        """:meth:`DecouplingController.step <mm_pin.control.DecouplingController.step>` on the kernel: the
+        :class:`~mm_pin.control.ControlOutput` at ``(t, coords, zeta)`` under the measured force.
+
+        Raises:
+            SingularityError: ``check`` and ``cond(Phi)`` beyond the controller's ``cond_limit``.
+        """
+        from .control import ControlOutput
+        from .errors import SingularityError
+
+        robot = self.kernel.robot
+        nz, m = robot.nzeta, robot.n_outputs
+        x = np.concatenate((coords, zeta, (0.0,)))
+        tau, y, yd, e, edot, v, acc = (np.empty(n) for n in (nz, m, m, m, m, m, nz))
+        s = self._scratch
+        self._sample(x, self.reference(t), np.ascontiguousarray(w_measured, dtype=float), self.settings,
+                     self.params_model, self.params_plant, self._geometry, tau, acc, y, yd, e, edot, v, s[3], s[4],
+                     s[5])
+        cond = float(s[5][0])
+        if check and not cond <= self.controller.cond_limit:
+            raise SingularityError(t, np.concatenate((coords, zeta)), cond, self.controller.cond_limit)
+        return ControlOutput(tau, y, yd, e, edot, v, acc, cond)
+
+    def plant(self, x: np.ndarray, tau: np.ndarray, w_true: np.ndarray) -> np.ndarray:
+        """The plant's ``dx`` at ``x = [coords, zeta, E]`` under a held torque and the true force."""
+        dx = np.empty(len(x))
+        self._plant(np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(tau, dtype=float),
+                    np.ascontiguousarray(w_true, dtype=float), self.params_plant, self._geometry, dx)
+        return dx
+
+    def step(self, x: np.ndarray, f0: np.ndarray, h: float, tau: np.ndarray, w_true: np.ndarray, rtol: float,
+             atol: float) -> tuple[np.ndarray, np.ndarray, float]:
+        """One Dormand-Prince 8(5,3) step of the plant (scipy's ``DOP853`` step, in C) of length ``h`` [s]
+        from ``x`` (``f0`` its rate) under a held torque and force: ``(x_new, f_new, error norm)``; the
+        step is accepted by scipy's rule when the norm is at most 1."""
+        x_new, f_new, info = np.empty(len(x)), np.empty(len(x)), np.empty(2)
+        self._dop853(x, np.ascontiguousarray(tau, dtype=float), np.ascontiguousarray(w_true, dtype=float),
+                     self.params_plant, self._geometry, np.array((h, rtol, atol)), f0, x_new, f_new, info)
+        return x_new, f_new, (math.inf if info[1] else float(info[0]))
+
+    def sampled(self, states: np.ndarray, times: np.ndarray, refs: np.ndarray, w_measured: np.ndarray,
+                cuts: np.ndarray, pieces: np.ndarray, taus: np.ndarray, control: np.ndarray, info: np.ndarray,
+                clipped: np.ndarray) -> None:
+        """The sampled closed loop over samples ``control[0] .. control[1] - 1`` in C (see
+        :meth:`mm_pin.simulate._Run.sampled_fast`, which prepares the arrays)."""
+        self._sampled(states, times, refs, w_measured, cuts, pieces, self.settings, self.params_model,
+                      self.params_plant, self._geometry, taus, control, info, clipped)
 
     def condition(self, x: np.ndarray) -> float:
         """Condition number of the model's ``Phi`` at the state ``x = [coords, zeta, E]``."""
@@ -694,8 +1023,6 @@ def closed_loop(plant: MobileManipulator, controller: Any, backend: str, limits:
             reason = f"the {type(controller).__name__} is not in the compiled kernel"
         elif controller.disturbance_estimate is not None:
             reason = "the disturbance observer is not in the compiled kernel"
-        elif sampled:
-            reason = "sampled control is not in the compiled kernel"
     kernel = None
     quiet = unavailable is not None
     if reason is None:

@@ -885,6 +885,9 @@ class _Run:
                     if self.observer is not None else None)
         n_steps = int(math.ceil(duration * rate - 1e-9))
         times = np.minimum(np.arange(n_steps + 1) / rate, duration)
+        if self.fast is not None and _piecewise_constant(self.true_w) and _on_samples(self.grid, rate):
+            self.sampled_fast(coords0, zeta0, times, rate, delay, noise)
+            return
         taus = np.full((n_steps, nz), np.nan)
         rs = np.full((n_steps, nz), np.nan) if discrete is not None else None
         tau = np.zeros(nz)
@@ -903,6 +906,18 @@ class _Run:
                 raise _not_finite(robot, t, coords, zeta)
             return dx
 
+        fast = self.fast
+        if fast is not None:  # a force that is not piecewise constant, or samples off the grid
+            reference_rhs = rhs
+
+            def rhs(t: float, x: np.ndarray) -> np.ndarray:  # noqa: F811 - the compiled plant
+                self.nfev += 1
+                dx = fast.plant(x, tau, self.true_w(self.inside(t)))
+                if not math.isfinite(dx.sum()):  # the Pinocchio path says why
+                    self.nfev -= 1
+                    return reference_rhs(t, x)
+                return dx
+
         x: np.ndarray | None = self.start(coords0, zeta0, 0)
         past: list[np.ndarray] = []  # the true state at each sample: what a delayed sensor reads later
         r = np.zeros(nz) if discrete is not None else None
@@ -917,12 +932,15 @@ class _Run:
                 coords_m, zeta_m = seen[:nc], seen[nc:]
                 if noise is not None:
                     coords_m, zeta_m = noise.sample(coords_m, zeta_m)
-                q_m = model.configuration_from_coordinates(coords_m, out=self.qbuf_model)
-                rd_m, out_m = evaluate(model, q_m, zeta_m)
-                if discrete is not None and j >= 0:  # the observer follows the measurements, sample by sample
-                    r = discrete.measure(q_m, zeta_m, rd_m)
                 t_seen = float(times[max(0, j)])  # every sensor, the force's too, is delayed alike
-                ctrl = controller.step(t_k, coords_m, zeta_m, self.meas_w(t_seen), rd_m, out_m, estimate=r)
+                if fast is not None:
+                    ctrl = fast.control(t_k, coords_m, zeta_m, self.meas_w(t_seen))
+                else:
+                    q_m = model.configuration_from_coordinates(coords_m, out=self.qbuf_model)
+                    rd_m, out_m = evaluate(model, q_m, zeta_m)
+                    if discrete is not None and j >= 0:  # the observer follows the measurements, sample by sample
+                        r = discrete.measure(q_m, zeta_m, rd_m)
+                    ctrl = controller.step(t_k, coords_m, zeta_m, self.meas_w(t_seen), rd_m, out_m, estimate=r)
                 tau = self.clip(ctrl.tau)
                 self.n_controls += 1
                 if self.limits is not None:
@@ -950,10 +968,117 @@ class _Run:
             self.status, self.message = STATUS_INTERRUPTED, f"interrupted at t={self.t_reached:.6g} s"
         self.held = (times[:-1], taus, rs)
 
+    def sampled_fast(self, coords0: np.ndarray, zeta0: np.ndarray, times: np.ndarray, rate: float, delay: int,
+                     noise: MeasurementNoise | None) -> None:
+        """The whole sampled loop in the kernel (what :meth:`sampled` does sample by sample): the law on the
+        delayed, noisy measurement, the held torque, one DOP853 step per sample (halved until its error
+        estimate accepts it), run in chunks so that progress is reported and Ctrl-C is seen."""
+        assert self.fast is not None
+        fast, nc, nz = self.fast, self.nc, self.nz
+        n = len(times) - 1
+        nx = nc + nz + 1
+        states = np.empty((n + 1, nx))
+        states[0] = self.start(coords0, zeta0, 0)
+        seen = times[np.maximum(np.arange(n) - delay, 0)]  # every sensor, the force's too, is delayed alike
+        refs = np.ascontiguousarray(fast.trajectory.samples(times[:-1]))
+        w_meas = np.ascontiguousarray(self.meas_w.samples(seen), dtype=float)
+        cuts = np.array([b for b in self.true_w.breakpoints if 0.0 < b < self.duration], dtype=float)
+        edges = np.concatenate(([0.0], cuts, [self.duration]))
+        w_pieces = self.true_w.samples(0.5 * (edges[:-1] + edges[1:]))
+        draws = np.zeros((n, nc + nz))
+        if noise is not None:
+            for k in range(n):  # the draws of sample() in its order (the values do not depend on the state)
+                draws[k, :nc], draws[k, nc:] = noise.sample(np.zeros(nc), np.zeros(nz))
+        pieces = np.ascontiguousarray(np.concatenate((w_pieces.ravel(), draws.ravel())))
+        taus = np.full((n, nz), np.nan)
+        clipped = np.zeros(nz)
+        info = np.zeros(6)
+        options = self.options
+        min_step = COLLAPSED_STEP * max(self.duration, 1e-300)
+        chunk = max(1, min(n, 2000))
+        k = 0
+        status = 0
+        try:
+            while k < n and status == 0:
+                end = min(n, k + chunk)
+                control = np.array((k, end, delay, options["rtol"], options["atol"], options.get("max_step", math.inf),
+                                    min_step, MAX_SOLVER_STEPS, self.controller.cond_limit, self.steps,
+                                    COLLAPSED_STEPS), dtype=float)
+                fast.sampled(states, times, refs, w_meas, cuts, pieces, taus, control, info, clipped)
+                status, k = int(info[0]), int(info[1])
+                self.steps, self.nfev = int(info[2]), self.nfev + int(info[3])
+                self.n_controls = k + (1 if status in (2, 3, 4, 5) else 0)
+                self.t_reached = float(times[k]) if status == 0 else float(info[4])
+                if self.progress is not None:
+                    self.progress(self.t_reached, self.duration)
+        except KeyboardInterrupt:
+            self.status, self.message = STATUS_INTERRUPTED, f"interrupted at t={self.t_reached:.6g} s"
+        x_last = states[k + 1].copy() if status in (2, 3, 4, 5) else states[k].copy()
+        if status == 1:
+            measured = states[max(0, k - delay), : nc + nz] + draws[k]
+            exc = SingularityError(float(times[k]), measured, float(info[5]), self.controller.cond_limit)
+            self.status, self.message = STATUS_SINGULAR, str(exc)
+            self.t_reached = float(times[k])
+        elif status == 2:
+            try:
+                self.plant_error(float(times[k]), states[k].copy(), taus[k].copy(), float(times[k + 1]))
+            except MmPinError as exc:
+                self.status = STATUS_SOLVER_FAILED
+                self.message = f"the run stopped near t={float(times[k]):.6g} s: {exc}"
+        elif status in (3, 4):
+            what = (f"took more than {MAX_SOLVER_STEPS} steps" if status == 4
+                    else f"took {COLLAPSED_STEPS} steps in a row shorter than {COLLAPSED_STEP:g} of the run")
+            self.status = STATUS_SOLVER_FAILED
+            self.message = (f"the solver {what} by t={float(info[4]):.6g} s: the motion is far too fast for the "
+                            "tolerances, or the control switches back and forth there (check the initial state, "
+                            "the task, the forces and the controller)")
+        elif status == 5:
+            self.status = STATUS_SOLVER_FAILED
+            self.message = (f"solver failed at t={float(info[4]):.6g} s: Required step size is less than spacing "
+                            "between numbers.")
+        # rows 0 .. k of states are the state at the samples reached; the result's grid is on them
+        index = np.rint(self.grid * rate).astype(int)
+        filled = index[index <= k]
+        self.states[: len(filled)] = states[filled]
+        self.n_done = len(filled)
+        self.x_reached = x_last
+        self.clipped += clipped
+        self.held = (times[:-1], taus, None)
+
+    def plant_error(self, t: float, x: np.ndarray, tau: np.ndarray, t_next: float) -> None:
+        """Integrate the sample from ``(t, x)`` again with scipy on the Pinocchio plant, to raise the error
+        the Pinocchio path gives for a motion that blows up there."""
+        nc, nz = self.nc, self.nz
+
+        def rhs(s: float, y: np.ndarray) -> np.ndarray:
+            coords, zeta = y[:nc], y[nc : nc + nz]
+            rd = reduced_dynamics(self.robot, self.robot.configuration_from_coordinates(coords, out=self.qbuf), zeta)
+            generalised = rd.Q @ tau + rd.D @ self.true_w(self.inside(s))
+            dx = np.empty(len(y))
+            dx[:nc] = self.robot.coordinate_rates(coords, zeta)
+            dx[nc : nc + nz] = _accelerations(self.robot, rd.P, rd.xi + generalised, coords, zeta)
+            dx[nc + nz] = zeta @ generalised
+            if not math.isfinite(dx.sum()):
+                raise _not_finite(self.robot, s, coords, zeta)
+            return dx
+
+        n_done, states = self.n_done, self.states
+        self.states = np.empty((len(self.grid), len(x)))  # the retry's samples are not kept
+        try:
+            for lo, hi in _segments(t, t_next, [self.true_w]):
+                y = self.integrate(rhs, lo, hi, x, check_singular=False, first_step=hi - lo)
+                if y is None:
+                    return
+                x = y
+        finally:
+            self.states, self.n_done = states, n_done
+        raise _not_finite(self.robot, t_next, x[:nc], x[nc : nc + nz])
+
     # ---------------------------------------------------------------- the result
     def record_fast(self, i: int, t: float, x: np.ndarray, out: dict[str, np.ndarray], kinetic: np.ndarray,
-                    potential: np.ndarray, clipped: np.ndarray) -> None:
-        """Sample ``i`` of the result from the compiled kernel (what :meth:`record` does with Pinocchio)."""
+                    potential: np.ndarray, clipped: np.ndarray, held: np.ndarray | None) -> None:
+        """Sample ``i`` of the result from the compiled kernel (what :meth:`record` does with Pinocchio);
+        ``held`` is the sampled controller's torque acting then."""
         assert self.fast is not None
         w_true, w_meas = self.true_w(t), self.meas_w(t)
         out["w"][i], out["w_measured"][i] = w_true, w_meas
@@ -963,7 +1088,9 @@ class _Run:
             for key in ("yd", "e", "tau"):  # the controller raises SingularityError there
                 out[key][i] = np.nan
             return
-        if self.limits is not None:
+        if held is not None:
+            out["tau"][i] = held
+        elif self.limits is not None:
             clipped += np.abs(out["tau"][i]) > self.limits
             out["tau"][i] = self.clip(out["tau"][i])
 
@@ -989,7 +1116,9 @@ class _Run:
             if logs else None
         for i in range(n):
             if self.fast is not None:
-                self.record_fast(i, float(t[i]), states[i, : nc + nz + 1], out, kinetic, potential, clipped_grid)
+                held = self.held[1][held_index[i]] if held_index is not None and self.held is not None else None
+                self.record_fast(i, float(t[i]), states[i, : nc + nz + 1], out, kinetic, potential, clipped_grid,
+                                 held)
                 continue
             coords, zeta = states[i, :nc], states[i, nc : nc + nz]
             q = robot.configuration_from_coordinates(coords)
@@ -1050,6 +1179,21 @@ class _Run:
             clipped_fraction=clipped,
             bounds=bounds,
         )
+
+
+def _piecewise_constant(disturbance: Disturbance) -> bool:
+    """``disturbance`` is constant between its breakpoints (none, a pulse, a step, or a sum of them)."""
+    from .disturbance import Pulse, Step, Sum
+
+    if isinstance(disturbance, Sum):
+        return all(_piecewise_constant(part) for part in disturbance.parts)
+    return type(disturbance) in (NoDisturbance, Pulse, Step)
+
+
+def _on_samples(grid: np.ndarray, rate: float) -> bool:
+    """Every time of the result's grid is a control sample's (``k / rate``)."""
+    k = np.rint(grid * rate)
+    return bool(np.all(np.abs(k / rate - grid) <= 1e-9 * np.maximum(1.0, grid)))
 
 
 def _buffer(robot: MobileManipulator) -> np.ndarray:

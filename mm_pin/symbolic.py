@@ -44,6 +44,8 @@ __all__ = ["SymbolicTerms", "inertial_parameters", "unsupported", "PARAMETERS_PE
 #: The most wheel and arm joints (``nzeta``) a kernel is generated for: the generated code grows with
 #: the cube of it, and TIAGo's (10) takes about 10 s to compile; a longer chain runs on the Pinocchio path.
 MAX_KERNEL_JOINTS = 16
+#: A rotation's or an axis' entry this close to 0 or +-1 is taken as exactly that in the code.
+ROUNDING = 1e-15
 #: Inertial parameters of one body: mass, centre of mass (3), rotational inertia about it
 #: (xx, xy, yy, xz, yz, zz: Pinocchio's ``Symmetric3`` order).
 PARAMETERS_PER_BODY = 10
@@ -153,66 +155,89 @@ class SymbolicTerms:
                    ("lengths", np.array([robot.r, robot.c, robot.p0_offset[0], robot.p0_offset[1],
                                          robot.p0_height])),
                    ("gravity", np.array(model.gravity.linear))]
-        self._layout = [(name, a.shape, a != 0.0) for name, a in arrays]
-        self.geometry = np.concatenate([a[a != 0.0] for _, a in arrays]) if arrays else np.zeros(0)
-        pattern = "".join("".join("1" if b else "0" for b in mask.ravel()) for _, _, mask in self._layout)
+        # Entries that are 0 or +-1 stay constants of the code (a rotation about a frame axis, a joint's
+        # row of S); a rotation's or an axis' entry within ROUNDING of them is taken as exactly that
+        # (cos(pi/2) = 6e-17 of a URDF's rpy). The others are the inputs ``geometry``.
+        snapped = []
+        for name, a in arrays:
+            a = np.array(a, dtype=float)
+            if name[0] in "Ra":
+                for value in (0.0, 1.0, -1.0):
+                    a[np.abs(a - value) <= ROUNDING] = value
+            snapped.append((name, a))
+        self._layout = [(name, a.shape, np.where((a == 0.0) | (np.abs(a) == 1.0), a, np.nan)) for name, a in snapped]
+        self.geometry = np.concatenate([a[(a != 0.0) & (np.abs(a) != 1.0)] for _, a in snapped])
+        pattern = "".join("x" if np.isnan(b) else "0" if b == 0 else "+" if b > 0 else "-"
+                          for _, _, mask in self._layout for b in mask.ravel())
         tree = ";".join(f"{jt.parent}:{jt.kind}:{jt.idx_v}" for jt in self.joints)
         frames = f"{self.frame_p0.joint},{self.frame_ref.joint},{self.frame_end.joint}"
         self.structure = (f"tree={tree}|frames={frames}|pattern={pattern}|signs={self.signs}|idx_v={self.idx_v}|"
                           f"Q={self.Q.tolist()}|n_end={self.n_end}|outputs={self.n_outputs}")
 
     def _unpack(self, ca: Any, g: Any) -> dict[str, Any]:
-        """The geometry arrays as ``SX`` matrices: the inputs ``g`` at the nonzero entries, zeros elsewhere."""
+        """The geometry arrays as ``SX`` matrices: the inputs ``g`` where they are neither 0 nor +-1."""
         out, k = {}, 0
-        for name, shape, mask in self._layout:
+        for name, shape, constants in self._layout:
             rows, cols = (shape[0], 1) if len(shape) == 1 else shape
             M = ca.SX.zeros(rows, cols)
-            flat = mask.reshape(rows, cols)
+            flat = constants.reshape(rows, cols)
             for i in range(rows):
                 for j in range(cols):
-                    if flat[i, j]:
+                    if np.isnan(flat[i, j]):
                         M[i, j] = g[k]
                         k += 1
+                    elif flat[i, j] != 0.0:
+                        M[i, j] = float(flat[i, j])
             out[name] = M
         return out
 
     # ------------------------------------------------------------------ kinematics
     def _forward(self, ca: Any, G: dict[str, Any], q_root: Any, angles: list[Any], v: list[Any],
-                 with_gravity: bool) -> dict[str, list]:
-        """Placements, spatial velocities and accelerations (zero joint accelerations) of every joint.
+                 placements: dict[str, list] | None = None) -> dict[str, list]:
+        """Placements, spatial velocities and accelerations (zero joint accelerations, no gravity) of
+        every joint; ``placements``: another pass's, at the same configuration, reused.
 
         ``angles[k]`` and ``v[k]`` are per Pinocchio velocity index (root: 3 entries)."""
         oR, op, lR, lp, vl, va, al, aa = [None], [None], [None], [None], [None], [None], [None], [None]
         zero = ca.SX.zeros(3, 1)
         for j, jt in enumerate(self.joints, start=1):
             axis = G.get(f"a{j}")
+            if placements is not None:
+                Rj = pj = None
             if jt.kind == "planar":
                 x, y, c, s = q_root
-                Rj = ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))
-                pj = ca.vertcat(x, y, 0)
+                if placements is None:
+                    Rj = ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))
+                    pj = ca.vertcat(x, y, 0)
                 i = jt.idx_v
                 sl, sa = ca.vertcat(v[i], v[i + 1], 0), ca.vertcat(0, 0, v[i + 2])
             elif jt.kind == "revolute":
-                Rj = _rodrigues(ca, axis, angles[jt.idx_v])
-                pj = zero
+                if placements is None:
+                    Rj, pj = _rodrigues(ca, axis, angles[jt.idx_v]), zero
                 sl, sa = zero, axis * v[jt.idx_v]
             else:
-                Rj = ca.DM.eye(3)
-                pj = axis * angles[jt.idx_v]
+                if placements is None:
+                    Rj, pj = ca.DM.eye(3), axis * angles[jt.idx_v]
                 sl, sa = axis * v[jt.idx_v], zero
-            R = ca.mtimes(G[f"R{j}"], Rj)
-            p = G[f"p{j}"] + ca.mtimes(G[f"R{j}"], pj)
+            if placements is None:
+                R = ca.mtimes(G[f"R{j}"], Rj)
+                p = G[f"p{j}"] + ca.mtimes(G[f"R{j}"], pj)
+            else:
+                R, p = placements["lR"][j], placements["lp"][j]
             lR.append(R)
             lp.append(p)
             parent = jt.parent
             if parent == 0:
                 oR.append(R)
                 op.append(p)
-                gl = ca.mtimes(R.T, -G["gravity"]) if with_gravity else zero  # a_0 = -g
-                vl_j, va_j, al_j, aa_j = sl, sa, gl, zero
+                vl_j, va_j, al_j, aa_j = sl, sa, zero, zero
+            elif placements is not None:
+                oR.append(placements["oR"][j])
+                op.append(placements["op"][j])
             else:
                 oR.append(ca.mtimes(oR[parent], R))
                 op.append(op[parent] + ca.mtimes(oR[parent], p))
+            if parent != 0:
                 # M.actInv(m): angular R^T w, linear R^T (v - p x w)
                 vl_j = ca.mtimes(R.T, vl[parent] - ca.cross(p, va[parent])) + sl
                 va_j = ca.mtimes(R.T, va[parent]) + sa
@@ -251,6 +276,8 @@ class SymbolicTerms:
                     add_a[j] = ca.mtimes(R.T, add_a[jt.parent]) + sa
                 al[j] = al[j] + add_l[j]
                 aa[j] = aa[j] + add_a[j]
+        for j in range(1, n + 1):  # gravity as the base's upward acceleration a_0 = -g, seen from each body
+            al[j] = al[j] + ca.mtimes(kin["oR"][j].T, -G["gravity"])
         fl, fa = [None] * (n + 1), [None] * (n + 1)
         for j in range(1, n + 1):
             k = PARAMETERS_PER_BODY * (j - 1)
@@ -320,8 +347,7 @@ class SymbolicTerms:
             angles[self.idx_v[kk]] = self.signs[kk] * coords[3 + kk]
         v_expr = ca.mtimes(S, zeta)
         v = [v_expr[i] for i in range(nv)]
-        kin = self._forward(ca, G, q_root, angles, v, with_gravity=True)
-        kin_nog = self._forward(ca, G, q_root, angles, v, with_gravity=False)
+        kin = self._forward(ca, G, q_root, angles, v)
         alpha = ca.SX.sym("alpha", nz)
         a_expr = ca.mtimes(S, alpha)
         tau = ca.vertcat(*self._rnea_tau(ca, G, kin, params, [a_expr[i] for i in range(nv)]))
@@ -330,9 +356,9 @@ class SymbolicTerms:
         xi = -ca.substitute(reduced, alpha, ca.DM.zeros(nz))
         P = 0.5 * (P + P.T)  # exactly symmetric, as Pinocchio's upper triangle mirrored
 
-        _, p0_vel, _ = self._point(ca, kin_nog, self.frame_p0, G["f_p0"])
-        ref_pos, ref_vel, ref_acc = self._point(ca, kin_nog, self.frame_ref, G["f_ref"])
-        end_pos, end_vel, _ = self._point(ca, kin_nog, self.frame_end, G["f_end"])
+        _, p0_vel, _ = self._point(ca, kin, self.frame_p0, G["f_p0"])
+        ref_pos, ref_vel, ref_acc = self._point(ca, kin, self.frame_ref, G["f_ref"])
+        end_pos, end_vel, _ = self._point(ca, kin, self.frame_end, G["f_end"])
         D = ca.horzcat(ca.jacobian(p0_vel[:2], zeta).T, ca.jacobian(end_vel[:k], zeta).T)
         J_ref = ca.jacobian(ref_vel[:2], zeta)
         J_end = ca.jacobian(end_vel[:k], zeta)
@@ -340,7 +366,7 @@ class SymbolicTerms:
         v_arm: list[Any] = [0.0] * nv
         for kk in range(2, nz):
             v_arm[self.idx_v[kk]] = v[self.idx_v[kk]]
-        kin_arm = self._forward(ca, G, q_root, angles, v_arm, with_gravity=False)
+        kin_arm = self._forward(ca, G, q_root, angles, v_arm, placements=kin)
         _, _, arm_acc = self._point(ca, kin_arm, self.frame_end, G["f_end"])
 
         p0x = q_root[0] + c * ax - s * ay

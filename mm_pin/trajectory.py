@@ -71,6 +71,12 @@ class Line:
         v = self.velocity
         return [p + vi * t for p, vi in zip(self.start, v, strict=True)], list(v), [0.0] * len(v)
 
+    def samples(self, times: np.ndarray) -> np.ndarray:
+        """``[p, v, a]`` at each of ``times`` [s], one row each (a sampled controller's references)."""
+        t = np.asarray(times, dtype=float)[:, None]
+        start, v = np.array(self.start), np.array(self.velocity)
+        return np.hstack((start + v * t, np.broadcast_to(v, (len(t), len(v))), np.zeros((len(t), len(v)))))
+
 
 @dataclass(frozen=True)
 class Circle:
@@ -120,6 +126,10 @@ class Circle:
                 [-rad * w * s, rad * w * c, *zero],
                 [-rad * w * w * c, -rad * w * w * s, *zero])
 
+    def samples(self, times: np.ndarray) -> np.ndarray:
+        """``[p, v, a]`` at each of ``times`` [s], one row each (a sampled controller's references)."""
+        return _samples(self, times)
+
 
 class FunctionTrajectory:
     """A user trajectory from a function ``f(t) -> (p, v, a)``; the result is checked.
@@ -157,6 +167,10 @@ class FunctionTrajectory:
         p, v, a = self(t)
         return p.tolist(), v.tolist(), a.tolist()
 
+    def samples(self, times: np.ndarray) -> np.ndarray:
+        """``[p, v, a]`` at each of ``times`` [s], one row each (a sampled controller's references)."""
+        return _samples(self, times)
+
     def check_derivatives(self, times: np.ndarray, h: float = 1e-5) -> float:
         """Largest relative mismatch between ``v, a`` and central differences of ``p, v``."""
         worst = 0.0
@@ -167,3 +181,11 @@ class FunctionTrajectory:
             for num, ana in (((p_p - p_m) / (2 * h), v), ((v_p - v_m) / (2 * h), a)):
                 worst = max(worst, float(np.max(np.abs(num - ana)) / (1.0 + np.max(np.abs(ana)))))
         return worst
+
+
+def _samples(trajectory: Circle | FunctionTrajectory, times: np.ndarray) -> np.ndarray:
+    rows = []
+    for t in np.asarray(times, dtype=float):
+        p, v, a = trajectory.lists(float(t))
+        rows.append(p + v + a)
+    return np.array(rows, dtype=float).reshape(len(rows), -1)

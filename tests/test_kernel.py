@@ -236,9 +236,9 @@ def test_circle_and_mismatch_run_on_the_kernel():
 
 
 def test_what_the_kernel_does_not_cover_runs_on_pinocchio_with_one_line(caplog):
-    """The limit-aware QP, the observer, sampled control and orientation outputs run on the Pinocchio
-    path under backend='auto', each saying why once; backend='fast' refuses them; a bad backend name is
-    an InputError naming the choices."""
+    """The limit-aware QP, the observer and orientation outputs run on the Pinocchio path under
+    backend='auto', each saying why once; backend='fast' refuses them; a bad backend name is an
+    InputError naming the choices."""
     from mm_pin.observer import MomentumObserver
     from mm_pin.qp import LimitAwareController
 
@@ -250,10 +250,10 @@ def test_what_the_kernel_does_not_cover_runs_on_pinocchio_with_one_line(caplog):
             assert res.metadata["backend"] == "reference"
     lines = [r.getMessage() for r in caplog.records if "compiled backend" in r.getMessage()]
     assert len(lines) == 1 and "LimitAwareController" in lines[0]
-    observer = MomentumObserver(robot)
+    observer = MomentumObserver(robot, 10.0)
     cases = [dict(controller=LimitAwareController(robot)),
              dict(controller=DecouplingController(robot, disturbance_estimate=observer)),
-             dict(controller=DecouplingController(robot), control_rate=100.0)]
+             dict(controller=DecouplingController(robot, disturbance_estimate=observer), control_rate=100.0)]
     for case in cases:
         assert simulate(robot, duration=0.1, **case).metadata["backend"] == "reference"
         with pytest.raises(InputError, match="backend='fast' cannot run this case"):
@@ -348,3 +348,58 @@ def test_a_blown_up_run_ends_alike_on_both_backends():
     number = re.compile(r"[-+]?\d+(\.\d+)?(e[-+]?\d+)?")
     assert results[0].status == results[1].status
     assert number.sub("#", results[0].message) == number.sub("#", results[1].message)
+
+
+def _sampled_pair(robot, **options):
+    sc = scenario_for(robot)
+    push = options.pop("disturbance", Pulse(sc.force, *sc.window))
+    return [simulate(robot, _controller(robot), disturbance=push, initial_coordinates=sc.initial_coordinates,
+                     backend=b, **options) for b in ("reference", "fast")]
+
+
+def test_sampled_control_runs_in_the_kernel_as_on_pinocchio():
+    """Sampled control at 1 kHz with a two-sample delay, measurement noise and a torque limit: the loop in
+    C takes one DOP853 step per sample, as scipy's solver does there (the same number of evaluations),
+    and gives the same held torques and states (measured 1e-13)."""
+    from mm_pin.imperfections import MeasurementNoise
+
+    robot = preset("table1")
+    a, b = (simulate(robot, DecouplingController(robot), disturbance=Pulse(), duration=2.5, control_rate=1000.0,
+                     delay=2, noise=MeasurementNoise(1e-4, 1e-3, seed=5), torque_limit=60.0, backend=x)
+            for x in ("reference", "fast"))
+    assert a.completed and b.completed and b.metadata["backend"] == "fast"
+    assert a.nfev == b.nfev
+    assert np.max(np.abs(a.coords - b.coords)) < 1e-10 and np.max(np.abs(a.zeta - b.zeta)) < 1e-10
+    assert np.max(np.abs(a.tau - b.tau)) < 1e-9 and np.array_equal(a.clipped_fraction, b.clipped_fraction)
+    assert np.max(np.abs(a.e - b.e)) < 1e-10
+
+
+def test_sampled_general_robot_and_the_python_loop_on_the_kernel():
+    """TIAGo at 200 Hz (the loop in C), and the paper's robot under a smooth force or a result grid off
+    the samples (a Python loop over the samples on the kernel's plant): the Pinocchio path's motion."""
+    from mm_pin.disturbance import Sinusoid
+
+    a, b = _sampled_pair(preset("tiago"), duration=1.5, control_rate=200.0)
+    assert a.completed and b.completed and np.max(np.abs(a.coords - b.coords)) < 1e-8
+    robot = preset("table1")
+    smooth = Sinusoid((20.0, 0.0, 10.0, 5.0), 2.0)
+    for options in (dict(disturbance=smooth, control_rate=250.0), dict(control_rate=300.0, dt=0.01)):
+        a, b = _sampled_pair(robot, duration=2.0, **options)
+        assert a.completed and b.completed and b.metadata["backend"] == "fast"
+        assert np.max(np.abs(a.coords - b.coords)) < 1e-9 and np.max(np.abs(a.tau - b.tau)) < 1e-8
+
+
+def test_sampled_stops_alike_at_a_singular_arm_or_a_blow_up():
+    """Simulation I's uncompensated case at 100 Hz with cond_limit 50 stops singular; at 1 kHz and at 20 Hz
+    it blows up (scipy's step-size rule, mirrored in C, shortens the steps within a sample the same way):
+    the same status, time and message on both backends, keeping the samples before it."""
+    robot = preset("table1")
+    for rate, limit, status in ((100.0, 50.0, "singular"), (1000.0, 1e4, "solver_failed"),
+                                (20.0, 1e4, "solver_failed")):
+        a, b = (simulate(robot, DecouplingController(robot, compensate=False, cond_limit=limit), disturbance=Pulse(),
+                         duration=2.0, control_rate=rate, backend=x) for x in ("reference", "fast"))
+        assert a.status == b.status == status and a.stop_time == b.stop_time and len(a.t) == len(b.t)
+        number = re.compile(r"[-+]?\d+(\.\d+)?(e[-+]?\d+)?")
+        assert number.sub("#", a.message) == number.sub("#", b.message)
+        assert np.max(np.abs(a.coords - b.coords)) < 1e-8
+        assert abs(a.nfev - b.nfev) <= 0.01 * a.nfev  # the same steps, up to the last ones
