@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 from .errors import MissingDependency, MmPinError
@@ -352,6 +354,29 @@ class _Progress:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
+    with backend_choice(args.backend):
+        return _simulate(args)
+
+
+@contextlib.contextmanager
+def backend_choice(backend: str) -> Iterator[None]:
+    """Run the block with ``MM_PIN_BACKEND`` set to ``backend`` (``auto``: left as it is), restored after:
+    every run the command makes, in this process and in the workers it starts, takes that backend."""
+    if backend == "auto":
+        yield
+        return
+    before = os.environ.get("MM_PIN_BACKEND")
+    os.environ["MM_PIN_BACKEND"] = backend
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop("MM_PIN_BACKEND", None)
+        else:
+            os.environ["MM_PIN_BACKEND"] = before
+
+
+def _simulate(args: argparse.Namespace) -> int:
     import dataclasses
     import math
     from pathlib import Path
@@ -731,6 +756,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rtol", type=float, default=1e-10)
     p.add_argument("--atol", type=float, default=1e-12)
     p.add_argument("--paper-D", action="store_true", help="controller uses the paper's block-diagonal D")
+    p.add_argument("--backend", choices=("auto", "fast", "reference"), default="auto",
+                   help="where the closed loop is computed: 'auto' (default) the compiled kernel where it covers "
+                   "the case (built and cached on first use, docs/speed.md), 'reference' Pinocchio, 'fast' the "
+                   "kernel or an error")
     p.add_argument("--observer-gain", type=float, default=100.0, metavar="K",
                    help="gain K_O [1/s] of the momentum observer of the 'estimated' case (default 100)")
     g = p.add_argument_group("imperfections (default: none)")

@@ -15,7 +15,8 @@ a C compiler or a writable cache folder the reference path runs, silently.
 
 Environment: ``MM_PIN_KERNEL_CACHE`` (the cache folder; default
 ``$XDG_CACHE_HOME/mm_pin/kernels``, else ``~/.cache/mm_pin/kernels``), ``MM_PIN_BACKEND``
-(``reference`` turns the kernel off everywhere), ``CC`` (the compiler, default ``gcc``).
+(what ``backend="auto"`` means: ``reference`` turns the kernel off everywhere, ``fast`` makes
+every run that it cannot cover an error), ``CC`` (the compiler, default ``gcc``).
 """
 
 from __future__ import annotations
@@ -58,7 +59,7 @@ BACKENDS = ("auto", "fast", "reference")
 #: Pinocchio's at the random states checked before the kernel is used.
 TERMS_TOLERANCE = 1e-12
 #: Changes whenever the generated code's layout changes, so that old cached modules are not loaded.
-KERNEL_VERSION = 5
+KERNEL_VERSION = 6
 #: Random states compared with the Pinocchio path before a kernel is used.
 CHECK_STATES = 8
 #: The longest a compilation may take [s] before it is given up (and the reference path used).
@@ -82,8 +83,6 @@ def cache_folder() -> Path:
 
 def available() -> str | None:
     """``None`` if kernels can be built here, else why not (no CasADi, no compiler, no headers)."""
-    if os.environ.get("MM_PIN_BACKEND", "").strip().lower() == "reference":
-        return "MM_PIN_BACKEND=reference"
     try:
         import casadi  # noqa: F401
     except ImportError:
@@ -204,6 +203,7 @@ class Kernel:
         self._terms, self._rhs, self._sample, self._cond = (self.module.terms, self.module.rhs, self.module.sample,
                                                             self.module.cond)
         self._plant, self._dop853, self._sampled = self.module.plant, self.module.dop853, self.module.sampled
+        self._continuous = self.module.continuous
         self._t_out = [np.empty(n) for n in self.sizes["terms"][1]]
         self._s_out = [np.empty(n) for n in self.sizes["sample"][1]]
 
@@ -598,6 +598,257 @@ static PyObject* py_sampled(PyObject* self, PyObject* const* args, Py_ssize_t na
 }
 """
 
+_CONTINUOUS = r"""
+/* The continuous closed loop: scipy's DOP853 (initial step, step-size rule, dense output), stepped from
+   segment to segment of a piecewise-constant force, sampled on the result's grid, with the simulator's
+   guards (steps, collapsed steps, crawling) and its singularity test after every accepted step. */
+static const double* mmk_traj;
+static const double *mmk_wm, *mmk_wt, *mmk_set, *mmk_pm, *mmk_pp, *mmk_geo;
+static double mmk_nfev;
+
+static void mmk_reference(double t, double* ref) {
+    const double* tr = mmk_traj;
+    int k = %(nref)d / 3;
+    if (tr[0] == 0.0) {  /* a line: start + velocity t */
+        for (int i = 0; i < k; i++) {
+            ref[i] = tr[2 + i] + tr[5 + i] * t; ref[k + i] = tr[5 + i]; ref[2 * k + i] = 0.0;
+        }
+    } else {  /* a circle: centre, radius, angular velocity, phase */
+        double rad = tr[8], w = tr[9], a = w * t + tr[10], c = cos(a), s = sin(a);
+        ref[0] = tr[2] + rad * c; ref[1] = tr[3] + rad * s;
+        ref[k] = -rad * w * s; ref[k + 1] = rad * w * c;
+        ref[2 * k] = -rad * w * w * c; ref[2 * k + 1] = -rad * w * w * s;
+        if (k == 3) { ref[2] = tr[4]; ref[5] = 0.0; ref[8] = 0.0; }
+    }
+}
+
+static int mmk_f(double t, const double* y, double* out) {
+    static double ref[%(nref)d];
+    mmk_reference(t, ref);
+    mmk_arg[0] = y; mmk_arg[1] = ref; mmk_arg[2] = mmk_wm; mmk_arg[3] = mmk_wt; mmk_arg[4] = mmk_set;
+    mmk_arg[5] = mmk_pm; mmk_arg[6] = mmk_pp; mmk_arg[7] = mmk_geo;
+    mmk_res[0] = out;
+    mmk_nfev += 1.0;
+    if (mmk_rhs(mmk_arg, mmk_res, mmk_iw, mmk_w, 0) != 0) return 1;
+    double sum = 0.0;
+    for (int i = 0; i < %(nx)d; i++) sum += out[i];
+    return isfinite(sum) ? 0 : 1;
+}
+
+static double mmk_rms(const double* v, const double* scale) {
+    double s = 0.0;
+    for (int i = 0; i < %(nx)d; i++) { double a = v[i] / scale[i]; s += a * a; }
+    return sqrt(s / %(nx)d);
+}
+
+/* continuous(grid, states, edges, forces, traj, state, control, info, recent) */
+static PyObject* py_continuous(PyObject* self, PyObject* const* args, Py_ssize_t nargs) {
+    Py_buffer v[13];
+    int got = 0, ok = 1;
+    if (nargs != 13) {
+        PyErr_Format(PyExc_TypeError, "continuous takes 13 arrays, got %%zd", nargs);
+        return NULL;
+    }
+    for (int i = 0; i < 13; i++) {
+        int writable = (i == 1 || i == 9 || i == 11 || i == 12);
+        if (PyObject_GetBuffer(args[i], &v[i], PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0))
+            != 0) { ok = 0; break; }
+        got++;
+        if (v[i].itemsize != 8 || v[i].format == NULL || strcmp(v[i].format, "d") != 0) {
+            PyErr_Format(PyExc_ValueError, "continuous: array %%d must hold contiguous float64 numbers", i);
+            ok = 0;
+            break;
+        }
+    }
+    Py_ssize_t ng = 0, nseg = 0;
+    if (ok) {
+        ng = v[0].len / 8;
+        nseg = v[2].len / 8 - 1;
+        Py_ssize_t expect[13] = {ng, ng * %(nx)d, nseg + 1, nseg * 2 * %(nd)d, 16, %(nset)d, %(npar)d, %(npar)d,
+                                 %(ng)d, 2 * %(nx)d + 4, 16, 8, -1};
+        for (int i = 0; i < 12 && ok; i++) {
+            if (v[i].len != expect[i] * 8 || nseg < 1) {
+                PyErr_Format(PyExc_ValueError, "continuous: array %%d must be %%zd float64 numbers", i, expect[i]);
+                ok = 0;
+            }
+        }
+    }
+    if (ok) {
+        const double* grid = (const double*) v[0].buf;
+        double* states = (double*) v[1].buf;
+        const double* edges = (const double*) v[2].buf;
+        const double* forces = (const double*) v[3].buf;
+        mmk_traj = (const double*) v[4].buf;
+        mmk_set = (const double*) v[5].buf; mmk_pm = (const double*) v[6].buf; mmk_pp = (const double*) v[7].buf;
+        mmk_geo = (const double*) v[8].buf;
+        double* st = (double*) v[9].buf;  /* x, f0, t, h_abs, segment, fresh */
+        const double* ctl = (const double*) v[10].buf;
+        double* info = (double*) v[11].buf;
+        double* recent = (double*) v[12].buf;  /* head, count, then the times of the last steps */
+        double rtol = ctl[0], atol = ctl[1], max_step = ctl[2], max_steps = ctl[3], collapsed_step = ctl[4];
+        double collapsed = ctl[5], crawl = ctl[6], crawling_steps = ctl[7], cond_limit = ctl[8];
+        double steps = ctl[9], budget = ctl[10];
+        Py_ssize_t ring = v[12].len / 8 - 2;
+        double* x = st; double* f0 = st + %(nx)d;
+        double t = st[2 * %(nx)d], h_abs = st[2 * %(nx)d + 1];
+        Py_ssize_t seg = (Py_ssize_t) st[2 * %(nx)d + 2];
+        int fresh = st[2 * %(nx)d + 3] != 0.0;
+        Py_ssize_t n_done = (Py_ssize_t) info[4];
+        double tiny = info[6];
+        static double K[16][%(nx)d], y[%(nx)d], x_new[%(nx)d], scale[%(nx)d], F[7][%(nx)d], cond[1];
+        int status = 0;
+        mmk_nfev = 0.0;
+        double used = 0.0;
+        while (status == 0 && used < budget) {
+            if (seg >= nseg) { status = 1; break; }
+            double hi = edges[seg + 1];
+            mmk_wm = forces + seg * 2 * %(nd)d;
+            mmk_wt = mmk_wm + %(nd)d;
+            if (fresh) {  /* a new solver: its first rate and initial step (scipy's select_initial_step) */
+                t = edges[seg];
+                if (mmk_f(t, x, f0)) { status = 2; break; }
+                double length = fabs(hi - t);
+                for (int i = 0; i < %(nx)d; i++) scale[i] = atol + fabs(x[i]) * rtol;
+                double d0 = mmk_rms(x, scale), d1 = mmk_rms(f0, scale), h0;
+                h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
+                if (h0 > length) h0 = length;
+                for (int i = 0; i < %(nx)d; i++) y[i] = x[i] + h0 * f0[i];
+                if (mmk_f(t + h0, y, K[1])) { status = 2; break; }
+                for (int i = 0; i < %(nx)d; i++) K[1][i] -= f0[i];
+                double d2 = mmk_rms(K[1], scale) / h0, h1;
+                if (d1 <= 1e-15 && d2 <= 1e-15) h1 = fmax(1e-6, h0 * 1e-3);
+                else h1 = pow(0.01 / fmax(d1, d2), 1.0 / 8.0);
+                h_abs = fmin(fmin(100 * h0, h1), fmin(length, max_step));
+                fresh = 0;
+                tiny = 0.0;
+                recent[0] = 0.0; recent[1] = 1.0; recent[2] = t;
+            }
+            if (t == hi) { seg++; fresh = 1; continue; }
+            /* the simulator's guards, before each step */
+            steps += 1.0;
+            Py_ssize_t count = (Py_ssize_t) recent[1], head = (Py_ssize_t) recent[0];
+            double oldest = recent[2 + (count == ring ? (head + 1) %% ring : 0)];
+            int crawling = count > crawling_steps && t - oldest < crawling_steps * crawl;
+            if (steps > max_steps) { status = 4; break; }
+            if (tiny > collapsed) { status = 3; break; }
+            if (crawling) { status = 7; break; }
+            /* one scipy step (rk.py's _step_impl) */
+            if (h_abs > max_step) h_abs = max_step;
+            double spacing = 10.0 * fabs(nextafter(t, INFINITY) - t);
+            int accepted = 0, rejected = 0;
+            double t_old = t, h = 0.0, t_new = t;
+            while (!accepted) {
+                if (h_abs < spacing) { status = 5; break; }
+                h = h_abs; t_new = t + h;
+                if (t_new - hi > 0) t_new = hi;
+                h = t_new - t; h_abs = fabs(h);
+                for (int i = 0; i < %(nx)d; i++) K[0][i] = f0[i];
+                int bad = 0;
+                for (int s = 1; s < 12 && !bad; s++) {
+                    for (int i = 0; i < %(nx)d; i++) {
+                        double dy = 0.0;
+                        for (int j = 0; j < s; j++) dy += K[j][i] * mmk_AX[s * 16 + j];
+                        y[i] = x[i] + dy * h;
+                    }
+                    bad = mmk_f(t + mmk_C[s] * h, y, K[s]);
+                }
+                if (!bad) {
+                    for (int i = 0; i < %(nx)d; i++) {
+                        double dy = 0.0;
+                        for (int j = 0; j < 12; j++) dy += K[j][i] * mmk_B[j];
+                        x_new[i] = x[i] + h * dy;
+                    }
+                    bad = mmk_f(t + h, x_new, K[12]);
+                }
+                if (bad) { status = 2; break; }
+                double e5 = 0.0, e3 = 0.0;
+                for (int i = 0; i < %(nx)d; i++) {
+                    double a = fabs(x[i]), b = fabs(x_new[i]);
+                    double sc = atol + (a > b ? a : b) * rtol, s5 = 0.0, s3 = 0.0;
+                    for (int j = 0; j <= 12; j++) { s5 += K[j][i] * mmk_E5[j]; s3 += K[j][i] * mmk_E3[j]; }
+                    s5 /= sc; s3 /= sc; e5 += s5 * s5; e3 += s3 * s3;
+                }
+                double err = (e5 == 0.0 && e3 == 0.0) ? 0.0 : fabs(h) * e5 / sqrt((e5 + 0.01 * e3) * %(nx)d);
+                if (err < 1.0) {
+                    double factor = err == 0.0 ? 10.0 : fmin(10.0, 0.9 * pow(err, -1.0 / 8.0));
+                    if (rejected) factor = fmin(1.0, factor);
+                    h_abs *= factor;
+                    accepted = 1;
+                } else {
+                    h_abs *= fmax(0.2, 0.9 * pow(err, -1.0 / 8.0));
+                    rejected = 1;
+                }
+            }
+            if (status != 0) break;
+            tiny = (t_new - t_old < collapsed_step) ? tiny + 1.0 : 0.0;
+            head = (count == 0) ? 0 : (head + 1) %% ring;
+            recent[2 + head] = t_new;
+            if (count < ring) count++;
+            recent[0] = (double) head; recent[1] = (double) count;
+            /* the result's samples in (t_old, t_new]: the step's end, or scipy's dense output */
+            Py_ssize_t k_end = n_done;
+            while (k_end < ng && grid[k_end] <= t_new + 1e-12) k_end++;
+            if (k_end > n_done) {
+                if (fabs(grid[k_end - 1] - t_new) <= 1e-12 && k_end - n_done == 1) {
+                    for (int i = 0; i < %(nx)d; i++) states[n_done * %(nx)d + i] = x_new[i];
+                } else {
+                    int bad = 0;
+                    for (int s = 13; s < 16 && !bad; s++) {
+                        for (int i = 0; i < %(nx)d; i++) {
+                            double dy = 0.0;
+                            for (int j = 0; j < s; j++) dy += K[j][i] * mmk_AX[s * 16 + j];
+                            y[i] = x[i] + dy * h;
+                        }
+                        bad = mmk_f(t_old + mmk_C[s] * h, y, K[s]);
+                    }
+                    if (bad) { status = 2; break; }
+                    for (int i = 0; i < %(nx)d; i++) {
+                        double delta = x_new[i] - x[i];
+                        F[0][i] = delta;
+                        F[1][i] = h * K[0][i] - delta;
+                        F[2][i] = 2.0 * delta - h * (K[12][i] + K[0][i]);
+                        for (int r = 0; r < 4; r++) {
+                            double d = 0.0;
+                            for (int j = 0; j < 16; j++) d += mmk_D[r * 16 + j] * K[j][i];
+                            F[3 + r][i] = h * d;
+                        }
+                    }
+                    for (Py_ssize_t g = n_done; g < k_end; g++) {
+                        double tg = grid[g] < t_old ? t_old : (grid[g] > t_new ? t_new : grid[g]);
+                        double u = (tg - t_old) / h;
+                        for (int i = 0; i < %(nx)d; i++) {
+                            double acc = 0.0;
+                            for (int r = 0; r < 7; r++) {
+                                acc += F[6 - r][i];
+                                acc *= (r %% 2 == 0) ? u : 1.0 - u;
+                            }
+                            states[g * %(nx)d + i] = acc + x[i];
+                        }
+                    }
+                }
+                n_done = k_end;
+            }
+            t = t_new;
+            for (int i = 0; i < %(nx)d; i++) { x[i] = x_new[i]; f0[i] = K[12][i]; }
+            used += 1.0;
+            mmk_arg[0] = x; mmk_arg[1] = mmk_geo; mmk_res[0] = cond;
+            if (mmk_cond(mmk_arg, mmk_res, mmk_iw, mmk_w, 0) != 0 || !(cond[0] <= cond_limit)) {
+                info[5] = cond[0];
+                status = 6;
+                break;
+            }
+            if (t == hi) { seg++; fresh = 1; }
+        }
+        st[2 * %(nx)d] = t; st[2 * %(nx)d + 1] = h_abs; st[2 * %(nx)d + 2] = (double) seg;
+        st[2 * %(nx)d + 3] = fresh;
+        info[0] = status; info[1] = t; info[2] = steps; info[3] = mmk_nfev; info[4] = (double) n_done; info[6] = tiny;
+    }
+    for (int i = 0; i < got; i++) PyBuffer_Release(&v[i]);
+    if (!ok) return NULL;
+    Py_RETURN_NONE;
+}
+"""
+
 _PRELUDE = r"""
 #include <Python.h>
 #include <string.h>
@@ -684,6 +935,7 @@ static PyObject* py_dop853(PyObject* self, PyObject* const* args, Py_ssize_t nar
 static PyMethodDef mmk_methods[] = {
 %(table)s    {"dop853", (PyCFunction)(void(*)(void))py_dop853, METH_FASTCALL, NULL},
     {"sampled", (PyCFunction)(void(*)(void))py_sampled, METH_FASTCALL, NULL},
+    {"continuous", (PyCFunction)(void(*)(void))py_continuous, METH_FASTCALL, NULL},
     {NULL, NULL, 0, NULL}
 };
 
@@ -721,7 +973,8 @@ def _stepper(functions: list[_Spec]) -> str:
     sizes = {"nx": nx, "nz": nz, "nd": nd, "nref": nref, "nset": n_settings, "npar": npar, "ng": ng, "m": m,
              "mnz": mnz, "stages": stages, "nm": nx - 1}
     return (table("mmk_A", A) + table("mmk_B", dop.B) + table("mmk_E3", dop.E3) + table("mmk_E5", dop.E5)
-            + _STEPPER % sizes + _SAMPLED % sizes)
+            + table("mmk_AX", dop.A) + table("mmk_C", dop.C) + table("mmk_D", dop.D)
+            + _STEPPER % sizes + _SAMPLED % sizes + _CONTINUOUS % sizes)
 
 
 _STEPPER = r"""
@@ -890,9 +1143,17 @@ def _compile(name: str, source: str, functions: list[_Spec], folder: Path, path:
 
 
 def check_backend(backend: object) -> str:
-    """``backend`` as one of :data:`BACKENDS`, or an :class:`InputError` naming the choices."""
+    """``backend`` as one of :data:`BACKENDS`, or an :class:`InputError` naming the choices; ``"auto"``
+    becomes what ``MM_PIN_BACKEND`` says, if it is set (how ``mm-pin sweep --backend`` reaches its
+    workers)."""
     if not isinstance(backend, str) or backend not in BACKENDS:
         raise InputError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
+    if backend == "auto":
+        env = os.environ.get("MM_PIN_BACKEND", "").strip()
+        if env:
+            if env not in BACKENDS:
+                raise InputError(f"MM_PIN_BACKEND must be one of {list(BACKENDS)}, got {env!r}")
+            return env
     return backend
 
 
@@ -916,6 +1177,7 @@ class ClosedLoop:
         self.ref = np.empty(3 * kernel.robot.n_end)
         self._rhs, self._sample, self._cond = kernel._rhs, kernel._sample, kernel._cond
         self._plant, self._dop853, self._sampled = kernel._plant, kernel._dop853, kernel._sampled
+        self._continuous = kernel._continuous
         self._geometry = kernel.geometry
         sizes = kernel.sizes["sample"][1]
         self._scratch = [np.empty(sizes[i]) for i in (1, 5, 6, 7, 8, 9)]  # acc, edot, v, Phi, energy, cond
@@ -993,6 +1255,31 @@ class ClosedLoop:
         :meth:`mm_pin.simulate._Run.sampled_fast`, which prepares the arrays)."""
         self._sampled(states, times, refs, w_measured, cuts, pieces, self.settings, self.params_model,
                       self.params_plant, self._geometry, taus, control, info, clipped)
+
+    def continuous(self, grid: np.ndarray, states: np.ndarray, edges: np.ndarray, forces: np.ndarray,
+                   spec: np.ndarray, state: np.ndarray, control: np.ndarray, info: np.ndarray,
+                   recent: np.ndarray) -> None:
+        """The continuous closed loop in C (see :meth:`mm_pin.simulate._Run.continuous_fast`)."""
+        self._continuous(grid, states, edges, forces, spec, self.settings, self.params_model, self.params_plant,
+                         self._geometry, state, control, info, recent)
+
+    def trajectory_spec(self) -> np.ndarray | None:
+        """The task as the C loop's numbers (a line or a circle), or ``None`` for a Python function."""
+        from .trajectory import Circle, Line
+
+        tr = self.trajectory
+        spec = np.zeros(16)
+        k = len(tr.start) if isinstance(tr, Line) else len(tr.centre) if isinstance(tr, Circle) else 0
+        spec[1] = k
+        if isinstance(tr, Line):
+            spec[2 : 2 + k], spec[5 : 5 + k] = tr.start, tr.velocity
+            return spec
+        if isinstance(tr, Circle):
+            spec[0] = 1.0
+            spec[2 : 2 + k] = tr.centre
+            spec[8:11] = (tr.radius, tr.angular_velocity, tr.phase)
+            return spec
+        return None
 
     def condition(self, x: np.ndarray) -> float:
         """Condition number of the model's ``Phi`` at the state ``x = [coords, zeta, E]``."""

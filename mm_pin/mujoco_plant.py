@@ -42,6 +42,7 @@ from .disturbance import Disturbance, Pulse
 from .dynamics import evaluate
 from .errors import InputError, MissingDependency, MmPinError, SingularityError
 from .imperfections import torque_limits
+from .kernel import closed_loop
 from .model import MobileManipulator
 from .observer import DiscreteMomentumObserver, MomentumObserver, check_sampling, force_estimate
 from .qp import make_controller
@@ -452,6 +453,7 @@ def simulate_mujoco(
     metadata: dict[str, Any] | None = None,
     torque_limit: float | Sequence[float] | None = None,
     announce: bool = True,
+    backend: str = "auto",
 ) -> SimulationResult:
     """Run the closed loop on the MuJoCo plant from ``t = 0`` to ``duration``.
 
@@ -476,6 +478,8 @@ def simulate_mujoco(
             clipped; ``result.clipped_fraction`` tells how often, per input, over the control samples.
         announce: Announce a run estimated to take more than a minute before its first step
             (:func:`announce_mujoco_run`); :func:`simulation_one_mujoco` announces its cases at once.
+        backend: Where the law is computed: ``"auto"`` (the compiled kernel where it covers the
+            controller), ``"reference"`` (Pinocchio) or ``"fast"`` (:func:`mm_pin.simulate.simulate`).
 
     Returns:
         A :class:`~mm_pin.simulate.SimulationResult` with ``contact`` filled. Status
@@ -519,6 +523,8 @@ def simulate_mujoco(
     true_w, meas_w = disturbance_pair(robot, disturbance, measured)
     limits = torque_limits(torque_limit, nz)
     controller.reset(coords0)
+    # the law on the compiled kernel where it covers the controller (mm_pin.kernel); its plant is MuJoCo
+    fast = closed_loop(model, controller, backend, None)
 
     mjm = plant.model
     data = mujoco.MjData(mjm)
@@ -601,11 +607,15 @@ def simulate_mujoco(
                 status, message = (STATUS_UNSTABLE, f"the platform tilted by {tilt:.3g} rad (more than {MAX_TILT} "
                                    f"rad) at t={t_k:.6g} s: it tips over or lifts off its wheels")
                 break
-            q = model.configuration_from_coordinates(coords, out=qbuf)
-            rd, out = evaluate(model, q, zeta)
-            r = discrete.measure(q, zeta, rd) if discrete is not None else None
             w_meas = meas_w(t_k)
-            ctrl = controller.step(t_k, coords, zeta, w_meas, rd, out, estimate=r)
+            if fast is not None:
+                r = None
+                ctrl = fast.control(t_k, coords, zeta, w_meas)
+            else:
+                q = model.configuration_from_coordinates(coords, out=qbuf)
+                rd, out = evaluate(model, q, zeta)
+                r = discrete.measure(q, zeta, rd) if discrete is not None else None
+                ctrl = controller.step(t_k, coords, zeta, w_meas, rd, out, estimate=r)
             if not np.all(np.isfinite(ctrl.tau)):
                 status, message = STATUS_SOLVER_FAILED, f"the controller's torque is not finite at t={t_k:.6g} s"
                 break

@@ -856,6 +856,10 @@ class _Run:
                     return reference_rhs(t, x)
                 return dx
 
+        spec = self.fast.trajectory_spec() if self.fast is not None else None
+        if spec is not None and _piecewise_constant(self.true_w) and _piecewise_constant(self.meas_w):
+            self.continuous_fast(coords0, zeta0, spec, rhs)
+            return
         x: np.ndarray | None = self.start(coords0, zeta0, n_obs)
         try:
             assert x is not None
@@ -872,6 +876,82 @@ class _Run:
             self.status, self.message = STATUS_SOLVER_FAILED, f"the run stopped near t={self.t_reached:.6g} s: {exc}"
         except KeyboardInterrupt:
             self.status, self.message = STATUS_INTERRUPTED, f"interrupted at t={self.t_reached:.6g} s"
+
+    def continuous_fast(self, coords0: np.ndarray, zeta0: np.ndarray, spec: np.ndarray,
+                        rhs: Callable[[float, np.ndarray], np.ndarray]) -> None:
+        """The whole continuous run in the kernel (what :meth:`integrate` does step by step with scipy): the
+        same DOP853 steps, dense output, guards and singularity test, in chunks so that progress is
+        reported and Ctrl-C is seen. ``rhs`` is the Python rate, used to say why a state blew up."""
+        assert self.fast is not None
+        fast, nc, nz = self.fast, self.nc, self.nz
+        nx = nc + nz + 1
+        x = self.start(coords0, zeta0, 0)
+        cond0 = self.condition(x)
+        if not cond0 <= self.controller.cond_limit:  # singular at the start: no step can be taken
+            self.status = STATUS_SINGULAR
+            self.message = str(SingularityError(0.0, x[: nc + nz], cond0, self.controller.cond_limit))
+            return
+        segments = _segments(0.0, self.duration, [self.true_w, self.meas_w])
+        edges = np.array([lo for lo, _ in segments] + [segments[-1][1]])
+        middles = 0.5 * (edges[:-1] + edges[1:])
+        forces = np.ascontiguousarray(np.hstack((self.meas_w.samples(middles), self.true_w.samples(middles))))
+        state = np.concatenate((x, np.zeros(nx), [0.0, 0.0, 0.0, 1.0]))
+        info = np.zeros(8)
+        info[4] = self.n_done
+        recent = np.zeros(CRAWLING_STEPS + 3)
+        options = self.options
+        crawl = min(CRAWLING_STEP * self.duration, CRAWLING_STEP_SECONDS)
+        status = 0
+        try:
+            while status == 0:
+                control = np.array((options["rtol"], options["atol"], options.get("max_step", math.inf),
+                                    MAX_SOLVER_STEPS, COLLAPSED_STEP * max(self.duration, 1e-300), COLLAPSED_STEPS,
+                                    crawl, CRAWLING_STEPS, self.controller.cond_limit, self.steps, 2000, 0, 0, 0, 0,
+                                    0), dtype=float)
+                fast.continuous(self.grid, self.states, edges, forces, spec, state, control, info, recent)
+                status = int(info[0])
+                self.steps, self.nfev, self.n_done = int(info[2]), self.nfev + int(info[3]), int(info[4])
+                self.t_reached, self.x_reached = float(info[1]), state[:nx].copy()
+                if self.progress is not None:
+                    self.progress(self.t_reached, self.duration)
+        except KeyboardInterrupt:
+            self.status, self.message = STATUS_INTERRUPTED, f"interrupted at t={self.t_reached:.6g} s"
+            return
+        t = self.t_reached
+        if status == 6:
+            exc = SingularityError(t, state[: nc + nz], float(info[5]), self.controller.cond_limit)
+            self.status, self.message = STATUS_SINGULAR, str(exc)
+        elif status == 2:  # the scipy path from the last accepted state says what blew up
+            segment = next((i for i, (_, hi) in enumerate(segments) if t < hi), len(segments) - 1)
+            try:
+                y: np.ndarray | None = state[:nx].copy()
+                for lo, hi in [(t, segments[segment][1]), *segments[segment + 1 :]]:
+                    assert y is not None
+                    y = self.integrate(rhs, lo, hi, y, check_singular=True)
+                    if y is None:
+                        break
+                self.status, self.message = STATUS_SOLVER_FAILED, f"the solver failed near t={t:.6g} s"
+            except SingularityError as exc:
+                self.status, self.message = STATUS_SINGULAR, str(exc)
+            except MmPinError as exc:
+                self.status = STATUS_SOLVER_FAILED
+                self.message = f"the run stopped near t={self.t_reached:.6g} s: {exc}"
+        elif status in (3, 4, 7):
+            if status == 4:
+                what = f"took more than {MAX_SOLVER_STEPS} steps"
+            elif status == 3:
+                what = f"took {COLLAPSED_STEPS} steps in a row shorter than {COLLAPSED_STEP:g} of the run"
+            else:
+                what = (f"advanced less than {CRAWLING_STEPS * crawl:.3g} s in its last {CRAWLING_STEPS} steps "
+                        f"(steps shorter than {crawl:.3g} s on average)")
+            self.status = STATUS_SOLVER_FAILED
+            self.message = (f"the solver {what} by t={t:.6g} s: the motion is far too fast for the "
+                            "tolerances, or the control switches back and forth there (check the initial state, "
+                            "the task, the forces and the controller)")
+        elif status == 5:
+            self.status = STATUS_SOLVER_FAILED
+            self.message = (f"solver failed at t={t:.6g} s: Required step size is less than spacing between "
+                            "numbers.")
 
     # ---------------------------------------------------------------- sampled control
     def sampled(self, coords0: np.ndarray, zeta0: np.ndarray, duration: float, rate: float, delay: int,

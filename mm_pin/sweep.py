@@ -1634,9 +1634,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("results") / Path(args.spec).stem
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be >= 1, got {args.workers}")
+    from .cli import backend_choice
+
     try:
-        rows = run_sweep(args.spec, out, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet,
-                         write_results=args.write_results, connect_timeout=args.connect_timeout)
+        with backend_choice(args.backend):
+            rows = run_sweep(args.spec, out, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet,
+                             write_results=args.write_results, connect_timeout=args.connect_timeout)
     except SweepInterrupted as exc:
         print(f"mm-pin: {exc}", file=sys.stderr)
         return exc.exit_code
@@ -1683,5 +1686,7 @@ def add_cli(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--connect-timeout", type=float, default=DEFAULT_CONNECT_TIMEOUT, metavar="S",
                    help=f"seconds to wait for the scheduler (default {DEFAULT_CONNECT_TIMEOUT:g})")
     p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.add_argument("--backend", choices=("auto", "fast", "reference"), default="auto",
+                   help="where each case's closed loop is computed (as for mm-pin simulate; local workers only)")
     p.set_defaults(func=_cmd_sweep)
     return p

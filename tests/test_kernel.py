@@ -210,18 +210,24 @@ def test_whole_cases_of_general_robots_agree(name):
 
 def test_clipped_torques_agree():
     """Simulation I under a 30 N m limit (clipping on three inputs, then singular): the same clipped
-    fractions, status and motion on both backends (states within 1e-8; measured 9e-10, where the
-    Pinocchio path moves by 2e-10 between rtol 1e-10 and 1e-11); the singular stop within 1e-4 s (measured
-    1.3e-5 s: the Pinocchio path's own stop moves by 7e-6 s between those tolerances, as the steps shrink
-    on the approach). TIAGo's clipped runs are not compared: there the reference path itself moves by
-    metres between those two tolerances."""
+    fractions, status and stop on both backends. The clip's kinks void the error estimate, so at rtol
+    1e-10 each backend is some 5e-9 from the motion (a third run, at rtol 1e-13, tells): both must be as
+    close to it as each other, and at rtol 1e-13 they agree to 1e-10 (measured 4e-12). The singular stop
+    within 1e-4 s (measured 1.3e-5 s; the Pinocchio path's own moves by 7e-6 s between rtol 1e-10 and
+    1e-11, as the steps shrink on the approach). TIAGo's clipped runs are not compared: there the
+    Pinocchio path itself moves by metres between two tolerances."""
     robot = preset("table1")
     a, b = (simulate(robot, DecouplingController(robot), disturbance=Pulse(), duration=3.0, torque_limit=30.0,
                      backend=backend) for backend in ("reference", "fast"))
     assert a.status == b.status == "singular" and abs(a.stop_time - b.stop_time) < 1e-4
     assert np.array_equal(a.clipped_fraction, b.clipped_fraction) and a.clipped_fraction.max() > 0.05
-    before = a.t < 1.15  # the last samples are on the approach to the singular arm, where zeta runs away
-    assert np.max(np.abs(a.coords - b.coords)) < 1e-8 and np.max(np.abs(a.zeta - b.zeta)[before]) < 1e-8
+    tight = {backend: simulate(robot, DecouplingController(robot), disturbance=Pulse(), duration=1.1, torque_limit=30.0,
+                               backend=backend, rtol=1e-13, atol=1e-14) for backend in ("reference", "fast")}
+    motion = tight["reference"]
+    assert np.max(np.abs(tight["fast"].zeta - motion.zeta)) < 1e-10
+    n = len(motion.t)
+    errors = [float(np.max(np.abs(run.zeta[:n] - motion.zeta))) for run in (a, b)]
+    assert max(errors) < 2e-8 and max(errors) < 3 * min(errors), errors
 
 
 def test_circle_and_mismatch_run_on_the_kernel():
@@ -267,7 +273,8 @@ def test_what_the_kernel_does_not_cover_runs_on_pinocchio_with_one_line(caplog):
 
 def test_no_compiler_or_no_cache_is_the_reference_path_silently(tmp_path, monkeypatch, caplog):
     """Without a compiler, with an unwritable cache or with MM_PIN_BACKEND=reference, a case runs on the
-    Pinocchio path and says nothing (backend='fast' says why it cannot)."""
+    Pinocchio path and says nothing (backend='fast' says why it cannot; with MM_PIN_BACKEND=reference it
+    runs on the kernel: the variable sets what 'auto' means). A bad MM_PIN_BACKEND is an InputError."""
     robot = MobileManipulator.paper(PaperParams(l1=0.45))  # not built in this process yet
     blocked = tmp_path / "file"
     blocked.write_text("not a folder")
@@ -282,9 +289,16 @@ def test_no_compiler_or_no_cache_is_the_reference_path_silently(tmp_path, monkey
                 res = simulate(robot, DecouplingController(robot), duration=0.2)
             assert res.metadata["backend"] == "reference" and not caplog.records, env
             K._KERNELS.clear()
+            if "MM_PIN_BACKEND" in env:  # it says what "auto" means; an explicit backend wins
+                assert simulate(robot, DecouplingController(robot), duration=0.2,
+                                backend="fast").metadata["backend"] == "fast"
+                continue
             with pytest.raises(InputError, match="backend='fast' cannot run this case"):
                 simulate(robot, DecouplingController(robot), duration=0.2, backend="fast")
     K._KERNELS.clear()
+    monkeypatch.setenv("MM_PIN_BACKEND", "quick")
+    with pytest.raises(InputError, match=r"MM_PIN_BACKEND must be one of \['auto', 'fast', 'reference'\], got 'quick'"):
+        simulate(robot, DecouplingController(robot), duration=0.2)
 
 
 def test_a_damaged_cache_file_is_built_again(tmp_path):
