@@ -59,7 +59,7 @@ BACKENDS = ("auto", "fast", "reference")
 #: Pinocchio's at the random states checked before the kernel is used.
 TERMS_TOLERANCE = 1e-12
 #: Changes whenever the generated code's layout changes, so that old cached modules are not loaded.
-KERNEL_VERSION = 6
+KERNEL_VERSION = 7
 #: Random states compared with the Pinocchio path before a kernel is used.
 CHECK_STATES = 8
 #: The longest a compilation may take [s] before it is given up (and the reference path used).
@@ -687,7 +687,7 @@ static PyObject* py_continuous(PyObject* self, PyObject* const* args, Py_ssize_t
         double* recent = (double*) v[12].buf;  /* head, count, then the times of the last steps */
         double rtol = ctl[0], atol = ctl[1], max_step = ctl[2], max_steps = ctl[3], collapsed_step = ctl[4];
         double collapsed = ctl[5], crawl = ctl[6], crawling_steps = ctl[7], cond_limit = ctl[8];
-        double steps = ctl[9], budget = ctl[10];
+        double steps = ctl[9], budget = ctl[10], pause = ctl[11];
         Py_ssize_t ring = v[12].len / 8 - 2;
         double* x = st; double* f0 = st + %(nx)d;
         double t = st[2 * %(nx)d], h_abs = st[2 * %(nx)d + 1];
@@ -838,6 +838,7 @@ static PyObject* py_continuous(PyObject* self, PyObject* const* args, Py_ssize_t
                 break;
             }
             if (t == hi) { seg++; fresh = 1; }
+            if (t >= pause) break;  /* back to Python: progress, Ctrl-C */
         }
         st[2 * %(nx)d] = t; st[2 * %(nx)d + 1] = h_abs; st[2 * %(nx)d + 2] = (double) seg;
         st[2 * %(nx)d + 3] = fresh;

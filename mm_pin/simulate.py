@@ -497,6 +497,11 @@ METHODS = ("DOP853", "RK45", "RK23", "Radau", "BDF", "LSODA")
 MAX_SOLVER_STEPS = 5_000_000
 COLLAPSED_STEPS = 1000
 COLLAPSED_STEP = 1e-9
+#: The compiled loops (:mod:`mm_pin.kernel`) return to Python every ``CHUNK_STEPS`` solver steps or
+#: control samples, and, with a progress callback, about ``PROGRESS_CALLS`` times a run: to report
+#: progress and to see Ctrl-C.
+CHUNK_STEPS = 2000
+PROGRESS_CALLS = 100
 #: A run crawls when its last ``CRAWLING_STEPS`` steps took it less far than that many steps of
 #: ``CRAWLING_STEP`` of the run (and of ``CRAWLING_STEP_SECONDS``) would: at that pace it would need
 #: millions of steps (a control stiff or switching beyond what the solver follows, e.g. a limit-aware
@@ -902,12 +907,13 @@ class _Run:
         options = self.options
         crawl = min(CRAWLING_STEP * self.duration, CRAWLING_STEP_SECONDS)
         status = 0
+        every = self.duration / PROGRESS_CALLS if self.progress is not None else math.inf
         try:
             while status == 0:
                 control = np.array((options["rtol"], options["atol"], options.get("max_step", math.inf),
                                     MAX_SOLVER_STEPS, COLLAPSED_STEP * max(self.duration, 1e-300), COLLAPSED_STEPS,
-                                    crawl, CRAWLING_STEPS, self.controller.cond_limit, self.steps, 2000, 0, 0, 0, 0,
-                                    0), dtype=float)
+                                    crawl, CRAWLING_STEPS, self.controller.cond_limit, self.steps, CHUNK_STEPS,
+                                    self.t_reached + every, 0, 0, 0, 0), dtype=float)
                 fast.continuous(self.grid, self.states, edges, forces, spec, state, control, info, recent)
                 status = int(info[0])
                 self.steps, self.nfev, self.n_done = int(info[2]), self.nfev + int(info[3]), int(info[4])
@@ -1075,7 +1081,7 @@ class _Run:
         info = np.zeros(6)
         options = self.options
         min_step = COLLAPSED_STEP * max(self.duration, 1e-300)
-        chunk = max(1, min(n, 2000))
+        chunk = max(1, min(n, n // PROGRESS_CALLS if self.progress is not None else CHUNK_STEPS))
         k = 0
         status = 0
         try:
