@@ -59,7 +59,7 @@ BACKENDS = ("auto", "fast", "reference")
 #: Pinocchio's at the random states checked before the kernel is used.
 TERMS_TOLERANCE = 1e-12
 #: Changes whenever the generated code's layout changes, so that old cached modules are not loaded.
-KERNEL_VERSION = 7
+KERNEL_VERSION = 9
 #: Random states compared with the Pinocchio path before a kernel is used.
 CHECK_STATES = 8
 #: The longest a compilation may take [s] before it is given up (and the reference path used).
@@ -196,6 +196,7 @@ class Kernel:
             "sample": ([nx, nref, nd, self.n_settings, npar, npar, ng], [nz, nz, m, m, m, m, m, m * nz, 2, 1]),
             "cond": ([nx, ng], [1]),
             "plant": ([nx, nz, nd, npar, ng], [nx]),
+            "law": ([nx, nref, nd, self.n_settings, npar, ng], [nz, 1]),
         }
         key = f"mm_pin kernel {KERNEL_VERSION}|casadi {casadi.__version__}|{self.symbolic.structure}"
         self.name = f"mmk_{hashlib.sha256(key.encode()).hexdigest()[:20]}"
@@ -203,7 +204,7 @@ class Kernel:
         self._terms, self._rhs, self._sample, self._cond = (self.module.terms, self.module.rhs, self.module.sample,
                                                             self.module.cond)
         self._plant, self._dop853, self._sampled = self.module.plant, self.module.dop853, self.module.sampled
-        self._continuous = self.module.continuous
+        self._continuous, self._record = self.module.continuous, self.module.record
         self._t_out = [np.empty(n) for n in self.sizes["terms"][1]]
         self._s_out = [np.empty(n) for n in self.sizes["sample"][1]]
 
@@ -284,6 +285,8 @@ class Kernel:
                                            v_vec, ca.vec(Phi), ca.vertcat(kinetic, Tp["potential"]),
                                            _condition_number(ca, Phi, k, n)]))
         f_cond = ca.Function("mmk_cond", [x, geometry], _dense(ca, [_condition_number(ca, Phi, k, n)]))
+        f_law = ca.Function("mmk_law", [x, ref, w_meas, settings, p_model, geometry],
+                            _dense(ca, [tau, _condition_number(ca, Phi, k, n)]))
         # the plant alone under a held torque (sampled control): P zeta_dot = xi + Q tau + D w
         held = SX.sym("tau", nz)
         pushed = ca.mtimes(ca.DM(robot.Q), held) + ca.mtimes(Tp["D"], w_true)
@@ -293,7 +296,7 @@ class Kernel:
         folder = Path(tempfile.mkdtemp(prefix="mmk_gen_"))
         try:
             cg = ca.CodeGenerator("kernel.c", {"with_header": False, "casadi_int": "long long int"})
-            for f in (f_terms, f_rhs, f_sample, f_cond, f_plant):
+            for f in (f_terms, f_rhs, f_sample, f_cond, f_plant, f_law):
                 cg.add(f)
             cg.generate(str(folder) + os.sep)
             body = (folder / "kernel.c").read_text()
@@ -301,7 +304,7 @@ class Kernel:
             shutil.rmtree(folder, ignore_errors=True)
         functions = []
         for key, f in (("terms", f_terms), ("rhs", f_rhs), ("sample", f_sample), ("cond", f_cond),
-                       ("plant", f_plant)):
+                       ("plant", f_plant), ("law", f_law)):
             sizes_in, sizes_out = self.sizes[key]
             assert [f.nnz_in(i) for i in range(f.n_in())] == sizes_in, key
             assert [f.nnz_out(i) for i in range(f.n_out())] == sizes_out, key
@@ -511,8 +514,7 @@ static PyObject* py_sampled(PyObject* self, PyObject* const* args, Py_ssize_t na
         double cond_limit = ctl[8], steps = ctl[9], collapsed = ctl[10], nfev = 0.0;
         int tiny = 0;
         const double* limit = settings + %(nset)d - %(nz)d;
-        static double xm[%(nx)d], tau[%(nz)d], s_acc[%(nz)d], s_y[%(m)d], s_yd[%(m)d], s_e[%(m)d], s_ed[%(m)d];
-        static double s_v[%(m)d], s_phi[%(mnz)d], s_energy[2], s_cond[1];
+        static double xm[%(nx)d], tau[%(nz)d], s_cond[1];
         static double x[%(nx)d], f0[%(nx)d], x_new[%(nx)d], f_new[%(nx)d];
         int status = 0;
         Py_ssize_t k = k_start, piece = 0;
@@ -524,10 +526,9 @@ static PyObject* py_sampled(PyObject* self, PyObject* const* args, Py_ssize_t na
             for (int i = 0; i < %(nm)d; i++) xm[i] = seen[i] + noise[k * %(nm)d + i];
             xm[%(nm)d] = 0.0;
             mmk_arg[0] = xm; mmk_arg[1] = refs + k * %(nref)d; mmk_arg[2] = wm + k * %(nd)d; mmk_arg[3] = settings;
-            mmk_arg[4] = pm; mmk_arg[5] = pp; mmk_arg[6] = geometry;
-            mmk_res[0] = tau; mmk_res[1] = s_acc; mmk_res[2] = s_y; mmk_res[3] = s_yd; mmk_res[4] = s_e;
-            mmk_res[5] = s_ed; mmk_res[6] = s_v; mmk_res[7] = s_phi; mmk_res[8] = s_energy; mmk_res[9] = s_cond;
-            if (mmk_sample(mmk_arg, mmk_res, mmk_iw, mmk_w, 0) != 0) { status = 2; break; }
+            mmk_arg[4] = pm; mmk_arg[5] = geometry;
+            mmk_res[0] = tau; mmk_res[1] = s_cond;
+            if (mmk_law(mmk_arg, mmk_res, mmk_iw, mmk_w, 0) != 0) { status = 2; break; }
             info[5] = s_cond[0];
             if (!(s_cond[0] <= cond_limit)) { status = 1; break; }
             for (int i = 0; i < %(nz)d; i++) {
@@ -850,6 +851,62 @@ static PyObject* py_continuous(PyObject* self, PyObject* const* args, Py_ssize_t
 }
 """
 
+_RECORD = r"""
+/* record(states, refs, w_measured, tau, y, yd, e, energy, cond): the controller's outputs and the plant's
+   energies at every sampled state (what the simulator's record does state by state). */
+static PyObject* py_record(PyObject* self, PyObject* const* args, Py_ssize_t nargs) {
+    Py_buffer v[13];
+    int got = 0, ok = 1;
+    if (nargs != 13) {
+        PyErr_Format(PyExc_TypeError, "record takes 13 arrays, got %%zd", nargs);
+        return NULL;
+    }
+    for (int i = 0; i < 13; i++) {
+        if (PyObject_GetBuffer(args[i], &v[i], PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (i >= 7 ? PyBUF_WRITABLE : 0))
+            != 0) { ok = 0; break; }
+        got++;
+        if (v[i].itemsize != 8 || v[i].format == NULL || strcmp(v[i].format, "d") != 0) {
+            PyErr_Format(PyExc_ValueError, "record: array %%d must hold contiguous float64 numbers", i);
+            ok = 0;
+            break;
+        }
+    }
+    Py_ssize_t n = 0;
+    if (ok) {
+        n = v[0].len / 8 / %(nx)d;
+        Py_ssize_t expect[13] = {n * %(nx)d, n * %(nref)d, n * %(nd)d, %(nset)d, %(npar)d, %(npar)d, %(ng)d,
+                                 n * %(nz)d, n * %(m)d, n * %(m)d, n * %(m)d, n * 2, n};
+        for (int i = 0; i < 13 && ok; i++) {
+            if (v[i].len != expect[i] * 8) {
+                PyErr_Format(PyExc_ValueError, "record: array %%d must be %%zd float64 numbers", i, expect[i]);
+                ok = 0;
+            }
+        }
+    }
+    if (ok) {
+        static double acc[%(nz)d], ed[%(m)d], vv[%(m)d], phi[%(mnz)d];
+        const double *X = (const double*) v[0].buf, *R = (const double*) v[1].buf, *W = (const double*) v[2].buf;
+        double *tau = (double*) v[7].buf, *y = (double*) v[8].buf, *yd = (double*) v[9].buf, *e = (double*) v[10].buf;
+        double *energy = (double*) v[11].buf, *cond = (double*) v[12].buf;
+        for (Py_ssize_t i = 0; i < n && ok; i++) {
+            mmk_arg[0] = X + i * %(nx)d; mmk_arg[1] = R + i * %(nref)d; mmk_arg[2] = W + i * %(nd)d;
+            mmk_arg[3] = (const double*) v[3].buf; mmk_arg[4] = (const double*) v[4].buf;
+            mmk_arg[5] = (const double*) v[5].buf; mmk_arg[6] = (const double*) v[6].buf;
+            mmk_res[0] = tau + i * %(nz)d; mmk_res[1] = acc; mmk_res[2] = y + i * %(m)d; mmk_res[3] = yd + i * %(m)d;
+            mmk_res[4] = e + i * %(m)d; mmk_res[5] = ed; mmk_res[6] = vv; mmk_res[7] = phi;
+            mmk_res[8] = energy + 2 * i; mmk_res[9] = cond + i;
+            if (mmk_sample(mmk_arg, mmk_res, mmk_iw, mmk_w, 0) != 0) {
+                PyErr_SetString(PyExc_RuntimeError, "record: the kernel failed");
+                ok = 0;
+            }
+        }
+    }
+    for (int i = 0; i < got; i++) PyBuffer_Release(&v[i]);
+    if (!ok) return NULL;
+    Py_RETURN_NONE;
+}
+"""
+
 _PRELUDE = r"""
 #include <Python.h>
 #include <string.h>
@@ -937,6 +994,7 @@ static PyMethodDef mmk_methods[] = {
 %(table)s    {"dop853", (PyCFunction)(void(*)(void))py_dop853, METH_FASTCALL, NULL},
     {"sampled", (PyCFunction)(void(*)(void))py_sampled, METH_FASTCALL, NULL},
     {"continuous", (PyCFunction)(void(*)(void))py_continuous, METH_FASTCALL, NULL},
+    {"record", (PyCFunction)(void(*)(void))py_record, METH_FASTCALL, NULL},
     {NULL, NULL, 0, NULL}
 };
 
@@ -975,7 +1033,7 @@ def _stepper(functions: list[_Spec]) -> str:
              "mnz": mnz, "stages": stages, "nm": nx - 1}
     return (table("mmk_A", A) + table("mmk_B", dop.B) + table("mmk_E3", dop.E3) + table("mmk_E5", dop.E5)
             + table("mmk_AX", dop.A) + table("mmk_C", dop.C) + table("mmk_D", dop.D)
-            + _STEPPER % sizes + _SAMPLED % sizes + _CONTINUOUS % sizes)
+            + _STEPPER % sizes + _SAMPLED % sizes + _CONTINUOUS % sizes + _RECORD % sizes)
 
 
 _STEPPER = r"""
@@ -1178,7 +1236,7 @@ class ClosedLoop:
         self.ref = np.empty(3 * kernel.robot.n_end)
         self._rhs, self._sample, self._cond = kernel._rhs, kernel._sample, kernel._cond
         self._plant, self._dop853, self._sampled = kernel._plant, kernel._dop853, kernel._sampled
-        self._continuous = kernel._continuous
+        self._continuous, self._record = kernel._continuous, kernel._record
         self._geometry = kernel.geometry
         sizes = kernel.sizes["sample"][1]
         self._scratch = [np.empty(sizes[i]) for i in (1, 5, 6, 7, 8, 9)]  # acc, edot, v, Phi, energy, cond
@@ -1263,6 +1321,19 @@ class ClosedLoop:
         """The continuous closed loop in C (see :meth:`mm_pin.simulate._Run.continuous_fast`)."""
         self._continuous(grid, states, edges, forces, spec, self.settings, self.params_model, self.params_plant,
                          self._geometry, state, control, info, recent)
+
+    def record(self, times: np.ndarray, states: np.ndarray, w_measured: np.ndarray) -> dict[str, np.ndarray]:
+        """The controller's outputs (torque before clipping, ``y``, ``y_d``, ``e``), ``cond(Phi)`` and the
+        plant's kinetic and potential energies at each of ``states`` (rows ``[coords, zeta, E]``)."""
+        robot = self.kernel.robot
+        n, nz, m = len(times), robot.nzeta, robot.n_outputs
+        out = {"tau": np.empty((n, nz)), "y": np.empty((n, m)), "yd": np.empty((n, m)), "e": np.empty((n, m)),
+               "energy": np.empty((n, 2)), "cond": np.empty(n)}
+        refs = np.ascontiguousarray(self.trajectory.samples(times), dtype=float)
+        self._record(np.ascontiguousarray(states, dtype=float), refs, np.ascontiguousarray(w_measured, dtype=float),
+                     self.settings, self.params_model, self.params_plant, self._geometry, out["tau"], out["y"],
+                     out["yd"], out["e"], out["energy"], out["cond"])
+        return out
 
     def trajectory_spec(self) -> np.ndarray | None:
         """The task as the C loop's numbers (a line or a circle), or ``None`` for a Python function."""

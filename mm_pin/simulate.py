@@ -1161,24 +1161,26 @@ class _Run:
         raise _not_finite(self.robot, t_next, x[:nc], x[nc : nc + nz])
 
     # ---------------------------------------------------------------- the result
-    def record_fast(self, i: int, t: float, x: np.ndarray, out: dict[str, np.ndarray], kinetic: np.ndarray,
-                    potential: np.ndarray, clipped: np.ndarray, held: np.ndarray | None) -> None:
-        """Sample ``i`` of the result from the compiled kernel (what :meth:`record` does with Pinocchio);
-        ``held`` is the sampled controller's torque acting then."""
+    def record_fast(self, t: np.ndarray, states: np.ndarray, out: dict[str, np.ndarray], kinetic: np.ndarray,
+                    potential: np.ndarray, clipped: np.ndarray, held_index: np.ndarray | None) -> None:
+        """The samples of the result from the compiled kernel, all at once (what :meth:`record` does state
+        by state with Pinocchio); ``held_index``: the sampled controller's torque acting at each."""
         assert self.fast is not None
-        w_true, w_meas = self.true_w(t), self.meas_w(t)
-        out["w"][i], out["w_measured"][i] = w_true, w_meas
-        cond, kinetic[i], potential[i] = self.fast.sample_into(t, x, w_meas, out["tau"][i], out["y"][i],
-                                                               out["yd"][i], out["e"][i])
-        if not cond <= self.controller.cond_limit:
-            for key in ("yd", "e", "tau"):  # the controller raises SingularityError there
-                out[key][i] = np.nan
-            return
-        if held is not None:
-            out["tau"][i] = held
-        elif self.limits is not None:
-            clipped += np.abs(out["tau"][i]) > self.limits
-            out["tau"][i] = self.clip(out["tau"][i])
+        w_meas = self.meas_w.samples(t)
+        values = self.fast.record(t, states, w_meas)
+        out["w"][:], out["w_measured"][:] = self.true_w.samples(t), w_meas
+        kinetic[:], potential[:] = values["energy"][:, 0], values["energy"][:, 1]
+        out["y"][:], out["yd"][:], out["e"][:] = values["y"], values["yd"], values["e"]
+        singular = ~(values["cond"] <= self.controller.cond_limit)  # the controller raises SingularityError there
+        tau = values["tau"]
+        if held_index is not None and self.held is not None:
+            out["tau"][:] = self.held[1][held_index]
+        else:
+            if self.limits is not None:
+                clipped += np.sum((np.abs(tau) > self.limits) & ~singular[:, None], axis=0)
+            out["tau"][:] = self.clip(tau)
+        for key in ("yd", "e", "tau"):
+            out[key][singular] = np.nan
 
     def record(self) -> SimulationResult:
         """Evaluate the controller, the energies and the observer at the sampled states."""
@@ -1200,12 +1202,9 @@ class _Run:
         logs = getattr(controller, "last", None) is not None
         bounds = {"tau_active": np.zeros((n, nz)), "acc_active": np.zeros((n, nz)), "damping": np.zeros((n, 1))} \
             if logs else None
-        for i in range(n):
-            if self.fast is not None:
-                held = self.held[1][held_index[i]] if held_index is not None and self.held is not None else None
-                self.record_fast(i, float(t[i]), states[i, : nc + nz + 1], out, kinetic, potential, clipped_grid,
-                                 held)
-                continue
+        if self.fast is not None:
+            self.record_fast(t, states[:, : nc + nz + 1], out, kinetic, potential, clipped_grid, held_index)
+        for i in range(n if self.fast is None else 0):
             coords, zeta = states[i, :nc], states[i, nc : nc + nz]
             q = robot.configuration_from_coordinates(coords)
             rd, outs = evaluate(robot, q, zeta)

@@ -2,23 +2,23 @@
 
 PyPI's ``pin`` wheels have no ``pinocchio.casadi``, so the rigid-body terms are written here
 once more, from the same :class:`pinocchio.Model` and with the same algorithms, on symbols:
-forward kinematics and the recursive Newton-Euler algorithm (RNEA) over the kinematic tree,
-in Pinocchio's conventions (spatial motions ``[linear; angular]`` in each joint's frame,
+forward kinematics, the recursive Newton-Euler algorithm (RNEA) and the composite-rigid-body
+algorithm (CRBA) over the kinematic tree, in Pinocchio's conventions (spatial motions ``[linear; angular]`` in each joint's frame,
 inertias about the centre of mass). From them, at a state ``(coords, zeta)`` with
 ``v = S zeta``:
 
 .. math::
 
     \\xi = -S^T \\mathrm{RNEA}(q, S\\zeta, 0), \\qquad
-    P = \\frac{\\partial}{\\partial \\alpha} S^T \\mathrm{RNEA}(q, S\\zeta, S\\alpha)
+    P = S^T \\mathrm{CRBA}(q)\\, S
 
-(``P = S^T M S`` exactly, since RNEA is linear in the acceleration), ``D`` and ``Phi`` as the
+(``M`` whole, both triangles: CRBA's columns filled symmetrically), ``D`` and ``Phi`` as the
 derivatives of the points' world velocities with respect to ``zeta`` (``J S``), and the drifts as
 the points' classical accelerations at ``zeta_dot = 0`` (section 2b of ``DESIGN.md``;
 :mod:`mm_pin.outputs`). The masses, centres of mass and inertias are **inputs** (10 numbers a
 body, :func:`inertial_parameters`), and so are the numbers of the geometry (joint and frame
 placements, joint axes, ``S``, the wheel radius: :attr:`SymbolicTerms.geometry`), all but their
-zeros. The code thus depends on the kinematic structure only (:attr:`SymbolicTerms.structure`):
+entries 0 and +-1. The code thus depends on the kinematic structure only (:attr:`SymbolicTerms.structure`):
 one compiled kernel serves the paper's robot with any Table I parameters, its payloads, scaled
 inertias and model mismatches alike.
 
@@ -310,6 +310,71 @@ class SymbolicTerms:
         return tau
 
     @staticmethod
+    def _motion_columns(ca: Any, jt: _Joint, axis: Any) -> list[tuple[int, Any, Any]]:
+        """A joint's motion subspace: ``(velocity index, linear, angular)`` per degree of freedom."""
+        zero = ca.SX.zeros(3, 1)
+        if jt.kind == "planar":
+            return [(jt.idx_v, ca.DM([1.0, 0.0, 0.0]), zero), (jt.idx_v + 1, ca.DM([0.0, 1.0, 0.0]), zero),
+                    (jt.idx_v + 2, zero, ca.DM([0.0, 0.0, 1.0]))]
+        if jt.kind == "revolute":
+            return [(jt.idx_v, zero, axis)]
+        return [(jt.idx_v, axis, zero)]
+
+    def _crba(self, ca: Any, G: dict[str, Any], kin: dict[str, list], params: Any) -> Any:
+        """The joint-space mass matrix ``M`` by the composite-rigid-body algorithm (Pinocchio's ``crba``).
+
+        Composite inertias as (mass, first moment ``h = m c``, inertia about the joint origin), carried
+        to the parent with ``I' = R I R^T - m [p][p] - [p][Rh] - [Rh][p]``; a unit motion's momentum
+        ``(m v + w x h, I w + h x v)`` carried up the tree gives a column of ``M`` at each ancestor."""
+        n, nv = len(self.joints), self.nv
+
+        def skew(u: Any) -> Any:
+            K = ca.SX.zeros(3, 3)
+            K[0, 1], K[0, 2], K[1, 0], K[1, 2], K[2, 0], K[2, 1] = -u[2], u[1], u[2], -u[0], -u[1], u[0]
+            return K
+
+        mass, first, inertia = [None] * (n + 1), [None] * (n + 1), [None] * (n + 1)
+        for j in range(1, n + 1):
+            k = PARAMETERS_PER_BODY * (j - 1)
+            m, c, i = params[k], params[k + 1 : k + 4], params[k + 4 : k + 10]
+            Ic = ca.vertcat(ca.horzcat(i[0], i[1], i[3]), ca.horzcat(i[1], i[2], i[4]), ca.horzcat(i[3], i[4], i[5]))
+            C = skew(c)
+            mass[j], first[j], inertia[j] = m, m * c, Ic - m * ca.mtimes(C, C)
+        for j in range(n, 0, -1):  # composites, leaves first
+            parent = self.joints[j - 1].parent
+            if parent == 0:
+                continue
+            R, p = self._local(ca, kin, j)
+            h = ca.mtimes(R, first[j])
+            Pk, Hk = skew(p), skew(h)
+            mass[parent] = mass[parent] + mass[j]
+            first[parent] = first[parent] + h + mass[j] * p
+            inertia[parent] = (inertia[parent] + ca.mtimes(R, ca.mtimes(inertia[j], R.T))
+                               - mass[j] * ca.mtimes(Pk, Pk) - ca.mtimes(Pk, Hk) - ca.mtimes(Hk, Pk))
+        M = ca.SX.zeros(nv, nv)
+        for j in range(1, n + 1):
+            jt = self.joints[j - 1]
+            for col, lin, ang in self._motion_columns(ca, jt, G.get(f"a{j}")):
+                f_lin = mass[j] * lin + ca.cross(ang, first[j])
+                f_ang = ca.mtimes(inertia[j], ang) + ca.cross(first[j], lin)
+                node = j
+                while node != 0:
+                    for row, s_lin, s_ang in self._motion_columns(ca, self.joints[node - 1], G.get(f"a{node}")):
+                        if node == j and row > col:
+                            continue
+                        value = ca.dot(s_lin, f_lin) + ca.dot(s_ang, f_ang)
+                        M[row, col] = value
+                        M[col, row] = value
+                    parent = self.joints[node - 1].parent
+                    if parent == 0:
+                        break
+                    R, p = self._local(ca, kin, node)
+                    f_lin = ca.mtimes(R, f_lin)
+                    f_ang = ca.mtimes(R, f_ang) + ca.cross(p, f_lin)
+                    node = parent
+        return M
+
+    @staticmethod
     def _local(ca: Any, kin: dict[str, list], j: int) -> tuple[Any, Any]:
         """The placement of joint ``j`` in its parent's frame."""
         return kin["lR"][j], kin["lp"][j]
@@ -348,13 +413,8 @@ class SymbolicTerms:
         v_expr = ca.mtimes(S, zeta)
         v = [v_expr[i] for i in range(nv)]
         kin = self._forward(ca, G, q_root, angles, v)
-        alpha = ca.SX.sym("alpha", nz)
-        a_expr = ca.mtimes(S, alpha)
-        tau = ca.vertcat(*self._rnea_tau(ca, G, kin, params, [a_expr[i] for i in range(nv)]))
-        reduced = ca.mtimes(S.T, tau)
-        P = ca.jacobian(reduced, alpha)
-        xi = -ca.substitute(reduced, alpha, ca.DM.zeros(nz))
-        P = 0.5 * (P + P.T)  # exactly symmetric, as Pinocchio's upper triangle mirrored
+        xi = -ca.mtimes(S.T, ca.vertcat(*self._rnea_tau(ca, G, kin, params, None)))
+        P = ca.mtimes(S.T, ca.mtimes(self._crba(ca, G, kin, params), S))
 
         _, p0_vel, _ = self._point(ca, kin, self.frame_p0, G["f_p0"])
         ref_pos, ref_vel, ref_acc = self._point(ca, kin, self.frame_ref, G["f_ref"])

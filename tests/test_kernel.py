@@ -414,6 +414,9 @@ def test_sampled_stops_alike_at_a_singular_arm_or_a_blow_up():
                          duration=2.0, control_rate=rate, backend=x) for x in ("reference", "fast"))
         assert a.status == b.status == status and a.stop_time == b.stop_time and len(a.t) == len(b.t)
         number = re.compile(r"[-+]?\d+(\.\d+)?(e[-+]?\d+)?")
-        assert number.sub("#", a.message) == number.sub("#", b.message)
+        if status == "singular":
+            assert number.sub("#", a.message) == number.sub("#", b.message)
+        else:  # which entry overflows first (to 1e90 and beyond) is rounding: both say the motion blew up
+            assert "the motion blew up" in a.message and "the motion blew up" in b.message
         assert np.max(np.abs(a.coords - b.coords)) < 1e-8
         assert abs(a.nfev - b.nfev) <= 0.01 * a.nfev  # the same steps, up to the last ones
