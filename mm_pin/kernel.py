@@ -59,7 +59,7 @@ BACKENDS = ("auto", "fast", "reference")
 #: Pinocchio's at the random states checked before the kernel is used.
 TERMS_TOLERANCE = 1e-12
 #: Changes whenever the generated code's layout changes, so that old cached modules are not loaded.
-KERNEL_VERSION = 9
+KERNEL_VERSION = 10
 #: Random states compared with the Pinocchio path before a kernel is used.
 CHECK_STATES = 8
 #: The longest a compilation may take [s] before it is given up (and the reference path used).
@@ -188,7 +188,7 @@ class Kernel:
         self.geometry = self.symbolic.geometry
         self.n_params, self.n_geometry = len(self.params), len(self.geometry)
         nc, nz, m, nd = robot.n_coordinates, robot.nzeta, robot.n_outputs, robot.n_disturbance
-        self.n_settings = 2 * m + 3 * robot.n_arm + 2 + nz
+        self.n_settings = 2 * m + 3 * robot.n_arm + 3 + nz
         ng, npar, nx, nref = self.n_geometry, self.n_params, nc + nz + 1, 3 * robot.n_end
         self.sizes = {
             "terms": ([nc, nz, npar, ng], [nz * nz, nz, nz * nd, m, m * nz, m, 1]),
@@ -196,7 +196,8 @@ class Kernel:
             "sample": ([nx, nref, nd, self.n_settings, npar, npar, ng], [nz, nz, m, m, m, m, m, m * nz, 2, 1]),
             "cond": ([nx, ng], [1]),
             "plant": ([nx, nz, nd, npar, ng], [nx]),
-            "law": ([nx, nref, nd, self.n_settings, npar, ng], [nz, 1]),
+            "law": ([nx, nref, nd, nz, self.n_settings, npar, ng], [nz, 1]),
+            "obs": ([nx, npar, ng], [nz, nz]),
         }
         key = f"mm_pin kernel {KERNEL_VERSION}|casadi {casadi.__version__}|{self.symbolic.structure}"
         self.name = f"mmk_{hashlib.sha256(key.encode()).hexdigest()[:20]}"
@@ -237,8 +238,9 @@ class Kernel:
         kp, kv = settings[:m], settings[m : 2 * m]
         post_kp, post_kv, posture = settings[2 * m : 2 * m + n], settings[2 * m + n : 2 * m + 2 * n], \
             settings[2 * m + 2 * n : 2 * m + 3 * n]
-        compensate, paper_D = settings[2 * m + 3 * n], settings[2 * m + 3 * n + 1]
-        limit = settings[2 * m + 3 * n + 2 :]
+        compensate, paper_D, use_estimate = (settings[2 * m + 3 * n], settings[2 * m + 3 * n + 1],
+                                             settings[2 * m + 3 * n + 2])
+        limit = settings[2 * m + 3 * n + 3 :]
 
         CASADI_OPS = symbolic_ops(ca)
         Phi = Tm["Phi"]
@@ -269,6 +271,11 @@ class Kernel:
         D_law = D - paper_D * (D - D_paper)
         force = ca.mtimes(Tm["P"], acc) - Tm["xi"] - compensate * ca.mtimes(D_law, w_meas)
         tau = force if robot.Q_is_identity else ca.mtimes(ca.DM(np.linalg.inv(robot.Q)), force)
+        # with an observer, its residual r in place of D w (a sampled controller's: the C loop computes r)
+        estimate = SX.sym("estimate", nz)
+        force_r = (ca.mtimes(Tm["P"], acc) - Tm["xi"]
+                   - compensate * ((1.0 - use_estimate) * ca.mtimes(D_law, w_meas) + use_estimate * estimate))
+        tau_r = force_r if robot.Q_is_identity else ca.mtimes(ca.DM(np.linalg.inv(robot.Q)), force_r)
         applied = ca.if_else(tau > limit, limit, ca.if_else(tau < -limit, -limit, tau))
 
         generalised = ca.mtimes(ca.DM(robot.Q), applied) + ca.mtimes(Tp["D"], w_true)
@@ -285,8 +292,15 @@ class Kernel:
                                            v_vec, ca.vec(Phi), ca.vertcat(kinetic, Tp["potential"]),
                                            _condition_number(ca, Phi, k, n)]))
         f_cond = ca.Function("mmk_cond", [x, geometry], _dense(ca, [_condition_number(ca, Phi, k, n)]))
-        f_law = ca.Function("mmk_law", [x, ref, w_meas, settings, p_model, geometry],
-                            _dense(ca, [tau, _condition_number(ca, Phi, k, n)]))
+        f_law = ca.Function("mmk_law", [x, ref, w_meas, estimate, settings, p_model, geometry],
+                            _dense(ca, [tau_r, _condition_number(ca, Phi, k, n)]))
+        # the momentum observer's terms at a measured state: p = P zeta and Pdot zeta + xi (observer.py),
+        # Pdot zeta as the derivative of P zeta along the coordinates' rates
+        rates = ca.vertcat(0.5 * r * (xz[0] + xz[1]) * ca.cos(xc[2]), 0.5 * r * (xz[0] + xz[1]) * ca.sin(xc[2]),
+                           c_ * (xz[0] - xz[1]), xz)
+        momentum = ca.mtimes(Tm["P"], xz)
+        f_obs = ca.Function("mmk_obs", [x, p_model, geometry],
+                            _dense(ca, [momentum, ca.jtimes(momentum, xc, rates) + Tm["xi"]]))
         # the plant alone under a held torque (sampled control): P zeta_dot = xi + Q tau + D w
         held = SX.sym("tau", nz)
         pushed = ca.mtimes(ca.DM(robot.Q), held) + ca.mtimes(Tp["D"], w_true)
@@ -296,7 +310,7 @@ class Kernel:
         folder = Path(tempfile.mkdtemp(prefix="mmk_gen_"))
         try:
             cg = ca.CodeGenerator("kernel.c", {"with_header": False, "casadi_int": "long long int"})
-            for f in (f_terms, f_rhs, f_sample, f_cond, f_plant, f_law):
+            for f in (f_terms, f_rhs, f_sample, f_cond, f_plant, f_law, f_obs):
                 cg.add(f)
             cg.generate(str(folder) + os.sep)
             body = (folder / "kernel.c").read_text()
@@ -304,7 +318,7 @@ class Kernel:
             shutil.rmtree(folder, ignore_errors=True)
         functions = []
         for key, f in (("terms", f_terms), ("rhs", f_rhs), ("sample", f_sample), ("cond", f_cond),
-                       ("plant", f_plant), ("law", f_law)):
+                       ("plant", f_plant), ("law", f_law), ("obs", f_obs)):
             sizes_in, sizes_out = self.sizes[key]
             assert [f.nnz_in(i) for i in range(f.n_in())] == sizes_in, key
             assert [f.nnz_out(i) for i in range(f.n_out())] == sizes_out, key
@@ -343,11 +357,14 @@ class Kernel:
 
     def settings(self, controller: Any, limits: np.ndarray | None) -> np.ndarray:
         """The ``settings`` input of a :class:`~mm_pin.control.DecouplingController`: gains, posture,
-        ``compensate``, ``paper_D`` and the torque limits (infinite for none)."""
+        ``compensate``, ``paper_D``, whether an observer's residual replaces ``D w``, and the torque
+        limits (infinite for none)."""
         nz = self.robot.nzeta
         lim = np.full(nz, math.inf) if limits is None else np.asarray(limits, dtype=float)
+        observer = float(getattr(controller, "disturbance_estimate", None) is not None)
         return np.concatenate((controller.kp, controller.kv, controller.posture_kp, controller.posture_kv,
-                               controller.posture, [float(controller.compensate), float(controller.paper_D)], lim))
+                               controller.posture, [float(controller.compensate), float(controller.paper_D), observer],
+                               lim))
 
     # ------------------------------------------------------------------ the check
     def check(self, states: int = CHECK_STATES, seed: int = 0) -> str | None:
@@ -455,14 +472,14 @@ _SAMPLED = r"""
    the torque clipped and held, the plant integrated to the next sample by DOP853 steps of the whole
    interval (halved until the error estimate accepts them), split where the true force jumps. */
 static PyObject* py_sampled(PyObject* self, PyObject* const* args, Py_ssize_t nargs) {
-    Py_buffer v[14];
+    Py_buffer v[17];
     int got = 0, ok = 1;
-    if (nargs != 14) {
-        PyErr_Format(PyExc_TypeError, "sampled takes 14 arrays, got %%zd", nargs);
+    if (nargs != 17) {
+        PyErr_Format(PyExc_TypeError, "sampled takes 17 arrays, got %%zd", nargs);
         return NULL;
     }
-    for (int i = 0; i < 14; i++) {
-        int writable = (i == 0 || i == 10 || i == 12 || i == 13);
+    for (int i = 0; i < 17; i++) {
+        int writable = (i == 0 || i == 10 || i == 12 || i == 13 || i == 15 || i == 16);
         if (PyObject_GetBuffer(args[i], &v[i], PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0))
             != 0) { ok = 0; break; }
         got++;
@@ -476,11 +493,12 @@ static PyObject* py_sampled(PyObject* self, PyObject* const* args, Py_ssize_t na
     if (ok) {
         n = v[1].len / 8 - 1;
         nb = v[4].len / 8;
-        Py_ssize_t expect[14] = {(n + 1) * %(nx)d, n + 1, n * %(nref)d, n * %(nd)d, nb, n * %(nm)d, %(nset)d,
-                                 %(npar)d, %(npar)d, %(ng)d, n * %(nz)d, 11, 6, %(nz)d};
+        Py_ssize_t expect[17] = {(n + 1) * %(nx)d, n + 1, n * %(nref)d, n * %(nd)d, nb, n * %(nm)d, %(nset)d,
+                                 %(npar)d, %(npar)d, %(ng)d, n * %(nz)d, 11, 6, %(nz)d,
+                                 2 + %(nz)d + %(nz)d * %(nz)d, 1 + 2 * %(nz)d, n * %(nz)d};
         Py_ssize_t pieces = v[5].len / 8;
         (void) pieces;
-        for (int i = 0; i < 14 && ok; i++) {
+        for (int i = 0; i < 17 && ok; i++) {
             if (i == 4) continue;
             if (i == 5) continue;
             if (v[i].len != expect[i] * 8) {
@@ -509,6 +527,17 @@ static PyObject* py_sampled(PyObject* self, PyObject* const* args, Py_ssize_t na
         const double* ctl = (const double*) v[11].buf;
         double* info = (double*) v[12].buf;
         double* clipped = (double*) v[13].buf;
+        /* the discrete momentum observer (observer.py): enabled, dt, K, Q; its state p0 set, p0, I; r per sample */
+        const double* ob = (const double*) v[14].buf;
+        double* os = (double*) v[15].buf;
+        double* rs = (double*) v[16].buf;
+        int observe = ob[0] != 0.0;
+        double dt_obs = ob[1];
+        const double* K_obs = ob + 2;
+        const double* Q_obs = ob + 2 + %(nz)d;
+        double* p0 = os + 1;
+        double* I_obs = os + 1 + %(nz)d;
+        static double r_obs[%(nz)d], p_obs[%(nz)d], known[%(nz)d];
         Py_ssize_t k_start = (Py_ssize_t) ctl[0], k_end = (Py_ssize_t) ctl[1], delay = (Py_ssize_t) ctl[2];
         double rtol = ctl[3], atol = ctl[4], max_step = ctl[5], min_step = ctl[6], max_steps = ctl[7];
         double cond_limit = ctl[8], steps = ctl[9], collapsed = ctl[10], nfev = 0.0;
@@ -525,8 +554,18 @@ static PyObject* py_sampled(PyObject* self, PyObject* const* args, Py_ssize_t na
             const double* seen = states + (j > 0 ? j : 0) * %(nx)d;
             for (int i = 0; i < %(nm)d; i++) xm[i] = seen[i] + noise[k * %(nm)d + i];
             xm[%(nm)d] = 0.0;
-            mmk_arg[0] = xm; mmk_arg[1] = refs + k * %(nref)d; mmk_arg[2] = wm + k * %(nd)d; mmk_arg[3] = settings;
-            mmk_arg[4] = pm; mmk_arg[5] = geometry;
+            if (k == k_start) {  /* the residual in force now: that of the last sample measured */
+                for (int i = 0; i < %(nz)d; i++) r_obs[i] = (k > 0 && observe) ? rs[(k - 1) * %(nz)d + i] : 0.0;
+            }
+            if (observe && j >= 0) {  /* r_j = K (p_j - p_0 - I_j) */
+                mmk_arg[0] = xm; mmk_arg[1] = pm; mmk_arg[2] = geometry;
+                mmk_res[0] = p_obs; mmk_res[1] = known;
+                if (mmk_obs(mmk_arg, mmk_res, mmk_iw, mmk_w, 0) != 0) { status = 2; break; }
+                if (os[0] == 0.0) { for (int i = 0; i < %(nz)d; i++) p0[i] = p_obs[i]; os[0] = 1.0; }
+                for (int i = 0; i < %(nz)d; i++) r_obs[i] = K_obs[i] * (p_obs[i] - p0[i] - I_obs[i]);
+            }
+            mmk_arg[0] = xm; mmk_arg[1] = refs + k * %(nref)d; mmk_arg[2] = wm + k * %(nd)d; mmk_arg[3] = r_obs;
+            mmk_arg[4] = settings; mmk_arg[5] = pm; mmk_arg[6] = geometry;
             mmk_res[0] = tau; mmk_res[1] = s_cond;
             if (mmk_law(mmk_arg, mmk_res, mmk_iw, mmk_w, 0) != 0) { status = 2; break; }
             info[5] = s_cond[0];
@@ -538,6 +577,14 @@ static PyObject* py_sampled(PyObject* self, PyObject* const* args, Py_ssize_t na
                 tau[i] = a;
                 taus[k * %(nz)d + i] = a;
             }
+            if (observe && j >= 0) {  /* I_{j+1} = I_j + dt (Pdot zeta + xi + Q tau_j + r_j) */
+                for (int i = 0; i < %(nz)d; i++) {
+                    double q_tau = 0.0;
+                    for (int c = 0; c < %(nz)d; c++) q_tau += Q_obs[i * %(nz)d + c] * taus[j * %(nz)d + c];
+                    I_obs[i] = I_obs[i] + dt_obs * (known[i] + q_tau + r_obs[i]);
+                }
+            }
+            for (int i = 0; i < %(nz)d && observe; i++) rs[k * %(nz)d + i] = r_obs[i];
             for (int i = 0; i < %(nx)d; i++) x[i] = states[k * %(nx)d + i];
             double t = times[k], t_next = times[k + 1];
             while (t < t_next && status == 0) {
@@ -1309,11 +1356,11 @@ class ClosedLoop:
 
     def sampled(self, states: np.ndarray, times: np.ndarray, refs: np.ndarray, w_measured: np.ndarray,
                 cuts: np.ndarray, pieces: np.ndarray, taus: np.ndarray, control: np.ndarray, info: np.ndarray,
-                clipped: np.ndarray) -> None:
+                clipped: np.ndarray, observer: np.ndarray, observer_state: np.ndarray, rs: np.ndarray) -> None:
         """The sampled closed loop over samples ``control[0] .. control[1] - 1`` in C (see
         :meth:`mm_pin.simulate._Run.sampled_fast`, which prepares the arrays)."""
         self._sampled(states, times, refs, w_measured, cuts, pieces, self.settings, self.params_model,
-                      self.params_plant, self._geometry, taus, control, info, clipped)
+                      self.params_plant, self._geometry, taus, control, info, clipped, observer, observer_state, rs)
 
     def continuous(self, grid: np.ndarray, states: np.ndarray, edges: np.ndarray, forces: np.ndarray,
                    spec: np.ndarray, state: np.ndarray, control: np.ndarray, info: np.ndarray,
@@ -1380,8 +1427,8 @@ def closed_loop(plant: MobileManipulator, controller: Any, backend: str, limits:
     if reason is None:
         if type(controller) is not DecouplingController:
             reason = f"the {type(controller).__name__} is not in the compiled kernel"
-        elif controller.disturbance_estimate is not None:
-            reason = "the disturbance observer is not in the compiled kernel"
+        elif controller.disturbance_estimate is not None and not sampled:
+            reason = "the continuous disturbance observer is not in the compiled kernel (its sampled form is)"
     kernel = None
     quiet = unavailable is not None
     if reason is None:

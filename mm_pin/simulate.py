@@ -457,7 +457,7 @@ def simulate(
         "disturbance": repr(true_w),
         "measured": repr(meas_w),
         "robot": model.describe(),
-        "backend": "fast" if fast is not None else "reference",
+        "backend": "fast" if run.fast is not None else "reference",
     }
     if imperfections:
         meta["imperfections"] = imperfections
@@ -974,6 +974,8 @@ class _Run:
         if self.fast is not None and _piecewise_constant(self.true_w) and _on_samples(self.grid, rate):
             self.sampled_fast(coords0, zeta0, times, rate, delay, noise)
             return
+        if self.observer is not None:  # only the loop in C runs the observer on the kernel
+            self.fast = None
         taus = np.full((n_steps, nz), np.nan)
         rs = np.full((n_steps, nz), np.nan) if discrete is not None else None
         tau = np.zeros(nz)
@@ -1079,6 +1081,11 @@ class _Run:
         taus = np.full((n, nz), np.nan)
         clipped = np.zeros(nz)
         info = np.zeros(6)
+        observer = self.observer  # run as the discrete observer at the control rate (observer.py)
+        gains = observer.K if observer is not None else np.zeros(nz)
+        obs = np.concatenate(([float(observer is not None), 1.0 / rate], gains, self.model.Q.ravel()))
+        obs_state = np.zeros(1 + 2 * nz)
+        rs = np.full((n, nz), np.nan)
         options = self.options
         min_step = COLLAPSED_STEP * max(self.duration, 1e-300)
         chunk = max(1, min(n, n // PROGRESS_CALLS if self.progress is not None else CHUNK_STEPS))
@@ -1090,7 +1097,8 @@ class _Run:
                 control = np.array((k, end, delay, options["rtol"], options["atol"], options.get("max_step", math.inf),
                                     min_step, MAX_SOLVER_STEPS, self.controller.cond_limit, self.steps,
                                     COLLAPSED_STEPS), dtype=float)
-                fast.sampled(states, times, refs, w_meas, cuts, pieces, taus, control, info, clipped)
+                fast.sampled(states, times, refs, w_meas, cuts, pieces, taus, control, info, clipped, obs, obs_state,
+                             rs)
                 status, k = int(info[0]), int(info[1])
                 self.steps, self.nfev = int(info[2]), self.nfev + int(info[3])
                 self.n_controls = k + (1 if status in (2, 3, 4, 5) else 0)
@@ -1129,7 +1137,7 @@ class _Run:
         self.n_done = len(filled)
         self.x_reached = x_last
         self.clipped += clipped
-        self.held = (times[:-1], taus, None)
+        self.held = (times[:-1], taus, rs if observer is not None else None)
 
     def plant_error(self, t: float, x: np.ndarray, tau: np.ndarray, t_next: float) -> None:
         """Integrate the sample from ``(t, x)`` again with scipy on the Pinocchio plant, to raise the error
@@ -1204,6 +1212,13 @@ class _Run:
             if logs else None
         if self.fast is not None:
             self.record_fast(t, states[:, : nc + nz + 1], out, kinetic, potential, clipped_grid, held_index)
+            if observer is not None and held_index is not None and self.held is not None and self.held[2] is not None:
+                kernel = self.fast.kernel
+                for i in range(n):  # the sampled observer's residual in force, against the plant's D w
+                    r = self.held[2][held_index[i]]
+                    D = kernel.terms(states[i, :nc], states[i, nc : nc + nz], self.fast.params_plant)[0].D
+                    estimates["r"][i], estimates["Dw"][i] = r, D @ out["w"][i]
+                    estimates["w_hat"][i] = force_estimate(D, r).w_hat if np.all(np.isfinite(r)) else np.nan
         for i in range(n if self.fast is None else 0):
             coords, zeta = states[i, :nc], states[i, nc : nc + nz]
             q = robot.configuration_from_coordinates(coords)

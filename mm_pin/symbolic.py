@@ -3,9 +3,9 @@
 PyPI's ``pin`` wheels have no ``pinocchio.casadi``, so the rigid-body terms are written here
 once more, from the same :class:`pinocchio.Model` and with the same algorithms, on symbols:
 forward kinematics, the recursive Newton-Euler algorithm (RNEA) and the composite-rigid-body
-algorithm (CRBA) over the kinematic tree, in Pinocchio's conventions (spatial motions ``[linear; angular]`` in each joint's frame,
-inertias about the centre of mass). From them, at a state ``(coords, zeta)`` with
-``v = S zeta``:
+algorithm (CRBA) over the kinematic tree, in Pinocchio's conventions (spatial motions
+``[linear; angular]`` in each joint's frame, inertias about the centre of mass). From them, at a
+state ``(coords, zeta)`` with ``v = S zeta``:
 
 .. math::
 

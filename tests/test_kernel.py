@@ -242,8 +242,9 @@ def test_circle_and_mismatch_run_on_the_kernel():
 
 
 def test_what_the_kernel_does_not_cover_runs_on_pinocchio_with_one_line(caplog):
-    """The limit-aware QP, the observer and orientation outputs run on the Pinocchio path under
-    backend='auto', each saying why once; backend='fast' refuses them; a bad backend name is an
+    """The limit-aware QP, the continuous observer (and the sampled one where the loop cannot run in C: a
+    result grid off the samples) and orientation outputs run on the Pinocchio path under backend='auto',
+    each saying why once; backend='fast' refuses what it knows up front; a bad backend name is an
     InputError naming the choices."""
     from mm_pin.observer import MomentumObserver
     from mm_pin.qp import LimitAwareController
@@ -258,12 +259,14 @@ def test_what_the_kernel_does_not_cover_runs_on_pinocchio_with_one_line(caplog):
     assert len(lines) == 1 and "LimitAwareController" in lines[0]
     observer = MomentumObserver(robot, 10.0)
     cases = [dict(controller=LimitAwareController(robot)),
-             dict(controller=DecouplingController(robot, disturbance_estimate=observer)),
-             dict(controller=DecouplingController(robot, disturbance_estimate=observer), control_rate=100.0)]
+             dict(controller=DecouplingController(robot, disturbance_estimate=observer))]
     for case in cases:
         assert simulate(robot, duration=0.1, **case).metadata["backend"] == "reference"
         with pytest.raises(InputError, match="backend='fast' cannot run this case"):
             simulate(robot, duration=0.1, backend="fast", **case)
+    off_grid = simulate(robot, DecouplingController(robot, disturbance_estimate=observer), duration=0.1,
+                        control_rate=40.0, dt=0.01)
+    assert off_grid.completed and off_grid.metadata["backend"] == "reference"
     for bad in ("Fast", "", None, 1, "numba"):
         with pytest.raises(InputError, match=r"backend must be one of \['auto', 'fast', 'reference'\]"):
             simulate(robot, DecouplingController(robot), duration=0.1, backend=bad)
@@ -420,3 +423,24 @@ def test_sampled_stops_alike_at_a_singular_arm_or_a_blow_up():
             assert "the motion blew up" in a.message and "the motion blew up" in b.message
         assert np.max(np.abs(a.coords - b.coords)) < 1e-8
         assert abs(a.nfev - b.nfev) <= 0.01 * a.nfev  # the same steps, up to the last ones
+
+
+def test_the_sampled_observer_runs_in_the_kernel_as_on_pinocchio():
+    """The discrete momentum observer at 1 kHz, with a delay and with noise: its residual r (from the
+    kernel's P zeta and Pdot zeta + xi, the latter as the derivative of P zeta along the motion), the
+    torques and the motion equal the Pinocchio path's (measured 1e-12, 1e-15)."""
+    from mm_pin.imperfections import MeasurementNoise
+    from mm_pin.observer import MomentumObserver
+
+    robot = preset("table1")
+    for options in (dict(delay=2), dict(noise=MeasurementNoise(0.0, 1e-3, seed=0))):
+        a, b = (simulate(robot, DecouplingController(robot, disturbance_estimate=MomentumObserver(robot, 100.0)),
+                         disturbance=Pulse(), duration=2.5, control_rate=1000.0, backend=x,
+                         **({k: (MeasurementNoise(0.0, 1e-3, seed=0) if k == "noise" else v)
+                             for k, v in options.items()}))
+                for x in ("reference", "fast"))
+        assert a.completed and b.completed and b.metadata["backend"] == "fast"
+        assert np.max(np.abs(a.coords - b.coords)) < 1e-10 and np.max(np.abs(a.tau - b.tau)) < 1e-9
+        for key in ("r", "Dw", "w_hat"):
+            assert np.max(np.abs(a.observer[key] - b.observer[key])) < 1e-9, key
+        assert np.max(np.abs(b.observer["r"][150:190] - b.observer["Dw"][150:190])) < 2.0  # it follows D w
