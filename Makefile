@@ -23,8 +23,15 @@ $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 run: $(VENV)/.installed
 	$(BIN)/mm-pin simulate --out $(OUT)
 
+# The closed loop's property tests run a second time on the Pinocchio path (MM_PIN_BACKEND=reference): the
+# whole suite runs on the compiled backend where it is available (docs/speed.md), and these prove the
+# reference path it is checked against.
+CLOSED_LOOP_TESTS = tests/test_simulate.py tests/test_imperfections.py tests/test_general_robots.py \
+	tests/test_invariants.py tests/test_observer.py tests/test_control.py
+
 test: $(VENV)/.installed-test
 	$(BIN)/python -m pytest
+	MM_PIN_BACKEND=reference $(BIN)/python -m pytest -n 2 $(CLOSED_LOOP_TESTS)
 
 $(VENV)/.installed-dev: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
