@@ -51,6 +51,7 @@ def main() -> None:
     for _ in range(RUNS):
         start = time.perf_counter()
         res = simulate(robot, DecouplingController(robot), disturbance=Pulse(), duration=SIMULATION_I.duration,
+                       backend="reference",  # this page times the Pinocchio path; bench_kernel.py the kernel
                        initial_coordinates=SIMULATION_I.initial_coordinates)
         walls.append(time.perf_counter() - start)
         nfev = res.nfev

@@ -110,13 +110,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--runs", type=int, default=7, help="cases timed per robot and backend (default 7)")
     parser.add_argument("--sweep", action="store_true", help="also time examples/robustness.toml on both backends")
+    parser.add_argument("--only-sweep", action="store_true", help="time the sweep alone")
     args = parser.parse_args()
     for name in ROBOTS:  # builds (or loads) the kernels before anything is timed
         robot = MobileManipulator.from_name(name)
         if kernel.kernel_for(robot) is None:
             sys.exit(f"no kernel for {name}: {kernel.why_not(robot)}")
     print(f"{'robot':<8} {'what':<34} {'Pinocchio':>12} {'kernel':>12} {'speed-up':>9}")
-    for name in ROBOTS:
+    for name in ROBOTS if not args.only_sweep else ():
         r = measure(name, args.runs)
         for label, key, unit, scale in (("controller step (state -> torque)", "step", "us", 1e6),
                                         ("closed-loop rate (law + plant)", "rate", "us", 1e6),
@@ -126,10 +127,10 @@ def main() -> None:
             digits = 2 if unit == "us" else 4
             print(f"{name:<8} {label:<34} {ref * scale:>9.{digits}f} {unit:<2} {fast * scale:>9.{digits}f} {unit:<2} "
                   f"{ref / fast:>8.1f}x")
-    if args.sweep:
+    if args.sweep or args.only_sweep:
         ref, fast = sweep_time("reference"), sweep_time("auto")
         print(f"examples/robustness.toml on 2 workers, end to end: Pinocchio {ref:.1f} s, with the kernel "
-              f"{fast:.1f} s ({ref / fast:.1f}x; its observer cases run on Pinocchio on both)")
+              f"{fast:.1f} s ({ref / fast:.1f}x; its continuous-observer cases run on Pinocchio on both)")
 
 
 if __name__ == "__main__":

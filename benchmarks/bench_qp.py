@@ -105,7 +105,7 @@ def _run_times(name: str) -> str:
     for key, ctrl in (("closed", DecouplingController(robot, task)), ("qp", qp)):
         samples = _timed(ctrl)
         run = simulate(robot, ctrl, disturbance=push, initial_coordinates=sc.initial_coordinates,
-                       duration=min(sc.duration, 3.0))
+                       duration=min(sc.duration, 3.0), backend="reference")  # both step through Python
         out[key] = (statistics.median(samples) * 1e6, len(samples), run.status)
     stages = [*qp._kept.values(), *qp._stage1.values(), *qp._stage2.values()]
     guessed = sum(s.guessed for s in stages)

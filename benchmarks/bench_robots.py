@@ -63,6 +63,7 @@ def measure(name: str, runs: int) -> dict[str, float]:
     for _ in range(runs):
         start = time.perf_counter()
         res = simulate(robot, DecouplingController(robot, Line(scenario.line_start, scenario.line_velocity)),
+                       backend="reference",  # the Pinocchio path; benchmarks/bench_kernel.py times the kernel
                        disturbance=Pulse(scenario.force, *scenario.window),
                        initial_coordinates=scenario.initial_coordinates, duration=scenario.duration)
         walls.append(time.perf_counter() - start)

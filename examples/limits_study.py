@@ -77,7 +77,8 @@ def tiago_table(duration: float = 6.0) -> dict:
             ctrl = DecouplingController(robot, task) if kind == "closed-form" else LimitAwareController(robot, task)
             start = time.perf_counter()
             runs[pushed] = simulate(robot, ctrl, disturbance=push if pushed else None,
-                                    initial_coordinates=sc.initial_coordinates, duration=duration)
+                                    initial_coordinates=sc.initial_coordinates, duration=duration,
+                                    backend="reference")  # the QP's evaluation path, for the wall times
             out[f"{kind}_wall_s_{'pushed' if pushed else 'unpushed'}"] = time.perf_counter() - start
         a, b = runs[True], runs[False]
         usage = limit_usage(limits, a.coords, a.zeta, a.tau)

@@ -59,7 +59,7 @@ BACKENDS = ("auto", "fast", "reference")
 #: Pinocchio's at the random states checked before the kernel is used.
 TERMS_TOLERANCE = 1e-12
 #: Changes whenever the generated code's layout changes, so that old cached modules are not loaded.
-KERNEL_VERSION = 10
+KERNEL_VERSION = 11
 #: Random states compared with the Pinocchio path before a kernel is used.
 CHECK_STATES = 8
 #: The longest a compilation may take [s] before it is given up (and the reference path used).
@@ -198,6 +198,7 @@ class Kernel:
             "plant": ([nx, nz, nd, npar, ng], [nx]),
             "law": ([nx, nref, nd, nz, self.n_settings, npar, ng], [nz, 1]),
             "obs": ([nx, npar, ng], [nz, nz]),
+            "rhs_obs": ([nx + nz, nref, nd, nd, self.n_settings, npar, npar, ng, 2 * nz], [nx + nz]),
         }
         key = f"mm_pin kernel {KERNEL_VERSION}|casadi {casadi.__version__}|{self.symbolic.structure}"
         self.name = f"mmk_{hashlib.sha256(key.encode()).hexdigest()[:20]}"
@@ -206,6 +207,7 @@ class Kernel:
                                                             self.module.cond)
         self._plant, self._dop853, self._sampled = self.module.plant, self.module.dop853, self.module.sampled
         self._continuous, self._record = self.module.continuous, self.module.record
+        self._continuous_obs, self._obs, self._law = self.module.continuous_obs, self.module.obs, self.module.law
         self._t_out = [np.empty(n) for n in self.sizes["terms"][1]]
         self._s_out = [np.empty(n) for n in self.sizes["sample"][1]]
 
@@ -307,10 +309,21 @@ class Kernel:
         plant_dx = ca.vertcat(forward * ca.cos(phi), forward * ca.sin(phi), c_ * (xz[0] - xz[1]), xz,
                               _cholesky_solve(ca, Tp["P"], Tp["xi"] + pushed), ca.dot(xz, pushed))
         f_plant = ca.Function("mmk_plant", [x, held, w_true, p_plant, geometry], _dense(ca, [plant_dx]))
+        # the continuous observer (observer.py): its integral I in the state, r = K (P zeta - p0 - I) in the law
+        x_obs, observer = SX.sym("x_observed", nc + nz + 1 + nz), SX.sym("observer", 2 * nz)
+        xb, integral = x_obs[: nc + nz + 1], x_obs[nc + nz + 1 :]
+        momentum_b, known_b = f_obs(xb, p_model, geometry)
+        r_est = observer[:nz] * (momentum_b - observer[nz:] - integral)
+        tau_b = f_law(xb, ref, w_meas, r_est, settings, p_model, geometry)[0]
+        applied_b = ca.if_else(tau_b > limit, limit, ca.if_else(tau_b < -limit, -limit, tau_b))
+        dx_obs = ca.vertcat(f_plant(xb, applied_b, w_true, p_plant, geometry),
+                            known_b + ca.mtimes(ca.DM(robot.Q), applied_b) + r_est)
+        f_rhs_obs = ca.Function("mmk_rhs_obs", [x_obs, ref, w_meas, w_true, settings, p_model, p_plant, geometry,
+                                                observer], _dense(ca, [dx_obs]))
         folder = Path(tempfile.mkdtemp(prefix="mmk_gen_"))
         try:
             cg = ca.CodeGenerator("kernel.c", {"with_header": False, "casadi_int": "long long int"})
-            for f in (f_terms, f_rhs, f_sample, f_cond, f_plant, f_law, f_obs):
+            for f in (f_terms, f_rhs, f_sample, f_cond, f_plant, f_law, f_obs, f_rhs_obs):
                 cg.add(f)
             cg.generate(str(folder) + os.sep)
             body = (folder / "kernel.c").read_text()
@@ -318,7 +331,7 @@ class Kernel:
             shutil.rmtree(folder, ignore_errors=True)
         functions = []
         for key, f in (("terms", f_terms), ("rhs", f_rhs), ("sample", f_sample), ("cond", f_cond),
-                       ("plant", f_plant), ("law", f_law), ("obs", f_obs)):
+                       ("plant", f_plant), ("law", f_law), ("obs", f_obs), ("rhs_obs", f_rhs_obs)):
             sizes_in, sizes_out = self.sizes[key]
             assert [f.nnz_in(i) for i in range(f.n_in())] == sizes_in, key
             assert [f.nnz_out(i) for i in range(f.n_out())] == sizes_out, key
@@ -653,6 +666,7 @@ _CONTINUOUS = r"""
 static const double* mmk_traj;
 static const double *mmk_wm, *mmk_wt, *mmk_set, *mmk_pm, *mmk_pp, *mmk_geo;
 static double mmk_nfev;
+static const double* mmk_obsp;  /* the continuous observer's K and p0 */
 
 static void mmk_reference(double t, double* ref) {
     const double* tr = mmk_traj;
@@ -670,34 +684,37 @@ static void mmk_reference(double t, double* ref) {
     }
 }
 
-static int mmk_f(double t, const double* y, double* out) {
+"""
+
+_CONTINUOUS_LOOP = r"""
+static int mmk_f%(sfx)s(double t, const double* y, double* out) {
     static double ref[%(nref)d];
     mmk_reference(t, ref);
     mmk_arg[0] = y; mmk_arg[1] = ref; mmk_arg[2] = mmk_wm; mmk_arg[3] = mmk_wt; mmk_arg[4] = mmk_set;
-    mmk_arg[5] = mmk_pm; mmk_arg[6] = mmk_pp; mmk_arg[7] = mmk_geo;
+    mmk_arg[5] = mmk_pm; mmk_arg[6] = mmk_pp; mmk_arg[7] = mmk_geo; mmk_arg[8] = mmk_obsp;
     mmk_res[0] = out;
     mmk_nfev += 1.0;
-    if (mmk_rhs(mmk_arg, mmk_res, mmk_iw, mmk_w, 0) != 0) return 1;
+    if (%(rhs)s(mmk_arg, mmk_res, mmk_iw, mmk_w, 0) != 0) return 1;
     double sum = 0.0;
     for (int i = 0; i < %(nx)d; i++) sum += out[i];
     return isfinite(sum) ? 0 : 1;
 }
 
-static double mmk_rms(const double* v, const double* scale) {
+static double mmk_rms%(sfx)s(const double* v, const double* scale) {
     double s = 0.0;
     for (int i = 0; i < %(nx)d; i++) { double a = v[i] / scale[i]; s += a * a; }
     return sqrt(s / %(nx)d);
 }
 
 /* continuous(grid, states, edges, forces, traj, state, control, info, recent) */
-static PyObject* py_continuous(PyObject* self, PyObject* const* args, Py_ssize_t nargs) {
-    Py_buffer v[13];
+static PyObject* py_continuous%(sfx)s(PyObject* self, PyObject* const* args, Py_ssize_t nargs) {
+    Py_buffer v[14];
     int got = 0, ok = 1;
-    if (nargs != 13) {
-        PyErr_Format(PyExc_TypeError, "continuous takes 13 arrays, got %%zd", nargs);
+    if (nargs != 14) {
+        PyErr_Format(PyExc_TypeError, "continuous takes 14 arrays, got %%zd", nargs);
         return NULL;
     }
-    for (int i = 0; i < 13; i++) {
+    for (int i = 0; i < 14; i++) {
         int writable = (i == 1 || i == 9 || i == 11 || i == 12);
         if (PyObject_GetBuffer(args[i], &v[i], PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0))
             != 0) { ok = 0; break; }
@@ -733,6 +750,7 @@ static PyObject* py_continuous(PyObject* self, PyObject* const* args, Py_ssize_t
         const double* ctl = (const double*) v[10].buf;
         double* info = (double*) v[11].buf;
         double* recent = (double*) v[12].buf;  /* head, count, then the times of the last steps */
+        mmk_obsp = (const double*) v[13].buf;
         double rtol = ctl[0], atol = ctl[1], max_step = ctl[2], max_steps = ctl[3], collapsed_step = ctl[4];
         double collapsed = ctl[5], crawl = ctl[6], crawling_steps = ctl[7], cond_limit = ctl[8];
         double steps = ctl[9], budget = ctl[10], pause = ctl[11];
@@ -754,16 +772,16 @@ static PyObject* py_continuous(PyObject* self, PyObject* const* args, Py_ssize_t
             mmk_wt = mmk_wm + %(nd)d;
             if (fresh) {  /* a new solver: its first rate and initial step (scipy's select_initial_step) */
                 t = edges[seg];
-                if (mmk_f(t, x, f0)) { status = 2; break; }
+                if (mmk_f%(sfx)s(t, x, f0)) { status = 2; break; }
                 double length = fabs(hi - t);
                 for (int i = 0; i < %(nx)d; i++) scale[i] = atol + fabs(x[i]) * rtol;
-                double d0 = mmk_rms(x, scale), d1 = mmk_rms(f0, scale), h0;
+                double d0 = mmk_rms%(sfx)s(x, scale), d1 = mmk_rms%(sfx)s(f0, scale), h0;
                 h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
                 if (h0 > length) h0 = length;
                 for (int i = 0; i < %(nx)d; i++) y[i] = x[i] + h0 * f0[i];
-                if (mmk_f(t + h0, y, K[1])) { status = 2; break; }
+                if (mmk_f%(sfx)s(t + h0, y, K[1])) { status = 2; break; }
                 for (int i = 0; i < %(nx)d; i++) K[1][i] -= f0[i];
-                double d2 = mmk_rms(K[1], scale) / h0, h1;
+                double d2 = mmk_rms%(sfx)s(K[1], scale) / h0, h1;
                 if (d1 <= 1e-15 && d2 <= 1e-15) h1 = fmax(1e-6, h0 * 1e-3);
                 else h1 = pow(0.01 / fmax(d1, d2), 1.0 / 8.0);
                 h_abs = fmin(fmin(100 * h0, h1), fmin(length, max_step));
@@ -798,7 +816,7 @@ static PyObject* py_continuous(PyObject* self, PyObject* const* args, Py_ssize_t
                         for (int j = 0; j < s; j++) dy += K[j][i] * mmk_AX[s * 16 + j];
                         y[i] = x[i] + dy * h;
                     }
-                    bad = mmk_f(t + mmk_C[s] * h, y, K[s]);
+                    bad = mmk_f%(sfx)s(t + mmk_C[s] * h, y, K[s]);
                 }
                 if (!bad) {
                     for (int i = 0; i < %(nx)d; i++) {
@@ -806,7 +824,7 @@ static PyObject* py_continuous(PyObject* self, PyObject* const* args, Py_ssize_t
                         for (int j = 0; j < 12; j++) dy += K[j][i] * mmk_B[j];
                         x_new[i] = x[i] + h * dy;
                     }
-                    bad = mmk_f(t + h, x_new, K[12]);
+                    bad = mmk_f%(sfx)s(t + h, x_new, K[12]);
                 }
                 if (bad) { status = 2; break; }
                 double e5 = 0.0, e3 = 0.0;
@@ -847,7 +865,7 @@ static PyObject* py_continuous(PyObject* self, PyObject* const* args, Py_ssize_t
                             for (int j = 0; j < s; j++) dy += K[j][i] * mmk_AX[s * 16 + j];
                             y[i] = x[i] + dy * h;
                         }
-                        bad = mmk_f(t_old + mmk_C[s] * h, y, K[s]);
+                        bad = mmk_f%(sfx)s(t_old + mmk_C[s] * h, y, K[s]);
                     }
                     if (bad) { status = 2; break; }
                     for (int i = 0; i < %(nx)d; i++) {
@@ -1041,6 +1059,7 @@ static PyMethodDef mmk_methods[] = {
 %(table)s    {"dop853", (PyCFunction)(void(*)(void))py_dop853, METH_FASTCALL, NULL},
     {"sampled", (PyCFunction)(void(*)(void))py_sampled, METH_FASTCALL, NULL},
     {"continuous", (PyCFunction)(void(*)(void))py_continuous, METH_FASTCALL, NULL},
+    {"continuous_obs", (PyCFunction)(void(*)(void))py_continuous_obs, METH_FASTCALL, NULL},
     {"record", (PyCFunction)(void(*)(void))py_record, METH_FASTCALL, NULL},
     {NULL, NULL, 0, NULL}
 };
@@ -1080,7 +1099,10 @@ def _stepper(functions: list[_Spec]) -> str:
              "mnz": mnz, "stages": stages, "nm": nx - 1}
     return (table("mmk_A", A) + table("mmk_B", dop.B) + table("mmk_E3", dop.E3) + table("mmk_E5", dop.E5)
             + table("mmk_AX", dop.A) + table("mmk_C", dop.C) + table("mmk_D", dop.D)
-            + _STEPPER % sizes + _SAMPLED % sizes + _CONTINUOUS % sizes + _RECORD % sizes)
+            + _STEPPER % sizes + _SAMPLED % sizes + _CONTINUOUS % sizes
+            + _CONTINUOUS_LOOP % {**sizes, "sfx": "", "rhs": "mmk_rhs"}
+            + _CONTINUOUS_LOOP % {**sizes, "nx": nx + nz, "sfx": "_obs", "rhs": "mmk_rhs_obs"}
+            + _RECORD % sizes)
 
 
 _STEPPER = r"""
@@ -1284,6 +1306,7 @@ class ClosedLoop:
         self._rhs, self._sample, self._cond = kernel._rhs, kernel._sample, kernel._cond
         self._plant, self._dop853, self._sampled = kernel._plant, kernel._dop853, kernel._sampled
         self._continuous, self._record = kernel._continuous, kernel._record
+        self._continuous_obs, self._obs, self._law = kernel._continuous_obs, kernel._obs, kernel._law
         self._geometry = kernel.geometry
         sizes = kernel.sizes["sample"][1]
         self._scratch = [np.empty(sizes[i]) for i in (1, 5, 6, 7, 8, 9)]  # acc, edot, v, Phi, energy, cond
@@ -1364,10 +1387,26 @@ class ClosedLoop:
 
     def continuous(self, grid: np.ndarray, states: np.ndarray, edges: np.ndarray, forces: np.ndarray,
                    spec: np.ndarray, state: np.ndarray, control: np.ndarray, info: np.ndarray,
-                   recent: np.ndarray) -> None:
-        """The continuous closed loop in C (see :meth:`mm_pin.simulate._Run.continuous_fast`)."""
-        self._continuous(grid, states, edges, forces, spec, self.settings, self.params_model, self.params_plant,
-                         self._geometry, state, control, info, recent)
+                   recent: np.ndarray, observer: np.ndarray | None = None) -> None:
+        """The continuous closed loop in C (see :meth:`mm_pin.simulate._Run.continuous_fast`); with
+        ``observer = [K, p0]`` the continuous momentum observer's integral is in the state."""
+        run = self._continuous if observer is None else self._continuous_obs
+        run(grid, states, edges, forces, spec, self.settings, self.params_model, self.params_plant, self._geometry,
+            state, control, info, recent, np.zeros(1) if observer is None else observer)
+
+    def observed(self, t: float, x: np.ndarray, w_measured: np.ndarray, observer: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """The continuous observer's residual ``r = K (P zeta - p0 - I)`` at ``x = [coords, zeta, E, I]``
+        (``observer = [K, p0]``) and the torque the law computes with it (before clipping)."""
+        nz = self.kernel.robot.nzeta
+        base = np.ascontiguousarray(x[: len(x) - nz], dtype=float)
+        momentum, known = np.empty(nz), np.empty(nz)
+        self._obs(base, self.params_model, self._geometry, momentum, known)
+        r = observer[:nz] * (momentum - observer[nz:] - x[len(x) - nz :])
+        tau, cond = np.empty(nz), np.empty(1)
+        self._law(base, self.reference(t), np.ascontiguousarray(w_measured, dtype=float), r, self.settings,
+                  self.params_model, self._geometry, tau, cond)
+        return r, tau
 
     def record(self, times: np.ndarray, states: np.ndarray, w_measured: np.ndarray) -> dict[str, np.ndarray]:
         """The controller's outputs (torque before clipping, ``y``, ``y_d``, ``e``), ``cond(Phi)`` and the
@@ -1427,8 +1466,6 @@ def closed_loop(plant: MobileManipulator, controller: Any, backend: str, limits:
     if reason is None:
         if type(controller) is not DecouplingController:
             reason = f"the {type(controller).__name__} is not in the compiled kernel"
-        elif controller.disturbance_estimate is not None and not sampled:
-            reason = "the continuous disturbance observer is not in the compiled kernel (its sampled form is)"
     kernel = None
     quiet = unavailable is not None
     if reason is None:

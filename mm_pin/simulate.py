@@ -34,7 +34,7 @@ from .disturbance import Disturbance, FunctionDisturbance, NoDisturbance
 from .dynamics import ReducedDynamics, evaluate, reduced_dynamics, solve_spd
 from .errors import InputError, MmPinError, SingularityError
 from .imperfections import MeasurementNoise, torque_limits
-from .kernel import ClosedLoop, closed_loop
+from .kernel import ClosedLoop, closed_loop, say_once
 from .model import MobileManipulator
 from .observer import MomentumObserver, check_sampling, force_estimate
 from .outputs import Outputs
@@ -849,6 +849,13 @@ class _Run:
                 raise _not_finite(robot, t, coords, zeta)
             return dx
 
+        spec = self.fast.trajectory_spec() if self.fast is not None else None
+        if spec is not None and _piecewise_constant(self.true_w) and _piecewise_constant(self.meas_w):
+            self.continuous_fast(coords0, zeta0, spec, rhs, n_obs)
+            return
+        if observer is not None and self.fast is not None:  # only the loop in C runs the observer on the kernel
+            say_once("the observer with a task or force given as a function is not in the compiled kernel")
+            self.fast = None
         if self.fast is not None:
             fast, reference_rhs = self.fast, rhs
 
@@ -861,10 +868,6 @@ class _Run:
                     return reference_rhs(t, x)
                 return dx
 
-        spec = self.fast.trajectory_spec() if self.fast is not None else None
-        if spec is not None and _piecewise_constant(self.true_w) and _piecewise_constant(self.meas_w):
-            self.continuous_fast(coords0, zeta0, spec, rhs)
-            return
         x: np.ndarray | None = self.start(coords0, zeta0, n_obs)
         try:
             assert x is not None
@@ -883,14 +886,15 @@ class _Run:
             self.status, self.message = STATUS_INTERRUPTED, f"interrupted at t={self.t_reached:.6g} s"
 
     def continuous_fast(self, coords0: np.ndarray, zeta0: np.ndarray, spec: np.ndarray,
-                        rhs: Callable[[float, np.ndarray], np.ndarray]) -> None:
+                        rhs: Callable[[float, np.ndarray], np.ndarray], n_obs: int = 0) -> None:
         """The whole continuous run in the kernel (what :meth:`integrate` does step by step with scipy): the
         same DOP853 steps, dense output, guards and singularity test, in chunks so that progress is
         reported and Ctrl-C is seen. ``rhs`` is the Python rate, used to say why a state blew up."""
         assert self.fast is not None
         fast, nc, nz = self.fast, self.nc, self.nz
-        nx = nc + nz + 1
-        x = self.start(coords0, zeta0, 0)
+        nx = nc + nz + 1 + n_obs
+        x = self.start(coords0, zeta0, n_obs)
+        observer = np.concatenate((self.observer.K, self.p0)) if self.observer is not None else None
         cond0 = self.condition(x)
         if not cond0 <= self.controller.cond_limit:  # singular at the start: no step can be taken
             self.status = STATUS_SINGULAR
@@ -914,7 +918,7 @@ class _Run:
                                     MAX_SOLVER_STEPS, COLLAPSED_STEP * max(self.duration, 1e-300), COLLAPSED_STEPS,
                                     crawl, CRAWLING_STEPS, self.controller.cond_limit, self.steps, CHUNK_STEPS,
                                     self.t_reached + every, 0, 0, 0, 0), dtype=float)
-                fast.continuous(self.grid, self.states, edges, forces, spec, state, control, info, recent)
+                fast.continuous(self.grid, self.states, edges, forces, spec, state, control, info, recent, observer)
                 status = int(info[0])
                 self.steps, self.nfev, self.n_done = int(info[2]), self.nfev + int(info[3]), int(info[4])
                 self.t_reached, self.x_reached = float(info[1]), state[:nx].copy()
@@ -974,7 +978,9 @@ class _Run:
         if self.fast is not None and _piecewise_constant(self.true_w) and _on_samples(self.grid, rate):
             self.sampled_fast(coords0, zeta0, times, rate, delay, noise)
             return
-        if self.observer is not None:  # only the loop in C runs the observer on the kernel
+        if self.observer is not None and self.fast is not None:  # only the loop in C runs the observer on the kernel
+            say_once("the sampled observer with a smooth force, or a result grid off the samples, is not in the "
+                     "compiled kernel")
             self.fast = None
         taus = np.full((n_steps, nz), np.nan)
         rs = np.full((n_steps, nz), np.nan) if discrete is not None else None
@@ -1170,7 +1176,8 @@ class _Run:
 
     # ---------------------------------------------------------------- the result
     def record_fast(self, t: np.ndarray, states: np.ndarray, out: dict[str, np.ndarray], kinetic: np.ndarray,
-                    potential: np.ndarray, clipped: np.ndarray, held_index: np.ndarray | None) -> None:
+                    potential: np.ndarray, clipped: np.ndarray, held_index: np.ndarray | None,
+                    torques: bool = True) -> None:
         """The samples of the result from the compiled kernel, all at once (what :meth:`record` does state
         by state with Pinocchio); ``held_index``: the sampled controller's torque acting at each."""
         assert self.fast is not None
@@ -1183,10 +1190,12 @@ class _Run:
         tau = values["tau"]
         if held_index is not None and self.held is not None:
             out["tau"][:] = self.held[1][held_index]
-        else:
+        elif torques:
             if self.limits is not None:
                 clipped += np.sum((np.abs(tau) > self.limits) & ~singular[:, None], axis=0)
             out["tau"][:] = self.clip(tau)
+        else:
+            out["tau"][:] = 0.0  # the caller's, where finite
         for key in ("yd", "e", "tau"):
             out[key][singular] = np.nan
 
@@ -1211,7 +1220,20 @@ class _Run:
         bounds = {"tau_active": np.zeros((n, nz)), "acc_active": np.zeros((n, nz)), "damping": np.zeros((n, 1))} \
             if logs else None
         if self.fast is not None:
-            self.record_fast(t, states[:, : nc + nz + 1], out, kinetic, potential, clipped_grid, held_index)
+            continuous_observer = observer is not None and held_index is None  # its torques come below
+            self.record_fast(t, states[:, : nc + nz + 1], out, kinetic, potential, clipped_grid, held_index,
+                             torques=not continuous_observer)
+            if observer is not None and held_index is None:  # the continuous observer: r from the state's integral
+                gains = np.concatenate((observer.K, self.p0))
+                for i in range(n):
+                    r, tau = self.fast.observed(float(t[i]), states[i], out["w_measured"][i], gains)
+                    D = self.fast.kernel.terms(states[i, :nc], states[i, nc : nc + nz], self.fast.params_plant)[0].D
+                    estimates["r"][i], estimates["Dw"][i] = r, D @ out["w"][i]
+                    estimates["w_hat"][i] = force_estimate(D, r).w_hat if np.all(np.isfinite(r)) else np.nan
+                    if np.isfinite(out["tau"][i]).all():  # not a singular sample
+                        if self.limits is not None:
+                            clipped_grid += np.abs(tau) > self.limits
+                        out["tau"][i] = self.clip(tau)
             if observer is not None and held_index is not None and self.held is not None and self.held[2] is not None:
                 kernel = self.fast.kernel
                 for i in range(n):  # the sampled observer's residual in force, against the plant's D w

@@ -206,3 +206,22 @@ def test_bad_limit_options_exit_2(tmp_path, capsys, argv, words):
     assert len(err) == 1
     for word in words:
         assert word in err[0]
+
+
+def test_simulate_backend_option(tmp_path, capsys):
+    """``--backend reference`` runs every case on the Pinocchio path, ``auto`` (the default) on the kernel
+    where it covers the case (all four here); the JSON says which; a name not in the list is a usage
+    error."""
+    from mm_pin import kernel
+
+    for backend in ("reference", "auto"):
+        out = tmp_path / backend
+        assert main(["simulate", "--out", str(out), "--duration", "1.5", "--no-replay", "--no-figures", "--quiet",
+                     "--backend", backend]) == 0
+        ran = {case: json.loads((out / f"simulation1_{case}.json").read_text())["backend"]
+               for case in ("disturbed", "undisturbed", "uncompensated", "estimated")}
+        fast = "fast" if backend == "auto" and kernel.available() is None else "reference"
+        assert ran == {"disturbed": fast, "undisturbed": fast, "uncompensated": fast, "estimated": fast}
+    with pytest.raises(SystemExit):
+        main(["simulate", "--out", str(tmp_path / "x"), "--backend", "gpu"])
+    assert "invalid choice: 'gpu'" in capsys.readouterr().err

@@ -24,7 +24,7 @@ from mm_pin.dynamics import evaluate
 from mm_pin.errors import InputError
 from mm_pin.scenario import SIMULATION_I, scenario_for
 from mm_pin.simulate import simulate
-from mm_pin.trajectory import Circle, Line
+from mm_pin.trajectory import Circle, FunctionTrajectory, Line
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -242,9 +242,9 @@ def test_circle_and_mismatch_run_on_the_kernel():
 
 
 def test_what_the_kernel_does_not_cover_runs_on_pinocchio_with_one_line(caplog):
-    """The limit-aware QP, the continuous observer (and the sampled one where the loop cannot run in C: a
-    result grid off the samples) and orientation outputs run on the Pinocchio path under backend='auto',
-    each saying why once; backend='fast' refuses what it knows up front; a bad backend name is an
+    """The limit-aware QP and orientation outputs run on the Pinocchio path under backend='auto', saying
+    why once; so does the observer where its loop cannot run in C (a task given as a function, a result
+    grid off the samples); backend='fast' refuses what it knows up front; a bad backend name is an
     InputError naming the choices."""
     from mm_pin.observer import MomentumObserver
     from mm_pin.qp import LimitAwareController
@@ -258,15 +258,15 @@ def test_what_the_kernel_does_not_cover_runs_on_pinocchio_with_one_line(caplog):
     lines = [r.getMessage() for r in caplog.records if "compiled backend" in r.getMessage()]
     assert len(lines) == 1 and "LimitAwareController" in lines[0]
     observer = MomentumObserver(robot, 10.0)
-    cases = [dict(controller=LimitAwareController(robot)),
-             dict(controller=DecouplingController(robot, disturbance_estimate=observer))]
-    for case in cases:
-        assert simulate(robot, duration=0.1, **case).metadata["backend"] == "reference"
-        with pytest.raises(InputError, match="backend='fast' cannot run this case"):
-            simulate(robot, duration=0.1, backend="fast", **case)
+    assert simulate(robot, LimitAwareController(robot), duration=0.1).metadata["backend"] == "reference"
+    with pytest.raises(InputError, match="backend='fast' cannot run this case"):
+        simulate(robot, LimitAwareController(robot), duration=0.1, backend="fast")
     off_grid = simulate(robot, DecouplingController(robot, disturbance_estimate=observer), duration=0.1,
                         control_rate=40.0, dt=0.01)
     assert off_grid.completed and off_grid.metadata["backend"] == "reference"
+    curve = FunctionTrajectory(lambda t: ((0.6 + t, 0.1 * t * t), (1.0, 0.2 * t), (0.0, 0.2)))
+    function_task = simulate(robot, DecouplingController(robot, curve, disturbance_estimate=observer), duration=0.2)
+    assert function_task.completed and function_task.metadata["backend"] == "reference"
     for bad in ("Fast", "", None, 1, "numba"):
         with pytest.raises(InputError, match=r"backend must be one of \['auto', 'fast', 'reference'\]"):
             simulate(robot, DecouplingController(robot), duration=0.1, backend=bad)
@@ -444,3 +444,22 @@ def test_the_sampled_observer_runs_in_the_kernel_as_on_pinocchio():
         for key in ("r", "Dw", "w_hat"):
             assert np.max(np.abs(a.observer[key] - b.observer[key])) < 1e-9, key
         assert np.max(np.abs(b.observer["r"][150:190] - b.observer["Dw"][150:190])) < 2.0  # it follows D w
+
+
+@pytest.mark.parametrize("name", ["table1", "tiago"])
+def test_the_continuous_observer_runs_in_the_kernel_as_on_pinocchio(name):
+    """The continuous momentum observer (its integral in the state) on the kernel: the residual r, the
+    torques and the motion equal the Pinocchio path's, for a plant with a payload the model lacks too
+    (measured: 5e-12 on the paper's robot, 4e-10 on TIAGo)."""
+    from mm_pin.observer import MomentumObserver
+
+    robot = preset(name)
+    sc = scenario_for(robot)
+    for plant in (robot, robot.with_payload(1.0)):
+        a, b = (simulate(plant, _controller(robot, disturbance_estimate=MomentumObserver(robot, 100.0)),
+                         disturbance=Pulse(sc.force, *sc.window), initial_coordinates=sc.initial_coordinates,
+                         duration=2.5, backend=x) for x in ("reference", "fast"))
+        assert a.completed and b.completed and b.metadata["backend"] == "fast"
+        assert np.max(np.abs(a.coords - b.coords)) < 1e-8 and np.max(np.abs(a.tau - b.tau)) < 1e-6
+        for key in ("r", "Dw", "w_hat"):
+            assert np.max(np.abs(a.observer[key] - b.observer[key])) < 1e-6, key

@@ -372,3 +372,22 @@ def test_grip_bound_keeps_the_wheels_from_slipping():
     for case, res in qp.items():
         assert res.completed, (case, res.message)
         assert not slipped(res), case
+
+
+def test_the_runner_computes_the_law_on_either_backend(paper):
+    """The MuJoCo runner's law on the compiled kernel (the default) and on Pinocchio: the same torques
+    on the same contact physics, step for step (MuJoCo is deterministic), to 1e-9 N m over a pushed run."""
+    from mm_pin import kernel
+
+    if kernel.available() is not None:
+        pytest.skip(f"no compiled backend here: {kernel.available()}")
+    plant = mp.build_mujoco(paper, mp.ContactSettings(friction=5.0))
+    pulse = Pulse(SHORT.force, *SHORT.window)
+    runs = {backend: mp.simulate_mujoco(plant, _controller(paper), disturbance=pulse, duration=1.5,
+                                        initial_coordinates=SHORT.initial_coordinates, backend=backend)
+            for backend in ("reference", "fast")}
+    a, b = runs["reference"], runs["fast"]
+    assert a.status == b.status == "completed"
+    assert np.max(np.abs(a.tau - b.tau)) < 1e-9 and np.max(np.abs(a.coords - b.coords)) < 1e-9
+    with pytest.raises(InputError, match="backend must be one of"):
+        mp.simulate_mujoco(plant, _controller(paper), duration=0.1, backend="gpu")
