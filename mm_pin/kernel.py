@@ -1446,11 +1446,13 @@ class ClosedLoop:
 
 
 def closed_loop(plant: MobileManipulator, controller: Any, backend: str, limits: np.ndarray | None,
-                sampled: bool = False) -> ClosedLoop | None:
+                sampled: bool = False, observer: bool = True) -> ClosedLoop | None:
     """The compiled closed loop of a run, or ``None`` for the Pinocchio path.
 
     ``backend="auto"`` falls back to the Pinocchio path where the kernel is unavailable (silently)
-    or does not cover the case (with one line saying why); ``"fast"`` raises instead.
+    or does not cover the case (with one line saying why); ``"fast"`` raises instead. ``observer``:
+    the caller runs the controller's observer on the kernel (``simulate``'s loops do, the MuJoCo
+    runner does not).
 
     Raises:
         InputError: ``backend`` is not one of :data:`BACKENDS`, or ``"fast"`` cannot run the case.
@@ -1466,6 +1468,8 @@ def closed_loop(plant: MobileManipulator, controller: Any, backend: str, limits:
     if reason is None:
         if type(controller) is not DecouplingController:
             reason = f"the {type(controller).__name__} is not in the compiled kernel"
+        elif controller.disturbance_estimate is not None and not observer:
+            reason = "the observer is not in the compiled kernel here (it is in simulate's loops)"
     kernel = None
     quiet = unavailable is not None
     if reason is None:

@@ -524,7 +524,7 @@ def simulate_mujoco(
     limits = torque_limits(torque_limit, nz)
     controller.reset(coords0)
     # the law on the compiled kernel where it covers the controller (mm_pin.kernel); its plant is MuJoCo
-    fast = closed_loop(model, controller, backend, None)
+    fast = closed_loop(model, controller, backend, None, observer=False)
 
     mjm = plant.model
     data = mujoco.MjData(mjm)
