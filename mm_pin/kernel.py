@@ -59,7 +59,7 @@ BACKENDS = ("auto", "fast", "reference")
 #: Pinocchio's at the random states checked before the kernel is used.
 TERMS_TOLERANCE = 1e-12
 #: Changes whenever the generated code's layout changes, so that old cached modules are not loaded.
-KERNEL_VERSION = 11
+KERNEL_VERSION = 13
 #: Random states compared with the Pinocchio path before a kernel is used.
 CHECK_STATES = 8
 #: The longest a compilation may take [s] before it is given up (and the reference path used).
@@ -486,22 +486,9 @@ _SAMPLED = r"""
    interval (halved until the error estimate accepts them), split where the true force jumps. */
 static PyObject* py_sampled(PyObject* self, PyObject* const* args, Py_ssize_t nargs) {
     Py_buffer v[17];
-    int got = 0, ok = 1;
-    if (nargs != 17) {
-        PyErr_Format(PyExc_TypeError, "sampled takes 17 arrays, got %%zd", nargs);
-        return NULL;
-    }
-    for (int i = 0; i < 17; i++) {
-        int writable = (i == 0 || i == 10 || i == 12 || i == 13 || i == 15 || i == 16);
-        if (PyObject_GetBuffer(args[i], &v[i], PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0))
-            != 0) { ok = 0; break; }
-        got++;
-        if (v[i].itemsize != 8 || v[i].format == NULL || strcmp(v[i].format, "d") != 0) {
-            PyErr_Format(PyExc_ValueError, "sampled: array %%d must hold contiguous float64 numbers", i);
-            ok = 0;
-            break;
-        }
-    }
+    int ok = 1;
+    if (!mmk_views("sampled", args, nargs, 17, (1ULL << 0) | (1ULL << 10) | (1ULL << 12) | (1ULL << 13)
+                   | (1ULL << 15) | (1ULL << 16), NULL, v)) return NULL;
     Py_ssize_t n = 0, nb = 0;
     if (ok) {
         n = v[1].len / 8 - 1;
@@ -653,7 +640,7 @@ static PyObject* py_sampled(PyObject* self, PyObject* const* args, Py_ssize_t na
         info[0] = status; info[1] = (double) k; info[2] = steps; info[3] = nfev; info[4] = t_reached;
         if (status != 0) for (int i = 0; i < %(nx)d; i++) states[(k + 1) * %(nx)d + i] = x[i];
     }
-    for (int i = 0; i < got; i++) PyBuffer_Release(&v[i]);
+    mmk_release(v, 17);
     if (!ok) return NULL;
     Py_RETURN_NONE;
 }
@@ -700,6 +687,19 @@ static int mmk_f%(sfx)s(double t, const double* y, double* out) {
     return isfinite(sum) ? 0 : 1;
 }
 
+/* Runge-Kutta stages from .. to - 1 of a DOP853 step of length h from (t0, x) (rows of K before them set) */
+static int mmk_stages%(sfx)s(double (*K)[%(nx)d], double* y, int from, int to, double t0, const double* x, double h) {
+    for (int s = from; s < to; s++) {
+        for (int i = 0; i < %(nx)d; i++) {
+            double dy = 0.0;
+            for (int j = 0; j < s; j++) dy += K[j][i] * mmk_AX[s * 16 + j];
+            y[i] = x[i] + dy * h;
+        }
+        if (mmk_f%(sfx)s(t0 + mmk_C[s] * h, y, K[s])) return 1;
+    }
+    return 0;
+}
+
 static double mmk_rms%(sfx)s(const double* v, const double* scale) {
     double s = 0.0;
     for (int i = 0; i < %(nx)d; i++) { double a = v[i] / scale[i]; s += a * a; }
@@ -709,22 +709,9 @@ static double mmk_rms%(sfx)s(const double* v, const double* scale) {
 /* continuous(grid, states, edges, forces, traj, state, control, info, recent) */
 static PyObject* py_continuous%(sfx)s(PyObject* self, PyObject* const* args, Py_ssize_t nargs) {
     Py_buffer v[14];
-    int got = 0, ok = 1;
-    if (nargs != 14) {
-        PyErr_Format(PyExc_TypeError, "continuous takes 14 arrays, got %%zd", nargs);
+    int ok = 1;
+    if (!mmk_views("continuous", args, nargs, 14, (1ULL << 1) | (1ULL << 9) | (1ULL << 11) | (1ULL << 12), NULL, v))
         return NULL;
-    }
-    for (int i = 0; i < 14; i++) {
-        int writable = (i == 1 || i == 9 || i == 11 || i == 12);
-        if (PyObject_GetBuffer(args[i], &v[i], PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0))
-            != 0) { ok = 0; break; }
-        got++;
-        if (v[i].itemsize != 8 || v[i].format == NULL || strcmp(v[i].format, "d") != 0) {
-            PyErr_Format(PyExc_ValueError, "continuous: array %%d must hold contiguous float64 numbers", i);
-            ok = 0;
-            break;
-        }
-    }
     Py_ssize_t ng = 0, nseg = 0;
     if (ok) {
         ng = v[0].len / 8;
@@ -809,15 +796,7 @@ static PyObject* py_continuous%(sfx)s(PyObject* self, PyObject* const* args, Py_
                 if (t_new - hi > 0) t_new = hi;
                 h = t_new - t; h_abs = fabs(h);
                 for (int i = 0; i < %(nx)d; i++) K[0][i] = f0[i];
-                int bad = 0;
-                for (int s = 1; s < 12 && !bad; s++) {
-                    for (int i = 0; i < %(nx)d; i++) {
-                        double dy = 0.0;
-                        for (int j = 0; j < s; j++) dy += K[j][i] * mmk_AX[s * 16 + j];
-                        y[i] = x[i] + dy * h;
-                    }
-                    bad = mmk_f%(sfx)s(t + mmk_C[s] * h, y, K[s]);
-                }
+                int bad = mmk_stages%(sfx)s(K, y, 1, 12, t, x, h);
                 if (!bad) {
                     for (int i = 0; i < %(nx)d; i++) {
                         double dy = 0.0;
@@ -858,16 +837,7 @@ static PyObject* py_continuous%(sfx)s(PyObject* self, PyObject* const* args, Py_
                 if (fabs(grid[k_end - 1] - t_new) <= 1e-12 && k_end - n_done == 1) {
                     for (int i = 0; i < %(nx)d; i++) states[n_done * %(nx)d + i] = x_new[i];
                 } else {
-                    int bad = 0;
-                    for (int s = 13; s < 16 && !bad; s++) {
-                        for (int i = 0; i < %(nx)d; i++) {
-                            double dy = 0.0;
-                            for (int j = 0; j < s; j++) dy += K[j][i] * mmk_AX[s * 16 + j];
-                            y[i] = x[i] + dy * h;
-                        }
-                        bad = mmk_f%(sfx)s(t_old + mmk_C[s] * h, y, K[s]);
-                    }
-                    if (bad) { status = 2; break; }
+                    if (mmk_stages%(sfx)s(K, y, 13, 16, t_old, x, h)) { status = 2; break; }
                     for (int i = 0; i < %(nx)d; i++) {
                         double delta = x_new[i] - x[i];
                         F[0][i] = delta;
@@ -910,7 +880,7 @@ static PyObject* py_continuous%(sfx)s(PyObject* self, PyObject* const* args, Py_
         st[2 * %(nx)d + 3] = fresh;
         info[0] = status; info[1] = t; info[2] = steps; info[3] = mmk_nfev; info[4] = (double) n_done; info[6] = tiny;
     }
-    for (int i = 0; i < got; i++) PyBuffer_Release(&v[i]);
+    mmk_release(v, 14);
     if (!ok) return NULL;
     Py_RETURN_NONE;
 }
@@ -921,21 +891,8 @@ _RECORD = r"""
    energies at every sampled state (what the simulator's record does state by state). */
 static PyObject* py_record(PyObject* self, PyObject* const* args, Py_ssize_t nargs) {
     Py_buffer v[13];
-    int got = 0, ok = 1;
-    if (nargs != 13) {
-        PyErr_Format(PyExc_TypeError, "record takes 13 arrays, got %%zd", nargs);
-        return NULL;
-    }
-    for (int i = 0; i < 13; i++) {
-        if (PyObject_GetBuffer(args[i], &v[i], PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (i >= 7 ? PyBUF_WRITABLE : 0))
-            != 0) { ok = 0; break; }
-        got++;
-        if (v[i].itemsize != 8 || v[i].format == NULL || strcmp(v[i].format, "d") != 0) {
-            PyErr_Format(PyExc_ValueError, "record: array %%d must hold contiguous float64 numbers", i);
-            ok = 0;
-            break;
-        }
-    }
+    int ok = 1;
+    if (!mmk_views("record", args, nargs, 13, 0x1F80ULL, NULL, v)) return NULL;
     Py_ssize_t n = 0;
     if (ok) {
         n = v[0].len / 8 / %(nx)d;
@@ -966,7 +923,7 @@ static PyObject* py_record(PyObject* self, PyObject* const* args, Py_ssize_t nar
             }
         }
     }
-    for (int i = 0; i < got; i++) PyBuffer_Release(&v[i]);
+    mmk_release(v, 13);
     if (!ok) return NULL;
     Py_RETURN_NONE;
 }
@@ -983,6 +940,39 @@ static casadi_real mmk_w[%(w)d];
 static casadi_int mmk_iw[%(iw)d];
 static const casadi_real* mmk_arg[%(arg)d];
 static casadi_real* mmk_res[%(res)d];
+
+/* Take n arrays as contiguous float64 buffers (writable where bit i of `writable` is set) and, where
+   `sizes` is given, of those sizes; on failure an exception naming the array, nothing held. */
+static int mmk_views(const char* name, PyObject* const* args, Py_ssize_t nargs, int n,
+                     unsigned long long writable, const Py_ssize_t* sizes, Py_buffer* v) {
+    if (nargs != n) {
+        PyErr_Format(PyExc_TypeError, "%%s takes %%d arrays, got %%zd", name, n, nargs);
+        return 0;
+    }
+    for (int i = 0; i < n; i++) {
+        int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (((writable >> i) & 1ULL) ? PyBUF_WRITABLE : 0);
+        int bad = PyObject_GetBuffer(args[i], &v[i], flags) != 0;
+        if (!bad && (v[i].itemsize != 8 || v[i].format == NULL || strcmp(v[i].format, "d") != 0
+                     || (sizes != NULL && sizes[i] >= 0 && v[i].len != sizes[i] * 8))) {
+            if (sizes != NULL && sizes[i] >= 0)
+                PyErr_Format(PyExc_ValueError, "%%s: array %%d must be %%zd contiguous float64 numbers", name, i,
+                             sizes[i]);
+            else
+                PyErr_Format(PyExc_ValueError, "%%s: array %%d must hold contiguous float64 numbers", name, i);
+            PyBuffer_Release(&v[i]);
+            bad = 1;
+        }
+        if (bad) {
+            for (int j = 0; j < i; j++) PyBuffer_Release(&v[j]);
+            return 0;
+        }
+    }
+    return 1;
+}
+
+static void mmk_release(Py_buffer* v, int n) {
+    for (int i = 0; i < n; i++) PyBuffer_Release(&v[i]);
+}
 """
 
 _WRAPPER = r"""
@@ -991,32 +981,19 @@ static int mmk_call(int (*f)(const casadi_real**, casadi_real**, casadi_int*, ca
                     const char* name, int n_in, const Py_ssize_t* sizes_in, int n_out,
                     const Py_ssize_t* sizes_out, PyObject* const* args, Py_ssize_t nargs) {
     Py_buffer views[32];
-    const casadi_real** arg = mmk_arg;
-    casadi_real** res = mmk_res;
-    int n = n_in + n_out, got = 0, ok = 1;
-    if (nargs != n) {
-        PyErr_Format(PyExc_TypeError, "%%s takes %%d arrays, got %%zd", name, n, nargs);
-        return 0;
-    }
+    Py_ssize_t sizes[32];
+    int n = n_in + n_out, ok = 1;
+    for (int i = 0; i < n && i < 32; i++) sizes[i] = i < n_in ? sizes_in[i] : sizes_out[i - n_in];
+    if (!mmk_views(name, args, nargs, n, ((1ULL << n) - 1ULL) & ~((1ULL << n_in) - 1ULL), sizes, views)) return 0;
     for (int i = 0; i < n; i++) {
-        int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (i >= n_in ? PyBUF_WRITABLE : 0);
-        Py_ssize_t size = i < n_in ? sizes_in[i] : sizes_out[i - n_in];
-        if (PyObject_GetBuffer(args[i], &views[i], flags) != 0) { ok = 0; break; }
-        got++;
-        if (views[i].itemsize != 8 || views[i].format == NULL || strcmp(views[i].format, "d") != 0
-            || views[i].len != size * 8) {
-            PyErr_Format(PyExc_ValueError, "%%s: array %%d must be %%zd contiguous float64 numbers", name, i, size);
-            ok = 0;
-            break;
-        }
-        if (i < n_in) arg[i] = (const casadi_real*) views[i].buf;
-        else res[i - n_in] = (casadi_real*) views[i].buf;
+        if (i < n_in) mmk_arg[i] = (const casadi_real*) views[i].buf;
+        else mmk_res[i - n_in] = (casadi_real*) views[i].buf;
     }
-    if (ok && f(arg, res, mmk_iw, mmk_w, 0) != 0) {
+    if (f(mmk_arg, mmk_res, mmk_iw, mmk_w, 0) != 0) {
         PyErr_Format(PyExc_RuntimeError, "%%s failed", name);
         ok = 0;
     }
-    for (int i = 0; i < got; i++) PyBuffer_Release(&views[i]);
+    mmk_release(views, n);
     return ok;
 }
 %(functions)s
@@ -1024,34 +1001,16 @@ static int mmk_call(int (*f)(const casadi_real**, casadi_real**, casadi_int*, ca
 static PyObject* py_dop853(PyObject* self, PyObject* const* args, Py_ssize_t nargs) {
     static const Py_ssize_t sizes[] = {%(nx)d, %(nz)d, %(nd)d, %(npar)d, %(ng)d, 3, %(nx)d, %(nx)d, %(nx)d, 2};
     Py_buffer views[10];
-    int got = 0, ok = 1;
-    if (nargs != 10) {
-        PyErr_Format(PyExc_TypeError, "dop853 takes 10 arrays, got %%zd", nargs);
-        return NULL;
-    }
-    for (int i = 0; i < 10; i++) {
-        int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (i >= 7 ? PyBUF_WRITABLE : 0);
-        if (PyObject_GetBuffer(args[i], &views[i], flags) != 0) { ok = 0; break; }
-        got++;
-        if (views[i].itemsize != 8 || views[i].format == NULL || strcmp(views[i].format, "d") != 0
-            || views[i].len != sizes[i] * 8) {
-            PyErr_Format(PyExc_ValueError, "dop853: array %%d must be %%zd contiguous float64 numbers", i, sizes[i]);
-            ok = 0;
-            break;
-        }
-    }
-    if (ok) {
-        const double* st = (const double*) views[5].buf;
-        double* info = (double*) views[9].buf;
-        int failed = 0;
-        info[0] = mmk_dop853_step((const double*) views[0].buf, st[0], (const double*) views[1].buf,
-                                  (const double*) views[2].buf, (const double*) views[3].buf,
-                                  (const double*) views[4].buf, st[1], st[2], (double*) views[7].buf,
-                                  (const double*) views[6].buf, (double*) views[8].buf, &failed);
-        info[1] = failed;
-    }
-    for (int i = 0; i < got; i++) PyBuffer_Release(&views[i]);
-    if (!ok) return NULL;
+    if (!mmk_views("dop853", args, nargs, 10, 0x380ULL, sizes, views)) return NULL;
+    const double* st = (const double*) views[5].buf;
+    double* info = (double*) views[9].buf;
+    int failed = 0;
+    info[0] = mmk_dop853_step((const double*) views[0].buf, st[0], (const double*) views[1].buf,
+                              (const double*) views[2].buf, (const double*) views[3].buf,
+                              (const double*) views[4].buf, st[1], st[2], (double*) views[7].buf,
+                              (const double*) views[6].buf, (double*) views[8].buf, &failed);
+    info[1] = failed;
+    mmk_release(views, 10);
     Py_RETURN_NONE;
 }
 

@@ -946,22 +946,8 @@ class _Run:
             except MmPinError as exc:
                 self.status = STATUS_SOLVER_FAILED
                 self.message = f"the run stopped near t={self.t_reached:.6g} s: {exc}"
-        elif status in (3, 4, 7):
-            if status == 4:
-                what = f"took more than {MAX_SOLVER_STEPS} steps"
-            elif status == 3:
-                what = f"took {COLLAPSED_STEPS} steps in a row shorter than {COLLAPSED_STEP:g} of the run"
-            else:
-                what = (f"advanced less than {CRAWLING_STEPS * crawl:.3g} s in its last {CRAWLING_STEPS} steps "
-                        f"(steps shorter than {crawl:.3g} s on average)")
-            self.status = STATUS_SOLVER_FAILED
-            self.message = (f"the solver {what} by t={t:.6g} s: the motion is far too fast for the "
-                            "tolerances, or the control switches back and forth there (check the initial state, "
-                            "the task, the forces and the controller)")
-        elif status == 5:
-            self.status = STATUS_SOLVER_FAILED
-            self.message = (f"solver failed at t={t:.6g} s: Required step size is less than spacing between "
-                            "numbers.")
+        elif status in (3, 4, 5, 7):
+            self.status, self.message = STATUS_SOLVER_FAILED, _loop_stopped(status, t, crawl)
 
     # ---------------------------------------------------------------- sampled control
     def sampled(self, coords0: np.ndarray, zeta0: np.ndarray, duration: float, rate: float, delay: int,
@@ -1125,17 +1111,8 @@ class _Run:
             except MmPinError as exc:
                 self.status = STATUS_SOLVER_FAILED
                 self.message = f"the run stopped near t={float(times[k]):.6g} s: {exc}"
-        elif status in (3, 4):
-            what = (f"took more than {MAX_SOLVER_STEPS} steps" if status == 4
-                    else f"took {COLLAPSED_STEPS} steps in a row shorter than {COLLAPSED_STEP:g} of the run")
-            self.status = STATUS_SOLVER_FAILED
-            self.message = (f"the solver {what} by t={float(info[4]):.6g} s: the motion is far too fast for the "
-                            "tolerances, or the control switches back and forth there (check the initial state, "
-                            "the task, the forces and the controller)")
-        elif status == 5:
-            self.status = STATUS_SOLVER_FAILED
-            self.message = (f"solver failed at t={float(info[4]):.6g} s: Required step size is less than spacing "
-                            "between numbers.")
+        elif status in (3, 4, 5):
+            self.status, self.message = STATUS_SOLVER_FAILED, _loop_stopped(status, float(info[4]))
         # rows 0 .. k of states are the state at the samples reached; the result's grid is on them
         index = np.rint(self.grid * rate).astype(int)
         filled = index[index <= k]
@@ -1301,6 +1278,19 @@ class _Run:
             clipped_fraction=clipped,
             bounds=bounds,
         )
+
+
+def _loop_stopped(status: int, t: float, crawl: float = 0.0) -> str:
+    """The message of a compiled loop's guard (status 3: collapsed steps, 4: too many steps, 5: scipy's
+    step below the spacing of numbers, 7: crawling), as :meth:`_Run.integrate` words it."""
+    if status == 5:
+        return f"solver failed at t={t:.6g} s: Required step size is less than spacing between numbers."
+    what = {3: f"took {COLLAPSED_STEPS} steps in a row shorter than {COLLAPSED_STEP:g} of the run",
+            4: f"took more than {MAX_SOLVER_STEPS} steps",
+            7: (f"advanced less than {CRAWLING_STEPS * crawl:.3g} s in its last {CRAWLING_STEPS} steps "
+                f"(steps shorter than {crawl:.3g} s on average)")}[status]
+    return (f"the solver {what} by t={t:.6g} s: the motion is far too fast for the tolerances, or the control "
+            "switches back and forth there (check the initial state, the task, the forces and the controller)")
 
 
 def _piecewise_constant(disturbance: Disturbance) -> bool:
