@@ -130,7 +130,7 @@ def main() -> None:
     if args.sweep or args.only_sweep:
         ref, fast = sweep_time("reference"), sweep_time("auto")
         print(f"examples/robustness.toml on 2 workers, end to end: Pinocchio {ref:.1f} s, with the kernel "
-              f"{fast:.1f} s ({ref / fast:.1f}x; its continuous-observer cases run on Pinocchio on both)")
+              f"{fast:.1f} s ({ref / fast:.1f}x)")
 
 
 if __name__ == "__main__":
