@@ -389,7 +389,8 @@ def arm_targets_xy(
 
 
 def _arm_targets(c: Any, s: Any, r: float, c_: float, x0: Any, x1: Any, z0: Any, z1: Any, a0: Any, a1: Any,
-                 pdx: Any, pdy: Any, vdx: Any, vdy: Any, adx: Any, ady: Any) -> tuple[tuple[Any, Any], ...]:
+                 pdx: Any, pdy: Any, vdx: Any, vdy: Any, adx: Any, ady: Any
+                 ) -> tuple[tuple[Any, Any], tuple[Any, Any], tuple[Any, Any]]:
     """:func:`arm_targets_xy` from ``cos phi, sin phi``, on Python floats or CasADi symbols alike."""
     rate = 0.5 * r * (z0 + z1)
     phid = c_ * (z0 - z1)

@@ -200,7 +200,7 @@ class Kernel:
             "obs": ([nx, npar, ng], [nz, nz]),
             "rhs_obs": ([nx + nz, nref, nd, nd, self.n_settings, npar, npar, ng, 2 * nz], [nx + nz]),
         }
-        key = f"mm_pin kernel {KERNEL_VERSION}|casadi {casadi.__version__}|{self.symbolic.structure}"
+        key = f"mm_pin kernel {KERNEL_VERSION}|casadi {getattr(casadi, '__version__', '?')}|{self.symbolic.structure}"
         self.name = f"mmk_{hashlib.sha256(key.encode()).hexdigest()[:20]}"
         self.module = _load(self.name, self._generate)
         self._terms, self._rhs, self._sample, self._cond = (self.module.terms, self.module.rhs, self.module.sample,
@@ -364,7 +364,7 @@ class Kernel:
         out = self._s_out
         self._sample(x, ref, w_measured, settings, params_model, params_plant, self.geometry, *out)
         keys = ("tau", "zeta_dot", "y", "yd", "e", "edot", "v", "Phi", "energy", "cond")
-        values = {key: a.copy() for key, a in zip(keys, out, strict=True)}
+        values: dict[str, np.ndarray] = {key: a.copy() for key, a in zip(keys, out, strict=True)}
         values["Phi"] = values["Phi"].reshape(self.robot.n_outputs, self.robot.nzeta, order="F")
         return values
 
@@ -450,7 +450,7 @@ def _dense(ca: Any, outputs: list[Any]) -> list[Any]:
 def _cholesky_solve(ca: Any, A: Any, B: Any) -> Any:
     """``A^-1 B`` for a symmetric positive definite ``A`` (Cholesky, on symbols)."""
     n = A.shape[0]
-    L = [[None] * n for _ in range(n)]
+    L: list[list[Any]] = [[None] * n for _ in range(n)]
     for j in range(n):
         s = A[j, j]
         for p in range(j):

@@ -1203,10 +1203,11 @@ class _Run:
             if observer is not None and held_index is None:  # the continuous observer: r from the state's integral
                 gains = np.concatenate((observer.K, self.p0))
                 for i in range(n):
-                    r, tau = self.fast.observed(float(t[i]), states[i], out["w_measured"][i], gains)
+                    residual, tau = self.fast.observed(float(t[i]), states[i], out["w_measured"][i], gains)
                     D = self.fast.kernel.terms(states[i, :nc], states[i, nc : nc + nz], self.fast.params_plant)[0].D
-                    estimates["r"][i], estimates["Dw"][i] = r, D @ out["w"][i]
-                    estimates["w_hat"][i] = force_estimate(D, r).w_hat if np.all(np.isfinite(r)) else np.nan
+                    estimates["r"][i], estimates["Dw"][i] = residual, D @ out["w"][i]
+                    estimates["w_hat"][i] = (force_estimate(D, residual).w_hat if np.all(np.isfinite(residual))
+                                             else np.nan)
                     if np.isfinite(out["tau"][i]).all():  # not a singular sample
                         if self.limits is not None:
                             clipped_grid += np.abs(tau) > self.limits
@@ -1214,10 +1215,11 @@ class _Run:
             if observer is not None and held_index is not None and self.held is not None and self.held[2] is not None:
                 kernel = self.fast.kernel
                 for i in range(n):  # the sampled observer's residual in force, against the plant's D w
-                    r = self.held[2][held_index[i]]
+                    residual = self.held[2][held_index[i]]
                     D = kernel.terms(states[i, :nc], states[i, nc : nc + nz], self.fast.params_plant)[0].D
-                    estimates["r"][i], estimates["Dw"][i] = r, D @ out["w"][i]
-                    estimates["w_hat"][i] = force_estimate(D, r).w_hat if np.all(np.isfinite(r)) else np.nan
+                    estimates["r"][i], estimates["Dw"][i] = residual, D @ out["w"][i]
+                    estimates["w_hat"][i] = (force_estimate(D, residual).w_hat if np.all(np.isfinite(residual))
+                                             else np.nan)
         for i in range(n if self.fast is None else 0):
             coords, zeta = states[i, :nc], states[i, nc : nc + nz]
             q = robot.configuration_from_coordinates(coords)

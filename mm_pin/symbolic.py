@@ -259,7 +259,8 @@ class SymbolicTerms:
         n = len(self.joints)
         al, aa = list(kin["al"]), list(kin["aa"])
         if accel is not None:
-            add_l, add_a = [None] * (n + 1), [None] * (n + 1)
+            add_l: list[Any] = [None] * (n + 1)
+            add_a: list[Any] = [None] * (n + 1)
             for j, jt in enumerate(self.joints, start=1):
                 if jt.kind == "planar":
                     i = jt.idx_v
@@ -278,7 +279,8 @@ class SymbolicTerms:
                 aa[j] = aa[j] + add_a[j]
         for j in range(1, n + 1):  # gravity as the base's upward acceleration a_0 = -g, seen from each body
             al[j] = al[j] + ca.mtimes(kin["oR"][j].T, -G["gravity"])
-        fl, fa = [None] * (n + 1), [None] * (n + 1)
+        fl: list[Any] = [None] * (n + 1)
+        fa: list[Any] = [None] * (n + 1)
         for j in range(1, n + 1):
             k = PARAMETERS_PER_BODY * (j - 1)
             m, c = params[k], params[k + 1 : k + 4]
@@ -333,7 +335,9 @@ class SymbolicTerms:
             K[0, 1], K[0, 2], K[1, 0], K[1, 2], K[2, 0], K[2, 1] = -u[2], u[1], u[2], -u[0], -u[1], u[0]
             return K
 
-        mass, first, inertia = [None] * (n + 1), [None] * (n + 1), [None] * (n + 1)
+        mass: list[Any] = [None] * (n + 1)
+        first: list[Any] = [None] * (n + 1)
+        inertia: list[Any] = [None] * (n + 1)
         for j in range(1, n + 1):
             k = PARAMETERS_PER_BODY * (j - 1)
             m, c, i = params[k], params[k + 1 : k + 4], params[k + 4 : k + 10]
