@@ -50,7 +50,7 @@ def preset(name: str) -> MobileManipulator:
     return PRESETS[name]
 
 
-NAMES = [*sorted(OTHER_PARAMS), "tiago", "panda-on-platform"]
+NAMES = [*sorted(OTHER_PARAMS), "tiago", "panda-on-platform", "ur5-on-platform", "kinova-on-platform"]
 
 
 def _controller(robot: MobileManipulator, **options) -> DecouplingController:
@@ -60,8 +60,9 @@ def _controller(robot: MobileManipulator, **options) -> DecouplingController:
 
 @pytest.mark.parametrize("name", NAMES)
 def test_terms_equal_pinocchios_at_random_states(name):
-    """P, xi, D, y, Phi, Phidot zeta and the potential energy from the generated code equal Pinocchio's
-    to 1e-12 of each term's largest entry (measured: 5e-15 at most), far from home as well."""
+    """Every preset (the paper's robot with three parameter sets, TIAGo, each example-robot-data arm on
+    the platform): P, xi, D, y, Phi, Phidot zeta and the potential energy from the generated code equal
+    Pinocchio's to 1e-12 of each term's largest entry (measured: 5e-15 at most), far from home too."""
     robot = preset(name)
     kernel = K.kernel_for(robot)
     assert kernel is not None, K.why_not(robot)
