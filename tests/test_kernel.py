@@ -464,3 +464,20 @@ def test_the_continuous_observer_runs_in_the_kernel_as_on_pinocchio(name):
         assert np.max(np.abs(a.coords - b.coords)) < 1e-8 and np.max(np.abs(a.tau - b.tau)) < 1e-6
         for key in ("r", "Dw", "w_hat"):
             assert np.max(np.abs(a.observer[key] - b.observer[key])) < 1e-6, key
+
+
+def test_one_compiled_dop853_step_is_scipys():
+    """The C stepper the sampled loop uses: one DOP853 step of the plant under a held torque equals
+    scipy's DOP853 step from the same state (to 1e-14), and its error norm accepts it as scipy does."""
+    import scipy.integrate
+
+    robot = preset("table1")
+    loop = K.closed_loop(robot, DecouplingController(robot), "fast", None)
+    x = np.concatenate((robot.home, [1.0, 0.5, 0.2, -0.1], [0.0]))
+    tau, w = np.array([1.0, 2.0, 3.0, 4.0]), np.array([10.0, 0.0, -5.0, 2.0])
+    x_new, f_new, error = loop.step(x, loop.plant(x, tau, w), 1e-3, tau, w, 1e-10, 1e-12)
+    solver = scipy.integrate.DOP853(lambda t, y: loop.plant(y, tau, w), 0.0, x, 1e-3, rtol=1e-10, atol=1e-12,
+                                    first_step=1e-3)
+    solver.step()
+    assert solver.t == 1e-3 and np.max(np.abs(solver.y - x_new)) < 1e-14 and error < 1.0
+    assert np.max(np.abs(f_new - loop.plant(x_new, tau, w))) < 1e-12
