@@ -165,13 +165,11 @@ class _Spec(NamedTuple):
 class Kernel:
     """The compiled closed loop of one robot: its terms, the law and the plant, in C.
 
-    Functions (each takes and fills contiguous float64 arrays):
-
-    * ``terms(coords, zeta, params)``: ``P, xi, D, y, Phi, Phidot_zeta`` and the potential energy;
-    * ``rhs(x, ref, w_measured, w_true, settings, params_model, params_plant) -> dx``: the
-      closed loop's state rate (``x = [coords, zeta, E]``; ``E`` the energy delivered);
-    * ``sample(...)``: the controller's outputs at one state (torque, ``y``, ``y_d``, ``e``...)
-      and the plant's energies, for the recorded samples.
+    :meth:`terms` gives the reduced model and outputs at a state; :class:`ClosedLoop` runs a case on
+    the module's functions (each takes and fills contiguous float64 arrays, their sizes in
+    :attr:`sizes`): ``terms``, ``rhs`` (the closed loop's rate at ``x = [coords, zeta, E]``, ``E`` the
+    energy delivered), ``sample`` (the controller's outputs and the plant's energies at a state),
+    ``law``, ``plant``, ``obs``, ``cond``, and the loops ``continuous``, ``sampled`` and ``record``.
 
     Args:
         robot: The robot; only its structure enters the code, its inertias are inputs.
@@ -209,7 +207,6 @@ class Kernel:
         self._continuous, self._record = self.module.continuous, self.module.record
         self._continuous_obs, self._obs, self._law = self.module.continuous_obs, self.module.obs, self.module.law
         self._t_out = [np.empty(n) for n in self.sizes["terms"][1]]
-        self._s_out = [np.empty(n) for n in self.sizes["sample"][1]]
 
     # ------------------------------------------------------------------ generation
     def _generate(self) -> tuple[str, list[_Spec]]:
@@ -351,22 +348,6 @@ class Kernel:
         P, xi, D, y, Phi, drift, potential = (a.copy() for a in out)
         return (ReducedDynamics(P.reshape(nz, nz, order="F"), xi, robot.Q, D.reshape(nz, nd, order="F")),
                 Outputs(y, Phi.reshape(m, nz, order="F"), drift), float(potential[0]))
-
-    def rhs(self, x: np.ndarray, ref: np.ndarray, w_measured: np.ndarray, w_true: np.ndarray,
-            settings: np.ndarray, params_model: np.ndarray, params_plant: np.ndarray, dx: np.ndarray) -> None:
-        """The closed loop's rate ``dx`` at ``x = [coords, zeta, E]`` (all contiguous float64)."""
-        self._rhs(x, ref, w_measured, w_true, settings, params_model, params_plant, self.geometry, dx)
-
-    def sample(self, x: np.ndarray, ref: np.ndarray, w_measured: np.ndarray, settings: np.ndarray,
-               params_model: np.ndarray, params_plant: np.ndarray) -> dict[str, np.ndarray]:
-        """The controller's outputs at ``x`` (``tau`` before clipping, ``acc``, ``y``, ``yd``, ``e``,
-        ``edot``, ``v``, ``Phi``) and the plant's kinetic and potential energies."""
-        out = self._s_out
-        self._sample(x, ref, w_measured, settings, params_model, params_plant, self.geometry, *out)
-        keys = ("tau", "zeta_dot", "y", "yd", "e", "edot", "v", "Phi", "energy", "cond")
-        values: dict[str, np.ndarray] = {key: a.copy() for key, a in zip(keys, out, strict=True)}
-        values["Phi"] = values["Phi"].reshape(self.robot.n_outputs, self.robot.nzeta, order="F")
-        return values
 
     def settings(self, controller: Any, limits: np.ndarray | None) -> np.ndarray:
         """The ``settings`` input of a :class:`~mm_pin.control.DecouplingController`: gains, posture,
