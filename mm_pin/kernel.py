@@ -463,8 +463,9 @@ def _cholesky_solve(ca: Any, A: Any, B: Any) -> Any:
 # ---------------------------------------------------------------------- building and loading
 _SAMPLED = r"""
 /* The sampled closed loop, samples k_start .. k_end - 1: the law on the (delayed, noisy) measured state,
-   the torque clipped and held, the plant integrated to the next sample by DOP853 steps of the whole
-   interval (halved until the error estimate accepts them), split where the true force jumps. */
+   the torque clipped and held, the plant integrated to the next sample by scipy's DOP853 rule started
+   with the whole interval (one step wherever its error estimate accepts it), split where the true
+   force jumps. */
 static PyObject* py_sampled(PyObject* self, PyObject* const* args, Py_ssize_t nargs) {
     Py_buffer v[17];
     int ok = 1;
@@ -1248,6 +1249,7 @@ class ClosedLoop:
         self._continuous, self._record = kernel._continuous, kernel._record
         self._continuous_obs, self._obs, self._law = kernel._continuous_obs, kernel._obs, kernel._law
         self._geometry = kernel.geometry
+        self._nx = kernel.robot.n_state + 1
         sizes = kernel.sizes["sample"][1]
         self._scratch = [np.empty(sizes[i]) for i in (1, 5, 6, 7, 8, 9)]  # acc, edot, v, Phi, energy, cond
         self._c = np.empty(1)
@@ -1334,19 +1336,22 @@ class ClosedLoop:
         run(grid, states, edges, forces, spec, self.settings, self.params_model, self.params_plant, self._geometry,
             state, control, info, recent, np.zeros(1) if observer is None else observer)
 
-    def observed(self, t: float, x: np.ndarray, w_measured: np.ndarray, observer: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray]:
-        """The continuous observer's residual ``r = K (P zeta - p0 - I)`` at ``x = [coords, zeta, E, I]``
-        (``observer = [K, p0]``) and the torque the law computes with it (before clipping)."""
+    def momentum(self, x: np.ndarray) -> np.ndarray:
+        """The model's reduced momentum ``p = P zeta`` at the state ``x = [coords, zeta, E, ...]``."""
         nz = self.kernel.robot.nzeta
-        base = np.ascontiguousarray(x[: len(x) - nz], dtype=float)
         momentum, known = np.empty(nz), np.empty(nz)
-        self._obs(base, self.params_model, self._geometry, momentum, known)
-        r = observer[:nz] * (momentum - observer[nz:] - x[len(x) - nz :])
-        tau, cond = np.empty(nz), np.empty(1)
-        self._law(base, self.reference(t), np.ascontiguousarray(w_measured, dtype=float), r, self.settings,
-                  self.params_model, self._geometry, tau, cond)
-        return r, tau
+        self._obs(np.ascontiguousarray(x[: self._nx], dtype=float), self.params_model, self._geometry, momentum,
+                  known)
+        return momentum
+
+    def law(self, t: float, x: np.ndarray, w_measured: np.ndarray, estimate: np.ndarray) -> np.ndarray:
+        """The law's torque (before clipping) at ``(t, x)``, with the observer's residual ``estimate``
+        [N m] in place of ``D w`` when the controller has an observer."""
+        tau, cond = np.empty(self.kernel.robot.nzeta), np.empty(1)
+        self._law(np.ascontiguousarray(x[: self._nx], dtype=float), self.reference(t),
+                  np.ascontiguousarray(w_measured, dtype=float), np.ascontiguousarray(estimate, dtype=float),
+                  self.settings, self.params_model, self._geometry, tau, cond)
+        return tau
 
     def record(self, times: np.ndarray, states: np.ndarray, w_measured: np.ndarray) -> dict[str, np.ndarray]:
         """The controller's outputs (torque before clipping, ``y``, ``y_d``, ``e``), ``cond(Phi)`` and the

@@ -777,17 +777,10 @@ class _Run:
             self.steps += 1
             crawling = len(recent) > CRAWLING_STEPS and solver.t - recent[0] < CRAWLING_STEPS * crawl
             if self.steps > MAX_SOLVER_STEPS or tiny > COLLAPSED_STEPS or crawling:
-                if self.steps > MAX_SOLVER_STEPS:
-                    what = f"took more than {MAX_SOLVER_STEPS} steps"
-                elif tiny > COLLAPSED_STEPS:
-                    what = f"took {COLLAPSED_STEPS} steps in a row shorter than {COLLAPSED_STEP:g} of the run"
-                else:
-                    what = (f"advanced {solver.t - recent[0]:.3g} s in its last {CRAWLING_STEPS} steps "
-                            f"(steps shorter than {crawl:.3g} s on average)")
+                guard = _TOO_MANY_STEPS if self.steps > MAX_SOLVER_STEPS else \
+                    _COLLAPSED if tiny > COLLAPSED_STEPS else _CRAWLING
                 self.status = STATUS_SOLVER_FAILED
-                self.message = (f"the solver {what} by t={solver.t:.6g} s: the motion is far too fast for the "
-                                "tolerances, or the control switches back and forth there (check the initial "
-                                "state, the task, the forces and the controller)")
+                self.message = _loop_stopped(guard, solver.t, crawl, advanced=solver.t - recent[0])
                 return None
             t_old = solver.t
             msg = solver.step()
@@ -946,7 +939,7 @@ class _Run:
             except MmPinError as exc:
                 self.status = STATUS_SOLVER_FAILED
                 self.message = f"the run stopped near t={self.t_reached:.6g} s: {exc}"
-        elif status in (3, 4, 5, 7):
+        elif status in (_COLLAPSED, _TOO_MANY_STEPS, _STEP_TOO_SMALL, _CRAWLING):
             self.status, self.message = STATUS_SOLVER_FAILED, _loop_stopped(status, t, crawl)
 
     # ---------------------------------------------------------------- sampled control
@@ -955,10 +948,8 @@ class _Run:
         from .observer import DiscreteMomentumObserver
 
         self.duration = duration
-        robot, controller, model = self.robot, self.controller, self.model
+        controller, model = self.controller, self.model
         nc, nz = self.nc, self.nz
-        discrete = (DiscreteMomentumObserver(model, self.observer.K, rate=rate)
-                    if self.observer is not None else None)
         n_steps = int(math.ceil(duration * rate - 1e-9))
         times = np.minimum(np.arange(n_steps + 1) / rate, duration)
         if self.fast is not None and _piecewise_constant(self.true_w) and _on_samples(self.grid, rate):
@@ -968,23 +959,15 @@ class _Run:
             say_once("the sampled observer with a smooth force, or a result grid off the samples, is not in the "
                      "compiled kernel")
             self.fast = None
+        discrete = (DiscreteMomentumObserver(model, self.observer.K, rate=rate)
+                    if self.observer is not None else None)
         taus = np.full((n_steps, nz), np.nan)
         rs = np.full((n_steps, nz), np.nan) if discrete is not None else None
         tau = np.zeros(nz)
 
         def rhs(t: float, x: np.ndarray) -> np.ndarray:  # the plant under the held torque
             self.nfev += 1
-            coords, zeta = x[:nc], x[nc : nc + nz]
-            q = robot.configuration_from_coordinates(coords, out=self.qbuf)
-            rd = reduced_dynamics(robot, q, zeta)
-            generalised = rd.Q @ tau + rd.D @ self.true_w(self.inside(t))
-            dx = np.empty(len(x))
-            dx[:nc] = robot.coordinate_rates(coords, zeta)
-            dx[nc : nc + nz] = _accelerations(robot, rd.P, rd.xi + generalised, coords, zeta)
-            dx[nc + nz] = zeta @ generalised
-            if not math.isfinite(dx.sum()):
-                raise _not_finite(robot, t, coords, zeta)
-            return dx
+            return self.plant_rate(t, x, tau)
 
         fast = self.fast
         if fast is not None:  # a force that is not piecewise constant, or samples off the grid
@@ -1051,8 +1034,9 @@ class _Run:
     def sampled_fast(self, coords0: np.ndarray, zeta0: np.ndarray, times: np.ndarray, rate: float, delay: int,
                      noise: MeasurementNoise | None) -> None:
         """The whole sampled loop in the kernel (what :meth:`sampled` does sample by sample): the law on the
-        delayed, noisy measurement, the held torque, one DOP853 step per sample (halved until its error
-        estimate accepts it), run in chunks so that progress is reported and Ctrl-C is seen."""
+        delayed, noisy measurement, the held torque, the plant by scipy's DOP853 rule started with the whole
+        sample (one step wherever its error estimate accepts it), run in chunks so that progress is
+        reported and Ctrl-C is seen."""
         assert self.fast is not None
         fast, nc, nz = self.fast, self.nc, self.nz
         n = len(times) - 1
@@ -1111,7 +1095,7 @@ class _Run:
             except MmPinError as exc:
                 self.status = STATUS_SOLVER_FAILED
                 self.message = f"the run stopped near t={float(times[k]):.6g} s: {exc}"
-        elif status in (3, 4, 5):
+        elif status in (_COLLAPSED, _TOO_MANY_STEPS, _STEP_TOO_SMALL):
             self.status, self.message = STATUS_SOLVER_FAILED, _loop_stopped(status, float(info[4]))
         # rows 0 .. k of states are the state at the samples reached; the result's grid is on them
         index = np.rint(self.grid * rate).astype(int)
@@ -1122,22 +1106,28 @@ class _Run:
         self.clipped += clipped
         self.held = (times[:-1], taus, rs if observer is not None else None)
 
+    def plant_rate(self, t: float, x: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """The Pinocchio plant's rate under a held torque: ``P zeta_dot = xi + Q tau + D w_true`` (unchecked;
+        a rate that is not finite raises the error that says why)."""
+        robot, nc, nz = self.robot, self.nc, self.nz
+        coords, zeta = x[:nc], x[nc : nc + nz]
+        rd = reduced_dynamics(robot, robot.configuration_from_coordinates(coords, out=self.qbuf), zeta)
+        generalised = rd.Q @ tau + rd.D @ self.true_w(self.inside(t))
+        dx = np.empty(len(x))
+        dx[:nc] = robot.coordinate_rates(coords, zeta)
+        dx[nc : nc + nz] = _accelerations(robot, rd.P, rd.xi + generalised, coords, zeta)
+        dx[nc + nz] = zeta @ generalised
+        if not math.isfinite(dx.sum()):
+            raise _not_finite(robot, t, coords, zeta)
+        return dx
+
     def plant_error(self, t: float, x: np.ndarray, tau: np.ndarray, t_next: float) -> None:
         """Integrate the sample from ``(t, x)`` again with scipy on the Pinocchio plant, to raise the error
         the Pinocchio path gives for a motion that blows up there."""
         nc, nz = self.nc, self.nz
 
         def rhs(s: float, y: np.ndarray) -> np.ndarray:
-            coords, zeta = y[:nc], y[nc : nc + nz]
-            rd = reduced_dynamics(self.robot, self.robot.configuration_from_coordinates(coords, out=self.qbuf), zeta)
-            generalised = rd.Q @ tau + rd.D @ self.true_w(self.inside(s))
-            dx = np.empty(len(y))
-            dx[:nc] = self.robot.coordinate_rates(coords, zeta)
-            dx[nc : nc + nz] = _accelerations(self.robot, rd.P, rd.xi + generalised, coords, zeta)
-            dx[nc + nz] = zeta @ generalised
-            if not math.isfinite(dx.sum()):
-                raise _not_finite(self.robot, s, coords, zeta)
-            return dx
+            return self.plant_rate(s, y, tau)
 
         n_done, states = self.n_done, self.states
         self.states = np.empty((len(self.grid), len(x)))  # the retry's samples are not kept
@@ -1154,27 +1144,47 @@ class _Run:
     # ---------------------------------------------------------------- the result
     def record_fast(self, t: np.ndarray, states: np.ndarray, out: dict[str, np.ndarray], kinetic: np.ndarray,
                     potential: np.ndarray, clipped: np.ndarray, held_index: np.ndarray | None,
-                    torques: bool = True) -> None:
+                    estimates: dict[str, np.ndarray]) -> None:
         """The samples of the result from the compiled kernel, all at once (what :meth:`record` does state
-        by state with Pinocchio); ``held_index``: the sampled controller's torque acting at each."""
+        by state with Pinocchio); ``held_index``: the sampled controller's torque acting at each; with an
+        observer, its residual and the force it estimates into ``estimates``."""
         assert self.fast is not None
+        fast, nc, nz, observer = self.fast, self.nc, self.nz, self.observer
         w_meas = self.meas_w.samples(t)
-        values = self.fast.record(t, states, w_meas)
+        values = fast.record(t, states[:, : nc + nz + 1], w_meas)
         out["w"][:], out["w_measured"][:] = self.true_w.samples(t), w_meas
         kinetic[:], potential[:] = values["energy"][:, 0], values["energy"][:, 1]
         out["y"][:], out["yd"][:], out["e"][:] = values["y"], values["yd"], values["e"]
         singular = ~(values["cond"] <= self.controller.cond_limit)  # the controller raises SingularityError there
+        held = self.held[1][held_index] if held_index is not None and self.held is not None else None
+        residuals = self.residuals_fast(states, held_index) if observer is not None else None
         tau = values["tau"]
-        if held_index is not None and self.held is not None:
-            out["tau"][:] = self.held[1][held_index]
-        elif torques:
+        if residuals is not None and held is None:  # the continuous observer's residual in the law
+            for row in np.flatnonzero(~singular).tolist():
+                tau[row] = fast.law(float(t[row]), states[row], w_meas[row], residuals[row])
+        if held is not None:
+            out["tau"][:] = held
+        else:
             if self.limits is not None:
                 clipped += np.sum((np.abs(tau) > self.limits) & ~singular[:, None], axis=0)
             out["tau"][:] = self.clip(tau)
-        else:
-            out["tau"][:] = 0.0  # the caller's, where finite
         for key in ("yd", "e", "tau"):
             out[key][singular] = np.nan
+        if residuals is not None:  # what the observer estimates, against the plant's D w
+            for i, residual in enumerate(residuals):
+                D = fast.kernel.terms(states[i, :nc], states[i, nc : nc + nz], fast.params_plant)[0].D
+                estimates["r"][i], estimates["Dw"][i] = residual, D @ out["w"][i]
+                estimates["w_hat"][i] = force_estimate(D, residual).w_hat if np.all(np.isfinite(residual)) \
+                    else np.nan
+
+    def residuals_fast(self, states: np.ndarray, held_index: np.ndarray | None) -> np.ndarray:
+        """The observer's residual ``r`` at each sampled state: the sampled observer's, held; the continuous
+        one's from the integral in the state, ``r = K (P zeta - p0 - I)`` with the kernel's ``P``."""
+        assert self.fast is not None and self.observer is not None
+        if held_index is not None and self.held is not None and self.held[2] is not None:
+            return self.held[2][held_index]
+        nc, nz = self.nc, self.nz
+        return np.array([self.observer.residual(self.fast.momentum(x), self.p0, x[nc + nz + 1 :]) for x in states])
 
     def record(self) -> SimulationResult:
         """Evaluate the controller, the energies and the observer at the sampled states."""
@@ -1197,68 +1207,47 @@ class _Run:
         bounds = {"tau_active": np.zeros((n, nz)), "acc_active": np.zeros((n, nz)), "damping": np.zeros((n, 1))} \
             if logs else None
         if self.fast is not None:
-            continuous_observer = observer is not None and held_index is None  # its torques come below
-            self.record_fast(t, states[:, : nc + nz + 1], out, kinetic, potential, clipped_grid, held_index,
-                             torques=not continuous_observer)
-            if observer is not None and held_index is None:  # the continuous observer: r from the state's integral
-                gains = np.concatenate((observer.K, self.p0))
-                for i in range(n):
-                    residual, tau = self.fast.observed(float(t[i]), states[i], out["w_measured"][i], gains)
-                    D = self.fast.kernel.terms(states[i, :nc], states[i, nc : nc + nz], self.fast.params_plant)[0].D
-                    estimates["r"][i], estimates["Dw"][i] = residual, D @ out["w"][i]
-                    estimates["w_hat"][i] = (force_estimate(D, residual).w_hat if np.all(np.isfinite(residual))
-                                             else np.nan)
-                    if np.isfinite(out["tau"][i]).all():  # not a singular sample
+            self.record_fast(t, states, out, kinetic, potential, clipped_grid, held_index, estimates)
+        else:
+            for i in range(n):
+                coords, zeta = states[i, :nc], states[i, nc : nc + nz]
+                q = robot.configuration_from_coordinates(coords)
+                rd, outs = evaluate(robot, q, zeta)
+                q_m, rd_m, outs_m = self.evaluate_model(coords, zeta, q, rd, outs)
+                w_true, w_meas = self.true_w(t[i]), self.meas_w(t[i])
+                r = None
+                if observer is not None:
+                    if held_index is not None and self.held is not None and self.held[2] is not None:
+                        r = self.held[2][held_index[i]]
+                    else:
+                        r = observer.residual(rd_m.P @ zeta, self.p0, states[i, nc + nz + 1 :])
+                    estimates["r"][i], estimates["Dw"][i] = r, rd.D @ w_true
+                    estimates["w_hat"][i] = force_estimate(rd.D, np.nan_to_num(r)).w_hat if np.all(np.isfinite(r)) \
+                        else np.nan
+                try:
+                    ctrl: ControlOutput | None = controller.step(float(t[i]), coords, zeta, w_meas, rd_m, outs_m,
+                                                                 estimate=np.nan_to_num(r) if r is not None else None)
+                except SingularityError:
+                    ctrl = None
+                if bounds is not None:
+                    last = controller.last if ctrl is not None else {}  # type: ignore[attr-defined]
+                    for key in bounds:
+                        bounds[key][i] = last.get(key, np.nan) if key != "damping" else [last.get(key, np.nan)]
+                if ctrl is None:
+                    out["y"][i] = outs.y
+                    for key in ("yd", "e", "tau"):
+                        out[key][i] = np.nan
+                else:
+                    out["y"][i], out["yd"][i], out["e"][i] = ctrl.y, ctrl.yd, ctrl.e
+                    if held_index is not None and self.held is not None:
+                        out["tau"][i] = self.held[1][held_index[i]]
+                    else:
+                        out["tau"][i] = self.clip(ctrl.tau)
                         if self.limits is not None:
-                            clipped_grid += np.abs(tau) > self.limits
-                        out["tau"][i] = self.clip(tau)
-            if observer is not None and held_index is not None and self.held is not None and self.held[2] is not None:
-                kernel = self.fast.kernel
-                for i in range(n):  # the sampled observer's residual in force, against the plant's D w
-                    residual = self.held[2][held_index[i]]
-                    D = kernel.terms(states[i, :nc], states[i, nc : nc + nz], self.fast.params_plant)[0].D
-                    estimates["r"][i], estimates["Dw"][i] = residual, D @ out["w"][i]
-                    estimates["w_hat"][i] = (force_estimate(D, residual).w_hat if np.all(np.isfinite(residual))
-                                             else np.nan)
-        for i in range(n if self.fast is None else 0):
-            coords, zeta = states[i, :nc], states[i, nc : nc + nz]
-            q = robot.configuration_from_coordinates(coords)
-            rd, outs = evaluate(robot, q, zeta)
-            q_m, rd_m, outs_m = self.evaluate_model(coords, zeta, q, rd, outs)
-            w_true, w_meas = self.true_w(t[i]), self.meas_w(t[i])
-            r = None
-            if observer is not None:
-                if held_index is not None and self.held is not None and self.held[2] is not None:
-                    r = self.held[2][held_index[i]]
-                else:
-                    r = observer.residual(rd_m.P @ zeta, self.p0, states[i, nc + nz + 1 :])
-                estimates["r"][i], estimates["Dw"][i] = r, rd.D @ w_true
-                estimates["w_hat"][i] = force_estimate(rd.D, np.nan_to_num(r)).w_hat if np.all(np.isfinite(r)) \
-                    else np.nan
-            try:
-                ctrl: ControlOutput | None = controller.step(float(t[i]), coords, zeta, w_meas, rd_m, outs_m,
-                                                             estimate=np.nan_to_num(r) if r is not None else None)
-            except SingularityError:
-                ctrl = None
-            if bounds is not None:
-                last = controller.last if ctrl is not None else {}  # type: ignore[attr-defined]
-                for key in bounds:
-                    bounds[key][i] = last.get(key, np.nan) if key != "damping" else [last.get(key, np.nan)]
-            if ctrl is None:
-                out["y"][i] = outs.y
-                for key in ("yd", "e", "tau"):
-                    out[key][i] = np.nan
-            else:
-                out["y"][i], out["yd"][i], out["e"][i] = ctrl.y, ctrl.yd, ctrl.e
-                if held_index is not None and self.held is not None:
-                    out["tau"][i] = self.held[1][held_index[i]]
-                else:
-                    out["tau"][i] = self.clip(ctrl.tau)
-                    if self.limits is not None:
-                        clipped_grid += np.abs(ctrl.tau) > self.limits
-            out["w"][i], out["w_measured"][i] = w_true, w_meas
-            kinetic[i] = 0.5 * zeta @ rd.P @ zeta
-            potential[i] = robot.potential_energy(q)
+                            clipped_grid += np.abs(ctrl.tau) > self.limits
+                out["w"][i], out["w_measured"][i] = w_true, w_meas
+                kinetic[i] = 0.5 * zeta @ rd.P @ zeta
+                potential[i] = robot.potential_energy(q)
         clipped = None
         if self.limits is not None:
             clipped = self.clipped / max(self.n_controls, 1) if self.held is not None else clipped_grid / max(n, 1)
@@ -1282,15 +1271,21 @@ class _Run:
         )
 
 
-def _loop_stopped(status: int, t: float, crawl: float = 0.0) -> str:
-    """The message of a compiled loop's guard (status 3: collapsed steps, 4: too many steps, 5: scipy's
-    step below the spacing of numbers, 7: crawling), as :meth:`_Run.integrate` words it."""
-    if status == 5:
+#: The guards that stop a run, by the status codes the compiled loops return (mm_pin.kernel).
+_COLLAPSED, _TOO_MANY_STEPS, _STEP_TOO_SMALL, _CRAWLING = 3, 4, 5, 7
+
+
+def _loop_stopped(guard: int, t: float, crawl: float = 0.0, advanced: float | None = None) -> str:
+    """The message of a guard that stopped the solver at ``t`` (:meth:`_Run.integrate` and the compiled
+    loops): collapsed steps, too many steps, scipy's step below the spacing of numbers, or crawling
+    (``advanced`` [s] in the last steps, where it is known)."""
+    if guard == _STEP_TOO_SMALL:
         return f"solver failed at t={t:.6g} s: Required step size is less than spacing between numbers."
-    what = {3: f"took {COLLAPSED_STEPS} steps in a row shorter than {COLLAPSED_STEP:g} of the run",
-            4: f"took more than {MAX_SOLVER_STEPS} steps",
-            7: (f"advanced less than {CRAWLING_STEPS * crawl:.3g} s in its last {CRAWLING_STEPS} steps "
-                f"(steps shorter than {crawl:.3g} s on average)")}[status]
+    far = f"{advanced:.3g} s" if advanced is not None else f"less than {CRAWLING_STEPS * crawl:.3g} s"
+    what = {_COLLAPSED: f"took {COLLAPSED_STEPS} steps in a row shorter than {COLLAPSED_STEP:g} of the run",
+            _TOO_MANY_STEPS: f"took more than {MAX_SOLVER_STEPS} steps",
+            _CRAWLING: (f"advanced {far} in its last {CRAWLING_STEPS} steps (steps shorter than {crawl:.3g} s "
+                        "on average)")}[guard]
     return (f"the solver {what} by t={t:.6g} s: the motion is far too fast for the tolerances, or the control "
             "switches back and forth there (check the initial state, the task, the forces and the controller)")
 
