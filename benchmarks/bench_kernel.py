@@ -84,9 +84,9 @@ def measure(name: str, runs: int) -> dict[str, float]:
 
     times = median_times({
         "step_ref": reference_step,
-        "step_fast": lambda: k._sample(x, ref, w, loop.settings, k.params, k.params, k.geometry, *out),
+        "step_fast": lambda: k.module.sample(x, ref, w, loop.settings, k.params, k.params, k.geometry, *out),
         "rate_ref": reference_rate,
-        "rate_fast": lambda: k._rhs(x, ref, w, w, loop.settings, k.params, k.params, k.geometry, dx),
+        "rate_fast": lambda: k.module.rhs(x, ref, w, w, loop.settings, k.params, k.params, k.geometry, dx),
     }, number=500)
     del rows
     return {

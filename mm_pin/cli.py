@@ -376,6 +376,16 @@ def backend_choice(backend: str) -> Iterator[None]:
             os.environ["MM_PIN_BACKEND"] = before
 
 
+def add_backend_option(parser: argparse.ArgumentParser, what: str) -> None:
+    """``--backend`` (:data:`mm_pin.kernel.BACKENDS`), for a command that computes ``what``."""
+    from .kernel import BACKENDS
+
+    parser.add_argument("--backend", choices=BACKENDS, default="auto",
+                        help=f"where {what} is computed: 'auto' (default) the compiled kernel where it covers the "
+                        "case (built and cached on first use, docs/speed.md), 'reference' Pinocchio, 'fast' the "
+                        "kernel or an error")
+
+
 def _simulate(args: argparse.Namespace) -> int:
     import dataclasses
     import math
@@ -756,10 +766,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rtol", type=float, default=1e-10)
     p.add_argument("--atol", type=float, default=1e-12)
     p.add_argument("--paper-D", action="store_true", help="controller uses the paper's block-diagonal D")
-    p.add_argument("--backend", choices=("auto", "fast", "reference"), default="auto",
-                   help="where the closed loop is computed: 'auto' (default) the compiled kernel where it covers "
-                   "the case (built and cached on first use, docs/speed.md), 'reference' Pinocchio, 'fast' the "
-                   "kernel or an error")
+    add_backend_option(p, "the closed loop")
     p.add_argument("--observer-gain", type=float, default=100.0, metavar="K",
                    help="gain K_O [1/s] of the momentum observer of the 'estimated' case (default 100)")
     g = p.add_argument_group("imperfections (default: none)")

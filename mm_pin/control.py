@@ -263,15 +263,15 @@ class DecouplingController:
         if not self._paper_shape:
             return self._step_general(t, coords, zeta, w, rd, out, check, estimate)
         robot = self.robot
-        (p00, p01, _, _), (p10, p11, _, _), (_, _, p22, p23), (_, _, p32, p33) = out.Phi.tolist()
+        rows, drift = out.Phi.tolist(), out.Phidot_zeta.tolist()
+        (p00, p01, _, _), (p10, p11, _, _), (_, _, p22, p23), (_, _, p32, p33) = rows
         cond = _condition_number(p00, p01, p10, p11, p22, p23, p32, p33)
         if check and not cond <= self.cond_limit:
             raise SingularityError(t, np.concatenate((coords, zeta)), cond, self.cond_limit)
-        a0, a1, yd, e, ed, v = outer_loop(FLOAT_OPS, out.Phi.tolist(), out.y.tolist(), out.Phidot_zeta.tolist(),
-                                          zeta.tolist(), coords[:3].tolist(), self.trajectory.lists(t), self._kp,
-                                          self._kv, robot.r, robot.c, robot.p0_height)
-        f2, f3 = out.Phidot_zeta[2:].tolist()
-        a2, a3 = _solve2(p22, p23, p32, p33, v[2] - f2, v[3] - f3)
+        a0, a1, yd, e, ed, v = outer_loop(FLOAT_OPS, rows, out.y.tolist(), drift, zeta.tolist(), coords[:3].tolist(),
+                                          self.trajectory.lists(t), self._kp, self._kv, robot.r, robot.c,
+                                          robot.p0_height)
+        a2, a3 = _solve2(p22, p23, p32, p33, v[2] - drift[2], v[3] - drift[3])
 
         # eq. (11) with eq. (13): tau = Q^-1 (P Phi^-1 (v - Phidot zeta) - xi - D w)
         acc = np.array((a0, a1, a2, a3))

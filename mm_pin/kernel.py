@@ -66,10 +66,9 @@ CHECK_STATES = 8
 COMPILE_TIMEOUT = 600.0
 
 _MODULES: dict[str, Any] = {}  # loaded extension modules by hash
-_KERNELS: weakref.WeakKeyDictionary[Any, Kernel | None] = weakref.WeakKeyDictionary()
-_REASONS: weakref.WeakKeyDictionary[Any, str] = weakref.WeakKeyDictionary()
+#: Per robot object: its kernel (or None), why it has none, and whether that reason is the environment's.
+_KERNELS: weakref.WeakKeyDictionary[Any, tuple[Kernel | None, str | None, bool]] = weakref.WeakKeyDictionary()
 _SAID: set[str] = set()
-_QUIET: weakref.WeakKeyDictionary[Any, bool] = weakref.WeakKeyDictionary()
 
 
 def cache_folder() -> Path:
@@ -100,20 +99,21 @@ def _compiler() -> str:
 
 def why_not(robot: MobileManipulator) -> str | None:
     """Why ``robot`` has no kernel (after :func:`kernel_for` tried), or ``None``."""
-    return _REASONS.get(robot)
+    return _KERNELS[robot][1] if robot in _KERNELS else None
 
 
 def _quiet(robot: MobileManipulator) -> bool:
     """``robot`` has no kernel for a reason of the environment (nothing to report)."""
-    return _QUIET.get(robot, False)
+    return _KERNELS[robot][2] if robot in _KERNELS else False
 
 
 def kernel_for(robot: MobileManipulator) -> Kernel | None:
     """The checked kernel of ``robot``, built (or loaded from the cache) on first use; ``None``
     when there is none (:func:`why_not` says why). Cached per robot object."""
     if robot in _KERNELS:
-        return _KERNELS[robot]
+        return _KERNELS[robot][0]
     kernel: Kernel | None = None
+    quiet = False
     reason = available()
     if reason is None:
         from .symbolic import unsupported
@@ -124,13 +124,10 @@ def kernel_for(robot: MobileManipulator) -> Kernel | None:
             kernel = Kernel(robot)
             reason = kernel.check()
         except _BuildError as exc:
-            reason = str(exc)
-            _QUIET[robot] = exc.quiet
+            reason, quiet = str(exc), exc.quiet
         if reason is not None:
             kernel = None
-    if reason is not None:
-        _REASONS[robot] = reason
-    _KERNELS[robot] = kernel
+    _KERNELS[robot] = (kernel, reason, quiet)
     return kernel
 
 
@@ -201,11 +198,6 @@ class Kernel:
         key = f"mm_pin kernel {KERNEL_VERSION}|casadi {getattr(casadi, '__version__', '?')}|{self.symbolic.structure}"
         self.name = f"mmk_{hashlib.sha256(key.encode()).hexdigest()[:20]}"
         self.module = _load(self.name, self._generate)
-        self._terms, self._rhs, self._sample, self._cond = (self.module.terms, self.module.rhs, self.module.sample,
-                                                            self.module.cond)
-        self._plant, self._dop853, self._sampled = self.module.plant, self.module.dop853, self.module.sampled
-        self._continuous, self._record = self.module.continuous, self.module.record
-        self._continuous_obs, self._obs, self._law = self.module.continuous_obs, self.module.obs, self.module.law
         self._t_out = [np.empty(n) for n in self.sizes["terms"][1]]
 
     # ------------------------------------------------------------------ generation
@@ -343,8 +335,8 @@ class Kernel:
         """``(ReducedDynamics, Outputs, potential energy)`` at ``(coords, zeta)`` (unchecked)."""
         robot, out = self.robot, self._t_out
         nz, m, nd = robot.nzeta, robot.n_outputs, robot.n_disturbance
-        self._terms(np.ascontiguousarray(coords, dtype=float), np.ascontiguousarray(zeta, dtype=float),
-                    self.params if params is None else params, self.geometry, *out)
+        self.module.terms(np.ascontiguousarray(coords, dtype=float), np.ascontiguousarray(zeta, dtype=float),
+                          self.params if params is None else params, self.geometry, *out)
         P, xi, D, y, Phi, drift, potential = (a.copy() for a in out)
         return (ReducedDynamics(P.reshape(nz, nz, order="F"), xi, robot.Q, D.reshape(nz, nd, order="F")),
                 Outputs(y, Phi.reshape(m, nz, order="F"), drift), float(potential[0]))
@@ -1232,7 +1224,8 @@ class ClosedLoop:
 
     Args:
         kernel: The kernel of the controller's model (the plant has the same structure).
-        controller: A :class:`~mm_pin.control.DecouplingController` (no observer).
+        controller: A :class:`~mm_pin.control.DecouplingController` (its observer, if any, is run by the
+            loops in C: :meth:`continuous`, :meth:`sampled`).
         plant_params: The plant's inertial parameters (the model's for no mismatch).
         limits: The torque limits [N m] the applied torque is clipped to, or ``None``.
     """
@@ -1244,10 +1237,11 @@ class ClosedLoop:
         self.settings = kernel.settings(controller, limits)
         self.params_model, self.params_plant = kernel.params, np.ascontiguousarray(plant_params, dtype=float)
         self.ref = np.empty(3 * kernel.robot.n_end)
-        self._rhs, self._sample, self._cond = kernel._rhs, kernel._sample, kernel._cond
-        self._plant, self._dop853, self._sampled = kernel._plant, kernel._dop853, kernel._sampled
-        self._continuous, self._record = kernel._continuous, kernel._record
-        self._continuous_obs, self._obs, self._law = kernel._continuous_obs, kernel._obs, kernel._law
+        module = kernel.module  # its functions, looked up once: the loops call some of them a million times
+        self._rhs, self._sample, self._cond, self._plant = module.rhs, module.sample, module.cond, module.plant
+        self._dop853, self._sampled, self._record, self._obs, self._law = (module.dop853, module.sampled,
+                                                                          module.record, module.obs, module.law)
+        self._continuous, self._continuous_obs = module.continuous, module.continuous_obs
         self._geometry = kernel.geometry
         self._nx = kernel.robot.n_state + 1
         sizes = kernel.sizes["sample"][1]
@@ -1269,13 +1263,16 @@ class ClosedLoop:
         return dx
 
     def sample_into(self, t: float, x: np.ndarray, w_measured: np.ndarray, tau: np.ndarray, y: np.ndarray,
-                    yd: np.ndarray, e: np.ndarray) -> tuple[float, float, float]:
-        """The controller's torque (before clipping), ``y``, ``y_d`` and ``e`` at ``(t, x)``, written into
-        the given rows; returns ``(cond(Phi), kinetic energy, potential energy)`` (the plant's)."""
+                    yd: np.ndarray, e: np.ndarray, acc: np.ndarray | None = None, edot: np.ndarray | None = None,
+                    v: np.ndarray | None = None) -> tuple[float, float, float]:
+        """The controller's torque (before clipping), ``y``, ``y_d``, ``e`` (and, where given, the commanded
+        accelerations, ``edot`` and ``v``) at ``(t, x)``, written into the given arrays; returns
+        ``(cond(Phi), kinetic energy, potential energy)`` (the plant's)."""
         s = self._scratch
         self._sample(np.ascontiguousarray(x, dtype=float), self.reference(t),
                      np.ascontiguousarray(w_measured, dtype=float), self.settings, self.params_model,
-                     self.params_plant, self._geometry, tau, s[0], y, yd, e, s[1], s[2], s[3], s[4], s[5])
+                     self.params_plant, self._geometry, tau, s[0] if acc is None else acc, y, yd, e,
+                     s[1] if edot is None else edot, s[2] if v is None else v, s[3], s[4], s[5])
         return float(s[5][0]), float(s[4][0]), float(s[4][1])
 
     def control(self, t: float, coords: np.ndarray, zeta: np.ndarray, w_measured: np.ndarray,
@@ -1291,13 +1288,9 @@ class ClosedLoop:
 
         robot = self.kernel.robot
         nz, m = robot.nzeta, robot.n_outputs
-        x = np.concatenate((coords, zeta, (0.0,)))
         tau, y, yd, e, edot, v, acc = (np.empty(n) for n in (nz, m, m, m, m, m, nz))
-        s = self._scratch
-        self._sample(x, self.reference(t), np.ascontiguousarray(w_measured, dtype=float), self.settings,
-                     self.params_model, self.params_plant, self._geometry, tau, acc, y, yd, e, edot, v, s[3], s[4],
-                     s[5])
-        cond = float(s[5][0])
+        cond, _, _ = self.sample_into(t, np.concatenate((coords, zeta, (0.0,))), w_measured, tau, y, yd, e, acc, edot,
+                                      v)
         if check and not cond <= self.controller.cond_limit:
             raise SingularityError(t, np.concatenate((coords, zeta)), cond, self.controller.cond_limit)
         return ControlOutput(tau, y, yd, e, edot, v, acc, cond)
@@ -1367,22 +1360,22 @@ class ClosedLoop:
         return out
 
     def trajectory_spec(self) -> np.ndarray | None:
-        """The task as the C loop's numbers (a line or a circle), or ``None`` for a Python function."""
+        """The task as the C loop's numbers: ``[kind (0 line, 1 circle), k, point (3), velocity (3), radius,
+        angular velocity, phase]``, or ``None`` for a Python function."""
         from .trajectory import Circle, Line
 
         tr = self.trajectory
         spec = np.zeros(16)
-        k = len(tr.start) if isinstance(tr, Line) else len(tr.centre) if isinstance(tr, Circle) else 0
-        spec[1] = k
         if isinstance(tr, Line):
-            spec[2 : 2 + k], spec[5 : 5 + k] = tr.start, tr.velocity
-            return spec
-        if isinstance(tr, Circle):
-            spec[0] = 1.0
-            spec[2 : 2 + k] = tr.centre
+            k = len(tr.start)
+            spec[1], spec[2 : 2 + k], spec[5 : 5 + k] = k, tr.start, tr.velocity
+        elif isinstance(tr, Circle):
+            k = len(tr.centre)
+            spec[0], spec[1], spec[2 : 2 + k] = 1.0, k, tr.centre
             spec[8:11] = (tr.radius, tr.angular_velocity, tr.phase)
-            return spec
-        return None
+        else:
+            return None
+        return spec
 
     def condition(self, x: np.ndarray) -> float:
         """Condition number of the model's ``Phi`` at the state ``x = [coords, zeta, E]``."""
@@ -1421,16 +1414,14 @@ def closed_loop(plant: MobileManipulator, controller: Any, backend: str, limits:
         kernel = kernel_for(model)
         reason = why_not(model) if kernel is None else None
         quiet = kernel is None and _quiet(model)
-    if kernel is not None and plant is not model:
-        other = kernel_for(plant)
-        if other is None or other.name != kernel.name:
-            reason = "the plant's kinematic structure differs from the controller's model"
+    plant_kernel = kernel if plant is model else kernel_for(plant) if kernel is not None else None
+    if kernel is not None and (plant_kernel is None or plant_kernel.name != kernel.name):
+        reason = "the plant's kinematic structure differs from the controller's model"
     if reason is not None:
         if backend == "fast":
             raise InputError(f"backend='fast' cannot run this case: {reason}; use backend='auto' or 'reference'")
         if not quiet:
             say_once(reason)
         return None
-    assert kernel is not None
-    plant_params = kernel.params if plant is model else kernel_for(plant).params  # type: ignore[union-attr]
-    return ClosedLoop(kernel, controller, plant_params, limits)
+    assert kernel is not None and plant_kernel is not None
+    return ClosedLoop(kernel, controller, plant_kernel.params, limits)

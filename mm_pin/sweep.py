@@ -1686,7 +1686,8 @@ def add_cli(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--connect-timeout", type=float, default=DEFAULT_CONNECT_TIMEOUT, metavar="S",
                    help=f"seconds to wait for the scheduler (default {DEFAULT_CONNECT_TIMEOUT:g})")
     p.add_argument("--quiet", action="store_true", help="no progress output")
-    p.add_argument("--backend", choices=("auto", "fast", "reference"), default="auto",
-                   help="where each case's closed loop is computed (as for mm-pin simulate; local workers only)")
+    from .cli import add_backend_option
+
+    add_backend_option(p, "each case's closed loop (local workers only)")
     p.set_defaults(func=_cmd_sweep)
     return p

@@ -344,17 +344,17 @@ def test_the_module_refuses_wrong_arrays():
     out = [np.empty(n) for n in kernel.sizes["terms"][1]]
     coords, zeta = np.zeros(robot.n_coordinates), np.zeros(robot.nzeta)
     with pytest.raises(ValueError, match="array 0 must be 7 contiguous float64"):
-        kernel._terms(np.zeros(6), zeta, kernel.params, kernel.geometry, *out)
+        kernel.module.terms(np.zeros(6), zeta, kernel.params, kernel.geometry, *out)
     with pytest.raises(ValueError, match="array 1 must be 4 contiguous float64"):
-        kernel._terms(coords, zeta.astype(np.float32), kernel.params, kernel.geometry, *out)
+        kernel.module.terms(coords, zeta.astype(np.float32), kernel.params, kernel.geometry, *out)
     with pytest.raises(ValueError):
-        kernel._terms(coords, np.zeros(8)[::2], kernel.params, kernel.geometry, *out)
+        kernel.module.terms(coords, np.zeros(8)[::2], kernel.params, kernel.geometry, *out)
     with pytest.raises(TypeError, match="terms takes 11 arrays, got 3"):
-        kernel._terms(coords, zeta, kernel.params)
+        kernel.module.terms(coords, zeta, kernel.params)
     frozen = out[0].copy()
     frozen.flags.writeable = False
     with pytest.raises((ValueError, BufferError)):
-        kernel._terms(coords, zeta, kernel.params, kernel.geometry, frozen, *out[1:])
+        kernel.module.terms(coords, zeta, kernel.params, kernel.geometry, frozen, *out[1:])
 
 
 def test_a_blown_up_run_ends_alike_on_both_backends():
