@@ -14,7 +14,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import OTHER_PARAMS
+from conftest import HANG_LIMIT_S, OTHER_PARAMS
 
 from mm_pin import MobileManipulator, PaperParams
 from mm_pin import kernel as K
@@ -312,13 +312,15 @@ def test_a_damaged_cache_file_is_built_again(tmp_path):
               "k = kernel.kernel_for(MobileManipulator.paper(PaperParams(l2=0.35)))\n"
               "print(k is not None and k.check() is None)")
     env = {**os.environ, "MM_PIN_KERNEL_CACHE": str(tmp_path)}
-    first = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True)
+    first = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True,
+                           timeout=HANG_LIMIT_S)
     assert first.stdout.strip() == "True"
     (path,) = tmp_path.glob("mmk_*.so")
     damaged = tmp_path / "damaged"
     damaged.write_bytes(path.read_bytes()[:1000])
     os.replace(damaged, path)
-    again = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True)
+    again = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True,
+                           timeout=HANG_LIMIT_S)
     assert again.stdout.strip() == "True" and path.stat().st_size > 1000
 
 
