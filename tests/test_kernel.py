@@ -62,7 +62,8 @@ def _controller(robot: MobileManipulator, **options) -> DecouplingController:
 def test_terms_equal_pinocchios_at_random_states(name):
     """Every preset (the paper's robot with three parameter sets, TIAGo, each example-robot-data arm on
     the platform): P, xi, D, y, Phi, Phidot zeta and the potential energy from the generated code equal
-    Pinocchio's to 1e-12 of each term's largest entry (measured: 5e-15 at most), far from home too."""
+    Pinocchio's to 1e-12 of each term's largest entry (measured: 7.1e-15 at most, benchmarks/
+    kernel_agreement.py), far from home too."""
     robot = preset(name)
     kernel = K.kernel_for(robot)
     assert kernel is not None, K.why_not(robot)
@@ -168,7 +169,8 @@ def test_condition_number_near_singular_arms():
 
 def test_simulation_one_on_both_backends():
     """Simulation I's cases on the compiled backend: the states within 1e-8 of the Pinocchio path's
-    (measured 3e-10), the decoupling residual below 2e-10 m (a bound, not digits), the uncompensated
+    (measured 1.5e-10, benchmarks/kernel_agreement.py), the decoupling residual below 2e-10 m (a bound, not
+    digits), the uncompensated
     case singular at the same time; the result says which backend ran."""
     robot = preset("table1")
     start = SIMULATION_I.initial_coordinates
@@ -199,7 +201,7 @@ def test_simulation_one_on_both_backends():
 @pytest.mark.parametrize("name", ["tiago", "panda-on-platform"])
 def test_whole_cases_of_general_robots_agree(name):
     """A disturbed case of TIAGo (redundant, spatial) and of the Panda on the platform: the same motion
-    on both backends (states within 1e-8; measured 1.4e-10 and 6e-13)."""
+    on both backends (states within 1e-8; measured 3.0e-10 and 1.4e-13, benchmarks/kernel_agreement.py)."""
     robot = preset(name)
     sc = scenario_for(robot)
     results = [simulate(robot, _controller(robot), disturbance=Pulse(sc.force, *sc.window), duration=2.5,
