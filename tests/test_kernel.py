@@ -169,9 +169,8 @@ def test_condition_number_near_singular_arms():
 
 def test_simulation_one_on_both_backends():
     """Simulation I's cases on the compiled backend: the states within 1e-8 of the Pinocchio path's
-    (measured 1.5e-10, benchmarks/kernel_agreement.py), the decoupling residual below 2e-10 m (a bound, not
-    digits), the uncompensated
-    case singular at the same time; the result says which backend ran."""
+    (measured 1.5e-10, benchmarks/kernel_agreement.py), the decoupling residual below 2e-10 m (a bound,
+    not digits), the uncompensated case singular at the same time; the result says which backend ran."""
     robot = preset("table1")
     start = SIMULATION_I.initial_coordinates
     runs = {}
