@@ -36,10 +36,9 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from .dynamics import ReducedDynamics, block_diagonal_disturbance, evaluate, solve_spd
 from .errors import InputError, SingularityError
 from .model import MobileManipulator
-from .outputs import Outputs
+from .terms import Outputs, ReducedDynamics, block_diagonal_disturbance, solve_spd
 from .trajectory import Circle, FunctionTrajectory, Line, Trajectory
 from .vectors import as_vector, flag, positive_gains, positive_number, rotation_matrix
 
@@ -153,6 +152,7 @@ class DecouplingController:
         disturbance_estimate: MomentumObserver | None = None,
     ) -> None:
         self.robot = robot
+        self.workspace = robot.create_workspace()  # where __call__ evaluates the terms (step is given them)
         if trajectory is None:
             trajectory = Line()
         elif not callable(trajectory):
@@ -212,8 +212,8 @@ class DecouplingController:
     def _relative_orientation(self, coords: np.ndarray) -> np.ndarray:
         """The end frame's orientation relative to the platform at ``coords``."""
         robot = self.robot
-        q = robot.configuration_from_coordinates(np.asarray(coords, dtype=float))
-        return robot.orientation_reference @ pin.exp3(robot.outputs(q, np.zeros(robot.nzeta)).y[5:8])
+        _, out = self.workspace.terms(as_vector("coords", coords, robot.n_coordinates), np.zeros(robot.nzeta))
+        return robot.orientation_reference @ pin.exp3(out.y[5:8])
 
     def describe(self) -> dict[str, object]:
         """The controller's settings (for result metadata)."""
@@ -234,8 +234,7 @@ class DecouplingController:
         coords = as_vector("coords", coords, robot.n_coordinates)
         zeta = as_vector("zeta", zeta, robot.nzeta)
         w = np.zeros(robot.n_disturbance) if w is None else as_vector("w", w, robot.n_disturbance)
-        q = robot.configuration_from_coordinates(coords)
-        rd, out = evaluate(robot, q, zeta)
+        rd, out = self.workspace.terms(coords, zeta)
         if estimate is not None:
             estimate = as_vector("estimate", estimate, robot.nzeta)
         return self.step(float(t), coords, zeta, w, rd, out, estimate=estimate)

@@ -39,15 +39,15 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
-from .dynamics import ReducedDynamics
 from .errors import InputError
-from .outputs import Outputs
+from .terms import Outputs, ReducedDynamics
+from .workspace import Workspace, configuration
 
 if TYPE_CHECKING:
     from .model import MobileManipulator
 
-__all__ = ["Kernel", "ClosedLoop", "closed_loop", "kernel_for", "why_not", "available", "cache_folder", "BACKENDS",
-           "TERMS_TOLERANCE", "KERNEL_VERSION"]
+__all__ = ["Kernel", "ClosedLoop", "KernelWorkspace", "closed_loop", "workspaces", "kernel_for", "why_not",
+           "available", "cache_folder", "BACKENDS", "TERMS_TOLERANCE", "KERNEL_VERSION"]
 
 _log = logging.getLogger("mm_pin")
 
@@ -356,19 +356,18 @@ class Kernel:
     def check(self, states: int = CHECK_STATES, seed: int = 0) -> str | None:
         """Compare the terms with Pinocchio's at random states; ``None`` if every one agrees within
         :data:`TERMS_TOLERANCE` (relative to its largest entry), else what differs and where."""
-        from .dynamics import evaluate
-
         robot = self.robot
+        work = Workspace(robot)
         rng = np.random.default_rng(seed)
         for _ in range(states):
             coords = np.asarray(robot.home, dtype=float) + rng.uniform(-1.0, 1.0, robot.n_coordinates)
             zeta = rng.uniform(-2.0, 2.0, robot.nzeta)
             q = robot.configuration_from_coordinates(coords)
-            rd, out = evaluate(robot, q, zeta)
+            rd, out = work.evaluate(q, zeta)
             rd_k, out_k, potential = self.terms(coords, zeta)
             pairs = {"P": (rd.P, rd_k.P), "xi": (rd.xi, rd_k.xi), "D": (rd.D, rd_k.D), "y": (out.y, out_k.y),
                      "Phi": (out.Phi, out_k.Phi), "Phidot_zeta": (out.Phidot_zeta, out_k.Phidot_zeta),
-                     "potential": (np.array([robot.potential_energy(q)]), np.array([potential]))}
+                     "potential": (np.array([work.potential_energy(q)]), np.array([potential]))}
             for name, (ref, got) in pairs.items():
                 scale = max(float(np.max(np.abs(ref))), 1e-300)
                 err = float(np.max(np.abs(got - ref))) / scale
@@ -1377,10 +1376,99 @@ class ClosedLoop:
             return None
         return spec
 
+    def workspaces(self, plant: MobileManipulator, model: MobileManipulator) -> tuple[KernelWorkspace,
+                                                                                      KernelWorkspace]:
+        """The plant's and the model's :class:`KernelWorkspace` with this run's inertial parameters, for the
+        parts of a run that leave the loops in C (the same object when the plant is the model)."""
+        model_work = KernelWorkspace(self.kernel, model, self.params_model)
+        return (model_work if plant is model else KernelWorkspace(self.kernel, plant, self.params_plant)), model_work
+
     def condition(self, x: np.ndarray) -> float:
         """Condition number of the model's ``Phi`` at the state ``x = [coords, zeta, E]``."""
         self._cond(np.ascontiguousarray(x, dtype=float), self._geometry, self._c)
         return float(self._c[0])
+
+
+class KernelWorkspace:
+    """A :class:`~mm_pin.workspace.Workspace` filled by the compiled kernel: the same :meth:`terms`,
+    :meth:`dynamics_at`, :attr:`q`, :meth:`frames`, :meth:`potential_energy` and :meth:`pdot_zeta`, so that a
+    controller that runs in Python (the limit-aware QP, whose solver stays proxsuite) and the simulator's
+    loops read the kernel's ``P, xi, D, y, Phi, Phidot zeta`` where they would read Pinocchio's.
+
+    What the kernel does not compute (another frame's data for a task, the potential energy of the record,
+    the observer's ``Pdot zeta``) comes from a Pinocchio workspace of the same robot, made on first use.
+
+    Args:
+        kernel: The kernel of the robot's structure (checked against Pinocchio).
+        robot: The robot whose terms these are (the kernel's, or a plant of the same structure).
+        params: Its inertial parameters (:func:`mm_pin.symbolic.inertial_parameters`); the kernel's by default.
+    """
+
+    #: The backend's name, as result metadata records it.
+    backend = "fast"
+
+    def __init__(self, kernel: Kernel, robot: MobileManipulator | None = None,
+                 params: np.ndarray | None = None) -> None:
+        self.kernel = kernel
+        self.robot = kernel.robot if robot is None else robot
+        self.params = kernel.params if params is None else np.ascontiguousarray(params, dtype=float)
+        self.q = self.robot.configuration_from_coordinates(np.zeros(self.robot.n_coordinates))
+        self._pinocchio: Workspace | None = None
+
+    def __repr__(self) -> str:
+        return f"KernelWorkspace({self.kernel.name!r}, backend={self.backend!r})"
+
+    def terms(self, coords: np.ndarray, zeta: np.ndarray) -> tuple[ReducedDynamics, Outputs]:
+        """The reduced dynamics and the outputs at ``(coordinates, zeta)`` from the kernel (its configuration
+        is left in :attr:`q`)."""
+        configuration(self.robot, coords, self.q)
+        rd, out, _ = self.kernel.terms(coords, zeta, self.params)
+        return rd, out
+
+    def dynamics_at(self, coords: np.ndarray, zeta: np.ndarray) -> ReducedDynamics:
+        """The reduced dynamics alone at ``(coordinates, zeta)``."""
+        return self.terms(coords, zeta)[0]
+
+    def pinocchio(self) -> Workspace:
+        """The Pinocchio workspace for what the kernel does not compute (made on first use)."""
+        if self._pinocchio is None:
+            self._pinocchio = Workspace(self.robot)
+        return self._pinocchio
+
+    def frames(self, q: np.ndarray, zeta: np.ndarray) -> Any:
+        """Pinocchio's data refreshed at ``(q, S zeta)``, for a task on another frame."""
+        return self.pinocchio().frames(q, zeta)
+
+    def potential_energy(self, q: np.ndarray) -> float:
+        """Gravity's potential energy at ``q`` [J] (Pinocchio's)."""
+        return self.pinocchio().potential_energy(q)
+
+    def pdot_zeta(self, q: np.ndarray, zeta: np.ndarray) -> np.ndarray:
+        """``Pdot zeta`` [N m] (Pinocchio's Coriolis matrix)."""
+        return self.pinocchio().pdot_zeta(q, zeta)
+
+
+def _kernels(plant: MobileManipulator, model: MobileManipulator) -> tuple[Kernel | None, str | None, bool]:
+    """The kernel of the controller's ``model`` if ``plant`` shares its structure: ``(kernel, None, _)``,
+    else ``(None, why not, whether that reason is the environment's and so goes unsaid)``."""
+    reason = available()
+    if reason is not None:
+        return None, reason, True
+    kernel = kernel_for(model)
+    if kernel is None:
+        return None, why_not(model), _quiet(model)
+    plant_kernel = kernel if plant is model else kernel_for(plant)
+    if plant_kernel is None or plant_kernel.name != kernel.name:
+        return None, "the plant's kinematic structure differs from the controller's model", False
+    return kernel, None, False
+
+
+def _give_up(backend: str, reason: str, quiet: bool) -> None:
+    """``backend="fast"`` cannot run the case: raise; ``"auto"``: say why the reference path runs (once)."""
+    if backend == "fast":
+        raise InputError(f"backend='fast' cannot run this case: {reason}; use backend='auto' or 'reference'")
+    if not quiet:
+        say_once(reason)
 
 
 def closed_loop(plant: MobileManipulator, controller: Any, backend: str, limits: np.ndarray | None,
@@ -1390,7 +1478,8 @@ def closed_loop(plant: MobileManipulator, controller: Any, backend: str, limits:
     ``backend="auto"`` falls back to the Pinocchio path where the kernel is unavailable (silently)
     or does not cover the case (with one line saying why); ``"fast"`` raises instead. ``observer``:
     the caller runs the controller's observer on the kernel (``simulate``'s loops do, the MuJoCo
-    runner does not).
+    runner does not). A law the loops in C do not contain (the limit-aware QP; the observer where the
+    caller runs it) gets ``None`` without a word: :func:`workspaces` gives its loop the kernel's terms.
 
     Raises:
         InputError: ``backend`` is not one of :data:`BACKENDS`, or ``"fast"`` cannot run the case.
@@ -1398,30 +1487,35 @@ def closed_loop(plant: MobileManipulator, controller: Any, backend: str, limits:
     from .control import DecouplingController
 
     backend = check_backend(backend)
+    if backend == "reference" or type(controller) is not DecouplingController or (
+            controller.disturbance_estimate is not None and not observer):
+        return None
+    kernel, reason, quiet = _kernels(plant, controller.robot)
+    if kernel is None:
+        _give_up(backend, str(reason), quiet)
+        return None
+    plant_params = kernel.params if plant is controller.robot else kernel_for(plant).params  # type: ignore[union-attr]
+    return ClosedLoop(kernel, controller, plant_params, limits)
+
+
+def workspaces(plant: MobileManipulator, controller: Any, backend: str
+               ) -> tuple[KernelWorkspace, KernelWorkspace] | None:
+    """The plant's and the controller's model's :class:`KernelWorkspace` for a run whose loop stays in
+    Python (a controller that the compiled closed loop does not contain, :func:`closed_loop`), or ``None``
+    for Pinocchio's workspaces: under the rules of :func:`closed_loop`.
+
+    Raises:
+        InputError: ``backend`` is not one of :data:`BACKENDS`, or ``"fast"`` has no kernel for the robot.
+    """
+    backend = check_backend(backend)
     if backend == "reference":
         return None
     model = controller.robot
-    unavailable = available()
-    reason = unavailable
-    if reason is None:
-        if type(controller) is not DecouplingController:
-            reason = f"the {type(controller).__name__} is not in the compiled kernel"
-        elif controller.disturbance_estimate is not None and not observer:
-            reason = "the observer is not in the compiled kernel here (it is in simulate's loops)"
-    kernel = None
-    quiet = unavailable is not None
-    if reason is None:
-        kernel = kernel_for(model)
-        reason = why_not(model) if kernel is None else None
-        quiet = kernel is None and _quiet(model)
-    plant_kernel = kernel if plant is model else kernel_for(plant) if kernel is not None else None
-    if kernel is not None and (plant_kernel is None or plant_kernel.name != kernel.name):
-        reason = "the plant's kinematic structure differs from the controller's model"
-    if reason is not None:
-        if backend == "fast":
-            raise InputError(f"backend='fast' cannot run this case: {reason}; use backend='auto' or 'reference'")
-        if not quiet:
-            say_once(reason)
+    kernel, reason, quiet = _kernels(plant, model)
+    if kernel is None:
+        _give_up(backend, str(reason), quiet)
         return None
-    assert kernel is not None and plant_kernel is not None
-    return ClosedLoop(kernel, controller, plant_kernel.params, limits)
+    model_work = KernelWorkspace(kernel, model)
+    if plant is model:
+        return model_work, model_work
+    return KernelWorkspace(kernel, plant, kernel_for(plant).params), model_work  # type: ignore[union-attr]

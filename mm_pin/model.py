@@ -1,10 +1,12 @@
 """The mobile manipulator as a Pinocchio model with its nonholonomic constraints.
 
 :class:`MobileManipulator` owns Pinocchio's ``model`` and ``data``, the constraint basis
-``S`` and the frame ids, and refreshes Pinocchio's quantities in one place
-(:meth:`MobileManipulator.refresh`). The dynamics and output maps are free functions in
-:mod:`mm_pin.dynamics` and :mod:`mm_pin.outputs`; the methods here are thin, validating
-wrappers around them.
+``S`` and the frame ids: the robot, which does not change while it runs. The per-state terms
+(the reduced dynamics and the outputs) are computed in a :class:`~mm_pin.workspace.Workspace`, as
+Pinocchio's ``Data`` is to its ``Model``: :meth:`MobileManipulator.create_workspace` makes one, and
+the robot keeps a default one (``robot.workspace``) for the validating methods here
+(:meth:`~MobileManipulator.reduced_dynamics`, :meth:`~MobileManipulator.outputs`, ...) and the free
+functions of :mod:`mm_pin.dynamics` and :mod:`mm_pin.outputs`.
 
 Any differential-drive platform carrying a serial arm of ``n >= 2`` joints (revolute or
 prismatic, a torso lift counts) is one of these; the seed paper's robot (``n = 2``, a
@@ -36,11 +38,10 @@ import pinocchio as pin
 from . import description
 from . import robots as _robots
 from .constraints import constraint_matrices
-from .dynamics import ReducedDynamics, evaluate, forward_dynamics, reduced_dynamics
 from .errors import InputError, NameNotFound, UrdfError
-from .outputs import Outputs, outputs
 from .params import PARAMETER_RANGES as _PARAMETER_RANGES
 from .params import SIMULATION_I_START, PaperParams
+from .terms import Outputs, ReducedDynamics
 from .urdf import FRAME_NAMES, JOINT_NAMES, build_urdf, load_description
 from .vectors import (
     COORDINATE_NAMES,
@@ -53,6 +54,7 @@ from .vectors import (
     flag,
     positive_number,
 )
+from .workspace import Workspace, configuration, platform_pose
 
 __all__ = [
     "MobileManipulator",
@@ -65,7 +67,6 @@ __all__ = [
     "as_vector",
 ]
 
-_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 #: The largest mass-matrix projector (``MobileManipulator.mass_projector``, nzeta^2 nv^2 entries)
 #: kept as a dense array; a larger one is sparse.
 DENSE_PROJECTOR_ENTRIES = 1_000_000
@@ -102,7 +103,10 @@ class MobileManipulator:
     Attributes:
         model: Pinocchio model (planar root joint ``root_joint``); joints that are neither
             wheels nor arm joints are locked out of it.
-        data: Pinocchio data, refreshed by :meth:`refresh`.
+        workspace: The robot's default :class:`~mm_pin.workspace.Workspace`, where its own methods
+            evaluate the per-state terms (controllers and simulations make their own with
+            :meth:`create_workspace`).
+        data: Pinocchio data of the default workspace, refreshed by :meth:`refresh`.
         r: Wheel radius [m].
         b: Half track [m].
         c: ``r / (2 b)``.
@@ -340,9 +344,6 @@ class MobileManipulator:
             arm_names = ("theta1", "theta2") if self.planar and self.n_arm == 2 else arm_joints
             self.names = RobotNames.for_arm(arm_names, self.n_outputs, self.n_disturbance)
 
-        # Data only now: frames were added above, and Data sizes its frame arrays at creation.
-        self.data = model.createData()
-
         # ---- constraints and projections -------------------------------------------------
         self.A, self.S = constraint_matrices(model.nv, self.root_v, list(self.idx_v), self.signs, self.r, self.b,
                                              self.p0_offset)
@@ -354,16 +355,10 @@ class MobileManipulator:
         self.Q = self.S_T @ self.B
         self.Q.flags.writeable = False
         self.Q_is_identity = bool(np.array_equal(self.Q, np.eye(self.nzeta)))
-        # nonlinear effects, then the world-aligned rows of the Jacobians of P0 (x, y), the end
-        # point (x, y[, z]) and P_r (x, y), projected on S in one product
-        self._rows = np.zeros((5 + self.n_end + (3 if self.orientation else 0), model.nv))
-        self._data_arm = model.createData()
-        self._v_arm = np.zeros(model.nv)
-        self._arm_v = np.array(self.idx_v[2:])
-        self._arm_signs = self.signs[2:].copy()
-        self._zero_v = np.zeros(model.nv)
         self._q = pin.neutral(model)
         self.orientation_reference = np.eye(3)
+        # the default workspace only now: frames were added above, and Data sizes its frame arrays at creation
+        self.workspace = Workspace(self)
         self.set_home(np.zeros(5 + self.n_arm) if home is None else home)
         self.check_mass_matrix()
 
@@ -608,6 +603,14 @@ class MobileManipulator:
             return cls.paper(p)
         raise ResultFileError(f"the result's metadata names an unknown kind of robot: {kind!r}")
 
+    def __copy__(self) -> MobileManipulator:
+        """A shallow copy with a default workspace of its own (a workspace evaluates the robot it was made
+        for: an attribute changed on the copy, e.g. ``Q``, must be the one its methods read)."""
+        other = object.__new__(type(self))
+        other.__dict__.update(self.__dict__)
+        other.workspace = Workspace(other)
+        return other
+
     def with_model(self, model: pin.Model, change: Mapping[str, Any]) -> MobileManipulator:
         """A copy of this robot on ``model``, the same kinematic tree with other inertias (a plant
         that differs from the controller's model); ``change`` is recorded in :meth:`describe`."""
@@ -615,10 +618,7 @@ class MobileManipulator:
             raise UrdfError("with_model needs the same joints and frames, only other inertias")
         other = copy.copy(self)
         other.model = model
-        other.data = model.createData()
-        other._data_arm = model.createData()
-        # its own work buffers: the plant and the controller's model are evaluated in turn
-        other._rows, other._v_arm, other._q = self._rows.copy(), self._v_arm.copy(), self._q.copy()
+        other.workspace = Workspace(other)  # its own: the plant and the controller's model are evaluated in turn
         other.source = {**self.source, "modified": [*self.source.get("modified", []), dict(change)]}
         other.check_mass_matrix(change)
         return other
@@ -641,7 +641,7 @@ class MobileManipulator:
             raise UrdfError(f"{culprit}{because}; masses must lie within {low:g} to {high:g} kg "
                             "(PARAMETER_RANGES['mass'])")
         q = self.configuration_from_coordinates(self.home)
-        P = reduced_dynamics(self, q, np.zeros(self.nzeta)).P
+        P = self.workspace.dynamics(q, np.zeros(self.nzeta)).P
         problem = self.mass_matrix_problem(P, where=" at the home posture")
         if problem:
             raise UrdfError(f"{problem}{because}")
@@ -756,24 +756,7 @@ class MobileManipulator:
 
     def configuration_from_coordinates(self, coords: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Pinocchio's ``q`` from ``[x0, y0, phi, theta_r, theta_l, q_1 ... q_n]`` (unchecked)."""
-        q = self._q.copy() if out is None else out
-        x0, y0, phi = coords[0], coords[1], coords[2]
-        cphi, sphi = math.cos(phi), math.sin(phi)
-        ax, ay = self.p0_offset
-        i = self.root_q
-        q[i] = x0 - (cphi * ax - sphi * ay)
-        q[i + 1] = y0 - (sphi * ax + cphi * ay)
-        q[i + 2] = cphi
-        q[i + 3] = sphi
-        for k in range(self.nzeta):
-            angle = self.signs[k] * coords[3 + k]
-            j = self.idx_q[k]
-            if self.nq_joint[k] == 2:
-                q[j] = math.cos(angle)
-                q[j + 1] = math.sin(angle)
-            else:
-                q[j] = angle
-        return q
+        return configuration(self, coords, self._q.copy() if out is None else out)
 
     def coordinates(self, q: np.ndarray) -> np.ndarray:
         """The coordinates from Pinocchio's ``q`` (angles of 2-coordinate joints wrapped to (-pi, pi])."""
@@ -794,10 +777,7 @@ class MobileManipulator:
 
     def platform_pose(self, q: np.ndarray) -> tuple[float, float, float, float]:
         """``(cos phi, sin phi, x0, y0)`` read from Pinocchio's ``q`` (unchecked)."""
-        i = self.root_q
-        x, y, cphi, sphi = q[i : i + 4].tolist()
-        ax, ay = self.p0_offset
-        return cphi, sphi, x + cphi * ax - sphi * ay, y + sphi * ax + cphi * ay
+        return platform_pose(self, q)
 
     def lift(self, zeta: np.ndarray) -> np.ndarray:
         """Pinocchio's velocity ``v = S zeta`` (eq. 5) from ``zeta``."""
@@ -818,55 +798,38 @@ class MobileManipulator:
         out[3:] = zeta
         return out
 
-    # ------------------------------------------------------------------ Pinocchio
-    def refresh(self, q: np.ndarray, v: np.ndarray) -> None:
-        """Refresh ``data`` at ``(q, v)``: one call of ``pinocchio.computeAllTerms``.
+    # ------------------------------------------------------------------ the default workspace
+    def create_workspace(self) -> Workspace:
+        """A new :class:`~mm_pin.workspace.Workspace` of this robot (as ``model.createData()``): each
+        controller, observer and simulation evaluates its terms in its own."""
+        return Workspace(self)
 
-        It runs CRBA (``data.M``), the nonlinear effects with gravity (``data.nle``), the
-        joint Jacobians (``data.J``) and forward kinematics with zero joint acceleration
-        (``data.oMi``, ``data.v``, ``data.a``), which is all that the reduced dynamics and
-        the outputs read. Only the upper triangle of ``data.M`` is trusted.
-        """
-        pin.computeAllTerms(self.model, self.data, q, v)
+    @property
+    def data(self) -> pin.Data:
+        """Pinocchio's data of the default workspace (``robot.workspace.data``)."""
+        return self.workspace.data
+
+    def refresh(self, q: np.ndarray, v: np.ndarray) -> None:
+        """Refresh ``data`` at ``(q, v)`` (:meth:`Workspace.refresh <mm_pin.workspace.Workspace.refresh>`)."""
+        self.workspace.refresh(q, v)
 
     def refresh_projected(self, q: np.ndarray, zeta: np.ndarray, with_reference: bool = True) -> np.ndarray:
-        """Refresh at ``(q, S zeta)``; return ``S^T [h, J_P0^T, J_e^T (, J_Pr^T)]`` in one product.
-
-        Columns: ``0`` the nonlinear effects ``S^T h``; ``1:3`` P0's world (x, y) rows;
-        ``3:3+k`` the end point's (x, y[, z]); then, if ``with_reference``, P_r's (x, y) and,
-        with orientation outputs, the end frame's angular rows.
-        """
-        model, data = self.model, self.data
-        self.refresh(q, self.S @ zeta)
-        rows, k = self._rows, self.n_end
-        rows[0] = data.nle
-        rows[1:3] = pin.getFrameJacobian(model, data, self.frame_p0, _LWA)[:2]
-        J_end = pin.getFrameJacobian(model, data, self.frame_end, _LWA)
-        rows[3 : 3 + k] = J_end[:k]
-        if not with_reference:
-            return self.S_T @ rows[: 3 + k].T
-        rows[3 + k : 5 + k] = pin.getFrameJacobian(model, data, self.frame_ref, _LWA)[:2]
-        if self.orientation:
-            rows[5 + k : 8 + k] = J_end[3:]
-        return self.S_T @ rows.T
+        """Refresh at ``(q, S zeta)``; ``S^T [h, J_P0^T, J_e^T (, J_Pr^T)]``
+        (:meth:`Workspace.project <mm_pin.workspace.Workspace.project>`)."""
+        return self.workspace.project(q, zeta, with_reference)
 
     def reduced_mass(self) -> np.ndarray:
         """``P = S^T M S`` from ``data.M`` as :meth:`refresh` left it (upper triangle only)."""
-        n = self.nzeta
-        return (self.mass_projector @ self.data.M.ravel(order="K")).reshape(n, n)
+        return self.workspace.reduced_mass()
 
     def arm_relative_acceleration(self, q: np.ndarray, zeta: np.ndarray) -> pin.Motion:
         """World-aligned classical acceleration of the end frame under the arm's own motion
-        (platform at rest, zero joint accelerations): its drift relative to the platform
-        (``.linear`` [m/s^2], ``.angular`` [rad/s^2])."""
-        v_arm = self._v_arm
-        v_arm[self._arm_v] = self._arm_signs * zeta[2:]
-        pin.forwardKinematics(self.model, self._data_arm, q, v_arm, self._zero_v)
-        return pin.getFrameClassicalAcceleration(self.model, self._data_arm, self.frame_end, _LWA)
+        (:meth:`Workspace.arm_relative_acceleration <mm_pin.workspace.Workspace.arm_relative_acceleration>`)."""
+        return self.workspace.arm_relative_acceleration(q, zeta)
 
     def potential_energy(self, q: np.ndarray) -> float:
         """Gravity's potential energy at ``q`` [J] (Pinocchio's ``computePotentialEnergy``)."""
-        return float(pin.computePotentialEnergy(self.model, self._data_arm, q))
+        return self.workspace.potential_energy(q)
 
     def _projector(self) -> Any:
         """``K`` (nzeta^2 x nv^2) with ``vec(S^T M S) = K @ M.ravel(order="K")`` reading only the
@@ -922,7 +885,7 @@ class MobileManipulator:
     # ------------------------------------------------------------------ dynamics
     def reduced_dynamics(self, q: np.ndarray, zeta: np.ndarray) -> ReducedDynamics:
         """``P, xi, Q, D`` of ``P zeta_dot = xi + Q tau + D w`` (section II.B) at ``(q, zeta)``."""
-        return reduced_dynamics(self, self.check_configuration(q), as_vector("zeta", zeta, self.nzeta))
+        return self.workspace.dynamics(self.check_configuration(q), as_vector("zeta", zeta, self.nzeta))
 
     def check_configuration(self, q: object) -> np.ndarray:
         """``q`` as a valid Pinocchio configuration of this robot: finite, of size ``nq``, and every
@@ -945,13 +908,8 @@ class MobileManipulator:
 
     def forward_dynamics(self, q: np.ndarray, zeta: np.ndarray, tau: np.ndarray, w: np.ndarray) -> np.ndarray:
         """``zeta_dot = P^-1 (xi + Q tau + D w)`` at ``(q, zeta)``."""
-        zeta_dot = forward_dynamics(
-            self,
-            self.check_configuration(q),
-            as_vector("zeta", zeta, self.nzeta),
-            as_vector("tau", tau, self.nzeta),
-            as_vector("w", w, self.n_disturbance),
-        )
+        rd = self.workspace.dynamics(self.check_configuration(q), as_vector("zeta", zeta, self.nzeta))
+        zeta_dot = rd.accelerations(as_vector("tau", tau, self.nzeta), as_vector("w", w, self.n_disturbance))
         if not np.all(np.isfinite(zeta_dot)):
             raise InputError(f"the accelerations are not finite at this state (zeta up to {np.abs(zeta).max():.3g}, "
                              "tau or w too large for floating point)")
@@ -959,11 +917,11 @@ class MobileManipulator:
 
     def evaluate(self, q: np.ndarray, zeta: np.ndarray) -> tuple[ReducedDynamics, Outputs]:
         """Both :meth:`reduced_dynamics` and :meth:`outputs` from one refresh of ``data``."""
-        return evaluate(self, self.check_configuration(q), as_vector("zeta", zeta, self.nzeta))
+        return self.workspace.evaluate(self.check_configuration(q), as_vector("zeta", zeta, self.nzeta))
 
     def outputs(self, q: np.ndarray, zeta: np.ndarray) -> Outputs:
         """``y`` (eq. 8 and section 2b), ``Phi`` with ``ydot = Phi zeta``, and the drift ``Phidot zeta``."""
-        return outputs(self, self.check_configuration(q), as_vector("zeta", zeta, self.nzeta))
+        return self.workspace.outputs(self.check_configuration(q), as_vector("zeta", zeta, self.nzeta))
 
     # ------------------------------------------------------------------ reports
     def total_mass(self) -> float:

@@ -39,10 +39,9 @@ import pinocchio as pin
 from .control import DecouplingController
 from .description import joint_motion
 from .disturbance import Disturbance, Pulse
-from .dynamics import evaluate
 from .errors import InputError, MissingDependency, MmPinError, SingularityError
 from .imperfections import torque_limits
-from .kernel import closed_loop
+from .kernel import closed_loop, workspaces
 from .model import MobileManipulator
 from .observer import DiscreteMomentumObserver, MomentumObserver, check_sampling, force_estimate
 from .qp import make_controller
@@ -525,6 +524,9 @@ def simulate_mujoco(
     controller.reset(coords0)
     # the law on the compiled kernel where it covers the controller (mm_pin.kernel); its plant is MuJoCo
     fast = closed_loop(model, controller, backend, None, observer=False)
+    # else the law runs here in Python, on the kernel's terms where it has them (mm_pin.workspace)
+    work = (workspaces(model, controller, backend) if fast is None else None) or (model.create_workspace(),) * 2
+    model_work = work[1]
 
     mjm = plant.model
     data = mujoco.MjData(mjm)
@@ -587,7 +589,6 @@ def simulate_mujoco(
     status, message = STATUS_COMPLETED, ""
     n_done = 0
     t_reached = 0.0
-    qbuf = model.configuration_from_coordinates(np.zeros(nc))
     start = time.perf_counter()
     steps = 0
     try:
@@ -612,9 +613,8 @@ def simulate_mujoco(
                 r = None
                 ctrl = fast.control(t_k, coords, zeta, w_meas)
             else:
-                q = model.configuration_from_coordinates(coords, out=qbuf)
-                rd, out = evaluate(model, q, zeta)
-                r = discrete.measure(q, zeta, rd) if discrete is not None else None
+                rd, out = model_work.terms(coords, zeta)
+                r = discrete.measure(model_work.q, zeta, rd) if discrete is not None else None
                 ctrl = controller.step(t_k, coords, zeta, w_meas, rd, out, estimate=r)
             if not np.all(np.isfinite(ctrl.tau)):
                 status, message = STATUS_SOLVER_FAILED, f"the controller's torque is not finite at t={t_k:.6g} s"
@@ -677,6 +677,8 @@ def simulate_mujoco(
         "max_tilt_rad": float(np.nanmax(rec["tilt"][:n])) if n else None,
         "contact": grip.summary(),
         "mujoco_warnings": mujoco_warnings[:10],
+        "backend": "fast" if fast is not None else model_work.backend,
+        "compiled": "law" if fast is not None else "terms" if model_work.backend == "fast" else "none",
     }
     if robot.params is not None:
         meta["params"] = robot.params.as_dict()

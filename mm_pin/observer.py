@@ -159,7 +159,7 @@ class MomentumObserver:
 
     def __post_init__(self) -> None:
         self.K = positive_gains("observer gain [1/s]", self.gain, self.robot.nzeta)
-        self._data = self.robot.model.createData()
+        self.workspace = self.robot.create_workspace()  # its own terms: never the controller's
 
     @property
     def size(self) -> int:
@@ -172,7 +172,7 @@ class MomentumObserver:
 
     def pdot_zeta(self, q: np.ndarray, zeta: np.ndarray) -> np.ndarray:
         """``Pdot zeta = S^T (C + C^T) S zeta`` alone (the simulator has ``P`` and ``xi`` already)."""
-        return pdot_zeta(self.robot, q, zeta, self._data)
+        return self.workspace.pdot_zeta(q, zeta)
 
     def residual(self, p: np.ndarray, p0: np.ndarray, integral: np.ndarray) -> np.ndarray:
         """``r = K_O (p - p0 - I)`` [N m]."""
@@ -205,7 +205,7 @@ class DiscreteMomentumObserver:
         self.rate = positive_number("observer rate", rate, "1/s")
         self.dt = 1.0 / self.rate
         check_sampling(self.K, self.rate)
-        self._data = robot.model.createData()
+        self.workspace = robot.create_workspace()  # its own terms: never the controller's
         self.reset()
 
     def describe(self) -> dict[str, object]:
@@ -232,9 +232,8 @@ class DiscreteMomentumObserver:
         reduced dynamics at ``(q, zeta)`` already passes them, so ``P`` and ``xi`` are not
         computed twice (only ``Pdot zeta`` is added)."""
         if dynamics is None:
-            p, Pdot_zeta, xi = momentum_rate_terms(self.robot, q, zeta, self._data)
-        else:
-            p, Pdot_zeta, xi = dynamics.P @ zeta, pdot_zeta(self.robot, q, zeta, self._data), dynamics.xi
+            dynamics = self.workspace.dynamics(q, zeta)
+        p, Pdot_zeta, xi = dynamics.P @ zeta, self.workspace.pdot_zeta(q, zeta), dynamics.xi
         if self._p0 is None:
             self._p0 = p
         self.r = self.K * (p - self._p0 - self._integral)

@@ -625,7 +625,7 @@ class LimitAwareController(DecouplingController):
                 and _inside(base.zeta_dot, acc_lo, acc_hi):
             self._note("closed-form", self._no_bound, self._no_bound, 0.0, 0.0)
             return base
-        ctx = TaskContext(robot, t, coords, zeta, None, out)
+        ctx = TaskContext(robot, t, coords, zeta, None, out, self.workspace)
         rows = [task.compute(ctx) for task in self.tasks]
         A = np.concatenate([r.A for r in rows])
         b = np.concatenate([r.b for r in rows])

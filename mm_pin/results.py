@@ -217,8 +217,6 @@ def check_recorded_outputs(robot: object, table: dict[str, np.ndarray], origin: 
         ResultFileError: naming the file, the output, the time and both values, when they differ by
             more than ``tolerance`` (a swapped or edited coordinate column, or another robot's file).
     """
-    from .outputs import outputs
-
     names = robot.names  # type: ignore[attr-defined]
     columns = [c for c in names.outputs if c in table]
     if not columns or any(c not in table for c in names.coordinates):
@@ -228,10 +226,11 @@ def check_recorded_outputs(robot: object, table: dict[str, np.ndarray], origin: 
     coords = np.column_stack([np.asarray(table[c], dtype=float) for c in names.coordinates])
     recorded = np.column_stack([np.asarray(table[c], dtype=float) for c in columns])
     zeta = np.zeros(robot.nzeta)  # type: ignore[attr-defined]
+    work = robot.create_workspace()  # type: ignore[attr-defined]
     for i in rows:
         if not (np.all(np.isfinite(coords[i])) and np.all(np.isfinite(recorded[i]))):
             continue
-        y = outputs(robot, robot.configuration_from_coordinates(coords[i]), zeta).y  # type: ignore[arg-type, attr-defined]
+        y = work.terms(coords[i], zeta)[1].y
         gap = np.abs(y[: len(columns)] - recorded[i])
         k = int(np.argmax(gap))
         if gap[k] > tolerance:

@@ -31,14 +31,14 @@ import scipy.integrate
 from . import results as _results
 from .control import ControlOutput, DecouplingController
 from .disturbance import Disturbance, FunctionDisturbance, NoDisturbance
-from .dynamics import ReducedDynamics, evaluate, reduced_dynamics, solve_spd
 from .errors import InputError, MmPinError, SingularityError
 from .imperfections import MeasurementNoise, torque_limits
-from .kernel import ClosedLoop, closed_loop, say_once
+from .kernel import ClosedLoop, closed_loop, workspaces
 from .model import MobileManipulator
 from .observer import MomentumObserver, check_sampling, force_estimate
-from .outputs import Outputs
+from .terms import Outputs, ReducedDynamics, solve_spd
 from .vectors import PAPER_NAMES, RobotNames, as_vector, positive_number
+from .workspace import Evaluation
 
 __all__ = ["SimulationResult", "simulate", "estimate_cost", "RunCost", "STATUS_COMPLETED", "STATUS_SINGULAR",
            "STATUS_SOLVER_FAILED"]
@@ -423,6 +423,8 @@ def simulate(
     controller.reset(coords0)
 
     fast = closed_loop(robot, controller, backend, limits, sampled=control_rate is not None)
+    # a loop that stays in Python (the limit-aware QP) reads the kernel's terms where it has them
+    work = workspaces(robot, controller, backend) if fast is None else None
     cost = estimate_cost(robot, controller, duration, dt, method=method, control_rate=control_rate, fast=fast)
     check_result_size(cost.samples, cost.bytes, duration, dt)
     if cost.min_steps > MAX_SOLVER_STEPS:
@@ -435,7 +437,7 @@ def simulate(
     grid = np.arange(n_samples) * dt
     run = _Run(robot, controller, true_w, meas_w, limits, grid, solver_class, dict(rtol=rtol, atol=atol,
                                                                                     max_step=max_step), progress,
-               fast)
+               fast, work)
     start = time.perf_counter()
     with np.errstate(all="ignore"):  # a run that overflows ends with a status saying so, not with warnings
         if control_rate is None:
@@ -457,7 +459,8 @@ def simulate(
         "disturbance": repr(true_w),
         "measured": repr(meas_w),
         "robot": model.describe(),
-        "backend": "fast" if run.fast is not None else "reference",
+        "backend": "fast" if run.fast is not None else run.work.backend,
+        "compiled": "closed loop" if run.fast is not None else "terms" if run.work.backend == "fast" else "none",
     }
     if imperfections:
         meta["imperfections"] = imperfections
@@ -584,17 +587,17 @@ def estimate_cost(robot: MobileManipulator, controller: DecouplingController, du
     explicit = method in _EVALUATIONS_PER_STEP and control_rate is None
     stiff = rate * duration if explicit else 0.0  # measured: 0.3 to 3 steps per second per 1/s of rate
     steps = max(BASE_STEPS_PER_SECOND * duration, stiff, 0.5 * duration * (control_rate or 0.0))
-    q = robot.configuration_from_coordinates(robot.home)
     zeta = np.zeros(nz)
     x = np.concatenate((robot.home, zeta, [0.0]))
     w = np.zeros(robot.n_disturbance)
+    work = robot.create_workspace() if fast is None else None
     one = math.inf
     for _ in range(5):  # the fastest of a few: the first calls are slow (cold caches)
         tic = time.perf_counter()
         if fast is not None:
             fast.rhs(0.0, x, w, w)
         else:
-            evaluate(robot, q, zeta)
+            work.terms(robot.home, zeta)  # type: ignore[union-attr]
         one = min(one, time.perf_counter() - tic)
     if fast is not None:  # one closed-loop rate; the solver's own work is about as much again
         seconds = one * (2.0 * _EVALUATIONS_PER_STEP.get(method, 12) * steps + 1.5 * samples)
@@ -678,16 +681,6 @@ def _not_finite(robot: MobileManipulator, t: float, coords: np.ndarray, zeta: np
                       f"{state[k]:.3g})")
 
 
-def _condition_number(robot: MobileManipulator, x: np.ndarray) -> float:
-    """Condition number of ``Phi`` at the state ``x``."""
-    from .control import condition_number_block_diagonal
-    from .outputs import outputs
-
-    nc = robot.n_coordinates
-    q = robot.configuration_from_coordinates(x[:nc])
-    return condition_number_block_diagonal(outputs(robot, q, x[nc : nc + robot.nzeta]).Phi)
-
-
 class _Run:
     """One closed-loop run: the plant, the controller (with its own model), the integration and
     the samples; :meth:`continuous` or :meth:`sampled` fills the states, :meth:`record` the result."""
@@ -695,10 +688,17 @@ class _Run:
     def __init__(self, robot: MobileManipulator, controller: DecouplingController, true_w: Disturbance,
                  meas_w: Disturbance, limits: np.ndarray | None, grid: np.ndarray, solver_class: type,
                  solver_options: dict[str, float], progress: ProgressCallback | None,
-                 fast: ClosedLoop | None = None) -> None:
+                 fast: ClosedLoop | None = None, work: tuple[Any, Any] | None = None) -> None:
         self.robot, self.controller, self.model = robot, controller, controller.robot
         self.fast = fast
         self.same = self.model is robot
+        # where the plant's and the controller's model's terms are evaluated (mm_pin.workspace): Pinocchio's,
+        # or the compiled kernel's for a controller that runs in Python on them (the QP)
+        if work is None:
+            plant_work = robot.create_workspace()
+            work = (plant_work, plant_work if self.same else self.model.create_workspace())
+        self.work: Evaluation = work[0]
+        self.work_model: Evaluation = work[1]
         self.true_w, self.meas_w, self.limits = true_w, meas_w, limits
         self.grid, self.solver_class, self.options, self.progress = grid, solver_class, solver_options, progress
         self.duration = 0.0
@@ -713,8 +713,6 @@ class _Run:
         self.x_reached = np.empty(0)
         self.p0 = np.zeros(self.nz)
         self.segment = [0.0, 0.0]  # the open interval the solver is in; w is evaluated inside it
-        self.qbuf = _buffer(robot)
-        self.qbuf_model = _buffer(self.model)
         self.held: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None
         self.clipped = np.zeros(self.nz)
         self.n_controls = 0
@@ -729,20 +727,27 @@ class _Run:
             return tau
         return np.clip(tau, -self.limits, self.limits)
 
-    def evaluate_model(self, coords: np.ndarray, zeta: np.ndarray, q: np.ndarray, rd: ReducedDynamics,
-                       out: Outputs) -> tuple[np.ndarray, ReducedDynamics, Outputs]:
+    def evaluate_model(self, coords: np.ndarray, zeta: np.ndarray, rd: ReducedDynamics,
+                       out: Outputs) -> tuple[ReducedDynamics, Outputs]:
         """The controller's model at the state: the plant's terms when they are the same robot."""
         if self.same:
-            return q, rd, out
-        q_m = self.model.configuration_from_coordinates(coords, out=self.qbuf_model)
-        rd_m, out_m = evaluate(self.model, q_m, zeta)
-        return q_m, rd_m, out_m
+            return rd, out
+        return self.work_model.terms(coords, zeta)  # type: ignore[no-any-return]
+
+    def kernel_terms_only(self) -> None:
+        """Leave the compiled closed loop for the loop in Python on the kernel's terms (its workspaces)."""
+        assert self.fast is not None
+        self.work, self.work_model = self.fast.workspaces(self.robot, self.model)
+        self.fast = None
 
     def condition(self, x: np.ndarray) -> float:
         """Condition number of ``Phi`` at the state ``x`` (from the kernel on the fast path)."""
+        from .control import condition_number_block_diagonal
+
         if self.fast is not None:
             return self.fast.condition(x[: self.nc + self.nz + 1])
-        return _condition_number(self.robot, x)
+        nc = self.nc
+        return condition_number_block_diagonal(self.work.terms(x[:nc], x[nc : nc + self.nz])[1].Phi)
 
     def store(self, solver: Any, t_old: float, t_new: float) -> None:
         """Samples of the result grid in ``(t_old, t_new]`` from the solver's last step."""
@@ -816,16 +821,14 @@ class _Run:
         n_obs = observer.size if observer is not None else 0
         ie = nc + nz  # index of the delivered energy E; the observer's integral I follows it
         if observer is not None:
-            q0 = self.model.configuration_from_coordinates(coords0)
-            self.p0 = self.model.reduced_dynamics(q0, zeta0).P @ zeta0
+            self.p0 = self.work_model.dynamics_at(coords0, zeta0).P @ zeta0
         p0 = self.p0
 
         def rhs(t: float, x: np.ndarray) -> np.ndarray:
             self.nfev += 1
             coords, zeta = x[:nc], x[nc : nc + nz]
-            q = robot.configuration_from_coordinates(coords, out=self.qbuf)
-            rd, out = evaluate(robot, q, zeta)
-            q_m, rd_m, out_m = self.evaluate_model(coords, zeta, q, rd, out)
+            rd, out = self.work.terms(coords, zeta)
+            rd_m, out_m = self.evaluate_model(coords, zeta, rd, out)
             tw = self.inside(t)
             r = observer.residual(rd_m.P @ zeta, p0, x[ie + 1 :]) if observer is not None else None
             ctrl = controller.step(t, coords, zeta, self.meas_w(tw), rd_m, out_m, check=False, estimate=r)
@@ -837,7 +840,8 @@ class _Run:
             dx[nc : nc + nz] = _accelerations(robot, rd.P, rd.xi + generalised, coords, zeta)
             dx[ie] = zeta @ generalised
             if observer is not None and r is not None:
-                dx[ie + 1 :] = observer.integral_rate(observer.pdot_zeta(q_m, zeta), rd_m.xi, rd_m.Q @ tau, r)
+                dx[ie + 1 :] = observer.integral_rate(observer.pdot_zeta(self.work_model.q, zeta), rd_m.xi,
+                                                      rd_m.Q @ tau, r)
             if not math.isfinite(dx.sum()):  # else scipy's step size may become NaN and its step loop never end
                 raise _not_finite(robot, t, coords, zeta)
             return dx
@@ -847,8 +851,7 @@ class _Run:
             self.continuous_fast(coords0, zeta0, spec, rhs, n_obs)
             return
         if observer is not None and self.fast is not None:  # only the loop in C runs the observer on the kernel
-            say_once("the observer with a task or force given as a function is not in the compiled kernel")
-            self.fast = None
+            self.kernel_terms_only()
         if self.fast is not None:
             fast, reference_rhs = self.fast, rhs
 
@@ -956,9 +959,7 @@ class _Run:
             self.sampled_fast(coords0, zeta0, times, rate, delay, noise)
             return
         if self.observer is not None and self.fast is not None:  # only the loop in C runs the observer on the kernel
-            say_once("the sampled observer with a smooth force, or a result grid off the samples, is not in the "
-                     "compiled kernel")
-            self.fast = None
+            self.kernel_terms_only()
         discrete = (DiscreteMomentumObserver(model, self.observer.K, rate=rate)
                     if self.observer is not None else None)
         taus = np.full((n_steps, nz), np.nan)
@@ -999,10 +1000,9 @@ class _Run:
                 if fast is not None:
                     ctrl = fast.control(t_k, coords_m, zeta_m, self.meas_w(t_seen))
                 else:
-                    q_m = model.configuration_from_coordinates(coords_m, out=self.qbuf_model)
-                    rd_m, out_m = evaluate(model, q_m, zeta_m)
+                    rd_m, out_m = self.work_model.terms(coords_m, zeta_m)
                     if discrete is not None and j >= 0:  # the observer follows the measurements, sample by sample
-                        r = discrete.measure(q_m, zeta_m, rd_m)
+                        r = discrete.measure(self.work_model.q, zeta_m, rd_m)
                     ctrl = controller.step(t_k, coords_m, zeta_m, self.meas_w(t_seen), rd_m, out_m, estimate=r)
                 tau = self.clip(ctrl.tau)
                 self.n_controls += 1
@@ -1111,7 +1111,7 @@ class _Run:
         a rate that is not finite raises the error that says why)."""
         robot, nc, nz = self.robot, self.nc, self.nz
         coords, zeta = x[:nc], x[nc : nc + nz]
-        rd = reduced_dynamics(robot, robot.configuration_from_coordinates(coords, out=self.qbuf), zeta)
+        rd = self.work.dynamics_at(coords, zeta)
         generalised = rd.Q @ tau + rd.D @ self.true_w(self.inside(t))
         dx = np.empty(len(x))
         dx[:nc] = robot.coordinate_rates(coords, zeta)
@@ -1211,9 +1211,9 @@ class _Run:
         else:
             for i in range(n):
                 coords, zeta = states[i, :nc], states[i, nc : nc + nz]
-                q = robot.configuration_from_coordinates(coords)
-                rd, outs = evaluate(robot, q, zeta)
-                q_m, rd_m, outs_m = self.evaluate_model(coords, zeta, q, rd, outs)
+                rd, outs = self.work.terms(coords, zeta)
+                q = self.work.q.copy()
+                rd_m, outs_m = self.evaluate_model(coords, zeta, rd, outs)
                 w_true, w_meas = self.true_w(t[i]), self.meas_w(t[i])
                 r = None
                 if observer is not None:
@@ -1247,7 +1247,7 @@ class _Run:
                             clipped_grid += np.abs(ctrl.tau) > self.limits
                 out["w"][i], out["w_measured"][i] = w_true, w_meas
                 kinetic[i] = 0.5 * zeta @ rd.P @ zeta
-                potential[i] = robot.potential_energy(q)
+                potential[i] = self.work.potential_energy(q)
         clipped = None
         if self.limits is not None:
             clipped = self.clipped / max(self.n_controls, 1) if self.held is not None else clipped_grid / max(n, 1)
@@ -1304,7 +1304,3 @@ def _on_samples(grid: np.ndarray, rate: float) -> bool:
     k = np.rint(grid * rate)
     return bool(np.all(np.abs(k / rate - grid) <= 1e-9 * np.maximum(1.0, grid)))
 
-
-def _buffer(robot: MobileManipulator) -> np.ndarray:
-    """A configuration buffer for ``robot`` (its neutral configuration)."""
-    return robot.configuration_from_coordinates(np.zeros(robot.n_coordinates))

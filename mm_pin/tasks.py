@@ -16,9 +16,10 @@ in the platform frame: ``y_d[2:4] = R^T (p_d - p0)``, whose second derivative co
 and solves for ``zeta_dot``; the paper's outputs of eq. (8) are the two tasks
 :class:`PlatformPointTask` and :class:`EndPointInPlatformTask`.
 
-Every task reads one :class:`TaskContext`: the robot's data refreshed at ``(q, S zeta)``
-(as :func:`mm_pin.dynamics.evaluate` leaves it), the outputs ``out`` of the same state and
-the time.
+Every task reads one :class:`TaskContext`: the outputs ``out`` at the state, the time, and
+for the tasks on other frames Pinocchio's data refreshed at ``(q, S zeta)``, from the
+controller's :class:`~mm_pin.workspace.Workspace` (which a compiled backend refreshes only when a
+task asks for it).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -63,20 +64,23 @@ class TaskContext:
     """What every task reads at one instant.
 
     Attributes:
-        robot: The controller's model of the robot; ``robot.data`` refreshed at ``(q, S zeta)``.
+        robot: The controller's model of the robot.
         t: Time [s].
         coords: Coordinates ``[x0, y0, phi, theta_r, theta_l, q_1 ... q_n]``.
         zeta: Reduced velocity.
         q: Pinocchio configuration of ``coords`` (given, or made from ``coords`` on first read:
             the paper's tasks do not need it).
         out: :class:`~mm_pin.outputs.Outputs` at the same state.
+        workspace: Where the terms were evaluated (the robot's default workspace if not given);
+            :attr:`data` comes from it.
     """
 
-    __slots__ = ("robot", "t", "coords", "zeta", "_q", "out", "_reference")
+    __slots__ = ("robot", "t", "coords", "zeta", "_q", "out", "_reference", "workspace")
 
     def __init__(self, robot: MobileManipulator, t: float, coords: np.ndarray, zeta: np.ndarray,
-                 q: np.ndarray | None, out: Outputs) -> None:
+                 q: np.ndarray | None, out: Outputs, workspace: Any = None) -> None:
         self.robot, self.t, self.coords, self.zeta, self._q, self.out = robot, t, coords, zeta, q, out
+        self.workspace = robot.workspace if workspace is None else workspace
         self._reference: tuple[Trajectory, Lists] | None = None
 
     @property
@@ -84,6 +88,12 @@ class TaskContext:
         if self._q is None:
             self._q = self.robot.configuration_from_coordinates(self.coords)
         return self._q
+
+    @property
+    def data(self) -> pin.Data:
+        """Pinocchio's data refreshed at ``(q, S zeta)`` (:meth:`Workspace.frames
+        <mm_pin.workspace.Workspace.frames>`): for the tasks on frames other than the outputs'."""
+        return self.workspace.frames(self.q, self.zeta)
 
     def reference(self, trajectory: Line | Circle | FunctionTrajectory) -> Lists:
         """``trajectory(t)`` as lists of floats ``(p_d, v_d, a_d)``, evaluated once per context for
@@ -315,7 +325,7 @@ class EndPointWorldTask(Task):
         if self._fid is None:
             self.check(robot)
         assert self._fid is not None
-        model, data = robot.model, robot.data
+        model, data = robot.model, ctx.data
         p = pin.updateFramePlacement(model, data, self._fid).translation[:k]
         J = pin.getFrameJacobian(model, data, self._fid, _LWA)[:k] @ robot.S
         drift = pin.getFrameClassicalAcceleration(model, data, self._fid, _LWA).linear[:k]
@@ -377,7 +387,7 @@ class FrameOrientationTask(Task):
         if self._fid is None:
             self.check(robot)
         assert self._fid is not None
-        model, data = robot.model, robot.data
+        model, data = robot.model, ctx.data
         R = pin.updateFramePlacement(model, data, self._fid).rotation
         J = pin.getFrameJacobian(model, data, self._fid, _LWA)[3:] @ robot.S
         drift = pin.getFrameClassicalAcceleration(model, data, self._fid, _LWA).angular

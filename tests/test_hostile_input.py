@@ -484,9 +484,9 @@ def test_large_runs_are_announced_up_front(paper, caplog, monkeypatch):
     import logging
     import types
 
-    import mm_pin.control
     import mm_pin.simulate
     from mm_pin.simulate import NOTICE_BYTES, NOTICE_SECONDS, estimate_cost
+    from mm_pin.workspace import Workspace
 
     assert (NOTICE_BYTES, NOTICE_SECONDS) == (100e6, 60.0)
     controller = DecouplingController(paper)
@@ -501,15 +501,14 @@ def test_large_runs_are_announced_up_front(paper, caplog, monkeypatch):
         return evaluate
 
     with monkeypatch.context() as patch:  # every evaluation of the dynamics the run makes, counted
-        patch.setattr(mm_pin.simulate, "evaluate", counted(mm_pin.simulate.evaluate))
-        patch.setattr(mm_pin.control, "evaluate", counted(mm_pin.control.evaluate))
+        patch.setattr(Workspace, "evaluate", counted(Workspace.evaluate))
         with caplog.at_level(logging.WARNING, logger="mm_pin"):
             res = simulate(paper, controller, duration=6.0, backend="reference")
         spent = calls["n"]
     assert res.completed and not caplog.records
     with monkeypatch.context() as patch:  # a clock that ticks once per evaluation: the estimate in evaluations
         patch.setattr(mm_pin.simulate, "time", types.SimpleNamespace(perf_counter=lambda: float(calls["n"])))
-        patch.setattr(mm_pin.simulate, "evaluate", counted(mm_pin.simulate.evaluate))
+        patch.setattr(Workspace, "evaluate", counted(Workspace.evaluate))
         estimated = estimate_cost(paper, controller, 6.0, 0.01).seconds
     assert spent > res.nfev and spent <= estimated < 10 * spent, (estimated, spent)  # 7.5e3 and 1.6e3
 

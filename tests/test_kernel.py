@@ -243,37 +243,64 @@ def test_circle_and_mismatch_run_on_the_kernel():
     assert np.max(np.abs(a.coords - b.coords)) < 1e-8 and np.max(np.abs(a.e - b.e)) < 1e-8
 
 
-def test_what_the_kernel_does_not_cover_runs_on_pinocchio_with_one_line(caplog):
-    """The limit-aware QP and orientation outputs run on the Pinocchio path under backend='auto', saying
-    why once; so does the observer where its loop cannot run in C (a task given as a function, a result
-    grid off the samples); backend='fast' refuses what it knows up front; a bad backend name is an
-    InputError naming the choices."""
+def test_a_loop_in_python_reads_the_kernels_terms_silently(caplog):
+    """What the loops in C do not contain runs its loop in Python on the kernel's terms
+    (:class:`mm_pin.kernel.KernelWorkspace`): the limit-aware QP, the observer with a task given as a
+    function, the sampled observer on a result grid off the samples. Each says nothing, records
+    ``backend="fast"`` and ``compiled="terms"``, and its states agree with the Pinocchio path's within
+    1e-8 (a ulp moves mm_pin's own 6 s states by 3.5e-9 to 4.9e-9); backend='fast' runs them too."""
     from mm_pin.observer import MomentumObserver
     from mm_pin.qp import LimitAwareController
 
     robot = preset("table1")
     K._SAID.clear()
-    with caplog.at_level(logging.WARNING, logger="mm_pin"):
-        for _ in range(2):
-            res = simulate(robot, LimitAwareController(robot), duration=0.2)
-            assert res.metadata["backend"] == "reference"
-    lines = [r.getMessage() for r in caplog.records if "compiled backend" in r.getMessage()]
-    assert len(lines) == 1 and "LimitAwareController" in lines[0]
     observer = MomentumObserver(robot, 10.0)
-    assert simulate(robot, LimitAwareController(robot), duration=0.1).metadata["backend"] == "reference"
-    with pytest.raises(InputError, match="backend='fast' cannot run this case"):
-        simulate(robot, LimitAwareController(robot), duration=0.1, backend="fast")
-    off_grid = simulate(robot, DecouplingController(robot, disturbance_estimate=observer), duration=0.1,
-                        control_rate=40.0, dt=0.01)
-    assert off_grid.completed and off_grid.metadata["backend"] == "reference"
     curve = FunctionTrajectory(lambda t: ((0.6 + t, 0.1 * t * t), (1.0, 0.2 * t), (0.0, 0.2)))
-    function_task = simulate(robot, DecouplingController(robot, curve, disturbance_estimate=observer), duration=0.2)
-    assert function_task.completed and function_task.metadata["backend"] == "reference"
+    cases = {
+        "qp": lambda: (LimitAwareController(robot), {"duration": 1.0}),
+        "observer, function task": lambda: (DecouplingController(robot, curve, disturbance_estimate=observer),
+                                            {"duration": 0.5}),
+        "sampled observer off the grid": lambda: (DecouplingController(robot, disturbance_estimate=observer),
+                                                  {"duration": 0.5, "control_rate": 40.0, "dt": 0.01}),
+    }
+    for name, make in cases.items():
+        runs = {}
+        for backend in ("reference", "auto", "fast"):
+            controller, options = make()
+            with caplog.at_level(logging.WARNING, logger="mm_pin"):
+                runs[backend] = simulate(robot, controller, backend=backend, **options)
+        assert not [r for r in caplog.records if "compiled backend" in r.getMessage()], name
+        ref = runs["reference"]
+        assert ref.metadata["backend"] == "reference" and ref.metadata["compiled"] == "none", name
+        for backend in ("auto", "fast"):
+            got = runs[backend]
+            assert got.completed and got.metadata["backend"] == "fast" and got.metadata["compiled"] == "terms", name
+            assert np.max(np.abs(got.coords - ref.coords)) < 1e-8 and np.max(np.abs(got.zeta - ref.zeta)) < 1e-8, name
+        if "observer" in name:
+            assert np.max(np.abs(runs["auto"].observer["r"] - ref.observer["r"])) < 1e-7, name
+
+
+def test_what_the_kernel_cannot_compute_runs_on_pinocchio_with_one_line(caplog):
+    """Orientation outputs (no kernel) run on the Pinocchio path under backend='auto', saying why once;
+    backend='fast' refuses them up front; a bad backend name is an InputError naming the choices."""
+    robot = preset("table1")
     for bad in ("Fast", "", None, 1, "numba"):
         with pytest.raises(InputError, match=r"backend must be one of \['auto', 'fast', 'reference'\]"):
             simulate(robot, DecouplingController(robot), duration=0.1, backend=bad)
     tiago = MobileManipulator.example("tiago", orientation=True)
     assert K.kernel_for(tiago) is None and "orientation" in K.why_not(tiago)
+    sc = scenario_for(tiago)
+    K._SAID.clear()
+    with caplog.at_level(logging.WARNING, logger="mm_pin"):
+        for _ in range(2):
+            res = simulate(tiago, DecouplingController(tiago, Line(sc.line_start, sc.line_velocity)), duration=0.05,
+                           initial_coordinates=sc.initial_coordinates)
+            assert res.metadata["backend"] == "reference" and res.metadata["compiled"] == "none"
+    lines = [r.getMessage() for r in caplog.records if "compiled backend" in r.getMessage()]
+    assert len(lines) == 1 and "orientation" in lines[0]
+    with pytest.raises(InputError, match="backend='fast' cannot run this case: .*orientation"):
+        simulate(tiago, DecouplingController(tiago, Line(sc.line_start, sc.line_velocity)), duration=0.05,
+                 initial_coordinates=sc.initial_coordinates, backend="fast")
 
 
 def test_no_compiler_or_no_cache_is_the_reference_path_silently(tmp_path, monkeypatch, caplog):

@@ -77,9 +77,9 @@ def test_qp_short_cut_is_the_closed_form(robot: MobileManipulator) -> None:
     """Where the closed-form law is inside every bound the controller returns it as it is: Simulation I
     with the URDF's limits is the closed-form run, sample for sample."""
     qp = LimitAwareController(robot)
-    a = simulate(robot, qp, disturbance=Pulse((100.0,) * 4, 1.0, 2.0), duration=2.5)
+    a = simulate(robot, qp, disturbance=Pulse((100.0,) * 4, 1.0, 2.0), duration=2.5, backend="reference")
     b = simulate(robot, DecouplingController(robot), disturbance=Pulse((100.0,) * 4, 1.0, 2.0), duration=2.5,
-                 backend="reference")  # the same evaluation path as the QP's
+                 backend="reference")  # the same evaluation path (Pinocchio's terms, the loop in Python)
     assert qp.counts["qp"] == 0 and qp.counts["closed-form"] > 0
     assert np.array_equal(a.tau, b.tau) and np.array_equal(a.coords, b.coords)
 
