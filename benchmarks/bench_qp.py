@@ -1,6 +1,6 @@
 """Speed of the limit-aware controller's step beside the closed-form law's, per robot.
 
-Run:  python benchmarks/bench_qp.py [--runs]
+Run:  python benchmarks/bench_qp.py [--runs] [--backends [--repeat N]] [--only-backends]
 For the paper's robot, TIAGo and the Panda on the platform it prints the median step [us] (from the
 dynamics and outputs already evaluated at the state, as the simulator calls it) of
 
@@ -18,6 +18,10 @@ The five are timed in turns (``_timing.median_times``) so that the machine's loa
 ``--runs`` adds, per robot, the median controller step over a whole pushed run with the URDF's
 limits (every call the simulator makes, the integrator's trial stages included), closed form beside
 QP, and how the QP's steps were answered.
+``--backends`` adds, per robot, the wall time of that pushed run with the QP on both backends (medians of
+``--repeat`` runs, in turns): its loop stays in Python and its solver is proxsuite either way; ``fast`` reads
+the terms ``P, xi, D, y, Phi, Phidot zeta`` from the compiled kernel (``mm_pin.kernel.KernelWorkspace``)
+instead of Pinocchio. It prints the largest difference of the states between the two runs too.
 """
 
 from __future__ import annotations
@@ -117,10 +121,42 @@ def _run_times(name: str) -> str:
             f"by proxsuite {solver_calls} (its own answer kept, unpolished: {unpolished})")
 
 
+def _backend_times(name: str, repeat: int) -> str:
+    """Median wall time [s] of one pushed QP run on each backend, and the largest state difference."""
+    robot = MobileManipulator.from_name(name)
+    sc = scenario_for(robot)
+    task = Line(sc.line_start, sc.line_velocity)
+    push = Pulse(sc.force, *sc.window)
+    walls: dict[str, list[float]] = {"reference": [], "fast": []}
+    runs = {}
+    for _ in range(repeat):
+        for backend in walls:
+            qp = LimitAwareController(robot, task, limits="urdf")
+            start = time.perf_counter()
+            runs[backend] = simulate(robot, qp, disturbance=push, initial_coordinates=sc.initial_coordinates,
+                                     duration=min(sc.duration, 3.0), backend=backend)
+            walls[backend].append(time.perf_counter() - start)
+    a, b = runs["reference"], runs["fast"]
+    n = min(len(a.t), len(b.t))
+    gap = max(float(np.max(np.abs(a.coords[:n] - b.coords[:n]))), float(np.max(np.abs(a.zeta[:n] - b.zeta[:n]))))
+    ref, fast = statistics.median(walls["reference"]), statistics.median(walls["fast"])
+    return (f"{name:<20} QP run: Pinocchio terms {ref:6.3f} s, kernel terms {fast:6.3f} s ({ref / fast:.2f}x; "
+            f"compiled={b.metadata['compiled']!r}); states within {gap:.1e}; {a.status}/{b.status}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", action="store_true", help="also time every step of a whole run per robot")
+    parser.add_argument("--backends", action="store_true", help="also time a whole QP run on both backends")
+    parser.add_argument("--only-backends", action="store_true", help="only the --backends table")
+    parser.add_argument("--repeat", type=int, default=5, help="runs per backend for --backends (default 5)")
     args = parser.parse_args()
+    if args.repeat < 1:
+        parser.error("--repeat must be at least 1")
+    if args.only_backends:
+        for name in ROBOTS:
+            print(_backend_times(name, args.repeat))
+        return
     print(f"{'robot':<20} {'closed form':>12} {'QP short cut':>13} {'QP solved':>10} {'by proxsuite':>13} "
           f"{'bounds active':>14}  [us]")
     for name in ROBOTS:
@@ -131,6 +167,9 @@ def main() -> None:
     if args.runs:
         for name in ROBOTS:
             print(_run_times(name))
+    if args.backends:
+        for name in ROBOTS:
+            print(_backend_times(name, args.repeat))
 
 
 if __name__ == "__main__":

@@ -4,8 +4,10 @@ Run:  python benchmarks/kernel_agreement.py
 Prints, for each preset, the largest relative difference of the kernel's terms from Pinocchio's at
 random states; then, for whole runs on both backends, the largest difference of the states (and of
 the observer's residual), Simulation I's decoupling residual on the kernel, and the clipped case's
-distance of each backend from a run at rtol 1e-13. The tests (tests/test_kernel.py) assert bounds on
-these; this prints the values.
+distance of each backend from a run at rtol 1e-13; last, the limit-aware QP on the kernel's terms (its
+loop in Python) beside Pinocchio's terms, at the default tolerances and at rtol 1e-13, with what a
+one-ulp change of one start coordinate does to the Pinocchio run. The tests (tests/test_kernel.py,
+tests/test_workspace.py) assert bounds on these; this prints the values.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from mm_pin.disturbance import Pulse
 from mm_pin.dynamics import evaluate
 from mm_pin.imperfections import MeasurementNoise
 from mm_pin.observer import MomentumObserver
+from mm_pin.qp import LimitAwareController
 from mm_pin.robots import preset_names
 from mm_pin.scenario import SIMULATION_I, scenario_for
 from mm_pin.simulate import simulate
@@ -47,6 +50,14 @@ def both(robot: MobileManipulator, make, **options) -> tuple:
 
 def gap(a, b, key: str = "coords") -> float:
     return float(np.nanmax(np.abs(getattr(a, key) - getattr(b, key))))
+
+
+def qp_run(robot: MobileManipulator, backend: str, start: np.ndarray, **tolerances: float):
+    """The robot's scenario pushed for 3 s under the limit-aware QP with the URDF's limits."""
+    sc = scenario_for(robot)
+    return simulate(robot, LimitAwareController(robot, Line(sc.line_start, sc.line_velocity), limits="urdf"),
+                    disturbance=Pulse(sc.force, *sc.window), initial_coordinates=start,
+                    duration=min(sc.duration, 3.0), backend=backend, **tolerances)
 
 
 def main() -> None:
@@ -96,6 +107,23 @@ def main() -> None:
     print(f"  rtol 1e-10: Pinocchio {gap(clipped['reference'], truth, 'zeta'):.1e}, kernel "
           f"{gap(clipped['fast'], truth, 'zeta'):.1e}; at rtol 1e-13 the backends differ by "
           f"{gap(tight['fast'], truth, 'zeta'):.1e}")
+    print("the limit-aware QP with the URDF's limits, pushed, 3 s (kernel's terms against Pinocchio's; its active")
+    print("bounds' kinks void the error estimate, so the run at rtol 1e-13 and a one-ulp start are the yardsticks):")
+    for name in ("tiago", "panda-on-platform"):
+        robot = MobileManipulator.from_name(name)
+        sc = scenario_for(robot)
+        start = np.array(sc.initial_coordinates, dtype=float)
+        moved = start.copy()
+        k = 5 + int(np.argmax(np.abs(start[5:])))  # the arm's joint furthest from zero: its ulp is a normal one
+        moved[k] = np.nextafter(moved[k], np.inf)
+
+        a, b = qp_run(robot, "reference", start), qp_run(robot, "fast", start)
+        ulp = qp_run(robot, "reference", moved)
+        a13, b13 = (qp_run(robot, x, start, rtol=1e-13, atol=1e-15) for x in ("reference", "fast"))
+        assert b.metadata["compiled"] == "terms"
+        print(f"  {name:<20} default tolerances {max(gap(a, b), gap(a, b, 'zeta')):.1e} (Pinocchio, start moved "
+              f"one ulp: {max(gap(a, ulp), gap(a, ulp, 'zeta')):.1e}); at rtol 1e-13 "
+              f"{max(gap(a13, b13), gap(a13, b13, 'zeta')):.1e}")
 
 
 if __name__ == "__main__":

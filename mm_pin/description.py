@@ -477,9 +477,9 @@ def drop_locked_inertials(xml: str, kept_joints: Sequence[str]) -> tuple[str, li
     so. Links on a kept joint are never dropped, and neither is a bad link welded into a body of
     no valid mass: :func:`mm_pin.urdf.check_inertials` reports those.
     """
-    from .urdf import _inertial_problems, _parse
+    from .urdf import inertial_problems, parse_xml
 
-    root = _parse(xml)
+    root = parse_xml(xml)
     links = {link.get("name", ""): link for link in root.iter("link")}
     parent_of: dict[str, tuple[str, str, str]] = {}  # child link -> (parent link, joint, joint type)
     for joint in root.iter("joint"):
@@ -490,7 +490,7 @@ def drop_locked_inertials(xml: str, kept_joints: Sequence[str]) -> tuple[str, li
 
     def problems(name: str) -> list[str]:
         inertial = links[name].find("inertial") if name in links else None
-        return _inertial_problems(inertial) if inertial is not None else []
+        return inertial_problems(inertial) if inertial is not None else []
 
     def body_of(name: str) -> str:
         """The link that ``name`` is welded into (itself if its joint is kept or it is the root)."""

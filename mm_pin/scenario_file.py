@@ -140,7 +140,7 @@ class CaseScenario:
     # ------------------------------------------------------------------ errors
     def error(self, key: str, message: str) -> ScenarioError:
         """A :class:`ScenarioError` at ``key`` (``"start.elbow_joint"``) of this file."""
-        return ScenarioError(str(self.source or "<dict>"), key, _line_of(self.text, key, self.prefix), message,
+        return ScenarioError(str(self.source or "<dict>"), key, line_of(self.text, key, self.prefix), message,
                              prefix=self.prefix)
 
     # ------------------------------------------------------------------ building
@@ -546,7 +546,7 @@ def _unknown(name: str, known: Sequence[str], what: str) -> str:
     return f"unknown {what} {name!r}{_suggest(name, known)}; known: {', '.join(known)}"
 
 
-def _line_of(text: str, key: str, prefix: str = "") -> int | None:
+def line_of(text: str, key: str, prefix: str = "") -> int | None:
     """The 1-based line where dotted ``key`` (``table.key[.sub]``) is set in TOML ``text``, if found;
     ``prefix`` (``"scenario."``) is the table that holds the document inside ``text``."""
     if not text or not key:

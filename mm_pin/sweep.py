@@ -403,9 +403,9 @@ def _toml_loads(text: str, source: str) -> dict[str, Any]:
 def _spec_scenario(value: Any, source: str, text: str) -> CaseScenario:
     """The base case a spec's ``scenario`` names (a scenario file, relative to the spec's folder, or a
     preset's name) or holds (a ``[scenario]`` table of the scenario schema)."""
-    from .scenario_file import PRESET_FOLDER, _line_of, load_scenario, parse_scenario
+    from .scenario_file import PRESET_FOLDER, line_of, load_scenario, parse_scenario
 
-    line = _line_of(text, "scenario")
+    line = line_of(text, "scenario")
     where = f"sweep spec {source}" + (f":{line}" if line else "")
     spec_path = None if source == "<dict>" else Path(source)
     if isinstance(value, Mapping):

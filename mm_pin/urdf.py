@@ -268,7 +268,8 @@ def write_urdf(path: str | Path, params: PaperParams | None = None, *, arm: bool
         raise cannot_write("the URDF", path, exc) from exc
 
 
-def _parse(xml: str) -> ET.Element:
+def parse_xml(xml: str) -> ET.Element:
+    """The root element of URDF text, or a :class:`UrdfError` saying where it is not well-formed XML."""
     try:
         root = ET.fromstring(xml)
     except ET.ParseError as exc:
@@ -293,7 +294,7 @@ def check_numbers(xml: str) -> None:
     Raises:
         UrdfError: naming the link or joint, the element, the attribute and the value found.
     """
-    root = _parse(xml)
+    root = parse_xml(xml)
     for owner in (*root.iter("link"), *root.iter("joint")):
         for element in owner.iter():
             for tag, attribute, count in _NUMBERS:
@@ -312,7 +313,7 @@ def check_numbers(xml: str) -> None:
 _INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 
 
-def _inertial_problems(inertial: ET.Element) -> list[str]:
+def inertial_problems(inertial: ET.Element) -> list[str]:
     """What is wrong with one ``<inertial>`` element, in words (empty if nothing)."""
     mass_el = inertial.find("mass")
     inertia_el = inertial.find("inertia")
@@ -376,13 +377,13 @@ def check_inertials(xml: str) -> None:
             bad link with its problems (joined by ``", and "``), the links separated by
             ``"; "``: ``link 'a': ...; link 'b': ...``.
     """
-    root = _parse(xml)
+    root = parse_xml(xml)
     bad: list[tuple[str, list[str]]] = []
     for link in root.iter("link"):
         inertial = link.find("inertial")
         if inertial is None:
             continue
-        problems = _inertial_problems(inertial)
+        problems = inertial_problems(inertial)
         if problems:
             bad.append((link.get("name", "?"), problems))
     if not bad:

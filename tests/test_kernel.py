@@ -280,6 +280,28 @@ def test_a_loop_in_python_reads_the_kernels_terms_silently(caplog):
             assert np.max(np.abs(runs["auto"].observer["r"] - ref.observer["r"])) < 1e-7, name
 
 
+def test_the_qp_on_the_kernels_terms_is_the_qp_on_pinocchios():
+    """The limit-aware QP with its torque bounds active (30 N m on every input, pushed) on the kernel's terms
+    and on Pinocchio's: the bounds' kinks void the integrator's error estimate (as a clip's do), so the
+    criterion is a third computation: at rtol 1e-13 both runs agree within 1e-10 (measured 9.5e-12; at
+    the default tolerances they are 1e-8 apart, as a one-ulp change of the start moves either alone,
+    benchmarks/kernel_agreement.py)."""
+    from mm_pin.limits import limits_of
+    from mm_pin.qp import LimitAwareController
+
+    robot = preset("table1")
+    limits = limits_of(robot).with_effort(30.0)
+    runs = {}
+    for backend in ("reference", "fast"):
+        qp = LimitAwareController(robot, limits=limits)
+        runs[backend] = simulate(robot, qp, disturbance=Pulse(), duration=1.5, backend=backend, rtol=1e-13, atol=1e-15)
+        assert runs[backend].completed and qp.counts["qp"] > 1000, qp.counts
+    a, b = runs["reference"], runs["fast"]
+    assert b.metadata["compiled"] == "terms" and a.metadata["compiled"] == "none"
+    assert max(np.max(np.abs(a.coords - b.coords)), np.max(np.abs(a.zeta - b.zeta))) < 1e-10
+    assert np.max(np.abs(a.tau - b.tau)) < 1e-7 * np.max(np.abs(a.tau))
+
+
 def test_what_the_kernel_cannot_compute_runs_on_pinocchio_with_one_line(caplog):
     """Orientation outputs (no kernel) run on the Pinocchio path under backend='auto', saying why once;
     backend='fast' refuses them up front; a bad backend name is an InputError naming the choices."""

@@ -73,8 +73,8 @@ def test_workspaces_of_one_robot_do_not_share_state(paper):
     # the robot's own methods use its default workspace, which neither of them is
     paper.outputs(paper.configuration_from_coordinates(c2), z2)
     assert np.array_equal(a.data.oMf[paper.frame_end].translation, placement)
-    controller, observer, discrete = DecouplingController(paper), MomentumObserver(paper), DiscreteMomentumObserver(paper)
-    spaces = [paper.workspace, controller.workspace, observer.workspace, discrete.workspace]
+    owners = (DecouplingController(paper), MomentumObserver(paper), DiscreteMomentumObserver(paper))
+    spaces = [paper.workspace, *(owner.workspace for owner in owners)]
     assert len({id(w) for w in spaces}) == len(spaces) and all(w.robot is paper for w in spaces)
 
 
