@@ -1074,9 +1074,14 @@ class _Journal:
                 self.note = (f"sweep: the journal's rows were computed by mm_pin {header.get('mm_pin_version')}, "
                              f"this is {_version()}")
             cases = {c["case"]: json.loads(json.dumps(c)) for c in spec.cases}
+            signed = bool(header.get("checksums"))  # journals begun before rows carried checksums: none to check
             for number, line in enumerate(lines[1:], start=2):
                 row = _json_object(line)
-                problem = ("not a JSON object" if line.strip() else None) if row is None else _row_problem(row, cases)
+                problem = ("not a JSON object" if line.strip() else None) if row is None else \
+                    _row_problem({k: v for k, v in row.items() if k != CHECKSUM}, cases)
+                if problem is None and row is not None and (signed or CHECKSUM in row):
+                    problem = _checksum_problem(row, spec.digest)
+                    row.pop(CHECKSUM, None)
                 if problem is None and row is not None:
                     self.rows[int(row["case"])] = _typed_row(row)
                 elif problem is not None:  # a hand-edited or foreign line is never taken as a result
@@ -1088,17 +1093,18 @@ class _Journal:
         if fresh:
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_text(json.dumps(self._header(spec)) + "\n", encoding="utf-8")
+        self.digest = spec.digest
         self._fh = open(path, "a", encoding="utf-8")  # closed by close()
 
     @staticmethod
     def _header(spec: SweepSpec) -> dict[str, Any]:
         return {"kind": "mm_pin sweep journal", "version": JOURNAL_VERSION, "spec_hash": spec.digest,
                 "cases": len(spec.cases), "source": spec.source, "description": spec.description,
-                "mm_pin_version": _version()}
+                "mm_pin_version": _version(), "checksums": True}
 
     def append(self, row: Mapping[str, Any]) -> None:
-        """Record one finished row (flushed at once)."""
-        self._fh.write(json.dumps(row) + "\n")
+        """Record one finished row, with its checksum (flushed at once)."""
+        self._fh.write(json.dumps({**row, CHECKSUM: _row_checksum(row, self.digest)}) + "\n")
         self._fh.flush()
         self.rows[int(row["case"])] = dict(row)
 
@@ -1123,6 +1129,26 @@ def _of_column_type(column: str, value: Any) -> bool:
     if kind == "float":
         return _is_number(value)
     return _is_number(value) or (isinstance(value, list) and all(_is_number(v) for v in value))
+
+
+#: The journal row's field that holds :func:`_row_checksum` (not a column of the table).
+CHECKSUM = "checksum"
+
+
+def _row_checksum(row: Mapping[str, Any], digest: str) -> str:
+    """SHA-256 (16 hex digits) of a row's values and the spec's hash: an edited value, or a row copied from
+    another spec's journal, no longer matches it."""
+    values = {k: v for k, v in row.items() if k != CHECKSUM}
+    return hashlib.sha256((digest + json.dumps(values, sort_keys=True)).encode()).hexdigest()[:16]
+
+
+def _checksum_problem(row: Mapping[str, Any], digest: str) -> str | None:
+    """Why a row of a journal whose rows carry checksums does not hold the values that were written, or ``None``."""
+    if CHECKSUM not in row:
+        return "it has no checksum (this journal's rows carry one)"
+    if row[CHECKSUM] != _row_checksum(row, digest):
+        return "its checksum does not match its values (a value was edited after the run wrote it)"
+    return None
 
 
 def _row_problem(row: Mapping[str, Any], cases: Mapping[int, Mapping[str, Any]]) -> str | None:

@@ -225,6 +225,10 @@ def _edit(journal: Path, line: int, change) -> None:
     pytest.param(lambda row: row.update(status="done"), "status 'done'", id="unknown-status"),
     pytest.param(lambda row: row.update(case="1"), "column 'case'", id="case-as-text"),
     pytest.param(lambda row: row.update(stop_time=True), "column 'stop_time'", id="bool-for-a-number"),
+    pytest.param(lambda row: row.update(decoupling_residual=row["decoupling_residual"] * 0.5),
+                 "its checksum does not match its values", id="a-value-edited-of-its-type"),
+    pytest.param(lambda row: row.update(status="singular"), "its checksum does not match", id="another-status"),
+    pytest.param(lambda row: row.pop("checksum"), "it has no checksum", id="checksum-dropped"),
 ])
 def test_hand_edited_journal_rows_are_ignored_with_their_line(tmp_path, monkeypatch, caplog, change, reason):
     """A journal row edited by hand (a wrong type, a parameter the spec's case does not have, a case the spec
@@ -251,6 +255,41 @@ def test_hand_edited_journal_rows_are_ignored_with_their_line(tmp_path, monkeypa
     assert [{k: v for k, v in r.items() if k != "wall_time"} for r in rows] == \
         [{k: v for k, v in r.items() if k != "wall_time"} for r in fresh]
     assert len(journal.read_text().splitlines()) == 5  # nothing deleted: the edited line stays, the case appended
+
+
+def test_a_row_signed_for_another_spec_is_not_a_result(tmp_path, monkeypatch):
+    """The checksum covers the spec's hash: a row whose values fit this spec but whose checksum was made for
+    another spec (a row carried over from another sweep's journal) is refused: its case runs again."""
+    sweep.run_sweep(SMALL, tmp_path, workers=1, progress=False)
+    journal = tmp_path / sweep.JOURNAL_NAME
+    _edit(journal, 3, lambda row: row.update(checksum=sweep._row_checksum(row, "0" * 20)))
+    ran: list[int] = []
+    real = sweep.run_case
+
+    def counting(params, **kwargs):
+        ran.append(params["case"])
+        return real(params, **kwargs)
+
+    monkeypatch.setattr(sweep, "run_case", counting)
+    sweep.run_sweep(SMALL, tmp_path, workers=1, progress=False)
+    assert ran == [1]
+
+
+def test_a_journal_begun_before_checksums_resumes_as_it_did(tmp_path, monkeypatch):
+    """A journal whose header does not say its rows carry checksums (begun by an older mm_pin) keeps its rows:
+    they are checked as before (columns, types, the spec's parameters) and none runs again."""
+    sweep.run_sweep(SMALL, tmp_path, workers=1, progress=False)
+    journal = tmp_path / sweep.JOURNAL_NAME
+    lines = [json.loads(line) for line in journal.read_text().splitlines()]
+    lines[0].pop("checksums")
+    for row in lines[1:]:
+        row.pop("checksum")
+    journal.write_text("".join(json.dumps(x) + "\n" for x in lines))
+    ran: list[int] = []
+    monkeypatch.setattr(sweep, "run_case", lambda params, **kwargs: ran.append(params["case"]))
+    rows = sweep.run_sweep(SMALL, tmp_path, workers=1, progress=False)
+    assert ran == [] and [r["case"] for r in rows] == [r["case"] for r in lines[1:]]
+    assert all("checksum" not in r for r in rows)
 
 
 def test_a_journal_line_that_is_not_a_row_is_named_on_the_command_line(tmp_path):
