@@ -22,6 +22,7 @@ executors, resuming and the table's columns: ``docs/sweeps.md``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import difflib
 import functools
@@ -1306,10 +1307,49 @@ def _run_serial(todo: Sequence[dict[str, Any]], sink: RowSink, case_kwargs: dict
 
 
 def _ignore_sigint() -> None:
-    """Pool worker initializer: Ctrl-C is the parent's to handle (it stops the workers)."""
+    """Ctrl-C is the parent's to handle (it stops the workers)."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+#: How often [s] a pool worker checks that the sweeping process is alive where the system cannot tell it.
+PARENT_POLL_SECONDS = 1.0
+
+
+def _worker_start(parent: int) -> None:
+    """Pool worker initializer: ignore Ctrl-C (:func:`_ignore_sigint`), and end when the sweeping process
+    ``parent`` ends. The sweep stops its workers itself when it is interrupted or terminated in the main
+    thread; a process whose sweep runs in another thread cannot handle SIGTERM there (Python runs signal
+    handlers in the main thread only), and SIGKILL is never handled: without this its workers, the
+    forkserver and the resource tracker would stay behind, the workers asleep for good."""
+    import threading
+
+    _ignore_sigint()
+    threading.Thread(target=_exit_with, args=(parent,), name="mm_pin sweep: parent watch", daemon=True).start()
+
+
+def _exit_with(parent: int) -> None:
+    """Wait for process ``parent`` to end (a pidfd where Linux has one, else a check every
+    :data:`PARENT_POLL_SECONDS`), then end this process at once (its case's row is lost with the parent)."""
+    import select
+    import signal
+
+    fd = None
+    with contextlib.suppress(AttributeError, OSError):
+        fd = os.pidfd_open(parent)
+    if fd is not None:
+        select.select([fd], [], [])  # readable once the process has ended
+    else:
+        while True:
+            time.sleep(PARENT_POLL_SECONDS)
+            try:
+                os.kill(parent, 0)
+            except ProcessLookupError:
+                break
+            except PermissionError:  # alive, another user's (a reused number is not ours to wait on)
+                continue
+    os._exit(128 + signal.SIGTERM)
 
 
 def _mp_context() -> Any:
@@ -1340,7 +1380,8 @@ def _run_pool(todo: Sequence[dict[str, Any]], sink: RowSink, case_kwargs: dict[s
     queue: Iterator[dict[str, Any]] = iter(todo)
     window = 2 * workers
     pending: dict[Future[dict[str, Any]], dict[str, Any]] = {}
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(), initializer=_ignore_sigint)
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(), initializer=_worker_start,
+                               initargs=(os.getpid(),))
 
     def broken(exc: BaseException) -> ExecutorError:
         text = " ".join(str(exc).split())

@@ -205,6 +205,43 @@ def test_sigterm_stops_a_pool_sweep_and_leaves_no_process_behind(tmp_path):
     assert len(sweep.read_table(out / sweep.TABLE_NAME)) == 4
 
 
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process tree from /proc")
+@pytest.mark.parametrize("how", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
+def test_a_sweep_outside_the_main_thread_leaves_no_process_behind(tmp_path, how):
+    """A program whose sweep runs in another thread cannot handle SIGTERM there (Python runs handlers in the
+    main thread), and nothing handles SIGKILL: the process dies at once. Its pool workers end with it (they
+    watch it), and so do the forkserver and the resource tracker; without that they stayed, asleep for good."""
+    script = tmp_path / "threaded.py"
+    out = tmp_path / "out"
+    script.write_text(
+        "import threading\n"
+        "from mm_pin import sweep\n"
+        "spec = {'base': {'duration': 6.0, 'control_rate': 1000.0}, 'grid': {'kp': [16.0, 25.0, 36.0, 49.0]}}\n"
+        "if __name__ == '__main__':\n"
+        f"    t = threading.Thread(target=sweep.run_sweep, args=(spec, {str(out)!r}),\n"
+        "                         kwargs={'workers': 2, 'progress': False})\n"
+        "    t.start()\n"
+        "    t.join()\n")
+    env = {**os.environ, "MM_PIN_BACKEND": "reference"}  # cases of seconds: some are running when the signal comes
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env)
+    try:
+        seen: set[int] = set()
+        while len(seen) < 4:  # the resource tracker, the forkserver and the two workers are up
+            assert proc.poll() is None, proc.stderr.read()
+            seen |= _descendants(proc.pid)
+            time.sleep(0.05)
+        proc.send_signal(how)
+        proc.communicate(timeout=HANG_LIMIT_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == -how
+    while any(_alive(pid) for pid in seen):  # orphans would stay: the hang guard fails the test then
+        time.sleep(0.1)
+    assert (out / sweep.JOURNAL_NAME).exists()
+
+
 # ------------------------------------------------------------------------------------------ journal
 def _edit(journal: Path, line: int, change) -> None:
     """Apply ``change`` to the row on 1-based ``line`` of the journal (the header is line 1)."""
