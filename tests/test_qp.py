@@ -388,8 +388,32 @@ def test_acceleration_bounds_brake_or_return_where_no_acceleration_is_viable(nam
             if hi[j] > lo[j]:  # back in range after one step
                 assert p + h * v + h * h * hi[j] / 2 <= upper_q[j] + 1e-12
             else:  # coming back in one step would overshoot the lower end's stop: the midpoint
+                u, low = _crossed_ends(p, v, h, upper_q[j], lower_q[j], decel[j])
+                assert low > u  # the position and stop bounds cross: no acceleration meets both
+                assert lo[j] == hi[j] == pytest.approx(0.5 * (u + low), rel=1e-9), (j, u, low)
                 far += 1
     assert braked >= 3 and far >= 1
+
+
+def _crossed_ends(p: float, v: float, h: float, upper: float, lower: float, a: float) -> tuple[float, float]:
+    """The upper and lower ends on the acceleration of a joint at ``p`` moving at ``v`` from its position and
+    stop bounds alone, by another computation than the controller's: the largest speed after the step that
+    can still stop inside the range is the larger root of ``v'^2 + a h v' + 2 a (h v_dir / 2 - room) = 0``
+    (numpy's polynomial roots, per end, with the motion mirrored for the lower end); no real root means
+    braking at ``a``."""
+
+    def stop_speed(v_dir: float, room: float) -> float | None:
+        roots = np.roots([1.0, a * h, 2.0 * a * (h * v_dir / 2 - room)])
+        real = roots[np.abs(roots.imag) < 1e-9].real
+        return float(real.max()) if real.size else None
+
+    top = stop_speed(v, upper - p)
+    up_stop = -a if top is None else (top - v) / h
+    up_position = (upper - p - h * v) * 2 / h ** 2
+    bottom = stop_speed(-v, p - lower)
+    down_stop = -a if bottom is None else (bottom + v) / h  # on -zeta_dot
+    down_position = (p - lower + h * v) * 2 / h ** 2
+    return min(up_stop, up_position), -min(down_stop, down_position)
 
 
 def _brute_force_qp(H, g, E, e, C, lo, hi):
