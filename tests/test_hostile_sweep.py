@@ -266,10 +266,15 @@ def _edit(journal: Path, line: int, change) -> None:
                  "its checksum does not match its values", id="a-value-edited-of-its-type"),
     pytest.param(lambda row: row.update(status="singular"), "its checksum does not match", id="another-status"),
     pytest.param(lambda row: row.pop("checksum"), "it has no checksum", id="checksum-dropped"),
+    # the checksum covers the spec's hash: a row that fits this spec but was signed for another (carried over
+    # from another sweep's journal) is refused too
+    pytest.param(lambda row: row.update(checksum=sweep._row_checksum(row, "0" * 20)), "its checksum does not match",
+                 id="signed-for-another-spec"),
 ])
 def test_hand_edited_journal_rows_are_ignored_with_their_line(tmp_path, monkeypatch, caplog, change, reason):
     """A journal row edited by hand (a wrong type, a parameter the spec's case does not have, a case the spec
-    lacks, a column too many or too few, a status no run gives) is not taken as a result: resuming says
+    lacks, a column too many or too few, a status no run gives, a value changed within its type, its checksum
+    dropped or made for another spec) is not taken as a result: resuming says
     which line it ignored and why, runs that case again, and the table equals a fresh sweep's."""
     sweep.run_sweep(SMALL, tmp_path, workers=1, progress=False)
     journal = tmp_path / sweep.JOURNAL_NAME
@@ -292,24 +297,6 @@ def test_hand_edited_journal_rows_are_ignored_with_their_line(tmp_path, monkeypa
     assert [{k: v for k, v in r.items() if k != "wall_time"} for r in rows] == \
         [{k: v for k, v in r.items() if k != "wall_time"} for r in fresh]
     assert len(journal.read_text().splitlines()) == 5  # nothing deleted: the edited line stays, the case appended
-
-
-def test_a_row_signed_for_another_spec_is_not_a_result(tmp_path, monkeypatch):
-    """The checksum covers the spec's hash: a row whose values fit this spec but whose checksum was made for
-    another spec (a row carried over from another sweep's journal) is refused: its case runs again."""
-    sweep.run_sweep(SMALL, tmp_path, workers=1, progress=False)
-    journal = tmp_path / sweep.JOURNAL_NAME
-    _edit(journal, 3, lambda row: row.update(checksum=sweep._row_checksum(row, "0" * 20)))
-    ran: list[int] = []
-    real = sweep.run_case
-
-    def counting(params, **kwargs):
-        ran.append(params["case"])
-        return real(params, **kwargs)
-
-    monkeypatch.setattr(sweep, "run_case", counting)
-    sweep.run_sweep(SMALL, tmp_path, workers=1, progress=False)
-    assert ran == [1]
 
 
 def test_a_journal_begun_before_checksums_resumes_as_it_did(tmp_path, monkeypatch):
