@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
-import os
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 from .errors import MissingDependency, MmPinError
+from .options import add_backend_option, backend_choice, xacro_args
 
 __all__ = ["main", "build_parser"]
 
@@ -65,17 +64,6 @@ def _robot(args: argparse.Namespace):
         raise MmPinError(f"--param changes the paper's platform; robot {name!r} does not have it")
     return MobileManipulator.from_name(name, _params(args.param) if args.param else None,
                                        orientation=args.orientation)
-
-
-def xacro_args(pairs: Sequence[str]) -> dict[str, str]:
-    """``{name: value}`` from xacro's ``NAME:=VALUE`` strings (``--xacro-arg``)."""
-    out = {}
-    for pair in pairs or ():
-        name, sep, value = pair.partition(":=")
-        if not sep or not name.strip():
-            raise MmPinError(f"--xacro-arg expects NAME:=VALUE (as on xacro's command line), got {pair!r}")
-        out[name.strip()] = value
-    return out
 
 
 def _locked(pairs: Sequence[str]) -> dict[str, float]:
@@ -356,34 +344,6 @@ class _Progress:
 def _cmd_simulate(args: argparse.Namespace) -> int:
     with backend_choice(args.backend):
         return _simulate(args)
-
-
-@contextlib.contextmanager
-def backend_choice(backend: str) -> Iterator[None]:
-    """Run the block with ``MM_PIN_BACKEND`` set to ``backend`` (``auto``: left as it is), restored after:
-    every run the command makes, in this process and in the workers it starts, takes that backend."""
-    if backend == "auto":
-        yield
-        return
-    before = os.environ.get("MM_PIN_BACKEND")
-    os.environ["MM_PIN_BACKEND"] = backend
-    try:
-        yield
-    finally:
-        if before is None:
-            os.environ.pop("MM_PIN_BACKEND", None)
-        else:
-            os.environ["MM_PIN_BACKEND"] = before
-
-
-def add_backend_option(parser: argparse.ArgumentParser, what: str) -> None:
-    """``--backend`` (:data:`mm_pin.kernel.BACKENDS`), for a command that computes ``what``."""
-    from .kernel import BACKENDS
-
-    parser.add_argument("--backend", choices=BACKENDS, default="auto",
-                        help=f"where {what} is computed: 'auto' (default) the compiled kernel where it covers the "
-                        "case (built and cached on first use, docs/speed.md), 'reference' Pinocchio, 'fast' the "
-                        "kernel or an error")
 
 
 def _simulate(args: argparse.Namespace) -> int:

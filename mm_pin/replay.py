@@ -315,7 +315,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         raise InputError("give either --robot or --urdf, not both")
     if not args.urdf and (args.xacro_arg or args.package_dir):
         raise InputError("--xacro-arg and --package-dir apply to --urdf only")
-    from .cli import xacro_args
+    from .options import xacro_args
 
     robot: MobileManipulator | str | None = (
         MobileManipulator.from_urdf(args.urdf, xacro_args=xacro_args(args.xacro_arg) or None,

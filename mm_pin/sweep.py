@@ -1701,7 +1701,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("results") / Path(args.spec).stem
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be >= 1, got {args.workers}")
-    from .cli import backend_choice
+    from .options import backend_choice
 
     try:
         with backend_choice(args.backend):
@@ -1753,7 +1753,7 @@ def add_cli(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--connect-timeout", type=float, default=DEFAULT_CONNECT_TIMEOUT, metavar="S",
                    help=f"seconds to wait for the scheduler (default {DEFAULT_CONNECT_TIMEOUT:g})")
     p.add_argument("--quiet", action="store_true", help="no progress output")
-    from .cli import add_backend_option
+    from .options import add_backend_option
 
     add_backend_option(p, "each case's closed loop (local workers only)")
     p.set_defaults(func=_cmd_sweep)

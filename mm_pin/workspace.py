@@ -26,19 +26,69 @@ point's under the arm's motion alone, rotated into the platform frame.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Protocol
+from typing import Protocol
 
 import numpy as np
 import pinocchio as pin
 
 from .terms import Outputs, ReducedDynamics
 
-if TYPE_CHECKING:
-    from .model import MobileManipulator
-
-__all__ = ["Workspace", "Evaluation", "configuration", "platform_pose"]
+__all__ = ["Workspace", "Evaluation", "RobotStructure", "configuration", "platform_pose"]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+class RobotStructure(Protocol):
+    """What a workspace reads of its robot (a :class:`~mm_pin.model.MobileManipulator`): the model, the
+    constraint basis, the frames and the sizes; nothing that changes while a run goes on. (So this module
+    needs nothing from :mod:`mm_pin.model`, which builds on it.)"""
+
+    @property
+    def model(self) -> pin.Model: ...
+    @property
+    def S(self) -> np.ndarray: ...
+    @property
+    def S_T(self) -> np.ndarray: ...
+    @property
+    def Q(self) -> np.ndarray: ...
+    @property
+    def mass_projector(self) -> object: ...
+    @property
+    def frame_p0(self) -> int: ...
+    @property
+    def frame_end(self) -> int: ...
+    @property
+    def frame_ref(self) -> int: ...
+    @property
+    def end_frame(self) -> str: ...
+    @property
+    def preset(self) -> str | None: ...
+    @property
+    def nzeta(self) -> int: ...
+    @property
+    def n_end(self) -> int: ...
+    @property
+    def n_outputs(self) -> int: ...
+    @property
+    def n_disturbance(self) -> int: ...
+    @property
+    def orientation(self) -> bool: ...
+    @property
+    def orientation_reference(self) -> np.ndarray: ...
+    @property
+    def signs(self) -> np.ndarray: ...
+    @property
+    def root_q(self) -> int: ...
+    @property
+    def idx_q(self) -> tuple[int, ...]: ...
+    @property
+    def idx_v(self) -> tuple[int, ...]: ...
+    @property
+    def nq_joint(self) -> tuple[int, ...]: ...
+    @property
+    def p0_offset(self) -> tuple[float, float]: ...
+    @property
+    def p0_height(self) -> float: ...
 
 
 class Evaluation(Protocol):
@@ -66,7 +116,7 @@ class Evaluation(Protocol):
         """``Pdot zeta`` [N m]."""
 
 
-def configuration(robot: MobileManipulator, coords: np.ndarray, out: np.ndarray) -> np.ndarray:
+def configuration(robot: RobotStructure, coords: np.ndarray, out: np.ndarray) -> np.ndarray:
     """Pinocchio's ``q`` from ``[x0, y0, phi, theta_r, theta_l, q_1 ... q_n]``, written into ``out``
     (unchecked): P0's position and the heading give the root joint's, each coordinate times its
     joint's sign the joint's angle (``(cos, sin)`` for a continuous joint)."""
@@ -91,7 +141,7 @@ def configuration(robot: MobileManipulator, coords: np.ndarray, out: np.ndarray)
     return q
 
 
-def platform_pose(robot: MobileManipulator, q: np.ndarray) -> tuple[float, float, float, float]:
+def platform_pose(robot: RobotStructure, q: np.ndarray) -> tuple[float, float, float, float]:
     """``(cos phi, sin phi, x0, y0)`` read from Pinocchio's ``q`` (unchecked)."""
     i = robot.root_q
     x, y, cphi, sphi = q[i : i + 4].tolist()
@@ -117,7 +167,7 @@ class Workspace:
     #: The backend's name, as result metadata records it.
     backend = "reference"
 
-    def __init__(self, robot: MobileManipulator) -> None:
+    def __init__(self, robot: RobotStructure) -> None:
         model = robot.model
         self.robot = robot
         self.model = model
