@@ -160,8 +160,6 @@ class Workspace:
         data: Pinocchio's data, refreshed at ``(q, S zeta)`` by :meth:`terms`, :meth:`evaluate`,
             :meth:`dynamics`, :meth:`outputs` and :meth:`refresh`.
         q: The configuration of the last :meth:`terms` call.
-        dynamics_terms, output_terms: The last :meth:`terms` / :meth:`evaluate` result
-            (``None`` before the first).
     """
 
     #: The backend's name, as result metadata records it.
@@ -173,8 +171,6 @@ class Workspace:
         self.model = model
         self.data = model.createData()
         self.q = pin.neutral(model)
-        self.dynamics_terms: ReducedDynamics | None = None
-        self.output_terms: Outputs | None = None
         # nonlinear effects, then the world-aligned rows of the Jacobians of P0 (x, y), the end
         # point (x, y[, z]) and P_r (x, y) (and the end frame's angular rows), projected on S in one product
         self._rows = np.zeros((5 + robot.n_end + (3 if robot.orientation else 0), model.nv))
@@ -302,10 +298,7 @@ class Workspace:
         G = self.project(q, zeta, with_reference=True)
         k = robot.n_end
         J_ang = G[:, 5 + k : 8 + k].T if robot.orientation else None
-        rd = self.project_dynamics(G)
-        out = self.outputs_from(q, zeta, G[:, 3 + k : 5 + k].T, G[:, 3 : 3 + k].T, J_ang)
-        self.dynamics_terms, self.output_terms = rd, out
-        return rd, out
+        return self.project_dynamics(G), self.outputs_from(q, zeta, G[:, 3 + k : 5 + k].T, G[:, 3 : 3 + k].T, J_ang)
 
     def outputs_from(self, q: np.ndarray, zeta: np.ndarray, J_ref: np.ndarray, J_end: np.ndarray,
                      J_ang: np.ndarray | None = None) -> Outputs:

@@ -59,6 +59,65 @@ def test_a_workspace_gives_what_the_robots_methods_give(paper, tiago):
             assert work.potential_energy(q) == robot.potential_energy(q)
 
 
+def test_the_free_functions_are_the_default_workspaces(paper, tiago):
+    """``mm_pin.dynamics``' and ``mm_pin.outputs``' free functions (the API before the split) give the robot's
+    default workspace's terms, to the last bit."""
+    from mm_pin import dynamics, outputs
+
+    for robot in (paper, tiago):
+        work = robot.create_workspace()
+        for coords, zeta in _states(robot, 2, 13):
+            q = robot.configuration_from_coordinates(coords)
+            tau, w = np.linspace(-3.0, 3.0, robot.nzeta), np.linspace(-20.0, 20.0, robot.n_disturbance)
+            rd, out = work.evaluate(q, zeta)
+            both = dynamics.evaluate(robot, q, zeta)
+            for got, want in ((dynamics.reduced_dynamics(robot, q, zeta), rd), (both[0], rd),
+                              (outputs.outputs(robot, q, zeta), out), (both[1], out)):
+                assert all(np.array_equal(a, b) for a, b in zip(got, want, strict=True))
+            assert np.array_equal(dynamics.forward_dynamics(robot, q, zeta, tau, w), rd.accelerations(tau, w))
+            G = robot.refresh_projected(q, zeta)
+            assert all(np.array_equal(a, b) for a, b in zip(dynamics.project_dynamics(robot, G), rd, strict=True))
+            k = robot.n_end
+            again = outputs.output_terms(robot, q, zeta, G[:, 3 + k : 5 + k].T, G[:, 3 : 3 + k].T)
+            assert all(np.array_equal(a, b) for a, b in zip(again, out, strict=True))
+
+
+def test_the_reduced_mass_reads_the_upper_triangle_only(paper, tiago):
+    """``P = S^T M S`` does not depend on what CRBA leaves in the lower triangle of ``data.M`` (Pinocchio
+    fills the upper one; which memory order the flattening reads must match the projector's)."""
+    for robot in (paper, tiago):
+        work = robot.create_workspace()
+        coords, zeta = _states(robot, 1, 17)[0]
+        P = work.dynamics_at(coords, zeta).P
+        M = work.data.M
+        M[np.tril_indices(robot.nv, -1)] = 1e6  # garbage below the diagonal
+        assert np.array_equal(work.reduced_mass(), P)
+
+
+def test_a_workspace_evaluates_once_per_state(paper, monkeypatch):
+    """``frames`` at the state just evaluated hands back that data without refreshing it (a task on another
+    frame costs no second ``computeAllTerms``); at another state, or after a refresh at another velocity, it
+    refreshes."""
+    import mm_pin.workspace as W
+
+    calls = []
+    real = W.pin.computeAllTerms
+    monkeypatch.setattr(W.pin, "computeAllTerms", lambda *a: (calls.append(1), real(*a))[1])
+    (c1, z1), (c2, z2) = _states(paper, 2, 19)
+    work = paper.create_workspace()
+    work.terms(c1, z1)
+    work.frames(work.q, z1)
+    assert len(calls) == 1
+    work.frames(work.q, z2)
+    assert len(calls) == 2
+    work.frames(paper.configuration_from_coordinates(c2), z2)
+    work.frames(paper.configuration_from_coordinates(c2), z2)
+    assert len(calls) == 3
+    work.refresh(paper.configuration_from_coordinates(c2), np.zeros(paper.nv))
+    work.frames(paper.configuration_from_coordinates(c2), z2)
+    assert len(calls) == 5 and "reference" in repr(work)
+
+
 def test_workspaces_of_one_robot_do_not_share_state(paper):
     """Two workspaces hold two states: evaluating one leaves the other's data where it was (a controller's
     model and a plant, an observer and its controller, evaluated in turn)."""
