@@ -61,25 +61,39 @@ def test_a_workspace_gives_what_the_robots_methods_give(paper, tiago):
 
 def test_the_free_functions_are_the_default_workspaces(paper, tiago):
     """``mm_pin.dynamics``' and ``mm_pin.outputs``' free functions (the API before the split) give the robot's
-    default workspace's terms, to the last bit."""
+    default workspace's terms, to the last bit, each from whatever state that workspace was left at; with
+    ``refreshed=True`` ``outputs`` trusts the data as it is (no second refresh)."""
     from mm_pin import dynamics, outputs
 
-    for robot in (paper, tiago):
+    oriented = MobileManipulator.from_name("tiago", orientation=True)
+    for robot in (paper, tiago, oriented):
         work = robot.create_workspace()
-        for coords, zeta in _states(robot, 2, 13):
+        (away, still), *states = _states(robot, 3, 13)
+        for coords, zeta in states:
             q = robot.configuration_from_coordinates(coords)
             tau, w = np.linspace(-3.0, 3.0, robot.nzeta), np.linspace(-20.0, 20.0, robot.n_disturbance)
             rd, out = work.evaluate(q, zeta)
-            both = dynamics.evaluate(robot, q, zeta)
-            for got, want in ((dynamics.reduced_dynamics(robot, q, zeta), rd), (both[0], rd),
-                              (outputs.outputs(robot, q, zeta), out), (both[1], out)):
+            calls = ((dynamics.reduced_dynamics, None, rd), (dynamics.evaluate, 0, rd), (outputs.outputs, None, out),
+                     (dynamics.evaluate, 1, out))
+            for function, part, want in calls:
+                robot.workspace.terms(away, still)  # the default workspace left at another state
+                got = function(robot, q, zeta)
+                got = got if part is None else got[part]
                 assert all(np.array_equal(a, b) for a, b in zip(got, want, strict=True))
+            robot.workspace.terms(away, still)
             assert np.array_equal(dynamics.forward_dynamics(robot, q, zeta, tau, w), rd.accelerations(tau, w))
             G = robot.refresh_projected(q, zeta)
+            assert np.array_equal(robot.workspace.project(q, zeta), G)  # with P_r's rows by default
             assert all(np.array_equal(a, b) for a, b in zip(dynamics.project_dynamics(robot, G), rd, strict=True))
             k = robot.n_end
-            again = outputs.output_terms(robot, q, zeta, G[:, 3 + k : 5 + k].T, G[:, 3 : 3 + k].T)
+            J_ang = G[:, 5 + k : 8 + k].T if robot.orientation else None
+            again = outputs.output_terms(robot, q, zeta, G[:, 3 + k : 5 + k].T, G[:, 3 : 3 + k].T, J_ang)
             assert all(np.array_equal(a, b) for a, b in zip(again, out, strict=True))
+            trusted = outputs.outputs(robot, q, zeta, refreshed=True)  # the data is at (q, zeta) already
+            assert all(np.array_equal(a, b) for a, b in zip(trusted, out, strict=True))
+            robot.workspace.terms(away, still)
+            stale = outputs.outputs(robot, q, zeta, refreshed=True)  # not refreshed: the other state's frames
+            assert not np.array_equal(stale.Phi, out.Phi)
 
 
 def test_the_reduced_mass_reads_the_upper_triangle_only(paper, tiago):
@@ -94,7 +108,7 @@ def test_the_reduced_mass_reads_the_upper_triangle_only(paper, tiago):
         assert np.array_equal(work.reduced_mass(), P)
 
 
-def test_a_workspace_evaluates_once_per_state(paper, monkeypatch):
+def test_a_workspace_evaluates_once_per_state(paper, tiago, monkeypatch):
     """``frames`` at the state just evaluated hands back that data without refreshing it (a task on another
     frame costs no second ``computeAllTerms``); at another state, or after a refresh at another velocity, it
     refreshes."""
@@ -115,7 +129,9 @@ def test_a_workspace_evaluates_once_per_state(paper, monkeypatch):
     assert len(calls) == 3
     work.refresh(paper.configuration_from_coordinates(c2), np.zeros(paper.nv))
     work.frames(paper.configuration_from_coordinates(c2), z2)
-    assert len(calls) == 5 and "reference" in repr(work)
+    assert len(calls) == 5
+    assert repr(work) == "Workspace('end_point', backend='reference')" == repr(paper.workspace)
+    assert repr(tiago.workspace) == "Workspace('tiago', backend='reference')"
 
 
 def test_workspaces_of_one_robot_do_not_share_state(paper):
