@@ -356,7 +356,10 @@ def simulate(
         backend: ``"auto"`` (default): the compiled kernel (:mod:`mm_pin.kernel`) where it is
             available and covers the case, else the Pinocchio path; ``"reference"``: the
             Pinocchio path; ``"fast"``: the kernel, or an :class:`InputError` saying why not.
-            Both give the same motion to the integration's tolerance (``docs/speed.md``).
+            Both give the same motion to the integration's tolerance (``docs/speed.md``). A loop that
+            the kernel's loops in C do not contain (the limit-aware QP, the observer with a task given
+            as a function) runs in Python on the kernel's terms (:class:`mm_pin.kernel.KernelWorkspace`);
+            ``result.metadata["compiled"]`` says ``"closed loop"``, ``"terms"`` or ``"none"``.
 
     Returns:
         The result; check ``result.status`` (the run stops early at a singular ``Phi``
