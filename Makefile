@@ -46,11 +46,12 @@ bench: $(VENV)/.installed
 	$(BIN)/python benchmarks/bench_control.py
 
 # Mutation testing of the core modules (not part of `make test`); configured in pyproject.toml
-# [tool.mutmut], described in docs/validation.md. MUTANTS restricts the run to name patterns,
+# [tool.mutmut], described in docs/validation.md. Its kernels are built into mutants/kernels, never into
+# the user's cache. MUTANTS restricts the run to name patterns,
 # e.g. make mutate MUTANTS='"mm_pin.constraints*" "mm_pin.dynamics*"'. Its work folder is mutants/.
 MUTANTS ?=
 mutate: $(VENV)/.installed-dev
-	$(BIN)/mutmut run $(MUTANTS)
+	MM_PIN_KERNEL_CACHE=$(CURDIR)/mutants/kernels $(BIN)/mutmut run $(MUTANTS)
 	$(BIN)/mutmut results
 
 clean:

@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import signal
+import tempfile
 from collections.abc import Iterator
 
 import numpy as np
@@ -37,6 +39,42 @@ def pytest_xdist_auto_num_workers(config: pytest.Config) -> int | None:
     if config.args_source != pytest.Config.ArgsSource.TESTPATHS or cores < 2:
         return 0
     return None
+
+
+#: The functions whose code goes into a compiled kernel (mutmut's names): the symbolic terms, the
+#: generation, the wrapper and the build, and the law that both backends share.
+_GENERATOR = ("mm_pin.symbolic.", "mm_pin.kernel.xǁKernelǁ__init__", "mm_pin.kernel.xǁKernelǁ_generate",
+              "mm_pin.kernel.x__condition_number", "mm_pin.kernel.x__dense", "mm_pin.kernel.x__cholesky_solve",
+              "mm_pin.kernel.x__stepper", "mm_pin.kernel.x__wrapper", "mm_pin.kernel.x__prelude",
+              "mm_pin.kernel.x__compile", "mm_pin.control.x_outer_loop", "mm_pin.control.x_symbolic_ops",
+              "mm_pin.control.x__arm_targets")
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _a_generator_mutant_builds_its_own_kernels() -> Iterator[None]:
+    """Under mutation testing (``make mutate``), a mutant of the kernel's generator (:data:`_GENERATOR`)
+    builds its kernels into a folder of its own and loads none that another process built:
+    the cache is named by the robot's structure and the layout version, not by the generator's code, so
+    a mutant's kernel would otherwise be loaded by the runs after it, and the others' by it."""
+    mutant = os.environ.get("MUTANT_UNDER_TEST", "")
+    if not mutant.startswith(_GENERATOR):
+        yield
+        return
+    from mm_pin import kernel
+
+    folder = tempfile.mkdtemp(prefix="mm_pin-mutant-kernels-")
+    before = os.environ.get("MM_PIN_KERNEL_CACHE")
+    os.environ["MM_PIN_KERNEL_CACHE"] = folder
+    kernel._MODULES.clear()  # what this process loaded before the mutant was set
+    kernel._KERNELS.clear()
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop("MM_PIN_KERNEL_CACHE", None)
+        else:
+            os.environ["MM_PIN_KERNEL_CACHE"] = before
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 #: Parameter sets beyond Table I that exercise every term (d > 0, l1 != l2, arm base off-centre).
