@@ -63,17 +63,13 @@ def _a_generator_mutant_builds_its_own_kernels() -> Iterator[None]:
     from mm_pin import kernel
 
     folder = tempfile.mkdtemp(prefix="mm_pin-mutant-kernels-")
-    before = os.environ.get("MM_PIN_KERNEL_CACHE")
-    os.environ["MM_PIN_KERNEL_CACHE"] = folder
     kernel._MODULES.clear()  # what this process loaded before the mutant was set
     kernel._KERNELS.clear()
     try:
-        yield
+        with pytest.MonkeyPatch.context() as patch:
+            patch.setenv("MM_PIN_KERNEL_CACHE", folder)
+            yield
     finally:
-        if before is None:
-            os.environ.pop("MM_PIN_KERNEL_CACHE", None)
-        else:
-            os.environ["MM_PIN_KERNEL_CACHE"] = before
         shutil.rmtree(folder, ignore_errors=True)
 
 
