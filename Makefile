@@ -46,12 +46,13 @@ bench: $(VENV)/.installed
 	$(BIN)/python benchmarks/bench_control.py
 
 # Mutation testing of the core modules (not part of `make test`); configured in pyproject.toml
-# [tool.mutmut], described in docs/validation.md. Its kernels are built into mutants/kernels, never into
-# the user's cache. MUTANTS restricts the run to name patterns,
+# [tool.mutmut], described in docs/validation.md. The tests run on the Pinocchio path (the mutated code; a
+# test that asks for the kernel gets it, built into mutants/kernels, never into the user's cache).
+# MUTANTS restricts the run to name patterns,
 # e.g. make mutate MUTANTS='"mm_pin.constraints*" "mm_pin.dynamics*"'. Its work folder is mutants/.
 MUTANTS ?=
 mutate: $(VENV)/.installed-dev
-	MM_PIN_KERNEL_CACHE=$(CURDIR)/mutants/kernels $(BIN)/mutmut run $(MUTANTS)
+	MM_PIN_BACKEND=reference MM_PIN_KERNEL_CACHE=$(CURDIR)/mutants/kernels $(BIN)/mutmut run $(MUTANTS)
 	$(BIN)/mutmut results
 
 clean:

@@ -229,3 +229,104 @@ def test_exactly_singular_phi_gives_non_finite_torques_unchecked(robot):
     res = ctrl.step(0.0, coords, zeta, np.zeros(4), rd, out, check=False)
     assert np.all(np.isfinite(res.zeta_dot[:2])) and np.all(np.isnan(res.zeta_dot[2:]))
     assert _solve2(2.0, 1.0, 1.0, 1.0, 3.0, 2.0) == (1.0, 1.0)
+
+
+# ---------------------------------------------------------------------------------- general robots' law
+@pytest.fixture(scope="module")
+def square_arm() -> MobileManipulator:
+    """TIAGo with its torso lift and two arm joints (the other five locked): a spatial arm with exactly
+    as many joints as end-point rows, so the law solves the arm block instead of the redundant arm's
+    posture law (no preset is such a robot)."""
+    from mm_pin.robots import PRESETS, _urdf_path, example_robot_data_dirs
+
+    p = PRESETS["tiago"]
+    locked = {**p.locked, "arm_3_joint": -1.6, "arm_4_joint": 1.6, "arm_5_joint": 0.0, "arm_6_joint": 0.5,
+              "arm_7_joint": 0.0}
+    return MobileManipulator.from_urdf(
+        _urdf_path(p.urdf), wheel_joints=p.wheel_joints, arm_joints=("torso_lift_joint", "arm_1_joint", "arm_2_joint"),
+        end_frame=p.end_frame, reference_point=p.reference_point, locked=locked,
+        package_dirs=example_robot_data_dirs(), home={"torso_lift_joint": 0.15, "arm_1_joint": 1.6,
+                                                      "arm_2_joint": 0.3})
+
+
+@pytest.fixture(scope="module")
+def tiago() -> MobileManipulator:
+    return MobileManipulator.from_name("tiago")
+
+
+def _general_states(robot: MobileManipulator, n: int, seed: int):
+    rng = np.random.default_rng(seed)
+    return [(np.asarray(robot.home) + rng.uniform(-0.2, 0.2, robot.n_coordinates), rng.uniform(-0.5, 0.5, robot.nzeta),
+             rng.uniform(-30.0, 30.0, robot.n_disturbance)) for _ in range(n)]
+
+
+def _line(robot: MobileManipulator):
+    from mm_pin.scenario import scenario_for
+    from mm_pin.trajectory import Line
+
+    sc = scenario_for(robot)
+    return Line(sc.line_start, sc.line_velocity)
+
+
+def test_a_square_spatial_arm_meets_every_output_row(square_arm):
+    """With as many arm joints as end-point rows (3 for x, y, z), eq. (13) solves the arm block: the plant
+    ``P zeta_dot = xi + Q tau + D w`` under the law's torque gives ``ydd = Phi zeta_dot + Phidot zeta = v``
+    in every row, and the law's ``zeta_dot`` is that plant's."""
+    robot = square_arm
+    ctrl = DecouplingController(robot, _line(robot))
+    assert not ctrl.redundant
+    for coords, zeta, w in _general_states(robot, 4, 31):
+        out = ctrl(0.3, coords, zeta, w)
+        q = robot.configuration(*coords)
+        zeta_dot = robot.forward_dynamics(q, zeta, out.tau, w)
+        o = robot.outputs(q, zeta)
+        ydd = o.Phi @ zeta_dot + o.Phidot_zeta
+        assert np.abs(ydd - out.v).max() < 1e-8 * max(1.0, np.abs(out.v).max())
+        assert np.abs(zeta_dot - out.zeta_dot).max() < 1e-8 * max(1.0, np.abs(zeta_dot).max())
+
+
+def test_a_general_robots_condition_number_is_that_of_Phi(square_arm, tiago):
+    """The law's ``cond`` for a spatial arm is the condition number of the block-diagonal ``Phi`` (numpy's
+    SVD of the whole matrix), and the singularity test uses it: ``cond_limit = cond`` passes, the next
+    float below stops the step with a :class:`SingularityError`."""
+    for robot in (square_arm, tiago):
+        for coords, zeta, _ in _general_states(robot, 3, 37):
+            ctrl = DecouplingController(robot, _line(robot))
+            cond = ctrl(0.0, coords, zeta).cond
+            Phi = robot.outputs(robot.configuration(*coords), zeta).Phi
+            assert cond == pytest.approx(np.linalg.cond(Phi), rel=1e-9)
+            assert DecouplingController(robot, _line(robot), cond_limit=cond)(0.0, coords, zeta).cond == cond
+            with pytest.raises(SingularityError):
+                DecouplingController(robot, _line(robot), cond_limit=math.nextafter(cond, 0.0))(0.0, coords, zeta)
+
+
+@pytest.mark.parametrize("which", ["paper", "tiago"])
+def test_an_observers_estimate_replaces_D_w(which, robot, tiago):
+    """With an observer the law cancels its residual ``r`` in place of ``D w`` (eq. 11 with ``r``): its
+    torque is the uncompensated law's minus ``Q^-1 r``, whatever ``w`` is passed, on the paper's robot's
+    path and on a general robot's."""
+    from mm_pin.observer import MomentumObserver
+
+    model = robot if which == "paper" else tiago
+    task = None if which == "paper" else _line(model)
+    observed = DecouplingController(model, task, disturbance_estimate=MomentumObserver(model))
+    bare = DecouplingController(model, task, compensate=False)
+    for coords, zeta, w in _general_states(model, 3, 41):
+        r = np.linspace(-5.0, 7.0, model.nzeta)
+        tau = observed(0.2, coords, zeta, w, estimate=r).tau
+        assert np.allclose(tau, bare(0.2, coords, zeta, w).tau - np.linalg.solve(model.Q, r), rtol=1e-12, atol=1e-9)
+
+
+def test_orientation_rows_use_their_own_gains():
+    """The orientation rows' commanded ``v`` is ``-kv_k omega_k - kp_k e_k`` with each row's own gains
+    (distinct per row here), ``edot`` there is the relative angular velocity ``Phi[5:8] zeta``."""
+    robot = MobileManipulator.from_name("tiago", orientation=True)
+    kp, kv = np.arange(1.0, 9.0), np.arange(11.0, 19.0)
+    ctrl = DecouplingController(robot, _line(robot), kp=kp, kv=kv)
+    for coords, zeta, _ in _general_states(robot, 3, 43):
+        ctrl.reset(np.asarray(robot.home) + 0.1)  # an orientation target away from the state
+        out = ctrl(0.1, coords, zeta)
+        Phi = robot.outputs(robot.configuration(*coords), zeta).Phi
+        assert np.allclose(out.edot[5:8], Phi[5:8] @ zeta, rtol=1e-12, atol=1e-14)
+        assert np.allclose(out.v[5:8], -kv[5:8] * out.edot[5:8] - kp[5:8] * out.e[5:8], rtol=1e-12, atol=1e-12)
+        assert np.abs(out.e[5:8]).max() > 1e-3
