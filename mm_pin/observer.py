@@ -47,6 +47,7 @@ import pinocchio as pin
 
 from .errors import InputError
 from .vectors import positive_gains, positive_number
+from .workspace import pdot_zeta as _pdot_zeta
 
 if TYPE_CHECKING:
     from .dynamics import ReducedDynamics
@@ -110,10 +111,9 @@ def momentum_rate_terms(robot: MobileManipulator, q: np.ndarray, zeta: np.ndarra
 
 
 def pdot_zeta(robot: MobileManipulator, q: np.ndarray, zeta: np.ndarray, data: pin.Data) -> np.ndarray:
-    """``Pdot zeta = S^T (C + C^T) S zeta`` [N m] with Pinocchio's Coriolis matrix at ``v = S zeta``."""
-    v = robot.S @ zeta
-    C = pin.computeCoriolisMatrix(robot.model, data, q, v)
-    return robot.S_T @ (C @ v + C.T @ v)
+    """``Pdot zeta = S^T (C + C^T) S zeta`` [N m] with Pinocchio's Coriolis matrix at ``v = S zeta``
+    (:func:`mm_pin.workspace.pdot_zeta`)."""
+    return _pdot_zeta(robot, q, zeta, data)
 
 
 class ForceEstimate(NamedTuple):

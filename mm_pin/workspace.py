@@ -33,7 +33,7 @@ import pinocchio as pin
 
 from .terms import Outputs, ReducedDynamics
 
-__all__ = ["Workspace", "Evaluation", "RobotStructure", "configuration", "platform_pose"]
+__all__ = ["Workspace", "Evaluation", "RobotStructure", "configuration", "platform_pose", "pdot_zeta"]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -141,6 +141,14 @@ def configuration(robot: RobotStructure, coords: np.ndarray, out: np.ndarray) ->
     return q
 
 
+def pdot_zeta(robot: RobotStructure, q: np.ndarray, zeta: np.ndarray, data: pin.Data) -> np.ndarray:
+    """``Pdot zeta = S^T (C + C^T) S zeta`` [N m] with Pinocchio's Coriolis matrix at ``v = S zeta``,
+    computed in ``data``."""
+    v = robot.S @ zeta
+    C = pin.computeCoriolisMatrix(robot.model, data, q, v)
+    return robot.S_T @ (C @ v + C.T @ v)
+
+
 def platform_pose(robot: RobotStructure, q: np.ndarray) -> tuple[float, float, float, float]:
     """``(cos phi, sin phi, x0, y0)`` read from Pinocchio's ``q`` (unchecked)."""
     i = robot.root_q
@@ -202,8 +210,7 @@ class Workspace:
         (``updateFramePlacement``, ``getFrameJacobian``, ``getFrameClassicalAcceleration``), which
         compute them from the joints', as the tasks do."""
         if not (np.array_equal(q, self._fresh_q) and np.array_equal(zeta, self._fresh_zeta)):
-            self.refresh(q, self.robot.S @ zeta)
-            self._fresh_q[:], self._fresh_zeta[:] = q, zeta
+            self._refresh_at(q, zeta)
         return self.data
 
     # ------------------------------------------------------------------ Pinocchio
@@ -218,6 +225,11 @@ class Workspace:
         pin.computeAllTerms(self.model, self.data, q, v)
         self._fresh_q[0] = math.nan  # a refresh at a velocity that is not S zeta: frames() refreshes again
 
+    def _refresh_at(self, q: np.ndarray, zeta: np.ndarray) -> None:
+        """:meth:`refresh` at ``(q, S zeta)``, remembering that state for :meth:`frames`."""
+        pin.computeAllTerms(self.model, self.data, q, self.robot.S @ zeta)
+        self._fresh_q[:], self._fresh_zeta[:] = q, zeta
+
     def project(self, q: np.ndarray, zeta: np.ndarray, with_reference: bool = True) -> np.ndarray:
         """Refresh at ``(q, S zeta)``; return ``S^T [h, J_P0^T, J_e^T (, J_Pr^T)]`` in one product.
 
@@ -226,8 +238,7 @@ class Workspace:
         with orientation outputs, the end frame's angular rows.
         """
         robot, model, data = self.robot, self.model, self.data
-        pin.computeAllTerms(model, data, q, robot.S @ zeta)
-        self._fresh_q[:], self._fresh_zeta[:] = q, zeta
+        self._refresh_at(q, zeta)
         rows, k = self._rows, robot.n_end
         rows[0] = data.nle
         rows[1:3] = pin.getFrameJacobian(model, data, robot.frame_p0, _LWA)[:2]
@@ -259,12 +270,8 @@ class Workspace:
         return float(pin.computePotentialEnergy(self.model, self._data_arm, q))
 
     def pdot_zeta(self, q: np.ndarray, zeta: np.ndarray) -> np.ndarray:
-        """``Pdot zeta = S^T (C + C^T) S zeta`` [N m] with Pinocchio's Coriolis matrix at ``v = S zeta``
-        (the momentum observer's known rate)."""
-        robot = self.robot
-        v = robot.S @ zeta
-        C = pin.computeCoriolisMatrix(self.model, self._data_arm, q, v)
-        return robot.S_T @ (C @ v + C.T @ v)
+        """``Pdot zeta`` [N m] (:func:`pdot_zeta`), the momentum observer's known rate."""
+        return pdot_zeta(self.robot, q, zeta, self._data_arm)
 
     # ------------------------------------------------------------------ the terms
     def dynamics(self, q: np.ndarray, zeta: np.ndarray) -> ReducedDynamics:
@@ -283,8 +290,7 @@ class Workspace:
         :attr:`data` is already refreshed at ``(q, S zeta)``."""
         robot, model = self.robot, self.model
         if not refreshed:
-            self.refresh(q, robot.S @ zeta)
-            self._fresh_q[:], self._fresh_zeta[:] = q, zeta
+            self._refresh_at(q, zeta)
         data, S = self.data, robot.S
         J_ref = pin.getFrameJacobian(model, data, robot.frame_ref, _LWA)[:2] @ S
         J_e = pin.getFrameJacobian(model, data, robot.frame_end, _LWA)
