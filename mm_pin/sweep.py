@@ -1078,11 +1078,10 @@ class _Journal:
             signed = bool(header.get("checksums"))  # journals begun before rows carried checksums: none to check
             for number, line in enumerate(lines[1:], start=2):
                 row = _json_object(line)
-                problem = ("not a JSON object" if line.strip() else None) if row is None else \
-                    _row_problem({k: v for k, v in row.items() if k != CHECKSUM}, cases)
-                if problem is None and row is not None and (signed or CHECKSUM in row):
-                    problem = _checksum_problem(row, spec.digest)
-                    row.pop(CHECKSUM, None)
+                signature = row.pop(CHECKSUM, None) if row is not None else None
+                problem = ("not a JSON object" if line.strip() else None) if row is None else _row_problem(row, cases)
+                if problem is None and row is not None and (signed or signature is not None):
+                    problem = _checksum_problem(row, signature, spec.digest)
                 if problem is None and row is not None:
                     self.rows[int(row["case"])] = _typed_row(row)
                 elif problem is not None:  # a hand-edited or foreign line is never taken as a result
@@ -1137,17 +1136,17 @@ CHECKSUM = "checksum"
 
 
 def _row_checksum(row: Mapping[str, Any], digest: str) -> str:
-    """SHA-256 (16 hex digits) of a row's values and the spec's hash: an edited value, or a row copied from
-    another spec's journal, no longer matches it."""
-    values = {k: v for k, v in row.items() if k != CHECKSUM}
-    return hashlib.sha256((digest + json.dumps(values, sort_keys=True)).encode()).hexdigest()[:16]
+    """SHA-256 (16 hex digits) of a row's values (without its checksum) and the spec's hash: an edited value,
+    or a row copied from another spec's journal, no longer matches it."""
+    return hashlib.sha256((digest + json.dumps(row, sort_keys=True)).encode()).hexdigest()[:16]
 
 
-def _checksum_problem(row: Mapping[str, Any], digest: str) -> str | None:
-    """Why a row of a journal whose rows carry checksums does not hold the values that were written, or ``None``."""
-    if CHECKSUM not in row:
+def _checksum_problem(row: Mapping[str, Any], signature: object, digest: str) -> str | None:
+    """Why a row (its checksum taken out as ``signature``) of a journal whose rows carry checksums does not hold
+    the values that were written, or ``None``."""
+    if signature is None:
         return "it has no checksum (this journal's rows carry one)"
-    if row[CHECKSUM] != _row_checksum(row, digest):
+    if signature != _row_checksum(row, digest):
         return "its checksum does not match its values (a value was edited after the run wrote it)"
     return None
 

@@ -268,8 +268,9 @@ def _edit(journal: Path, line: int, change) -> None:
     pytest.param(lambda row: row.pop("checksum"), "it has no checksum", id="checksum-dropped"),
     # the checksum covers the spec's hash: a row that fits this spec but was signed for another (carried over
     # from another sweep's journal) is refused too
-    pytest.param(lambda row: row.update(checksum=sweep._row_checksum(row, "0" * 20)), "its checksum does not match",
-                 id="signed-for-another-spec"),
+    pytest.param(lambda row: row.update(checksum=sweep._row_checksum({k: v for k, v in row.items() if k != "checksum"},
+                                                                      "0" * 20)),
+                 "its checksum does not match", id="signed-for-another-spec"),
 ])
 def test_hand_edited_journal_rows_are_ignored_with_their_line(tmp_path, monkeypatch, caplog, change, reason):
     """A journal row edited by hand (a wrong type, a parameter the spec's case does not have, a case the spec
