@@ -1380,8 +1380,7 @@ class ClosedLoop:
                                                                                       KernelWorkspace]:
         """The plant's and the model's :class:`KernelWorkspace` with this run's inertial parameters, for the
         parts of a run that leave the loops in C (the same object when the plant is the model)."""
-        model_work = KernelWorkspace(self.kernel, model, self.params_model)
-        return (model_work if plant is model else KernelWorkspace(self.kernel, plant, self.params_plant)), model_work
+        return _workspace_pair(self.kernel, plant, model, self.params_plant, self.params_model)
 
     def condition(self, x: np.ndarray) -> float:
         """Condition number of the model's ``Phi`` at the state ``x = [coords, zeta, E]``."""
@@ -1448,19 +1447,28 @@ class KernelWorkspace:
         return self.pinocchio().pdot_zeta(q, zeta)
 
 
-def _kernels(plant: MobileManipulator, model: MobileManipulator) -> tuple[Kernel | None, str | None, bool]:
-    """The kernel of the controller's ``model`` if ``plant`` shares its structure: ``(kernel, None, _)``,
-    else ``(None, why not, whether that reason is the environment's and so goes unsaid)``."""
+def _kernels(plant: MobileManipulator, model: MobileManipulator
+             ) -> tuple[Kernel | None, np.ndarray | None, str | None, bool]:
+    """The kernel of the controller's ``model`` if ``plant`` shares its structure, and the plant's inertial
+    parameters: ``(kernel, plant_params, None, _)``; else ``(None, None, why not, whether that reason is the
+    environment's and so goes unsaid)``."""
     reason = available()
     if reason is not None:
-        return None, reason, True
+        return None, None, reason, True
     kernel = kernel_for(model)
     if kernel is None:
-        return None, why_not(model), _quiet(model)
+        return None, None, why_not(model), _quiet(model)
     plant_kernel = kernel if plant is model else kernel_for(plant)
     if plant_kernel is None or plant_kernel.name != kernel.name:
-        return None, "the plant's kinematic structure differs from the controller's model", False
-    return kernel, None, False
+        return None, None, "the plant's kinematic structure differs from the controller's model", False
+    return kernel, plant_kernel.params, None, False
+
+
+def _workspace_pair(kernel: Kernel, plant: MobileManipulator, model: MobileManipulator, plant_params: np.ndarray,
+                    model_params: np.ndarray) -> tuple[KernelWorkspace, KernelWorkspace]:
+    """The plant's and the model's :class:`KernelWorkspace` (the same object when the plant is the model)."""
+    model_work = KernelWorkspace(kernel, model, model_params)
+    return (model_work if plant is model else KernelWorkspace(kernel, plant, plant_params)), model_work
 
 
 def _give_up(backend: str, reason: str, quiet: bool) -> None:
@@ -1490,11 +1498,10 @@ def closed_loop(plant: MobileManipulator, controller: Any, backend: str, limits:
     if backend == "reference" or type(controller) is not DecouplingController or (
             controller.disturbance_estimate is not None and not observer):
         return None
-    kernel, reason, quiet = _kernels(plant, controller.robot)
-    if kernel is None:
+    kernel, plant_params, reason, quiet = _kernels(plant, controller.robot)
+    if kernel is None or plant_params is None:
         _give_up(backend, str(reason), quiet)
         return None
-    plant_params = kernel.params if plant is controller.robot else kernel_for(plant).params  # type: ignore[union-attr]
     return ClosedLoop(kernel, controller, plant_params, limits)
 
 
@@ -1511,11 +1518,17 @@ def workspaces(plant: MobileManipulator, controller: Any, backend: str
     if backend == "reference":
         return None
     model = controller.robot
-    kernel, reason, quiet = _kernels(plant, model)
-    if kernel is None:
+    kernel, plant_params, reason, quiet = _kernels(plant, model)
+    if kernel is None or plant_params is None:
         _give_up(backend, str(reason), quiet)
         return None
-    model_work = KernelWorkspace(kernel, model)
-    if plant is model:
-        return model_work, model_work
-    return KernelWorkspace(kernel, plant, kernel_for(plant).params), model_work  # type: ignore[union-attr]
+    return _workspace_pair(kernel, plant, model, plant_params, kernel.params)
+
+
+def run_backend(compiled_loop: str | None, work: Any) -> dict[str, str]:
+    """A run's ``"backend"`` and ``"compiled"`` metadata: ``compiled_loop`` names what ran in C (``"closed
+    loop"``, the MuJoCo runner's ``"law"``), else ``work``'s backend says whether the loop in Python read the
+    kernel's terms (``"terms"``) or Pinocchio's (``"none"``)."""
+    if compiled_loop is not None:
+        return {"backend": "fast", "compiled": compiled_loop}
+    return {"backend": work.backend, "compiled": "terms" if work.backend == "fast" else "none"}

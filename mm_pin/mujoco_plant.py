@@ -41,7 +41,7 @@ from .description import joint_motion
 from .disturbance import Disturbance, Pulse
 from .errors import InputError, MissingDependency, MmPinError, SingularityError
 from .imperfections import torque_limits
-from .kernel import closed_loop, workspaces
+from .kernel import closed_loop, run_backend, workspaces
 from .model import MobileManipulator
 from .observer import DiscreteMomentumObserver, MomentumObserver, check_sampling, force_estimate
 from .qp import make_controller
@@ -525,8 +525,10 @@ def simulate_mujoco(
     # the law on the compiled kernel where it covers the controller (mm_pin.kernel); its plant is MuJoCo
     fast = closed_loop(model, controller, backend, None, observer=False)
     # else the law runs here in Python, on the kernel's terms where it has them (mm_pin.workspace)
-    work = (workspaces(model, controller, backend) if fast is None else None) or (model.create_workspace(),) * 2
-    model_work = work[1]
+    model_work = None
+    if fast is None:
+        pair = workspaces(model, controller, backend)
+        model_work = pair[1] if pair is not None else model.create_workspace()
 
     mjm = plant.model
     data = mujoco.MjData(mjm)
@@ -613,6 +615,7 @@ def simulate_mujoco(
                 r = None
                 ctrl = fast.control(t_k, coords, zeta, w_meas)
             else:
+                assert model_work is not None
                 rd, out = model_work.terms(coords, zeta)
                 r = discrete.measure(model_work.q, zeta, rd) if discrete is not None else None
                 ctrl = controller.step(t_k, coords, zeta, w_meas, rd, out, estimate=r)
@@ -677,8 +680,7 @@ def simulate_mujoco(
         "max_tilt_rad": float(np.nanmax(rec["tilt"][:n])) if n else None,
         "contact": grip.summary(),
         "mujoco_warnings": mujoco_warnings[:10],
-        "backend": "fast" if fast is not None else model_work.backend,
-        "compiled": "law" if fast is not None else "terms" if model_work.backend == "fast" else "none",
+        **run_backend("law" if fast is not None else None, model_work),
     }
     if robot.params is not None:
         meta["params"] = robot.params.as_dict()

@@ -33,7 +33,7 @@ from .control import ControlOutput, DecouplingController
 from .disturbance import Disturbance, FunctionDisturbance, NoDisturbance
 from .errors import InputError, MmPinError, SingularityError
 from .imperfections import MeasurementNoise, torque_limits
-from .kernel import ClosedLoop, closed_loop, workspaces
+from .kernel import ClosedLoop, closed_loop, run_backend, workspaces
 from .model import MobileManipulator
 from .observer import MomentumObserver, check_sampling, force_estimate
 from .terms import Outputs, ReducedDynamics, solve_spd
@@ -462,8 +462,7 @@ def simulate(
         "disturbance": repr(true_w),
         "measured": repr(meas_w),
         "robot": model.describe(),
-        "backend": "fast" if run.fast is not None else run.work.backend,
-        "compiled": "closed loop" if run.fast is not None else "terms" if run.work.backend == "fast" else "none",
+        **run_backend("closed loop" if run.fast is not None else None, run.work),
     }
     if imperfections:
         meta["imperfections"] = imperfections
