@@ -26,7 +26,6 @@ platform's y axis, the right wheel is the one at ``-y``.
 
 from __future__ import annotations
 
-import copy
 import math
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -606,8 +605,13 @@ class MobileManipulator:
     def __copy__(self) -> MobileManipulator:
         """A shallow copy with a default workspace of its own (a workspace evaluates the robot it was made
         for: an attribute changed on the copy, e.g. ``Q``, must be the one its methods read)."""
+        return self._copy_with()
+
+    def _copy_with(self, **changes: Any) -> MobileManipulator:
+        """A shallow copy with ``changes`` to its attributes, then a default workspace of its own, made once
+        on the changed robot."""
         other = object.__new__(type(self))
-        other.__dict__.update(self.__dict__)
+        other.__dict__.update(self.__dict__, **changes)
         other.workspace = Workspace(other)
         return other
 
@@ -616,10 +620,9 @@ class MobileManipulator:
         that differs from the controller's model); ``change`` is recorded in :meth:`describe`."""
         if model.nq != self.model.nq or model.nv != self.model.nv or len(model.frames) != len(self.model.frames):
             raise UrdfError("with_model needs the same joints and frames, only other inertias")
-        other = copy.copy(self)
-        other.model = model
-        other.workspace = Workspace(other)  # its own: the plant and the controller's model are evaluated in turn
-        other.source = {**self.source, "modified": [*self.source.get("modified", []), dict(change)]}
+        # its own workspace: the plant and the controller's model are evaluated in turn
+        other = self._copy_with(model=model, source={**self.source, "modified": [*self.source.get("modified", []),
+                                                                                 dict(change)]})
         other.check_mass_matrix(change)
         return other
 
