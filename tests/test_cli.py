@@ -208,11 +208,13 @@ def test_bad_limit_options_exit_2(tmp_path, capsys, argv, words):
         assert word in err[0]
 
 
-def test_simulate_backend_option(tmp_path, capsys):
+def test_simulate_backend_option(tmp_path, capsys, monkeypatch):
     """``--backend reference`` runs every case on the Pinocchio path, ``auto`` (the default) on the kernel
     where it covers the case (all four here); the JSON says which; a name not in the list is a usage
-    error."""
+    error. (``MM_PIN_BACKEND`` sets what ``auto`` means, test_kernel.py; here it is unset.)"""
     from mm_pin import kernel
+
+    monkeypatch.delenv("MM_PIN_BACKEND", raising=False)
 
     for backend in ("reference", "auto"):
         out = tmp_path / backend
