@@ -1,0 +1,70 @@
+"""benchmarks/mutation_score.py, which reports the mutation score of docs/validation.md: its sample is
+seeded and uniform within a module, its table counts mutmut's verdicts, and its interval is Wilson's."""
+
+import importlib.util
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+SCRIPT = Path(__file__).resolve().parent.parent / "benchmarks" / "mutation_score.py"
+spec = importlib.util.spec_from_file_location("mutation_score", SCRIPT)
+score = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(score)
+
+
+def _mutants(tmp_path, modules):
+    """A mutmut work folder: one ``.meta`` file a module, with each mutant's exit code."""
+    folder = tmp_path / "mutants" / "mm_pin"
+    folder.mkdir(parents=True)
+    for module, codes in modules.items():
+        names = {f"mm_pin.{module}.x_f__mutmut_{i + 1}": code for i, code in enumerate(codes)}
+        (folder / f"{module}.py.meta").write_text(json.dumps({"exit_code_by_key": names}))
+    return tmp_path / "mutants"
+
+
+def test_the_sample_is_seeded_a_subset_and_all_of_a_small_module(tmp_path):
+    folder = _mutants(tmp_path, {"big": [None] * 100, "small": [None] * 3})
+    by_module = score.verdicts(folder)
+    one = score.sample(by_module, 10, seed=0)
+    assert one == score.sample(by_module, 10, seed=0)
+    assert one != score.sample(by_module, 10, seed=1)
+    big = [n for n in one if ".big." in n]
+    assert len(big) == 10 == len(set(big)) and set(big) <= set(by_module["mm_pin.big"])
+    assert sorted(n for n in one if ".small." in n) == sorted(by_module["mm_pin.small"])
+
+
+def test_the_wilson_interval_solves_its_defining_quadratic():
+    """Wilson's bounds are the p with (p_hat - p)^2 = z^2 p (1 - p) / n: the roots of a quadratic,
+    found here by numpy instead of the closed form."""
+    z = 1.96
+    for detected, n in ((36, 40), (40, 40), (0, 7), (17, 25)):
+        p_hat = detected / n
+        a, b, c = 1 + z * z / n, -(2 * p_hat + z * z / n), p_hat * p_hat
+        roots = sorted(np.roots([a, b, c]).real)
+        assert score.wilson(detected, n) == pytest.approx(roots, abs=1e-12)
+
+
+def test_the_table_counts_verdicts_and_weights_modules_by_size(tmp_path, capsys):
+    # a: 4 checked of 8 (3 killed, 1 survived); b: all 2 checked (1 timeout, 1 "no tests")
+    folder = _mutants(tmp_path, {"a": [1, 1, 1, 0, None, None, None, None], "b": [36, 33], "c": []})
+    score.report(score.verdicts(folder), only=None)
+    out = capsys.readouterr().out
+    rows = {line.split(" | ")[0].strip("| "): line.split(" | ") for line in out.splitlines() if line.startswith("| ")}
+    assert rows["a"][1:4] == ["8", "4", "3"] and rows["a"][6] == "1" and rows["a"][-2] == "75.0 %"
+    assert rows["b"][-2] == "50.0 %" and rows["b"][-1].strip(" |") == "exact"
+    assert "c" not in rows and "No mutants in: c." in out
+    weighted = (8 * 0.75 + 2 * 0.5) / 10
+    assert f"{100 * weighted:.1f} %" in out
+    # only b's finite-population-corrected variance is 0 (checked in full); a's is its share
+    half = 1.96 * math.sqrt((8 / 10) ** 2 * 0.75 * 0.25 / 4 * (8 - 4) / 7)
+    assert f"± {100 * half:.1f} %" in out
+
+
+def test_an_empty_work_folder_says_what_to_run(tmp_path):
+    with pytest.raises(SystemExit, match="run `make mutate`"):
+        score.verdicts(tmp_path)
+    with pytest.raises(SystemExit):
+        score.main(["sample", "--mutants", str(tmp_path), "--per-module", "0"])
