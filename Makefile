@@ -6,7 +6,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 OUT ?= results
 
-.PHONY: run test lint bench mutate clean
+.PHONY: run test lint bench mutate mutate-sample clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -45,15 +45,30 @@ bench: $(VENV)/.installed
 	$(BIN)/python benchmarks/bench_dynamics.py
 	$(BIN)/python benchmarks/bench_control.py
 
-# Mutation testing of the core modules (not part of `make test`); configured in pyproject.toml
-# [tool.mutmut], described in docs/validation.md. The tests run on the Pinocchio path (the mutated code; a
-# test that asks for the kernel gets it, built into mutants/kernels, never into the user's cache).
+# Mutation testing of every module (not part of `make test`); configured in pyproject.toml [tool.mutmut],
+# described in docs/validation.md. The tests run on the Pinocchio path (the mutated code; a test that
+# asks for the kernel gets it, built into mutants/kernels, never into the user's cache).
 # MUTANTS restricts the run to name patterns,
 # e.g. make mutate MUTANTS='"mm_pin.constraints*" "mm_pin.dynamics*"'. Its work folder is mutants/.
 MUTANTS ?=
+MUTMUT = MM_PIN_BACKEND=reference MM_PIN_KERNEL_CACHE=$(CURDIR)/mutants/kernels $(BIN)/mutmut
 mutate: $(VENV)/.installed-dev
-	MM_PIN_BACKEND=reference MM_PIN_KERNEL_CACHE=$(CURDIR)/mutants/kernels $(BIN)/mutmut run $(MUTANTS)
+	$(MUTMUT) run $(MUTANTS)
 	$(BIN)/mutmut results
+
+# The score over all mutants, from a seeded sample of PER_MODULE mutants of each module
+# (benchmarks/mutation_score.py, docs/validation.md): a first run generates every mutant and maps the
+# tests to the functions they call (it names no mutant, so it ends there, with mutmut's "nothing
+# matches"); each function keeps its fastest tests up to BUDGET seconds; the second run checks the
+# sample; the report gives each module's score with its 95 % interval.
+PER_MODULE ?= 40
+BUDGET ?= 15
+mutate-sample: $(VENV)/.installed-dev
+	rm -f mutants/mutmut-stats.json mutants/mutmut-stats.full.json
+	$(MUTMUT) run 'mm_pin.no_such_function*' || test -s mutants/mutmut-stats.json
+	$(BIN)/python benchmarks/mutation_score.py budget --seconds $(BUDGET)
+	$(MUTMUT) run $$($(BIN)/python benchmarks/mutation_score.py sample --per-module $(PER_MODULE))
+	$(BIN)/python benchmarks/mutation_score.py report --sample-only --per-module $(PER_MODULE)
 
 clean:
 	rm -rf $(VENV) results .pytest_cache

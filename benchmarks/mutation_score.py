@@ -6,6 +6,12 @@ script gives the score two ways:
 * ``sample``: prints the names of a seeded random sample of every module's mutants (``--per-module``
   of each, all of a smaller module), for ``make mutate MUTANTS="$(python benchmarks/mutation_score.py
   sample)"``. mutmut must have generated the mutants (any ``make mutate`` run does, first thing).
+* ``budget --seconds S``: bounds each mutant's cost. mutmut runs, for a mutant, every test that calls
+  its function (fastest first, until one fails); a mutant that survives a function called by most of
+  the suite runs most of the suite. This keeps, in mutmut's map of the tests (``mutmut-stats.json``),
+  each function's fastest tests up to S seconds of their recorded durations (at least one). A mutant
+  that those tests miss counts as survived although a slower test might kill it: the score errs low.
+  The full map is kept beside it (``mutmut-stats.full.json``); ``budget --restore`` puts it back.
 * ``report`` (the default): a table per module of every mutant's verdict so far, and the score of
   what was checked with its 95 % Wilson interval. When the checked mutants are the seeded sample, the
   interval bounds the score over **all** of the module's mutants; the package's line combines the
@@ -58,6 +64,39 @@ def sample(by_module: dict[str, dict[str, str | None]], per_module: int, seed: i
     return names
 
 
+def budget(mutants: Path, seconds: float | None) -> None:
+    """Keep each function's fastest tests up to ``seconds`` of recorded duration, or restore the full map."""
+    stats, full = mutants / "mutmut-stats.json", mutants / "mutmut-stats.full.json"
+    if seconds is None:
+        if not full.exists():
+            sys.exit(f"no full map to restore: {full} does not exist")
+        full.replace(stats)
+        print(f"restored the full map of the tests to {stats}")
+        return
+    if not math.isfinite(seconds) or seconds <= 0:
+        sys.exit(f"--seconds must be a finite number > 0, not {seconds}")
+    if not stats.exists():
+        sys.exit(f"no map of the tests in {mutants}: run mutmut once first (make mutate-sample does)")
+    if not full.exists():
+        full.write_bytes(stats.read_bytes())
+    data = json.loads(full.read_text())
+    durations = data["duration_by_test"]
+    kept = dropped = 0
+    for function, tests in data["tests_by_mangled_function_name"].items():
+        chosen, spent = [], 0.0
+        for test in sorted(tests, key=lambda t: (durations.get(t, 0.0), t)):
+            if chosen and spent + durations.get(test, 0.0) > seconds:
+                break
+            chosen.append(test)
+            spent += durations.get(test, 0.0)
+        kept, dropped = kept + len(chosen), dropped + len(tests) - len(chosen)
+        data["tests_by_mangled_function_name"][function] = chosen
+    tmp = stats.with_suffix(".tmp")
+    tmp.write_text(json.dumps(data))
+    tmp.replace(stats)
+    print(f"kept {kept} (function, test) pairs of {kept + dropped}: each function's fastest tests up to {seconds} s")
+
+
 def wilson(detected: int, n: int, z: float = 1.96) -> tuple[float, float]:
     """The 95 % Wilson score interval of a proportion detected/n."""
     if n == 0:
@@ -70,11 +109,12 @@ def wilson(detected: int, n: int, z: float = 1.96) -> tuple[float, float]:
 
 def report(by_module: dict[str, dict[str, str | None]], only: set[str] | None) -> None:
     columns = ["killed", "timeout", "segfault", "survived", "no tests", "suspicious"]
-    print(f"| module | mutants | checked | {' | '.join(columns)} | score | 95 % interval |")
-    print("|---" * (len(columns) + 5) + "|")
+    print(f"| module | mutants | {'sampled | ' if only is not None else ''}checked | {' | '.join(columns)} | score "
+          f"| 95 % interval |")
+    print("|---" * (len(columns) + 5 + (only is not None)) + "|")
     total = sum(len(v) for v in by_module.values())
-    estimate = variance = 0.0
-    all_checked = all_detected = 0
+    estimate = variance = run_weight = 0.0
+    all_checked = all_detected = all_chosen = 0
     empty = sorted(m for m, v in by_module.items() if not v)
     for module in sorted(m for m in by_module if by_module[m]):
         every = by_module[module]
@@ -84,11 +124,13 @@ def report(by_module: dict[str, dict[str, str | None]], only: set[str] | None) -
         detected = sum(counts[c] for c in DETECTED)
         all_checked += checked
         all_detected += detected
+        all_chosen += len(chosen)
         if checked:
             p = detected / checked
             lo, hi = wilson(detected, checked)
             weight = len(every) / total
             estimate += weight * p
+            run_weight += weight
             fpc = (len(every) - checked) / max(len(every) - 1, 1)  # finite population: 0 when all checked
             variance += weight * weight * p * (1 - p) / checked * fpc
             score, interval = f"{100 * p:.1f} %", ("exact" if checked == len(every) else
@@ -96,25 +138,37 @@ def report(by_module: dict[str, dict[str, str | None]], only: set[str] | None) -
         else:
             score, interval = "—", "not run"
         cells = " | ".join(str(counts[c]) for c in columns)
-        print(f"| {module.removeprefix('mm_pin.')} | {len(every)} | {checked} | {cells} | {score} | {interval} |")
+        sampled = f"{len(chosen)} | " if only is not None else ""
+        print(f"| {module.removeprefix('mm_pin.')} | {len(every)} | {sampled}{checked} | {cells} | {score} "
+              f"| {interval} |")
+    if run_weight:  # the modules run stand for themselves: their weights are renormalised
+        estimate, variance = estimate / run_weight, variance / run_weight**2
     half = 1.96 * math.sqrt(variance)
     print(f"\n{total} mutants in {len(by_module) - len(empty)} modules; {all_checked} checked, {all_detected} "
           f"detected. No mutants in: {', '.join(m.removeprefix('mm_pin.') for m in empty) or 'none'}.")
     if all_checked:
         print(f"Package score (modules weighted by their mutant counts): {100 * estimate:.1f} % "
               f"± {100 * half:.1f} % (95 %), over the modules that were run.")
+    if only is not None and all_chosen > all_checked:
+        print(f"{all_chosen - all_checked} sampled mutants were not checked; counted as missed, the sample's "
+              f"score is at least {100 * all_detected / all_chosen:.1f} %.")
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("command", nargs="?", choices=["report", "sample"], default="report")
+    parser.add_argument("command", nargs="?", choices=["report", "sample", "budget"], default="report")
     parser.add_argument("--mutants", type=Path, default=Path("mutants"), help="mutmut's work folder")
     parser.add_argument("--per-module", type=int, default=40, help="sample size per module (default 40)")
     parser.add_argument("--seed", type=int, default=0, help="the sample's seed (default 0)")
+    parser.add_argument("--seconds", type=float, default=15.0, help="budget: tests per function (default 15 s)")
+    parser.add_argument("--restore", action="store_true", help="budget: put the full map of the tests back")
     parser.add_argument("--sample-only", action="store_true", help="report only the sample's verdicts")
     args = parser.parse_args(argv)
     if args.per_module < 1:
         parser.error(f"--per-module must be at least 1, not {args.per_module}")
+    if args.command == "budget":
+        budget(args.mutants, None if args.restore else args.seconds)
+        return
     by_module = verdicts(args.mutants)
     if args.command == "sample":
         print(" ".join(sample(by_module, args.per_module, args.seed)))

@@ -8,7 +8,7 @@ import os
 import shutil
 import signal
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 
 import numpy as np
 import pytest
@@ -73,13 +73,32 @@ def _a_generator_mutant_builds_its_own_kernels() -> Iterator[None]:
         shutil.rmtree(folder, ignore_errors=True)
 
 
-#: Parameter sets beyond Table I that exercise every term (d > 0, l1 != l2, arm base off-centre).
-OTHER_PARAMS = {
-    "table1": PaperParams(),
-    "offset_com": PaperParams(d=0.12, l1=0.5, l2=0.3, m1=3.0, m2=2.0, xb=0.08, yb=0.05),
-    "small": PaperParams(r=0.05, b=0.2, l1=0.25, l2=0.35, mc=30.0, Ic=1.5, mw=1.0, Im=0.02, Iw=0.004,
-                         d=0.05, xb=-0.05, yb=0.02),
+#: Parameter sets beyond Table I that exercise every term (d > 0, l1 != l2, arm base off-centre), as
+#: PaperParams' keyword arguments.
+_OTHER_PARAMS = {
+    "table1": {},
+    "offset_com": dict(d=0.12, l1=0.5, l2=0.3, m1=3.0, m2=2.0, xb=0.08, yb=0.05),
+    "small": dict(r=0.05, b=0.2, l1=0.25, l2=0.35, mc=30.0, Ic=1.5, mw=1.0, Im=0.02, Iw=0.004,
+                  d=0.05, xb=-0.05, yb=0.02),
 }
+
+
+class _ParamSets(Mapping):
+    """The parameter sets by name, each built when it is read, not when this file is imported: no
+    package code runs at import (under ``make mutate``, mutmut's check that a failing package function
+    fails the tests would otherwise fail the import, and a mutant of ``PaperParams`` every test file)."""
+
+    def __getitem__(self, name: str) -> PaperParams:
+        return PaperParams(**_OTHER_PARAMS[name])
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(_OTHER_PARAMS)
+
+    def __len__(self) -> int:
+        return len(_OTHER_PARAMS)
+
+
+OTHER_PARAMS = _ParamSets()
 
 
 @pytest.fixture(scope="session")

@@ -36,6 +36,14 @@ def _kernels_here() -> None:
         pytest.skip(f"no compiled backend here: {why}")
 
 
+@pytest.fixture(autouse=True)
+def _auto_is_the_default(monkeypatch) -> None:
+    """These tests are of the backends themselves: ``auto`` means the default here, whatever
+    ``MM_PIN_BACKEND`` the suite runs under (``make mutate`` sets ``reference``); a test of the variable
+    sets it."""
+    monkeypatch.delenv("MM_PIN_BACKEND", raising=False)
+
+
 def _relative(got: np.ndarray, ref: np.ndarray) -> float:
     return float(np.max(np.abs(np.asarray(got) - np.asarray(ref)))) / max(float(np.max(np.abs(ref))), 1e-300)
 

@@ -68,3 +68,21 @@ def test_an_empty_work_folder_says_what_to_run(tmp_path):
         score.verdicts(tmp_path)
     with pytest.raises(SystemExit):
         score.main(["sample", "--mutants", str(tmp_path), "--per-module", "0"])
+
+
+def test_the_budget_keeps_each_functions_fastest_tests_and_restores_the_full_map(tmp_path):
+    durations = {"t::a": 1.0, "t::b": 2.0, "t::c": 30.0, "t::d": 0.5}
+    full = {"tests_by_mangled_function_name": {"f": ["t::c", "t::a", "t::b", "t::d"], "g": ["t::c"]},
+            "duration_by_test": durations, "stats_time": 1.0}
+    stats = tmp_path / "mutmut-stats.json"
+    stats.write_text(json.dumps(full))
+    score.budget(tmp_path, 3.6)
+    kept = json.loads(stats.read_text())["tests_by_mangled_function_name"]
+    assert kept == {"f": ["t::d", "t::a", "t::b"], "g": ["t::c"]}  # 0.5 + 1 + 2 <= 3.6; one at least
+    score.budget(tmp_path, 1.0)  # a second budget starts from the full map, not the trimmed one
+    assert json.loads(stats.read_text())["tests_by_mangled_function_name"]["f"] == ["t::d"]
+    score.budget(tmp_path, None)
+    assert json.loads(stats.read_text()) == full
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(SystemExit, match="--seconds must be a finite number > 0"):
+            score.budget(tmp_path, bad)
