@@ -46,7 +46,6 @@ __all__ = [
     "check_joint_names",
     "lock_joints",
     "urdf_visuals",
-    "wheel_radius_from_xml",
     "wheel_radii",
     "resolve_meshes",
     "drop_locked_inertials",
@@ -655,28 +654,3 @@ def wheel_radii(xml: str, joint_names: Sequence[str], package_dirs: Sequence[str
                    (None, f"link {link.get('name')!r} has no cylinder, sphere or disc mesh"
                     + (f" ({'; '.join(dict.fromkeys(reasons))})" if reasons else "")))
     return out
-
-
-def wheel_radius_from_xml(xml: str, joint_name: str) -> float:
-    root = ET.fromstring(xml)
-    link_name = None
-    for joint in root.iter("joint"):
-        if joint.get("name") == joint_name:
-            child = joint.find("child")
-            link_name = child.get("link") if child is not None else None
-            break
-    for link in root.iter("link"):
-        if link.get("name") == link_name:
-            for tag in ("collision", "visual"):
-                for el in link.iter(tag):
-                    for shape in ("cylinder", "sphere"):
-                        geometry = el.find(f"geometry/{shape}")
-                        radius = geometry.get("radius") if geometry is not None else None
-                        if radius is not None:
-                            try:
-                                return float(radius)
-                            except ValueError as exc:
-                                raise UrdfError(f"wheel link {link_name!r}: radius {radius!r} is not a number") from exc
-    raise UrdfError(
-        f"cannot read the wheel radius: link {link_name!r} has no cylinder or sphere geometry; pass wheel_radius="
-    )

@@ -391,3 +391,45 @@ def test_the_runner_computes_the_law_on_either_backend(paper):
     assert np.max(np.abs(a.tau - b.tau)) < 1e-9 and np.max(np.abs(a.coords - b.coords)) < 1e-9
     with pytest.raises(InputError, match="backend must be one of"):
         mp.simulate_mujoco(plant, _controller(paper), duration=0.1, backend="gpu")
+
+
+def test_the_friction_and_push_searches_find_a_planted_threshold(monkeypatch):
+    """``minimum_friction`` and ``slip_force`` bisect on whether a run slips. With a run that slips
+    exactly below friction 0.37 (or from a push of 123.4 N up), each returns the threshold to its
+    resolution, from above, and refuses a bracket with no threshold in it (the physics of a slip is
+    tested above, on MuJoCo)."""
+    robot = MobileManipulator.paper()
+    threshold = {"mu": 0.37, "push": 123.4}
+    monkeypatch.setattr(mp, "build_mujoco", lambda robot, settings=None, **kw: None)
+    monkeypatch.setattr(mp, "run_case", lambda robot, scenario, settings, force, plant=None: (settings.friction, force))
+
+    def slipped(run, window=None):
+        friction, force = run
+        push = 0.0 if force is None else float(np.linalg.norm(force))
+        return friction < threshold["mu"] or push >= threshold["push"]
+
+    monkeypatch.setattr(mp, "slipped", slipped)
+    mu = mp.minimum_friction(robot, SIMULATION_I, low=0.05, high=5.0, resolution=0.01, with_push=False)
+    assert threshold["mu"] <= mu <= threshold["mu"] + 0.01
+    assert mp.minimum_friction(robot, SIMULATION_I, low=0.5, high=5.0, with_push=False) == 0.5  # holds at the low end
+    with pytest.raises(InputError, match="slip even with friction 5.0"):  # Simulation I's push: 200 N
+        mp.minimum_friction(robot, SIMULATION_I)
+    with pytest.raises(InputError, match="slip even with friction 0.2"):
+        mp.minimum_friction(robot, SIMULATION_I, low=0.05, high=0.2, with_push=False)
+    force = mp.slip_force(robot, SIMULATION_I, direction=(0.6, 0.8, 0.0, 0.0), friction=1.0, high=2000.0,
+                          resolution=1.0)
+    assert threshold["push"] <= force <= threshold["push"] + 1.0
+    assert mp.slip_force(robot, SIMULATION_I, direction=(1.0, 0.0, 0.0, 0.0), friction=1.0, high=100.0) is None
+    with pytest.raises(InputError, match="slips within the window with no push at friction 0.1"):
+        mp.slip_force(robot, SIMULATION_I, direction=(1.0, 0.0, 0.0, 0.0), friction=0.1)
+
+
+@pytest.mark.parametrize("z", [(0.0, 0.0, 1.0), (1.0, 0.0, 0.0), (0.0, -1.0, 0.0), (0.95, 0.1, -0.3),
+                               (0.3, -0.4, 0.866)])
+def test_a_frame_with_a_given_third_axis_is_a_rotation(z):
+    """The orientation given to a wheel whose axis is ``z`` (any direction, also along x, where the
+    helper axis changes): a proper rotation whose third column is ``z``."""
+    z = np.asarray(z) / np.linalg.norm(z)
+    frame = mp._frame_with_z(z)
+    assert np.allclose(frame.T @ frame, np.eye(3), atol=1e-14) and np.linalg.det(frame) == pytest.approx(1.0)
+    assert np.allclose(frame[:, 2], z, atol=1e-15)

@@ -1,0 +1,48 @@
+"""The disturbances and the user trajectories at many times at once (``samples``, which a sampled
+controller reads), and the sum of disturbances: the values are written out by hand."""
+
+import numpy as np
+import pytest
+
+from mm_pin.disturbance import Disturbance, FunctionDisturbance, NoDisturbance, Pulse, Step, Sum
+from mm_pin.trajectory import FunctionTrajectory
+
+TIMES = np.array([0.0, 0.5, 1.0, 1.5, 2.0, 2.5])
+
+
+def test_a_step_is_on_strictly_after_its_time_at_one_time_and_at_many():
+    step = Step(force=(50.0, 0.0, 0.0, 20.0), start=1.0)
+    on = [50.0, 0.0, 0.0, 20.0]
+    want = np.array([[0.0] * 4, [0.0] * 4, [0.0] * 4, on, on, on])
+    assert np.array_equal(step.samples(TIMES), want)
+    assert np.array_equal(np.array([step(float(t)) for t in TIMES]), want)
+    assert step.breakpoints == (1.0,)
+
+
+def test_a_sum_adds_its_parts_at_one_time_and_at_many():
+    """Simulation I's pulse (100 N on 1 < t < 2) plus a step at 1 s: each sample by hand."""
+    total = Pulse() + Step(force=(50.0, 0.0, 0.0, 20.0), start=1.0) + NoDisturbance()
+    assert isinstance(total, Sum) and len(total.parts) == 2  # (pulse + step) + nothing: a sum of a sum
+    want = np.array([[0.0] * 4, [0.0] * 4, [0.0] * 4, [150.0, 100.0, 100.0, 120.0], [50.0, 0.0, 0.0, 20.0],
+                     [50.0, 0.0, 0.0, 20.0]])
+    assert np.array_equal(total.samples(TIMES), want)
+    assert np.array_equal(np.array([total(float(t)) for t in TIMES]), want)
+    assert total.breakpoints == (1.0, 2.0)
+    # adding the parts changes none of them: the same sum a second time
+    assert np.array_equal(total(1.5), want[3]) and np.array_equal(total.samples(TIMES), want)
+
+
+def test_a_function_disturbance_and_its_description():
+    ramp = FunctionDisturbance(lambda t: (t, 0.0, -t, 2.0 * t))
+    assert np.array_equal(ramp.samples(TIMES[:3]), [[0.0, 0.0, 0.0, 0.0], [0.5, 0.0, -0.5, 1.0], [1.0, 0.0, -1.0, 2.0]])
+    step = Step(start=0.5)
+    assert Disturbance.describe(step) == repr(step) and "start=0.5" in step.describe()
+
+
+def test_a_function_trajectory_samples_its_function_row_by_row():
+    curve = FunctionTrajectory(lambda t: ((0.6 + t, 0.1 * t * t), (1.0, 0.2 * t), (0.0, 0.2)))
+    got = curve.samples(np.array([0.0, 1.0, 2.0]))
+    assert np.array_equal(got, [[0.6, 0.0, 1.0, 0.0, 0.0, 0.2], [1.6, 0.1, 1.0, 0.2, 0.0, 0.2],
+                                [2.6, 0.4, 1.0, 0.4, 0.0, 0.2]])
+    with pytest.raises(Exception, match="must return \\(p, v, a\\)"):
+        FunctionTrajectory(lambda t: (1.0, 2.0)).samples(np.array([0.0]))
