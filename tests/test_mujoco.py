@@ -4,13 +4,11 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import subprocess
 import sys
 
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import HANG_LIMIT_S
 
 from mm_pin import MobileManipulator
 from mm_pin.control import DecouplingController
@@ -195,9 +193,16 @@ def test_missing_mujoco_gives_an_install_hint(monkeypatch, paper):
         mp.build_mujoco(paper)
 
 
-def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "mm_pin", *args], capture_output=True, text=True,
-                          timeout=HANG_LIMIT_S)
+def _cli(capfd, *args):
+    """``mm-pin ARGS`` in this process (so that make mutate sees what it calls): its exit code and its
+    stderr, MuJoCo's own C-level lines included (``capfd`` reads the file descriptor)."""
+    from mm_pin.cli import main
+
+    try:
+        code = main(list(args))
+    except SystemExit as exc:
+        code = exc.code
+    return code, capfd.readouterr().err
 
 
 @pytest.mark.parametrize("args, needle", [
@@ -209,18 +214,18 @@ def _cli(*args):
     (["--plant", "mujoco", "--delay", "1"], "--delay cannot be combined"),
     (["--plant", "mujoco", "--torque-limit", "-3"], "torque_limit"),
 ])
-def test_cli_bad_plant_options(tmp_path, args, needle):
-    proc = _cli("simulate", "--out", str(tmp_path / "o"), "--quiet", "--duration", "0.2", *args)
-    assert proc.returncode == 2, proc.stderr
-    assert needle in proc.stderr and "Traceback" not in proc.stderr
+def test_cli_bad_plant_options(tmp_path, capfd, args, needle):
+    code, err = _cli(capfd, "simulate", "--out", str(tmp_path / "o"), "--quiet", "--duration", "0.2", *args)
+    assert code == 2, err
+    assert needle in err and "Traceback" not in err
 
 
-def test_cli_simulate_on_mujoco_then_replay(tmp_path):
+def test_cli_simulate_on_mujoco_then_replay(tmp_path, capfd):
     out = tmp_path / "mj"
-    proc = _cli("simulate", "--plant", "mujoco", "--friction", "5", "--duration", "1.5", "--out", str(out),
-                "--quiet", "--no-figures")
-    assert proc.returncode == 0, proc.stderr
-    assert "WARNING" not in proc.stderr  # MuJoCo's own warnings go to the summary, not the terminal
+    code, err = _cli(capfd, "simulate", "--plant", "mujoco", "--friction", "5", "--duration", "1.5", "--out",
+                     str(out), "--quiet", "--no-figures")
+    assert code == 0, err
+    assert "WARNING" not in err  # MuJoCo's own warnings go to the summary, not the terminal
     summary = json.loads((out / "summary.json").read_text())
     assert summary["plant"]["plant"] == "mujoco" and summary["plant"]["friction"] == 5.0
     for case in ("disturbed", "undisturbed"):
@@ -232,8 +237,8 @@ def test_cli_simulate_on_mujoco_then_replay(tmp_path):
     assert "<mujoco" in (out / "mujoco_model.xml").read_text()
     names = {f["name"] for f in json.loads((out / "manifest.json").read_text())["files"]}
     assert {"mujoco_model.xml", "summary.json", "replay.html", "simulation1_disturbed.csv"} <= names
-    replay = _cli("replay", str(out / "simulation1_disturbed.csv"), "--html", str(tmp_path / "r.html"))
-    assert replay.returncode == 0, replay.stderr
+    code, err = _cli(capfd, "replay", str(out / "simulation1_disturbed.csv"), "--html", str(tmp_path / "r.html"))
+    assert code == 0, err
     assert (tmp_path / "r.html").stat().st_size > 1000
 
 
