@@ -77,9 +77,6 @@ class Detection:
     choices: list[str] = field(default_factory=list)
     wheel_axis_tolerance: float | None = None
 
-    def note(self, key: str, text: str) -> None:
-        self.notes.setdefault(key, []).append(text)
-
 
 def _is_wheel_like(name: str, link: str, radius: float | None) -> bool:
     return radius is not None or "wheel" in name.lower() or "wheel" in link.lower()

@@ -254,3 +254,19 @@ def test_arm_on_platform_is_the_platform_plus_the_arm():
     assert np.allclose(base, [p.xb, p.yb, arm_mount_height(p)], atol=1e-12)
     _unique_names(panda, {"panda_link0", "panda_joint1"}, "panda_")
     assert panda.existFrame("panda_panda_link0") and panda.names[1] == "panda_panda_joint1"
+
+
+def test_the_robots_own_evaluation_methods_are_its_default_workspaces(robot):
+    """``robot.refresh`` and ``robot.arm_relative_acceleration`` evaluate in ``robot.workspace``: the
+    same numbers as Pinocchio's own CRBA and nonlinear effects, and as a fresh workspace."""
+    import pinocchio as pin
+
+    fresh = robot.create_workspace()
+    for _, q, zeta in random_states(robot, 2, seed=5):
+        v = robot.S @ zeta
+        robot.refresh(q, v)
+        data = robot.model.createData()
+        assert np.allclose(np.triu(robot.data.M), np.triu(pin.crba(robot.model, data, q)), rtol=0, atol=1e-12)
+        assert np.allclose(robot.data.nle, pin.nonLinearEffects(robot.model, data, q, v), rtol=0, atol=1e-10)
+        got, want = robot.arm_relative_acceleration(q, zeta), fresh.arm_relative_acceleration(q, zeta)
+        assert np.array_equal(got.vector, want.vector) and np.any(got.vector != 0.0)

@@ -9,9 +9,10 @@ from ros_tree import ARM_JOINTS, hold_scenario, make_tree
 
 from mm_pin import MobileManipulator
 from mm_pin.cli import main
+from mm_pin.errors import NameNotFound
 from mm_pin.robots import preset_names
 from mm_pin.scenario import scenario_for
-from mm_pin.scenario_file import PRESET_FOLDER, ScenarioError, load_scenario, parse_scenario, to_toml
+from mm_pin.scenario_file import PRESET_FOLDER, ScenarioError, load_scenario, parse_scenario, preset_scenario, to_toml
 
 
 def _write(tmp_path, text: str, name: str = "case.toml"):
@@ -29,6 +30,19 @@ def test_shipped_preset_scenarios_are_the_presets_cases(name):
     assert spec.scenario(robot) == scenario_for(reference)
     assert list(robot.home) == list(reference.home)
     assert (PRESET_FOLDER / f"{name}.toml").is_file()
+    assert preset_scenario(name).scenario(robot) == spec.scenario(robot)
+
+
+def test_a_preset_scenario_of_another_name_lists_the_shipped_ones():
+    with pytest.raises(NameNotFound) as info:
+        preset_scenario("tiagoo")
+    assert info.value.name == "tiagoo" and set(info.value.available) == set(preset_names())
+
+
+def test_the_run_table_gives_the_simulate_options_without_the_duration(tmp_path):
+    spec = load_scenario(_write(tmp_path, "[robot]\npreset = \"paper\"\n[run]\nduration = 2\nrtol = 1e-9\n"
+                                          "method = \"Radau\"\n"))
+    assert spec.run_options() == {"rtol": 1e-9, "method": "Radau"}
 
 
 @pytest.mark.parametrize(("text", "culprit"), [
