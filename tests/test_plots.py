@@ -55,3 +55,26 @@ def test_the_grip_figure_needs_a_contact_record():
         slip_figure({"disturbed": _contact_run(1.0)}, case="pushed")
     one = slip_figure({"disturbed": _contact_run(1.0)})  # no undisturbed case: the disturbed lines only
     assert len([line for line in one.axes[0].get_lines() if line.get_linestyle() == "--"]) == 0
+
+
+def test_the_end_points_world_path_is_pinocchios_end_frame(robot):
+    """Fig. 2's end-point path ``p0 + R(phi) y[2:4]`` is where forward kinematics puts the end frame, at
+    every sample of a run that turns the platform; Fig. 2 draws exactly that path."""
+    import pinocchio as pin
+
+    from mm_pin.control import DecouplingController
+    from mm_pin.plots import end_point_world, fig2_motion
+    from mm_pin.simulate import simulate
+
+    result = simulate(robot, DecouplingController(robot), duration=1.0, dt=0.1)
+    assert np.ptp(result.coords[:, 2]) > 0.05  # the heading changes: a rotation error would show
+    data = robot.model.createData()
+    want = []
+    for coords in result.coords:
+        pin.framesForwardKinematics(robot.model, data, robot.configuration(*coords))
+        want.append(data.oMf[robot.frame_end].translation[:2].copy())
+    path = end_point_world(result)
+    assert np.allclose(path, want, rtol=0, atol=1e-12)
+    fig = fig2_motion(result)
+    drawn = [line for line in fig.axes[0].get_lines() if line.get_label() == "end point"]
+    assert len(drawn) == 1 and np.array_equal(np.column_stack(drawn[0].get_data()), path)
