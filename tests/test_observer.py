@@ -42,9 +42,11 @@ def test_Pdot_zeta_is_the_derivative_of_P_along_the_motion(name):
 
         h = 1e-3
         fd = (8 * (P_zeta(h) - P_zeta(-h)) - (P_zeta(2 * h) - P_zeta(-2 * h))) / (12 * h)
-        _, Pdot_zeta, xi = momentum_rate_terms(robot, q, zeta)
+        p, Pdot_zeta, xi = momentum_rate_terms(robot, q, zeta)
         assert np.abs(Pdot_zeta - fd).max() < 1e-8 * (1.0 + np.abs(fd).max())
         assert np.allclose(xi, robot.reduced_dynamics(q, zeta).xi, rtol=1e-12, atol=1e-12)
+        # the momentum P zeta, with the P of the reduced dynamics (the workspace's, another code path)
+        assert np.allclose(p, robot.reduced_dynamics(q, zeta).P @ zeta, rtol=1e-12, atol=1e-12)
 
 
 def test_residual_stays_at_rounding_level_without_a_disturbance(paper):
