@@ -38,6 +38,9 @@ def test_init_start_is_inside_the_limits_and_well_conditioned(tree):
         assert lo + 0.1 * span - 1e-4 <= found.start[name] <= hi - 0.1 * span + 1e-4  # rounded to 1e-4 rad
     assert 1.0 <= found.cond_phi < 100.0  # 6.3 for this robot; the controller stops above 1e4
     assert found.force[0] == pytest.approx(0.1 * 38.6 * 9.81, abs=0.1)  # 10 % of the robot's weight, 1 decimal
+    # 25 % of the arm's weight on each end-point component: shoulder, upper arm, forearm and gripper links
+    # (1 + 2 + 1.5 + 0.3 kg; the fingers' dummy inertias weigh nothing), to 1 decimal
+    assert found.force[2:] == pytest.approx([0.25 * 4.8 * 9.81] * (len(found.force) - 2), abs=0.05)
 
 
 def test_init_simulate_replay(tree, tmp_path, capsys):
