@@ -235,6 +235,15 @@ def test_cli_simulate_on_mujoco_then_replay(tmp_path, capfd):
         assert entry["contact"]["slipped"] is False
         assert (out / f"simulation1_{case}_ideal.csv").is_file()
     assert "<mujoco" in (out / "mujoco_model.xml").read_text()
+    # the push acts on the disturbed case only (1 < t < 1.5 s here): there the law's torques answer it
+    from mm_pin.results import read_csv
+
+    pushed, _ = read_csv(out / "simulation1_disturbed.csv")
+    calm, _ = read_csv(out / "simulation1_undisturbed.csv")
+    inside, before = (pushed["t"] > 1.05) & (pushed["t"] < 1.5), pushed["t"] < 0.95
+    assert np.all(pushed["w1"][inside] == 100.0) and np.all(calm["w1"] == 0.0)
+    assert np.abs(pushed["tau1"][inside] - calm["tau1"][inside]).max() > 1.0
+    assert np.abs(pushed["tau1"][before] - calm["tau1"][before]).max() < 1e-6
     names = {f["name"] for f in json.loads((out / "manifest.json").read_text())["files"]}
     assert {"mujoco_model.xml", "summary.json", "replay.html", "simulation1_disturbed.csv"} <= names
     code, err = _cli(capfd, "replay", str(out / "simulation1_disturbed.csv"), "--html", str(tmp_path / "r.html"))
