@@ -270,3 +270,15 @@ def test_the_robots_own_evaluation_methods_are_its_default_workspaces(robot):
         assert np.allclose(robot.data.nle, pin.nonLinearEffects(robot.model, data, q, v), rtol=0, atol=1e-10)
         got, want = robot.arm_relative_acceleration(q, zeta), fresh.arm_relative_acceleration(q, zeta)
         assert np.array_equal(got.vector, want.vector) and np.any(got.vector != 0.0)
+
+
+def test_an_arm_on_the_platform_draws_its_locked_fingers_on_the_joint_that_carries_them():
+    """The Panda on the platform locks its two finger joints: its visual geometry lives on the robot's own
+    (reduced) joints, the fingers and the hand on ``panda_joint7``, none on a joint the model no longer has."""
+    robot = MobileManipulator.from_name("panda-on-platform")
+    assert set(robot.locked) == {"panda_finger_joint1", "panda_finger_joint2"}
+    visuals = robot.visual_model().geometryObjects
+    assert all(0 <= g.parentJoint < robot.model.njoints for g in visuals)
+    carried = {g.name: robot.model.names[g.parentJoint] for g in visuals if "finger" in g.name or "hand" in g.name}
+    assert carried == {"panda_hand_0": "panda_joint7", "panda_leftfinger_0": "panda_joint7",
+                       "panda_rightfinger_0": "panda_joint7"}
