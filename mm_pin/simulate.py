@@ -85,7 +85,8 @@ class SimulationResult:
             (``"unstable"`` on a contact-physics plant).
         stop_time: Time the run reached [s]: the final time, or the last accepted solver
             step before a stop (samples lie on the grid up to it).
-        final_state: The state ``[coords, zeta, E]`` at ``stop_time``.
+        final_state: The state ``[coords, zeta, E]`` at ``stop_time`` (then an observer's integral, if
+            any); a result read from a file has ``[coords, zeta]``, which is what the files keep.
         message: Why the run stopped (empty when completed).
         metadata: Case name, parameters, gains, options.
         nfev: Right-hand-side evaluations.

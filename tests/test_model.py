@@ -1,6 +1,7 @@
 """MobileManipulator construction: from_urdf on other descriptions of the same kind."""
 
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -282,3 +283,13 @@ def test_an_arm_on_the_platform_draws_its_locked_fingers_on_the_joint_that_carri
     carried = {g.name: robot.model.names[g.parentJoint] for g in visuals if "finger" in g.name or "hand" in g.name}
     assert carried == {"panda_hand_0": "panda_joint7", "panda_leftfinger_0": "panda_joint7",
                        "panda_rightfinger_0": "panda_joint7"}
+
+
+def test_an_example_robot_has_no_orientation_rows_unless_asked_and_finds_its_meshes():
+    """``from_name("tiago")`` tracks the end point only (orientation rows are opt-in) and resolves its
+    meshes in example-robot-data's folder."""
+    tiago = MobileManipulator.from_name("tiago")
+    assert tiago.orientation is False and tiago.outputs(tiago.configuration_from_coordinates(tiago.home),
+                                                         np.zeros(tiago.nzeta)).Phi.shape[0] == 5
+    assert any(Path(d, "tiago_description").is_dir() for d in tiago.package_dirs)
+    assert MobileManipulator.from_name("tiago", orientation=True).orientation is True

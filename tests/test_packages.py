@@ -150,6 +150,7 @@ def test_replay_of_a_urdf_result_keeps_xacro_args_wheel_radius_and_package_dirs(
     assert source["package_dirs"] == [str(tmp_path / "ws" / "src")]
     again = MobileManipulator.from_metadata(SimulationResult.load(tmp_path / "r.csv").metadata)
     assert again.r == robot.r and again.reference_point == robot.reference_point
+    assert robot.locked and again.locked == robot.locked and again.model.nq == robot.model.nq  # the same joints locked
 
 
 def test_replay_package_flags_need_urdf(tmp_path, capsys):

@@ -149,7 +149,10 @@ def test_csv_and_npz_round_trip(sim1, tmp_path):
     back = SimulationResult.load(path)
     assert back.status == "singular" and back.stop_time == d.stop_time
     assert np.array_equal(back.coords, d.coords) and np.array_equal(back.tau, d.tau, equal_nan=True)
+    kept = d.final_state[: 7 + 4]  # the files keep [coords, zeta] of the state (not the energy integral)
+    assert np.array_equal(back.final_state, kept, equal_nan=True) and back.metadata["case"] == "uncompensated"
     back2 = SimulationResult.load(d.save_npz(tmp_path / "r.npz"))
+    assert np.array_equal(back2.final_state, kept, equal_nan=True)
     assert np.array_equal(back2.energy, d.energy) and back2.metadata["case"] == "uncompensated"
     assert back2.power_balance_residual() == d.power_balance_residual()
     with pytest.raises(InputError, match="no energy record"):
