@@ -12,6 +12,8 @@ script gives the score two ways:
   each function's fastest tests up to S seconds of their recorded durations (at least one). A mutant
   that those tests miss counts as survived although a slower test might kill it: the score errs low.
   The full map is kept beside it (``mutmut-stats.full.json``); ``budget --restore`` puts it back.
+* ``survivors``: each mutant not detected (of the sample with ``--sample-only``), with the line it
+  changes, as ``mutmut show`` gives it: the list to read and argue.
 * ``report`` (the default): a table per module of every mutant's verdict so far, and the score of
   what was checked with its 95 % Wilson interval. When the checked mutants are the seeded sample, the
   interval bounds the score over **all** of the module's mutants; the package's line combines the
@@ -154,9 +156,24 @@ def report(by_module: dict[str, dict[str, str | None]], only: set[str] | None) -
               f"score is at least {100 * all_detected / all_chosen:.1f} %.")
 
 
+def survivors(by_module: dict[str, dict[str, str | None]], only: set[str] | None, mutants: Path) -> None:
+    """Print each missed mutant (survived, no tests, suspicious) with its changed lines."""
+    import subprocess
+
+    for module in sorted(by_module):
+        for name, status in sorted(by_module[module].items()):
+            if status not in MISSED or (only is not None and name not in only):
+                continue
+            diff = subprocess.run(["mutmut", "show", name], capture_output=True, text=True,
+                                  cwd=mutants.resolve().parent).stdout.splitlines()
+            old = " ".join(line[1:].strip() for line in diff if line.startswith("-") and not line.startswith("---"))
+            new = " ".join(line[1:].strip() for line in diff if line.startswith("+") and not line.startswith("+++"))
+            print(f"{name} [{status}]\n    - {old}\n    + {new}")
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("command", nargs="?", choices=["report", "sample", "budget"], default="report")
+    parser.add_argument("command", nargs="?", choices=["report", "sample", "budget", "survivors"], default="report")
     parser.add_argument("--mutants", type=Path, default=Path("mutants"), help="mutmut's work folder")
     parser.add_argument("--per-module", type=int, default=40, help="sample size per module (default 40)")
     parser.add_argument("--seed", type=int, default=0, help="the sample's seed (default 0)")
@@ -172,8 +189,11 @@ def main(argv: list[str] | None = None) -> None:
     by_module = verdicts(args.mutants)
     if args.command == "sample":
         print(" ".join(sample(by_module, args.per_module, args.seed)))
+        return
+    only = set(sample(by_module, args.per_module, args.seed)) if args.sample_only else None
+    if args.command == "survivors":
+        survivors(by_module, only, args.mutants)
     else:
-        only = set(sample(by_module, args.per_module, args.seed)) if args.sample_only else None
         report(by_module, only)
 
 
