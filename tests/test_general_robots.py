@@ -220,6 +220,9 @@ def test_posture_converges_in_the_null_space():
     late = error[res.t >= 3.0]
     assert np.all(np.diff(late) < 0)
     assert np.abs(res.e[-1]).max() < 1e-6
+    # the result's metadata records the posture and its gains the run used
+    meta = res.metadata
+    assert meta["posture"] == list(robot.home[5:]) and len(meta["posture_kp"]) == len(meta["posture_kv"]) == robot.n_arm
 
 
 def test_uncompensated_push_moves_the_outputs(runs):

@@ -134,6 +134,9 @@ def test_damped_mode_passes_the_singularity(robot: MobileManipulator) -> None:
     assert run.bounds is not None
     damped = run.bounds["damping"][:, 0] > 0
     assert damped.any() and not damped[run.t < 1.0].any()  # no damping before the push
+    # the controller counts its damped steps among all it took (each step is one of the three solvers)
+    steps = sum(ctrl.counts[k] for k in ("closed-form", "qp", "relaxed"))
+    assert 0 < ctrl.counts["damped"] < steps
 
 
 def test_bounds_record_round_trips_through_csv(robot: MobileManipulator, tmp_path) -> None:
