@@ -47,7 +47,7 @@ import pinocchio as pin
 
 from .errors import InputError
 from .vectors import positive_gains, positive_number
-from .workspace import pdot_zeta as _pdot_zeta
+from .workspace import pdot_zeta  # the observer's known rate, one formula (public here too)
 
 if TYPE_CHECKING:
     from .dynamics import ReducedDynamics
@@ -108,12 +108,6 @@ def momentum_rate_terms(robot: MobileManipulator, q: np.ndarray, zeta: np.ndarra
     P = robot.S_T @ M @ robot.S
     h = pin.nonLinearEffects(model, data, q, v)
     return P @ zeta, Pdot_zeta, -(robot.S_T @ h)
-
-
-def pdot_zeta(robot: MobileManipulator, q: np.ndarray, zeta: np.ndarray, data: pin.Data) -> np.ndarray:
-    """``Pdot zeta = S^T (C + C^T) S zeta`` [N m] with Pinocchio's Coriolis matrix at ``v = S zeta``
-    (:func:`mm_pin.workspace.pdot_zeta`)."""
-    return _pdot_zeta(robot, q, zeta, data)
 
 
 class ForceEstimate(NamedTuple):
