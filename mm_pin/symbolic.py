@@ -252,31 +252,10 @@ class SymbolicTerms:
             aa.append(aa_j)
         return {"oR": oR, "op": op, "lR": lR, "lp": lp, "vl": vl, "va": va, "al": al, "aa": aa}
 
-    def _rnea_tau(self, ca: Any, G: dict[str, Any], kin: dict[str, list], params: Any,
-                  accel: list[Any] | None) -> list[Any]:
-        """RNEA's generalised forces (Pinocchio's velocity order) from a forward pass; ``accel``
-        adds joint accelerations ``S qdd`` (per velocity index) propagated down the tree."""
+    def _rnea_tau(self, ca: Any, G: dict[str, Any], kin: dict[str, list], params: Any) -> list[Any]:
+        """RNEA's generalised forces (Pinocchio's velocity order) from a forward pass."""
         n = len(self.joints)
         al, aa = list(kin["al"]), list(kin["aa"])
-        if accel is not None:
-            add_l: list[Any] = [None] * (n + 1)
-            add_a: list[Any] = [None] * (n + 1)
-            for j, jt in enumerate(self.joints, start=1):
-                if jt.kind == "planar":
-                    i = jt.idx_v
-                    sl, sa = ca.vertcat(accel[i], accel[i + 1], 0), ca.vertcat(0, 0, accel[i + 2])
-                elif jt.kind == "revolute":
-                    sl, sa = ca.SX.zeros(3, 1), G[f"a{j}"] * accel[jt.idx_v]
-                else:
-                    sl, sa = G[f"a{j}"] * accel[jt.idx_v], ca.SX.zeros(3, 1)
-                if jt.parent == 0:
-                    add_l[j], add_a[j] = sl, sa
-                else:
-                    R, p = self._local(ca, kin, j)
-                    add_l[j] = ca.mtimes(R.T, add_l[jt.parent] - ca.cross(p, add_a[jt.parent])) + sl
-                    add_a[j] = ca.mtimes(R.T, add_a[jt.parent]) + sa
-                al[j] = al[j] + add_l[j]
-                aa[j] = aa[j] + add_a[j]
         for j in range(1, n + 1):  # gravity as the base's upward acceleration a_0 = -g, seen from each body
             al[j] = al[j] + ca.mtimes(kin["oR"][j].T, -G["gravity"])
         fl: list[Any] = [None] * (n + 1)
@@ -417,7 +396,7 @@ class SymbolicTerms:
         v_expr = ca.mtimes(S, zeta)
         v = [v_expr[i] for i in range(nv)]
         kin = self._forward(ca, G, q_root, angles, v)
-        xi = -ca.mtimes(S.T, ca.vertcat(*self._rnea_tau(ca, G, kin, params, None)))
+        xi = -ca.mtimes(S.T, ca.vertcat(*self._rnea_tau(ca, G, kin, params)))
         P = ca.mtimes(S.T, ca.mtimes(self._crba(ca, G, kin, params), S))
 
         _, p0_vel, _ = self._point(ca, kin, self.frame_p0, G["f_p0"])
