@@ -378,7 +378,7 @@ class LimitAwareController(DecouplingController):
     ``compensate``, ``paper_D``, ``posture`` and its gains, an observer), and:
 
     Args:
-        limits: ``"urdf"`` (the description's limits, default), ``"none"``, a TOML file
+        limits: ``"urdf"`` (the description's limits, default), ``"none"`` (or ``None``), a TOML file
             (:func:`mm_pin.limits.load_limits`) or a :class:`~mm_pin.limits.Limits`.
         grip: A :class:`~mm_pin.limits.GripBound` for the wheels, or a friction coefficient
             ``mu`` (static loads, default margin), or ``None``.

@@ -401,13 +401,23 @@ def test_printed_C_v2_lacks_the_platform_platform_term(any_robot):
 
 
 def test_printed_Phi_holds_only_for_c_equal_one():
-    """Printed Phi_11..Phi_22 differ from Pinocchio's Phi; they agree only when c = r / (2 b) = 1."""
+    """Printed Phi_11..Phi_22 differ from Pinocchio's Phi by a misplaced factor ``c``; they agree
+    only when c = r / (2 b) = 1."""
     for name, p in (("table1", OTHER_PARAMS["table1"]), ("unit_c", SPECIAL["unit_c"])):
         robot = MobileManipulator.paper(p)
         for coords, q, zeta in random_states(robot, 3, seed=37):
             qv, qr, phi0 = ap.split_coordinates(p, coords)
-            gap = max_abs(ap.Phi(p, qv, qr, phi0, printed=True) - robot.outputs(q, zeta).Phi)
+            diff = ap.Phi(p, qv, qr, phi0, printed=True) - robot.outputs(q, zeta).Phi
+            gap = max_abs(diff)
             assert (gap < TOL) if p.c == 1.0 else (gap > MARGIN), (name, gap)
+            # the misprint: the factor c that multiplies each whole entry is printed on b alone
+            # (``c b``) and missing on the ``l_x`` terms, so each entry is off by (c - 1) times
+            # ``c b cos(phi) +- l_x sin(phi)`` (top row) or ``c b sin(phi) -+ l_x cos(phi)`` (bottom)
+            phi, lx = ap.heading(p, qv, phi0), ap.reference_point(p)[0]
+            cb, cp, sp = p.c * p.b, math.cos(phi), math.sin(phi)
+            typo = (p.c - 1.0) * np.array([[cb * cp + lx * sp, cb * cp - lx * sp],
+                                           [cb * sp - lx * cp, cb * sp + lx * cp]])
+            assert max_abs(diff[:2, :2] - typo) < TOL and max_abs(diff[2:]) < TOL and max_abs(diff[:, 2:]) < TOL
 
 
 def test_reference_point_uses_the_arm_base_x(any_robot):

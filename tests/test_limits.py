@@ -53,7 +53,9 @@ def test_missing_limits_are_none_and_listed(robot: MobileManipulator) -> None:
     assert np.all(np.isinf(limits.effort[:2])) and np.all(np.isinf(limits.velocity[:2]))
     assert ("wheel_right_joint", "effort") in limits.missing and ("wheel_left_joint", "velocity") in limits.missing
     assert len(limits.missing) == len(set(limits.missing))
-    assert limits_of(robot, "none").describe()["joints"]["arm_joint1"]["effort"] is None
+    none = limits_of(robot, "none")
+    assert none.describe()["joints"]["arm_joint1"]["effort"] is None
+    assert none.source == "none"  # what the summary and the limits figure name as the limits' source
 
 
 def test_zero_limits_are_none_and_the_deceleration_is_a_share_of_effort_over_inertia(
@@ -287,6 +289,8 @@ def test_usage_description_and_one_line_per_broken_limit(robot: MobileManipulato
                                   "arm_joint1: 0.125 beyond its position range",
                                   "right wheel: |tau| reached 1.5 x its grip bound"]
     assert usage.violations(tolerance=1e-8)[-2] == "arm_joint2: |tau| reached 1 x its effort limit"
+    # "more than the tolerance": a grip use of exactly 1 + tolerance is no violation (1.5 is exact)
+    assert usage.violations(tolerance=0.5) == ["wheel_left_joint: speed reached 2 x its velocity limit"]
     doc = usage.describe()
     assert doc["joints"]["arm_joint1"] == {"effort": 1.25, "velocity": 0.5, "position_margin": -0.125,
                                            "effort_active": 0.5, "velocity_active": 0.0, "position_active": 0.125}

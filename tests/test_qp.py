@@ -29,6 +29,15 @@ def tiago_case():
     return _case("tiago")
 
 
+def test_no_limits_given_as_none_are_no_limits() -> None:
+    """``limits=None`` is the same as ``limits="none"``: no bound, named so in the metadata."""
+    robot, task, _, _ = _case("paper")
+    qp = LimitAwareController(robot, task, limits=None)
+    assert qp.limits.source == "none" and qp.limits.joints == tuple(robot.wheel_joints + robot.arm_joints)
+    assert np.all(np.isinf(qp.limits.effort)) and np.all(np.isinf(qp.limits.velocity))
+    assert np.all(np.isinf(qp.limits.lower)) and np.all(np.isinf(qp.limits.upper))
+
+
 @pytest.mark.parametrize("name", ["paper", "tiago", "panda-on-platform"])
 def test_qp_equals_the_closed_form_at_random_states(name: str) -> None:
     """With no bound active the QP's torques (solved, not short-cut) equal eqs. (11) + (13) (with the
