@@ -1,5 +1,6 @@
 """MobileManipulator construction: from_urdf on other descriptions of the same kind."""
 
+import math
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -293,3 +294,189 @@ def test_an_example_robot_has_no_orientation_rows_unless_asked_and_finds_its_mes
                                                          np.zeros(tiago.nzeta)).Phi.shape[0] == 5
     assert any(Path(d, "tiago_description").is_dir() for d in tiago.package_dirs)
     assert MobileManipulator.from_name("tiago", orientation=True).orientation is True
+
+
+def _link(root, name):
+    return next(lk for lk in root.iter("link") if lk.get("name") == name)
+
+
+def test_wheel_radius_is_read_from_the_collision_before_the_visual(tmp_path):
+    """A wheel whose collision cylinder (r = 0.075 m, what touches the floor) is drawn with a larger
+    visual cylinder (0.09 m) rolls on the collision radius, and the note says so."""
+
+    def bigger_visuals(root):
+        for side in ("wheel_right", "wheel_left"):
+            _link(root, side).find("visual/geometry/cylinder").set("radius", "0.09")
+
+    robot = MobileManipulator.from_urdf(_write(tmp_path, "visual.urdf", bigger_visuals))
+    assert robot.r == pytest.approx(0.075, rel=1e-12)
+    assert any("collision" in note and "0.09" not in note for note in robot.notes if "radius" in note)
+
+
+def _add_link(root, name, parent, joint, kind, *, origin="0 0 0.2", mass="0.5", inertia=("0.001",) * 3,
+              limit=None):
+    link = ET.SubElement(root, "link", name=name)
+    inertial = ET.SubElement(link, "inertial")
+    ET.SubElement(inertial, "mass", value=mass)
+    ixx, iyy, izz = inertia
+    ET.SubElement(inertial, "inertia", ixx=ixx, iyy=iyy, izz=izz, ixy="0", ixz="0", iyz="0")
+    j = ET.SubElement(root, "joint", name=joint, type=kind)
+    ET.SubElement(j, "parent", link=parent)
+    ET.SubElement(j, "child", link=name)
+    ET.SubElement(j, "origin", xyz=origin, rpy="0 0 0")
+    if kind != "fixed":
+        ET.SubElement(j, "axis", xyz="0 0 1")
+    if limit is not None:
+        ET.SubElement(j, "limit", lower=limit[0], upper=limit[1], effort="10", velocity="1")
+
+
+def test_a_joint_locked_at_its_lower_limit_is_reported_with_its_unit(tmp_path, caplog):
+    """A revolute joint whose limits [0.25, 0.5] rad exclude 0, left to the default lock, is locked at
+    its lower limit with one warning that gives the joint, the value and the limits in radians."""
+
+    def flag(root):
+        _add_link(root, "flag", "platform", "flag_joint", "revolute", limit=("0.25", "0.5"))
+
+    with caplog.at_level("WARNING", logger="mm_pin"):
+        robot = MobileManipulator.from_urdf(_write(tmp_path, "flag.urdf", flag))
+    assert robot.locked == {"flag_joint": 0.25}
+    warned = [r.getMessage() for r in caplog.records if "flag_joint" in r.getMessage()]
+    assert len(warned) == 1
+    assert "0.25 rad" in warned[0] and "[0.25, 0.5] rad" in warned[0], warned[0]
+
+
+def test_dropped_dummy_inertias_say_whether_the_joint_is_fixed_or_locked(tmp_path):
+    """Two gripper-like links with a dummy inertia (mass 0, tensor 1) welded into ``link2``, one on a
+    fixed joint and one on a movable joint that is locked: each is dropped with a note that names its
+    joint as fixed, or as locked."""
+
+    def fingers(root):
+        dummy = dict(mass="0", inertia=("1", "1", "1"))
+        _add_link(root, "pad", "link2", "pad_fixed", "fixed", origin="0.4 0 0", **dummy)
+        _add_link(root, "finger", "link2", "finger_joint", "revolute", origin="0.4 0 0", limit=("-1", "1"),
+                  **dummy)
+
+    robot = MobileManipulator.from_urdf(_write(tmp_path, "fingers.urdf", fingers))
+    dropped = {note.split("'")[1]: note for note in robot.notes if "dropped" in note}
+    assert set(dropped) == {"pad", "finger"}
+    assert "fixed joint 'pad_fixed'" in dropped["pad"]
+    assert "locked joint 'finger_joint'" in dropped["finger"]
+
+
+def _with_link2_mesh(filename: str) -> str:
+    def mesh(root):
+        geometry = _link(root, "link2").find("visual/geometry")
+        for shape in list(geometry):
+            geometry.remove(shape)
+        ET.SubElement(geometry, "mesh", filename=filename)
+
+    return _edit(mesh)
+
+
+def test_a_file_url_mesh_that_exists_is_found(tmp_path):
+    """A visual mesh named ``file:///abs/path`` is the file at that path: not reported missing, and
+    named by its absolute path for the loader."""
+    from mm_pin.description import resolve_meshes
+
+    stl = tmp_path / "arm.stl"
+    stl.write_text("solid arm\nendsolid arm\n")
+    out, missing = resolve_meshes(_with_link2_mesh(f"file://{stl}"), [])
+    assert missing == []
+    filenames = [m.get("filename") for m in ET.fromstring(out).iter("mesh")]
+    assert filenames == [str(stl.resolve())]
+
+
+def test_a_missing_mesh_is_drawn_as_the_collision_shape_not_another_visual(tmp_path):
+    """The placeholder of a missing visual mesh is the link's collision shape (a sphere here), even when
+    the link has a second visual of another primitive (a box) listed before the collision."""
+    from mm_pin.description import resolve_meshes
+
+    def two_visuals(root):
+        link = _link(root, "link2")
+        visual = ET.SubElement(link, "visual")
+        ET.SubElement(ET.SubElement(visual, "geometry"), "box", size="0.3 0.2 0.1")
+        collision = link.find("collision")
+        link.remove(collision)
+        link.append(collision)  # after both visuals
+        collision.find("geometry").remove(collision.find("geometry/cylinder"))
+        ET.SubElement(collision.find("geometry"), "sphere", radius="0.05")
+
+    xml = ET.tostring(ET.fromstring(_with_link2_mesh("meshes/none.stl")), encoding="unicode")
+    root = ET.fromstring(xml)
+    two_visuals(root)
+    out, missing = resolve_meshes(ET.tostring(root, encoding="unicode"), [str(tmp_path)], placeholders=True)
+    assert missing == ["meshes/none.stl"]
+    first = _link(ET.fromstring(out), "link2").find("visual/geometry")
+    assert [shape.tag for shape in first] == ["sphere"]
+
+
+def test_an_unreadable_mesh_named_by_a_relative_path_is_reported_with_its_link(tmp_path):
+    """A malformed mesh file that the description names by a relative path with ``..`` in it: the
+    visual geometry's error names the file and the link that uses it."""
+    (tmp_path / "meshes").mkdir()
+    (tmp_path / "meshes" / "arm.dae").write_text("<not collada")
+    path = tmp_path / "rel.urdf"
+    path.write_text(_with_link2_mesh("./meshes/../meshes/arm.dae"))
+    robot = MobileManipulator.from_urdf(path)
+    with pytest.raises(UrdfError, match=r"arm\.dae of link 'link2': "):
+        robot.visual_model()
+
+
+def test_a_mesh_that_cannot_be_opened_is_named_once_with_why(tmp_path):
+    """A visual mesh path that exists but is not a file (a folder): the error is one clause naming the
+    path once, its link and that it cannot be read, not the loader's restatement of the path."""
+    folder = tmp_path / "deck.stl"
+    folder.mkdir()
+    path = tmp_path / "folder.urdf"
+    path.write_text(_with_link2_mesh(str(folder)))
+    with pytest.raises(UrdfError) as info:
+        MobileManipulator.from_urdf(path).visual_model()
+    message = str(info.value)
+    assert f"mesh {folder} of link 'link2': it cannot be read" in message
+    assert message.count(str(folder)) == 1, message
+
+
+def test_default_reference_point_of_a_planar_arm_uses_the_planar_link_lengths(tmp_path):
+    """Without a P_r frame, a planar two-joint arm's reference point is ``(sqrt(l1^2 + l2^2) + xb, yb)``
+    with the link lengths in the plane: an end point 5 cm above the last link's axis (a tool's height)
+    does not lengthen ``l2``."""
+
+    def raised_tip(root):
+        for tag in ("link", "joint"):
+            for el in list(root.iter(tag)):
+                if el.get("name") in {"P_r", "P_r_fixed"}:
+                    root.remove(el)
+        _joint(root, "end_point_fixed").find("origin").set("xyz", "0.4 0 0.05")
+
+    robot = MobileManipulator.from_urdf(_write(tmp_path, "tip.urdf", raised_tip), reference_frame=None)
+    assert robot.reference_point == pytest.approx((math.hypot(0.4, 0.4) + 0.01, -0.01), abs=1e-12)
+
+
+@pytest.mark.parametrize("norm", [0.5, 1.5, 1.0 + 1e-6])
+def test_a_configuration_off_the_unit_circle_is_refused(robot, norm):
+    """A ``q`` whose planar root ``(cos phi, sin phi)`` has norm ``norm`` (not 1) is an InputError naming
+    the root joint, however far from 1 the norm is."""
+    from mm_pin import InputError
+
+    q = robot.configuration(0.1, 0.2, 0.3, 0.0, 0.0, 0.4, -0.5)
+    j = robot.root_q + 2
+    q[j:j + 2] *= norm
+    with pytest.raises(InputError, match="'root_joint'.*not 1"):
+        robot.check_configuration(q)
+    robot.check_configuration(robot.configuration(0.1, 0.2, 0.3, 0.0, 0.0, 0.4, -0.5))
+
+
+def test_a_urdf_robot_rebuilt_from_its_metadata_keeps_its_locks_and_orientation():
+    """A URDF robot with its head locked away from neutral and orientation outputs: the robot rebuilt
+    from its metadata locks the head at the same values and has the orientation rows too."""
+    from mm_pin.description import example_robot_data_dirs
+    from mm_pin.robots import PRESETS, _urdf_path
+
+    p = PRESETS["tiago"]
+    locked = {"head_1_joint": 0.3, "head_2_joint": -0.25}
+    robot = MobileManipulator.from_urdf(_urdf_path(p.urdf), wheel_joints=p.wheel_joints, arm_joints=p.arm_joints,
+                                        end_frame=p.end_frame, reference_point=p.reference_point, locked=locked,
+                                        package_dirs=example_robot_data_dirs(), home=p.home, orientation=True)
+    again = MobileManipulator.from_metadata({"robot": robot.describe()})
+    assert again.locked == locked
+    assert again.orientation is True and again.n_outputs == robot.n_outputs == 8

@@ -476,3 +476,72 @@ def test_load_description_without_xacro(monkeypatch):
     with pytest.raises(MissingDependency, match="pip install xacro"):
         load_description(DEFAULT_XACRO)
     assert load_description(DEFAULT_URDF) == build_urdf()
+
+
+# ---- what ``mm-pin init`` reads from a description (mm_pin.detect) --------------------------------------
+def _edited(path: Path, transform) -> Path:
+    root = ET.fromstring(build_urdf())
+    transform(root)
+    path.write_text(ET.tostring(root, encoding="unicode"))
+    return path
+
+
+def _named(root, tag, name):
+    return next(el for el in root.iter(tag) if el.get("name") == name)
+
+
+def test_detect_drops_a_short_prismatic_tail_from_the_arm(tmp_path):
+    """A prismatic joint of 4 cm travel at the end of the arm, not named like a gripper (a sliding pad):
+    a gripper's joint, so the arm is the two revolute joints and the slider is locked."""
+    from mm_pin.detect import detect
+
+    def slider(root):
+        link = ET.SubElement(root, "link", name="pad")
+        inertial = ET.SubElement(link, "inertial")
+        ET.SubElement(inertial, "mass", value="0.2")
+        ET.SubElement(inertial, "inertia", ixx="1e-4", iyy="1e-4", izz="1e-4", ixy="0", ixz="0", iyz="0")
+        joint = ET.SubElement(root, "joint", name="slide_joint", type="prismatic")
+        ET.SubElement(joint, "parent", link="link2")
+        ET.SubElement(joint, "child", link="pad")
+        ET.SubElement(joint, "origin", xyz="0.4 0 0", rpy="0 0 0")
+        ET.SubElement(joint, "axis", xyz="1 0 0")
+        ET.SubElement(joint, "limit", lower="0", upper="0.04", effort="10", velocity="1")
+
+    found = detect(_edited(tmp_path / "slider.urdf", slider))
+    assert found.arm_joints == ("arm_joint1", "arm_joint2")
+    assert found.locked == {"slide_joint": 0.0}
+
+
+def test_detect_guesses_the_radius_of_wheels_it_cannot_measure(tmp_path):
+    """Wheel joints whose links are boxes (named wheels, no cylinder, sphere or disc mesh): init still
+    writes a scenario, with the 0.1 m guess and a note saying why the radius is unknown."""
+    from mm_pin.detect import detect
+
+    def boxes(root):
+        for side in ("wheel_right", "wheel_left"):
+            for tag in ("visual", "collision"):
+                geometry = _named(root, "link", side).find(f"{tag}/geometry")
+                geometry.remove(geometry.find("cylinder"))
+                ET.SubElement(geometry, "box", size="0.15 0.04 0.15")
+
+    found = detect(_edited(tmp_path / "boxes.urdf", boxes))
+    assert found.wheel_joints == ("wheel_right_joint", "wheel_left_joint")
+    assert found.wheel_radius == 0.1
+    note = next(n for n in found.notes["robot.wheel_joints"] if "radius cannot be read" in n)
+    assert "no cylinder, sphere or disc mesh" in note
+
+
+def test_scenario_package_dirs_are_relative_to_the_scenario_folder(tmp_path):
+    """The package folders a scenario written by init names are relative to the scenario file's own
+    folder (so that the scenario and the description can move together)."""
+    from mm_pin.detect import Detection, scenario_document
+
+    (tmp_path / "ws" / "src").mkdir(parents=True)
+    (tmp_path / "scenarios").mkdir()
+    found = Detection(path=tmp_path / "robot.urdf", wheel_joints=("r", "l"), arm_joints=("a", "b"), end_frame="e",
+                      locked={}, start={"a": 0.0, "b": 0.0}, cond_phi=2.0, line_start=(0.5, 0.0),
+                      line_velocity=(0.1, 0.1), force=(1.0, 1.0, 1.0, 1.0), wheel_radius=None)
+    doc, _, _ = scenario_document(found, tmp_path / "scenarios" / "case.toml",
+                                  package_dirs=[str(tmp_path / "ws" / "src")])
+    assert doc["robot"]["package_dirs"] == ["../ws/src"]
+    assert doc["robot"]["urdf"] == "../robot.urdf"
