@@ -299,3 +299,23 @@ def test_bad_orientation_options():
     for bad in ("up", np.diag([1.0, 1.0, -1.0]), 2 * np.eye(3), np.eye(2)):
         with pytest.raises(InputError, match="3 x 3 rotation matrix"):
             DecouplingController(oriented, Line((0.7, 0.0, 0.45), (0.1, 0.0, 0.0)), orientation_target=bad)
+
+
+def test_an_arm_on_the_platform_rebuilt_from_its_metadata_keeps_its_orientation_rows():
+    """``panda-on-platform`` with orientation outputs, rebuilt from its metadata: the same outputs,
+    the orientation rows included."""
+    robot = MobileManipulator.paper_platform_with_arm("panda", orientation=True)
+    again = MobileManipulator.from_metadata({"robot": robot.describe()})
+    assert again.orientation is True and again.n_outputs == robot.n_outputs == 8
+
+
+def test_a_preset_built_with_the_defaults_has_no_orientation_rows_and_looks_in_example_robot_data():
+    """``build_example(cls)`` with its defaults is ``MobileManipulator.example()``: TIAGo tracking the end
+    point only, its ``package://`` meshes looked up in example-robot-data's robots and share folders."""
+    from mm_pin.description import example_robot_data_dirs
+    from mm_pin.robots import build_example
+
+    tiago = build_example(MobileManipulator)
+    assert tiago.orientation is False and tiago.n_outputs == 5
+    assert list(tiago.package_dirs) == example_robot_data_dirs()
+    assert tiago.visual_model().ngeoms > 0

@@ -447,3 +447,43 @@ def test_a_frame_with_a_given_third_axis_is_a_rotation(z):
     frame = mp._frame_with_z(z)
     assert np.allclose(frame.T @ frame, np.eye(3), atol=1e-14) and np.linalg.det(frame) == pytest.approx(1.0)
     assert np.allclose(frame[:, 2], z, atol=1e-15)
+
+
+def test_the_mjcf_text_is_a_string_that_mujoco_loads_from_a_file(paper, tmp_path):
+    """``plant.xml`` is the MJCF as text: saved to a file, MuJoCo loads the same model from it."""
+    plant = mp.build_mujoco(paper)
+    assert isinstance(plant.xml, str)
+    path = tmp_path / "robot.xml"
+    path.write_text(plant.xml, encoding="utf-8")
+    again = mujoco.MjModel.from_xml_path(str(path))
+    assert (again.nq, again.nv, again.nbody, again.nu) == (plant.model.nq, plant.model.nv, plant.model.nbody,
+                                                           plant.model.nu)
+    assert np.array_equal(again.body_mass, plant.model.body_mass)
+
+
+def test_a_grip_case_tracks_its_own_task_line(paper, monkeypatch):
+    """``run_case`` drives the controller along the scenario's line (start and velocity), not the
+    default one."""
+    scenario = dataclasses.replace(SIMULATION_I, line_start=(0.7, -0.1), line_velocity=(0.2, 0.1))
+    seen = {}
+
+    def fake_run(plant, controller, **kw):
+        seen["controller"] = controller
+        return None
+
+    monkeypatch.setattr(mp, "simulate_mujoco", fake_run)
+    mp.run_case(paper, scenario, mp.ContactSettings(), None, plant=object())
+    p0, v0, _ = seen["controller"].trajectory(0.0)
+    assert np.allclose(p0, [0.7, -0.1], rtol=0, atol=1e-15) and np.allclose(v0, [0.2, 0.1], rtol=0, atol=1e-15)
+    p1, _, _ = seen["controller"].trajectory(2.0)
+    assert np.allclose(p1, [1.1, 0.1], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("field, unit", [("timestep", "s"), ("caster_offset", "m"), ("caster_radius", "m"),
+                                         ("wheel_width", "m")])
+def test_a_bad_contact_length_or_time_names_the_field_and_its_unit(field, unit):
+    """A zero setting that must be a positive length or time is refused with a message naming the
+    setting and the unit it is in."""
+    with pytest.raises(InputError) as info:
+        mp.ContactSettings(**{field: 0.0})
+    assert f"{field} must be" in str(info.value) and f"[{unit}]" in str(info.value), str(info.value)

@@ -57,3 +57,20 @@ def test_frozen_and_replace():
     assert p.replace(mc=50).mc == 50.0
     with pytest.raises(ParameterError):
         p.replace(mc=-1)
+
+
+def test_platform_inertia_must_exceed_its_parallel_axis_term():
+    """``Ic`` is about P0; the inertia about the centre of mass, ``Ic - mc d^2``, must be positive: equal
+    to ``mc d^2`` (a platform with all its mass at one point) is refused, a little more is accepted.
+    The values are exact in binary (mc d^2 = 4 * 0.5^2 = 1)."""
+    with pytest.raises(ParameterError, match="Ic=.*mc\\*d\\^2"):
+        PaperParams(mc=4.0, d=0.5, Ic=1.0)
+    assert PaperParams(mc=4.0, d=0.5, Ic=1.0 + 2.0**-20).Ic > 1.0
+
+
+def test_wheel_axle_inertia_obeys_the_triangle_inequality():
+    """A wheel's inertia about its axle is at most twice that about a diameter (``Iw <= 2 Im``, equality
+    for a flat disc): ``Iw = 2 Im`` is accepted, ``Iw = 2.5 Im`` refused. Exact binary values."""
+    assert PaperParams(Im=0.125, Iw=0.25).Iw == 0.25
+    with pytest.raises(ParameterError, match="Iw=.*2\\*Im"):
+        PaperParams(Im=0.125, Iw=0.3125)
