@@ -162,3 +162,110 @@ def test_a_browser_that_never_finishes_is_killed_with_its_children(tmp_path):
     else:
         pytest.fail(f"the browser's child {child} outlived the timeout")
     assert not (tmp_path / "shot.png").exists()
+
+
+# ------------------------------------------------------------------ stand-in browsers (no Chromium needed)
+def _fake_browser(folder, name: str, body: str = ""):
+    """An executable shell script ``folder/name`` that records its arguments (one a line) in
+    ``folder/name.args``, then runs ``body``; with no body it writes the ``--screenshot=`` file."""
+    import stat
+
+    folder.mkdir(parents=True, exist_ok=True)
+    script = folder / name
+    shot = 'for a in "$@"; do case "$a" in --screenshot=*) printf png > "${a#--screenshot=}";; esac; done\n'
+    script.write_text(f'#!/bin/sh\nfor a in "$@"; do printf "%s\\n" "$a"; done > "{folder / (name + ".args")}"\n'
+                      + (body or shot))
+    script.chmod(script.stat().st_mode | stat.S_IXUSR)
+    return script
+
+
+def _arguments(script) -> list[str]:
+    return script.with_name(script.name + ".args").read_text().splitlines()
+
+
+@pytest.mark.parametrize("name", ["chromium", "chromium-browser", "google-chrome", "google-chrome-stable", "chrome"])
+def test_each_usual_chromium_or_chrome_name_on_path_is_found(name, tmp_path, monkeypatch):
+    """A Chromium or Chrome installed under any of its usual executable names is the browser found."""
+    fake = _fake_browser(tmp_path / "bin", name)
+    monkeypatch.delenv("MM_PIN_BROWSER", raising=False)
+    monkeypatch.setenv("PATH", str(fake.parent))
+    assert find_browser() == str(fake)
+
+
+def test_mm_pin_browser_picks_the_browser_over_the_path(tmp_path, monkeypatch):
+    """``$MM_PIN_BROWSER`` names the browser used, even where a Chromium is on the PATH; a bare name is
+    looked up on the PATH."""
+    on_path = _fake_browser(tmp_path / "bin", "chromium")
+    chosen = _fake_browser(tmp_path / "bin", "my-chrome")
+    monkeypatch.setenv("PATH", str(on_path.parent))
+    monkeypatch.setenv("MM_PIN_BROWSER", str(chosen))
+    assert find_browser() == str(chosen)
+    monkeypatch.setenv("MM_PIN_BROWSER", "my-chrome")
+    assert find_browser() == str(chosen)
+
+
+def test_a_file_is_opened_at_the_time_asked_or_as_it_is(tmp_path):
+    """The browser is given the page's file URL, with ``#t=<t>`` when a time is asked and nothing added
+    when not; the PNG it writes is returned."""
+    fake = _fake_browser(tmp_path / "bin", "chromium")
+    html = tmp_path / "page.html"
+    html.write_text("<html></html>")
+    png = screenshot_html(html, tmp_path / "out" / "a.png", browser=str(fake))
+    assert png == (tmp_path / "out" / "a.png").resolve() and png.read_text() == "png"
+    assert _arguments(fake)[-1] == html.resolve().as_uri()
+    screenshot_html(html, tmp_path / "b.png", t=1.5, browser=str(fake))
+    assert _arguments(fake)[-1] == html.resolve().as_uri() + "#t=1.5"
+
+
+def test_a_failing_browser_is_an_error_with_its_exit_code_and_last_messages(tmp_path):
+    """A browser that exits non-zero gives an MmPinError with its exit code and the last lines it wrote
+    on stderr (not the earlier ones)."""
+    from mm_pin.errors import MmPinError
+
+    lines = "".join(f"echo 'line {i}' >&2\n" for i in range(1, 9))
+    fake = _fake_browser(tmp_path / "bin", "chromium", lines + "echo 'GPU process crashed' >&2\nexit 3\n")
+    with pytest.raises(MmPinError) as info:
+        screenshot_html(tmp_path / "page.html", tmp_path / "shot.png", browser=str(fake))
+    message = str(info.value)
+    assert "exit code 3" in message and "shot.png" in message
+    assert "GPU process crashed" in message and "line 8" in message and "line 4" not in message
+
+
+def test_the_browser_neither_reads_the_callers_input_nor_writes_to_its_output(tmp_path, capfd):
+    """The browser's standard output does not reach the caller's, and it cannot consume the caller's
+    standard input (it reads an empty input)."""
+    read = tmp_path / "read.txt"
+    fake = _fake_browser(tmp_path / "bin", "chromium",
+                         f'head -c 6 > "{read}"\necho "browser chatter"\n'
+                         'for a in "$@"; do case "$a" in --screenshot=*) printf png > "${a#--screenshot=}";; '
+                         'esac; done\n')
+    r, w = os.pipe()
+    saved = os.dup(0)
+    try:
+        os.write(w, b"secret\n")  # what the caller's own input holds (the pipe stays open: no EOF)
+        os.dup2(r, 0)
+        capfd.readouterr()
+        screenshot_html(tmp_path / "page.html", tmp_path / "shot.png", browser=str(fake))
+        out = capfd.readouterr().out
+    finally:
+        os.dup2(saved, 0)
+        for fd in (saved, r, w):
+            os.close(fd)
+    assert read.read_text() == ""
+    assert "browser chatter" not in out
+
+
+def test_a_scratch_profile_that_cannot_be_removed_does_not_fail_the_shot(tmp_path):
+    """The browser's temporary profile folder is removed on a best-effort basis: a profile the
+    browser left in a state that cannot be removed (here: replaced by a file) does not turn a
+    written screenshot into an error."""
+    fake = _fake_browser(tmp_path / "bin", "chromium",
+                         'for a in "$@"; do case "$a" in --user-data-dir=*) p="${a#--user-data-dir=}";; '
+                         '--screenshot=*) printf png > "${a#--screenshot=}";; esac; done\n'
+                         'rm -rf "$p"; echo left > "$p"\n')
+    try:
+        assert screenshot_html(tmp_path / "page.html", tmp_path / "shot.png", browser=str(fake)).exists()
+    finally:
+        profile = next(a.split("=", 1)[1] for a in _arguments(fake) if a.startswith("--user-data-dir="))
+        if os.path.isfile(profile):
+            os.unlink(profile)
