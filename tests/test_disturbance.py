@@ -46,3 +46,15 @@ def test_a_function_trajectory_samples_its_function_row_by_row():
                                 [2.6, 0.4, 1.0, 0.4, 0.0, 0.2]])
     with pytest.raises(Exception, match="must return \\(p, v, a\\)"):
         FunctionTrajectory(lambda t: (1.0, 2.0)).samples(np.array([0.0]))
+
+
+def test_a_sinusoids_bad_offset_and_frequency_are_named_with_their_units():
+    """A bad offset is an InputError naming ``offset`` (not the amplitude or a generic force); a bad
+    frequency names ``frequency`` and its unit, Hz."""
+    from mm_pin import InputError
+    from mm_pin.disturbance import Sinusoid
+
+    with pytest.raises(InputError, match=r"^offset \[Fv_x, Fv_y, Fr_x, Fr_y\(, Fr_z\)\] \(N\)"):
+        Sinusoid(offset=(1.0, float("nan"), 0.0, 0.0))
+    with pytest.raises(InputError, match=r"^frequency must be a finite number \[Hz\], got inf$"):
+        Sinusoid(frequency=float("inf"))

@@ -20,6 +20,7 @@ from mm_pin import InputError, MobileManipulator, PaperParams, ParameterError, R
 from mm_pin.disturbance import MAX_FORCE, Pulse
 from mm_pin.params import PARAMETER_RANGES
 from mm_pin.results import COLUMNS, metadata_path, read_csv, write_csv
+from mm_pin.trajectory import Line
 from mm_pin.vectors import as_vector
 
 FAST = settings(max_examples=150, deadline=None,
@@ -111,6 +112,19 @@ def test_bad_vectors_are_input_errors_naming_the_argument(value):
         as_vector("zeta", value, 4)
 
 
+def _not_three_long(value: object) -> bool:
+    """False for a value of 3 entries (a 3-D point, which a task line's start may be)."""
+    return not (isinstance(value, (list, np.ndarray)) and np.size(value) == 3)
+
+
+@FAST
+@given(bad_vector(2).filter(_not_three_long))
+def test_a_task_lines_bad_start_is_an_input_error_naming_it(value):
+    """A task line whose start is not a 2-D (or 3-D) point of finite numbers is refused naming ``start``."""
+    with pytest.raises(InputError, match="^start "):
+        Line(start=value)
+
+
 @FAST
 @given(st.sampled_from(["zeta", "tau", "w"]), bad_vector(4))
 def test_forward_dynamics_names_the_bad_argument(paper, which, value):
@@ -196,3 +210,27 @@ def test_good_result_files_load(good_csv, tmp_path, bom, sidecar):
     table, meta = read_csv(path)
     assert np.array_equal(table["t"], [0.0, 0.01, 0.02]) and meta == ({"case": "x"} if sidecar else {})
 
+
+
+# ------------------------------------------------------------------------------------ command line
+@pytest.fixture(scope="module")
+def parser():
+    from mm_pin.cli import build_parser
+
+    return build_parser()
+
+
+@FAST
+@given(st.text(max_size=12).filter(lambda s: not s.startswith("-")), st.sampled_from([
+    ["simulate"], ["sweep", "spec.toml"]]))
+def test_an_unknown_backend_is_refused_by_the_command_line_naming_the_option(parser, capsys, name, command):
+    """``--backend`` other than auto, fast or reference stops the command before it runs (exit 2), naming
+    ``--backend`` (not an environment variable the user never set) and the backends there are."""
+    from mm_pin.kernel import BACKENDS
+
+    assume(name not in BACKENDS)
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as info:
+        parser.parse_args([*command, "--backend", name])
+    err = capsys.readouterr().err
+    assert info.value.code == 2 and "--backend" in err and all(b in err for b in BACKENDS)

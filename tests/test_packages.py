@@ -158,3 +158,41 @@ def test_replay_package_flags_need_urdf(tmp_path, capsys):
     assert main(["replay", str(tmp_path / "r.csv"), "--html", str(tmp_path / "r.html"), "--package-dir",
                  str(tmp_path)]) == 2
     assert "--xacro-arg and --package-dir apply to --urdf only" in capsys.readouterr().err
+
+
+def test_an_ignored_folder_hides_only_itself(tmp_path):
+    """A folder marked COLCON_IGNORE is skipped, and the packages beside it (after it in order) are still found."""
+    src = tmp_path / "src"
+    (src / "a_ignored").mkdir(parents=True)
+    (src / "a_ignored" / "COLCON_IGNORE").write_text("")
+    (src / "b_pkg").mkdir()
+    (src / "b_pkg" / "package.xml").write_text("<package><name>b_pkg</name></package>")
+    assert PackageIndex([src], environ={}).packages() == {"b_pkg": src / "b_pkg"}
+
+
+def test_a_package_not_found_says_where_it_looked_and_which_option_helps(tmp_path):
+    """The error's ``looked`` names the folders given and each AMENT_PREFIX_PATH prefix, says
+    ROS_PACKAGE_PATH is unset, and the message names --package-dir (package_dirs=) as words of their own."""
+    import os
+
+    given, one, two = tmp_path / "given", tmp_path / "install_a", tmp_path / "install_b"
+    given.mkdir()
+    index = PackageIndex([given], environ={"AMENT_PREFIX_PATH": f"{one}{os.pathsep}{two}"})
+    with pytest.raises(PackageNotFound) as info:
+        index.find("nowhere_pkg", needed_by="robot.urdf.xacro")
+    err = info.value
+    assert str(given) in err.looked and "ROS_PACKAGE_PATH (unset)" in err.looked
+    ament = err.looked.split("AMENT_PREFIX_PATH", 1)[1]
+    assert str(one) in ament and str(two) in ament
+    assert err.looked in str(err) and "robot.urdf.xacro" in str(err)
+    words = str(err).split()
+    assert "--package-dir" in words and "(package_dirs=)" in words
+
+
+def test_with_no_ros_variables_both_are_said_to_be_unset():
+    """An environment without ROS_PACKAGE_PATH and AMENT_PREFIX_PATH: both are reported unset, and no
+    prefix is searched."""
+    index = PackageIndex(environ={})
+    assert index.ros_package_path == () and index.ament_prefixes == ()
+    looked = index.where_looked()
+    assert "ROS_PACKAGE_PATH (unset)" in looked and "AMENT_PREFIX_PATH (unset)" in looked

@@ -70,3 +70,21 @@ def test_flags_are_booleans_only(value) -> None:
     for name, make in makers.items():
         with pytest.raises(InputError, match=f"{name} must be True or False, got"):
             make(value)
+
+
+@pytest.mark.parametrize("value", [[["a", "0", "0"], ["0", "1", "0"], ["0", "0", "1"]],
+                                   [[1, 0, 0], [0, None, 0], [0, 0, 1]]])
+def test_a_rotation_of_non_numbers_is_an_input_error_naming_it(value):
+    """A 3 x 3 "rotation" holding words or None is an InputError naming the argument (not a TypeError)."""
+    from mm_pin.vectors import rotation_matrix
+
+    with pytest.raises(InputError, match="^target must be a 3 x 3 rotation matrix"):
+        rotation_matrix("target", value)
+
+
+def test_a_rotation_given_as_integers_is_returned_as_floats():
+    """An integer rotation (a quarter turn about z) is accepted and returned as a float matrix."""
+    from mm_pin.vectors import rotation_matrix
+
+    R = rotation_matrix("target", [[0, -1, 0], [1, 0, 0], [0, 0, 1]])
+    assert R.dtype == np.float64 and R.tolist() == [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
