@@ -78,3 +78,154 @@ def test_the_end_points_world_path_is_pinocchios_end_frame(robot):
     fig = fig2_motion(result)
     drawn = [line for line in fig.axes[0].get_lines() if line.get_label() == "end point"]
     assert len(drawn) == 1 and np.array_equal(np.column_stack(drawn[0].get_data()), path)
+
+
+def _torque_run(offset: float) -> SimpleNamespace:
+    """A 5-sample record of the paper's robot whose four torque columns differ from one another."""
+    from mm_pin.vectors import PAPER_NAMES
+
+    t = np.linspace(0.0, 1.0, 5)
+    tau = offset + np.column_stack([10.0 * k + t for k in range(4)])
+    return SimpleNamespace(t=t, tau=tau, names=PAPER_NAMES)
+
+
+def test_the_arm_torque_figure_has_a_panel_per_arm_input_showing_its_torque():
+    """Fig. 9 has one panel per arm input (tau1, tau2 for the paper's robot), named by that input and
+    drawing its torque column, with the disturbance (solid) and without (dashed)."""
+    from mm_pin.plots import fig9_arm_torques
+
+    disturbed, undisturbed = _torque_run(100.0), _torque_run(0.0)
+    fig = fig9_arm_torques(disturbed, undisturbed)
+    assert len(fig.axes) == 2
+    for ax, column, name in zip(fig.axes, (2, 3), ("tau1", "tau2"), strict=True):
+        assert ax.get_ylabel().split()[0] == name
+        solid, dashed = ax.get_lines()
+        assert np.array_equal(solid.get_ydata(), disturbed.tau[:, column])
+        assert np.array_equal(dashed.get_ydata(), undisturbed.tau[:, column])
+        assert np.array_equal(solid.get_xdata(), disturbed.t)
+    assert [text.get_text() for text in fig.axes[0].get_legend().get_texts()] == [
+        "with disturbance", "without disturbance"]
+
+
+def test_the_torque_figures_panels_share_one_time_axis():
+    """Figs. 8 and 9 stack their panels on one shared time axis (zooming one zooms all)."""
+    from mm_pin.plots import fig8_platform_torques, fig9_arm_torques
+
+    for figure in (fig8_platform_torques, fig9_arm_torques):
+        top, bottom = figure(_torque_run(1.0), _torque_run(0.0), (0.2, 0.4)).axes
+        assert top.get_shared_x_axes().joined(top, bottom), figure.__name__
+
+
+def _planar_run(n: int = 21, dt: float = 0.1) -> SimpleNamespace:
+    """A record of ``n`` samples ``dt`` apart: the platform drives along x while turning."""
+    t = dt * np.arange(n)
+    coords = np.zeros((n, 7))
+    coords[:, 0], coords[:, 1], coords[:, 2] = 0.5 * t, 0.1 * t, 0.3 * t
+    y = np.column_stack((coords[:, 0] + 0.8, coords[:, 1], np.full(n, 0.8), np.zeros(n)))
+    return SimpleNamespace(t=t, coords=coords, y=y, yd=y[:, :2] + 0.01)
+
+
+def test_the_motion_figure_draws_the_platform_every_given_interval_at_its_pose():
+    """Fig. 2 draws the platform's outline every ``every`` seconds (here at t = 0, 0.5, ... 2 s), each
+    one centred on P0 at that time."""
+    from matplotlib.patches import Polygon
+
+    from mm_pin.plots import fig2_motion
+
+    run = _planar_run()
+    for every, times in ((0.5, [0.0, 0.5, 1.0, 1.5, 2.0]), (1.0, [0.0, 1.0, 2.0])):
+        outlines = [p for p in fig2_motion(run, every=every).axes[0].patches if isinstance(p, Polygon)]
+        assert len(outlines) == len(times), every
+        centres = np.array([p.get_xy()[:4].mean(axis=0) for p in outlines])
+        want = np.column_stack((0.5 * np.array(times), 0.1 * np.array(times)))
+        assert np.allclose(centres, want, atol=1e-9)
+
+
+def test_the_decoupling_figure_draws_each_cases_deviation_from_the_named_reference():
+    """The decoupling figure draws, for every case but the reference, ``max_i |y_i - y_ref,i|`` over
+    time, and its y axis names the reference case it was given."""
+    from mm_pin.plots import decoupling_figure
+
+    t = np.linspace(0.0, 1.0, 4)
+    base = np.zeros((4, 4))
+    results = {
+        "undisturbed": SimpleNamespace(t=t, y=base, status="ok"),
+        "disturbed": SimpleNamespace(t=t, y=base + [[0.0, 0.0, 0.0, 0.0], [0.1, -0.3, 0.0, 0.0],
+                                                    [0.0, 0.0, 0.2, 0.0], [0.0, 0.0, 0.0, -0.4]], status="ok"),
+    }
+    fig = decoupling_figure(results, reference="disturbed")
+    ax = fig.axes[0]
+    [line] = ax.get_lines()
+    assert line.get_label() == "undisturbed (status: ok)"
+    assert np.allclose(line.get_ydata(), [1e-16, 0.3, 0.2, 0.4])
+    assert "disturbed" in ax.get_ylabel() and "undisturbed" not in ax.get_ylabel()
+    assert "undisturbed" in decoupling_figure(results).axes[0].get_ylabel()
+
+
+def test_the_observer_figure_draws_the_true_force_against_its_estimate():
+    """The observer figure's lower panel draws, per disturbance component, the true ``w`` (the line
+    labelled "... true") and the estimate ``w_hat`` dashed in the same colour; the upper panel
+    ``D w`` against the residual ``r``."""
+    from mm_pin.plots import observer_figure
+    from mm_pin.vectors import PAPER_NAMES
+
+    t = np.linspace(0.0, 1.0, 6)
+    w = np.column_stack([(k + 1.0) * np.sin(3.0 * t + k) for k in range(4)])
+    observer = {"Dw": 2.0 * w, "r": 2.0 * w + 0.01, "w_hat": w + 0.05}
+    run = SimpleNamespace(t=t, w=w, observer=observer, names=PAPER_NAMES)
+    top, bottom = observer_figure(run, window=(0.2, 0.4)).axes
+    panels = ((top, observer["Dw"], observer["r"], [f"(D w) on {n}" for n in PAPER_NAMES.zeta]),
+              (bottom, w, observer["w_hat"], [f"{n} true" for n in PAPER_NAMES.disturbance]))
+    for ax, truth, estimate, labels in panels:
+        lines = ax.get_lines()
+        assert len(lines) == 8
+        for k, label in enumerate(labels):
+            solid, dashed = lines[2 * k], lines[2 * k + 1]
+            assert solid.get_label() == label
+            assert np.array_equal(solid.get_xdata(), t) and np.array_equal(solid.get_ydata(), truth[:, k])
+            assert np.array_equal(dashed.get_xdata(), t) and np.array_equal(dashed.get_ydata(), estimate[:, k])
+            assert dashed.get_linestyle() == "--" and dashed.get_color() == solid.get_color()
+        assert [text.get_text() for text in ax.get_legend().get_texts()] == ["disturbance", *labels]
+
+
+def test_the_grip_figure_gives_each_wheel_one_colour_on_every_panel():
+    """Only the top panel has a legend: each wheel's lines on the lower panels have the colour of its
+    legend entry, and the two wheels' colours differ."""
+    from matplotlib.colors import to_hex
+
+    fig = slip_figure({"disturbed": _contact_run(1.0), "undisturbed": _contact_run(0.0)})
+    legend = {text.get_text(): to_hex(handle.get_color())
+              for text, handle in zip(fig.axes[0].get_legend().get_texts(), fig.axes[0].get_legend().legend_handles,
+                                      strict=True)}
+    right, left = legend["right, disturbed"], legend["left, disturbed"]
+    assert right != left
+    for ax in fig.axes:
+        solid = [to_hex(line.get_color()) for line in ax.get_lines() if len(line.get_xdata()) == 3
+                 and line.get_linestyle() == "-"]
+        assert solid == [right, left], ax.get_ylabel()
+
+
+def test_the_limits_figure_draws_each_joints_usage_and_the_limit_line(robot):
+    """The limits figure draws ``|tau| / effort`` (top) and ``|zeta| / velocity`` (middle) of each
+    limited joint, labelled by the joint, against the limit drawn as a line at 1; the position margin
+    (bottom) against a line at 0."""
+    from mm_pin.limits import limits_of
+    from mm_pin.plots import limits_figure
+
+    limits = limits_of(robot)  # the arm joints: 1000 N m, 100 rad/s, +-2 pi rad; the wheels unlimited
+    t = np.linspace(0.0, 1.0, 5)
+    coords = np.zeros((5, 7))
+    coords[:, 5], coords[:, 6] = 1.0 * t, -2.0 * t
+    zeta = np.column_stack((t, t, 50.0 * t, -20.0 * t))
+    tau = np.column_stack((t, t, 800.0 * t, -300.0 * t))
+    run = SimpleNamespace(t=t, coords=coords, zeta=zeta, tau=tau, metadata={})
+    top, middle, bottom = limits_figure(run, limits).axes
+    want = {top: ([0.8 * t, 0.3 * t], 1.0), middle: ([0.5 * t, 0.2 * t], 1.0),
+            bottom: ([2 * np.pi - t, 2 * np.pi - 2.0 * t], 0.0)}
+    for ax, (usage, at) in want.items():
+        data = [line for line in ax.get_lines() if len(line.get_xdata()) == 5]
+        assert [line.get_label() for line in data] == ["arm_joint1", "arm_joint2"]
+        for line, values in zip(data, usage, strict=True):
+            assert np.allclose(line.get_ydata(), values)
+        [limit] = [line for line in ax.get_lines() if len(line.get_xdata()) == 2]
+        assert np.array_equal(limit.get_ydata(), [at, at]), ax.get_ylabel()
