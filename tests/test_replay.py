@@ -822,3 +822,210 @@ def test_a_missing_visual_mesh_is_drawn_as_the_collision_shape_where_the_collisi
     assert links["arm"].find("geometry/cylinder") is not None
     assert links["arm"].find("origin").get("xyz") == "0 0 0.05"
     assert links["hand"].find("geometry/box") is not None  # its collision mesh is missing too
+
+
+# ---------------------------------------------------------------------------- page, scene and frames
+class _TitleReader(HTMLParser):
+    """The text of a page's ``<title>``, as a browser shows it (character references decoded)."""
+
+    def __init__(self) -> None:
+        super().__init__(convert_charrefs=True)
+        self.title: str | None = None
+        self._inside = False
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        self._inside = tag == "title"
+        if self._inside:
+            self.title = ""
+
+    def handle_endtag(self, tag: str) -> None:
+        self._inside = False
+
+    def handle_data(self, data: str) -> None:
+        if self._inside:
+            self.title = (self.title or "") + data
+
+
+def _animation_options(html: str) -> dict:
+    [anim] = [c for c in _commands(html) if c["type"] == "set_animation"]
+    return anim["options"]
+
+
+def test_the_page_title_shows_the_given_title_verbatim(robot, table, tmp_path):
+    """A title with HTML's special characters (& < > ", and text that looks like a character
+    reference) is shown exactly as given, not read as markup."""
+    title = 'R&D <b>run</b> "a" &lt;not a tag&gt; &amp; x > y'
+    page = write_replay_html(robot, table, tmp_path / "titled.html", fps=2.0, title=title)
+    reader = _TitleReader()
+    reader.feed(page.read_text(encoding="utf-8"))
+    assert reader.title == title
+
+
+def test_the_page_plays_on_opening_unless_autoplay_is_off(robot, table, html_file, tmp_path):
+    """By default the replay page starts playing when it opens (once); ``autoplay=False`` opens it paused."""
+    assert _animation_options(html_file.read_text(encoding="utf-8")) == {"play": True, "repetitions": 1}
+    paused = write_replay_html(robot, table, tmp_path / "paused.html", fps=2.0, autoplay=False)
+    assert _animation_options(paused.read_text(encoding="utf-8"))["play"] is False
+
+
+def test_a_deleted_scene_node_leaves_the_page_with_everything_under_it():
+    """Deleting a node of the recorded scene, at any depth, removes it and every node below it from the
+    page, and nothing else; deleting the root clears the scene."""
+    from mm_pin.replay import _SceneRecorder
+    from mm_pin.viewer import meshcat_module
+
+    mc = meshcat_module()  # (imports meshcat with its deprecation warning filtered)
+    mg = mc.geometry
+    recorder = _SceneRecorder("scene", 0.0)
+    vis = mc.Visualizer(window=recorder)
+    for path in (("a", "b", "c"), ("a", "b", "d", "e"), ("a", "f"), ("g",)):
+        node = vis
+        for part in path:
+            node = node[part]
+        node.set_object(mg.Box([0.1, 0.2, 0.3]))
+        node.set_transform(np.eye(4))
+    vis["a"]["b"].delete()
+    commands = _commands(recorder.get_scene())
+    assert {(c["type"], c["path"]) for c in commands} == {
+        (kind, path) for kind in ("set_object", "set_transform") for path in ("/meshcat/a/f", "/meshcat/g")}
+    vis["a"]["f"].delete()
+    assert {c["path"] for c in _commands(recorder.get_scene())} == {"/meshcat/g"}
+    vis.delete()
+    assert _commands(recorder.get_scene()) == []
+
+
+def test_sample_frames_ends_on_the_last_sample(table):
+    """Whatever the frame rate, the last frame is at the result's final time, after all the others."""
+    for fps in (3.3, 7.0, 0.7):
+        frames = sample_frames(table, fps=fps)
+        assert frames.t[0] == table["t"][0] and frames.t[-1] == table["t"][-1], fps
+        assert np.all(np.diff(frames.t) > 0) and np.all(np.diff(frames.t) <= 1 / fps + 1e-9), fps
+        np.testing.assert_allclose(frames.coords[-1, 0], table["x0"][-1])
+
+
+def _scene(robot, table, fps: float, force_scale: float | None):
+    """The replay scene of ``table`` at ``fps`` on an in-memory visualizer (no server)."""
+    from mm_pin.replay import _SceneRecorder
+    from mm_pin.viewer import ReplayScene, meshcat_module
+
+    vis = meshcat_module().Visualizer(window=_SceneRecorder("scene", 0.0))
+    return ReplayScene(robot, sample_frames(table, fps, robot.names), table, vis, force_scale)
+
+
+def test_the_default_arrows_grow_with_the_robot(robot, table):
+    """Without a force scale, the largest force's arrow is 0.35 of the robot's bounding-box diagonal:
+    about 0.4 m for the paper's robot (a diagonal of 1.0 to 1.3 m), longer for a robot with a longer arm."""
+    paper = _scene(robot, table, 2.0, None)
+    assert 0.35 * 1.0 < paper.force_length.max() < 0.35 * 1.3
+    long_arm = _scene(MobileManipulator.paper(PaperParams(l1=1.2, l2=1.2)), table, 2.0, None)
+    assert long_arm.force_length.max() > paper.force_length.max() + 0.2
+
+
+def test_the_view_frames_every_arrow_up_to_its_heads_tip(robot, table):
+    """The points the camera frames reach the tip of every shown arrow, head included (here arrows of
+    nearly 3 m, longer than the rest of the scene)."""
+    from mm_pin.viewer import _HEAD_LENGTH
+
+    scene = _scene(robot, table, 4.0, 0.02)
+    origins = np.stack((scene.p0, scene.end), axis=1)
+    shown = 0
+    for k, j in zip(*np.nonzero(scene.force_visible), strict=True):
+        along = scene.force_rotation[k, j][:, 0]
+        tip = origins[k, j] + scene.shift + along * (scene.force_length[k, j] + _HEAD_LENGTH)
+        assert np.max(scene.seen @ along) >= tip @ along - 1e-9, (k, j)
+        shown += 1
+    assert shown >= 4 and scene.force_length.max() > 2.5
+
+
+def test_each_arrow_head_sits_at_the_end_of_its_shaft(html_file):
+    """On every frame, an arrow's head is placed where its shaft (scaled to the force) ends."""
+    tracks = _tracks(html_file.read_text(encoding="utf-8"))
+    for name in ("force_P0", "force_end"):
+        node = f"/meshcat/mm_pin/overlays/{name}"
+        shaft = np.array([key["value"] for key in tracks[(node + "/shaft", ".scale")]])
+        head = np.array([key["value"] for key in tracks[(node + "/head", ".position")]])
+        assert len(shaft) == len(head) == 4 * 30 + 1
+        np.testing.assert_allclose(head[:, 0], shaft[:, 0], rtol=1e-6)
+        np.testing.assert_array_equal(head[:, 1:], 0.0)
+        assert shaft[:, 0].max() > 0.3  # the force's arrow, not the hidden stub
+
+
+def test_a_drawing_failure_is_one_line_naming_the_object_its_mesh_and_why():
+    """pinocchio's multi-line warning about a geometry it cannot draw becomes one line: the object,
+    its mesh file, and the reason with its words separated by single spaces."""
+    from mm_pin.viewer import _drawing_failure
+
+    warning = ("Error while loading geometry object: platform_0\nError message:\n  cannot read the texture\n"
+               "     skin.png   of the mesh\n")
+    assert _drawing_failure(warning, {"platform_0": "/robot/deck.dae"}) == (
+        "platform_0 (mesh /robot/deck.dae): cannot read the texture skin.png of the mesh")
+    assert _drawing_failure(warning, {}) == "platform_0: cannot read the texture skin.png of the mesh"
+    assert _drawing_failure("some other warning", {}) is None
+
+
+def test_only_a_finite_torque_column_of_the_tables_length_marks_a_limit(robot, table):
+    """A joint is marked at its effort limit from the table's torque column (1000 N m for the arm's
+    joints); a column of another length, or holding infinite values, is not read (no marker, no error)."""
+    from mm_pin.viewer import _limit_flags
+
+    frames = sample_frames(table, 2.0)
+    assert _limit_flags(robot, frames, table)[0] == []  # the synthetic motion: inside every limit
+    over = dict(table, tau1=np.full_like(table["t"], 1500.0))
+    joints, flags = _limit_flags(robot, frames, over)
+    assert joints == ["arm_joint1"] and flags.shape == (len(frames.t), 1) and flags.all()
+    bad = dict(table, tau1=np.full(7, 1500.0), tau2=np.where(table["t"] > 1.0, np.inf, 0.0))
+    joints, flags = _limit_flags(robot, frames, bad)
+    assert joints == [] and flags.shape == (len(frames.t), 0)
+
+
+def test_the_live_viewer_writes_its_messages_to_the_given_stream(robot, table, monkeypatch, capsys):
+    """``play_live(out=...)`` writes the viewer's URL and its progress to ``out``, nothing to standard
+    output (here with a stand-in for the server, so no process starts)."""
+    import io
+
+    from mm_pin import viewer
+    from mm_pin.replay import _SceneRecorder
+
+    class StandInServer:
+        pid = 4321
+        web_url = f"http://{LOOPBACK}:7000/static/"
+
+        def __init__(self, *args, **kwargs) -> None:
+            self.visualizers = 0
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc) -> None:
+            pass
+
+        def visualizer(self):
+            self.visualizers += 1
+            return viewer.meshcat_module().Visualizer(window=_SceneRecorder("live", 0.0))
+
+        def running(self) -> bool:
+            return False
+
+    monkeypatch.setattr(viewer, "LoopbackMeshcatServer", StandInServer)
+    capsys.readouterr()
+    out = io.StringIO()
+    viewer.play_live(robot, table, speed=1000.0, once=True, wait_for_browser=False, fps=2.0, out=out)
+    text = out.getvalue()
+    assert StandInServer.web_url in text and "server pid 4321" in text and "playing 4 s" in text
+    assert capsys.readouterr().out == ""
+
+
+def test_a_server_that_dies_at_start_up_is_an_error_quoting_its_last_error_line(tmp_path, monkeypatch):
+    """A meshcat server process that exits before reporting its URLs is an MmPinError quoting the last
+    line of its error output (UTF-8), and nothing is left running."""
+    from mm_pin import MmPinError, viewer
+
+    fake_python = tmp_path / "python"
+    fake_python.write_text("#!/bin/sh\necho 'starting' >&2\necho 'fatal: port déjà pris' >&2\nexit 3\n",
+                           encoding="utf-8")
+    fake_python.chmod(0o755)
+    monkeypatch.setattr(viewer.sys, "executable", str(fake_python))
+    server = LoopbackMeshcatServer(startup_timeout=HANG_LIMIT_S)
+    with pytest.raises(MmPinError, match=r"exited at start-up: fatal: port déjà pris$"):
+        server.start()
+    assert not server.running()
