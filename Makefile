@@ -60,16 +60,17 @@ mutate: $(VENV)/.installed-dev
 # (benchmarks/mutation_score.py, docs/validation.md): a first run generates every mutant and maps the
 # tests to the functions they call (it names no mutant, so it ends there, with mutmut's "nothing
 # matches"); each function keeps its fastest tests up to BUDGET seconds; the second run checks the
-# sample; the report gives each module's score with its 95 % interval. The kernels' cache starts empty, so
+# sample (SEED picks it); the report gives each module's score with its 95 % interval. The kernels' cache starts empty, so
 # that the first pass sees the tests that generate and build a kernel.
 PER_MODULE ?= 40
 BUDGET ?= 15
+SEED ?= 0
 mutate-sample: $(VENV)/.installed-dev
 	rm -rf mutants/mutmut-stats.json mutants/mutmut-stats.full.json mutants/kernels
 	$(MUTMUT) run 'mm_pin.no_such_function*' || test -s mutants/mutmut-stats.json
 	$(BIN)/python benchmarks/mutation_score.py budget --seconds $(BUDGET)
-	$(MUTMUT) run $$($(BIN)/python benchmarks/mutation_score.py sample --per-module $(PER_MODULE))
-	$(BIN)/python benchmarks/mutation_score.py report --sample-only --per-module $(PER_MODULE)
+	$(MUTMUT) run $$($(BIN)/python benchmarks/mutation_score.py sample --per-module $(PER_MODULE) --seed $(SEED))
+	$(BIN)/python benchmarks/mutation_score.py report --sample-only --per-module $(PER_MODULE) --seed $(SEED)
 
 clean:
 	rm -rf $(VENV) results .pytest_cache
