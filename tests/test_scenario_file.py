@@ -192,3 +192,52 @@ def test_orientation_must_be_a_toml_boolean(tmp_path):
         load_scenario(_write(tmp_path, '[robot]\npreset = "tiago"\norientation = "false"\n')).build_robot()
     robot = load_scenario(_write(tmp_path, '[robot]\npreset = "tiago"\norientation = false\n')).build_robot()
     assert robot.orientation is False
+
+
+def test_a_missing_urdf_file_is_an_error_at_the_urdf_key(tmp_path):
+    """A ``[robot] urdf`` that names no file is refused at that key and its line, not at the table."""
+    path = _write(tmp_path, '[robot]\nurdf = "nowhere.urdf"\n')
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path).build_robot()
+    assert info.value.key == "robot.urdf" and info.value.line == 2
+    assert "case.toml:2: [robot] urdf: cannot read URDF" in str(info.value)
+
+
+def test_the_document_of_an_orientation_run_reruns_with_orientation():
+    """``scenario_from_run`` of a robot that controls its end frame's orientation writes
+    ``orientation = true``, so the document builds the same robot again (with its orientation rows)."""
+    from mm_pin.scenario_file import scenario_from_run
+
+    robot = MobileManipulator.from_name("panda-on-platform", orientation=True)
+    doc = scenario_from_run(robot, scenario_for(robot))
+    assert doc["robot"]["orientation"] is True
+    again = parse_scenario(doc).build_robot()
+    assert again.orientation is True and again.n_outputs == robot.n_outputs
+
+
+def test_the_document_of_a_run_reads_back_with_the_descriptions_limits(tmp_path):
+    """``scenario_from_run``'s document, written and read back, takes the limits from the robot's
+    description (``source = "urdf"``), not from a file of some other name."""
+    from mm_pin.scenario_file import scenario_from_run
+
+    robot = MobileManipulator.paper()
+    path = _write(tmp_path, to_toml(scenario_from_run(robot, scenario_for(robot))))
+    assert load_scenario(path).limits == {"source": "urdf"}
+
+
+def test_a_document_written_without_a_header_holds_no_comment():
+    """``to_toml`` without a header writes the tables only: its first line is the first table."""
+    text = to_toml({"gains": {"kp": 16.0}})
+    assert text.splitlines()[0] == "[gains]"
+    assert not [line for line in text.splitlines() if line.startswith("#")]
+
+
+def test_the_complete_document_of_a_default_line_task_writes_the_line_out(tmp_path):
+    """A scenario file that leaves its line task's start and velocity to the robot's defaults: the
+    complete document (what scenario.toml holds) writes the line that ran, start and velocity."""
+    spec = load_scenario(_write(tmp_path, '[robot]\npreset = "paper"\n[task]\nkind = "line"\n'))
+    robot = spec.build_robot()
+    scenario = spec.scenario(robot)
+    task = spec.complete(robot, scenario)["task"]
+    assert task["kind"] == "line"
+    assert task["start"] == list(scenario.line_start) and task["velocity"] == list(scenario.line_velocity)
