@@ -227,3 +227,85 @@ def test_simulate_backend_option(tmp_path, capsys, monkeypatch):
     with pytest.raises(SystemExit):
         main(["simulate", "--out", str(tmp_path / "x"), "--backend", "gpu"])
     assert "invalid choice: 'gpu'" in capsys.readouterr().err
+
+
+def test_a_scenario_files_controller_kind_is_the_controller_run(tmp_path):
+    """``--scenario`` with ``[controller] kind = "qp"`` runs the limit-aware QP (the summary's limit
+    report and the stored scenario.toml say so), not the closed-form default."""
+    scenario = tmp_path / "case.toml"
+    scenario.write_text('[robot]\npreset = "paper"\n[run]\nduration = 0.4\ndt = 0.05\n[push]\nwindow = [0.1, 0.3]\n'
+                        '[controller]\nkind = "qp"\n[limits]\ntorque_limit = 25.0\n')
+    out = tmp_path / "out"
+    assert main(["simulate", "--scenario", str(scenario), "--out", str(out), "--quiet", "--no-figures",
+                 "--no-replay"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["limits"]["controller"] == "qp" and "qp_active" in summary["limits"]["cases"]["disturbed"]
+    assert summary["scenario_document"]["controller"]["kind"] == "qp"
+
+
+def test_a_run_without_a_scenario_stores_the_ideal_plant_it_ran(tmp_path):
+    """A run without ``--plant`` runs the ideal model and its scenario.toml says ``[plant] kind = "ideal"``."""
+    from mm_pin.scenario_file import load_scenario
+
+    assert main(["simulate", "--duration", "0.3", "--dt", "0.05", "--window", "0.1", "0.2", "--out", str(tmp_path),
+                 "--quiet", "--no-figures", "--no-replay"]) == 0
+    assert 'kind = "ideal"' in (tmp_path / "scenario.toml").read_text()
+    assert load_scenario(tmp_path / "scenario.toml").plant["kind"] == "ideal"
+    assert json.loads((tmp_path / "summary.json").read_text())["scenario_document"]["plant"]["kind"] == "ideal"
+
+
+def test_a_folder_in_place_of_the_decoupling_figure_is_refused_before_the_run(tmp_path, capsys):
+    """A folder named like a figure the run will write (fig10_decoupling.png) exits 2 naming it, before any
+    case runs (no data written)."""
+    (tmp_path / "fig10_decoupling.png").mkdir()
+    assert main(["simulate", "--duration", "0.3", "--dt", "0.05", "--out", str(tmp_path), "--quiet",
+                 "--no-replay"]) == 2
+    err = capsys.readouterr().err
+    assert "holds folders where the run writes its files: fig10_decoupling.png" in err
+    assert not (tmp_path / "simulation1_disturbed.csv").exists()
+
+
+def test_the_mujoco_model_file_has_the_friction_and_timestep_given(monkeypatch, robot):
+    """``--plant mujoco --friction MU --timestep DT``: the model the run writes (mujoco_model.xml) has
+    that wheel-floor friction and that time step (the run itself is replaced by a stub here)."""
+    import xml.etree.ElementTree as ET
+
+    pytest.importorskip("mujoco")
+    import mm_pin.mujoco_plant as mp
+    from mm_pin.cli import _run_mujoco, build_parser
+    from mm_pin.scenario import SIMULATION_I
+
+    seen = {}
+
+    def stub(robot, scenario, *, settings, **kwargs):
+        seen["settings"] = settings
+        return {}, {}
+
+    monkeypatch.setattr(mp, "simulation_one_mujoco", stub)
+    args = build_parser().parse_args(["simulate", "--plant", "mujoco", "--friction", "0.37", "--timestep", "0.001"])
+    _, _, xml = _run_mujoco(args, robot, SIMULATION_I)
+    root = ET.fromstring(xml)
+    assert float(root.find("option").get("timestep")) == 0.001
+    frictions = {float(g.get("friction").split()[0]) for g in root.iter("geom") if g.get("friction")}
+    assert 0.37 in frictions
+    assert seen["settings"].friction == 0.37 and seen["settings"].timestep == 0.001
+
+
+def test_the_progress_bar_goes_to_stderr_and_leaves_stdout_clean(monkeypatch, capsys):
+    """On a terminal the progress bar is written on stderr; stdout (the summary table) gets nothing of it."""
+    import io
+    import sys
+
+    from mm_pin.cli import _Progress
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    terminal = Terminal()
+    monkeypatch.setattr(sys, "stderr", terminal)
+    progress = _Progress("disturbed")
+    for t in (0.0, 0.5, 1.0):
+        progress(t, 1.0)
+    assert "disturbed" in terminal.getvalue() and "100%" in terminal.getvalue()
+    assert capsys.readouterr().out == ""
