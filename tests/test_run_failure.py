@@ -56,3 +56,12 @@ def test_cli_exits_nonzero_with_the_reason_last_and_draws_nothing(tmp_path, caps
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["failure"] == last.removeprefix("mm-pin: error: ")
     assert (tmp_path / "manifest.json").is_file()
+
+
+def test_an_interrupted_case_is_no_failure():
+    """A decoupled case stopped by Ctrl-C before its push is ``interrupted``, not a run that measured
+    nothing: the failure line stays empty (the command line reports the interruption itself)."""
+    from types import SimpleNamespace
+
+    stopped = SimpleNamespace(completed=False, status="interrupted", stop_time=0.5, message="interrupted at t=0.5 s")
+    assert run_failure({"disturbed": stopped, "undisturbed": stopped}, SIMULATION_I) == ""

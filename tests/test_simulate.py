@@ -1,5 +1,6 @@
 """Closed-loop simulation: decoupling, linear error dynamics, stops, result files."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -386,3 +387,111 @@ def test_a_run_whose_heading_turns_past_pi_stays_continuous_and_decoupled(robot)
         g = pd - c[:2]
         assert np.abs(push.yd[i] - [pd[0], pd[1], cs * g[0] + sn * g[1], -sn * g[0] + cs * g[1]]).max() < 1e-14
         assert np.abs(push.e[i] - (push.y[i] - push.yd[i])).max() < 1e-15
+
+
+#: A short Simulation I (push 0.2 < t < 0.4 s, 0.6 s, coarse samples) for the summary's entries.
+SHORT_PUSH = dataclasses.replace(SIMULATION_I, duration=0.6, window=(0.2, 0.4))
+
+
+@pytest.fixture(scope="module")
+def short_runs():
+    """The disturbed, undisturbed and estimated cases of ``SHORT_PUSH``."""
+    from mm_pin.scenario import simulation_one
+
+    return simulation_one(MobileManipulator.paper(), SHORT_PUSH, cases=("disturbed", "undisturbed", "estimated"),
+                          dt=0.02)
+
+
+def test_the_summary_has_its_documented_entries(short_runs):
+    """summary.json's documented entries are there under their names: each case's
+    ``heading_constraint_residual_rad`` (a small drift of the ideal model's heading invariant), and the
+    estimated case's ``observer_settled_estimate_error_Nm``, at most its ``observer_max_estimate_error_Nm``
+    (the settled error leaves out the jumps of ``D w`` at the push's edges)."""
+    from mm_pin.scenario import summarize
+
+    summary = summarize(short_runs, SHORT_PUSH)
+    for case in short_runs:
+        residual = summary["cases"][case]["heading_constraint_residual_rad"]
+        assert isinstance(residual, float) and 0.0 <= residual < 1e-6
+    settled, peak = summary["observer_settled_estimate_error_Nm"], summary["observer_max_estimate_error_Nm"]
+    assert isinstance(settled, float) and 0.0 <= settled < peak
+    assert set(summary["peak_torque_change_Nm"]) == set(short_runs["disturbed"].names.inputs)
+
+
+def test_each_case_records_the_scenario_it_ran(short_runs, tmp_path):
+    """A case's metadata (and so its JSON sidecar) holds the scenario it ran: the push window, the gains."""
+    import json
+
+    for case, res in short_runs.items():
+        assert res.metadata["case"] == case
+        assert list(res.metadata["scenario"]["window"]) == [0.2, 0.4] and res.metadata["scenario"]["kp"] == 25.0
+    path = short_runs["disturbed"].save_csv(tmp_path / "disturbed.csv")
+    sidecar = json.loads(path.with_suffix(".json").read_text())
+    assert sidecar["scenario"]["window"] == [0.2, 0.4] and sidecar["scenario"]["duration"] == 0.6
+
+
+def test_the_sample_at_3_s_counts_in_the_error_after_3_s():
+    """``max_abs_error_after_3s`` is over t >= 3 s: a 3 s run sampled every 0.5 s has one such sample, its last."""
+    from mm_pin.scenario import simulation_one, summarize
+
+    scenario = dataclasses.replace(SIMULATION_I, duration=3.0)
+    results = simulation_one(MobileManipulator.paper(), scenario, cases=("undisturbed",), dt=0.5)
+    res = results["undisturbed"]
+    assert res.t[-1] == 3.0 and res.status == "completed"
+    late = summarize(results, scenario)["cases"]["undisturbed"]["max_abs_error_after_3s"]
+    assert late is not None and late == pytest.approx(float(np.max(np.abs(res.e[-1]))), rel=1e-12)
+
+
+def test_a_method_outside_the_cost_tables_step_counts_runs():
+    """An implicit scipy method (Radau, not among the explicit methods whose evaluations per step the
+    cost estimate knows) runs to the end on the default backend (the compiled loop where it builds)."""
+    robot = MobileManipulator.paper()
+    res = simulate(robot, DecouplingController(robot), duration=0.2, dt=0.1, method="Radau", rtol=1e-6, atol=1e-8)
+    assert res.status == "completed" and res.t[-1] == pytest.approx(0.2)
+    assert res.metadata["method"] == "Radau"
+
+
+def test_a_result_of_gigabytes_is_described_in_gb():
+    """RunCost.describe gives sizes of 1e9 bytes and more in GB, smaller ones in MB."""
+    from mm_pin.simulate import RunCost
+
+    assert "2.5 GB of results" in RunCost(samples=1e7, bytes=2.5e9, seconds=10.0).describe()
+    assert "1 GB of results" in RunCost(samples=1e7, bytes=1e9, seconds=10.0).describe()
+    assert "250 MB of results" in RunCost(samples=1e6, bytes=2.5e8, seconds=10.0).describe()
+
+
+class _CollapsingSolver:
+    """A scipy-like solver whose first ``tiny`` steps are 1e-12 s long (far under COLLAPSED_STEP of a
+    1 s run); the next one reaches the end."""
+
+    tiny = 0
+
+    def __init__(self, fun, t0, y0, t_bound, **options) -> None:
+        self.t, self.y, self.t_bound, self.status, self.taken = t0, np.asarray(y0, dtype=float), t_bound, "running", 0
+
+    def step(self):
+        self.taken += 1
+        if self.taken <= self.tiny:
+            self.t += 1e-12
+        else:
+            self.t, self.status = self.t_bound, "finished"
+        return None
+
+
+@pytest.mark.parametrize(("tiny", "stops"), [(1000, False), (1001, True)])
+def test_the_collapse_guard_stops_after_more_than_collapsed_steps_in_a_row(robot, tiny, stops):
+    """The Python loop's guard counts as the compiled loop's (``tiny > COLLAPSED_STEPS``): COLLAPSED_STEPS
+    steps in a row shorter than COLLAPSED_STEP of the run are borne, one more stops it ``solver_failed``."""
+    from mm_pin.simulate import COLLAPSED_STEPS, _Run
+
+    assert tiny - COLLAPSED_STEPS in (0, 1)
+    solver = type("Solver", (_CollapsingSolver,), {"tiny": tiny})
+    none = NoDisturbance()
+    run = _Run(robot, DecouplingController(robot), none, none, None, np.array([0.0, 1.0]), solver,
+               {"rtol": 1e-8, "atol": 1e-10}, None)
+    run.duration = 1.0
+    x = run.start(np.asarray(SIMULATION_I.initial_coordinates, dtype=float), np.zeros(robot.nzeta), 0)
+    end = run.integrate(lambda t, y: np.zeros_like(y), 0.0, 1.0, x, check_singular=False)
+    assert (end is None) == stops
+    assert run.status == ("solver_failed" if stops else "completed")
+    assert run.n_done == (1 if stops else 2)
