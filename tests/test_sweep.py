@@ -140,6 +140,11 @@ def test_a_different_spec_in_the_same_folder_is_refused(tmp_path):
         pytest.param({"grid": {"window": [[2.0, 1.0]]}}, ["'window'", "t1 must be < t2"], id="reversed-window"),
         pytest.param({"grid": {"window": [1.0, 2.0]}}, ["'window'", "list of lists"], id="vector-not-nested"),
         pytest.param({"grid": {"robot": ["r2d2"]}}, ["'r2d2'", "tiago"], id="unknown-robot"),
+        pytest.param({"grid": {"controller": ["mpc"]}}, ["'controller' must be one of 'closed-form', 'qp'", "'mpc'"],
+                     id="unknown-choice"),
+        pytest.param({"grid": {"duration": [0.5, 2.0], "dt": [1.0]}},
+                     ["[grid], case duration=0.5, dt=1.0:", "'dt'", "must not exceed 'duration'"],
+                     id="case-named-by-its-values"),
         pytest.param({"grid": {"kp": 25.0}}, ["'kp'", "list of values"], id="grid-value-not-a-list"),
         pytest.param({"bse": {}, "grid": {"kp": [1.0]}}, ["'bse'", "base"], id="unknown-section"),
         pytest.param({"base": {"kp": 25.0}}, ["no cases"], id="no-cases"),
@@ -341,3 +346,53 @@ def test_a_qp_case_keeps_its_torque_limit():
     assert bad["status"] == "error" and "controller = 'qp'" in bad["message"]
     wrong = run_case({"controller": "mpc", "duration": 0.5})
     assert wrong["status"] == "error" and "'closed-form', 'qp'" in wrong["message"]
+
+
+class _DoneFuture:
+    """A finished future holding its row."""
+
+    status = "finished"
+
+    def __init__(self, row: dict) -> None:
+        self.row = row
+
+    def done(self) -> bool:
+        return True
+
+    def result(self) -> dict:
+        return self.row
+
+
+class _InlineClient:
+    """A stand-in for a ``dask.distributed.Client``: each submitted case runs at once, here, with the
+    options it was submitted with (what a cluster's worker would receive)."""
+
+    def __init__(self) -> None:
+        self.options: list[dict] = []
+
+    def scheduler_info(self) -> dict:
+        return {"workers": {"tcp://w1": {"nthreads": 1}}}
+
+    def submit(self, fn, params, *, pure, key, **options):
+        self.options.append(options)
+        return _DoneFuture(fn(params, **options))
+
+    def cancel(self, futures) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def test_a_sweep_on_a_scheduler_sends_the_cases_their_options(tmp_path, monkeypatch):
+    """On a Dask scheduler each case gets the sweep's case options: ``write_results`` writes the case's two
+    result files into the sweep's folder, as the serial and pool executors do."""
+    client = _InlineClient()
+    monkeypatch.setattr(sweep, "_connect", lambda scheduler, timeout: client)
+    spec = {"base": {"duration": 0.3, "dt": 0.05, "window": [0.1, 0.2]}, "grid": {"kp": [16.0, 25.0]}}
+    rows = sweep.run_sweep(spec, tmp_path, scheduler="tcp://127.0.0.1:8786", progress=False, write_results=True)
+    assert [r["status"] for r in rows] == ["completed", "completed"]
+    assert [o["write_results"] for o in client.options] == [True, True]
+    for case in (0, 1):
+        for kind in ("disturbed", "undisturbed"):
+            assert SimulationResult.load(tmp_path / "cases" / f"case_{case}_{kind}.csv").status == "completed"
