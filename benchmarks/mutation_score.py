@@ -43,6 +43,18 @@ STATUS = {1: "killed", 3: "killed", 0: "survived", 5: "no tests", 33: "no tests"
           -11: "segfault", -9: "segfault", 37: "caught by type check", 2: "interrupted"}
 
 
+def _read(path: Path, key: str) -> dict:
+    """The JSON object in ``path`` (a file mutmut wrote), which must hold ``key``; a damaged or foreign
+    file stops the script with a message naming it (mutmut rewrites it on its next run)."""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        sys.exit(f"cannot read {path}: {exc}; delete it and run mutmut again")
+    if not isinstance(data, dict) or not isinstance(data.get(key), dict):
+        sys.exit(f"{path} is not a mutmut file: it has no {key!r} table; delete it and run mutmut again")
+    return data
+
+
 def verdicts(mutants: Path) -> dict[str, dict[str, str | None]]:
     """Every mutant's status, by module (``mm_pin.qp``), from the ``.meta`` files mutmut writes."""
     files = sorted((mutants / "mm_pin").glob("*.py.meta"))
@@ -50,7 +62,7 @@ def verdicts(mutants: Path) -> dict[str, dict[str, str | None]]:
         sys.exit(f"no mutants in {mutants}/mm_pin: run `make mutate` (it generates them) first")
     out: dict[str, dict[str, str | None]] = {}
     for meta in files:
-        codes = json.loads(meta.read_text())["exit_code_by_key"]
+        codes = _read(meta, "exit_code_by_key")["exit_code_by_key"]
         module = "mm_pin." + meta.name.removesuffix(".py.meta")
         out[module] = {name: (None if code is None else STATUS.get(code, "suspicious"))
                        for name, code in codes.items()}
@@ -81,8 +93,8 @@ def budget(mutants: Path, seconds: float | None) -> None:
         sys.exit(f"no map of the tests in {mutants}: run mutmut once first (make mutate-sample does)")
     if not full.exists():
         full.write_bytes(stats.read_bytes())
-    data = json.loads(full.read_text())
-    durations = data["duration_by_test"]
+    data = _read(full, "tests_by_mangled_function_name")
+    durations = data.get("duration_by_test") or {}
     kept = dropped = 0
     for function, tests in data["tests_by_mangled_function_name"].items():
         chosen, spent = [], 0.0

@@ -86,3 +86,18 @@ def test_the_budget_keeps_each_functions_fastest_tests_and_restores_the_full_map
     for bad in (0.0, -1.0, float("nan"), float("inf")):
         with pytest.raises(SystemExit, match="--seconds must be a finite number > 0"):
             score.budget(tmp_path, bad)
+
+
+@pytest.mark.parametrize("text", ["{\"exit_code_by_key\": {", "[1, 2]", "{\"other\": {}}", "\udcff"])
+def test_a_damaged_mutmut_file_is_named_with_what_to_do(tmp_path, text):
+    """A ``.meta`` or map file that is cut short, not JSON of mutmut's shape, or not text stops the
+    script with a message naming the file, not a traceback."""
+    mutants = _mutants(tmp_path, {"a": [1, 0]})
+    meta = mutants / "mm_pin" / "a.py.meta"
+    meta.write_bytes(text.encode("utf-8", "surrogateescape"))
+    with pytest.raises(SystemExit, match=r"a\.py\.meta.*run mutmut again"):
+        score.verdicts(mutants)
+    stats = mutants / "mutmut-stats.json"
+    stats.write_bytes(text.encode("utf-8", "surrogateescape"))
+    with pytest.raises(SystemExit, match=r"mutmut-stats.*run mutmut again"):
+        score.budget(mutants, 15.0)
