@@ -487,3 +487,17 @@ def test_printed_model_is_far_from_pinocchio(robot):
     assert max_abs(printed.P - rd.P) > MARGIN
     assert max_abs(printed.xi - rd.xi) > MARGIN
 
+
+
+def test_the_link_transforms_chain_to_the_two_link_arms_tip():
+    """``A_1^0 A_2^1`` carries the arm base's origin to the tip of link 2: at
+    ``(l1 cos t1 + l2 cos(t1 + t2), l1 sin t1 + l2 sin(t1 + t2))``, turned by ``t1 + t2``."""
+    p = PaperParams(l1=0.5, l2=0.3)
+    t1, t2 = 0.4, -1.1
+    tip = ap.A_1_0(p, t1) @ ap.A_2_1(p, t2)
+    want = (0.5 * math.cos(t1) + 0.3 * math.cos(t1 + t2), 0.5 * math.sin(t1) + 0.3 * math.sin(t1 + t2))
+    assert abs(tip[0, 3] - want[0]) < 1e-12 and abs(tip[1, 3] - want[1]) < 1e-12
+    assert abs(tip[0, 0] - math.cos(t1 + t2)) < 1e-12 and abs(tip[1, 0] - math.sin(t1 + t2)) < 1e-12
+    # link 2 alone moves its end by l2 along its own turned axis
+    end2 = ap.A_2_1(p, t2) @ np.array([0.0, 0.0, 0.0, 1.0])
+    assert abs(end2[0] - 0.3 * math.cos(t2)) < 1e-12 and abs(end2[1] - 0.3 * math.sin(t2)) < 1e-12

@@ -269,3 +269,30 @@ def test_a_scratch_profile_that_cannot_be_removed_does_not_fail_the_shot(tmp_pat
         profile = next(a.split("=", 1)[1] for a in _arguments(fake) if a.startswith("--user-data-dir="))
         if os.path.isfile(profile):
             os.unlink(profile)
+
+
+@pytest.mark.parametrize("scheme", ["http", "https"])
+def test_a_live_viewers_url_is_opened_as_it_is_with_a_real_time_limit(scheme, tmp_path):
+    """An ``http://`` or ``https://`` URL is a live viewer: the browser gets the URL unchanged (not as a
+    file), with the real-time ``--timeout`` as well as the virtual-time budget; a time ``t`` for it is
+    refused."""
+    from mm_pin.errors import InputError
+
+    fake = _fake_browser(tmp_path / "bin", "chromium")
+    url = f"{scheme}://127.0.0.1:8123/"
+    screenshot_html(url, tmp_path / "live.png", browser=str(fake), virtual_time_ms=1500, live_wait_ms=7000)
+    args = _arguments(fake)
+    assert args[-1] == url
+    assert "--timeout=7000" in args and "--virtual-time-budget=1500" in args
+    with pytest.raises(InputError, match="t=None"):
+        screenshot_html(url, tmp_path / "live.png", t=1.0, browser=str(fake))
+
+
+def test_a_failing_browsers_last_messages_are_quoted_line_by_line(tmp_path):
+    """The browser's last stderr lines are quoted as it wrote them, one per line, nothing between."""
+    from mm_pin.errors import MmPinError
+
+    fake = _fake_browser(tmp_path / "bin", "chromium", "echo 'first' >&2\necho 'second' >&2\nexit 1\n")
+    with pytest.raises(MmPinError) as info:
+        screenshot_html(tmp_path / "page.html", tmp_path / "shot.png", browser=str(fake))
+    assert str(info.value).endswith(": first\nsecond")

@@ -58,3 +58,15 @@ def test_a_sinusoids_bad_offset_and_frequency_are_named_with_their_units():
         Sinusoid(offset=(1.0, float("nan"), 0.0, 0.0))
     with pytest.raises(InputError, match=r"^frequency must be a finite number \[Hz\], got inf$"):
         Sinusoid(frequency=float("inf"))
+
+
+def test_a_sinusoids_offset_is_kept_and_tells_sinusoids_apart():
+    """The offset given reads back as its constant [N], the default is zero, and two sinusoids that
+    differ only in their offset are different disturbances (in comparison and in reports)."""
+    from mm_pin.disturbance import Sinusoid
+
+    shifted = Sinusoid((20.0, 20.0, 10.0, 10.0), offset=[5, 0, 0, -1])
+    plain = Sinusoid((20.0, 20.0, 10.0, 10.0))
+    assert shifted.offset == (5.0, 0.0, 0.0, -1.0) and plain.offset == (0.0, 0.0, 0.0, 0.0)
+    assert shifted != plain and shifted.describe() != plain.describe()
+    assert np.array_equal(shifted(0.0), [5.0, 0.0, 0.0, -1.0])

@@ -129,8 +129,64 @@ def test_text_is_written_as_utf8_whatever_the_locale(tmp_path):
     """atomic_write_text writes UTF-8 even where the locale's encoding is ASCII (or another one)."""
     path = tmp_path / "out.txt"
     code = f"from mm_pin.io import atomic_write_text; atomic_write_text({str(path)!r}, 'Zo\\u00eb, 3 \\u00b5m')"
-    env = {**os.environ, "LC_ALL": "C", "LANG": "C", "PYTHONUTF8": "0"}  # ASCII, not coerced to UTF-8
+    # ASCII: no UTF-8 mode, and no coercion of the C locale to C.UTF-8 (PEP 538)
+    env = {**os.environ, "LC_ALL": "C", "LANG": "C", "PYTHONUTF8": "0", "PYTHONCOERCECLOCALE": "0"}
     proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                           timeout=HANG_LIMIT_S, cwd=Path(__file__).resolve().parent.parent)
     assert proc.returncode == 0, proc.stderr
     assert path.read_bytes() == "Zoë, 3 µm".encode()
+
+
+@pytest.mark.parametrize(("exc", "reason"), [
+    (OSError(errno.EACCES, "Permission denied"), "Permission denied"),
+    (OSError("quota of the project exceeded"), "quota of the project exceeded"),
+])
+def test_cannot_write_gives_the_systems_reason(tmp_path, exc, reason):
+    """Writing a file that cannot be written is an InputError ending in the system's reason (its
+    strerror, else its message), with no ``[Errno n]`` prefix and never ``None``."""
+    err = cannot_write("the scenario", tmp_path / "out.toml", exc)
+    assert str(err) == f"cannot write the scenario to {tmp_path / 'out.toml'}: {reason}"
+
+
+def test_a_name_not_found_is_the_key_error_of_the_missing_name():
+    """Code catching ``KeyError`` reads the missing name as the error's key (``args[0]``); the message
+    lists the names that exist."""
+    from mm_pin.errors import NameNotFound
+
+    with pytest.raises(KeyError) as info:
+        raise NameNotFound("joint", "elbow", ("shoulder", "wrist"))
+    assert info.value.args[0] == "elbow"
+    assert str(info.value) == "joint 'elbow' not found; available: 'shoulder', 'wrist'"
+
+
+def test_a_package_not_found_lists_the_packages_found_comma_separated():
+    """The packages that were found are listed after "packages found:", separated by ", "."""
+    from mm_pin.errors import PackageNotFound
+
+    err = PackageNotFound("gripper", "somewhere", available=("arm_pkg", "base_pkg"))
+    assert "; packages found: arm_pkg, base_pkg;" in str(err)
+
+
+def test_a_singularity_errors_state_is_floats_even_from_integers():
+    """A state given as integers (a caller's list) is kept as a float vector, as documented."""
+    err = SingularityError(0.0, [0, 1, 2, 3, 4, 5, 6], 3.0e9, 1.0e8)
+    assert err.state.dtype == np.float64 and err.state.tolist() == [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
+
+
+def test_json_safe_turns_numpy_integers_into_python_integers():
+    """A NumPy integer (a count, an index) becomes the same Python int, so strict JSON can hold it."""
+    from mm_pin.io import json_safe, json_text
+
+    got = json_safe({"steps": np.int64(12), "sizes": [np.int32(-3)]})
+    assert got == {"steps": 12, "sizes": [-3]} and type(got["steps"]) is int
+    assert json_text({"n": np.uint8(7)}) == '{"n": 7}\n'
+
+
+def test_read_text_keeps_line_ends_when_asked(tmp_path):
+    """``newline=""`` gives the text as it is on disk (Windows line ends kept); the default translates them."""
+    from mm_pin.io import read_text
+
+    path = tmp_path / "robot.urdf"
+    path.write_bytes(b"<robot>\r\n</robot>\r\n")
+    assert read_text(path, "URDF", InputError, newline="") == "<robot>\r\n</robot>\r\n"
+    assert read_text(path, "URDF", InputError) == "<robot>\n</robot>\n"

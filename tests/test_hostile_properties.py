@@ -234,3 +234,24 @@ def test_an_unknown_backend_is_refused_by_the_command_line_naming_the_option(par
         parser.parse_args([*command, "--backend", name])
     err = capsys.readouterr().err
     assert info.value.code == 2 and "--backend" in err and all(b in err for b in BACKENDS)
+
+
+@FAST
+@given(bad_vector(2))
+def test_a_task_lines_bad_velocity_is_an_input_error_naming_it(value):
+    """A task line whose velocity is not finite numbers, one per entry of its start, is refused
+    naming ``velocity``."""
+    with pytest.raises(InputError, match="^velocity "):
+        Line(start=(0.6, 0.0), velocity=value)
+
+
+def test_task_paths_given_as_lists_or_arrays_are_the_same_paths():
+    """A line's start and a circle's centre given as a list or an array are the points as tuples of
+    floats: the path equals the one given with tuples (and can be hashed, as a frozen value)."""
+    from mm_pin.trajectory import Circle
+
+    line = Line(start=[0.6, 0], velocity=np.array([0.5, 0.5]))
+    assert line == Line(start=(0.6, 0.0), velocity=(0.5, 0.5)) and line.start == (0.6, 0.0)
+    circle = Circle(centre=np.array([1.0, 0.5]), radius=0.2)
+    assert circle == Circle(centre=(1.0, 0.5), radius=0.2) and circle.centre == (1.0, 0.5)
+    assert len({line, Line(start=(0.6, 0.0), velocity=(0.5, 0.5))}) == 1 and hash(circle) is not None

@@ -385,3 +385,16 @@ def test_grip_margin_is_a_share(margin: float) -> None:
     """The grip margin must lie in (0, 1]."""
     with pytest.raises(InputError, match="margin"):
         GripBound(1.0, margin=margin)
+
+
+def test_a_limit_file_with_base_none_starts_from_no_limits(tiago: MobileManipulator, tmp_path) -> None:
+    """``base = "none"``: only the joints the file names are limited; every other joint has no limit."""
+    path = tmp_path / "limits.toml"
+    path.write_text('base = "none"\n[arm_5_joint]\neffort = 2.5\n')
+    limits = load_limits(tiago, path)
+    k5 = limits.index("arm_5_joint")
+    assert limits.effort[k5] == 2.5
+    others = [k for k in range(tiago.nzeta) if k != k5]
+    assert all(math.isinf(limits.effort[k]) for k in others)
+    assert np.all(np.isinf(limits.velocity)) and np.all(np.isinf(limits.upper))
+    assert math.isfinite(limits_of(tiago).effort[others[-1]])  # the URDF's would have limited it

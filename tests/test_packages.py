@@ -196,3 +196,23 @@ def test_with_no_ros_variables_both_are_said_to_be_unset():
     assert index.ros_package_path == () and index.ament_prefixes == ()
     looked = index.where_looked()
     assert "ROS_PACKAGE_PATH (unset)" in looked and "AMENT_PREFIX_PATH (unset)" in looked
+
+
+def test_every_folder_of_ros_package_path_is_searched(tmp_path):
+    """ROS_PACKAGE_PATH holds several folders separated by the path separator; each is searched."""
+    import os
+
+    one, two = tmp_path / "one", tmp_path / "two"
+    for folder, name in ((one, "a_pkg"), (two, "b_pkg")):
+        (folder / name).mkdir(parents=True)
+        (folder / name / "package.xml").write_text(f"<package><name>{name}</name></package>")
+    index = PackageIndex(environ={"ROS_PACKAGE_PATH": f"{one}{os.pathsep}{two}"})
+    assert index.ros_package_path == (str(one), str(two))
+    assert index.find("a_pkg") == one / "a_pkg" and index.find("b_pkg") == two / "b_pkg"
+
+
+def test_the_folders_given_are_listed_in_order_comma_separated(tmp_path):
+    """Where it looked names the package folders given, in order, separated by ", "."""
+    first, second = tmp_path / "first", tmp_path / "second"
+    looked = PackageIndex([first, second], environ={}).where_looked()
+    assert looked.startswith(f"package folders ({first}, {second}),")

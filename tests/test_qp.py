@@ -573,3 +573,30 @@ def test_describe_records_the_qp_settings(robot: MobileManipulator) -> None:
                                   damping_threshold=50.0).describe()
     assert damped["grip"] is None and damped["singularity"] == "damped"
     assert damped["damping"] == 0.1 and damped["damping_threshold"] == 50.0
+
+
+def test_the_active_acceleration_bounds_are_those_the_step_reaches(robot: MobileManipulator) -> None:
+    """With velocity limits acting (joints moving near their limit speed, so the two ends of each
+    acceleration range differ), a joint is recorded with its acceleration bound active exactly when
+    the step's acceleration is at its lower or its upper end."""
+    sc = scenario_for(robot)
+    limits = limits_of(robot, "none").with_values(**{j: {"velocity": 1.0} for j in robot.wheel_joints
+                                                    + robot.arm_joints})
+    ctrl = LimitAwareController(robot, Line(sc.line_start, sc.line_velocity), limits=limits)
+    ctrl.reset(np.array(sc.initial_coordinates))
+    rng = np.random.default_rng(4)
+    active = 0
+    for _ in range(20):
+        coords = np.array(sc.initial_coordinates) + rng.normal(0.0, 0.1, robot.n_coordinates)
+        zeta = rng.choice([-1.0, 1.0], robot.nzeta) * rng.uniform(0.6, 0.98, robot.nzeta)
+        w = rng.normal(0.0, 80.0, robot.n_disturbance)
+        rd, out = evaluate(robot, robot.configuration_from_coordinates(coords), zeta)
+        step = ctrl.step(0.3, coords, zeta, w, rd, out)
+        lo, hi = ctrl.acceleration_bounds(coords, zeta)
+        assert np.all(lo < hi - 1.0)  # the ranges are wide but not symmetric about zero
+        flagged = np.asarray(ctrl.last["acc_active"], dtype=bool)
+        scale = np.maximum(1.0, np.maximum(np.abs(lo), np.abs(hi)))
+        gap = np.minimum(np.abs(step.zeta_dot - lo), np.abs(step.zeta_dot - hi)) / scale
+        assert np.all(gap[flagged] < 1e-5) and np.all(flagged[gap < 1e-10])
+        active += int(flagged.sum())
+    assert active >= 5  # the comparison is of steps where the bounds act

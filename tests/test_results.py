@@ -130,3 +130,24 @@ def test_csv_metadata_file_is_written_when_needed_and_errors_name_the_csv(tmp_pa
     metadata_path(tmp_path / "plain.csv").write_text('{"columns": "t"}', encoding="utf-8")
     with pytest.raises(ResultFileError, match=r"plain\.csv: the metadata's 'columns' must be a list of names"):
         read_csv(tmp_path / "plain.csv")
+
+
+@pytest.mark.parametrize("csv_listed", [True, False])
+def test_an_edited_metadata_file_is_caught_by_the_manifest(tmp_path, csv_listed):
+    """A CSV's JSON metadata edited after the run is refused when the manifest lists it, whether the
+    CSV beside it is intact in the manifest or not listed there at all."""
+    import hashlib
+    import json
+
+    from mm_pin.results import check_manifest
+
+    csv = write_csv(tmp_path / "run.csv", _table(COLUMNS), {"note": "as run"})
+    meta = metadata_path(csv)
+    files = [csv, meta] if csv_listed else [meta]
+    entries = [{"name": f.name, "bytes": f.stat().st_size, "sha256": hashlib.sha256(f.read_bytes()).hexdigest()}
+               for f in files]
+    (tmp_path / "manifest.json").write_text(json.dumps({"files": entries}), encoding="utf-8")
+    check_manifest(csv)  # as written: accepted
+    meta.write_text(meta.read_text(encoding="utf-8").replace("as run", "as Run"), encoding="utf-8")
+    with pytest.raises(ResultFileError, match=r"run\.json is not the file the run wrote"):
+        check_manifest(csv)

@@ -88,3 +88,14 @@ def test_a_rotation_given_as_integers_is_returned_as_floats():
 
     R = rotation_matrix("target", [[0, -1, 0], [1, 0, 0], [0, 0, 1]])
     assert R.dtype == np.float64 and R.tolist() == [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
+
+
+def test_booleans_among_numbers_are_refused():
+    """A bool mixed among numbers (NumPy would read ``[True, 2.0]`` as ``[1.0, 2.0]``) is not a number:
+    vectors and gains holding one are refused naming the argument."""
+    with pytest.raises(InputError, match="^zeta .*booleans"):
+        as_vector("zeta", [True, 0.0, 1.0, 2.0], 4)
+    with pytest.raises(InputError, match="^kv must be a positive number"):
+        positive_gains("kv", [True, 2.0, 3.0], 3)
+    with pytest.raises(InputError, match="^kv must be a positive number"):
+        positive_gains("kv", [2.0, np.bool_(True), 3.0], 3)
