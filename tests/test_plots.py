@@ -229,3 +229,31 @@ def test_the_limits_figure_draws_each_joints_usage_and_the_limit_line(robot):
             assert np.allclose(line.get_ydata(), values)
         [limit] = [line for line in ax.get_lines() if len(line.get_xdata()) == 2]
         assert np.array_equal(limit.get_ydata(), [at, at]), ax.get_ylabel()
+
+
+def test_the_motion_figure_draws_the_platform_every_half_second_by_default():
+    """Without ``every``, Fig. 2 draws the platform's outline every 0.5 s, as the paper's figure does."""
+    from matplotlib.patches import Polygon
+
+    from mm_pin.plots import fig2_motion
+
+    outlines = [p for p in fig2_motion(_planar_run()).axes[0].patches if isinstance(p, Polygon)]
+    centres = np.array([p.get_xy()[:4].mean(axis=0) for p in outlines])
+    times = np.array([0.0, 0.5, 1.0, 1.5, 2.0])
+    assert np.allclose(centres, np.column_stack((0.5 * times, 0.1 * times)), atol=1e-9)
+
+
+def test_the_joint_angle_figure_shows_the_paper_robots_angles_in_degrees():
+    """For the paper's robot, Fig. 3 draws each arm joint's angle converted from radians to degrees
+    (1 rad is 57.3 deg), in the axis' stated unit."""
+    from mm_pin.plots import fig3_joint_angles
+    from mm_pin.vectors import PAPER_NAMES
+
+    t = np.linspace(0.0, 1.0, 5)
+    coords = np.zeros((5, 7))
+    coords[:, 5], coords[:, 6] = 1.0, -0.5 * t
+    ax = fig3_joint_angles(SimpleNamespace(t=t, coords=coords, names=PAPER_NAMES)).axes[0]
+    first, second = ax.get_lines()
+    assert "deg" in ax.get_ylabel()
+    assert np.allclose(first.get_ydata(), 57.2958, rtol=1e-4)
+    assert np.allclose(second.get_ydata(), -28.6479 * t, rtol=1e-4)
