@@ -1029,3 +1029,259 @@ def test_a_server_that_dies_at_start_up_is_an_error_quoting_its_last_error_line(
     with pytest.raises(MmPinError, match=r"exited at start-up: fatal: port déjà pris$"):
         server.start()
     assert not server.running()
+
+
+def test_package_dir_finds_the_meshes_of_a_replayed_urdf(result_csv, tmp_path, capsys, monkeypatch):
+    """``replay --urdf F --package-dir D``: a ``package://`` mesh of the URDF, in a package found only in D
+    (not beside the URDF), is looked up there and drawn (a mesh, no missing-mesh warning), not replaced by a
+    placeholder box."""
+    from ros_tree import PACKAGE_XML, box_stl
+
+    from mm_pin.cli import main
+
+    monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
+    monkeypatch.delenv("AMENT_PREFIX_PATH", raising=False)
+
+    package = tmp_path / "packages" / "deck_pkg"
+    (package / "meshes").mkdir(parents=True)
+    (package / "package.xml").write_text(PACKAGE_XML.format(name="deck_pkg"), encoding="utf-8")
+    (package / "meshes" / "deck.stl").write_text(box_stl(0.5, 0.34, 0.1), encoding="utf-8")
+    (tmp_path / "robot").mkdir()
+    urdf = _paper_urdf_with_deck_mesh(tmp_path / "robot", "package://deck_pkg/meshes/deck.stl")
+    html = tmp_path / "deck.html"
+    capsys.readouterr()
+    code = main(["replay", str(result_csv), "--html", str(html), "--urdf", str(urdf),
+                 "--package-dir", str(tmp_path / "packages")])
+    err = capsys.readouterr().err
+    assert code == 0 and "not found" not in err, err
+    [deck] = [c for c in _commands(html.read_text(encoding="utf-8"))
+              if c["type"] == "set_object" and c["path"].endswith("/visuals/platform_0")]
+    assert deck["object"]["geometries"][0]["type"] != "BoxGeometry"
+
+
+def test_the_live_speed_option_reaches_the_player_as_a_number(result_csv, monkeypatch):
+    """``replay --live --speed 2.5`` plays at the factor 2.5 (a number); a speed that is not a number is a
+    usage error of the command line."""
+    from mm_pin import replay
+
+    played = []
+    monkeypatch.setattr(replay, "play_live", lambda robot, table, **options: played.append(options))
+    parser = _parser()
+    args = parser.parse_args(["replay", str(result_csv), "--live", "--speed", "2.5", "--once", "--no-wait"])
+    assert args.func(args) == 0
+    [options] = played
+    assert options["speed"] == 2.5 and isinstance(options["speed"], float)
+    assert options["once"] is True and options["wait_for_browser"] is False
+    with pytest.raises(SystemExit):
+        parser.parse_args(["replay", str(result_csv), "--live", "--speed", "fast"])
+
+
+def test_the_fps_help_names_the_duration_above_which_the_rate_is_lowered(capsys):
+    """``replay --help`` says the frame rate is lowered for a result longer than some duration: below
+    that duration the default rate holds, above it the rate is lowered."""
+    from mm_pin.cli import main
+    from mm_pin.viewer import DEFAULT_FPS, replay_rate
+
+    with pytest.raises(SystemExit):
+        main(["replay", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    match = re.search(r"lowered for a result longer than ([0-9.]+) s", text)
+    assert match is not None, text
+    limit = float(match.group(1))
+    assert replay_rate(0.99 * limit, None) == DEFAULT_FPS
+    assert replay_rate(1.01 * limit, None) < DEFAULT_FPS
+
+
+def test_the_pages_time_seek_counts_from_the_results_first_time(robot, table, tmp_path):
+    """``page.html#t=T`` seeks the simulation time T: for a result starting at t = 2 s, the page subtracts
+    2 s (the first frame's time) to get the animation's time, so ``#t=2`` opens on the first frame."""
+    late = dict(table, t=table["t"] + 2.0)
+    page = write_replay_html(robot, late, tmp_path / "late.html", fps=2.0).read_text(encoding="utf-8")
+    match = re.search(r"var t = parseFloat\(m\[1\]\) - ([^;]+);", page)
+    assert match is not None
+    assert float(match.group(1)) == pytest.approx(2.0, abs=1e-9)
+
+
+def test_the_page_packs_the_scenes_numbers_in_single_precision(html_file):
+    """Every number of the recorded scene is stored in single precision (it halves the page): packing a
+    decoded command again in single precision gives the same bytes, in double precision longer ones."""
+    import umsgpack
+
+    packed = [base64.b64decode(b) for b in
+              re.findall(r'mmPinCommand\("([A-Za-z0-9+/=]+)"\)', html_file.read_text(encoding="utf-8"))]
+    assert len(packed) > 20
+    longer = 0
+    for raw in packed:
+        command = umsgpack.unpackb(raw)
+        assert umsgpack.packb(command, force_float_precision="single") == raw, command.get("path")
+        longer += len(umsgpack.packb(command, force_float_precision="double")) > len(raw)
+    assert longer > len(packed) // 2
+
+
+def test_the_p0_mast_stands_under_the_p0_marker_on_every_frame(html_file):
+    """The mast from the floor to P0's marker follows P0: on every frame it stands at P0's x and y."""
+    tracks = _tracks(html_file.read_text(encoding="utf-8"))
+    overlays = "/meshcat/mm_pin/overlays/"
+    mast = np.array([key["value"] for key in tracks[(overlays + "P0_mast", ".position")]])
+    marker = np.array([key["value"] for key in tracks[(overlays + "P0", ".position")]])
+    assert len(mast) == len(marker) == 4 * 30 + 1
+    assert np.ptp(marker[:, 0]) > 1.0 and np.ptp(marker[:, 1]) > 0.5  # P0 moves in x and y, differently
+    np.testing.assert_allclose(mast[:, :2], marker[:, :2], atol=1e-6)
+    np.testing.assert_allclose(mast[:, 2], 0.0, atol=1e-6)
+
+
+def test_each_arrow_heads_cone_is_turned_onto_the_arrows_axis(html_file):
+    """The cone of an arrow's head (meshcat draws a cone along y) is on the node that turns it onto the
+    arrow's +x and puts it half its length along x: the head points along its force."""
+    from mm_pin.viewer import _HEAD_LENGTH
+
+    commands = _commands(html_file.read_text(encoding="utf-8"))
+    for name in ("force_P0", "force_end"):
+        head = f"/meshcat/mm_pin/overlays/{name}/head/"
+        [cone] = [c for c in commands if c["type"] == "set_object" and c["path"].startswith(head)]
+        [placed] = [c for c in commands if c["type"] == "set_transform" and c["path"] == cone["path"]]
+        matrix = np.array(placed["matrix"], dtype=float).reshape(4, 4).T  # meshcat sends column-major
+        np.testing.assert_allclose(matrix[:3, :3] @ [0.0, 1.0, 0.0], [1.0, 0.0, 0.0], atol=1e-6)
+        np.testing.assert_allclose(matrix[:3, 3], [0.5 * _HEAD_LENGTH, 0.0, 0.0], atol=1e-6)
+
+
+def test_a_zero_force_scale_is_allowed_and_leaves_only_stubs(robot, table):
+    """``force_scale=0`` (documented as >= 0) is accepted: every arrow shrinks to its 1 mm stub; a
+    negative scale is refused, naming the option."""
+    scene = _scene(robot, table, 2.0, 0.0)
+    assert scene.force_visible.any() and np.all(scene.force_length <= 1e-3 + 1e-12)
+    with pytest.raises(InputError, match="force_scale"):
+        _scene(robot, table, 2.0, -0.1)
+
+
+def test_the_scene_is_centred_on_the_middle_of_the_motion(robot, table):
+    """meshcat's camera orbits the origin: the scene is shifted so that the middle of the drawn motion
+    (here far from the origin, 5 m along x) lands on it, in x and in y separately."""
+    far = dict(table, x0=table["x0"] + 5.0, yd1=table["yd1"] + 5.0)
+    scene = _scene(robot, far, 2.0, None)
+    xy = np.vstack((scene.p0[:, :2], scene.end[:, :2], scene.desired[:, :2]))
+    middle = 0.5 * (xy.min(axis=0) + xy.max(axis=0))
+    assert middle[0] > 5.0
+    np.testing.assert_allclose(middle + scene.shift[:2], 0.0, atol=0.1)
+
+
+def test_only_loopback_host_names_are_answered():
+    """The live viewer answers a Host header naming the loopback (any case, with or without a port) and
+    refuses any other name, including a loopback name followed by more than one port."""
+    from mm_pin.viewer import is_loopback_host
+
+    for host in ("127.0.0.1", "127.0.0.1:7000", "LOCALHOST:7000", "localhost", "[::1]:7000", "[::1]"):
+        assert is_loopback_host(host), host
+    for host in ("localhost:7000:7000", "127.0.0.1:80:80", "example.com:7000", "127.0.0.1.example.com", "::1"):
+        assert not is_loopback_host(host), host
+
+
+class _StandInServer:
+    """A stand-in for the live viewer's server: an in-memory visualizer, no process."""
+
+    pid = 4321
+    web_url = f"http://{LOOPBACK}:7000/static/"
+
+    def __init__(self, *args, **kwargs) -> None:
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        pass
+
+    def visualizer(self):
+        from mm_pin import viewer
+        from mm_pin.replay import _SceneRecorder
+
+        return viewer.meshcat_module().Visualizer(window=_SceneRecorder("live", 0.0))
+
+    def running(self) -> bool:
+        return False
+
+
+class _Clock:
+    """A stand-in for ``time``: the clock moves only when asked (``sleep``, or ``advance``)."""
+
+    def __init__(self) -> None:
+        self.now = 100.0
+        self.slept = 0.0
+
+    def monotonic(self) -> float:
+        return self.now
+
+    def sleep(self, seconds: float) -> None:
+        assert seconds >= 0
+        self.slept += seconds
+        self.now += seconds
+
+
+def _live_frames_shown(robot, table, monkeypatch, *, fps: float, speed: float, draw_time: float) -> tuple[list, _Clock]:
+    """Play ``table`` live on the stand-in server with a stand-in clock where drawing one frame takes
+    ``draw_time`` seconds; return the indices of the frames drawn live, and the clock."""
+    import io
+
+    from mm_pin import viewer
+
+    clock = _Clock()
+    shown: list[int] = []
+    show = viewer.ReplayScene.show
+
+    def timed_show(self, k, node=None):
+        if node is None:
+            shown.append(k)
+            clock.now += draw_time
+        return show(self, k, node)
+
+    monkeypatch.setattr(viewer, "LoopbackMeshcatServer", _StandInServer)
+    monkeypatch.setattr(viewer, "time", clock)
+    monkeypatch.setattr(viewer.ReplayScene, "show", timed_show)
+    viewer.play_live(robot, table, speed=speed, once=True, wait_for_browser=False, fps=fps, out=io.StringIO())
+    return shown, clock
+
+
+def test_live_playback_waits_for_each_frames_time_at_the_given_speed(robot, table, monkeypatch):
+    """With a fast viewer, every frame is drawn in turn and the playback of 4 s at speed 2 lasts 2 s
+    (waiting between frames)."""
+    shown, clock = _live_frames_shown(robot, table, monkeypatch, fps=5.0, speed=2.0, draw_time=0.0)
+    # frame 0 is drawn once when the scene is built, then every frame of the playback
+    assert shown[1:] == list(range(4 * 5 + 1))
+    assert 1.9 < clock.slept <= 2.0 + 1e-9
+
+
+def test_live_playback_drops_frames_to_keep_up_with_a_slow_viewer(robot, table, monkeypatch):
+    """A viewer that takes 0.25 s per frame cannot draw 10 frames a second: frames that are late by more
+    than a frame's time are skipped, so 4 s of motion still play in about 4 s and end on the last frame."""
+    shown, clock = _live_frames_shown(robot, table, monkeypatch, fps=10.0, speed=1.0, draw_time=0.25)
+    playback = shown[1:]
+    assert playback[0] == 0 and playback[-1] == 4 * 10
+    assert len(playback) < 0.5 * (4 * 10 + 1)
+    assert clock.now - 100.0 <= 4.0 + 1.0  # drawing every frame would take 41 x 0.25 = 10.25 s
+
+
+def test_the_live_viewer_says_it_waits_for_a_browser_before_waiting(robot, table, monkeypatch):
+    """With ``wait_for_browser``, the user is told, before the wait begins, that it waits for a browser to
+    open the URL; the motion plays only after the browser came."""
+    import io
+
+    from mm_pin import viewer
+    from mm_pin.replay import _SceneRecorder
+
+    out = io.StringIO()
+    said_before_wait = []
+
+    class WaitingRecorder(_SceneRecorder):
+        def wait(self) -> str:
+            said_before_wait.append(out.getvalue())
+            return "ok"
+
+    class Server(_StandInServer):
+        def visualizer(self):
+            return viewer.meshcat_module().Visualizer(window=WaitingRecorder("live", 0.0))
+
+    monkeypatch.setattr(viewer, "LoopbackMeshcatServer", Server)
+    viewer.play_live(robot, table, speed=1000.0, once=True, wait_for_browser=True, fps=2.0, out=out)
+    [before] = said_before_wait
+    assert "waiting for a browser" in before and "playing" not in before
+    assert "playing 4 s" in out.getvalue()
