@@ -396,3 +396,89 @@ def test_a_sweep_on_a_scheduler_sends_the_cases_their_options(tmp_path, monkeypa
     for case in (0, 1):
         for kind in ("disturbed", "undisturbed"):
             assert SimulationResult.load(tmp_path / "cases" / f"case_{case}_{kind}.csv").status == "completed"
+
+
+class _FakeRun:
+    """A finished run as ``_simulate_case`` reads it: samples at t = 0, 0.25, ..., 1 s, errors ``e``."""
+
+    def __init__(self, e, message: str = "", status: str = "completed") -> None:
+        import numpy as np
+
+        self.t = np.linspace(0.0, 1.0, 5)
+        self.e = np.asarray(e, dtype=float)
+        self.tau = np.ones((5, 4))
+        self.status, self.message, self.stop_time = status, message, 1.0
+        self.clipped_fraction = None
+
+    def decoupling_residual(self, other) -> float:
+        return 0.0
+
+
+def _fake_runs(monkeypatch: pytest.MonkeyPatch, disturbed: _FakeRun, undisturbed: _FakeRun) -> dict:
+    """The row of a one-second case whose two runs are ``disturbed`` and ``undisturbed``."""
+    import mm_pin.simulate
+
+    runs = iter((disturbed, undisturbed))
+    monkeypatch.setattr(mm_pin.simulate, "simulate", lambda *args, **kwargs: next(runs))
+    case = sweep.normalize_case({"duration": 1.0, "dt": 0.25, "window": [0.3, 0.6]})
+    return sweep._simulate_case(case, None)
+
+
+def test_a_rows_error_metrics_are_over_the_disturbed_runs_finite_samples(monkeypatch):
+    """``rms_error`` is the RMS over the samples where the error is finite (a sample where the law was
+    singular does not void it), and ``late_error`` the largest |e| over the run's second half."""
+    e = [[0.8, 0.0], [0.6, 0.0], [0.4, 0.0], [0.2, 0.0], [float("nan"), 0.0]]  # t = 0, 0.25, ..., 1
+    row = _fake_runs(monkeypatch, _FakeRun(e), _FakeRun(e))
+    finite = [0.8, 0.6, 0.4, 0.2]
+    expected_rms = (sum(x * x for x in finite) / (2 * len(finite))) ** 0.5
+    assert row["rms_error"] == pytest.approx(expected_rms, rel=1e-9)
+    assert row["late_error"] == pytest.approx(0.4) and row["peak_error"] == pytest.approx(0.8)
+
+
+def test_a_rows_message_names_the_run_it_comes_from(monkeypatch):
+    """A run's message in the row is prefixed with the run that gave it (``disturbed: ...``)."""
+    zero = [[0.0, 0.0]] * 5
+    row = _fake_runs(monkeypatch, _FakeRun(zero, "the law was singular at t=0.5 s", "singular"), _FakeRun(zero))
+    assert row["message"] == "disturbed: the law was singular at t=0.5 s"
+    assert row["status"] == "singular" and row["undisturbed_status"] == "completed"
+
+
+def test_a_rows_wall_time_is_the_time_its_case_took():
+    """``wall_time`` is the case's own duration: not negative and within the time the call took."""
+    before = time.perf_counter()
+    row = sweep.run_case({"kp": -1.0})  # refused before any run: an error row
+    took = time.perf_counter() - before
+    assert row["status"] == "error"
+    assert 0.0 <= row["wall_time"] <= took
+
+
+def test_a_urdf_scenarios_robot_column_is_its_files_name(tmp_path):
+    """The ``robot`` column of a sweep on a URDF scenario is the URDF's file name, not a preset."""
+    from mm_pin.scenario_file import parse_scenario
+
+    spec = parse_scenario({"robot": {"urdf": "robots/arm.urdf", "arm_joints": ["a", "b"], "end_frame": "tool"}},
+                          source=tmp_path / "case.toml")
+    assert sweep.scenario_label(spec) == "arm.urdf"
+    assert sweep.scenario_defaults(spec)["robot"] == "arm.urdf"
+
+
+def test_the_parent_watch_without_pidfd_ends_the_worker_once_the_parent_is_gone(monkeypatch):
+    """Where there is no pidfd, the worker's parent watch polls the parent and ends the worker when it is gone."""
+    import os
+    import subprocess
+    import sys
+
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    child.wait()  # a process number that no longer runs
+
+    class Ended(Exception):
+        pass
+
+    def ended(code: int) -> None:
+        raise Ended(code)
+
+    monkeypatch.delattr(os, "pidfd_open", raising=False)
+    monkeypatch.setattr(sweep, "PARENT_POLL_SECONDS", 0.0)
+    monkeypatch.setattr(os, "_exit", ended)
+    with pytest.raises(Ended):
+        sweep._exit_with(child.pid)
