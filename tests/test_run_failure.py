@@ -65,3 +65,29 @@ def test_an_interrupted_case_is_no_failure():
 
     stopped = SimpleNamespace(completed=False, status="interrupted", stop_time=0.5, message="interrupted at t=0.5 s")
     assert run_failure({"disturbed": stopped, "undisturbed": stopped}, SIMULATION_I) == ""
+
+
+def test_a_case_stopped_after_its_scenarios_push_began_is_no_failure():
+    """The summary judges a stopped case against the run's own push window: a case that stopped
+    singular at t = 0.5 s, after its scenario's push began at 0.1 s, measured something (no failure),
+    though it would have stopped before Simulation I's push (1 < t < 2 s)."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    scenario = dataclasses.replace(SIMULATION_I, window=(0.1, 0.3), duration=1.0)
+    t = np.array([0.0, 0.25, 0.5])
+    stopped = SimpleNamespace(completed=False, status="singular", stop_time=0.5, message="Phi is singular",
+                              t=t, e=np.zeros((3, 2)), energy=np.zeros(3), w=np.ones((3, 5)), nfev=10,
+                              wall_time=0.01, power_balance_residual=lambda: 0.0, constraint_residual=lambda: 0.0)
+    assert summarize({"disturbed": stopped}, scenario)["failure"] == ""
+    assert run_failure({"disturbed": stopped}, SIMULATION_I).startswith("the disturbed case stopped singular")
+
+
+def test_a_bad_control_rate_with_an_observer_is_refused_naming_it(paper):
+    """With the estimated case, a control rate that is not positive is refused before any run, naming
+    ``control_rate`` and its unit."""
+    from mm_pin.errors import InputError
+
+    with pytest.raises(InputError, match=r"^control_rate must be a finite number > 0 \[1/s\], got -5"):
+        simulation_one(paper, SIMULATION_I, cases=("estimated",), control_rate=-5.0)

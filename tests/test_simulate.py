@@ -495,3 +495,73 @@ def test_the_collapse_guard_stops_after_more_than_collapsed_steps_in_a_row(robot
     assert (end is None) == stops
     assert run.status == ("solver_failed" if stops else "completed")
     assert run.n_done == (1 if stops else 2)
+
+
+def test_a_state_that_blew_up_is_named_when_the_mass_matrix_cannot_be_solved(robot):
+    """When ``P`` cannot be factorised and a state entry is beyond BLOWN_UP, the error says the motion
+    blew up and names that entry and its value."""
+    from mm_pin.errors import MmPinError
+    from mm_pin.simulate import _accelerations
+
+    coords = np.zeros(robot.n_coordinates)
+    zeta = np.zeros(robot.nzeta)
+    zeta[1] = 3e7
+    with pytest.raises(MmPinError, match=rf"the motion blew up: {robot.names.zeta[1]} reached 3e\+07 \(1 state"):
+        _accelerations(robot, np.zeros((robot.nzeta, robot.nzeta)), np.ones(robot.nzeta), coords, zeta)
+
+
+def test_a_large_run_logs_a_warning_with_its_cost(robot, monkeypatch, caplog):
+    """A run above the notice size logs one warning that describes its cost (its size in MB)."""
+    import logging
+
+    import mm_pin.simulate as sim
+
+    monkeypatch.setattr(sim, "NOTICE_BYTES", 0.0)
+    with caplog.at_level(logging.WARNING, logger=sim._log.name):
+        simulate(robot, DecouplingController(robot), duration=0.1, dt=0.05)
+    messages = [r.getMessage() for r in caplog.records if r.name == sim._log.name]
+    assert len(messages) == 1 and messages[0].startswith("a large run: ") and " MB of results" in messages[0]
+
+
+def test_the_compiled_loop_reports_progress_during_the_run(robot):
+    """Under continuous control on the compiled closed loop, the progress callback is called while the
+    run goes on (at times before its end), not only once it has finished."""
+    from mm_pin import kernel
+
+    if kernel.available() is not None:
+        pytest.skip(f"no compiled kernel here: {kernel.available()}")
+    calls = []
+    res = simulate(robot, DecouplingController(robot), duration=1.0, dt=0.1, progress=lambda t, T: calls.append(t))
+    assert res.metadata["backend"] == "fast" and res.status == "completed"
+    assert len([t for t in calls if 0.0 < t < 0.5]) >= 2
+    assert calls == sorted(calls) and calls[-1] == pytest.approx(1.0)
+
+
+def test_the_compiled_loop_counts_the_samples_a_torque_limit_clipped(robot):
+    """A continuous run on the compiled loop with a torque limit far under Simulation I's torques
+    records clipped fractions in (0, 1], and a limit far above them none."""
+    from mm_pin import kernel
+
+    if kernel.available() is not None:
+        pytest.skip(f"no compiled kernel here: {kernel.available()}")
+    low = simulate(robot, DecouplingController(robot), duration=0.5, dt=0.1, torque_limit=5.0)
+    high = simulate(robot, DecouplingController(robot), duration=0.5, dt=0.1, torque_limit=1e6)
+    assert low.metadata["backend"] == "fast"
+    assert np.all(low.clipped_fraction > 0.5) and np.all(low.clipped_fraction <= 1.0)
+    assert np.all(high.clipped_fraction == 0.0)
+    assert np.all(np.abs(low.tau) <= 5.0 + 1e-12)
+
+
+def test_the_sampled_torque_before_the_push_is_the_undisturbed_runs(robot):
+    """Under sampled control, the torque recorded at each sample is the one held then: before the push
+    begins (t < 1 s) the disturbed run records the same torques as the undisturbed one, and during the
+    push they differ."""
+    from mm_pin.scenario import simulation_one
+
+    scenario = dataclasses.replace(SIMULATION_I, duration=1.5)
+    runs = simulation_one(robot, scenario, cases=("disturbed", "undisturbed"), dt=0.05, control_rate=100.0)
+    d, u = runs["disturbed"], runs["undisturbed"]
+    assert d.status == u.status == "completed"
+    before = d.t < 1.0 - 1e-9
+    assert np.array_equal(d.tau[before], u.tau[before])
+    assert np.max(np.abs(d.tau[d.t > 1.1] - u.tau[u.t > 1.1])) > 1.0
