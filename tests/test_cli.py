@@ -309,3 +309,51 @@ def test_the_progress_bar_goes_to_stderr_and_leaves_stdout_clean(monkeypatch, ca
         progress(t, 1.0)
     assert "disturbed" in terminal.getvalue() and "100%" in terminal.getvalue()
     assert capsys.readouterr().out == ""
+
+
+TINY = ["--duration", "0.3", "--dt", "0.05", "--window", "0.1", "0.2", "--no-figures", "--no-replay"]
+
+
+def test_a_closed_form_runs_limit_report_says_closed_form(tmp_path):
+    """summary.json's limit report names the controller that ran: ``closed-form`` by default."""
+    assert main(["simulate", *TINY, "--out", str(tmp_path), "--quiet"]) == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["limits"]["controller"] == "closed-form"
+    assert summary["scenario_document"]["controller"]["kind"] == "closed-form"
+
+
+def test_a_run_without_quiet_reports_each_cases_progress(tmp_path, capsys):
+    """Without ``--quiet``, each case's progress is reported on stderr while the cases run."""
+    assert main(["simulate", *TINY, "--out", str(tmp_path)]) == 0
+    err = capsys.readouterr().err
+    for case in ("disturbed", "undisturbed", "uncompensated", "estimated"):
+        assert f"  {case}: t=" in err
+
+
+def test_the_stored_scenario_names_each_flag_it_cannot_hold(tmp_path):
+    """scenario.toml's header lists, one by one, the flags this run used that the schema has no key for."""
+    assert main(["simulate", *TINY, "--control-rate", "200", "--delay", "1", "--noise-zeta", "1e-3", "--out",
+                 str(tmp_path), "--quiet"]) == 0
+    text = (tmp_path / "scenario.toml").read_text()
+    line = next(x for x in text.splitlines() if "This run also used" in x)
+    used = line.split("This run also used ", 1)[1].split(", which this schema", 1)[0]
+    assert set(used.split(", ")) == {"--delay", "--noise-zeta"}
+
+
+def test_a_scenario_files_line_task_is_accepted_by_the_mujoco_plant(tmp_path, capsys, monkeypatch):
+    """A scenario file on the MuJoCo plant with the default line task reaches the MuJoCo run (only
+    other task kinds are refused there); the run itself is replaced by a stub."""
+    from mm_pin import cli
+    from mm_pin.errors import MmPinError
+
+    def stub(args, robot, scenario):
+        raise MmPinError("the MuJoCo run was reached")
+
+    monkeypatch.setattr(cli, "_run_mujoco", stub)
+    scenario = tmp_path / "case.toml"
+    scenario.write_text('[robot]\npreset = "paper"\n[run]\nduration = 0.3\n[plant]\nkind = "mujoco"\n'
+                        '[task]\nkind = "line"\n')
+    assert main(["simulate", "--scenario", str(scenario), "--out", str(tmp_path / "out"), "--quiet",
+                 "--no-figures", "--no-replay"]) == 2
+    err = capsys.readouterr().err
+    assert "the MuJoCo run was reached" in err and "cannot run on the MuJoCo plant" not in err

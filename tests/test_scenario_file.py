@@ -241,3 +241,62 @@ def test_the_complete_document_of_a_default_line_task_writes_the_line_out(tmp_pa
     task = spec.complete(robot, scenario)["task"]
     assert task["kind"] == "line"
     assert task["start"] == list(scenario.line_start) and task["velocity"] == list(scenario.line_velocity)
+
+
+def _tree_robot(tmp_path, extra: str = "") -> str:
+    tree = make_tree(tmp_path)
+    return (f"[robot]\nurdf = \"{tree.relative_to(tmp_path)}\"\narm_joints = {list(ARM_JOINTS)!r}\n"
+            f"end_frame = \"tool_link\"\n{extra}").replace("'", '"')
+
+
+def test_a_joint_locked_outside_its_limits_is_refused_at_the_locked_key(tmp_path):
+    """A ``[robot] locked`` value outside the joint's limits is refused naming ``robot.locked``."""
+    spec = load_scenario(_write(tmp_path, _tree_robot(tmp_path, "locked = { head_pan_joint = 9.0 }\n")))
+    with pytest.raises(ScenarioError, match=r"\[robot\] locked: joint 'head_pan_joint' cannot be locked at 9") as info:
+        spec.build_robot()
+    assert info.value.key == "robot.locked"
+
+
+def test_params_of_a_urdf_robot_are_refused(tmp_path):
+    """``[robot] params`` (Table I of the generated robot) with a ``urdf`` is refused at ``robot.params``."""
+    with pytest.raises(ScenarioError, match=r"\[robot\] params: changes the paper's generated robot; it cannot "
+                                            r"change a urdf file") as info:
+        load_scenario(_write(tmp_path, '[robot]\nurdf = "r.urdf"\n[robot.params]\nmc = 50.0\n'))
+    assert info.value.key == "robot.params"
+
+
+def test_a_scenario_files_payload_and_inertia_scale_reach_its_plant(tmp_path):
+    """``[plant] payload_mass`` and ``inertia_scale`` are read into the scenario's plant under their names,
+    and the command line runs that plant (its arguments carry them)."""
+    from mm_pin.cli import _from_scenario_file, build_parser
+
+    path = _write(tmp_path, '[robot]\npreset = "paper"\n[plant]\npayload_mass = 0.5\ninertia_scale = 1.2\n')
+    spec = load_scenario(path)
+    assert spec.plant["payload_mass"] == 0.5 and spec.plant["inertia_scale"] == 1.2
+    args = build_parser().parse_args(["simulate", "--scenario", str(path)])
+    _from_scenario_file(args)
+    assert args.payload_mass == 0.5 and args.inertia_scale == 1.2
+
+
+def test_the_completed_scenario_keeps_the_files_plant(tmp_path):
+    """A scenario file's complete document keeps its ``[plant]`` (payload, inertia scale) when no other
+    plant is given, and takes the one given otherwise."""
+    spec = load_scenario(_write(tmp_path, '[robot]\npreset = "paper"\n[plant]\npayload_mass = 0.5\n'
+                                          'inertia_scale = 1.2\n'))
+    robot = spec.build_robot()
+    doc = spec.complete(robot, spec.scenario(robot))
+    assert doc["plant"]["payload_mass"] == 0.5 and doc["plant"]["inertia_scale"] == 1.2
+    other = spec.complete(robot, spec.scenario(robot), plant={"kind": "ideal", "payload_mass": 2.0})
+    assert other["plant"] == {"kind": "ideal", "payload_mass": 2.0}
+
+
+def test_the_stored_scenarios_package_folders_are_relative_to_its_folder(tmp_path):
+    """The complete document of a URDF robot written into a result folder gives its ROS package folders
+    relative to that folder, so that the result tree can be moved with its workspace."""
+    from mm_pin.scenario_file import scenario_from_run
+
+    spec = load_scenario(_write(tmp_path, _tree_robot(tmp_path, 'package_dirs = ["ws/src"]\n')))
+    robot = spec.build_robot()
+    doc = scenario_from_run(robot, spec.scenario(robot), relative_to=tmp_path / "out")
+    assert doc["robot"]["package_dirs"] == ["../ws/src"]
+    assert doc["robot"]["urdf"] == "../ws/src/demo_description/urdf/robot.urdf.xacro"
