@@ -258,6 +258,27 @@ def test_arm_on_platform_is_the_platform_plus_the_arm():
     assert panda.existFrame("panda_panda_link0") and panda.names[1] == "panda_panda_joint1"
 
 
+def test_arm_on_platform_is_built_on_the_given_parameters():
+    """Other platform parameters (a 0.1 m wheel, a 60 kg chassis, the arm base at (0.05, 0.02)) reach the
+    Panda on the platform: its wheel radius and mass are theirs, and the arm base sits at their (xb, yb)
+    at r + 0.06 + 0.015 m above P0 (the deck over a 0.1 m wheel)."""
+    import pinocchio as pin
+
+    from mm_pin import PaperParams
+    from mm_pin.robots import ARMS, _urdf_path
+
+    p = PaperParams(r=0.1, mc=60.0, xb=0.05, yb=0.02)
+    robot = MobileManipulator.paper_platform_with_arm("panda", p)
+    panda = pin.buildModelFromUrdf(_urdf_path(ARMS["panda"].urdf))
+    assert robot.r == pytest.approx(0.1)
+    assert robot.total_mass() == pytest.approx(60.0 + 2 * p.mw + sum(i.mass for i in panda.inertias), rel=1e-9)
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, robot.configuration())
+    base = data.oMf[robot.model.getFrameId("panda_link0")].translation
+    p0 = data.oMf[robot.model.getFrameId("P0")].translation
+    assert base - p0 == pytest.approx([0.05, 0.02, 0.1 + 0.06 + 0.015], abs=1e-9)
+
+
 def test_the_robots_own_evaluation_methods_are_its_default_workspaces(robot):
     """``robot.refresh`` and ``robot.arm_relative_acceleration`` evaluate in ``robot.workspace``: the
     same numbers as Pinocchio's own CRBA and nonlinear effects, and as a fresh workspace."""
@@ -480,3 +501,140 @@ def test_a_urdf_robot_rebuilt_from_its_metadata_keeps_its_locks_and_orientation(
     again = MobileManipulator.from_metadata({"robot": robot.describe()})
     assert again.locked == locked
     assert again.orientation is True and again.n_outputs == robot.n_outputs == 8
+
+
+def _bare_link_urdf(link_body: str, extra: str = "") -> str:
+    """A one-link robot whose link ``body`` has ``link_body`` inside it."""
+    return f'<robot name="r"><link name="body">{link_body}</link>{extra}</robot>'
+
+
+def test_a_placeholder_box_has_the_size_its_inertia_implies(tmp_path):
+    """A missing visual mesh on a link without a collision shape is drawn as the uniform box whose mass
+    and principal moments the link's inertial gives: 0.2 x 0.3 x 0.4 m for a 2 kg box of those sides."""
+    from mm_pin.description import resolve_meshes
+
+    m, (a, b, c) = 2.0, (0.2, 0.3, 0.4)
+    ixx, iyy, izz = m * (b * b + c * c) / 12, m * (a * a + c * c) / 12, m * (a * a + b * b) / 12
+    xml = _bare_link_urdf(
+        f'<inertial><mass value="{m}"/><inertia ixx="{ixx}" iyy="{iyy}" izz="{izz}" ixy="0" ixz="0" iyz="0"/>'
+        '</inertial><visual><geometry><mesh filename="meshes/none.stl"/></geometry></visual>')
+    out, missing = resolve_meshes(xml, [str(tmp_path)], placeholders=True)
+    assert missing == ["meshes/none.stl"]
+    box = ET.fromstring(out).find("link/visual/geometry/box")
+    assert [float(s) for s in box.get("size").split()] == pytest.approx([a, b, c], rel=1e-4)
+
+
+def test_a_missing_visual_mesh_is_drawn_as_a_collision_mesh_found_in_a_package(tmp_path):
+    """The placeholder of a missing visual mesh is the link's collision mesh when that one is found as a
+    ``package://`` file through the package index (not through package_dirs)."""
+    from ros_tree import PACKAGE_XML
+
+    from mm_pin.description import resolve_meshes
+    from mm_pin.packages import PackageIndex
+
+    pkg = tmp_path / "src" / "some-folder"
+    (pkg / "meshes").mkdir(parents=True)
+    (pkg / "package.xml").write_text(PACKAGE_XML.format(name="parts"))
+    part = pkg / "meshes" / "part.stl"
+    part.write_text("solid part\nendsolid part\n")
+    xml = _bare_link_urdf('<visual><geometry><mesh filename="package://parts/meshes/none.stl"/></geometry></visual>'
+                          '<collision><geometry><mesh filename="package://parts/meshes/part.stl"/></geometry>'
+                          '</collision>')
+    out, missing = resolve_meshes(xml, [], PackageIndex([tmp_path / "src"], environ={}), placeholders=True)
+    assert missing == ["package://parts/meshes/none.stl"]
+    assert ET.fromstring(out).find("link/visual/geometry/mesh").get("filename") == str(part.resolve())
+
+
+def test_the_placeholder_warning_says_where_it_looked(tmp_path, caplog):
+    """The one warning about meshes drawn as placeholders names the places searched: the package_dirs
+    without a package index, the index's folders with one."""
+    import pinocchio as pin
+
+    from mm_pin.description import urdf_visuals
+    from mm_pin.packages import PackageIndex
+
+    xml = _bare_link_urdf('<visual><geometry><mesh filename="meshes/none.stl"/></geometry></visual>')
+    full = pin.buildModelFromXML(xml)
+    for packages, where in ((None, f"package_dirs ['{tmp_path}']"),
+                            (PackageIndex([tmp_path / "pkgs"], environ={}), f"package folders ({tmp_path / 'pkgs'})")):
+        caplog.clear()
+        with caplog.at_level("WARNING", logger="mm_pin"):
+            geom = urdf_visuals(xml, full, [], pin.neutral(full), [str(tmp_path)], packages)(None, placeholders=True)
+        warned = [r.getMessage() for r in caplog.records if "placeholder" in r.getMessage()]
+        assert len(warned) == 1 and where in warned[0], warned
+        assert geom.ngeoms == 1
+
+
+def test_a_mesh_not_found_on_no_link_is_named_by_its_path_and_the_reason():
+    """A loader's "Mesh ... could not be found." for a path no link names: the message is the path followed
+    directly by the reason, nothing between them."""
+    from mm_pin.description import mesh_failure
+
+    out = mesh_failure("Mesh /nowhere/x.stl could not be found.", build_urdf())
+    assert out == "mesh /nowhere/x.stl: the file is not found"
+
+
+def test_a_wheel_link_without_any_shape_says_so_without_a_reason_list():
+    """A wheel joint whose child link has no visual or collision: no radius, and the reason ends with what
+    is missing (there are no meshes to explain)."""
+    from mm_pin.description import wheel_radii
+
+    xml = _bare_link_urdf("", '<link name="w"/><joint name="wj" type="continuous"><parent link="body"/>'
+                              '<child link="w"/><axis xyz="0 1 0"/></joint>')
+    [(radius, why)] = wheel_radii(xml, ["wj"])
+    assert radius is None
+    assert why.endswith("has no cylinder, sphere or disc mesh"), why
+
+
+def test_a_wheel_joint_named_like_a_link_is_still_read_from_its_joint():
+    """URDF links and joints have separate names: a wheel joint named like a link (listed before it) still
+    gives the radius of its child link's cylinder."""
+    from mm_pin.description import wheel_radii
+
+    xml = _bare_link_urdf("", '<link name="wheel"/><link name="tyre"><collision><geometry>'
+                              '<cylinder radius="0.12" length="0.03"/></geometry></collision></link>'
+                              '<joint name="wheel" type="continuous"><parent link="body"/><child link="tyre"/>'
+                              '<axis xyz="0 1 0"/></joint>')
+    [(radius, why)] = wheel_radii(xml, ["wheel"])
+    assert radius == pytest.approx(0.12) and "cylinder" in why
+
+
+def test_a_given_reference_point_is_where_the_robot_puts_its_reference_frame(tmp_path):
+    """``reference_point=(lx, ly)`` on a file that has its own P_r frame, and on a robot whose P0 is not at
+    its root's height: the frame the robot names as its reference sits at (lx, ly) from P0, and
+    ``reference_point`` reports (lx, ly)."""
+    from conftest import lifted_tiago
+
+    from mm_pin.robots import PRESETS
+    from mm_pin.urdf import DEFAULT_URDF
+
+    given = MobileManipulator.from_urdf(DEFAULT_URDF, reference_point=(0.3, 0.1))
+    tiago = lifted_tiago(tmp_path)
+    for robot, point in ((given, (0.3, 0.1)), (tiago, PRESETS["tiago"].reference_point)):
+        m = robot.model
+        pr = m.frames[m.getFrameId(robot.reference_frame)].placement.translation
+        p0 = m.frames[m.getFrameId(robot.p0_frame)].placement.translation
+        assert (pr - p0)[:2] == pytest.approx(point, abs=1e-9)
+        assert robot.reference_point == pytest.approx(point, abs=1e-9)
+
+
+def test_a_non_finite_mass_matrix_names_its_rows():
+    """A P with a NaN in the row of dtheta1: the problem is named with that row and no other."""
+    from mm_pin.urdf import DEFAULT_URDF
+
+    robot = MobileManipulator.from_urdf(DEFAULT_URDF)
+    P = np.eye(4)
+    P[2, 3] = np.nan
+    problem = robot.mass_matrix_problem(P)
+    assert problem.endswith("non-finite entries in the rows of dtheta1"), problem
+
+
+def test_an_ill_conditioned_mass_matrix_blames_its_smallest_and_largest_rows_by_joint():
+    """A P whose smallest diagonal entry is in the row of dtheta2 and largest in that of dtheta_l, on a
+    robot from a file (no paper parameters): both rows are named, with their joints."""
+    from mm_pin.urdf import DEFAULT_URDF
+
+    robot = MobileManipulator.from_urdf(DEFAULT_URDF)
+    problem = robot.mass_matrix_problem(np.diag([1.0, 5.0, 1.0, 1e-13]))
+    assert "from 1e-13 (dtheta2) to 5 (dtheta_l)" in problem, problem
+    assert "dtheta2 of joint 'arm_joint2'" in problem and "dtheta_l of joint 'wheel_left_joint'" in problem
