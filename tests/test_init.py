@@ -151,3 +151,86 @@ def test_init_reports_against_the_descriptions_limits(tree, tmp_path):
     out = tmp_path / "case.toml"
     assert main(["init", "--urdf", str(tree), "--out", str(out)]) == 0
     assert load_scenario(out).limits["source"] == "urdf"
+
+
+def _paper_edit(tmp_path, transform, name="edited.urdf"):
+    """The paper's generated URDF, changed by ``transform(root)``, written to ``tmp_path / name``."""
+    import xml.etree.ElementTree as ET
+
+    from mm_pin.urdf import build_urdf
+
+    root = ET.fromstring(build_urdf())
+    transform(root)
+    path = tmp_path / name
+    path.write_text(ET.tostring(root, encoding="unicode"))
+    return path
+
+
+def _named(root, tag, name):
+    return next(e for e in root.iter(tag) if e.get("name") == name)
+
+
+def test_init_takes_joints_whose_child_link_is_a_wheel_as_wheels(tmp_path):
+    """Wheel joints named ``drive_*`` whose links are ``wheel_*`` but drawn as boxes (no radius to read):
+    the child link's name makes them the wheel pair, and the radius is flagged as a guess."""
+    import xml.etree.ElementTree as ET
+
+    def boxes(root):
+        for side in ("right", "left"):
+            _named(root, "joint", f"wheel_{side}_joint").set("name", f"drive_{side}")
+            link = _named(root, "link", f"wheel_{side}")
+            for el in list(link):
+                if el.tag in ("visual", "collision"):
+                    link.remove(el)
+            ET.SubElement(ET.SubElement(ET.SubElement(link, "collision"), "geometry"), "box", size="0.1 0.04 0.1")
+
+    found = detect(_paper_edit(tmp_path, boxes))
+    assert found.wheel_joints == ("drive_right", "drive_left")
+    assert found.wheel_radius == 0.1 and any("cannot be read" in n for n in found.notes["robot.wheel_joints"])
+
+
+def test_init_start_is_inside_a_narrow_range_away_from_zero(tmp_path):
+    """A shoulder limited to [1.0, 1.2] rad: the start posture keeps it within 10-90 % of that range."""
+    def narrow(root):
+        limit = _named(root, "joint", "arm_joint1").find("limit")
+        limit.set("lower", "1.0")
+        limit.set("upper", "1.2")
+
+    found = detect(_paper_edit(tmp_path, narrow))
+    assert 1.02 - 1e-4 <= found.start["arm_joint1"] <= 1.18 + 1e-4  # rounded to 1e-4 rad
+
+
+def test_init_prefers_a_frame_named_like_an_end_frame_to_a_later_one(tmp_path):
+    """A wrist camera fixed on the last arm link, a frame after end_point in the model: the end frame is
+    still end_point, the frame named like one."""
+    import xml.etree.ElementTree as ET
+
+    def camera(root):
+        ET.SubElement(root, "link", name="wrist_camera")
+        joint = ET.SubElement(root, "joint", name="wrist_camera_fixed", type="fixed")
+        ET.SubElement(joint, "parent", link="link2")
+        ET.SubElement(joint, "child", link="wrist_camera")
+        ET.SubElement(joint, "origin", xyz="0.2 0 0.05", rpy="0 0 0")
+
+    assert detect(_paper_edit(tmp_path, camera)).end_frame == "end_point"
+
+
+def test_init_does_not_call_a_vertical_spinner_on_the_platform_a_wheel(tmp_path):
+    """A lidar turning about z on the platform, a cylinder: it is locked as a joint not on the arm, not
+    described as a wheel or caster."""
+    import xml.etree.ElementTree as ET
+
+    def lidar(root):
+        link = ET.SubElement(root, "link", name="lidar")
+        ET.SubElement(ET.SubElement(ET.SubElement(link, "visual"), "geometry"), "cylinder", radius="0.04",
+                      length="0.05")
+        joint = ET.SubElement(root, "joint", name="lidar_spin", type="continuous")
+        ET.SubElement(joint, "parent", link="platform")
+        ET.SubElement(joint, "child", link="lidar")
+        ET.SubElement(joint, "origin", xyz="0.15 0 0.2", rpy="0 0 0")
+        ET.SubElement(joint, "axis", xyz="0 0 1")
+
+    found = detect(_paper_edit(tmp_path, lidar))
+    assert "lidar_spin" in found.locked
+    [note] = found.notes["robot.locked"]
+    assert "lidar_spin: not on the arm" in note, note
