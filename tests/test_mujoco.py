@@ -487,3 +487,24 @@ def test_a_bad_contact_length_or_time_names_the_field_and_its_unit(field, unit):
     with pytest.raises(InputError) as info:
         mp.ContactSettings(**{field: 0.0})
     assert f"{field} must be" in str(info.value) and f"[{unit}]" in str(info.value), str(info.value)
+
+
+def test_a_mujoco_run_records_its_plant_and_its_push(paper):
+    """A short pushed run's metadata says the plant was MuJoCo and records the push it was given (its
+    force and window), true and measured alike."""
+    pulse = Pulse((3.0, -2.0, 1.5, 0.5), 0.01, 0.04)
+    res = mp.simulate_mujoco(mp.build_mujoco(paper, friction=5.0), _controller(paper), disturbance=pulse,
+                             initial_coordinates=SIMULATION_I.initial_coordinates, duration=0.05)
+    assert res.metadata["mujoco"]["plant"] == "mujoco"
+    for key in ("disturbance", "measured"):
+        text = res.metadata[key]
+        assert "Pulse" in text and "-2" in text and "0.04" in text, (key, text)
+
+
+def test_simulation_one_on_mujoco_records_each_case_and_its_scenario(paper):
+    """Each case of Simulation I on MuJoCo carries its case name and the scenario it ran in its metadata."""
+    scenario = dataclasses.replace(SIMULATION_I, duration=0.05)
+    results, _ = mp.simulation_one_mujoco(paper, scenario, cases=("undisturbed",), ideal=False)
+    meta = results["undisturbed"].metadata
+    assert meta["case"] == "undisturbed"
+    assert meta["scenario"]["duration"] == 0.05 and meta["scenario"]["kp"] == SIMULATION_I.kp
