@@ -11,6 +11,7 @@ import os
 import re
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -86,6 +87,29 @@ def test_terms_equal_pinocchios_at_random_states(name):
                          (out.Phidot_zeta, out_k.Phidot_zeta)):
             assert ref.shape == got.shape and _relative(got, ref) < 1e-12
         assert abs(potential - robot.potential_energy(q)) <= 1e-12 * max(abs(potential), 1.0)
+
+
+def test_terms_equal_pinocchios_with_p0_ahead_of_the_platform_origin(tmp_path):
+    """A platform whose wheel axle (so P0) lies 0.12 m ahead of its link's origin, the case no preset
+    has (their P0 is at the origin): P0's world position, and with it y, Phi and Phidot zeta, turn with
+    the heading, and the generated code's terms equal Pinocchio's to 1e-12 at random headings."""
+    urdf = (Path(__file__).resolve().parent.parent / "urdf" / "mobile_manipulator.urdf").read_text()
+    for side in ("-0.171", "0.171"):
+        urdf = urdf.replace(f'<origin xyz="0 {side} 0.075"', f'<origin xyz="0.12 {side} 0.075"')
+    (tmp_path / "ahead.urdf").write_text(urdf)
+    robot = MobileManipulator.from_urdf(tmp_path / "ahead.urdf", p0_frame=None)
+    assert robot.p0_offset == pytest.approx((0.12, 0.0), abs=1e-15)
+    kernel = K.kernel_for(robot)
+    assert kernel is not None, K.why_not(robot)
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        coords = robot.home + rng.uniform(-3.0, 3.0, robot.n_coordinates)
+        zeta = rng.uniform(-5.0, 5.0, robot.nzeta)
+        rd, out = evaluate(robot, robot.configuration_from_coordinates(coords), zeta)
+        rd_k, out_k, _ = kernel.terms(coords, zeta)
+        for ref, got in ((rd.P, rd_k.P), (rd.xi, rd_k.xi), (rd.D, rd_k.D), (out.y, out_k.y), (out.Phi, out_k.Phi),
+                         (out.Phidot_zeta, out_k.Phidot_zeta)):
+            assert _relative(got, ref) < 1e-12
 
 
 def test_one_kernel_serves_every_robot_of_a_structure():
