@@ -31,6 +31,7 @@ import argparse
 import json
 import math
 import random
+import re
 import sys
 from collections import Counter
 from pathlib import Path
@@ -121,11 +122,26 @@ def wilson(detected: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
-def report(by_module: dict[str, dict[str, str | None]], only: set[str] | None) -> None:
+def equivalent_names(path: Path) -> set[str]:
+    """The mutants a survivors list argues equivalent: the rows ``| `name` | equivalent ... |`` of a
+    Markdown table such as docs/mutation-survivors.md."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        sys.exit(f"cannot read the list of equivalent mutants {path}: {exc}")
+    return set(re.findall(r"^\|\s*`(mm_pin\.[^`\s]+)`\s*\|\s*equivalent", text, flags=re.MULTILINE))
+
+
+def report(by_module: dict[str, dict[str, str | None]], only: set[str] | None,
+           equivalent: set[str] | None = None) -> None:
+    """The table and the package's score. Mutants in ``equivalent`` that were missed leave both the
+    count checked and the module's weight (its share of mutants that are not equivalent, as the
+    sample estimates it): the score over the mutants a test can detect."""
     columns = ["killed", "timeout", "segfault", "survived", "no tests", "suspicious"]
-    print(f"| module | mutants | {'sampled | ' if only is not None else ''}checked | {' | '.join(columns)} | score "
-          f"| 95 % interval |")
-    print("|---" * (len(columns) + 5 + (only is not None)) + "|")
+    eq_column = "equivalent | " if equivalent is not None else ""
+    print(f"| module | mutants | {'sampled | ' if only is not None else ''}checked | {' | '.join(columns)} | "
+          f"{eq_column}score | 95 % interval |")
+    print("|---" * (len(columns) + 5 + (only is not None) + (equivalent is not None)) + "|")
     total = sum(len(v) for v in by_module.values())
     estimate = variance = run_weight = 0.0
     all_checked = all_detected = all_chosen = 0
@@ -136,13 +152,16 @@ def report(by_module: dict[str, dict[str, str | None]], only: set[str] | None) -
         counts = Counter(v for v in chosen.values() if v is not None)
         checked = sum(counts[c] for c in DETECTED | MISSED)
         detected = sum(counts[c] for c in DETECTED)
+        eq = sum(1 for k, v in chosen.items() if v in MISSED and k in (equivalent or ()))
+        share = (checked - eq) / checked if checked else 1.0  # of the module's mutants, those not equivalent
+        checked -= eq
         all_checked += checked
         all_detected += detected
         all_chosen += len(chosen)
         if checked:
             p = detected / checked
             lo, hi = wilson(detected, checked)
-            weight = len(every) / total
+            weight = share * len(every) / total
             estimate += weight * p
             run_weight += weight
             fpc = (len(every) - checked) / max(len(every) - 1, 1)  # finite population: 0 when all checked
@@ -151,7 +170,7 @@ def report(by_module: dict[str, dict[str, str | None]], only: set[str] | None) -
                                                   f"{100 * lo:.0f}–{100 * hi:.0f} %")
         else:
             score, interval = "—", "not run"
-        cells = " | ".join(str(counts[c]) for c in columns)
+        cells = " | ".join(str(counts[c]) for c in columns) + (f" | {eq}" if equivalent is not None else "")
         sampled = f"{len(chosen)} | " if only is not None else ""
         print(f"| {module.removeprefix('mm_pin.')} | {len(every)} | {sampled}{checked} | {cells} | {score} "
               f"| {interval} |")
@@ -160,6 +179,8 @@ def report(by_module: dict[str, dict[str, str | None]], only: set[str] | None) -
     half = 1.96 * math.sqrt(variance)
     print(f"\n{total} mutants in {len(by_module) - len(empty)} modules; {all_checked} checked, {all_detected} "
           f"detected. No mutants in: {', '.join(m.removeprefix('mm_pin.') for m in empty) or 'none'}.")
+    if equivalent is not None:
+        print("Mutants argued equivalent are left out of the checked ones and of each module's weight.")
     if all_checked:
         print(f"Package score (modules weighted by their mutant counts): {100 * estimate:.1f} % "
               f"± {100 * half:.1f} % (95 %), over the modules that were run.")
@@ -192,6 +213,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seconds", type=float, default=15.0, help="budget: tests per function (default 15 s)")
     parser.add_argument("--restore", action="store_true", help="budget: put the full map of the tests back")
     parser.add_argument("--sample-only", action="store_true", help="report only the sample's verdicts")
+    parser.add_argument("--equivalent", type=Path, metavar="SURVIVORS.md",
+                        help="report: leave out the mutants this list argues equivalent (docs/mutation-survivors.md)")
     args = parser.parse_args(argv)
     if args.per_module < 1:
         parser.error(f"--per-module must be at least 1, not {args.per_module}")
@@ -206,7 +229,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.command == "survivors":
         survivors(by_module, only, args.mutants)
     else:
-        report(by_module, only)
+        report(by_module, only, None if args.equivalent is None else equivalent_names(args.equivalent))
 
 
 if __name__ == "__main__":

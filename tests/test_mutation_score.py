@@ -101,3 +101,27 @@ def test_a_damaged_mutmut_file_is_named_with_what_to_do(tmp_path, text):
     stats.write_bytes(text.encode("utf-8", "surrogateescape"))
     with pytest.raises(SystemExit, match=r"mutmut-stats.*run mutmut again"):
         score.budget(mutants, 15.0)
+
+
+def test_mutants_argued_equivalent_leave_the_count_and_the_weight(tmp_path, capsys):
+    """With a survivors list, the missed mutants it calls equivalent are not counted as checked, and a
+    module's weight is its estimated share of mutants that are not equivalent; a listed mutant that
+    was killed is not equivalent and stays counted; other verdicts in the list change nothing."""
+    # a: 4 checked of 8 (2 killed, 2 survived, one of them argued equivalent); b: 2 of 2, both killed
+    folder = _mutants(tmp_path, {"a": [1, 1, 0, 0, None, None, None, None], "b": [1, 1]})
+    survivors = tmp_path / "survivors.md"
+    survivors.write_text("| mutant | verdict | reason |\n|---|---|---|\n"
+                         "| `mm_pin.a.x_f__mutmut_3` | equivalent | x * s is x / s for s = +-1 |\n"
+                         "| `mm_pin.a.x_f__mutmut_4` | text | a label |\n"
+                         "| `mm_pin.b.x_f__mutmut_1` | equivalent | (wrongly: it was killed) |\n")
+    names = score.equivalent_names(survivors)
+    assert names == {"mm_pin.a.x_f__mutmut_3", "mm_pin.b.x_f__mutmut_1"}
+    score.report(score.verdicts(folder), only=None, equivalent=names)
+    out = capsys.readouterr().out
+    rows = {line.split(" | ")[0].strip("| "): line.split(" | ") for line in out.splitlines() if line.startswith("| ")}
+    assert rows["a"][2] == "3" and rows["a"][-3] == "1" and rows["a"][-2] == "66.7 %"
+    assert rows["b"][2] == "2" and rows["b"][-3] == "0" and rows["b"][-2] == "100.0 %"
+    # a stands for 8 * 3/4 = 6 mutants that are not equivalent, b for 2
+    assert f"{100 * (6 * 2 / 3 + 2 * 1.0) / 8:.1f} %" in out
+    with pytest.raises(SystemExit, match="cannot read the list"):
+        score.equivalent_names(tmp_path / "missing.md")
