@@ -157,7 +157,7 @@ def report(by_module: dict[str, dict[str, str | None]], only: set[str] | None,
         checked -= eq
         all_checked += checked
         all_detected += detected
-        all_chosen += len(chosen)
+        all_chosen += len(chosen) - eq
         if checked:
             p = detected / checked
             lo, hi = wilson(detected, checked)

@@ -123,5 +123,9 @@ def test_mutants_argued_equivalent_leave_the_count_and_the_weight(tmp_path, caps
     assert rows["b"][2] == "2" and rows["b"][-3] == "0" and rows["b"][-2] == "100.0 %"
     # a stands for 8 * 3/4 = 6 mutants that are not equivalent, b for 2
     assert f"{100 * (6 * 2 / 3 + 2 * 1.0) / 8:.1f} %" in out
+    # an equivalent mutant of a sample is not a sampled mutant left unchecked
+    run = {f"mm_pin.a.x_f__mutmut_{i}" for i in range(1, 5)} | {"mm_pin.b.x_f__mutmut_1", "mm_pin.b.x_f__mutmut_2"}
+    score.report(score.verdicts(folder), only=run, equivalent=names)
+    assert "not checked" not in capsys.readouterr().out
     with pytest.raises(SystemExit, match="cannot read the list"):
         score.equivalent_names(tmp_path / "missing.md")
