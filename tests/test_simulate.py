@@ -531,7 +531,8 @@ def test_the_compiled_loop_reports_progress_during_the_run(robot):
     if kernel.available() is not None:
         pytest.skip(f"no compiled kernel here: {kernel.available()}")
     calls = []
-    res = simulate(robot, DecouplingController(robot), duration=1.0, dt=0.1, progress=lambda t, T: calls.append(t))
+    res = simulate(robot, DecouplingController(robot), duration=1.0, dt=0.1, progress=lambda t, T: calls.append(t),
+                   backend="fast")
     assert res.metadata["backend"] == "fast" and res.status == "completed"
     assert len([t for t in calls if 0.0 < t < 0.5]) >= 2
     assert calls == sorted(calls) and calls[-1] == pytest.approx(1.0)
@@ -544,8 +545,8 @@ def test_the_compiled_loop_counts_the_samples_a_torque_limit_clipped(robot):
 
     if kernel.available() is not None:
         pytest.skip(f"no compiled kernel here: {kernel.available()}")
-    low = simulate(robot, DecouplingController(robot), duration=0.5, dt=0.1, torque_limit=5.0)
-    high = simulate(robot, DecouplingController(robot), duration=0.5, dt=0.1, torque_limit=1e6)
+    low = simulate(robot, DecouplingController(robot), duration=0.5, dt=0.1, torque_limit=5.0, backend="fast")
+    high = simulate(robot, DecouplingController(robot), duration=0.5, dt=0.1, torque_limit=1e6, backend="fast")
     assert low.metadata["backend"] == "fast"
     assert np.all(low.clipped_fraction > 0.5) and np.all(low.clipped_fraction <= 1.0)
     assert np.all(high.clipped_fraction == 0.0)
