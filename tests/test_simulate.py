@@ -393,9 +393,11 @@ def test_a_run_whose_heading_turns_past_pi_stays_continuous_and_decoupled(robot)
 SHORT_PUSH = dataclasses.replace(SIMULATION_I, duration=0.6, window=(0.2, 0.4))
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def short_runs():
-    """The disturbed, undisturbed and estimated cases of ``SHORT_PUSH``."""
+    """The disturbed, undisturbed and estimated cases of ``SHORT_PUSH`` (run for each test: a shared
+    run would be made inside the first test only, and a test's own view of what it calls is what
+    the mutation run's map of the tests records)."""
     from mm_pin.scenario import simulation_one
 
     return simulation_one(MobileManipulator.paper(), SHORT_PUSH, cases=("disturbed", "undisturbed", "estimated"),
@@ -444,9 +446,14 @@ def test_the_sample_at_3_s_counts_in_the_error_after_3_s():
 
 def test_a_method_outside_the_cost_tables_step_counts_runs():
     """An implicit scipy method (Radau, not among the explicit methods whose evaluations per step the
-    cost estimate knows) runs to the end on the default backend (the compiled loop where it builds)."""
+    cost estimate knows) runs to the end on the compiled loop, whose cost estimate takes its own path."""
+    from mm_pin import kernel
+
+    if kernel.available() is not None:
+        pytest.skip(f"no compiled kernel here: {kernel.available()}")
     robot = MobileManipulator.paper()
-    res = simulate(robot, DecouplingController(robot), duration=0.2, dt=0.1, method="Radau", rtol=1e-6, atol=1e-8)
+    res = simulate(robot, DecouplingController(robot), duration=0.2, dt=0.1, method="Radau", rtol=1e-6, atol=1e-8,
+                   backend="fast")
     assert res.status == "completed" and res.t[-1] == pytest.approx(0.2)
     assert res.metadata["method"] == "Radau"
 
