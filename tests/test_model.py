@@ -334,6 +334,33 @@ def test_wheel_radius_is_read_from_the_collision_before_the_visual(tmp_path):
     assert any("collision" in note and "0.09" not in note for note in robot.notes if "radius" in note)
 
 
+def test_wheel_radius_is_read_from_the_collision_mesh_before_the_visual_mesh(tmp_path):
+    """A wheel drawn only by meshes (no cylinder or sphere): a collision disc of r = 0.075 m, what
+    touches the floor, and a larger visual disc of 0.09 m listed first in the link. It rolls on the
+    collision mesh's radius, and the note names that mesh."""
+    from ros_tree import cylinder_stl
+
+    collision, visual = tmp_path / "collision_wheel.stl", tmp_path / "visual_wheel.stl"
+    collision.write_text(cylinder_stl(0.075, 0.04))
+    visual.write_text(cylinder_stl(0.09, 0.04))
+
+    def mesh_wheels(root):
+        for side in ("wheel_right", "wheel_left"):
+            link = _link(root, side)
+            for tag, stl in (("visual", visual), ("collision", collision)):
+                element = link.find(tag)  # the first one: the visual holding the wheel's cylinder
+                element.find("origin").set("rpy", "0 0 0")  # the STL disc's axis is already y, the wheel axis
+                geometry = element.find("geometry")
+                geometry.remove(geometry.find("cylinder"))
+                ET.SubElement(geometry, "mesh", filename=str(stl))
+
+    robot = MobileManipulator.from_urdf(_write(tmp_path, "meshes.urdf", mesh_wheels))
+    assert robot.r == pytest.approx(0.075, rel=1e-3)
+    notes = [note for note in robot.notes if "radius" in note]
+    assert any("collision_wheel.stl" in note for note in notes), notes
+    assert not any("visual_wheel.stl" in note for note in notes), notes
+
+
 def _add_link(root, name, parent, joint, kind, *, origin="0 0 0.2", mass="0.5", inertia=("0.001",) * 3,
               limit=None):
     link = ET.SubElement(root, "link", name=name)
