@@ -71,6 +71,15 @@ def html_file(robot, table, tmp_path_factory) -> Path:
     return write_replay_html(robot, table, tmp_path_factory.mktemp("replay") / "replay.html")
 
 
+PAGE_FPS = 5.0  # [1/s]: the frame rate of ``page``, low enough to build it in each test that reads it
+
+
+@pytest.fixture()
+def page(robot, table, tmp_path) -> Path:
+    """The synthetic result written as a replay HTML file at :data:`PAGE_FPS`, by the test that reads it."""
+    return write_replay_html(robot, table, tmp_path / "replay.html", fps=PAGE_FPS)
+
+
 def _commands(html: str) -> list[dict]:
     """The meshcat commands embedded in a replay page, decoded."""
     import umsgpack
@@ -861,9 +870,10 @@ def test_the_page_title_shows_the_given_title_verbatim(robot, table, tmp_path):
     assert reader.title == title
 
 
-def test_the_page_plays_on_opening_unless_autoplay_is_off(robot, table, html_file, tmp_path):
+def test_the_page_plays_on_opening_unless_autoplay_is_off(robot, table, tmp_path):
     """By default the replay page starts playing when it opens (once); ``autoplay=False`` opens it paused."""
-    assert _animation_options(html_file.read_text(encoding="utf-8")) == {"play": True, "repetitions": 1}
+    playing = write_replay_html(robot, table, tmp_path / "playing.html", fps=2.0)
+    assert _animation_options(playing.read_text(encoding="utf-8")) == {"play": True, "repetitions": 1}
     paused = write_replay_html(robot, table, tmp_path / "paused.html", fps=2.0, autoplay=False)
     assert _animation_options(paused.read_text(encoding="utf-8"))["play"] is False
 
@@ -937,14 +947,14 @@ def test_the_view_frames_every_arrow_up_to_its_heads_tip(robot, table):
     assert shown >= 4 and scene.force_length.max() > 2.5
 
 
-def test_each_arrow_head_sits_at_the_end_of_its_shaft(html_file):
+def test_each_arrow_head_sits_at_the_end_of_its_shaft(page):
     """On every frame, an arrow's head is placed where its shaft (scaled to the force) ends."""
-    tracks = _tracks(html_file.read_text(encoding="utf-8"))
+    tracks = _tracks(page.read_text(encoding="utf-8"))
     for name in ("force_P0", "force_end"):
         node = f"/meshcat/mm_pin/overlays/{name}"
         shaft = np.array([key["value"] for key in tracks[(node + "/shaft", ".scale")]])
         head = np.array([key["value"] for key in tracks[(node + "/head", ".position")]])
-        assert len(shaft) == len(head) == 4 * 30 + 1
+        assert len(shaft) == len(head) == int(4 * PAGE_FPS) + 1
         np.testing.assert_allclose(head[:, 0], shaft[:, 0], rtol=1e-6)
         np.testing.assert_array_equal(head[:, 1:], 0.0)
         assert shaft[:, 0].max() > 0.3  # the force's arrow, not the hidden stub
@@ -1102,13 +1112,13 @@ def test_the_pages_time_seek_counts_from_the_results_first_time(robot, table, tm
     assert float(match.group(1)) == pytest.approx(2.0, abs=1e-9)
 
 
-def test_the_page_packs_the_scenes_numbers_in_single_precision(html_file):
+def test_the_page_packs_the_scenes_numbers_in_single_precision(page):
     """Every number of the recorded scene is stored in single precision (it halves the page): packing a
     decoded command again in single precision gives the same bytes, in double precision longer ones."""
     import umsgpack
 
     packed = [base64.b64decode(b) for b in
-              re.findall(r'mmPinCommand\("([A-Za-z0-9+/=]+)"\)', html_file.read_text(encoding="utf-8"))]
+              re.findall(r'mmPinCommand\("([A-Za-z0-9+/=]+)"\)', page.read_text(encoding="utf-8"))]
     assert len(packed) > 20
     longer = 0
     for raw in packed:
@@ -1118,24 +1128,24 @@ def test_the_page_packs_the_scenes_numbers_in_single_precision(html_file):
     assert longer > len(packed) // 2
 
 
-def test_the_p0_mast_stands_under_the_p0_marker_on_every_frame(html_file):
+def test_the_p0_mast_stands_under_the_p0_marker_on_every_frame(page):
     """The mast from the floor to P0's marker follows P0: on every frame it stands at P0's x and y."""
-    tracks = _tracks(html_file.read_text(encoding="utf-8"))
+    tracks = _tracks(page.read_text(encoding="utf-8"))
     overlays = "/meshcat/mm_pin/overlays/"
     mast = np.array([key["value"] for key in tracks[(overlays + "P0_mast", ".position")]])
     marker = np.array([key["value"] for key in tracks[(overlays + "P0", ".position")]])
-    assert len(mast) == len(marker) == 4 * 30 + 1
+    assert len(mast) == len(marker) == int(4 * PAGE_FPS) + 1
     assert np.ptp(marker[:, 0]) > 1.0 and np.ptp(marker[:, 1]) > 0.5  # P0 moves in x and y, differently
     np.testing.assert_allclose(mast[:, :2], marker[:, :2], atol=1e-6)
     np.testing.assert_allclose(mast[:, 2], 0.0, atol=1e-6)
 
 
-def test_each_arrow_heads_cone_is_turned_onto_the_arrows_axis(html_file):
+def test_each_arrow_heads_cone_is_turned_onto_the_arrows_axis(page):
     """The cone of an arrow's head (meshcat draws a cone along y) is on the node that turns it onto the
     arrow's +x and puts it half its length along x: the head points along its force."""
     from mm_pin.viewer import _HEAD_LENGTH
 
-    commands = _commands(html_file.read_text(encoding="utf-8"))
+    commands = _commands(page.read_text(encoding="utf-8"))
     for name in ("force_P0", "force_end"):
         head = f"/meshcat/mm_pin/overlays/{name}/head/"
         [cone] = [c for c in commands if c["type"] == "set_object" and c["path"].startswith(head)]
