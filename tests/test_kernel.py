@@ -73,10 +73,14 @@ def test_terms_equal_pinocchios_at_random_states(name):
     the platform): P, xi, D, y, Phi, Phidot zeta and the potential energy from the generated code equal
     Pinocchio's to 1e-12 of each term's largest entry (measured: 7.1e-15 at most, benchmarks/
     kernel_agreement.py), far from home too."""
-    robot = preset(name)
+    _assert_terms_equal_pinocchios(preset(name), seed=7)
+
+
+def _assert_terms_equal_pinocchios(robot: MobileManipulator, seed: int) -> None:
+    """The kernel's terms of ``robot`` against Pinocchio's at 10 random states far from home."""
     kernel = K.kernel_for(robot)
     assert kernel is not None, K.why_not(robot)
-    rng = np.random.default_rng(7)
+    rng = np.random.default_rng(seed)
     for _ in range(10):
         coords = robot.home + rng.uniform(-3.0, 3.0, robot.n_coordinates)
         zeta = rng.uniform(-5.0, 5.0, robot.nzeta)
@@ -99,17 +103,7 @@ def test_terms_equal_pinocchios_with_p0_ahead_of_the_platform_origin(tmp_path):
     (tmp_path / "ahead.urdf").write_text(urdf)
     robot = MobileManipulator.from_urdf(tmp_path / "ahead.urdf", p0_frame=None)
     assert robot.p0_offset == pytest.approx((0.12, 0.0), abs=1e-15)
-    kernel = K.kernel_for(robot)
-    assert kernel is not None, K.why_not(robot)
-    rng = np.random.default_rng(3)
-    for _ in range(10):
-        coords = robot.home + rng.uniform(-3.0, 3.0, robot.n_coordinates)
-        zeta = rng.uniform(-5.0, 5.0, robot.nzeta)
-        rd, out = evaluate(robot, robot.configuration_from_coordinates(coords), zeta)
-        rd_k, out_k, _ = kernel.terms(coords, zeta)
-        for ref, got in ((rd.P, rd_k.P), (rd.xi, rd_k.xi), (rd.D, rd_k.D), (out.y, out_k.y), (out.Phi, out_k.Phi),
-                         (out.Phidot_zeta, out_k.Phidot_zeta)):
-            assert _relative(got, ref) < 1e-12
+    _assert_terms_equal_pinocchios(robot, seed=3)
 
 
 def test_one_kernel_serves_every_robot_of_a_structure():
