@@ -723,8 +723,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the disturbance acts for T1 < t < T2 [s] (default 1 2)")
     p.add_argument("--dt", type=float, default=0.01, help="sampling interval [s] (default 0.01)")
     p.add_argument("--method", default="DOP853", help="scipy integrator (default DOP853)")
-    p.add_argument("--rtol", type=float, default=1e-10)
-    p.add_argument("--atol", type=float, default=1e-12)
+    p.add_argument("--rtol", type=float, default=1e-10, help="the integrator's relative tolerance (default 1e-10)")
+    p.add_argument("--atol", type=float, default=1e-12, help="the integrator's absolute tolerance (default 1e-12)")
     p.add_argument("--paper-D", action="store_true", help="controller uses the paper's block-diagonal D")
     add_backend_option(p, "the closed loop")
     p.add_argument("--observer-gain", type=float, default=100.0, metavar="K",

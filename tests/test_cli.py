@@ -357,3 +357,84 @@ def test_a_scenario_files_line_task_is_accepted_by_the_mujoco_plant(tmp_path, ca
                  "--no-figures", "--no-replay"]) == 2
     err = capsys.readouterr().err
     assert "the MuJoCo run was reached" in err and "cannot run on the MuJoCo plant" not in err
+
+
+def test_the_committed_cli_reference_is_what_the_parser_says():
+    """docs/cli.md lists every subcommand's options, arguments, defaults and help exactly as the parser
+    holds them: an option, default or help changed in the code and not in the reference fails here
+    (rewrite it with ``python -m mm_pin.clidoc docs/cli.md``)."""
+    from pathlib import Path
+
+    from mm_pin.clidoc import reference
+
+    committed = (Path(__file__).resolve().parents[1] / "docs" / "cli.md").read_text(encoding="utf-8")
+    written = reference()
+    if committed != written:
+        import difflib
+
+        diff = "\n".join(difflib.unified_diff(committed.splitlines(), written.splitlines(), "docs/cli.md",
+                                              "the parser", lineterm="", n=0))
+        pytest.fail(f"docs/cli.md is not the parser's reference (python -m mm_pin.clidoc docs/cli.md):\n{diff}")
+
+
+def test_the_reference_names_every_option_of_every_subcommand():
+    """No option of any subcommand is left out of the reference, and each subcommand has its section."""
+    import argparse
+
+    from mm_pin.cli import build_parser
+    from mm_pin.clidoc import reference
+
+    parser = build_parser()
+    text = reference(parser)
+    (subparsers,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    assert set(subparsers.choices) == {"robots", "model", "init", "urdf", "simulate", "replay", "sweep"}
+    for name, sub in subparsers.choices.items():
+        section = text.split(f"\n## mm-pin {name}\n", 1)[1].split("\n## ", 1)[0]
+        for action in sub._actions:
+            if isinstance(action, argparse._HelpAction):
+                continue
+            label = f"`{action.option_strings[0]}`" if action.option_strings else f"`{action.dest}` (positional)"
+            assert f"| {label}" in section, (name, label)
+
+
+def test_the_reference_shows_each_kind_of_option_as_help_would():
+    """On a parser written here: a flag, a required option, two named values, a repeated value with
+    choices, an integer, a %(default)s in the help and a group each come out as written below."""
+    import argparse
+
+    from mm_pin.clidoc import reference
+
+    parser = argparse.ArgumentParser(prog="demo", description="A demo | with a pipe.")
+    parser.add_argument("--flag", action="store_true", help="a flag")
+    parser.add_argument("--need", required=True, metavar="FILE", help="needed")
+    parser.add_argument("--pair", type=float, nargs=2, default=[1.0, 2.0], metavar=("A", "B"), help="two")
+    parser.add_argument("--pick", choices=("x", "y"), nargs="+", default=["x"], help="picked from %(choices)s")
+    parser.add_argument("--count", type=int, default=3, help="how many (default %(default)s)")
+    parser.add_argument("--maybe", nargs="?", default=None, help="")
+    group = parser.add_argument_group("extra")
+    group.add_argument("--many", action="append", default=[], metavar="V", help="repeatable")
+    lines = reference(parser).splitlines()
+    assert "`demo`: A demo | with a pipe." in lines
+    assert "| `--flag` |  |  | a flag |" in lines
+    assert "| `--need` | `FILE` | *required* | needed |" in lines
+    assert "| `--pair` | `A B (number)` | `1.0 2.0` | two |" in lines
+    assert "| `--pick` | `{x,y} [{x,y} ...]` | `x` | picked from x, y |" in lines
+    assert "| `--count` | `COUNT (integer)` | `3` | how many (default 3) |" in lines
+    assert "| `--maybe` | `[MAYBE]` |  |  |" in lines
+    assert "| `--many` | `V` | `(none)` | repeatable |" in lines
+    assert lines.index("**extra**") > lines.index("| `--maybe` | `[MAYBE]` |  |  |")
+
+
+def test_the_reference_is_written_by_its_module_and_refuses_a_wrong_call(tmp_path, capsys):
+    """``python -m mm_pin.clidoc FILE`` writes the reference to FILE (``-``: standard output); any
+    other number of arguments is a usage error (exit code 2) that writes nothing."""
+    from mm_pin.clidoc import main as clidoc_main
+    from mm_pin.clidoc import reference
+
+    assert clidoc_main([str(tmp_path / "cli.md")]) == 0
+    assert (tmp_path / "cli.md").read_text(encoding="utf-8") == reference()
+    assert clidoc_main(["-"]) == 0
+    assert capsys.readouterr().out == reference()
+    assert clidoc_main([]) == 2 and clidoc_main(["a", "b"]) == 2
+    assert "usage: python -m mm_pin.clidoc FILE" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cli.md"]
