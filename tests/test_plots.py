@@ -257,3 +257,89 @@ def test_the_joint_angle_figure_shows_the_paper_robots_angles_in_degrees():
     assert "deg" in ax.get_ylabel()
     assert np.allclose(first.get_ydata(), 57.2958, rtol=1e-4)
     assert np.allclose(second.get_ydata(), -28.6479 * t, rtol=1e-4)
+
+
+def _paper_run(status: str = "completed") -> SimpleNamespace:
+    """A record of the paper's robot (5 samples) with every field the paper's figures read."""
+    from mm_pin.vectors import PAPER_NAMES
+
+    n = 5
+    t = np.linspace(0.0, 2.0, n)
+    ramp = np.outer(t, np.ones(4))
+    return SimpleNamespace(t=t, coords=np.column_stack((t, 0.1 * t, 0.2 * t, t, t, 1 + 0 * t, -t)),
+                           zeta=ramp, y=ramp, yd=ramp[:, :2], e=0.01 * ramp, tau=ramp, w=ramp, status=status,
+                           names=PAPER_NAMES, observer={"r": ramp, "Dw": ramp, "w_hat": ramp})
+
+
+# (file, title, x label, y labels top to bottom, legend of the first panel), from the paper's captions
+# (Figs. 2-9) and the quantities' units: angles of the paper's robot in degrees as in its Fig. 3.
+PAPER_FIGURE_LABELS = [
+    ("fig2_motion.png", "Fig. 2 - motion of the mobile manipulator", "X [m]", ["Y [m]"],
+     ["P0", "end point", "task line"]),
+    ("fig3_joint_angles.png", "Fig. 3 - joint angles of the manipulator", "t [s]", ["angle [deg]"],
+     ["theta1", "theta2"]),
+    ("fig4_joint_rates.png", "Fig. 4 - rates of the joint angles", "t [s]", ["rate [rad/s]"],
+     ["dtheta1", "dtheta2"]),
+    ("fig5_wheel_angles.png", "Fig. 5 - wheel angles of the platform", "t [s]", ["angle [rad]"],
+     ["theta_r", "theta_l"]),
+    ("fig6_wheel_rates.png", "Fig. 6 - rates of the wheel angles", "t [s]", ["rate [rad/s]"],
+     ["dtheta_r", "dtheta_l"]),
+    ("fig7_tracking_errors.png", "Fig. 7 - tracking errors", "t [s]", ["error [m]"], ["e1", "e2", "e3", "e4"]),
+    ("fig8_platform_torques.png", "Fig. 8 - platform torques", "t [s]", ["tau_r [N m]", "tau_l [N m]"],
+     ["disturbance", "with disturbance", "without disturbance"]),
+    ("fig9_arm_torques.png", "Fig. 9 - manipulator torques", "t [s]", ["tau1 [N m]", "tau2 [N m]"],
+     ["disturbance", "with disturbance", "without disturbance"]),
+    ("fig10_decoupling.png", "Decoupling: output deviation caused by the disturbance", "t [s]",
+     ["max |y - y_undisturbed| [m]"], ["disturbance", "disturbed (status: completed)",
+                                       "uncompensated (status: singular)", "estimated (status: completed)"]),
+    ("fig11_observer.png", "Observer: r (dashed) against the true D w (solid)", "t [s]",
+     ["generalised force [N m]", "force [N]"], ["disturbance"] + [f"(D w) on {n}" for n in
+                                                                 ("dtheta_r", "dtheta_l", "dtheta1", "dtheta2")]),
+]
+
+
+@pytest.mark.parametrize("name, title, xlabel, ylabels, legend", PAPER_FIGURE_LABELS,
+                         ids=[row[0] for row in PAPER_FIGURE_LABELS])
+def test_each_figure_names_what_it_shows_and_in_which_unit(name, title, xlabel, ylabels, legend):
+    """Each of the paper's figures (and the decoupling and observer figures) is titled by what it
+    shows (the paper's figure number for Figs. 2-9), labels the time or plane axis and each panel's
+    quantity with its unit, and its first panel's legend names every line drawn."""
+    import matplotlib.pyplot as plt
+
+    from mm_pin.plots import paper_figures
+
+    results = {"disturbed": _paper_run(), "undisturbed": _paper_run(), "uncompensated": _paper_run("singular"),
+               "estimated": _paper_run()}
+    figs = paper_figures(results, window=(0.5, 1.0))
+    try:
+        axes = [ax for ax in figs[name].axes if ax.get_ylabel()]
+        assert axes[0].get_title() == title
+        assert axes[-1].get_xlabel() == xlabel
+        assert [ax.get_ylabel() for ax in axes] == ylabels
+        assert [text.get_text() for text in axes[0].get_legend().get_texts()] == legend
+    finally:
+        for fig in figs.values():
+            plt.close(fig)
+
+
+def test_the_second_observer_and_grip_panels_say_what_they_show():
+    """The observer figure's lower panel is titled for the force estimate and names each true force;
+    the grip figure's title gives the friction coefficient of the run and its panels their units."""
+    import matplotlib.pyplot as plt
+
+    from mm_pin.plots import observer_figure
+
+    fig = observer_figure(_paper_run())
+    bottom = fig.axes[1]
+    assert bottom.get_title() == "Force estimate D^+ r (dashed) against w (solid)"
+    assert [t.get_text() for t in bottom.get_legend().get_texts()] == [f"w{k} true" for k in range(1, 5)]
+    plt.close(fig)
+    fig = slip_figure({"disturbed": _contact_run(1.0), "undisturbed": _contact_run(0.0)})
+    speed, use, normal = fig.axes
+    assert speed.get_title() == "Wheel grip on MuJoCo (friction 0.5)"
+    assert [ax.get_ylabel() for ax in fig.axes] == ["slip speed [m/s]", "friction use |F_t| / (mu N)",
+                                                    "normal force [N]"]
+    assert normal.get_xlabel() == "t [s]"
+    assert [t.get_text() for t in speed.get_legend().get_texts()] == [
+        "right, disturbed", "left, disturbed", "right, undisturbed", "left, undisturbed"]
+    plt.close(fig)
