@@ -1316,6 +1316,10 @@ def _ignore_sigint() -> None:
 PARENT_POLL_SECONDS = 1.0
 
 
+#: How long [s] an interrupted pool sweep waits for each terminated worker to end before it kills it.
+PROCESS_STOP_SECONDS = 5.0
+
+
 def _worker_start(parent: int) -> None:
     """Pool worker initializer: ignore Ctrl-C (:func:`_ignore_sigint`), and end when the sweeping process
     ``parent`` ends. The sweep stops its workers itself when it is interrupted or terminated in the main
@@ -1361,6 +1365,36 @@ def _mp_context() -> Any:
     return mp.get_context("spawn")
 
 
+@contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """Hold Ctrl-C and SIGTERM back while the block runs (in the main thread; elsewhere nothing changes),
+    then deliver the first that came to the handler that was in place.
+
+    A pool starts its workers inside ``submit``: a process forked there but not yet recorded in the
+    pool cannot be stopped by the sweep, and once the sweep has exited it fails to open the pool's
+    semaphores and prints a traceback. Held back, the signal arrives after the pool knows every worker.
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held: list[int] = []
+
+    def hold(signum: int, frame: Any) -> None:
+        held.append(signum)
+
+    previous = {signum: signal.signal(signum, hold) for signum in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        if held:
+            signal.raise_signal(held[0])
+
+
 def _refill(pending: dict[Any, dict[str, Any]], queue: Iterator[dict[str, Any]], window: int,
             submit: Callable[[dict[str, Any]], Any]) -> None:
     """Submit cases from ``queue`` until ``window`` futures are pending (or the queue is empty)."""
@@ -1393,7 +1427,8 @@ def _run_pool(todo: Sequence[dict[str, Any]], sink: RowSink, case_kwargs: dict[s
     try:
         while True:
             try:
-                _refill(pending, queue, window, lambda params: pool.submit(fn, params))
+                with _signals_held():  # every worker the pool starts is in pool._processes when a signal stops it
+                    _refill(pending, queue, window, lambda params: pool.submit(fn, params))
             except (BrokenProcessPool, RuntimeError) as exc:
                 raise broken(exc) from exc
             if not pending:
@@ -1415,12 +1450,17 @@ def _run_pool(todo: Sequence[dict[str, Any]], sink: RowSink, case_kwargs: dict[s
             if failure is not None:
                 raise broken(failure) from failure
     except BaseException:
-        for fut in pending:
-            fut.cancel()
-        # Stop the cases that are running: their rows are not journaled, a new run computes them.
-        for process in list(getattr(pool, "_processes", {}).values()):
-            process.terminate()
+        # The pool's own thread cancels the cases not started (a future cancelled here, while that thread
+        # still holds it, makes it fail with InvalidStateError once the workers are stopped: Python < 3.12).
+        processes = list((getattr(pool, "_processes", None) or {}).values())  # shutdown() forgets them
         pool.shutdown(wait=False, cancel_futures=True)
+        # Stop the cases that are running: their rows are not journaled, a new run computes them.
+        for process in processes:
+            process.terminate()
+        for process in processes:  # gone before this process exits and the pool's semaphores with it
+            process.join(PROCESS_STOP_SECONDS)
+            if process.exitcode is None:
+                process.kill()
         raise
     pool.shutdown(wait=True)
 

@@ -205,6 +205,100 @@ def test_sigterm_stops_a_pool_sweep_and_leaves_no_process_behind(tmp_path):
     assert len(sweep.read_table(out / sweep.TABLE_NAME)) == 4
 
 
+def _marked(mark: str) -> set[int]:
+    """The live processes whose environment holds ``MM_PIN_TEST_MARK=mark`` (a sweep's and everything it
+    started, wherever they were reparented)."""
+    pids = set()
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            environ = Path(f"/proc/{entry}/environ").read_bytes()
+        except OSError:
+            continue
+        if f"MM_PIN_TEST_MARK={mark}".encode() in environ.split(b"\0") and _alive(int(entry)):
+            pids.add(int(entry))
+    return pids
+
+
+@pytest.mark.skipif(not Path("/proc/self/environ").exists(), reason="reads the processes' environments from /proc")
+def test_sigterm_while_the_pool_starts_its_workers_stops_the_sweep_cleanly(tmp_path):
+    """SIGTERM that comes while the pool is still starting its workers (before any case runs) stops the sweep
+    as one that comes later does: exit code 143, its message, no traceback (a worker forked but not yet known
+    to the pool used to fail to open the pool's semaphores once the sweep had exited, and the pool's thread to
+    fail on a case cancelled under it), no process of the sweep left running; the same command then resumes."""
+    spec = tmp_path / "spec.toml"
+    spec.write_text("[base]\nduration = 2.0\ncontrol_rate = 1000.0\n[grid]\nkp = [16.0, 25.0, 36.0, 49.0]\n")
+    out = tmp_path / "out"
+    mark = f"{os.getpid()}-{tmp_path.name}"
+    proc = subprocess.Popen([sys.executable, "-m", "mm_pin", "sweep", str(spec), "--workers", "2", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "MM_PIN_TEST_MARK": mark})
+    try:
+        started = proc.stderr.readline()  # printed just before the pool is made: its workers are not up yet
+        assert "to run on 2 local processes" in started, started
+        while len(_descendants(proc.pid)) < 2:  # the resource tracker and the forkserver, which takes seconds
+            assert proc.poll() is None, proc.stderr.read()  # to import the package before it forks a worker
+            time.sleep(0.01)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=HANG_LIMIT_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert "Traceback" not in err and "Error" not in err, err
+    assert "terminated (SIGTERM) after 0 of 4 cases" in err
+    for _ in range(int(HANG_LIMIT_S / 0.1)):  # a worker stopped late may take a moment to go
+        if not _marked(mark):
+            break
+        time.sleep(0.1)
+    assert not _marked(mark)
+    resumed = _run_cli("sweep", str(spec), "--workers", "1", "--out", str(out), "--quiet")
+    assert resumed.returncode == 0, resumed.stderr
+    assert len(sweep.read_table(out / sweep.TABLE_NAME)) == 4
+
+
+def test_a_signal_held_back_while_workers_start_reaches_its_handler_after():
+    """Ctrl-C or SIGTERM that comes while a pool starts its workers is held back and delivered, once, to the
+    handler that was in place as soon as the block ends; the handlers are then as they were."""
+    import threading
+
+    from mm_pin.sweep import _signals_held
+
+    seen: list[int] = []
+    previous = signal.signal(signal.SIGTERM, lambda signum, frame: seen.append(signum))
+    try:
+        with _signals_held():
+            os.kill(os.getpid(), signal.SIGTERM)
+            for _ in range(100):  # a handler runs between bytecodes: give it chances to (wrongly) run here
+                sum(range(10))
+            assert seen == []
+        assert seen == [signal.SIGTERM]
+        with pytest.raises(KeyboardInterrupt):
+            with _signals_held():
+                os.kill(os.getpid(), signal.SIGINT)
+                assert seen == [signal.SIGTERM]
+        with _signals_held():
+            pass
+        assert seen == [signal.SIGTERM]
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        outside: list[BaseException] = []
+
+        def in_a_thread() -> None:  # signal.signal may not be called there: the block runs as it is
+            try:
+                with _signals_held():
+                    pass
+            except BaseException as exc:  # noqa: BLE001
+                outside.append(exc)
+
+        thread = threading.Thread(target=in_a_thread)
+        thread.start()
+        thread.join()
+        assert outside == []
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process tree from /proc")
 @pytest.mark.parametrize("how", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
 def test_a_sweep_outside_the_main_thread_leaves_no_process_behind(tmp_path, how):
