@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from mm_pin.cli import main
@@ -438,3 +439,83 @@ def test_the_reference_is_written_by_its_module_and_refuses_a_wrong_call(tmp_pat
     assert clidoc_main([]) == 2 and clidoc_main(["a", "b"]) == 2
     assert "usage: python -m mm_pin.clidoc FILE" in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cli.md"]
+
+
+class _Recorded(Exception):
+    """Raised by a stand-in for the run, once it has recorded what it was given."""
+
+
+def _run_given(monkeypatch, tmp_path, *flags):
+    """The robot and keyword arguments ``mm-pin simulate FLAGS`` hands to ``simulation_one`` (the run itself
+    is not made), and the scenario's fields."""
+    from mm_pin import scenario as scenario_module
+
+    given = {}
+
+    def record(robot, **kwargs):
+        given.update(kwargs, robot=robot)
+        raise _Recorded
+
+    monkeypatch.setattr(scenario_module, "simulation_one", record)
+    with pytest.raises(_Recorded):
+        main(["simulate", "--out", str(tmp_path / "out"), "--quiet", *flags])
+    return given
+
+
+def test_every_run_option_of_simulate_reaches_the_run_with_its_value(monkeypatch, tmp_path):
+    """The scenario's duration, gains, push and window, the sampling interval, the integrator and its
+    tolerances, the paper's D, the observer gain and the cases: each option is handed to the run as given."""
+    from mm_pin.scenario import CASES
+
+    given = _run_given(monkeypatch, tmp_path, "--duration", "1.25", "--kp", "16", "--kv", "8", "--force", "5", "6",
+                       "7", "8", "--window", "0.25", "0.5", "--dt", "0.02", "--method", "Radau", "--rtol", "1e-7",
+                       "--atol", "1e-9", "--paper-D", "--observer-gain", "50")
+    scenario = given["scenario"]
+    assert (scenario.duration, scenario.kp, scenario.kv) == (1.25, 16.0, 8.0)
+    assert scenario.force == (5.0, 6.0, 7.0, 8.0) and scenario.window == (0.25, 0.5)
+    assert scenario.observer_gain == 50.0
+    assert (given["dt"], given["method"], given["rtol"], given["atol"]) == (0.02, "Radau", 1e-7, 1e-9)
+    assert given["paper_D"] is True and given["cases"] == CASES and given["task"] is None
+    for unset in ("control_rate", "delay", "noise", "torque_limit", "plant", "controller"):
+        assert unset not in given, unset
+    assert given["robot"].preset is None  # the paper's robot
+    defaults = _run_given(monkeypatch, tmp_path)
+    assert defaults["paper_D"] is False and (defaults["dt"], defaults["method"]) == (0.01, "DOP853")
+    assert defaults["scenario"].force == (100.0, 100.0, 100.0, 100.0)  # the paper's push
+    assert _run_given(monkeypatch, tmp_path, "--force", "3")["scenario"].force == (3.0, 3.0, 3.0, 3.0)
+
+
+def test_every_imperfection_option_of_simulate_reaches_the_run_with_its_value(monkeypatch, tmp_path):
+    """Sampled control, delay, seeded noise on q and zeta, a torque limit, an unknown payload and scaled
+    inertias reach the run as given; the plant is the robot changed by the payload and the scale, the
+    controller's model is not."""
+    given = _run_given(monkeypatch, tmp_path, "--control-rate", "250", "--delay", "2", "--noise-q", "1e-4",
+                       "--noise-zeta", "2e-4", "--noise-seed", "7", "--torque-limit", "40", "--payload-mass", "1.5",
+                       "--inertia-scale", "1.25")
+    assert (given["control_rate"], given["delay"], given["torque_limit"]) == (250.0, 2, 40.0)
+    noise = given["noise"]
+    assert (noise.q_std, noise.zeta_std, noise.seed) == (1e-4, 2e-4, 7)
+    robot, plant = given["robot"], given["plant"]
+    assert plant is not robot and robot.total_mass() == pytest.approx(112.0)  # the controller's model: Table I
+    assert plant.total_mass() == pytest.approx(1.25 * (112.0 + 1.5))  # the payload, then every mass scaled
+    only_noise = _run_given(monkeypatch, tmp_path, "--control-rate", "250", "--noise-zeta", "2e-4")
+    assert only_noise["noise"].q_std == 0.0 and only_noise["noise"].zeta_std == 2e-4
+    assert _run_given(monkeypatch, tmp_path, "--payload-mass", "2")["plant"].total_mass() == pytest.approx(114.0)
+    assert _run_given(monkeypatch, tmp_path, "--inertia-scale", "2")["plant"].total_mass() == pytest.approx(224.0)
+
+
+def test_the_qp_options_of_simulate_reach_the_limit_aware_controller(monkeypatch, tmp_path):
+    """With --controller qp, the limits, the singularity mode, the grip bound and the control period reach the
+    controller's options, and --torque-limit is every effort limit of the QP, not a clipping of the run."""
+    given = _run_given(monkeypatch, tmp_path, "--controller", "qp", "--torque-limit", "30", "--grip", "0.8",
+                       "--singularity", "damped", "--control-rate", "500", "--velocity-limit", "0.5")
+    assert given["controller"] == "qp" and "torque_limit" not in given
+    options = given["controller_options"]
+    assert options["singularity"] == "damped" and options["period"] == pytest.approx(1 / 500)
+    assert options["grip"].mu == 0.8
+    assert all(e == 30.0 for e in options["limits"].effort)
+    full = _run_given(monkeypatch, tmp_path, "--controller", "qp")["controller_options"]["limits"].velocity
+    finite = np.isfinite(full)
+    assert finite.any() and np.array_equal(options["limits"].velocity[finite], 0.5 * full[finite])
+    plain = _run_given(monkeypatch, tmp_path, "--controller", "qp")["controller_options"]
+    assert plain["singularity"] == "stop" and "grip" not in plain and "period" not in plain
