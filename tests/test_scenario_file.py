@@ -300,3 +300,94 @@ def test_the_stored_scenarios_package_folders_are_relative_to_its_folder(tmp_pat
     doc = scenario_from_run(robot, spec.scenario(robot), relative_to=tmp_path / "out")
     assert doc["robot"]["package_dirs"] == ["../ws/src"]
     assert doc["robot"]["urdf"] == "../ws/src/demo_description/urdf/robot.urdf.xacro"
+
+
+def _every_key(tmp_path) -> dict:
+    """A document that sets every key of the schema (a urdf robot, a circle task, the MuJoCo plant, the QP),
+    each to a value of its own."""
+    return {
+        "robot": {"urdf": str(tmp_path / "r.urdf"), "wheel_joints": ["wr", "wl"], "arm_joints": ["a1", "a2", "a3"],
+                  "end_frame": "tool", "locked": {"head": 0.25}, "xacro_args": {"arm": "ur5", "n": 3},
+                  "package_dirs": [str(tmp_path / "pkgs")], "wheel_radius": 0.11, "wheel_axis_tolerance": 1e-3,
+                  "reference_point": [0.4, -0.05], "orientation": True},
+        "start": {"x0": 0.5, "a1": 0.2},
+        "task": {"kind": "circle", "centre": [1.0, 2.0], "radius": 0.3, "angular_velocity": 0.7, "phase": 0.1},
+        "push": {"force": [1.0, 2.0, 3.0, 4.0], "window": [0.5, 0.75]},
+        "gains": {"kp": 36.0, "kv": 12.0},
+        "run": {"duration": 3.5, "dt": 0.005, "method": "Radau", "rtol": 1e-8, "atol": 1e-11},
+        "observer": {"gain": 80.0},
+        "plant": {"kind": "mujoco", "friction": 0.6, "timestep": 2e-4, "control_rate": 500.0, "payload_mass": 0.0,
+                  "inertia_scale": 1.1},
+        "controller": {"kind": "qp", "singularity": "damped"},
+        "limits": {"source": "none", "torque_limit": {"a1": 20.0}, "velocity_scale": 0.5, "friction": 0.7},
+    }
+
+
+def test_every_key_of_a_scenario_file_is_read_into_its_place_with_its_value(tmp_path):
+    """Each key of each table of the schema, set in a document, is read into the scenario unchanged (numbers
+    as floats, lists of numbers as tuples, xacro arguments as strings): none is dropped, renamed or read from
+    another table."""
+    s = parse_scenario(_every_key(tmp_path))
+    assert s.robot == {"urdf": str(tmp_path / "r.urdf"), "wheel_joints": ["wr", "wl"], "arm_joints": ["a1", "a2", "a3"],
+                       "end_frame": "tool", "locked": {"head": 0.25}, "xacro_args": {"arm": "ur5", "n": "3"},
+                       "package_dirs": [str(tmp_path / "pkgs")], "wheel_radius": 0.11, "wheel_axis_tolerance": 1e-3,
+                       "reference_point": (0.4, -0.05), "orientation": True}
+    assert s.start == {"x0": 0.5, "a1": 0.2}
+    assert s.task == {"kind": "circle", "centre": (1.0, 2.0), "radius": 0.3, "angular_velocity": 0.7, "phase": 0.1}
+    assert s.push == {"force": (1.0, 2.0, 3.0, 4.0), "window": (0.5, 0.75)}
+    assert s.gains == {"kp": 36.0, "kv": 12.0}
+    assert s.run == {"duration": 3.5, "dt": 0.005, "method": "Radau", "rtol": 1e-8, "atol": 1e-11}
+    assert s.observer_gain == 80.0
+    assert s.plant == {"kind": "mujoco", "friction": 0.6, "timestep": 2e-4, "control_rate": 500.0,
+                       "payload_mass": 0.0, "inertia_scale": 1.1}
+    assert s.controller == {"kind": "qp", "singularity": "damped"}
+    assert s.limits == {"source": "none", "torque_limit": {"a1": 20.0}, "velocity_scale": 0.5, "friction": 0.7}
+    for value in (*s.run.values(), *s.gains.values(), *s.plant.values()):
+        assert not isinstance(value, int) or isinstance(value, bool)  # TOML integers read as floats
+
+
+def test_a_scenario_file_without_keys_takes_the_documented_defaults():
+    """An empty document is the paper's robot, a line task, the ideal plant, the closed-form law with the
+    stop policy and the description's limits; nothing else is set."""
+    s = parse_scenario({})
+    assert s.robot == {"preset": "paper"} and s.start == {} and s.task == {"kind": "line"}
+    assert s.push == {} and s.gains == {} and s.run == {} and s.observer_gain is None
+    assert s.plant == {"kind": "ideal"}
+    assert s.controller == {"kind": "closed-form", "singularity": "stop"}
+    assert s.limits == {"source": "urdf"}
+    assert parse_scenario({"push": {"force": 7}}).push == {"force": (7.0,)}  # one number for every component
+    assert parse_scenario({"limits": {"torque_limit": 9}}).limits["torque_limit"] == 9.0
+
+
+@pytest.mark.parametrize("table, key", [
+    ("robot", "wheel_radius"), ("robot", "wheel_axis_tolerance"), ("task", "radius"), ("gains", "kp"),
+    ("gains", "kv"), ("run", "duration"), ("run", "dt"), ("run", "rtol"), ("run", "atol"), ("observer", "gain"),
+    ("plant", "friction"), ("plant", "timestep"), ("plant", "control_rate"), ("plant", "inertia_scale"),
+    ("limits", "velocity_scale"), ("limits", "friction"), ("limits", "torque_limit"),
+])
+def test_a_quantity_that_must_be_positive_refuses_zero_and_less_at_its_key(tmp_path, table, key):
+    """Gains, times, tolerances, rates, radii, frictions and scales must be > 0: zero and a negative value are
+    errors naming the key, and a positive one is read."""
+    for bad in (0.0, -1.0):
+        doc = _every_key(tmp_path)
+        doc[table][key] = bad
+        with pytest.raises(ScenarioError, match=rf"\[{table}\] {key}: must be > 0"):
+            parse_scenario(doc)
+    doc = _every_key(tmp_path)
+    doc[table][key] = 2.5
+    read = {"robot": lambda s: s.robot, "task": lambda s: s.task, "gains": lambda s: s.gains, "run": lambda s: s.run,
+            "observer": lambda s: {"gain": s.observer_gain}, "plant": lambda s: s.plant,
+            "limits": lambda s: s.limits}[table](parse_scenario(doc))
+    assert read[key] == 2.5
+
+
+def test_a_payload_of_zero_is_read_and_a_negative_one_refused(tmp_path):
+    """The payload mass may be 0 (none) but not negative; the circle's phase and angular velocity may be
+    zero or negative (a direction and a starting angle)."""
+    doc = _every_key(tmp_path)
+    doc["plant"]["payload_mass"] = -0.5
+    with pytest.raises(ScenarioError, match=r"\[plant\] payload_mass: must be >= 0"):
+        parse_scenario(doc)
+    doc = _every_key(tmp_path)
+    doc["task"].update(angular_velocity=-0.7, phase=0.0)
+    assert parse_scenario(doc).task["angular_velocity"] == -0.7 and parse_scenario(doc).task["phase"] == 0.0
