@@ -482,3 +482,36 @@ def test_the_parent_watch_without_pidfd_ends_the_worker_once_the_parent_is_gone(
     monkeypatch.setattr(os, "_exit", ended)
     with pytest.raises(Ended):
         sweep._exit_with(child.pid)
+
+
+def test_cases_are_numbered_grid_then_grids_then_random_with_the_last_parameter_fastest():
+    """A spec's cases come in the documented order: [grid] (its cartesian product, the last parameter varying
+    fastest), each [[grids]] table in turn, then [random]; they are numbered 0, 1, ... in that order, each is
+    labelled by its block's name (grid, grids#N for an unnamed [[grids]] table, random) and carries [base]."""
+    spec = sweep.parse_spec({
+        "base": {"duration": 1.5, "kp": 25.0},
+        "grid": {"kp": [16.0, 36.0], "kv": [8.0, 10.0, 12.0]},
+        "grids": [{"kv": [9.0]}, {"name": "heavy", "payload_mass": [1.0, 2.0]}],
+        "random": {"n": 2, "seed": 3, "kv": [5.0, 6.0]},
+    })
+    cases = spec.cases
+    assert [c["case"] for c in cases] == list(range(11)) and len(spec) == 11
+    assert [c["grid"] for c in cases] == ["grid"] * 6 + ["grids#1", "heavy", "heavy", "random", "random"]
+    assert [(c["kp"], c["kv"]) for c in cases[:6]] == [(16.0, 8.0), (16.0, 10.0), (16.0, 12.0),
+                                                       (36.0, 8.0), (36.0, 10.0), (36.0, 12.0)]
+    assert cases[6]["kv"] == 9.0 and cases[6]["kp"] == 25.0  # [base] where a grid does not set the parameter
+    assert [c["payload_mass"] for c in cases[7:9]] == [1.0, 2.0]
+    assert all(5.0 <= c["kv"] <= 6.0 for c in cases[9:])
+    assert {c["duration"] for c in cases} == {1.5}
+    nominal = sweep.parse_spec({"grid": {"kp": [16.0]}}).cases[0]
+    assert all(c["payload_mass"] == nominal["payload_mass"] for c in cases[:7] + cases[9:])  # not set: default
+
+
+def test_a_grids_size_is_counted_from_its_lists_alone():
+    """The case count of a grid is the product of its lists' lengths; its name and a single value are not
+    lists and count once."""
+    from mm_pin.sweep import _grid_size
+
+    assert _grid_size({"kp": [1.0, 2.0, 3.0], "kv": [1.0, 2.0], "name": "abcdef"}, "here") == 6
+    assert _grid_size({"kp": [1.0], "duration": 2.0}, "here") == 1
+    assert len(sweep.parse_spec({"grid": {"kp": [16.0, 25.0], "kv": [1.0, 2.0, 3.0], "name": "xy"}})) == 6
