@@ -573,3 +573,219 @@ def test_the_sampled_torque_before_the_push_is_the_undisturbed_runs(robot):
     before = d.t < 1.0 - 1e-9
     assert np.array_equal(d.tau[before], u.tau[before])
     assert np.max(np.abs(d.tau[d.t > 1.1] - u.tau[u.t > 1.1])) > 1.0
+
+
+# What a run records, stated against the law evaluated again at the recorded states
+
+
+def _law(ctrl, t, coords, zeta, w):
+    """The law's torque at a state and a measured force (a fresh evaluation, in the controller's own workspace)."""
+    return ctrl(float(t), coords, zeta, w).tau
+
+
+def test_the_continuous_record_is_the_clipped_law_at_each_recorded_state(robot):
+    """Under continuous control the record at each sample is the law at the recorded state and measured force:
+    ``tau`` is its torque clipped to the limit, ``y``, ``yd``, ``e`` its outputs, and the clipped fraction is the
+    fraction of samples whose unclipped torque exceeds the limit. The same law evaluated in another workspace on
+    the same numbers agrees to rounding (1e-9 N m on torques of tens of N m)."""
+    ctrl = DecouplingController(robot)
+    limit = 20.0
+    res = simulate(robot, ctrl, disturbance=Pulse((30.0, -20.0, 10.0, 5.0), 0.15, 0.35), duration=0.5, dt=0.05,
+                   torque_limit=limit)
+    assert res.completed and len(res.t) == 11
+    laws = np.array([_law(ctrl, t, c, z, w) for t, c, z, w in zip(res.t, res.coords, res.zeta, res.w_measured,
+                                                                        strict=True)])
+    assert np.any(np.abs(laws) > limit) and np.any(np.abs(laws) < limit)  # the limit bites on some samples only
+    assert np.max(np.abs(res.tau - np.clip(laws, -limit, limit))) < 1e-9
+    assert np.array_equal(res.clipped_fraction, np.mean(np.abs(laws) > limit, axis=0))
+    for i in (0, 5, 10):
+        out = ctrl(float(res.t[i]), res.coords[i], res.zeta[i], res.w_measured[i])
+        assert np.max(np.abs(res.y[i] - out.y)) < 1e-12 and np.max(np.abs(res.yd[i] - out.yd)) < 1e-12
+        assert np.max(np.abs(res.e[i] - out.e)) < 1e-12
+    assert np.array_equal(res.w, res.w_measured) and res.w[4, 0] == 30.0 and res.w[8, 0] == 0.0
+    free = simulate(robot, ctrl, disturbance=Pulse((30.0, -20.0, 10.0, 5.0), 0.15, 0.35), duration=0.5, dt=0.05)
+    assert np.max(np.abs(res.zeta - free.zeta)) > 0.1  # the clipped torque, not the law's, drives the plant
+
+
+def test_the_sampled_record_holds_the_law_at_the_delayed_measurement(robot):
+    """Sampled at 20 Hz with a two-sample delay and the result on the control samples: the torque recorded at
+    ``t_k`` is the law at ``t_k`` on the state and the measured force of ``t_{k-2}`` (of ``t_0`` at the first
+    two samples), clipped; the last sample (the final time) keeps the torque held over the last interval; the clipped
+    fraction counts the control samples (one fewer than the recorded ones)."""
+    ctrl = DecouplingController(robot)
+    limit, rate = 20.0, 20.0
+    res = simulate(robot, ctrl, disturbance=Pulse((30.0, -20.0, 10.0, 5.0), 0.1, 0.3), duration=0.5, dt=1 / rate,
+                   control_rate=rate, delay=2, torque_limit=limit)
+    assert res.completed and len(res.t) == 11
+    n = len(res.t) - 1  # control samples: t_0 .. t_9; t_10 is the final time
+    seen = [max(k - 2, 0) for k in range(n)]
+    laws = np.array([_law(ctrl, res.t[k], res.coords[j], res.zeta[j], res.w_measured[j])
+                     for k, j in enumerate(seen)])
+    assert np.any(np.abs(laws) > limit) and np.any(np.abs(laws) < limit)
+    assert np.max(np.abs(res.tau[:n] - np.clip(laws, -limit, limit))) < 1e-9
+    assert np.array_equal(res.tau[n], res.tau[n - 1])
+    assert np.array_equal(res.clipped_fraction, np.mean(np.abs(laws) > limit, axis=0))
+    # the push is on from t_3 (off at its start time 0.1 s exactly): the delayed law sees it from t_5 on
+    assert np.all(res.w_measured[:3] == 0.0) and res.w_measured[3, 0] == 30.0
+    undelayed = np.array([_law(ctrl, res.t[k], res.coords[j], res.zeta[j], res.w_measured[k])
+                          for k, j in enumerate(seen)])
+    assert np.array_equal(laws[:3], undelayed[:3]) and np.max(np.abs(laws[3] - undelayed[3])) > 1.0
+
+
+def test_a_singular_sample_records_the_outputs_and_no_control(robot):
+    """At a singular ``Phi`` the law has no torque: the sample records the outputs of the state (finite) and NaN
+    for ``yd``, ``e`` and ``tau``."""
+    start = (0.0, 0.0, 0.0, 0.0, 0.0, 0.5, 0.0)
+    res = simulate(robot, DecouplingController(robot), initial_coordinates=start, duration=0.2, dt=0.1)
+    assert res.status == "singular" and len(res.t) == 1
+    y = robot.create_workspace().terms(np.asarray(start, dtype=float), np.zeros(4))[1].y
+    assert np.array_equal(res.y[0], y) and np.all(np.isfinite(y))
+    assert np.all(np.isnan(res.yd)) and np.all(np.isnan(res.e)) and np.all(np.isnan(res.tau))
+
+
+def test_the_grid_reaches_the_final_time_when_duration_over_dt_rounds_down(robot):
+    """``0.3 / 0.1`` is 2.9999999999999996 in floating point: the result still has the samples 0, 0.1, 0.2 and
+    0.3 s, the last at the final time, under continuous and sampled control; and ``0.3 * 10`` is
+    3.0000000000000004: sampled at 10 Hz the run has three control samples, so the final time keeps the torque
+    held over the last one."""
+    from mm_pin.simulate import estimate_cost
+
+    assert 0.3 / 0.1 < 3.0
+    assert estimate_cost(robot, DecouplingController(robot), 0.3, 0.1).samples == 4
+    for options in ({}, {"control_rate": 10.0}):
+        res = simulate(robot, DecouplingController(robot), duration=0.3, dt=0.1, **options)
+        assert res.completed and len(res.t) == 4 and abs(res.t[-1] - 0.3) < 1e-12 and res.stop_time == 0.3
+    assert np.array_equal(res.tau[-1], res.tau[-2]) and not np.array_equal(res.tau[-2], res.tau[-3])
+
+
+def test_the_run_options_limits_are_inclusive(robot):
+    """``dt`` may equal the duration (two samples), one control sample over the run is enough
+    (``control_rate * duration == 1``), and a delay of one sample less than the run is accepted while one of the
+    whole run is refused."""
+    ctrl = DecouplingController(robot)
+    res = simulate(robot, ctrl, duration=0.1, dt=0.1)
+    assert res.completed and len(res.t) == 2
+    with pytest.raises(InputError, match="must not exceed duration"):
+        simulate(robot, ctrl, duration=0.1, dt=0.1 + 1e-9)
+    assert simulate(robot, ctrl, duration=0.1, dt=0.1, control_rate=10.0).completed
+    assert simulate(robot, ctrl, duration=0.2, dt=0.1, control_rate=10.0, delay=1).completed
+    with pytest.raises(InputError, match="never see a measurement"):
+        simulate(robot, ctrl, duration=0.2, dt=0.1, control_rate=10.0, delay=2)
+    with pytest.raises(InputError, match="no control sample"):
+        simulate(robot, ctrl, duration=0.2, dt=0.1, control_rate=4.9)
+
+
+def test_the_metadata_records_what_ran(robot):
+    """A run's metadata says what ran: the true and the measured disturbance apart, the controller's gains, the
+    controller's model as ``robot`` and the plant (another mass) under ``imperfections`` with the rate, delay
+    and limit; a run without imperfections has no such entry; the caller's entries are added."""
+    plant = robot.with_payload(0.5)
+    ctrl = DecouplingController(robot, kp=16.0)
+    push = Pulse((30.0, -20.0, 10.0, 5.0), 0.05, 0.15)
+    res = simulate(plant, ctrl, disturbance=push, measured=NoDisturbance(), duration=0.2, dt=0.1, control_rate=20.0,
+                   delay=1, torque_limit=50.0, metadata={"case": "mine"})
+    meta = res.metadata
+    assert res.completed and meta["case"] == "mine"
+    assert meta["disturbance"] == repr(push) and "Pulse" not in meta["measured"]
+    assert meta["kp"] == [16.0] * 4 and meta["kv"] == [10.0] * 4 and meta["compensate"] is True
+    assert meta["robot"] == robot.describe() != plant.describe()
+    assert meta["imperfections"] == {"control_rate": 20.0, "delay": 1, "noise": None, "torque_limit": [50.0] * 4,
+                                     "plant": plant.describe()}
+    assert "imperfections" not in simulate(robot, ctrl, duration=0.1, dt=0.1).metadata
+
+
+def test_the_cost_estimate_names_the_fastest_gain_and_the_steps_it_forces(robot):
+    """``rate`` is the largest of ``sqrt(kp)``, ``kv`` and the observer gain, ``fastest`` names it with its
+    unit, and an explicit method under continuous control needs at least ``rate / 4`` steps a second; an
+    implicit method or sampled control none."""
+    from mm_pin.observer import MomentumObserver
+    from mm_pin.simulate import estimate_cost
+
+    cost = estimate_cost(robot, DecouplingController(robot), 2.0, 0.1)  # sqrt(25) = 5 < kv = 10
+    assert (cost.rate, cost.fastest, cost.min_steps) == (10.0, "kv=10 1/s", 5.0)
+    stiff = DecouplingController(robot, kp=400.0)  # sqrt(400) = 20 > kv = 10
+    cost = estimate_cost(robot, stiff, 2.0, 0.1)
+    assert (cost.rate, cost.fastest, cost.min_steps) == (20.0, "kp=400 1/s^2", 10.0)
+    assert estimate_cost(robot, stiff, 2.0, 0.1, method="Radau").min_steps == 0.0
+    assert estimate_cost(robot, stiff, 2.0, 0.1, control_rate=100.0).min_steps == 0.0
+    observed = DecouplingController(robot, disturbance_estimate=MomentumObserver(robot, 50.0))
+    cost = estimate_cost(robot, observed, 2.0, 0.1)
+    assert (cost.rate, cost.fastest, cost.min_steps) == (50.0, "observer gain=50 1/s", 25.0)
+
+
+def test_the_cost_estimate_counts_the_runs_arrays(robot):
+    """The memory estimate is, per sample, the result's arrays, the run's states (``[coords, zeta, E]``) and one
+    working torque row, 8 bytes a number."""
+    from mm_pin.simulate import estimate_cost
+
+    res = simulate(robot, DecouplingController(robot), duration=0.2, dt=0.1)
+    arrays = (res.t, res.coords, res.zeta, res.energy, res.kinetic, res.potential, res.y, res.yd, res.e, res.tau,
+              res.w, res.w_measured)
+    per_sample = sum(a.nbytes for a in arrays) / len(res.t) + 8 * (robot.n_coordinates + 2 * robot.nzeta + 1)
+    cost = estimate_cost(robot, DecouplingController(robot), 0.2, 0.1)
+    assert cost.samples == len(res.t) and cost.bytes == cost.samples * per_sample
+
+
+def test_the_time_estimate_scales_with_the_fastest_timed_evaluation(robot, monkeypatch):
+    """The computing time is estimated from the fastest of the timed evaluations (the first are slow): with a
+    clock that makes the first take 5 ticks and the others 1, the estimate is the one of a clock of 1 tick,
+    and it doubles with the tick; a longer run and a run with an observer cost more."""
+    import mm_pin.simulate as sim
+    from mm_pin.observer import MomentumObserver
+
+    def clock(first, tick):
+        state = {"now": 0.0, "calls": 0}
+
+        def perf_counter():
+            state["calls"] += 1
+            state["now"] += (first if state["calls"] == 2 else tick) if state["calls"] % 2 == 0 else 0.0
+            return state["now"]
+
+        return perf_counter
+
+    ctrl = DecouplingController(robot)
+
+    def seconds(first, tick, duration=2.0, controller=ctrl):
+        monkeypatch.setattr(sim.time, "perf_counter", clock(first, tick))
+        return sim.estimate_cost(robot, controller, duration, 0.01).seconds
+
+    one = seconds(2.0**-10, 2.0**-10)
+    assert seconds(5 * 2.0**-10, 2.0**-10) == one and seconds(2.0**-9, 2.0**-9) == 2 * one
+    assert seconds(2.0**-10, 2.0**-10, duration=4.0) > 1.9 * one
+    observed = DecouplingController(robot, disturbance_estimate=MomentumObserver(robot, 5.0))
+    assert seconds(2.0**-10, 2.0**-10, controller=observed) > one
+
+
+def test_a_jump_of_the_measured_force_alone_restarts_the_integrator(robot):
+    """The integration restarts at the measured force's jumps as at the true force's: a pulse seen by the
+    controller only gives the run (the same steps, the same states) of one whose true force is zero but declares
+    the same jump times."""
+    ctrl = DecouplingController(robot)
+    seen = Pulse((30.0, -20.0, 10.0, 5.0), 0.1, 0.2)
+    alone = simulate(robot, ctrl, measured=seen, duration=0.3, dt=0.05)
+    declared = simulate(robot, ctrl, measured=seen, disturbance=FunctionDisturbance(lambda t: np.zeros(4), (0.1, 0.2)),
+                        duration=0.3, dt=0.05)
+    assert alone.completed and declared.completed and alone.nfev == declared.nfev
+    assert np.array_equal(alone.coords, declared.coords) and np.array_equal(alone.zeta, declared.zeta)
+
+
+class _InterruptedLaw(DecouplingController):
+    """A controller whose law is interrupted (Ctrl-C) the first time it is evaluated at ``t >= at``."""
+
+    at = 0.2
+
+    def step(self, t, *args, **kwargs):
+        if t >= self.at - 1e-12 and not getattr(self, "fired", False):
+            self.fired = True
+            raise KeyboardInterrupt
+        return super().step(t, *args, **kwargs)
+
+
+def test_a_sampled_run_interrupted_in_its_law_stops_at_the_last_sample_reached(robot):
+    """Ctrl-C while the sampled law is evaluated at ``t_k = 0.2 s`` ends the run ``interrupted`` at ``t_k``: the
+    state there was reached, so the run stops there, with every sample up to it (none after)."""
+    res = simulate(robot, _InterruptedLaw(robot), duration=0.5, dt=0.05, control_rate=20.0)
+    assert res.status == "interrupted" and "t=0.2 s" in res.message
+    assert res.stop_time == pytest.approx(0.2, abs=1e-12) and len(res.t) == 5 and res.t[-1] == res.stop_time
+    assert np.all(np.isfinite(res.tau[:-1]))  # the torques held before; none was computed at t_k
+
