@@ -13,7 +13,7 @@ from mm_pin.control import DecouplingController
 from mm_pin.disturbance import FunctionDisturbance, NoDisturbance, Pulse, Sinusoid, Step
 from mm_pin.results import COLUMNS
 from mm_pin.scenario import SIMULATION_I
-from mm_pin.simulate import SimulationResult, _segments, simulate
+from mm_pin.simulate import CONTACT_KEYS, SimulationResult, _segments, simulate
 from mm_pin.trajectory import Circle, FunctionTrajectory
 
 
@@ -788,4 +788,84 @@ def test_a_sampled_run_interrupted_in_its_law_stops_at_the_last_sample_reached(r
     assert res.status == "interrupted" and "t=0.2 s" in res.message
     assert res.stop_time == pytest.approx(0.2, abs=1e-12) and len(res.t) == 5 and res.t[-1] == res.stop_time
     assert np.all(np.isfinite(res.tau[:-1]))  # the torques held before; none was computed at t_k
+
+
+# Result files: every record a run can carry reads back, and what a file leaves out is said so
+
+
+def _full_record():
+    """A hand-made result carrying every optional record: the observer's, the limit-aware controller's and a
+    contact plant's, a stopped run's status, an energy record and a measured force apart from the true one."""
+    n = 3
+    t = np.array([0.0, 0.25, 0.5])
+    grid = np.arange(n * 4, dtype=float).reshape(n, 4)
+    res = _record(t, np.arange(n * 7, dtype=float).reshape(n, 7) * 0.5, zeta=grid + 0.125, y=grid - 1.0,
+                  tau=grid * 2.0, energy=[0.0, 1.5, 2.5], kinetic=[0.25, 1.0, 2.0], potential=[3.0, 3.0, 3.0])
+    res.yd, res.e, res.w, res.w_measured = grid + 2.0, grid - 3.0, grid * 4.0, grid * -4.0
+    res.observer = {"r": grid + 0.5, "Dw": grid + 0.75, "w_hat": grid * 3.0}
+    res.bounds = {"tau_active": (grid > 5).astype(float), "acc_active": (grid > 8).astype(float),
+                  "damping": np.array([[0.0], [0.5], [0.25]])}
+    res.contact = {key: np.column_stack((t + k, t - k)) for k, key in enumerate(CONTACT_KEYS)}
+    res.status, res.stop_time, res.message, res.nfev = "solver_failed", 0.5, "it stopped", 17
+    res.metadata = {"c": 0.25, "case": "hand", "final_state": [0.5] * 10 + [None]}
+    return res
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".npz"])
+def test_every_record_of_a_result_reads_back(tmp_path, suffix):
+    """A result with the observer's, the bounds' and the contact's records, a stop and a final state with a
+    value that is not a number reads back equal from CSV and NPZ: each record under its key, the status, stop
+    time, message, evaluations, the final state (NaN where JSON has null) and the caller's metadata (without the
+    entries the result keeps as attributes)."""
+    res = _full_record()
+    path = res.save_csv(tmp_path / "r.csv") if suffix == ".csv" else res.save_npz(tmp_path / "r.npz")
+    back = SimulationResult.load(path)
+    for name in ("t", "coords", "zeta", "y", "yd", "e", "tau", "w"):
+        assert np.array_equal(getattr(back, name), getattr(res, name)), name
+    for group in ("observer", "bounds", "contact"):
+        got, want = getattr(back, group), getattr(res, group)
+        assert set(got) == set(want) and all(np.array_equal(got[k], want[k]) for k in want), group
+    assert (back.status, back.stop_time, back.message, back.nfev) == ("solver_failed", 0.5, "it stopped", 17)
+    assert np.array_equal(back.final_state, [0.5] * 10 + [np.nan], equal_nan=True)
+    assert back.metadata == {"c": 0.25, "case": "hand", "final_state": [0.5] * 10 + [None]}
+    assert back.columns == res.columns
+
+
+def test_npz_keeps_the_energies_and_the_measured_force_csv_does_not(tmp_path):
+    """NPZ keeps the energies and the measured force apart from the true one; a CSV has neither, so its
+    energies are NaN (no power balance) and its measured force is the true one."""
+    res = _full_record()
+    npz = SimulationResult.load(res.save_npz(tmp_path / "r.npz"))
+    assert np.array_equal(npz.w_measured, res.w_measured) and not np.array_equal(npz.w_measured, npz.w)
+    for name in ("energy", "kinetic", "potential"):
+        assert np.array_equal(getattr(npz, name), getattr(res, name)), name
+    csv = SimulationResult.load(res.save_csv(tmp_path / "r.csv"))
+    assert np.array_equal(csv.w_measured, res.w) and np.all(np.isnan(csv.energy)) and csv.potential is None
+
+
+def test_a_file_without_run_entries_reads_with_their_defaults(tmp_path):
+    """A table whose metadata says nothing of the run reads as status ``unknown``, stopped at its last sample,
+    with no message, no evaluations and no final state; a stop time written as null (not reached) is NaN."""
+    import json
+
+    res = _record([0.0, 0.25, 0.5], np.zeros((3, 7)))
+    path = res.save_csv(tmp_path / "r.csv")
+    path.with_suffix(".json").write_text(json.dumps({"c": 0.25}))
+    back = SimulationResult.load(path)
+    assert (back.status, back.stop_time, back.message, back.nfev, back.final_state) == ("unknown", 0.5, "", 0, None)
+    assert back.metadata == {"c": 0.25} and back.observer is None and back.bounds is None and back.contact is None
+    path.with_suffix(".json").write_text(json.dumps({"c": 0.25, "stop_time": None}))
+    assert math.isnan(SimulationResult.load(path).stop_time)
+
+
+def test_a_wheel_quantity_of_one_side_only_is_not_a_contact_record(tmp_path):
+    """A contact record needs both wheels' columns of a quantity: a file with ``normal_r`` alone (another tool's
+    column) reads as a plain table with that column left aside, not as a contact record."""
+    from mm_pin.results import write_csv
+
+    res = _record([0.0, 0.25, 0.5], np.zeros((3, 7)))
+    table = {**res.table(), "normal_r": np.array([1.0, 2.0, 3.0])}
+    path = write_csv(tmp_path / "r.csv", table, {"c": 0.25}, columns=(*res.columns, "normal_r"))
+    back = SimulationResult.load(path)
+    assert back.contact is None and np.array_equal(back.coords, res.coords)
 
