@@ -13,7 +13,7 @@ from mm_pin.control import DecouplingController
 from mm_pin.disturbance import FunctionDisturbance, NoDisturbance, Pulse, Sinusoid, Step
 from mm_pin.results import COLUMNS
 from mm_pin.scenario import SIMULATION_I
-from mm_pin.simulate import CONTACT_KEYS, SimulationResult, _segments, simulate
+from mm_pin.simulate import CONTACT_KEYS, SimulationResult, _Run, _segments, simulate
 from mm_pin.trajectory import Circle, FunctionTrajectory
 
 
@@ -869,3 +869,125 @@ def test_a_wheel_quantity_of_one_side_only_is_not_a_contact_record(tmp_path):
     back = SimulationResult.load(path)
     assert back.contact is None and np.array_equal(back.coords, res.coords)
 
+
+# The solver's own failure, the pieces that pick the loop, and the compiled loops' stops
+
+
+class _FailingSolver(_CollapsingSolver):
+    """A scipy-like solver whose ``fail``-th step fails (its message as scipy's); the others reach the end."""
+
+    fail = 1
+    steps = 0
+
+    def step(self):
+        type(self).steps += 1
+        if type(self).steps == self.fail:
+            self.status = "failed"
+            return "Required step size is less than spacing between numbers."
+        self.t, self.status = self.t_bound, "finished"
+        return None
+
+
+def _failing_run(robot, fail, grid):
+    none = NoDisturbance()
+    solver = type("Solver", (_FailingSolver,), {"fail": fail, "steps": 0})
+    return _Run(robot, DecouplingController(robot), none, none, None, grid, solver, {"rtol": 1e-8, "atol": 1e-10},
+                None)
+
+
+def test_a_failed_solver_step_stops_the_run_with_the_solvers_message(robot):
+    """A solver step that fails stops the integration (``None``) with status ``solver_failed`` and the solver's
+    message at the time it reached, keeping the samples before it."""
+    run = _failing_run(robot, 1, np.array([0.0, 1.0]))
+    run.duration = 1.0
+    x = run.start(np.asarray(SIMULATION_I.initial_coordinates, dtype=float), np.zeros(robot.nzeta), 0)
+    assert run.integrate(lambda t, y: np.zeros_like(y), 0.0, 1.0, x, check_singular=False) is None
+    assert run.status == "solver_failed" and run.n_done == 1
+    assert run.message == "solver failed at t=0 s: Required step size is less than spacing between numbers."
+
+
+def test_a_solver_failure_inside_a_control_sample_ends_the_sampled_loop(robot):
+    """Under sampled control, a solver failure in the third sample stops the loop there: the samples at
+    0, 0.25 and 0.5 s are kept, the run reached 0.5 s, and no later torque is computed."""
+    run = _failing_run(robot, 3, np.arange(5) * 0.25)
+    coords0 = np.asarray(SIMULATION_I.initial_coordinates, dtype=float)
+    run.sampled(coords0, np.zeros(robot.nzeta), 1.0, 4.0, 0, None)
+    assert run.status == "solver_failed" and "spacing between numbers" in run.message
+    assert run.n_done == 3 and run.t_reached == 0.5 and run.n_controls == 3
+    assert np.all(np.isfinite(run.held[1][:3])) and np.all(np.isnan(run.held[1][3:]))
+
+
+def test_only_pulses_steps_and_their_sums_are_piecewise_constant():
+    """The compiled loops take a force as constant between its breakpoints: none, a pulse, a step and sums of
+    them are; a sinusoid, a user function, or a sum holding one of them are not."""
+    from mm_pin.disturbance import Sum
+    from mm_pin.simulate import _piecewise_constant
+
+    assert all(_piecewise_constant(d) for d in (NoDisturbance(), Pulse(), Step(), Pulse() + Step(),
+                                                Sum((Pulse(), Pulse() + Step()))))
+    user = FunctionDisturbance(lambda t: np.zeros(4), (0.5,))
+    assert not any(_piecewise_constant(d) for d in (Sinusoid(), user, Pulse() + Sinusoid(), Sum((user, Step()))))
+
+
+def test_each_guard_says_which_guard_stopped_the_solver():
+    """The message of a stopped solver names its guard (scipy's step below the spacing of numbers, the steps in
+    a row under COLLAPSED_STEP, the step budget, the crawl) and the time."""
+    from mm_pin.simulate import _COLLAPSED, _CRAWLING, _STEP_TOO_SMALL, _TOO_MANY_STEPS, _loop_stopped
+
+    assert _loop_stopped(_STEP_TOO_SMALL, 1.5).startswith("solver failed at t=1.5 s: Required step size")
+    assert "steps in a row shorter than" in _loop_stopped(_COLLAPSED, 1.5)
+    assert "took more than" in _loop_stopped(_TOO_MANY_STEPS, 1.5)
+    assert "advanced 0.001 s in its last" in _loop_stopped(_CRAWLING, 1.5, 1e-5, advanced=1e-3)
+    assert "advanced less than 0.02 s" in _loop_stopped(_CRAWLING, 1.5, 1e-5)
+    assert all("by t=1.5 s" in _loop_stopped(g, 1.5, 1e-5) for g in (_COLLAPSED, _TOO_MANY_STEPS, _CRAWLING))
+
+
+def _kernel_or_skip():
+    from mm_pin import kernel
+
+    if kernel.available() is not None:
+        pytest.skip(f"no compiled kernel here: {kernel.available()}")
+
+
+def test_a_smooth_force_on_the_compiled_rates_is_the_pinocchio_run(robot):
+    """A sinusoidal force (not piecewise constant: scipy integrates the compiled closed loop's rates), seen by
+    the controller or not: the motion and the torques of the Pinocchio path, to the integration's tolerance."""
+    _kernel_or_skip()
+    smooth = Sinusoid((20.0, -10.0, 10.0, 5.0), 2.0)
+    for measured in (None, NoDisturbance()):
+        a, b = (simulate(robot, DecouplingController(robot), disturbance=smooth, measured=measured, duration=0.3,
+                         dt=0.1, backend=x) for x in ("reference", "fast"))
+        assert a.completed and b.completed and b.metadata["backend"] == "fast"
+        assert np.max(np.abs(a.coords - b.coords)) < 1e-9 and np.max(np.abs(a.zeta - b.zeta)) < 1e-9
+        assert np.max(np.abs(a.tau - b.tau)) < 1e-7 and abs(a.nfev - b.nfev) <= 0.01 * a.nfev
+
+
+def test_a_blind_controller_on_the_compiled_loop_is_the_pinocchio_run(robot):
+    """A push the controller does not measure (the compiled loop takes the measured and the true force apart):
+    the motion of the Pinocchio path, to the integration's tolerance."""
+    _kernel_or_skip()
+    a, b = (simulate(robot, DecouplingController(robot), disturbance=Pulse((30.0, -20.0, 10.0, 5.0), 0.1, 0.2),
+                     measured=NoDisturbance(), duration=0.3, dt=0.1, backend=x) for x in ("reference", "fast"))
+    assert a.completed and b.completed and b.metadata["backend"] == "fast" and np.all(b.w_measured == 0.0)
+    assert np.max(np.abs(a.coords - b.coords)) < 1e-9 and np.max(np.abs(a.zeta - b.zeta)) < 1e-9
+
+
+def test_the_compiled_loops_stop_at_a_singular_start_and_at_ctrl_c_as_the_pinocchio_path(robot):
+    """On the compiled loops, a start at a singular ``Phi`` ends at t = 0 ``singular`` with the condition number,
+    and Ctrl-C in the progress callback ends the run ``interrupted`` with its samples up to the time reached,
+    under continuous and sampled control."""
+    _kernel_or_skip()
+    start = (0.0, 0.0, 0.0, 0.0, 0.0, 0.5, 0.0)
+    res = simulate(robot, DecouplingController(robot), initial_coordinates=start, duration=0.2, backend="fast")
+    assert res.status == "singular" and res.stop_time == 0.0 and len(res.t) == 1 and "condition number" in res.message
+
+    def stop_after(t, total):
+        if t > 0.2:
+            raise KeyboardInterrupt
+
+    for options in ({}, {"control_rate": 100.0}):
+        res = simulate(robot, DecouplingController(robot), duration=1.0, dt=0.01, progress=stop_after,
+                       backend="fast", **options)
+        assert res.status == "interrupted" and res.metadata["backend"] == "fast", options
+        assert 0.2 < res.stop_time < 1.0 and res.t[-1] <= res.stop_time + 1e-12 and len(res.t) >= 5
+        assert f"t={res.stop_time:.6g} s" in res.message
