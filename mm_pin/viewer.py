@@ -220,9 +220,9 @@ def replay_rate(duration: float, fps: float | None) -> float:
     if isinstance(fps, (bool, np.bool_)) or not isinstance(fps, (int, float, np.integer, np.floating)) \
             or not (math.isfinite(fps) and fps > 0):
         raise InputError(f"fps must be a finite number > 0, got {fps!r}")
-    if duration * fps > MAX_FRAMES:
-        raise InputError(f"{duration:g} s at fps={fps:g} would be {duration * fps:.3g} frames; the replay takes at "
-                         f"most {MAX_FRAMES} (lower --fps)")
+    if duration * fps > MAX_FRAMES - 1:  # the frames are duration * fps + 1, the first and the last included
+        raise InputError(f"{duration:g} s at fps={fps:g} would be {duration * fps + 1:.3g} frames; the replay takes "
+                         f"at most {MAX_FRAMES} (lower --fps)")
     frames = int(math.floor(duration * fps + 1e-9)) + 1
     if frames > DEFAULT_MAX_FRAMES:
         _log.warning("the replay of %g s at fps=%g records %d frames (more than DEFAULT_MAX_FRAMES = %d): the page "

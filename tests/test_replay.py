@@ -1295,3 +1295,27 @@ def test_the_live_viewer_says_it_waits_for_a_browser_before_waiting(robot, table
     [before] = said_before_wait
     assert "waiting for a browser" in before and "playing" not in before
     assert "playing 4 s" in out.getvalue()
+
+
+# ---------------------------------------------------------------------------- frames and rate, small inputs
+def _small_table(t, **columns) -> dict[str, np.ndarray]:
+    """A result table of the paper's robot with the times ``t``: every column the replay reads is zero
+    unless given."""
+    from mm_pin.model import PAPER_NAMES
+
+    t = np.asarray(t, dtype=float)
+    table = {c: np.zeros_like(t) for c in ("t", *PAPER_NAMES.coordinates, "yd1", "yd2", *PAPER_NAMES.disturbance)}
+    table["t"] = t
+    table.update({c: np.asarray(v, dtype=float) * np.ones_like(t) for c, v in columns.items()})
+    return table
+
+
+def test_an_explicit_rate_may_make_at_most_max_frames_frames():
+    """The first and the last sample are both frames: ``duration * fps = MAX_FRAMES - 1`` makes exactly
+    MAX_FRAMES frames and is accepted; ``duration * fps = MAX_FRAMES`` would make one more and is refused."""
+    from mm_pin.viewer import MAX_FRAMES, replay_rate
+
+    frames = sample_frames(_small_table([0.0, MAX_FRAMES - 1.0]), fps=1.0)
+    assert len(frames.t) == MAX_FRAMES
+    with pytest.raises(InputError, match=f"frames; the replay takes at most {MAX_FRAMES}"):
+        replay_rate(float(MAX_FRAMES), 1.0)
