@@ -1310,6 +1310,145 @@ def _small_table(t, **columns) -> dict[str, np.ndarray]:
     return table
 
 
+def test_frames_interpolate_coordinates_and_desired_point_and_count_from_the_first_time():
+    """On irregular samples starting at t = 2 s, each frame's coordinates and desired point are the
+    linear interpolation of the samples at the frame's time, frame numbers count frames from the
+    first sample's time, and the frame rate is the one asked for."""
+    t = np.array([2.0, 2.3, 2.4, 3.1, 4.0])
+    table = _small_table(t, x0=[0.0, 1.0, 3.0, 2.0, 5.0], theta2=[1.0, -1.0, 0.0, 4.0, 2.0],
+                         yd1=[5.0, 4.0, 3.0, 2.0, 1.0], yd2=[0.0, 0.5, 2.0, 1.0, 0.0])
+    frames = sample_frames(table, fps=5.0)
+    np.testing.assert_allclose(frames.t, 2.0 + np.arange(11) / 5.0, atol=1e-12)
+    np.testing.assert_allclose(frames.frame, np.arange(11), atol=1e-9)
+    assert frames.fps == 5.0 and frames.desired_height is None and frames.n_end == 2
+    for k, column in enumerate(("x0", "y0", "phi", "theta_r", "theta_l", "theta1", "theta2")):
+        np.testing.assert_allclose(frames.coords[:, k], np.interp(frames.t, t, table[column]), atol=1e-12)
+    for k, column in enumerate(("yd1", "yd2")):
+        np.testing.assert_allclose(frames.desired[:, k], np.interp(frames.t, t, table[column]), atol=1e-12)
+
+
+def test_frames_hold_the_disturbance_of_the_latest_sample_at_or_before_them():
+    """The disturbance of a frame is the one of the latest sample at or before its time, not
+    interpolated: a frame on a sample's time takes that sample's value, the first frame the first
+    sample's, the last frame the last sample's, each component from its own column."""
+    t = np.array([0.0, 0.5, 1.0, 1.2, 2.0])
+    w1 = np.array([1.0, 2.0, 3.0, 4.0, 5.0])
+    table = _small_table(t, w1=w1, w2=10 * w1, w3=100 * w1, w4=1000 * w1)
+    frames = sample_frames(table, fps=2.0)  # frames at 0, 0.5, 1.0, 1.5, 2.0: three on samples
+    np.testing.assert_array_equal(frames.t, [0.0, 0.5, 1.0, 1.5, 2.0])
+    held = np.array([1.0, 2.0, 3.0, 4.0, 5.0])
+    np.testing.assert_array_equal(frames.w, held[:, None] * [1.0, 10.0, 100.0, 1000.0])
+
+
+def test_frames_of_a_spatial_arm_carry_the_interpolated_desired_height():
+    """For a robot whose disturbance has three end-point components, the frames carry ``yd5``
+    interpolated to their times, and the force on the end point in 3-D."""
+    from mm_pin.model import RobotNames
+
+    names = RobotNames(coordinates=("x0", "y0", "phi", "theta_r", "theta_l", "q1"), zeta=("a", "b", "c"),
+                       inputs=("ta", "tb", "tc"), outputs=("y1", "y2", "y3", "y4", "y5"),
+                       disturbance=("w1", "w2", "w3", "w4", "w5"))
+    t = np.array([0.0, 1.0, 2.0])
+    table = {"t": t, **{c: np.zeros(3) for c in names.coordinates}, "yd1": np.zeros(3), "yd2": np.zeros(3),
+             "yd5": np.array([0.2, 0.6, 0.4]), **{c: np.arange(3.0) + k for k, c in enumerate(names.disturbance)}}
+    frames = sample_frames(table, fps=2.0, names=names)
+    assert frames.n_end == 3 and frames.w.shape == (5, 5)
+    np.testing.assert_allclose(frames.desired_height, [0.2, 0.4, 0.6, 0.5, 0.4], atol=1e-12)
+    with pytest.raises(InputError, match=r"lacks the columns \['yd5'\]"):
+        sample_frames({k: v for k, v in table.items() if k != "yd5"}, fps=2.0, names=names)
+
+
+def test_a_disturbance_of_neither_four_nor_five_components_is_refused():
+    """Only 2 + 2 (planar arm) or 2 + 3 (spatial arm) disturbance components can be drawn."""
+    from mm_pin.model import PAPER_NAMES, RobotNames
+
+    table = _small_table([0.0, 1.0])
+    for disturbance in (("w1", "w2", "w3"), ("w1", "w2", "w3", "w4", "w5", "w6")):
+        names = RobotNames(**{**PAPER_NAMES.__dict__, "disturbance": disturbance})
+        table.update({c: np.zeros(2) for c in disturbance})
+        with pytest.raises(InputError, match="2 \\+ 2 or 2 \\+ 3 components"):
+            sample_frames(table, fps=2.0, names=names)
+
+
+def test_a_table_the_replay_cannot_read_is_refused():
+    """Columns of different lengths, no rows, a NaN or an infinite value, or times that do not strictly
+    increase (a repeated time included) are each an InputError saying so; the same table without the
+    fault is read."""
+    good = _small_table([0.0, 0.5, 1.0], x0=[0.0, 0.1, 0.2])
+    assert len(sample_frames(good, fps=2.0).t) == 3
+    cases = {
+        "different lengths": dict(good, x0=np.zeros(4)),
+        "no rows": {c: np.zeros(0) for c in good},
+        "NaN or infinite values in \\['theta1'\\]": dict(good, theta1=[0.0, np.nan, 0.0]),
+        "NaN or infinite values in \\['w3'\\]": dict(good, w3=[0.0, 0.0, np.inf]),
+        "not strictly increasing": dict(good, t=np.array([0.0, 0.5, 0.5])),
+    }
+    for message, table in cases.items():
+        with pytest.raises(InputError, match=message):
+            sample_frames(table, fps=2.0)
+    with pytest.raises(InputError, match="not strictly increasing"):
+        sample_frames(dict(good, t=np.array([0.0, 1.0, 0.5])), fps=2.0)
+
+
+def test_a_one_row_table_is_one_frame():
+    """A result of a single row (no duration) replays as one frame at its time, at any valid rate."""
+    table = _small_table([3.0], x0=[1.5])
+    for fps in (None, 30.0, 1e-3):
+        frames = sample_frames(table, fps=fps)
+        np.testing.assert_array_equal(frames.t, [3.0])
+        np.testing.assert_array_equal(frames.frame, [0.0])
+        assert frames.coords[0, 0] == 1.5
+
+
+def test_only_a_finite_positive_number_is_a_frame_rate():
+    """``fps`` must be a number (not a bool or a string), finite and > 0; a valid one is returned as a
+    float, also for an integer or a numpy number."""
+    from mm_pin.viewer import replay_rate
+
+    for fps in (0.0, -1.0, -np.inf, np.inf, np.nan, True, np.bool_(True), "30", [30.0]):
+        with pytest.raises(InputError, match="fps must be a finite number > 0"):
+            replay_rate(0.0, fps)
+    for fps in (12, np.int64(12), np.float32(12.0), 12.0):
+        rate = replay_rate(4.0, fps)
+        assert rate == 12.0 and type(rate) is float
+
+
+def test_the_default_rate_keeps_at_most_the_default_frame_budget_and_uses_it_all(caplog):
+    """Without ``fps``: 30 frames a second as long as that makes at most DEFAULT_MAX_FRAMES frames (no
+    warning); a longer result gets the rate that makes exactly DEFAULT_MAX_FRAMES frames, first to
+    last sample, and one warning."""
+    import logging
+
+    from mm_pin.viewer import DEFAULT_FPS, DEFAULT_MAX_FRAMES, replay_rate
+
+    longest = (DEFAULT_MAX_FRAMES - 1) / DEFAULT_FPS  # [s]: the longest replay at the full rate
+    with caplog.at_level(logging.WARNING, logger="mm_pin"):
+        assert replay_rate(longest, None) == DEFAULT_FPS
+        frames = sample_frames(_small_table([0.0, longest]))
+    assert len(frames.t) == DEFAULT_MAX_FRAMES and not caplog.records
+    for duration in (longest + 0.02, 2 * longest, 1000.0):
+        caplog.clear()
+        with caplog.at_level(logging.WARNING, logger="mm_pin"):
+            frames = sample_frames(_small_table([0.0, duration]))
+        assert frames.fps < DEFAULT_FPS and len(frames.t) == DEFAULT_MAX_FRAMES, duration
+        assert frames.t[-1] == duration and len(caplog.records) == 1, duration
+
+
+def test_an_explicit_rate_is_announced_exactly_when_it_exceeds_the_default_budget(caplog):
+    """A given ``fps`` is kept; it is announced (one warning) when it makes more than DEFAULT_MAX_FRAMES
+    frames, not when it makes exactly that many."""
+    import logging
+
+    from mm_pin.viewer import DEFAULT_MAX_FRAMES, replay_rate
+
+    with caplog.at_level(logging.WARNING, logger="mm_pin"):
+        assert replay_rate(DEFAULT_MAX_FRAMES - 1.0, 1.0) == 1.0  # DEFAULT_MAX_FRAMES frames
+    assert not caplog.records
+    with caplog.at_level(logging.WARNING, logger="mm_pin"):
+        assert replay_rate(float(DEFAULT_MAX_FRAMES), 1.0) == 1.0  # one more
+    assert len(caplog.records) == 1 and f"{DEFAULT_MAX_FRAMES + 1} frames" in caplog.text
+
+
 def test_an_explicit_rate_may_make_at_most_max_frames_frames():
     """The first and the last sample are both frames: ``duration * fps = MAX_FRAMES - 1`` makes exactly
     MAX_FRAMES frames and is accepted; ``duration * fps = MAX_FRAMES`` would make one more and is refused."""
