@@ -1458,3 +1458,372 @@ def test_an_explicit_rate_may_make_at_most_max_frames_frames():
     assert len(frames.t) == MAX_FRAMES
     with pytest.raises(InputError, match=f"frames; the replay takes at most {MAX_FRAMES}"):
         replay_rate(float(MAX_FRAMES), 1.0)
+
+
+# ---------------------------------------------------------------------------- the scene, small inputs
+def _scene_page(robot, table, fps: float, force_scale: float | None = None):
+    """The replay scene of ``table`` at ``fps`` recorded on an in-memory visualizer, with its animation:
+    the scene, and the page the recorder makes of it."""
+    from mm_pin.replay import _SceneRecorder
+    from mm_pin.viewer import ReplayScene, meshcat_module
+
+    recorder = _SceneRecorder("scene", 0.0)
+    vis = meshcat_module().Visualizer(window=recorder)
+    scene = ReplayScene(robot, sample_frames(table, fps, robot.names), table, vis, force_scale)
+    vis.set_animation(scene.animation(), play=False, repetitions=1)
+    return scene, recorder.get_scene()
+
+
+def _static(html: str) -> dict[tuple[str, str], dict]:
+    """``{(command type, path or path + property): command}`` of a page's scene (not its animation)."""
+    return {(c["type"], c["path"] + (("." + c["property"]) if c["type"] == "set_property" else "")): c
+            for c in _commands(html) if c["type"] != "set_animation"}
+
+
+def _track(tracks: dict, path: str, prop: str) -> tuple[np.ndarray, np.ndarray]:
+    """The key frame numbers and values of one animation track."""
+    keys = tracks[(path, prop)]
+    return np.array([k["time"] for k in keys]), np.array([k["value"] for k in keys])
+
+
+def _matrix(command: dict) -> np.ndarray:
+    """The 4 x 4 transform of a set_transform command (meshcat sends it column-major)."""
+    return np.array(command["matrix"], dtype=float).reshape(4, 4).T
+
+
+def _line_points(command: dict) -> np.ndarray:
+    """The points ``(n, 3)`` of a Line or LineSegments set_object command."""
+    [geometry] = command["object"]["geometries"]
+    return np.frombuffer(geometry["data"]["attributes"]["position"]["array"].data, dtype=np.float32).reshape(-1, 3)
+
+
+def _colour(command: dict) -> int:
+    [material] = command["object"]["materials"]
+    return int(material["color"])
+
+
+OVERLAYS = "/meshcat/mm_pin/overlays/"
+
+
+def test_each_marker_follows_its_point_on_every_frame(robot):
+    """On every frame (keys at the frames' numbers): P0's marker is at (x0, y0), P_r's at the recorded
+    outputs (y1, y2) of eq. (8), the desired point's at (yd1, yd2); for a planar arm P0's marker and the
+    desired point are at the arm's height, the median height of the end point."""
+    table = synthetic_result(duration=2.0, rate=20.0)
+    scene, html = _scene_page(robot, table, 5.0)
+    frames, tracks = scene.frames, _tracks(html)
+    assert len(frames.t) == 11
+    marker = {}
+    for name in ("P0", "P_r", "desired_point"):
+        times, marker[name] = _track(tracks, OVERLAYS + name, ".position")
+        np.testing.assert_allclose(times, frames.frame, atol=1e-6)
+    at = {c: np.interp(frames.t, table["t"], table[c]) for c in ("x0", "y0", "y1", "y2", "yd1", "yd2")}
+    np.testing.assert_allclose(marker["P0"][:, :2], np.column_stack((at["x0"], at["y0"])), atol=1e-5)
+    np.testing.assert_allclose(marker["P_r"][:, :2], np.column_stack((at["y1"], at["y2"])), atol=1e-5)
+    np.testing.assert_allclose(marker["desired_point"][:, :2], np.column_stack((at["yd1"], at["yd2"])), atol=1e-5)
+    height = np.median(scene.end[:, 2])
+    assert height > 0.05  # the arm is above the floor
+    np.testing.assert_allclose(marker["P0"][:, 2], height, atol=1e-6)
+    np.testing.assert_allclose(marker["desired_point"][:, 2], height, atol=1e-6)
+    np.testing.assert_allclose(marker["P_r"], scene.p_ref, atol=1e-5)
+
+
+def test_the_lines_run_through_the_tables_rows_decimated_to_a_bounded_count(robot):
+    """The desired line passes through (yd1, yd2) of every row at the arm's height, and the end point's
+    path starts and ends where the end point is on the first and the last frame; a table of 4001 rows
+    is drawn with at most 1500 points per line, its first and last rows included."""
+    table = synthetic_result(duration=2.0, rate=20.0)
+    scene, html = _scene_page(robot, table, 5.0)
+    static = _static(html)
+    desired = _line_points(static[("set_object", OVERLAYS + "desired_line")])
+    expected = np.column_stack((table["yd1"], table["yd2"], np.full(len(table["t"]), scene.height)))
+    np.testing.assert_allclose(desired, expected, atol=1e-5)
+    path = _line_points(static[("set_object", OVERLAYS + "end_path")])
+    assert len(path) == len(table["t"])
+    np.testing.assert_allclose(path[[0, -1]], scene.end[[0, -1]], atol=1e-5)
+    assert np.ptp(path[:, 0]) > 0.5  # the end point travels
+
+    long = synthetic_result(duration=4.0, rate=1000.0)
+    _, html = _scene_page(robot, long, 1.0)
+    static = _static(html)
+    for name in ("desired_line", "end_path"):
+        points = _line_points(static[("set_object", OVERLAYS + name)])
+        assert 1000 < len(points) <= 1500, name
+    desired = _line_points(static[("set_object", OVERLAYS + "desired_line")])
+    np.testing.assert_allclose(desired[[0, -1], :2], [[long["yd1"][0], long["yd2"][0]],
+                                                      [long["yd1"][-1], long["yd2"][-1]]], atol=1e-5)
+
+
+def test_overlay_colours_tell_their_meanings_apart(robot):
+    """The desired line and the desired point share a colour, P0's marker and its mast another, every
+    part of both arrows a third; the end point's path, P_r, the grid and the limit markers each have
+    their own, and no two of these meanings share one."""
+    table = dict(synthetic_result(duration=2.0, rate=20.0), tau1=np.full(41, 2000.0))  # arm_joint1 at its limit
+    _, html = _scene_page(robot, table, 5.0)
+    static = _static(html)
+    colour = {name: _colour(static[("set_object", OVERLAYS + name)])
+              for name in ("desired_line", "desired_point", "P0", "P0_mast/mesh", "P_r", "end_path", "grid",
+                           "limit_arm_joint1", "force_P0/shaft/mesh", "force_P0/head/mesh", "force_end/shaft/mesh",
+                           "force_end/head/mesh")}
+    assert colour["desired_line"] == colour["desired_point"]
+    assert colour["P0"] == colour["P0_mast/mesh"]
+    assert len({colour[n] for n in colour if n.startswith("force")}) == 1
+    meanings = ("desired_line", "P0", "P_r", "end_path", "grid", "limit_arm_joint1", "force_P0/shaft/mesh")
+    assert len({colour[n] for n in meanings}) == len(meanings), colour
+
+
+def _force_table() -> dict[str, np.ndarray]:
+    """Two seconds of the paper's robot driving along x: on P0 a force (60, 80) N for 0.5 <= t < 1.0 and a
+    tenth of a micronewton later; on the end point (0, -50) N from t = 1.5 on."""
+    t = np.linspace(0.0, 2.0, 81)
+    w1 = np.where((t >= 0.5) & (t < 1.0), 60.0, 0.0) + np.where(t >= 1.25, 1e-8, 0.0)
+    w2 = np.where((t >= 0.5) & (t < 1.0), 80.0, 0.0)
+    w4 = np.where(t >= 1.5, -50.0, 0.0)
+    return _small_table(t, x0=0.4 * t, theta1=0.5, theta2=0.3, w1=w1, w2=w2, w4=w4)
+
+
+def test_an_arrow_is_the_force_times_the_scale_from_its_point_along_the_force_while_it_acts(robot):
+    """With a force scale, each arrow is drawn (visible) on exactly the frames whose held force is not
+    negligible, from its point (P0, the end point), its shaft ``scale * |F|`` long along F and its head
+    at the shaft's end; a hidden arrow shrinks to a 1 mm stub and keeps the direction it last had (at
+    first +x). A force of 1e-8 N beside forces of 100 N is not drawn."""
+    table = _force_table()
+    scene, html = _scene_page(robot, table, 4.0, force_scale=0.01)
+    frames, tracks = scene.frames, _tracks(html)
+    t = frames.t
+    acting = {"force_P0": (t >= 0.5) & (t < 1.0), "force_end": t >= 1.5}
+    force = {"force_P0": np.array([60.0, 80.0, 0.0]), "force_end": np.array([0.0, -50.0, 0.0])}
+    origin = {"force_P0": scene.p0, "force_end": scene.end}
+    for name in ("force_P0", "force_end"):
+        node = OVERLAYS + name
+        _, visible = _track(tracks, node, ".visible")
+        np.testing.assert_array_equal(visible, acting[name])
+        _, scale = _track(tracks, node + "/shaft", ".scale")
+        _, head = _track(tracks, node + "/head", ".position")
+        length = np.where(acting[name], 0.01 * np.linalg.norm(force[name]), 1e-3)
+        np.testing.assert_allclose(scale, np.column_stack((length, np.ones((len(t), 2)))), rtol=1e-6)
+        np.testing.assert_allclose(head, np.column_stack((length, np.zeros((len(t), 2)))), rtol=1e-6)
+        _, position = _track(tracks, node, ".position")
+        np.testing.assert_allclose(position, origin[name], atol=1e-5)
+        _, quaternion = _track(tracks, node, ".quaternion")
+        along = np.array([_rotate(q, np.array([1.0, 0.0, 0.0])) for q in quaternion])
+        first = int(np.argmax(acting[name]))
+        np.testing.assert_allclose(along[:first], [[1.0, 0.0, 0.0]] * first, atol=1e-6)
+        np.testing.assert_allclose(along[first:], [force[name] / np.linalg.norm(force[name])] * (len(t) - first),
+                                   atol=1e-6)
+    assert np.ptp(scene.p0[:, 0]) > 0.5  # the arrows' origins move
+
+
+def test_without_any_force_the_arrows_stay_hidden_stubs(robot):
+    """A result without any disturbance (every w zero) replays with the default scale: both arrows are
+    hidden 1 mm stubs on every frame."""
+    table = _small_table(np.linspace(0.0, 1.0, 11), x0=np.linspace(0.0, 0.5, 11))
+    scene, html = _scene_page(robot, table, 4.0)
+    assert not scene.force_visible.any() and np.all(scene.force_length == 1e-3)
+    for name in ("force_P0", "force_end"):
+        _, visible = _track(_tracks(html), OVERLAYS + name, ".visible")
+        assert not visible.any()
+
+
+def test_the_shaft_the_head_and_the_mast_have_their_places_and_shapes(robot):
+    """An arrow's unit shaft runs from its node's origin to x = 1 (so that scaling it by a length ends it
+    there), its head is a cone whose point is at +x, ``_HEAD_LENGTH`` long; P0's mast is upright from the
+    floor to P0's marker. Every placement of the scene is a rotation (no mirror) and a translation."""
+    from mm_pin.viewer import _HEAD_LENGTH
+
+    table = synthetic_result(duration=2.0, rate=20.0)
+    scene, html = _scene_page(robot, table, 5.0)
+    static = _static(html)
+    for name in ("force_P0", "force_end"):
+        shaft = static[("set_object", OVERLAYS + name + "/shaft/mesh")]["object"]["geometries"][0]
+        placed = _matrix(static[("set_transform", OVERLAYS + name + "/shaft/mesh")])
+        ends = [placed @ [0.0, y * 0.5 * shaft["height"], 0.0, 1.0] for y in (-1.0, 1.0)]  # a cylinder along y
+        np.testing.assert_allclose(ends, [[0.0, 0.0, 0.0, 1.0], [1.0, 0.0, 0.0, 1.0]], atol=1e-6)
+        cone = static[("set_object", OVERLAYS + name + "/head/mesh")]["object"]["geometries"][0]
+        assert cone["radiusTop"] == 0.0 < cone["radiusBottom"] and cone["height"] == pytest.approx(_HEAD_LENGTH)
+        placed = _matrix(static[("set_transform", OVERLAYS + name + "/head/mesh")])
+        tip = placed @ [0.0, 0.5 * cone["height"], 0.0, 1.0]  # radiusTop is at +y
+        np.testing.assert_allclose(tip, [_HEAD_LENGTH, 0.0, 0.0, 1.0], atol=1e-6)
+    mast = static[("set_object", OVERLAYS + "P0_mast/mesh")]["object"]["geometries"][0]
+    placed = _matrix(static[("set_transform", OVERLAYS + "P0_mast/mesh")])
+    ends = [placed @ [0.0, y * 0.5 * mast["height"], 0.0, 1.0] for y in (-1.0, 1.0)]
+    np.testing.assert_allclose(ends, [[0.0, 0.0, 0.0, 1.0], [0.0, 0.0, scene.p0[0, 2], 1.0]], atol=1e-6)
+    transforms = [_matrix(c) for (kind, _), c in static.items() if kind == "set_transform"]
+    assert len(transforms) > 10
+    for matrix in transforms:
+        np.testing.assert_allclose(matrix[:3, :3] @ matrix[:3, :3].T, np.eye(3), atol=1e-6)
+        assert np.linalg.det(matrix[:3, :3]) == pytest.approx(1.0, abs=1e-6)
+        np.testing.assert_array_equal(matrix[3], [0.0, 0.0, 0.0, 1.0])
+
+
+def test_the_camera_looks_down_at_45_degrees_from_the_right_of_the_travel(robot):
+    """The scene root is shifted by the scene's shift, meshcat's axes are put back on the world origin
+    just above the ground and its own grid hidden; the camera (three.js' y-up axes) looks at the origin
+    from 45 degrees above the ground, from the right-hand side of P0's travel, far enough to see it all."""
+    from mm_pin.viewer import _camera_distance
+
+    for heading in (0.6, 2.5):
+        table = synthetic_result(duration=2.0, rate=20.0)
+        s = 0.5 * table["t"]
+        table.update(phi=np.full_like(s, heading), x0=s * np.cos(heading), y0=s * np.sin(heading))
+        scene, html = _scene_page(robot, table, 5.0)
+        static = _static(html)
+        np.testing.assert_allclose(_matrix(static[("set_transform", "/meshcat/mm_pin")])[:3, 3], scene.shift,
+                                   atol=1e-6)
+        axes = _matrix(static[("set_transform", "/Axes")])[:3, 3] - scene.shift
+        np.testing.assert_allclose(axes[:2], 0.0, atol=1e-6)
+        assert 0.0 < axes[2] < 0.01
+        assert static[("set_property", "/Grid.visible")]["value"] is False
+        x, z, minus_y = static[("set_property", "/Cameras/default/rotated/<object>.position")]["value"]
+        camera = np.array([x, -minus_y, z])
+        distance = np.linalg.norm(camera)
+        assert math.degrees(math.asin(camera[2] / distance)) == pytest.approx(45.0, abs=1e-4)
+        side = math.atan2(camera[1], camera[0]) - (heading - math.pi / 2)
+        assert math.remainder(side, 2 * math.pi) == pytest.approx(0.0, abs=1e-5), heading
+        assert distance == pytest.approx(_camera_distance(scene.seen, camera / distance), rel=1e-5)
+
+
+def test_the_camera_distance_shows_every_point_and_no_more_than_needed():
+    """At the distance found, every point is inside the view (the vertical field of view, filled to
+    ``fill``, and ``aspect`` times wider), one point is on its edge, and a camera nearer by 1 % loses one;
+    a scene of one point at the target gets the 0.5 m floor."""
+    from mm_pin.viewer import _FOV, _camera_distance
+
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        points = rng.normal(size=(30, 3)) * rng.uniform(0.1, 5.0, size=3)
+        azimuth, elevation = rng.uniform(-math.pi, math.pi), rng.uniform(0.2, 1.3)
+        direction = np.array([math.cos(elevation) * math.cos(azimuth), math.cos(elevation) * math.sin(azimuth),
+                              math.sin(elevation)])
+
+        def worst(d: float, points: np.ndarray = points, direction: np.ndarray = direction) -> float:
+            """The largest share of the view's half-width or half-height a point takes, from distance d."""
+            eye = d * direction
+            forward = -direction
+            right = np.cross(forward, [0.0, 0.0, 1.0])
+            right /= np.linalg.norm(right)
+            up = np.cross(right, forward)
+            rel = points - eye
+            depth = rel @ forward
+            if np.any(depth <= 0):
+                return math.inf
+            tan_y = 0.92 * math.tan(0.5 * _FOV)
+            return float(max(np.max(np.abs(rel @ right) / depth / (1.6 * tan_y)),
+                             np.max(np.abs(rel @ up) / depth / tan_y)))
+
+        d = _camera_distance(points, direction)
+        assert worst(d) == pytest.approx(1.0, abs=1e-9)
+        assert worst(0.99 * d) > 1.0
+    assert _camera_distance(np.zeros((1, 3)), np.array([0.0, -0.6, 0.8])) == 0.5
+
+
+def _paper_with_a_limited_wheel(folder: Path) -> MobileManipulator:
+    """The paper's robot whose right wheel has an effort limit of 5 N m and a speed limit of 10 rad/s."""
+    from mm_pin.urdf import build_urdf
+
+    xml = build_urdf(PaperParams())
+    joint = xml.index('<joint name="wheel_right_joint"')
+    end = xml.index("</joint>", joint)
+    path = folder / "limited.urdf"
+    path.write_text(xml[:end] + '<limit effort="5" velocity="10"/>' + xml[end:], encoding="utf-8")
+    return MobileManipulator.from_urdf(path)
+
+
+def test_a_limit_marker_sits_on_its_joint_and_shows_on_exactly_the_frames_at_the_limit(tmp_path):
+    """A wheel over its speed limit and an arm joint over its torque limit each get a marker, drawn over
+    the robot (no depth test), that sits on the joint's origin on every frame and is visible exactly on
+    the frames where the joint is at its limit; a joint that never is gets none."""
+    import pinocchio as pin
+
+    robot = _paper_with_a_limited_wheel(tmp_path)
+    t = np.linspace(0.0, 2.0, 41)
+    table = _small_table(t, x0=0.4 * t, phi=0.3 * t, theta1=0.8 * t, theta2=-0.5 * t,
+                         **{c: 0.0 for c in (*robot.names.zeta, *robot.names.inputs)})
+    table["dtheta_r"] = np.where(t >= 1.0, 12.0, 1.0)
+    table[robot.names.inputs[2]] = np.where(t < 0.5, -1500.0, 0.0)  # arm_joint1's torque
+    scene, html = _scene_page(robot, table, 4.0)
+    assert scene.limit_joints == ["wheel_right_joint", "arm_joint1"]
+    tracks, static = _tracks(html), _static(html)
+    frames = scene.frames
+    expected = {"wheel_right_joint": frames.t >= 1.0, "arm_joint1": frames.t < 0.5}
+    data = robot.model.createData()
+    for name, at_limit in expected.items():
+        node = OVERLAYS + f"limit_{name}"
+        [material] = static[("set_object", node)]["object"]["materials"]
+        assert material["depthTest"] is False and material["transparent"] is True
+        _, visible = _track(tracks, node, ".visible")
+        np.testing.assert_array_equal(visible, at_limit)
+        _, position = _track(tracks, node, ".position")
+        joint = robot.model.getJointId(name)
+        for k, q in enumerate(scene.q):
+            pin.forwardKinematics(robot.model, data, q)
+            np.testing.assert_allclose(position[k], data.oMi[joint].translation, atol=1e-5, err_msg=f"{name} {k}")
+    assert np.ptp(position[:, 0]) > 0.3  # the joints move
+    assert not [path for path, _ in tracks if path.endswith(("limit_arm_joint2", "limit_wheel_left_joint"))]
+
+
+def test_a_joint_is_at_its_limit_within_a_thousandth_of_its_range_or_speed_or_torque(robot):
+    """A coordinate within 0.001 of its range from either end (or beyond it) is at its limit, 0.002 from
+    it is not; a speed or a torque of magnitude 0.999 of its limit or more is (either sign), 0.99 of it is
+    not; a table without speeds still has its torques read; a joint without a limit (the paper's wheels)
+    is never marked, and each frame reads the values interpolated to its time."""
+    from mm_pin.limits import limits_of
+    from mm_pin.viewer import LIMIT_SHARE, _limit_flags
+
+    lower, upper = limits_of(robot).lower[2], limits_of(robot).upper[2]
+    span = upper - lower
+    t = np.arange(6.0)
+    theta1 = [lower + 0.0005 * span, lower + 0.002 * span, 0.0, upper - 0.002 * span, upper - 0.0005 * span,
+              upper + 0.1]
+    table = _small_table(t, theta1=theta1, dtheta_r=1e9, tau_l=-1e9,
+                         dtheta2=[0.0, LIMIT_SHARE * 100.0, -LIMIT_SHARE * 100.0, 0.99 * 100.0, -0.99 * 100.0, 0.0],
+                         dtheta1=0.0, dtheta_l=0.0, tau_r=0.0, tau1=0.0, tau2=0.0)
+    frames = sample_frames(table, fps=1.0)
+    joints, flags = _limit_flags(robot, frames, table)
+    assert joints == ["arm_joint1", "arm_joint2"]
+    np.testing.assert_array_equal(flags[:, 0], [True, False, False, False, True, True])
+    np.testing.assert_array_equal(flags[:, 1], [False, True, True, False, False, False])
+
+    no_speeds = {c: v for c, v in table.items() if not c.startswith("dtheta")}
+    no_speeds.update(tau2=[0.0, 0.0, 0.0, -1000.0, 0.0, 0.0], theta1=np.zeros(6))
+    joints, flags = _limit_flags(robot, sample_frames(no_speeds, fps=1.0), no_speeds)
+    assert joints == ["arm_joint2"]
+    np.testing.assert_array_equal(flags[:, 0], [False, False, False, True, False, False])
+
+    halves = sample_frames(no_speeds, fps=2.0)  # frames half-way between samples: the interpolated torque
+    joints, flags = _limit_flags(robot, halves, dict(no_speeds, tau2=[0.0, 0.0, 0.0, 2000.0, 2000.0, 0.0]))
+    np.testing.assert_array_equal(flags[:, 0], np.abs(np.interp(halves.t, t, [0, 0, 0, 2000, 2000, 0])) >= 999.0)
+    assert flags[:, 0].sum() == 5  # 2.5 s (1000 N m) to 4.5 s (1000 N m)
+
+
+def test_the_ground_grid_is_whole_cells_on_round_lines_around_the_motion_and_its_margin():
+    """The grid's segments are each one cell long, along x or along y, on lines at multiples of the
+    spacing, each cell edge once; they cover the motion's box plus the margin and end within one cell
+    beyond it; the spacing is the finest of 0.5, 1, 2, 5, 10 ... m giving at most 100 lines."""
+    from mm_pin.viewer import _grid_segments, _grid_step
+
+    for lo, hi, margin in (((0.3, -2.2), (4.1, 0.7), 1.0), ((-130.0, 7.0), (-20.0, 8.0), 2.5), ((5.0, 5.0),
+                                                                                                (5.0, 5.0), 1.0)):
+        lo, hi = np.array(lo), np.array(hi)
+        points = _grid_segments(lo, hi, margin)
+        step = _grid_step(float(np.max(hi - lo + 2 * margin)))
+        segments = points.reshape(-1, 2, 3)
+        delta = segments[:, 1] - segments[:, 0]
+        np.testing.assert_array_equal(points[:, 2], 0.0)
+        along_x = (np.abs(delta[:, 0] - step) < 1e-9) & (delta[:, 1] == 0)
+        along_y = (np.abs(delta[:, 1] - step) < 1e-9) & (delta[:, 0] == 0)
+        assert np.all(along_x ^ along_y)
+        np.testing.assert_allclose(np.round(points[:, :2] / step) * step, points[:, :2], atol=1e-9)
+        assert len(np.unique(np.round(segments[:, :, :2] / step).astype(int).reshape(-1, 4), axis=0)) == len(segments)
+        xs, ys = np.unique(points[:, 0]), np.unique(points[:, 1])
+        for axis, values in ((0, xs), (1, ys)):
+            assert lo[axis] - margin - step < values[0] <= lo[axis] - margin + 1e-9
+            assert hi[axis] + margin - 1e-9 <= values[-1] < hi[axis] + margin + step
+        assert along_x.sum() == (len(xs) - 1) * len(ys) and along_y.sum() == (len(ys) - 1) * len(xs)
+    series = [m * 10.0**e for e in range(-1, 6) for m in (1.0, 2.0, 5.0) if m * 10.0**e >= 0.5]
+    for span in (0.0, 10.0, 48.9, 49.1, 98.0, 98.1, 250.0, 4e4):
+        step = _grid_step(span)
+        assert step in series and span / step + 2 <= 100, span
+        finer = [s for s in series if s < step]
+        assert not finer or span / finer[-1] + 2 > 100, span
+
