@@ -1827,3 +1827,339 @@ def test_the_ground_grid_is_whole_cells_on_round_lines_around_the_motion_and_its
         finer = [s for s in series if s < step]
         assert not finer or span / finer[-1] + 2 > 100, span
 
+
+# ---------------------------------------------------------------------------- the live viewer, stand-ins
+def _fake_python(folder: Path, script: str) -> Path:
+    """An executable standing in for the Python that starts the meshcat server (``sh`` running ``script``;
+    its arguments: ``-u -c CODE OWNER_PID``)."""
+    path = folder / "python"
+    path.write_text("#!/bin/sh\n" + script, encoding="utf-8")
+    path.chmod(0o755)
+    return path
+
+
+def test_the_server_reports_its_urls_runs_in_a_session_of_its_own_and_knows_its_owner(tmp_path, monkeypatch):
+    """The server process is started with its owner's pid (to stop when orphaned), this package first on
+    its PYTHONPATH (nothing more when none was set), in a session of its own (Ctrl-C at the terminal
+    reaches its owner only); the URLs it prints are read whole (an '=' in a URL kept), the process is
+    registered to stop at exit, and stopping ends it and unregisters that."""
+    import types
+
+    import mm_pin
+    from mm_pin import viewer
+
+    script = (f'echo "$4" > {tmp_path}/owner\necho "$PYTHONPATH" > {tmp_path}/path\n'
+              'echo "zmq_url=tcp://127.0.0.1:6001"\necho "web_url=http://127.0.0.1:7001/static/?a=b"\nexec sleep 600\n')
+    monkeypatch.setattr(viewer.sys, "executable", str(_fake_python(tmp_path, script)))
+    monkeypatch.delenv("PYTHONPATH", raising=False)
+    registered: list = []
+    monkeypatch.setattr(viewer, "atexit", types.SimpleNamespace(register=registered.append,
+                                                                unregister=registered.remove))
+    server = LoopbackMeshcatServer(startup_timeout=HANG_LIMIT_S)
+    with server:
+        pid = server.pid
+        assert server.running() and registered == [server.stop]
+        assert server.zmq_url == "tcp://127.0.0.1:6001" and server.web_url == "http://127.0.0.1:7001/static/?a=b"
+        assert os.getsid(pid) == pid != os.getsid(0)
+        assert (tmp_path / "owner").read_text().strip() == str(os.getpid())
+        assert (tmp_path / "path").read_text().strip() == str(Path(mm_pin.__file__).resolve().parent.parent)
+    assert not server.running() and registered == [] and _gone(pid)
+
+
+def test_a_server_that_does_not_start_in_time_is_an_error_and_is_stopped(tmp_path, monkeypatch):
+    """A server that reports its ZMQ URL but never its web URL is an MmPinError once the start-up time
+    is over, and its process is ended; one that exits silently is an error saying it left no output."""
+    from mm_pin import MmPinError, viewer
+
+    script = f'echo $$ > {tmp_path}/pid\necho "zmq_url=tcp://127.0.0.1:6001"\nexec sleep 600\n'
+    monkeypatch.setattr(viewer.sys, "executable", str(_fake_python(tmp_path, script)))
+    server = LoopbackMeshcatServer(startup_timeout=0.5)
+    with pytest.raises(MmPinError, match=r"did not start within 0.5 s"):
+        server.start()
+    assert not server.running() and _gone(int((tmp_path / "pid").read_text()))
+    _fake_python(tmp_path, "exit 4\n")
+    with pytest.raises(MmPinError, match=r"exited at start-up: \(no error output\)$"):
+        LoopbackMeshcatServer(startup_timeout=HANG_LIMIT_S).start()
+
+
+def test_a_server_not_started_has_no_pid_and_stops_as_a_no_op():
+    """Before it starts, the server is not running, asking its pid is an MmPinError, and stop() (twice)
+    does nothing."""
+    from mm_pin import MmPinError
+
+    server = LoopbackMeshcatServer()
+    assert not server.running()
+    with pytest.raises(MmPinError, match="not running"):
+        _ = server.pid
+    server.stop()
+    server.stop()
+    assert server.process is None
+
+
+def test_stopping_kills_a_server_that_ignores_termination():
+    """A server process still alive a while after it was asked to terminate is killed, then reaped."""
+    import io
+
+    class Stubborn:
+        def __init__(self) -> None:
+            self.calls: list = []
+            self.stdout = io.BytesIO()
+
+        def poll(self):
+            return None
+
+        def terminate(self) -> None:
+            self.calls.append("terminate")
+
+        def kill(self) -> None:
+            self.calls.append("kill")
+
+        def wait(self, timeout=None):
+            self.calls.append(("wait", timeout))
+            if "kill" not in self.calls:
+                raise subprocess.TimeoutExpired("server", timeout)
+            return -9
+
+    server = LoopbackMeshcatServer()
+    server.process = process = Stubborn()
+    server.stop()
+    terminate, (_, bounded), kill, reap = process.calls
+    assert (terminate, kill, reap) == ("terminate", "kill", ("wait", None)) and 0 < bounded < math.inf
+    assert process.stdout.closed and server.process is None
+
+
+def test_a_visualizer_connects_to_the_servers_zmq_url_quietly_and_is_closed_on_stop(monkeypatch, capsys):
+    """``visualizer()`` connects meshcat's Visualizer to the server's ZMQ URL without letting it print the
+    URL itself; stopping the server closes its socket at once (no linger), once."""
+    import types
+
+    from mm_pin import viewer
+
+    closed: list = []
+
+    class Socket:
+        def close(self, linger=None) -> None:
+            closed.append(linger)
+
+    class Visualizer:
+        def __init__(self, zmq_url: str) -> None:
+            print(f"You can open the visualizer by visiting {zmq_url}")
+            self.zmq_url = zmq_url
+            self.window = types.SimpleNamespace(zmq_socket=Socket())
+
+    monkeypatch.setattr(viewer, "meshcat_module", lambda: types.SimpleNamespace(Visualizer=Visualizer))
+    server = LoopbackMeshcatServer()
+    server.zmq_url = "tcp://127.0.0.1:6001"
+    capsys.readouterr()
+    vis = server.visualizer()
+    assert vis.zmq_url == "tcp://127.0.0.1:6001" and capsys.readouterr().out == ""
+    server.stop()
+    server.stop()
+    assert closed == [0]
+
+
+class _RecordingServer(_StandInServer):
+    """The stand-in server, keeping the recorder its visualizer draws on, and whether it was left;
+    ``running()`` is true for its first ``polls`` calls."""
+
+    polls = 0
+
+    def __init__(self, *args, **kwargs) -> None:
+        self.recorder = None
+        self.left = False
+        self.asked = 0
+        _RecordingServer.last = self
+
+    def visualizer(self):
+        from mm_pin import viewer
+        from mm_pin.replay import _SceneRecorder
+
+        self.recorder = _SceneRecorder("live", 0.0)
+        return viewer.meshcat_module().Visualizer(window=self.recorder)
+
+    def running(self) -> bool:
+        self.asked += 1
+        return self.asked <= self.polls
+
+    def __exit__(self, *exc) -> None:
+        self.left = True
+
+
+def test_live_playback_leaves_the_animation_paused_at_the_given_rate_and_force_scale(robot, monkeypatch):
+    """After playing, the live viewer holds the whole motion as an animation that does not start by
+    itself and plays once, at the rate asked for, with the arrows of the force scale asked for."""
+    import io
+
+    from mm_pin import viewer
+
+    monkeypatch.setattr(viewer, "LoopbackMeshcatServer", _RecordingServer)
+    monkeypatch.setattr(viewer, "time", _Clock())
+    viewer.play_live(robot, _force_table(), once=True, wait_for_browser=False, fps=4.0, force_scale=0.01,
+                     out=io.StringIO())
+    html = _RecordingServer.last.recorder.get_scene()
+    assert _animation_options(html) == {"play": False, "repetitions": 1}
+    _, scale = _track(_tracks(html), OVERLAYS + "force_P0/shaft", ".scale")
+    assert len(scale) == 2 * 4 + 1 and scale[:, 0].max() == pytest.approx(0.01 * 100.0, rel=1e-6)
+
+
+def test_the_live_viewer_serves_until_its_server_stops_which_is_an_error(robot, monkeypatch):
+    """Without ``once``, the viewer says it is done and serves, polling its server, as long as the server
+    runs; a server that stops is an MmPinError, and the server is left (stopped) on the way out."""
+    import io
+
+    from mm_pin import MmPinError, viewer
+
+    clock = _Clock()
+    monkeypatch.setattr(viewer, "LoopbackMeshcatServer", type("Server", (_RecordingServer,), {"polls": 3}))
+    monkeypatch.setattr(viewer, "time", clock)
+    out = io.StringIO()
+    with pytest.raises(MmPinError, match="stopped unexpectedly"):
+        viewer.play_live(robot, _force_table(), wait_for_browser=False, fps=4.0, out=out)
+    server = _RecordingServer.last
+    assert server.asked == 4 and server.left and "Serving until Ctrl-C" in out.getvalue()
+    assert clock.slept > 2.0 + 3 * 0.1  # the playback's 2 s, then three polls of the running server
+
+
+def test_ctrl_c_while_serving_says_stopped_and_is_raised(robot, monkeypatch):
+    """Ctrl-C while the live viewer serves is passed on (the command line exits 130) once it has said
+    "stopped", and the server is left."""
+    import io
+
+    from mm_pin import viewer
+
+    class Interrupted(_Clock):
+        def sleep(self, seconds: float) -> None:
+            if _RecordingServer.last.asked:
+                raise KeyboardInterrupt
+            super().sleep(seconds)
+
+    monkeypatch.setattr(viewer, "LoopbackMeshcatServer", type("Server", (_RecordingServer,), {"polls": 10}))
+    monkeypatch.setattr(viewer, "time", Interrupted())
+    out = io.StringIO()
+    with pytest.raises(KeyboardInterrupt):
+        viewer.play_live(robot, _force_table(), wait_for_browser=False, fps=4.0, out=out)
+    assert out.getvalue().splitlines()[-1] == "stopped" and _RecordingServer.last.left
+
+
+def test_a_speed_that_is_not_finite_and_positive_starts_no_server(robot, monkeypatch):
+    """0, a negative speed, NaN and infinity are refused before a server is started."""
+    from mm_pin import viewer
+
+    def no_server(*args, **kwargs):
+        raise AssertionError("a server was started")
+
+    monkeypatch.setattr(viewer, "LoopbackMeshcatServer", no_server)
+    for speed in (0.0, -1.0, math.nan, math.inf):
+        with pytest.raises(InputError, match="speed must be finite and > 0"):
+            viewer.play_live(robot, _force_table(), speed=speed, once=True, wait_for_browser=False)
+
+
+# ---------------------------------------------------------------------------- files, command line, recorder
+def test_replay_file_writes_the_page_at_the_rate_asked_named_after_the_result_and_plays_it_live(
+        result_csv, tmp_path, monkeypatch):
+    """``replay_file(html=..., live=True, fps=2)`` writes a page of 2 frames a second titled after the
+    result file, then plays live with the speed, rate, waiting and output asked for; it returns the page,
+    or nothing when only played live."""
+    from mm_pin import replay
+
+    played = []
+    monkeypatch.setattr(replay, "play_live", lambda robot, table, **options: played.append(options))
+    out = object()
+    page = replay_file(result_csv, html=tmp_path / "r.html", live=True, speed=3.0, once=True,
+                       wait_for_browser=False, fps=2.0, out=out)
+    assert page == tmp_path / "r.html"
+    html = page.read_text(encoding="utf-8")
+    reader = _TitleReader()
+    reader.feed(html)
+    assert reader.title == "mm_pin replay: result.csv"
+    assert len(_tracks(html)[(OVERLAYS + "P0", ".position")]) == 4 * 2 + 1
+    assert played == [{"speed": 3.0, "once": True, "wait_for_browser": False, "fps": 2.0, "out": out}]
+    assert replay_file(result_csv, live=True) is None and len(played) == 2
+
+
+def test_a_robot_given_to_replay_file_replaces_the_recorded_one(result_csv, tmp_path):
+    """A robot passed to ``replay_file`` is the one drawn (here a wider track than the recorded one)."""
+    wide = MobileManipulator.paper(PaperParams(b=0.3))
+    page = replay_file(result_csv, html=tmp_path / "wide.html", fps=2.0, robot=wide)
+    assert _wheel_separation(page) == pytest.approx(0.6, abs=1e-5)
+
+
+def test_only_a_complete_set_of_known_parameters_in_the_metadata_is_used():
+    """A result's stored parameters are used when they are a non-empty mapping of PaperParams' fields;
+    anything else (unknown fields, an empty mapping, no mapping) is not."""
+    from mm_pin.replay import _stored_params
+
+    assert _stored_params({"params": {"b": 0.3, "l1": 0.5}}) == PaperParams(b=0.3, l1=0.5)
+    for metadata in ({"params": {"b": 0.3, "colour": 1}}, {"params": {}}, {"params": [["b", 0.3]]}, {}):
+        assert _stored_params(metadata) is None, metadata
+
+
+def test_live_only_options_and_urdf_only_options_are_refused_alone(result_csv, tmp_path):
+    """Each of --speed, --once and --no-wait without --live, and each of --xacro-arg and --package-dir
+    without --urdf, is an InputError naming what it applies to."""
+    parser = _parser()
+    page = str(tmp_path / "x.html")
+    for option in (["--speed", "2"], ["--once"], ["--no-wait"]):
+        args = parser.parse_args(["replay", str(result_csv), "--html", page, *option])
+        with pytest.raises(InputError, match="apply to --live only"):
+            args.func(args)
+    for option in (["--xacro-arg", "a:=1"], ["--package-dir", str(tmp_path)]):
+        args = parser.parse_args(["replay", str(result_csv), "--html", page, *option])
+        with pytest.raises(InputError, match="apply to --urdf only"):
+            args.func(args)
+    assert not (tmp_path / "x.html").exists()
+
+
+def test_the_replay_command_hands_its_options_to_the_urdf_loader_and_the_replay(result_csv, tmp_path, monkeypatch,
+                                                                               capsys):
+    """``replay --urdf F --xacro-arg a:=1 --package-dir D --live --no-wait --fps 3`` loads F with the xacro
+    arguments {a: 1} and the package folder D and replays with that robot, at speed 1 by default, without
+    waiting; the HTML mode says where it wrote the page."""
+    from mm_pin import replay
+    from mm_pin.model import MobileManipulator as Model
+
+    loaded, replayed = [], []
+    robot = Model.paper()
+    monkeypatch.setattr(Model, "from_urdf", classmethod(lambda cls, path, **kw: loaded.append((path, kw)) or robot))
+    monkeypatch.setattr(replay, "replay_file", lambda path, **kw: replayed.append((path, kw)))
+    args = _parser().parse_args(["replay", str(result_csv), "--live", "--no-wait", "--fps", "3", "--urdf", "r.urdf",
+                                 "--xacro-arg", "a:=1", "--package-dir", str(tmp_path)])
+    assert args.func(args) == 0
+    assert loaded == [("r.urdf", {"xacro_args": {"a": "1"}, "package_dirs": [str(tmp_path)]})]
+    [(path, options)] = replayed
+    assert path == str(result_csv) and options["robot"] is robot and options["html"] is None
+    assert options["live"] is True and options["speed"] == 1.0 and options["wait_for_browser"] is False
+    assert options["once"] is False and options["fps"] == 3.0
+    monkeypatch.undo()
+    capsys.readouterr()
+    args = _parser().parse_args(["replay", str(result_csv), "--html", str(tmp_path / "p.html"), "--fps", "2"])
+    assert args.func(args) == 0
+    assert f"wrote {tmp_path / 'p.html'} (" in capsys.readouterr().out
+
+
+def test_the_recorded_page_gives_each_object_before_its_properties_and_the_animation_last(robot):
+    """Replayed in the page's order, each node's object comes before its properties and its placement,
+    and the animation after the whole scene; a node given a new object loses the properties of the old
+    one, and a command the page cannot replay is an error."""
+    from mm_pin import MmPinError
+    from mm_pin.replay import _SceneRecorder
+    from mm_pin.viewer import meshcat_module
+
+    _, html = _scene_page(robot, synthetic_result(duration=1.0, rate=20.0), 2.0)
+    commands = _commands(html)
+    assert commands[-1]["type"] == "set_animation" and sum(c["type"] == "set_animation" for c in commands) == 1
+    first = {}
+    for k, c in enumerate(commands):
+        first.setdefault((c["path"], c["type"]), k)
+    for (path, kind), k in first.items():
+        if kind in ("set_property", "set_transform") and (path, "set_object") in first:
+            assert first[(path, "set_object")] < k, (path, kind)
+    mc = meshcat_module()
+    recorder = _SceneRecorder("scene", 0.0)
+    vis = mc.Visualizer(window=recorder)
+    vis["a"].set_object(mc.geometry.Box([0.1, 0.1, 0.1]))
+    vis["a"].set_property("visible", False)
+    vis["a"].set_object(mc.geometry.Sphere(0.1))
+    assert [c["type"] for c in _commands(recorder.get_scene())] == ["set_object"]
+    with pytest.raises(MmPinError, match="cannot record the meshcat command 'capture_image'"):
+        recorder.send(type("Command", (), {"lower": lambda self: {"type": "capture_image"}})())
