@@ -2163,3 +2163,29 @@ def test_the_recorded_page_gives_each_object_before_its_properties_and_the_anima
     assert [c["type"] for c in _commands(recorder.get_scene())] == ["set_object"]
     with pytest.raises(MmPinError, match="cannot record the meshcat command 'capture_image'"):
         recorder.send(type("Command", (), {"lower": lambda self: {"type": "capture_image"}})())
+
+
+def test_a_spatial_arms_desired_point_is_at_its_own_height_and_p0_above_the_robot():
+    """For a spatial arm (the UR5 on the paper's platform), the desired point and the desired line are
+    at the height the table gives (``yd5`` above P0), P0's marker floats above the whole robot, and the
+    end point's arrow points along the 3-D force, vertical part included."""
+    robot = MobileManipulator.from_name("ur5-on-platform")
+    names = robot.names
+    t = np.linspace(0.0, 1.0, 11)
+    table = {"t": t, **{c: np.zeros_like(t) for c in names.coordinates}, "x0": 0.3 * t, "yd1": 0.5 + 0.2 * t,
+             "yd2": 0.1 * t, "yd5": 0.4 + 0.3 * t, **{c: np.zeros_like(t) for c in names.disturbance}}
+    table.update({names.disturbance[2]: np.full_like(t, 30.0), names.disturbance[4]: np.full_like(t, -40.0)})
+    scene, html = _scene_page(robot, table, 5.0, force_scale=0.01)
+    tracks, static = _tracks(html), _static(html)
+    _, desired = _track(tracks, OVERLAYS + "desired_point", ".position")
+    np.testing.assert_allclose(desired[:, 2], np.interp(scene.frames.t, t, table["yd5"]) + robot.p0_height, atol=1e-5)
+    line = _line_points(static[("set_object", OVERLAYS + "desired_line")])
+    np.testing.assert_allclose(line[:, 2], table["yd5"] + robot.p0_height, atol=1e-5)
+    _, p0 = _track(tracks, OVERLAYS + "P0", ".position")
+    robot_top = max(float(np.max(scene.end[:, 2])), float(np.max(scene.p_ref[:, 2])))
+    assert np.all(p0[:, 2] > robot_top + 0.1) and np.ptp(p0[:, 2]) < 1e-6
+    _, quaternion = _track(tracks, OVERLAYS + "force_end", ".quaternion")
+    along = np.array([_rotate(q, np.array([1.0, 0.0, 0.0])) for q in quaternion])
+    np.testing.assert_allclose(along, [[0.6, 0.0, -0.8]] * len(along), atol=1e-6)
+    _, scale = _track(tracks, OVERLAYS + "force_end/shaft", ".scale")
+    np.testing.assert_allclose(scale[:, 0], 0.01 * 50.0, rtol=1e-6)
