@@ -2189,3 +2189,37 @@ def test_a_spatial_arms_desired_point_is_at_its_own_height_and_p0_above_the_robo
     np.testing.assert_allclose(along, [[0.6, 0.0, -0.8]] * len(along), atol=1e-6)
     _, scale = _track(tracks, OVERLAYS + "force_end/shaft", ".scale")
     np.testing.assert_allclose(scale[:, 0], 0.01 * 50.0, rtol=1e-6)
+
+
+def test_the_animations_keys_are_at_the_frames_numbers_a_fractional_last_one_included(robot):
+    """A result of 2.1 s at 4 frames a second ends on a frame between two whole frame numbers: every
+    track's keys are at the frames' own numbers, 0, 1, ... 8 and 8.4, not at their indices."""
+    table = _small_table(np.linspace(0.0, 2.1, 22), x0=np.linspace(0.0, 0.5, 22))
+    scene, html = _scene_page(robot, table, 4.0)
+    np.testing.assert_allclose(scene.frames.frame, [*range(9), 8.4], atol=1e-9)
+    tracks = _tracks(html)
+    assert len(tracks) > 20
+    for (path, prop), keys in tracks.items():
+        np.testing.assert_allclose([key["time"] for key in keys], scene.frames.frame, atol=1e-6, err_msg=path + prop)
+
+
+def test_a_coordinate_exactly_a_thousandth_of_its_range_from_an_end_is_at_its_limit(tmp_path):
+    """"Within 1 - LIMIT_SHARE of its range from an end" includes that distance itself (an arm joint
+    whose range is [0, 1000] rad, at exactly (1 - LIMIT_SHARE) * 1000 from its lower end), and
+    not a bit more."""
+    from mm_pin.urdf import build_urdf
+    from mm_pin.viewer import LIMIT_SHARE, _limit_flags
+
+    xml = build_urdf(PaperParams())
+    joint = xml.index('<joint name="arm_joint1"')
+    start = xml.index("<limit ", joint)
+    stop = xml.index("/>", start) + 2
+    path = tmp_path / "wide_range.urdf"
+    path.write_text(xml[:start] + '<limit lower="0" upper="1000" effort="1000" velocity="100"/>' + xml[stop:],
+                    encoding="utf-8")
+    robot = MobileManipulator.from_urdf(path)
+    edge = (1.0 - LIMIT_SHARE) * (1000.0 - 0.0)
+    table = _small_table([0.0, 1.0, 2.0], theta1=[edge, np.nextafter(edge, 2.0), 500.0])
+    joints, flags = _limit_flags(robot, sample_frames(table, fps=1.0), table)
+    assert joints == ["arm_joint1"]
+    np.testing.assert_array_equal(flags[:, 0], [True, False, False])
