@@ -665,3 +665,188 @@ def test_an_ill_conditioned_mass_matrix_blames_its_smallest_and_largest_rows_by_
     problem = robot.mass_matrix_problem(np.diag([1.0, 5.0, 1.0, 1e-13]))
     assert "from 1e-13 (dtheta2) to 5 (dtheta_l)" in problem, problem
     assert "dtheta2 of joint 'arm_joint2'" in problem and "dtheta_l of joint 'wheel_left_joint'" in problem
+
+
+# ---- the constructor's checks, on the paper's description edited one way at a time ------------------------------
+
+def _paper_model(transform=None):
+    """Pinocchio's model (planar root, nothing locked) of the paper's URDF, edited by ``transform``."""
+    from mm_pin.description import build_model
+
+    return build_model(_edit(transform) if transform is not None else build_urdf(), "<test>")
+
+
+def _construct(model, **changes):
+    """``MobileManipulator(model, ...)`` with the paper's joint and frame names, r = 0.075 m and P_r at
+    (0.5, 0) m, changed by ``changes``."""
+    kwargs = dict(wheel_joints=("wheel_right_joint", "wheel_left_joint"), arm_joints=("arm_joint1", "arm_joint2"),
+                  end_frame="end_point", wheel_radius=0.075, reference_point=(0.5, 0.0))
+    kwargs.update(changes)
+    return MobileManipulator(model, **kwargs)
+
+
+@pytest.mark.parametrize("wheels", [("wheel_right_joint",), ("wheel_right_joint", "wheel_left_joint", "arm_joint1")])
+def test_the_constructor_takes_exactly_two_wheels(wheels):
+    """One wheel joint, or three, is a UrdfError asking for exactly two (right, left)."""
+    with pytest.raises(UrdfError, match="exactly two wheel joints"):
+        _construct(_paper_model(), wheel_joints=wheels, arm_joints=("arm_joint2", "arm_joint1"))
+
+
+def test_a_root_joint_other_than_planar_is_refused():
+    """A model whose ``root_joint`` is a free flyer (6 DoF) is a UrdfError: the platform moves in the plane."""
+    import pinocchio as pin
+
+    model = pin.buildModelFromXML(build_urdf(), pin.JointModelFreeFlyer(), "root_joint")
+    with pytest.raises(UrdfError, match="root joint must be pinocchio.JointModelPlanar"):
+        _construct(model)
+    assert _construct(_paper_model()).nzeta == 4
+
+
+def test_a_joint_left_in_the_model_that_is_neither_wheel_nor_arm_is_named():
+    """A model that still has a caster joint (not locked out of it) is a UrdfError naming that joint."""
+
+    def caster(root):
+        _add_link(root, "caster", "platform", "caster_joint", "continuous", origin="-0.2 0 0.05")
+
+    with pytest.raises(UrdfError, match=r"joints \['caster_joint'\] are neither the wheels nor the arm"):
+        _construct(_paper_model(caster))
+
+
+def test_an_arm_joint_of_several_degrees_of_freedom_is_refused():
+    """An arm joint that is a URDF ``floating`` joint (6 DoF) is a UrdfError naming it and its DoF."""
+    with pytest.raises(UrdfError, match="'arm_joint2' has 6 degrees of freedom"):
+        _construct(_paper_model(lambda root: _joint(root, "arm_joint2").set("type", "floating")))
+
+
+def test_a_wheel_must_hang_on_the_platform(tmp_path):
+    """A wheel joint on the arm's first link (moved by ``arm_joint1``) is a UrdfError naming that joint."""
+    path = _write(tmp_path, "hung.urdf",
+                  lambda root: _joint(root, "wheel_left_joint").find("parent").set("link", "link1"))
+    with pytest.raises(UrdfError, match="'wheel_left_joint' must be attached to the platform.*'arm_joint1'"):
+        MobileManipulator.from_urdf(path)
+
+
+def test_a_prismatic_wheel_is_refused(tmp_path):
+    """A wheel joint that slides (prismatic) is a UrdfError: a wheel must turn."""
+
+    def slide(root):
+        joint = _joint(root, "wheel_left_joint")
+        joint.set("type", "prismatic")
+        ET.SubElement(joint, "limit", lower="-0.1", upper="0.1", effort="10", velocity="1")
+
+    with pytest.raises(UrdfError, match="'wheel_left_joint' is prismatic"):
+        MobileManipulator.from_urdf(_write(tmp_path, "slide.urdf", slide))
+
+
+def test_two_wheels_at_one_centre_are_refused():
+    """Both wheel joints at the same point (no axle to turn about) is a UrdfError giving the centre."""
+    same = _paper_model(lambda root: _joint(root, "wheel_left_joint").find("origin").set("xyz", "0 -0.171 0.075"))
+    with pytest.raises(UrdfError, match=r"have the same centre \[0.0, -0.171, 0.075\]"):
+        _construct(same)
+
+
+@pytest.mark.parametrize(("right", "left", "axis"), [
+    ("-0.171 0 0.075", "0.171 0 0.075", "1 0 0"),  # an axle along x, the platform's forward direction
+    ("0 -0.171 0.075", "0 0.171 0.1092", "0 1 0.1"),  # an axle rising by 0.1 rad across the platform
+])
+def test_an_axle_off_the_platforms_y_axis_is_refused(right, left, axis):
+    """Wheel axes collinear with the line through the wheel centres, that line not along the platform's y
+    axis (along x, or tilted 0.1 rad up in z): a UrdfError, unless wheel_axis_tolerance admits the tilt,
+    which a note then reports."""
+
+    def axle(root):
+        for name, xyz in (("wheel_right_joint", right), ("wheel_left_joint", left)):
+            _joint(root, name).find("origin").set("xyz", xyz)
+            _joint(root, name).find("axis").set("xyz", axis)
+
+    model = _paper_model(axle)
+    with pytest.raises(UrdfError, match="axle must lie along the platform link's y axis"):
+        _construct(model)
+    if axis == "0 1 0.1":
+        robot = _construct(_paper_model(axle), wheel_axis_tolerance=0.2)
+        assert any("taken as exactly collinear" in note for note in robot.notes), robot.notes
+
+
+def test_a_half_track_is_checked_on_both_sides_of_the_wheel_joints():
+    """``half_track`` equal to half the wheel joints' distance (0.171 m) is accepted; one 1 mm shorter or
+    longer is a UrdfError."""
+    model = _paper_model()
+    assert _construct(model, half_track=0.171).b == pytest.approx(0.171, abs=1e-12)
+    for wrong in (0.170, 0.172):
+        with pytest.raises(UrdfError, match=f"half_track={wrong} m disagrees"):
+            _construct(_paper_model(), half_track=wrong)
+
+
+def test_a_p0_frame_must_be_a_frame_of_the_platform_aligned_with_it(tmp_path):
+    """``p0_frame`` naming a frame on the arm (``end_point``), or a P0 frame turned 0.1 rad about z, is a
+    UrdfError."""
+    from mm_pin.urdf import DEFAULT_URDF
+
+    with pytest.raises(UrdfError, match="'end_point' must be fixed to the platform"):
+        MobileManipulator.from_urdf(DEFAULT_URDF, p0_frame="end_point")
+    path = _write(tmp_path, "turned.urdf", lambda root: _joint(root, "P0_fixed").find("origin").set("rpy", "0 0 0.1"))
+    with pytest.raises(UrdfError, match="'P0' must be aligned with the platform link"):
+        MobileManipulator.from_urdf(path)
+
+
+def test_a_derived_p0_is_the_frame_the_robot_names_when_the_file_has_another_p0(tmp_path):
+    """With ``p0_frame=None`` on a file whose own ``P0`` frame is off the axle, the robot adds its derived
+    P0 under a name of its own: looking up ``robot.p0_frame`` gives the derived frame, on the axle."""
+    path = _write(tmp_path, "p0.urdf", lambda root: _joint(root, "P0_fixed").find("origin").set("xyz", "0.06 0 0"))
+    robot = MobileManipulator.from_urdf(path, p0_frame=None)
+    m = robot.model
+    assert robot.p0_frame != "P0" and m.getFrameId(robot.p0_frame) == robot.frame_p0
+    assert m.frames[robot.frame_p0].placement.translation == pytest.approx([0.0, 0.0, 0.0], abs=1e-12)
+
+
+def test_a_spatial_arm_of_two_joints_is_refused():
+    """A two-joint arm whose elbow turns about y (spatial: 3 end-point rows) is a UrdfError: two joints
+    cannot move three output rows."""
+    with pytest.raises(UrdfError, match="outputs have 3 rows .* only 2 joints"):
+        _construct(_paper_model(lambda root: _joint(root, "arm_joint2").find("axis").set("xyz", "0 1 0")))
+
+
+def test_a_reference_point_farther_than_the_length_bound_is_refused():
+    """``reference_point`` up to PARAMETER_RANGES['length']'s bound from P0 in x or in y is accepted, 1 %
+    beyond it in either is an InputError."""
+    from mm_pin import InputError
+    from mm_pin.params import PARAMETER_RANGES
+
+    far = PARAMETER_RANGES["length"][1]
+    assert _construct(_paper_model(), reference_point=(far, -far)).reference_point == pytest.approx((far, -far))
+    for point in ((1.01 * far, 0.0), (0.5, -1.01 * far)):
+        with pytest.raises(InputError, match="lies more than"):
+            _construct(_paper_model(), reference_point=point)
+
+
+def test_a_reference_frame_must_be_fixed_to_the_platform():
+    """``reference_frame`` naming a frame on the arm is a UrdfError; neither a reference point nor a
+    reference frame is a UrdfError asking for the point."""
+    from mm_pin.urdf import DEFAULT_URDF
+
+    with pytest.raises(UrdfError, match="'end_point' must be fixed to the platform"):
+        MobileManipulator.from_urdf(DEFAULT_URDF, reference_frame="end_point")
+    with pytest.raises(UrdfError, match="give reference_point"):
+        _construct(_paper_model(), reference_point=None)
+    assert _construct(_paper_model(), reference_point=None, reference_frame="P_r").reference_frame == "P_r"
+
+
+def test_a_planar_arm_of_three_joints_is_named_by_its_joints(tmp_path):
+    """A planar arm of three joints (a third about z after ``link2``): its coordinates and rates carry its
+    joints' names; only the paper's two-joint planar arm is called theta1, theta2."""
+
+    def third(root):
+        _add_link(root, "link3", "link2", "arm_joint3", "revolute", origin="0.4 0 0", limit=("-3", "3"))
+        _joint(root, "end_point_fixed").find("parent").set("link", "link3")
+
+    robot = MobileManipulator.from_urdf(_write(tmp_path, "three.urdf", third),
+                                        arm_joints=("arm_joint1", "arm_joint2", "arm_joint3"))
+    assert robot.planar and robot.names.coordinates[5:] == ("arm_joint1", "arm_joint2", "arm_joint3")
+    assert robot.names.zeta[2:] == ("darm_joint1", "darm_joint2", "darm_joint3")
+
+
+def test_the_papers_robot_starts_at_simulation_one_s_posture():
+    """The paper's robot's home (its default initial state) is Simulation I's start."""
+    from mm_pin.params import SIMULATION_I_START
+
+    assert tuple(MobileManipulator.paper().home) == SIMULATION_I_START
