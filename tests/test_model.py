@@ -850,3 +850,107 @@ def test_the_papers_robot_starts_at_simulation_one_s_posture():
     from mm_pin.params import SIMULATION_I_START
 
     assert tuple(MobileManipulator.paper().home) == SIMULATION_I_START
+
+
+# ---- from_urdf's arguments reach the robot and its metadata; from_metadata rebuilds each kind --------------------
+
+def _tilted_wheel(root):
+    """The left wheel's axis 1 mrad off the axle (refused at the default WHEEL_AXIS_TOLERANCE of 0.1 mrad)."""
+    _joint(root, "wheel_left_joint").find("axis").set("xyz", "0 1 0.001")
+
+
+def test_a_urdf_robot_rebuilt_from_its_metadata_is_the_same_robot(tmp_path, monkeypatch):
+    """Every from_urdf argument is in the robot's metadata: a robot with a given wheel radius (not its
+    cylinders'), a home posture, a reference point, a wheel-axis tolerance its file needs and a
+    package folder given relative to the current folder is rebuilt, through JSON and from another
+    current folder, with the same radius, home, reference point, folders and notes."""
+    import json
+
+    from mm_pin.model import WHEEL_AXIS_TOLERANCE
+
+    path = _write(tmp_path, "tilted.urdf", _tilted_wheel)
+    (tmp_path / "meshes").mkdir()
+    (tmp_path / "elsewhere").mkdir()
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(UrdfError, match="not collinear"):
+        MobileManipulator.from_urdf(path, wheel_axis_tolerance=WHEEL_AXIS_TOLERANCE)
+    robot = MobileManipulator.from_urdf(path, wheel_radius=0.08, home={"arm_joint1": 0.3}, reference_point=(0.6, 0.05),
+                                        wheel_axis_tolerance=2e-3, package_dirs=["meshes"])
+    assert robot.r == 0.08 and any("wheel radius 0.08 m given" in note for note in robot.notes), robot.notes
+    assert robot.home[5] == 0.3 and robot.reference_point == pytest.approx((0.6, 0.05), abs=1e-12)
+    assert robot.package_dirs == (str(tmp_path.resolve() / "meshes"),)
+    metadata = json.loads(json.dumps({"robot": robot.describe()}))
+    monkeypatch.chdir(tmp_path / "elsewhere")
+    again = MobileManipulator.from_metadata(metadata)
+    assert again.r == robot.r and np.array_equal(again.home, robot.home)
+    assert again.reference_point == robot.reference_point and again.package_dirs == robot.package_dirs
+    assert again.notes == robot.notes and again.describe() == robot.describe()
+
+
+def test_the_wheel_axis_tolerance_reaches_the_robot_that_finds_the_default_reference_point(tmp_path):
+    """Without a reference point or P_r frame, from_urdf builds a provisional robot to find the default one:
+    a file that needs a wheel-axis tolerance of 2 mrad is accepted with it there too."""
+
+    def tilted_without_p_r(root):
+        _tilted_wheel(root)
+        for tag in ("link", "joint"):
+            for el in list(root.iter(tag)):
+                if el.get("name") in {"P_r", "P_r_fixed"}:
+                    root.remove(el)
+
+    robot = MobileManipulator.from_urdf(_write(tmp_path, "bare.urdf", tilted_without_p_r), wheel_axis_tolerance=2e-3)
+    assert robot.reference_point == pytest.approx((math.hypot(0.4, 0.4) + 0.01, -0.01), abs=1e-12)
+
+
+def test_xacro_arguments_are_kept_in_the_metadata():
+    """A xacro file expanded with ``r=0.1``: the wheel radius read from it is 0.1 m, and the robot rebuilt
+    from its metadata expands it with the same argument."""
+    pytest.importorskip("xacro")
+    from mm_pin.urdf import DEFAULT_XACRO
+
+    robot = MobileManipulator.from_urdf(DEFAULT_XACRO, xacro_args={"r": "0.1"})
+    assert robot.r == pytest.approx(0.1, abs=1e-12)
+    assert MobileManipulator.from_metadata({"robot": robot.describe()}).r == robot.r
+
+
+def test_a_path_that_is_not_a_file_name_is_a_urdf_error():
+    """from_urdf(None) or from_urdf(3) is a UrdfError naming what a path must be."""
+    for path in (None, 3):
+        with pytest.raises(UrdfError, match="path must be the name of a URDF or .xacro file"):
+            MobileManipulator.from_urdf(path)
+
+
+def test_metadata_without_a_robot_entry_is_the_papers_robot_with_its_stored_parameters():
+    """Metadata with only ``params`` (r = 0.1 m) rebuilds the paper's robot with them, as does an entry of
+    kind "paper"; parameters with a key PaperParams does not have are ignored (Table I)."""
+    for metadata in ({"params": {"r": 0.1}}, {"robot": {"kind": "paper"}, "params": {"r": 0.1}}):
+        assert MobileManipulator.from_metadata(metadata).r == 0.1
+    assert MobileManipulator.from_metadata({"params": {"r": 0.1, "wheel": 2}}).r == 0.075
+    assert MobileManipulator.from_metadata({}).r == 0.075
+
+
+def test_an_arm_on_the_platform_is_rebuilt_on_its_stored_parameters():
+    """Metadata of kind "arm-on-platform" with stored parameters (r = 0.1 m) rebuilds the arm on that
+    platform."""
+    robot = MobileManipulator.from_metadata({"robot": {"kind": "arm-on-platform", "arm": "ur5"}, "params": {"r": 0.1}})
+    assert robot.r == 0.1 and robot.n_arm == 6
+
+
+def test_a_preset_is_rebuilt_with_its_orientation_rows():
+    """A preset robot with orientation outputs, rebuilt from its metadata, has them too."""
+    robot = MobileManipulator.from_name("tiago", orientation=True)
+    again = MobileManipulator.from_metadata({"robot": robot.describe()})
+    assert again.orientation is True and again.n_outputs == robot.n_outputs == 8
+
+
+@pytest.mark.parametrize(("entry", "message"), [
+    ({"kind": "urdf", "path": "robot.urdf"}, "describes its robot badly"),
+    ({"kind": "preset"}, "describes its robot badly"),
+    ({"kind": "mars rover"}, "unknown kind of robot: 'mars rover'"),
+])
+def test_malformed_robot_metadata_is_a_result_file_error(entry, message):
+    """A robot entry missing a field its kind needs, or of an unknown kind, is a ResultFileError."""
+    from mm_pin import ResultFileError
+
+    with pytest.raises(ResultFileError, match=message):
+        MobileManipulator.from_metadata({"robot": entry})
