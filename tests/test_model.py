@@ -954,3 +954,99 @@ def test_malformed_robot_metadata_is_a_result_file_error(entry, message):
 
     with pytest.raises(ResultFileError, match=message):
         MobileManipulator.from_metadata({"robot": entry})
+
+
+# ---- the summary reports the robot it describes, P at the state asked for ----------------------------------------
+
+def _numbers(line: str) -> list[float]:
+    return [float(x) for x in line.replace("(", " ").replace(")", " ").replace(",", " ").split()
+            if x.lstrip("-").replace(".", "", 1).replace("e-", "", 1).isdigit()]
+
+
+def test_the_summary_reports_p_at_the_state_it_is_given_and_the_robots_description(tmp_path):
+    """A three-joint arm (two revolute, a prismatic tip) from a file, with a reference point: its summary at
+    a state other than home gives that state and P there (to the 5 decimals printed; P there differs from
+    P at home), r and b, each arm joint's kind, the reference point, the file and every note."""
+
+    def prismatic_tip(root):
+        _add_link(root, "link3", "link2", "arm_joint3", "prismatic", origin="0.4 0 0", limit=("-0.1", "0.1"))
+        _joint(root, "end_point_fixed").find("parent").set("link", "link3")
+
+    path = _write(tmp_path, "tip.urdf", prismatic_tip)
+    robot = MobileManipulator.from_urdf(path, arm_joints=("arm_joint1", "arm_joint2", "arm_joint3"),
+                                        reference_point=(0.6, 0.05))
+    coords = np.array([0.5, -0.2, 0.3, 0.1, 0.2, 0.7, 1.2, 0.05])
+    text = robot.summary(coords).splitlines()
+    state = next(line for line in text if line.startswith("State ("))
+    assert _numbers(state.split("=")[1]) == pytest.approx(coords.tolist(), abs=5e-7)
+    start = next(k for k, line in enumerate(text) if line.startswith("P = S^T M S"))
+    printed = np.array([_numbers(line) for line in text[start + 1:start + 1 + robot.nzeta]])
+    P = robot.reduced_dynamics(robot.configuration(*coords), np.zeros(robot.nzeta)).P
+    home = robot.reduced_dynamics(robot.configuration(*robot.home), np.zeros(robot.nzeta)).P
+    assert np.allclose(printed, P, rtol=0, atol=5e-6) and np.abs(P - home).max() > 1e-3
+    joined = "\n".join(text)
+    assert "wheel radius r = 0.075 m, half track b = 0.171 m" in joined
+    assert "arm_joint1 (revolute), arm_joint2 (revolute), arm_joint3 (prismatic)" in joined
+    assert "(lx, ly) = (0.6, 0.05) m" in joined and f"URDF: {path}" in joined
+    assert "Locked joints: none" in joined and "Parameters" not in joined and "preset" not in joined
+    assert all(f"  - {note}" in text for note in robot.notes) and robot.notes
+
+
+def test_the_summary_of_a_preset_names_it_and_its_orientation_rows():
+    """The UR5 on the paper's platform with orientation outputs: the summary names the preset, the paper's
+    parameters it is built on and the end frame's orientation rows; the paper's robot names no preset."""
+    robot = MobileManipulator.paper_platform_with_arm("ur5", orientation=True)
+    text = robot.summary()
+    assert f"(preset {robot.preset!r})" in text and robot.preset
+    assert "end frame orientation: 3 rows" in text and "Parameters (Table I and arm base):" in text
+    paper = MobileManipulator.paper().summary()
+    assert "preset" not in paper and "orientation" not in paper and "Notes:" not in paper
+
+
+# ---- mass_matrix_problem: reads the upper triangle, judges definiteness and the condition number ----------------
+
+def test_the_mass_matrix_is_judged_from_its_upper_triangle():
+    """P as the projection leaves it (upper triangle only, zeros below): rows 0 and 1 nearly dependent
+    (off-diagonal 0.999999) give a condition number of about 2e6, above a limit of 1e3; numbers below the
+    diagonal are never read (a garbage lower triangle under the identity is fine)."""
+    from mm_pin.urdf import DEFAULT_URDF
+
+    robot = MobileManipulator.from_urdf(DEFAULT_URDF)
+    upper = np.eye(4)
+    upper[0, 1] = 0.999999
+    problem = robot.mass_matrix_problem(upper, limit=1e3)
+    assert "condition number 2e+06" in problem, problem
+    garbage = np.eye(4) + np.tril(np.full((4, 4), 1e9), -1)
+    assert robot.mass_matrix_problem(garbage, limit=1e3) == ""
+
+
+def test_an_indefinite_mass_matrix_is_a_problem_whatever_the_limit():
+    """A P with a negative eigenvalue (not positive definite) is a problem for any finite limit of the
+    condition number (its condition number counts as infinite); its diagonal's magnitudes name the rows
+    (|-5| the largest)."""
+    from mm_pin.urdf import DEFAULT_URDF
+
+    robot = MobileManipulator.from_urdf(DEFAULT_URDF)
+    problem = robot.mass_matrix_problem(np.diag([1.0, -5.0, 1.0, 0.5]), limit=1e300)
+    assert "condition number inf" in problem and "from 0.5 (dtheta2) to 5 (dtheta_l)" in problem, problem
+
+
+def test_the_condition_limit_is_inclusive_and_p_condition_limit_by_default():
+    """A condition number equal to the limit passes, one above it does not; without a limit, P_CONDITION_LIMIT
+    (1e12) is the limit: 5e12 is a problem."""
+    from mm_pin.model import P_CONDITION_LIMIT
+    from mm_pin.urdf import DEFAULT_URDF
+
+    robot = MobileManipulator.from_urdf(DEFAULT_URDF)
+    assert robot.mass_matrix_problem(np.diag([1.0, 100.0, 1.0, 1.0]), limit=100.0) == ""
+    assert robot.mass_matrix_problem(np.diag([1.0, 101.0, 1.0, 1.0]), limit=100.0) != ""
+    assert robot.mass_matrix_problem(np.diag([1.0, P_CONDITION_LIMIT, 1.0, 1.0])) == ""
+    assert robot.mass_matrix_problem(np.diag([1.0, 5.0 * P_CONDITION_LIMIT, 1.0, 1.0])) != ""
+
+
+def test_an_ill_conditioned_mass_matrix_of_the_papers_robot_blames_each_rows_parameters():
+    """On the paper's robot, the smallest diagonal entry in dtheta1's row and the largest in dtheta2's: each
+    row is blamed with the parameters that enter it (link 1's and 2's for dtheta1, link 2's for dtheta2)."""
+    robot = MobileManipulator.paper()
+    problem = robot.mass_matrix_problem(np.diag([1.0, 1.0, 1e-13, 5.0]))
+    assert "(dtheta1 from m1=4, l1=0.4, m2=4, l2=0.4; dtheta2 from m2=4, l2=0.4)" in problem, problem
