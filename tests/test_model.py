@@ -1050,3 +1050,151 @@ def test_an_ill_conditioned_mass_matrix_of_the_papers_robot_blames_each_rows_par
     robot = MobileManipulator.paper()
     problem = robot.mass_matrix_problem(np.diag([1.0, 1.0, 1e-13, 5.0]))
     assert "(dtheta1 from m1=4, l1=0.4, m2=4, l2=0.4; dtheta2 from m2=4, l2=0.4)" in problem, problem
+
+
+# ---- placeholders for missing visual meshes ------------------------------------------------------------------------
+
+def _box_of_inertia(mass, ixx, iyy, izz):
+    """The placeholder box's sides [m] of a link with only an inertial and a missing visual mesh."""
+    from mm_pin.description import resolve_meshes
+
+    xml = _bare_link_urdf(
+        f'<inertial><mass value="{mass}"/><inertia ixx="{ixx}" iyy="{iyy}" izz="{izz}" ixy="0" ixz="0" iyz="0"/>'
+        '</inertial><visual><geometry><mesh filename="none.stl"/></geometry></visual>')
+    out, _ = resolve_meshes(xml, [], placeholders=True)
+    return [float(s) for s in ET.fromstring(out).find("link/visual/geometry/box").get("size").split()]
+
+
+def test_a_placeholder_box_is_between_5_mm_and_2_m_a_side():
+    """The box an inertia implies is clamped to [5 mm, 2 m] a side: a 1 kg link with moments of 1e3 kg m^2
+    (a 77 m box) is drawn 2 m a side, one with moments of 1e-9 kg m^2 (0.08 mm) 5 mm a side."""
+    assert _box_of_inertia(1.0, 1e3, 1e3, 1e3) == [2.0, 2.0, 2.0]
+    assert _box_of_inertia(1.0, 1e-9, 1e-9, 1e-9) == [0.005, 0.005, 0.005]
+
+
+@pytest.mark.parametrize(("mass", "moments"), [
+    (0.0, (1.0, 1.0, 1.0)),  # massless: no box has these moments
+    (-2.0, (-0.1, -0.1, -0.1)),  # a negative mass: the sides' formula would give a positive box
+    (1.0, (0.1, 0.1, 0.2)),  # flat: ixx + iyy = izz gives a side of 0
+    (1.0, (0.1, 0.1, 0.5)),  # izz > ixx + iyy: no box at all
+    ("heavy", (0.1, 0.1, 0.1)),  # not a number
+])
+def test_an_inertia_that_implies_no_box_is_drawn_as_a_5_cm_cube(mass, moments):
+    """A link whose inertial is no uniform box of positive sides (no mass, a negative one, a flat or
+    impossible tensor, a mass that is not a number) is drawn as a 5 cm cube."""
+    assert _box_of_inertia(mass, *moments) == [0.05, 0.05, 0.05]
+
+
+def test_a_mass_without_an_inertia_tensor_is_drawn_as_a_5_cm_cube():
+    """An inertial with a mass and no <inertia> gives the 5 cm cube (no size is implied)."""
+    from mm_pin.description import resolve_meshes
+
+    xml = _bare_link_urdf('<inertial><mass value="2"/></inertial>'
+                          '<visual><geometry><mesh filename="none.stl"/></geometry></visual>')
+    out, _ = resolve_meshes(xml, [], placeholders=True)
+    assert ET.fromstring(out).find("link/visual/geometry/box").get("size") == "0.05 0.05 0.05"
+
+
+def _visual_of(out):
+    visuals = ET.fromstring(out).find("link").findall("visual")
+    assert len(visuals) == 1
+    return visuals[0]
+
+
+def test_a_placeholder_is_drawn_where_the_collision_puts_its_shape(tmp_path):
+    """A missing visual mesh at its own origin (1 m up) is replaced by the collision's shape at the collision's
+    origin, the visual's origin removed: a collision box at (0.1, 0.2, 0.3); a collision without <origin> at
+    the link's origin; a collision mesh that exists at its origin (0, 0, 0.4). A collision with no geometry
+    is passed over for the next one."""
+    from mm_pin.description import resolve_meshes
+
+    part = tmp_path / "part.stl"
+    part.write_text("solid part\nendsolid part\n")
+    visual = '<visual><origin xyz="0 0 1" rpy="0 0 0"/><geometry><mesh filename="none.stl"/></geometry></visual>'
+    cases = [
+        ('<collision><origin xyz="0.1 0.2 0.3" rpy="0 0 0.5"/><geometry><box size="1 2 3"/></geometry></collision>',
+         "box", "0.1 0.2 0.3"),
+        ('<collision><geometry><box size="1 2 3"/></geometry></collision>', "box", None),
+        (f'<collision><origin xyz="0 0 0.4"/><geometry><mesh filename="{part}"/></geometry></collision>',
+         "mesh", "0 0 0.4"),
+        ('<collision><origin xyz="0 0 0.9"/></collision>'
+         '<collision><origin xyz="0 0 0.2"/><geometry><sphere radius="0.1"/></geometry></collision>',
+         "sphere", "0 0 0.2"),
+    ]
+    for collision, shape, xyz in cases:
+        out, missing = resolve_meshes(_bare_link_urdf(visual + collision), [str(tmp_path)], placeholders=True)
+        assert missing == ["none.stl"]
+        drawn = _visual_of(out)
+        assert [s.tag for s in drawn.find("geometry")] == [shape]
+        origins = drawn.findall("origin")
+        assert len(origins) == 1 and origins[0].get("xyz") == xyz, (collision, ET.tostring(drawn))
+
+
+def test_every_missing_visual_mesh_is_listed_whatever_comes_before_it(tmp_path):
+    """A link whose first visual is a box (no mesh) and second a missing mesh, and a link without visual
+    before it: the missing mesh is listed; without placeholders the description keeps it as it is."""
+    from mm_pin.description import resolve_meshes
+
+    xml = ('<robot name="r"><link name="bare"/><link name="body"><visual><geometry><box size="1 1 1"/></geometry>'
+           '</visual><visual><geometry><mesh filename="gone.stl"/></geometry></visual></link></robot>')
+    out, missing = resolve_meshes(xml, [str(tmp_path)], placeholders=True)
+    assert missing == ["gone.stl"]
+    assert [v.find("geometry")[0].tag for v in ET.fromstring(out).iter("visual")] == ["box", "box"]
+    kept, missing = resolve_meshes(xml, [str(tmp_path)])
+    assert missing == ["gone.stl"] and kept == xml
+
+
+def test_a_description_whose_meshes_need_no_change_is_returned_as_given(tmp_path):
+    """A description with primitives only is returned as the very text given (its declaration and
+    comments kept), with nothing missing."""
+    from mm_pin.description import resolve_meshes
+
+    xml = build_urdf()
+    assert resolve_meshes(xml, [str(tmp_path)], placeholders=True) == (xml, [])
+
+
+# ---- the visual geometry: reduced like the model, found through the package index, warned about once -----------
+
+def test_a_locked_joints_visual_is_carried_by_the_platform_at_its_locked_pose(tmp_path):
+    """A caster arm locked at 0.5 rad (a box 0.1 m along its link's x): the robot's visual geometry has no
+    object on a joint the reduced model lacks, and the caster's box is carried by the root joint, turned
+    0.5 rad about z."""
+    import pinocchio as pin
+
+    def caster(root):
+        _add_link(root, "caster", "platform", "caster_joint", "continuous", origin="-0.2 0 0.05")
+        visual = ET.SubElement(_link(root, "caster"), "visual")
+        ET.SubElement(visual, "origin", xyz="0.1 0 0", rpy="0 0 0")
+        ET.SubElement(ET.SubElement(visual, "geometry"), "box", size="0.2 0.02 0.02")
+
+    robot = MobileManipulator.from_urdf(_write(tmp_path, "caster.urdf", caster), locked={"caster_joint": 0.5})
+    geoms = robot.visual_model().geometryObjects
+    assert all(0 <= g.parentJoint < robot.model.njoints for g in geoms)
+    box = next(g for g in geoms if g.name.startswith("caster"))
+    assert robot.model.names[box.parentJoint] == "root_joint"
+    turned = pin.SE3(pin.rpy.rpyToMatrix(0, 0, 0.5), np.array([-0.2, 0, 0.05]))
+    want = turned * pin.SE3(np.eye(3), np.array([0.1, 0, 0]))
+    assert box.placement.isApprox(want, 1e-9)
+
+
+def test_a_visual_mesh_found_only_through_the_package_index_is_loaded(tmp_path, caplog):
+    """A ``package://`` visual mesh that only the package index finds (no package_dirs): the geometry loads
+    that file, and no placeholder warning is given (nothing is missing)."""
+    import pinocchio as pin
+    from ros_tree import PACKAGE_XML, box_stl
+
+    from mm_pin.description import urdf_visuals
+    from mm_pin.packages import PackageIndex
+
+    pkg = tmp_path / "src" / "some-folder"
+    (pkg / "meshes").mkdir(parents=True)
+    (pkg / "package.xml").write_text(PACKAGE_XML.format(name="parts"))
+    (pkg / "meshes" / "part.stl").write_text(box_stl(0.1, 0.2, 0.3))
+    xml = _bare_link_urdf('<visual><geometry><mesh filename="package://parts/meshes/part.stl"/></geometry></visual>')
+    full = pin.buildModelFromXML(xml)
+    build = urdf_visuals(xml, full, [], pin.neutral(full), [], PackageIndex([tmp_path / "src"], environ={}))
+    for placeholders in (False, True):
+        with caplog.at_level("WARNING", logger="mm_pin"):
+            geom = build(None, placeholders=placeholders)
+        assert [Path(g.meshPath).resolve() for g in geom.geometryObjects] == [(pkg / "meshes" / "part.stl").resolve()]
+    assert not [r for r in caplog.records if "placeholder" in r.getMessage()]
