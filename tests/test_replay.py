@@ -1840,7 +1840,7 @@ def _fake_python(folder: Path, script: str) -> Path:
 
 def test_the_server_reports_its_urls_runs_in_a_session_of_its_own_and_knows_its_owner(tmp_path, monkeypatch):
     """The server process is started with its owner's pid (to stop when orphaned), this package first on
-    its PYTHONPATH (nothing more when none was set), in a session of its own (Ctrl-C at the terminal
+    its PYTHONPATH (before the one set, nothing more when none was), in a session of its own (Ctrl-C at the terminal
     reaches its owner only); the URLs it prints are read whole (an '=' in a URL kept), the process is
     registered to stop at exit, and stopping ends it and unregisters that."""
     import types
@@ -1851,19 +1851,25 @@ def test_the_server_reports_its_urls_runs_in_a_session_of_its_own_and_knows_its_
     script = (f'echo "$4" > {tmp_path}/owner\necho "$PYTHONPATH" > {tmp_path}/path\n'
               'echo "zmq_url=tcp://127.0.0.1:6001"\necho "web_url=http://127.0.0.1:7001/static/?a=b"\nexec sleep 600\n')
     monkeypatch.setattr(viewer.sys, "executable", str(_fake_python(tmp_path, script)))
-    monkeypatch.delenv("PYTHONPATH", raising=False)
     registered: list = []
     monkeypatch.setattr(viewer, "atexit", types.SimpleNamespace(register=registered.append,
                                                                 unregister=registered.remove))
-    server = LoopbackMeshcatServer(startup_timeout=HANG_LIMIT_S)
-    with server:
-        pid = server.pid
-        assert server.running() and registered == [server.stop]
-        assert server.zmq_url == "tcp://127.0.0.1:6001" and server.web_url == "http://127.0.0.1:7001/static/?a=b"
-        assert os.getsid(pid) == pid != os.getsid(0)
-        assert (tmp_path / "owner").read_text().strip() == str(os.getpid())
-        assert (tmp_path / "path").read_text().strip() == str(Path(mm_pin.__file__).resolve().parent.parent)
-    assert not server.running() and registered == [] and _gone(pid)
+    package = str(Path(mm_pin.__file__).resolve().parent.parent)
+    for python_path, expected in ((None, package), ("/elsewhere", f"{package}{os.pathsep}/elsewhere")):
+        if python_path is None:
+            monkeypatch.delenv("PYTHONPATH", raising=False)
+        else:
+            monkeypatch.setenv("PYTHONPATH", python_path)
+        server = LoopbackMeshcatServer(startup_timeout=HANG_LIMIT_S)
+        with server:
+            pid = server.pid
+            assert server.running() and registered == [server.stop]
+            assert server.zmq_url == "tcp://127.0.0.1:6001"
+            assert server.web_url == "http://127.0.0.1:7001/static/?a=b"
+            assert os.getsid(pid) == pid != os.getsid(0)
+            assert (tmp_path / "owner").read_text().strip() == str(os.getpid())
+            assert (tmp_path / "path").read_text().strip() == expected
+        assert not server.running() and registered == [] and _gone(pid)
 
 
 def test_a_server_that_does_not_start_in_time_is_an_error_and_is_stopped(tmp_path, monkeypatch):
