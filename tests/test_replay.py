@@ -2229,3 +2229,17 @@ def test_a_coordinate_exactly_a_thousandth_of_its_range_from_an_end_is_at_its_li
     joints, flags = _limit_flags(robot, sample_frames(table, fps=1.0), table)
     assert joints == ["arm_joint1"]
     np.testing.assert_array_equal(flags[:, 0], [True, False, False])
+
+
+def test_a_live_speed_of_zero_on_the_command_line_is_refused(result_csv, monkeypatch):
+    """``replay --live --speed 0`` reaches the player as 0, which refuses it (not as the default speed),
+    before any server starts."""
+    from mm_pin import viewer
+
+    def no_server(*args, **kwargs):
+        raise AssertionError("a server was started")
+
+    monkeypatch.setattr(viewer, "LoopbackMeshcatServer", no_server)
+    args = _parser().parse_args(["replay", str(result_csv), "--live", "--speed", "0", "--once", "--no-wait"])
+    with pytest.raises(InputError, match="speed must be finite and > 0, got 0"):
+        args.func(args)
