@@ -1198,3 +1198,176 @@ def test_a_visual_mesh_found_only_through_the_package_index_is_loaded(tmp_path, 
             geom = build(None, placeholders=placeholders)
         assert [Path(g.meshPath).resolve() for g in geom.geometryObjects] == [(pkg / "meshes" / "part.stl").resolve()]
     assert not [r for r in caplog.records if "placeholder" in r.getMessage()]
+
+
+# ---- drop_locked_inertials: a dummy inertia welded into a body of valid mass is dropped, nothing else -----------
+
+_DUMMY = '<inertial><mass value="0"/><inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial>'
+_BODY = '<inertial><mass value="2"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>'
+
+
+def _tree(links, joints):
+    """A URDF of ``links`` ({name: inner xml}) and ``joints`` ((name, type, parent, child) each)."""
+    body = "".join(f'<link name="{name}">{inner}</link>' for name, inner in links.items())
+    body += "".join(f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+                    f'<axis xyz="0 0 1"/></joint>' for name, kind, parent, child in joints)
+    return f'<robot name="r">{body}</robot>'
+
+
+def _arm_with_pad(pad_kind="fixed", body=_BODY):
+    """base -(arm, kept)-> link2 (``body``) -(fixed)-> bracket (no inertial) -(``pad_kind``)-> pad (dummy)."""
+    return _tree({"base": _BODY, "link2": body, "bracket": "", "pad": _DUMMY},
+                 [("arm", "revolute", "base", "link2"), ("bracket_fixed", "fixed", "link2", "bracket"),
+                  ("pad_joint", pad_kind, "bracket", "pad")])
+
+
+def test_a_dummy_inertia_is_welded_into_the_first_body_above_it_on_a_kept_joint():
+    """A pad with a dummy inertia two fixed joints below ``link2`` (on the kept joint ``arm``; the bracket
+    between has no inertial): its inertial is dropped with one note saying it is welded into link2; every
+    other link keeps its inertial."""
+    from mm_pin.description import drop_locked_inertials
+
+    out, notes = drop_locked_inertials(_arm_with_pad(), ["arm"])
+    assert len(notes) == 1 and notes[0].startswith("link 'pad' (fixed joint 'pad_joint', welded into 'link2')")
+    kept = {link.get("name"): link.find("inertial") is not None for link in ET.fromstring(out).iter("link")}
+    assert kept == {"base": True, "link2": True, "bracket": False, "pad": False}
+
+
+@pytest.mark.parametrize(("case", "xml", "kept_joints"), [
+    ("on a kept joint", _arm_with_pad("revolute"), ["arm", "pad_joint"]),
+    ("into a body without inertial", _arm_with_pad(body=""), ["arm"]),
+    ("into a massless body", _arm_with_pad(body=_DUMMY.replace('"1"', '"0"')), ["arm"]),
+    ("into a body of unphysical inertia", _arm_with_pad(body=_BODY.replace('ixx="0.01"', 'ixx="1"')), ["arm"]),
+    ("the root link", _tree({"base": _DUMMY, "link2": _BODY}, [("arm", "revolute", "base", "link2")]), ["arm"]),
+])
+def test_a_dummy_inertia_is_kept_unless_welded_into_a_body_of_valid_mass(case, xml, kept_joints):
+    """A dummy inertia is not dropped (the description is returned as given, no note; check_inertials then
+    reports it) when its link is on a kept joint, is the root, or is welded into a body that has no
+    inertial, a mass of 0 or an unphysical tensor."""
+    from mm_pin.description import drop_locked_inertials
+
+    assert drop_locked_inertials(xml, kept_joints) == (xml, []), case
+
+
+def test_dropping_dummy_inertias_survives_a_joint_without_a_link_and_a_loop():
+    """A joint without <child> and two links that are each other's parent (check_tree reports both later):
+    drop_locked_inertials returns, dropping nothing of them."""
+    from mm_pin.description import drop_locked_inertials
+
+    xml = _tree({"base": _BODY, "a": _DUMMY, "b": _DUMMY},
+                [("ab", "fixed", "a", "b"), ("ba", "fixed", "b", "a")])
+    xml = xml.replace("</robot>", '<joint name="loose" type="fixed"><parent link="base"/></joint></robot>')
+    assert drop_locked_inertials(xml, []) == (xml, [])
+
+
+# ---- a wheel's radius from a mesh: the disc about the joint axis, after the mesh's scale and rotation --------------
+
+def _mesh_wheel(tmp_path, stl, *, mesh_attrs="", rpy="0 0 0", axis='<axis xyz="0 1 0"/>'):
+    """wheel_radii of one wheel joint whose child link's collision is the STL text ``stl``."""
+    from mm_pin.description import wheel_radii
+
+    (tmp_path / "wheel.stl").write_text(stl)
+    xml = _bare_link_urdf("", f'<link name="w"><collision><origin xyz="0 0 0" rpy="{rpy}"/><geometry>'
+                              f'<mesh filename="wheel.stl" {mesh_attrs}/></geometry></collision></link>'
+                              f'<joint name="wj" type="continuous"><parent link="body"/><child link="w"/>{axis}'
+                              '</joint>')
+    [found] = wheel_radii(xml, ["wj"], [str(tmp_path)])
+    return found
+
+
+def test_a_disc_mesh_gives_its_radius_after_its_scale_and_rotation(tmp_path):
+    """A disc of radius 0.1 m (axis y in the file): scaled by 0.5 across it, it is a disc of 0.05 m; turned
+    by rpy (pi/2, 0, pi/2), which takes y to z, it is a disc about a joint axis z, given as (0, 0, 2) (not of
+    unit length); about x, a joint without <axis> (URDF's default x) reads a disc turned onto x."""
+    from ros_tree import cylinder_stl
+
+    disc = cylinder_stl(0.1, 0.04)
+    r = pytest.approx(0.1, rel=1e-3)
+    assert _mesh_wheel(tmp_path, disc, mesh_attrs='scale="0.5 1 0.5"')[0] == pytest.approx(0.05, rel=1e-3)
+    assert _mesh_wheel(tmp_path, disc, rpy=f"{math.pi / 2} 0 {math.pi / 2}", axis='<axis xyz="0 0 2"/>')[0] == r
+    assert _mesh_wheel(tmp_path, disc, rpy=f"0 0 {math.pi / 2}", axis="")[0] == r
+    assert _mesh_wheel(tmp_path, disc)[0] == r
+
+
+@pytest.mark.parametrize(("stl", "attrs", "why"), [
+    ("wide", "", "is not a disc"),  # 0.5 m along the axis, 0.2 m across it
+    ("disc", 'scale="1 1 1.05"', "is not a disc"),  # 5 % out of round, beyond DISC_TOLERANCE
+    ("box", "", "is not a disc"),
+    ("empty", "", "is empty"),
+])
+def test_a_mesh_that_is_no_disc_about_the_axis_gives_no_radius(tmp_path, stl, attrs, why):
+    """A cylinder longer than it is wide, a disc 5 % out of round, a box and an empty mesh give no radius,
+    and the reason says which."""
+    from ros_tree import box_stl, cylinder_stl
+
+    text = {"wide": cylinder_stl(0.1, 0.5), "disc": cylinder_stl(0.1, 0.04), "box": box_stl(0.2, 0.04, 0.3),
+            "empty": "solid wheel\nendsolid wheel\n"}[stl]
+    radius, reason = _mesh_wheel(tmp_path, text, mesh_attrs=attrs)
+    assert radius is None and why in reason, reason
+
+
+def test_a_slightly_oval_disc_gives_the_mean_of_its_radii(tmp_path):
+    """A disc 1 % out of round (within DISC_TOLERANCE, 2 %): its radius is the mean of its two half-extents
+    across the axis, 0.1005 m for 0.1 and 0.101 m."""
+    from ros_tree import cylinder_stl
+
+    radius, _ = _mesh_wheel(tmp_path, cylinder_stl(0.1, 0.04), mesh_attrs='scale="1 1 1.01"')
+    assert radius == pytest.approx(0.1005, rel=1e-4)
+
+
+def test_a_wheel_radius_is_read_from_a_sphere_and_refused_when_not_a_number():
+    """A wheel link whose collision is a sphere of 0.06 m rolls on it; a radius "big" is a UrdfError naming the
+    link; a joint whose child names no link has no radius."""
+    from mm_pin.description import wheel_radii
+
+    def xml(radius, child="w"):
+        return _bare_link_urdf("", f'<link name="w"><collision><geometry><sphere radius="{radius}"/></geometry>'
+                                   f'</collision></link><joint name="wj" type="continuous"><parent link="body"/>'
+                                   f'<child link="{child}"/><axis xyz="0 1 0"/></joint>')
+
+    assert wheel_radii(xml("0.06"), ["wj"]) == [(0.06, "the sphere of its collision")]
+    with pytest.raises(UrdfError, match="wheel link 'w': radius 'big' is not a number"):
+        wheel_radii(xml("big"), ["wj"])
+    [(radius, why)] = wheel_radii(xml("0.06", child="tyre"), ["wj"])
+    assert radius is None and why == "joint 'wj' has no child link"
+
+
+def test_a_wheel_without_a_disc_says_why_for_each_mesh():
+    """A wheel link with two meshes that give no radius (neither file exists): the reason names both."""
+    from mm_pin.description import wheel_radii
+
+    xml = _bare_link_urdf("", '<link name="w"><visual><geometry><mesh filename="a.stl"/></geometry></visual>'
+                              '<collision><geometry><mesh filename="b.stl"/></geometry></collision></link>'
+                              '<joint name="wj" type="continuous"><parent link="body"/><child link="w"/></joint>')
+    [(radius, why)] = wheel_radii(xml, ["wj"])
+    assert radius is None and "mesh a.stl not found" in why and "mesh b.stl not found" in why, why
+
+
+# ---- mesh_failure: one line from the loader's message -------------------------------------------------------------
+
+def test_a_mesh_load_failure_says_why_the_mesh_was_not_read(tmp_path):
+    """The loader's "Could not load resource" of a path that does not exist (quoted), its "No meshes found in
+    file" of a file that exists, and a reason on the line after (its full stop dropped, Hint lines skipped):
+    each is one clause naming the path and why."""
+    from mm_pin.description import mesh_failure
+
+    real = tmp_path / "deck.stl"
+    real.write_text("solid deck\nendsolid deck\n")
+    xml = _bare_link_urdf("", '<link name="deck"><visual><geometry><mesh filename="deck.stl"/></geometry></visual>'
+                              '</link>')
+    gone = tmp_path / "gone.stl"
+    assert mesh_failure(f'message: Could not load resource "{gone}"', xml) == f"mesh {gone}: the file does not exist"
+    empty = mesh_failure(f"message: No meshes found in file {real}", xml)
+    assert empty == f"mesh {real} of link 'deck': it holds no mesh"
+    text = f"message: Could not load resource {real}\nHint: check the path\nFile is too small.\n"
+    assert mesh_failure(text, xml) == f"mesh {real} of link 'deck': File is too small"
+
+
+def test_another_geometry_failure_keeps_its_message_without_the_source_location():
+    """A load failure that is not about a mesh file: its message lines, without the loader's source file,
+    function and line, and without the "message: " prefix; a description that is not XML names no link."""
+    from mm_pin.description import mesh_failure
+
+    text = "From file: loader.cpp\nin function: load\nat line: 12\nmessage: the geometry is broken\nsecond line\n"
+    assert mesh_failure(text, build_urdf()) == "the geometry is broken; second line"
+    assert mesh_failure("Mesh /x/deck.stl could not be found.", "<not xml") == "mesh /x/deck.stl: the file is not found"
