@@ -660,7 +660,7 @@ class MobileManipulator:
         upper = np.triu(P)
         eig = np.linalg.eigvalsh(upper + np.triu(upper, 1).T)
         cond = float(eig[-1] / eig[0]) if eig[0] > 0 else math.inf
-        if cond <= limit:
+        if eig[0] > 0 and cond <= limit:  # not positive definite: a problem whatever the limit
             return ""
         diag = np.abs(np.diag(P))
         lo, hi = int(np.argmin(diag)), int(np.argmax(diag))

@@ -1021,14 +1021,16 @@ def test_the_mass_matrix_is_judged_from_its_upper_triangle():
 
 
 def test_an_indefinite_mass_matrix_is_a_problem_whatever_the_limit():
-    """A P with a negative eigenvalue (not positive definite) is a problem for any finite limit of the
-    condition number (its condition number counts as infinite); its diagonal's magnitudes name the rows
-    (|-5| the largest)."""
+    """A P with a negative eigenvalue (not positive definite) is a problem for any limit of the condition
+    number, an infinite one too (no limit on the conditioning accepts a P that is no mass matrix); its
+    diagonal's magnitudes name the rows (|-5| the largest)."""
     from mm_pin.urdf import DEFAULT_URDF
 
     robot = MobileManipulator.from_urdf(DEFAULT_URDF)
-    problem = robot.mass_matrix_problem(np.diag([1.0, -5.0, 1.0, 0.5]), limit=1e300)
-    assert "condition number inf" in problem and "from 0.5 (dtheta2) to 5 (dtheta_l)" in problem, problem
+    for limit in (1e300, math.inf):
+        problem = robot.mass_matrix_problem(np.diag([1.0, -5.0, 1.0, 0.5]), limit=limit)
+        assert "condition number inf" in problem and "from 0.5 (dtheta2) to 5 (dtheta_l)" in problem, problem
+    assert robot.mass_matrix_problem(np.diag([1.0, 2.0, 1.0, 0.5]), limit=math.inf) == ""
 
 
 def test_the_condition_limit_is_inclusive_and_p_condition_limit_by_default():
