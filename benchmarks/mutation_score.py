@@ -191,13 +191,19 @@ def report(by_module: dict[str, dict[str, str | None]], only: set[str] | None,
 
 def survivors(by_module: dict[str, dict[str, str | None]], only: set[str] | None, mutants: Path) -> None:
     """Print each missed mutant (survived, no tests, suspicious) with its changed lines."""
+    import shutil
     import subprocess
+    import sys
 
+    beside = Path(sys.executable).with_name("mutmut")  # the environment's own, also when it is not on PATH
+    mutmut = str(beside) if beside.exists() else shutil.which("mutmut")
+    if mutmut is None:
+        raise SystemExit("mutation_score.py survivors: mutmut is not installed (pip install -e '.[dev]')")
     for module in sorted(by_module):
         for name, status in sorted(by_module[module].items()):
             if status not in MISSED or (only is not None and name not in only):
                 continue
-            diff = subprocess.run(["mutmut", "show", name], capture_output=True, text=True,
+            diff = subprocess.run([mutmut, "show", name], capture_output=True, text=True,
                                   cwd=mutants.resolve().parent).stdout.splitlines()
             old = " ".join(line[1:].strip() for line in diff if line.startswith("-") and not line.startswith("---"))
             new = " ".join(line[1:].strip() for line in diff if line.startswith("+") and not line.startswith("+++"))
