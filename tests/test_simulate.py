@@ -759,12 +759,13 @@ def test_the_time_estimate_scales_with_the_fastest_timed_evaluation(robot, monke
 def test_a_jump_of_the_measured_force_alone_restarts_the_integrator(robot):
     """The integration restarts at the measured force's jumps as at the true force's: a pulse seen by the
     controller only gives the run (the same steps, the same states) of one whose true force is zero but declares
-    the same jump times."""
+    the same jump times. Both on the Pinocchio path: a function disturbance has no compiled form, and the two runs
+    are compared to the last bit."""
     ctrl = DecouplingController(robot)
     seen = Pulse((30.0, -20.0, 10.0, 5.0), 0.1, 0.2)
-    alone = simulate(robot, ctrl, measured=seen, duration=0.3, dt=0.05)
+    alone = simulate(robot, ctrl, measured=seen, duration=0.3, dt=0.05, backend="reference")
     declared = simulate(robot, ctrl, measured=seen, disturbance=FunctionDisturbance(lambda t: np.zeros(4), (0.1, 0.2)),
-                        duration=0.3, dt=0.05)
+                        duration=0.3, dt=0.05, backend="reference")
     assert alone.completed and declared.completed and alone.nfev == declared.nfev
     assert np.array_equal(alone.coords, declared.coords) and np.array_equal(alone.zeta, declared.zeta)
 
