@@ -15,6 +15,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -138,19 +139,25 @@ def test_a_toml_nesting_bomb_is_one_input_error(tmp_path):
 
 
 # ------------------------------------------------------------------------------------------ SIGTERM
-def _descendants(pid: int) -> set[int]:
-    """The live descendants of ``pid`` (from /proc)."""
-    children: dict[int, list[int]] = {}
+def _proc_files(name: str) -> Iterator[tuple[int, bytes]]:
+    """``(pid, content)`` of ``/proc/PID/name`` for every process whose file can be read."""
     for entry in os.listdir("/proc"):
         if not entry.isdigit():
             continue
         try:
-            stat = Path(f"/proc/{entry}/stat").read_text()
+            yield int(entry), Path(f"/proc/{entry}/{name}").read_bytes()
         except OSError:
             continue
+
+
+def _descendants(pid: int) -> set[int]:
+    """The live descendants of ``pid`` (from /proc)."""
+    children: dict[int, list[int]] = {}
+    for entry, raw in _proc_files("stat"):
+        stat = raw.decode(errors="replace")
         fields = stat[stat.rfind(")") + 2:].split()
         if fields[0] != "Z":
-            children.setdefault(int(fields[1]), []).append(int(entry))
+            children.setdefault(int(fields[1]), []).append(entry)
     out: set[int] = set()
     todo = [pid]
     while todo:
@@ -208,17 +215,8 @@ def test_sigterm_stops_a_pool_sweep_and_leaves_no_process_behind(tmp_path):
 def _marked(mark: str) -> set[int]:
     """The live processes whose environment holds ``MM_PIN_TEST_MARK=mark`` (a sweep's and everything it
     started, wherever they were reparented)."""
-    pids = set()
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit():
-            continue
-        try:
-            environ = Path(f"/proc/{entry}/environ").read_bytes()
-        except OSError:
-            continue
-        if f"MM_PIN_TEST_MARK={mark}".encode() in environ.split(b"\0") and _alive(int(entry)):
-            pids.add(int(entry))
-    return pids
+    return {pid for pid, environ in _proc_files("environ")
+            if f"MM_PIN_TEST_MARK={mark}".encode() in environ.split(b"\0") and _alive(pid)}
 
 
 @pytest.mark.skipif(not Path("/proc/self/environ").exists(), reason="reads the processes' environments from /proc")
