@@ -516,8 +516,11 @@ def test_large_runs_are_announced_up_front(paper, caplog, monkeypatch):
 def test_cli_announces_a_large_run(tmp_path):
     """``mm-pin simulate --duration 3000`` (132 MB per case) prints its estimate on stderr before the
     first case runs; Ctrl-C then stops it."""
+    # (Ctrl-C reset to its default in the child: an ignored SIGINT is inherited, and the process running the test
+    # may have it ignored)
     proc = subprocess.Popen([sys.executable, "-m", "mm_pin", "simulate", "--out", str(tmp_path), "--duration", "3000",
-                             "--no-replay", "--no-figures", "--quiet"], stderr=subprocess.PIPE, text=True)
+                             "--no-replay", "--no-figures", "--quiet"], stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         line = proc.stderr.readline()
     finally:

@@ -265,16 +265,17 @@ def test_a_signal_held_back_while_workers_start_reaches_its_handler_after():
 
     seen: list[int] = []
     previous = signal.signal(signal.SIGTERM, lambda signum, frame: seen.append(signum))
+    previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)  # (a test runner may ignore Ctrl-C)
     try:
         with _signals_held():
-            os.kill(os.getpid(), signal.SIGTERM)
+            signal.raise_signal(signal.SIGTERM)  # delivered in this thread, at once
             for _ in range(100):  # a handler runs between bytecodes: give it chances to (wrongly) run here
                 sum(range(10))
             assert seen == []
         assert seen == [signal.SIGTERM]
         with pytest.raises(KeyboardInterrupt):
             with _signals_held():
-                os.kill(os.getpid(), signal.SIGINT)
+                signal.raise_signal(signal.SIGINT)
                 assert seen == [signal.SIGTERM]
         with _signals_held():
             pass
@@ -295,6 +296,7 @@ def test_a_signal_held_back_while_workers_start_reaches_its_handler_after():
         assert outside == []
     finally:
         signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, previous_int)
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process tree from /proc")
