@@ -44,9 +44,8 @@ def _expanded(help_text: str, action: argparse.Action, prog: str) -> str:
         if hasattr(value, "__name__"):
             fields[name] = value.__name__
     fields["prog"] = prog
-    for name in ("choices",):
-        if fields.get(name) is not None:
-            fields[name] = ", ".join(map(str, fields[name]))
+    if fields.get("choices") is not None:
+        fields["choices"] = ", ".join(map(str, fields["choices"]))
     return help_text % fields
 
 

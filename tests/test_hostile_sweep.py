@@ -15,7 +15,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -176,6 +176,26 @@ def _alive(pid: int) -> bool:
     return stat[stat.rfind(")") + 2:].split()[0] != "Z"
 
 
+def _sigterm_sweep(spec: Path, out: Path, ready: Callable[[int], bool], poll: float,
+                   env: dict[str, str] | None = None) -> tuple[int, str]:
+    """Start ``mm-pin sweep SPEC --workers 2 --out OUT``, wait for its first line (printed just before the pool
+    is made), poll every ``poll`` seconds until ``ready(pid)``, send SIGTERM; its exit code and stderr."""
+    proc = subprocess.Popen([sys.executable, "-m", "mm_pin", "sweep", str(spec), "--workers", "2", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        started = proc.stderr.readline()  # "sweep: 4 cases; 4 to run on 2 local processes", then the pool starts
+        assert "to run on 2 local processes" in started, started
+        while not ready(proc.pid):
+            assert proc.poll() is None, proc.stderr.read()
+            time.sleep(poll)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=HANG_LIMIT_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    return proc.returncode, err
+
+
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process tree from /proc")
 def test_sigterm_stops_a_pool_sweep_and_leaves_no_process_behind(tmp_path):
     """SIGTERM (what timeout, Slurm, systemd and docker stop send) to ``mm-pin sweep --workers 2`` stops it as
@@ -185,22 +205,14 @@ def test_sigterm_stops_a_pool_sweep_and_leaves_no_process_behind(tmp_path):
     spec.write_text("[base]\nduration = 2.0\ncontrol_rate = 1000.0\n[grid]\nkp = [16.0, 25.0, 36.0, 49.0]\n")
     # (cases of seconds each: some are running when the signal comes)
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "mm_pin", "sweep", str(spec), "--workers", "2", "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        started = proc.stderr.readline()  # "sweep: 4 cases; 4 to run on 2 local processes", then the pool starts
-        assert "to run on 2 local processes" in started, started
-        seen: set[int] = set()
-        while len(seen) < 3:  # the forkserver and the two workers (and the resource tracker) are up
-            assert proc.poll() is None, proc.stderr.read()
-            seen |= _descendants(proc.pid)
-            time.sleep(0.05)
-        proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=HANG_LIMIT_S)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 128 + signal.SIGTERM, err
+    seen: set[int] = set()
+
+    def up(pid: int) -> bool:  # the forkserver and the two workers (and the resource tracker) are up
+        seen.update(_descendants(pid))
+        return len(seen) >= 3
+
+    returncode, err = _sigterm_sweep(spec, out, up, 0.05)
+    assert returncode == 128 + signal.SIGTERM, err
     assert "Traceback" not in err
     assert "terminated" in err and "journal.jsonl" in err and "resume" in err
     while any(_alive(pid) for pid in seen):  # orphans would stay: the hang guard fails the test then
@@ -229,21 +241,10 @@ def test_sigterm_while_the_pool_starts_its_workers_stops_the_sweep_cleanly(tmp_p
     spec.write_text("[base]\nduration = 2.0\ncontrol_rate = 1000.0\n[grid]\nkp = [16.0, 25.0, 36.0, 49.0]\n")
     out = tmp_path / "out"
     mark = f"{os.getpid()}-{tmp_path.name}"
-    proc = subprocess.Popen([sys.executable, "-m", "mm_pin", "sweep", str(spec), "--workers", "2", "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "MM_PIN_TEST_MARK": mark})
-    try:
-        started = proc.stderr.readline()  # printed just before the pool is made: its workers are not up yet
-        assert "to run on 2 local processes" in started, started
-        while len(_descendants(proc.pid)) < 2:  # the resource tracker and the forkserver, which takes seconds
-            assert proc.poll() is None, proc.stderr.read()  # to import the package before it forks a worker
-            time.sleep(0.01)
-        proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=HANG_LIMIT_S)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 128 + signal.SIGTERM, err
+    # the resource tracker and the forkserver, which takes seconds to import the package before it forks a worker
+    returncode, err = _sigterm_sweep(spec, out, lambda pid: len(_descendants(pid)) >= 2, 0.01,
+                                     env={**os.environ, "MM_PIN_TEST_MARK": mark})
+    assert returncode == 128 + signal.SIGTERM, err
     assert "Traceback" not in err and "Error" not in err, err
     assert "terminated (SIGTERM) after 0 of 4 cases" in err
     for _ in range(int(HANG_LIMIT_S / 0.1)):  # a worker stopped late may take a moment to go
