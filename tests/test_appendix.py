@@ -13,6 +13,8 @@ Pinocchio's are mapped there by the chart Jacobian ``G`` (``v = G qdot``):
 
 from __future__ import annotations
 
+import dataclasses
+import inspect
 import math
 
 import numpy as np
@@ -501,3 +503,32 @@ def test_the_link_transforms_chain_to_the_two_link_arms_tip():
     # link 2 alone moves its end by l2 along its own turned axis
     end2 = ap.A_2_1(p, t2) @ np.array([0.0, 0.0, 0.0, 1.0])
     assert abs(end2[0] - 0.3 * math.cos(t2)) < 1e-12 and abs(end2[1] - 0.3 * math.sin(t2)) < 1e-12
+
+
+def test_without_a_heading_offset_every_appendix_function_starts_the_heading_at_zero():
+    """``phi0`` omitted is ``phi0 = 0`` (section II.A: ``phi = c (theta_r - theta_l)``) wherever it is taken."""
+    p = PaperParams()
+    rng = np.random.default_rng(5)
+    qv, qr, _, qdot = paper_state(p, rng)
+    assert ap.heading(p, qv) == pytest.approx(p.c * (qv[2] - qv[3]), abs=1e-15)
+    args = {"p": p, "qv": qv, "qr": qr, "eta": qdot[2:4], "qdot_r": qdot[4:], "qdot_v": qdot[:4]}
+    checked, turned = [], []
+    for name in ap.__all__:
+        f = getattr(ap, name)
+        if not callable(f) or "phi0" not in inspect.signature(f).parameters:
+            continue
+        params = [q for q in inspect.signature(f).parameters if q not in ("phi0", "printed")]
+        given = [args[q] for q in params]
+
+        def value(f=f, given=given, **kw):
+            out = f(*given, **kw)
+            parts = dataclasses.astuple(out) if dataclasses.is_dataclass(out) else (out,)
+            return np.concatenate([np.ravel(np.asarray(v, dtype=float)) for v in parts])
+
+        assert np.array_equal(value(), value(phi0=0.0)), name
+        checked.append(name)
+        if not np.allclose(value(), value(phi0=0.7)):
+            turned.append(name)
+    assert {"heading", "M_v1", "C_v1", "T_v", "S", "Phi", "outputs_y", "disturbance_matrix"} <= set(checked)
+    # the ones that turn with the platform (a mass matrix in the wheel coordinates does not)
+    assert {"heading", "A", "S", "J_v", "T_v", "Phi", "end_point_world", "outputs_y"} <= set(turned)

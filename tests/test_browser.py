@@ -206,12 +206,12 @@ def test_mm_pin_browser_picks_the_browser_over_the_path(tmp_path, monkeypatch):
 
 def test_a_file_is_opened_at_the_time_asked_or_as_it_is(tmp_path):
     """The browser is given the page's file URL, with ``#t=<t>`` when a time is asked and nothing added
-    when not; the PNG it writes is returned."""
+    when not; the PNG it writes is returned, in a folder made with its parents."""
     fake = _fake_browser(tmp_path / "bin", "chromium")
     html = tmp_path / "page.html"
     html.write_text("<html></html>")
-    png = screenshot_html(html, tmp_path / "out" / "a.png", browser=str(fake))
-    assert png == (tmp_path / "out" / "a.png").resolve() and png.read_text() == "png"
+    png = screenshot_html(html, tmp_path / "out" / "shots" / "a.png", browser=str(fake))
+    assert png == (tmp_path / "out" / "shots" / "a.png").resolve() and png.read_text() == "png"
     assert _arguments(fake)[-1] == html.resolve().as_uri()
     screenshot_html(html, tmp_path / "b.png", t=1.5, browser=str(fake))
     assert _arguments(fake)[-1] == html.resolve().as_uri() + "#t=1.5"

@@ -17,6 +17,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from mm_pin import InputError, MobileManipulator, PaperParams, ParameterError, ResultFileError
+from mm_pin.control import DecouplingController
 from mm_pin.disturbance import MAX_FORCE, Pulse
 from mm_pin.params import PARAMETER_RANGES
 from mm_pin.results import COLUMNS, metadata_path, read_csv, write_csv
@@ -38,6 +39,11 @@ pytestmark = pytest.mark.usefixtures("hang_guard")  # every test fails past HANG
 @pytest.fixture(scope="module")
 def paper() -> MobileManipulator:
     return MobileManipulator.paper()
+
+
+@pytest.fixture(scope="module")
+def paper_law(paper) -> DecouplingController:
+    return DecouplingController(paper)
 
 
 # ------------------------------------------------------------------------------------ parameters
@@ -132,6 +138,17 @@ def test_forward_dynamics_names_the_bad_argument(paper, which, value):
     args = {"zeta": np.zeros(4), "tau": np.zeros(4), "w": np.zeros(4), which: value}
     with pytest.raises(InputError, match=f"^{which} "):
         paper.forward_dynamics(q, args["zeta"], args["tau"], args["w"])
+
+
+@FAST
+@given(st.sampled_from(["coords", "zeta", "w", "estimate"]), bad_vector(4))
+def test_the_decoupling_law_names_the_bad_argument(paper_law, which, value):
+    """The law (eq. 17) called with a bad state, force or estimate refuses it by its name (``w`` and
+    ``estimate`` may be None: no force measured, no observer)."""
+    assume(value is not None or which in ("coords", "zeta"))
+    good = {"coords": paper_law.robot.home, "zeta": np.zeros(4), "w": np.zeros(4), "estimate": np.zeros(4)}
+    with pytest.raises(InputError, match=f"^{which} "):
+        paper_law(0.0, **{**good, which: value})
 
 
 @FAST
