@@ -214,7 +214,7 @@ def detect(path: str | Path, *, xacro_args: Mapping[str, str] | None = None,
 
     end = max(on_last, key=score)
     end_frame = full.frames[end].name
-    notes["robot.end_frame"] = [("named like an end frame" if score(end)[0] else "the frame farthest from")
+    notes["robot.end_frame"] = [("named like an end frame" if score(end)[0] else "the frame farthest from that joint")
                                 + f" on the link moved by the last arm joint {full.names[last]!r}"]
 
     # ---- locks -------------------------------------------------------------------------------

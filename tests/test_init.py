@@ -215,6 +215,29 @@ def test_init_prefers_a_frame_named_like_an_end_frame_to_a_later_one(tmp_path):
     assert detect(_paper_edit(tmp_path, camera)).end_frame == "end_point"
 
 
+def test_init_takes_the_frame_farthest_from_the_last_joint_when_none_is_named_like_an_end(tmp_path):
+    """No frame on the last arm link named like an end frame: the end frame is the one farthest from the
+    last arm joint (0.4 m behind it, not 0.3 m ahead of it), and the note says so (it read "the frame farthest
+    from on the link ...")."""
+    import xml.etree.ElementTree as ET
+
+    def markers(root):
+        _named(root, "link", "end_point").set("name", "marker_far")
+        fixed = _named(root, "joint", "end_point_fixed")
+        fixed.find("child").set("link", "marker_far")
+        fixed.find("origin").set("xyz", "-0.4 0 0")
+        ET.SubElement(root, "link", name="marker_near")
+        joint = ET.SubElement(root, "joint", name="marker_near_fixed", type="fixed")
+        ET.SubElement(joint, "parent", link="link2")
+        ET.SubElement(joint, "child", link="marker_near")
+        ET.SubElement(joint, "origin", xyz="0.3 0 0", rpy="0 0 0")
+
+    found = detect(_paper_edit(tmp_path, markers))
+    assert found.end_frame == "marker_far"
+    [note] = found.notes["robot.end_frame"]
+    assert note == "the frame farthest from that joint on the link moved by the last arm joint 'arm_joint2'", note
+
+
 def test_init_does_not_call_a_vertical_spinner_on_the_platform_a_wheel(tmp_path):
     """A lidar turning about z on the platform, a cylinder: it is locked as a joint not on the arm, not
     described as a wheel or caster."""
