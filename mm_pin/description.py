@@ -257,6 +257,7 @@ def reduce_geometry(full: pin.Model, geom: pin.GeometryModel, lock_ids: Sequence
 
 
 def urdf_joint_types(xml: str) -> dict[str, str]:
+    """``{joint name: type}`` as the URDF text writes them (``""`` for a joint that names no type)."""
     root = ET.fromstring(xml)
     return {j.get("name", ""): j.get("type", "") for j in root.iter("joint")}
 

@@ -187,6 +187,20 @@ def test_a_link_with_two_parents_is_named(tmp_path):
         MobileManipulator.from_urdf(write(tmp_path, "two_parents.urdf", xml))
 
 
+@pytest.mark.parametrize(("joint", "expected"), [
+    ('<parent link="platform"/>', r"joint 'extra' has no <child link=\.\.\.>"),
+    ('<child link="spare"/>', r"joint 'extra' has no <parent link=\.\.\.>"),
+    ('<parent link="nowhere"/><child link="spare"/>', r"joint 'extra' names the parent link 'nowhere', which"),
+    ('<parent link="platform"/><child link="nowhere"/>', r"joint 'extra' names the child link 'nowhere', which"),
+])
+def test_a_joint_with_a_missing_or_unknown_end_is_named_with_that_end(tmp_path, joint, expected):
+    """A joint without its parent or child link, or naming a link the description lacks, is an error naming
+    the joint and which of its two ends is wrong."""
+    xml = PAPER_XML.replace("</robot>", f'<link name="spare"/><joint name="extra" type="fixed">{joint}</joint></robot>')
+    with pytest.raises(UrdfError, match=expected):
+        MobileManipulator.from_urdf(write(tmp_path, "bad_end.urdf", xml))
+
+
 def test_two_roots_are_one_clear_error_and_no_cxx_noise(tmp_path, capfd):
     """A description with a second, unconnected tree is one UrdfError naming both roots; urdfdom's C++
     lines do not reach the terminal."""

@@ -1373,3 +1373,12 @@ def test_another_geometry_failure_keeps_its_message_without_the_source_location(
     text = "From file: loader.cpp\nin function: load\nat line: 12\nmessage: the geometry is broken\nsecond line\n"
     assert mesh_failure(text, build_urdf()) == "the geometry is broken; second line"
     assert mesh_failure("Mesh /x/deck.stl could not be found.", "<not xml") == "mesh /x/deck.stl: the file is not found"
+
+
+def test_the_joint_types_are_read_by_name_as_written():
+    """urdf_joint_types gives each joint's type string under its name, "" where none is written."""
+    from mm_pin.description import urdf_joint_types
+
+    xml = ('<robot name="r"><joint name="a" type="revolute"/><joint name="b" type="fixed"/><joint name="c"/>'
+           '<link name="x"/></robot>')
+    assert urdf_joint_types(xml) == {"a": "revolute", "b": "fixed", "c": ""}
