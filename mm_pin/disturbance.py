@@ -110,7 +110,7 @@ class Pulse(Disturbance):
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_w", _force(self.force))
-        object.__setattr__(self, "force", tuple(self._w))
+        object.__setattr__(self, "force", tuple(self._w.tolist()))
         start, stop = _time("pulse start", self.start), _time("pulse stop", self.stop)
         if not stop > start:
             raise InputError(f"pulse window must satisfy start < stop, got ({self.start}, {self.stop})")
@@ -144,7 +144,7 @@ class Step(Disturbance):
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_w", _force(self.force))
-        object.__setattr__(self, "force", tuple(self._w))
+        object.__setattr__(self, "force", tuple(self._w.tolist()))
         object.__setattr__(self, "start", _time("step time", self.start))
 
     @property
@@ -182,8 +182,8 @@ class Sinusoid(Disturbance):
         object.__setattr__(self, "_o", _force(offset, "offset"))
         if self._o.size != self._a.size:
             raise InputError(f"amplitude and offset must have the same size, got {self._a.size} and {self._o.size}")
-        object.__setattr__(self, "amplitude", tuple(self._a))
-        object.__setattr__(self, "offset", tuple(self._o))
+        object.__setattr__(self, "amplitude", tuple(self._a.tolist()))
+        object.__setattr__(self, "offset", tuple(self._o.tolist()))
         object.__setattr__(self, "frequency", _time("frequency", self.frequency, "Hz"))
         object.__setattr__(self, "phase", _time("phase", self.phase, "rad"))
 

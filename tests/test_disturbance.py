@@ -70,3 +70,26 @@ def test_a_sinusoids_offset_is_kept_and_tells_sinusoids_apart():
     assert shifted.offset == (5.0, 0.0, 0.0, -1.0) and plain.offset == (0.0, 0.0, 0.0, 0.0)
     assert shifted != plain and shifted.describe() != plain.describe()
     assert np.array_equal(shifted(0.0), [5.0, 0.0, 0.0, -1.0])
+
+
+def test_a_disturbance_given_numpy_values_reads_back_as_plain_numbers():
+    """Forces given as arrays of integers and times as numpy scalars are kept as tuples of floats and
+    floats: the disturbance equals, hashes and is described like the one given plain numbers (its
+    description goes into reports and manifests, where NumPy 2 wrote ``np.float64(50.0)``)."""
+    from mm_pin.disturbance import Pulse, Sinusoid, Step
+
+    pairs = [
+        (Pulse(np.array([100, 0, 0, 0]), start=np.int64(1), stop=np.float32(2.0)),
+         Pulse((100.0, 0.0, 0.0, 0.0), 1.0, 2.0)),
+        (Step(np.array([50, 0, 0, 20]), start=np.int64(1)), Step((50.0, 0.0, 0.0, 20.0), start=1.0)),
+        (Sinusoid(np.array([20, 20, 10, 10]), frequency=np.int64(2), phase=np.float32(0.5),
+                  offset=np.array([5, 0, 0, -1])),
+         Sinusoid((20.0, 20.0, 10.0, 10.0), frequency=2.0, phase=0.5, offset=(5.0, 0.0, 0.0, -1.0))),
+    ]
+    for given, plain in pairs:
+        assert given == plain and hash(given) == hash(plain) and given.describe() == plain.describe(), given.describe()
+        assert "np." not in given.describe() and "array" not in given.describe(), given.describe()
+        for name, value in vars(given).items():
+            if not name.startswith("_"):
+                numbers = value if isinstance(value, tuple) else (value,)
+                assert all(type(x) is float for x in numbers), (type(given).__name__, name, value)
