@@ -40,6 +40,31 @@ def test_a_singularity_error_keeps_its_own_copy_of_the_state():
     assert "t=1.25 s" in str(err) and "theta2=0.6" in str(err)
 
 
+def test_an_inertia_error_lists_its_link_or_every_link_given():
+    """One offending link is the list of offending links unless the others are given too."""
+    from mm_pin.errors import InertiaError
+
+    assert InertiaError("link2", "mass -1 kg").links == ("link2",)
+    both = InertiaError("link1", "mass -1 kg", links=iter(["link1", "link2"]))
+    assert both.link == "link1" and both.links == ("link1", "link2") and str(both) == "link 'link1': mass -1 kg"
+
+
+def test_a_missing_package_says_what_needs_it_and_what_was_found_only_when_known():
+    """The message names the package and where it was looked for; what needed it and the packages found
+    are added only when there are some."""
+    from mm_pin.errors import PackageNotFound
+
+    bare = PackageNotFound("tiago_description", "the ROS_PACKAGE_PATH")
+    assert str(bare) == ("ROS package 'tiago_description' not found: looked for package.xml in the ROS_PACKAGE_PATH; "
+                         "give the folder holding it with --package-dir (package_dirs=)")
+    full = PackageNotFound("tiago_description", "the ROS_PACKAGE_PATH", needed_by="$(find tiago_description) in "
+                           "tiago.urdf.xacro", available=["pmb2_description", "pal_gripper"])
+    assert str(full) == ("ROS package 'tiago_description' not found (needed by $(find tiago_description) in "
+                         "tiago.urdf.xacro): looked for package.xml in the ROS_PACKAGE_PATH; packages found: "
+                         "pmb2_description, pal_gripper; give the folder holding it with --package-dir (package_dirs=)")
+    assert full.available == ("pmb2_description", "pal_gripper")
+
+
 def test_cannot_write_names_the_folder_given_as_a_file(tmp_path):
     """Writing to a path that is a folder is an InputError naming what, where, and that it is a folder."""
     err = cannot_write("the scenario", tmp_path, IsADirectoryError(errno.EISDIR, "Is a directory"))
