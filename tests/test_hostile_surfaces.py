@@ -66,6 +66,21 @@ def test_wheels_of_different_radii_are_refused_naming_both(tmp_path):
     assert MobileManipulator.from_urdf(path, wheel_radius=0.08).r == 0.08
 
 
+@pytest.mark.parametrize(("side", "which"), [("right", (0, 1)), ("left", (2, 3))])
+def test_a_wheel_whose_radius_cannot_be_read_is_the_one_named(tmp_path, side, which):
+    """One wheel drawn as a box (no radius to read), the other a cylinder: the error names the wheel
+    whose radius is missing, and ``wheel_radius=`` takes one for both."""
+    cylinder = '<cylinder radius="0.075" length="0.04"/>'
+    parts = PAPER_XML.split(cylinder)
+    assert len(parts) == 5  # the two wheels' visual and collision cylinders, right first
+    xml = parts[0] + "".join(('<box size="0.15 0.04 0.15"/>' if i in which else cylinder) + part
+                             for i, part in enumerate(parts[1:]))
+    path = write(tmp_path, f"{side}_box.urdf", xml)
+    with pytest.raises(UrdfError, match=rf"cannot read the radius of wheel 'wheel_{side}_joint': "):
+        MobileManipulator.from_urdf(path)
+    assert MobileManipulator.from_urdf(path, wheel_radius=0.075).r == 0.075
+
+
 def test_a_wheel_with_position_limits_is_refused(tmp_path):
     """A "revolute" wheel limited to [-1, 1] rad (driven far past it by any run) is an error naming the
     joint and its range; a continuous wheel with effort and speed limits only loads."""

@@ -1,12 +1,13 @@
 """MobileManipulator construction: from_urdf on other descriptions of the same kind."""
 
+import json
 import math
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import random_states
+from conftest import OTHER_PARAMS, random_states
 
 from mm_pin import MobileManipulator, UrdfError, build_urdf
 
@@ -864,7 +865,6 @@ def test_a_urdf_robot_rebuilt_from_its_metadata_is_the_same_robot(tmp_path, monk
     cylinders'), a home posture, a reference point, a wheel-axis tolerance its file needs and a
     package folder given relative to the current folder is rebuilt, through JSON and from another
     current folder, with the same radius, home, reference point, folders and notes."""
-    import json
 
     from mm_pin.model import WHEEL_AXIS_TOLERANCE
 
@@ -1001,6 +1001,20 @@ def test_the_summary_of_a_preset_names_it_and_its_orientation_rows():
     assert "end frame orientation: 3 rows" in text and "Parameters (Table I and arm base):" in text
     paper = MobileManipulator.paper().summary()
     assert "preset" not in paper and "orientation" not in paper and "Notes:" not in paper
+
+
+def test_the_summary_prints_p_at_the_state_given_with_the_rows_of_zeta():
+    """The summary's ``P = S^T M S`` is the reduced inertia at the state given (not the home posture),
+    its rows and columns named by zeta's coordinates: the wheel angles, then the arm joints."""
+    robot = MobileManipulator.paper()
+    coords = robot.home + np.array([0.3, -0.2, 0.4, 0.1, -0.1, 0.5, 0.9])
+    lines = robot.summary(coords).splitlines()
+    at = lines.index("P = S^T M S at that state (rows/cols: theta_r, theta_l, theta1, theta2):")
+    printed = np.array([[float(x) for x in line.split()] for line in lines[at + 1 : at + 5]])
+    P = robot.reduced_dynamics(robot.configuration_from_coordinates(coords), np.zeros(4)).P
+    assert np.max(np.abs(printed - P)) <= 5e-6  # printed with 5 decimals
+    home = robot.reduced_dynamics(robot.configuration_from_coordinates(robot.home), np.zeros(4)).P
+    assert np.max(np.abs(home - P)) > 1e-3
 
 
 # ---- mass_matrix_problem: reads the upper triangle, judges definiteness and the condition number ----------------
@@ -1382,3 +1396,24 @@ def test_the_joint_types_are_read_by_name_as_written():
     xml = ('<robot name="r"><joint name="a" type="revolute"/><joint name="b" type="fixed"/><joint name="c"/>'
            '<link name="x"/></robot>')
     assert urdf_joint_types(xml) == {"a": "revolute", "b": "fixed", "c": ""}
+
+
+@pytest.mark.parametrize("orientation", [False, True])
+def test_each_kind_of_robot_stores_its_kind_and_arguments_and_is_rebuilt_from_them(orientation):
+    """describe() (a result's metadata "robot") holds the kind of robot and the arguments it was built
+    with; from_metadata rebuilds the same robot from it, for the paper's, a preset and an arm on the
+    paper's platform, with their parameters and their orientation rows."""
+    p = OTHER_PARAMS["offset_com"]
+    paper = MobileManipulator.paper(p)
+    assert paper.describe() == {"kind": "paper", "params": p.as_dict()}
+    tiago = MobileManipulator.example("tiago", orientation=orientation)
+    assert tiago.describe() == {"kind": "preset", "name": "tiago", "orientation": orientation}
+    panda = MobileManipulator.paper_platform_with_arm("panda", p, orientation=orientation)
+    assert panda.describe() == {"kind": "arm-on-platform", "arm": "panda", "params": p.as_dict(),
+                                "orientation": orientation}
+    for robot in (paper, tiago, panda):
+        stored = json.loads(json.dumps({"robot": robot.describe(), "params": p.as_dict()}))
+        again = MobileManipulator.from_metadata(stored)
+        assert again.preset == robot.preset and again.arm_joints == robot.arm_joints
+        assert again.orientation == robot.orientation and again.n_outputs == robot.n_outputs
+        assert again.params == robot.params and again.r == robot.r and again.b == robot.b
