@@ -834,7 +834,8 @@ def test_a_reference_frame_must_be_fixed_to_the_platform():
 
 def test_a_planar_arm_of_three_joints_is_named_by_its_joints(tmp_path):
     """A planar arm of three joints (a third about z after ``link2``): its coordinates and rates carry its
-    joints' names; only the paper's two-joint planar arm is called theta1, theta2."""
+    joints' names; only the paper's two-joint planar arm is called theta1, theta2. Its scenario is
+    Simulation I from its own home."""
 
     def third(root):
         _add_link(root, "link3", "link2", "arm_joint3", "revolute", origin="0.4 0 0", limit=("-3", "3"))
@@ -844,6 +845,13 @@ def test_a_planar_arm_of_three_joints_is_named_by_its_joints(tmp_path):
                                         arm_joints=("arm_joint1", "arm_joint2", "arm_joint3"))
     assert robot.planar and robot.names.coordinates[5:] == ("arm_joint1", "arm_joint2", "arm_joint3")
     assert robot.names.zeta[2:] == ("darm_joint1", "darm_joint2", "darm_joint3")
+    # its Simulation I: the paper's line and push, from its own home (eight coordinates, not the paper's seven)
+    from mm_pin.scenario import SIMULATION_I, scenario_for
+
+    scenario = scenario_for(robot)
+    assert scenario.initial_coordinates == tuple(robot.home) and len(scenario.initial_coordinates) == 8
+    assert (scenario.line_start, scenario.line_velocity, scenario.force) == (
+        SIMULATION_I.line_start, SIMULATION_I.line_velocity, SIMULATION_I.force)
 
 
 def test_the_papers_robot_starts_at_simulation_one_s_posture():

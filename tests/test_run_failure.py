@@ -81,7 +81,10 @@ def test_a_case_stopped_after_its_scenarios_push_began_is_no_failure():
                               t=t, e=np.zeros((3, 2)), energy=np.zeros(3), w=np.ones((3, 5)), nfev=10,
                               wall_time=0.01, power_balance_residual=lambda: 0.0, constraint_residual=lambda: 0.0)
     assert summarize({"disturbed": stopped}, scenario)["failure"] == ""
-    assert run_failure({"disturbed": stopped}, SIMULATION_I).startswith("the disturbed case stopped singular")
+    assert run_failure({"disturbed": stopped}, SIMULATION_I) == (
+        "the disturbed case stopped singular at t = 0.5 s, before its push (1 < t < 2 s): Phi is singular; choose a "
+        "start posture away from the arm's singularities and a task the arm can reach from it (a scenario file's "
+        "[start] and [task], see mm-pin init)")
 
 
 def test_a_bad_control_rate_with_an_observer_is_refused_naming_it(paper):

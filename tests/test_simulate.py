@@ -420,6 +420,22 @@ def test_the_summary_has_its_documented_entries(short_runs):
     assert set(summary["peak_torque_change_Nm"]) == set(short_runs["disturbed"].names.inputs)
 
 
+def test_a_case_without_an_energy_record_has_no_power_balance_in_the_summary(short_runs):
+    """A case whose plant keeps no energy record (NaN energies, as contact physics writes) has no
+    ``power_balance_residual_J`` (None, not a number computed from NaNs); a case with one has a small one."""
+    import copy
+
+    from mm_pin.scenario import summarize
+
+    kept = short_runs["undisturbed"]
+    unknown = copy.copy(kept)
+    unknown.energy = np.full_like(kept.energy, np.nan)
+    cases = summarize({"undisturbed": unknown, "disturbed": short_runs["disturbed"]}, SHORT_PUSH)["cases"]
+    assert cases["undisturbed"]["power_balance_residual_J"] is None
+    balance = cases["disturbed"]["power_balance_residual_J"]
+    assert isinstance(balance, float) and 0.0 <= balance < 1e-3
+
+
 def test_each_case_records_the_scenario_it_ran(short_runs, tmp_path):
     """A case's metadata (and so its JSON sidecar) holds the scenario it ran: the push window, the gains."""
     import json
