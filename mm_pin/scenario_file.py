@@ -261,8 +261,9 @@ class CaseScenario:
                 centre = task.get("centre")
                 if centre is None:
                     raise self.error("task.centre", "a circle needs its centre [m]")
-                return Circle(tuple(centre), task.get("radius", 0.2), task.get("angular_velocity", 0.5),
-                              task.get("phase", -math.pi / 2))
+                # the keys left out take Circle's defaults, as in the library
+                return Circle(tuple(centre), **{key: task[key] for key in ("radius", "angular_velocity", "phase")
+                                                if task.get(key) is not None})
             if kind == "hold":
                 point = task.get("point")
                 if point is None:

@@ -173,6 +173,9 @@ def test_circle_task_and_paper_params(tmp_path):
     assert robot.params.mc == 120.0
     task = spec.trajectory(robot, spec.scenario(robot))
     assert task == Circle((0.8, 0.2), 0.3, 0.4)
+    # the keys left out take the library's defaults (the file's radius was 0.2 m, Circle's 0.5 m)
+    bare = load_scenario(_write(tmp_path, "[task]\nkind = \"circle\"\ncentre = [0.8, 0.2]\n"))
+    assert bare.trajectory(robot, bare.scenario(robot)) == Circle((0.8, 0.2))
 
 
 def test_a_toml_nesting_bomb_is_a_scenario_error_from_the_api(tmp_path):
@@ -192,6 +195,14 @@ def test_orientation_must_be_a_toml_boolean(tmp_path):
         load_scenario(_write(tmp_path, '[robot]\npreset = "tiago"\norientation = "false"\n')).build_robot()
     robot = load_scenario(_write(tmp_path, '[robot]\npreset = "tiago"\norientation = false\n')).build_robot()
     assert robot.orientation is False
+
+
+def test_an_unknown_preset_is_an_error_at_the_preset_key_listing_the_robots(tmp_path):
+    """``preset = "nobot"`` is refused at that key and line, with the names of the robots there are."""
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(_write(tmp_path, '[robot]\npreset = "nobot"\n')).build_robot()
+    assert (info.value.key, info.value.line) == ("robot.preset", 2)
+    assert "robot 'nobot' not found; available: 'paper', 'tiago'" in str(info.value)
 
 
 def test_a_missing_urdf_file_is_an_error_at_the_urdf_key(tmp_path):
