@@ -186,6 +186,9 @@ def build_urdf(params: PaperParams | None = None, *, arm: bool = True) -> str:
     its own axis (``rho`` the drawn radius, :func:`rod_radius`). Out-of-plane inertias do not enter the planar
     dynamics; they are chosen to be physical (positive definite, triangle inequality).
 
+    Drawing: the deck is a box centred over P0, long enough to reach 5 cm beyond the centre of mass
+    and the arm base and 15 cm beyond the wheels' radius, fore and aft.
+
     Args:
         params: The robot's parameters.
         arm: Whether to include the 2R arm and the points on it.

@@ -483,6 +483,16 @@ def test_a_result_of_gigabytes_is_described_in_gb():
     assert "250 MB of results" in RunCost(samples=1e6, bytes=2.5e8, seconds=10.0).describe()
 
 
+def test_a_runs_time_is_described_in_seconds_minutes_or_hours():
+    """Under 2 minutes in seconds, under 2 hours in minutes, from 2 hours on in hours."""
+    from mm_pin.simulate import RunCost
+
+    cases = {90.0: "about 90 s", 119.0: "about 119 s", 120.0: "about 2 min", 7140.0: "about 119 min",
+             7200.0: "about 2 h", 9000.0: "about 2.5 h"}
+    for seconds, expected in cases.items():
+        assert f"{expected} to compute" in RunCost(samples=1e3, bytes=1e5, seconds=seconds).describe(), seconds
+
+
 class _CollapsingSolver:
     """A scipy-like solver whose first ``tiny`` steps are 1e-12 s long (far under COLLAPSED_STEP of a
     1 s run); the next one reaches the end."""

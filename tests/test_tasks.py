@@ -376,6 +376,9 @@ def test_posture_target_is_the_arm_pd_law_and_zero_for_the_wheels(tiago: MobileM
     np.testing.assert_array_equal(rows.yd, posture)
     np.testing.assert_allclose(rows.e, coords[5:] - posture, atol=1e-15)
     np.testing.assert_array_equal(rows.edot, zeta[2:])
+    still = PostureTask(n_arm, None, kp=4.0, kv=3.0).compute(_context(tiago, coords, zeta))  # held where it is
+    np.testing.assert_array_equal(still.yd, coords[5:])
+    np.testing.assert_array_equal(still.e, np.zeros(n_arm))
 
 
 @pytest.mark.parametrize("make, words", [

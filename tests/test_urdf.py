@@ -545,3 +545,23 @@ def test_scenario_package_dirs_are_relative_to_the_scenario_folder(tmp_path):
                                   package_dirs=[str(tmp_path / "ws" / "src")])
     assert doc["robot"]["package_dirs"] == ["../ws/src"]
     assert doc["robot"]["urdf"] == "../robot.urdf"
+
+
+@pytest.mark.parametrize("changes", [{}, {"xb": 0.4}, {"d": 0.3, "Ic": 20.0}, {"r": 0.2}])
+def test_the_deck_reaches_beyond_the_centre_of_mass_the_arm_base_and_the_wheels(changes):
+    """The platform's box, centred over P0, reaches 5 cm beyond the centre of mass (at d) and the arm base
+    (at xb) and 15 cm beyond the wheels' radius, fore and aft, whichever is farthest."""
+    p = PaperParams(**changes)
+    platform = next(link for link in ET.fromstring(build_urdf(p)).iter("link") if link.get("name") == "platform")
+    length = float(platform.find("visual/geometry/box").get("size").split()[0])
+    assert float(platform.find("visual/origin").get("xyz").split()[0]) == 0.0
+    reach = max(p.d + 0.05, abs(p.xb) + 0.05, p.r + 0.15)
+    assert length / 2 == pytest.approx(reach, abs=1e-12)
+
+
+def test_a_urdf_is_read_as_the_file_holds_it_line_ends_included(tmp_path):
+    """load_description gives a URDF's text unchanged, its Windows line ends too; the robot loads from it."""
+    path = tmp_path / "crlf.urdf"
+    path.write_bytes(build_urdf().replace("\n", "\r\n").encode())
+    assert load_description(path) == path.read_bytes().decode()
+    assert MobileManipulator.from_urdf(path).r == PaperParams().r
