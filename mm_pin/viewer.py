@@ -199,6 +199,10 @@ MAX_FRAMES = 100_000
 #: are 100 s at 30 frames per second, a page of about 6 MB.
 DEFAULT_MAX_FRAMES = 3000
 
+#: A geometry's bounding box with a corner this far [m] from its frame is taken as unbounded (coal gives a
+#: plane, a half space or an empty mesh sides at the largest double); it is left out of the scene's extent.
+UNBOUNDED_EXTENT = 1e6
+
 
 def replay_rate(duration: float, fps: float | None) -> float:
     """The frames per second [1/s] a replay of ``duration`` [s] records: ``fps`` as given (checked,
@@ -402,7 +406,8 @@ def _drawing_failures_raise(visual_model: pin.GeometryModel) -> Iterator[None]:
 
 def _geometry_corners(model: pin.Model, visual_model: pin.GeometryModel, configurations: np.ndarray) -> np.ndarray:
     """The corners ``(m, 3)`` [m] of every geometry object's local bounding box, in the world
-    frame, at each configuration (objects without a finite box are left out)."""
+    frame, at each configuration (objects without a bounded box are left out: a plane, a half space, an
+    empty mesh, whose sides coal puts at the largest double)."""
     boxes = []
     for g in visual_model.geometryObjects:
         try:
@@ -412,7 +417,8 @@ def _geometry_corners(model: pin.Model, visual_model: pin.GeometryModel, configu
             lo = hi = np.full(3, np.nan)
         scale = np.asarray(g.meshScale, dtype=float)
         corners = np.array([[(hi if (i >> a) & 1 else lo)[a] for a in range(3)] for i in range(8)]) * scale
-        boxes.append(corners if np.all(np.isfinite(corners)) else np.empty((0, 3)))
+        bounded = np.all(lo <= hi) and np.all(np.abs(corners) < UNBOUNDED_EXTENT)
+        boxes.append(corners if bounded else np.empty((0, 3)))
     data = model.createData()
     geometry_data = pin.GeometryData(visual_model)
     out = []

@@ -2197,6 +2197,25 @@ def test_a_spatial_arms_desired_point_is_at_its_own_height_and_p0_above_the_robo
     np.testing.assert_allclose(scale[:, 0], 0.01 * 50.0, rtol=1e-6)
 
 
+def test_the_desired_height_is_drawn_above_p0_where_p0_is_not_the_root_frames_origin(tmp_path):
+    """TIAGo described from a root link 0.25 m above the floor (P0 at -0.25 m in its root frame): the
+    desired point and line are drawn at ``yd5`` above P0, so 0.25 m lower than ``yd5`` above the root."""
+    from conftest import lifted_tiago
+
+    robot = lifted_tiago(tmp_path)
+    assert robot.p0_height == pytest.approx(-0.25, abs=1e-12)
+    names = robot.names
+    t = np.linspace(0.0, 1.0, 6)
+    table = {"t": t, **{c: np.zeros_like(t) for c in (*names.coordinates, *names.disturbance)},
+             "yd1": 0.5 + 0.2 * t, "yd2": 0.1 * t, "yd5": 0.6 + 0.3 * t}
+    table.update({c: np.full_like(t, v) for c, v in zip(names.coordinates, robot.home, strict=True)})
+    scene, html = _scene_page(robot, table, 5.0)
+    _, desired = _track(_tracks(html), OVERLAYS + "desired_point", ".position")
+    np.testing.assert_allclose(desired[:, 2], np.interp(scene.frames.t, t, table["yd5"]) - 0.25, atol=1e-5)
+    line = _line_points(_static(html)[("set_object", OVERLAYS + "desired_line")])
+    np.testing.assert_allclose(line[:, 2], table["yd5"] - 0.25, atol=1e-5)
+
+
 def test_the_animations_keys_are_at_the_frames_numbers_a_fractional_last_one_included(robot):
     """A result of 2.1 s at 4 frames a second ends on a frame between two whole frame numbers: every
     track's keys are at the frames' own numbers, 0, 1, ... 8 and 8.4, not at their indices."""
@@ -2243,3 +2262,22 @@ def test_a_live_speed_of_zero_on_the_command_line_is_refused(result_csv, monkeyp
     args = _parser().parse_args(["replay", str(result_csv), "--live", "--speed", "0", "--once", "--no-wait"])
     with pytest.raises(InputError, match="speed must be finite and > 0, got 0"):
         args.func(args)
+
+
+def test_an_unbounded_or_empty_geometry_is_left_out_of_the_scenes_extent(robot):
+    """A plane, a half space or an empty mesh in the visual model (coal gives their sides at the largest
+    double) adds nothing to the corners the scene and its camera are framed by; the robot's own boxes
+    are all kept, within a metre of it."""
+    import coal
+    import pinocchio as pin
+
+    from mm_pin.viewer import _geometry_corners
+
+    visuals = robot.visual_model()
+    q = robot.configuration_from_coordinates(robot.home)[None]
+    own = _geometry_corners(robot.model, visuals, q)
+    assert own.shape == (8 * len(visuals.geometryObjects), 3) and np.abs(own).max() < 1.0
+    for odd in (coal.Plane(0.0, 0.0, 1.0, 0.0), coal.Halfspace(0.0, 0.0, 1.0, 0.0), coal.BVHModelOBBRSS()):
+        more = visuals.copy()
+        more.addGeometryObject(pin.GeometryObject("odd", 0, pin.SE3.Identity(), odd))
+        assert np.array_equal(_geometry_corners(robot.model, more, q), own), type(odd).__name__
