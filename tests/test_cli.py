@@ -519,3 +519,291 @@ def test_the_qp_options_of_simulate_reach_the_limit_aware_controller(monkeypatch
     assert finite.any() and np.array_equal(options["limits"].velocity[finite], 0.5 * full[finite])
     plain = _run_given(monkeypatch, tmp_path, "--controller", "qp")["controller_options"]
     assert plain["singularity"] == "stop" and "grip" not in plain and "period" not in plain
+
+
+def test_a_xacro_argument_is_split_at_its_first_assignment_and_a_malformed_one_is_refused():
+    """``--xacro-arg NAME:=VALUE``: the name ends at the first ``:=`` (a value may hold one), it is taken without
+    the spaces around it, the value as written; no ``:=`` or an empty name is refused naming the argument."""
+    from mm_pin.errors import MmPinError
+    from mm_pin.options import xacro_args
+
+    assert xacro_args(["prefix:=left:=1", " arm :=ur5", "empty:=", "spaced:= a b"]) == {
+        "prefix": "left:=1", "arm": "ur5", "empty": "", "spaced": " a b"}
+    assert xacro_args([]) == {} and xacro_args(None) == {}
+    assert xacro_args(["n:=1", "n:=2"]) == {"n": "2"}  # as on xacro's command line, the last one given
+    for bad in ("arm=ur5", ":=ur5", "  :=ur5", "arm"):
+        with pytest.raises(MmPinError, match="--xacro-arg expects NAME:=VALUE") as caught:
+            xacro_args(["ok:=1", bad])
+        assert repr(bad) in str(caught.value)
+
+
+def test_the_backend_choice_holds_for_the_block_and_is_restored_after(monkeypatch):
+    """``--backend NAME`` sets ``MM_PIN_BACKEND`` for the command's block and puts back what was there (unset
+    stays unset), also when the block raises; ``auto`` leaves the environment as it is."""
+    import os
+
+    from mm_pin.options import backend_choice
+
+    monkeypatch.delenv("MM_PIN_BACKEND", raising=False)
+    with backend_choice("reference"):
+        assert os.environ["MM_PIN_BACKEND"] == "reference"
+    assert "MM_PIN_BACKEND" not in os.environ
+    monkeypatch.setenv("MM_PIN_BACKEND", "fast")
+    with pytest.raises(KeyError), backend_choice("reference"):
+        assert os.environ["MM_PIN_BACKEND"] == "reference"
+        raise KeyError("the block failed")
+    assert os.environ["MM_PIN_BACKEND"] == "fast"
+    with backend_choice("auto"):
+        assert os.environ["MM_PIN_BACKEND"] == "fast"
+    assert os.environ["MM_PIN_BACKEND"] == "fast"
+    monkeypatch.delenv("MM_PIN_BACKEND")
+    with backend_choice("auto"):
+        assert "MM_PIN_BACKEND" not in os.environ
+
+
+def test_the_backend_option_offers_the_kernels_backends_with_auto_by_default():
+    """``--backend`` takes one of :data:`mm_pin.kernel.BACKENDS` (``auto``, ``reference``, ``fast``) and
+    defaults to ``auto``, on every command that has it."""
+    import argparse
+
+    from mm_pin.options import add_backend_option
+
+    parser = argparse.ArgumentParser()
+    add_backend_option(parser, "the runs")
+    assert parser.parse_args([]).backend == "auto"
+    assert [parser.parse_args(["--backend", b]).backend for b in ("auto", "reference", "fast")] == [
+        "auto", "reference", "fast"]
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--backend", "gpu"])
+    assert "where the runs is computed" in parser.format_help()
+
+
+def _summary(**extra) -> dict:
+    """A summary.json of two cases, written by hand: the disturbed case completed, the uncompensated one
+    stopped before t = 3 s."""
+    cases = {
+        "disturbed": {"status": "completed", "stop_time": 6.0, "max_abs_error_after_3s": 1.5e-9,
+                      "final_errors": [1e-3, -2e-3, 0.0, 5e-4]},
+        "uncompensated": {"status": "singular", "stop_time": 2.25, "max_abs_error_after_3s": None,
+                          "final_errors": [-0.25, 0.125, 0.0, 0.0]},
+    }
+    return {"cases": cases, "warnings": [], "scenario": {"observer_gain": 40.0}, **extra}
+
+
+def test_the_summary_table_has_a_row_per_case_then_one_per_measured_comparison():
+    """The printed table: a row per case (status, stop time, largest error after 3 s or "(stopped)", the
+    largest final |e|), then a line for each comparison summary.json holds, with its number, in that order;
+    a comparison not in the summary has no line."""
+    from mm_pin.cli import _summary_table
+
+    rows = _summary_table(_summary()).splitlines()
+    assert rows[0].split() == ["case", "status", "stop", "[s]", "max|e|", "t>=3s", "[m]", "final", "|e|", "[m]"]
+    assert rows[1].split() == ["disturbed", "completed", "6.000", "1.500e-09", "2.000e-03"]
+    assert rows[2].split() == ["uncompensated", "singular", "2.250", "(stopped)", "2.500e-01"]
+    assert len(rows) == 3
+    full = _summary(max_decoupling_residual_m=3e-12, uncompensated_max_deviation_m=0.0625,
+                    estimated_max_deviation_m=4.5e-5, ideal_max_decoupling_residual_m=7.25e-9,
+                    peak_torque_change_Nm={"tau_r": 1.234, "tau1": -20.5})
+    assert _summary_table(full).splitlines()[3:] == [
+        "decoupling residual max|y_disturbed - y_undisturbed| = 3.000e-12 m",
+        "uncompensated deviation max|y_uncompensated - y_undisturbed| = 6.250e-02 m",
+        "estimated (observer K_O = 40 1/s, no force measured): max|y_estimated - y_undisturbed| = 4.500e-05 m",
+        "ideal model sampled alike: decoupling residual = 7.250e-09 m",
+        "peak torque change caused by the disturbance [N m]: tau_r=1.23, tau1=-20.50",
+    ]
+
+
+def test_the_summary_table_of_a_run_that_measured_nothing_says_so_and_stops():
+    """When a decoupled case stopped before the push (``failure``), the table ends after the case rows with
+    the line saying the residual was not measured, whatever numbers the summary holds."""
+    from mm_pin.cli import _summary_table
+
+    rows = _summary_table(_summary(failure="the disturbed case stopped at t=0.5 s", max_decoupling_residual_m=0.0,
+                                   peak_torque_change_Nm={"tau_r": 0.0})).splitlines()
+    assert len(rows) == 4 and rows[3] == ("decoupling residual: not measured (a decoupled case stopped before the "
+                                          "push; see the last line)")
+
+
+def test_the_summary_table_compares_each_contact_run_with_the_ideal_model_and_its_grip():
+    """On the MuJoCo plant each case with an ideal-model comparison gets a line: its largest output difference,
+    until when (for a case that stopped), its peak slip speed and friction use over both wheels, and SLIPPED
+    when a wheel slid."""
+    from mm_pin.cli import _summary_table
+
+    summary = _summary()
+    summary["cases"]["disturbed"].update(max_output_difference_from_ideal_m=2.5e-4, compared_until_s=6.0,
+                                         contact={"peak_slip_m_s": [0.002, 0.004], "peak_friction_use": [0.5, 0.75],
+                                                  "slipped": False})
+    summary["cases"]["uncompensated"].update(max_output_difference_from_ideal_m=0.125, compared_until_s=2.25,
+                                             contact={"peak_slip_m_s": [1.5, 0.25], "peak_friction_use": [1.0, 0.5],
+                                                      "slipped": True})
+    assert _summary_table(summary).splitlines()[3:] == [
+        "disturbed      MuJoCo vs ideal max|dy| = 2.500e-04 m, peak slip 0.004 m/s, peak friction use 0.75",
+        "uncompensated  MuJoCo vs ideal max|dy| = 1.250e-01 m (until t=2.25 s, where the run stopped), peak slip "
+        "1.5 m/s, peak friction use 1, SLIPPED",
+    ]
+
+
+def test_the_summary_tables_limit_rows_give_each_joints_use_of_its_limits_in_the_disturbed_case():
+    """The limit rows: the source and the controller, then per joint of the disturbed case its peak
+    |tau|/effort and |zeta|/velocity ("-" for a joint without that limit), its least position margin and
+    the shares of samples at each bound; with the QP, how often its bounds were active."""
+    from mm_pin.cli import _summary_table
+
+    joints = {"arm_joint1": {"effort": 0.8, "velocity": 0.25, "position_margin": 1.5, "effort_active": 0.1,
+                             "velocity_active": 0.0, "position_active": 0.05},
+              "wheel_right_joint": {"effort": None, "velocity": None, "position_margin": None, "effort_active": 0.0,
+                                    "velocity_active": 0.0, "position_active": 0.0}}
+    limits = {"source": "urdf", "controller": "qp",
+              "cases": {"undisturbed": {"joints": {}},
+                        "disturbed": {"joints": joints,
+                                      "qp_active": {"torque": 0.125, "acceleration": 0.5, "damping": 0.0}}}}
+    rows = _summary_table(_summary(limits=limits)).splitlines()[3:]
+    assert rows[0].startswith("limits (urdf, qp), disturbed case: peak |tau|/effort")
+    assert rows[1].split() == ["joint", "effort", "velocity", "margin", "at", "bound"]
+    assert rows[2].split() == ["arm_joint1", "0.800", "0.250", "1.5", "0.10", "/", "0.00", "/", "0.05"]
+    assert rows[3].split() == ["wheel_right_joint", "-", "-", "-", "0.00", "/", "0.00", "/", "0.00"]
+    assert rows[4] == ("  the QP had a torque bound active at 12.5% of the samples, an acceleration bound (velocity or "
+                       "position limit) at 50.0%, damping at 0.0%")
+    assert len(rows) == 5
+    del limits["cases"]["disturbed"]  # no disturbed case (an interrupted run): no limit rows
+    assert len(_summary_table(_summary(limits=limits)).splitlines()) == 3
+
+
+def _contact_stand_in(res, friction: float):
+    """``res`` (an ideal-model run) with a contact-physics record added, as a MuJoCo run carries it: the right
+    wheel slipping 1 mm/s, the left one holding, both loaded."""
+    import dataclasses
+
+    n = len(res.t)
+    contact = {"slip_long": np.full((n, 2), 1e-3) * [1.0, 0.0], "slip_lat": np.zeros((n, 2)),
+               "friction_long": np.full((n, 2), 10.0), "friction_lat": np.zeros((n, 2)),
+               "normal": np.full((n, 2), 500.0)}
+    grip = {"peak_slip_m_s": [1e-3, 0.0], "peak_friction_use": [0.02, 0.02], "slipped": False,
+            "first_slip_s": [None, None]}
+    metadata = {**res.metadata, "mujoco": {"plant": "mujoco", "friction": friction}, "contact": grip,
+                "max_tilt_rad": 1e-4}
+    return dataclasses.replace(res, contact=contact, metadata=metadata)
+
+
+def _light_figures(monkeypatch) -> dict:
+    """Make ``mm-pin simulate`` write each figure's file empty, without rendering its PNG
+    (test_simulate_writes_data_summary_and_figures checks those): returns ``{file name: the axes' titles}``,
+    filled as the run saves them."""
+    import matplotlib.pyplot as plt
+
+    from mm_pin import plots
+
+    saved: dict = {}
+
+    def save(fig, path):
+        saved[path.name] = [ax.get_title() for ax in fig.axes]
+        plt.close(fig)
+        path.write_bytes(b"")
+        return path
+
+    monkeypatch.setattr(plots, "save_figure", save)
+    return saved
+
+
+#: Ideal-model runs of the MuJoCo tests' scenario, by (scenario, dt).
+_IDEAL_RUNS: dict = {}
+
+
+def _mujoco_run_given(monkeypatch, tmp_path, *flags):
+    """``mm-pin simulate --plant mujoco FLAGS`` with the contact-physics run replaced by a recorder: it records
+    what it is handed and returns ideal-model runs of the scenario it got (with a stand-in contact record) as
+    the MuJoCo runs and the same runs as the ideal ones. Returns what it got, the exit code, stdout and the
+    folder."""
+    import mm_pin.mujoco_plant as mp
+    from mm_pin.scenario import simulation_one
+
+    given = {}
+
+    def record(robot, scenario, **kwargs):
+        given.update(kwargs, robot=robot, scenario=scenario)
+        key = (scenario, kwargs["dt"])
+        if key not in _IDEAL_RUNS:  # the same scenario in every test here: run once
+            _IDEAL_RUNS[key] = simulation_one(robot, scenario=scenario, dt=kwargs["dt"])
+        ideal = _IDEAL_RUNS[key]
+        return {case: _contact_stand_in(res, 0.37) for case, res in ideal.items()}, ideal
+
+    monkeypatch.setattr(mp, "simulation_one_mujoco", record)
+    given["figures"] = _light_figures(monkeypatch)
+    out = tmp_path / "mj"
+    code = main(["simulate", "--plant", "mujoco", "--out", str(out), "--quiet", "--duration", "0.3", "--dt", "0.05",
+                 "--window", "0.1", "0.2", *flags])
+    return given, code, out
+
+
+def test_a_mujoco_run_hands_every_option_to_the_contact_run_and_writes_its_own_files(monkeypatch, tmp_path,
+                                                                                      capsys):
+    """``--plant mujoco``: the contact settings, control rate, sampling, integrator, plant changes and torque
+    limit reach the MuJoCo run; the run writes the MuJoCo model it ran, the ideal model's runs, a summary with
+    the plant and the ideal model's residual, the grip and limits figures, and prints the comparison."""
+    pytest.importorskip("mujoco")
+    import xml.etree.ElementTree as ET
+
+    from mm_pin.cli import _output_names, build_parser
+    from mm_pin.results import read_csv
+
+    flags = ["--friction", "0.37", "--timestep", "0.001", "--control-rate", "500", "--method", "Radau", "--rtol",
+             "1e-7", "--atol", "1e-9", "--payload-mass", "1.5", "--torque-limit", "40", "--no-replay"]
+    given, code, out = _mujoco_run_given(monkeypatch, tmp_path, *flags)
+    assert code == 0
+    assert given["settings"].friction == 0.37 and given["settings"].timestep == 0.001
+    assert (given["control_rate"], given["dt"], given["method"], given["rtol"], given["atol"]) == (
+        500.0, 0.05, "Radau", 1e-7, 1e-9)
+    assert given["plant"].total_mass() == pytest.approx(113.5) and given["robot"].total_mass() == pytest.approx(112.0)
+    assert given["torque_limit"] == 40.0 and "controller" not in given
+    assert (given["scenario"].duration, given["scenario"].window) == (0.3, (0.1, 0.2))
+    root = ET.fromstring((out / "mujoco_model.xml").read_text())
+    assert float(root.find("option").get("timestep")) == 0.001
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["plant"] == {"plant": "mujoco", "friction": 0.37}
+    assert summary["ideal_max_decoupling_residual_m"] == pytest.approx(summary["max_decoupling_residual_m"])
+    assert summary["cases"]["disturbed"]["max_output_difference_from_ideal_m"] == 0.0  # the same runs here
+    assert summary["limits"]["controller"] == "closed-form" and "disturbed" in summary["limits"]["cases"]
+    for case in ("disturbed", "undisturbed", "uncompensated", "estimated"):
+        ideal, _ = read_csv(out / f"simulation1_{case}_ideal.csv")
+        assert np.array_equal(ideal["t"], read_csv(out / f"simulation1_{case}.csv")[0]["t"])
+    table = capsys.readouterr().out
+    assert "ideal model sampled alike: decoupling residual" in table and "disturbed      MuJoCo vs ideal" in table
+    written = {p.name for p in out.iterdir()}
+    assert {"fig12_slip.png", "fig13_limits.png", "mujoco_model.xml"} <= written
+    assert given["figures"]["fig12_slip.png"][0] == "Wheel grip on MuJoCo (friction 0.37)"
+    manifest = {f["name"] for f in json.loads((out / "manifest.json").read_text())["files"]}
+    assert manifest == written - {"manifest.json"}
+    args = build_parser().parse_args(["simulate", "--plant", "mujoco", *flags])
+    assert set(_output_names(args)) == written  # the names checked for folders before the run are those written
+
+
+def test_a_mujoco_run_with_the_qp_samples_its_controller_at_the_control_rate(monkeypatch, tmp_path):
+    """``--plant mujoco --controller qp``: the limit-aware controller reaches the MuJoCo run with its limits and
+    its period, the control rate's (1000 samples/s without --control-rate)."""
+    pytest.importorskip("mujoco")
+    given, code, _ = _mujoco_run_given(monkeypatch, tmp_path, "--controller", "qp", "--torque-limit", "30",
+                                       "--no-figures", "--no-replay")
+    assert code == 0 and given["controller"] == "qp" and given["control_rate"] == 1000.0
+    options = given["controller_options"]
+    assert options["period"] == pytest.approx(1e-3) and all(e == 30.0 for e in options["limits"].effort)
+
+
+def test_the_names_checked_before_a_run_are_the_files_it_writes(monkeypatch, tmp_path):
+    """The folder check before a run (a folder in place of an output file is refused) looks at exactly the
+    names the run then writes: data, NPZ files, scenario, summary, manifest, every figure but the MuJoCo grip
+    figure (an ideal-plant run has none) and the replay; without figures and replay, none of those."""
+    from mm_pin.cli import _output_names, build_parser
+    from mm_pin.scenario import CASES
+
+    _light_figures(monkeypatch)
+    run = ["--duration", "0.3", "--dt", "0.05", "--window", "0.1", "0.2", "--npz"]
+    assert main(["simulate", *run, "--out", str(tmp_path / "all"), "--quiet"]) == 0
+    written = {p.name for p in (tmp_path / "all").iterdir()}
+    assert {"fig2_motion.png", "fig13_limits.png", "replay.html", "simulation1_estimated.npz"} <= written
+    names = _output_names(build_parser().parse_args(["simulate", *run]))
+    assert len(names) == len(set(names)) and set(names) - written == {"fig12_slip.png"}
+    assert written <= set(names)
+    bare = _output_names(build_parser().parse_args(["simulate", "--no-figures", "--no-replay"]))
+    assert set(bare) == ({f"simulation1_{case}.{ext}" for case in CASES for ext in ("csv", "json")}
+                         | {"scenario.toml", "summary.json", "manifest.json"})

@@ -343,3 +343,22 @@ def test_the_second_observer_and_grip_panels_say_what_they_show():
     assert [t.get_text() for t in speed.get_legend().get_texts()] == [
         "right, disturbed", "left, disturbed", "right, undisturbed", "left, undisturbed"]
     plt.close(fig)
+
+
+def test_the_limits_figure_names_the_limits_source_and_the_controller_that_ran(robot):
+    """The limits figure's title names where the limits come from and the controller of the run: the one in
+    its metadata (``qp`` for the limit-aware law), else the closed-form law, whose runs record none."""
+    import matplotlib.pyplot as plt
+
+    from mm_pin.limits import limits_of
+    from mm_pin.plots import limits_figure
+
+    limits = limits_of(robot)
+    t = np.linspace(0.0, 1.0, 3)
+    run = SimpleNamespace(t=t, coords=np.zeros((3, 7)), zeta=np.zeros((3, 4)), tau=np.zeros((3, 4)), metadata={})
+    for metadata, title in (({}, "Limit usage (urdf limits, closed-form controller)"),
+                            ({"controller": "qp"}, "Limit usage (urdf limits, qp controller)")):
+        run.metadata = metadata
+        fig = limits_figure(run, limits)
+        assert fig.axes[0].get_title() == title
+        plt.close(fig)
