@@ -12,6 +12,15 @@ from mm_pin.errors import InputError  # noqa: E402
 from mm_pin.plots import slip_figure  # noqa: E402
 
 
+@pytest.fixture(autouse=True)
+def _close_figures():
+    """Close what a test drew (the figures stay open in pyplot until closed)."""
+    import matplotlib.pyplot as plt
+
+    yield
+    plt.close("all")
+
+
 def _contact_run(scale: float) -> SimpleNamespace:
     """A contact-physics record of 3 samples: the right wheel sliding 3-4-5, the left one lifted off
     (normal force 0) at the last sample."""
@@ -362,3 +371,183 @@ def test_the_limits_figure_names_the_limits_source_and_the_controller_that_ran(r
         fig = limits_figure(run, limits)
         assert fig.axes[0].get_title() == title
         plt.close(fig)
+
+
+def test_the_motion_figure_draws_each_outline_turned_by_the_heading_p0s_path_and_the_task_line():
+    """Fig. 2 in the plane (equal scales): each platform outline is the 0.5 m x 0.342 m rectangle turned by
+    the heading phi about P0 (corner ``(+-L, +-W)`` at ``P0 + R(phi) (+-L, +-W)``), a + marks P0 there, the
+    P0 line is the recorded path and the task line the desired end-point path ``yd``; an interval shorter
+    than the sampling draws every sample."""
+    from matplotlib.patches import Polygon
+
+    from mm_pin.plots import fig2_motion
+
+    run = _planar_run()  # phi = 0.3 t
+    ax = fig2_motion(run).axes[0]
+    outlines = [p for p in ax.patches if isinstance(p, Polygon)]
+    times = [0.0, 0.5, 1.0, 1.5, 2.0]
+    for outline, t in zip(outlines, times, strict=True):
+        x0, y0, phi = 0.5 * t, 0.1 * t, 0.3 * t
+        c, s = np.cos(phi), np.sin(phi)
+        want = [(x0 + lx * c - ly * s, y0 + lx * s + ly * c)
+                for lx, ly in ((0.25, 0.171), (-0.25, 0.171), (-0.25, -0.171), (0.25, -0.171))]
+        assert np.allclose(outline.get_xy()[:4], want, atol=1e-12), t
+    marks = [line for line in ax.get_lines() if line.get_marker() == "+"]
+    assert np.allclose([line.get_xydata()[0] for line in marks], [(0.5 * t, 0.1 * t) for t in times])
+    lines = {line.get_label(): line for line in ax.get_lines()}
+    assert np.array_equal(lines["P0"].get_xydata(), run.coords[:, :2])
+    assert np.array_equal(lines["task line"].get_xydata(), run.yd)
+    assert ax.get_aspect() == 1.0
+    dense = [p for p in fig2_motion(run, every=0.05).axes[0].patches if isinstance(p, Polygon)]
+    assert len(dense) == len(run.t)
+
+
+def _general_run(n_arm: int = 3) -> SimpleNamespace:
+    """A 4-sample record of a robot of ``n_arm`` arm joints (not the paper's) in which every column of every
+    array differs from the others."""
+    from mm_pin.vectors import RobotNames
+
+    names = RobotNames.for_arm([f"j{k + 1}" for k in range(n_arm)], 4, 5)
+    t = np.linspace(0.0, 0.3, 4)
+
+    def columns(count: int, base: float) -> np.ndarray:
+        return np.column_stack([base + k + t for k in range(count)])
+
+    return SimpleNamespace(t=t, names=names, coords=columns(5 + n_arm, 10.0), zeta=columns(2 + n_arm, 20.0),
+                           e=columns(4, 30.0), y=columns(4, 40.0), tau=columns(2 + n_arm, 50.0), status="completed")
+
+
+def test_the_time_figures_draw_each_recorded_column_labelled_by_its_name():
+    """Figs. 3-7 draw, against t, each arm coordinate (a general robot's in its own units, not degrees), each
+    arm rate, the right then left wheel angle and rate, and each tracking error, labelled by its name."""
+    from mm_pin.plots import (
+        fig3_joint_angles,
+        fig4_joint_rates,
+        fig5_wheel_angles,
+        fig6_wheel_rates,
+        fig7_tracking_errors,
+    )
+
+    run = _general_run()
+    want = {
+        fig3_joint_angles: [(run.coords[:, 5 + k], f"j{k + 1}") for k in range(3)],
+        fig4_joint_rates: [(run.zeta[:, 2 + k], f"dj{k + 1}") for k in range(3)],
+        fig5_wheel_angles: [(run.coords[:, 3], "theta_r"), (run.coords[:, 4], "theta_l")],
+        fig6_wheel_rates: [(run.zeta[:, 0], "dtheta_r"), (run.zeta[:, 1], "dtheta_l")],
+        fig7_tracking_errors: [(run.e[:, k], f"e{k + 1}") for k in range(4)],
+    }
+    for figure, series in want.items():
+        ax = figure(run).axes[0]
+        lines = ax.get_lines()
+        assert [line.get_label() for line in lines] == [label for _, label in series], figure.__name__
+        for line, (values, _) in zip(lines, series, strict=True):
+            assert np.array_equal(line.get_xdata(), run.t) and np.array_equal(line.get_ydata(), values)
+    assert fig3_joint_angles(run).axes[0].get_ylabel() == "joint coordinate [rad or m]"
+
+
+def test_the_platform_torque_figure_has_the_right_then_the_left_wheel_and_a_general_arm_a_panel_per_joint():
+    """Fig. 8's panels are tau_r (column 0) then tau_l (column 1); a general robot's Fig. 9 has one panel per
+    arm input, in the inputs' order, in N m or N (a prismatic joint's force); both shade the push window."""
+    from mm_pin.plots import fig8_platform_torques, fig9_arm_torques
+
+    pushed, calm = _general_run(), _general_run()
+    calm.tau = -calm.tau
+    fig8 = fig8_platform_torques(pushed, calm, window=(0.1, 0.2))
+    fig9 = fig9_arm_torques(pushed, calm)
+    panels = [(ax, k) for ax, k in zip(fig8.axes, (0, 1), strict=True)] + [
+        (ax, k) for ax, k in zip(fig9.axes, (2, 3, 4), strict=True)]
+    for ax, column in panels:
+        solid, dashed = ax.get_lines()
+        assert np.array_equal(solid.get_ydata(), pushed.tau[:, column])
+        assert np.array_equal(dashed.get_ydata(), calm.tau[:, column])
+    assert [ax.get_ylabel() for ax in fig9.axes] == ["tau_j1 [N m or N]", "tau_j2 [N m or N]", "tau_j3 [N m or N]"]
+    assert [ax.get_ylabel() for ax in fig8.axes] == ["tau_r [N m or N]", "tau_l [N m or N]"]
+    assert all(len(ax.patches) == 1 for ax in fig8.axes) and all(len(ax.patches) == 0 for ax in fig9.axes)
+
+
+def test_the_decoupling_figure_is_logarithmic_and_draws_a_case_that_stopped_early_up_to_its_stop():
+    """The deviation axis is logarithmic (deviations span 1e-16 m to metres); a case that stopped before the
+    reference (a singular uncompensated run) is drawn at its own samples only."""
+    from mm_pin.plots import decoupling_figure
+
+    t = np.linspace(0.0, 1.0, 5)
+    results = {"undisturbed": SimpleNamespace(t=t, y=np.zeros((5, 4)), status="completed"),
+               "uncompensated": SimpleNamespace(t=t[:3], y=np.full((3, 4), 0.5) * [1, -2, 0, 0], status="singular")}
+    ax = decoupling_figure(results).axes[0]
+    [line] = ax.get_lines()
+    assert ax.get_yscale() == "log"
+    assert np.array_equal(line.get_xdata(), t[:3]) and np.allclose(line.get_ydata(), 1.0)
+
+
+def test_the_paper_figures_show_the_disturbed_case_and_only_the_comparisons_the_results_hold():
+    """Figs. 2-9 draw the disturbed case (Figs. 8-9 solid, against the undisturbed one dashed); the decoupling
+    figure comes with a third case, the observer figure only with an estimated case that has an observer
+    record."""
+    import matplotlib.pyplot as plt
+
+    from mm_pin.plots import paper_figures
+
+    pushed, calm = _paper_run(), _paper_run()
+    pushed.e, pushed.zeta, pushed.tau = 2.0 * pushed.e, 3.0 * pushed.zeta, 4.0 * pushed.tau
+    pushed.coords = 5.0 * pushed.coords
+    figs = paper_figures({"disturbed": pushed, "undisturbed": calm}, window=None)
+    assert sorted(figs) == [f"fig{k}_{n}.png" for k, n in ((2, "motion"), (3, "joint_angles"), (4, "joint_rates"),
+                                                            (5, "wheel_angles"), (6, "wheel_rates"),
+                                                            (7, "tracking_errors"), (8, "platform_torques"),
+                                                            (9, "arm_torques"))]
+    first = {name: fig.axes[0].get_lines()[0].get_ydata() for name, fig in figs.items()}
+    assert np.array_equal(first["fig3_joint_angles.png"], np.degrees(pushed.coords[:, 5]))
+    assert np.array_equal(first["fig4_joint_rates.png"], pushed.zeta[:, 2])
+    assert np.array_equal(first["fig5_wheel_angles.png"], pushed.coords[:, 3])
+    assert np.array_equal(first["fig6_wheel_rates.png"], pushed.zeta[:, 0])
+    assert np.array_equal(first["fig7_tracking_errors.png"], pushed.e[:, 0])
+    for name in ("fig8_platform_torques.png", "fig9_arm_torques.png"):
+        column = 0 if name.startswith("fig8") else 2
+        solid, dashed = figs[name].axes[0].get_lines()
+        assert np.array_equal(solid.get_ydata(), pushed.tau[:, column])
+        assert np.array_equal(dashed.get_ydata(), calm.tau[:, column])
+    p0 = [line for line in figs["fig2_motion.png"].axes[0].get_lines() if line.get_label() == "P0"]
+    assert np.array_equal(p0[0].get_xydata(), pushed.coords[:, :2])
+    plt.close("all")
+    blind = _paper_run()
+    blind.observer = None
+    figs = paper_figures({"disturbed": pushed, "undisturbed": calm, "estimated": blind}, window=None)
+    assert "fig10_decoupling.png" in figs and "fig11_observer.png" not in figs
+    plt.close("all")
+
+
+def test_a_saved_figure_is_a_png_at_the_path_and_is_closed(tmp_path):
+    """save_figure writes a PNG file at the path it is given, returns that path and closes the figure (a long
+    run of figures does not keep them all open)."""
+    import matplotlib.pyplot as plt
+
+    from mm_pin.plots import fig5_wheel_angles, save_figure
+
+    fig = fig5_wheel_angles(_paper_run())
+    path = save_figure(fig, tmp_path / "wheels.png")
+    assert path == tmp_path / "wheels.png" and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not plt.fignum_exists(fig.number)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["wheels.png"]
+
+
+def test_the_grip_figure_draws_no_friction_use_for_a_run_that_records_no_friction_coefficient():
+    """Without the run's friction coefficient the friction use |F_t| / (mu N) is unknown: none is drawn (NaN),
+    rather than a use against an assumed coefficient."""
+    run = _contact_run(1.0)
+    run.metadata = {}
+    use = slip_figure({"disturbed": run}).axes[1]
+    data = [line for line in use.get_lines() if len(line.get_xdata()) == 3]
+    assert len(data) == 2 and all(np.isnan(line.get_ydata()).all() for line in data)
+
+
+def test_the_limits_figure_draws_a_margin_only_for_a_joint_whose_range_has_two_ends(robot):
+    """The margin panel, like the limit report's least margin (:func:`mm_pin.limits.limit_usage`), covers the
+    joints with a lower and an upper end: a joint limited on one side only is drawn in no margin line."""
+    from mm_pin.limits import limits_of
+    from mm_pin.plots import limits_figure
+
+    limits = limits_of(robot).with_table({"arm_joint2": {"lower": -np.inf}}, source="one-sided")
+    t = np.linspace(0.0, 1.0, 3)
+    run = SimpleNamespace(t=t, coords=np.zeros((3, 7)), zeta=np.zeros((3, 4)), tau=np.zeros((3, 4)), metadata={})
+    bottom = limits_figure(run, limits).axes[2]
+    assert [line.get_label() for line in bottom.get_lines() if len(line.get_xdata()) == 3] == ["arm_joint1"]
