@@ -1,12 +1,15 @@
 """The mm-pin command line."""
 
 import json
+from typing import Any
 
 import numpy as np
 import pytest
 
 from mm_pin.cli import main
+from mm_pin.errors import MmPinError
 from mm_pin.results import COLUMNS
+from mm_pin.scenario import simulation_one as _simulation_one  # the run itself, before a test replaces it
 
 
 def test_model_summary(capsys):
@@ -716,7 +719,6 @@ def _mujoco_run_given(monkeypatch, tmp_path, *flags):
     the MuJoCo runs and the same runs as the ideal ones. Returns what it got, the exit code, stdout and the
     folder."""
     import mm_pin.mujoco_plant as mp
-    from mm_pin.scenario import simulation_one
 
     given = {}
 
@@ -724,7 +726,7 @@ def _mujoco_run_given(monkeypatch, tmp_path, *flags):
         given.update(kwargs, robot=robot, scenario=scenario)
         key = (scenario, kwargs["dt"])
         if key not in _IDEAL_RUNS:  # the same scenario in every test here: run once
-            _IDEAL_RUNS[key] = simulation_one(robot, scenario=scenario, dt=kwargs["dt"])
+            _IDEAL_RUNS[key] = _simulation_one(robot, scenario=scenario, dt=kwargs["dt"])
         ideal = _IDEAL_RUNS[key]
         return {case: _contact_stand_in(res, 0.37) for case, res in ideal.items()}, ideal
 
@@ -807,3 +809,249 @@ def test_the_names_checked_before_a_run_are_the_files_it_writes(monkeypatch, tmp
     bare = _output_names(build_parser().parse_args(["simulate", "--no-figures", "--no-replay"]))
     assert set(bare) == ({f"simulation1_{case}.{ext}" for case in CASES for ext in ("csv", "json")}
                          | {"scenario.toml", "summary.json", "manifest.json"})
+
+
+def test_a_runs_stored_scenario_rerun_hands_the_run_the_same_case_and_options(monkeypatch, tmp_path):
+    """scenario.toml holds the complete case: rerun with ``--scenario``, it hands the run the same scenario,
+    sampling, integrator, control rate, plant (payload, inertia scale), controller with its singularity mode,
+    grip bound, period and limits (torque limit, velocity scale) as the flags that wrote it."""
+    from mm_pin.cli import _write_scenario, build_parser
+
+    flags = ["--duration", "1.25", "--kp", "16", "--kv", "8", "--force", "5", "6", "7", "8", "--window", "0.25",
+             "0.5", "--observer-gain", "50", "--dt", "0.02", "--method", "Radau", "--rtol", "1e-7", "--atol", "1e-9",
+             "--control-rate", "500", "--payload-mass", "1.5", "--inertia-scale", "1.25", "--controller", "qp",
+             "--singularity", "damped", "--grip", "0.8", "--torque-limit", "30", "--velocity-limit", "0.5"]
+    first = _run_given(monkeypatch, tmp_path, *flags)
+    args = build_parser().parse_args(["simulate", *flags])
+    path, _ = _write_scenario(tmp_path, args, None, first["robot"], first["scenario"])
+    again = _run_given(monkeypatch, tmp_path, "--scenario", str(path))
+    assert again["scenario"] == first["scenario"]
+    for key in ("dt", "method", "rtol", "atol", "control_rate", "controller", "task"):
+        assert again[key] == first[key], key
+    assert again["plant"].total_mass() == pytest.approx(first["plant"].total_mass())
+    assert first["plant"].total_mass() == pytest.approx(1.25 * (112.0 + 1.5))
+    options, stored = first["controller_options"], again["controller_options"]
+    assert (stored["singularity"], stored["grip"].mu, stored["period"]) == ("damped", 0.8, options["period"])
+    for kind in ("effort", "velocity", "lower", "upper"):
+        assert np.array_equal(getattr(stored["limits"], kind), getattr(options["limits"], kind)), kind
+    assert all(e == 30.0 for e in stored["limits"].effort)
+
+
+def test_a_run_without_a_scenario_stores_its_limits_source_relative_to_the_folder(tmp_path):
+    """``--limits FILE`` is stored relative to the output folder (the stored scenario is moved with it);
+    ``urdf`` and ``none`` are stored as they are; no plant change or controller option given, none stored."""
+    from mm_pin.cli import _write_scenario, build_parser
+    from mm_pin.model import MobileManipulator
+    from mm_pin.scenario import SIMULATION_I
+
+    robot = MobileManipulator.paper()
+    (tmp_path / "limits.toml").write_text("[arm_joint1]\neffort = 50.0\n")
+    out = tmp_path / "out"
+    out.mkdir()
+    for given, stored in ((str(tmp_path / "limits.toml"), "../limits.toml"), ("none", "none"), ("urdf", "urdf")):
+        args = build_parser().parse_args(["simulate", "--limits", given])
+        _, doc = _write_scenario(out, args, None, robot, SIMULATION_I)
+        assert doc["limits"] == {"source": stored}, given
+        assert doc["controller"] == {"kind": "closed-form", "singularity": "stop"}
+        assert doc["plant"].get("payload_mass") is None and doc["plant"].get("inertia_scale") is None
+
+
+def _loader_given(monkeypatch, *argv):
+    """What ``mm-pin model ARGV`` hands the robot loaders (``from_urdf`` or ``from_name``), which record it
+    and stop the command."""
+    from mm_pin.model import MobileManipulator
+
+    given = {}
+
+    def record(loader):
+        def stand_in(*args, **kwargs):
+            given.update(kwargs, loader=loader, args=args)
+            raise _Recorded
+        return stand_in
+
+    monkeypatch.setattr(MobileManipulator, "from_urdf", record("from_urdf"))
+    monkeypatch.setattr(MobileManipulator, "from_name", record("from_name"))
+    with pytest.raises(_Recorded):
+        main(["model", *argv])
+    return given
+
+
+def test_every_urdf_option_reaches_the_robots_loader_with_its_value(monkeypatch, tmp_path):
+    """``--urdf`` with its wheel and arm joints, end frame, locks, reference point, xacro arguments, package
+    folders, wheel radius, axis tolerance and orientation: each reaches the URDF loader as given; a preset
+    reaches the preset loader with its name and orientation."""
+    given = _loader_given(monkeypatch, "--urdf", "r.xacro", "--wheel-joints", "rw", "lw", "--arm-joints", "a", "b",
+                          "c", "--end-frame", "tool", "--lock", "head=0.25", "--lock", "torso=-1", "--reference-point",
+                          "0.5", "-0.25", "--xacro-arg", "arm:=ur5", "--package-dir", str(tmp_path), "--package-dir",
+                          "pkgs", "--wheel-radius", "0.0995", "--wheel-axis-tolerance", "0.002", "--orientation")
+    assert given["loader"] == "from_urdf" and given["args"] == ("r.xacro",)
+    assert (given["wheel_joints"], given["arm_joints"], given["end_frame"]) == (["rw", "lw"], ["a", "b", "c"], "tool")
+    assert given["locked"] == {"head": 0.25, "torso": -1.0} and given["reference_point"] == [0.5, -0.25]
+    assert given["xacro_args"] == {"arm": "ur5"} and given["package_dirs"] == [str(tmp_path), "pkgs"]
+    assert (given["wheel_radius"], given["wheel_axis_tolerance"], given["orientation"]) == (0.0995, 0.002, True)
+    plain = _loader_given(monkeypatch, "--urdf", "r.urdf")
+    assert (plain["locked"], plain["reference_point"], plain["xacro_args"], plain["package_dirs"]) == (
+        {}, None, None, None)
+    assert plain["wheel_radius"] is None and "wheel_axis_tolerance" not in plain and plain["orientation"] is False
+    preset = _loader_given(monkeypatch, "--robot", "tiago", "--orientation")
+    assert preset["loader"] == "from_name" and preset["args"] == ("tiago", None) and preset["orientation"] is True
+    arm = _loader_given(monkeypatch, "--robot", "panda-on-platform", "--param", "mc=50")
+    assert arm["args"][0] == "panda-on-platform" and arm["args"][1].mc == 50.0  # the paper's platform, changed
+
+
+@pytest.mark.parametrize("flag", [["--wheel-joints", "a", "b"], ["--arm-joints", "a", "b"], ["--end-frame", "tool"],
+                                  ["--lock", "j=1"], ["--reference-point", "0.1", "0.2"], ["--xacro-arg", "a:=1"],
+                                  ["--package-dir", "pkgs"], ["--wheel-radius", "0.1"],
+                                  ["--wheel-axis-tolerance", "0.01"]])
+def test_a_urdf_option_without_urdf_is_refused_naming_it(capsys, flag):
+    """Each option that describes a --urdf file's robot, given with a preset (or none), exits 2 naming it."""
+    assert main(["model", "--robot", "tiago", *flag]) == 2
+    err = capsys.readouterr().err
+    assert f"mm-pin: error: {flag[0]} describes a --urdf file's robot; give --urdf too" in err
+
+
+def test_a_lock_needs_a_joint_and_a_number(capsys):
+    """``--lock JOINT=VALUE``: no ``=``, no joint or a value that is not a number exits 2 naming the lock."""
+    from mm_pin.cli import _locked
+
+    assert _locked(["head=0.5", "torso=-2"]) == {"head": 0.5, "torso": -2.0} and _locked(None) == {}
+    for bad, words in (("head", "--lock expects JOINT=VALUE, got 'head'"), ("=0.5", "--lock expects JOINT=VALUE"),
+                       ("head=up", "--lock head: 'up' is not a number")):
+        with pytest.raises(MmPinError, match=words):
+            _locked([bad])
+
+
+def _tiny_runs() -> dict:
+    """Simulation I's four cases on the paper's robot, 0.3 s sampled every 0.05 s with the push for
+    0.1 < t < 0.2 s (the scenario of :data:`TINY_RUN`), run once for the tests here."""
+    import dataclasses
+
+    from mm_pin.model import MobileManipulator
+    from mm_pin.scenario import SIMULATION_I
+
+    scenario = dataclasses.replace(SIMULATION_I, duration=0.3, window=(0.1, 0.2))
+    if (scenario, 0.05) not in _IDEAL_RUNS:
+        _IDEAL_RUNS[scenario, 0.05] = _simulation_one(MobileManipulator.paper(), scenario=scenario, dt=0.05)
+    return dict(_IDEAL_RUNS[scenario, 0.05])
+
+
+TINY_RUN = ["--duration", "0.3", "--dt", "0.05", "--window", "0.1", "0.2"]
+
+
+def _simulate_with(monkeypatch, tmp_path, results: dict, *flags) -> tuple[int, Any]:
+    """``mm-pin simulate`` of :data:`TINY_RUN` whose run returns ``results`` (its exit code and folder)."""
+    from mm_pin import scenario as scenario_module
+
+    monkeypatch.setattr(scenario_module, "simulation_one", lambda robot, **kwargs: results)
+    out = tmp_path / "out"
+    return main(["simulate", *TINY_RUN, "--out", str(out), "--quiet", *flags]), out
+
+
+def test_an_interrupted_run_writes_what_it_computed_and_exits_130(monkeypatch, tmp_path, capsys):
+    """A run stopped by Ctrl-C (a case missing, or a case's status ``interrupted``): the computed cases'
+    data and summary are written, no figures, the manifest marks the folder incomplete, exit code 130."""
+    import dataclasses
+
+    runs = _tiny_runs()
+    del runs["estimated"]
+    code, out = _simulate_with(monkeypatch, tmp_path, runs, "--no-replay")
+    assert code == 130 and "mm-pin: interrupted; writing what was computed" in capsys.readouterr().err
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["complete"] is False and "estimated" not in manifest["cases"]
+    assert (out / "simulation1_uncompensated.csv").is_file() and not list(out.glob("fig*.png"))
+    runs = _tiny_runs()
+    runs["estimated"] = dataclasses.replace(runs["estimated"], status="interrupted")
+    code, out = _simulate_with(monkeypatch, tmp_path, runs, "--no-figures", "--no-replay")
+    assert code == 130 and json.loads((out / "manifest.json").read_text())["cases"]["estimated"] == "interrupted"
+
+
+def test_a_run_that_measured_nothing_writes_no_figures_or_replay_and_ends_with_why(monkeypatch, tmp_path, capsys):
+    """A decoupled case stopped before the push: data and summary are written, no figure and no replay, and
+    the last line of stderr says why (exit code 1)."""
+    import dataclasses
+
+    runs = _tiny_runs()
+    runs["disturbed"] = dataclasses.replace(runs["disturbed"], status="singular", stop_time=0.05,
+                                            message="Phi is singular")
+    code, out = _simulate_with(monkeypatch, tmp_path, runs)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1 and err[-1].startswith("mm-pin: error: the disturbed case stopped singular at t = 0.05 s")
+    assert json.loads((out / "summary.json").read_text())["failure"] in err[-1]
+    assert not list(out.glob("fig*.png")) and not (out / "replay.html").exists()
+    assert json.loads((out / "manifest.json").read_text())["complete"] is True
+
+
+def test_a_decoupled_case_that_stopped_after_the_push_fails_the_run_with_its_figures_written(monkeypatch, tmp_path,
+                                                                                             capsys):
+    """The undisturbed case stopped after the push began (nothing to say it measured nothing): figures and
+    summary are written, and the run exits 1 pointing to summary.json."""
+    import dataclasses
+
+    _light_figures(monkeypatch)
+    runs = _tiny_runs()
+    runs["undisturbed"] = dataclasses.replace(runs["undisturbed"], status="solver_failed", stop_time=0.25)
+    code, out = _simulate_with(monkeypatch, tmp_path, runs, "--no-replay")
+    assert code == 1
+    assert capsys.readouterr().err.strip().splitlines()[-1] == (
+        "mm-pin: error: a decoupled case did not complete; see summary.json")
+    assert (out / "fig13_limits.png").is_file()
+
+
+def test_a_write_that_fails_exits_1_naming_the_complete_files_and_leaves_no_manifest(monkeypatch, tmp_path,
+                                                                                     capsys):
+    """A full disk while the results are written: exit code 1, one line naming the folder, the reason and
+    the files written completely, and no manifest.json (the folder is marked unfinished)."""
+    from mm_pin import cli
+
+    def full(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(cli, "_write_scenario", full)
+    code, out = _simulate_with(monkeypatch, tmp_path, _tiny_runs(), "--no-figures", "--no-replay")
+    [line] = capsys.readouterr().err.strip().splitlines()
+    assert code == 1 and line.startswith(f"mm-pin: error: writing the results to {out} failed (No space left on "
+                                         "device); the folder has no manifest.json")
+    assert line.endswith("Complete files: simulation1_disturbed.csv, simulation1_undisturbed.csv, "
+                         "simulation1_uncompensated.csv, simulation1_estimated.csv")
+    assert not (out / "manifest.json").exists()
+
+
+def test_a_replay_that_cannot_be_written_is_reported_after_the_results(monkeypatch, tmp_path, capsys):
+    """Without the replay's optional dependency the run says the replay was skipped and succeeds; a replay
+    that fails otherwise is reported as such and the run exits 1; the data and summary are written both
+    times, and the manifest lists no replay."""
+    from mm_pin import replay
+    from mm_pin.errors import MissingDependency
+
+    for error, code, words in ((MissingDependency("pip install it"), 0, "mm-pin: replay skipped: pip install it"),
+                               (MmPinError("no mesh"), 1, "mm-pin: error: the replay failed (data, figures and "
+                                                          "summary.json are written): no mesh")):
+        def fail(*args, error=error, **kwargs):
+            raise error
+
+        monkeypatch.setattr(replay, "write_replay_html", fail)
+        got, out = _simulate_with(monkeypatch, tmp_path, _tiny_runs(), "--no-figures")
+        assert got == code and words in capsys.readouterr().err
+        names = {f["name"] for f in json.loads((out / "manifest.json").read_text())["files"]}
+        assert "summary.json" in names and "replay.html" not in names
+
+
+def test_a_control_rate_too_slow_for_the_observer_is_refused_before_any_case_runs(monkeypatch, tmp_path, capsys):
+    """The estimated case's observer needs ``K_O / rate < 1``: ``--control-rate 80`` with the default gain
+    100 1/s (and a gain equal to the rate) exits 2 before any run, naming the flag and a gain that works;
+    the MuJoCo plant's 1000 samples/s count when no rate is given."""
+    from mm_pin import scenario as scenario_module
+
+    def run(**kwargs):
+        raise AssertionError("a case ran")
+
+    monkeypatch.setattr(scenario_module, "simulation_one", run)
+    for flags, words in ((["--control-rate", "80"], "--control-rate 80 is too slow for the estimated case's observer "
+                                                     "gain 100 1/s (K_O / rate must be < 1, it is 1.25): "
+                                                     "--observer-gain 8 works"),
+                         (["--control-rate", "100"], "it is 1): --observer-gain 10 works"),
+                         (["--plant", "mujoco", "--observer-gain", "1000"],
+                          "the MuJoCo plant's 1000 samples/s is too slow")):
+        assert main(["simulate", *TINY_RUN, "--out", str(tmp_path / "o"), "--quiet", *flags]) == 2
+        assert words in capsys.readouterr().err
+    assert _run_given(monkeypatch, tmp_path, "--control-rate", "101")["control_rate"] == 101.0
