@@ -1055,3 +1055,64 @@ def test_a_control_rate_too_slow_for_the_observer_is_refused_before_any_case_run
         assert main(["simulate", *TINY_RUN, "--out", str(tmp_path / "o"), "--quiet", *flags]) == 2
         assert words in capsys.readouterr().err
     assert _run_given(monkeypatch, tmp_path, "--control-rate", "101")["control_rate"] == 101.0
+
+
+def test_a_run_into_a_used_folder_removes_only_the_earlier_runs_files_and_lists_what_it_wrote(monkeypatch,
+                                                                                              tmp_path):
+    """A second run into a folder removes the earlier run's files it does not write again (NPZ files,
+    figures, a replay), keeps other files and folders (even one named like a figure), and its manifest lists
+    exactly the files there, each with its size and SHA-256, the CSVs' JSON sidecars included."""
+    import hashlib
+
+    _light_figures(monkeypatch)
+    code, out = _simulate_with(monkeypatch, tmp_path, _tiny_runs(), "--npz", "--no-replay")
+    assert code == 0 and list(out.glob("*.npz")) and list(out.glob("fig*.png"))
+    (out / "replay.html").write_text("a replay of an earlier run")
+    (out / "notes.txt").write_text("mine")
+    (out / "fig99_old.png").mkdir()
+    code, out = _simulate_with(monkeypatch, tmp_path, _tiny_runs(), "--no-figures", "--no-replay")
+    assert code == 0
+    assert not list(out.glob("*.npz")) and not (out / "replay.html").exists()
+    assert sorted(p.name for p in out.glob("fig*.png")) == ["fig99_old.png"] and (out / "fig99_old.png").is_dir()
+    assert (out / "notes.txt").read_text() == "mine"
+    listed = {f["name"]: f for f in json.loads((out / "manifest.json").read_text())["files"]}
+    assert set(listed) == {p.name for p in out.iterdir()} - {"manifest.json", "notes.txt", "fig99_old.png"}
+    assert "simulation1_disturbed.json" in listed
+    for name, entry in listed.items():
+        data = (out / name).read_bytes()
+        assert entry["bytes"] == len(data) and entry["sha256"] == hashlib.sha256(data).hexdigest(), name
+
+
+def test_the_progress_off_a_terminal_is_one_line_per_quarter_of_the_run(monkeypatch):
+    """Off a terminal, a case's progress is one line at the start and at each further quarter of the run
+    (5 lines, however many steps report); disabled (``--quiet``), none."""
+    import io
+    import sys
+
+    from mm_pin.cli import _Progress
+
+    log = io.StringIO()
+    monkeypatch.setattr(sys, "stderr", log)
+    progress = _Progress("disturbed")
+    for step in range(41):
+        progress(0.15 * step, 6.0)
+    assert log.getvalue().splitlines() == [f"  disturbed: t={t:.2f} s of 6 s" for t in (0.0, 1.5, 3.0, 4.5, 6.0)]
+    quiet = _Progress("disturbed", enabled=False)
+    for step in range(41):
+        quiet(0.15 * step, 6.0)
+    assert log.getvalue().count("\n") == 5
+
+
+def test_a_ctrl_c_or_a_user_error_ends_the_command_with_one_line_and_its_exit_code(monkeypatch, capsys):
+    """``main`` turns a package error into ``mm-pin: error: ...`` and exit code 2, a Ctrl-C into
+    ``mm-pin: interrupted`` and 130."""
+    from mm_pin import cli
+
+    for error, code, line in ((MmPinError("bad input"), 2, "mm-pin: error: bad input"),
+                              (KeyboardInterrupt(), 130, "mm-pin: interrupted")):
+        def command(args, error=error):
+            raise error
+
+        monkeypatch.setattr(cli, "_cmd_robots", command)
+        assert main(["robots"]) == code
+        assert capsys.readouterr().err.strip().splitlines() == [line]
