@@ -1116,3 +1116,70 @@ def test_a_ctrl_c_or_a_user_error_ends_the_command_with_one_line_and_its_exit_co
         monkeypatch.setattr(cli, "_cmd_robots", command)
         assert main(["robots"]) == code
         assert capsys.readouterr().err.strip().splitlines() == [line]
+
+
+def _limited_run(tau_arm1: float, bounds: dict | None = None):
+    """A 4-sample record of the paper's robot at rest whose first arm torque is ``tau_arm1`` [N m]."""
+    from types import SimpleNamespace
+
+    tau = np.zeros((4, 4))
+    tau[:, 2] = tau_arm1
+    return SimpleNamespace(t=np.arange(4.0), coords=np.zeros((4, 7)), zeta=np.zeros((4, 4)), tau=tau, bounds=bounds)
+
+
+def test_the_limit_report_gives_each_cases_use_and_warns_once_for_the_disturbed_case_under_the_closed_form_law(
+        robot):
+    """summary.json's limit report: per case the usage of each limit and, for a QP run, the share of samples
+    with a torque bound, an acceleration bound or damping active; one warning (naming the joint and the
+    limits) when the closed-form law broke a limit in the disturbed case, none for the QP or for another
+    case."""
+    from mm_pin.cli import _limit_report
+    from mm_pin.limits import limits_of
+
+    limits = limits_of(robot)  # arm effort limits 1000 N m
+    active = {"tau_active": np.array([[0, 0, 1, 0], [0, 0, 0, 0], [1, 1, 0, 0], [0, 0, 0, 0]], dtype=bool),
+              "acc_active": np.array([[0, 0, 0, 0], [0, 0, 0, 1], [0, 0, 0, 0], [0, 0, 0, 0]], dtype=bool),
+              "damping": np.array([[0.0], [0.0], [0.0], [0.5]])}
+    summary = {"warnings": []}
+    _limit_report({"disturbed": _limited_run(1500.0, active), "undisturbed": _limited_run(500.0)}, limits, summary,
+                  qp=True)
+    report = summary["limits"]
+    assert (report["source"], report["controller"]) == ("urdf", "qp") and summary["warnings"] == []
+    assert report["cases"]["disturbed"]["qp_active"] == {"torque": 0.5, "acceleration": 0.25, "damping": 0.25}
+    assert "qp_active" not in report["cases"]["undisturbed"]
+    assert report["cases"]["disturbed"]["joints"]["arm_joint1"]["effort"] == 1.5
+    assert report["cases"]["undisturbed"]["joints"]["arm_joint1"]["effort"] == 0.5
+    _limit_report({"disturbed": _limited_run(1500.0), "undisturbed": _limited_run(2000.0)}, limits, summary, qp=False)
+    [warning] = summary["warnings"]
+    assert summary["limits"]["controller"] == "closed-form"
+    assert warning.startswith("the closed-form law broke the urdf limits (--controller qp keeps them): arm_joint1: "
+                              "|tau| reached 1.5 x its effort limit")
+    summary = {"warnings": []}
+    _limit_report({"disturbed": _limited_run(500.0), "undisturbed": _limited_run(2000.0)}, limits, summary, qp=False)
+    assert summary["warnings"] == []
+
+
+def test_the_reported_limits_are_the_descriptions_changed_by_the_limit_flags(robot):
+    """The limits a run reports against: the description's, every velocity limit scaled by
+    ``--velocity-limit``, and every effort limit ``--torque-limit`` with the QP only (the closed-form law's
+    torque limit clips the torques; the limits stay the description's); a scenario's per-joint torque limits
+    replace those joints' effort limits."""
+    from mm_pin.cli import _limits, build_parser
+    from mm_pin.limits import limits_of
+
+    urdf = limits_of(robot)
+
+    def limits(*flags, table=None):
+        args = build_parser().parse_args(["simulate", *flags])
+        args.effort_table = table
+        return _limits(args, robot)
+
+    assert np.array_equal(limits("--torque-limit", "40").effort, urdf.effort)
+    assert np.array_equal(limits("--controller", "qp", "--torque-limit", "40").effort, [40.0] * 4)
+    scaled = limits("--velocity-limit", "0.5")
+    assert np.array_equal(scaled.velocity, 0.5 * urdf.velocity) and np.array_equal(scaled.effort, urdf.effort)
+    assert np.array_equal(limits().velocity, urdf.velocity) and limits().source == "urdf"
+    table = limits(table={"arm_joint2": 12.5})
+    assert table.effort[3] == 12.5 and np.array_equal(table.effort[:3], urdf.effort[:3])
+    assert table.source == "urdf+torque_limit"
+    assert limits("--limits", "none").source == "none" and not np.isfinite(limits("--limits", "none").effort).any()
