@@ -761,6 +761,11 @@ def test_a_mujoco_run_hands_every_option_to_the_contact_run_and_writes_its_own_f
     assert (given["scenario"].duration, given["scenario"].window) == (0.3, (0.1, 0.2))
     root = ET.fromstring((out / "mujoco_model.xml").read_text())
     assert float(root.find("option").get("timestep")) == 0.001
+    from mm_pin.model import MobileManipulator
+    from mm_pin.mujoco_plant import ContactSettings, build_mujoco
+
+    carried = build_mujoco(MobileManipulator.paper().with_payload(1.5), ContactSettings(friction=0.37, timestep=0.001))
+    assert (out / "mujoco_model.xml").read_text() == carried.xml  # the plant's model: the payload is in it
     summary = json.loads((out / "summary.json").read_text())
     assert summary["plant"] == {"plant": "mujoco", "friction": 0.37}
     assert summary["ideal_max_decoupling_residual_m"] == pytest.approx(summary["max_decoupling_residual_m"])
@@ -1183,3 +1188,44 @@ def test_the_reported_limits_are_the_descriptions_changed_by_the_limit_flags(rob
     assert table.effort[3] == 12.5 and np.array_equal(table.effort[:3], urdf.effort[:3])
     assert table.source == "urdf+torque_limit"
     assert limits("--limits", "none").source == "none" and not np.isfinite(limits("--limits", "none").effort).any()
+
+
+@pytest.mark.parametrize("flag", [["--delay", "1"], ["--noise-q", "1e-3"], ["--noise-zeta", "1e-3"], ["--paper-D"]])
+def test_an_ideal_plant_only_option_is_refused_on_the_mujoco_plant(tmp_path, capsys, flag):
+    """Measurement delay and noise and the paper's D are options of the ideal plant's runs: with
+    ``--plant mujoco`` each exits 2 naming it, before the run."""
+    pytest.importorskip("mujoco")
+    code = main(["simulate", "--plant", "mujoco", "--control-rate", "500", *flag, *TINY_RUN, "--out",
+                 str(tmp_path / "o"), "--quiet"])
+    assert code == 2
+    assert f"mm-pin: error: {flag[0]} cannot be combined with --plant mujoco yet" in capsys.readouterr().err
+
+
+#: A value other than the default for every ``mm-pin simulate`` flag a scenario file sets or cannot hold.
+SCENARIO_FLAG_VALUES = {
+    "robot": ["tiago"], "urdf": ["r.urdf"], "wheel_joints": ["a", "b"], "arm_joints": ["c", "d"], "end_frame": ["e"],
+    "lock": ["j=1"], "reference_point": ["0.1", "0"], "xacro_arg": ["a:=1"], "package_dir": ["pkgs"],
+    "wheel_radius": ["0.1"], "wheel_axis_tolerance": ["0.01"], "orientation": [], "param": ["mc=50"],
+    "duration": ["2"], "kp": ["16"], "kv": ["8"], "force": ["5"], "window": ["0.5", "1"], "dt": ["0.02"],
+    "method": ["Radau"], "rtol": ["1e-6"], "atol": ["1e-8"], "observer_gain": ["50"], "plant": ["mujoco"],
+    "friction": ["0.5"], "timestep": ["0.001"], "control_rate": ["500"], "payload_mass": ["1"],
+    "inertia_scale": ["2"], "controller": ["qp"], "singularity": ["damped"], "limits": ["none"],
+    "velocity_limit": ["0.5"], "grip": ["0.8"], "torque_limit": ["30"], "delay": ["1"], "noise_q": ["1e-3"],
+    "noise_zeta": ["1e-3"], "noise_seed": ["3"], "paper_D": [],
+}
+
+
+def test_every_flag_a_scenario_sets_is_refused_beside_it_naming_the_flag(tmp_path, capsys):
+    """Beside ``--scenario``, each flag whose value the scenario file sets (or that the file cannot hold yet)
+    exits 2 naming that flag, before the file is read; two flags are both named."""
+    from mm_pin.cli import NOT_IN_SCENARIO, SCENARIO_FLAGS
+
+    assert set(SCENARIO_FLAG_VALUES) == set(SCENARIO_FLAGS) | set(NOT_IN_SCENARIO)
+    missing = str(tmp_path / "missing.toml")  # never read: the flags are refused first
+    for name, values in SCENARIO_FLAG_VALUES.items():
+        flag = f"--{name.replace('_', '-')}"
+        assert main(["simulate", "--scenario", missing, flag, *values, "--out", str(tmp_path / "o")]) == 2, flag
+        assert f"mm-pin: error: {flag} cannot be combined with --scenario: set it in the scenario file" in (
+            capsys.readouterr().err), flag
+    assert main(["simulate", "--scenario", missing, "--kp", "16", "--dt", "0.02", "--out", str(tmp_path / "o")]) == 2
+    assert "--kp, --dt cannot be combined with --scenario: set them in the scenario file" in capsys.readouterr().err
