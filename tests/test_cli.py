@@ -1229,3 +1229,49 @@ def test_every_flag_a_scenario_sets_is_refused_beside_it_naming_the_flag(tmp_pat
             capsys.readouterr().err), flag
     assert main(["simulate", "--scenario", missing, "--kp", "16", "--dt", "0.02", "--out", str(tmp_path / "o")]) == 2
     assert "--kp, --dt cannot be combined with --scenario: set them in the scenario file" in capsys.readouterr().err
+
+
+def test_a_scenario_files_plant_and_per_joint_torque_limits_reach_the_run(monkeypatch, tmp_path):
+    """``--scenario`` with ``[plant] kind = "mujoco"`` and its friction, time step and control rate hands those
+    to the MuJoCo run; ``[limits] torque_limit`` as a table of joints gives those joints' effort limits to the
+    limit-aware controller (the others keep the description's)."""
+    pytest.importorskip("mujoco")
+    import mm_pin.mujoco_plant as mp
+
+    given = {}
+
+    def record(robot, scenario, **kwargs):
+        given.update(kwargs)
+        raise _Recorded
+
+    monkeypatch.setattr(mp, "simulation_one_mujoco", record)
+    path = tmp_path / "case.toml"
+    path.write_text('[robot]\npreset = "paper"\n[run]\nduration = 0.3\ndt = 0.05\n[push]\nwindow = [0.1, 0.2]\n'
+                    '[plant]\nkind = "mujoco"\nfriction = 0.37\ntimestep = 0.001\ncontrol_rate = 500.0\n'
+                    '[controller]\nkind = "qp"\n[limits]\ntorque_limit = {arm_joint2 = 12.5}\n')
+    with pytest.raises(_Recorded):
+        main(["simulate", "--scenario", str(path), "--out", str(tmp_path / "out"), "--quiet"])
+    assert (given["settings"].friction, given["settings"].timestep, given["control_rate"]) == (0.37, 0.001, 500.0)
+    limits = given["controller_options"]["limits"]
+    assert given["controller"] == "qp" and limits.effort[3] == 12.5 and limits.effort[2] == 1000.0
+    assert given["controller_options"]["period"] == pytest.approx(1 / 500) and given["dt"] == 0.05
+
+
+def test_the_replay_is_the_disturbed_case_on_the_robot_that_ran(monkeypatch, tmp_path):
+    """The run's replay.html shows the disturbed case's table, on the robot of the run, and is listed in the
+    manifest."""
+    from mm_pin import replay
+
+    given = {}
+
+    def record(robot, table, path):
+        given.update(robot=robot, table=table)
+        path.write_text("<html></html>")
+        return path
+
+    monkeypatch.setattr(replay, "write_replay_html", record)
+    runs = _tiny_runs()
+    code, out = _simulate_with(monkeypatch, tmp_path, runs, "--no-figures")
+    assert code == 0 and given["robot"].preset is None and given["robot"].total_mass() == pytest.approx(112.0)
+    assert np.array_equal(given["table"]["w1"], runs["disturbed"].table()["w1"]) and given["table"]["w1"].any()
+    assert "replay.html" in {f["name"] for f in json.loads((out / "manifest.json").read_text())["files"]}
