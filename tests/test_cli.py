@@ -800,15 +800,21 @@ def test_the_names_checked_before_a_run_are_the_files_it_writes(monkeypatch, tmp
     """The folder check before a run (a folder in place of an output file is refused) looks at exactly the
     names the run then writes: data, NPZ files, scenario, summary, manifest, every figure but the MuJoCo grip
     figure (an ideal-plant run has none) and the replay; without figures and replay, none of those."""
+    from mm_pin import replay
     from mm_pin.cli import _output_names, build_parser
     from mm_pin.scenario import CASES
 
     _light_figures(monkeypatch)
-    run = ["--duration", "0.3", "--dt", "0.05", "--window", "0.1", "0.2", "--npz"]
-    assert main(["simulate", *run, "--out", str(tmp_path / "all"), "--quiet"]) == 0
-    written = {p.name for p in (tmp_path / "all").iterdir()}
+    def empty_replay(robot, table, path):
+        path.write_text("")
+        return path
+
+    monkeypatch.setattr(replay, "write_replay_html", empty_replay)
+    code, out = _simulate_with(monkeypatch, tmp_path, _tiny_runs(), "--npz")
+    assert code == 0
+    written = {p.name for p in out.iterdir()}
     assert {"fig2_motion.png", "fig13_limits.png", "replay.html", "simulation1_estimated.npz"} <= written
-    names = _output_names(build_parser().parse_args(["simulate", *run]))
+    names = _output_names(build_parser().parse_args(["simulate", *TINY_RUN, "--npz"]))
     assert len(names) == len(set(names)) and set(names) - written == {"fig12_slip.png"}
     assert written <= set(names)
     bare = _output_names(build_parser().parse_args(["simulate", "--no-figures", "--no-replay"]))
