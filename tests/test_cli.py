@@ -1281,3 +1281,43 @@ def test_the_replay_is_the_disturbed_case_on_the_robot_that_ran(monkeypatch, tmp
     assert code == 0 and given["robot"].preset is None and given["robot"].total_mass() == pytest.approx(112.0)
     assert np.array_equal(given["table"]["w1"], runs["disturbed"].table()["w1"]) and given["table"]["w1"].any()
     assert "replay.html" in {f["name"] for f in json.loads((out / "manifest.json").read_text())["files"]}
+
+
+def test_init_hands_its_description_options_to_the_detection_and_replaces_a_file_with_force(monkeypatch, tmp_path,
+                                                                                             capsys):
+    """``mm-pin init``: the URDF, xacro arguments and package folders reach the detection; an existing --out is
+    replaced with --force (and kept without it), and the summary lines name the wheels, arm, end frame, locks
+    and the file written."""
+    from mm_pin import detect as detect_module
+    from mm_pin.urdf import build_urdf
+
+    given = {}
+
+    def record(urdf, **kwargs):
+        given.update(kwargs, urdf=urdf)
+        raise _Recorded
+
+    real = detect_module.detect
+    monkeypatch.setattr(detect_module, "detect", record)
+    with pytest.raises(_Recorded):
+        main(["init", "--urdf", "r.xacro", "--xacro-arg", "arm:=ur5", "--package-dir", str(tmp_path), "--out",
+              str(tmp_path / "new.toml")])
+    assert given == {"urdf": "r.xacro", "xacro_args": {"arm": "ur5"}, "package_dirs": [str(tmp_path)]}
+    with pytest.raises(_Recorded):
+        main(["init", "--urdf", "r.urdf", "--out", str(tmp_path / "new.toml")])
+    assert given["xacro_args"] is None and given["package_dirs"] is None
+    monkeypatch.setattr(detect_module, "detect", real)
+    urdf = tmp_path / "paper.urdf"
+    urdf.write_text(build_urdf())
+    case = tmp_path / "case.toml"
+    case.write_text("an earlier file")
+    assert main(["init", "--urdf", str(urdf), "--out", str(case)]) == 2
+    assert case.read_text() == "an earlier file"
+    capsys.readouterr()
+    assert main(["init", "--urdf", str(urdf), "--out", str(case), "--force"]) == 0
+    assert "[robot]" in case.read_text()
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == "wheels (right, left): wheel_right_joint, wheel_left_joint"
+    assert out[1] == "arm joints: arm_joint1, arm_joint2; end frame: end_point"
+    assert out[2] == "locked: none" and out[3].startswith("start: ") and "cond(Phi) = " in out[3]
+    assert out[-1] == f"wrote {case}; edit it, then: mm-pin simulate --scenario {case} --out results/"
