@@ -551,14 +551,14 @@ def test_the_backend_choice_holds_for_the_block_and_is_restored_after(monkeypatc
     with backend_choice("reference"):
         assert os.environ["MM_PIN_BACKEND"] == "reference"
     assert "MM_PIN_BACKEND" not in os.environ
-    monkeypatch.setenv("MM_PIN_BACKEND", "fast")
-    with pytest.raises(KeyError), backend_choice("reference"):
-        assert os.environ["MM_PIN_BACKEND"] == "reference"
-        raise KeyError("the block failed")
-    assert os.environ["MM_PIN_BACKEND"] == "fast"
-    with backend_choice("auto"):
+    monkeypatch.setenv("MM_PIN_BACKEND", "reference")
+    with pytest.raises(KeyError), backend_choice("fast"):
         assert os.environ["MM_PIN_BACKEND"] == "fast"
-    assert os.environ["MM_PIN_BACKEND"] == "fast"
+        raise KeyError("the block failed")
+    assert os.environ["MM_PIN_BACKEND"] == "reference"
+    with backend_choice("auto"):
+        assert os.environ["MM_PIN_BACKEND"] == "reference"
+    assert os.environ["MM_PIN_BACKEND"] == "reference"
     monkeypatch.delenv("MM_PIN_BACKEND")
     with backend_choice("auto"):
         assert "MM_PIN_BACKEND" not in os.environ
