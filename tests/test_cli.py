@@ -1321,3 +1321,19 @@ def test_init_hands_its_description_options_to_the_detection_and_replaces_a_file
     assert out[1] == "arm joints: arm_joint1, arm_joint2; end frame: end_point"
     assert out[2] == "locked: none" and out[3].startswith("start: ") and "cond(Phi) = " in out[3]
     assert out[-1] == f"wrote {case}; edit it, then: mm-pin simulate --scenario {case} --out results/"
+
+
+def test_an_observer_gain_that_is_not_a_finite_positive_number_is_refused_before_any_case_runs(monkeypatch, tmp_path,
+                                                                                               capsys):
+    """``--observer-gain`` 0, negative, NaN or infinite exits 2 naming the flag and the value, before a run."""
+    from mm_pin import scenario as scenario_module
+
+    def run(**kwargs):
+        raise AssertionError("a case ran")
+
+    monkeypatch.setattr(scenario_module, "simulation_one", run)
+    for bad, shown in (("0", "0.0"), ("-5", "-5.0"), ("nan", "nan"), ("inf", "inf")):
+        assert main(["simulate", *TINY_RUN, "--observer-gain", bad, "--out", str(tmp_path / "o"), "--quiet"]) == 2
+        assert f"mm-pin: error: --observer-gain must be a finite number > 0 [1/s], got {shown}" in (
+            capsys.readouterr().err)
+    assert _run_given(monkeypatch, tmp_path, "--observer-gain", "1e-3")["scenario"].observer_gain == 1e-3
