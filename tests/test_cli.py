@@ -1337,3 +1337,16 @@ def test_an_observer_gain_that_is_not_a_finite_positive_number_is_refused_before
         assert f"mm-pin: error: --observer-gain must be a finite number > 0 [1/s], got {shown}" in (
             capsys.readouterr().err)
     assert _run_given(monkeypatch, tmp_path, "--observer-gain", "1e-3")["scenario"].observer_gain == 1e-3
+
+
+def test_the_summary_keeps_what_loading_the_robot_assumed(monkeypatch, tmp_path):
+    """summary.json's ``robot_notes`` are the robot's notes (what loading its description assumed: a radius
+    from a bounding box, dropped inertias), in order."""
+    from mm_pin import cli
+    from mm_pin.model import MobileManipulator
+
+    robot = MobileManipulator.paper()
+    robot.notes = ["wheel radius from the bounding box of mesh wheel.stl", "dropped the inertia of link head"]
+    monkeypatch.setattr(cli, "_robot", lambda args: robot)
+    code, out = _simulate_with(monkeypatch, tmp_path, _tiny_runs(), "--no-figures", "--no-replay")
+    assert code == 0 and json.loads((out / "summary.json").read_text())["robot_notes"] == robot.notes
