@@ -640,10 +640,17 @@ def test_the_summary_table_compares_each_contact_run_with_the_ideal_model_and_it
     summary["cases"]["uncompensated"].update(max_output_difference_from_ideal_m=0.125, compared_until_s=2.25,
                                              contact={"peak_slip_m_s": [1.5, 0.25], "peak_friction_use": [1.0, 0.5],
                                                       "slipped": True})
-    assert _summary_table(summary).splitlines()[3:] == [
+    summary["cases"]["estimated"] = {"status": "unstable", "stop_time": 0.0, "max_abs_error_after_3s": None,
+                                     "final_errors": [0.0] * 4, "max_output_difference_from_ideal_m": 0.0,
+                                     "compared_until_s": 0.0,
+                                     "contact": {"peak_slip_m_s": [11.5, 2.0], "peak_friction_use": [1.0, 1.0],
+                                                 "slipped": True}}
+    assert _summary_table(summary).splitlines()[4:] == [
         "disturbed      MuJoCo vs ideal max|dy| = 2.500e-04 m, peak slip 0.004 m/s, peak friction use 0.75",
         "uncompensated  MuJoCo vs ideal max|dy| = 1.250e-01 m (until t=2.25 s, where the run stopped), peak slip "
         "1.5 m/s, peak friction use 1, SLIPPED",
+        "estimated      MuJoCo vs ideal max|dy| = 0.000e+00 m (until t=0 s, where the run stopped), peak slip "
+        "11.5 m/s, peak friction use 1, SLIPPED",
     ]
 
 
