@@ -662,6 +662,8 @@ def test_the_summary_tables_limit_rows_give_each_joints_use_of_its_limits_in_the
 
     joints = {"arm_joint1": {"effort": 0.8, "velocity": 0.25, "position_margin": 1.5, "effort_active": 0.1,
                              "velocity_active": 0.0, "position_active": 0.05},
+              "arm_joint2": {"effort": 0.0, "velocity": 0.0, "position_margin": 0.0, "effort_active": 0.0,
+                             "velocity_active": 0.0, "position_active": 1.0},
               "wheel_right_joint": {"effort": None, "velocity": None, "position_margin": None, "effort_active": 0.0,
                                     "velocity_active": 0.0, "position_active": 0.0}}
     limits = {"source": "urdf", "controller": "qp",
@@ -672,10 +674,11 @@ def test_the_summary_tables_limit_rows_give_each_joints_use_of_its_limits_in_the
     assert rows[0].startswith("limits (urdf, qp), disturbed case: peak |tau|/effort")
     assert rows[1].split() == ["joint", "effort", "velocity", "margin", "at", "bound"]
     assert rows[2].split() == ["arm_joint1", "0.800", "0.250", "1.5", "0.10", "/", "0.00", "/", "0.05"]
-    assert rows[3].split() == ["wheel_right_joint", "-", "-", "-", "0.00", "/", "0.00", "/", "0.00"]
-    assert rows[4] == ("  the QP had a torque bound active at 12.5% of the samples, an acceleration bound (velocity or "
+    assert rows[3].split() == ["arm_joint2", "0.000", "0.000", "0", "0.00", "/", "0.00", "/", "1.00"]  # at its end
+    assert rows[4].split() == ["wheel_right_joint", "-", "-", "-", "0.00", "/", "0.00", "/", "0.00"]
+    assert rows[5] == ("  the QP had a torque bound active at 12.5% of the samples, an acceleration bound (velocity or "
                        "position limit) at 50.0%, damping at 0.0%")
-    assert len(rows) == 5
+    assert len(rows) == 6
     del limits["cases"]["disturbed"]  # no disturbed case (an interrupted run): no limit rows
     assert len(_summary_table(_summary(limits=limits)).splitlines()) == 3
 
@@ -698,8 +701,8 @@ def _contact_stand_in(res, friction: float):
 
 def _light_figures(monkeypatch) -> dict:
     """Make ``mm-pin simulate`` write each figure's file empty, without rendering its PNG
-    (test_simulate_writes_data_summary_and_figures checks those): returns ``{file name: the axes' titles}``,
-    filled as the run saves them."""
+    (test_simulate_writes_data_summary_and_figures checks those): returns ``{file name: figure}`` (closed,
+    its lines kept), filled as the run saves them."""
     import matplotlib.pyplot as plt
 
     from mm_pin import plots
@@ -707,7 +710,7 @@ def _light_figures(monkeypatch) -> dict:
     saved: dict = {}
 
     def save(fig, path):
-        saved[path.name] = [ax.get_title() for ax in fig.axes]
+        saved[path.name] = fig
         plt.close(fig)
         path.write_bytes(b"")
         return path
@@ -785,7 +788,10 @@ def test_a_mujoco_run_hands_every_option_to_the_contact_run_and_writes_its_own_f
     assert "ideal model sampled alike: decoupling residual" in table and "disturbed      MuJoCo vs ideal" in table
     written = {p.name for p in out.iterdir()}
     assert {"fig12_slip.png", "fig13_limits.png", "mujoco_model.xml"} <= written
-    assert given["figures"]["fig12_slip.png"][0] == "Wheel grip on MuJoCo (friction 0.37)"
+    assert given["figures"]["fig12_slip.png"].axes[0].get_title() == "Wheel grip on MuJoCo (friction 0.37)"
+    [usage] = [line for line in given["figures"]["fig13_limits.png"].axes[0].get_lines()
+               if line.get_label() == "arm_joint1"]  # |tau| / 1000 N m of the disturbed case
+    assert np.allclose(usage.get_ydata(), np.abs(_tiny_runs()["disturbed"].tau[:, 2]) / 1000.0)
     manifest = {f["name"] for f in json.loads((out / "manifest.json").read_text())["files"]}
     assert manifest == written - {"manifest.json"}
     args = build_parser().parse_args(["simulate", "--plant", "mujoco", *flags])
@@ -1357,3 +1363,38 @@ def test_the_summary_keeps_what_loading_the_robot_assumed(monkeypatch, tmp_path)
     monkeypatch.setattr(cli, "_robot", lambda args: robot)
     code, out = _simulate_with(monkeypatch, tmp_path, _tiny_runs(), "--no-figures", "--no-replay")
     assert code == 0 and json.loads((out / "summary.json").read_text())["robot_notes"] == robot.notes
+
+
+def test_each_warning_of_the_summary_is_one_line_on_stderr_and_quiet_silences_only_the_progress(monkeypatch,
+                                                                                                tmp_path, capsys):
+    """Every warning summary.json holds is printed as one ``mm-pin: warning:`` line on stderr, ``--quiet`` or
+    not; ``--quiet`` turns off the cases' progress (and the run's heading), not the table or the warnings."""
+    from mm_pin import scenario as scenario_module
+
+    real = scenario_module.summarize
+
+    def with_warnings(results, scenario):
+        summary = real(results, scenario)
+        summary["warnings"] += ["the first thing", "the second thing"]
+        return summary
+
+    monkeypatch.setattr(scenario_module, "summarize", with_warnings)
+    code, out = _simulate_with(monkeypatch, tmp_path, _tiny_runs(), "--no-figures", "--no-replay")
+    captured = capsys.readouterr()
+    assert code == 0 and "decoupling residual" in captured.out
+    warnings = [line for line in captured.err.splitlines() if line.startswith("mm-pin: warning:")]
+    assert warnings[-2:] == ["mm-pin: warning: the first thing", "mm-pin: warning: the second thing"]
+    assert "Simulation I" not in captured.err
+    assert _run_given(monkeypatch, tmp_path)["progress_factory"]("disturbed").enabled is False  # --quiet given
+    given = {}
+
+    def record(robot, **kwargs):
+        given.update(kwargs)
+        raise _Recorded
+
+    monkeypatch.setattr(scenario_module, "simulation_one", record)
+    with pytest.raises(_Recorded):
+        main(["simulate", *TINY_RUN, "--out", str(tmp_path / "loud")])
+    assert given["progress_factory"]("disturbed").enabled is True
+    assert capsys.readouterr().err.startswith("Simulation I: 0.3 s, Kp=25, Kv=10, w=[100.0, 100.0, 100.0, 100.0] N "
+                                              "for 0.1 < t < 0.2 s")
