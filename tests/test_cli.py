@@ -827,6 +827,8 @@ def test_the_names_checked_before_a_run_are_the_files_it_writes(monkeypatch, tmp
     assert code == 0
     written = {p.name for p in out.iterdir()}
     assert {"fig2_motion.png", "fig13_limits.png", "replay.html", "simulation1_estimated.npz"} <= written
+    manifest = {f["name"] for f in json.loads((out / "manifest.json").read_text())["files"]}
+    assert manifest == written - {"manifest.json"}  # the NPZ files and the replay included
     names = _output_names(build_parser().parse_args(["simulate", *TINY_RUN, "--npz"]))
     assert len(names) == len(set(names)) and set(names) - written == {"fig12_slip.png"}
     assert written <= set(names)
@@ -1398,3 +1400,11 @@ def test_each_warning_of_the_summary_is_one_line_on_stderr_and_quiet_silences_on
     assert given["progress_factory"]("disturbed").enabled is True
     assert capsys.readouterr().err.startswith("Simulation I: 0.3 s, Kp=25, Kv=10, w=[100.0, 100.0, 100.0, 100.0] N "
                                               "for 0.1 < t < 0.2 s")
+
+
+def test_any_payload_or_inertia_change_makes_the_plant_differ_from_the_controllers_model(monkeypatch, tmp_path):
+    """A payload of any mass > 0 (a light one too) or an inertia scale other than 1 gives the run a plant that
+    differs from the controller's model; neither given, the run gets no separate plant."""
+    assert _run_given(monkeypatch, tmp_path, "--payload-mass", "0.25")["plant"].total_mass() == pytest.approx(112.25)
+    assert _run_given(monkeypatch, tmp_path, "--inertia-scale", "0.5")["plant"].total_mass() == pytest.approx(56.0)
+    assert "plant" not in _run_given(monkeypatch, tmp_path, "--payload-mass", "0", "--inertia-scale", "1")
