@@ -515,3 +515,194 @@ def test_a_grids_size_is_counted_from_its_lists_alone():
     assert _grid_size({"kp": [1.0, 2.0, 3.0], "kv": [1.0, 2.0], "name": "abcdef"}, "here") == 6
     assert _grid_size({"kp": [1.0], "duration": 2.0}, "here") == 1
     assert len(sweep.parse_spec({"grid": {"kp": [16.0, 25.0], "kv": [1.0, 2.0, 3.0], "name": "xy"}})) == 6
+
+
+class _RecordedRun:
+    """A finished run as ``_simulate_case`` reads it, with the torques, clipping and residual chosen by the test."""
+
+    def __init__(self, status: str = "completed", message: str = "", tau=None, clipped=None, residual=0.0,
+                 stop_time: float = 1.0) -> None:
+        import numpy as np
+
+        self.t = np.linspace(0.0, 1.0, 5)
+        self.e = np.zeros((5, 2))
+        self.tau = np.zeros((5, 4)) if tau is None else np.asarray(tau, dtype=float)
+        self.status, self.message, self.stop_time = status, message, stop_time
+        self.clipped_fraction = clipped
+        self.residual, self.compared, self.saved = residual, [], []
+
+    def decoupling_residual(self, other) -> float:
+        self.compared.append(other)
+        return self.residual
+
+    def save_csv(self, path) -> None:
+        self.saved.append(Path(path))
+
+
+class _Recorder:
+    """Stands for ``make_controller`` and ``simulate``: records what each receives and returns ``runs`` in turn."""
+
+    def __init__(self, monkeypatch: pytest.MonkeyPatch, *runs: _RecordedRun) -> None:
+        import mm_pin.qp
+        import mm_pin.simulate
+
+        self.controllers: list[tuple] = []
+        self.simulations: list[tuple] = []
+        self.runs = iter(runs)
+        monkeypatch.setattr(mm_pin.qp, "make_controller", self.make_controller)
+        monkeypatch.setattr(mm_pin.simulate, "simulate", self.simulate)
+
+    def make_controller(self, kind, robot, task, **options):
+        self.controllers.append((kind, robot, task, options))
+        return f"controller {len(self.controllers)}"
+
+    def simulate(self, plant, controller, **options):
+        self.simulations.append((plant, controller, options))
+        return next(self.runs)
+
+
+def test_every_parameter_of_a_case_reaches_its_two_runs_and_every_result_its_row(monkeypatch, tmp_path):
+    """``_simulate_case`` builds both runs from every parameter of the case: the law (kind, model, task line,
+    gains, observer gain), the plant (payload at its offset, scaled inertias), the push (force times
+    force_scale, window) on the disturbed run only, the run options (start, duration, dt, control rate,
+    delay, torque limit, the noise with one seed for both runs) and the metadata; and the row takes the
+    disturbed run's status, stop time, peak |tau|, largest clipped fraction, its residual against the
+    undisturbed run, both statuses and each run's message under its name; the result files are named
+    after the case."""
+    import numpy as np
+
+    from mm_pin.disturbance import Pulse
+    from mm_pin.imperfections import MeasurementNoise
+    from mm_pin.observer import MomentumObserver
+    from mm_pin.scenario import scenario_for
+    from mm_pin.trajectory import Line
+
+    tau = np.zeros((5, 4))
+    tau[2, 1], tau[3, 3] = -7.5, 6.0  # the peak is of the magnitude
+    disturbed = _RecordedRun("singular", "the law was singular", tau=tau, clipped=np.array([0.1, 0.3, 0.2, 0.0]),
+                             residual=0.125, stop_time=0.75)
+    undisturbed = _RecordedRun("completed", "")
+    record = _Recorder(monkeypatch, disturbed, undisturbed)
+    case = sweep.normalize_case({
+        "case": 7, "grid": "g", "robot": "paper", "kp": 30.0, "kv": 12.0, "force_scale": 0.5,
+        "force": [10.0, 20.0, 30.0, 40.0], "window": [0.2, 0.4], "duration": 0.8, "dt": 0.02,
+        "observer_gain": 50.0, "control_rate": 100.0, "delay": 2, "noise_q": 1e-3, "noise_zeta": 2e-3,
+        "noise_seed": 5, "torque_limit": 40.0, "payload_mass": 0.5, "payload_offset": [0.1, 0.0, 0.05],
+        "inertia_scale": 0.8,
+    })
+    row = sweep._simulate_case(case, tmp_path)
+
+    nominal = sweep._nominal_robot("paper")
+    scenario = scenario_for(nominal)
+    assert len(record.controllers) == len(record.simulations) == 2
+    for (kind, robot, task, options), (plant, controller, run), name, n in zip(
+            record.controllers, record.simulations, ("disturbed", "undisturbed"), (1, 2), strict=True):
+        assert kind == "closed-form" and robot is nominal  # the law's model is the nominal robot
+        assert isinstance(task, Line)
+        assert tuple(task.start) == tuple(scenario.line_start) and tuple(task.velocity) == tuple(scenario.line_velocity)
+        assert set(options) == {"kp", "kv", "disturbance_estimate"}
+        assert options["kp"] == 30.0 and options["kv"] == 12.0
+        assert isinstance(options["disturbance_estimate"], MomentumObserver)
+        assert float(options["disturbance_estimate"].gain) == 50.0 and options["disturbance_estimate"].robot is nominal
+        assert controller == f"controller {n}"
+        assert plant is not nominal
+        changes = plant.source["modified"]  # the plant carries the payload and has its inertias scaled
+        assert {"payload_mass": 0.5, "payload_offset": [0.1, 0.0, 0.05]} in changes
+        assert any(change.get("inertia_scale") == 0.8 for change in changes)
+        assert set(run) == {"initial_coordinates", "duration", "dt", "control_rate", "delay", "torque_limit",
+                            "noise", "disturbance", "metadata"}
+        assert tuple(run["initial_coordinates"]) == tuple(scenario.initial_coordinates)
+        assert (run["duration"], run["dt"], run["control_rate"], run["delay"], run["torque_limit"]) == (
+            0.8, 0.02, 100.0, 2, 40.0)
+        noise = run["noise"]
+        assert isinstance(noise, MeasurementNoise)
+        assert (noise.q_std, noise.zeta_std, noise.seed) == (1e-3, 2e-3, 5)
+        assert run["metadata"] == {"case": name, "sweep": case}
+    first, second = (run for _, _, run in record.simulations)
+    assert first["noise"] is not second["noise"]  # a fresh generator each: both runs see the same noise
+    assert first["disturbance"] == Pulse((5.0, 10.0, 15.0, 20.0), 0.2, 0.4) and second["disturbance"] is None
+    assert disturbed.compared == [undisturbed]
+    assert disturbed.saved == [tmp_path / "case_7_disturbed.csv"]
+    assert undisturbed.saved == [tmp_path / "case_7_undisturbed.csv"]
+    assert row == {"applied_force": [5.0, 10.0, 15.0, 20.0], "status": "singular", "undisturbed_status": "completed",
+                   "stop_time": 0.75, "decoupling_residual": 0.125, "rms_error": 0.0, "peak_error": 0.0,
+                   "late_error": 0.0, "peak_tau": 7.5, "clipped_fraction": 0.3,
+                   "message": "disturbed: the law was singular"}
+
+
+def test_a_continuous_case_passes_no_option_it_does_not_set(monkeypatch):
+    """A case with the defaults runs the robot's own scenario push (times force_scale) with no control rate,
+    delay, noise, torque limit or observer: the runs get only the start, duration and dt; a run without
+    clipping counts 0; a case without an id writes its files as case_x; both runs' messages are kept."""
+    from mm_pin.scenario import scenario_for
+
+    record = _Recorder(monkeypatch, _RecordedRun(message="a"), _RecordedRun(message="b"))
+    case = sweep.normalize_case({"force_scale": 2.0})
+    row = sweep._simulate_case(case, None)
+    nominal = sweep._nominal_robot("paper")
+    for _, robot, _, options in record.controllers:
+        assert robot is nominal and options == {"kp": 25.0, "kv": 10.0, "disturbance_estimate": None}
+    for plant, _, run in record.simulations:
+        assert plant is nominal  # no payload, no scaling: the plant is the model
+        assert set(run) == {"initial_coordinates", "duration", "dt", "disturbance", "metadata"}
+        assert (run["duration"], run["dt"]) == (6.0, 0.01)
+    push = record.simulations[0][2]["disturbance"]
+    assert push.force == tuple(2.0 * f for f in scenario_for(nominal).force) and (push.start, push.stop) == (1.0, 2.0)
+    assert row["applied_force"] == [2.0 * f for f in scenario_for(nominal).force]
+    assert row["clipped_fraction"] == 0.0 and row["message"] == "disturbed: a; undisturbed: b"
+
+    first, second = _RecordedRun(), _RecordedRun()
+    _Recorder(monkeypatch, first, second)
+    sweep._simulate_case({**case, "case": None}, Path("out"))
+    assert first.saved == [Path("out") / "case_x_disturbed.csv"]
+    assert second.saved == [Path("out") / "case_x_undisturbed.csv"]
+
+
+def test_a_qp_case_gives_the_limit_aware_law_its_limits_grip_and_period(monkeypatch):
+    """With controller = 'qp' the law is the limit-aware one with the robot's URDF limits, the case's torque
+    limit as their effort, the case's grip bound and the control period 1 / control_rate; the torque limit is
+    then the QP's, not a clipping of the run. Noise on zeta alone is noise."""
+    import numpy as np
+
+    from mm_pin.limits import GripBound, limits_of
+
+    record = _Recorder(monkeypatch, _RecordedRun(), _RecordedRun())
+    case = sweep.normalize_case({"controller": "qp", "torque_limit": 30.0, "grip": 0.8, "control_rate": 50.0,
+                                 "noise_zeta": 1e-3})
+    sweep._simulate_case(case, None)
+    nominal = sweep._nominal_robot("paper")
+    for kind, robot, _, options in record.controllers:
+        assert kind == "qp" and robot is nominal
+        assert set(options) == {"kp", "kv", "disturbance_estimate", "limits", "grip", "period"}
+        assert options["period"] == pytest.approx(0.02, rel=1e-12)
+        assert options["grip"] == GripBound(0.8)
+        urdf = limits_of(nominal)
+        assert np.array_equal(options["limits"].effort, np.full_like(urdf.effort, 30.0))
+        assert np.array_equal(options["limits"].velocity, urdf.velocity)
+    for _, _, run in record.simulations:
+        assert "torque_limit" not in run and run["control_rate"] == 50.0
+        assert (run["noise"].q_std, run["noise"].zeta_std, run["noise"].seed) == (0.0, 1e-3, 0)
+    record = _Recorder(monkeypatch, _RecordedRun(), _RecordedRun())
+    sweep._simulate_case(sweep.normalize_case({"controller": "qp"}), None)
+    options = record.controllers[0][3]
+    assert options["grip"] is None and "period" not in options
+    assert np.array_equal(options["limits"].effort, limits_of(nominal).effort)  # no torque limit: the URDF's
+
+
+def test_an_interrupted_run_interrupts_the_case(monkeypatch):
+    """A run that ends 'interrupted' (Ctrl-C inside the simulation) raises KeyboardInterrupt: the case has no row."""
+    for runs in ((_RecordedRun("interrupted"), _RecordedRun()), (_RecordedRun(), _RecordedRun("interrupted"))):
+        _Recorder(monkeypatch, *runs)
+        with pytest.raises(KeyboardInterrupt):
+            sweep._simulate_case(sweep.normalize_case({}), None)
+
+
+def test_a_run_without_a_finite_error_sample_has_no_error_metrics(monkeypatch):
+    """A disturbed run whose every error sample is NaN (singular from the start) has no RMS, peak or late
+    error: the row leaves them missing rather than NaN."""
+    nan = float("nan")
+    row = _fake_runs(monkeypatch, _FakeRun([[nan, 0.0]] * 5, "singular at t=0", "singular"), _FakeRun([[0.0, 0.0]] * 5))
+    assert row["rms_error"] is None  # no sample whose every output is finite
+    assert row["peak_error"] == row["late_error"] == 0.0  # the finite entries count for the peaks
+    row = _fake_runs(monkeypatch, _FakeRun([[nan, nan]] * 5, "singular at t=0", "singular"), _FakeRun([[0.0, 0.0]] * 5))
+    assert row["rms_error"] is None and row["peak_error"] is None and row["late_error"] is None
