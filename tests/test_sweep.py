@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
 import time
 from pathlib import Path
 
@@ -706,3 +707,153 @@ def test_a_run_without_a_finite_error_sample_has_no_error_metrics(monkeypatch):
     assert row["peak_error"] == row["late_error"] == 0.0  # the finite entries count for the peaks
     row = _fake_runs(monkeypatch, _FakeRun([[nan, nan]] * 5, "singular at t=0", "singular"), _FakeRun([[0.0, 0.0]] * 5))
     assert row["rms_error"] is None and row["peak_error"] is None and row["late_error"] is None
+
+
+def _table_row(case: int, status: str, **values) -> dict:
+    """A full row of the table, every column set, with ``values`` replacing the defaults."""
+    row = {
+        "case": case, "grid": "grid", "robot": "paper", "kp": 25.0, "kv": 10.0, "force_scale": 1.0, "force": None,
+        "window": [1.0, 2.0], "duration": 6.0, "dt": 0.01, "observer_gain": None, "control_rate": None, "delay": 0,
+        "noise_q": 0.0, "noise_zeta": 0.0, "noise_seed": 0, "torque_limit": None, "controller": "closed-form",
+        "grip": None, "payload_mass": 0.0, "payload_offset": [0.0, 0.0, 0.0], "inertia_scale": 1.0,
+        "applied_force": [100.0, 100.0, 100.0, 100.0], "status": status, "undisturbed_status": "completed",
+        "stop_time": 6.0, "decoupling_residual": 1e-12, "rms_error": 0.1, "peak_error": 0.2, "late_error": 0.05,
+        "peak_tau": 40.0, "clipped_fraction": 0.0, "wall_time": 0.5, "message": "",
+    }
+    assert set(values) <= set(row)
+    return {**row, **values}
+
+
+#: Rows that hold every kind of value a column can: each status, missing metrics and options (None), a
+#: torque limit as one number and as a list (with inf), negative and tiny floats, integers, text with the
+#: characters CSV quotes (comma, quote, newline) and non-ASCII text.
+TABLE_ROWS = [
+    _table_row(0, "completed", grid="payload", observer_gain=100.0, control_rate=500.0, delay=3, noise_seed=7,
+               torque_limit=40.0, force=[-10.0, 0.5, 1e-300, 3.0], payload_offset=[0.1, -0.2, 0.3],
+               rms_error=0.1 + 0.2, decoupling_residual=4.2e-15),
+    _table_row(1, "singular", torque_limit=[float("inf"), 30.0, 20.0, 10.0], controller="qp", grip=0.8,
+               decoupling_residual=None, rms_error=None, message='disturbed: singular at t=0.5 s, "P" drops rank'),
+    _table_row(2, "solver_failed", undisturbed_status="solver_failed", stop_time=0.25, clipped_fraction=0.125,
+               torque_limit=float("inf"),
+               message="line one\nline two; µ = 0.8, Δt ≤ 1 ms"),
+    _table_row(3, "error", grid="raises", undisturbed_status="", applied_force=None, stop_time=None,
+               decoupling_residual=None, rms_error=None, peak_error=None, late_error=None, peak_tau=None,
+               clipped_fraction=None, message="InputError: parameter 'force' has 3 components"),
+]
+
+
+def _assert_same_typed_rows(got: list[dict], expected: list[dict]) -> None:
+    """Equal values of the same Python types (1 == 1.0 == True, so equality alone would not tell them apart)."""
+    assert got == expected
+    for a, b in zip(got, expected, strict=True):
+        assert list(a) == list(sweep.COLUMNS)
+        for column in sweep.COLUMNS:
+            assert type(a[column]) is type(b[column]), (column, a[column], b[column])
+            if isinstance(b[column], list):
+                assert [type(x) for x in a[column]] == [type(x) for x in b[column]], column
+
+
+def test_a_table_reads_back_every_column_kind_and_status_from_csv_and_parquet(tmp_path):
+    """write_table then read_table gives back every row exactly, from sweep.csv and from sweep.parquet: each
+    status, each column kind (int, float, text, JSON lists and numbers) with its type, a missing value as None
+    (and missing text as ''), floats to the last digit, text with commas, quotes, newlines and non-ASCII."""
+    written = sweep.write_table(TABLE_ROWS, tmp_path)
+    csv_path, parquet_path = tmp_path / sweep.TABLE_NAME, tmp_path / "sweep.parquet"
+    assert written[0] == csv_path
+    _assert_same_typed_rows(sweep.read_table(csv_path), TABLE_ROWS)
+    if len(written) > 1:  # pyarrow installed
+        import pyarrow.parquet as pq
+
+        assert written == [csv_path, parquet_path]
+        _assert_same_typed_rows(sweep.read_table(parquet_path), TABLE_ROWS)
+        stored = pq.read_table(parquet_path).to_pydict()  # as another program reads it
+        assert stored["force"][1] is None and stored["force"][0] == "[-10.0, 0.5, 1e-300, 3.0]"  # missing: null
+        assert stored["decoupling_residual"][1] is None and stored["delay"] == [3, 0, 0, 0]
+        assert stored["message"][0] == "" and stored["undisturbed_status"][3] == ""  # text: never null
+        sweep.write_table([_table_row(0, "error", message=None, undisturbed_status=None)], tmp_path / "none")
+        stored = pq.read_table(tmp_path / "none" / "sweep.parquet").to_pydict()
+        assert stored["message"] == stored["undisturbed_status"] == [""]
+        import pyarrow as pa  # a Parquet file written elsewhere, its text missing: read as empty text
+
+        table = pq.read_table(parquet_path)
+        table = table.set_column(table.column_names.index("message"), "message", pa.nulls(len(TABLE_ROWS), pa.string()))
+        pq.write_table(table, str(tmp_path / "nulls.parquet"))
+        assert [r["message"] for r in sweep.read_table(tmp_path / "nulls.parquet")] == [""] * len(TABLE_ROWS)
+
+
+def test_the_csv_holds_missing_values_as_empty_cells_and_lists_as_json(tmp_path):
+    """In sweep.csv a missing value is an empty cell, a list or a JSON column's number is JSON text, a float
+    is written to round-trip, and the text is UTF-8."""
+    sweep.write_table(TABLE_ROWS[:2], tmp_path)
+    raw = (tmp_path / sweep.TABLE_NAME).read_bytes()
+    lines = list(csv.reader(raw.decode("utf-8").splitlines()))
+    assert lines[0] == list(sweep.COLUMNS)
+    first, second = (dict(zip(sweep.COLUMNS, line, strict=True)) for line in lines[1:])
+    assert first["force"] == "[-10.0, 0.5, 1e-300, 3.0]" and first["torque_limit"] == "40.0"
+    assert second["torque_limit"] == "[Infinity, 30.0, 20.0, 10.0]"
+    assert first["grip"] == "" and second["decoupling_residual"] == "" and first["message"] == ""
+    assert first["case"] == "0" and first["delay"] == "3" and second["stop_time"] == "6.0"
+    assert first["kp"] == "25.0" and first["window"] == "[1.0, 2.0]"
+    assert float(first["rms_error"]) == 0.1 + 0.2 and float(first["decoupling_residual"]) == 4.2e-15
+
+
+def test_a_file_that_is_not_a_sweep_table_is_a_result_file_error(tmp_path):
+    """read_table refuses, with a ResultFileError naming the file (and the row), a missing file, one that is
+    not UTF-8, an empty one, another header, a row with too few values and a cell that is not of its
+    column's type; and a Parquet file that is not one, or has other columns."""
+    from mm_pin.errors import ResultFileError
+
+    sweep.write_table(TABLE_ROWS[:1], tmp_path)
+    good = (tmp_path / sweep.TABLE_NAME).read_text(encoding="utf-8")
+    header, row = good.splitlines()[0], good.splitlines()[1]
+    assert row.startswith("0,")  # the case id comes first
+    cases = {
+        "empty.csv": ("", "the header is not"),
+        "other.csv": ("a,b\n1,2\n", "the header is not"),
+        "swapped.csv": (good.replace("kp,kv", "kv,kp", 1), "the header is not"),  # as many columns, in another order
+        "short.csv": (f"{header}\n{row}\n1,2\n", "row 3 has 2 values"),
+        "number.csv": (f"{header}\n{row.replace('25.0', 'fast', 1)}\n", "row 2"),  # kp
+        "integer.csv": (f"{header}\n0.5{row[1:]}\n", "row 2"),  # the case id
+    }
+    for name, (text, words) in cases.items():
+        (tmp_path / name).write_text(text, encoding="utf-8")
+        with pytest.raises(ResultFileError) as info:
+            sweep.read_table(tmp_path / name)
+        assert name in str(info.value) and words in str(info.value), (name, str(info.value))
+    with pytest.raises(ResultFileError, match="missing.csv"):
+        sweep.read_table(tmp_path / "missing.csv")
+    (tmp_path / "latin.csv").write_bytes(good.encode("utf-8") + "é\n".encode("latin-1"))
+    with pytest.raises(ResultFileError, match="latin.csv is not UTF-8"):
+        sweep.read_table(tmp_path / "latin.csv")
+    pytest.importorskip("pyarrow")
+    (tmp_path / "garbage.parquet").write_bytes(b"not a parquet file")
+    with pytest.raises(ResultFileError, match="garbage.parquet"):
+        sweep.read_table(tmp_path / "garbage.parquet")
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    pq.write_table(pa.table({"case": [0]}), str(tmp_path / "other.parquet"))
+    with pytest.raises(ResultFileError, match="other.parquet: columns"):
+        sweep.read_table(tmp_path / "other.parquet")
+    table = pq.read_table(str(tmp_path / "sweep.parquet"))
+    pq.write_table(table.select(list(reversed(sweep.COLUMNS))), str(tmp_path / "reversed.parquet"))
+    with pytest.raises(ResultFileError, match="reversed.parquet: columns"):
+        sweep.read_table(tmp_path / "reversed.parquet")
+
+
+def test_the_table_is_utf8_whatever_the_locale(tmp_path):
+    """sweep.csv is UTF-8 text also where the locale's encoding is not (a C/POSIX locale without UTF-8 mode,
+    as on many servers and containers): non-ASCII text in a row (a message, a block's name) is written,
+    and read back, as it was."""
+    import subprocess
+    import sys
+
+    rows = [_table_row(0, "error", grid="charge µ", message="InputError: Δt ≤ 1 ms")]
+    script = ("import json, sys\nfrom mm_pin import sweep\n"
+              "sweep.write_table(json.loads(sys.argv[1]), sys.argv[2])\n")
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("LC_", "LANG", "PYTHONUTF8", "PYTHONIOENCODING"))}
+    env.update(LC_ALL="C", LANG="C", PYTHONUTF8="0", PYTHONCOERCECLOCALE="0")  # the locale's encoding: ASCII
+    proc = subprocess.run([sys.executable, "-c", script, json.dumps(rows), str(tmp_path)], capture_output=True,
+                          text=True, env=env, timeout=HANG_LIMIT_S)
+    assert proc.returncode == 0, proc.stderr
+    assert sweep.read_table(tmp_path / sweep.TABLE_NAME) == rows
