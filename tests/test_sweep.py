@@ -151,6 +151,56 @@ def test_a_different_spec_in_the_same_folder_is_refused(tmp_path):
         pytest.param({"base": {"kp": 25.0}}, ["no cases"], id="no-cases"),
         pytest.param({"random": {"n": 0, "kp": [10, 50]}}, ["n ", ">= 1"], id="random-n-zero"),
         pytest.param({"random": {"n": 3, "kp": [50, 10]}}, ["'kp'", "low <= high"], id="random-reversed-range"),
+        pytest.param({"random": {"n": 3, "robot": {"choices": ["paper"], "log": True}}},
+                     ["[random]", "'robot'", "only 'choices'"], id="random-choices-with-more"),
+        pytest.param({"random": {"n": 3, "robot": {"choices": []}}}, ["'robot'", "non-empty list"],
+                     id="random-choices-empty"),
+        pytest.param({"random": {"n": 3, "robot": {"choices": "paper"}}}, ["'robot'", "non-empty list"],
+                     id="random-choices-text"),
+        pytest.param({"random": {"n": 3, "robot": {"choices": ["paper", "r2d2"]}}}, ["[random]", "'r2d2'"],
+                     id="random-choice-unknown"),
+        pytest.param({"random": {"n": 3, "kp": {"low": 1.0}}}, ["'kp'", "a range is", "{'low': 1.0}"],
+                     id="random-range-without-high"),
+        pytest.param({"random": {"n": 3, "kp": {"low": 1.0, "high": 2.0, "step": 0.1}}}, ["'kp'", "a range is"],
+                     id="random-range-extra-key"),
+        pytest.param({"random": {"n": 3, "kp": {"low": 1.0, "high": 2.0, "log": "yes"}}},
+                     ["'kp'", "log must be true or false"], id="random-log-not-a-bool"),
+        pytest.param({"random": {"n": 3, "noise_seed": {"low": 1, "high": 9, "log": True}}},
+                     ["'noise_seed'", "integer: no log range"], id="random-integer-log"),
+        pytest.param({"random": {"n": 3, "noise_q": {"low": 0.0, "high": 1.0, "log": True}}},
+                     ["'noise_q'", "log range needs low > 0"], id="random-log-from-zero"),
+        pytest.param({"random": {"n": 3, "controller": ["qp", "closed-form"]}}, ["'controller'", "not a number"],
+                     id="random-range-of-a-choice"),
+        pytest.param({"random": {"n": 3, "kp": [-1.0, 5.0]}}, ["range bound", "'kp'", "-1.0"],
+                     id="random-bound-out-of-range"),
+        pytest.param({"random": {"n": 3, "torque_limit": [10.0, float("inf")]}}, ["'torque_limit'", "finite low"],
+                     id="random-infinite-bound"),
+        pytest.param({"random": {"n": 3, "kp": [1.0, 2.0, 3.0]}}, ["'kp'", "a range is"], id="random-three-values"),
+        pytest.param({"random": {"n": 3, "kp": 5.0}}, ["'kp'", "a range is"], id="random-one-value"),
+        pytest.param({"random": {"n": 3, "seed": -1, "kp": [1.0, 2.0]}}, ["seed", ">= 0", "-1"],
+                     id="random-negative-seed"),
+        pytest.param({"random": {"n": 3, "seed": True, "kp": [1.0, 2.0]}}, ["seed", "True"], id="random-bool-seed"),
+        pytest.param({"random": {"n": 3, "seed": 1}}, ["[random]", "no parameter to draw"], id="random-nothing"),
+        pytest.param({"random": {"n": 3, "kpp": [1.0, 2.0]}}, ["[random]", "'kpp'", "did you mean 'kp'"],
+                     id="random-unknown-parameter"),
+        pytest.param({"random": {"n": True, "kp": [1.0, 2.0]}}, ["n (the number of cases)", "True"],
+                     id="random-n-bool"),
+        pytest.param({"random": {"n": 2.0, "kp": [1.0, 2.0]}}, ["n (the number of cases)", "2.0"],
+                     id="random-n-small-float"),
+        pytest.param({"random": [1, 2]}, ["[random]", "must be a table"], id="random-not-a-table"),
+        pytest.param({"grid": [{"kp": [1.0]}]}, ["[grid]", "must be a table", "[[grids]]"], id="grid-list"),
+        pytest.param({"grids": []}, ["[[grids]]", "non-empty list"], id="grids-empty"),
+        pytest.param({"grids": "kp"}, ["[[grids]]", "non-empty list"], id="grids-text"),
+        pytest.param({"grids": [{"kp": [1.0]}, {"kv": [-1.0]}]}, ["[[grids]] #2", "'kv'"], id="grids-second-bad"),
+        pytest.param({"grids": [{"name": "soft", "kv": [-1.0]}]}, ["[[grids]] #1 'soft'", "'kv'"],
+                     id="grids-named-bad"),
+        pytest.param({"grid": {"name": 3, "kp": [1.0]}}, ["[grid]", "name must be text"], id="grid-name-not-text"),
+        pytest.param({"description": 3, "grid": {"kp": [1.0]}}, ["description must be text"],
+                     id="description-not-text"),
+        pytest.param({"base": [1.0], "grid": {"kp": [1.0]}}, ["[base] must be a table"], id="base-not-a-table"),
+        pytest.param({"base": {"kpp": 1.0}, "grid": {"kp": [1.0]}}, ["[base]", "'kpp'"], id="base-unknown"),
+        pytest.param({"kp": 1.0, "grid": {"kp": [1.0]}}, ["'kp'", "parameters go into [base]"],
+                     id="parameter-at-the-top"),
     ],
 )
 def test_bad_spec_is_an_input_error_naming_the_culprit(spec, words, tmp_path):
@@ -857,3 +907,59 @@ def test_the_table_is_utf8_whatever_the_locale(tmp_path):
                           text=True, env=env, timeout=HANG_LIMIT_S)
     assert proc.returncode == 0, proc.stderr
     assert sweep.read_table(tmp_path / sweep.TABLE_NAME) == rows
+
+
+def test_a_random_range_draws_uniformly_unless_it_is_log_uniform():
+    """A ``{low, high}`` table without ``log`` draws what the list form ``[low, high]`` draws (uniform, the same
+    values for the same seed); ``log = true`` draws log-uniformly: on [1, 10^4] half the draws fall below 100,
+    where a uniform draw puts 1 %. Integer ranges include both ends in either form."""
+    def cases(entry, n: int = 400, name: str = "observer_gain") -> list:
+        return [c[name] for c in sweep.parse_spec({"random": {"n": n, "seed": 11, name: entry}}).cases]
+
+    listed = cases([1.0, 1e4])
+    assert cases({"low": 1.0, "high": 1e4}) == listed == cases({"low": 1.0, "high": 1e4, "log": False})
+    assert all(1.0 <= x <= 1e4 for x in listed)
+    below = sum(x < 100.0 for x in listed) / len(listed)
+    assert below < 0.05  # uniform: P = 99 / 9999; 0.05 is eight standard deviations of 400 draws away
+    logged = cases({"low": 1.0, "high": 1e4, "log": True})
+    assert all(1.0 <= x <= 1e4 for x in logged)
+    below = sum(x < 100.0 for x in logged) / len(logged)
+    assert 0.4 < below < 0.6  # log-uniform: P = 1/2; the bounds are four standard deviations of 400 draws
+    integers = cases({"low": 1, "high": 3}, n=60, name="noise_seed")
+    assert integers == cases([1, 3], n=60, name="noise_seed") and set(integers) == {1, 2, 3}
+    assert set(cases({"choices": [10.0, 20.0, 30.0]}, n=60)) == {10.0, 20.0, 30.0}
+    assert all(10.0 <= x <= 50.0 for x in cases([10.0, 50.0], n=20, name="torque_limit"))  # a limit is a number
+    assert cases([5.0, 5.0], n=3) == [5.0] * 3  # a range of one point
+    assert cases({"low": 5.0, "high": 5.0, "log": True}, n=3) == pytest.approx([5.0] * 3, rel=1e-12)  # exp(log 5)
+
+
+def test_every_choice_of_a_random_block_is_checked_even_one_never_drawn():
+    """A {choices = [...]} entry is refused for a bad value among its choices, before anything is drawn: with
+    seed 1 the one case draws the first choice, and the second is still refused."""
+    with pytest.raises(InputError, match=r"\[random\]: parameter 'kp' must be a finite number > 0.*-1\.0"):
+        sweep.parse_spec({"random": {"n": 1, "seed": 1, "kp": {"choices": [25.0, -1.0]}}})
+    assert [c["kp"] for c in sweep.parse_spec({"random": {"n": 1, "seed": 1, "kp": {"choices": [25.0, 30.0]}}}).cases
+            ] == [25.0]  # (the case draws the first choice)
+
+
+def test_a_random_block_draws_each_parameter_within_its_own_range_and_keeps_base():
+    """Each parameter of a [random] block is drawn from its own range (not another's), [base] fixes the others,
+    and a block's name labels its cases."""
+    spec = sweep.parse_spec({"base": {"duration": 1.0, "control_rate": 100.0},
+                             "random": {"n": 30, "seed": 2, "name": "draws", "kp": [1.0, 2.0], "kv": [50.0, 60.0],
+                                        "noise_seed": [5, 9]}})
+    assert len(spec) == 30 and {c["grid"] for c in spec.cases} == {"draws"}
+    assert all(1.0 <= c["kp"] <= 2.0 and 50.0 <= c["kv"] <= 60.0 and 5 <= c["noise_seed"] <= 9 for c in spec.cases)
+    assert {c["duration"] for c in spec.cases} == {1.0} and {c["control_rate"] for c in spec.cases} == {100.0}
+    assert len({c["kp"] for c in spec.cases}) == 30  # a fresh draw for each case
+    unseeded = sweep.parse_spec({"random": {"n": 3, "kp": [1.0, 2.0]}})
+    assert unseeded.cases == sweep.parse_spec({"random": {"n": 3, "seed": 0, "kp": [1.0, 2.0]}}).cases  # seed 0
+
+
+def test_a_random_blocks_draws_do_not_depend_on_the_order_of_its_parameters():
+    """The same [random] block with its parameters written in another order draws the same cases (the spec's
+    hash too): each parameter's values come from the seed alone, not from the order of the table's keys."""
+    kp, kv, gain = [10.0, 50.0], [2.0, 20.0], {"low": 1.0, "high": 100.0, "log": True}
+    one = sweep.parse_spec({"random": {"n": 5, "seed": 4, "kp": kp, "kv": kv, "observer_gain": gain}})
+    other = sweep.parse_spec({"random": {"observer_gain": gain, "kv": kv, "seed": 4, "kp": kp, "n": 5}})
+    assert one.cases == other.cases and one.digest == other.digest
