@@ -963,3 +963,93 @@ def test_a_random_blocks_draws_do_not_depend_on_the_order_of_its_parameters():
     one = sweep.parse_spec({"random": {"n": 5, "seed": 4, "kp": kp, "kv": kv, "observer_gain": gain}})
     other = sweep.parse_spec({"random": {"observer_gain": gain, "kv": kv, "seed": 4, "kp": kp, "n": 5}})
     assert one.cases == other.cases and one.digest == other.digest
+
+
+def _instant_case(params, **kwargs) -> dict:
+    """``run_case`` without the simulation: the case's row, completed (an error row for a kp of 13, a singular
+    run for 14)."""
+    row = {**sweep.normalize_case(params), "status": "completed", "undisturbed_status": "completed", "message": ""}
+    if row["kp"] == 13.0:
+        row.update(status="error", message="InputError: unlucky")
+    if row["kp"] == 14.0:
+        row.update(status="singular", message="disturbed: singular")
+    return sweep._typed_row(row)
+
+
+class _Executors:
+    """Stands for the serial and pool executors: records which ran how many cases on how many workers, and
+    runs them at once here (with :func:`_instant_case`; the pool's finish last case first, as a pool's may)."""
+
+    def __init__(self, monkeypatch: pytest.MonkeyPatch) -> None:
+        self.calls: list[tuple[str, int, int]] = []
+        monkeypatch.setattr(sweep, "run_case", _instant_case)
+        monkeypatch.setattr(sweep, "_run_serial", self.serial)
+        monkeypatch.setattr(sweep, "_run_pool", self.pool)
+
+    def serial(self, todo, sink, case_kwargs) -> None:
+        self.calls.append(("serial", len(todo), 1))
+        for params in todo:
+            sink(_instant_case(params, **case_kwargs), True)
+
+    def pool(self, todo, sink, case_kwargs, workers) -> None:
+        self.calls.append(("pool", len(todo), workers))
+        for params in reversed(todo):
+            sink(_instant_case(params, **case_kwargs), True)
+
+
+def test_a_sweep_runs_on_one_local_process_per_cpu_and_never_more_than_its_cases(tmp_path, monkeypatch, capsys):
+    """Without ``workers`` a sweep uses one local process per CPU, but no more processes than cases to run,
+    and this process alone where the CPU count is unknown or one case is left; ``workers=1`` is serial."""
+    import os
+
+    executors = _Executors(monkeypatch)
+    five = {"grid": {"kp": [10.0, 20.0, 30.0, 40.0, 50.0]}}
+    two = {"grid": {"kp": [10.0, 20.0]}}
+    monkeypatch.setattr(os, "cpu_count", lambda: 3)
+    sweep.run_sweep(five, tmp_path / "a", progress=False)
+    sweep.run_sweep(two, tmp_path / "b", progress=False)
+    sweep.run_sweep(two, tmp_path / "c", workers=1, progress=False)
+    sweep.run_sweep(two, tmp_path / "d", workers=4, progress=False)
+    sweep.run_sweep({"grid": {"kp": [10.0]}}, tmp_path / "e", progress=False)
+    monkeypatch.setattr(os, "cpu_count", lambda: None)
+    sweep.run_sweep(two, tmp_path / "f", progress=False)
+    assert executors.calls == [("pool", 5, 3), ("pool", 2, 2), ("serial", 2, 1), ("pool", 2, 2), ("serial", 1, 1),
+                               ("serial", 2, 1)]
+    executors.calls.clear()
+    monkeypatch.setattr(os, "cpu_count", lambda: 3)
+    rows = sweep.run_sweep(five, tmp_path / "a", progress=True)  # every case in the journal: nothing runs
+    assert all(n == 0 for _, n, _ in executors.calls) and [r["case"] for r in rows] == list(range(5))
+    assert f"sweep: 5 cases (5 already in {tmp_path / 'a' / sweep.JOURNAL_NAME}); 0 to run in this process" in (
+        capsys.readouterr().err)
+
+
+def test_a_sweep_reports_where_it_runs_its_progress_by_quarters_and_what_it_wrote(tmp_path, monkeypatch, capsys):
+    """With progress on (stderr not a terminal) a sweep says how many cases it runs and where, one line at each
+    quarter of the cases (with the errors so far), and what it wrote; resumed, it counts the finished cases."""
+    _Executors(monkeypatch)
+    spec = {"grid": {"kp": [10.0, 13.0, 14.0, 30.0, 40.0, 50.0, 60.0, 70.0]}}
+    rows = sweep.run_sweep(spec, tmp_path, workers=1, progress=True)
+    assert [r["status"] for r in rows] == ["completed", "error", "singular"] + ["completed"] * 5  # singular: no error
+    lines = capsys.readouterr().err.splitlines()
+    assert lines[0] == "sweep: 8 cases; 8 to run in this process"
+    marks = [line.rsplit(", ", 1) for line in lines[1:5]]  # (what, the elapsed time)
+    assert [what for what, _ in marks] == ["sweep: 2/8 cases (25%), 1 error", "sweep: 4/8 cases (50%), 1 error",
+                                           "sweep: 6/8 cases (75%), 1 error", "sweep: 8/8 cases (100%), 1 error"]
+    assert all(elapsed.endswith(" s") and float(elapsed[:-2]) >= 0.0 for _, elapsed in marks)
+    assert lines[5].startswith(f"sweep: 8 cases, 1 error; wrote {tmp_path / sweep.TABLE_NAME}")
+    assert len(lines) == 6
+    journal = tmp_path / sweep.JOURNAL_NAME
+    kept = journal.read_text().splitlines()[:4]  # the header and three rows
+    journal.write_text("\n".join(kept) + "\n")
+    rows = sweep.run_sweep(spec, tmp_path, workers=2, progress=True)
+    assert [r["case"] for r in rows] == list(range(8))  # in case order, however the pool finished them
+    lines = capsys.readouterr().err.splitlines()
+    assert lines[0] == f"sweep: 8 cases (3 already in {journal}); 5 to run on 2 local processes"
+    assert [line.rsplit(", ", 1)[0] for line in lines[1:4]] == [  # the error row is the journal's, not run again
+        "sweep: 4/8 cases (50%)", "sweep: 6/8 cases (75%)", "sweep: 8/8 cases (100%)"]
+    sweep.run_sweep(spec, tmp_path / "quiet", workers=1, progress=False)
+    assert capsys.readouterr().err == ""
+    sweep.run_sweep({"grid": {"kp": [10.0, 20.0, 30.0, 40.0, 50.0]}}, tmp_path / "five", workers=1, progress=True)
+    lines = capsys.readouterr().err.splitlines()  # a quarter of 5 cases is 2 cases (rounded up), half is 3...
+    assert [line.rsplit(", ", 1)[0] for line in lines[1:5]] == [
+        "sweep: 2/5 cases (40%)", "sweep: 3/5 cases (60%)", "sweep: 4/5 cases (80%)", "sweep: 5/5 cases (100%)"]
