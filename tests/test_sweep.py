@@ -1053,3 +1053,65 @@ def test_a_sweep_reports_where_it_runs_its_progress_by_quarters_and_what_it_wrot
     lines = capsys.readouterr().err.splitlines()  # a quarter of 5 cases is 2 cases (rounded up), half is 3...
     assert [line.rsplit(", ", 1)[0] for line in lines[1:5]] == [
         "sweep: 2/5 cases (40%)", "sweep: 3/5 cases (60%)", "sweep: 4/5 cases (80%)", "sweep: 5/5 cases (100%)"]
+
+
+def test_the_sweep_command_passes_its_options_and_summarises_the_statuses(tmp_path, monkeypatch, capsys):
+    """``mm-pin sweep`` hands every option to run_sweep (the output folder defaulting to results/<spec name>),
+    prints the count of each status and the table's path, and exits 0; with error rows it names the first
+    five on stderr and exits 1; interrupted, it exits 128 + the signal; --workers 0 is refused."""
+    import signal
+
+    from mm_pin.errors import MmPinError
+
+    calls: list[tuple] = []
+    statuses = ["singular", "error", "completed", "completed", "error", "error", "error", "error", "error"]
+
+    def fake_run_sweep(spec, out, **options):
+        calls.append((spec, out, options, os.environ.get("MM_PIN_BACKEND")))
+        return [{"case": i, "grid": "g", "status": s, "message": f"m{i}"} for i, s in enumerate(statuses)]
+
+    monkeypatch.setattr(sweep, "run_sweep", fake_run_sweep)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("MM_PIN_BACKEND", raising=False)
+    code = _cli_main(monkeypatch, ["sweep", "specs/heavy.toml", "--workers", "3", "--write-results",
+                                   "--connect-timeout", "7.5", "--backend", "reference", "--quiet"])
+    spec, out, options, backend = calls[-1]
+    assert (spec, out, backend) == ("specs/heavy.toml", Path("results") / "heavy", "reference")
+    assert options == {"workers": 3, "scheduler": None, "progress": False, "write_results": True,
+                       "connect_timeout": 7.5}
+    captured = capsys.readouterr()
+    assert captured.out.splitlines() == ["9 cases: 2 completed, 6 error, 1 singular",
+                                         f"table: {Path('results') / 'heavy' / sweep.TABLE_NAME}"]
+    errors = captured.err.splitlines()
+    assert code == 1 and errors == [f"mm-pin: case {i} (g) raised: m{i}" for i in (1, 4, 5, 6, 7)]  # the first five
+
+    statuses[:] = ["completed", "singular"]
+    code = _cli_main(monkeypatch, ["sweep", "s.toml", "--scheduler", "tcp://127.0.0.1:8786", "--out", "elsewhere"])
+    spec, out, options, backend = calls[-1]
+    assert code == 0 and out == Path("elsewhere") and backend is None
+    assert options == {"workers": None, "scheduler": "tcp://127.0.0.1:8786", "progress": True, "write_results": False,
+                       "connect_timeout": sweep.DEFAULT_CONNECT_TIMEOUT}
+    assert capsys.readouterr().out.splitlines()[0] == "2 cases: 1 completed, 1 singular"
+
+    def interrupted(spec, out, **options):
+        raise sweep.SweepInterrupted(1, 4, Path("j.jsonl"), signal.SIGTERM)
+
+    monkeypatch.setattr(sweep, "run_sweep", interrupted)
+    assert _cli_main(monkeypatch, ["sweep", "s.toml"]) == 128 + signal.SIGTERM
+    assert "terminated (SIGTERM) after 1 of 4 cases" in capsys.readouterr().err
+    with pytest.raises(MmPinError, match="--workers must be >= 1, got 0"):
+        sweep._cmd_sweep(argparse.Namespace(out=None, spec="s.toml", workers=0))
+
+
+def test_an_interrupted_sweep_exits_with_128_plus_its_signal():
+    """SweepInterrupted's exit code is 130 for Ctrl-C (or no signal recorded) and 143 for SIGTERM; its message
+    says which and how far the sweep got."""
+    import signal
+
+    ctrl_c = sweep.SweepInterrupted(2, 5, Path("j.jsonl"), signal.SIGINT)
+    assert ctrl_c.exit_code == 130 and ctrl_c.signum == signal.SIGINT
+    assert str(ctrl_c).startswith("sweep interrupted after 2 of 5 cases; the finished rows are kept in j.jsonl")
+    assert sweep.SweepInterrupted(0, 1, Path("j")).exit_code == 130
+    term = sweep.SweepInterrupted(3, 4, Path("j.jsonl"), signal.SIGTERM)
+    assert term.exit_code == 143 and str(term).startswith("sweep terminated (SIGTERM) after 3 of 4 cases")
+    assert (term.done, term.total, term.journal) == (3, 4, Path("j.jsonl"))
