@@ -6,6 +6,7 @@ import argparse
 import csv
 import json
 import os
+import re
 import time
 from pathlib import Path
 
@@ -1115,3 +1116,83 @@ def test_an_interrupted_sweep_exits_with_128_plus_its_signal():
     term = sweep.SweepInterrupted(3, 4, Path("j.jsonl"), signal.SIGTERM)
     assert term.exit_code == 143 and str(term).startswith("sweep terminated (SIGTERM) after 3 of 4 cases")
     assert (term.done, term.total, term.journal) == (3, 4, Path("j.jsonl"))
+
+
+#: A case's parameters when a spec sets none (docs/sweeps.md, the parameters' table).
+DOCUMENTED_DEFAULTS = {
+    "robot": "paper", "kp": 25.0, "kv": 10.0, "force_scale": 1.0, "force": None, "window": [1.0, 2.0],
+    "duration": 6.0, "dt": 0.01, "observer_gain": None, "control_rate": None, "delay": 0, "noise_q": 0.0,
+    "noise_zeta": 0.0, "noise_seed": 0, "torque_limit": None, "controller": "closed-form", "grip": None,
+    "payload_mass": 0.0, "payload_offset": [0.0, 0.0, 0.0], "inertia_scale": 1.0,
+}
+
+
+def test_a_case_without_parameters_takes_the_documented_defaults():
+    """normalize_case of an empty table is the documented default of every parameter (no id, no block label),
+    each of its column's type; an id and a label are kept."""
+    case = sweep.normalize_case({})
+    assert case == {"case": None, "grid": "", **DOCUMENTED_DEFAULTS}
+    assert list(case) == ["case", "grid", *sweep.PARAMETERS]
+    assert all(type(case[k]) is type(v) for k, v in DOCUMENTED_DEFAULTS.items())
+    assert sweep.normalize_case({"case": 4, "grid": "heavy"})["case"] == 4
+    assert sweep.normalize_case({"case": 4, "grid": "heavy"})["grid"] == "heavy"
+
+
+@pytest.mark.parametrize(("name", "value", "expected"), [
+    ("kp", 25, 25.0), ("kv", 0.5, 0.5), ("force_scale", -1.0, -1.0), ("force_scale", 0, 0.0),
+    ("noise_q", 0, 0.0), ("noise_zeta", 1e-3, 1e-3), ("payload_mass", 0.0, 0.0), ("inertia_scale", 2, 2.0),
+    ("delay", 2.0, 2), ("delay", 0, 0), ("noise_seed", 7, 7),
+    ("observer_gain", "none", None), ("observer_gain", " NULL ", None), ("observer_gain", None, None),
+    ("observer_gain", 100, 100.0), ("control_rate", "None", None), ("grip", "null", None),
+    ("torque_limit", float("inf"), float("inf")), ("torque_limit", 40, 40.0),
+    ("torque_limit", [float("inf"), 30, 20.0, 10.0], [float("inf"), 30.0, 20.0, 10.0]),
+    ("torque_limit", "none", None), ("force", (1, 2, 3, 4), [1.0, 2.0, 3.0, 4.0]), ("force", [-5.0], [-5.0]),
+    ("window", (0, 1.5), [0.0, 1.5]), ("payload_offset", [-0.1, 0, 0.2], [-0.1, 0.0, 0.2]),
+    ("controller", "qp", "qp"), ("robot", "tiago", "tiago"),
+])
+def test_a_parameter_value_is_accepted_and_normalised(name, value, expected):
+    """A value within its parameter's rule is accepted and stored as its column's type: floats for numbers,
+    an int for an integral delay or seed, a list of floats for a vector, None for "none" of an optional one."""
+    got = sweep._check_value(sweep.PARAMETERS[name], value)
+    assert got == expected and type(got) is type(expected)
+    if isinstance(expected, list):
+        assert all(type(x) is float for x in got)
+
+
+@pytest.mark.parametrize(("name", "value"), [
+    ("kp", 0.0), ("kp", -1.0), ("kp", float("nan")), ("kp", float("inf")), ("kp", True), ("kp", "25"),
+    ("kp", None), ("kp", "none"), ("kv", 0), ("duration", 0.0), ("dt", -0.01), ("inertia_scale", 0.0),
+    ("delay", 1.5), ("delay", -1), ("delay", False), ("noise_seed", -1),
+    ("noise_q", -1e-9), ("noise_zeta", float("-inf")), ("payload_mass", -0.5), ("force_scale", float("nan")),
+    ("observer_gain", 0.0), ("observer_gain", -5.0), ("observer_gain", "fast"), ("control_rate", 0.0), ("grip", 0.0),
+    ("torque_limit", 0.0), ("torque_limit", [30.0, -1.0]), ("torque_limit", []), ("torque_limit", "inf"),
+    ("torque_limit", [30.0, float("nan")]), ("force", [1.0, 2.0, "a", 4.0]), ("force", 5.0), ("force", {"x": 1.0}),
+    ("force", {0: 1.0, 1: 1.0, 2: 1.0, 3: 1.0}),
+    ("force", [float("inf")] * 4), ("force", "none1"), ("window", [1.0]), ("window", [1.0, 1.0]),
+    ("window", [2.0, 1.0]), ("window", [-1.0, 1.0]), ("window", [0.0, 1.0, 2.0]), ("payload_offset", [0.0, 0.0]),
+    ("payload_offset", None), ("controller", "QP"), ("controller", None), ("robot", 3), ("robot", "r2d2"),
+])
+def test_a_parameter_value_outside_its_rule_is_refused_naming_it(name, value):
+    """A value outside its parameter's rule (type, bound, strictness, size, order of a window, optionality) is
+    an InputError naming the parameter and the value."""
+    with pytest.raises(InputError) as info:
+        sweep._check_value(sweep.PARAMETERS[name], value)
+    assert repr(name) in str(info.value) and repr(value) in str(info.value)
+
+
+def test_a_case_is_refused_for_options_that_do_not_go_together():
+    """normalize_case refuses an id that is not an integer, an unknown parameter, a dt longer than the run, and
+    a delay or noise without control_rate; a dt equal to the duration and the same options with a rate are
+    accepted."""
+    for bad, words in [({"case": True}, "case id"), ({"case": "3"}, "case id"), ({"case": 3.0}, "case id"),
+                       ({"kvv": 1.0}, "did you mean 'kv'"), ({"duration": 1.0, "dt": 1.5}, "'dt'"),
+                       ({"delay": 1}, "'delay'=1 needs 'control_rate'"),
+                       ({"noise_q": 1e-3}, "'noise_q'=0.001 needs 'control_rate'"),
+                       ({"noise_zeta": 1e-3}, "'noise_zeta'=0.001 needs 'control_rate'")]:
+        with pytest.raises(InputError, match=re.escape(words)):
+            sweep.normalize_case(bad)
+    with pytest.raises(InputError, match="a case must be a table"):
+        sweep.normalize_case([("kp", 1.0)])
+    assert sweep.normalize_case({"duration": 1.0, "dt": 1.0})["dt"] == 1.0
+    case = sweep.normalize_case({"control_rate": 100.0, "delay": 1, "noise_q": 1e-3, "noise_zeta": 2e-3})
+    assert (case["delay"], case["noise_q"], case["noise_zeta"]) == (1, 1e-3, 2e-3)
