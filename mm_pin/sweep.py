@@ -270,7 +270,7 @@ def _check_value(p: Parameter, value: Any) -> Any:
         if not _is_number(x):
             raise bad()
         if integer:
-            if float(x) != math.floor(float(x)) or not math.isfinite(float(x)):
+            if not math.isfinite(float(x)) or float(x) != math.floor(float(x)):  # floor(inf) raises
                 raise bad()
             v: float | int = int(x)
         else:

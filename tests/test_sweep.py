@@ -202,6 +202,9 @@ def test_a_different_spec_in_the_same_folder_is_refused(tmp_path):
         pytest.param({"base": {"kpp": 1.0}, "grid": {"kp": [1.0]}}, ["[base]", "'kpp'"], id="base-unknown"),
         pytest.param({"kp": 1.0, "grid": {"kp": [1.0]}}, ["'kp'", "parameters go into [base]"],
                      id="parameter-at-the-top"),
+        pytest.param({"base": {"control_rate": 100.0, "delay": float("inf")}, "grid": {"kp": [1.0]}},
+                     ["[base]", "'delay'", "an integer >= 0", "inf"], id="infinite-integer"),
+        pytest.param({"grid": {"noise_seed": [float("nan")]}}, ["'noise_seed'", "nan"], id="nan-integer"),
     ],
 )
 def test_bad_spec_is_an_input_error_naming_the_culprit(spec, words, tmp_path):
@@ -1162,7 +1165,8 @@ def test_a_parameter_value_is_accepted_and_normalised(name, value, expected):
 @pytest.mark.parametrize(("name", "value"), [
     ("kp", 0.0), ("kp", -1.0), ("kp", float("nan")), ("kp", float("inf")), ("kp", True), ("kp", "25"),
     ("kp", None), ("kp", "none"), ("kv", 0), ("duration", 0.0), ("dt", -0.01), ("inertia_scale", 0.0),
-    ("delay", 1.5), ("delay", -1), ("delay", False), ("noise_seed", -1),
+    ("delay", 1.5), ("delay", -1), ("delay", float("inf")), ("delay", False), ("noise_seed", -1),
+    ("noise_seed", float("nan")), ("noise_seed", float("-inf")),
     ("noise_q", -1e-9), ("noise_zeta", float("-inf")), ("payload_mass", -0.5), ("force_scale", float("nan")),
     ("observer_gain", 0.0), ("observer_gain", -5.0), ("observer_gain", "fast"), ("control_rate", 0.0), ("grip", 0.0),
     ("torque_limit", 0.0), ("torque_limit", [30.0, -1.0]), ("torque_limit", []), ("torque_limit", "inf"),
