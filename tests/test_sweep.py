@@ -1200,3 +1200,76 @@ def test_a_case_is_refused_for_options_that_do_not_go_together():
     assert sweep.normalize_case({"duration": 1.0, "dt": 1.0})["dt"] == 1.0
     case = sweep.normalize_case({"control_rate": 100.0, "delay": 1, "noise_q": 1e-3, "noise_zeta": 2e-3})
     assert (case["delay"], case["noise_q"], case["noise_zeta"]) == (1, 1e-3, 2e-3)
+
+
+def test_a_rows_values_are_plain_python_of_their_columns_types():
+    """A row's values become plain Python of their column's type: numpy scalars and arrays converted, NaN a
+    missing value, an integral float an int in an int column (a fractional or infinite one missing), a number
+    in a float column a float, anything else in a number column missing, text kept and other values in a text
+    column their repr, a JSON column a number or a list of numbers (else missing)."""
+    import numpy as np
+
+    typed = sweep._typed
+    assert typed("case", np.int64(3)) == 3 and type(typed("case", np.int64(3))) is int
+    assert typed("case", 3.0) == 3 and type(typed("case", 3.0)) is int
+    assert typed("case", 2.5) is None and typed("case", float("inf")) is None and typed("case", "3") is None
+    assert typed("case", True) is None and typed("delay", None) is None
+    assert typed("kp", np.float32(0.5)) == 0.5 and type(typed("kp", 2)) is float and typed("kp", 2) == 2.0
+    assert typed("rms_error", float("nan")) is None and typed("rms_error", np.nan) is None
+    assert typed("peak_tau", float("inf")) == float("inf") and typed("stop_time", "1.0") is None
+    assert typed("stop_time", [1.0]) is None
+    assert typed("message", None) == "" and typed("message", "ok") == "ok" and typed("grid", 3) == "3"
+    assert typed("status", np.str_("completed")) == "completed"
+    assert typed("applied_force", np.array([1.0, np.float64(2.0)])) == [1.0, 2.0]
+    assert all(type(x) is float for x in typed("applied_force", np.array([1.0, 2.0])))
+    assert typed("torque_limit", np.float64(40.0)) == 40.0 and type(typed("torque_limit", np.float64(40.0))) is float
+    assert typed("force", (1.0, 2.0)) == [1.0, 2.0]
+    assert typed("force", [1.0, "a"]) is None and typed("force", "[1.0]") is None and typed("force", None) is None
+    assert typed("force", [1.0, float("nan")]) is None  # a NaN entry is missing: not a list of numbers
+    assert typed("applied_force", np.array([1.0, np.nan])) is None
+    assert sweep._clean([np.float64(1.5), (np.int64(2), float("nan"))]) == [1.5, [2, None]]
+    row = sweep._typed_row({"case": 1, "kp": 3, "extra": "dropped"})
+    assert list(row) == list(sweep.COLUMNS) and row["kp"] == 3.0 and row["message"] == "" and row["force"] is None
+
+
+def test_a_case_whose_parameters_are_not_valid_is_an_error_row_with_what_it_was_given(monkeypatch):
+    """run_case of a case that normalize_case refuses is a row with status 'error', the message naming the
+    exception, its given parameters where they fit their columns (its id and label too), and nothing run."""
+    ran = []
+    monkeypatch.setattr(sweep, "_simulate_case", lambda *args: ran.append(args))
+    row = sweep.run_case({"case": 5, "grid": "g", "kp": -1.0, "kv": 3.0, "force": [1.0, 2.0]})
+    assert ran == []
+    assert row["status"] == "error" and row["undisturbed_status"] == ""
+    assert row["message"].startswith("InputError: parameter 'kp' must be")
+    assert (row["case"], row["grid"], row["kp"], row["kv"], row["force"]) == (5, "g", -1.0, 3.0, [1.0, 2.0])
+    assert row["duration"] is None and row["decoupling_residual"] is None  # not given: missing, not a default
+    assert list(row) == list(sweep.COLUMNS)
+    assert sweep.run_case(["kp"])["message"].startswith("InputError: a case must be a table")
+
+
+def test_a_case_that_raises_while_it_runs_is_an_error_row_with_its_parameters(monkeypatch):
+    """A case whose simulation raises is a row with status 'error', the exception's type and text as the message,
+    and every parameter normalised (defaults filled in); Ctrl-C inside it is not a row but propagates."""
+    errors = [RuntimeError(), RuntimeError("the solver blew up")]
+
+    def boom(case, results_dir, base=None):
+        raise errors.pop(0)
+
+    monkeypatch.setattr(sweep, "_simulate_case", boom)
+    assert sweep.run_case({})["message"] == "RuntimeError:"  # an exception without text
+    row = sweep.run_case({"case": 2, "kp": 30.0})
+    assert row["status"] == "error" and row["message"] == "RuntimeError: the solver blew up"
+    assert row["kp"] == 30.0 and row["kv"] == 10.0 and row["window"] == [1.0, 2.0] and row["case"] == 2
+    assert row["wall_time"] >= 0.0
+
+    def interrupted(case, results_dir, base=None):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(sweep, "_simulate_case", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        sweep.run_case({"case": 2})
+    seen = []
+    monkeypatch.setattr(sweep, "_simulate_case", lambda case, results_dir, base=None: seen.append(results_dir) or {})
+    sweep.run_case({"case": 1}, write_results=True, out_dir="out")
+    sweep.run_case({"case": 1})
+    assert seen == [Path("out") / "cases", None]
