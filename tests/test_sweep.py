@@ -1273,3 +1273,144 @@ def test_a_case_that_raises_while_it_runs_is_an_error_row_with_its_parameters(mo
     sweep.run_case({"case": 1}, write_results=True, out_dir="out")
     sweep.run_case({"case": 1})
     assert seen == [Path("out") / "cases", None]
+
+
+def _rows_of(spec) -> dict:
+    """A row for each case of ``spec``: one of each status, with missing metrics, lists and an infinite value."""
+    statuses = ["completed", "singular", "solver_failed", "error"]
+    rows = {}
+    for case in sweep.load_spec(spec).cases:
+        i = case["case"]
+        metrics = {"status": statuses[i % 4], "undisturbed_status": "completed" if i % 4 != 3 else "",
+                   "applied_force": [100.0, -50.0, 0.0, 1e-300] if i % 4 != 3 else None, "stop_time": 0.5 + i,
+                   "decoupling_residual": None if i % 4 else 4.2e-15, "rms_error": 0.1 + 0.2, "peak_error": None,
+                   "late_error": float(i), "peak_tau": float("inf"), "clipped_fraction": 0.0, "wall_time": 0.25,
+                   "message": f"disturbed: case {i}, \"quoted\"; µ" if i % 4 else ""}
+        rows[i] = sweep._typed_row({**case, **metrics})
+    return rows
+
+
+def test_a_journal_keeps_every_kind_of_row_and_a_resume_takes_them_back_exactly(tmp_path, monkeypatch):
+    """The journal records each finished row (each status, missing values, lists, infinities, text with quotes
+    and non-ASCII) under a header naming the spec; a second run of the same spec runs nothing and returns the
+    journal's rows exactly, with their types."""
+    spec = {"description": "every kind", "base": {"torque_limit": [float("inf"), 30.0, 20.0, 10.0]},
+            "grid": {"kp": [10.0, 20.0, 30.0, 40.0]}}
+    expected = _rows_of(spec)
+    monkeypatch.setattr(sweep, "run_case", lambda params, **kwargs: dict(expected[params["case"]]))
+    first = sweep.run_sweep(spec, tmp_path, workers=1, progress=False)
+    _assert_same_typed_rows(first, [expected[i] for i in range(4)])
+    lines = (tmp_path / sweep.JOURNAL_NAME).read_text(encoding="utf-8").splitlines()
+    header = json.loads(lines[0])
+    from mm_pin import __version__
+
+    assert header == {"kind": "mm_pin sweep journal", "version": sweep.JOURNAL_VERSION,
+                      "spec_hash": sweep.parse_spec(spec).digest, "cases": 4, "source": "<dict>",
+                      "description": "every kind", "mm_pin_version": __version__, "checksums": True}
+    assert [json.loads(line)["case"] for line in lines[1:]] == [0, 1, 2, 3]
+
+    def never(params, **kwargs):
+        raise AssertionError(f"case {params['case']} ran again")
+
+    monkeypatch.setattr(sweep, "run_case", never)
+    again = sweep.run_sweep(spec, tmp_path, workers=1, progress=False)
+    _assert_same_typed_rows(again, first)
+    _assert_same_typed_rows(sweep.read_table(tmp_path / sweep.TABLE_NAME), first)
+
+
+def test_a_journal_from_another_spec_without_rows_starts_afresh_and_a_foreign_file_is_refused(tmp_path,
+                                                                                             monkeypatch, capsys):
+    """A journal whose spec differs but that holds no row is started afresh (nothing to keep); a file of that
+    name that is not a journal is refused; rows another mm_pin version wrote are kept, and the sweep says so."""
+    spec = {"grid": {"kp": [10.0, 20.0]}}
+    expected = _rows_of(spec)
+    monkeypatch.setattr(sweep, "run_case", lambda params, **kwargs: dict(expected[params["case"]]))
+    journal = tmp_path / sweep.JOURNAL_NAME
+    journal.write_text(json.dumps({"kind": "mm_pin sweep journal", "spec_hash": "0" * 20}) + "\n")
+    assert len(sweep.run_sweep(spec, tmp_path, workers=1, progress=False)) == 2
+    assert json.loads(journal.read_text().splitlines()[0])["spec_hash"] == sweep.parse_spec(spec).digest
+    lines = journal.read_text().splitlines()
+    header = json.loads(lines[0])
+    header["mm_pin_version"] = "0.0.1"
+    journal.write_text("\n".join([json.dumps(header), *lines[1:]]) + "\n")
+    monkeypatch.setattr(sweep, "run_case", lambda params, **kwargs: pytest.fail("a kept row ran again"))
+    sweep.run_sweep(spec, tmp_path, workers=1, progress=True)
+    assert "the journal's rows were computed by mm_pin 0.0.1" in capsys.readouterr().err
+    for text in ("", "not json\n", json.dumps({"kind": "notes"}) + "\n", "[1, 2]\n"):
+        journal.write_text(text)
+        with pytest.raises(InputError, match="is not a sweep journal"):
+            sweep.run_sweep(spec, tmp_path, workers=1, progress=False)
+
+
+def test_a_journal_value_must_be_of_its_columns_type():
+    """What a journal row may hold in each column: text in a text column (not None), an int (not a bool) in an
+    int column, a number or None in a float column, a number, a list of numbers or None in a JSON column."""
+    ok = [("message", ""), ("case", 3), ("delay", 0), ("kp", 2.5), ("kp", 2), ("rms_error", None),
+          ("force", None), ("force", [1.0, 2]), ("torque_limit", 40.0), ("torque_limit", float("inf"))]
+    bad = [("message", None), ("grid", 3), ("case", True), ("case", 3.0), ("case", None), ("delay", "0"),
+           ("kp", "2.5"), ("kp", True), ("kp", [1.0]), ("force", [1.0, "a"]), ("force", "[1.0]"), ("force", {}),
+           ("torque_limit", True)]
+    assert [c for c, v in ok if not sweep._of_column_type(c, v)] == []
+    assert [c for c, v in bad if sweep._of_column_type(c, v)] == []
+
+
+def test_a_journal_begun_before_checksums_still_checks_its_rows(tmp_path, monkeypatch, caplog):
+    """In a journal whose header does not promise checksums (an older mm_pin's), a row is still checked: one
+    whose block label is not its case's, or that carries a checksum that does not match, is ignored and runs
+    again; a number of another numeric type is read as its column's type."""
+    spec = {"grid": {"kp": [10.0, 20.0, 30.0, 40.0]}}
+    expected = _rows_of(spec)
+    monkeypatch.setattr(sweep, "run_case", lambda params, **kwargs: dict(expected[params["case"]]))
+    sweep.run_sweep(spec, tmp_path, workers=1, progress=False)
+    journal = tmp_path / sweep.JOURNAL_NAME
+    header, *rows = (json.loads(line) for line in journal.read_text().splitlines())
+    header.pop("checksums")
+    for row in rows:
+        row.pop("checksum")
+    rows[0]["grid"] = "another"
+    rows[1]["checksum"] = "0" * 16
+    rows[2]["stop_time"], expected[2]["stop_time"] = 3, 3.0  # an int in a float column: read as a float
+    journal.write_text("".join(json.dumps(x) + "\n" for x in [header, *rows]))
+    ran: list[int] = []
+
+    def again(params, **kwargs):
+        ran.append(params["case"])
+        return dict(expected[params["case"]])
+
+    monkeypatch.setattr(sweep, "run_case", again)
+    with caplog.at_level("WARNING", logger="mm_pin"):
+        resumed = sweep.run_sweep(spec, tmp_path, workers=1, progress=False)
+    assert ran == [0, 1]
+    notes = [r.getMessage() for r in caplog.records if "ignored line" in r.getMessage()]
+    assert len(notes) == 2 and "line 2" in notes[0] and "'grid'" in notes[0] and "line 3" in notes[1]
+    assert "checksum does not match" in notes[1]
+    _assert_same_typed_rows(resumed, [expected[i] for i in range(4)])
+
+
+def test_a_journal_cut_in_a_line_is_mended_so_that_every_row_stays_readable(tmp_path, monkeypatch, caplog):
+    """A journal whose last line was cut short (an interruption while it was written) loses that line only:
+    the resumed sweep reruns that case, the file then holds one whole JSON row per line, and a third run
+    finds every case there (it runs nothing and warns of nothing)."""
+    spec = {"grid": {"kp": [10.0, 20.0, 30.0]}}
+    expected = _rows_of(spec)
+    ran: list[int] = []
+
+    def run(params, **kwargs):
+        ran.append(params["case"])
+        return dict(expected[params["case"]])
+
+    monkeypatch.setattr(sweep, "run_case", run)
+    sweep.run_sweep(spec, tmp_path, workers=1, progress=False)
+    journal = tmp_path / sweep.JOURNAL_NAME
+    text = journal.read_text()
+    journal.write_text(text[: text.rindex("\n", 0, len(text) - 1) + 20])  # the last row cut after 19 characters
+    ran.clear()
+    sweep.run_sweep(spec, tmp_path, workers=1, progress=False)
+    assert ran == [2]
+    lines = journal.read_text().splitlines()
+    assert len(lines) == 4 and all(isinstance(json.loads(line), dict) for line in lines)
+    ran.clear()
+    with caplog.at_level("WARNING", logger="mm_pin"):
+        rows = sweep.run_sweep(spec, tmp_path, workers=1, progress=False)
+    assert ran == [] and not [r for r in caplog.records if "ignored" in r.getMessage()]
+    _assert_same_typed_rows(rows, [expected[i] for i in range(3)])
