@@ -426,3 +426,15 @@ def test_a_journal_line_that_is_not_a_row_is_named_on_the_command_line(tmp_path)
     warnings = [line for line in proc.stderr.splitlines() if line.startswith("mm-pin: warning: sweep: ignored")]
     assert len(warnings) == 1 and "line 4" in warnings[0] and "not a JSON object" in warnings[0], proc.stderr
     assert len(sweep.read_table(out / sweep.TABLE_NAME)) == 2
+
+
+def test_a_spec_of_exactly_the_case_limit_is_accepted(monkeypatch):
+    """The limit is on more than MAX_CASES cases: a spec of exactly MAX_CASES (here lowered to 6) is expanded,
+    one more case (in the same block or another) is refused."""
+    monkeypatch.setattr(sweep, "MAX_CASES", 6)
+    assert len(sweep.parse_spec({"grid": {"kp": [1.0, 2.0, 3.0], "kv": [1.0, 2.0]}})) == 6
+    assert len(sweep.parse_spec({"grid": {"kp": [1.0, 2.0]}, "random": {"n": 4, "kv": [1.0, 2.0]}})) == 6
+    with pytest.raises(InputError, match="7 cases, more than MAX_CASES = 6"):
+        sweep.parse_spec({"grid": {"kp": [1.0, 2.0]}, "random": {"n": 5, "kv": [1.0, 2.0]}})
+    with pytest.raises(InputError, match="7 cases, more than MAX_CASES = 6"):
+        sweep.parse_spec({"random": {"n": 7, "kv": [1.0, 2.0]}})

@@ -1414,3 +1414,16 @@ def test_a_journal_cut_in_a_line_is_mended_so_that_every_row_stays_readable(tmp_
         rows = sweep.run_sweep(spec, tmp_path, workers=1, progress=False)
     assert ran == [] and not [r for r in caplog.records if "ignored" in r.getMessage()]
     _assert_same_typed_rows(rows, [expected[i] for i in range(3)])
+
+
+def test_a_spec_file_is_its_own_source_and_description(tmp_path):
+    """A spec read from a TOML file records the file as its source (the journal's header names it) and its
+    description; a dict's source is '<dict>'; an expanded spec is returned as it is."""
+    path = tmp_path / "mine.toml"
+    path.write_text('description = "two gains"\n[grid]\nkp = [16.0, 25.0]\n', encoding="utf-8")
+    spec = sweep.load_spec(path)
+    assert (spec.source, spec.description, len(spec)) == (str(path), "two gains", 2)
+    assert spec.digest == sweep.load_spec({"description": "other text", "grid": {"kp": [16.0, 25.0]}}).digest
+    assert sweep.load_spec({"grid": {"kp": [16.0]}}).source == "<dict>"
+    assert sweep.load_spec(spec) is spec
+    assert sweep.load_spec(str(path)).cases == spec.cases
