@@ -271,3 +271,94 @@ def test_the_example_scenario_spec_expands_as_documented():
     assert sorted({c["payload_mass"] for c in spec.cases}) == [0.0, 1.0, 2.0]
     assert all(c["kp"] == tiago.gains["kp"] and c["window"] == list(tiago.push["window"]) for c in spec.cases)
 
+
+
+class _Recorded:
+    """A finished run as the sweep reads it (no simulation)."""
+
+    def __init__(self) -> None:
+        self.t = np.linspace(0.0, 1.0, 3)
+        self.e = np.zeros((3, 2))
+        self.tau = np.zeros((3, 4))
+        self.status, self.message, self.stop_time, self.clipped_fraction = "completed", "", 1.0, None
+
+    def decoupling_residual(self, other) -> float:
+        return 0.0
+
+
+def _record_runs(monkeypatch) -> tuple[list, list]:
+    """Replace ``make_controller`` and ``simulate`` by recorders; their calls, in order."""
+    import mm_pin.qp
+    import mm_pin.simulate
+
+    controllers: list = []
+    runs: list = []
+    monkeypatch.setattr(mm_pin.qp, "make_controller",
+                        lambda kind, robot, task, **options: controllers.append((kind, robot, task, options)) or kind)
+    monkeypatch.setattr(mm_pin.simulate, "simulate",
+                        lambda plant, controller, **options: runs.append((plant, options)) or _Recorded())
+    return controllers, runs
+
+
+def test_a_scenarios_controller_limits_and_solver_options_reach_each_case(monkeypatch, tmp_path):
+    """A sweep on a scenario gives each case the scenario's start, task and solver options (method, rtol, atol),
+    and, with its limit-aware controller, the singularity policy, the per-joint torque table and the scaled
+    velocity limits of its [limits]; a case's torque_limit then replaces the effort of every joint. The
+    closed-form law refuses a singularity policy other than 'stop'."""
+    from mm_pin.limits import limits_of
+
+    base = sweep.as_scenario({**PAPER_CASE, "run": {"duration": 1.0, "dt": 0.02, "method": "LSODA", "rtol": 1e-7,
+                                                    "atol": 1e-9},
+                              "controller": {"kind": "qp", "singularity": "damped"},
+                              "limits": {"torque_limit": {"arm_joint1": 9.0, "arm_joint2": 7.0},
+                                         "velocity_scale": 0.5}})
+    controllers, runs = _record_runs(monkeypatch)
+    case = sweep.normalize_case({}, base)
+    assert case["controller"] == "qp" and case["torque_limit"] is None  # a per-joint table is not a number
+    sweep._simulate_case(case, None, base)
+    robot = sweep._scenario_robot(base)
+    scenario = base.scenario(robot)
+    urdf = limits_of(robot)
+    inputs = [robot.model.names[j] for j in robot.joint_ids]  # the joint of each torque
+    for kind, model, task, options in controllers:
+        assert kind == "qp" and model is robot and options["singularity"] == "damped"
+        assert type(task) is type(base.trajectory(robot, scenario))
+        limits = options["limits"]
+        assert np.array_equal(limits.velocity, 0.5 * urdf.velocity)
+        table = {**dict(zip(inputs, urdf.effort, strict=True)), "arm_joint1": 9.0, "arm_joint2": 7.0}
+        assert dict(zip(inputs, limits.effort, strict=True)) == table
+    for _, options in runs:
+        assert (options["method"], options["rtol"], options["atol"]) == ("LSODA", 1e-7, 1e-9)
+        assert np.array_equal(options["initial_coordinates"], scenario.initial_coordinates)
+        assert (options["duration"], options["dt"]) == (1.0, 0.02)
+    controllers.clear()
+    sweep._simulate_case(sweep.normalize_case({"torque_limit": 5.0}, base), None, base)
+    assert np.array_equal(controllers[0][3]["limits"].effort, np.full_like(urdf.effort, 5.0))
+    with pytest.raises(InputError, match="singularity = 'damped'"):
+        sweep._simulate_case(sweep.normalize_case({"controller": "closed-form"}, base), None, base)
+    unlimited = sweep.as_scenario({**PAPER_CASE, "controller": {"kind": "qp"}, "limits": {"source": "none"}})
+    controllers.clear()
+    sweep._simulate_case(sweep.normalize_case({}, unlimited), None, unlimited)
+    assert np.isfinite(urdf.velocity).any()  # (the URDF's limits are not none)
+    assert not np.isfinite(controllers[0][3]["limits"].velocity).any()  # [limits] source = "none": none
+
+
+def test_a_scenarios_values_are_the_defaults_of_its_cases():
+    """scenario_defaults is what the scenario sets, by the parameter it maps to (SCENARIO_KEYS): PAPER_CASE's
+    gains, window, run and payload; the rest, its push's force included (force_scale multiplies the
+    scenario's), keep the sweep's defaults; a case's own value replaces the scenario's."""
+    base = sweep.as_scenario({**PAPER_CASE, "plant": {"payload_mass": 0.5, "inertia_scale": 1.1,
+                                                      "control_rate": 250.0},
+                              "limits": {"torque_limit": 6.0, "friction": 0.7}, "controller": {"kind": "qp"}})
+    assert sweep.scenario_defaults(base) == {
+        "robot": "paper", "kp": 16.0, "kv": 8.0, "window": [0.3, 0.6], "duration": 1.0, "dt": 0.02,
+        "controller": "qp", "payload_mass": 0.5, "inertia_scale": 1.1, "control_rate": 250.0, "torque_limit": 6.0,
+        "grip": 0.7}
+    case = sweep.normalize_case({"kv": 9.0}, base)
+    assert (case["kp"], case["kv"], case["force"], case["force_scale"], case["observer_gain"]) == (
+        16.0, 9.0, None, 1.0, None)
+    assert case["window"] == [0.3, 0.6] and case["delay"] == 0 and case["payload_offset"] == [0.0, 0.0, 0.0]
+    assert sweep.as_scenario(base) is base and sweep.as_scenario(None) is None
+    assert sweep.as_scenario("paper").robot == {"preset": "paper"}
+    with pytest.raises(InputError, match="scenario must be"):
+        sweep.as_scenario(3)
