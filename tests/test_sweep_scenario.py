@@ -360,5 +360,8 @@ def test_a_scenarios_values_are_the_defaults_of_its_cases():
     assert case["window"] == [0.3, 0.6] and case["delay"] == 0 and case["payload_offset"] == [0.0, 0.0, 0.0]
     assert sweep.as_scenario(base) is base and sweep.as_scenario(None) is None
     assert sweep.as_scenario("paper").robot == {"preset": "paper"}
+    from types import MappingProxyType
+
+    assert sweep.as_scenario(MappingProxyType(PAPER_CASE)) == sweep.as_scenario(PAPER_CASE)  # any mapping
     with pytest.raises(InputError, match="scenario must be"):
         sweep.as_scenario(3)
