@@ -1427,3 +1427,64 @@ def test_a_spec_file_is_its_own_source_and_description(tmp_path):
     assert sweep.load_spec({"grid": {"kp": [16.0]}}).source == "<dict>"
     assert sweep.load_spec(spec) is spec
     assert sweep.load_spec(str(path)).cases == spec.cases
+
+
+class _FailedFuture:
+    """A future whose case never came back: its worker died (``error``) or it was cancelled."""
+
+    def __init__(self, status: str) -> None:
+        self.status = status
+
+    def done(self) -> bool:
+        return True
+
+    def exception(self):
+        if self.status == "cancelled":
+            raise RuntimeError("cancelled by the scheduler")
+        return OSError("worker tcp://w1 died")
+
+
+class _LossyClient(_InlineClient):
+    """An inline client whose worker dies on case 1 and which cancels case 2."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.keys: list[str] = []
+
+    def submit(self, fn, params, *, pure, key, **options):
+        self.keys.append(key)
+        assert pure is False  # each case runs, never a cached result of an earlier one
+        if params["case"] == 1:
+            return _FailedFuture("error")
+        if params["case"] == 2:
+            return _FailedFuture("cancelled")
+        return super().submit(fn, params, pure=pure, key=key, **options)
+
+
+def test_a_case_the_cluster_loses_is_an_error_row_that_the_next_run_retries(tmp_path, monkeypatch):
+    """On a Dask scheduler, a case whose worker died or that was cancelled is an 'error' row of this run's table
+    whose message says the executor failed and why, but it is not journaled: running the sweep again runs
+    those cases only. Each submission has its own key, named after its case."""
+    monkeypatch.setattr(sweep, "run_case", _instant_case)
+    spec = {"grid": {"kp": [10.0, 20.0, 30.0]}}
+    lossy = _LossyClient()
+    monkeypatch.setattr(sweep, "_connect", lambda scheduler, timeout: lossy)
+    rows = sweep.run_sweep(spec, tmp_path, scheduler="tcp://127.0.0.1:8786", progress=False)
+    assert [r["status"] for r in rows] == ["completed", "error", "error"]
+    assert rows[1]["message"] == "executor failed: OSError: worker tcp://w1 died"
+    assert rows[2]["message"] == "executor failed: RuntimeError: cancelled by the scheduler"
+    assert (rows[1]["kp"], rows[2]["kp"]) == (20.0, 30.0) and rows[1]["undisturbed_status"] == ""
+    assert [k.rsplit("-", 1)[0] for k in lossy.keys] == ["mm_pin-case-0", "mm_pin-case-1", "mm_pin-case-2"]
+    assert len(set(lossy.keys)) == 3
+    journaled = [json.loads(line)["case"] for line in (tmp_path / sweep.JOURNAL_NAME).read_text().splitlines()[1:]]
+    assert journaled == [0]
+    healthy = _InlineClient()
+    monkeypatch.setattr(sweep, "_connect", lambda scheduler, timeout: healthy)
+    rows = sweep.run_sweep(spec, tmp_path, scheduler="tcp://127.0.0.1:8786", progress=False)
+    assert len(healthy.options) == 2 and [r["status"] for r in rows] == ["completed"] * 3
+
+    def unreachable(scheduler, timeout):
+        raise sweep.SchedulerError("down")
+
+    monkeypatch.setattr(sweep, "_connect", unreachable)  # every case is journaled: no scheduler is needed
+    assert sweep.run_sweep(spec, tmp_path, scheduler="tcp://127.0.0.1:8786", progress=False) == rows
