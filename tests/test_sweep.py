@@ -1488,3 +1488,38 @@ def test_a_case_the_cluster_loses_is_an_error_row_that_the_next_run_retries(tmp_
 
     monkeypatch.setattr(sweep, "_connect", unreachable)  # every case is journaled: no scheduler is needed
     assert sweep.run_sweep(spec, tmp_path, scheduler="tcp://127.0.0.1:8786", progress=False) == rows
+
+
+def test_a_sweeps_options_are_checked_before_anything_runs(tmp_path, monkeypatch):
+    """run_sweep refuses, before it writes anything, workers that are not an integer >= 1, a scheduler that is
+    not an address, a connect timeout that is not a finite number > 0, an output folder that is a file, and a
+    journal or table name taken by a folder; addresses of the documented forms are accepted."""
+    monkeypatch.setattr(sweep, "run_case", _instant_case)
+    spec = {"grid": {"kp": [10.0]}}
+    for options, words in [({"workers": 0}, "workers must be an integer >= 1, got 0"),
+                           ({"workers": True}, "got True"), ({"workers": 2.0}, "got 2.0"),
+                           ({"scheduler": "localhost"}, "tcp://HOST:PORT"),
+                           ({"scheduler": "tcp://host:port"}, "tcp://HOST:PORT"),
+                           ({"scheduler": "tcp://a b:8786"}, "tcp://HOST:PORT"), ({"scheduler": 8786}, "got 8786"),
+                           ({"scheduler": "tcp://h:8786", "connect_timeout": 0}, "connect_timeout"),
+                           ({"scheduler": "tcp://h:8786", "connect_timeout": float("inf")}, "connect_timeout"),
+                           ({"scheduler": "tcp://h:8786", "connect_timeout": "5"}, "connect_timeout"),
+                           ({"scheduler": "tcp://h:8786", "connect_timeout": True}, "connect_timeout")]:
+        with pytest.raises(InputError, match=re.escape(words)):
+            sweep.run_sweep(spec, tmp_path / "out", progress=False, **options)
+    assert not (tmp_path / "out").exists()
+    (tmp_path / "file").write_text("")
+    with pytest.raises(InputError, match="the sweep's output folder .*file is a file, not a folder"):
+        sweep.run_sweep(spec, tmp_path / "file", workers=1, progress=False)
+    for name in (sweep.JOURNAL_NAME, sweep.TABLE_NAME):
+        (tmp_path / name / name).mkdir(parents=True)
+        with pytest.raises(InputError, match=f"{re.escape(name)} is a folder"):
+            sweep.run_sweep(spec, tmp_path / name, workers=1, progress=False)
+    connected = []
+    monkeypatch.setattr(sweep, "_connect", lambda scheduler, timeout: connected.append((scheduler, timeout)) or
+                        _InlineClient())
+    for i, address in enumerate(["tcp://127.0.0.1:8786", " tls://scheduler.example:8786/ ", "[::1]:8786",
+                                 "tcp://[fe80::1]:1", "TCP://[FE80::1]:8786"]):
+        sweep.run_sweep(spec, tmp_path / f"ok{i}", scheduler=address, progress=False, connect_timeout=2)
+    assert connected == [("tcp://127.0.0.1:8786", 2), ("tls://scheduler.example:8786/", 2), ("[::1]:8786", 2),
+                         ("tcp://[fe80::1]:1", 2), ("TCP://[FE80::1]:8786", 2)]
