@@ -1523,3 +1523,64 @@ def test_a_sweeps_options_are_checked_before_anything_runs(tmp_path, monkeypatch
         sweep.run_sweep(spec, tmp_path / f"ok{i}", scheduler=address, progress=False, connect_timeout=2)
     assert connected == [("tcp://127.0.0.1:8786", 2), ("tls://scheduler.example:8786/", 2), ("[::1]:8786", 2),
                          ("tcp://[fe80::1]:1", 2), ("TCP://[FE80::1]:8786", 2)]
+
+
+class _InlinePool:
+    """Stands for ProcessPoolExecutor: runs each submitted case at once, here; a case with kp = 20 cannot
+    be sent (its future fails), one with kp = 30 finds the pool broken."""
+
+    made: list[_InlinePool] = []
+
+    def __init__(self, max_workers, mp_context=None, initializer=None, initargs=()) -> None:
+        self.max_workers, self.initializer, self.initargs = max_workers, initializer, initargs
+        self.submitted: list[int] = []
+        self.shutdowns: list[bool] = []
+        _InlinePool.made.append(self)
+
+    def submit(self, fn, params):
+        from concurrent.futures import Future
+        from concurrent.futures.process import BrokenProcessPool
+
+        future: Future = Future()
+        self.submitted.append(params["case"])
+        if params["kp"] == 20.0:
+            future.set_exception(TypeError("cannot pickle the case"))
+        elif params["kp"] == 30.0:
+            future.set_exception(BrokenProcessPool("a worker died\n  abruptly"))
+        else:
+            future.set_result(fn(params))
+        return future
+
+    def shutdown(self, wait=True, cancel_futures=False) -> None:
+        self.shutdowns.append(wait)
+
+
+def test_a_pool_sweep_journals_its_rows_and_reports_a_lost_case_or_a_broken_pool(tmp_path, monkeypatch):
+    """On a local pool (here one that runs the cases inline) each row is journaled as it comes; a case whose
+    future fails is an error row that is not journaled; a broken pool stops the sweep at once with an
+    ExecutorError that says what broke and how many cases the journal keeps; the pool's workers start with the
+    sweep's process id (which they watch)."""
+    import concurrent.futures
+
+    monkeypatch.setattr(sweep, "run_case", _instant_case)
+    monkeypatch.setattr(concurrent.futures, "ProcessPoolExecutor", _InlinePool)
+    _InlinePool.made.clear()
+    rows = sweep.run_sweep({"grid": {"kp": [10.0, 20.0, 40.0]}}, tmp_path / "a", workers=2, progress=False)
+    pool = _InlinePool.made[-1]
+    assert pool.max_workers == 2 and pool.initializer is sweep._worker_start and pool.initargs == (os.getpid(),)
+    assert pool.submitted == [0, 1, 2] and pool.shutdowns == [True]
+    assert [r["status"] for r in rows] == ["completed", "error", "completed"]
+    assert rows[1]["message"] == "executor failed: TypeError: cannot pickle the case"
+    journal = tmp_path / "a" / sweep.JOURNAL_NAME
+    assert sorted(json.loads(line)["case"] for line in journal.read_text().splitlines()[1:]) == [0, 2]
+    with pytest.raises(sweep.ExecutorError) as info:
+        sweep.run_sweep({"grid": {"kp": [10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0]}}, tmp_path / "b", workers=2,
+                        progress=False)
+    message = str(info.value)
+    assert "BrokenProcessPool: a worker died abruptly" in message and "if __name__ == '__main__':" in message
+    # the first window (two cases a worker) came back together: its two good rows are kept (not the lost one)
+    assert _InlinePool.made[-1].submitted == [0, 1, 2, 3]
+    assert f"2 of 7 cases are finished and kept in {tmp_path / 'b' / sweep.JOURNAL_NAME}" in message
+    kept = (tmp_path / "b" / sweep.JOURNAL_NAME).read_text().splitlines()[1:]
+    assert sorted(json.loads(line)["case"] for line in kept) == [0, 3]  # (in the order they came back)
+    assert _InlinePool.made[-1].shutdowns == [False]  # stopped at once
