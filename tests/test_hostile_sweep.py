@@ -438,3 +438,20 @@ def test_a_spec_of_exactly_the_case_limit_is_accepted(monkeypatch):
         sweep.parse_spec({"grid": {"kp": [1.0, 2.0]}, "random": {"n": 5, "kv": [1.0, 2.0]}})
     with pytest.raises(InputError, match="7 cases, more than MAX_CASES = 6"):
         sweep.parse_spec({"random": {"n": 7, "kv": [1.0, 2.0]}})
+
+
+def test_an_address_accepts_tcp_only_where_something_listens():
+    """_accepts_tcp (which tells "nothing there" from "something that is not a scheduler"): a listening local
+    port accepts, with or without tcp:// and a trailing slash, a closed one does not, nor a port that is not a
+    number, nor another scheme (its security settings are the Dask client's)."""
+    import socket
+
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen()
+        port = server.getsockname()[1]
+        for address in (f"tcp://127.0.0.1:{port}", f"127.0.0.1:{port}", f"tcp://127.0.0.1:{port}/"):
+            assert sweep._accepts_tcp(address, 5.0), address
+        assert not sweep._accepts_tcp(f"tls://127.0.0.1:{port}", 5.0)
+    assert not sweep._accepts_tcp(f"tcp://127.0.0.1:{port}", 5.0)  # closed now
+    assert not sweep._accepts_tcp("tcp://127.0.0.1:port", 5.0)
