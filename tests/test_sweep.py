@@ -1584,3 +1584,44 @@ def test_a_pool_sweep_journals_its_rows_and_reports_a_lost_case_or_a_broken_pool
     kept = (tmp_path / "b" / sweep.JOURNAL_NAME).read_text().splitlines()[1:]
     assert sorted(json.loads(line)["case"] for line in kept) == [0, 3]  # (in the order they came back)
     assert _InlinePool.made[-1].shutdowns == [False]  # stopped at once
+
+
+class _CountingClient(_InlineClient):
+    """An inline client with the given workers, which records how many cases were submitted before the sweep
+    first looked at a result."""
+
+    def __init__(self, workers: dict) -> None:
+        super().__init__()
+        self.workers, self.submitted, self.first_look = workers, 0, None
+
+    def scheduler_info(self) -> dict:
+        return {"workers": self.workers}
+
+    def submit(self, fn, params, *, pure, key, **options):
+        self.submitted += 1
+        future = super().submit(fn, params, pure=pure, key=key, **options)
+        client = self
+
+        class Watched(_DoneFuture):
+            def done(self) -> bool:
+                if client.first_look is None:
+                    client.first_look = client.submitted
+                return True
+
+        return Watched(future.row)
+
+
+def test_a_dask_sweep_keeps_two_cases_a_worker_thread_in_flight(tmp_path, monkeypatch, capsys):
+    """On a Dask scheduler the sweep submits two cases per worker thread (at least 8) before it waits for a
+    result, so that the cluster is never idle and its queue never holds the whole sweep; a scheduler without
+    workers yet is said, and the cases wait for them."""
+    monkeypatch.setattr(sweep, "run_case", _instant_case)
+    spec = {"grid": {"kp": [float(k) for k in range(10, 26)]}}  # 16 cases
+    for workers, window in [({"w1": {"nthreads": 4}, "w2": {"nthreads": 3}}, 14), ({"w1": {"nthreads": 1}}, 8),
+                            ({}, 8)]:
+        client = _CountingClient(workers)
+        monkeypatch.setattr(sweep, "_connect", lambda scheduler, timeout, client=client: client)
+        rows = sweep.run_sweep(spec, tmp_path / str(window) / str(len(workers)), scheduler="tcp://h:1", progress=True)
+        assert client.first_look == window and client.submitted == 16 and len(rows) == 16
+        said = "sweep: the scheduler has no workers yet; the cases wait for them" in capsys.readouterr().err
+        assert said == (not workers)
