@@ -455,3 +455,46 @@ def test_an_address_accepts_tcp_only_where_something_listens():
         assert not sweep._accepts_tcp(f"tls://127.0.0.1:{port}", 5.0)
     assert not sweep._accepts_tcp(f"tcp://127.0.0.1:{port}", 5.0)  # closed now
     assert not sweep._accepts_tcp("tcp://127.0.0.1:port", 5.0)
+
+
+def test_the_scheduler_probe_tells_a_scheduler_from_another_dask_server(monkeypatch):
+    """The probe asks the server at the address who it is: a Scheduler passes, another Dask server (a Worker, a
+    Nanny) is a SchedulerError naming what it is, and so is a reply that is no identity at all; the question is
+    the identity operation, sent within the timeout given; a tls:// address is left to the Dask client."""
+    pytest.importorskip("distributed")
+    import distributed.comm
+
+    asked: list = []
+
+    class Comm:
+        def __init__(self, reply) -> None:
+            self.reply = reply
+
+        async def write(self, message) -> None:
+            asked.append(message)
+
+        async def read(self):
+            return self.reply
+
+        def abort(self) -> None:
+            pass
+
+    def connect_to(reply):
+        async def connect(address, timeout):
+            asked.append((address, timeout))
+            return Comm(reply)
+
+        return connect
+
+    monkeypatch.setattr(distributed.comm, "connect", connect_to({"type": "Scheduler", "id": "s"}))
+    assert sweep._probe_scheduler("tcp://127.0.0.1:8786", 3.0) is None
+    assert asked == [("tcp://127.0.0.1:8786", 3.0), {"op": "identity", "reply": True}]
+    assert sweep._probe_scheduler("TCP://127.0.0.1:8786", 3.0) is None and len(asked) == 4  # the scheme in capitals
+    monkeypatch.setattr(distributed.comm, "connect", connect_to({"type": "Worker"}))
+    with pytest.raises(sweep.SchedulerError, match="tcp://127.0.0.1:8786 is a Dask Worker, not a scheduler"):
+        sweep._probe_scheduler("tcp://127.0.0.1:8786", 3.0)
+    monkeypatch.setattr(distributed.comm, "connect", connect_to("HTTP/1.1 400"))
+    with pytest.raises(sweep.SchedulerError, match="127.0.0.1:8786 is a .*, not a scheduler"):
+        sweep._probe_scheduler("127.0.0.1:8786", 3.0)
+    asked.clear()
+    assert sweep._probe_scheduler("tls://127.0.0.1:8786", 3.0) is None and asked == []
