@@ -99,18 +99,27 @@ def test_force_arrows_appear_only_while_the_force_acts(shots):
     assert magenta[1.5] > 150 and magenta[0.5] < 10 and magenta[3.5] < 10, magenta
 
 
+#: Attempts at the live viewer's screenshot, and each one's limit [s]: on a loaded machine headless Chromium
+#: now and then never ends its virtual-time budget on the live page (its websocket holds virtual time; measured
+#: 3 stalls in 13 attempts at a load of about 5 on 2 cores), so a stalled browser is killed and started again.
+LIVE_SHOT_ATTEMPTS, LIVE_SHOT_LIMIT_S = 4, 120.0
+
+
 def test_live_viewer_shows_the_robot_and_plays_when_a_browser_connects(browser, tmp_path):
-    """``replay --live --once`` waits for a browser; Chromium opening its loopback URL sees the robot, then it plays."""
+    """``replay --live`` waits for a browser; Chromium opening its loopback URL sees the robot, it plays, and
+    Ctrl-C then stops the command (exit 130) and its server."""
+    import signal
     import subprocess
     import sys
 
     from PIL import Image
     from test_replay import _CLI, _gone, _Output, _server_pid
 
+    from mm_pin.errors import MmPinError
     from mm_pin.results import write_csv
 
     csv = write_csv(tmp_path / "result.csv", synthetic_result(duration=2.0))
-    cmd = [sys.executable, "-c", _CLI, "replay", str(csv), "--live", "--once", "--speed", "4"]
+    cmd = [sys.executable, "-c", _CLI, "replay", str(csv), "--live", "--speed", "4"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         stdout = _Output(proc)
@@ -119,10 +128,18 @@ def test_live_viewer_shows_the_robot_and_plays_when_a_browser_connects(browser, 
         assert url.startswith("http://127.0.0.1:")
         # 2 s of virtual time, or 10 s of real time where a loaded machine stalls virtual time on the
         # page's websocket: the played motion lasts 0.5 s and the page keeps its last frame.
-        png = screenshot_html(url, tmp_path / "live.png", size=SIZE, browser=browser, virtual_time_ms=2000,
-                              timeout=HANG_LIMIT_S)
-        assert proc.wait(timeout=HANG_LIMIT_S) == 0, proc.stderr.read() if proc.stderr else ""
-        stdout.until("playing 2 s", timeout=HANG_LIMIT_S)
+        for attempt in range(LIVE_SHOT_ATTEMPTS):
+            try:
+                png = screenshot_html(url, tmp_path / "live.png", size=SIZE, browser=browser, virtual_time_ms=2000,
+                                      timeout=LIVE_SHOT_LIMIT_S)
+                break
+            except MmPinError as exc:
+                if "did not finish" not in str(exc) or attempt == LIVE_SHOT_ATTEMPTS - 1:
+                    raise
+        stdout.until("done; the animation controls are in the viewer's panel", timeout=HANG_LIMIT_S)
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=HANG_LIMIT_S) == 130, proc.stderr.read() if proc.stderr else ""
+        assert "playing 2 s" in stdout.until("stopped", timeout=HANG_LIMIT_S)
         assert _gone(_server_pid(output))
         hsv = np.asarray(Image.open(png).convert("RGB").convert("HSV")).astype(int)
         assert _mask(hsv, BLUE).sum() > 1000 and _mask(hsv, ORANGE).sum() > 100
