@@ -600,3 +600,188 @@ def test_the_active_acceleration_bounds_are_those_the_step_reaches(robot: Mobile
         assert np.all(gap[flagged] < 1e-5) and np.all(flagged[gap < 1e-10])
         active += int(flagged.sum())
     assert active >= 5  # the comparison is of steps where the bounds act
+
+
+@pytest.mark.parametrize("name", ["paper", "tiago"])
+def test_a_solved_step_reports_the_outputs_and_errors_of_the_closed_form_law(name: str) -> None:
+    """Besides its torques, a step the QP solves (limits off, always solved) reports what the closed-form
+    law reports at the same state: the outputs ``y``, their desired values, the errors and their rates,
+    and ``cond(Phi)``."""
+    robot, task, _, start = _case(name)
+    closed = DecouplingController(robot, task)
+    qp = LimitAwareController(robot, task, limits="none", always_solve=True)
+    closed.reset(np.array(start))
+    qp.reset(np.array(start))
+    for coords, zeta, w, rd, out in _pushed_states(robot, start, 5, seed=7):
+        a = closed.step(0.3, coords, zeta, w, rd, out)
+        b = qp.step(0.3, coords, zeta, w, rd, out)
+        assert qp.last["solver"] == "qp"
+        for field in ("y", "yd", "e", "edot"):
+            np.testing.assert_allclose(getattr(b, field), getattr(a, field), rtol=1e-12, atol=1e-12, err_msg=field)
+        assert b.cond == pytest.approx(a.cond, rel=1e-9)
+
+
+def _paper_states(robot: MobileManipulator, start: tuple[float, ...]):
+    """Two states of the paper's robot: at rest at ``start``, and moving with a hard push; with the
+    closed-form law's largest arm torque at each (``(coords, zeta, w, rd, out)`` twice, then the two peaks)."""
+    calm = np.array(start), np.zeros(robot.nzeta), np.zeros(robot.n_disturbance)
+    pushed = np.array(start), np.array([1.0, -0.5, 0.8, -0.6]), np.array([0.0, 0.0, 0.0, 300.0])
+    states = [(c, z, w, *evaluate(robot, robot.configuration_from_coordinates(c), z)) for c, z, w in (calm, pushed)]
+    closed = DecouplingController(robot)
+    closed.reset(np.array(start))
+    peaks = [float(np.max(np.abs(closed.step(0.3, *s).tau[2:]))) for s in states]
+    return states, peaks
+
+
+def test_each_step_is_counted_by_how_it_was_found_and_the_closed_form_is_tried_after_a_step_with_no_bound(
+        robot: MobileManipulator) -> None:
+    """A new controller, as one just reset, takes the closed-form law where it is inside every bound;
+    after a step with a bound active (a torque or an acceleration bound) it solves the next step (the
+    same answer), and tries the closed form again after one with none; a reset starts afresh, counts
+    at zero. ``counts`` holds one entry per way ("closed-form", "qp", "relaxed") and the damped steps
+    besides; ``last["task_residual"]`` is ``|A zeta_dot - b|`` of the task rows (:mod:`mm_pin.tasks`);
+    a damped step is solved, never short-cut, with ``lambda^2 = damping^2 (1 - (threshold / cond)^2)``."""
+    start = scenario_for(robot).initial_coordinates
+    (calm, pushed), (calm_peak, pushed_peak) = _paper_states(robot, start)
+    assert calm_peak < pushed_peak
+    limit = 0.5 * (calm_peak + pushed_peak)  # the calm state's torques are inside, the pushed state's are not
+    # arm rates of 2 rad/s at most; at 1.99 and -1.99 rad/s the law's -56 rad/s^2 on the second joint
+    # breaks its bound of -1 rad/s^2 ((-2 + 1.99) / h), its torques inside the effort limit
+    limits = limits_of(robot).with_effort([np.inf, np.inf, limit, limit]).with_values(
+        **{j: {"velocity": 2.0} for j in robot.arm_joints})
+    fast = np.array(start), np.array([0.0, 0.0, 1.99, -1.99]), np.zeros(robot.n_disturbance)
+    fast = (*fast, *evaluate(robot, robot.configuration_from_coordinates(fast[0]), fast[1]))
+    closed = DecouplingController(robot)
+    closed.reset(np.array(start))
+    for reset in (False, True):
+        ctrl = LimitAwareController(robot, limits=limits)
+        if reset:
+            ctrl.reset(np.array(start))
+        assert ctrl.counts == {"closed-form": 0, "qp": 0, "relaxed": 0, "damped": 0}
+        seen = []
+        for state in (calm, pushed, calm, calm, fast, calm, calm):
+            step = ctrl.step(0.3, *state)
+            seen.append(ctrl.last["solver"])
+            if state is pushed:
+                assert np.max(np.abs(step.tau)) <= limit * (1 + 1e-9) and ctrl.last["tau_active"][2:].any()
+                coords, zeta, _, _, out = state
+                rows = [t.compute(TaskContext(robot, 0.3, coords, zeta, None, out)) for t in ctrl.tasks]
+                gap = np.vstack([r.A for r in rows]) @ step.zeta_dot - np.concatenate([r.b for r in rows])
+                assert ctrl.last["task_residual"] == pytest.approx(float(np.linalg.norm(gap)), rel=1e-9)
+                assert ctrl.last["task_residual"] > 1e-3  # the square task cannot be kept within the bound
+            elif state is fast:
+                assert step.zeta_dot[3] == pytest.approx(-1.0, rel=1e-6)
+                assert ctrl.last["acc_active"].tolist() == [False, False, False, True]
+                assert not ctrl.last["tau_active"].any()
+            else:
+                np.testing.assert_allclose(step.tau, closed.step(0.3, *state).tau, rtol=1e-9, atol=1e-9)
+        assert seen == ["closed-form", "qp", "qp", "closed-form", "qp", "qp", "closed-form"], reset
+        assert ctrl.counts == {"closed-form": 3, "qp": 4, "relaxed": 0, "damped": 0}
+    ctrl.step(0.3, *pushed)  # a bound active, then a new run
+    ctrl.reset(np.array(start))
+    assert ctrl.counts == {"closed-form": 0, "qp": 0, "relaxed": 0, "damped": 0}
+    ctrl.step(0.3, *calm)
+    assert ctrl.last["solver"] == "closed-form"
+    # near the arm's singularity (theta2 = 0.01 rad: cond(Phi) near 500) in damped mode
+    coords = np.array(start)
+    coords[6] = 0.01
+    zeta, w = np.zeros(robot.nzeta), np.zeros(robot.n_disturbance)
+    rd, out = evaluate(robot, robot.configuration_from_coordinates(coords), zeta)
+    damped = LimitAwareController(robot, limits="none", singularity="damped", damping=0.2, damping_threshold=100.0)
+    damped.reset(np.array(start))
+    step = damped.step(0.3, coords, zeta, w, rd, out)
+    law = closed.step(0.3, coords, zeta, w, rd, out)
+    assert law.cond > 200.0 and step.cond == pytest.approx(law.cond, rel=1e-9)
+    assert damped.last["solver"] == "qp"
+    assert damped.last["damping"] == pytest.approx(0.2 ** 2 * (1.0 - (100.0 / law.cond) ** 2), rel=1e-12)
+    assert damped.counts == {"closed-form": 0, "qp": 1, "relaxed": 0, "damped": 1}
+    assert np.max(np.abs(step.zeta_dot[2:] - law.zeta_dot[2:])) > 1e-3 * np.max(np.abs(law.zeta_dot[2:]))
+
+
+class _GivesUp:
+    """A QP stage that finds no answer (as proxsuite stopping short at a far-off state)."""
+
+    def solve(self, *args, **kwargs):
+        return None
+
+    def reset(self) -> None:
+        pass
+
+
+def test_a_stage_one_that_gives_up_falls_back_to_the_torque_bounds_alone(robot: MobileManipulator) -> None:
+    """When stage 1 (with the softened acceleration bounds) finds no answer, the step is the least-squares
+    task within the torque bounds alone, reported as "relaxed": the optimum of ``min |A zeta_dot - b|^2``
+    s.t. ``P zeta_dot - Q tau = xi + D w``, ``|tau| <= tau_max``, found here over ``(zeta_dot, tau)`` by
+    trying every active set of the torque rows."""
+    start = scenario_for(robot).initial_coordinates
+    (_, pushed), (calm_peak, pushed_peak) = _paper_states(robot, start)
+    limit = 0.5 * (calm_peak + pushed_peak)
+    limits = limits_of(robot).with_effort([np.inf, np.inf, limit, limit])
+    ctrl = LimitAwareController(robot, limits=limits, guess_active_set=False)
+    ctrl.reset(np.array(start))
+    n, nt, na = robot.nzeta, 2, 2  # the arm's torque rows, the arm's acceleration rows (its velocity limits)
+    assert int(ctrl._kt.sum()) == nt and int(ctrl._ka.sum()) == na
+    ctrl._stage1[(n + na, 0, nt + na)] = _GivesUp()
+    coords, zeta, w, rd, out = pushed
+    step = ctrl.step(0.3, coords, zeta, w, rd, out)
+    assert ctrl.last["solver"] == "relaxed" and ctrl.counts["relaxed"] == 1
+    rows = [t.compute(TaskContext(robot, 0.3, coords, zeta, None, out)) for t in ctrl.tasks]
+    A, b = np.vstack([r.A for r in rows]), np.concatenate([r.b for r in rows])
+    H = np.zeros((2 * n, 2 * n))
+    H[:n, :n] = A.T @ A
+    H[n:, n:] = 1e-12 * np.eye(n)  # tau is fixed by the dynamics rows; a tiny weight keeps H definite
+    g = np.concatenate((-A.T @ b, np.zeros(n)))
+    E, e = np.hstack((rd.P, -rd.Q)), rd.xi + rd.D @ w
+    C = np.hstack((np.zeros((nt, n)), np.eye(n)[2:]))
+    oracle = _brute_force_qp(H, g, E, e, C, np.full(nt, -limit), np.full(nt, limit))
+    assert oracle is not None
+    np.testing.assert_allclose(step.zeta_dot, oracle[:n], rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(step.tau, oracle[n:], rtol=1e-6, atol=1e-6 * limit)
+    assert np.max(np.abs(step.tau[2:])) == pytest.approx(limit, rel=1e-9)  # a torque at its bound
+
+
+@pytest.mark.parametrize("push", ["D w", "paper D", "observer", "none"])
+def test_the_qp_cancels_the_push_the_closed_form_law_cancels(robot: MobileManipulator, push: str) -> None:
+    """With no bound active, the solved QP's torques are the closed-form law's with each way of knowing
+    the push: the measured ``D w``, the paper's block-diagonal ``D`` (``paper_D``), the observer's ``r``
+    (``estimate=``), or none (``compensate=False``)."""
+    from mm_pin.observer import MomentumObserver
+
+    start = scenario_for(robot).initial_coordinates
+    options = {"D w": {}, "paper D": {"paper_D": True}, "none": {"compensate": False},
+               "observer": {"disturbance_estimate": MomentumObserver(robot, 50.0)}}[push]
+    closed = DecouplingController(robot, **options)
+    qp = LimitAwareController(robot, limits="none", always_solve=True, **options)
+    closed.reset(np.array(start))
+    qp.reset(np.array(start))
+    rng = np.random.default_rng(8)
+    unpushed = None
+    for coords, zeta, w, rd, out in _pushed_states(robot, start, 4, seed=9):
+        estimate = rng.normal(0.0, 30.0, robot.nzeta) if push == "observer" else None
+        a = closed.step(0.3, coords, zeta, w, rd, out, estimate=estimate)
+        b = qp.step(0.3, coords, zeta, w, rd, out, estimate=estimate)
+        np.testing.assert_allclose(b.tau, a.tau, rtol=1e-9, atol=1e-9 * np.max(np.abs(a.tau)))
+        unpushed = qp.step(0.3, coords, zeta, 0.0 * w, rd, out, estimate=None if estimate is None else 0.0 * estimate)
+        # the push changes the torques unless it is not compensated
+        assert (np.max(np.abs(unpushed.tau - b.tau)) > 1.0) == (push != "none")
+    assert unpushed is not None
+
+
+def test_torque_bounds_are_the_efforts_with_the_wheels_lowered_to_their_grip(tiago_case) -> None:
+    """``torque_bounds`` is the effort limit per input, the wheels' lowered to the grip bound
+    ``margin mu N r`` of the posture the run starts from (only where that is lower), from the reset on."""
+    from mm_pin.limits import GripBound
+
+    robot, task, _, start = tiago_case
+    grip = GripBound(0.5)
+    wheel_grip = grip.torques(robot, np.array(start))
+    effort = np.array(limits_of(robot).effort, dtype=float)
+    effort[0], effort[1] = 0.5 * wheel_grip[0], 2.0 * wheel_grip[1]  # the right wheel's effort below its grip
+    limits = limits_of(robot).with_effort(effort.tolist())
+    ctrl = LimitAwareController(robot, task, limits=limits, grip=grip)
+    np.testing.assert_array_equal(ctrl.torque_bounds(), effort)  # no grip before a run starts
+    ctrl.reset(np.array(start))
+    expected = effort.copy()
+    expected[1] = wheel_grip[1]
+    np.testing.assert_allclose(ctrl.torque_bounds(), expected, rtol=1e-15)
+    assert np.all(np.isfinite(wheel_grip)) and np.all(wheel_grip > 0)
