@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import sys
+import types
 
 import numpy as np
 import pinocchio as pin
@@ -508,3 +509,345 @@ def test_simulation_one_on_mujoco_records_each_case_and_its_scenario(paper):
     meta = results["undisturbed"].metadata
     assert meta["case"] == "undisturbed"
     assert meta["scenario"]["duration"] == 0.05 and meta["scenario"]["kp"] == SIMULATION_I.kp
+
+
+def test_the_contact_record_is_the_floors_force_on_each_wheel_and_the_slip_of_its_contact_point(paper):
+    """Per wheel (right, left), the contact record is the floor's force on the wheel, its normal part
+    and its tangential part along and across the platform's heading (MuJoCo's external force on the wheel
+    body, ``cfrc_ext``), and the slip: the velocity of the contact point (the body's velocity from
+    ``mj_objectVelocity``, moved to the contact's position) along and across the heading. A wheel off
+    the floor has zero forces and the slip of its lowest point."""
+    plant = mp.build_mujoco(paper, friction=1.0)
+    model, data = plant.model, mujoco.MjData(plant.model)
+    coords = np.array(SIMULATION_I.initial_coordinates)
+    coords[2] = 0.7  # a heading that mixes world x and y
+    mp._place(plant, data, coords)
+    for _ in range(1000):  # settle on the contacts
+        mujoco.mj_step(model, data)
+    data.ctrl[:] = [6.0, -3.0, 1.0, -1.0]  # the wheels pull, one forward, one back
+    for _ in range(20):
+        mujoco.mj_step(model, data)
+    data.qvel[plant.dof[:2]] = [20.0, -12.0]  # spinning wheels: their contact points slide fast
+    data.qvel[5] = 0.4  # and the platform turns
+    state = mp._State(plant, data)
+    for lifted in (False, True):
+        if lifted:
+            data.qpos[2] += 0.01  # the wheels a centimetre above the floor
+        mujoco.mj_forward(model, data)
+        values = state.contacts()
+        R = np.array(data.xmat[plant.bodies[paper.root_joint]]).reshape(3, 3)
+        forward = np.array([R[0, 0], R[1, 0], 0.0]) / np.hypot(R[0, 0], R[1, 0])
+        lateral = np.array([-forward[1], forward[0], 0.0])
+        assert abs(forward @ [1.0, 0.0, 0.0]) < 0.9
+        mujoco.mj_rnePostConstraint(model, data)
+        for w, geom in enumerate(plant.wheel_geoms):
+            body = int(model.geom_bodyid[geom])
+            points = [np.array(data.contact[i].pos) for i in range(data.ncon)
+                      if geom in (data.contact[i].geom1, data.contact[i].geom2)]
+            assert len(points) == (0 if lifted else 1), (w, lifted)
+            force = np.array(data.cfrc_ext[body][3:])
+            speed = np.zeros(6)
+            mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_BODY, body, speed, 0)
+            centre = np.array(data.xpos[body])
+            point = centre - [0.0, 0.0, paper.r] if lifted else points[0]
+            v = speed[3:] + np.cross(speed[:3], point - centre)
+            scale = max(1.0, float(np.abs(force).max()))
+            assert values[w, 2] == pytest.approx(force[2], rel=1e-9, abs=1e-9 * scale), (w, lifted)
+            assert values[w, 3] == pytest.approx(force @ forward, rel=1e-9, abs=1e-9 * scale), (w, lifted)
+            assert values[w, 4] == pytest.approx(force @ lateral, rel=1e-9, abs=1e-9 * scale), (w, lifted)
+            assert values[w, 0] == pytest.approx(v @ forward, rel=1e-12, abs=1e-12), (w, lifted)
+            assert values[w, 1] == pytest.approx(v @ lateral, rel=1e-12, abs=1e-12), (w, lifted)
+            if not lifted:
+                assert force[2] > 100.0 and abs(force @ forward) > 1.0  # loaded, and pulling
+                assert abs(v @ forward) > 0.5  # the spin's slip
+    assert np.all(values[:, 2:] == 0.0)
+
+
+def _offset_robot(tmp_path):
+    """The paper's robot written with its platform origin off P0 (the axle 5 cm behind it and 2.5 cm higher)
+    and with the right wheel and the elbow turning about the negative axes (signs -1)."""
+    import xml.etree.ElementTree as ET
+    from pathlib import Path
+
+    import mm_pin
+
+    root = ET.parse(Path(mm_pin.__file__).parent.parent / "urdf" / "mobile_manipulator.urdf").getroot()
+    for joint in root.iter("joint"):
+        name, origin = joint.get("name"), joint.find("origin")
+        if name in ("wheel_right_joint", "wheel_left_joint"):
+            x, y, z = (float(v) for v in origin.get("xyz").split())
+            origin.set("xyz", f"{x - 0.05} {y} {z + 0.025}")
+        if name == "P0_fixed":
+            origin.set("xyz", "-0.05 0 0.025")
+        if name == "wheel_right_joint":
+            joint.find("axis").set("xyz", "0 -1 0")
+        if name == "arm_joint2":
+            joint.find("axis").set("xyz", "0 0 -1")
+    path = tmp_path / "offset.urdf"
+    path.write_text(ET.tostring(root, encoding="unicode"))
+    robot = MobileManipulator.from_urdf(path)
+    assert robot.signs.tolist() == [-1.0, 1.0, 1.0, -1.0]
+    assert np.allclose([*robot.p0_offset, robot.p0_height], [-0.05, 0.0, 0.025], atol=1e-12)
+    return robot
+
+
+def test_the_mjcf_is_written_from_the_robot_and_the_contact_settings(tmp_path):
+    """Every part of the MuJoCo model is the robot's or the settings' (read back from the compiled model):
+    the options; the floor's and the wheels' friction, the wheels' shape, contact softness and bodies; the
+    casters at ``P0 +- (offset, 0, radius)`` in the platform frame; the P0 and end point sites; each joint's
+    body placement, type and axis; each motor's joint and gear (the joint's sign); and the plant's maps."""
+    from mm_pin.description import joint_motion
+
+    robot = _offset_robot(tmp_path)
+    settings = mp.ContactSettings(friction=0.7, timestep=2.5e-4, cone="pyramidal", wheel_solref=(0.003, 0.9),
+                                  caster_solref=(0.03, 1.1), caster_offset=0.3, caster_radius=0.025,
+                                  iterations=37, tolerance=1e-9, impratio=2.0, noslip_iterations=3)
+    plant = mp.build_mujoco(robot, settings)
+    m = plant.model
+
+    def mj_id(kind, name):
+        return mujoco.mj_name2id(m, kind, name)
+
+    GEOM, BODY, SITE, JOINT = (mujoco.mjtObj.mjOBJ_GEOM, mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_SITE,
+                               mujoco.mjtObj.mjOBJ_JOINT)
+    opt = m.opt
+    assert (opt.timestep, opt.cone, opt.iterations, opt.tolerance, opt.impratio, opt.noslip_iterations) == \
+        (2.5e-4, mujoco.mjtCone.mjCONE_PYRAMIDAL, 37, 1e-9, 2.0, 3)
+    assert opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST and opt.solver == mujoco.mjtSolver.mjSOL_NEWTON
+    np.testing.assert_array_equal(opt.gravity, [0.0, 0.0, -9.81])
+    p0 = np.array([-0.05, 0.0, 0.025])
+    platform = mj_id(BODY, "platform")
+    np.testing.assert_allclose(plant.p0_offset, p0, atol=1e-15)
+    np.testing.assert_allclose(m.body_pos[platform], -p0, atol=1e-15)  # P0 starts at the world origin
+    floor = mj_id(GEOM, "floor")
+    assert m.geom_friction[floor][0] == 0.7 and m.geom_condim[floor] == 3
+    for side, x in (("front", 0.3), ("back", -0.3)):
+        g = mj_id(GEOM, f"caster_{side}")
+        assert m.geom_bodyid[g] == platform and m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE
+        np.testing.assert_allclose(m.geom_pos[g], p0 + [x, 0.0, 0.025], atol=1e-15)
+        assert m.geom_size[g][0] == 0.025 and m.geom_condim[g] == 1 and not np.any(m.geom_friction[g])
+        np.testing.assert_array_equal(m.geom_solref[g], [0.03, 1.1])
+    sites = {name: mj_id(SITE, name) for name in ("P0", "end_point")}
+    assert m.site_bodyid[sites["P0"]] == platform
+    np.testing.assert_allclose(m.site_pos[sites["P0"]], p0, atol=1e-15)
+    end = robot.model.frames[robot.frame_end]
+    assert m.site_bodyid[sites["end_point"]] == plant.end_body == plant.bodies[int(end.parentJoint)]
+    np.testing.assert_allclose(m.site_pos[sites["end_point"]], end.placement.translation, atol=1e-15)
+    np.testing.assert_allclose(plant.end_offset, end.placement.translation, atol=1e-15)
+    names = robot.wheel_joints + robot.arm_joints
+    for k, (name, sign) in enumerate(zip(names, robot.signs, strict=True)):
+        j = robot.model.getJointId(name)
+        body = plant.bodies[j]
+        assert mujoco.mj_id2name(m, BODY, body) == name
+        assert m.body_parentid[body] == plant.bodies[int(robot.model.parents[j])]
+        placement = robot.model.jointPlacements[j]
+        np.testing.assert_allclose(m.body_pos[body], placement.translation, atol=1e-15)
+        quat = pin.Quaternion(placement.rotation)
+        assert abs(np.dot(m.body_quat[body], [quat.w, quat.x, quat.y, quat.z])) == pytest.approx(1.0, abs=1e-12)
+        jid = mj_id(JOINT, name)
+        axis, prismatic = joint_motion(robot.model, j)
+        assert m.jnt_type[jid] == (mujoco.mjtJoint.mjJNT_SLIDE if prismatic else mujoco.mjtJoint.mjJNT_HINGE)
+        np.testing.assert_allclose(m.jnt_axis[jid], axis / np.linalg.norm(axis), atol=1e-12)
+        assert (plant.qpos[k], plant.dof[k]) == (m.jnt_qposadr[jid], m.jnt_dofadr[jid])
+        assert m.dof_damping[m.jnt_dofadr[jid]] == 0 and m.dof_armature[m.jnt_dofadr[jid]] == 0
+        motor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"tau_{name}")
+        assert motor == k and m.actuator_trnid[motor][0] == jid and m.actuator_gear[motor][0] == sign
+    for w, side in enumerate(("right", "left")):
+        g = plant.wheel_geoms[w]
+        assert g == mj_id(GEOM, f"wheel_{side}")
+        assert m.geom_bodyid[g] == plant.bodies[robot.model.getJointId(names[w])]
+        assert m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE and m.geom_size[g][0] == robot.r
+        assert m.geom_friction[g][0] == 0.7 and m.geom_condim[g] == 3 and m.geom_priority[g] == 1
+        np.testing.assert_array_equal(m.geom_solref[g], [0.003, 0.9])
+    assert plant.describe()["caster_offset"] == 0.3 and plant.describe()["friction"] == 0.7
+    assert mp.build_mujoco(robot).caster_offset == pytest.approx(1.2 * robot.b, rel=1e-15)
+    # the cylinder wheel: the wheel's width along its turning axis
+    wide = mp.build_mujoco(robot, settings, wheel_shape="cylinder", wheel_width=0.05).model
+    for w, side in enumerate(("right", "left")):
+        g = mujoco.mj_name2id(wide, GEOM, f"wheel_{side}")
+        assert wide.geom_type[g] == mujoco.mjtGeom.mjGEOM_CYLINDER
+        np.testing.assert_allclose(wide.geom_size[g][:2], [robot.r, 0.025], rtol=1e-15)
+        axis = np.empty(9)
+        mujoco.mju_quat2Mat(axis, wide.geom_quat[g])
+        turning = joint_motion(robot.model, robot.model.getJointId(names[w]))[0]
+        assert abs(axis.reshape(3, 3)[:, 2] @ turning) == pytest.approx(np.linalg.norm(turning), rel=1e-12)
+
+
+def test_the_state_map_reads_a_robot_whose_joints_turn_the_other_way_and_whose_origin_is_off_p0(tmp_path):
+    """On a robot with joints about negative axes and its platform origin off P0: coordinates put into MuJoCo
+    read back the same; P0, the end point and the P0 site are Pinocchio's; the joint rates read back as
+    ``zeta``, the end point's MuJoCo velocity is Pinocchio's at ``S zeta``; the motors' power is
+    ``tau . zeta``."""
+    robot = _offset_robot(tmp_path)
+    plant = mp.build_mujoco(robot)
+    data = mujoco.MjData(plant.model)
+    coords = np.array([0.4, -0.9, 2.2, 0.3, -0.8, 0.9, -0.7])
+    mp._place(plant, data, coords)
+    mujoco.mj_forward(plant.model, data)
+    state = mp._State(plant, data)
+    state.phi = 2.0
+    np.testing.assert_allclose(state.coordinates(), coords, rtol=0, atol=1e-12)
+    q = robot.configuration_from_coordinates(coords)
+    pdata = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, pdata, q)
+    floor = np.array([0.0, 0.0, robot.p0_height])  # Pinocchio's floor is at P0's height, MuJoCo's at z = 0
+    np.testing.assert_allclose(state.p0(), pdata.oMf[robot.frame_p0].translation - floor, atol=1e-12)
+    np.testing.assert_allclose(state.p0(), [coords[0], coords[1], 0.0], atol=1e-12)
+    site = mujoco.mj_name2id(plant.model, mujoco.mjtObj.mjOBJ_SITE, "P0")
+    np.testing.assert_allclose(data.site_xpos[site], state.p0(), atol=1e-12)
+    np.testing.assert_allclose(state.end_point(), pdata.oMf[robot.frame_end].translation - floor, atol=1e-12)
+    rng = np.random.default_rng(2)
+    zeta = rng.normal(size=robot.nzeta)
+    _set_velocity(plant, data, robot, coords, zeta)
+    data.ctrl[:] = tau = rng.normal(size=robot.nzeta)
+    mujoco.mj_forward(plant.model, data)
+    np.testing.assert_allclose(state.zeta(), zeta, rtol=0, atol=1e-12)
+    jac = np.zeros((3, plant.model.nv))
+    mujoco.mj_jac(plant.model, data, jac, None, state.end_point(), plant.end_body)
+    pin.computeJointJacobians(robot.model, pdata, q)
+    J = pin.getFrameJacobian(robot.model, pdata, robot.frame_end, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
+    np.testing.assert_allclose(jac @ data.qvel, J @ robot.S @ zeta, rtol=0, atol=1e-12)
+    assert data.qfrc_actuator @ data.qvel == pytest.approx(tau @ zeta, rel=1e-12)
+
+
+def test_a_run_ends_unstable_at_the_first_sample_whose_joint_rate_is_beyond_the_limit(paper, monkeypatch):
+    """The rate guard: with the limit set to the largest joint rate a short run reached by sample k (the
+    rates rising there), the same run (MuJoCo is deterministic) keeps sample k, a rate at the limit and not
+    beyond it, and ends 'unstable' at the first sample beyond, saying so."""
+    plant = mp.build_mujoco(paper, friction=5.0, settle=0.05)
+    start = SIMULATION_I.initial_coordinates
+
+    def run():
+        return mp.simulate_mujoco(plant, _controller(paper), initial_coordinates=start, duration=0.012, dt=0.001)
+
+    free = run()
+    assert free.completed and len(free.t) == 13
+    rates = np.max(np.abs(free.zeta), axis=1)
+    k = 6
+    assert rates[k] > 0 and np.all(rates[:k] <= rates[k]) and rates[k + 1] > rates[k]
+    monkeypatch.setattr(mp, "MAX_JOINT_RATE", float(rates[k]))
+    guarded = run()
+    assert guarded.status == mp.STATUS_UNSTABLE and "diverges" in guarded.message
+    assert len(guarded.t) == k + 1 and guarded.stop_time == pytest.approx(free.t[k], abs=1e-12)
+    assert f"t={free.t[k + 1]:.6g} s" in guarded.message
+    np.testing.assert_array_equal(guarded.zeta, free.zeta[: k + 1])
+
+
+def test_every_friction_trial_runs_with_the_given_settings_and_scenario(paper, monkeypatch):
+    """``minimum_friction`` runs each trial with the contact settings it is given, only the friction
+    changed, with the scenario's push (or none), on the given robot; ``slip_force`` likewise, at its
+    friction."""
+    scenario = dataclasses.replace(SIMULATION_I, force=(10.0, 20.0, 30.0, 40.0), duration=1.5)
+    given = mp.ContactSettings(timestep=2.5e-4, settle=0.1, wheel_solref=(0.003, 1.0))
+    calls = []
+
+    def fake_run(robot, sc, settings, force, plant=None):
+        calls.append((robot, sc, settings, force, plant))
+        return settings.friction, force
+
+    monkeypatch.setattr(mp, "run_case", fake_run)
+    monkeypatch.setattr(mp, "slipped", lambda run, window=None: run[0] < 0.4)
+    mu = mp.minimum_friction(paper, scenario, low=0.1, high=2.0, resolution=0.05, settings=given)
+    assert 0.4 <= mu <= 0.45 and len(calls) >= 5
+    for robot, sc, settings, force, plant in calls:
+        assert robot is paper and sc is scenario and force == scenario.force and plant is None
+        assert settings == dataclasses.replace(given, friction=settings.friction)
+    calls.clear()
+    mp.minimum_friction(paper, scenario, low=0.1, high=2.0, settings=given, with_push=False)
+    assert calls and all(force is None for *_, force, _ in calls)
+    calls.clear()
+    built = []
+    monkeypatch.setattr(mp, "build_mujoco", lambda robot, settings=None, **kw: built.append(settings) or "plant")
+    monkeypatch.setattr(mp, "slipped", lambda run, window=None: run[1] is not None and max(run[1]) > 50.0)
+    force = mp.slip_force(paper, scenario, direction=(0.0, 0.0, 0.0, 1.0), friction=0.8, high=100.0, settings=given)
+    assert 50.0 <= force <= 51.0
+    assert built == [dataclasses.replace(given, friction=0.8)]
+    assert all(settings == built[0] and plant == "plant" and robot is paper for robot, _, settings, _, plant in calls)
+
+
+class _Recorder:
+    """Stands for a MuJoCo or an ideal run: records what it is called with."""
+
+    def __init__(self, status: str = "completed") -> None:
+        self.calls: list[tuple[tuple, dict]] = []
+        self.status = status
+
+    def __call__(self, *args, **kwargs):
+        self.calls.append((args, kwargs))
+        return types.SimpleNamespace(status=self.status)
+
+
+def test_every_argument_of_simulation_one_on_mujoco_reaches_its_runs(paper, monkeypatch):
+    """``simulation_one_mujoco`` builds the plant from ``plant`` (else the robot) with ``settings``; each
+    case's MuJoCo run gets its law (the robot, the scenario's line and gains, compensation and observer per
+    case, the chosen controller and its options), the scenario's start, duration and push (none when
+    undisturbed), ``dt``, ``control_rate``, ``torque_limit`` and a progress callback per case; the ideal runs
+    get the same robot, plant, scenario, cases, rates, limit, controller and the ideal options. An
+    interrupted case ends the study there."""
+    from mm_pin.limits import limits_of
+    from mm_pin.observer import MomentumObserver
+    from mm_pin.qp import LimitAwareController
+
+    scenario = dataclasses.replace(SIMULATION_I, duration=0.7, kp=(9.0, 9.0, 16.0, 16.0), kv=(6.0, 6.0, 8.0, 8.0),
+                                   line_start=(0.6, -0.1), line_velocity=(0.1, 0.05), observer_gain=80.0)
+    loaded = paper.with_payload(1.0)
+    settings = mp.ContactSettings(friction=3.0, timestep=2.5e-4)
+    built, runs, ideal = [], _Recorder(), _Recorder()
+    real_build = mp.build_mujoco
+
+    def build(robot, s=None, **kw):
+        built.append((robot, s))
+        return real_build(robot, s, **kw)
+
+    monkeypatch.setattr(mp, "build_mujoco", build)
+    monkeypatch.setattr(mp, "simulate_mujoco", runs)
+    monkeypatch.setattr(mp, "simulation_one", ideal)
+    labels = []
+    cases = ("disturbed", "undisturbed", "uncompensated", "estimated")
+    mp.simulation_one_mujoco(paper, scenario, cases=cases, settings=settings, control_rate=2000.0, dt=0.02,
+                             progress_factory=lambda label: labels.append(label) or label, plant=loaded,
+                             torque_limit=[50.0, 50.0, 40.0, 40.0], controller="qp",
+                             controller_options={"limits": "none", "period": 0.002}, method="RK45", rtol=1e-7)
+    assert built == [(loaded, settings)]
+    assert len(runs.calls) == 4 and labels[:4] == [f"{c} (MuJoCo)" for c in cases]
+    for case, (args, kw) in zip(cases, runs.calls, strict=True):
+        plant, law = args
+        assert plant.robot is loaded and plant.settings == settings
+        assert isinstance(law, LimitAwareController) and law.robot is paper and law.period == 0.002
+        assert law.limits.source == "none"
+        assert law.kp.tolist() == list(scenario.kp) and law.kv.tolist() == list(scenario.kv)
+        p, v, _ = law.trajectory(0.0)
+        assert p.tolist() == [0.6, -0.1] and v.tolist() == [0.1, 0.05]
+        assert law.compensate == (case != "uncompensated")
+        observer = law.disturbance_estimate
+        assert (observer is not None) == (case == "estimated")
+        if observer is not None:
+            assert isinstance(observer, MomentumObserver)
+            np.testing.assert_allclose(observer.K, MomentumObserver(paper, 80.0).K, rtol=1e-15)
+        push = kw["disturbance"]
+        if case == "undisturbed":
+            assert push is None
+        else:
+            assert tuple(push.force) == tuple(scenario.force) and (push.start, push.stop) == scenario.window
+        assert kw["initial_coordinates"] == scenario.initial_coordinates and kw["duration"] == 0.7
+        assert kw["dt"] == 0.02 and kw["control_rate"] == 2000.0 and kw["torque_limit"] == [50.0, 50.0, 40.0, 40.0]
+        assert kw["progress"] == f"{case} (MuJoCo)" and kw["announce"] is False
+        assert kw["metadata"] == {"case": case, "scenario": dataclasses.asdict(scenario)}
+    (args, kw), = ideal.calls
+    assert args == (paper, scenario) and kw["cases"] == cases and kw["plant"] is loaded
+    assert kw["dt"] == 0.02 and kw["control_rate"] == 2000.0 and kw["torque_limit"] == [50.0, 50.0, 40.0, 40.0]
+    assert kw["controller"] == "qp" and kw["controller_options"] == {"limits": "none", "period": 0.002}
+    assert kw["method"] == "RK45" and kw["rtol"] == 1e-7
+    assert kw["progress_factory"]("disturbed") == "disturbed (ideal)"
+    # no ideal runs when not asked; the limit-aware controller's efforts become both plants' torque limit
+    ideal.calls.clear()
+    runs.calls.clear()
+    efforts = limits_of(paper, "none").with_effort([70.0, 60.0, 50.0, 40.0])
+    mp.simulation_one_mujoco(paper, scenario, cases=("disturbed",), ideal=False, controller="qp",
+                             controller_options={"limits": efforts})
+    assert not ideal.calls and runs.calls[0][1]["torque_limit"] == [70.0, 60.0, 50.0, 40.0]
+    # an interrupted case ends the study: no later case, no ideal run
+    stopped = _Recorder("interrupted")
+    monkeypatch.setattr(mp, "simulate_mujoco", stopped)
+    results, ideal_results = mp.simulation_one_mujoco(paper, scenario, cases=("disturbed", "undisturbed"))
+    assert len(stopped.calls) == 1 and list(results) == ["disturbed"] and ideal_results == {} and not ideal.calls
