@@ -785,3 +785,70 @@ def test_torque_bounds_are_the_efforts_with_the_wheels_lowered_to_their_grip(tia
     expected[1] = wheel_grip[1]
     np.testing.assert_allclose(ctrl.torque_bounds(), expected, rtol=1e-15)
     assert np.all(np.isfinite(wheel_grip)) and np.all(wheel_grip > 0)
+
+
+def test_a_damped_controller_never_stops_and_damps_fully_at_a_singular_arm(robot: MobileManipulator) -> None:
+    """In "damped" mode the run's singularity stop is off (an infinite ``cond_limit``) and a step at the
+    arm's singularity itself (theta2 = 0: ``cond(Phi)`` infinite) is solved with the full damping
+    ``lambda^2 = damping^2``, its torques finite."""
+    start = scenario_for(robot).initial_coordinates
+    ctrl = LimitAwareController(robot, limits="none", singularity="damped", damping=0.3)
+    assert ctrl.cond_limit == np.inf and LimitAwareController(robot).cond_limit < np.inf
+    ctrl.reset(np.array(start))
+    coords = np.array(start)
+    coords[6] = 0.0
+    zeta = np.zeros(robot.nzeta)
+    step = ctrl.step(0.3, coords, zeta, np.zeros(robot.n_disturbance),
+                     *evaluate(robot, robot.configuration_from_coordinates(coords), zeta))
+    assert not np.isfinite(step.cond) or step.cond > 1e12
+    assert ctrl.last["solver"] == "qp" and ctrl.last["damping"] == pytest.approx(0.3 ** 2, rel=1e-12)
+    assert np.all(np.isfinite(step.tau))
+
+
+def test_a_joint_with_a_range_and_no_speed_limit_still_stops_inside_its_range(robot: MobileManipulator) -> None:
+    """A joint limited in position only (no velocity limit) still gets acceleration bounds: moving fast
+    toward its upper end, the step's acceleration keeps it inside the range after the period, able to stop
+    there with its deceleration ``Limits.acceleration``."""
+    lim = limits_of(robot, "urdf")
+    limits = lim.with_values(**{j: {"velocity": np.inf, "lower": -1.0, "upper": 1.0} for j in robot.arm_joints})
+    ctrl = LimitAwareController(robot, limits=limits)
+    start = np.array(scenario_for(robot).initial_coordinates)
+    ctrl.reset(start)
+    coords, zeta = start.copy(), np.zeros(robot.nzeta)
+    coords[5], zeta[2] = 0.98, 3.0  # 0.02 rad from the end, at 3 rad/s toward it
+    rd, out = evaluate(robot, robot.configuration_from_coordinates(coords), zeta)
+    step = ctrl.step(0.3, coords, zeta, np.zeros(robot.n_disturbance), rd, out)
+    h, a_max = ctrl.period, float(limits.acceleration[2])
+    v_next = zeta[2] + h * step.zeta_dot[2]
+    p_next = coords[5] + h * (zeta[2] + v_next) / 2
+    assert p_next <= 1.0 + 1e-9 and p_next + v_next ** 2 / (2 * a_max) <= 1.0 + 1e-9  # and it can still stop
+    assert ctrl.last["acc_active"][2] and ctrl.last["solver"] != "closed-form"
+
+
+def test_a_step_past_an_acceleration_bound_is_reported_relaxed(tiago_case) -> None:
+    """TIAGo at 20 % of its efforts, its joints near their limit speeds: where the torque bounds leave no
+    motion within the acceleration bounds, the step breaks one and is reported "relaxed" (and counted so;
+    stage 2 may bring a relaxed step back inside); the torques stay within their bounds either way."""
+    robot, task, _, start = tiago_case
+    lim = limits_of(robot)
+    ctrl = LimitAwareController(robot, task, limits=lim.scaled(effort=0.2))
+    ctrl.reset(np.array(start))
+    n, v_max = robot.nzeta, np.where(np.isfinite(lim.velocity), lim.velocity, 1.0)
+    rng = np.random.default_rng(4)
+    relaxed = kept = broke = 0
+    for _ in range(12):
+        coords = np.array(start) + rng.normal(0.0, 0.05, robot.n_coordinates)
+        zeta = rng.choice([-1.0, 1.0], n) * rng.uniform(0.8, 0.99, n) * v_max
+        w = rng.normal(0.0, 30.0, robot.n_disturbance)
+        rd, out = evaluate(robot, robot.configuration_from_coordinates(coords), zeta)
+        step = ctrl.step(0.3, coords, zeta, w, rd, out)
+        lo, hi = ctrl.acceleration_bounds(coords, zeta)
+        tol = 1e-6 * np.maximum(1.0, np.maximum(np.abs(lo), np.abs(hi)))
+        broken = bool(np.any(step.zeta_dot < lo - tol) or np.any(step.zeta_dot > hi + tol))
+        said = ctrl.last["solver"] == "relaxed"
+        assert said or not broken  # a step past an acceleration bound says so
+        assert np.all(np.abs(step.tau) <= ctrl.torque_bounds() * (1 + 1e-6))
+        relaxed += said
+        kept += not said
+        broke += broken
+    assert broke >= 3 and kept >= 1 and ctrl.counts["relaxed"] == relaxed
