@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mm_pin import InputError, MobileManipulator
+from mm_pin import InputError, MobileManipulator, SingularityError
 from mm_pin.control import DecouplingController
 from mm_pin.disturbance import Pulse
 from mm_pin.dynamics import evaluate
@@ -640,7 +640,9 @@ def test_each_step_is_counted_by_how_it_was_found_and_the_closed_form_is_tried_a
     same answer), and tries the closed form again after one with none; a reset starts afresh, counts
     at zero. ``counts`` holds one entry per way ("closed-form", "qp", "relaxed") and the damped steps
     besides; ``last["task_residual"]`` is ``|A zeta_dot - b|`` of the task rows (:mod:`mm_pin.tasks`);
-    a damped step is solved, never short-cut, with ``lambda^2 = damping^2 (1 - (threshold / cond)^2)``."""
+    a damped step is solved, never short-cut, with ``lambda^2 = damping^2 (1 - (threshold / cond)^2)`` on
+    the arm's accelerations only (with no bound, ``(A^T A + lambda^2 E_arm) zeta_dot = A^T b``); in "stop"
+    mode a step beyond ``cond_limit`` raises unless called with ``check=False``."""
     start = scenario_for(robot).initial_coordinates
     (calm, pushed), (calm_peak, pushed_peak) = _paper_states(robot, start)
     assert calm_peak < pushed_peak
@@ -695,6 +697,18 @@ def test_each_step_is_counted_by_how_it_was_found_and_the_closed_form_is_tried_a
     assert damped.last["solver"] == "qp"
     assert damped.last["damping"] == pytest.approx(0.2 ** 2 * (1.0 - (100.0 / law.cond) ** 2), rel=1e-12)
     assert damped.counts == {"closed-form": 0, "qp": 1, "relaxed": 0, "damped": 1}
+    # no bound: the damped least squares in closed form, (A^T A + lambda^2 E_arm) zeta_dot = A^T b
+    rows = [t.compute(TaskContext(robot, 0.3, coords, zeta, None, out)) for t in damped.tasks]
+    A, b = np.vstack([r.A for r in rows]), np.concatenate([r.b for r in rows])
+    lam2 = damped.last["damping"]
+    expected = np.linalg.solve(A.T @ A + lam2 * np.diag([0.0, 0.0, 1.0, 1.0]), A.T @ b)
+    np.testing.assert_allclose(step.zeta_dot, expected, rtol=1e-6, atol=1e-6 * np.max(np.abs(expected)))
+    # in "stop" mode the step raises beyond cond_limit unless the caller checks (check=False)
+    stop = LimitAwareController(robot, limits="none", cond_limit=100.0)
+    stop.reset(np.array(start))
+    with pytest.raises(SingularityError):
+        stop.step(0.3, coords, zeta, w, rd, out)
+    assert np.all(np.isfinite(stop.step(0.3, coords, zeta, w, rd, out, check=False).tau))
     assert np.max(np.abs(step.zeta_dot[2:] - law.zeta_dot[2:])) > 1e-3 * np.max(np.abs(law.zeta_dot[2:]))
 
 
@@ -769,7 +783,8 @@ def test_the_qp_cancels_the_push_the_closed_form_law_cancels(robot: MobileManipu
 
 def test_torque_bounds_are_the_efforts_with_the_wheels_lowered_to_their_grip(tiago_case) -> None:
     """``torque_bounds`` is the effort limit per input, the wheels' lowered to the grip bound
-    ``margin mu N r`` of the posture the run starts from (only where that is lower), from the reset on."""
+    ``margin mu N r`` of the posture the run starts from (only where that is lower), from the reset on;
+    the steps keep them."""
     from mm_pin.limits import GripBound
 
     robot, task, _, start = tiago_case
@@ -785,6 +800,16 @@ def test_torque_bounds_are_the_efforts_with_the_wheels_lowered_to_their_grip(tia
     expected[1] = wheel_grip[1]
     np.testing.assert_allclose(ctrl.torque_bounds(), expected, rtol=1e-15)
     assert np.all(np.isfinite(wheel_grip)) and np.all(wheel_grip > 0)
+    # the steps keep those bounds: a hard push at P0 (400 N along world y) asks both wheels for more than that
+    coords, zeta = np.array(start), np.zeros(robot.nzeta)
+    w = np.zeros(robot.n_disturbance)
+    w[1] = 400.0
+    rd, out = evaluate(robot, robot.configuration_from_coordinates(coords), zeta)
+    closed = DecouplingController(robot, task)
+    closed.reset(np.array(start))
+    assert np.all(np.abs(closed.step(0.3, coords, zeta, w, rd, out).tau[:2]) > expected[:2])
+    step = ctrl.step(0.3, coords, zeta, w, rd, out)
+    assert np.all(np.abs(step.tau) <= expected * (1 + 1e-9))
 
 
 def test_a_damped_controller_never_stops_and_damps_fully_at_a_singular_arm(robot: MobileManipulator) -> None:
