@@ -645,9 +645,10 @@ class LimitAwareController(DecouplingController):
             yd = np.concatenate([r.yd for r in rows])
             e = np.concatenate([r.e for r in rows])
             edot = np.concatenate([r.edot for r in rows])
+            v = out.Phi @ acc + out.Phidot_zeta  # the output accelerations the step commands (eq. 13)
         else:  # another task stack: the result's outputs stay the robot's eq. (8) outputs
-            yd = e = edot = np.full(robot.n_outputs, np.nan)
-        return ControlOutput(tau, out.y, yd, e, edot, residual, acc, cond)
+            yd = e = edot = v = np.full(robot.n_outputs, np.nan)
+        return ControlOutput(tau, out.y, yd, e, edot, v, acc, cond)
 
     def _note(self, solver: str, tau_active: np.ndarray, acc_active: np.ndarray, lam2: float, residual: float) -> None:
         self.counts[solver] += 1

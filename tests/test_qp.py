@@ -606,7 +606,8 @@ def test_the_active_acceleration_bounds_are_those_the_step_reaches(robot: Mobile
 def test_a_solved_step_reports_the_outputs_and_errors_of_the_closed_form_law(name: str) -> None:
     """Besides its torques, a step the QP solves (limits off, always solved) reports what the closed-form
     law reports at the same state: the outputs ``y``, their desired values, the errors and their rates,
-    and ``cond(Phi)``."""
+    the output accelerations ``v`` it commands (eq. 17; the step reported its task residual there) and
+    ``cond(Phi)``."""
     robot, task, _, start = _case(name)
     closed = DecouplingController(robot, task)
     qp = LimitAwareController(robot, task, limits="none", always_solve=True)
@@ -618,6 +619,7 @@ def test_a_solved_step_reports_the_outputs_and_errors_of_the_closed_form_law(nam
         assert qp.last["solver"] == "qp"
         for field in ("y", "yd", "e", "edot"):
             np.testing.assert_allclose(getattr(b, field), getattr(a, field), rtol=1e-12, atol=1e-12, err_msg=field)
+        np.testing.assert_allclose(b.v, a.v, rtol=1e-9, atol=1e-9 * max(1.0, float(np.abs(a.v).max())))
         assert b.cond == pytest.approx(a.cond, rel=1e-9)
 
 
