@@ -1518,8 +1518,9 @@ def _probe_scheduler(scheduler: str, timeout: float) -> None:
     if isinstance(reply, Mapping) and reply.get("type") == "Scheduler":
         return
     if reply is not None:
-        kind = reply.get("type") if isinstance(reply, Mapping) else type(reply).__name__
-        raise SchedulerError(f"{scheduler} is a Dask {kind}, not a scheduler: give the scheduler's address")
+        what = f"a Dask {reply.get('type')}" if isinstance(reply, Mapping) else \
+            f"something that answers Dask's identity question with a {type(reply).__name__}"
+        raise SchedulerError(f"{scheduler} is {what}, not a scheduler: give the scheduler's address")
     if outcome.get("connected") or _accepts_tcp(scheduler, min(timeout, 2.0)):
         detail = f" ({type(error).__name__}: {error})" if error is not None and str(error) else ""
         raise SchedulerError(f"something at {scheduler} accepts connections but does not answer as a Dask scheduler "

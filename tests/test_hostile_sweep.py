@@ -494,7 +494,8 @@ def test_the_scheduler_probe_tells_a_scheduler_from_another_dask_server(monkeypa
     with pytest.raises(sweep.SchedulerError, match="tcp://127.0.0.1:8786 is a Dask Worker, not a scheduler"):
         sweep._probe_scheduler("tcp://127.0.0.1:8786", 3.0)
     monkeypatch.setattr(distributed.comm, "connect", connect_to("HTTP/1.1 400"))
-    with pytest.raises(sweep.SchedulerError, match="127.0.0.1:8786 is a .*, not a scheduler"):
+    with pytest.raises(sweep.SchedulerError, match="127.0.0.1:8786 is something that answers Dask's identity "
+                                                   "question with a str, not a scheduler"):
         sweep._probe_scheduler("127.0.0.1:8786", 3.0)
     asked.clear()
     assert sweep._probe_scheduler("tls://127.0.0.1:8786", 3.0) is None and asked == []
