@@ -448,9 +448,9 @@ class _Recorded(Exception):
     """Raised by a stand-in for the run, once it has recorded what it was given."""
 
 
-def _run_given(monkeypatch, tmp_path, *flags):
-    """The robot and keyword arguments ``mm-pin simulate FLAGS`` hands to ``simulation_one`` (the run itself
-    is not made), and the scenario's fields."""
+def _run_given(monkeypatch, tmp_path, *flags, quiet=True):
+    """The robot and keyword arguments ``mm-pin simulate FLAGS`` (``--quiet`` unless ``quiet`` is false) hands
+    to ``simulation_one`` (the run itself is not made), and the scenario's fields."""
     from mm_pin import scenario as scenario_module
 
     given = {}
@@ -461,8 +461,18 @@ def _run_given(monkeypatch, tmp_path, *flags):
 
     monkeypatch.setattr(scenario_module, "simulation_one", record)
     with pytest.raises(_Recorded):
-        main(["simulate", "--out", str(tmp_path / "out"), "--quiet", *flags])
+        main(["simulate", "--out", str(tmp_path / "out"), *(["--quiet"] if quiet else []), *flags])
     return given
+
+
+def _no_run(monkeypatch):
+    """``simulation_one`` replaced by a failure: a test that nothing may run."""
+    from mm_pin import scenario as scenario_module
+
+    def run(**kwargs):
+        raise AssertionError("a case ran")
+
+    monkeypatch.setattr(scenario_module, "simulation_one", run)
 
 
 def test_every_run_option_of_simulate_reaches_the_run_with_its_value(monkeypatch, tmp_path):
@@ -1066,12 +1076,7 @@ def test_a_control_rate_too_slow_for_the_observer_is_refused_before_any_case_run
     """The estimated case's observer needs ``K_O / rate < 1``: ``--control-rate 80`` with the default gain
     100 1/s (and a gain equal to the rate) exits 2 before any run, naming the flag and a gain that works;
     the MuJoCo plant's 1000 samples/s count when no rate is given."""
-    from mm_pin import scenario as scenario_module
-
-    def run(**kwargs):
-        raise AssertionError("a case ran")
-
-    monkeypatch.setattr(scenario_module, "simulation_one", run)
+    _no_run(monkeypatch)
     for flags, words in ((["--control-rate", "80"], "--control-rate 80 is too slow for the estimated case's observer "
                                                      "gain 100 1/s (K_O / rate must be < 1, it is 1.25): "
                                                      "--observer-gain 8 works"),
@@ -1341,12 +1346,7 @@ def test_init_hands_its_description_options_to_the_detection_and_replaces_a_file
 def test_an_observer_gain_that_is_not_a_finite_positive_number_is_refused_before_any_case_runs(monkeypatch, tmp_path,
                                                                                                capsys):
     """``--observer-gain`` 0, negative, NaN or infinite exits 2 naming the flag and the value, before a run."""
-    from mm_pin import scenario as scenario_module
-
-    def run(**kwargs):
-        raise AssertionError("a case ran")
-
-    monkeypatch.setattr(scenario_module, "simulation_one", run)
+    _no_run(monkeypatch)
     for bad, shown in (("0", "0.0"), ("-5", "-5.0"), ("nan", "nan"), ("inf", "inf")):
         assert main(["simulate", *TINY_RUN, "--observer-gain", bad, "--out", str(tmp_path / "o"), "--quiet"]) == 2
         assert f"mm-pin: error: --observer-gain must be a finite number > 0 [1/s], got {shown}" in (
@@ -1388,16 +1388,8 @@ def test_each_warning_of_the_summary_is_one_line_on_stderr_and_quiet_silences_on
     assert warnings[-2:] == ["mm-pin: warning: the first thing", "mm-pin: warning: the second thing"]
     assert "Simulation I" not in captured.err
     assert _run_given(monkeypatch, tmp_path)["progress_factory"]("disturbed").enabled is False  # --quiet given
-    given = {}
-
-    def record(robot, **kwargs):
-        given.update(kwargs)
-        raise _Recorded
-
-    monkeypatch.setattr(scenario_module, "simulation_one", record)
-    with pytest.raises(_Recorded):
-        main(["simulate", *TINY_RUN, "--out", str(tmp_path / "loud")])
-    assert given["progress_factory"]("disturbed").enabled is True
+    loud = _run_given(monkeypatch, tmp_path, *TINY_RUN, quiet=False)
+    assert loud["progress_factory"]("disturbed").enabled is True
     assert capsys.readouterr().err.startswith("Simulation I: 0.3 s, Kp=25, Kv=10, w=[100.0, 100.0, 100.0, 100.0] N "
                                               "for 0.1 < t < 0.2 s")
 
