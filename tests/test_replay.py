@@ -1877,12 +1877,19 @@ def test_a_server_that_does_not_start_in_time_is_an_error_and_is_stopped(tmp_pat
     is over, and its process is ended; one that exits silently is an error saying it left no output."""
     from mm_pin import MmPinError, viewer
 
-    script = f'echo $$ > {tmp_path}/pid\necho "zmq_url=tcp://127.0.0.1:6001"\nexec sleep 600\n'
+    script = 'echo "zmq_url=tcp://127.0.0.1:6001"\nexec sleep 600\n'
     monkeypatch.setattr(viewer.sys, "executable", str(_fake_python(tmp_path, script)))
+    started, popen = [], viewer.subprocess.Popen  # the process itself: its pid is known however slow the shell
+
+    def record(*args, **kwargs):
+        started.append(popen(*args, **kwargs))
+        return started[-1]
+
+    monkeypatch.setattr(viewer.subprocess, "Popen", record)
     server = LoopbackMeshcatServer(startup_timeout=0.5)
     with pytest.raises(MmPinError, match=r"did not start within 0.5 s"):
         server.start()
-    assert not server.running() and _gone(int((tmp_path / "pid").read_text()))
+    assert not server.running() and len(started) == 1 and _gone(started[0].pid)
     _fake_python(tmp_path, "exit 4\n")
     with pytest.raises(MmPinError, match=r"exited at start-up: \(no error output\)$"):
         LoopbackMeshcatServer(startup_timeout=HANG_LIMIT_S).start()
