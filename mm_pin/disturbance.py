@@ -145,7 +145,7 @@ class Step(Disturbance):
     def __post_init__(self) -> None:
         object.__setattr__(self, "_w", _force(self.force))
         object.__setattr__(self, "force", tuple(self._w.tolist()))
-        object.__setattr__(self, "start", _time("step time", self.start))
+        object.__setattr__(self, "start", _time("step start", self.start))
 
     @property
     def breakpoints(self) -> tuple[float, ...]:  # type: ignore[override]

@@ -152,7 +152,7 @@ def test_forces_beyond_max_force_are_refused(paper):
     ("make", "message"),
     [
         (lambda: Pulse(start="1"), "pulse start must be a finite number"),
-        (lambda: Step(start=None), "step time must be a finite number"),
+        (lambda: Step(start=None), "step start must be a finite number"),
         (lambda: Sinusoid(frequency="x"), "frequency must be a finite"),
         (lambda: FunctionDisturbance(lambda t: 0, breakpoints=["a"]), "breakpoint must be a finite number"),
         (lambda: FunctionDisturbance(lambda t: 0, breakpoints=5), "breakpoints must be a sequence"),
