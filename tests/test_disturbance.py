@@ -93,3 +93,42 @@ def test_a_disturbance_given_numpy_values_reads_back_as_plain_numbers():
             if not name.startswith("_"):
                 numbers = value if isinstance(value, tuple) else (value,)
                 assert all(type(x) is float for x in numbers), (type(given).__name__, name, value)
+
+
+@pytest.mark.parametrize(("cls", "field"), [
+    (Pulse, "force"), (Pulse, "start"), (Pulse, "stop"), (Step, "force"), (Step, "start"),
+    ("Sinusoid", "amplitude"), ("Sinusoid", "frequency"), ("Sinusoid", "phase"), ("Sinusoid", "offset"),
+    ("Circle", "centre"), ("Circle", "radius"), ("Circle", "angular_velocity"), ("Circle", "phase"),
+    ("Line", "start"), ("Line", "velocity"),
+])
+def test_each_field_of_a_disturbance_or_task_given_nan_is_an_input_error_naming_that_field(cls, field):
+    """A NaN in any one field of a disturbance or a trajectory (a number or every entry of a vector)
+    is refused by an InputError whose message names that field as the user wrote it."""
+    import dataclasses
+
+    from mm_pin import InputError, disturbance, trajectory
+
+    if isinstance(cls, str):
+        cls = getattr(disturbance, cls, None) or getattr(trajectory, cls)
+    default = next(f.default for f in dataclasses.fields(cls) if f.name == field)
+    bad = float("nan") if default is None or np.ndim(default) == 0 else tuple(float("nan") for _ in default)
+    if default is None:  # the sinusoid's offset defaults to the amplitude's size
+        bad = (float("nan"),) * 4
+    with pytest.raises(InputError, match=rf"(^|[ (]){field}\b") as caught:
+        cls(**{field: bad})
+    assert "nan" in str(caught.value)
+
+
+@pytest.mark.parametrize("scale", [1.0, 1e3])
+def test_the_derivative_check_is_relative_to_the_size_of_the_motion(scale):
+    """``check_derivatives`` measures the mismatch relative to the derivative's size: a correct
+    trajectory of 1 m or 1 km both pass far below 1e-6, and a velocity 1 % too large reads about
+    1 % at either scale (between 0.4 % and 1.1 %: the relative measure divides by 1 + |v|)."""
+    def circle(t: float, gain: float = 1.0):
+        p = scale * np.array([np.cos(t), np.sin(t)])
+        v = gain * scale * np.array([-np.sin(t), np.cos(t)])
+        return p, v, -p
+    times = np.linspace(0.1, 3.0, 7)
+    assert FunctionTrajectory(circle).check_derivatives(times) < 1e-6
+    off = FunctionTrajectory(lambda t: circle(t, 1.01)).check_derivatives(times)
+    assert 0.004 < off < 0.011
