@@ -151,3 +151,51 @@ def test_an_edited_metadata_file_is_caught_by_the_manifest(tmp_path, csv_listed)
     meta.write_text(meta.read_text(encoding="utf-8").replace("as run", "as Run"), encoding="utf-8")
     with pytest.raises(ResultFileError, match=r"run\.json is not the file the run wrote"):
         check_manifest(csv)
+
+
+def test_csv_spells_non_finite_values_as_pandas_reads_them(tmp_path):
+    """NaN and infinities are written ``nan``, ``inf`` and ``-inf``: pandas' ``read_csv`` takes these
+    as floats, while ``NAN`` and ``INF`` (what an upper-case format gives) turn the whole column into
+    strings; numbers keep all 17 significant digits and read back exactly."""
+    table = _table(COLUMNS, n=4)
+    table["w1"] = np.array([np.nan, np.inf, -np.inf, 1.0 / 3.0])
+    path = write_csv(tmp_path / "r.csv", table)
+    column = COLUMNS.index("w1")
+    cells = [line.split(",")[column] for line in path.read_text(encoding="utf-8").splitlines()[1:]]
+    assert cells[:3] == ["nan", "inf", "-inf"]
+    assert float(cells[3]) == 1.0 / 3.0
+    back, _ = read_csv(path)
+    assert np.isnan(back["w1"][0]) and back["w1"][1] == np.inf and back["w1"][2] == -np.inf
+
+
+def test_every_row_of_a_short_result_has_its_outputs_checked(robot):
+    """A result of at most OUTPUT_CHECK_ROWS rows has the outputs of every row computed again from its
+    coordinates: one edited output at any row, the second or the last included, is refused, naming its
+    time; the untouched table passes. A longer result is checked at rows spread over it, its first and
+    last among them."""
+    from mm_pin.results import OUTPUT_CHECK_ROWS, check_recorded_outputs
+
+    def table_of(n: int) -> dict[str, np.ndarray]:
+        rng = np.random.default_rng(7)
+        coords = np.cumsum(rng.normal(0.0, 0.01, (n, 7)), axis=0)
+        work = robot.create_workspace()
+        ys = np.array([work.terms(c, np.zeros(robot.nzeta))[1].y for c in coords])
+        table = {name: coords[:, k] for k, name in enumerate(robot.names.coordinates)}
+        table.update({name: ys[:, k] for k, name in enumerate(robot.names.outputs)})
+        table["t"] = np.arange(n) * 0.01
+        return table
+
+    n = OUTPUT_CHECK_ROWS
+    table = table_of(n)
+    check_recorded_outputs(robot, table, "whole.csv")
+    for row in (1, n // 2 + 1, n - 1):
+        edited = {**table, "y2": table["y2"].copy()}
+        edited["y2"][row] += 1e-3
+        with pytest.raises(ResultFileError, match=rf"edited.csv: .* at t={edited['t'][row]:.6g} s y2 is"):
+            check_recorded_outputs(robot, edited, "edited.csv")
+    long = table_of(2 * n + 1)
+    for row in (0, 2 * n):
+        edited = {**long, "y1": long["y1"].copy()}
+        edited["y1"][row] += 1e-3
+        with pytest.raises(ResultFileError, match=rf"long.csv: .* at t={long['t'][row]:.6g} s y1 is"):
+            check_recorded_outputs(robot, edited, "long.csv")
