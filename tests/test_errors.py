@@ -40,6 +40,14 @@ def test_a_singularity_error_keeps_its_own_copy_of_the_state():
     assert "t=1.25 s" in str(err) and "theta2=0.6" in str(err)
 
 
+def test_a_singularity_error_outside_a_simulation_names_no_time():
+    """Raised outside a simulation (``t`` is NaN), the message says that Phi is singular and by how
+    much, with no time in it; the state of a robot other than the paper's names no theta2."""
+    err = SingularityError(float("nan"), np.zeros(9), 3.0e9, 1.0e8)
+    assert str(err) == "decoupling matrix Phi is singular: condition number 3.000e+09 exceeds 1.0e+08"
+    assert np.isnan(err.t)
+
+
 def test_an_inertia_error_lists_its_link_or_every_link_given():
     """One offending link is the list of offending links unless the others are given too."""
     from mm_pin.errors import InertiaError

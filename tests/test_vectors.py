@@ -99,3 +99,16 @@ def test_booleans_among_numbers_are_refused():
         positive_gains("kv", [True, 2.0, 3.0], 3)
     with pytest.raises(InputError, match="^kv must be a positive number"):
         positive_gains("kv", [2.0, np.bool_(True), 3.0], 3)
+
+
+def test_a_per_entry_message_says_what_each_entry_must_be_and_how_many():
+    """``per_entry``'s message is "<name> must be <what> or <size> <many> [<unit>], got <value>", the
+    rule defaulting to a positive number: what a caller that names no rule (the normal loads) shows."""
+    from mm_pin.vectors import per_entry
+
+    with pytest.raises(InputError) as caught:
+        per_entry("normal_loads", [1.0, -2.0], 2, unit="N")
+    assert str(caught.value) == "normal_loads must be a positive number or 2 of them [N], got [1.0, -2.0]"
+    with pytest.raises(InputError, match=r"^sigma must be a standard deviation or 3 of them, got 'x'$"):
+        per_entry("sigma", "x", 3, allow_zero=True, what="a standard deviation")
+    assert per_entry("gain", 2, 3).tolist() == [2.0, 2.0, 2.0]
