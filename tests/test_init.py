@@ -103,14 +103,17 @@ def test_init_on_the_papers_robot_finds_its_structure(tmp_path):
 
 def test_init_accepts_rounded_axes_and_unequal_radii_and_says_so(tree, tmp_path):
     """A right wheel rolled by 0.8 mrad (a file's 1.57 for pi/2) and radii 0.1002 / 0.1 m: init writes a
-    wheel_axis_tolerance and the mean radius, each with a note, and the scenario loads."""
+    wheel_axis_tolerance and the mean radius, each with a note, and the xacro arguments, so that the scenario
+    loads the same robot."""
     case = tmp_path / "demo.toml"
     assert main(["init", "--urdf", str(tree), "--xacro-arg", "wheel_tilt:=0.0008", "--xacro-arg",
                  "right_radius:=0.1002", "--out", str(case)]) == 0
     text = case.read_text()
     assert "0.8 mrad off one horizontal axle" in text and "wheel_axis_tolerance = 0.002" in text
     assert "radii differ (wheel_right_joint 0.1002 m, wheel_left_joint 0.1 m)" in text
-    robot = load_scenario(case).build_robot()
+    scenario = load_scenario(case)
+    assert scenario.robot["xacro_args"] == {"wheel_tilt": "0.0008", "right_radius": "0.1002"}  # reruns the same robot
+    robot = scenario.build_robot()
     assert robot.r == pytest.approx(0.1001, abs=1e-9)  # the mean, rounded to 1e-6 m
 
 
