@@ -760,9 +760,10 @@ def _mujoco_run_given(monkeypatch, tmp_path, *flags):
 
 def test_a_mujoco_run_hands_every_option_to_the_contact_run_and_writes_its_own_files(monkeypatch, tmp_path,
                                                                                       capsys):
-    """``--plant mujoco``: the contact settings, control rate, sampling, integrator, plant changes and torque
-    limit reach the MuJoCo run; the run writes the MuJoCo model it ran, the ideal model's runs, a summary with
-    the plant and the ideal model's residual, the grip and limits figures, and prints the comparison."""
+    """``--plant mujoco``: the contact settings, control rate, sampling, integrator, plant changes, torque
+    limit and progress lines reach the MuJoCo run; the run writes the MuJoCo model it ran, the ideal model's
+    runs, a summary with the plant and the ideal model's residual, the grip and limits figures, and prints the
+    comparison."""
     pytest.importorskip("mujoco")
     import xml.etree.ElementTree as ET
 
@@ -778,6 +779,7 @@ def test_a_mujoco_run_hands_every_option_to_the_contact_run_and_writes_its_own_f
         500.0, 0.05, "Radau", 1e-7, 1e-9)
     assert given["plant"].total_mass() == pytest.approx(113.5) and given["robot"].total_mass() == pytest.approx(112.0)
     assert given["torque_limit"] == 40.0 and "controller" not in given
+    assert given["progress_factory"]("disturbed").enabled is False  # its progress lines, silenced by --quiet
     assert (given["scenario"].duration, given["scenario"].window) == (0.3, (0.1, 0.2))
     root = ET.fromstring((out / "mujoco_model.xml").read_text())
     assert float(root.find("option").get("timestep")) == 0.001
