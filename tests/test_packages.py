@@ -216,3 +216,18 @@ def test_the_folders_given_are_listed_in_order_comma_separated(tmp_path):
     first, second = tmp_path / "first", tmp_path / "second"
     looked = PackageIndex([first, second], environ={}).where_looked()
     assert looked.startswith(f"package folders ({first}, {second}),")
+
+
+def test_a_package_not_found_names_every_place_searched_as_set_and_nothing_it_was_not_asked(tmp_path):
+    """Not found with ROS_PACKAGE_PATH and AMENT_PREFIX_PATH set, the message lists each variable's folders as
+    the variable holds them (joined by the path separator); looked for without a ``needed_by``, it says
+    nothing of what needed the package."""
+    import os
+
+    ros = f"{tmp_path / 'ws1'}{os.pathsep}{tmp_path / 'ws2'}"
+    index = PackageIndex(environ={"ROS_PACKAGE_PATH": ros, "AMENT_PREFIX_PATH": str(tmp_path / "install")})
+    assert index.where_looked() == (f"package folders (none given), ROS_PACKAGE_PATH ({ros}), "
+                                    f"AMENT_PREFIX_PATH ({tmp_path / 'install'})")
+    with pytest.raises(PackageNotFound) as info:
+        index.find("nowhere_pkg")
+    assert info.value.needed_by == "" and str(info.value).startswith("ROS package 'nowhere_pkg' not found: looked")
