@@ -975,7 +975,8 @@ def test_a_drawing_failure_is_one_line_naming_the_object_its_mesh_and_why():
 
 def test_only_a_finite_torque_column_of_the_tables_length_marks_a_limit(robot, table):
     """A joint is marked at its effort limit from the table's torque column (1000 N m for the arm's
-    joints); a column of another length, or holding infinite values, is not read (no marker, no error)."""
+    joints), also given as an (n, 1) column; a column of another length, or holding infinite values, is not
+    read (no marker, no error)."""
     from mm_pin.viewer import _limit_flags
 
     frames = sample_frames(table, 2.0)
@@ -983,6 +984,8 @@ def test_only_a_finite_torque_column_of_the_tables_length_marks_a_limit(robot, t
     over = dict(table, tau1=np.full_like(table["t"], 1500.0))
     joints, flags = _limit_flags(robot, frames, over)
     assert joints == ["arm_joint1"] and flags.shape == (len(frames.t), 1) and flags.all()
+    stacked = dict(over, tau1=over["tau1"].reshape(-1, 1), t=table["t"].reshape(-1, 1))  # (n, 1) columns
+    assert _limit_flags(robot, frames, stacked)[0] == ["arm_joint1"]
     bad = dict(table, tau1=np.full(7, 1500.0), tau2=np.where(table["t"] > 1.0, np.inf, 0.0))
     joints, flags = _limit_flags(robot, frames, bad)
     assert joints == [] and flags.shape == (len(frames.t), 0)
@@ -2288,3 +2291,18 @@ def test_an_unbounded_or_empty_geometry_is_left_out_of_the_scenes_extent(robot):
         more = visuals.copy()
         more.addGeometryObject(pin.GeometryObject("odd", 0, pin.SE3.Identity(), odd))
         assert np.array_equal(_geometry_corners(robot.model, more, q), own), type(odd).__name__
+
+
+@pytest.mark.parametrize("direction", [(3.0, 4.0, 0.0), (0.0, 0.0, 2.0), (0.0, 0.0, -0.5), (1e-12, 0.0, 1.0),
+                                       (-1.0, 2.0, 2.0)])
+def test_an_arrow_is_turned_onto_its_direction_by_a_proper_rotation_also_when_vertical(direction):
+    """The turn that draws a force arrow maps +x onto the force's direction and is a rotation
+    (orthonormal, determinant +1) for every direction, a vertical push (Fr_z alone) included; its y axis
+    stays horizontal."""
+    from mm_pin.viewer import _rotation_onto
+
+    d = np.asarray(direction, dtype=float)
+    R = _rotation_onto(d)
+    assert np.all(np.isfinite(R))
+    assert np.allclose(R.T @ R, np.eye(3), atol=1e-12) and np.linalg.det(R) == pytest.approx(1.0, abs=1e-12)
+    assert np.allclose(R[:, 0], d / np.linalg.norm(d), atol=1e-12) and abs(R[2, 1]) < 1e-12
