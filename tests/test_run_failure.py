@@ -87,6 +87,21 @@ def test_a_case_stopped_after_its_scenarios_push_began_is_no_failure():
         "[start] and [task], see mm-pin init)")
 
 
+def test_a_case_stopped_at_the_instant_its_push_begins_measured_nothing():
+    """The push acts for t strictly after window[0]: a case that stopped (here solver_failed) exactly at
+    t = window[0] was never pushed, so it is a failure, with the hint for a failed solve; one that stopped
+    just after is not."""
+    from types import SimpleNamespace
+
+    def stopped_at(t: float) -> SimpleNamespace:
+        return SimpleNamespace(completed=False, status="solver_failed", stop_time=t, message="step size too small")
+
+    assert run_failure({"undisturbed": stopped_at(1.0)}, SIMULATION_I) == (
+        "the undisturbed case stopped solver_failed at t = 1 s, before its push (1 < t < 2 s): step size too small; "
+        "lower the gains or the push, or choose another start posture")
+    assert run_failure({"undisturbed": stopped_at(1.0 + 1e-9)}, SIMULATION_I) == ""
+
+
 def test_a_bad_control_rate_with_an_observer_is_refused_naming_it(paper):
     """With the estimated case, a control rate that is not positive is refused before any run, naming
     ``control_rate`` and its unit."""
@@ -94,3 +109,34 @@ def test_a_bad_control_rate_with_an_observer_is_refused_naming_it(paper):
 
     with pytest.raises(InputError, match=r"^control_rate must be a finite number > 0 \[1/s\], got -5"):
         simulation_one(paper, SIMULATION_I, cases=("estimated",), control_rate=-5.0)
+
+
+def test_a_bad_observer_gain_with_a_control_rate_is_refused_naming_it(paper):
+    """With the estimated case and a control rate, an observer gain that is not positive is refused before
+    any run by an InputError naming the observer gain and its unit."""
+    from mm_pin.errors import InputError
+
+    scenario = dataclasses.replace(SIMULATION_I, observer_gain=-1.0)
+    with pytest.raises(InputError, match=r"^observer gain \[1/s\] must be a positive number or 4 positive numbers"):
+        simulation_one(paper, scenario, cases=("estimated",), control_rate=100.0)
+
+
+def test_a_push_that_never_acts_is_a_warning_of_the_summary():
+    """A disturbed case whose recorded push is zero throughout (its window outside the run) gets a
+    warning that names the window, the run's length and the force; a push that acts gets none."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    scenario = dataclasses.replace(SIMULATION_I, window=(7.0, 8.0), duration=1.0)
+
+    def case(w: np.ndarray) -> SimpleNamespace:
+        return SimpleNamespace(completed=True, status="completed", stop_time=1.0, message="", t=np.array([0.0, 1.0]),
+                               e=np.zeros((2, 2)), energy=np.zeros(2), w=w, nfev=4, wall_time=0.01,
+                               power_balance_residual=lambda: 0.0, constraint_residual=lambda: 0.0)
+
+    quiet = summarize({"disturbed": case(np.zeros((2, 4)))}, scenario)
+    assert quiet["warnings"] == [
+        "the disturbance never acts within the run (window [7.0, 8.0] s, run of 1 s, force [100.0, 100.0, 100.0, "
+        "100.0] N): the decoupling residual measures nothing"]
+    assert summarize({"disturbed": case(np.ones((2, 4)))}, scenario)["warnings"] == []
