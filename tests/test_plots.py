@@ -38,6 +38,7 @@ def test_the_grip_figure_draws_slip_speed_friction_use_and_normal_force_per_whee
     fig = slip_figure({"disturbed": _contact_run(1.0), "undisturbed": _contact_run(0.0)}, window=(0.2, 0.8))
     speed, use, normal = fig.axes
     assert "friction 0.5" in speed.get_title()
+    assert all(speed.get_shared_x_axes().joined(speed, ax) for ax in (use, normal))  # one time axis for the three
     data = {ax: [line for line in ax.get_lines() if len(line.get_xdata()) == 3] for ax in fig.axes}
     solid = {ax: [line for line in lines if line.get_linestyle() == "-"] for ax, lines in data.items()}
     dashed = {ax: [line for line in lines if line.get_linestyle() == "--"] for ax, lines in data.items()}
@@ -551,3 +552,32 @@ def test_the_limits_figure_draws_a_margin_only_for_a_joint_whose_range_has_two_e
     run = SimpleNamespace(t=t, coords=np.zeros((3, 7)), zeta=np.zeros((3, 4)), tau=np.zeros((3, 4)), metadata={})
     bottom = limits_figure(run, limits).axes[2]
     assert [line.get_label() for line in bottom.get_lines() if len(line.get_xdata()) == 3] == ["arm_joint1"]
+
+
+def test_the_limits_figures_key_names_every_joint_in_the_colour_of_its_lines_in_every_panel(robot):
+    """One key serves the three panels: every joint of the limits is in it with the colour of its lines,
+    also a joint drawn in the speed panel only (no effort limit here) and a wheel drawn in none; each joint
+    has one colour in every panel. The panels share the time axis and name what they show."""
+    from matplotlib.colors import to_rgba
+
+    from mm_pin.limits import limits_of
+    from mm_pin.plots import limits_figure
+
+    limits = limits_of(robot).with_table({"arm_joint2": {"effort": np.inf}, "wheel_left_joint": {"velocity": 20.0}},
+                                         source="edited")
+    t = np.linspace(0.0, 1.0, 3)
+    run = SimpleNamespace(t=t, coords=np.zeros((3, 7)), zeta=np.ones((3, 4)), tau=np.ones((3, 4)), metadata={})
+    fig = limits_figure(run, limits)
+    key = fig.axes[0].get_legend()
+    colours = {text.get_text(): to_rgba(handle.get_color())
+               for text, handle in zip(key.get_texts(), key.legend_handles, strict=True)}
+    assert list(colours) == list(limits.joints)
+    drawn = [(line.get_label(), to_rgba(line.get_color())) for ax in fig.axes for line in ax.get_lines()
+             if len(line.get_xdata()) == 3]
+    assert {name for name, _ in drawn} == {"wheel_left_joint", "arm_joint1", "arm_joint2"}
+    assert all(colours[name] == colour for name, colour in drawn)
+    assert len(set(colours.values())) == len(colours)
+    assert all(fig.axes[0].get_shared_x_axes().joined(fig.axes[0], ax) for ax in fig.axes[1:])  # one time axis
+    assert [ax.get_ylabel() for ax in fig.axes] == ["|tau| / effort limit", "|zeta| / velocity limit",
+                                                    "position margin [rad or m]"]  # what each panel shows, its unit
+    assert fig.axes[2].get_xlabel() == "t [s]"
