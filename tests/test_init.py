@@ -260,3 +260,46 @@ def test_init_does_not_call_a_vertical_spinner_on_the_platform_a_wheel(tmp_path)
     assert "lidar_spin" in found.locked
     [note] = found.notes["robot.locked"]
     assert "lidar_spin: not on the arm" in note, note
+
+
+def _start_joint_values(path, found):
+    """The joint values [rad] (Pinocchio's ``q``, by arm joint name) of the start posture ``found`` names."""
+    from mm_pin.model import MobileManipulator
+
+    robot = MobileManipulator.from_urdf(path, wheel_joints=found.wheel_joints, arm_joints=found.arm_joints,
+                                        end_frame=found.end_frame, locked=found.locked,
+                                        wheel_radius=found.wheel_radius)
+    q = robot.configuration_from_coordinates(robot.coordinates_from_names(found.start,
+                                                                          base=np.zeros(robot.n_coordinates)))
+    return {name: float(q[robot.idx_q[2 + k]]) for k, name in enumerate(robot.arm_joints)}
+
+
+@pytest.mark.parametrize("joint", ["arm_joint1", "arm_joint2"])
+@pytest.mark.parametrize("axis", ["0 0 1", "0 0 -1"])
+def test_init_start_keeps_each_arm_joint_inside_its_own_narrow_range(tmp_path, joint, axis):
+    """One arm joint (the first or the second) limited to [1.0, 1.2] rad, its axis up or down (a joint whose
+    coordinate is minus its angle): the start posture puts that joint's own angle within 10-90 % of its own
+    range, read from that joint's limits (not another coordinate's) and turned by its axis' sign."""
+    def narrow(root):
+        element = _named(root, "joint", joint)
+        element.find("limit").set("lower", "1.0")
+        element.find("limit").set("upper", "1.2")
+        element.find("axis").set("xyz", axis)
+
+    path = _paper_edit(tmp_path, narrow)
+    angle = _start_joint_values(path, detect(path))[joint]
+    assert 1.02 - 1e-4 <= angle <= 1.18 + 1e-4, angle  # the start is rounded to 1e-4 rad
+
+
+def test_init_start_of_a_joint_without_a_range_is_drawn_from_a_turn(tmp_path):
+    """An arm joint whose limits are empty (lower = upper = 0, as a URDF without them reads): the start draws it
+    from (-pi, pi) as for a joint without limits, so it is not left at the singular theta2 = 0 of that
+    empty range."""
+    def empty(root):
+        limit = _named(root, "joint", "arm_joint2").find("limit")
+        limit.set("lower", "0")
+        limit.set("upper", "0")
+
+    found = detect(_paper_edit(tmp_path, empty))
+    assert abs(math.sin(found.start["arm_joint2"])) > 0.1  # away from the singular stretched arm
+    assert -0.8 * math.pi <= found.start["arm_joint2"] <= 0.8 * math.pi  # 10-90 % of (-pi, pi)
