@@ -303,3 +303,40 @@ def test_init_start_of_a_joint_without_a_range_is_drawn_from_a_turn(tmp_path):
     found = detect(_paper_edit(tmp_path, empty))
     assert abs(math.sin(found.start["arm_joint2"])) > 0.1  # away from the singular stretched arm
     assert -0.8 * math.pi <= found.start["arm_joint2"] <= 0.8 * math.pi  # 10-90 % of (-pi, pi)
+
+
+def _add_chain(root, names, first=False):
+    """Revolute joints ``names`` in a chain from the platform (yaw, then pitches), each link 0.2 m long with
+    1 kg; ``first`` puts them before the rest of the description (so Pinocchio numbers them first)."""
+    import xml.etree.ElementTree as ET
+
+    elements = []
+    parent = "platform"
+    for k, name in enumerate(names):
+        link = ET.Element("link", name=f"{name}_link")
+        inertial = ET.SubElement(link, "inertial")
+        ET.SubElement(inertial, "mass", value="1.0")
+        ET.SubElement(inertial, "inertia", ixx="0.01", ixy="0", ixz="0", iyy="0.01", iyz="0", izz="0.01")
+        joint = ET.Element("joint", name=name, type="revolute")
+        ET.SubElement(joint, "parent", link=parent)
+        ET.SubElement(joint, "child", link=f"{name}_link")
+        ET.SubElement(joint, "origin", xyz="0.1 0 0.3" if k == 0 else "0.2 0 0", rpy="0 0 0")
+        ET.SubElement(joint, "axis", xyz="0 0 1" if k == 0 else "0 1 0")
+        ET.SubElement(joint, "limit", lower="-1.5", upper="1.5", effort="10", velocity="2")
+        elements += [link, joint]
+        parent = f"{name}_link"
+    for at, element in enumerate(elements):
+        if first:
+            root.insert(at, element)
+        else:
+            root.append(element)
+
+
+@pytest.mark.parametrize("first", [False, True])
+def test_init_takes_the_longest_chain_as_the_arm_wherever_it_is_written(tmp_path, first):
+    """A 3-joint chain on the platform besides the paper's 2-joint arm, written after it or before it: the arm
+    is the longer chain, whatever the joints' order, and the 2-joint one is locked (no choice to list)."""
+    mast = ["mast_yaw", "mast_pitch", "mast_elbow"]
+    found = detect(_paper_edit(tmp_path, lambda root: _add_chain(root, mast, first)))
+    assert found.arm_joints == tuple(mast)
+    assert {"arm_joint1", "arm_joint2"} <= set(found.locked) and found.choices == []
