@@ -340,3 +340,21 @@ def test_init_takes_the_longest_chain_as_the_arm_wherever_it_is_written(tmp_path
     found = detect(_paper_edit(tmp_path, lambda root: _add_chain(root, mast, first)))
     assert found.arm_joints == tuple(mast)
     assert {"arm_joint1", "arm_joint2"} <= set(found.locked) and found.choices == []
+
+
+@pytest.mark.parametrize(("m1", "m2"), [(0.2, 0.1), (4.0, 1.0), (0.002, 0.001)])
+def test_init_pushes_with_a_share_of_the_robots_and_the_arms_own_weight(tmp_path, m1, m2):
+    """The paper's robot with arm links of m1 and m2 kg (light, heavy, nearly massless): the push on P0 is 10 % of
+    the whole robot's weight and the one on the end point 25 % of the arm's weight (the arm's links only, not the
+    platform's nor the wheels'), each to 1 decimal; an arm of a few grams still gets 25 % of 0.1 kg (so a push
+    is never rounded to nothing)."""
+    from mm_pin.params import PaperParams
+    from mm_pin.urdf import build_urdf
+
+    p = PaperParams(m1=m1, m2=m2)
+    path = tmp_path / "paper.urdf"
+    path.write_text(build_urdf(p))
+    found = detect(path)
+    total = p.mc + 2 * p.mw + m1 + m2
+    assert found.force[:2] == pytest.approx([0.1 * total * 9.81] * 2, abs=0.05)
+    assert found.force[2:] == pytest.approx([0.25 * max(m1 + m2, 0.1) * 9.81] * 2, abs=0.05)
