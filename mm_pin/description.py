@@ -553,19 +553,19 @@ def mesh_failure(text: str, xml: str) -> str:
 
 
 def _link_of_mesh(xml: str, path: str) -> str | None:
-    """The link whose ``<visual>`` mesh file name ends like ``path`` (the loader reports resolved paths)."""
+    """The link whose ``<visual>`` mesh file ``path`` is (the loader reports resolved paths): the first whose
+    file name after its scheme ends ``path`` at a folder boundary, else the first of the same file name."""
     try:
         root = ET.fromstring(xml)
     except ET.ParseError:
         return None
+    meshes = [(link.get("name"), mesh.get("filename", "")) for link in root.iter("link") for mesh in link.iter("mesh")]
+    for link, filename in meshes:
+        tail = filename.split("://", 1)[-1].lstrip("/")
+        if tail and (path == tail or path.endswith("/" + tail)):
+            return link
     name = os.path.basename(path)
-    for link in root.iter("link"):
-        for mesh in link.iter("mesh"):
-            filename = mesh.get("filename", "")
-            if filename and (path.endswith(filename.split("://", 1)[-1].lstrip("/")) or
-                             os.path.basename(filename) == name):
-                return link.get("name")
-    return None
+    return next((link for link, filename in meshes if filename and os.path.basename(filename) == name), None)
 
 
 #: Largest relative difference of a mesh's two extents across the wheel axis for it to count as a disc.

@@ -1425,3 +1425,24 @@ def test_each_kind_of_robot_stores_its_kind_and_arguments_and_is_rebuilt_from_th
         assert again.preset == robot.preset and again.arm_joints == robot.arm_joints
         assert again.orientation == robot.orientation and again.n_outputs == robot.n_outputs
         assert again.params == robot.params and again.r == robot.r and again.b == robot.b
+
+
+@pytest.mark.parametrize(("links", "named"), [
+    # a mesh in the description's own folder whose name ends the missing file's name
+    ((("wheel", "wheel.stl"), ("front", "front_wheel.stl")), "front"),
+    # two packages with a mesh of the same file name: the one whose package and folders the path ends with
+    ((("left", "package://pkg_a/meshes/base.stl"), ("right", "package://pkg_b/meshes/base.stl")), "right"),
+    # a '://' inside a file's path is part of it, not a second scheme
+    ((("old", "package://pkg_a/x://meshes/base.stl"), ("new", "package://pkg_b/meshes/base.stl")), "new"),
+])
+def test_a_missing_mesh_is_put_on_the_link_whose_file_it_is(links, named):
+    """The loader reports ``/ws/pkg_b/meshes/front_wheel.stl`` or ``/ws/pkg_b/meshes/base.stl`` missing: the
+    message names the link whose mesh file is that one (its path after the scheme ends the reported path at a
+    folder boundary), not an earlier link whose file name merely ends like it or shares its file name."""
+    from mm_pin.description import mesh_failure
+
+    body = "".join(f'<link name="{name}"><visual><geometry><mesh filename="{filename}"/></geometry></visual></link>'
+                   for name, filename in links)
+    path = "/ws/pkg_b/meshes/" + links[1][1].rsplit("/", 1)[-1]
+    assert mesh_failure(f"Mesh {path} could not be found.", f"<robot>{body}</robot>") == (
+        f"mesh {path} of link {named!r}: the file is not found")
