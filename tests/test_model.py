@@ -593,6 +593,25 @@ def test_the_placeholder_warning_says_where_it_looked(tmp_path, caplog):
         assert geom.ngeoms == 1
 
 
+def test_the_placeholder_warning_counts_and_lists_every_missing_mesh_once(tmp_path, caplog):
+    """Two links whose mesh files are both missing: one warning, "2 mesh files", and its list (between "size): "
+    and " (looked in") is those two files, comma-separated, in the description's order."""
+    import pinocchio as pin
+
+    from mm_pin.description import urdf_visuals
+
+    xml = ('<robot name="r"><link name="body"><visual><geometry><mesh filename="meshes/first.stl"/></geometry>'
+           '</visual></link><link name="arm"><visual><geometry><mesh filename="meshes/second.stl"/></geometry>'
+           '</visual></link><joint name="j" type="fixed"><parent link="body"/><child link="arm"/></joint></robot>')
+    full = pin.buildModelFromXML(xml)
+    with caplog.at_level("WARNING", logger="mm_pin"):
+        urdf_visuals(xml, full, [], pin.neutral(full), [str(tmp_path)])(None, placeholders=True)
+    [warned] = [r.getMessage() for r in caplog.records if "placeholder" in r.getMessage()]
+    assert warned.startswith("2 mesh files not found, drawn as placeholders"), warned
+    listed = warned.split("size): ", 1)[1].split(" (looked in ", 1)[0].split(", ")
+    assert [name.rsplit("/", 1)[-1] for name in listed] == ["first.stl", "second.stl"], warned
+
+
 def test_a_mesh_not_found_on_no_link_is_named_by_its_path_and_the_reason():
     """A loader's "Mesh ... could not be found." for a path no link names: the message is the path followed
     directly by the reason, nothing between them."""
