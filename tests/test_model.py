@@ -485,20 +485,40 @@ def test_a_mesh_that_cannot_be_opened_is_named_once_with_why(tmp_path):
     assert message.count(str(folder)) == 1, message
 
 
-def test_default_reference_point_of_a_planar_arm_uses_the_planar_link_lengths(tmp_path):
+@pytest.mark.parametrize("raised", ["end_point_fixed", "arm_joint2"])
+def test_default_reference_point_of_a_planar_arm_uses_the_planar_link_lengths(tmp_path, raised):
     """Without a P_r frame, a planar two-joint arm's reference point is ``(sqrt(l1^2 + l2^2) + xb, yb)``
     with the link lengths in the plane: an end point 5 cm above the last link's axis (a tool's height)
-    does not lengthen ``l2``."""
+    does not lengthen ``l2``, and a second joint 5 cm above the first (a stacked link) does not lengthen
+    ``l1``."""
 
     def raised_tip(root):
         for tag in ("link", "joint"):
             for el in list(root.iter(tag)):
                 if el.get("name") in {"P_r", "P_r_fixed"}:
                     root.remove(el)
-        _joint(root, "end_point_fixed").find("origin").set("xyz", "0.4 0 0.05")
+        _joint(root, raised).find("origin").set("xyz", "0.4 0 0.05")
 
     robot = MobileManipulator.from_urdf(_write(tmp_path, "tip.urdf", raised_tip), reference_frame=None)
     assert robot.reference_point == pytest.approx((math.hypot(0.4, 0.4) + 0.01, -0.01), abs=1e-12)
+
+
+def test_default_reference_point_of_a_planar_arm_is_measured_from_an_axle_off_the_platforms_origin(tmp_path):
+    """Without a P_r frame, on a platform whose wheel axle's midpoint P0 lies 0.1 m behind and 0.02 m left of
+    the platform link's origin (its P0 frame moved with it): the reference point is the arm's reach ahead of the
+    arm base, measured from P0, ``(sqrt(l1^2 + l2^2) + 0.01 + 0.1, -0.01 - 0.02)``."""
+
+    def offset_axle(root):
+        for tag in ("link", "joint"):
+            for el in list(root.iter(tag)):
+                if el.get("name") in {"P_r", "P_r_fixed"}:
+                    root.remove(el)
+        for name, y in (("wheel_right_joint", -0.171 + 0.02), ("wheel_left_joint", 0.171 + 0.02)):
+            _joint(root, name).find("origin").set("xyz", f"-0.1 {y} 0.075")
+        _joint(root, "P0_fixed").find("origin").set("xyz", "-0.1 0.02 0")
+
+    robot = MobileManipulator.from_urdf(_write(tmp_path, "axle.urdf", offset_axle), reference_frame=None)
+    assert robot.reference_point == pytest.approx((math.hypot(0.4, 0.4) + 0.11, -0.03), abs=1e-12)
 
 
 @pytest.mark.parametrize("norm", [0.5, 1.5, 1.0 + 1e-6])
