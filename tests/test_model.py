@@ -1485,3 +1485,26 @@ def test_a_missing_mesh_is_put_on_the_link_whose_file_it_is(links, named):
     path = "/ws/pkg_b/meshes/" + links[1][1].rsplit("/", 1)[-1]
     assert mesh_failure(f"Mesh {path} could not be found.", f"<robot>{body}</robot>") == (
         f"mesh {path} of link {named!r}: the file is not found")
+
+
+def test_the_mass_projector_is_dense_up_to_its_bound_and_sparse_above_and_projects_alike(monkeypatch):
+    """``mass_projector`` (nzeta^2 x nv^2) is a dense array while its nzeta^2 nv^2 entries are at most
+    DENSE_PROJECTOR_ENTRIES (the paper's robot, and a bound of exactly its size), a sparse matrix above (a bound
+    one entry smaller); both give ``S^T M S`` from the upper triangle of ``M``."""
+    import pinocchio as pin
+    import scipy.sparse
+
+    import mm_pin.model as model_module
+
+    robot = _construct(_paper_model())
+    size = robot.nzeta ** 2 * robot.nv ** 2
+    assert size <= model_module.DENSE_PROJECTOR_ENTRIES and isinstance(robot.mass_projector, np.ndarray)
+    q = robot.configuration_from_coordinates(np.array([0.1, -0.2, 0.3, 0.4, -0.5, 0.6, 1.1]))
+    M = pin.crba(robot.model, robot.model.createData(), q)
+    expected = robot.S.T @ (np.triu(M) + np.triu(M, 1).T) @ robot.S
+    for bound, dense in ((size, True), (size - 1, False)):
+        monkeypatch.setattr(model_module, "DENSE_PROJECTOR_ENTRIES", bound)
+        K = _construct(_paper_model()).mass_projector
+        assert isinstance(K, np.ndarray) == dense and scipy.sparse.issparse(K) != dense
+        P = (K @ M.ravel(order="K")).reshape(robot.nzeta, robot.nzeta)  # in CRBA's memory order, as workspace
+        assert np.allclose(P, expected, rtol=0, atol=1e-12 * np.abs(M).max())
