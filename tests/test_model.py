@@ -1508,3 +1508,18 @@ def test_the_mass_projector_is_dense_up_to_its_bound_and_sparse_above_and_projec
         assert isinstance(K, np.ndarray) == dense and scipy.sparse.issparse(K) != dense
         P = (K @ M.ravel(order="K")).reshape(robot.nzeta, robot.nzeta)  # in CRBA's memory order, as workspace
         assert np.allclose(P, expected, rtol=0, atol=1e-12 * np.abs(M).max())
+
+
+def test_a_description_pinocchio_refuses_is_named_by_its_file_and_the_parsers_reason(tmp_path):
+    """The paper's URDF with the second arm joint's <limit> removed (which the own checks let pass and urdfdom
+    refuses for a revolute joint): the UrdfError names the file it read and says why the parser refused it."""
+    def no_limit(root):
+        joint = _joint(root, "arm_joint2")
+        joint.remove(joint.find("limit"))
+
+    path = _write(tmp_path, "no_limit.urdf", no_limit)
+    with pytest.raises(UrdfError) as info:
+        MobileManipulator.from_urdf(path)
+    message = str(info.value)
+    assert message.startswith(f"Pinocchio cannot load the URDF {path}: "), message
+    assert "does not specify limits" in message, message
