@@ -319,3 +319,30 @@ def test_a_preset_built_with_the_defaults_has_no_orientation_rows_and_looks_in_e
     assert tiago.orientation is False and tiago.n_outputs == 5
     assert list(tiago.package_dirs) == example_robot_data_dirs()
     assert tiago.visual_model().ngeoms > 0
+
+
+@pytest.mark.parametrize("name", ["panda-on-platform", "ur5-on-platform"])
+def test_an_arm_preset_is_named_exactly_arm_dash_on_platform(name):
+    """``arm_of`` reads the arm from a name that ends in ``-on-platform`` only: the same number of characters
+    after the arm's name spelled otherwise, the arm's name alone, or an unknown arm on the platform, is no
+    arm-on-platform preset (and ``preset_spec`` refuses it by name)."""
+    from mm_pin.errors import NameNotFound
+    from mm_pin.robots import ARMS, arm_of, preset_spec
+
+    arm = name.split("-", 1)[0]
+    assert arm_of(name) == arm and preset_spec(name) is ARMS[arm]
+    misspelt = arm + "-on-platforn"
+    assert len(misspelt) == len(name)
+    for wrong in (misspelt, arm, arm + "-on-platform-x", "tiago-on-platform"):
+        assert arm_of(wrong) is None
+        with pytest.raises(NameNotFound, match="preset"):
+            preset_spec(wrong)
+
+
+def test_an_arm_on_the_platform_uses_the_platforms_own_P0_frame():
+    """The Panda on the paper's platform takes the platform description's ``P0`` frame as its P0 (no second
+    P0 frame is added): the midpoint of the wheel centres on the floor, fixed to the platform."""
+    robot = MobileManipulator.paper_platform_with_arm("panda")
+    assert robot.p0_frame == "P0" and robot.frame_p0 == robot.model.getFrameId("P0")
+    assert not robot.model.existFrame("mm_pin_P0")
+    assert robot.p0_offset == pytest.approx((0.0, 0.0), abs=1e-12) and robot.p0_height == pytest.approx(0.0, abs=1e-12)
