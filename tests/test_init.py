@@ -343,18 +343,32 @@ def test_init_takes_the_longest_chain_as_the_arm_wherever_it_is_written(tmp_path
 
 
 @pytest.mark.parametrize(("m1", "m2"), [(0.2, 0.1), (4.0, 1.0), (0.002, 0.001)])
-def test_init_pushes_with_a_share_of_the_robots_and_the_arms_own_weight(tmp_path, m1, m2):
+@pytest.mark.parametrize("arm_last", [False, True])
+def test_init_pushes_with_a_share_of_the_robots_and_the_arms_own_weight(tmp_path, m1, m2, arm_last):
     """The paper's robot with arm links of m1 and m2 kg (light, heavy, nearly massless): the push on P0 is 10 % of
     the whole robot's weight and the one on the end point 25 % of the arm's weight (the arm's links only, not the
     platform's nor the wheels'), each to 1 decimal; an arm of a few grams still gets 25 % of 0.1 kg (so a push
-    is never rounded to nothing)."""
+    is never rounded to nothing). ``arm_last``: the arm's joints renamed so that Pinocchio numbers them after the
+    wheels' (the arm's last joint is the model's last)."""
+    import xml.etree.ElementTree as ET
+
     from mm_pin.params import PaperParams
     from mm_pin.urdf import build_urdf
 
     p = PaperParams(m1=m1, m2=m2)
+    root = ET.fromstring(build_urdf(p))
+    if arm_last:  # Pinocchio takes a link's child joints in the order of their names
+        for k in (1, 2):
+            _named(root, "joint", f"arm_joint{k}").set("name", f"z_arm_joint{k}")
     path = tmp_path / "paper.urdf"
-    path.write_text(build_urdf(p))
+    path.write_text(ET.tostring(root, encoding="unicode"))
     found = detect(path)
+    if arm_last:
+        from mm_pin.model import MobileManipulator
+
+        robot = MobileManipulator.from_urdf(path, wheel_joints=found.wheel_joints, arm_joints=found.arm_joints,
+                                            end_frame=found.end_frame, locked=found.locked)
+        assert robot.model.names[robot.model.njoints - 1] == "z_arm_joint2"
     total = p.mc + 2 * p.mw + m1 + m2
     assert found.force[:2] == pytest.approx([0.1 * total * 9.81] * 2, abs=0.05)
     assert found.force[2:] == pytest.approx([0.25 * max(m1 + m2, 0.1) * 9.81] * 2, abs=0.05)
