@@ -330,3 +330,63 @@ def test_orientation_rows_use_their_own_gains():
         assert np.allclose(out.edot[5:8], Phi[5:8] @ zeta, rtol=1e-12, atol=1e-14)
         assert np.allclose(out.v[5:8], -kv[5:8] * out.edot[5:8] - kp[5:8] * out.e[5:8], rtol=1e-12, atol=1e-12)
         assert np.abs(out.e[5:8]).max() > 1e-3
+
+
+def test_a_given_posture_is_kept_by_reset_and_the_default_one_is_the_start(robot):
+    """``reset`` (the start of a run) makes the start's arm angles the posture of a controller given
+    none, and leaves a posture that was given as it was, whatever the start."""
+    start = np.array([0.1, -0.2, 0.3, 0.0, 0.0, 0.4, -0.5])
+    given = np.array([1.1, -0.6])
+    held = DecouplingController(robot, posture=given)
+    free = DecouplingController(robot)
+    assert np.array_equal(held.posture, given) and np.array_equal(free.posture, robot.home[5:])
+    for ctrl in (held, free):
+        ctrl.reset(start)
+    assert np.array_equal(held.posture, given)
+    assert np.array_equal(free.posture, start[5:])
+
+
+def test_a_given_orientation_target_is_kept_by_reset_and_the_default_one_is_the_start():
+    """Likewise for the orientation rows: with no target given, ``reset`` takes the end frame's
+    orientation relative to the platform at the start; a given target stays."""
+    import pinocchio as pin
+
+    robot = MobileManipulator.from_name("tiago", orientation=True)
+    start = np.asarray(robot.home) + 0.1
+    target = pin.exp3(np.array([0.2, -0.1, 0.3]))
+    held = DecouplingController(robot, _line(robot), orientation_target=target)
+    free = DecouplingController(robot, _line(robot))
+    at_home = free.orientation_target.copy()
+    for ctrl in (held, free):
+        ctrl.reset(start)
+    assert np.allclose(held.orientation_target, target, rtol=0, atol=1e-15)
+    assert not np.allclose(free.orientation_target, at_home, atol=1e-3)  # the start is not home
+    assert np.allclose(free.orientation_target, DecouplingController(robot, _line(robot))._relative_orientation(start),
+                       rtol=0, atol=1e-15)
+    # the default target is the one the start's outputs have: no orientation error there
+    free_out = free(0.0, start, np.zeros(robot.nzeta))
+    assert np.max(np.abs(free_out.e[5:8])) < 1e-12
+
+
+def test_the_condition_number_of_an_arm_block_with_orthogonal_rows_matches_numpy():
+    """An arm block whose rows are orthogonal (its Gram matrix diagonal: the closed form's own branch),
+    with the smallest or the largest singular value in any row: the condition number is numpy's."""
+    from mm_pin.control import _symmetric3_extreme_eigenvalues
+
+    rng = np.random.default_rng(38)
+    for scales in ([0.2, 1.0, 3.0], [3.0, 0.2, 1.0], [1.0, 3.0, 0.2], [0.5, 0.5, 0.5]):
+        Phi = np.zeros((5, 8))
+        Phi[:2, :2] = [[1.0, 0.3], [0.2, 0.9]]
+        basis = np.linalg.qr(rng.normal(size=(6, 6)))[0][:3]  # three orthonormal rows
+        Phi[2:, 2:] = np.diag(scales) @ basis
+        s = np.concatenate((np.linalg.svd(Phi[:2, :2], compute_uv=False), np.linalg.svd(Phi[2:, 2:],
+                                                                                         compute_uv=False)))
+        assert condition_number_block_diagonal(Phi) == pytest.approx(s.max() / s.min(), rel=1e-12)
+        gram = np.diag(np.square(scales))
+        assert _symmetric3_extreme_eigenvalues(gram) == (min(np.square(scales)), max(np.square(scales)))
+    for _ in range(50):  # and any symmetric 3 x 3 matrix: its extreme eigenvalues
+        A = rng.normal(size=(3, 3))
+        A = A + A.T
+        lo, hi = _symmetric3_extreme_eigenvalues(A)
+        eig = np.linalg.eigvalsh(A)
+        assert abs(lo - eig[0]) <= 1e-12 * np.abs(eig).max() and abs(hi - eig[-1]) <= 1e-12 * np.abs(eig).max()
