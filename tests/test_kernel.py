@@ -577,3 +577,107 @@ def test_the_kernels_control_output_is_the_controllers(robot):
         for key in ("y", "yd", "e", "edot", "v", "zeta_dot"):
             assert np.max(np.abs(getattr(got, key) - getattr(ref, key))) < 1e-9, key
         assert abs(got.cond - ref.cond) <= 1e-10 * ref.cond
+
+
+def test_the_symbolic_cholesky_solve_is_the_inverse_times_the_right_hand_side():
+    """``_cholesky_solve`` (what the generated code solves ``P zeta_dot = ...`` with), run on CasADi's
+    numbers: ``A^-1 B`` for symmetric positive definite matrices of 1 to 6 rows and several columns,
+    to rounding of their condition number."""
+    import casadi as ca
+
+    rng = np.random.default_rng(11)
+    for n in range(1, 7):
+        M = rng.normal(size=(n, n))
+        A = M @ M.T + 0.5 * np.eye(n)
+        B = rng.normal(size=(n, 3))
+        got = np.array(K._cholesky_solve(ca, ca.DM(A), ca.DM(B)))
+        ref = np.linalg.solve(A, B)
+        assert got.shape == (n, 3)
+        assert np.max(np.abs(got - ref)) <= 1e-13 * np.linalg.cond(A) * max(1.0, np.max(np.abs(ref)))
+
+
+def test_a_compiler_that_hangs_is_given_up_after_the_compile_timeout(tmp_path, monkeypatch):
+    """A compilation that takes longer than ``COMPILE_TIMEOUT`` is stopped and given up with a build
+    error saying so (the reference path is then used); no module and no work folder are left behind.
+    (The 'compiler' sleeps 20 s; the timeout is set to 0.5 s.)"""
+    compiler = tmp_path / "slow-cc"
+    compiler.write_text("#!/bin/sh\nexec sleep 20\n")
+    compiler.chmod(0o755)
+    monkeypatch.setenv("CC", str(compiler))
+    monkeypatch.setattr(K, "COMPILE_TIMEOUT", 0.5)
+    monkeypatch.setattr(K, "_prelude", lambda functions: "")
+    monkeypatch.setattr(K, "_wrapper", lambda name, functions: "")
+    folder = tmp_path / "cache"
+    with pytest.raises(K._BuildError, match=r"could not be compiled \(.*timed out after 0.5 seconds"):
+        K._compile("mmk_slow", "int x;\n", [], folder, folder / "mmk_slow.so")
+    assert list(folder.iterdir()) == []
+
+
+def test_the_observers_terms_and_law_read_the_state_before_the_observers_integral(robot):
+    """``ClosedLoop.momentum`` and ``ClosedLoop.law`` take a continuous observer's state
+    ``[coords, zeta, E, I]`` (as the run stores it) and read ``[coords, zeta, E]`` of it: the momentum
+    is Pinocchio's ``P zeta`` and the law's torque with a residual r is the uncompensated one's minus
+    ``Q^-1 r``, whatever ``I`` holds."""
+    from mm_pin.observer import MomentumObserver
+
+    controller = _controller(robot)
+    loop = K.closed_loop(robot, controller, "fast", None)
+    rng = np.random.default_rng(21)
+    coords = robot.home + rng.uniform(-0.3, 0.3, robot.n_coordinates)
+    zeta = rng.uniform(-1.0, 1.0, robot.nzeta)
+    w = rng.uniform(-50.0, 50.0, robot.n_disturbance)
+    nz = robot.nzeta
+    rd = evaluate(robot, robot.configuration_from_coordinates(coords), zeta)[0]
+    r = np.linspace(-3.0, 4.0, nz)
+    bare = DecouplingController(robot, controller.trajectory, compensate=False)
+    for extra in (np.zeros(0), np.full(nz, 7.0), np.arange(1.0, nz + 1.0)):
+        x = np.concatenate((coords, zeta, [2.5], extra))
+        assert _relative(loop.momentum(x), rd.P @ zeta) < 1e-12
+    observed = DecouplingController(robot, controller.trajectory, disturbance_estimate=MomentumObserver(robot, 50.0))
+    obs_loop = K.closed_loop(robot, observed, "fast", None)
+    expected = bare(0.4, coords, zeta, w).tau - np.linalg.solve(robot.Q, r)
+    for extra in (np.zeros(0), np.full(nz, 7.0)):
+        x = np.concatenate((coords, zeta, [2.5], extra))
+        assert _relative(obs_loop.law(0.4, x, w, r), expected) < 1e-10
+
+
+def test_the_kernels_control_checks_the_condition_number_unless_told_not_to(robot):
+    """``ClosedLoop.control`` raises SingularityError where ``cond(Phi)`` exceeds the controller's limit
+    (as ``DecouplingController.step`` does by default), and with ``check=False`` returns the output
+    with that condition number."""
+    from mm_pin.errors import SingularityError
+
+    controller = DecouplingController(robot, cond_limit=50.0)
+    loop = K.closed_loop(robot, controller, "fast", None)
+    coords, zeta, w = np.array([0.0, 0.0, 0.3, 0.0, 0.0, 0.7, 0.01]), np.zeros(4), np.zeros(4)
+    with pytest.raises(SingularityError, match="condition number"):
+        controller(0.1, coords, zeta, w)
+    with pytest.raises(SingularityError, match="condition number"):
+        loop.control(0.1, coords, zeta, w)
+    out = loop.control(0.1, coords, zeta, w, check=False)
+    Phi = evaluate(robot, robot.configuration_from_coordinates(coords), zeta)[1].Phi
+    assert out.cond > 50.0 and abs(out.cond - condition_number_block_diagonal(Phi)) <= 1e-10 * out.cond
+    assert np.all(np.isfinite(out.tau))
+
+
+def test_the_kernels_record_takes_any_real_arrays_and_equals_the_controller(robot):
+    """``ClosedLoop.record`` at a few states: integer forces and a strided slice of a wider state array
+    (as the run passes ``states[:, :nc + nz + 1]``) give the controller's torque, outputs, references,
+    errors and condition numbers, row by row."""
+    controller = _controller(robot)
+    loop = K.closed_loop(robot, controller, "fast", None)
+    rng = np.random.default_rng(8)
+    nc, nz, n = robot.n_coordinates, robot.nzeta, 4
+    wide = np.zeros((n, nc + nz + 1 + 3))
+    wide[:, :nc] = robot.home + rng.uniform(-0.3, 0.3, (n, nc))
+    wide[:, nc : nc + nz] = rng.uniform(-1.0, 1.0, (n, nz))
+    wide[:, nc + nz + 1 :] = 99.0  # what a longer state holds beyond E
+    times = np.linspace(0.0, 1.5, n)
+    w = rng.integers(-40, 40, (n, robot.n_disturbance))
+    out = loop.record(times, wide[:, : nc + nz + 1], w)
+    for i in range(n):
+        ref = controller(float(times[i]), wide[i, :nc], wide[i, nc : nc + nz], w[i].astype(float))
+        assert _relative(out["tau"][i], ref.tau) < 1e-10
+        for key in ("y", "yd", "e"):
+            assert np.max(np.abs(out[key][i] - getattr(ref, key))) < 1e-9, key
+        assert abs(out["cond"][i] - ref.cond) <= 1e-10 * ref.cond
