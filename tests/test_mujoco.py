@@ -851,3 +851,111 @@ def test_every_argument_of_simulation_one_on_mujoco_reaches_its_runs(paper, monk
     monkeypatch.setattr(mp, "simulate_mujoco", stopped)
     results, ideal_results = mp.simulation_one_mujoco(paper, scenario, cases=("disturbed", "undisturbed"))
     assert len(stopped.calls) == 1 and list(results) == ["disturbed"] and ideal_results == {} and not ideal.calls
+
+
+def _quat_about(axis: int, angle: float) -> np.ndarray:
+    quat = np.zeros(4)
+    quat[0], quat[1 + axis] = np.cos(angle / 2), np.sin(angle / 2)
+    return quat
+
+
+def _rotation(quat: np.ndarray) -> np.ndarray:
+    R = np.empty(9)
+    mujoco.mju_quat2Mat(R, np.asarray(quat, dtype=float))
+    return R.reshape(3, 3)
+
+
+def test_placing_with_a_settled_tilt_turns_it_to_the_new_heading_about_the_vertical(paper):
+    """``_place`` with the tilt the platform settled to (a yaw of its own and a small roll and pitch):
+    the new orientation is the settled one turned about the world's vertical, by the new heading less
+    the settled yaw, so the roll and pitch are kept and the heading is the one asked; P0 is over the
+    asked x, y, at the given height, with the joints at their angles."""
+    plant = mp.build_mujoco(paper)
+    data = mujoco.MjData(plant.model)
+    tilt = np.empty(4)
+    mujoco.mju_mulQuat(tilt, _quat_about(2, 0.8), _quat_about(0, 0.04))
+    mujoco.mju_mulQuat(tilt, tilt.copy(), _quat_about(1, -0.03))
+    coords = np.array([0.4, -0.7, 2.0, 0.3, -0.2, 0.6, -0.4])
+    mp._place(plant, data, coords, height=0.012, tilt=tilt)
+    R_new, R_tilt = _rotation(data.qpos[3:7]), _rotation(tilt)
+    turn = R_new @ R_tilt.T  # a turn about the world's vertical: it keeps the z axis
+    assert np.allclose(turn[2], [0.0, 0.0, 1.0], rtol=0, atol=1e-12)
+    assert np.allclose(turn[:, 2], [0.0, 0.0, 1.0], rtol=0, atol=1e-12)
+    # the heading (the platform's x axis seen from above) is the one asked
+    assert np.arctan2(R_new[1, 0], R_new[0, 0]) == pytest.approx(2.0, abs=1e-12)
+    assert abs(np.arctan2(R_tilt[1, 0], R_tilt[0, 0]) - 0.8) < 0.01  # the settled yaw was not it
+    assert data.qpos[2] == 0.012
+    mujoco.mj_forward(plant.model, data)
+    assert np.allclose(mp._State(plant, data).p0()[:2], coords[:2], rtol=0, atol=1e-12)
+    assert np.allclose(data.qpos[plant.qpos], paper.signs * coords[3:], rtol=0, atol=0)
+
+
+def test_the_searches_default_to_the_papers_robot_and_its_scenario(monkeypatch):
+    """With no robot and no scenario, ``minimum_friction`` and ``slip_force`` run the paper's robot in
+    its scenario (Simulation I, with its push); a robot given alone runs in its own scenario."""
+    from mm_pin.scenario import scenario_for
+
+    calls = []
+
+    def fake_run(robot, sc, settings, force, plant=None):
+        calls.append((robot, sc, force))
+        return settings.friction, force
+
+    monkeypatch.setattr(mp, "run_case", fake_run)
+    monkeypatch.setattr(mp, "build_mujoco", lambda robot, settings=None, **kw: None)
+    monkeypatch.setattr(mp, "slipped", lambda run, window=None: run[0] < 0.4)
+    assert 0.4 <= mp.minimum_friction(low=0.1, high=2.0, resolution=0.05) <= 0.45
+    assert calls and all(sc == SIMULATION_I and force == SIMULATION_I.force for _, sc, force in calls)
+    assert all(robot.describe() == MobileManipulator.paper().describe() for robot, _, _ in calls)
+    calls.clear()
+    monkeypatch.setattr(mp, "slipped", lambda run, window=None: run[1] is not None and max(run[1]) > 50.0)
+    assert 50.0 <= mp.slip_force(direction=(0.0, 0.0, 0.0, 1.0), high=100.0) <= 51.0
+    assert calls and all(sc == SIMULATION_I for _, sc, _ in calls)
+    calls.clear()
+    tiago = MobileManipulator.from_name("tiago")
+    monkeypatch.setattr(mp, "slipped", lambda run, window=None: run[0] < 0.4)
+    mp.minimum_friction(tiago, low=0.1, high=2.0, resolution=0.05)
+    assert calls and all(robot is tiago and sc == scenario_for(tiago) and force == scenario_for(tiago).force
+                         for robot, sc, force in calls)
+    assert scenario_for(tiago) != SIMULATION_I
+
+
+def test_a_mujoco_run_whose_result_would_pass_the_size_limit_is_refused_before_it_starts(paper, monkeypatch):
+    """The size check before a MuJoCo run counts at least the arrays its result holds: with the limit
+    set one byte below those of a short run's result, the same run is refused, saying how many samples
+    and GB it would need; at the default limit it runs."""
+    import mm_pin.simulate as sim
+
+    plant = mp.build_mujoco(paper, mp.ContactSettings(settle=0.01))
+    run = dict(initial_coordinates=SIMULATION_I.initial_coordinates, duration=0.02, dt=0.002)
+    res = mp.simulate_mujoco(plant, _controller(paper), **run)
+    assert res.completed and len(res.t) == 11
+    held = sum(a.nbytes for a in (res.t, res.coords, res.zeta, res.y, res.yd, res.e, res.tau, res.w,
+                                  res.w_measured, res.energy, res.kinetic, *res.contact.values()))
+    monkeypatch.setattr(sim, "MAX_RESULT_BYTES", held - 1)
+    with pytest.raises(InputError, match=r"is 11 samples, .* GB of results"):
+        mp.simulate_mujoco(plant, _controller(paper), **run)
+
+
+def test_the_mujoco_summary_compares_each_case_with_its_ideal_run_where_both_have_samples(robot):
+    """``summarize_mujoco`` gives each case the ideal run's status, the largest output difference over
+    the samples both runs have, and the time it was compared until; a case whose ideal run is missing or
+    empty has none of them."""
+    from mm_pin.simulate import simulate
+
+    res = simulate(robot, DecouplingController(robot), duration=0.3, dt=0.05, backend="reference")
+    other = simulate(robot, DecouplingController(robot, kp=9.0, kv=6.0), duration=0.2, dt=0.05,
+                     backend="reference")
+    other = dataclasses.replace(other, status="singular")
+    empty = dataclasses.replace(other, t=other.t[:0], y=other.y[:0])
+    summary = mp.summarize_mujoco({"undisturbed": res, "disturbed": res, "estimated": res},
+                                  {"undisturbed": other, "estimated": empty}, SIMULATION_I)
+    entry = summary["cases"]["undisturbed"]
+    assert entry["ideal_status"] == "singular"
+    n = len(other.t)
+    assert n == 5 and entry["compared_until_s"] == pytest.approx(0.2, abs=1e-12)
+    assert entry["max_output_difference_from_ideal_m"] == float(np.max(np.abs(res.y[:n] - other.y[:n])))
+    assert entry["max_output_difference_from_ideal_m"] > 0.0
+    for case in ("disturbed", "estimated"):
+        assert not {"ideal_status", "compared_until_s", "max_output_difference_from_ideal_m"} & set(
+            summary["cases"][case])
