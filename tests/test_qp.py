@@ -879,3 +879,71 @@ def test_a_step_past_an_acceleration_bound_is_reported_relaxed(tiago_case) -> No
         kept += not said
         broke += broken
     assert broke >= 3 and kept >= 1 and ctrl.counts["relaxed"] == relaxed
+
+
+def _counting_kkt(monkeypatch):
+    """Count the KKT solves of the active-set solve (the real ones)."""
+    import mm_pin.qp as qp
+
+    calls = [0]
+    real = qp._kkt
+
+    def kkt(*args):
+        calls[0] += 1
+        return real(*args)
+
+    monkeypatch.setattr(qp, "_kkt", kkt)
+    return calls
+
+
+def test_the_active_set_solve_gives_up_after_guesses_kkt_solves(monkeypatch) -> None:
+    """A box-bounded QP whose active set, corrected from "no bound active", is found at the fifth KKT
+    solve: with GUESSES = 4 the solve gives up (``None``, left to proxsuite) after four; allowed five, it
+    returns the optimum (x0 free with zero gradient, x1 at its upper bound, x2 at its lower bound, each
+    held bound's gradient pointing out of the box)."""
+    import mm_pin.qp as qp
+    from mm_pin.qp import _active_set_solve, _Held
+
+    H = np.array([[5.6, -2.9, -5.6], [-2.9, 2.0, 4.1], [-5.6, 4.1, 9.1]])
+    g = np.array([-0.7, -0.5, 2.9])
+    assert np.linalg.eigvalsh(H).min() > 0.05  # strictly convex
+    box = (np.eye(3), np.full(3, -0.3), np.full(3, 0.3))
+    none = (np.zeros((0, 3)), np.zeros(0))
+    calls = _counting_kkt(monkeypatch)
+    assert qp.GUESSES == 4
+    assert _active_set_solve(H, g, *none, *box, _Held.none(3)) is None
+    assert calls[0] == qp.GUESSES
+    monkeypatch.setattr(qp, "GUESSES", 5)
+    calls[0] = 0
+    found = _active_set_solve(H, g, *none, *box, _Held.none(3))
+    assert found is not None and calls[0] == 5
+    x, held = found
+    grad = H @ x + g
+    assert abs(x[1] - 0.3) < 1e-14 and abs(x[2] + 0.3) < 1e-14 and abs(x[0]) < 0.3 and abs(grad[0]) < 1e-13
+    assert grad[1] < 0.0 < grad[2]
+    assert list(held.at_hi) == [False, True, False] and list(held.at_lo) == [False, False, True]
+
+
+def test_a_multiplier_wrong_by_rounding_keeps_its_row_and_a_wrong_one_lets_it_go(monkeypatch) -> None:
+    """At a gradient of 1e6, a held bound whose multiplier is negative by 1e-8 (rounding there, far below
+    DUAL_TOLERANCE of the scale) stays held: the guess is the answer at the first KKT solve. One negative
+    by 1 (it pulls the row toward its bound) lets the row go: the optimum is then off the bound."""
+    from mm_pin.qp import _active_set_solve, _Held
+
+    H, g = np.eye(2), np.array([-1e6, 0.5])
+    C, lo = np.eye(2), np.array([-1e9, -1.0])
+    none = (np.zeros((0, 2)), np.zeros(0))
+    guess = _Held(np.zeros(2, bool), np.array([True, False]))
+    calls = _counting_kkt(monkeypatch)
+    hi = np.array([1e6 + 1e-8, 1.0])  # the unconstrained x0 = 1e6 is just inside
+    assert 0.0 < hi[0] - 1e6 < 1e-7
+    found = _active_set_solve(H, g, *none, C, lo, hi, guess)
+    assert found is not None and calls[0] == 1
+    x, held = found
+    assert x[0] == hi[0] and x[1] == -0.5 and list(held.at_hi) == [True, False]
+    calls[0] = 0
+    hi[0] = 1e6 + 1.0
+    found = _active_set_solve(H, g, *none, C, lo, hi, guess)
+    assert found is not None and calls[0] == 2
+    x, held = found
+    assert x[0] == 1e6 and held.m == 0
