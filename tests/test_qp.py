@@ -947,3 +947,24 @@ def test_a_multiplier_wrong_by_rounding_keeps_its_row_and_a_wrong_one_lets_it_go
     assert found is not None and calls[0] == 2
     x, held = found
     assert x[0] == 1e6 and held.m == 0
+
+
+def test_a_position_range_given_for_a_wheel_does_not_bound_it(robot: MobileManipulator) -> None:
+    """The wheels turn freely: a Limits built with a position range for them (which ``limits_of`` and
+    ``with_values`` never give) bounds neither their accelerations, even with the wheel angles far
+    beyond it, nor anything else; the arm's ranges still act."""
+    import dataclasses
+
+    base = limits_of(robot, "none").with_values(**{j: {"lower": -0.5, "upper": 0.5, "acceleration": 2.0}
+                                                   for j in robot.arm_joints})
+    wheeled = dataclasses.replace(base, lower=np.concatenate(([-0.1, -0.1], base.lower[2:])),
+                                  upper=np.concatenate(([0.1, 0.1], base.upper[2:])))
+    coords = np.array([0.0, 0.0, 0.0, 3.0, -3.0, 0.45, -0.45])  # wheels past the "range", the arm near its ends
+    zeta = np.array([2.0, -2.0, 0.8, -0.8])
+    free = LimitAwareController(robot, limits=base, period=0.01)
+    given = LimitAwareController(robot, limits=wheeled, period=0.01)
+    lo_free, hi_free = free.acceleration_bounds(coords, zeta)
+    lo, hi = given.acceleration_bounds(coords, zeta)
+    assert np.array_equal(lo, lo_free) and np.array_equal(hi, hi_free)
+    assert np.all(np.isinf(lo[:2])) and np.all(np.isinf(hi[:2]))
+    assert np.all(np.isfinite(lo[2:])) and np.all(np.isfinite(hi[2:]))
