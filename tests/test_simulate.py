@@ -1018,3 +1018,32 @@ def test_the_compiled_loops_stop_at_a_singular_start_and_at_ctrl_c_as_the_pinocc
         assert res.status == "interrupted" and res.metadata["backend"] == "fast", options
         assert 0.2 < res.stop_time < 1.0 and res.t[-1] <= res.stop_time + 1e-12 and len(res.t) >= 5
         assert f"t={res.stop_time:.6g} s" in res.message
+
+
+def test_a_run_that_reaches_a_singular_arm_midway_stops_there_singular(robot):
+    """A task point out of reach (1.5, 1.5) stretches the arm to theta2 = 0 within 0.02 s: the continuous
+    run on Pinocchio stops at the first step past the controller's ``cond_limit``, ``singular``, with the
+    samples before it, and the condition number at the state it stopped at exceeds the limit (it does
+    not step on into the singularity until the solver fails)."""
+    from mm_pin.control import condition_number_block_diagonal
+    from mm_pin.trajectory import Line
+
+    controller = DecouplingController(robot, Line((1.5, 1.5), (0.0, 0.0)))
+    res = simulate(robot, controller, initial_coordinates=SIMULATION_I.initial_coordinates, duration=0.2, dt=0.005,
+                   backend="reference")
+    assert res.status == "singular" and "condition number" in res.message
+    assert 0.0 < res.stop_time < 0.1 and res.t[-1] <= res.stop_time and len(res.t) >= 2
+    nc, nz = robot.n_coordinates, robot.nzeta
+    coords, zeta = res.final_state[:nc], res.final_state[nc : nc + nz]
+    Phi = robot.outputs(robot.configuration_from_coordinates(coords), zeta).Phi
+    assert condition_number_block_diagonal(Phi) > controller.cond_limit
+
+
+def test_a_short_run_sampled_finely_on_the_compiled_loop_completes(robot):
+    """2000 control samples of 5e-8 s in a 1e-4 s run: each step is far longer than COLLAPSED_STEP (1e-9)
+    of the run, so the compiled sampled loop's collapse guard does not stop it; it completes with its 11
+    samples, as the Pinocchio path does."""
+    _kernel_or_skip()
+    res = simulate(robot, DecouplingController(robot), duration=1e-4, dt=1e-5, control_rate=2e7, backend="fast")
+    assert res.metadata["backend"] == "fast"
+    assert res.status == "completed" and len(res.t) == 11, res.message
