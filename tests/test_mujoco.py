@@ -865,12 +865,25 @@ def _rotation(quat: np.ndarray) -> np.ndarray:
     return R.reshape(3, 3)
 
 
-def test_placing_with_a_settled_tilt_turns_it_to_the_new_heading_about_the_vertical(paper):
+@pytest.mark.parametrize("where", ["origin", "ahead"])
+def test_placing_with_a_settled_tilt_turns_it_to_the_new_heading_about_the_vertical(where, tmp_path):
     """``_place`` with the tilt the platform settled to (a yaw of its own and a small roll and pitch):
     the new orientation is the settled one turned about the world's vertical, by the new heading less
-    the settled yaw, so the roll and pitch are kept and the heading is the one asked; P0 is over the
-    asked x, y, at the given height, with the joints at their angles."""
-    plant = mp.build_mujoco(paper)
+    the settled yaw, so the roll and pitch are kept and the heading is the one asked; P0 (at the
+    platform's origin, or 0.12 m ahead of it, where the tilt moves it) is over the asked x, y, at the
+    given height, with the joints at their angles."""
+    from pathlib import Path
+
+    if where == "origin":
+        robot = MobileManipulator.paper()
+    else:
+        urdf = (Path(__file__).resolve().parent.parent / "urdf" / "mobile_manipulator.urdf").read_text()
+        for side in ("-0.171", "0.171"):
+            urdf = urdf.replace(f'<origin xyz="0 {side} 0.075"', f'<origin xyz="0.12 {side} 0.075"')
+        (tmp_path / "ahead.urdf").write_text(urdf)
+        robot = MobileManipulator.from_urdf(tmp_path / "ahead.urdf", p0_frame=None)
+    plant = mp.build_mujoco(robot)
+    assert plant.p0_offset[0] == (0.0 if where == "origin" else pytest.approx(0.12, abs=1e-15))
     data = mujoco.MjData(plant.model)
     tilt = np.empty(4)
     mujoco.mju_mulQuat(tilt, _quat_about(2, 0.8), _quat_about(0, 0.04))
@@ -887,7 +900,7 @@ def test_placing_with_a_settled_tilt_turns_it_to_the_new_heading_about_the_verti
     assert data.qpos[2] == 0.012
     mujoco.mj_forward(plant.model, data)
     assert np.allclose(mp._State(plant, data).p0()[:2], coords[:2], rtol=0, atol=1e-12)
-    assert np.allclose(data.qpos[plant.qpos], paper.signs * coords[3:], rtol=0, atol=0)
+    assert np.allclose(data.qpos[plant.qpos], robot.signs * coords[3:], rtol=0, atol=0)
 
 
 def test_the_searches_default_to_the_papers_robot_and_its_scenario(monkeypatch):
