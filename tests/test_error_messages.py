@@ -297,6 +297,10 @@ def _edited_journal(ctx: Ctx, change: Callable[[dict], None]) -> Outcome:
     return _cli(ctx, *argv)
 
 
+def _halve_residual(row: dict) -> None:
+    row["decoupling_residual"] *= 0.5
+
+
 def _status(result) -> Outcome:
     assert result.status == "solver_failed"
     return Outcome(result.message)
@@ -495,6 +499,8 @@ EXAMPLES = [
             and _cli(c, "sweep", "big.toml", "--out", "out", "--quiet"), code=2),
     Example("cli-journal-parameter-edited", "column 'kp' is 99.0",
             lambda c: _edited_journal(c, lambda row: row.update(kp=99.0)), code=0, warning=True),
+    Example("cli-journal-checksum", "its checksum does not match its values",
+            lambda c: _edited_journal(c, _halve_residual), code=0, warning=True),
 ]
 
 
