@@ -483,6 +483,9 @@ EXAMPLES = [
             needs=("mujoco",)),
     Example("cli-missing-mesh-placeholder", "drawn as placeholders", _missing_mesh_replay, code=0, warning=True,
             needs=("meshcat",)),
+    Example("cli-scenario-nested-too-deeply", "bomb.toml: not a scenario",
+            lambda c: _write(c, "bomb.toml", "x = " + "[" * 100_000 + "]" * 100_000)
+            and _cli(c, "simulate", "--scenario", "bomb.toml", "--out", "out", "--quiet"), code=2),
     Example("sweep-spec-unknown-parameter", "sweep spec <dict>, [base]",
             lambda c: _raises(lambda: parse_spec({"base": {"kpp": 1}})), InputError,
             call='`parse_spec({"base": {"kpp": 1}})`'),
