@@ -481,6 +481,7 @@ EXAMPLES = [
                                        duration=0.1)), ends=True),
     Example("cli-long-mujoco-run", "a long MuJoCo run", _long_mujoco_run, code="stopped", warning=True,
             needs=("mujoco",)),
+    Example("cli-large-run", "a large run:", _large_run, code="stopped", warning=True),
     Example("cli-missing-mesh-placeholder", "drawn as placeholders", _missing_mesh_replay, code=0, warning=True,
             needs=("meshcat",)),
     Example("cli-scenario-nested-too-deeply", "bomb.toml: not a scenario",
