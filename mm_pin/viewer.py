@@ -769,6 +769,42 @@ def _serve_loopback(parent_pid: int) -> None:
     bridge.run()
 
 
+#: How often a command waiting for the server's reply checks that the server still runs [ms]: a reply
+#: may take long (a large mesh, a loaded machine) and is awaited as long as the server lives.
+REPLY_POLL_MS = 200
+
+
+class _ServerSocket:
+    """meshcat's request socket to a :class:`LoopbackMeshcatServer`, which waits for a reply only while
+    the server runs: a command to a server that has ended raises :class:`MmPinError` at once, and one
+    whose server ends while it waits raises within :data:`REPLY_POLL_MS`. (meshcat's own socket waits
+    forever, and after the server's death may even reach another meshcat server that took its port.)"""
+
+    def __init__(self, sock: Any, server: LoopbackMeshcatServer) -> None:
+        self._sock = sock
+        self._server = server
+
+    def _check(self) -> None:
+        if not self._server.running():
+            raise self._server.stopped_error()
+
+    def send(self, *args: Any, **kwargs: Any) -> Any:
+        self._check()
+        return self._sock.send(*args, **kwargs)
+
+    def send_multipart(self, *args: Any, **kwargs: Any) -> Any:
+        self._check()
+        return self._sock.send_multipart(*args, **kwargs)
+
+    def recv(self, *args: Any, **kwargs: Any) -> Any:
+        while not self._sock.poll(REPLY_POLL_MS):
+            self._check()
+        return self._sock.recv(*args, **kwargs)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._sock, name)
+
+
 class LoopbackMeshcatServer:
     """A meshcat server subprocess whose sockets listen on ``127.0.0.1`` only.
 
@@ -867,12 +903,22 @@ class LoopbackMeshcatServer:
         return text.splitlines()[-1] if text else "(no error output)"
 
     def visualizer(self) -> Any:
-        """A :class:`meshcat.Visualizer` connected to this server (closed by :meth:`stop`)."""
+        """A :class:`meshcat.Visualizer` connected to this server (closed by :meth:`stop`).
+
+        Its commands raise :class:`MmPinError` once the server has ended (killed, crashed) instead of
+        waiting for a reply forever (see :class:`_ServerSocket`)."""
         mc = meshcat_module()
         with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL itself
             vis = mc.Visualizer(zmq_url=self.zmq_url)
-        self._sockets.append(vis.window.zmq_socket)
+        sock = vis.window.zmq_socket
+        self._sockets.append(sock)
+        vis.window.zmq_socket = _ServerSocket(sock, self)
         return vis
+
+    def stopped_error(self) -> MmPinError:
+        """The error for a server that ended while in use: its exit code and its last line of error output."""
+        code = self.process.poll() if self.process is not None else None
+        return MmPinError(f"the meshcat server stopped unexpectedly (exit code {code}): {self._error_output()}")
 
     def stop(self) -> None:
         """Close the visualizers' sockets and end the server process (idempotent)."""

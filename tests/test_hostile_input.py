@@ -304,6 +304,34 @@ def test_live_viewer_answers_loopback_host_names_only():
         assert status(f"127.0.0.1:{url.port}") == 200 and status(f"localhost:{url.port}") == 200
 
 
+def test_a_live_viewer_whose_server_dies_says_so_instead_of_waiting_for_its_reply():
+    """A meshcat server killed while the viewer talks to it (the OOM killer, a user's ``kill -9``) ends the
+    next command with an error saying that the server stopped, and so does one waiting for its reply when
+    the server dies (here the wait for a browser), instead of waiting forever."""
+    import os
+    import threading
+
+    from mm_pin import MmPinError
+    from mm_pin.viewer import LoopbackMeshcatServer
+
+    with LoopbackMeshcatServer(startup_timeout=HANG_LIMIT_S) as server:
+        vis = server.visualizer()
+        vis["probe"].delete()  # answered
+        os.kill(server.pid, signal.SIGKILL)
+        server.process.wait(timeout=HANG_LIMIT_S)
+        with pytest.raises(MmPinError, match=r"^the meshcat server stopped unexpectedly \(exit code -9\)"):
+            vis["probe"].delete()
+    with LoopbackMeshcatServer(startup_timeout=HANG_LIMIT_S) as server:  # dies while a command waits
+        vis = server.visualizer()
+        killer = threading.Timer(0.5, os.kill, (server.pid, signal.SIGKILL))
+        killer.start()
+        try:
+            with pytest.raises(MmPinError, match=r"^the meshcat server stopped unexpectedly \(exit code -9\)"):
+                vis.wait()  # for a browser, which never comes
+        finally:
+            killer.join()
+
+
 def run_cli(*args: str) -> subprocess.CompletedProcess:
     """``mm-pin ARGS`` in a subprocess, with the hang guard."""
     return subprocess.run([sys.executable, "-m", "mm_pin", *args], capture_output=True, text=True,
