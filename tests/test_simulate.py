@@ -1047,3 +1047,252 @@ def test_a_short_run_sampled_finely_on_the_compiled_loop_completes(robot):
     res = simulate(robot, DecouplingController(robot), duration=1e-4, dt=1e-5, control_rate=2e7, backend="fast")
     assert res.metadata["backend"] == "fast"
     assert res.status == "completed" and len(res.t) == 11, res.message
+
+
+# How a run that goes wrong ends, the argument checks, and a general robot's file
+
+
+class _BlowingUpLaw(DecouplingController):
+    """A controller whose torque is NaN from ``t >= at`` on (a law that broke down): the plant's rate is not finite."""
+
+    at = 0.05
+
+    def step(self, t, *args, **kwargs):
+        out = super().step(t, *args, **kwargs)
+        return out._replace(tau=out.tau * np.nan) if t >= self.at - 1e-12 else out
+
+
+def test_a_rate_that_is_not_finite_stops_the_run_solver_failed_with_its_samples(robot):
+    """A torque that turns NaN at 0.05 s makes the plant's rate not finite: the continuous run stops ``solver_failed``
+    saying so near that time, with the samples before it (finite); the sampled run stops at the control sample whose
+    torque broke, with the samples up to it."""
+    res = simulate(robot, _BlowingUpLaw(robot), duration=0.2, dt=0.025, backend="reference")
+    assert res.status == "solver_failed" and "rates are not finite" in res.message and "blew up" in res.message
+    assert 0.0 < res.stop_time <= 0.05 + 1e-12 and res.t[-1] <= res.stop_time and len(res.t) >= 2
+    assert np.all(np.isfinite(res.coords)) and np.all(np.isfinite(res.zeta))
+    res = simulate(robot, _BlowingUpLaw(robot), duration=0.2, dt=0.025, control_rate=40.0, backend="reference")
+    assert res.status == "solver_failed" and "the run stopped near t=0.05 s" in res.message
+    assert "rates are not finite" in res.message
+    assert res.stop_time == 0.05 and len(res.t) == 3 and res.t[-1] == 0.05
+
+
+def test_the_error_of_a_rate_that_is_not_finite_names_the_entry_that_ran_away(robot):
+    """``_not_finite`` names the largest state entry, a non-finite one before any finite one, with the time."""
+    from mm_pin.simulate import _not_finite
+
+    coords, zeta = np.zeros(robot.n_coordinates), np.zeros(robot.nzeta)
+    coords[0], zeta[2] = -5e5, 2.0
+    assert f"at t=0.5 s: the motion blew up ({robot.names.coordinates[0]}=-5e+05)" in str(
+        _not_finite(robot, 0.5, coords, zeta))
+    zeta[3] = np.nan
+    assert f"({robot.names.zeta[3]}=nan)" in str(_not_finite(robot, 0.5, coords, zeta))
+
+
+def test_a_mass_matrix_that_cannot_be_solved_at_a_sane_state_names_its_rows(robot):
+    """When ``P`` cannot be factorised and no state entry is beyond BLOWN_UP, the error is not a blow-up: it is the
+    factorisation's, followed by what is wrong with ``P`` (the rows to blame); a state entry of exactly BLOWN_UP is
+    not wild."""
+    from mm_pin.errors import MmPinError
+    from mm_pin.simulate import BLOWN_UP, _accelerations
+
+    coords, zeta = np.zeros(robot.n_coordinates), np.zeros(robot.nzeta)
+    zeta[0] = BLOWN_UP
+    P = np.diag([1.0, -1.0, 1.0, 1.0])
+    with pytest.raises(MmPinError) as info:
+        _accelerations(robot, P, np.ones(robot.nzeta), coords, zeta)
+    assert "blew up" not in str(info.value) and robot.mass_matrix_problem(P) in str(info.value)
+    assert robot.mass_matrix_problem(P) and robot.mass_matrix_problem(np.eye(4)) == ""
+
+
+class _SingularLaw(DecouplingController):
+    """A controller whose law meets a singular ``Phi`` from ``t >= at`` on (as at a stretched arm)."""
+
+    at = 0.05
+
+    def step(self, t, coords, zeta, *args, **kwargs):
+        if t >= self.at - 1e-12:
+            from mm_pin.errors import SingularityError
+
+            raise SingularityError(t, np.concatenate((coords, zeta)), 1e20, self.cond_limit)
+        return super().step(t, coords, zeta, *args, **kwargs)
+
+
+def test_a_sampled_law_meeting_a_singular_phi_stops_the_run_singular_at_that_sample(robot):
+    """Sampled at 40 Hz, a law that meets a singular ``Phi`` at the control sample 0.05 s stops the run ``singular``
+    there, with the law's message, the samples up to that one and the torques held before it; a singular start
+    stops at t = 0 with its one sample."""
+    res = simulate(robot, _SingularLaw(robot), duration=0.2, dt=0.025, control_rate=40.0, backend="reference")
+    assert res.status == "singular" and "condition number" in res.message
+    assert res.stop_time == 0.05 and len(res.t) == 3 and res.t[-1] == 0.05
+    assert np.all(np.isfinite(res.tau[:2])) and np.array_equal(res.final_state[:7], res.coords[-1])
+    start = (0.0, 0.0, 0.0, 0.0, 0.0, 0.5, 0.0)
+    res = simulate(robot, DecouplingController(robot), initial_coordinates=start, duration=0.2, dt=0.01,
+                   control_rate=100.0, backend="reference")
+    assert res.status == "singular" and res.stop_time == 0.0 and len(res.t) == 1
+
+
+def test_a_solver_failure_in_the_first_segment_ends_the_continuous_run(robot):
+    """Under continuous control, a failed solver step in the first of three segments (a pulse's two jumps) stops the
+    run there: no later segment is integrated, so the time reached and the samples stay at the start."""
+    pulse = Pulse((1.0, 0.0, 0.0, 0.0), 0.25, 0.5)
+    solver = type("Solver", (_FailingSolver,), {"fail": 1, "steps": 0})
+    run = _Run(robot, DecouplingController(robot), pulse, pulse, None, np.arange(5) * 0.25, solver,
+               {"rtol": 1e-8, "atol": 1e-10}, None)
+    run.continuous(np.asarray(SIMULATION_I.initial_coordinates, dtype=float), np.zeros(robot.nzeta), 1.0)
+    assert run.status == "solver_failed" and "spacing between numbers" in run.message
+    assert run.t_reached == 0.0 and run.n_done == 1 and solver.steps == 1
+
+
+def test_the_disturbances_default_to_none_and_to_the_true_one_and_a_function_is_wrapped(robot):
+    """No disturbance is a zero force; no measured force is the true one (the same object); a plain function
+    ``t -> w`` becomes a disturbance with that function's values; a force of the wrong size, or a value that is not
+    a force, is refused naming it."""
+    from mm_pin.simulate import disturbance_pair
+
+    none, seen = disturbance_pair(robot, None, None)
+    assert isinstance(none, NoDisturbance) and seen is none and np.array_equal(none(0.3), np.zeros(4))
+    true_w, meas_w = disturbance_pair(robot, lambda t: np.array([t, 2.0, 0.0, 0.0]), None)
+    assert meas_w is true_w and np.array_equal(true_w(0.5), [0.5, 2.0, 0.0, 0.0])
+    push = Pulse((1.0, 0.0, 0.0, 0.0), 0.1, 0.2)
+    true_w, meas_w = disturbance_pair(robot, push, lambda t: np.full(4, 3.0))
+    assert true_w is push and np.array_equal(meas_w(0.0), np.full(4, 3.0))
+    with pytest.raises(InputError, match="^measured has 5 components"):
+        disturbance_pair(robot, None, Pulse((1.0, 0.0, 0.0, 0.0, 0.0)))
+    with pytest.raises(InputError, match="^disturbance must be a Disturbance"):
+        disturbance_pair(robot, 3.0, None)
+
+
+@pytest.mark.parametrize("kw", [{"duration": "0.1"}, {"dt": True}, {"duration": None}, {"rtol": "1e-8"},
+                                {"atol": [1e-10]}])
+def test_a_run_option_that_is_not_a_number_is_refused(robot, kw):
+    """``duration``, ``dt``, ``rtol``, ``atol`` must be numbers: a string, a bool, None or a list is refused naming the
+    option, even where ``float()`` would read it."""
+    name = next(iter(kw))
+    with pytest.raises(InputError, match=f"^{name} must be finite and > 0"):
+        simulate(robot, DecouplingController(robot), **{"duration": 0.1, "dt": 0.1, **kw})
+
+
+def test_the_tolerances_range_is_inclusive_and_names_the_tolerance_outside_it(robot):
+    """``rtol`` from MIN_RTOL and both tolerances up to MAX_TOLERANCE are accepted; a tolerance outside is refused
+    naming that tolerance (``rtol`` first when both are)."""
+    from mm_pin.simulate import MAX_TOLERANCE, MIN_RTOL
+
+    ctrl = DecouplingController(robot)
+    for rtol, atol in ((MIN_RTOL, 1e-12), (MAX_TOLERANCE, MAX_TOLERANCE)):
+        assert simulate(robot, ctrl, duration=0.02, dt=0.02, rtol=rtol, atol=atol, backend="reference").completed
+    for rtol, atol, name in ((MIN_RTOL * 0.99, 1e-12, "rtol"), (0.11, 1e-12, "rtol"), (1e-8, 0.11, "atol"),
+                             (0.11, 0.11, "rtol")):
+        with pytest.raises(InputError, match=f"^{name}=.* outside the solvers' useful range"):
+            simulate(robot, ctrl, duration=0.02, dt=0.02, rtol=rtol, atol=atol)
+
+
+def test_a_run_whose_gains_need_more_steps_than_the_budget_is_refused_up_front(robot, monkeypatch):
+    """An explicit method under continuous control needs at least ``rate / 4`` steps a second: a run needing more
+    than MAX_SOLVER_STEPS is refused before it starts, naming the gain; exactly the budget is accepted, and an
+    implicit method or sampled control is not bounded so."""
+    import mm_pin.simulate as sim
+
+    ctrl = DecouplingController(robot)  # kv = 10 1/s: 0.25 steps over 0.1 s
+    monkeypatch.setattr(sim, "MAX_SOLVER_STEPS", 0.24)
+    with pytest.raises(InputError, match=r"^kv=10 1/s makes the closed loop's fastest rate about 10 1/s: DOP853"):
+        simulate(robot, ctrl, duration=0.1, dt=0.1)
+    for options in ({"method": "Radau"}, {"control_rate": 10.0}):
+        res = simulate(robot, ctrl, duration=0.1, dt=0.1, backend="reference", **options)
+        assert res.status == "solver_failed" and "took more than 0.24 steps" in res.message  # the run's own guard
+    monkeypatch.setattr(sim, "MAX_SOLVER_STEPS", 0.25)
+    assert simulate(robot, ctrl, duration=0.1, dt=0.1, backend="reference").status == "solver_failed"
+
+
+def test_a_result_over_the_size_limit_is_refused_and_one_at_it_is_not():
+    """``check_result_size`` refuses a result of more than MAX_RESULT_BYTES, saying how many samples and GB."""
+    from mm_pin.simulate import MAX_RESULT_BYTES, check_result_size
+
+    check_result_size(1e6, MAX_RESULT_BYTES, 10.0, 1e-5)
+    with pytest.raises(InputError, match=r"^duration=10 s sampled every dt=1e-05 s is 1e\+06 samples, 2 GB"):
+        check_result_size(1e6, MAX_RESULT_BYTES * (1 + 1e-9), 10.0, 1e-5)
+
+
+def test_a_general_robots_result_file_keeps_its_names(tmp_path):
+    """A result whose vector names are not the paper's writes them into its metadata and reads back with them (its
+    own columns); the paper's robot's file writes no names."""
+    from mm_pin.vectors import RobotNames
+
+    names = RobotNames.for_arm(("shoulder", "elbow"), 4, 4)
+    res = _record([0.0, 0.25, 0.5], np.arange(21, dtype=float).reshape(3, 7))
+    res.names = names
+    for path in (res.save_csv(tmp_path / "r.csv"), res.save_npz(tmp_path / "r.npz")):
+        back = SimulationResult.load(path)
+        assert back.names == names and back.columns == res.columns and "shoulder" in back.columns
+        assert np.array_equal(back.coords, res.coords) and "names" not in back.metadata
+    paper = _record([0.0, 0.25, 0.5], np.zeros((3, 7)))
+    assert "names" not in paper._file_metadata() and res._file_metadata()["names"] == names.as_dict()
+
+
+class _CrawlingSolver(_CollapsingSolver):
+    """A scipy-like solver that takes ``crawl`` steps of ``length`` seconds, then reaches the end."""
+
+    crawl = 0
+    length = 0.0
+
+    def step(self):
+        self.taken += 1
+        if self.taken <= self.crawl:
+            self.t += self.length
+        else:
+            self.t, self.status = self.t_bound, "finished"
+        return None
+
+
+@pytest.mark.parametrize(("duration", "length", "crawl", "stops"), [
+    (1.0, 1e-7, 1999, False), (1.0, 1e-7, 2000, True), (1.0, 1.1e-6, 3000, False), (100.0, 2e-6, 2000, True),
+    (0.01, 5e-9, 2000, True)])
+def test_the_crawl_guard_stops_after_crawling_steps_shorter_than_crawling_step_of_the_run(robot, duration, length,
+                                                                                          crawl, stops):
+    """The Python loop stops ``solver_failed`` once its last CRAWLING_STEPS steps advanced less than that many steps
+    of CRAWLING_STEP of the run (at most CRAWLING_STEP_SECONDS each): CRAWLING_STEPS - 1 such steps are borne,
+    CRAWLING_STEPS stop it, steps just over the bound never do; the steps are above the collapse guard's."""
+    from mm_pin.simulate import COLLAPSED_STEP, CRAWLING_STEP, CRAWLING_STEP_SECONDS, CRAWLING_STEPS
+
+    assert length > COLLAPSED_STEP * duration
+    assert (length < min(CRAWLING_STEP * duration, CRAWLING_STEP_SECONDS)) == (crawl != 3000)
+    assert crawl - CRAWLING_STEPS in (-1, 0, 1000)
+    solver = type("Solver", (_CrawlingSolver,), {"crawl": crawl, "length": length})
+    none = NoDisturbance()
+    run = _Run(robot, DecouplingController(robot), none, none, None, np.array([0.0, duration]), solver,
+               {"rtol": 1e-8, "atol": 1e-10}, None)
+    run.duration = duration
+    x = run.start(np.asarray(SIMULATION_I.initial_coordinates, dtype=float), np.zeros(robot.nzeta), 0)
+    end = run.integrate(lambda t, y: np.zeros_like(y), 0.0, duration, x, check_singular=False)
+    assert (end is None) == stops and run.status == ("solver_failed" if stops else "completed")
+    if stops:
+        assert f"in its last {CRAWLING_STEPS} steps" in run.message and run.t_reached == pytest.approx(crawl * length)
+    else:
+        assert run.n_done == 2 and run.t_reached == duration
+
+
+def test_progress_is_told_each_steps_time_and_the_duration(robot):
+    """The Python loop calls ``progress(t, duration)`` after each solver step: increasing times up to the final
+    time, always with the run's duration, under continuous and sampled control."""
+    for options in ({}, {"control_rate": 20.0}):
+        calls = []
+        res = simulate(robot, DecouplingController(robot), duration=0.2, dt=0.1, backend="reference",
+                       progress=lambda t, total, calls=calls: calls.append((t, total)), **options)
+        assert res.completed and len(calls) >= 2
+        times = [t for t, _ in calls]
+        assert times == sorted(times) and times[0] > 0.0 and times[-1] == pytest.approx(0.2, abs=1e-12)
+        assert all(total == 0.2 for _, total in calls)
+
+
+def test_the_final_state_is_the_state_at_the_final_time(robot):
+    """A run whose duration is no whole number of control samples (0.25 s at 10 Hz) or of the grid's steps
+    integrates up to the final time and no further: the final state is the last sample's, at the duration; its
+    metadata keeps ``[coords, zeta]`` of it."""
+    for options, dt in (({}, 0.05), ({"control_rate": 10.0}, 0.05), ({}, 0.1)):
+        res = simulate(robot, DecouplingController(robot), disturbance=Pulse((30.0, -20.0, 10.0, 5.0), 0.05, 0.15),
+                       duration=0.25, dt=dt, backend="reference", **options)
+        assert res.completed and res.stop_time == 0.25
+        if dt == 0.05:
+            assert len(res.t) == 6 and res.t[-1] == pytest.approx(0.25, abs=1e-12)
+            assert np.max(np.abs(res.final_state[:7] - res.coords[-1])) < 1e-12
+            assert np.max(np.abs(res.final_state[7:11] - res.zeta[-1])) < 1e-12
+        assert len(res.final_state) == 12 and res.metadata["final_state"] == res.final_state[:11].tolist()
