@@ -310,3 +310,63 @@ def test_torque_limits_are_one_for_all_inputs_or_one_each():
     for bad in (-1.0, 0.0, [1.0, 2.0], float("nan")):
         with pytest.raises(InputError, match=r"^torque_limit must be a number > 0 or 3 of them \[N m\], got"):
             torque_limits(bad, 3)
+
+
+def test_a_delayed_sampled_observer_is_the_discrete_observer_fed_each_measurement_with_its_own_torque(robot):
+    """Sampled at 20 Hz with a two-sample delay, the run's observer residual at ``t_k`` is the discrete observer's
+    after the measurements of ``t_0 .. t_{k-2}``, each paired with the torque held from that sample on (zero before
+    the first measurement arrives); the final time keeps the last sample's. A short run: the long runs above state
+    what this pairing buys."""
+    from mm_pin.observer import DiscreteMomentumObserver, MomentumObserver
+
+    rate, delay = 20.0, 2
+    ctrl = DecouplingController(robot, disturbance_estimate=MomentumObserver(robot, 10.0))
+    res = simulate(robot, ctrl, disturbance=Pulse((30.0, -20.0, 10.0, 5.0), 0.05, 0.2), duration=0.3, dt=1 / rate,
+                   control_rate=rate, delay=delay, backend="reference")
+    assert res.completed and len(res.t) == 7
+    replay = DiscreteMomentumObserver(robot, 10.0, rate=rate)
+    expected = []
+    for k in range(len(res.t) - 1):
+        j = k - delay
+        if j < 0:
+            expected.append(np.zeros(robot.nzeta))
+            continue
+        q = robot.configuration_from_coordinates(res.coords[j])
+        expected.append(replay.update(q, res.zeta[j], res.tau[j]).copy())
+    expected.append(expected[-1])
+    r = res.observer["r"]
+    assert np.max(np.abs(expected[-1])) > 1.0  # the push is felt by the end
+    assert np.max(np.abs(r - np.array(expected))) < 1e-9
+
+
+def test_a_mismatched_plants_energies_are_the_plants_own(robot):
+    """With a payload the controller does not know, the recorded kinetic and potential energies are the plant's:
+    the power balance closes on them to integration error (1e-6 J against a kinetic energy of joules), and the
+    kinetic energy is the plant's ``1/2 zeta^T P zeta`` at each sample, not the controller's model's."""
+    plant = robot.with_payload(2.0)
+    res = simulate(plant, DecouplingController(robot), disturbance=Pulse((30.0, -20.0, 10.0, 5.0), 0.05, 0.15),
+                   duration=0.2, dt=0.05, backend="reference")
+    assert res.completed and np.max(res.kinetic) > 0.1
+    assert res.power_balance_residual() < 1e-6
+    i = len(res.t) - 1
+    P_plant = plant.create_workspace().terms(res.coords[i], res.zeta[i])[0].P
+    P_model = robot.create_workspace().terms(res.coords[i], res.zeta[i])[0].P
+    assert res.kinetic[i] == pytest.approx(0.5 * res.zeta[i] @ P_plant @ res.zeta[i], rel=1e-12)
+    assert abs(res.zeta[i] @ (P_plant - P_model) @ res.zeta[i]) > 1e-3
+
+
+def test_a_continuous_observer_on_a_mismatched_plant_starts_from_its_models_momentum(robot):
+    """The continuous observer's residual ``K (P zeta - p0 - I)`` uses the controller's model for ``P``, so its
+    ``p0`` is the model's momentum at the start: from a moving start on a plant with a payload the residual is zero
+    at t = 0 (the plant's momentum there would give it ``K (P_model - P_plant) zeta0``)."""
+    from mm_pin.observer import MomentumObserver
+
+    plant = robot.with_payload(2.0)
+    ctrl = DecouplingController(robot, disturbance_estimate=MomentumObserver(robot, 10.0))
+    zeta0 = np.array([1.0, -0.5, 0.8, -0.6])
+    res = simulate(plant, ctrl, initial_zeta=zeta0, duration=0.05, dt=0.05, backend="reference")
+    assert res.completed
+    assert np.max(np.abs(res.observer["r"][0])) < 1e-12
+    P_plant = plant.create_workspace().terms(res.coords[0], zeta0)[0].P
+    P_model = robot.create_workspace().terms(res.coords[0], zeta0)[0].P
+    assert np.max(np.abs(10.0 * (P_model - P_plant) @ zeta0)) > 1e-2
