@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import atexit
 import contextlib
-import io
 import logging
 import math
 import os
@@ -907,13 +906,19 @@ class LoopbackMeshcatServer:
 
         Its commands raise :class:`MmPinError` once the server has ended (killed, crashed) instead of
         waiting for a reply forever (see :class:`_ServerSocket`)."""
-        mc = meshcat_module()
-        with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL itself
-            vis = mc.Visualizer(zmq_url=self.zmq_url)
-        sock = vis.window.zmq_socket
+        meshcat_module()  # first: it imports meshcat without its deprecation warning
+        import meshcat.visualizer
+        import zmq
+
+        # meshcat's own window asks the server for its URL on a socket that waits forever (and then opens a
+        # second one): this window is given the URL known here and only the watched socket.
+        window = meshcat.visualizer.ViewerWindow.__new__(meshcat.visualizer.ViewerWindow)
+        window.server_proc, window.zmq_url, window.web_url = None, self.zmq_url, self.web_url
+        sock = window.context.socket(zmq.REQ)
+        sock.connect(self.zmq_url)
         self._sockets.append(sock)
-        vis.window.zmq_socket = _ServerSocket(sock, self)
-        return vis
+        window.zmq_socket = _ServerSocket(sock, self)
+        return meshcat.visualizer.Visualizer(window=window)
 
     def stopped_error(self) -> MmPinError:
         """The error for a server that ended while in use: its exit code and its last line of error output."""

@@ -1944,34 +1944,44 @@ def test_stopping_kills_a_server_that_ignores_termination():
     assert process.stdout.closed and server.process is None
 
 
-def test_a_visualizer_connects_to_the_servers_zmq_url_quietly_and_is_closed_on_stop(monkeypatch, capsys):
-    """``visualizer()`` connects meshcat's Visualizer to the server's ZMQ URL without letting it print the
-    URL itself; stopping the server closes its socket at once (no linger), once."""
+def test_a_visualizer_talks_to_the_servers_zmq_url_quietly_and_is_closed_on_stop(capsys):
+    """``visualizer()`` gives a meshcat Visualizer whose commands go to the server's ZMQ URL and are answered
+    there (here a plain ZMQ reply socket stands in for the server process), that knows the server's web URL
+    without asking for it and prints nothing; stopping the server closes its socket at once, once."""
+    import threading
     import types
 
-    from mm_pin import viewer
+    import zmq
 
-    closed: list = []
+    context = zmq.Context.instance()
+    reply = context.socket(zmq.REP)
+    port = reply.bind_to_random_port(f"tcp://{LOOPBACK}")
+    try:
+        server = LoopbackMeshcatServer()
+        server.zmq_url, server.web_url = f"tcp://{LOOPBACK}:{port}", "http://127.0.0.1:7000/static/"
+        server.process = types.SimpleNamespace(poll=lambda: None, pid=1)  # runs
+        capsys.readouterr()
+        vis = server.visualizer()
+        assert vis.url() == server.web_url and capsys.readouterr().out == ""
+        got: list = []
 
-    class Socket:
-        def close(self, linger=None) -> None:
-            closed.append(linger)
+        def answer() -> None:  # the server's side: one command, one reply
+            if reply.poll(HANG_LIMIT_S * 1000):
+                got.append(reply.recv_multipart()[:2])
+                reply.send(b"ok")
 
-    class Visualizer:
-        def __init__(self, zmq_url: str) -> None:
-            print(f"You can open the visualizer by visiting {zmq_url}")
-            self.zmq_url = zmq_url
-            self.window = types.SimpleNamespace(zmq_socket=Socket())
-
-    monkeypatch.setattr(viewer, "meshcat_module", lambda: types.SimpleNamespace(Visualizer=Visualizer))
-    server = LoopbackMeshcatServer()
-    server.zmq_url = "tcp://127.0.0.1:6001"
-    capsys.readouterr()
-    vis = server.visualizer()
-    assert vis.zmq_url == "tcp://127.0.0.1:6001" and capsys.readouterr().out == ""
-    server.stop()
-    server.stop()
-    assert closed == [0]
+        serving = threading.Thread(target=answer)
+        serving.start()
+        vis["robot"].delete()  # meshcat sends the command and waits for the reply
+        serving.join()
+        assert got == [[b"delete", b"/meshcat/robot"]]
+        [sock] = server._sockets
+        server.process = None
+        server.stop()
+        server.stop()
+        assert sock.closed and server._sockets == []
+    finally:
+        reply.close(linger=0)
 
 
 class _RecordingServer(_StandInServer):
