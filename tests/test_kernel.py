@@ -106,6 +106,106 @@ def test_terms_equal_pinocchios_with_p0_ahead_of_the_platform_origin(tmp_path):
     _assert_terms_equal_pinocchios(robot, seed=3)
 
 
+def _link(name: str, mass: float, com: str, extra: str = "") -> str:
+    return (f'<link name="{name}"><inertial><origin xyz="{com}" rpy="0 0 0"/><mass value="{mass}"/>'
+            '<inertia ixx="0.02" ixy="0.001" ixz="-0.002" iyy="0.03" iyz="0.003" izz="0.025"/></inertial>'
+            f"{extra}</link>")
+
+
+def _joint(name: str, kind: str, parent: str, child: str, xyz: str, axis: str, rpy: str = "0 0 0") -> str:
+    limit = '<limit lower="-3" upper="3" effort="100" velocity="10"/>' if kind != "continuous" else ""
+    return (f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+            f'<origin xyz="{xyz}" rpy="{rpy}"/><axis xyz="{axis}"/>{limit}</joint>')
+
+
+#: Small arms for :func:`small_robot` (joint type, origin, axis, rpy per joint, base first): kernels that build
+#: in a few seconds and take each branch of the generated code that the paper's robot does not.
+SMALL_ARMS = {
+    # a spatial arm of 3 joints for its 3 end-point rows (not redundant): a turn about z, a prismatic lift,
+    # a turn about an axis off every frame axis in a tilted joint frame
+    "spatial": [("revolute", "0.1 0.02 0.3", "0 0 1", "0 0 0"), ("prismatic", "0 0 0.1", "0 0 1", "0 0 0"),
+                ("revolute", "0.05 0 0.05", "0.36 0.8 0.48", "0.3 0 0")],
+    # a planar arm of 3 joints for its 2 end-point rows (redundant: the posture law), one joint about -z
+    "planar3": [("revolute", "0.1 0.02 0.3", "0 0 1", "0 0 0"), ("revolute", "0.3 0 0", "0 0 -1", "0 0 0"),
+                ("revolute", "0.25 0 0", "0 0 1", "0 0 0")],
+}
+
+
+def small_robot(folder: Path, arm: str) -> MobileManipulator:
+    """A platform with two wheels of radius 0.1 m whose centres are 0.03 m above its origin (so P0 lies
+    0.07 m below it, and 0.04 m behind it) and one of :data:`SMALL_ARMS`, written to ``folder`` as a URDF;
+    its end point 0.25 m out on the last link; the reference point 0.4 m ahead of P0; the arm bent at home
+    (cond(Phi) within 50 there: no state the tests draw is near a singular arm)."""
+    wheel = ('<collision><origin xyz="0 0 0" rpy="1.5707963267948966 0 0"/>'
+             '<geometry><cylinder radius="0.1" length="0.04"/></geometry></collision>')
+    parts = [_link("platform", 40.0, "0.05 0.01 0.12"), _link("wheel_r", 2.0, "0 0 0", wheel),
+             _link("wheel_l", 2.0, "0 0 0", wheel),
+             _joint("wheel_right_joint", "continuous", "platform", "wheel_r", "-0.04 -0.2 0.03", "0 1 0"),
+             _joint("wheel_left_joint", "continuous", "platform", "wheel_l", "-0.04 0.2 0.03", "0 1 0")]
+    parent = "platform"
+    for i, (kind, xyz, axis, rpy) in enumerate(SMALL_ARMS[arm], start=1):
+        parts += [_link(f"l{i}", 1.5 - 0.2 * i, f"0.1 0.02 {0.01 * i}"),
+                  _joint(f"arm_joint{i}", kind, parent, f"l{i}", xyz, axis, rpy)]
+        parent = f"l{i}"
+    parts += ['<link name="tip"/><joint name="tip_joint" type="fixed">'
+              f'<parent link="{parent}"/><child link="tip"/><origin xyz="0.25 0.03 -0.02" rpy="0 0 0"/></joint>']
+    path = folder / f"small_{arm}.urdf"
+    path.write_text('<robot name="small">' + "".join(parts) + "</robot>")
+    return MobileManipulator.from_urdf(path, arm_joints=[f"arm_joint{i}" for i in range(1, len(SMALL_ARMS[arm]) + 1)],
+                                       end_frame="tip", reference_point=(0.4, 0.0),
+                                       home={"arm_joint1": 0.5, "arm_joint2": 0.05, "arm_joint3": 1.0})
+
+
+def test_a_spatial_arm_with_a_prismatic_joint_has_pinocchios_terms_and_law(tmp_path):
+    """A spatial arm of three joints (one prismatic, one about a tilted axis) for its three end-point rows on a
+    platform whose P0 lies below and behind its origin: the generated code's terms (the height row of y, Phi
+    and the drift; the prismatic joint's force in xi and its columns of P) equal Pinocchio's to 1e-12 of each
+    term's largest entry far from home, and the closed loop (the square arm block solved, not the 2 x 2
+    formula; cond(Phi) by the 3 x 3 closed form) is the controller's law through the plant, with the paper's
+    D, without compensation and with gains of each row its own."""
+    robot = small_robot(tmp_path, "spatial")
+    assert robot.n_end == 3 and robot.n_arm == 3 and robot.prismatic == (False, True, False)
+    assert robot.p0_height == pytest.approx(-0.07, abs=1e-12) and robot.p0_offset[0] == pytest.approx(-0.04, abs=1e-12)
+    _assert_terms_equal_pinocchios(robot, seed=5)
+    for options in ({}, {"paper_D": True}, {"compensate": False},
+                    {"kp": [9.0, 16.0, 25.0, 36.0, 49.0], "kv": [6.0, 8.0, 10.0, 12.0, 14.0]}):
+        _assert_rate_is_the_law_and_the_plant(robot, _controller(robot, **options), seed=4)
+    _assert_control_is_the_controllers(robot, _controller(robot), seed=6)
+
+
+def test_a_redundant_arm_runs_the_posture_law_in_the_kernel(tmp_path):
+    """A planar arm of three joints for its two end-point rows (redundant; one joint about -z): the generated
+    code's terms equal Pinocchio's, and its law (the dynamically consistent inverse P^-1 Phi^T (Phi P^-1
+    Phi^T)^-1 by Cholesky solves, plus the null-space posture law with a gain of each joint its own and a
+    posture away from the state) is the controller's: torque, commanded accelerations and cond(Phi) (the
+    redundant 2-row block's closed form)."""
+    robot = small_robot(tmp_path, "planar3")
+    assert robot.n_end == 2 and robot.n_arm == 3 and robot.planar
+    _assert_terms_equal_pinocchios(robot, seed=9)
+    posture = dict(posture=robot.home[5:] + np.array([0.4, -0.3, 0.2]), posture_kp=[3.0, 5.0, 7.0],
+                   posture_kv=[2.0, 4.0, 6.0])
+    controller = _controller(robot, **posture)
+    assert controller.redundant
+    _assert_rate_is_the_law_and_the_plant(robot, controller, seed=2)
+    _assert_control_is_the_controllers(robot, controller, seed=6)
+
+
+def _assert_control_is_the_controllers(robot: MobileManipulator, controller: DecouplingController, seed: int) -> None:
+    """ClosedLoop.control's whole output at 3 random states equals the controller's."""
+    loop = K.closed_loop(robot, controller, "fast", None)
+    rng = np.random.default_rng(seed)
+    for _ in range(3):
+        coords = robot.home + rng.uniform(-0.3, 0.3, robot.n_coordinates)
+        zeta = rng.uniform(-1.0, 1.0, robot.nzeta)
+        w = rng.uniform(-50.0, 50.0, robot.n_disturbance)
+        t = float(rng.uniform(0.0, 3.0))
+        got, ref = loop.control(t, coords, zeta, w), controller(t, coords, zeta, w)
+        assert _relative(got.tau, ref.tau) < 1e-10
+        for key in ("y", "yd", "e", "edot", "v", "zeta_dot"):
+            assert np.max(np.abs(getattr(got, key) - getattr(ref, key))) < 1e-9, key
+        assert abs(got.cond - ref.cond) <= 1e-10 * ref.cond
+
+
 def test_one_kernel_serves_every_robot_of_a_structure():
     """Geometry and inertias are inputs: the paper's robot with other Table I parameters and with a
     payload shares one compiled module; TIAGo has its own; and a payload's terms are the payload's."""
@@ -138,14 +238,21 @@ def test_closed_loop_rate_equals_the_law_and_the_plant(name, case):
     accelerations agree to cond(P) 1e-16 (relative), the torques to 1e-12."""
     robot = preset(name)
     options = dict(CASES[case])
-    m = robot.n_outputs
     for key in ("kp", "kv"):
         if key in options:
-            options[key] = options[key][:m]
-    controller = _controller(robot, **options)
+            options[key] = options[key][: robot.n_outputs]
+    _assert_rate_is_the_law_and_the_plant(robot, _controller(robot, **options), seed=3)
+
+
+def _assert_rate_is_the_law_and_the_plant(robot: MobileManipulator, controller: DecouplingController,
+                                          seed: int) -> None:
+    """The kernel's closed-loop rate, its sample and its cond(Phi) against the controller's torque through the
+    plant's forward dynamics, at 6 random states for the robot, a plant with a payload the model lacks and
+    torque limits: the accelerations to cond(P) 1e-16 (relative), the torques to 1e-12."""
+    m = robot.n_outputs
     plant = robot.with_payload(2.0, (0.02, 0.01, 0.0))
     limits = np.linspace(5.0, 40.0, robot.nzeta)
-    rng = np.random.default_rng(3)
+    rng = np.random.default_rng(seed)
     for plant_, lim in ((robot, None), (plant, None), (robot, limits)):
         loop = K.closed_loop(plant_, controller, "fast", lim)
         for _ in range(6):
