@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import HANG_LIMIT_S, OTHER_PARAMS
+from test_symbolic import small_robot
 
 from mm_pin import MobileManipulator, PaperParams
 from mm_pin import kernel as K
@@ -106,56 +107,6 @@ def test_terms_equal_pinocchios_with_p0_ahead_of_the_platform_origin(tmp_path):
     _assert_terms_equal_pinocchios(robot, seed=3)
 
 
-def _link(name: str, mass: float, com: str, extra: str = "") -> str:
-    return (f'<link name="{name}"><inertial><origin xyz="{com}" rpy="0 0 0"/><mass value="{mass}"/>'
-            '<inertia ixx="0.02" ixy="0.001" ixz="-0.002" iyy="0.03" iyz="0.003" izz="0.025"/></inertial>'
-            f"{extra}</link>")
-
-
-def _joint(name: str, kind: str, parent: str, child: str, xyz: str, axis: str, rpy: str = "0 0 0") -> str:
-    limit = '<limit lower="-3" upper="3" effort="100" velocity="10"/>' if kind != "continuous" else ""
-    return (f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
-            f'<origin xyz="{xyz}" rpy="{rpy}"/><axis xyz="{axis}"/>{limit}</joint>')
-
-
-#: Small arms for :func:`small_robot` (joint type, origin, axis, rpy per joint, base first): kernels that build
-#: in a few seconds and take each branch of the generated code that the paper's robot does not.
-SMALL_ARMS = {
-    # a spatial arm of 3 joints for its 3 end-point rows (not redundant): a turn about z, a prismatic lift,
-    # a turn about an axis off every frame axis in a tilted joint frame
-    "spatial": [("revolute", "0.1 0.02 0.3", "0 0 1", "0 0 0"), ("prismatic", "0 0 0.1", "0 0 1", "0 0 0"),
-                ("revolute", "0.05 0 0.05", "0.36 0.8 0.48", "0.3 0 0")],
-    # a planar arm of 3 joints for its 2 end-point rows (redundant: the posture law), one joint about -z
-    "planar3": [("revolute", "0.1 0.02 0.3", "0 0 1", "0 0 0"), ("revolute", "0.3 0 0", "0 0 -1", "0 0 0"),
-                ("revolute", "0.25 0 0", "0 0 1", "0 0 0")],
-}
-
-
-def small_robot(folder: Path, arm: str) -> MobileManipulator:
-    """A platform with two wheels of radius 0.1 m whose centres are 0.03 m above its origin (so P0 lies
-    0.07 m below it, and 0.04 m behind it) and one of :data:`SMALL_ARMS`, written to ``folder`` as a URDF;
-    its end point 0.25 m out on the last link; the reference point 0.4 m ahead of P0; the arm bent at home
-    (cond(Phi) within 50 there: no state the tests draw is near a singular arm)."""
-    wheel = ('<collision><origin xyz="0 0 0" rpy="1.5707963267948966 0 0"/>'
-             '<geometry><cylinder radius="0.1" length="0.04"/></geometry></collision>')
-    parts = [_link("platform", 40.0, "0.05 0.01 0.12"), _link("wheel_r", 2.0, "0 0 0", wheel),
-             _link("wheel_l", 2.0, "0 0 0", wheel),
-             _joint("wheel_right_joint", "continuous", "platform", "wheel_r", "-0.04 -0.2 0.03", "0 1 0"),
-             _joint("wheel_left_joint", "continuous", "platform", "wheel_l", "-0.04 0.2 0.03", "0 1 0")]
-    parent = "platform"
-    for i, (kind, xyz, axis, rpy) in enumerate(SMALL_ARMS[arm], start=1):
-        parts += [_link(f"l{i}", 1.5 - 0.2 * i, f"0.1 0.02 {0.01 * i}"),
-                  _joint(f"arm_joint{i}", kind, parent, f"l{i}", xyz, axis, rpy)]
-        parent = f"l{i}"
-    parts += ['<link name="tip"/><joint name="tip_joint" type="fixed">'
-              f'<parent link="{parent}"/><child link="tip"/><origin xyz="0.25 0.03 -0.02" rpy="0 0 0"/></joint>']
-    path = folder / f"small_{arm}.urdf"
-    path.write_text('<robot name="small">' + "".join(parts) + "</robot>")
-    return MobileManipulator.from_urdf(path, arm_joints=[f"arm_joint{i}" for i in range(1, len(SMALL_ARMS[arm]) + 1)],
-                                       end_frame="tip", reference_point=(0.4, 0.0),
-                                       home={"arm_joint1": 0.5, "arm_joint2": 0.05, "arm_joint3": 1.0})
-
-
 def test_a_spatial_arm_with_a_prismatic_joint_has_pinocchios_terms_and_law(tmp_path):
     """A spatial arm of three joints (one prismatic, one about a tilted axis) for its three end-point rows on a
     platform whose P0 lies below and behind its origin: the generated code's terms (the height row of y, Phi
@@ -206,16 +157,41 @@ def _assert_control_is_the_controllers(robot: MobileManipulator, controller: Dec
         assert abs(got.cond - ref.cond) <= 1e-10 * ref.cond
 
 
-def test_one_kernel_serves_every_robot_of_a_structure():
+def test_the_observers_known_rate_in_the_kernel_is_pinocchios(tmp_path):
+    """The kernel's momentum-observer terms (what the sampled loop in C reads): ``p = P zeta`` and its known
+    rate ``Pdot zeta + xi`` (the derivative of ``P zeta`` along the coordinates' rates, which include the
+    platform's heading and position) equal Pinocchio's (``pdot_zeta`` from its Coriolis matrix) to 1e-12 of
+    the largest entry, on the paper's robot and on a spatial arm with a prismatic joint, far from home."""
+    from mm_pin.observer import pdot_zeta
+    from mm_pin.workspace import Workspace
+
+    for robot in (MobileManipulator.paper(OTHER_PARAMS["offset_com"]), small_robot(tmp_path, "spatial")):
+        loop = K.closed_loop(robot, _controller(robot), "fast", None)
+        work = Workspace(robot)
+        rng = np.random.default_rng(12)
+        nz = robot.nzeta
+        for _ in range(5):
+            coords = robot.home + rng.uniform(-2.0, 2.0, robot.n_coordinates)
+            zeta = rng.uniform(-3.0, 3.0, nz)
+            q = robot.configuration_from_coordinates(coords)
+            rd = evaluate(robot, q, zeta)[0]
+            momentum, known = np.empty(nz), np.empty(nz)
+            loop._obs(np.concatenate((coords, zeta, [0.0])), loop.params_model, loop._geometry, momentum, known)
+            assert _relative(momentum, rd.P @ zeta) < 1e-12
+            assert _relative(known, pdot_zeta(robot, q, zeta, work.data) + rd.xi) < 1e-12
+
+
+def test_one_kernel_serves_every_robot_of_a_structure(tmp_path):
     """Geometry and inertias are inputs: the paper's robot with other Table I parameters and with a
-    payload shares one compiled module; TIAGo has its own; and a payload's terms are the payload's."""
+    payload shares one compiled module; a robot of another structure (a third arm joint) has its own; and a
+    payload's terms are the payload's."""
     kernels = [K.kernel_for(preset(n)) for n in sorted(OTHER_PARAMS)]
     assert len({k.name for k in kernels}) == 1
     heavy = preset("table1").with_payload(3.0, (0.05, 0.0, 0.0))
     k_heavy = K.kernel_for(heavy)
     assert k_heavy.name == kernels[0].name and k_heavy.module is kernels[0].module
     assert not np.array_equal(k_heavy.params, K.kernel_for(preset("table1")).params)
-    assert K.kernel_for(preset("tiago")).name != kernels[0].name
+    assert K.kernel_for(small_robot(tmp_path, "planar3")).name != kernels[0].name
     coords, zeta = heavy.home + 0.2, np.full(4, 0.5)
     rd = evaluate(heavy, heavy.configuration_from_coordinates(coords), zeta)[0]
     assert _relative(k_heavy.terms(coords, zeta)[0].P, rd.P) < 1e-12
