@@ -115,8 +115,9 @@ def test_a_spatial_arm_with_a_prismatic_joint_has_pinocchios_terms_and_law(tmp_p
     formula; cond(Phi) by the 3 x 3 closed form) is the controller's law through the plant, with the paper's
     D, without compensation and with gains of each row its own."""
     robot = small_robot(tmp_path, "spatial")
-    assert robot.n_end == 3 and robot.n_arm == 3 and robot.prismatic == (False, True, False)
-    assert robot.p0_height == pytest.approx(-0.07, abs=1e-12) and robot.p0_offset[0] == pytest.approx(-0.04, abs=1e-12)
+    assert robot.n_end == 3 and robot.n_arm == 3 and robot.prismatic == (False, False, True)
+    assert robot.p0_height == pytest.approx(-0.07, abs=1e-12)
+    assert robot.p0_offset == pytest.approx((-0.04, 0.01), abs=1e-12)
     _assert_terms_equal_pinocchios(robot, seed=5)
     for options in ({}, {"paper_D": True}, {"compensate": False},
                     {"kp": [9.0, 16.0, 25.0, 36.0, 49.0], "kv": [6.0, 8.0, 10.0, 12.0, 14.0]}):

@@ -35,10 +35,11 @@ def _joint(name: str, kind: str, parent: str, child: str, xyz: str, axis: str, r
 #: Small arms for :func:`small_robot` (joint type, origin, axis, rpy per joint, base first): kernels that build
 #: in a few seconds and take each branch of the generated code that the paper's robot does not.
 SMALL_ARMS = {
-    # a spatial arm of 3 joints for its 3 end-point rows (not redundant): a turn about z, a prismatic lift,
-    # a turn about an axis off every frame axis in a tilted joint frame
-    "spatial": [("revolute", "0.1 0.02 0.3", "0 0 1", "0 0 0"), ("prismatic", "0 0 0.1", "0 0 1", "0 0 0"),
-                ("revolute", "0.05 0 0.05", "0.36 0.8 0.48", "0.3 0 0")],
+    # a spatial arm of 3 joints for its 3 end-point rows (not redundant): a turn about z, a turn about an axis
+    # off every frame axis in a tilted joint frame (so the last joint's parent has an angular acceleration), a
+    # prismatic joint in a frame turned by pi/2 about x (entries of 2e-16 for cos(pi/2) in its rotation)
+    "spatial": [("revolute", "0.1 0.02 0.3", "0 0 1", "0 0 0"), ("revolute", "0 0 0.1", "0.36 0.8 0.48", "0.3 0 0"),
+                ("prismatic", "0.2 0 0.05", "0 0 1", "1.5707963267948966 0 0")],
     # a planar arm of 3 joints for its 2 end-point rows (redundant: the posture law), one joint about -z
     "planar3": [("revolute", "0.1 0.02 0.3", "0 0 1", "0 0 0"), ("revolute", "0.3 0 0", "0 0 -1", "0 0 0"),
                 ("revolute", "0.25 0 0", "0 0 1", "0 0 0")],
@@ -46,16 +47,17 @@ SMALL_ARMS = {
 
 
 def small_robot(folder: Path, arm: str) -> MobileManipulator:
-    """A platform with two wheels of radius 0.1 m whose centres are 0.03 m above its origin (so P0 lies
-    0.07 m below it, and 0.04 m behind it) and one of :data:`SMALL_ARMS`, written to ``folder`` as a URDF;
-    its end point 0.25 m out on the last link; the reference point 0.4 m ahead of P0; the arm bent at home
-    (cond(Phi) within 50 there: no state the tests draw is near a singular arm)."""
+    """A platform with two wheels of radius 0.1 m whose centres are 0.03 m above its origin (so P0 lies 0.07 m
+    below it, 0.04 m behind it and 0.01 m to its left: the left wheel is 0.22 m out, the right one 0.2 m) and
+    one of :data:`SMALL_ARMS`, written to ``folder`` as a URDF; its end point 0.25 m out on the last link; the
+    reference point 0.4 m ahead of P0; the arm bent at home (cond(Phi) within 50 there: no state the tests
+    draw is near a singular arm)."""
     wheel = ('<collision><origin xyz="0 0 0" rpy="1.5707963267948966 0 0"/>'
              '<geometry><cylinder radius="0.1" length="0.04"/></geometry></collision>')
     parts = [_link("platform", 40.0, "0.05 0.01 0.12"), _link("wheel_r", 2.0, "0 0 0", wheel),
              _link("wheel_l", 2.0, "0 0 0", wheel),
              _joint("wheel_right_joint", "continuous", "platform", "wheel_r", "-0.04 -0.2 0.03", "0 1 0"),
-             _joint("wheel_left_joint", "continuous", "platform", "wheel_l", "-0.04 0.2 0.03", "0 1 0")]
+             _joint("wheel_left_joint", "continuous", "platform", "wheel_l", "-0.04 0.22 0.03", "0 1 0")]
     parent = "platform"
     for i, (kind, xyz, axis, rpy) in enumerate(SMALL_ARMS[arm], start=1):
         parts += [_link(f"l{i}", 1.5 - 0.2 * i, f"0.1 0.02 {0.01 * i}"),
@@ -158,3 +160,19 @@ def test_the_inertial_parameters_are_each_bodys_mass_centre_and_inertia():
         assert out[10 * (j - 1)] == inertia.mass
         assert np.array_equal(out[10 * (j - 1) + 1 : 10 * (j - 1) + 4], inertia.lever)
         assert np.array_equal(np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]), inertia.inertia)
+
+
+def test_the_geometry_inputs_hold_no_rounding_residue_of_0_or_1(tmp_path):
+    """A joint frame turned by pi/2 (URDF rpy, whose rotation has entries of 2e-16 for cos(pi/2)): those entries
+    are taken as exactly 0 and 1, constants of the code, so no geometry input lies within ROUNDING of 0 or
+    +-1, and the structure (what names the kernel) is that of the exact rotation."""
+    robot = small_robot(tmp_path, "spatial")
+    joint = robot.model.getJointId("arm_joint3")
+    rotation = np.asarray(robot.model.jointPlacements[joint].rotation)
+    assert 0.0 < np.min(np.abs(rotation[rotation != 0.0])) <= Y.ROUNDING  # the residue is there to snap
+    sym = Y.SymbolicTerms(robot)
+    g = np.abs(sym.geometry)
+    assert np.all(g > Y.ROUNDING) and np.all(np.abs(g - 1.0) > Y.ROUNDING)
+    exact = robot.model.copy()
+    exact.jointPlacements[joint].rotation = np.round(rotation)
+    assert Y.SymbolicTerms(SimpleNamespace(**{**vars(robot), "model": exact})).structure == sym.structure
