@@ -123,6 +123,7 @@ def test_a_spatial_arm_with_a_prismatic_joint_has_pinocchios_terms_and_law(tmp_p
                     {"kp": [9.0, 16.0, 25.0, 36.0, 49.0], "kv": [6.0, 8.0, 10.0, 12.0, 14.0]}):
         _assert_rate_is_the_law_and_the_plant(robot, _controller(robot, **options), seed=4)
     _assert_control_is_the_controllers(robot, _controller(robot), seed=6)
+    _assert_condition_follows_the_blocks(robot)
 
 
 def test_a_redundant_arm_runs_the_posture_law_in_the_kernel(tmp_path):
@@ -140,6 +141,25 @@ def test_a_redundant_arm_runs_the_posture_law_in_the_kernel(tmp_path):
     assert controller.redundant
     _assert_rate_is_the_law_and_the_plant(robot, controller, seed=2)
     _assert_control_is_the_controllers(robot, controller, seed=6)
+    _assert_condition_follows_the_blocks(robot)
+
+
+def _assert_condition_follows_the_blocks(robot: MobileManipulator) -> None:
+    """The kernel's cond(Phi) (its closed forms for the arm block's Gram matrix) equals the Python path's at
+    200 random states far from home, to 1e-10 relative (the 3 x 3 Gram's eigenvalues through acos lose digits
+    near a repeated one: measured 6e-12 at most); among them are states where the arm block's smallest
+    singular value, not the platform's, is the smallest, so both ends of the ratio are the arm's somewhere."""
+    loop = K.closed_loop(robot, _controller(robot), "fast", None)
+    rng = np.random.default_rng(1)
+    arm_smallest = 0
+    for _ in range(200):
+        coords = robot.home + rng.uniform(-3.0, 3.0, robot.n_coordinates)
+        Phi = evaluate(robot, robot.configuration_from_coordinates(coords), np.zeros(robot.nzeta))[1].Phi
+        ref = condition_number_block_diagonal(Phi)
+        assert abs(loop.condition(np.concatenate((coords, np.zeros(robot.nzeta), [0.0]))) - ref) <= 1e-10 * ref
+        arm_smallest += np.linalg.svd(Phi[2:, 2:], compute_uv=False)[-1] < np.linalg.svd(Phi[:2, :2],
+                                                                                          compute_uv=False)[-1]
+    assert arm_smallest >= 3
 
 
 def _assert_control_is_the_controllers(robot: MobileManipulator, controller: DecouplingController, seed: int) -> None:
