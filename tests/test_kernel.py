@@ -212,7 +212,11 @@ def test_one_kernel_serves_every_robot_of_a_structure(tmp_path):
     k_heavy = K.kernel_for(heavy)
     assert k_heavy.name == kernels[0].name and k_heavy.module is kernels[0].module
     assert not np.array_equal(k_heavy.params, K.kernel_for(preset("table1")).params)
-    assert K.kernel_for(small_robot(tmp_path, "planar3")).name != kernels[0].name
+    other = small_robot(tmp_path, "planar3")
+    assert K.kernel_for(other).name != kernels[0].name
+    with pytest.raises(InputError, match="the plant's kinematic structure differs from the controller's model"):
+        K.closed_loop(other, DecouplingController(preset("table1")), "fast", None)
+    assert K.closed_loop(other, DecouplingController(preset("table1")), "auto", None) is None
     coords, zeta = heavy.home + 0.2, np.full(4, 0.5)
     rd = evaluate(heavy, heavy.configuration_from_coordinates(coords), zeta)[0]
     assert _relative(k_heavy.terms(coords, zeta)[0].P, rd.P) < 1e-12
@@ -785,3 +789,59 @@ def test_the_kernels_record_takes_any_real_arrays_and_equals_the_controller(robo
         for key in ("y", "yd", "e"):
             assert np.max(np.abs(out[key][i] - getattr(ref, key))) < 1e-9, key
         assert abs(out["cond"][i] - ref.cond) <= 1e-10 * ref.cond
+
+
+def test_the_cache_folder_is_the_variables_else_the_users_cache(tmp_path, monkeypatch):
+    """``cache_folder``: MM_PIN_KERNEL_CACHE when set (and not empty), else ``$XDG_CACHE_HOME/mm_pin/kernels``,
+    else ``~/.cache/mm_pin/kernels``."""
+    monkeypatch.setenv("MM_PIN_KERNEL_CACHE", str(tmp_path / "mine"))
+    assert K.cache_folder() == tmp_path / "mine"
+    monkeypatch.setenv("MM_PIN_KERNEL_CACHE", "")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert K.cache_folder() == tmp_path / "xdg" / "mm_pin" / "kernels"
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert K.cache_folder() == tmp_path / "home" / ".cache" / "mm_pin" / "kernels"
+
+
+def test_available_names_a_missing_casadi_or_missing_python_headers(tmp_path, monkeypatch):
+    """``available`` says why no kernel can be built: CasADi not importable, or no Python.h where the
+    interpreter's headers should be; with both and a compiler it is None."""
+    import sysconfig
+
+    assert K.available() is None
+    paths = sysconfig.get_paths()
+    with monkeypatch.context() as patch:
+        patch.setattr(sysconfig, "get_paths", lambda: {**paths, "include": str(tmp_path)})
+        assert K.available() == "Python's C headers (Python.h) are not installed"
+    with monkeypatch.context() as patch:
+        patch.setitem(sys.modules, "casadi", None)
+        assert "CasADi is not installed" in K.available()
+    assert K.available() is None
+
+
+def test_a_kernel_workspace_reads_pinocchio_for_what_the_kernel_lacks():
+    """KernelWorkspace: its terms are the kernel's (Pinocchio's to 1e-12) and leave the configuration in ``q``;
+    frames, the potential energy and ``Pdot zeta`` come from one Pinocchio workspace of the robot, made on
+    first use and kept; its repr names the kernel and the backend."""
+    from mm_pin.workspace import Workspace
+
+    robot = preset("table1")
+    kernel = K.kernel_for(robot)
+    work = K.KernelWorkspace(kernel)
+    assert work.robot is robot and work.params is kernel.params and repr(work) == (
+        f"KernelWorkspace({kernel.name!r}, backend='fast')")
+    coords, zeta = robot.home + np.array([0.3, -0.2, 0.4, 0.1, 0.2, 0.5, -0.6]), np.array([0.5, -0.3, 0.8, 0.2])
+    q = robot.configuration_from_coordinates(coords)
+    rd, out = work.terms(coords, zeta)
+    ref_rd, ref_out = evaluate(robot, q, zeta)
+    assert np.array_equal(work.q, q)
+    assert _relative(rd.P, ref_rd.P) < 1e-12 and _relative(out.Phi, ref_out.Phi) < 1e-12
+    assert _relative(work.dynamics_at(coords, zeta).xi, ref_rd.xi) < 1e-12
+    pinocchio = Workspace(robot)
+    assert work.potential_energy(q) == pinocchio.potential_energy(q)
+    assert np.array_equal(work.pdot_zeta(q, zeta), pinocchio.pdot_zeta(q, zeta))
+    data = work.frames(q, zeta)
+    end = robot.frame_end
+    assert np.array_equal(data.oMf[end].translation, pinocchio.frames(q, zeta).oMf[end].translation)
+    assert work.pinocchio() is work.pinocchio()
