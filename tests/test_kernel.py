@@ -123,7 +123,7 @@ def test_a_spatial_arm_with_a_prismatic_joint_has_pinocchios_terms_and_law(tmp_p
                     {"kp": [9.0, 16.0, 25.0, 36.0, 49.0], "kv": [6.0, 8.0, 10.0, 12.0, 14.0]}):
         _assert_rate_is_the_law_and_the_plant(robot, _controller(robot, **options), seed=4)
     _assert_control_is_the_controllers(robot, _controller(robot), seed=6)
-    _assert_condition_follows_the_blocks(robot)
+    assert _assert_condition_follows_the_blocks(robot)[0] >= 3  # the arm's smallest sets the ratio somewhere
 
 
 def test_a_redundant_arm_runs_the_posture_law_in_the_kernel(tmp_path):
@@ -131,7 +131,8 @@ def test_a_redundant_arm_runs_the_posture_law_in_the_kernel(tmp_path):
     code's terms equal Pinocchio's, and its law (the dynamically consistent inverse P^-1 Phi^T (Phi P^-1
     Phi^T)^-1 by Cholesky solves, plus the null-space posture law with a gain of each joint its own and a
     posture away from the state) is the controller's: torque, commanded accelerations and cond(Phi) (the
-    redundant 2-row block's closed form)."""
+    redundant 2-row block's closed form, for this arm and one a fifth as long, whose platform block's largest
+    singular value sets the ratio's top)."""
     robot = small_robot(tmp_path, "planar3")
     assert robot.n_end == 2 and robot.n_arm == 3 and robot.planar
     _assert_terms_equal_pinocchios(robot, seed=9)
@@ -141,25 +142,29 @@ def test_a_redundant_arm_runs_the_posture_law_in_the_kernel(tmp_path):
     assert controller.redundant
     _assert_rate_is_the_law_and_the_plant(robot, controller, seed=2)
     _assert_control_is_the_controllers(robot, controller, seed=6)
-    _assert_condition_follows_the_blocks(robot)
+    assert _assert_condition_follows_the_blocks(robot)[0] >= 3  # the arm's smallest sets the ratio somewhere
+    # an arm a fifth as long (the same structure, so the same kernel): the platform's largest sets it too
+    assert _assert_condition_follows_the_blocks(small_robot(tmp_path, "planar3", scale=0.2))[1] >= 3
 
 
-def _assert_condition_follows_the_blocks(robot: MobileManipulator) -> None:
+def _assert_condition_follows_the_blocks(robot: MobileManipulator) -> tuple[int, int]:
     """The kernel's cond(Phi) (its closed forms for the arm block's Gram matrix) equals the Python path's at
     200 random states far from home, to 1e-10 relative (the 3 x 3 Gram's eigenvalues through acos lose digits
-    near a repeated one: measured 6e-12 at most); among them are states where the arm block's smallest
-    singular value, not the platform's, is the smallest, so both ends of the ratio are the arm's somewhere."""
+    near a repeated one: measured 6e-12 at most). Returns at how many of them the arm block's smallest
+    singular value is below the platform block's, and the platform block's largest above the arm's (which
+    block sets each end of the ratio)."""
     loop = K.closed_loop(robot, _controller(robot), "fast", None)
     rng = np.random.default_rng(1)
-    arm_smallest = 0
+    arm_smallest = platform_largest = 0
     for _ in range(200):
         coords = robot.home + rng.uniform(-3.0, 3.0, robot.n_coordinates)
         Phi = evaluate(robot, robot.configuration_from_coordinates(coords), np.zeros(robot.nzeta))[1].Phi
         ref = condition_number_block_diagonal(Phi)
         assert abs(loop.condition(np.concatenate((coords, np.zeros(robot.nzeta), [0.0]))) - ref) <= 1e-10 * ref
-        arm_smallest += np.linalg.svd(Phi[2:, 2:], compute_uv=False)[-1] < np.linalg.svd(Phi[:2, :2],
-                                                                                          compute_uv=False)[-1]
-    assert arm_smallest >= 3
+        platform, arm = (np.linalg.svd(block, compute_uv=False) for block in (Phi[:2, :2], Phi[2:, 2:]))
+        arm_smallest += arm[-1] < platform[-1]
+        platform_largest += platform[0] > arm[0]
+    return arm_smallest, platform_largest
 
 
 def _assert_control_is_the_controllers(robot: MobileManipulator, controller: DecouplingController, seed: int) -> None:

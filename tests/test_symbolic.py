@@ -46,12 +46,13 @@ SMALL_ARMS = {
 }
 
 
-def small_robot(folder: Path, arm: str) -> MobileManipulator:
+def small_robot(folder: Path, arm: str, scale: float = 1.0) -> MobileManipulator:
     """A platform with two wheels of radius 0.1 m whose centres are 0.03 m above its origin (so P0 lies 0.07 m
     below it, 0.04 m behind it and 0.01 m to its left: the left wheel is 0.22 m out, the right one 0.2 m) and
     one of :data:`SMALL_ARMS`, written to ``folder`` as a URDF; its end point 0.25 m out on the last link; the
     reference point 0.4 m ahead of P0; the arm bent at home (cond(Phi) within 50 there: no state the tests
-    draw is near a singular arm)."""
+    draw is near a singular arm). ``scale`` shortens the arm (its joints' offsets after the first and the end
+    point's) with the structure kept: the same kernel serves it."""
     wheel = ('<collision><origin xyz="0 0 0" rpy="1.5707963267948966 0 0"/>'
              '<geometry><cylinder radius="0.1" length="0.04"/></geometry></collision>')
     parts = [_link("platform", 40.0, "0.05 0.01 0.12"), _link("wheel_r", 2.0, "0 0 0", wheel),
@@ -60,12 +61,14 @@ def small_robot(folder: Path, arm: str) -> MobileManipulator:
              _joint("wheel_left_joint", "continuous", "platform", "wheel_l", "-0.04 0.22 0.03", "0 1 0")]
     parent = "platform"
     for i, (kind, xyz, axis, rpy) in enumerate(SMALL_ARMS[arm], start=1):
+        xyz = xyz if i == 1 else " ".join(f"{scale * float(x):.12g}" for x in xyz.split())
         parts += [_link(f"l{i}", 1.5 - 0.2 * i, f"0.1 0.02 {0.01 * i}"),
                   _joint(f"arm_joint{i}", kind, parent, f"l{i}", xyz, axis, rpy)]
         parent = f"l{i}"
+    tip = " ".join(f"{scale * x:.12g}" for x in (0.25, 0.03, -0.02))
     parts += ['<link name="tip"/><joint name="tip_joint" type="fixed">'
-              f'<parent link="{parent}"/><child link="tip"/><origin xyz="0.25 0.03 -0.02" rpy="0 0 0"/></joint>']
-    path = folder / f"small_{arm}.urdf"
+              f'<parent link="{parent}"/><child link="tip"/><origin xyz="{tip}" rpy="0 0 0"/></joint>']
+    path = folder / f"small_{arm}_{scale:g}.urdf"
     path.write_text('<robot name="small">' + "".join(parts) + "</robot>")
     return MobileManipulator.from_urdf(path, arm_joints=[f"arm_joint{i}" for i in range(1, len(SMALL_ARMS[arm]) + 1)],
                                        end_frame="tip", reference_point=(0.4, 0.0),
