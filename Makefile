@@ -50,8 +50,12 @@ bench: $(VENV)/.installed
 # asks for the kernel gets it, built into mutants/kernels, never into the user's cache).
 # MUTANTS restricts the run to name patterns,
 # e.g. make mutate MUTANTS='"mm_pin.constraints*" "mm_pin.dynamics*"'. Its work folder is mutants/.
+# As in CI (.ci/run), the kernel's and the browser's tests must run, not skip: a mutant that makes the
+# kernel or the browser look unavailable then fails them instead of passing. On a machine without a C
+# compiler, CasADi or Chromium, run with MUTATE_REQUIRE= (those tests then skip for every mutant).
 MUTANTS ?=
-MUTMUT = MM_PIN_BACKEND=reference MM_PIN_KERNEL_CACHE=$(CURDIR)/mutants/kernels $(BIN)/mutmut
+MUTATE_REQUIRE ?= MM_PIN_REQUIRE_KERNEL=1 MM_PIN_REQUIRE_BROWSER=1
+MUTMUT = $(MUTATE_REQUIRE) MM_PIN_BACKEND=reference MM_PIN_KERNEL_CACHE=$(CURDIR)/mutants/kernels $(BIN)/mutmut
 mutate: $(VENV)/.installed-dev
 	$(MUTMUT) run $(MUTANTS)
 	$(BIN)/mutmut results
