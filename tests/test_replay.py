@@ -2316,3 +2316,82 @@ def test_an_arrow_is_turned_onto_its_direction_by_a_proper_rotation_also_when_ve
     assert np.all(np.isfinite(R))
     assert np.allclose(R.T @ R, np.eye(3), atol=1e-12) and np.linalg.det(R) == pytest.approx(1.0, abs=1e-12)
     assert np.allclose(R[:, 0], d / np.linalg.norm(d), atol=1e-12) and abs(R[2, 1]) < 1e-12
+
+
+# ---------------------------------------------------------------------------- recorder, page file, checks on reading
+def test_a_delete_of_the_whole_scene_clears_the_recording():
+    """A delete command without a path (the whole scene) leaves an empty scene: the page then holds no
+    object, transform or property recorded before it."""
+    from types import SimpleNamespace
+
+    from mm_pin.replay import _SceneRecorder
+    from mm_pin.viewer import meshcat_module
+
+    mc = meshcat_module()
+    recorder = _SceneRecorder("scene", 0.0)
+    vis = mc.Visualizer(window=recorder)
+    vis["a"]["b"].set_object(mc.geometry.Box([0.1, 0.2, 0.3]))
+    vis["a"].set_transform(np.eye(4))
+    assert len(_commands(recorder.get_scene())) == 2
+    recorder.send(SimpleNamespace(lower=lambda: {"type": "delete", "path": ""}))
+    assert _commands(recorder.get_scene()) == []
+
+
+def test_the_inlined_viewer_script_cannot_close_its_script_element(tmp_path, monkeypatch):
+    """meshcat's viewer script is inlined with every ``</script`` escaped (``<\\/script``), so that a string
+    holding it cannot end the page's ``<script>`` element early; a viewer script that cannot be read is an
+    MmPinError naming it."""
+    from types import SimpleNamespace
+
+    import mm_pin.replay as replay
+    from mm_pin.errors import MmPinError
+
+    package = tmp_path / "meshcat"
+    (package / "viewer" / "dist").mkdir(parents=True)
+    fake = SimpleNamespace(__file__=str(package / "__init__.py"))
+    monkeypatch.setattr(replay, "meshcat_module", lambda: fake)
+    with pytest.raises(MmPinError, match="main.min.js"):
+        replay._viewer_js()
+    (package / "viewer" / "dist" / "main.min.js").write_text('var a = "</script>", b = 1 </script', encoding="utf-8")
+    js = replay._viewer_js()
+    assert "</script" not in js and js == 'var a = "<\\/script>", b = 1 <\\/script'
+
+
+def test_a_page_written_with_a_force_scale_draws_its_arrows_at_that_scale(robot, tmp_path):
+    """``write_replay_html(force_scale=s)`` draws an acting force F as a shaft ``s |F|`` long (here the
+    100 N force on P0 at 0.01 m/N is 1 m, not the default's fraction of the robot's size)."""
+    page = write_replay_html(robot, _force_table(), tmp_path / "scaled.html", fps=4.0, force_scale=0.01)
+    _, scale = _track(_tracks(page.read_text(encoding="utf-8")), OVERLAYS + "force_P0/shaft", ".scale")
+    assert scale[:, 0].max() == pytest.approx(1.0, rel=1e-6)
+
+
+def test_a_page_path_that_is_a_folder_or_under_a_file_is_refused_before_the_table_is_read(robot, tmp_path):
+    """A folder as the page's path is refused first (whatever the table), and a path under a file is an
+    InputError naming that file; nothing is written in either case."""
+    with pytest.raises(InputError, match="it is a folder"):
+        write_replay_html(robot, {}, tmp_path)
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x", encoding="utf-8")
+    with pytest.raises(InputError, match=f"{re.escape(str(blocker))} is a file, not a folder"):
+        write_replay_html(robot, _small_table([0.0, 0.5]), blocker / "replay.html", fps=2.0)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]
+
+
+def test_replay_file_refuses_a_result_whose_coordinates_do_not_give_its_outputs(table, tmp_path):
+    """A result whose two arm columns were swapped (its coordinates no longer give its recorded outputs y)
+    is refused with ResultFileError, and no page is written."""
+    swapped = dict(table, theta1=table["theta2"], theta2=table["theta1"])
+    path = write_csv(tmp_path / "swapped.csv", swapped, {"case": "synthetic"})
+    with pytest.raises(ResultFileError):
+        replay_file(path, html=tmp_path / "out.html", fps=2.0)
+    assert not (tmp_path / "out.html").exists()
+
+
+def test_replay_file_refuses_a_result_its_folders_manifest_disagrees_with(result_csv, tmp_path):
+    """A result file listed in its folder's manifest.json with another SHA-256 (edited after the run) is
+    refused with ResultFileError naming the manifest, and no page is written."""
+    entry = {"name": result_csv.name, "bytes": result_csv.stat().st_size, "sha256": "0" * 64}
+    (result_csv.parent / "manifest.json").write_text(json.dumps({"files": [entry]}), encoding="utf-8")
+    with pytest.raises(ResultFileError, match="manifest.json"):
+        replay_file(result_csv, html=tmp_path / "out.html", fps=2.0)
+    assert not (tmp_path / "out.html").exists()
