@@ -307,7 +307,7 @@ def _rotation_onto(direction: np.ndarray) -> np.ndarray:
 def _grid_step(span: float) -> float:
     """The finest spacing of the series 0.5, 1, 2, 5, 10, 20, 50 ... m with at most
     :data:`_MAX_GRID_LINES` lines over ``span`` [m]."""
-    for exponent in range(-1, 400):
+    for exponent in range(-1, 308):  # 10.0 ** 309 overflows; 5e307 m steps cover any finite span
         for mantissa in (1.0, 2.0, 5.0):
             step = mantissa * 10.0**exponent
             if step >= _GRID_STEP - 1e-12 and span / step + 2 <= _MAX_GRID_LINES:
