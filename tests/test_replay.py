@@ -2395,3 +2395,67 @@ def test_replay_file_refuses_a_result_its_folders_manifest_disagrees_with(result
     with pytest.raises(ResultFileError, match="manifest.json"):
         replay_file(result_csv, html=tmp_path / "out.html", fps=2.0)
     assert not (tmp_path / "out.html").exists()
+
+
+# ---------------------------------------------------------------------------- drawing failures, frames that do not fit
+def test_a_geometry_meshcat_cannot_draw_is_a_urdf_error_naming_it_and_its_mesh():
+    """pinocchio's warning that a geometry object is not supported by meshcat becomes one line naming the
+    object (and its mesh file, when it has one); inside the drawing guard it is a UrdfError, not a warning."""
+    import warnings
+
+    import pinocchio as pin
+
+    from mm_pin.viewer import _drawing_failure, _drawing_failures_raise
+
+    text = "The geometry object named deck_0 is not supported by Pinocchio/MeshCat for vizualization."
+    assert _drawing_failure(text, {"deck_0": "/robot/deck.obj"}) == (
+        "deck_0 (mesh /robot/deck.obj): its geometry cannot be drawn in meshcat")
+    assert _drawing_failure(text, {}) == "deck_0: its geometry cannot be drawn in meshcat"
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        with pytest.raises(UrdfError, match=r"cannot draw the robot's visual geometry: deck_0: its geometry"), \
+                _drawing_failures_raise(pin.GeometryModel()):
+            warnings.warn(text, UserWarning, stacklevel=1)
+    assert caught == []
+
+
+def test_the_drawing_guard_passes_other_warnings_on_unchanged():
+    """A warning raised while the robot is drawn that is not a drawing failure is passed on, with its
+    category and text, and raises nothing."""
+    import warnings
+
+    import pinocchio as pin
+
+    from mm_pin.viewer import _drawing_failures_raise
+
+    with pytest.warns(DeprecationWarning, match="^an unrelated notice$"), _drawing_failures_raise(pin.GeometryModel()):
+        warnings.warn("an unrelated notice", DeprecationWarning, stacklevel=1)
+
+
+def test_frames_with_another_robots_disturbance_are_refused(robot):
+    """A scene is refused (InputError) when its frames have the robot's coordinates but not its number of
+    disturbance components (here a spatial arm's five for the paper's planar four), or not its coordinates."""
+    import dataclasses
+
+    from mm_pin.replay import _SceneRecorder
+    from mm_pin.viewer import ReplayScene, meshcat_module
+
+    table = _small_table([0.0, 0.5, 1.0])
+    frames = sample_frames(table, 2.0)
+    vis = meshcat_module().Visualizer(window=_SceneRecorder("scene", 0.0))
+    five = dataclasses.replace(frames, w=np.zeros((len(frames.t), 5)))
+    with pytest.raises(InputError, match="5 disturbance components; the robot has 7 and 4"):
+        ReplayScene(robot, five, table, vis, None)
+    fewer = dataclasses.replace(frames, coords=frames.coords[:, :-1])
+    with pytest.raises(InputError, match="6 coordinates and 4 disturbance components"):
+        ReplayScene(robot, fewer, table, vis, None)
+
+
+def test_a_ground_grid_that_no_spacing_can_cover_is_refused():
+    """The grid's spacing is the finest of 0.5, 1, 2, 5, 10 ... m with at most 100 lines (0.5 m up to a
+    49 m span, then 1 m); a span no spacing covers (infinite) is an InputError, not an endless search."""
+    from mm_pin.viewer import _grid_step
+
+    assert [_grid_step(s) for s in (0.0, 49.0, 49.5, 98.0, 98.5, 9.8e5)] == [0.5, 0.5, 1.0, 1.0, 2.0, 1e4]
+    with pytest.raises(InputError, match="cannot cover a span of inf m"):
+        _grid_step(math.inf)
