@@ -2459,3 +2459,30 @@ def test_a_ground_grid_that_no_spacing_can_cover_is_refused():
     assert [_grid_step(s) for s in (0.0, 49.0, 49.5, 98.0, 98.5, 9.8e5)] == [0.5, 0.5, 1.0, 1.0, 2.0, 1e4]
     with pytest.raises(InputError, match="cannot cover a span of inf m"):
         _grid_step(math.inf)
+
+
+def test_the_extent_of_a_scaled_turned_mesh_is_its_scaled_box_turned_and_moved_into_place(robot):
+    """The corners the scene is framed by are the corners of each object's local box, scaled by its mesh
+    scale, then turned by its placement's rotation and moved by its translation (here an asymmetric
+    tetrahedron, box [0, 1] x [0, 2] x [0, 3] scaled by (2, 1, 0.5), under a general rotation)."""
+    import coal
+    import pinocchio as pin
+
+    from mm_pin.viewer import _geometry_corners
+
+    mesh = coal.BVHModelOBBRSS()
+    mesh.beginModel(4, 4)
+    mesh.addVertices(np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 0.0, 3.0]]))
+    mesh.addTriangles(np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]]))
+    mesh.endModel()
+    rotation = pin.rpy.rpyToMatrix(0.3, -0.4, 1.1)
+    placement = pin.SE3(rotation, np.array([0.5, -1.0, 2.0]))
+    visuals = pin.GeometryModel()
+    tetra = pin.GeometryObject("tetra", 0, placement, mesh)
+    tetra.meshScale = np.array([2.0, 1.0, 0.5])
+    visuals.addGeometryObject(tetra)
+    q = robot.configuration_from_coordinates(robot.home)[None]
+    got = _geometry_corners(robot.model, visuals, q)
+    local = np.array([[x, y, z] for x in (0.0, 2.0) for y in (0.0, 2.0) for z in (0.0, 1.5)])
+    want = local @ rotation.T + placement.translation
+    np.testing.assert_allclose(np.array(sorted(map(tuple, got))), np.array(sorted(map(tuple, want))), atol=1e-9)
