@@ -2193,8 +2193,11 @@ def test_the_recorded_page_gives_each_object_before_its_properties_and_the_anima
 
 def test_a_spatial_arms_desired_point_is_at_its_own_height_and_p0_above_the_robot():
     """For a spatial arm (the UR5 on the paper's platform), the desired point and the desired line are
-    at the height the table gives (``yd5`` above P0), P0's marker floats above the whole robot, and the
+    at the height the table gives (``yd5`` above P0), P0's marker floats 0.15 m above the top of the whole
+    robot's visual geometry, and the
     end point's arrow points along the 3-D force, vertical part included."""
+    from mm_pin.viewer import _ABOVE_ROBOT, _geometry_corners
+
     robot = MobileManipulator.from_name("ur5-on-platform")
     names = robot.names
     t = np.linspace(0.0, 1.0, 11)
@@ -2210,6 +2213,9 @@ def test_a_spatial_arms_desired_point_is_at_its_own_height_and_p0_above_the_robo
     _, p0 = _track(tracks, OVERLAYS + "P0", ".position")
     robot_top = max(float(np.max(scene.end[:, 2])), float(np.max(scene.p_ref[:, 2])))
     assert np.all(p0[:, 2] > robot_top + 0.1) and np.ptp(p0[:, 2]) < 1e-6
+    # the arm does not move: the top of the robot's visual geometry is the same on every frame
+    top = float(_geometry_corners(robot.model, robot.visual_model(placeholders=True), scene.q)[:, 2].max())
+    np.testing.assert_allclose(p0[:, 2], top + _ABOVE_ROBOT, atol=1e-5)
     _, quaternion = _track(tracks, OVERLAYS + "force_end", ".quaternion")
     along = np.array([_rotate(q, np.array([1.0, 0.0, 0.0])) for q in quaternion])
     np.testing.assert_allclose(along, [[0.6, 0.0, -0.8]] * len(along), atol=1e-6)
@@ -2486,3 +2492,35 @@ def test_the_extent_of_a_scaled_turned_mesh_is_its_scaled_box_turned_and_moved_i
     local = np.array([[x, y, z] for x in (0.0, 2.0) for y in (0.0, 2.0) for z in (0.0, 1.5)])
     want = local @ rotation.T + placement.translation
     np.testing.assert_allclose(np.array(sorted(map(tuple, got))), np.array(sorted(map(tuple, want))), atol=1e-9)
+
+
+def test_the_default_arrow_length_is_a_share_of_the_robots_size_on_the_first_frame(robot):
+    """Without a force scale, the largest force's shaft is 0.35 of the diagonal of the robot's bounding box
+    on the first frame (here the arm stretched out), not on a later one (the arm folded, a smaller box)."""
+    from mm_pin.viewer import _ARROW_FRACTION, _geometry_corners
+
+    t = np.linspace(0.0, 1.0, 6)
+    table = _small_table(t, theta2=2.8 * t, w1=40.0, w3=-30.0)
+    scene = _scene(robot, table, 5.0, None)
+    visuals = robot.visual_model(placeholders=True)
+    first, last = (float(np.linalg.norm(np.ptp(_geometry_corners(robot.model, visuals, scene.q[[k]]), axis=0)))
+                   for k in (0, -1))
+    assert first > 1.1 * last  # the box shrinks as the arm folds
+    assert scene.force_length.max() == pytest.approx(_ARROW_FRACTION * first, rel=1e-9)
+
+
+def test_a_spatial_arms_p0_marker_floats_above_the_robots_highest_pose(robot):
+    """For a spatial arm whose pose rises during the replay, P0's marker is 0.15 m above the top of the
+    robot's visual geometry over the frames (six here, all of them looked at), not over the first one."""
+    from mm_pin.viewer import _ABOVE_ROBOT, _geometry_corners
+
+    ur5 = MobileManipulator.from_name("ur5-on-platform")
+    names = ur5.names
+    t = np.linspace(0.0, 1.0, 6)
+    table = {"t": t, **{c: np.zeros_like(t) for c in (*names.coordinates, "yd1", "yd2", *names.disturbance)},
+             "yd5": np.full_like(t, 0.4), names.coordinates[6]: -1.4 * t}
+    scene = _scene(ur5, table, 5.0, 0.01)
+    visuals = ur5.visual_model(placeholders=True)
+    tops = [float(_geometry_corners(ur5.model, visuals, scene.q[[k]])[:, 2].max()) for k in range(scene.size)]
+    assert scene.size == 6 and tops[-1] > tops[0] + 0.05  # the arm rises
+    np.testing.assert_allclose(scene.p0[:, 2], max(tops) + _ABOVE_ROBOT, rtol=1e-12)
