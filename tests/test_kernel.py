@@ -677,19 +677,7 @@ def test_one_compiled_dop853_step_is_scipys():
 def test_the_kernels_control_output_is_the_controllers(robot):
     """ClosedLoop.control (the sampled loop's law on the kernel) gives the controller's whole output:
     torque, outputs, their references and errors, the commanded accelerations and cond(Phi)."""
-    controller = _controller(robot)
-    loop = K.closed_loop(robot, controller, "fast", None)
-    rng = np.random.default_rng(5)
-    for _ in range(3):
-        coords = robot.home + rng.uniform(-0.3, 0.3, robot.n_coordinates)
-        zeta = rng.uniform(-1.0, 1.0, robot.nzeta)
-        w = rng.uniform(-50.0, 50.0, robot.n_disturbance)
-        t = float(rng.uniform(0.0, 3.0))
-        got, ref = loop.control(t, coords, zeta, w), controller(t, coords, zeta, w)
-        assert _relative(got.tau, ref.tau) < 1e-10
-        for key in ("y", "yd", "e", "edot", "v", "zeta_dot"):
-            assert np.max(np.abs(getattr(got, key) - getattr(ref, key))) < 1e-9, key
-        assert abs(got.cond - ref.cond) <= 1e-10 * ref.cond
+    _assert_control_is_the_controllers(robot, _controller(robot), 5)
 
 
 def test_the_symbolic_cholesky_solve_is_the_inverse_times_the_right_hand_side():
