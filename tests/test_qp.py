@@ -919,7 +919,8 @@ def test_the_active_set_solve_gives_up_after_guesses_kkt_solves(monkeypatch) -> 
     assert found is not None and calls[0] == 5
     x, held = found
     grad = H @ x + g
-    assert abs(x[1] - 0.3) < 1e-14 and abs(x[2] + 0.3) < 1e-14 and abs(x[0]) < 0.3 and abs(grad[0]) < 1e-13
+    # bounds far above the rounding of a 3 x 3 KKT solve (H's condition number is about 200), far below 0.3
+    assert abs(x[1] - 0.3) < 1e-11 and abs(x[2] + 0.3) < 1e-11 and abs(x[0]) < 0.3 and abs(grad[0]) < 1e-10
     assert grad[1] < 0.0 < grad[2]
     assert list(held.at_hi) == [False, True, False] and list(held.at_lo) == [False, False, True]
 
