@@ -141,10 +141,13 @@ def test_forward_dynamics_names_the_bad_argument(paper, which, value):
 
 
 @FAST
-@given(st.sampled_from(["coords", "zeta", "w", "estimate"]), bad_vector(4))
-def test_the_decoupling_law_names_the_bad_argument(paper_law, which, value):
-    """The law (eq. 17) called with a bad state, force or estimate refuses it by its name (``w`` and
-    ``estimate`` may be None: no force measured, no observer)."""
+@given(st.sampled_from([("coords", 7), ("zeta", 4), ("w", 4), ("estimate", 4)]).flatmap(
+    lambda arg: st.tuples(st.just(arg[0]), bad_vector(arg[1]))))
+def test_the_decoupling_law_names_the_bad_argument(paper_law, bad):
+    """The law (eq. 17) called with a bad state, force or estimate (not as many finite numbers as that
+    argument has: 7 coordinates, 4 of the others) refuses it by its name (``w`` and ``estimate`` may be
+    None: no force measured, no observer)."""
+    which, value = bad
     assume(value is not None or which in ("coords", "zeta"))
     good = {"coords": paper_law.robot.home, "zeta": np.zeros(4), "w": np.zeros(4), "estimate": np.zeros(4)}
     with pytest.raises(InputError, match=f"^{which} "):
