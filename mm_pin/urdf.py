@@ -291,8 +291,9 @@ _NUMBERS = (("origin", "xyz", 3), ("origin", "rpy", 3), ("axis", "xyz", 3), ("cy
 
 def check_numbers(xml: str) -> None:
     """Check that every geometric and joint number of the URDF is a finite number (origins, axes,
-    shapes' sizes, limits, dynamics), before Pinocchio's C++ parser reads them: it prints errors on
-    the terminal for a text value, and may drop the element without failing.
+    shapes' sizes, limits, dynamics), and that no moving joint's axis is zero, before Pinocchio's C++
+    parser reads them: it prints errors on the terminal for a text value, and may drop the element
+    without failing.
 
     Raises:
         UrdfError: naming the link or joint, the element, the attribute and the value found.
@@ -311,6 +312,10 @@ def check_numbers(xml: str) -> None:
                 if len(values) != count or not all(math.isfinite(v) for v in values):
                     raise UrdfError(f"{owner.tag} {owner.get('name', '?')!r}: <{tag} {attribute}={text!r}> must be "
                                     f"{'a finite number' if count == 1 else f'{count} finite numbers'}")
+                if (tag == "axis" and owner.tag == "joint" and owner.get("type") not in ("fixed", "floating")
+                        and not any(values)):
+                    raise UrdfError(f"joint {owner.get('name', '?')!r}: <axis xyz={text!r}> is zero: a moving joint "
+                                    "turns about, or slides along, a direction")
 
 
 _INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")

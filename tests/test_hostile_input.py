@@ -688,10 +688,13 @@ def test_wheel_description_mistakes_are_named(tmp_path):
     ('<axis xyz="0 1 0"/>', '<axis xyz="0 1"/>', "<axis xyz='0 1'> must be 3 finite numbers"),
     ('<origin xyz="0 -0.171 0.075"', '<origin xyz="0 nan 0.075"', "joint 'wheel_right_joint': <origin xyz='0 nan"),
     ('<box size="', '<box size="1e999 ', "must be 3 finite numbers"),
+    ('<axis xyz="0 0 1"/>', '<axis xyz="0 0 0"/>', "joint 'arm_joint1': <axis xyz='0 0 0'> is zero: a moving joint "
+                                                   "turns about, or slides along, a direction"),
 ])
 def test_text_or_missing_numbers_in_a_urdf_are_one_line(tmp_path, capfd, old, new, message):
-    """A number urdfdom cannot read (text, too few, NaN, overflow) is a UrdfError naming the link or joint
-    and the attribute, before Pinocchio's parser prints C++ errors or drops the element silently."""
+    """A number urdfdom cannot read (text, too few, NaN, overflow), or a moving joint's axis of length 0, is a
+    UrdfError naming the link or joint and the attribute, before Pinocchio's parser prints C++ errors or drops
+    the element silently (a zero axis was taken for a spatial arm's and refused as such)."""
     from mm_pin import UrdfError
     from mm_pin.urdf import build_urdf
 
