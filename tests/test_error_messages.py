@@ -388,6 +388,9 @@ EXAMPLES = [
     Example("urdf-radius-text", "<cylinder radius='big'>",
             lambda c: _raises(lambda: MobileManipulator.from_urdf(
                 _paper_urdf(c, "big.urdf", '<cylinder radius="0.075"', '<cylinder radius="big"'))), UrdfError),
+    Example("urdf-zero-axis", "<axis xyz='0 0 0'> is zero",
+            lambda c: _raises(lambda: MobileManipulator.from_urdf(
+                _paper_urdf(c, "zero_axis.urdf", '<axis xyz="0 0 1"/>', '<axis xyz="0 0 0"/>'))), UrdfError),
     Example("urdf-wheels-swapped", "wheel_joints must be (right, left)",
             lambda c: _raises(lambda: MobileManipulator.from_urdf(
                 DEFAULT_URDF, wheel_joints=("wheel_left_joint", "wheel_right_joint"))), UrdfError,
