@@ -1296,3 +1296,20 @@ def test_the_final_state_is_the_state_at_the_final_time(robot):
             assert np.max(np.abs(res.final_state[:7] - res.coords[-1])) < 1e-12
             assert np.max(np.abs(res.final_state[7:11] - res.zeta[-1])) < 1e-12
         assert len(res.final_state) == 12 and res.metadata["final_state"] == res.final_state[:11].tolist()
+
+
+def test_each_run_starts_its_controllers_default_posture_at_its_own_start(robot):
+    """A controller given no posture holds the arm posture each run starts from (``reset`` at the run's
+    start): one controller used for two runs from two starts holds the first start, then the second; a
+    posture given to it is kept through both."""
+    ctrl = DecouplingController(robot)
+    first = np.array(SIMULATION_I.initial_coordinates)
+    second = first.copy()
+    second[5:] = (0.2, 1.1)
+    for start in (first, second):
+        res = simulate(robot, ctrl, duration=0.01, dt=0.01, initial_coordinates=start, backend="reference")
+        assert res.status == "completed", res.message
+        assert np.array_equal(ctrl.posture, start[5:])
+    held = DecouplingController(robot, posture=(0.3, 0.9))
+    simulate(robot, held, duration=0.01, dt=0.01, initial_coordinates=second, backend="reference")
+    assert np.array_equal(held.posture, [0.3, 0.9])
