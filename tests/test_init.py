@@ -148,6 +148,39 @@ def test_init_lists_the_choices_it_could_not_make(tree, tmp_path, capsys):
     assert "init could not decide alone" in header and "'front_left_joint'" in header
 
 
+def test_init_lists_arm_chains_of_the_same_length_it_chose_between(tree, tmp_path, capsys):
+    """A second arm, a copy of the first mounted on the same base (a dual-arm robot): init takes one of the
+    two chains of three joints, and lists both, each as its joints in brackets, among the choices it could
+    not make alone."""
+    import copy
+    import xml.etree.ElementTree as ET
+
+    from mm_pin.urdf import load_description
+
+    root = ET.fromstring(load_description(tree))
+    links = ("shoulder_link", "upper_arm_link", "forearm_link")
+    for name in ARM_JOINTS:
+        joint = copy.deepcopy(next(j for j in root.iter("joint") if j.get("name") == name))
+        joint.set("name", "left_" + name)
+        child = joint.find("child")
+        link = copy.deepcopy(next(k for k in root.iter("link") if k.get("name") == child.get("link")))
+        link.set("name", "left_" + link.get("name"))
+        child.set("link", link.get("name"))
+        parent = joint.find("parent")
+        if parent.get("link") in links:
+            parent.set("link", "left_" + parent.get("link"))
+        root.append(joint)
+        root.append(link)
+    path = tmp_path / "ws" / "src" / "demo_description" / "urdf" / "dual.urdf"
+    path.write_text(ET.tostring(root, encoding="unicode"))
+    case = tmp_path / "dual.toml"
+    assert main(["init", "--urdf", str(path), "--out", str(case)]) == 0
+    err = capsys.readouterr().err
+    chains = ["[" + ", ".join(names) + "]" for names in (ARM_JOINTS, tuple("left_" + n for n in ARM_JOINTS))]
+    assert "arm chains of the same length seen: " in err and all(chain in err for chain in chains), err
+    assert tuple(load_scenario(case).robot["arm_joints"]) in (ARM_JOINTS, tuple("left_" + n for n in ARM_JOINTS))
+
+
 def test_init_reports_against_the_descriptions_limits(tree, tmp_path):
     """The scenario ``init`` writes measures the run against the URDF's own limits (``[limits] source =
     "urdf"``, the command line's default), so that a closed-form run says when it breaks them."""
