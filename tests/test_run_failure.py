@@ -140,3 +140,30 @@ def test_a_push_that_never_acts_is_a_warning_of_the_summary():
         "the disturbance never acts within the run (window [7.0, 8.0] s, run of 1 s, force [100.0, 100.0, 100.0, "
         "100.0] N): the decoupling residual measures nothing"]
     assert summarize({"disturbed": case(np.ones((2, 4)))}, scenario)["warnings"] == []
+
+
+def test_the_summarys_deviations_compare_each_case_with_the_undisturbed_one():
+    """``summary.json``'s decoupling residual is the disturbed case's deviation from the undisturbed one, and
+    the uncompensated and estimated deviations are those cases' own deviations from the undisturbed one,
+    each under its own key."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    deviation = {"disturbed": 1e-10, "uncompensated": 0.2, "estimated": 3e-4}
+
+    def case(name: str) -> SimpleNamespace:
+        return SimpleNamespace(
+            name=name, completed=True, status="completed", stop_time=4.0, message="", t=np.array([0.0, 4.0]),
+            e=np.zeros((2, 4)), energy=np.zeros(2), w=np.ones((2, 4)), nfev=4, wall_time=0.01, observer=None,
+            names=SimpleNamespace(inputs=("tau_r", "tau_l", "tau1", "tau2")),
+            power_balance_residual=lambda: 0.0, constraint_residual=lambda: 0.0,
+            decoupling_residual=lambda other: deviation[name] if other.name == "undisturbed" else math.nan,
+            state_decoupling_residual=lambda other: 2.0 * deviation[name] if other.name == "undisturbed" else math.nan,
+            max_torque_change=lambda other: np.full(4, 5.0))
+
+    runs = {name: case(name) for name in ("disturbed", "undisturbed", "uncompensated", "estimated")}
+    summary = summarize(runs, SIMULATION_I)
+    assert summary["max_decoupling_residual_m"] == 1e-10 and summary["max_state_decoupling_residual"] == 2e-10
+    assert summary["uncompensated_max_deviation_m"] == 0.2 and summary["estimated_max_deviation_m"] == 3e-4
+    assert summary["peak_torque_change_Nm"] == {"tau_r": 5.0, "tau_l": 5.0, "tau1": 5.0, "tau2": 5.0}
