@@ -117,6 +117,18 @@ def test_init_accepts_rounded_axes_and_unequal_radii_and_says_so(tree, tmp_path)
     assert robot.r == pytest.approx(0.1001, abs=1e-9)  # the mean, rounded to 1e-6 m
 
 
+def _init_edited(root, tmp_path, name: str, capsys) -> tuple:
+    """``mm-pin init`` on the edited description ``root``, written into the demo package of ``tmp_path``'s
+    workspace: the scenario file it wrote (it must succeed) and what it printed on stderr."""
+    import xml.etree.ElementTree as ET
+
+    path = tmp_path / "ws" / "src" / "demo_description" / "urdf" / f"{name}.urdf"
+    path.write_text(ET.tostring(root, encoding="unicode"))
+    case = tmp_path / f"{name}.toml"
+    assert main(["init", "--urdf", str(path), "--out", str(case)]) == 0
+    return case, capsys.readouterr().err
+
+
 def test_init_lists_the_choices_it_could_not_make(tree, tmp_path, capsys):
     """A second pair of wheels of the same track, 0.2 m ahead (a skid-steer base): init takes the first pair,
     says so on the terminal and in the file's header, and lists both."""
@@ -138,11 +150,7 @@ def test_init_lists_the_choices_it_could_not_make(tree, tmp_path, capsys):
         twin_link.set("name", f"front_{side}_link")
         root.append(twin)
         root.append(twin_link)
-    path = tmp_path / "ws" / "src" / "demo_description" / "urdf" / "skid.urdf"
-    path.write_text(ET.tostring(root, encoding="unicode"))
-    case = tmp_path / "skid.toml"
-    assert main(["init", "--urdf", str(path), "--out", str(case)]) == 0
-    err = capsys.readouterr().err
+    case, err = _init_edited(root, tmp_path, "skid", capsys)
     assert "took the first of the wheel pairs seen" in err and "front_right_joint" in err
     header = case.read_text().split("[robot]")[0]
     assert "init could not decide alone" in header and "'front_left_joint'" in header
@@ -171,11 +179,7 @@ def test_init_lists_arm_chains_of_the_same_length_it_chose_between(tree, tmp_pat
             parent.set("link", "left_" + parent.get("link"))
         root.append(joint)
         root.append(link)
-    path = tmp_path / "ws" / "src" / "demo_description" / "urdf" / "dual.urdf"
-    path.write_text(ET.tostring(root, encoding="unicode"))
-    case = tmp_path / "dual.toml"
-    assert main(["init", "--urdf", str(path), "--out", str(case)]) == 0
-    err = capsys.readouterr().err
+    case, err = _init_edited(root, tmp_path, "dual", capsys)
     chains = ["[" + ", ".join(names) + "]" for names in (ARM_JOINTS, tuple("left_" + n for n in ARM_JOINTS))]
     assert "arm chains of the same length seen: " in err and all(chain in err for chain in chains), err
     assert tuple(load_scenario(case).robot["arm_joints"]) in (ARM_JOINTS, tuple("left_" + n for n in ARM_JOINTS))
