@@ -21,6 +21,19 @@ def paper() -> MobileManipulator:
     return MobileManipulator.paper()
 
 
+def _summarizable(n: int = 2, **fields):
+    """A stand-in for a run's result with what :func:`summarize` reads of every case: ``n`` samples of a
+    completed case with zero errors and energy and a push of 1 N, unless ``fields`` say otherwise."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    case = dict(completed=True, status="completed", stop_time=1.0, message="", t=np.linspace(0.0, 1.0, n),
+                e=np.zeros((n, 2)), energy=np.zeros(n), w=np.ones((n, 4)), nfev=4, wall_time=0.01,
+                power_balance_residual=lambda: 0.0, constraint_residual=lambda: 0.0)
+    return SimpleNamespace(**{**case, **fields})
+
+
 def test_a_singular_start_is_a_failure_with_its_reason(paper):
     """Both decoupled cases stop singular at t = 0; the failure line names the case, the time, the
     condition number and what to change, and the push-window warning does not blame the window."""
@@ -71,15 +84,11 @@ def test_a_case_stopped_after_its_scenarios_push_began_is_no_failure():
     """The summary judges a stopped case against the run's own push window: a case that stopped
     singular at t = 0.5 s, after its scenario's push began at 0.1 s, measured something (no failure),
     though it would have stopped before Simulation I's push (1 < t < 2 s)."""
-    from types import SimpleNamespace
-
     import numpy as np
 
     scenario = dataclasses.replace(SIMULATION_I, window=(0.1, 0.3), duration=1.0)
-    t = np.array([0.0, 0.25, 0.5])
-    stopped = SimpleNamespace(completed=False, status="singular", stop_time=0.5, message="Phi is singular",
-                              t=t, e=np.zeros((3, 2)), energy=np.zeros(3), w=np.ones((3, 5)), nfev=10,
-                              wall_time=0.01, power_balance_residual=lambda: 0.0, constraint_residual=lambda: 0.0)
+    stopped = _summarizable(3, completed=False, status="singular", stop_time=0.5, message="Phi is singular",
+                            t=np.array([0.0, 0.25, 0.5]), w=np.ones((3, 5)), nfev=10)
     assert summarize({"disturbed": stopped}, scenario)["failure"] == ""
     assert run_failure({"disturbed": stopped}, SIMULATION_I) == (
         "the disturbed case stopped singular at t = 0.5 s, before its push (1 < t < 2 s): Phi is singular; choose a "
@@ -124,22 +133,14 @@ def test_a_bad_observer_gain_with_a_control_rate_is_refused_naming_it(paper):
 def test_a_push_that_never_acts_is_a_warning_of_the_summary():
     """A disturbed case whose recorded push is zero throughout (its window outside the run) gets a
     warning that names the window, the run's length and the force; a push that acts gets none."""
-    from types import SimpleNamespace
-
     import numpy as np
 
     scenario = dataclasses.replace(SIMULATION_I, window=(7.0, 8.0), duration=1.0)
-
-    def case(w: np.ndarray) -> SimpleNamespace:
-        return SimpleNamespace(completed=True, status="completed", stop_time=1.0, message="", t=np.array([0.0, 1.0]),
-                               e=np.zeros((2, 2)), energy=np.zeros(2), w=w, nfev=4, wall_time=0.01,
-                               power_balance_residual=lambda: 0.0, constraint_residual=lambda: 0.0)
-
-    quiet = summarize({"disturbed": case(np.zeros((2, 4)))}, scenario)
+    quiet = summarize({"disturbed": _summarizable(w=np.zeros((2, 4)))}, scenario)
     assert quiet["warnings"] == [
         "the disturbance never acts within the run (window [7.0, 8.0] s, run of 1 s, force [100.0, 100.0, 100.0, "
         "100.0] N): the decoupling residual measures nothing"]
-    assert summarize({"disturbed": case(np.ones((2, 4)))}, scenario)["warnings"] == []
+    assert summarize({"disturbed": _summarizable(w=np.ones((2, 4)))}, scenario)["warnings"] == []
 
 
 def test_the_summarys_deviations_compare_each_case_with_the_undisturbed_one():
@@ -153,11 +154,9 @@ def test_the_summarys_deviations_compare_each_case_with_the_undisturbed_one():
     deviation = {"disturbed": 1e-10, "uncompensated": 0.2, "estimated": 3e-4}
 
     def case(name: str) -> SimpleNamespace:
-        return SimpleNamespace(
-            name=name, completed=True, status="completed", stop_time=4.0, message="", t=np.array([0.0, 4.0]),
-            e=np.zeros((2, 4)), energy=np.zeros(2), w=np.ones((2, 4)), nfev=4, wall_time=0.01, observer=None,
+        return _summarizable(
+            name=name, stop_time=4.0, t=np.array([0.0, 4.0]), e=np.zeros((2, 4)), observer=None,
             names=SimpleNamespace(inputs=("tau_r", "tau_l", "tau1", "tau2")),
-            power_balance_residual=lambda: 0.0, constraint_residual=lambda: 0.0,
             decoupling_residual=lambda other: deviation[name] if other.name == "undisturbed" else math.nan,
             state_decoupling_residual=lambda other: 2.0 * deviation[name] if other.name == "undisturbed" else math.nan,
             max_torque_change=lambda other: np.full(4, 5.0))
