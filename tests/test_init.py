@@ -117,18 +117,6 @@ def test_init_accepts_rounded_axes_and_unequal_radii_and_says_so(tree, tmp_path)
     assert robot.r == pytest.approx(0.1001, abs=1e-9)  # the mean, rounded to 1e-6 m
 
 
-def _init_edited(root, tmp_path, name: str, capsys) -> tuple:
-    """``mm-pin init`` on the edited description ``root``, written into the demo package of ``tmp_path``'s
-    workspace: the scenario file it wrote (it must succeed) and what it printed on stderr."""
-    import xml.etree.ElementTree as ET
-
-    path = tmp_path / "ws" / "src" / "demo_description" / "urdf" / f"{name}.urdf"
-    path.write_text(ET.tostring(root, encoding="unicode"))
-    case = tmp_path / f"{name}.toml"
-    assert main(["init", "--urdf", str(path), "--out", str(case)]) == 0
-    return case, capsys.readouterr().err
-
-
 def test_init_lists_the_choices_it_could_not_make(tree, tmp_path, capsys):
     """A second pair of wheels of the same track, 0.2 m ahead (a skid-steer base): init takes the first pair,
     says so on the terminal and in the file's header, and lists both."""
@@ -150,39 +138,28 @@ def test_init_lists_the_choices_it_could_not_make(tree, tmp_path, capsys):
         twin_link.set("name", f"front_{side}_link")
         root.append(twin)
         root.append(twin_link)
-    case, err = _init_edited(root, tmp_path, "skid", capsys)
+    path = tmp_path / "ws" / "src" / "demo_description" / "urdf" / "skid.urdf"
+    path.write_text(ET.tostring(root, encoding="unicode"))
+    case = tmp_path / "skid.toml"
+    assert main(["init", "--urdf", str(path), "--out", str(case)]) == 0
+    err = capsys.readouterr().err
     assert "took the first of the wheel pairs seen" in err and "front_right_joint" in err
     header = case.read_text().split("[robot]")[0]
     assert "init could not decide alone" in header and "'front_left_joint'" in header
 
 
-def test_init_lists_arm_chains_of_the_same_length_it_chose_between(tree, tmp_path, capsys):
-    """A second arm, a copy of the first mounted on the same base (a dual-arm robot): init takes one of the
-    two chains of three joints, and lists both, each as its joints in brackets, among the choices it could
-    not make alone."""
-    import copy
-    import xml.etree.ElementTree as ET
-
-    from mm_pin.urdf import load_description
-
-    root = ET.fromstring(load_description(tree))
-    links = ("shoulder_link", "upper_arm_link", "forearm_link")
-    for name in ARM_JOINTS:
-        joint = copy.deepcopy(next(j for j in root.iter("joint") if j.get("name") == name))
-        joint.set("name", "left_" + name)
-        child = joint.find("child")
-        link = copy.deepcopy(next(k for k in root.iter("link") if k.get("name") == child.get("link")))
-        link.set("name", "left_" + link.get("name"))
-        child.set("link", link.get("name"))
-        parent = joint.find("parent")
-        if parent.get("link") in links:
-            parent.set("link", "left_" + parent.get("link"))
-        root.append(joint)
-        root.append(link)
-    case, err = _init_edited(root, tmp_path, "dual", capsys)
-    chains = ["[" + ", ".join(names) + "]" for names in (ARM_JOINTS, tuple("left_" + n for n in ARM_JOINTS))]
+def test_init_lists_arm_chains_of_the_same_length_it_chose_between(tmp_path, capsys):
+    """Two arms of three joints on the paper's platform, beside its own arm of two (a dual-arm robot): init
+    takes one of the two longest chains, and lists both, each as its joints in brackets, among the choices it
+    could not make alone."""
+    right, left = ("r_yaw", "r_pitch", "r_elbow"), ("l_yaw", "l_pitch", "l_elbow")
+    path = _paper_edit(tmp_path, lambda root: (_add_chain(root, right), _add_chain(root, left)), "dual.urdf")
+    case = tmp_path / "dual.toml"
+    assert main(["init", "--urdf", str(path), "--out", str(case)]) == 0
+    err = capsys.readouterr().err
+    chains = ["[" + ", ".join(names) + "]" for names in (right, left)]
     assert "arm chains of the same length seen: " in err and all(chain in err for chain in chains), err
-    assert tuple(load_scenario(case).robot["arm_joints"]) in (ARM_JOINTS, tuple("left_" + n for n in ARM_JOINTS))
+    assert tuple(load_scenario(case).robot["arm_joints"]) in (right, left)
 
 
 def test_init_reports_against_the_descriptions_limits(tree, tmp_path):
