@@ -243,7 +243,7 @@ def _limit_report(results: dict, limits: Any, summary: dict, qp: bool) -> None:
 
 def _imperfections(args: argparse.Namespace, robot: Any) -> dict[str, Any]:
     """``simulation_one`` options from the imperfection flags of ``mm-pin simulate``."""
-    from .imperfections import MeasurementNoise
+    from .imperfections import MeasurementNoise, plant_of
 
     out: dict[str, Any] = {}
     if args.control_rate is not None:
@@ -255,11 +255,7 @@ def _imperfections(args: argparse.Namespace, robot: Any) -> dict[str, Any]:
         out["noise"].start(robot.n_coordinates, robot.nzeta)  # its checks now; each case restarts it from its seed
     if args.torque_limit is not None and args.controller != "qp":
         out["torque_limit"] = args.torque_limit
-    plant = robot
-    if args.payload_mass:
-        plant = plant.with_payload(args.payload_mass)
-    if args.inertia_scale != 1.0:
-        plant = plant.with_scaled_inertias(args.inertia_scale)
+    plant = plant_of(robot, payload_mass=args.payload_mass, inertia_scale=args.inertia_scale)
     if plant is not robot:
         out["plant"] = plant
     return out
@@ -744,7 +740,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--payload-mass", type=float, default=0.0, metavar="KG",
                    help="an unknown point mass at the end point of the plant [kg]")
     g.add_argument("--inertia-scale", type=float, default=1.0, metavar="S",
-                   help="the plant's masses and inertias times S (the controller keeps its model)")
+                   help="the plant's link masses and inertias times S, not the payload's "
+                        "(the controller keeps its model)")
     g = p.add_argument_group("limits and controller (docs/limits.md)")
     g.add_argument("--controller", choices=("closed-form", "qp"), default="closed-form",
                    help="'closed-form': eqs. (11) + (13), limits reported only; 'qp': the limit-aware QP "

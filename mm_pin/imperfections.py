@@ -93,6 +93,24 @@ def torque_limits(value: float | Sequence[float] | None, size: int) -> np.ndarra
     return per_entry("torque_limit", value, size, allow_inf=True, what="a number > 0", unit="N m")
 
 
+def plant_of(robot: MobileManipulator, payload_mass: float = 0.0, payload_offset: Sequence[float] = (0.0, 0.0, 0.0),
+             inertia_scale: float = 1.0) -> MobileManipulator:
+    """The plant of a run whose law keeps ``robot``: its links' masses and inertias scaled by
+    ``inertia_scale`` (:func:`with_scaled_inertias`), then a payload of ``payload_mass`` [kg] at
+    ``payload_offset`` (:func:`with_payload`). The payload is a mass of its own, not scaled. With no
+    payload and a scale of 1 the plant is ``robot`` itself.
+
+    Raises:
+        InputError: a bad mass, offset or scale (as the two functions raise it).
+    """
+    plant = robot
+    if real_number(inertia_scale) != 1.0:
+        plant = with_scaled_inertias(plant, inertia_scale)
+    if real_number(payload_mass) != 0.0:
+        plant = with_payload(plant, payload_mass, payload_offset)
+    return plant
+
+
 def with_payload(robot: MobileManipulator, mass: float, offset: Sequence[float] = (0.0, 0.0, 0.0)) -> MobileManipulator:
     """The robot carrying a point mass ``mass`` [kg] at ``offset`` [m] from the end frame (in its axes).
 

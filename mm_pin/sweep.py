@@ -170,7 +170,7 @@ _PARAMETER_LIST = (
               "model)", low=0.0),
     Parameter("payload_offset", "vector", (0.0, 0.0, 0.0), "m", "the payload's offset from the end frame", size=3),
     Parameter("inertia_scale", "number", 1.0, "", "factor on every link's mass and inertia in the plant (not the "
-              "model)", low=0.0, strict=True),
+              "model, not the payload)", low=0.0, strict=True),
 )
 
 #: The parameters of a case, by name, in table order.
@@ -835,7 +835,7 @@ def _simulate_case(case: dict[str, Any], results_dir: Path | None, base: CaseSce
     import numpy as np
 
     from .disturbance import Pulse
-    from .imperfections import MeasurementNoise
+    from .imperfections import MeasurementNoise, plant_of
     from .observer import MomentumObserver
     from .qp import make_controller
     from .scenario import scenario_for
@@ -854,11 +854,8 @@ def _simulate_case(case: dict[str, Any], results_dir: Path | None, base: CaseSce
         scenario = base.scenario(nominal)
         task = base.trajectory(nominal, scenario)
         run_options = {k: base.run[k] for k in ("method", "rtol", "atol") if k in base.run}
-    plant = nominal
-    if case["payload_mass"] > 0:
-        plant = plant.with_payload(case["payload_mass"], offset=case["payload_offset"])
-    if case["inertia_scale"] != 1.0:
-        plant = plant.with_scaled_inertias(case["inertia_scale"])
+    plant = plant_of(nominal, payload_mass=case["payload_mass"], payload_offset=case["payload_offset"],
+                     inertia_scale=case["inertia_scale"])
     force = np.asarray(case["force"] if case["force"] is not None else scenario.force, dtype=float)
     if force.shape != (nominal.n_disturbance,):
         raise InputError(f"parameter 'force' has {force.size} components; robot {case['robot']!r} has "

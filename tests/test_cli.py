@@ -510,7 +510,7 @@ def test_every_imperfection_option_of_simulate_reaches_the_run_with_its_value(mo
     assert (noise.q_std, noise.zeta_std, noise.seed) == (1e-4, 2e-4, 7)
     robot, plant = given["robot"], given["plant"]
     assert plant is not robot and robot.total_mass() == pytest.approx(112.0)  # the controller's model: Table I
-    assert plant.total_mass() == pytest.approx(1.25 * (112.0 + 1.5))  # the payload, then every mass scaled
+    assert plant.total_mass() == pytest.approx(1.25 * 112.0 + 1.5)  # every link scaled, then the payload
     only_noise = _run_given(monkeypatch, tmp_path, "--control-rate", "250", "--noise-zeta", "2e-4")
     assert only_noise["noise"].q_std == 0.0 and only_noise["noise"].zeta_std == 2e-4
     assert _run_given(monkeypatch, tmp_path, "--payload-mass", "2")["plant"].total_mass() == pytest.approx(114.0)
@@ -867,7 +867,7 @@ def test_a_runs_stored_scenario_rerun_hands_the_run_the_same_case_and_options(mo
     for key in ("dt", "method", "rtol", "atol", "control_rate", "controller", "task"):
         assert again[key] == first[key], key
     assert again["plant"].total_mass() == pytest.approx(first["plant"].total_mass())
-    assert first["plant"].total_mass() == pytest.approx(1.25 * (112.0 + 1.5))
+    assert first["plant"].total_mass() == pytest.approx(1.25 * 112.0 + 1.5)
     options, stored = first["controller_options"], again["controller_options"]
     assert (stored["singularity"], stored["grip"].mu, stored["period"]) == ("damped", 0.8, options["period"])
     for kind in ("effort", "velocity", "lower", "upper"):
@@ -1402,3 +1402,10 @@ def test_any_payload_or_inertia_change_makes_the_plant_differ_from_the_controlle
     assert _run_given(monkeypatch, tmp_path, "--payload-mass", "0.25")["plant"].total_mass() == pytest.approx(112.25)
     assert _run_given(monkeypatch, tmp_path, "--inertia-scale", "0.5")["plant"].total_mass() == pytest.approx(56.0)
     assert "plant" not in _run_given(monkeypatch, tmp_path, "--payload-mass", "0", "--inertia-scale", "1")
+
+
+def test_an_inertia_scale_scales_the_links_not_the_payload(monkeypatch, tmp_path):
+    """With both given, the plant is the robot with its links scaled, carrying the payload's own mass: the
+    paper's 112 kg scaled by 1.5 is 168 kg, plus 2 kg, not 1.5 * (112 + 2) = 171 kg."""
+    plant = _run_given(monkeypatch, tmp_path, "--payload-mass", "2", "--inertia-scale", "1.5")["plant"]
+    assert plant.total_mass() == pytest.approx(1.5 * 112.0 + 2.0, rel=1e-14)

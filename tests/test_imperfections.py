@@ -285,6 +285,25 @@ def test_payload_is_a_point_mass_at_the_offset_from_the_end_frame(robot):
         robot.with_payload(1.0, (0.0, 0.1))
 
 
+def test_a_plant_scales_the_links_then_carries_the_payload_at_its_own_mass(robot):
+    """``plant_of``: no payload and a scale of 1 give the robot itself; a scale and a payload give the links
+    scaled plus the payload's unscaled mass, with both changes recorded in that order; a bad mass or scale
+    is an InputError naming it."""
+    from mm_pin.imperfections import plant_of
+
+    assert plant_of(robot) is robot
+    plant = plant_of(robot, payload_mass=2.0, payload_offset=(0.0, 0.1, 0.0), inertia_scale=0.5)
+    assert plant.total_mass() == pytest.approx(0.5 * robot.total_mass() + 2.0, rel=1e-14)
+    assert plant.source["modified"][-2:] == [{"inertia_scale": 0.5, "links": "all"},
+                                             {"payload_mass": 2.0, "payload_offset": [0.0, 0.1, 0.0]}]
+    for bad, name in ((math.nan, "inertia scale"), ("1.5", "inertia scale"), (True, "inertia scale")):
+        with pytest.raises(InputError, match=name):
+            plant_of(robot, inertia_scale=bad)
+    for bad in (-1.0, math.inf, "2"):
+        with pytest.raises(InputError, match="payload mass"):
+            plant_of(robot, payload_mass=bad)
+
+
 def test_torque_limits_clip_both_ways(robot):
     """With limits (40, 8, 10, 5) N m the recorded torques are the law's torques at the recorded states,
     clipped to [-limit, limit]: both bounds are met, the counts say how often."""

@@ -664,6 +664,8 @@ def test_every_parameter_of_a_case_reaches_its_two_runs_and_every_result_its_row
         changes = plant.source["modified"]  # the plant carries the payload and has its inertias scaled
         assert {"payload_mass": 0.5, "payload_offset": [0.1, 0.0, 0.05]} in changes
         assert any(change.get("inertia_scale") == 0.8 for change in changes)
+        # the links are scaled, the payload is not: 0.5 kg stays 0.5 kg
+        assert plant.total_mass() == pytest.approx(0.8 * nominal.total_mass() + 0.5, rel=1e-14)
         assert set(run) == {"initial_coordinates", "duration", "dt", "control_rate", "delay", "torque_limit",
                             "noise", "disturbance", "metadata"}
         assert tuple(run["initial_coordinates"]) == tuple(scenario.initial_coordinates)
