@@ -1020,7 +1020,7 @@ def play_live(
             say("done; the animation controls are in the viewer's panel. Serving until Ctrl-C ...")
             while server.running():
                 time.sleep(0.2)
-            raise MmPinError("the meshcat server stopped unexpectedly")
+            raise server.stopped_error()
         except KeyboardInterrupt:
             say("stopped")
             raise  # the server stops on the way out; the command line exits 130

@@ -2007,6 +2007,11 @@ class _RecordingServer(_StandInServer):
         self.asked += 1
         return self.asked <= self.polls
 
+    def stopped_error(self):
+        from mm_pin import MmPinError
+
+        return MmPinError("the meshcat server stopped unexpectedly (exit code 3): the stand-in's last line")
+
     def __exit__(self, *exc) -> None:
         self.left = True
 
@@ -2030,7 +2035,8 @@ def test_live_playback_leaves_the_animation_paused_at_the_given_rate_and_force_s
 
 def test_the_live_viewer_serves_until_its_server_stops_which_is_an_error(robot, monkeypatch):
     """Without ``once``, the viewer says it is done and serves, polling its server, as long as the server
-    runs; a server that stops is an MmPinError, and the server is left (stopped) on the way out."""
+    runs; a server that stops is the server's own MmPinError (its exit code and last line of error output),
+    and the server is left (stopped) on the way out."""
     import io
 
     from mm_pin import MmPinError, viewer
@@ -2039,7 +2045,7 @@ def test_the_live_viewer_serves_until_its_server_stops_which_is_an_error(robot, 
     monkeypatch.setattr(viewer, "LoopbackMeshcatServer", type("Server", (_RecordingServer,), {"polls": 3}))
     monkeypatch.setattr(viewer, "time", clock)
     out = io.StringIO()
-    with pytest.raises(MmPinError, match="stopped unexpectedly"):
+    with pytest.raises(MmPinError, match=r"^the meshcat server stopped unexpectedly \(exit code 3\): the stand-in's"):
         viewer.play_live(robot, _force_table(), wait_for_browser=False, fps=4.0, out=out)
     server = _RecordingServer.last
     assert server.asked == 4 and server.left and "Serving until Ctrl-C" in out.getvalue()
