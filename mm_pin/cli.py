@@ -491,10 +491,7 @@ def _from_scenario_file(args: argparse.Namespace) -> tuple[Any, Any, Any, Any]:
         raise MmPinError(f"{', '.join(given)} cannot be combined with --scenario: set {them} in the scenario file"
                          " (see docs/robots.md; noise, delay, --torque-limit and --paper-D have "
                          "no scenario key yet)")
-    try:
-        spec = load_scenario(args.scenario)
-    except RecursionError as exc:  # arrays or tables nested thousands deep: the TOML parser recursed
-        raise MmPinError(f"{args.scenario}: not a scenario: its TOML is nested too deeply to read") from exc
+    spec = load_scenario(args.scenario)  # a TOML nested too deeply is its ScenarioError
     for key in ("dt", "method", "rtol", "atol"):
         if key in spec.run:
             setattr(args, key, spec.run[key])
