@@ -151,6 +151,24 @@ def test_the_motion_figure_draws_the_platform_every_given_interval_at_its_pose()
         assert np.allclose(centres, want, atol=1e-9)
 
 
+def test_the_motion_figure_of_a_short_record_draws_the_platform_only_at_the_given_interval():
+    """A record of one or two samples follows the same rule as a long one: one sample gives one outline (no
+    sampling step to read), and two samples 0.1 s apart give one outline at t = 0 for a 0.5 s interval but
+    two for a 0.1 s one (the step is the interval over the sampling, whatever the record's length); an
+    interval that is a whole number of samples in exact arithmetic (0.3 s over 0.1 s, 2.999... in floats)
+    is that number, not one fewer."""
+    from matplotlib.patches import Polygon
+
+    from mm_pin.plots import fig2_motion
+
+    for n, every, times in ((1, 0.5, [0.0]), (2, 0.5, [0.0]), (2, 0.1, [0.0, 0.1]), (3, 0.2, [0.0, 0.2]),
+                             (7, 0.3, [0.0, 0.3, 0.6])):
+        outlines = [p for p in fig2_motion(_planar_run(n), every=every).axes[0].patches if isinstance(p, Polygon)]
+        centres = np.array([p.get_xy()[:4].mean(axis=0) for p in outlines])
+        want = np.column_stack((0.5 * np.array(times), 0.1 * np.array(times)))
+        assert centres.shape == want.shape and np.allclose(centres, want, atol=1e-9), (n, every)
+
+
 def test_the_decoupling_figure_draws_each_cases_deviation_from_the_named_reference():
     """The decoupling figure draws, for every case but the reference, ``max_i |y_i - y_ref,i|`` over
     time, and its y axis names the reference case it was given."""
