@@ -69,6 +69,29 @@ def test_npz_read_errors_name_the_file(tmp_path):
             read_npz(tmp_path / "meta.npz")
 
 
+def test_npz_metadata_entry_is_never_read_as_a_column(tmp_path):
+    """The NPZ's ``metadata`` entry is the JSON text, not a column: a file whose ``columns`` name a column
+    ``metadata`` holds no such column and is refused as missing it (for one row as for many), never read
+    with the JSON text as that column's numbers."""
+    columns = ("t", "x0", "metadata")
+    for n in (1, 3):
+        table = _table(columns[:2], n)
+        np.savez(tmp_path / "named.npz", **table, metadata=np.array(json_text({"columns": list(columns)})))
+        with pytest.raises(ResultFileError, match=r"named\.npz: missing columns \['metadata'\]"):
+            read_npz(tmp_path / "named.npz")
+
+
+def test_npz_whose_metadata_is_not_a_json_object_or_that_is_missing_is_refused_naming_it(tmp_path):
+    """Reading an NPZ: metadata that is JSON but not an object (a list, a number, a string) is a
+    ResultFileError saying so, and a missing file one saying there is no such file; both name the file."""
+    for bad in ([1, 2], 3, "x"):
+        np.savez(tmp_path / "odd.npz", **_table(COLUMNS), metadata=np.array(json_text(bad)))
+        with pytest.raises(ResultFileError, match=r"odd\.npz: the result's metadata must be a JSON object"):
+            read_npz(tmp_path / "odd.npz")
+    with pytest.raises(ResultFileError, match=r"cannot read result file .*gone\.npz: no such file"):
+        read_npz(tmp_path / "gone.npz")
+
+
 def test_result_names_are_the_recorded_ones_or_the_papers():
     """``names_of`` reads the names a general robot's result records, the paper's when absent,
     and a malformed record is a ResultFileError."""
