@@ -164,7 +164,12 @@ def write_npz(
     metadata = dict(metadata or {})
     if columns != COLUMNS:
         metadata["columns"] = list(columns)
-    arrays = {**table, **{f"extra_{k}": np.asarray(v) for k, v in (extra or {}).items()}}
+    stored = {f"extra_{k}": np.asarray(v) for k, v in (extra or {}).items()}
+    taken = [c for c in columns if c == "metadata" or c in stored]
+    if taken:  # the entry would overwrite the column: a file read_npz refuses
+        raise ResultFileError(f"{path}: columns {taken} have the names of the NPZ's own entries (metadata, "
+                              "extra_<name>), which would overwrite them; write a CSV instead")
+    arrays = {**table, **stored}
 
     def write(tmp: Path) -> None:
         with open(tmp, "wb") as fh:

@@ -39,6 +39,19 @@ def test_npz_write_refuses_a_missing_column_naming_the_file(tmp_path):
     assert not (tmp_path / "bad.npz").exists()
 
 
+def test_npz_write_refuses_a_column_named_like_the_files_own_entries(tmp_path):
+    """The NPZ keeps its metadata under ``metadata`` and each extra array under ``extra_<name>``: a column of
+    either name (a joint called so) would be overwritten and the file refused on reading, so it is refused
+    before writing, naming the file and the column; other columns with extras still round-trip."""
+    for columns, extra in ((("t", "x0", "metadata"), None), (("t", "x0", "extra_energy"), {"energy": np.zeros(5)})):
+        with pytest.raises(ResultFileError, match=rf"bad\.npz: columns \['{columns[-1]}'\]"):
+            write_npz(tmp_path / "bad.npz", _table(columns), columns=columns, extra=extra)
+        assert not (tmp_path / "bad.npz").exists()
+    columns = ("t", "x0", "extra_energy")
+    back, _ = read_npz(write_npz(tmp_path / "ok.npz", _table(columns), columns=columns, extra={"kinetic": np.zeros(5)}))
+    assert np.array_equal(back["extra_energy"], _table(columns)["extra_energy"])
+
+
 def test_npz_without_metadata_reads_with_empty_metadata(tmp_path):
     """An NPZ holding only the columns (no ``metadata`` entry) is a valid result with ``{}`` metadata."""
     table = _table(COLUMNS)
