@@ -321,6 +321,21 @@ def test_a_preset_built_with_the_defaults_has_no_orientation_rows_and_looks_in_e
     assert tiago.visual_model().ngeoms > 0
 
 
+def test_an_arm_on_the_platform_built_with_the_defaults_is_the_panda_on_table_i_tracking_the_end_point_only():
+    """``build_arm_on_platform(cls)`` and ``MobileManipulator.paper_platform_with_arm()`` with their defaults
+    are the Panda (its preset's joints and end frame) on the paper's platform of Table I, with the end-point
+    rows only: the same robot as the one built with those values given."""
+    from mm_pin import PaperParams
+    from mm_pin.robots import ARMS, build_arm_on_platform
+
+    given = build_arm_on_platform(MobileManipulator, "panda", PaperParams(), orientation=False).describe()
+    for robot in (build_arm_on_platform(MobileManipulator), MobileManipulator.paper_platform_with_arm()):
+        assert robot.describe() == given and given["arm"] == "panda" and given["orientation"] is False
+        assert robot.arm_joints == ARMS["panda"].arm_joints and robot.n_outputs == 5
+        assert robot.model.frames[robot.frame_end].name == ARMS["panda"].end_frame
+        assert robot.params == PaperParams()
+
+
 @pytest.mark.parametrize("name", ["panda-on-platform", "ur5-on-platform"])
 def test_an_arm_preset_is_named_exactly_arm_dash_on_platform(name):
     """``arm_of`` reads the arm from a name that ends in ``-on-platform`` only: the same number of characters
