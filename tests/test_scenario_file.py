@@ -313,6 +313,29 @@ def test_the_stored_scenarios_package_folders_are_relative_to_its_folder(tmp_pat
     assert doc["robot"]["urdf"] == "../ws/src/demo_description/urdf/robot.urdf.xacro"
 
 
+def test_the_document_of_a_urdf_robots_run_rebuilds_the_same_robot(tmp_path):
+    """``scenario_from_run`` of a robot from a URDF writes what built it, its reference point, wheel radius,
+    wheel-axis tolerance and locked joints included, each under its own key: read back, the document
+    builds a robot that describes itself the same, at the same home (a key misnamed is refused, a key
+    left out falls back to another value)."""
+    from mm_pin.scenario_file import scenario_from_run
+
+    extra = ("reference_point = [0.35, 0.05]\nwheel_radius = 0.11\nwheel_axis_tolerance = 0.002\n"
+             "locked = { head_pan_joint = 0.25 }\n")
+    spec = load_scenario(_write(tmp_path, _tree_robot(tmp_path, extra)))
+    robot = spec.build_robot()
+    doc = scenario_from_run(robot, spec.scenario(robot))
+    again = parse_scenario(doc).build_robot()
+    # the rebuilt robot's home is the document's start, given by name: the same coordinates
+    assert {k: v for k, v in again.describe().items() if k != "home"} == \
+        {k: v for k, v in robot.describe().items() if k != "home"}
+    assert again.home.tolist() == robot.home.tolist()
+    assert again.reference_point == robot.reference_point == (0.35, 0.05)
+    described = robot.describe()
+    assert (described["wheel_radius"], described["wheel_axis_tolerance"]) == (0.11, 0.002)
+    assert described["locked"]["head_pan_joint"] == 0.25
+
+
 def _every_key(tmp_path) -> dict:
     """A document that sets every key of the schema (a urdf robot, a circle task, the MuJoCo plant, the QP),
     each to a value of its own."""
