@@ -336,6 +336,27 @@ def test_the_document_of_a_urdf_robots_run_rebuilds_the_same_robot(tmp_path):
     assert described["locked"]["head_pan_joint"] == 0.25
 
 
+def test_the_complete_document_names_the_limits_file_relative_to_its_own_folder(tmp_path):
+    """A scenario whose limits come from a file: its complete document written into another folder names
+    that file relative to that folder (so the document read back there finds the same file), names it as
+    read without a folder, and keeps ``urdf`` and ``none``, which are no files, as they are; the other
+    limits keys are kept."""
+    spec = load_scenario(_write(tmp_path, '[robot]\npreset = "paper"\n[limits]\nsource = "limits/mine.toml"\n'
+                                          'velocity_scale = 0.5\n'))
+    robot = spec.build_robot()
+    scenario = spec.scenario(robot)
+    out = tmp_path / "results" / "run"
+    out.mkdir(parents=True)
+    limits = spec.complete(robot, scenario, relative_to=out)["limits"]
+    assert limits == {"source": "../../limits/mine.toml", "velocity_scale": 0.5}
+    back = load_scenario(_write(out, to_toml(spec.complete(robot, scenario, relative_to=out)), "scenario.toml"))
+    assert back.limits["source"] == spec.limits["source"] == str(tmp_path / "limits" / "mine.toml")
+    assert spec.complete(robot, scenario)["limits"]["source"] == spec.limits["source"]
+    for word in ("urdf", "none"):
+        named = load_scenario(_write(tmp_path, f'[robot]\npreset = "paper"\n[limits]\nsource = "{word}"\n'))
+        assert named.complete(robot, scenario, relative_to=out)["limits"] == {"source": word}
+
+
 def _every_key(tmp_path) -> dict:
     """A document that sets every key of the schema (a urdf robot, a circle task, the MuJoCo plant, the QP),
     each to a value of its own."""
