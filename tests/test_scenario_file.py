@@ -357,6 +357,28 @@ def test_the_complete_document_names_the_limits_file_relative_to_its_own_folder(
         assert named.complete(robot, scenario, relative_to=out)["limits"] == {"source": word}
 
 
+def test_a_hold_task_holds_its_given_point_and_without_one_the_start_end_point(tmp_path):
+    """``kind = "hold"`` with a ``point`` is a line of zero velocity at that point (at any time), and the
+    complete document writes that point; without one it holds the end point at the start, written out."""
+    import numpy as np
+    import pinocchio as pin
+
+    given = load_scenario(_write(tmp_path, '[robot]\npreset = "paper"\n[task]\nkind = "hold"\npoint = [1.25, -0.5]\n'))
+    robot = given.build_robot()
+    scenario = given.scenario(robot)
+    traj = given.trajectory(robot, scenario)
+    for t in (0.0, 2.5):
+        assert traj(t)[0].tolist() == [1.25, -0.5] and not np.any(traj(t)[1])
+    assert given.complete(robot, scenario)["task"] == {"kind": "hold", "point": [1.25, -0.5]}
+    bare = load_scenario(_write(tmp_path, '[robot]\npreset = "paper"\n[task]\nkind = "hold"\n', "bare.toml"))
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, robot.configuration_from_coordinates(
+        np.asarray(scenario.initial_coordinates)))
+    start = data.oMf[robot.frame_end].translation[:2].tolist()
+    assert bare.trajectory(robot, scenario)(1.0)[0].tolist() == start != [1.25, -0.5]
+    assert bare.complete(robot, scenario)["task"] == {"kind": "hold", "point": start}
+
+
 def _every_key(tmp_path) -> dict:
     """A document that sets every key of the schema (a urdf robot, a circle task, the MuJoCo plant, the QP),
     each to a value of its own."""
