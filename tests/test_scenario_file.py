@@ -379,6 +379,34 @@ def test_a_hold_task_holds_its_given_point_and_without_one_the_start_end_point(t
     assert bare.complete(robot, scenario)["task"] == {"kind": "hold", "point": start}
 
 
+@pytest.mark.parametrize("value", ["[inf, 0.0]", "[0.0, -inf]", "[nan, 0.0]", "[true, 0.0]", "[0.0, \"1\"]",
+                                   "[[0.1, 0.0]]", "[]", "0.1", "\"0.1, 0\"", "{ x = 0.1 }"])
+def test_a_list_of_numbers_refuses_anything_but_a_non_empty_list_of_finite_numbers_at_its_key(tmp_path, value):
+    """A key that takes a list of numbers (the line task's velocity) refuses an infinite or NaN entry, a
+    boolean, a string or a list among them, an empty list, and a value that is no list, each as one
+    ScenarioError at that key and line (never a TypeError); finite integers and floats are read as floats."""
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(_write(tmp_path, f'[task]\nkind = "line"\nvelocity = {value}\n'))
+    assert (info.value.key, info.value.line) == ("task.velocity", 3)
+    assert "[task] velocity: must be a list of finite numbers, got " in str(info.value)
+    spec = load_scenario(_write(tmp_path, '[task]\nkind = "line"\nvelocity = [1, -0.25]\n', "good.toml"))
+    assert spec.task["velocity"] == (1.0, -0.25) and all(type(v) is float for v in spec.task["velocity"])
+
+
+@pytest.mark.parametrize(("text", "key", "culprit"), [
+    ("[push]\nwindow = [0.1, 0.2, 0.3]\n", "push.window", "[push] window: must hold 2 numbers, got 3"),
+    ("[push]\nwindow = [0.1]\n", "push.window", "[push] window: must hold 2 numbers, got 1"),
+    ('[robot]\nurdf = "r.urdf"\nreference_point = [0.3, 0.0, 0.1]\n', "robot.reference_point",
+     "[robot] reference_point: must hold 2 numbers, got 3"),
+])
+def test_a_list_of_numbers_of_a_fixed_size_refuses_another_count_at_its_key(tmp_path, text, key, culprit):
+    """The push window is ``[t1, t2]`` and the reference point ``[lx, ly]``: a list of another length is one
+    ScenarioError at that key saying how many numbers it must hold and how many it has."""
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(_write(tmp_path, text))
+    assert info.value.key == key and culprit in str(info.value)
+
+
 def _every_key(tmp_path) -> dict:
     """A document that sets every key of the schema (a urdf robot, a circle task, the MuJoCo plant, the QP),
     each to a value of its own."""
