@@ -1061,6 +1061,89 @@ def test_a_sweep_reports_where_it_runs_its_progress_by_quarters_and_what_it_wrot
         "sweep: 2/5 cases (40%)", "sweep: 3/5 cases (60%)", "sweep: 4/5 cases (80%)", "sweep: 5/5 cases (100%)"]
 
 
+def test_the_sweep_bar_follows_the_terminals_width_as_it_changes(monkeypatch):
+    """On a terminal the sweep's bar is drawn at the terminal's width of the moment: a terminal widened from 60 to
+    100 columns while the sweep runs gets its last drawing wider than 60 columns, and no drawing is wider than the
+    terminal was when it was drawn."""
+    import io
+    import sys
+
+    pytest.importorskip("tqdm")
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+        def fileno(self) -> int:
+            return 2
+
+    width = {"columns": 60}
+    monkeypatch.setattr(os, "get_terminal_size", lambda fd=None: os.terminal_size((width["columns"], 24)))
+    terminal = Terminal()
+    monkeypatch.setattr(sys, "stderr", terminal)
+    progress = sweep._Progress(4, 0, True)
+    first = terminal.getvalue()
+    width["columns"] = 100
+    progress.update({"status": "completed"})
+    progress.close()
+    drawings = [d for d in terminal.getvalue().replace("\n", "\r").split("\r") if d.strip()]
+    opening = [d for d in first.replace("\n", "\r").split("\r") if d.strip()]
+    assert opening and all(len(d) <= 60 for d in opening)
+    assert 60 < len(drawings[-1]) <= 100 and "1/4" in drawings[-1]
+
+
+def test_a_resumed_sweeps_bar_starts_at_its_finished_cases_and_counts_the_errors(monkeypatch):
+    """On a terminal the bar of a sweep resumed with 2 of its 5 cases done starts at 2/5, moves to 3/5 with the
+    next case, and names the errors so far once a case failed."""
+    import io
+    import sys
+
+    pytest.importorskip("tqdm")
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    terminal = Terminal()
+    monkeypatch.setattr(sys, "stderr", terminal)
+    progress = sweep._Progress(5, 2, True)
+    assert "2/5" in terminal.getvalue() and "0/5" not in terminal.getvalue()
+    progress.update({"status": "error"})
+    progress.close()
+    last = [d for d in terminal.getvalue().replace("\n", "\r").split("\r") if d.strip()][-1]
+    assert "3/5" in last and "errors=1" in last
+
+
+def test_each_sweep_progress_line_reaches_a_block_buffered_stderr_at_once(monkeypatch):
+    """Off a terminal each quarter's progress line, and each line the sweep says, is written through to stderr when
+    it is printed, even when stderr is a block-buffered stream (a log file): it is there before the next case
+    finishes."""
+    import io
+    import sys
+
+    class Log(io.RawIOBase):
+        def __init__(self) -> None:
+            self.data = b""
+
+        def writable(self) -> bool:
+            return True
+
+        def write(self, b) -> int:
+            self.data += bytes(b)
+            return len(b)
+
+    log = Log()
+    monkeypatch.setattr(sys, "stderr", io.TextIOWrapper(io.BufferedWriter(log, buffer_size=1 << 16), encoding="utf-8"))
+    progress = sweep._Progress(4, 0, True)
+    seen = []
+    for _ in range(4):
+        progress.update({"status": "completed"})
+        seen.append(log.data.decode().count("\n"))
+    assert seen == [1, 2, 3, 4] and log.data.decode().startswith("sweep: 1/4 cases (25%), ")
+    progress.say("sweep: a line said")
+    assert log.data.decode().endswith("sweep: a line said\n")
+
+
 def test_the_sweep_command_passes_its_options_and_summarises_the_statuses(tmp_path, monkeypatch, capsys):
     """``mm-pin sweep`` hands every option to run_sweep (the output folder defaulting to results/<spec name>),
     prints the count of each status and the table's path, and exits 0; with error rows it names the first
