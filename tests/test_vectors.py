@@ -3,6 +3,8 @@ columns use the joint names) and the argument checks' messages (which argument, 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -88,6 +90,28 @@ def test_a_rotation_given_as_integers_is_returned_as_floats():
 
     R = rotation_matrix("target", [[0, -1, 0], [1, 0, 0], [0, 0, 1]])
     assert R.dtype == np.float64 and R.tolist() == [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
+
+
+def test_a_rotation_matrix_is_accepted_to_rounding_and_anything_else_is_refused():
+    """A rotation (a turn of 0.7 rad about a skew axis, and the same off by up to 1e-10) is returned as given;
+    a reflection, a scaled or sheared matrix (off by 1e-6), a NaN or infinite entry, and anything not 3 x 3 (an
+    identity of another size, three numbers, a stack of one rotation, a word, nothing) is an InputError naming
+    the argument."""
+    from mm_pin.vectors import rotation_matrix
+
+    axis = np.array([1.0, 2.0, 2.0]) / 3.0
+    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    R = np.eye(3) + math.sin(0.7) * K + (1.0 - math.cos(0.7)) * K @ K  # Rodrigues
+    for good in (R, R + 1e-11 * np.arange(9.0).reshape(3, 3)):
+        assert np.array_equal(rotation_matrix("target", good), good)
+    sheared = R.copy()
+    sheared[0, 1] += 1e-6
+    nan, inf = R.copy(), R.copy()
+    nan[1, 1], inf[2, 0] = np.nan, np.inf
+    for bad in (R @ np.diag([1.0, 1.0, -1.0]), -R, 2.0 * R, sheared, nan, inf, np.eye(2), np.eye(4), [1.0, 0.0, 0.0],
+                R[None], "eye", None):
+        with pytest.raises(InputError, match="^target must be a 3 x 3 rotation matrix, got"):
+            rotation_matrix("target", bad)
 
 
 def test_booleans_among_numbers_are_refused():
