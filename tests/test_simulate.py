@@ -543,6 +543,24 @@ def test_a_state_that_blew_up_is_named_when_the_mass_matrix_cannot_be_solved(rob
         _accelerations(robot, np.zeros((robot.nzeta, robot.nzeta)), np.ones(robot.nzeta), coords, zeta)
 
 
+def test_a_blow_up_names_the_largest_wild_entry_by_magnitude_and_a_non_finite_one_first(robot):
+    """Among several state entries beyond BLOWN_UP, the blow-up error names the one of largest magnitude (a large
+    negative one before a smaller positive one, whatever the names' order) and counts them all; a NaN or infinite
+    entry is named before any finite one."""
+    from mm_pin.errors import MmPinError
+    from mm_pin.simulate import _accelerations
+
+    P, b = np.zeros((robot.nzeta, robot.nzeta)), np.ones(robot.nzeta)
+    coords, zeta = np.zeros(robot.n_coordinates), np.zeros(robot.nzeta)
+    coords[0], zeta[1] = 2e7, -5e8  # the coordinate's name sorts after the velocity's
+    with pytest.raises(MmPinError, match=rf"blew up: {robot.names.zeta[1]} reached -5e\+08 \(2 state entries"):
+        _accelerations(robot, P, b, coords, zeta)
+    for runaway in (np.nan, -np.inf):
+        zeta[2] = runaway
+        with pytest.raises(MmPinError, match=rf"blew up: {robot.names.zeta[2]} reached -?(nan|inf) \(3 state"):
+            _accelerations(robot, P, b, coords, zeta)
+
+
 def test_a_large_run_logs_a_warning_with_its_cost(robot, monkeypatch, caplog):
     """A run above the notice size logs one warning that describes its cost (its size in MB)."""
     import logging
