@@ -338,7 +338,8 @@ def simulate(
         initial_zeta: ``zeta`` at t = 0 (default: at rest).
         duration: Final time [s].
         dt: Sampling interval of the result [s].
-        method: A scipy ``OdeSolver`` class name (``"DOP853"``, ``"RK45"``, ``"Radau"``...).
+        method: A scipy ``OdeSolver`` class name (``"DOP853"``, ``"RK45"``, ``"Radau"``...). The
+            kernel's loops in C are DOP853; another method steps in Python on the kernel's rates.
         rtol, atol: Solver tolerances.
         max_step: Largest solver step [s].
         progress: Called as ``progress(t, duration)`` after each solver step.
@@ -850,7 +851,8 @@ class _Run:
             return dx
 
         spec = self.fast.trajectory_spec() if self.fast is not None else None
-        if spec is not None and _piecewise_constant(self.true_w) and _piecewise_constant(self.meas_w):
+        if (spec is not None and self.solver_class is scipy.integrate.DOP853 and _piecewise_constant(self.true_w)
+                and _piecewise_constant(self.meas_w)):  # the loop in C is scipy's DOP853
             self.continuous_fast(coords0, zeta0, spec, rhs, n_obs)
             return
         if observer is not None and self.fast is not None:  # only the loop in C runs the observer on the kernel
@@ -958,7 +960,8 @@ class _Run:
         nc, nz = self.nc, self.nz
         n_steps = int(math.ceil(duration * rate - 1e-9))
         times = np.minimum(np.arange(n_steps + 1) / rate, duration)
-        if self.fast is not None and _piecewise_constant(self.true_w) and _on_samples(self.grid, rate):
+        if (self.fast is not None and self.solver_class is scipy.integrate.DOP853 and _piecewise_constant(self.true_w)
+                and _on_samples(self.grid, rate)):  # the loop in C integrates the plant by scipy's DOP853
             self.sampled_fast(coords0, zeta0, times, rate, delay, noise)
             return
         if self.observer is not None and self.fast is not None:  # only the loop in C runs the observer on the kernel

@@ -474,6 +474,28 @@ def test_a_method_outside_the_cost_tables_step_counts_runs():
     assert res.metadata["method"] == "Radau"
 
 
+def test_a_run_on_the_compiled_loop_integrates_with_the_method_it_is_asked_for():
+    """On the compiled closed loop, continuous or sampled, a run asked for RK23 is integrated by RK23 (the loops in
+    C are DOP853's): it takes the evaluations the Pinocchio path's RK23 run takes, not the DOP853 run's, and
+    reaches the same states; its metadata names RK23."""
+    from mm_pin import kernel
+
+    if kernel.available() is not None:
+        pytest.skip(f"no compiled kernel here: {kernel.available()}")
+    robot = MobileManipulator.paper()
+    for options in ({}, {"control_rate": 100.0}):
+        def run(method, backend, options=options):
+            return simulate(robot, DecouplingController(robot), duration=0.5, dt=0.1, method=method, rtol=1e-6,
+                            atol=1e-8, backend=backend, **options)
+
+        fast, reference, dop = run("RK23", "fast"), run("RK23", "reference"), run("DOP853", "fast")
+        assert fast.completed and reference.completed and fast.metadata["method"] == "RK23"
+        assert dop.nfev != reference.nfev, options  # the two methods take different evaluations here
+        # the same solver on rates equal to rounding: the same steps, give or take a step
+        assert abs(fast.nfev - reference.nfev) <= 0.02 * reference.nfev, (options, fast.nfev, reference.nfev)
+        assert np.abs(fast.coords - reference.coords).max() < 1e-8 and np.abs(fast.zeta - reference.zeta).max() < 1e-8
+
+
 def test_a_result_of_gigabytes_is_described_in_gb():
     """RunCost.describe gives sizes of 1e9 bytes and more in GB, smaller ones in MB."""
     from mm_pin.simulate import RunCost
