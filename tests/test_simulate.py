@@ -822,6 +822,40 @@ def test_the_time_estimate_scales_with_the_fastest_timed_evaluation(robot, monke
     assert seconds(2.0**-10, 2.0**-10, controller=observed) > one
 
 
+def test_the_compiled_loops_time_estimate_in_evaluations_covers_the_runs_and_not_tenfold(monkeypatch):
+    """On the compiled closed loop the time estimate, with a clock that ticks once per evaluation of the closed
+    loop's rate (so that it counts evaluations), is at least the evaluations Simulation I's undisturbed 6 s run
+    takes there, and less than 10 times as many; it grows with the run's length and doubles with the time of an
+    evaluation."""
+    import types
+
+    import mm_pin.simulate as sim
+    from mm_pin import kernel
+
+    if kernel.available() is not None:
+        pytest.skip(f"no compiled kernel here: {kernel.available()}")
+    robot = MobileManipulator.paper()
+    res = simulate(robot, DecouplingController(robot), duration=6.0, backend="fast")
+    assert res.completed and res.metadata["compiled"] == "closed loop"
+    controller = DecouplingController(robot)
+    fast = kernel.closed_loop(robot, controller, "fast", None, sampled=False)
+    calls = {"n": 0}
+    rate = fast.rhs
+
+    def counted(*args):
+        calls["n"] += 1
+        return rate(*args)
+
+    monkeypatch.setattr(fast, "rhs", counted)
+    tick = {"s": 1.0}
+    monkeypatch.setattr(sim, "time", types.SimpleNamespace(perf_counter=lambda: tick["s"] * calls["n"]))
+    estimated = sim.estimate_cost(robot, controller, 6.0, 0.01, fast=fast).seconds
+    assert res.nfev <= estimated < 10 * res.nfev, (estimated, res.nfev)
+    assert sim.estimate_cost(robot, controller, 12.0, 0.01, fast=fast).seconds > 1.9 * estimated
+    tick["s"] = 2.0  # an evaluation twice as slow: twice the time
+    assert sim.estimate_cost(robot, controller, 6.0, 0.01, fast=fast).seconds == 2 * estimated
+
+
 def test_a_jump_of_the_measured_force_alone_restarts_the_integrator(robot):
     """The integration restarts at the measured force's jumps as at the true force's: a pulse seen by the
     controller only gives the run (the same steps, the same states) of one whose true force is zero but declares
