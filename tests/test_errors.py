@@ -170,6 +170,29 @@ def test_text_is_written_as_utf8_whatever_the_locale(tmp_path):
     assert path.read_bytes() == "Zoë, 3 µm".encode()
 
 
+@pytest.mark.skipif(sys.flags.utf8_mode, reason="in UTF-8 mode Python ignores the locale's encoding")
+def test_text_is_written_and_read_as_utf8_under_an_ascii_locale_in_this_process(tmp_path):
+    """The same in this process (the subprocess test above is outside mutmut's map): with the C
+    locale's ASCII encoding set, atomic_write_text still writes UTF-8 bytes and read_text reads them
+    back; neither falls back to the locale's encoding."""
+    import locale
+
+    from mm_pin.io import read_text
+
+    path = tmp_path / "out.txt"
+    old = locale.setlocale(locale.LC_CTYPE)
+    try:
+        locale.setlocale(locale.LC_CTYPE, "C")
+        if locale.getpreferredencoding(False).replace("-", "").lower() in ("utf8", "utf_8"):
+            pytest.skip("the C locale's encoding is UTF-8 here")
+        atomic_write_text(path, "Zoë, 3 µm\n")
+        got = read_text(path, "the text", InputError)
+    finally:
+        locale.setlocale(locale.LC_CTYPE, old)
+    assert path.read_bytes() == "Zoë, 3 µm\n".encode()
+    assert got == "Zoë, 3 µm\n"
+
+
 @pytest.mark.parametrize(("exc", "reason"), [
     (OSError(errno.EACCES, "Permission denied"), "Permission denied"),
     (OSError("quota of the project exceeded"), "quota of the project exceeded"),
