@@ -301,6 +301,27 @@ def test_usage_description_and_one_line_per_broken_limit(robot: MobileManipulato
     assert doc["grip"] == [1.5, 0.5] and doc["violations"] == usage.violations()
 
 
+def test_a_limit_met_exactly_or_to_the_tolerance_is_not_broken_for_every_kind(robot: MobileManipulator) -> None:
+    """"Broken by more than the tolerance", for effort, speed, position and grip alike: a use of
+    exactly 1 (a margin of exactly 0) is no violation, with no tolerance or any; a use of exactly
+    1 + tolerance (a margin of exactly -tolerance) is none either; beyond it each one is a line.
+    (All the figures are exact in binary.)"""
+    from mm_pin.limits import LimitUsage
+
+    joints = limits_of(robot).joints
+    zeros = np.zeros(4)
+    usage = LimitUsage(joints, np.array([np.nan, np.nan, 1.0, 1.5]), np.array([1.0, 1.5, 1.0, 1.5]),
+                       np.array([np.inf, np.inf, 0.0, -0.5]), zeros, zeros, zeros, (1.0, 1.5))
+    assert usage.violations(tolerance=0.5) == []
+    broken = ["wheel_left_joint: speed reached 1.5 x its velocity limit",
+              "arm_joint2: |tau| reached 1.5 x its effort limit",
+              "arm_joint2: speed reached 1.5 x its velocity limit",
+              "arm_joint2: 0.5 beyond its position range",
+              "left wheel: |tau| reached 1.5 x its grip bound"]
+    assert usage.violations(tolerance=0.0) == broken
+    assert usage.violations(tolerance=0.25) == broken
+
+
 def test_static_wheel_loads_balance_the_weight(tiago: MobileManipulator) -> None:
     """The wheels' and the caster's loads add up to the weight, and the wheels' difference balances the
     roll moment of the centre of mass (computed here from Pinocchio's centerOfMass)."""
