@@ -127,6 +127,21 @@ def test_limit_file_overrides_named_joints(tiago: MobileManipulator, tmp_path) -
     assert limits_of(tiago, str(path)).velocity[k5] == 1.0
 
 
+def test_the_source_of_changed_limits_names_where_they_came_from_and_the_change(robot: MobileManipulator,
+                                                                                tmp_path) -> None:
+    """What the summary and the limits figure name as the limits' source: per-joint values keep the
+    source they were set on and add ``+overrides`` (the original keeps its own); a limit file is
+    named by its file name; the description carries the same source."""
+    urdf = limits_of(robot)
+    edited = urdf.with_values(arm_joint1={"velocity": 2.0})
+    assert edited.source == "urdf+overrides" and urdf.source == "urdf"
+    assert edited.describe()["source"] == "urdf+overrides"
+    assert limits_of(robot, "none").with_values(arm_joint2={"effort": 3.0}).source == "none+overrides"
+    path = tmp_path / "slow_arm.toml"
+    path.write_text('[arm_joint1]\nvelocity = 1.0\n')
+    assert limits_of(robot, str(path)).source == "slow_arm.toml"
+
+
 @pytest.mark.parametrize(("text", "words"), [
     ('[arm_9_joint]\neffort = 1.0\n', ["arm_9_joint", "arm_5_joint"]),   # unknown joint: lists the names
     ('[arm_5_joint]\nstiffness = 1.0\n', ["stiffness", "effort"]),        # unknown kind
