@@ -48,6 +48,26 @@ def test_flipped_joint_axes_give_the_same_model(tmp_path, robot):
     assert np.allclose(other.coordinates(other.configuration(*coords)), coords)
 
 
+def test_the_input_matrix_is_the_identity_and_the_model_says_so_whatever_the_axes_signs(tmp_path):
+    """Each torque drives its own ``zeta`` entry with the joint's axis sign on both sides, so
+    ``Q = S^T B`` is exactly the identity, for axes flipped either way and for a spatial arm; the
+    model says so (``Q_is_identity``, the flag the controllers, the QP and the kernel read to skip
+    solving with ``Q``)."""
+
+    def flip(root):
+        for joint in root.iter("joint"):
+            if joint.get("name") in ("wheel_left_joint", "arm_joint1"):
+                joint.find("axis").set("xyz", "0 -1 0" if joint.get("name").startswith("wheel") else "0 0 -1")
+
+    path = tmp_path / "flipped.urdf"
+    path.write_text(_edit(flip))
+    flipped = MobileManipulator.from_urdf(path)
+    assert flipped.signs.tolist() == [1.0, -1.0, -1.0, 1.0]
+    for robot in (MobileManipulator.paper(), flipped, MobileManipulator.from_name("tiago")):
+        assert np.array_equal(robot.Q, np.eye(robot.nzeta))
+        assert robot.Q_is_identity is True
+
+
 def test_missing_marker_frames_are_added(tmp_path, robot):
     """Without P0 and P_r in the file, from_urdf adds them from the wheel and arm geometry."""
 
