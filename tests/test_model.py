@@ -555,6 +555,30 @@ def test_a_configuration_off_the_unit_circle_is_refused(robot, norm):
     robot.check_configuration(robot.configuration(0.1, 0.2, 0.3, 0.0, 0.0, 0.4, -0.5))
 
 
+def test_every_cos_sin_pair_is_held_to_the_unit_circle_to_its_tolerance_and_named():
+    """Each ``(cos, sin)`` pair of ``q`` (the planar root and both continuous wheels of the paper's
+    robot) is checked on its own: off the circle by 2e-9 (either way) it is an InputError naming that
+    joint and its norm, within 1e-10 it is accepted (rounding of a configuration built elsewhere); the
+    arm's one-number coordinates are no pair, whatever their values."""
+    from mm_pin import InputError
+
+    robot = MobileManipulator.paper()
+    q0 = robot.configuration(0.1, 0.2, 0.3, 0.7, -0.4, 2.5, -3.0)
+    pairs = {"root_joint": robot.root_q + 2, "wheel_right_joint": robot.idx_q[0],
+             "wheel_left_joint": robot.idx_q[1]}
+    assert robot.nq_joint[:2] == (2, 2) and robot.nq_joint[2:] == (1, 1)
+    for name, j in pairs.items():
+        for factor in (1.0 + 2e-9, 1.0 - 2e-9):
+            q = q0.copy()
+            q[j:j + 2] *= factor
+            with pytest.raises(InputError, match=f"joint '{name}' has .cos, sin. = .* of norm 1, not 1"):
+                robot.check_configuration(q)
+        for factor in (1.0 + 1e-10, 1.0 - 1e-10):
+            q = q0.copy()
+            q[j:j + 2] *= factor
+            assert np.array_equal(robot.check_configuration(q), q)
+
+
 def test_a_urdf_robot_rebuilt_from_its_metadata_keeps_its_locks_and_orientation():
     """A URDF robot with its head locked away from neutral and orientation outputs: the robot rebuilt
     from its metadata locks the head at the same values and has the orientation rows too."""
