@@ -1567,3 +1567,27 @@ def test_a_description_pinocchio_refuses_is_named_by_its_file_and_the_parsers_re
     message = str(info.value)
     assert message.startswith(f"Pinocchio cannot load the URDF {path}: "), message
     assert "does not specify limits" in message, message
+
+
+def test_coordinates_from_names_set_the_named_entries_on_the_base_and_check_the_result():
+    """``coordinates_from_names`` sets the entries named by coordinate (``theta1``) or by arm joint
+    (``arm_joint2``) and keeps every other entry of ``base`` (the home posture without one), without
+    changing ``base``; an unknown name is a NameNotFound listing the coordinates; a base of another
+    length or a non-finite value is an InputError naming the coordinates."""
+    from mm_pin import InputError, NameNotFound
+
+    robot = MobileManipulator.paper()
+    base = np.array([1.0, 2.0, 0.5, 0.25, -0.25, 0.125, -0.125])
+    got = robot.coordinates_from_names({"theta1": 0.75, "arm_joint2": -1.5, "phi": 3.0}, base)
+    assert got.tolist() == [1.0, 2.0, 3.0, 0.25, -0.25, 0.75, -1.5]
+    assert base.tolist() == [1.0, 2.0, 0.5, 0.25, -0.25, 0.125, -0.125]
+    home = np.array(robot.home)
+    at_home = robot.coordinates_from_names({"x0": 4.0})
+    assert at_home[0] == 4.0 and np.array_equal(at_home[1:], home[1:])
+    assert np.array_equal(robot.home, home)
+    with pytest.raises(NameNotFound, match="coordinate 'theta9' not found; available: 'x0'.*'theta2'"):
+        robot.coordinates_from_names({"theta9": 1.0})
+    with pytest.raises(InputError, match=r"^coordinates must have shape \(7,\), got \(3,\)"):
+        robot.coordinates_from_names({}, base=[1.0, 2.0, 3.0])
+    with pytest.raises(InputError, match="^coordinates contains NaN or infinite values"):
+        robot.coordinates_from_names({"theta2": math.nan}, base)
