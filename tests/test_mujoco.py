@@ -972,3 +972,31 @@ def test_the_mujoco_summary_compares_each_case_with_its_ideal_run_where_both_hav
     for case in ("disturbed", "estimated"):
         assert not {"ideal_status", "compared_until_s", "max_output_difference_from_ideal_m"} & set(
             summary["cases"][case])
+
+
+def test_a_long_mujoco_run_is_announced_with_its_steps_cases_and_time_in_seconds_or_minutes(caplog):
+    """The announcement of a MuJoCo run: none up to NOTICE_SECONDS (the bound itself included: "more
+    than"); above it one warning with the steps of all the cases, the case count only for more than one
+    case, the timestep, and the time of all the cases in seconds under two minutes, in minutes from
+    then on."""
+    import logging
+
+    from mm_pin.simulate import NOTICE_SECONDS
+
+    def announced(seconds, cases):
+        caplog.clear()
+        cost = mp.MujocoCost(steps=250000.0, samples=1000.0, seconds=seconds, timestep=0.002)
+        with caplog.at_level(logging.WARNING, logger="mm_pin"):
+            mp.announce_mujoco_run(cost, cases=cases)
+        return [r.getMessage() for r in caplog.records if r.name == "mm_pin"]
+
+    assert announced(NOTICE_SECONDS, 1) == [] and announced(NOTICE_SECONDS / 4, 4) == []
+    (one,) = announced(100.0, 1)
+    assert "2.5e+05 MuJoCo steps at a timestep of 0.002 s, about 100 s to compute" in one
+    assert "case" not in one
+    (four,) = announced(29.75, 4)
+    assert "1e+06 MuJoCo steps (4 cases) at a timestep of 0.002 s, about 119 s to compute" in four
+    (minutes,) = announced(30.0, 4)
+    assert "(4 cases) at a timestep of 0.002 s, about 2 min to compute" in minutes
+    (long,) = announced(1500.0, 2)
+    assert "5e+05 MuJoCo steps (2 cases)" in long and "about 50 min to compute" in long
