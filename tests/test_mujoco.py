@@ -1000,3 +1000,23 @@ def test_a_long_mujoco_run_is_announced_with_its_steps_cases_and_time_in_seconds
     assert "(4 cases) at a timestep of 0.002 s, about 2 min to compute" in minutes
     (long,) = announced(1500.0, 2)
     assert "5e+05 MuJoCo steps (2 cases)" in long and "about 50 min to compute" in long
+
+
+@pytest.mark.parametrize(("link", "body"), [("link1", "arm_joint1"), ("wheel_left", "wheel_left_joint"),
+                                            ("platform", "platform")])
+def test_a_moving_body_without_mass_is_refused_naming_its_body(tmp_path, link, body):
+    """MuJoCo needs a positive mass for every moving body: a description whose moving link has no
+    ``<inertial>`` (an arm link, a wheel, the platform) is an InputError naming that body (the joint
+    that moves it, or the platform) and its 0 kg, before MuJoCo compiles anything."""
+    import xml.etree.ElementTree as ET
+
+    from mm_pin import build_urdf
+
+    root = ET.fromstring(build_urdf())
+    (element,) = [e for e in root.iter("link") if e.get("name") == link]
+    element.remove(element.find("inertial"))
+    path = tmp_path / "massless.urdf"
+    path.write_text(ET.tostring(root, encoding="unicode"))
+    robot = MobileManipulator.from_urdf(path)
+    with pytest.raises(InputError, match=f"^MuJoCo needs a positive mass for every moving body; '{body}' has 0.0 kg"):
+        mp.build_mujoco(robot)
