@@ -231,3 +231,42 @@ def test_a_package_not_found_names_every_place_searched_as_set_and_nothing_it_wa
     with pytest.raises(PackageNotFound) as info:
         index.find("nowhere_pkg")
     assert info.value.needed_by == "" and str(info.value).startswith("ROS package 'nowhere_pkg' not found: looked")
+
+
+def test_a_package_reached_through_a_symlinked_folder_is_found(tmp_path):
+    """A workspace whose ``src`` links to packages kept elsewhere (a common layout): the search follows
+    a linked folder, a package itself or a folder of packages, as ROS's does, and names the package by
+    the path it was reached through."""
+    checkouts = tmp_path / "checkouts"
+    for name in ("arm_description", "base_description"):
+        (checkouts / name).mkdir(parents=True)
+        (checkouts / name / "package.xml").write_text(f"<package><name>{name}</name></package>")
+    src = tmp_path / "ws" / "src"
+    src.mkdir(parents=True)
+    (src / "arm_description").symlink_to(checkouts / "arm_description", target_is_directory=True)
+    (src / "more").mkdir()
+    (src / "more" / "vendor").symlink_to(checkouts, target_is_directory=True)
+    assert PackageIndex([src], environ={}).packages() == {
+        "arm_description": src / "arm_description", "base_description": src / "more" / "vendor" / "base_description"}
+
+
+def test_every_prefix_of_ament_prefix_path_is_read_and_the_first_one_wins(tmp_path):
+    """AMENT_PREFIX_PATH holds several install prefixes separated by the path separator (empty entries
+    ignored, a space inside a folder's name kept); each one's ament index is read, and a package in two
+    prefixes is the one of the first (as in ROS 2, where an overlay comes first)."""
+    import os
+
+    def install(prefix, *names):
+        index = prefix / "share" / "ament_index" / "resource_index" / "packages"
+        index.mkdir(parents=True)
+        for name in names:
+            (index / name).write_text("")
+            (prefix / "share" / name).mkdir()
+
+    overlay, underlay = tmp_path / "my overlay" / "install", tmp_path / "opt" / "ros"
+    install(overlay, "a_pkg", "both_pkg")
+    install(underlay, "b_pkg", "both_pkg")
+    index = PackageIndex(environ={"AMENT_PREFIX_PATH": f"{os.pathsep}{overlay}{os.pathsep}{os.pathsep}{underlay}"})
+    assert index.ament_prefixes == (str(overlay), str(underlay))
+    assert index.packages() == {"a_pkg": overlay / "share" / "a_pkg", "both_pkg": overlay / "share" / "both_pkg",
+                                "b_pkg": underlay / "share" / "b_pkg"}
