@@ -252,8 +252,9 @@ def test_a_package_reached_through_a_symlinked_folder_is_found(tmp_path):
 
 def test_every_prefix_of_ament_prefix_path_is_read_and_the_first_one_wins(tmp_path):
     """AMENT_PREFIX_PATH holds several install prefixes separated by the path separator (empty entries
-    ignored, a space inside a folder's name kept); each one's ament index is read, and a package in two
-    prefixes is the one of the first (as in ROS 2, where an overlay comes first)."""
+    ignored, a space inside a folder's name kept); each one's ament index is read (an entry counts only
+    with its ``share`` folder), and a package in two prefixes is the one of the first (as in ROS 2, where
+    an overlay comes first)."""
     import os
 
     def install(prefix, *names):
@@ -266,7 +267,12 @@ def test_every_prefix_of_ament_prefix_path_is_read_and_the_first_one_wins(tmp_pa
     overlay, underlay = tmp_path / "my overlay" / "install", tmp_path / "opt" / "ros"
     install(overlay, "a_pkg", "both_pkg")
     install(underlay, "b_pkg", "both_pkg")
-    index = PackageIndex(environ={"AMENT_PREFIX_PATH": f"{os.pathsep}{overlay}{os.pathsep}{os.pathsep}{underlay}"})
-    assert index.ament_prefixes == (str(overlay), str(underlay))
+    # an index entry whose share folder is gone names no package; a prefix without an index adds none
+    (underlay / "share" / "ament_index" / "resource_index" / "packages" / "removed_pkg").write_text("")
+    bare = tmp_path / "bare"
+    (bare / "share" / "c_pkg").mkdir(parents=True)
+    prefixes = [overlay, "", underlay, bare]
+    index = PackageIndex(environ={"AMENT_PREFIX_PATH": os.pathsep + os.pathsep.join(map(str, prefixes))})
+    assert index.ament_prefixes == (str(overlay), str(underlay), str(bare))
     assert index.packages() == {"a_pkg": overlay / "share" / "a_pkg", "both_pkg": overlay / "share" / "both_pkg",
                                 "b_pkg": underlay / "share" / "b_pkg"}
