@@ -341,7 +341,11 @@ class MobileManipulator:
             self.names = names
         else:
             arm_names = ("theta1", "theta2") if self.planar and self.n_arm == 2 else arm_joints
-            self.names = RobotNames.for_arm(arm_names, self.n_outputs, self.n_disturbance)
+            try:
+                self.names = RobotNames.for_arm(arm_names, self.n_outputs, self.n_disturbance)
+            except InputError as exc:  # an arm joint named like another column (x0, y1, tau_r, t, ...)
+                raise UrdfError(f"the arm joints' names {list(arm_names)} give result columns of the same name: "
+                                f"{exc}; rename the joint (or give names=)") from exc
 
         # ---- constraints and projections -------------------------------------------------
         self.A, self.S = constraint_matrices(model.nv, self.root_v, list(self.idx_v), self.signs, self.r, self.b,

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ResultFileError
+from .errors import InputError, ResultFileError
 from .io import atomic_write, json_text, read_text
 from .vectors import PAPER_NAMES, RobotNames
 
@@ -47,7 +47,7 @@ def names_of(metadata: dict) -> RobotNames:
         return PAPER_NAMES
     try:
         return RobotNames.from_dict(names)
-    except (KeyError, TypeError, AttributeError) as exc:
+    except (KeyError, TypeError, AttributeError, InputError) as exc:
         raise ResultFileError(f"the result's metadata has malformed 'names': {exc}") from exc
 
 

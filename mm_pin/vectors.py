@@ -85,6 +85,26 @@ class RobotNames:
     outputs: tuple[str, ...]
     disturbance: tuple[str, ...]
 
+    def __post_init__(self) -> None:
+        """Each name is a result column of its own, beside ``t``, ``yd<k>`` and ``e<k>``: a name used
+        twice would make one column overwrite the other in a result's table and files.
+
+        Raises:
+            InputError: a name used twice, naming the column and both of its uses.
+        """
+        uses = {"t": "the time"}
+        for k in range(len(self.outputs)):
+            uses[f"yd{k + 1}"] = f"the reference of output {k + 1}"
+            uses[f"e{k + 1}"] = f"the error of output {k + 1}"
+        for field_name, what in (("coordinates", "coordinate"), ("zeta", "velocity"), ("inputs", "input"),
+                                 ("outputs", "output"), ("disturbance", "disturbance")):
+            for k, name in enumerate(getattr(self, field_name), start=1):
+                use = f"{what} {k}"
+                if name in uses:
+                    raise InputError(f"result column {name!r} would be both {uses[name]} and {use}: each name of "
+                                     "a robot's vectors must be a column of its own")
+                uses[name] = use
+
     @classmethod
     def for_arm(cls, arm: Sequence[str], n_outputs: int, n_disturbance: int) -> RobotNames:
         """Names for an arm whose joint coordinates are called ``arm``."""

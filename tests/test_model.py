@@ -1591,3 +1591,21 @@ def test_coordinates_from_names_set_the_named_entries_on_the_base_and_check_the_
         robot.coordinates_from_names({}, base=[1.0, 2.0, 3.0])
     with pytest.raises(InputError, match="^coordinates contains NaN or infinite values"):
         robot.coordinates_from_names({"theta2": math.nan}, base)
+
+
+def test_arm_joints_named_like_another_result_column_are_refused_naming_the_column_and_both_uses(tmp_path):
+    """A robot whose arm joints are called ``y1`` and ``x0`` would write two columns ``x0`` (the platform's x
+    and the joint) and two ``y1`` (the joint and the first output), the second overwriting the first in its
+    results: it is refused, as a UrdfError naming the joints, the column and both of its uses."""
+    from test_symbolic import small_robot
+
+    small_robot(tmp_path, "planar3")
+    text = (tmp_path / "small_planar3_1.urdf").read_text()
+    for name in ("x0", "tau_r", "e1"):
+        (tmp_path / "clash.urdf").write_text(text.replace('"arm_joint3"', f'"{name}"'))
+        with pytest.raises(UrdfError) as info:
+            MobileManipulator.from_urdf(tmp_path / "clash.urdf", arm_joints=["arm_joint1", "arm_joint2", name],
+                                        end_frame="tip", reference_point=(0.4, 0.0))
+        message = str(info.value)
+        assert f"'arm_joint1', 'arm_joint2', '{name}'" in message and f"result column {name!r}" in message
+        assert "coordinate 8" in message, message

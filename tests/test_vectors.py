@@ -136,3 +136,23 @@ def test_a_per_entry_message_says_what_each_entry_must_be_and_how_many():
     with pytest.raises(InputError, match=r"^sigma must be a standard deviation or 3 of them, got 'x'$"):
         per_entry("sigma", "x", 3, allow_zero=True, what="a standard deviation")
     assert per_entry("gain", 2, 3).tolist() == [2.0, 2.0, 2.0]
+
+
+def test_robot_names_that_would_give_two_result_columns_one_name_are_refused_naming_both():
+    """A robot's vector names become result columns beside ``t``, ``yd<k>`` and ``e<k>``: a name used twice (a
+    coordinate and an output, an input and a coordinate) or taking one of those is an InputError naming the
+    column and both of its uses; distinct names are accepted."""
+    names = RobotNames.for_arm(("a1", "a2"), 3, 4)  # distinct: accepted
+    assert names.coordinates[5:] == ("a1", "a2")
+    for arm, column, uses in ((("y1", "a2"), "y1", ("coordinate 6", "output 1")),
+                              (("a1", "x0"), "x0", ("coordinate 1", "coordinate 7")),
+                              (("tau_r",), "tau_r", ("coordinate 6", "input 1")),
+                              (("t",), "t", ("the time", "coordinate 6")),
+                              (("e2",), "e2", ("the error of output 2", "coordinate 6")),
+                              (("yd1",), "yd1", ("the reference of output 1", "coordinate 6"))):
+        with pytest.raises(InputError) as info:
+            RobotNames.for_arm(arm, 3, 4)
+        message = str(info.value)
+        assert f"result column {column!r}" in message and all(use in message for use in uses), message
+    with pytest.raises(InputError, match="result column 'w1'"):
+        RobotNames(("x0",), ("w1",), ("u",), ("y1",), ("w1",))
