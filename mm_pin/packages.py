@@ -43,8 +43,15 @@ def _package_name(folder: Path) -> str:
 
 
 def _crawl(root: Path) -> Iterator[tuple[str, Path]]:
-    """``(name, folder)`` of every package under ``root`` (see the module's docstring)."""
+    """``(name, folder)`` of every package under ``root`` (see the module's docstring). Links are
+    followed, each real folder once: a link back up the tree does not make the walk endless."""
+    crawled: set[str] = set()
     for here, dirs, files in os.walk(root, followlinks=True):
+        real = os.path.realpath(here)
+        if real in crawled:
+            dirs[:] = []
+            continue
+        crawled.add(real)
         if any(marker in files for marker in IGNORE_MARKERS):
             dirs[:] = []
             continue

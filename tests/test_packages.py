@@ -276,3 +276,22 @@ def test_every_prefix_of_ament_prefix_path_is_read_and_the_first_one_wins(tmp_pa
     assert index.ament_prefixes == (str(overlay), str(underlay), str(bare))
     assert index.packages() == {"a_pkg": overlay / "share" / "a_pkg", "both_pkg": overlay / "share" / "both_pkg",
                                 "b_pkg": underlay / "share" / "b_pkg"}
+
+
+def test_a_folder_reached_again_through_a_symlink_is_crawled_once(tmp_path):
+    """Symbolic links back up the tree (``src/zy -> .``, ``src/zz -> .``) would make the crawl walk ever longer
+    paths through the same folders: each real folder is crawled once, so the package beside the links is found
+    once and the crawl ends (at most three packages are taken, so a looping crawl fails, not hangs)."""
+    import itertools
+    import os
+
+    from mm_pin.packages import _crawl
+
+    src = tmp_path / "src"
+    (src / "pkg").mkdir(parents=True)
+    (src / "pkg" / "package.xml").write_text("<package><name>loop_pkg</name></package>")
+    for link in ("zy", "zz"):
+        os.symlink(".", src / link)
+    found = list(itertools.islice(_crawl(src), 3))
+    assert [(name, path.name) for name, path in found] == [("loop_pkg", "pkg")]
+    assert PackageIndex([src], environ={}).find("loop_pkg") == src / "pkg"
