@@ -1409,3 +1409,30 @@ def test_an_inertia_scale_scales_the_links_not_the_payload(monkeypatch, tmp_path
     paper's 112 kg scaled by 1.5 is 168 kg, plus 2 kg, not 1.5 * (112 + 2) = 171 kg."""
     plant = _run_given(monkeypatch, tmp_path, "--payload-mass", "2", "--inertia-scale", "1.5")["plant"]
     assert plant.total_mass() == pytest.approx(1.5 * 112.0 + 2.0, rel=1e-14)
+
+
+def test_a_scenario_runs_stored_scenario_keeps_the_files_task_and_limits(tmp_path):
+    """The scenario.toml of a ``--scenario`` run keeps what the file set beyond the flags: its (non-line) task
+    and its limits (a limits file stored relative to the output folder, the torque and velocity bounds, the
+    grip), so that reading it back gives the same task and limits as the file."""
+    from mm_pin.cli import _write_scenario, build_parser
+    from mm_pin.scenario_file import load_scenario, to_toml
+
+    (tmp_path / "limits.toml").write_text("[arm_joint1]\neffort = 50.0\n")
+    case = tmp_path / "case.toml"
+    case.write_text('[robot]\npreset = "paper"\n[task]\nkind = "circle"\ncentre = [0.8, 0.2]\nradius = 0.3\n'
+                    'angular_velocity = 0.4\n[limits]\nsource = "limits.toml"\ntorque_limit = 30.0\n'
+                    'velocity_scale = 0.5\nfriction = 0.8\n')
+    spec = load_scenario(case)
+    robot = spec.build_robot()
+    scenario = spec.scenario(robot)
+    out = tmp_path / "out"
+    out.mkdir()
+    args = build_parser().parse_args(["simulate", "--scenario", str(case)])
+    path, doc = _write_scenario(out, args, spec, robot, scenario)
+    assert doc["task"]["kind"] == "circle"
+    assert doc["limits"] == {"source": "../limits.toml", "torque_limit": 30.0, "velocity_scale": 0.5, "friction": 0.8}
+    again = load_scenario(path)
+    assert again.trajectory(robot, again.scenario(robot)) == spec.trajectory(robot, scenario)
+    assert again.limits == spec.limits
+    assert to_toml(again.complete(robot, scenario, relative_to=out)) == to_toml(doc)
