@@ -165,20 +165,23 @@ def test_a_browser_that_never_finishes_is_killed_with_its_children(tmp_path):
     fake.chmod(fake.stat().st_mode | stat.S_IXUSR)
     with pytest.raises(MmPinError, match="did not finish the screenshot within 2 s"):
         screenshot_html(tmp_path / "page.html", tmp_path / "shot.png", browser=str(fake), timeout=2.0)
-    child = int(pidfile.read_text())
+    _assert_dies(int(pidfile.read_text()))
+    assert not (tmp_path / "shot.png").exists()
+
+
+def _assert_dies(child: int) -> None:
+    """Fail unless process ``child`` is dead (gone, or a zombie) within the hang limit."""
+    import time
+
     for _ in range(int(HANG_LIMIT_S * 10)):  # the kill is asynchronous: wait until the child is reaped
         try:
             with open(f"/proc/{child}/stat") as f:
                 if f.read().split(") ", 1)[1].startswith("Z"):
-                    break  # a zombie awaiting its (killed) parent's reaper: it is dead
+                    return  # a zombie awaiting its (killed) parent's reaper: it is dead
         except FileNotFoundError:
-            break
-        import time
-
+            return
         time.sleep(0.1)
-    else:
-        pytest.fail(f"the browser's child {child} outlived the timeout")
-    assert not (tmp_path / "shot.png").exists()
+    pytest.fail(f"the browser's child {child} outlived the timeout")
 
 
 # ------------------------------------------------------------------ stand-in browsers (no Chromium needed)
@@ -313,3 +316,36 @@ def test_a_failing_browsers_last_messages_are_quoted_line_by_line(tmp_path):
     with pytest.raises(MmPinError) as info:
         screenshot_html(tmp_path / "page.html", tmp_path / "shot.png", browser=str(fake))
     assert str(info.value).endswith(": first\nsecond")
+
+
+def test_an_interrupted_shot_kills_and_reaps_the_browser_and_its_children_and_passes_the_interrupt_on(
+        tmp_path, monkeypatch):
+    """An interrupt (Ctrl-C) while the browser runs reaches the caller as it is, after the browser's whole
+    process group was killed and its main process reaped: nothing is left running or unreaped.
+
+    The wait for the browser is replaced by one that raises KeyboardInterrupt once the stand-in browser has
+    started its (ten-minute) child; no real browser or signal is needed."""
+    import signal
+    import subprocess
+    import time
+
+    pidfile = tmp_path / "child.pid"
+    fake = _fake_browser(tmp_path / "bin", "chromium", f"sleep 600 &\necho $! > {pidfile}\nwait\n")
+    started = []
+
+    class Interrupted(subprocess.Popen):
+        def communicate(self, input=None, timeout=None):
+            started.append(self)
+            for _ in range(int(HANG_LIMIT_S * 100)):
+                if pidfile.exists() and pidfile.read_text().strip():
+                    raise KeyboardInterrupt
+                time.sleep(0.01)
+            raise AssertionError("the stand-in browser never started its child")
+
+    monkeypatch.setattr(subprocess, "Popen", Interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        screenshot_html(tmp_path / "page.html", tmp_path / "shot.png", browser=str(fake), timeout=HANG_LIMIT_S)
+    monkeypatch.undo()
+    (proc,) = started
+    assert proc.returncode == -signal.SIGKILL  # killed, and reaped (a return code is only known once reaped)
+    _assert_dies(int(pidfile.read_text()))
