@@ -403,7 +403,8 @@ def test_the_reference_names_every_option_of_every_subcommand():
 
 def test_the_reference_shows_each_kind_of_option_as_help_would():
     """On a parser written here: a flag, a required option, two named values, a repeated value with
-    choices, an integer, a %(default)s in the help and a group each come out as written below."""
+    choices, an integer, a %(default)s, %(type)s or %(prog)s in the help, an option without a default
+    (``SUPPRESS``) and a group each come out as written below (as ``--help`` shows them)."""
     import argparse
 
     from mm_pin.clidoc import reference
@@ -415,6 +416,7 @@ def test_the_reference_shows_each_kind_of_option_as_help_would():
     parser.add_argument("--pick", choices=("x", "y"), nargs="+", default=["x"], help="picked from %(choices)s")
     parser.add_argument("--count", type=int, default=3, help="how many (default %(default)s)")
     parser.add_argument("--maybe", nargs="?", default=None, help="")
+    parser.add_argument("--scale", type=float, default=argparse.SUPPRESS, help="a %(type)s for %(prog)s")
     group = parser.add_argument_group("extra")
     group.add_argument("--many", action="append", default=[], metavar="V", help="repeatable")
     lines = reference(parser).splitlines()
@@ -425,6 +427,7 @@ def test_the_reference_shows_each_kind_of_option_as_help_would():
     assert "| `--pick` | `{x,y} [{x,y} ...]` | `x` | picked from x, y |" in lines
     assert "| `--count` | `COUNT (integer)` | `3` | how many (default 3) |" in lines
     assert "| `--maybe` | `[MAYBE]` |  |  |" in lines
+    assert "| `--scale` | `SCALE (number)` |  | a float for demo |" in lines  # no default: none shown
     assert "| `--many` | `V` | `(none)` | repeatable |" in lines
     assert lines.index("**extra**") > lines.index("| `--maybe` | `[MAYBE]` |  |  |")
 
