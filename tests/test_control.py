@@ -346,6 +346,25 @@ def test_a_given_posture_is_kept_by_reset_and_the_default_one_is_the_start(robot
     assert np.array_equal(free.posture, start[5:])
 
 
+def test_the_orientation_error_changes_at_the_rate_the_law_damps_it_with():
+    """Where the orientation error is zero, its rate along the motion is the ``edot`` the law uses (the
+    relative angular velocity ``Phi[5:8] zeta``): the error and the damping have the same sign and frame, so
+    ``-kv edot - kp e`` drives the error to zero (a sign or a transposed target would push it away)."""
+    robot = MobileManipulator.from_name("tiago", orientation=True)
+    ctrl = DecouplingController(robot, _line(robot))
+    h = 1e-5
+    for coords, zeta, _ in _general_states(robot, 3, 47):
+        ctrl.reset(coords)  # the target: this state's own orientation, so e = 0 here
+        out = ctrl(0.1, coords, zeta)
+        assert np.abs(out.e[5:8]).max() < 1e-12
+        rates = robot.coordinate_rates(coords, zeta)
+        ahead, behind = ctrl(0.1, coords + h * rates, zeta).e[5:8], ctrl(0.1, coords - h * rates, zeta).e[5:8]
+        rate = (ahead - behind) / (2 * h)
+        # central difference: truncation O(h^2) of O(1) derivatives, rounding ~1e-16 / h
+        assert np.abs(rate - out.edot[5:8]).max() < 1e-6 * max(1.0, np.abs(out.edot[5:8]).max())
+        assert np.abs(out.edot[5:8]).max() > 1e-2  # the end frame does turn
+
+
 def test_a_given_orientation_target_is_kept_by_reset_and_the_default_one_is_the_start():
     """Likewise for the orientation rows: with no target given, ``reset`` takes the end frame's
     orientation relative to the platform at the start; a given target stays."""
