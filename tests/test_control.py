@@ -365,6 +365,25 @@ def test_the_orientation_error_changes_at_the_rate_the_law_damps_it_with():
         assert np.abs(out.edot[5:8]).max() > 1e-2  # the end frame does turn
 
 
+def test_the_controllers_description_names_each_setting_with_the_value_it_was_given():
+    """``describe`` holds each setting under its own name with the value given (not the default): gains,
+    compensation, the paper's D and the condition limit; a redundant arm's posture law adds its target and
+    gains, and nothing else is added."""
+    paper = MobileManipulator.paper()
+    kp, kv = np.array([1.0, 2.0, 3.0, 4.0]), np.array([5.0, 6.0, 7.0, 8.0])
+    out = DecouplingController(paper, kp=kp, kv=kv, compensate=False, paper_D=True, cond_limit=250.0).describe()
+    assert out == {"kp": kp.tolist(), "kv": kv.tolist(), "compensate": False, "paper_D": True, "cond_limit": 250.0}
+    tiago = MobileManipulator.from_name("tiago")
+    posture = np.asarray(tiago.home[5:]) + 0.1
+    ctrl = DecouplingController(tiago, _line(tiago), cond_limit=float("inf"), posture=posture, posture_kp=3.0,
+                                posture_kv=2.0)
+    assert ctrl.redundant
+    out = ctrl.describe()
+    assert set(out) == {"kp", "kv", "compensate", "paper_D", "cond_limit", "posture", "posture_kp", "posture_kv"}
+    assert out["cond_limit"] == float("inf") and out["posture"] == posture.tolist()
+    assert out["posture_kp"] == [3.0] * tiago.n_arm and out["posture_kv"] == [2.0] * tiago.n_arm
+
+
 def test_a_given_orientation_target_is_kept_by_reset_and_the_default_one_is_the_start():
     """Likewise for the orientation rows: with no target given, ``reset`` takes the end frame's
     orientation relative to the platform at the start; a given target stays."""
