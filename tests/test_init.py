@@ -305,6 +305,31 @@ def test_init_start_keeps_each_arm_joint_inside_its_own_narrow_range(tmp_path, j
     assert 1.02 - 1e-4 <= angle <= 1.18 + 1e-4, angle  # the start is rounded to 1e-4 rad
 
 
+def _arm_reaching_behind_the_axle(root):
+    """The shoulder turned to point backwards, the elbow bent a little: the end point is behind the axle."""
+    for joint, (lower, upper) in (("arm_joint1", (2.2, 4.1)), ("arm_joint2", (0.5, 1.0))):
+        limit = _named(root, "joint", joint).find("limit")
+        limit.set("lower", str(lower))
+        limit.set("upper", str(upper))
+
+
+def _arm_mounted_at_the_floor(root):
+    """The arm's base 3 cm above the ground (it was 15 cm): the planar arm's end point is below 5 cm anywhere."""
+    _named(root, "joint", "arm_joint1").find("origin").set("xyz", "0.01 -0.01 0.03")
+
+
+@pytest.mark.parametrize("edit", [_arm_reaching_behind_the_axle, _arm_mounted_at_the_floor])
+def test_init_refuses_a_start_behind_the_axle_or_below_the_floor(tmp_path, edit):
+    """An arm whose every posture inside its limits puts the end point behind the axle, or one whose every
+    posture puts it at the floor, has no start to offer: init says so (each condition alone rejects a
+    posture), rather than starting there."""
+    from mm_pin.errors import UrdfError
+
+    with pytest.raises(UrdfError, match="no start posture inside the joint limits puts the end point ahead of the "
+                                        "axle and above the floor"):
+        detect(_paper_edit(tmp_path, edit))
+
+
 def test_init_start_of_a_joint_without_a_range_is_drawn_from_a_turn(tmp_path):
     """An arm joint whose limits are empty (lower = upper = 0, as a URDF without them reads): the start draws it
     from (-pi, pi) as for a joint without limits, so it is not left at the singular theta2 = 0 of that
