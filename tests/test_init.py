@@ -330,6 +330,22 @@ def test_init_refuses_a_start_behind_the_axle_or_below_the_floor(tmp_path, edit)
         detect(_paper_edit(tmp_path, edit))
 
 
+@pytest.mark.parametrize("half_track", [0.171, 0.3])
+def test_init_drives_the_line_at_half_the_half_track_per_second_along_x_and_y(tmp_path, half_track):
+    """The task's line runs at half the wheels' half-track per second [m/s] along world x and along y (rounded to
+    1 mm/s), as its note says: a wider platform drives the line faster, never at zero speed."""
+    def track(root):
+        for side, y in (("right", -half_track), ("left", half_track)):
+            _named(root, "joint", f"wheel_{side}_joint").find("origin").set("xyz", f"0 {y} 0.075")
+
+    found = detect(_paper_edit(tmp_path, track))
+    assert len(found.line_velocity) == 2  # a planar arm: x and y
+    for component in found.line_velocity:
+        assert abs(component - 0.5 * half_track) <= 0.5e-3 + 1e-12, found.line_velocity
+    [note] = found.notes["task"]
+    assert f"at {found.line_velocity[0]:g} m/s along world x and y" in note
+
+
 def test_init_start_of_a_joint_without_a_range_is_drawn_from_a_turn(tmp_path):
     """An arm joint whose limits are empty (lower = upper = 0, as a URDF without them reads): the start draws it
     from (-pi, pi) as for a joint without limits, so it is not left at the singular theta2 = 0 of that
