@@ -32,6 +32,21 @@ def test_a_sum_adds_its_parts_at_one_time_and_at_many():
     assert np.array_equal(total(1.5), want[3]) and np.array_equal(total.samples(TIMES), want)
 
 
+def test_a_sum_given_a_list_holds_its_own_tuple_of_the_parts():
+    """A Sum made from a list keeps its own copy as a tuple: it equals (and hashes as) the Sum of the same
+    parts given as a tuple, and emptying or extending the caller's list afterwards changes neither its
+    parts nor its force."""
+    step, pulse = Step(force=(50.0, 0.0, 0.0, 20.0), start=1.0), Pulse()
+    given = [step, pulse]
+    total = Sum(given)
+    assert isinstance(total.parts, tuple) and total == Sum((step, pulse))
+    assert hash(total) == hash(Sum((step, pulse)))
+    given.append(Step(start=0.0))
+    given.clear()
+    assert total.parts == (step, pulse)
+    assert np.array_equal(total(1.5), [150.0, 100.0, 100.0, 120.0])
+
+
 def test_a_function_disturbance_and_its_description():
     ramp = FunctionDisturbance(lambda t: (t, 0.0, -t, 2.0 * t))
     assert np.array_equal(ramp.samples(TIMES[:3]), [[0.0, 0.0, 0.0, 0.0], [0.5, 0.0, -0.5, 1.0], [1.0, 0.0, -1.0, 2.0]])
