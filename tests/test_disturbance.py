@@ -47,6 +47,16 @@ def test_a_sum_given_a_list_holds_its_own_tuple_of_the_parts():
     assert np.array_equal(total(1.5), [150.0, 100.0, 100.0, 120.0])
 
 
+@pytest.mark.parametrize("parts", [(Pulse(), 3.0), [None], Pulse(), "pulse"])
+def test_a_sum_of_anything_but_a_sequence_of_disturbances_is_refused(parts):
+    """One part that is not a disturbance among good ones, or parts not given as a sequence (a lone
+    disturbance, a string), is an InputError showing what was given."""
+    from mm_pin import InputError
+
+    with pytest.raises(InputError, match="^Sum needs one or more disturbances, got "):
+        Sum(parts)
+
+
 def test_a_function_disturbance_and_its_description():
     ramp = FunctionDisturbance(lambda t: (t, 0.0, -t, 2.0 * t))
     assert np.array_equal(ramp.samples(TIMES[:3]), [[0.0, 0.0, 0.0, 0.0], [0.5, 0.0, -0.5, 1.0], [1.0, 0.0, -1.0, 2.0]])
