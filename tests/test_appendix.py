@@ -205,17 +205,19 @@ def test_trace_formulas_reproduce_the_arm_closed_forms(any_robot):
         assert max_abs(full[:4] - ap.C_v2(kin, qdot[:4], qdot[4:])) < TOL
 
 
-def test_transform_derivatives_are_finite_differences():
-    """The closed-form dT_h/dq and d2T_h/dq dq equal central differences of T_h."""
+@pytest.mark.parametrize("printed", [False, True])
+def test_transform_derivatives_are_finite_differences(printed):
+    """The closed-form dT_h/dq and d2T_h/dq dq equal central differences of T_h; also for the printed T_v
+    (heading turned the other way, no arm base), whose derivatives the printed terms are built from."""
     p = OTHER_PARAMS["offset_com"]
     rng = np.random.default_rng(26)
     qv, qr, phi0, _ = paper_state(p, rng)
     q = np.concatenate((qv, qr))
-    kin = ap.link_kinematics(p, qv, qr, phi0)
+    kin = ap.link_kinematics(p, qv, qr, phi0, printed=printed)
     h = 1e-4
 
     def T(x: np.ndarray) -> np.ndarray:
-        return ap.link_kinematics(p, x[:4], x[4:], phi0).T
+        return ap.link_kinematics(p, x[:4], x[4:], phi0, printed=printed).T
 
     eye = np.eye(6)
     for a in range(6):
