@@ -367,12 +367,17 @@ def test_the_orientation_error_changes_at_the_rate_the_law_damps_it_with():
 
 def test_the_controllers_description_names_each_setting_with_the_value_it_was_given():
     """``describe`` holds each setting under its own name with the value given (not the default): gains,
-    compensation, the paper's D and the condition limit; a redundant arm's posture law adds its target and
-    gains, and nothing else is added."""
+    compensation, the paper's D and the condition limit; an observer adds its own description, a redundant
+    arm's posture law its target and gains, and nothing else is added."""
     paper = MobileManipulator.paper()
     kp, kv = np.array([1.0, 2.0, 3.0, 4.0]), np.array([5.0, 6.0, 7.0, 8.0])
     out = DecouplingController(paper, kp=kp, kv=kv, compensate=False, paper_D=True, cond_limit=250.0).describe()
     assert out == {"kp": kp.tolist(), "kv": kv.tolist(), "compensate": False, "paper_D": True, "cond_limit": 250.0}
+    from mm_pin.observer import MomentumObserver
+
+    observed = DecouplingController(paper, disturbance_estimate=MomentumObserver(paper, 40.0)).describe()
+    assert observed["observer"] == {"kind": "continuous", "gain": [40.0] * paper.nzeta}
+    assert set(observed) == {"kp", "kv", "compensate", "paper_D", "cond_limit", "observer"}
     tiago = MobileManipulator.from_name("tiago")
     posture = np.asarray(tiago.home[5:]) + 0.1
     ctrl = DecouplingController(tiago, _line(tiago), cond_limit=float("inf"), posture=posture, posture_kp=3.0,
