@@ -951,6 +951,17 @@ def test_a_urdf_option_without_urdf_is_refused_naming_it(capsys, flag):
     assert f"mm-pin: error: {flag[0]} describes a --urdf file's robot; give --urdf too" in err
 
 
+def test_a_preset_and_a_urdf_together_are_refused_for_either_command(tmp_path, capsys):
+    """``--robot NAME`` with ``--urdf FILE`` names two robots: ``model`` and ``simulate`` exit 2 saying to give
+    one, rather than loading either."""
+    from mm_pin.urdf import DEFAULT_URDF
+
+    for command in (["model"], ["simulate", "--out", str(tmp_path / "out"), "--quiet"]):
+        assert main([*command, "--robot", "tiago", "--urdf", str(DEFAULT_URDF)]) == 2, command
+        assert "mm-pin: error: give either --robot or --urdf, not both" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
 def test_a_lock_needs_a_joint_and_a_number(capsys):
     """``--lock JOINT=VALUE``: no ``=``, no joint or a value that is not a number exits 2 naming the lock."""
     from mm_pin.cli import _locked
