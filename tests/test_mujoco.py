@@ -1020,3 +1020,62 @@ def test_a_moving_body_without_mass_is_refused_naming_its_body(tmp_path, link, b
     robot = MobileManipulator.from_urdf(path)
     with pytest.raises(InputError, match=f"^MuJoCo needs a positive mass for every moving body; '{body}' has 0.0 kg"):
         mp.build_mujoco(robot)
+
+
+def _wheel_sample(right_slip: tuple[float, float] = (0.0, 0.0), left_slip: tuple[float, float] = (0.0, 0.0),
+                  normal: tuple[float, float] = (100.0, 100.0),
+                  friction: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 0.0), (0.0, 0.0))) -> np.ndarray:
+    """One control sample's contact values, a row per wheel [right, left] in ``CONTACT_KEYS`` order."""
+    return np.array([[*right_slip, normal[0], *friction[0]], [*left_slip, normal[1], *friction[1]]])
+
+
+def test_the_grip_record_joins_consecutive_slipping_samples_into_one_stretch_and_opens_a_new_one_after_a_grip():
+    """Fed hand-built samples, the grip record keeps one ``[start, end]`` stretch while any wheel slides
+    (one wheel handing the slide to the other does not split it), starts a new one only after a sample
+    where both grip (a stretch of one sample starts and ends at its time), and counts a wheel as sliding
+    when its contact point moves faster than ``SLIP_SPEED`` along or across its heading (not at exactly
+    that speed)."""
+    fast, edge = 10 * mp.SLIP_SPEED, mp.SLIP_SPEED
+    grip = mp._Grip()
+    samples = [
+        (0.0, _wheel_sample()),
+        (0.1, _wheel_sample(right_slip=(fast, 0.0))),      # the right wheel slides along its heading
+        (0.2, _wheel_sample(right_slip=(0.0, -fast))),     # ... then across it: still one stretch
+        (0.3, _wheel_sample(left_slip=(fast, 0.0))),       # the left takes over: still the same stretch
+        (0.4, _wheel_sample(right_slip=(edge, 0.0))),      # at exactly SLIP_SPEED: gripping
+        (0.5, _wheel_sample(left_slip=(0.0, fast))),       # a new stretch
+        (0.6, _wheel_sample(right_slip=(fast, 0.0), left_slip=(fast, 0.0))),
+        (0.7, _wheel_sample()),
+        (0.8, _wheel_sample(right_slip=(fast, fast))),     # a stretch of one sample starts and ends there
+        (0.9, _wheel_sample()),
+    ]
+    for t, values in samples:
+        grip.update(t, values, 1.0)
+    out = grip.summary()
+    assert out["slip_intervals_s"] == [[0.1, 0.3], [0.5, 0.6], [0.8, 0.8]] and out["slipped"]
+    assert out["first_slip_s"] == [0.1, 0.3]
+    # right slides at 0.1, 0.2, 0.6, 0.8; left at 0.3, 0.5, 0.6; of 10 samples
+    assert out["slipping_fraction"] == [4 / 10, 3 / 10]
+    assert out["peak_slip_m_s"] == pytest.approx([2 ** 0.5 * fast, fast], rel=1e-12)  # the speed of (fast, fast)
+    quiet = mp._Grip()
+    for t in (0.0, 0.1):
+        quiet.update(t, _wheel_sample(right_slip=(edge, 0.0), left_slip=(0.0, edge)), 1.0)
+    assert quiet.summary()["slip_intervals_s"] == [] and not quiet.summary()["slipped"]
+    assert quiet.summary()["first_slip_s"] == [None, None]
+
+
+def test_the_grip_record_keeps_each_wheels_peak_friction_use_and_least_normal_force():
+    """Friction use is ``|F_t| / (mu N)`` per wheel, its peak over the samples; a wheel off the floor
+    (N = 0) uses none of it; the least normal force is each wheel's own (``None`` before any sample)."""
+    assert mp._Grip().summary()["min_normal_N"] == [None, None]
+    grip = mp._Grip()
+    mu = 0.5
+    # right: |(30, 40)| = 50 N of friction on 200 N at mu 0.5 -> half the cone; left: 10 N on 100 N -> 0.2
+    grip.update(0.0, _wheel_sample(normal=(200.0, 100.0), friction=((30.0, 40.0), (0.0, 10.0))), mu)
+    # right lifts off (no normal force, friction reported but unusable), left: 40 N on 100 N -> 0.8
+    grip.update(0.1, _wheel_sample(normal=(0.0, 100.0), friction=((5.0, 0.0), (40.0, 0.0))), mu)
+    grip.update(0.2, _wheel_sample(normal=(150.0, 80.0)), mu)
+    out = grip.summary()
+    assert out["peak_friction_use"] == pytest.approx([0.5, 0.8], rel=1e-12)
+    assert out["min_normal_N"] == [0.0, 80.0]
+    assert out["slip_intervals_s"] == [] and out["slipping_fraction"] == [0.0, 0.0]
