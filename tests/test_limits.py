@@ -273,6 +273,23 @@ def test_with_effort_sets_one_torque_limit_for_all_or_one_each(robot: MobileMani
             urdf.with_effort(bad)  # type: ignore[arg-type]
 
 
+def test_with_effort_refuses_a_bad_torque_limit_in_the_same_words_as_the_simulation_does(
+        robot: MobileManipulator) -> None:
+    """``torque_limit`` is one option whether the QP controller (``with_effort``) or the plant
+    (``imperfections.torque_limits``) takes it: a bad value is refused with the same rule, "a number > 0
+    or <n> of them [N m]", on both paths."""
+    from mm_pin.imperfections import torque_limits
+
+    urdf = limits_of(robot)
+    for bad in ([1.0, 2.0], 0.0, -1.0, math.nan, "5", True):
+        with pytest.raises(InputError) as qp:
+            urdf.with_effort(bad)  # type: ignore[arg-type]
+        with pytest.raises(InputError) as plant:
+            torque_limits(bad, urdf.size)  # type: ignore[arg-type]
+        assert str(qp.value) == str(plant.value), bad
+        assert str(qp.value).startswith(f"torque_limit must be a number > 0 or {urdf.size} of them [N m], got"), bad
+
+
 def test_limits_describe_every_joint_with_its_units(tiago: MobileManipulator) -> None:
     """The JSON description: per joint its five limits (None for none) and the units of a revolute
     joint (N m, rad/s, rad) or of the prismatic torso (N, m/s, m), the source and the missing list."""
