@@ -496,3 +496,42 @@ def test_a_payload_of_zero_is_read_and_a_negative_one_refused(tmp_path):
     doc = _every_key(tmp_path)
     doc["task"].update(angular_velocity=-0.7, phase=0.0)
     assert parse_scenario(doc).task["angular_velocity"] == -0.7 and parse_scenario(doc).task["phase"] == 0.0
+
+
+def test_the_xacro_arguments_of_the_robot_table_reach_the_xacro_and_the_runs_document(tmp_path):
+    """``[robot] xacro_args`` are handed to xacro: the tree's ``upper_arm`` argument (0.35 m by default
+    in its file) set to 0.5 puts the elbow 0.5 m along the upper arm; the run's document writes the
+    arguments back, and read again it builds the same arm."""
+    from mm_pin.scenario_file import scenario_from_run
+
+    def elbow_offset(robot: MobileManipulator) -> float:
+        return float(robot.model.jointPlacements[robot.model.getJointId("elbow_joint")].translation[0])
+
+    default = load_scenario(_write(tmp_path, _tree_robot(tmp_path))).build_robot()
+    assert elbow_offset(default) == pytest.approx(0.35, abs=1e-12)
+    spec = load_scenario(_write(tmp_path, _tree_robot(tmp_path, 'xacro_args = { upper_arm = "0.5" }\n')))
+    robot = spec.build_robot()
+    assert elbow_offset(robot) == pytest.approx(0.5, abs=1e-12)
+    assert robot.describe()["xacro_args"] == {"upper_arm": "0.5"}
+    doc = scenario_from_run(robot, spec.scenario(robot))
+    assert doc["robot"]["xacro_args"] == {"upper_arm": "0.5"}
+    assert elbow_offset(parse_scenario(doc).build_robot()) == pytest.approx(0.5, abs=1e-12)
+    assert "xacro_args" not in scenario_from_run(default, spec.scenario(default))["robot"]
+
+
+def test_the_runs_document_keeps_the_scenarios_duration_and_only_the_options_that_were_set():
+    """``scenario_from_run``'s ``[run]`` holds the scenario's own duration (a ``duration`` among the run
+    options does not replace it) and the options given, without those left unset (``None``, which TOML
+    cannot hold); its ``[plant]`` likewise, the ideal plant when none is given. The document is writable."""
+    from mm_pin.scenario_file import scenario_from_run
+
+    robot = MobileManipulator.paper()
+    scenario = scenario_for(robot)
+    doc = scenario_from_run(robot, scenario, run={"duration": scenario.duration + 7.0, "method": "Radau",
+                                                  "rtol": None, "atol": 1e-10},
+                            plant={"kind": "mujoco", "friction": None, "timestep": 2e-4})
+    assert doc["run"] == {"duration": scenario.duration, "method": "Radau", "atol": 1e-10}
+    assert doc["plant"] == {"kind": "mujoco", "timestep": 2e-4}
+    assert "None" not in to_toml(doc)
+    bare = scenario_from_run(robot, scenario)
+    assert bare["run"] == {"duration": scenario.duration} and bare["plant"] == {"kind": "ideal"}
