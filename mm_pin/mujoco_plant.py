@@ -204,10 +204,20 @@ def _quat(rotation: np.ndarray) -> np.ndarray:
     return np.array([q.w, q.x, q.y, q.z])
 
 
-def _inertial(body: ET.Element, inertia: pin.Inertia, name: str) -> None:
+def _link_of(model: pin.Model, joint: int) -> str | None:
+    """The name of the link that ``joint`` moves (the body frame right after the joint's own frame)."""
+    for frame in model.frames:
+        if (frame.type == pin.FrameType.BODY and frame.parentJoint == joint
+                and model.frames[frame.previousFrame].type != pin.FrameType.BODY):
+            return str(frame.name)
+    return None
+
+
+def _inertial(body: ET.Element, inertia: pin.Inertia, name: str, link: str | None = None) -> None:
     mass = float(inertia.mass)
     if not mass > 0:
-        raise InputError(f"MuJoCo needs a positive mass for every moving body; {name!r} has {mass} kg "
+        which = f"{name!r} (link {link!r})" if link is not None else repr(name)
+        raise InputError(f"MuJoCo needs a positive mass for every moving body; {which} has {mass} kg "
                          "(give the link a mass, or lock its joint)")
     inert = np.asarray(inertia.inertia)
     ET.SubElement(body, "inertial", pos=_num(inertia.lever), mass=repr(mass),
@@ -257,7 +267,7 @@ def build_mujoco(robot: MobileManipulator, settings: ContactSettings | None = No
     # The platform: Pinocchio's root body (every link fixed to it merged in), free in MuJoCo.
     platform = ET.SubElement(world, "body", name="platform", pos=_num(-p0))
     ET.SubElement(platform, "freejoint", name="platform")
-    _inertial(platform, model.inertias[root], "platform")
+    _inertial(platform, model.inertias[root], "platform", _link_of(model, root))
     body_of[root] = platform
     ET.SubElement(platform, "site", name="P0", pos=_num(p0), size="0.01")
     for side, x in (("front", caster_offset), ("back", -caster_offset)):
@@ -280,7 +290,7 @@ def build_mujoco(robot: MobileManipulator, settings: ContactSettings | None = No
         axis, prismatic = joint_motion(model, j)
         ET.SubElement(body, "joint", name=model.names[j], type="slide" if prismatic else "hinge", axis=_num(axis),
                       damping="0", armature="0", frictionloss="0")
-        _inertial(body, model.inertias[j], model.names[j])
+        _inertial(body, model.inertias[j], model.names[j], _link_of(model, j))
         if j in wheel_ids:
             common = dict(contype="0", conaffinity="1", condim="3", priority="1",
                           friction=_num([settings.friction, 0, 0]), solref=_num(settings.wheel_solref),

@@ -1007,7 +1007,7 @@ def test_a_long_mujoco_run_is_announced_with_its_steps_cases_and_time_in_seconds
 def test_a_moving_body_without_mass_is_refused_naming_its_body(tmp_path, link, body):
     """MuJoCo needs a positive mass for every moving body: a description whose moving link has no
     ``<inertial>`` (an arm link, a wheel, the platform) is an InputError naming that body (the joint
-    that moves it, or the platform) and its 0 kg, before MuJoCo compiles anything."""
+    that moves it, or the platform) and the link, with its 0 kg, before MuJoCo compiles anything."""
     import xml.etree.ElementTree as ET
 
     from mm_pin import build_urdf
@@ -1018,7 +1018,8 @@ def test_a_moving_body_without_mass_is_refused_naming_its_body(tmp_path, link, b
     path = tmp_path / "massless.urdf"
     path.write_text(ET.tostring(root, encoding="unicode"))
     robot = MobileManipulator.from_urdf(path)
-    with pytest.raises(InputError, match=f"^MuJoCo needs a positive mass for every moving body; '{body}' has 0.0 kg"):
+    with pytest.raises(InputError, match=f"^MuJoCo needs a positive mass for every moving body; '{body}' "
+                                         rf"\(link '{link}'\) has 0.0 kg"):
         mp.build_mujoco(robot)
 
 
