@@ -176,18 +176,27 @@ def detect(path: str | Path, *, xacro_args: Mapping[str, str] | None = None,
     leaves = [f for f in range(len(full.frames)) if full.frames[f].type == pin.FrameType.BODY
               and not any(full.frames[g].parentFrame == f for g in range(len(full.frames)) if g != f)]
     chains: dict[tuple[int, ...], list[int]] = {}
+    stoppers: dict[int, int] = {}  # joints of more than one degree of freedom that ended a chain
     for f in leaves:
         joint = full.frames[f].parentJoint
         chain = [j for j in full.supports[joint] if j not in (0, root)]
-        if any(j in wheels for j in chain) or any(full.joints[j].nv != 1 for j in chain):
+        if any(j in wheels for j in chain):
+            continue
+        if any(full.joints[j].nv != 1 for j in chain):
+            stoppers.update((j, full.joints[j].nv) for j in chain if full.joints[j].nv != 1)
             continue
         while chain and _gripper_like(full, chain[-1], types):
             chain = chain[:-1]
         if len(chain) >= 2:
             chains.setdefault(tuple(chain), []).append(f)
     if not chains:
+        stopped = ""
+        if stoppers:
+            stopped = "; a joint of more than one degree of freedom ends a chain: " + ", ".join(
+                f"{full.names[j]!r} ({types.get(full.names[j], 'multi-DoF')}, {nv} degrees of freedom)"
+                for j, nv in sorted(stoppers.items()))
         raise UrdfError(f"{path}: no arm found (a chain of at least two 1-DoF joints from the platform to a link, "
-                        "besides the wheels); write the scenario's [robot] arm_joints yourself")
+                        f"besides the wheels){stopped}; write the scenario's [robot] arm_joints yourself")
     ranked = sorted(chains, key=lambda c: -len(c))
     arm = ranked[0]
     same = [c for c in ranked if len(c) == len(arm)]

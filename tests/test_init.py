@@ -427,3 +427,23 @@ def test_init_pushes_with_a_share_of_the_robots_and_the_arms_own_weight(tmp_path
     total = p.mc + 2 * p.mw + m1 + m2
     assert found.force[:2] == pytest.approx([0.1 * total * 9.81] * 2, abs=0.05)
     assert found.force[2:] == pytest.approx([0.25 * max(m1 + m2, 0.1) * 9.81] * 2, abs=0.05)
+
+
+@pytest.mark.parametrize("kind", ["floating", "planar"])
+def test_init_names_the_joint_of_more_than_one_degree_of_freedom_that_stops_the_only_arm(tmp_path, kind):
+    """The paper's arm with its elbow made a floating or planar joint has no chain of two 1-DoF joints: init
+    says there is no arm, and names the elbow and its degrees of freedom as what stopped the chain, rather
+    than suggesting that nothing arm-like is there."""
+    from mm_pin.errors import UrdfError
+
+    def elbow(root):
+        joint = _named(root, "joint", "arm_joint2")
+        joint.set("type", kind)
+        for el in [e for e in joint if e.tag in ("limit", "axis")]:
+            joint.remove(el)
+
+    with pytest.raises(UrdfError) as info:
+        detect(_paper_edit(tmp_path, elbow))
+    message = str(info.value)
+    dof = 6 if kind == "floating" else 3
+    assert "no arm found" in message and f"'arm_joint2' ({kind}, {dof} degrees of freedom)" in message, message
