@@ -969,3 +969,53 @@ def test_a_position_range_given_for_a_wheel_does_not_bound_it(robot: MobileManip
     assert np.array_equal(lo, lo_free) and np.array_equal(hi, hi_free)
     assert np.all(np.isinf(lo[:2])) and np.all(np.isinf(hi[:2]))
     assert np.all(np.isfinite(lo[2:])) and np.all(np.isfinite(hi[2:]))
+
+
+def _geared(robot: MobileManipulator) -> MobileManipulator:
+    """The robot with an invertible input matrix other than the identity (a gear ratio per input,
+    plant ``P zeta_dot = xi + Q tau + D w``): no preset has one."""
+    import copy
+
+    geared = copy.copy(robot)
+    geared.Q = np.diag([2.0, 0.5, 1.5, 3.0])
+    geared.Q_is_identity = False
+    return geared
+
+
+def test_the_qp_solves_for_the_actuator_torques_of_an_input_matrix_other_than_the_identity() -> None:
+    """With ``Q`` not the identity the QP's ``tau`` are the actuators' torques: with no bound (solved,
+    not short-cut) ``Q tau`` is the ungeared law's force and the accelerations are its own; with effort
+    limits that bind, each ``|tau|`` stays within its limit (the limit is on ``tau``, not on ``Q tau``) and
+    the step's accelerations are what the plant makes of those torques."""
+    robot, task, _, start = _case("paper")
+    geared = _geared(robot)
+    rng = np.random.default_rng(11)
+    states = []
+    for _ in range(6):
+        coords = np.array(start) + rng.normal(0.0, 0.1, robot.n_coordinates)
+        zeta, w = rng.normal(0.0, 0.5, robot.nzeta), rng.normal(0.0, 50.0, robot.n_disturbance)
+        q = geared.configuration(*coords)
+        states.append((coords, zeta, w, geared.reduced_dynamics(q, zeta), geared.outputs(q, zeta)))
+    assert np.array_equal(states[0][3].Q, geared.Q)
+    plain = DecouplingController(robot, task)
+    free = LimitAwareController(geared, task, limits="none", always_solve=True)
+    plain.reset(np.array(start))
+    free.reset(np.array(start))
+    peak = np.zeros(robot.nzeta)
+    for s in states:
+        a, b = plain.step(0.3, *s), free.step(0.3, *s)
+        assert free.last["solver"] == "qp"
+        assert np.max(np.abs(geared.Q @ b.tau - a.tau)) <= 1e-9 * np.max(np.abs(a.tau))
+        assert np.max(np.abs(b.zeta_dot - a.zeta_dot)) <= 1e-9 * max(1.0, np.max(np.abs(a.zeta_dot)))
+        peak = np.maximum(peak, np.abs(b.tau))
+    limit = 0.6 * peak  # each actuator's limit below its largest unbounded torque: a bound acts
+    bounded = LimitAwareController(geared, task, limits=limits_of(robot, "none").with_effort(limit))
+    bounded.reset(np.array(start))
+    active = 0
+    for coords, zeta, w, rd, out in states:
+        step = bounded.step(0.3, coords, zeta, w, rd, out)
+        assert np.all(np.abs(step.tau) <= limit * (1.0 + 1e-9))
+        force = rd.xi + rd.Q @ step.tau + rd.D @ w
+        assert np.max(np.abs(rd.P @ step.zeta_dot - force)) <= 1e-8 * max(1.0, float(np.max(np.abs(force))))
+        active += int(bounded.last["tau_active"].any())
+    assert active >= 3
