@@ -599,3 +599,15 @@ def test_the_limits_figures_key_names_every_joint_in_the_colour_of_its_lines_in_
     assert [ax.get_ylabel() for ax in fig.axes] == ["|tau| / effort limit", "|zeta| / velocity limit",
                                                     "position margin [rad or m]"]  # what each panel shows, its unit
     assert fig.axes[2].get_xlabel() == "t [s]"
+
+
+def test_the_grip_figure_skips_an_undisturbed_case_without_a_contact_record():
+    """The undisturbed case is drawn (dashed) only if it has a contact record: one run on the ideal model
+    beside the contact run gives the disturbed lines alone, with no error."""
+    ideal = SimpleNamespace(t=np.zeros(3), contact=None, metadata={})
+    fig = slip_figure({"disturbed": _contact_run(1.0), "undisturbed": ideal})
+    for ax in fig.axes:
+        data = [line for line in ax.get_lines() if len(line.get_xdata()) == 3]
+        assert [line.get_linestyle() for line in data] == ["-", "-"], ax.get_ylabel()
+    assert [t.get_text() for t in fig.axes[0].get_legend().get_texts()] == ["right, disturbed", "left, disturbed"]
+
