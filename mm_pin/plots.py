@@ -236,7 +236,7 @@ def slip_figure(results: dict[str, SimulationResult], window: tuple[float, float
         ax.grid(True, alpha=0.3)
     for name, style in ((case, "-"), ("undisturbed", "--")):
         other = results.get(name)
-        if other is None or other.contact is None or (name == "undisturbed" and name == case):
+        if other is None or other.contact is None or (style == "--" and name == case):
             continue
         c = other.contact
         for j, side in enumerate(("right", "left")):

@@ -611,3 +611,18 @@ def test_the_grip_figure_skips_an_undisturbed_case_without_a_contact_record():
         assert [line.get_linestyle() for line in data] == ["-", "-"], ax.get_ylabel()
     assert [t.get_text() for t in fig.axes[0].get_legend().get_texts()] == ["right, disturbed", "left, disturbed"]
 
+
+def test_the_grip_figure_of_the_undisturbed_case_draws_it_once_solid():
+    """``case="undisturbed"`` draws that case's two wheels once, solid, labelled by it: the dashed
+    comparison with the undisturbed case is left out (it would be the same lines again), not the case
+    asked for."""
+    for results in ({"undisturbed": _contact_run(1.0)},
+                    {"disturbed": _contact_run(0.0), "undisturbed": _contact_run(1.0)}):
+        fig = slip_figure(results, case="undisturbed")
+        speed = fig.axes[0]
+        data = [line for line in speed.get_lines() if len(line.get_xdata()) == 3]
+        assert [line.get_linestyle() for line in data] == ["-", "-"]
+        assert [line.get_label() for line in data] == ["right, undisturbed", "left, undisturbed"]
+        assert np.allclose(data[0].get_ydata(), [5.0, 1e-9, 10.0])  # the slip of the case asked for
+        for ax in fig.axes[1:]:
+            assert len([line for line in ax.get_lines() if len(line.get_xdata()) == 3]) == 2, ax.get_ylabel()
