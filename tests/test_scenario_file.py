@@ -535,3 +535,33 @@ def test_the_runs_document_keeps_the_scenarios_duration_and_only_the_options_tha
     assert "None" not in to_toml(doc)
     bare = scenario_from_run(robot, scenario)
     assert bare["run"] == {"duration": scenario.duration} and bare["plant"] == {"kind": "ideal"}
+
+
+def test_a_line_tasks_start_and_velocity_are_the_scenarios_line_each_on_its_own(tmp_path):
+    """``[task]`` ``start`` and ``velocity`` of a line (also with ``kind`` left out: a line is the default)
+    are the scenario's ``line_start`` and ``line_velocity`` and the task's line, each one given without the
+    other keeping the robot's default for the other; the rest of the scenario is the robot's default case."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    robot = MobileManipulator.from_name("paper")
+    default = scenario_for(robot)
+    start, velocity = (1.25, -0.5), (0.1, -0.2)
+    assert start != tuple(default.line_start) and velocity != tuple(default.line_velocity)
+    cases = {
+        '[task]\nkind = "line"\nstart = [1.25, -0.5]\nvelocity = [0.1, -0.2]\n': (start, velocity),
+        '[task]\nstart = [1.25, -0.5]\nvelocity = [0.1, -0.2]\n': (start, velocity),
+        '[task]\nvelocity = [0.1, -0.2]\n': (tuple(default.line_start), velocity),
+        '[task]\nstart = [1.25, -0.5]\n': (start, tuple(default.line_velocity)),
+    }
+    for k, (text, (line_start, line_velocity)) in enumerate(cases.items()):
+        spec = load_scenario(_write(tmp_path, '[robot]\npreset = "paper"\n' + text, f"case{k}.toml"))
+        built = spec.build_robot()
+        scenario = spec.scenario(built)
+        assert scenario == replace(default, line_start=line_start, line_velocity=line_velocity), text
+        p, v, a = spec.trajectory(built, scenario)(2.0)
+        assert np.allclose(p, np.array(line_start) + 2.0 * np.array(line_velocity), rtol=0.0, atol=1e-12), text
+        assert v.tolist() == list(line_velocity) and not a.any(), text
+        task = spec.complete(built, scenario)["task"]
+        assert task == {"kind": "line", "start": list(line_start), "velocity": list(line_velocity)}, text
