@@ -447,3 +447,46 @@ def test_init_names_the_joint_of_more_than_one_degree_of_freedom_that_stops_the_
     message = str(info.value)
     dof = 6 if kind == "floating" else 3
     assert "no arm found" in message and f"'arm_joint2' ({kind}, {dof} degrees of freedom)" in message, message
+
+
+def _tilted_axle(dx: float = 0.342 * 0.0008, dz: float = 0.0):
+    """The wheels moved by ``-(dx, 0, dz) / 2`` (right) and ``+(dx, 0, dz) / 2`` (left) [m], their midpoint
+    (P0) kept, and both wheel axes turned onto the line through the wheel centres: the axes agree with each
+    other and with that line, but the line is off the y axis by ``atan(hypot(dx, dz) / 0.342)`` (0.8 mrad by
+    default; the track is 0.342 m)."""
+    def edit(root):
+        for side, sign in (("right", -1.0), ("left", 1.0)):
+            joint = _named(root, "joint", f"wheel_{side}_joint")
+            joint.find("origin").set("xyz", f"{sign * dx / 2!r} {sign * 0.171!r} {0.075 + sign * dz / 2!r}")
+            joint.find("axis").set("xyz", f"{dx!r} 0.342 {dz!r}")
+    return edit
+
+
+@pytest.mark.parametrize(("dx", "dz"), [(0.342 * 0.0008, 0.0), (0.0, 0.342 * 0.0008)])
+def test_init_measures_the_tilt_of_the_axle_itself_not_only_of_the_wheel_axes(tmp_path, dx, dz):
+    """Wheel axes collinear with the line through the wheel centres, that line 0.8 mrad off the platform's y
+    axis (a wheel moved ahead, or up): detect reports the axle's tilt and a wheel_axis_tolerance that
+    admits it (twice the tilt, one figure), and the robot built with it is the one detect measured."""
+    from mm_pin import MobileManipulator
+    from mm_pin.errors import UrdfError
+
+    path = _paper_edit(tmp_path, _tilted_axle(dx, dz))
+    with pytest.raises(UrdfError, match=r"0\.8 mrad off"):  # the model refuses the axle at the default tolerance
+        MobileManipulator.from_urdf(path)
+    found = detect(path)
+    assert found.wheel_joints == ("wheel_right_joint", "wheel_left_joint")
+    assert found.wheel_axis_tolerance == 0.002
+    assert any("0.8 mrad off one horizontal axle" in note for note in found.notes["robot.wheel_joints"])
+    MobileManipulator.from_urdf(path, wheel_axis_tolerance=found.wheel_axis_tolerance)
+
+
+def test_init_takes_no_wheel_pair_whose_axle_runs_far_off_the_platforms_y_axis(tmp_path):
+    """Wheel axes collinear with the line through the wheel centres but that line 0.1 rad off the platform's
+    y axis (horizontal, turned about z): no pair turns about an axle across the platform's x axis, so detect
+    names the joints it saw instead of taking them with a wide tolerance."""
+    from mm_pin.errors import UrdfError
+
+    path = _paper_edit(tmp_path, _tilted_axle(0.342 * math.tan(0.1), 0.0))
+    seen = r"no pair of wheel joints found \(joints on the platform: .*wheel_left_joint, wheel_right_joint;"
+    with pytest.raises(UrdfError, match=seen):
+        detect(path)
