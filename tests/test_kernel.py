@@ -838,3 +838,40 @@ def test_a_kernel_workspace_reads_pinocchio_for_what_the_kernel_lacks():
     end = robot.frame_end
     assert np.array_equal(data.oMf[end].translation, pinocchio.frames(q, zeta).oMf[end].translation)
     assert work.pinocchio() is work.pinocchio()
+
+
+def _tiny_module_source(name: str) -> str:
+    """The C source of an extension module ``name`` with nothing in it (compiles in well under a second)."""
+    return ("#include <Python.h>\n"
+            f"static struct PyModuleDef tiny = {{PyModuleDef_HEAD_INIT, \"{name}\", NULL, -1, NULL}};\n"
+            f"PyMODINIT_FUNC PyInit_{name}(void) {{ return PyModule_Create(&tiny); }}\n")
+
+
+def test_a_cached_kernel_is_an_extension_module_that_pythons_import_system_finds(tmp_path, monkeypatch):
+    """``_load`` compiles a kernel into the cache as ``name`` + the interpreter's extension suffix, its
+    checksum beside it: a file that Python's own finder takes for the module ``name`` in that folder; a
+    later load (in a fresh process: the loaded modules forgotten) reads it from there without generating
+    it again."""
+    import importlib.machinery
+
+    monkeypatch.setenv("MM_PIN_KERNEL_CACHE", str(tmp_path))
+    monkeypatch.setattr(K, "_MODULES", {})
+    monkeypatch.setattr(K, "_prelude", lambda functions: "")
+    monkeypatch.setattr(K, "_wrapper", lambda name, functions: "")
+    name, generated = "mmk_tiny_cache_test", []
+
+    def generate() -> tuple[str, list]:
+        generated.append(name)
+        return _tiny_module_source(name), []
+
+    module = K._load(name, generate)
+    assert module.__name__ == name and generated == [name]
+    finder = importlib.machinery.FileFinder(
+        str(tmp_path), (importlib.machinery.ExtensionFileLoader, importlib.machinery.EXTENSION_SUFFIXES))
+    spec = finder.find_spec(name)
+    assert spec is not None and spec.origin is not None
+    built = Path(spec.origin)
+    assert built.name == name + importlib.machinery.EXTENSION_SUFFIXES[0]
+    assert built.with_suffix(".sha256").read_text().strip() == K._digest(built)
+    monkeypatch.setattr(K, "_MODULES", {})
+    assert K._load(name, generate).__name__ == name and generated == [name]  # from the cache
