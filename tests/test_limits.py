@@ -307,6 +307,35 @@ def test_limits_describe_every_joint_with_its_units(tiago: MobileManipulator) ->
     assert doc["joints"]["wheel_right_joint"]["units"]["velocity"] == "rad/s"
 
 
+def _hand_limits(**changes: object):
+    """Limits of three hand-named joints (two wheels, one arm joint), with ``changes`` to its fields."""
+    from mm_pin.limits import Limits
+
+    inf = np.full(3, np.inf)
+    fields = {"effort": inf, "velocity": inf, "lower": np.array([-np.inf, -np.inf, -1.0]),
+              "upper": np.array([np.inf, np.inf, 1.0]), "acceleration": np.full(3, 10.0)}
+    fields.update(changes)
+    return Limits(("wr", "wl", "a1"), units=(("N m", "rad/s", "rad"),) * 3, **fields)
+
+
+@pytest.mark.parametrize("name", ["effort", "velocity", "lower", "upper", "acceleration"])
+def test_limits_of_the_wrong_shape_or_with_nan_are_an_input_error_naming_the_field(name: str) -> None:
+    """Each of the five limit arrays must be one number per joint and no NaN: too few or too many
+    entries, one number, a column, and a NaN entry are each an InputError naming that field and
+    the count (not a zip's ValueError, nor a NaN read as a missing or crossed limit); the same
+    arrays of the right shape are taken."""
+    good = _hand_limits()
+    assert good.size == 3
+    row = np.array(getattr(good, name), dtype=float)
+    nan = row.copy()
+    nan[2] = np.nan
+    for bad in (row[:2], np.append(row, row[2]), row[2], row[:, None], nan):
+        with pytest.raises(InputError, match=rf"^limits: {name} must be 3 numbers \(inf for none\)"):
+            _hand_limits(**{name: bad})
+    taken = _hand_limits(**{name: list(row)})
+    assert np.array_equal(getattr(taken, name), row) and not getattr(taken, name).flags.writeable
+
+
 def test_usage_description_and_one_line_per_broken_limit(robot: MobileManipulator) -> None:
     """Every broken limit is one line naming the joint (or wheel), the peak and the kind; limits kept
     to within the tolerance are not; the JSON description carries the figures and those lines."""
