@@ -150,6 +150,28 @@ def test_an_arm_joint_that_mimics_another_is_refused_naming_both(tmp_path):
     assert set(MobileManipulator.from_urdf(gripper).locked) == {"f1_joint", "f2_joint"}
 
 
+@pytest.mark.parametrize(("attrs", "how"), [
+    ("", "multiplier=1, offset=0"),  # URDF's defaults
+    ('offset="0.5"', "multiplier=1, offset=0.5"),
+    ('multiplier="-2"', "multiplier=-2, offset=0"),
+    ('offset="0.25" multiplier="3"', "multiplier=3, offset=0.25"),
+])
+def test_a_refused_mimic_states_the_coupling_it_would_drop_with_urdfs_defaults(attrs: str, how: str) -> None:
+    """The refusal of an arm joint's <mimic> states the coupling it would drop: the multiplier and the
+    offset the tag gives, each one the tag leaves out at URDF's default (multiplier 1, offset 0), and
+    names the joints the model controls among the two (here only arm_joint2: the source is no joint of
+    the model's)."""
+    from mm_pin.description import check_controlled_joints
+
+    xml = PAPER_XML.replace('<joint name="arm_joint2" type="revolute">',
+                            f'<joint name="arm_joint2" type="revolute"><mimic joint="gripper" {attrs}/>')
+    with pytest.raises(UrdfError) as info:
+        check_controlled_joints(xml, ("wheel_right_joint", "wheel_left_joint"), ("arm_joint1", "arm_joint2"))
+    message = str(info.value)
+    assert f"joint 'arm_joint2' mimics 'gripper' (<mimic {how}>)" in message, message
+    assert "the model controls 'arm_joint2' on its own" in message, message
+
+
 @pytest.mark.parametrize("value", [True, "100", b"100", np.bool_(True)])
 def test_booleans_and_strings_are_not_numbers(paper, value):
     """``torque_limit=True`` (it became 1 N m), an observer gain of ``"100"``, and every other public
