@@ -1237,6 +1237,32 @@ def test_a_placeholder_is_drawn_where_the_collision_puts_its_shape(tmp_path):
         assert len(origins) == 1 and origins[0].get("xyz") == xyz, (collision, ET.tostring(drawn))
 
 
+def test_a_collision_mesh_not_found_or_naming_no_file_is_passed_over_for_the_next_shape(tmp_path):
+    """A collision mesh whose file is not there, or that names no file (``<mesh/>``, ``filename=""``), is
+    no placeholder for a missing visual mesh: the next collision's sphere is drawn at its origin, and
+    with no other collision the box the link's inertia implies (a 2 kg box of 0.2 x 0.3 x 0.4 m)."""
+    from mm_pin.description import resolve_meshes
+
+    m, (a, b, c) = 2.0, (0.2, 0.3, 0.4)
+    inertial = (f'<inertial><mass value="{m}"/><inertia ixx="{m * (b * b + c * c) / 12}" ixy="0" ixz="0" '
+                f'iyy="{m * (a * a + c * c) / 12}" iyz="0" izz="{m * (a * a + b * b) / 12}"/></inertial>')
+    visual = '<visual><geometry><mesh filename="none.stl"/></geometry></visual>'
+    sphere = '<collision><origin xyz="0 0 0.2"/><geometry><sphere radius="0.1"/></geometry></collision>'
+    for mesh in ('<mesh/>', '<mesh filename=""/>', '<mesh filename="gone.stl"/>'):
+        collision = f'<collision><origin xyz="0 0 0.9"/><geometry>{mesh}</geometry></collision>'
+        out, missing = resolve_meshes(_bare_link_urdf(inertial + visual + collision + sphere), [str(tmp_path)],
+                                      placeholders=True)
+        assert missing == ["none.stl"]
+        drawn = _visual_of(out)
+        assert [s.tag for s in drawn.find("geometry")] == ["sphere"], mesh
+        assert [o.get("xyz") for o in drawn.findall("origin")] == ["0 0 0.2"], mesh
+        out, _ = resolve_meshes(_bare_link_urdf(inertial + visual + collision), [str(tmp_path)], placeholders=True)
+        box = _visual_of(out).find("geometry/box")
+        assert box is not None, mesh
+        assert [float(s) for s in box.get("size").split()] == pytest.approx([a, b, c], rel=1e-4), mesh
+        assert _visual_of(out).findall("origin") == [], mesh  # the visual's own origin: it had none
+
+
 def test_every_missing_visual_mesh_is_listed_whatever_comes_before_it(tmp_path):
     """A link whose first visual is a box (no mesh) and second a missing mesh, and a link without visual
     before it: the missing mesh is listed; without placeholders the description keeps it as it is."""
