@@ -1422,6 +1422,24 @@ def test_a_disc_mesh_gives_its_radius_after_its_scale_and_rotation(tmp_path):
     assert _mesh_wheel(tmp_path, disc)[0] == r
 
 
+@pytest.mark.parametrize("rpy", [(math.pi / 2, math.asin(0.95), 0.0), (math.pi / 2, math.asin(0.97), 0.2),
+                                 (math.pi / 2, -math.asin(0.97), 2.9), (0.4, 0.0, 0.8), (1.1, 0.7, -0.5)])
+def test_a_disc_mesh_about_an_oblique_joint_axis_gives_its_radius(tmp_path, rpy):
+    """A disc of radius 0.1 m (axis y in the file) turned by ``rpy`` onto an oblique joint axis (the one
+    Pinocchio's rpyToMatrix takes y to, given as the joint's <axis>): near the link's x (with a y and a
+    z part, or none) and away from it, its radius is read as for an axis along x, y or z (within the
+    polygon's own spread)."""
+    import pinocchio as pin
+    from ros_tree import cylinder_stl
+
+    d = pin.rpy.rpyToMatrix(*rpy) @ np.array([0.0, 1.0, 0.0])
+    radius, how = _mesh_wheel(tmp_path, cylinder_stl(0.1, 0.04), rpy=" ".join(repr(v) for v in rpy),
+                              axis=f'<axis xyz="{" ".join(repr(float(v)) for v in d)}"/>')
+    # the file's disc is a 32-gon of corners at 0.1 m: across any direction its half-width lies in
+    # [0.1 cos(pi/32), 0.1] m, whichever two directions across the axis are measured
+    assert 0.1 * math.cos(math.pi / 32) * (1 - 1e-9) <= radius <= 0.1 * (1 + 1e-9), how
+
+
 @pytest.mark.parametrize(("stl", "attrs", "why"), [
     ("wide", "", "is not a disc"),  # 0.5 m along the axis, 0.2 m across it
     ("disc", 'scale="1 1 1.05"', "is not a disc"),  # 5 % out of round, beyond DISC_TOLERANCE
