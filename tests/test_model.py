@@ -697,6 +697,28 @@ def test_a_wheel_link_without_any_shape_says_so_without_a_reason_list():
     assert why.endswith("has no cylinder, sphere or disc mesh"), why
 
 
+def test_a_wheel_link_without_a_radius_lists_each_of_its_meshes_reasons_once_in_order(tmp_path):
+    """A wheel link whose collision and first visual name the same missing file and whose second visual
+    is a box mesh (no disc): no radius, and the reason lists why not for each mesh once, collision
+    first, in the order met, after what is missing."""
+    from ros_tree import box_stl
+
+    from mm_pin.description import wheel_radii
+
+    (tmp_path / "box.stl").write_text(box_stl(0.2, 0.04, 0.3))
+    meshes = [("collision", "gone.stl"), ("visual", "gone.stl"), ("visual", "box.stl")]
+    shapes = "".join(f'<{tag}><geometry><mesh filename="{name}"/></geometry></{tag}>' for tag, name in meshes)
+    xml = _bare_link_urdf("", f'<link name="w">{shapes}</link><joint name="wj" type="continuous">'
+                              '<parent link="body"/><child link="w"/><axis xyz="0 1 0"/></joint>')
+    [(radius, why)] = wheel_radii(xml, ["wj"], [str(tmp_path)])
+    assert radius is None
+    head = "link 'w' has no cylinder, sphere or disc mesh ("
+    assert why.startswith(head) and why.endswith(")"), why
+    reasons = why[len(head):-1].split("; ")
+    assert len(reasons) == 2 and reasons[0] == "mesh gone.stl not found", why
+    assert reasons[1].startswith("mesh box.stl is not a disc about the wheel axis"), why
+
+
 def test_a_wheel_joint_named_like_a_link_is_still_read_from_its_joint():
     """URDF links and joints have separate names: a wheel joint named like a link (listed before it) still
     gives the radius of its child link's cylinder."""
