@@ -595,7 +595,8 @@ def test_the_mjcf_is_written_from_the_robot_and_the_contact_settings(tmp_path):
     """Every part of the MuJoCo model is the robot's or the settings' (read back from the compiled model):
     the options; the floor's and the wheels' friction, the wheels' shape, contact softness and bodies; the
     casters at ``P0 +- (offset, 0, radius)`` in the platform frame; the P0 and end point sites; each joint's
-    body placement, type and axis; each motor's joint and gear (the joint's sign); and the plant's maps."""
+    body placement, type and axis, with no damping, armature or friction loss; each motor's joint and gear
+    (the joint's sign); and the plant's maps."""
     from mm_pin.description import joint_motion
 
     robot = _offset_robot(tmp_path)
@@ -649,7 +650,8 @@ def test_the_mjcf_is_written_from_the_robot_and_the_contact_settings(tmp_path):
         assert m.jnt_type[jid] == (mujoco.mjtJoint.mjJNT_SLIDE if prismatic else mujoco.mjtJoint.mjJNT_HINGE)
         np.testing.assert_allclose(m.jnt_axis[jid], axis / np.linalg.norm(axis), atol=1e-12)
         assert (plant.qpos[k], plant.dof[k]) == (m.jnt_qposadr[jid], m.jnt_dofadr[jid])
-        assert m.dof_damping[m.jnt_dofadr[jid]] == 0 and m.dof_armature[m.jnt_dofadr[jid]] == 0
+        dof = m.jnt_dofadr[jid]  # no damping, rotor inertia or dry friction the robot's model does not have
+        assert m.dof_damping[dof] == 0 and m.dof_armature[dof] == 0 and m.dof_frictionloss[dof] == 0
         motor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"tau_{name}")
         assert motor == k and m.actuator_trnid[motor][0] == jid and m.actuator_gear[motor][0] == sign
     for w, side in enumerate(("right", "left")):
