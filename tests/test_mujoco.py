@@ -1082,3 +1082,16 @@ def test_the_grip_record_keeps_each_wheels_peak_friction_use_and_least_normal_fo
     assert out["peak_friction_use"] == pytest.approx([0.5, 0.8], rel=1e-12)
     assert out["min_normal_N"] == [0.0, 80.0]
     assert out["slip_intervals_s"] == [] and out["slipping_fraction"] == [0.0, 0.0]
+
+
+def test_the_friction_use_of_a_lightly_loaded_wheel_is_its_friction_over_its_own_cone():
+    """Friction use is ``|F_t| / (mu N)`` at any load, also when ``mu N`` is far below 1 N (a small robot,
+    a wheel nearly lifting off): 0.06 N of friction on 0.2 N at mu 0.5 is 0.6 of the cone, 3e-4 N on
+    1e-3 N at mu 0.4 is 0.75; a wheel off the floor (N = 0) still uses none."""
+    grip = mp._Grip()
+    grip.update(0.0, _wheel_sample(normal=(0.2, 0.0), friction=((0.0, 0.06), (0.01, 0.0))), 0.5)
+    grip.update(0.1, _wheel_sample(normal=(1e-3, 0.0), friction=((3e-4, 0.0), (0.02, 0.0))), 0.4)
+    assert grip.summary()["peak_friction_use"] == pytest.approx([0.75, 0.0], rel=1e-12)
+    single = mp._Grip()
+    single.update(0.0, _wheel_sample(normal=(0.2, 0.2), friction=((0.0, 0.06), (0.036, 0.048))), 0.5)
+    assert single.summary()["peak_friction_use"] == pytest.approx([0.6, 0.6], rel=1e-12)
