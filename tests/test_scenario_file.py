@@ -289,6 +289,35 @@ def test_a_scenario_files_payload_and_inertia_scale_reach_its_plant(tmp_path):
     assert args.payload_mass == 0.5 and args.inertia_scale == 1.2
 
 
+def test_a_scenario_files_limits_reach_the_run_unscaled_unless_it_scales_them(tmp_path):
+    """The limits a ``--scenario`` run uses are its ``[limits]``: a limits file's velocity and effort as
+    the file gives them when the scenario sets no velocity_scale, torque_limit or friction (no grip bound,
+    no torque limit); with ``velocity_scale = 0.5`` every velocity limit is halved, a torque_limit table
+    sets its joint's effort and ``friction`` is the run's grip."""
+    import numpy as np
+
+    from mm_pin.cli import _from_scenario_file, _limits, build_parser
+    from mm_pin.limits import load_limits
+
+    table = _write(tmp_path, "[arm_joint1]\neffort = 50.0\nvelocity = 2.0\n[arm_joint2]\nvelocity = 3.0\n",
+                   "limits.toml")
+
+    def used(extra: str):
+        path = _write(tmp_path, f'[robot]\npreset = "paper"\n[limits]\nsource = "limits.toml"\n{extra}')
+        args = build_parser().parse_args(["simulate", "--scenario", str(path)])
+        _, robot, _, _ = _from_scenario_file(args)
+        return args, robot, _limits(args, robot)
+
+    args, robot, limits = used("")
+    given = load_limits(robot, table)
+    assert np.array_equal(limits.velocity, given.velocity) and np.array_equal(limits.effort, given.effort)
+    assert list(limits.velocity[2:]) == [2.0, 3.0]
+    assert args.grip is None and args.torque_limit is None
+    args, robot, limits = used("velocity_scale = 0.5\ntorque_limit = {arm_joint2 = 30.0}\nfriction = 0.7\n")
+    assert np.array_equal(limits.velocity, 0.5 * given.velocity)
+    assert list(limits.effort[2:]) == [50.0, 30.0] and args.grip == 0.7
+
+
 def test_the_completed_scenario_keeps_the_files_plant(tmp_path):
     """A scenario file's complete document keeps its ``[plant]`` (payload, inertia scale) when no other
     plant is given, and takes the one given otherwise."""
