@@ -966,6 +966,39 @@ def test_the_papers_robot_starts_at_simulation_one_s_posture():
     assert tuple(MobileManipulator.paper().home) == SIMULATION_I_START
 
 
+def _link_mass(values):
+    """A transform of the paper's URDF setting the mass of each link named in ``values`` (name -> kg)."""
+
+    def transform(root):
+        for link in root.iter("link"):
+            if link.get("name") in values:
+                link.find("inertial/mass").set("value", repr(values[link.get("name")]))
+    return transform
+
+
+@pytest.mark.parametrize(("link", "joint"), [("platform", "root_joint"), ("wheel_left", "wheel_left_joint"),
+                                             ("link1", "arm_joint1"), ("link2", "arm_joint2")])
+def test_a_body_above_the_mass_bound_is_refused_naming_its_own_joint_and_mass(link, joint):
+    """A body heavier than ``PARAMETER_RANGES["mass"]``'s 1e6 kg, wherever it is in the tree (the chassis,
+    a wheel, the first or the last arm link), is a UrdfError naming the joint of that body and its mass
+    (not the first body's, nor its neighbour's); the bound itself is allowed."""
+    with pytest.raises(UrdfError, match=rf"^the body of joint {joint!r} has a mass of 2e\+06 kg; masses must lie "
+                                        r"within 0\.0001 to 1e\+06 kg"):
+        _construct(_paper_model(_link_mass({link: 2e6})))
+    at_bound = _construct(_paper_model(_link_mass({"link2": 1e6}))).model
+    assert at_bound.inertias[at_bound.getJointId("arm_joint2")].mass == 1e6
+
+
+def test_a_robot_below_the_total_mass_bound_is_refused_naming_its_total():
+    """Bodies of 1e-6 kg each, five of them (5e-6 kg in all, below the 1e-4 kg bound of the total), are a
+    UrdfError naming the total mass, not a body's; five bodies of 3e-5 kg, each below the bound but 1.5e-4 kg
+    in all, are a robot (the bound is on the total)."""
+    bodies = ("platform", "wheel_left", "wheel_right", "link1", "link2")
+    with pytest.raises(UrdfError, match=r"^the total mass is 5e-06 kg; masses must lie within 0\.0001 to 1e\+06"):
+        _construct(_paper_model(_link_mass(dict.fromkeys(bodies, 1e-6))))
+    assert _construct(_paper_model(_link_mass(dict.fromkeys(bodies, 3e-5)))).total_mass() == pytest.approx(1.5e-4)
+
+
 # ---- from_urdf's arguments reach the robot and its metadata; from_metadata rebuilds each kind --------------------
 
 def _tilted_wheel(root):
@@ -1651,6 +1684,9 @@ def test_coordinates_from_names_set_the_named_entries_on_the_base_and_check_the_
     at_home = robot.coordinates_from_names({"x0": 4.0})
     assert at_home[0] == 4.0 and np.array_equal(at_home[1:], home[1:])
     assert np.array_equal(robot.home, home)
+    # a base of integers (a list a user types) still takes fractional values: the result is of floats
+    from_ints = robot.coordinates_from_names({"theta1": 0.75, "x0": -2.5}, [1, 2, 0, 0, 0, 0, 3])
+    assert from_ints.dtype == float and from_ints.tolist() == [-2.5, 2.0, 0.0, 0.0, 0.0, 0.75, 3.0]
     with pytest.raises(NameNotFound, match="coordinate 'theta9' not found; available: 'x0'.*'theta2'"):
         robot.coordinates_from_names({"theta9": 1.0})
     with pytest.raises(InputError, match=r"^coordinates must have shape \(7,\), got \(3,\)"):
