@@ -166,6 +166,24 @@ def test_bad_limit_files_name_the_culprit(tiago: MobileManipulator, tmp_path, te
         assert word in message
 
 
+@pytest.mark.parametrize("kind", ["lower", "upper"])
+@pytest.mark.parametrize("wheel", ["wheel_right_joint", "wheel_left_joint"])
+def test_a_position_limit_on_either_wheel_is_refused_and_on_the_first_arm_joint_is_kept(wheel: str,
+                                                                                        kind: str) -> None:
+    """A wheel turns without end: a ``lower`` or an ``upper`` limit for either wheel (entries 0 and 1) is an
+    InputError naming the wheel, while its effort and velocity are set; the same position limit on the first
+    arm joint (entry 2, the first with a range) is kept as given."""
+    limits = limits_of(MobileManipulator.paper())
+    with pytest.raises(InputError, match=rf"^{wheel!r} is a wheel: it has no position range"):
+        limits.with_table({wheel: {kind: 0.5}}, source="test")
+    k = limits.index(wheel)
+    wheel_set = limits.with_table({wheel: {"effort": 7.0, "velocity": 3.0}}, source="test")
+    assert (wheel_set.effort[k], wheel_set.velocity[k]) == (7.0, 3.0)
+    arm = limits.with_table({"arm_joint1": {kind: 0.5 if kind == "upper" else -0.5}}, source="test")
+    assert getattr(arm, kind)[limits.index("arm_joint1")] == (0.5 if kind == "upper" else -0.5)
+    assert limits.index("arm_joint1") == 2
+
+
 def test_missing_limit_file_is_an_input_error(robot: MobileManipulator, tmp_path) -> None:
     """A limits file that does not exist is an InputError naming it."""
     with pytest.raises(InputError, match="nowhere.toml"):
