@@ -1523,7 +1523,7 @@ def test_a_slightly_oval_disc_gives_the_mean_of_its_radii(tmp_path):
 
 def test_a_wheel_radius_is_read_from_a_sphere_and_refused_when_not_a_number():
     """A wheel link whose collision is a sphere of 0.06 m rolls on it; a radius "big" is a UrdfError naming the
-    link; a joint whose child names no link has no radius."""
+    link; a joint whose child names no link, or a joint not in the file, has no radius."""
     from mm_pin.description import wheel_radii
 
     def xml(radius, child="w"):
@@ -1536,6 +1536,10 @@ def test_a_wheel_radius_is_read_from_a_sphere_and_refused_when_not_a_number():
         wheel_radii(xml("big"), ["wj"])
     [(radius, why)] = wheel_radii(xml("0.06", child="tyre"), ["wj"])
     assert radius is None and why == "joint 'wj' has no child link"
+    # a joint the file does not have is no radius either (not an exception), in the place it was asked for
+    assert wheel_radii(xml("0.06"), ["nowhere", "wj", "wj"]) == [
+        (None, "joint 'nowhere' has no child link"), (0.06, "the sphere of its collision"),
+        (0.06, "the sphere of its collision")]
 
 
 def test_a_wheel_without_a_disc_says_why_for_each_mesh():
