@@ -675,6 +675,20 @@ def test_the_mjcf_is_written_from_the_robot_and_the_contact_settings(tmp_path):
         assert abs(axis.reshape(3, 3)[:, 2] @ turning) == pytest.approx(np.linalg.norm(turning), rel=1e-12)
 
 
+def test_the_floor_touches_the_wheels_and_the_casters_and_nothing_else_touches_anything():
+    """MuJoCo lets two geoms touch when the ``contype`` of one shares a bit with the ``conaffinity`` of the
+    other: in the compiled model the pairs that may touch are exactly the floor with each wheel and each
+    caster; the platform's box and the arm's links touch neither the floor nor each other, and no two
+    parts of the robot touch (the wheels roll on the floor alone)."""
+    m = mp.build_mujoco(MobileManipulator.paper()).model
+    name = {g: mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in range(m.ngeom)}
+    touching = {frozenset((name[a], name[b])) for a in range(m.ngeom) for b in range(a + 1, m.ngeom)
+                if (m.geom_contype[a] & m.geom_conaffinity[b]) or (m.geom_contype[b] & m.geom_conaffinity[a])}
+    assert touching == {frozenset(("floor", part)) for part in
+                        ("wheel_right", "wheel_left", "caster_front", "caster_back")}
+    assert {"platform_shape", "arm_joint1_link0", "arm_joint2_link0"} <= set(name.values())
+
+
 def test_the_state_map_reads_a_robot_whose_joints_turn_the_other_way_and_whose_origin_is_off_p0(tmp_path):
     """On a robot with joints about negative axes and its platform origin off P0: coordinates put into MuJoCo
     read back the same; P0, the end point and the P0 site are Pinocchio's; the joint rates read back as
