@@ -1158,6 +1158,20 @@ def test_each_arrow_heads_cone_is_turned_onto_the_arrows_axis(page):
         np.testing.assert_allclose(matrix[:3, 3], [0.5 * _HEAD_LENGTH, 0.0, 0.0], atol=1e-6)
 
 
+def test_an_arrow_is_shown_only_for_a_force_above_one_billionth_of_the_largest_and_of_a_newton():
+    """A force is drawn when its magnitude is more than 1e-9 of the largest force of the run, or of 1 N when
+    every force is smaller (rounding left in a result, not a push, draws nothing): a 1e-9 N force beside
+    a 0.5 N one is hidden and a 2e-9 N one shown; beside a 1e6 N push, 1e-4 N (1e-10 of it) is hidden and
+    1e-2 N shown; a run whose only force is 1e-12 N shows no arrow. Each arrow is judged on its own."""
+    robot = MobileManipulator.paper()
+    t = np.linspace(0.0, 1.0, 3)
+    for small, large, shown in ((1e-9, 0.5, False), (2e-9, 0.5, True), (1e-4, 1e6, False), (1e-2, 1e6, True),
+                                (1e-12, 0.0, False)):
+        scene = _scene(robot, _small_table(t, w2=small, w3=large), 2.0, None)
+        assert scene.force_visible[:, 0].tolist() == [shown] * len(scene.frames.t), (small, large)
+        assert scene.force_visible[:, 1].tolist() == [large > 0] * len(scene.frames.t), (small, large)
+
+
 def test_a_zero_force_scale_is_allowed_and_leaves_only_stubs(robot, table):
     """``force_scale=0`` (documented as >= 0) is accepted: every arrow shrinks to its 1 mm stub; a
     negative scale is refused, naming the option."""
