@@ -1269,6 +1269,24 @@ def test_a_parameter_value_outside_its_rule_is_refused_naming_it(name, value):
     assert repr(name) in str(info.value) and repr(value) in str(info.value)
 
 
+@pytest.mark.parametrize("name", sorted(sweep.PARAMETERS))
+def test_a_refusal_offers_none_exactly_when_the_parameter_accepts_it(name):
+    """The refusal of a value says what the parameter takes: its rule ends with ``, or "none"`` (then the
+    value refused) exactly for the optional parameters, and the word it offers is then accepted as no value;
+    a parameter that is not optional refuses ``"none"`` and does not offer it."""
+    p = sweep.PARAMETERS[name]
+    with pytest.raises(InputError) as info:
+        sweep._check_value(p, {"not": "a value"})
+    message = str(info.value)
+    assert message.startswith(f"parameter {name!r} must be {p.rule()}, got ")
+    assert p.rule().endswith(', or "none"') is p.optional and ('"none"' in message) is p.optional, message
+    if p.optional:
+        assert sweep._check_value(p, "none") is None
+    else:
+        with pytest.raises(InputError):
+            sweep._check_value(p, "none")
+
+
 def test_a_case_is_refused_for_options_that_do_not_go_together():
     """normalize_case refuses an id that is not an integer, an unknown parameter, a dt longer than the run, and
     a delay or noise without control_rate; a dt equal to the duration and the same options with a rate are
