@@ -101,6 +101,37 @@ def test_init_on_the_papers_robot_finds_its_structure(tmp_path):
     assert math.isfinite(found.cond_phi) and abs(np.sin(found.start["arm_joint2"])) > 0.1  # away from theta2 = 0
 
 
+@pytest.mark.parametrize("robot", ["paper", "tilted"])
+def test_every_note_of_init_is_written_right_above_the_table_or_key_it_explains(tmp_path, robot):
+    """Each of the detection's notes (why these wheels, this arm, this end frame, these locks, this start, line
+    and push) is written into the scenario as ``# init:`` lines, one a note, directly above the table
+    (``start``, ``task``, ``push``) or the ``[robot]`` key it explains; none is dropped. On the paper's robot,
+    and on the demo tree with a tilted right wheel of another radius (three notes on its wheels)."""
+    from mm_pin.detect import scenario_document
+    from mm_pin.scenario_file import to_toml
+    from mm_pin.urdf import build_urdf
+
+    args = None
+    if robot == "paper":
+        path = tmp_path / "paper.urdf"
+        path.write_text(build_urdf())
+    else:
+        path, args = make_tree(tmp_path), {"wheel_tilt": "0.0008", "right_radius": "0.1002"}
+    found = detect(path, xacro_args=args)
+    doc, comments, header = scenario_document(found, tmp_path / "case.toml", args)
+    lines = to_toml(doc, header=header, comments=comments).splitlines()
+    noted = {key for key, notes in found.notes.items() if notes}
+    assert {"start", "task", "push", "robot.wheel_joints", "robot.arm_joints", "robot.end_frame"} <= noted
+    for key in noted:
+        table, _, name = key.partition(".")
+        at = lines.index(f"[{table}]")
+        if name:
+            at = next(i for i in range(at + 1, len(lines)) if lines[i].startswith(f"{name} = "))
+        written = [f"# init: {note}" for note in found.notes[key]]
+        assert lines[at - len(written):at] == written, key
+    assert sum(line.startswith("# init: ") for line in lines) == sum(len(found.notes[key]) for key in noted)
+
+
 def test_init_accepts_rounded_axes_and_unequal_radii_and_says_so(tree, tmp_path):
     """A right wheel rolled by 0.8 mrad (a file's 1.57 for pi/2) and radii 0.1002 / 0.1 m: init writes a
     wheel_axis_tolerance and the mean radius, each with a note, and the xacro arguments, so that the scenario
