@@ -410,7 +410,10 @@ def resolve_meshes(xml: str, package_dirs: Sequence[str], packages: PackageIndex
                    placeholders: bool = False) -> tuple[str, list[str]]:
     """``xml`` with every visual mesh that exists named by its absolute path, and the mesh file
     names that do not exist. With ``placeholders``, a missing mesh's geometry becomes a primitive
-    (:func:`_placeholder`); else it is left as it is, for Pinocchio's loader to report."""
+    (:func:`_placeholder`); else it is left as it is, for Pinocchio's loader to report.
+
+    Raises:
+        UrdfError: a visual ``<mesh>`` names no file (naming its link)."""
     root = ET.fromstring(xml)
     missing: list[str] = []
     changed = False
@@ -418,8 +421,10 @@ def resolve_meshes(xml: str, package_dirs: Sequence[str], packages: PackageIndex
         for visual in link.findall("visual"):
             geometry = visual.find("geometry")
             mesh = geometry.find("mesh") if geometry is not None else None
-            if geometry is None or mesh is None or not mesh.get("filename"):
+            if geometry is None or mesh is None:
                 continue
+            if not mesh.get("filename"):  # urdfdom would drop the visual, or the loader name the URDF's folder
+                raise UrdfError(f"link {link.get('name')!r}: a visual <mesh> names no file (give it a filename)")
             filename = mesh.get("filename", "")
             found = mesh_file(filename, package_dirs, packages)
             if found is not None:

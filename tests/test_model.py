@@ -455,6 +455,27 @@ def test_a_file_url_mesh_that_exists_is_found(tmp_path):
     assert filenames == [str(stl.resolve())]
 
 
+@pytest.mark.parametrize("placeholders", [False, True])
+@pytest.mark.parametrize("mesh", ['<mesh/>', '<mesh filename=""/>'])
+def test_a_visual_mesh_naming_no_file_is_an_error_naming_its_link(tmp_path, mesh, placeholders):
+    """A visual ``<mesh>`` without a file name (no ``filename``, or an empty one) cannot be drawn, placeholders
+    or not: the visual geometry is a UrdfError naming the link (it used to vanish from the drawing with
+    urdfdom's C++ lines on the terminal, or to be reported as the mesh "<the URDF's folder>/" of no link)."""
+    from mm_pin.description import resolve_meshes
+
+    def unnamed(root):
+        geometry = _link(root, "link2").find("visual/geometry")
+        for shape in list(geometry):
+            geometry.remove(shape)
+        geometry.append(ET.fromstring(mesh))
+
+    with pytest.raises(UrdfError, match=r"^link 'link2': a visual <mesh> names no file"):
+        resolve_meshes(_edit(unnamed), [str(tmp_path)], placeholders=placeholders)
+    robot = MobileManipulator.from_urdf(_write(tmp_path, "unnamed.urdf", unnamed))  # the model needs no mesh
+    with pytest.raises(UrdfError, match=r"link 'link2': a visual <mesh> names no file"):
+        robot.visual_model(placeholders=placeholders)
+
+
 def test_a_missing_mesh_is_drawn_as_the_collision_shape_not_another_visual(tmp_path):
     """The placeholder of a missing visual mesh is the link's collision shape (a sphere here), even when
     the link has a second visual of another primitive (a box) listed before the collision."""
