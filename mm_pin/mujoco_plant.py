@@ -208,7 +208,7 @@ def _link_of(model: pin.Model, joint: int) -> str | None:
     """The name of the link that ``joint`` moves (the body frame right after the joint's own frame)."""
     for frame in model.frames:
         if (frame.type == pin.FrameType.BODY and frame.parentJoint == joint
-                and model.frames[frame.previousFrame].type != pin.FrameType.BODY):
+                and model.frames[frame.parentFrame].type != pin.FrameType.BODY):
             return str(frame.name)
     return None
 
