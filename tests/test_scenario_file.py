@@ -594,3 +594,38 @@ def test_a_line_tasks_start_and_velocity_are_the_scenarios_line_each_on_its_own(
         assert v.tolist() == list(line_velocity) and not a.any(), text
         task = spec.complete(built, scenario)["task"]
         assert task == {"kind": "line", "start": list(line_start), "velocity": list(line_velocity)}, text
+
+
+def test_the_document_of_a_run_of_the_paper_robot_with_other_parameters_rebuilds_them(tmp_path):
+    """``scenario_from_run`` of the paper's robot with parameters other than Table 1's writes them under
+    ``[robot] params``: the document, written and read back, builds a robot with those parameters (and the
+    same coordinates' names); Table 1's robot writes no ``params`` at all."""
+    from mm_pin import PaperParams
+    from mm_pin.scenario_file import scenario_from_run
+
+    params = PaperParams(d=0.12, l1=0.5, l2=0.3, m1=3.0, m2=2.0, xb=0.08, yb=0.05)
+    robot = MobileManipulator.paper(params)
+    doc = scenario_from_run(robot, scenario_for(robot))
+    assert doc["robot"]["preset"] == "paper" and doc["robot"]["params"] == params.as_dict()
+    again = load_scenario(_write(tmp_path, to_toml(doc))).build_robot()
+    assert again.params == params and again.names == robot.names
+    table1 = MobileManipulator.paper()
+    assert "params" not in scenario_from_run(table1, scenario_for(table1))["robot"]
+
+
+def test_line_of_finds_the_key_then_its_table_then_nothing():
+    """``line_of`` gives the 1-based line of a dotted key's assignment inside its table (not the same name in
+    another table), of a sub-table's own header, or, for a key absent from a table that is there, the
+    table's header line; ``None`` for a table that is not there. ``prefix`` names the enclosing table."""
+    from mm_pin.scenario_file import line_of
+
+    text = '[robot]\npreset = "paper"\n\n[gains]\nkv = 3\nkp = 4\n[run.options]\nrtol = 1e-6\n'
+    assert line_of(text, "robot.preset") == 2
+    assert line_of(text, "gains.kp") == 6 and line_of(text, "gains.kv") == 5
+    assert line_of(text, "run.options") == 7  # a sub-table: its header
+    assert line_of(text, "gains.posture") == 4  # absent from [gains]: the table's header
+    assert line_of(text, "robot.kp") == 1  # kp is set, but in [gains], not in [robot]
+    assert line_of(text, "limits.source") is None and line_of("", "gains.kp") is None
+    nested = text.replace("[", "[scenario.")
+    assert line_of(nested, "gains.kp", prefix="scenario.") == 6
+    assert line_of(nested, "gains.posture", prefix="scenario.") == 4
