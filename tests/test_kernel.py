@@ -875,3 +875,16 @@ def test_a_cached_kernel_is_an_extension_module_that_pythons_import_system_finds
     assert built.with_suffix(".sha256").read_text().strip() == K._digest(built)
     monkeypatch.setattr(K, "_MODULES", {})
     assert K._load(name, generate).__name__ == name and generated == [name]  # from the cache
+
+
+def test_the_fast_sampled_loop_stopped_by_the_step_budget_says_so_and_where(monkeypatch):
+    """The compiled sampled loop over the solver's step budget (MAX_SOLVER_STEPS, read at each run) ends
+    ``solver_failed`` as the Python loop does, its message naming the guard and a time within the run."""
+    import mm_pin.simulate as sim
+
+    robot = MobileManipulator.paper()
+    monkeypatch.setattr(sim, "MAX_SOLVER_STEPS", 0.24)
+    res = simulate(robot, DecouplingController(robot), duration=0.1, dt=0.1, control_rate=10.0, backend="fast")
+    assert res.metadata["backend"] == "fast" and res.status == "solver_failed"
+    found = re.search(r"^the solver took more than 0\.24 steps by t=(\S+) s: the motion is far too fast", res.message)
+    assert found is not None and 0.0 <= float(found.group(1)) <= 0.1

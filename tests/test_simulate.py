@@ -779,6 +779,27 @@ def test_the_cost_estimate_names_the_fastest_gain_and_the_steps_it_forces(robot)
     assert (cost.rate, cost.fastest, cost.min_steps) == (50.0, "observer gain=50 1/s", 25.0)
 
 
+def test_the_cost_estimate_counts_a_redundant_arms_posture_gains(tmp_path):
+    """A redundant arm's posture law is part of the closed loop: its largest ``sqrt(posture_kp)`` or
+    ``posture_kv`` (the largest entry, not the first) is the fastest rate when it tops the task gains, named
+    with its unit; below them it changes nothing."""
+    from test_symbolic import small_robot
+
+    from mm_pin.simulate import estimate_cost
+
+    robot = small_robot(tmp_path, "planar3")
+    line = FunctionTrajectory(lambda t: (np.zeros(2), np.zeros(2), np.zeros(2)))
+    ctrl = DecouplingController(robot, line, posture_kp=[1.0, 4.0, 2.0], posture_kv=[3.0, 30.0, 2.0])
+    assert ctrl.redundant
+    cost = estimate_cost(robot, ctrl, 2.0, 0.1)
+    assert (cost.rate, cost.fastest, cost.min_steps) == (30.0, "posture_kv=30 1/s", 15.0)
+    ctrl = DecouplingController(robot, line, posture_kp=[1.0, 2500.0, 4.0], posture_kv=2.0)
+    cost = estimate_cost(robot, ctrl, 2.0, 0.1)
+    assert (cost.rate, cost.fastest, cost.min_steps) == (50.0, "posture_kp=2500 1/s^2", 25.0)
+    slow = DecouplingController(robot, line, posture_kp=4.0, posture_kv=2.0)  # below kv = 10
+    assert estimate_cost(robot, slow, 2.0, 0.1).fastest == "kv=10 1/s"
+
+
 def test_the_cost_estimate_counts_the_runs_arrays(robot):
     """The memory estimate is, per sample, the result's arrays, the run's states (``[coords, zeta, E]``) and one
     working torque row, 8 bytes a number."""
