@@ -1019,3 +1019,28 @@ def test_the_qp_solves_for_the_actuator_torques_of_an_input_matrix_other_than_th
         assert np.max(np.abs(rd.P @ step.zeta_dot - force)) <= 1e-8 * max(1.0, float(np.max(np.abs(force))))
         active += int(bounded.last["tau_active"].any())
     assert active >= 3
+
+
+def test_the_unconstrained_optimum_past_a_bound_by_at_most_the_tolerance_is_taken_as_it_is(monkeypatch) -> None:
+    """From the guess "no row held", an optimum past a bound by up to PRIMAL_TOLERANCE (of max(1, |C x|)),
+    on either side, is the answer with no row held; past it by twice that, each broken row joins at the
+    bound it breaks (the first correction is right: two KKT solves in all) and the answer sits on it."""
+    from mm_pin.qp import PRIMAL_TOLERANCE, _active_set_solve, _Held
+
+    H, g = np.eye(2), np.zeros(2)  # the unconstrained optimum is x = 0
+    none = (np.zeros((0, 2)), np.zeros(0))
+    C = np.eye(2)
+    for past in (0.5, 1.0):
+        for lo, hi in ((np.array([past * PRIMAL_TOLERANCE, -1.0]), np.array([1.0, 1.0])),
+                       (np.array([-1.0, -1.0]), np.array([1.0, -past * PRIMAL_TOLERANCE]))):
+            found = _active_set_solve(H, g, *none, C, lo, hi, _Held.none(2))
+            assert found is not None
+            x, held = found
+            assert held.m == 0 and list(x) == [0.0, 0.0], (past, lo, hi)
+    lo, hi = np.array([2.0 * PRIMAL_TOLERANCE, -1.0]), np.array([1.0, -2.0 * PRIMAL_TOLERANCE])
+    calls = _counting_kkt(monkeypatch)
+    found = _active_set_solve(H, g, *none, C, lo, hi, _Held.none(2))
+    assert found is not None and calls[0] == 2
+    x, held = found
+    assert list(held.at_lo) == [True, False] and list(held.at_hi) == [False, True]
+    assert x[0] == lo[0] and x[1] == hi[1]
