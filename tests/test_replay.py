@@ -2544,3 +2544,21 @@ def test_a_spatial_arms_p0_marker_floats_above_the_robots_highest_pose(robot):
     tops = [float(_geometry_corners(ur5.model, visuals, scene.q[[k]])[:, 2].max()) for k in range(scene.size)]
     assert scene.size == 6 and tops[-1] > tops[0] + 0.05  # the arm rises
     np.testing.assert_allclose(scene.p0[:, 2], max(tops) + _ABOVE_ROBOT, rtol=1e-12)
+
+
+def test_the_pages_animation_plays_each_frame_at_its_simulated_time(robot):
+    """Every clip of the page's animation runs at the frames' rate, so that a key (at its frame's number)
+    plays at its frame's time from the first one: ``key / fps = t_k - t_0`` on every track, for rates other
+    than meshcat's default of 30."""
+    table = synthetic_result(duration=2.0, rate=20.0)
+    for fps in (5.0, 8.0):
+        scene, html = _scene_page(robot, table, fps)
+        frames = scene.frames
+        [anim] = [c for c in _commands(html) if c["type"] == "set_animation"]
+        assert len(anim["animations"]) > 5
+        for entry in anim["animations"]:
+            clip = entry["clip"]
+            assert clip["fps"] == fps, entry["path"]
+            for track in clip["tracks"]:
+                times = np.array([k["time"] for k in track["keys"]]) / clip["fps"]
+                np.testing.assert_allclose(times, frames.t - frames.t[0], atol=1e-6)
