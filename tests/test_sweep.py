@@ -1728,3 +1728,13 @@ def test_a_dask_sweep_keeps_two_cases_a_worker_thread_in_flight(tmp_path, monkey
         assert client.first_look == window and client.submitted == 16 and len(rows) == 16
         said = "sweep: the scheduler has no workers yet; the cases wait for them" in capsys.readouterr().err
         assert said == (not workers)
+
+
+def test_specs_of_different_cases_have_different_hashes():
+    """The spec's hash tells a journal's cases apart from another spec's: 300 specs of one case each, differing in
+    one gain only, give 300 different hashes (a hash of a few bits would repeat among so many), each the same
+    when the spec is parsed again."""
+    specs = [{"base": {"duration": 1.0}, "grid": {"kp": [1.0 + 0.5 * i]}} for i in range(300)]
+    digests = [sweep.parse_spec(spec).digest for spec in specs]
+    assert len(set(digests)) == len(specs)
+    assert sweep.parse_spec(specs[7]).digest == digests[7]
