@@ -307,6 +307,35 @@ def test_init_does_not_call_a_vertical_spinner_on_the_platform_a_wheel(tmp_path)
     assert "lidar_spin: not on the arm" in note, note
 
 
+def test_init_calls_a_caster_swivel_on_the_platform_a_caster_and_a_third_wheel_a_wheel(tmp_path):
+    """A caster's swivel (about z, so no wheel candidate, its link no wheel) is described as a wheel or
+    caster by its name alone; a third wheel found by its cylinder (a roller, neither joint nor link named
+    wheel or caster) is described so because it is a wheel candidate: each clause of the test on its own."""
+    import xml.etree.ElementTree as ET
+
+    def casters(root):
+        for link_name, joint_name, xyz, axis, shape in (
+                ("fork", "caster_swivel", "-0.2 0 0.0", "0 0 1", ("box", {"size": "0.03 0.03 0.03"})),
+                ("roller", "rear_roller", "-0.3 0 -0.05", "0 1 0",
+                 ("cylinder", {"radius": "0.05", "length": "0.02"}))):
+            link = ET.SubElement(root, "link", name=link_name)
+            visual = ET.SubElement(link, "visual")
+            ET.SubElement(visual, "origin", xyz="0 0 0", rpy="1.5707963267948966 0 0" if shape[0] == "cylinder"
+                          else "0 0 0")
+            ET.SubElement(ET.SubElement(visual, "geometry"), shape[0], **shape[1])
+            joint = ET.SubElement(root, "joint", name=joint_name, type="continuous")
+            ET.SubElement(joint, "parent", link="platform")
+            ET.SubElement(joint, "child", link=link_name)
+            ET.SubElement(joint, "origin", xyz=xyz, rpy="0 0 0")
+            ET.SubElement(joint, "axis", xyz=axis)
+
+    found = detect(_paper_edit(tmp_path, casters))
+    assert {"caster_swivel", "rear_roller"} <= set(found.locked)
+    [note] = found.notes["robot.locked"]
+    assert "caster_swivel: a wheel or caster (passive)" in note, note
+    assert "rear_roller: a wheel or caster (passive)" in note, note
+
+
 def _start_joint_values(path, found):
     """The joint values [rad] (Pinocchio's ``q``, by arm joint name) of the start posture ``found`` names."""
     from mm_pin.model import MobileManipulator
