@@ -325,6 +325,19 @@ def test_limits_describe_every_joint_with_its_units(tiago: MobileManipulator) ->
     assert doc["joints"]["wheel_right_joint"]["units"]["velocity"] == "rad/s"
 
 
+def test_each_joint_has_the_units_of_its_kind(tiago: MobileManipulator) -> None:
+    """Both wheels and every revolute arm joint are in N m, rad/s and rad; each prismatic joint (the
+    torso lift) in N, m/s and m: the units follow each joint, in ``zeta`` order."""
+    limits = limits_of(tiago)
+    revolute, prismatic = ("N m", "rad/s", "rad"), ("N", "m/s", "m")
+    kinds = [False, False, *tiago.prismatic]
+    assert len(limits.units) == len(limits.joints) == tiago.nzeta == len(kinds)
+    assert any(kinds), "the TIAGo's torso lift is prismatic"
+    for joint, units, is_prismatic in zip(limits.joints, limits.units, kinds, strict=True):
+        assert units == (prismatic if is_prismatic else revolute), joint
+    assert limits.units[limits.index("wheel_left_joint")] == revolute
+
+
 def _hand_limits(**changes: object):
     """Limits of three hand-named joints (two wheels, one arm joint), with ``changes`` to its fields."""
     from mm_pin.limits import Limits
