@@ -1,6 +1,7 @@
 """The mm-pin command line."""
 
 import json
+import sys
 from typing import Any
 
 import numpy as np
@@ -445,6 +446,19 @@ def test_the_reference_is_written_by_its_module_and_refuses_a_wrong_call(tmp_pat
     assert clidoc_main([]) == 2 and clidoc_main(["a", "b"]) == 2
     assert "usage: python -m mm_pin.clidoc FILE" in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cli.md"]
+
+
+def test_the_reference_module_takes_its_file_from_the_command_line(monkeypatch, capsys):
+    """Called with no list, ``main`` reads the file from ``sys.argv`` after the program's name (as
+    ``python -m mm_pin.clidoc -`` gives it): the one argument, not the program's name nor nothing."""
+    from mm_pin.clidoc import main as clidoc_main
+    from mm_pin.clidoc import reference
+
+    monkeypatch.setattr(sys, "argv", ["python -m mm_pin.clidoc", "-"])
+    assert clidoc_main() == 0
+    assert capsys.readouterr().out == reference()
+    monkeypatch.setattr(sys, "argv", ["python -m mm_pin.clidoc"])
+    assert clidoc_main() == 2
 
 
 class _Recorded(Exception):
