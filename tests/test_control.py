@@ -114,6 +114,18 @@ def test_bad_options_raise(robot, kw):
         DecouplingController(robot, **kw)
 
 
+@pytest.mark.parametrize("kw", [{"kp": -1.0}, {"kv": [1, 2, 3]}, {"compensate": "yes"}, {"paper_D": 2},
+                                {"cond_limit": 0.5}, {"cond_limit": np.nan}, {"posture_kp": 0.0},
+                                {"posture_kv": -2.0}])
+def test_a_bad_option_is_named_by_its_keyword(robot, kw):
+    """A bad option's InputError starts with the keyword as the caller spells it (case and all), so the
+    message names the argument to fix and no other."""
+    [(name, value)] = kw.items()
+    with pytest.raises(InputError) as info:
+        DecouplingController(robot, **kw)
+    assert str(info.value).startswith(f"{name} must be "), str(info.value)
+
+
 def test_general_condition_number_matches_numpy():
     """The closed-form condition number of a block-diagonal Phi with a wide 2- or 3-row arm block
     equals the ratio of numpy's extreme singular values."""
