@@ -1589,6 +1589,22 @@ def test_overlay_colours_tell_their_meanings_apart(robot):
     assert len({colour[n] for n in meanings}) == len(meanings), colour
 
 
+def test_visibility_tracks_are_boolean_tracks_of_booleans(robot):
+    """Every animated ``.visible`` track (a limit marker's and both force arrows') is declared to the
+    browser as a ``boolean`` track and carries only booleans: three.js builds a stepwise
+    BooleanKeyframeTrack from that type, so a missing or other type would make the page blend or drop them."""
+    table = dict(synthetic_result(duration=2.0, rate=20.0), tau1=np.full(41, 2000.0))  # arm_joint1 at its limit
+    _, html = _scene_page(robot, table, 5.0)
+    [anim] = [c for c in _commands(html) if c["type"] == "set_animation"]
+    visible = {a["path"]: track for a in anim["animations"] for track in a["clip"]["tracks"]
+               if track["name"] == ".visible"}
+    for name in ("limit_arm_joint1", "force_P0", "force_end"):
+        track = visible[OVERLAYS + name]
+        assert track["type"] == "boolean", (name, track["type"])
+        assert track["keys"] and all(type(key["value"]) is bool for key in track["keys"]), name
+    assert any(key["value"] for key in visible[OVERLAYS + "limit_arm_joint1"]["keys"])
+
+
 def _force_table() -> dict[str, np.ndarray]:
     """Two seconds of the paper's robot driving along x: on P0 a force (60, 80) N for 0.5 <= t < 1.0 and a
     tenth of a micronewton later; on the end point (0, -50) N from t = 1.5 on."""
