@@ -327,6 +327,9 @@ def inertial_problems(inertial: ET.Element) -> list[str]:
     inertia_el = inertial.find("inertia")
     if mass_el is None or inertia_el is None:
         return ["<inertial> needs both <mass> and <inertia>"]
+    absent = [k for k in _INERTIA_KEYS if inertia_el.get(k) is None]
+    if absent:  # Pinocchio's URDF parser prints an error and drops the tensor
+        return [f"<inertia> lacks {', '.join(absent)} (a URDF inertia has all six entries)"]
     try:
         mass = float(mass_el.get("value", "nan"))
         ixx, ixy, ixz, iyy, iyz, izz = (float(inertia_el.get(k, "0")) for k in _INERTIA_KEYS)
@@ -363,7 +366,7 @@ def check_inertials(xml: str) -> None:
 
     Accepted: links without ``<inertial>`` and massless links (mass 0 with all six tensor
     entries 0), which are frames; point masses and other positive semi-definite tensors.
-    Rejected, per link: a missing ``<mass>`` or ``<inertia>``, a value that is not a number,
+    Rejected, per link: a missing ``<mass>`` or ``<inertia>`` or tensor entry, a value that is not a number,
     a negative or non-finite mass, a mass of 0 with a nonzero tensor, a non-finite tensor, a
     principal moment below ``-tol``, and principal moments ``I_a <= I_b <= I_c`` with
     ``I_a + I_b < I_c - tol`` (the triangle inequality, which every real body satisfies).

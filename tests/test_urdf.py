@@ -190,6 +190,22 @@ def _one_link(mass, ixx=0.0, ixy=0.0, ixz=0.0, iyy=0.0, iyz=0.0, izz=0.0, name="
     )
 
 
+def test_an_inertia_without_all_six_entries_is_rejected(capfd):
+    """An ``<inertia>`` missing an off-diagonal entry is an InertiaError naming the entry: Pinocchio's URDF
+    parser does not read it as 0 but prints an error and drops the whole tensor (the given diagonal too: the
+    link loads as a point mass), so the check must not pass it (a missing entry is not a zero)."""
+    xml = _one_link(2.0, ixx=1.0, iyy=1.0, izz=1.0).replace(' ixy="0.0"', "").replace(' iyz="0.0"', "")
+    assert ' ixy="' not in xml and ' ixz="0.0"' in xml
+    with pytest.raises(InertiaError, match=r"lacks ixy, iyz") as info:
+        check_inertials(xml)
+    assert info.value.link == "body"
+    model = pin.buildModelFromXML(xml)
+    assert max(i.mass for i in model.inertias) == 2.0
+    assert all(not i.inertia.any() for i in model.inertias)  # ixx = iyy = izz = 1 given, none loaded
+    capfd.readouterr()
+    check_inertials(_one_link(2.0, ixx=1.0, iyy=1.0, izz=1.0))  # the same body with its zeros written: accepted
+
+
 def _diag(a, b, c):
     return {"ixx": a, "iyy": b, "izz": c}
 
