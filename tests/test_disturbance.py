@@ -157,3 +157,19 @@ def test_the_derivative_check_is_relative_to_the_size_of_the_motion(scale):
     assert FunctionTrajectory(circle).check_derivatives(times) < 1e-6
     off = FunctionTrajectory(lambda t: circle(t, 1.01)).check_derivatives(times)
     assert 0.004 < off < 0.011
+
+
+def test_a_function_trajectory_is_always_called_with_a_float_time():
+    """``FunctionTrajectory`` promises its function ``f(float)``: ``check_derivatives`` and ``samples`` given
+    integer times still call it with floats (an integer ``t`` would break a user's ``(1 + t) ** -1``, numpy
+    refusing integers to negative powers), and the check of ``p = 1 / (1 + t)`` is then exact to 1e-6."""
+    seen = []
+
+    def decay(t):
+        seen.append(t)
+        return (((1.0 + t) ** -1, 0.0), (-((1.0 + t) ** -2), 0.0), (2.0 * (1.0 + t) ** -3, 0.0))
+
+    trajectory = FunctionTrajectory(decay)
+    assert trajectory.check_derivatives(np.array([0, 1, 2])) < 1e-6
+    assert trajectory.samples(np.array([0, 1, 2])).shape == (3, 6)
+    assert seen and all(isinstance(t, float) for t in seen), {type(t) for t in seen}
