@@ -614,6 +614,20 @@ def test_wrong_types_through_the_api(make, error, message):
     assert isinstance(info.value, error)
 
 
+def test_a_task_point_given_as_another_numeric_sequence_is_planar():
+    """A line's start or a circle's centre given as a numeric sequence that is not a tuple, list or array
+    (``array.array``, ``range``) is read as a 2-D point, and a lone number is refused as not one: the size
+    rule falls back to the planar task."""
+    import array
+
+    from mm_pin.trajectory import Line
+
+    assert Line(array.array("d", (0.6, 0.0)), (0.5, 0.5)).start == (0.6, 0.0)
+    assert Circle(centre=range(2)).centre == (0.0, 1.0)
+    with pytest.raises(InputError, match=r"start must have shape \(2,\)"):
+        Line(0.6, (0.5, 0.5))
+
+
 def test_absurd_noise_and_task_speed_are_named(tmp_path):
     """Noise of 1e300 (it used to end as 'Phi singular, theta2=1.3e300') and a task line at 1e300 m/s are refused."""
     from mm_pin.imperfections import MAX_NOISE_STD, MeasurementNoise
