@@ -87,13 +87,13 @@ def test_numpy_scalars_are_parameters():
     [
         ({"method": "OdeSolver"}, "unknown integration method 'OdeSolver'"),
         ({"method": 3}, "unknown integration method 3"),
-        ({"max_step": 0.0}, "max_step must be a number > 0"),
-        ({"max_step": "big"}, "max_step must be a number > 0"),
+        ({"max_step": 0.0}, r"max_step must be a number > 0 \[s\]"),
+        ({"max_step": "big"}, r"max_step must be a number > 0 \[s\] \(inf for no limit\)"),
         ({"disturbance": 5.0}, "disturbance must be a Disturbance or a function"),
     ],
 )
 def test_bad_simulation_options(paper, kwargs, message):
-    """A solver base class, a zero step, a number as disturbance: InputErrors naming them."""
+    """A solver base class, a zero step, a number as disturbance: InputErrors naming them (a step with its unit)."""
     with pytest.raises(InputError, match=message):
         simulate(paper, DecouplingController(paper), duration=0.1, **kwargs)
 

@@ -156,7 +156,7 @@ def test_noise_is_seeded(paper):
 @pytest.mark.parametrize(
     ("options", "message"),
     [
-        ({"control_rate": 0.0}, "control_rate must be a finite number > 0"),
+        ({"control_rate": 0.0}, r"control_rate must be a finite number > 0 \[1/s\]"),
         ({"control_rate": float("nan")}, "control_rate must be a finite number > 0"),
         ({"control_rate": "fast"}, "control_rate must be a finite number > 0"),
         ({"control_rate": 1e9}, "more than 1e7 control samples"),
