@@ -1630,7 +1630,7 @@ def test_a_sweeps_options_are_checked_before_anything_runs(tmp_path, monkeypatch
 
 class _InlinePool:
     """Stands for ProcessPoolExecutor: runs each submitted case at once, here; a case with kp = 20 cannot
-    be sent (its future fails), one with kp = 30 finds the pool broken."""
+    be sent (its future fails), one with kp = 30 finds the pool broken, one with kp = 80 too with a long cause."""
 
     made: list[_InlinePool] = []
 
@@ -1650,6 +1650,8 @@ class _InlinePool:
             future.set_exception(TypeError("cannot pickle the case"))
         elif params["kp"] == 30.0:
             future.set_exception(BrokenProcessPool("a worker died\n  abruptly"))
+        elif params["kp"] == 80.0:
+            future.set_exception(BrokenProcessPool("died: " + "traceback line " * 100))
         else:
             future.set_result(fn(params))
         return future
@@ -1687,6 +1689,22 @@ def test_a_pool_sweep_journals_its_rows_and_reports_a_lost_case_or_a_broken_pool
     kept = (tmp_path / "b" / sweep.JOURNAL_NAME).read_text().splitlines()[1:]
     assert sorted(json.loads(line)["case"] for line in kept) == [0, 3]  # (in the order they came back)
     assert _InlinePool.made[-1].shutdowns == [False]  # stopped at once
+
+
+def test_a_broken_pools_long_cause_is_cut_to_one_short_line(tmp_path, monkeypatch):
+    """A broken pool whose cause is a 1500-character text is reported with the cause cut to its first 157
+    characters and "..." (160 in all), and the advice that follows is still there in full: the error stays
+    a readable line however long the worker's dying words."""
+    import concurrent.futures
+
+    monkeypatch.setattr(sweep, "run_case", _instant_case)
+    monkeypatch.setattr(concurrent.futures, "ProcessPoolExecutor", _InlinePool)
+    cause = " ".join(("died: " + "traceback line " * 100).split())
+    with pytest.raises(sweep.ExecutorError) as info:
+        sweep.run_sweep({"grid": {"kp": [10.0, 80.0]}}, tmp_path / "a", workers=2, progress=False)
+    message = str(info.value)
+    assert f"(BrokenProcessPool: {cause[:157]}...): a worker process died" in message
+    assert cause[:158] not in message and "if __name__ == '__main__':" in message
 
 
 class _CountingClient(_InlineClient):
