@@ -300,6 +300,24 @@ def _record_runs(monkeypatch) -> tuple[list, list]:
     return controllers, runs
 
 
+def test_a_base_scenario_whose_limits_name_no_source_reads_the_urdfs_limits():
+    """A base scenario built in code whose ``limits`` has no ``source`` (only a torque table, or nothing)
+    gives the limit-aware cases the URDF's limits, as ``mm-pin simulate --scenario`` reads such a scenario
+    (and as the field's default says), with the table's efforts on top."""
+    import dataclasses
+
+    from mm_pin.limits import limits_of
+
+    base = sweep.as_scenario({**PAPER_CASE, "controller": {"kind": "qp"}})
+    robot = sweep._scenario_robot(base)
+    urdf = limits_of(robot, "urdf")
+    bare = sweep._scenario_limits(robot, dataclasses.replace(base, limits={}))
+    assert np.array_equal(bare.velocity, urdf.velocity) and np.array_equal(bare.effort, urdf.effort)
+    assert np.array_equal(bare.lower, urdf.lower) and np.array_equal(bare.upper, urdf.upper)
+    tabled = sweep._scenario_limits(robot, dataclasses.replace(base, limits={"torque_limit": {"arm_joint1": 9.0}}))
+    assert np.array_equal(tabled.velocity, urdf.velocity) and 9.0 in tabled.effort.tolist()
+
+
 def test_a_scenarios_controller_limits_and_solver_options_reach_each_case(monkeypatch, tmp_path):
     """A sweep on a scenario gives each case the scenario's start, task and solver options (method, rtol, atol),
     and, with its limit-aware controller, the singularity policy, the per-joint torque table and the scaled
