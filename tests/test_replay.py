@@ -1905,6 +1905,34 @@ def test_the_server_reports_its_urls_runs_in_a_session_of_its_own_and_knows_its_
         assert not server.running() and registered == [] and _gone(pid)
 
 
+@pytest.mark.skipif(not Path("/proc/self/fd/0").exists(), reason="reads the child's stdin from /proc")
+def test_the_server_does_not_share_its_owners_stdin(tmp_path, monkeypatch):
+    """The server process reads nothing from its owner's standard input: its stdin is /dev/null even when
+    the owner's is a pipe (here fd 0 is swapped for one), so it never takes a line typed at the owner's
+    prompt nor holds the owner's pipe open."""
+    import types
+
+    from mm_pin import viewer
+
+    script = (f'readlink /proc/self/fd/0 > {tmp_path}/stdin\n'
+              'echo "zmq_url=tcp://127.0.0.1:6001"\necho "web_url=http://127.0.0.1:7001/static/"\nexec sleep 600\n')
+    monkeypatch.setattr(viewer.sys, "executable", str(_fake_python(tmp_path, script)))
+    registered: list = []
+    monkeypatch.setattr(viewer, "atexit", types.SimpleNamespace(register=registered.append,
+                                                                unregister=registered.remove))
+    read, write = os.pipe()
+    saved = os.dup(0)
+    try:
+        os.dup2(read, 0)
+        with LoopbackMeshcatServer(startup_timeout=HANG_LIMIT_S):
+            pass
+    finally:
+        os.dup2(saved, 0)
+        for fd in (saved, read, write):
+            os.close(fd)
+    assert (tmp_path / "stdin").read_text().strip() == os.devnull
+
+
 def test_a_server_that_does_not_start_in_time_is_an_error_and_is_stopped(tmp_path, monkeypatch):
     """A server that reports its ZMQ URL but never its web URL is an MmPinError once the start-up time
     is over, and its process is ended; one that exits silently is an error saying it left no output."""
