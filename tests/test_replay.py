@@ -1862,6 +1862,20 @@ def test_the_ground_grid_is_whole_cells_on_round_lines_around_the_motion_and_its
 
 
 # ---------------------------------------------------------------------------- the live viewer, stand-ins
+def _serve_with_fake_python(tmp_path, monkeypatch, script: str) -> list:
+    """The live viewer's server started as ``script`` (:func:`_fake_python`), with ``atexit`` replaced by a
+    list of the functions registered, which is returned."""
+    import types
+
+    from mm_pin import viewer
+
+    monkeypatch.setattr(viewer.sys, "executable", str(_fake_python(tmp_path, script)))
+    registered: list = []
+    monkeypatch.setattr(viewer, "atexit", types.SimpleNamespace(register=registered.append,
+                                                                unregister=registered.remove))
+    return registered
+
+
 def _fake_python(folder: Path, script: str) -> Path:
     """An executable standing in for the Python that starts the meshcat server (``sh`` running ``script``;
     its arguments: ``-u -c CODE OWNER_PID``)."""
@@ -1876,17 +1890,11 @@ def test_the_server_reports_its_urls_runs_in_a_session_of_its_own_and_knows_its_
     its PYTHONPATH (before the one set, nothing more when none was), in a session of its own (Ctrl-C at the terminal
     reaches its owner only); the URLs it prints are read whole (an '=' in a URL kept), the process is
     registered to stop at exit, and stopping ends it and unregisters that."""
-    import types
-
     import mm_pin
-    from mm_pin import viewer
 
     script = (f'echo "$4" > {tmp_path}/owner\necho "$PYTHONPATH" > {tmp_path}/path\n'
               'echo "zmq_url=tcp://127.0.0.1:6001"\necho "web_url=http://127.0.0.1:7001/static/?a=b"\nexec sleep 600\n')
-    monkeypatch.setattr(viewer.sys, "executable", str(_fake_python(tmp_path, script)))
-    registered: list = []
-    monkeypatch.setattr(viewer, "atexit", types.SimpleNamespace(register=registered.append,
-                                                                unregister=registered.remove))
+    registered = _serve_with_fake_python(tmp_path, monkeypatch, script)
     package = str(Path(mm_pin.__file__).resolve().parent.parent)
     for python_path, expected in ((None, package), ("/elsewhere", f"{package}{os.pathsep}/elsewhere")):
         if python_path is None:
@@ -1910,16 +1918,9 @@ def test_the_server_does_not_share_its_owners_stdin(tmp_path, monkeypatch):
     """The server process reads nothing from its owner's standard input: its stdin is /dev/null even when
     the owner's is a pipe (here fd 0 is swapped for one), so it never takes a line typed at the owner's
     prompt nor holds the owner's pipe open."""
-    import types
-
-    from mm_pin import viewer
-
     script = (f'readlink /proc/self/fd/0 > {tmp_path}/stdin\n'
               'echo "zmq_url=tcp://127.0.0.1:6001"\necho "web_url=http://127.0.0.1:7001/static/"\nexec sleep 600\n')
-    monkeypatch.setattr(viewer.sys, "executable", str(_fake_python(tmp_path, script)))
-    registered: list = []
-    monkeypatch.setattr(viewer, "atexit", types.SimpleNamespace(register=registered.append,
-                                                                unregister=registered.remove))
+    _serve_with_fake_python(tmp_path, monkeypatch, script)
     read, write = os.pipe()
     saved = os.dup(0)
     try:
