@@ -1109,3 +1109,54 @@ def test_the_friction_use_of_a_lightly_loaded_wheel_is_its_friction_over_its_own
     single = mp._Grip()
     single.update(0.0, _wheel_sample(normal=(0.2, 0.2), friction=((0.0, 0.06), (0.036, 0.048))), 0.5)
     assert single.summary()["peak_friction_use"] == pytest.approx([0.6, 0.6], rel=1e-12)
+
+
+def test_a_grip_case_without_a_plant_builds_one_from_the_robot_and_its_settings(paper, monkeypatch):
+    """``run_case`` with no ``plant`` builds the MuJoCo plant of ``robot`` with ``settings`` and runs on
+    that one (not on ``None``), with the push and the control rate it was given."""
+    built, seen = [], {}
+    settings = mp.ContactSettings(friction=2.0)
+    sentinel = object()
+
+    def build(robot, s=None, **kw):
+        built.append((robot, s))
+        return sentinel
+
+    def fake_run(plant, controller, **kw):
+        seen.update(plant=plant, **kw)
+        return None
+
+    monkeypatch.setattr(mp, "build_mujoco", build)
+    monkeypatch.setattr(mp, "simulate_mujoco", fake_run)
+    mp.run_case(paper, SIMULATION_I, settings, [0.0, 0.0, 0.0, 5.0], control_rate=500.0)
+    assert built == [(paper, settings)]
+    assert seen["plant"] is sentinel and seen["control_rate"] == 500.0
+    assert seen["disturbance"] is not None and seen["duration"] == SIMULATION_I.duration
+
+
+@pytest.mark.parametrize("cases", [("disturbed", "pushed"), ("Disturbed",)])
+def test_simulation_one_on_mujoco_rejects_an_unknown_case_before_building_anything(paper, monkeypatch, cases):
+    """An unknown case name is an ``InputError`` naming it, raised before the MuJoCo plant is built (a
+    typo costs nothing and never runs as some other case)."""
+
+    def build(*args, **kw):
+        raise AssertionError("built a plant for an unknown case")
+
+    monkeypatch.setattr(mp, "build_mujoco", build)
+    with pytest.raises(InputError, match="unknown Simulation I cases") as info:
+        mp.simulation_one_mujoco(paper, SIMULATION_I, cases=cases, ideal=False)
+    assert repr(cases[-1]) in str(info.value)
+
+
+def test_a_mujoco_runs_metadata_holds_the_controllers_settings_but_not_its_condition_limit(paper):
+    """A MuJoCo run's metadata carries the controller's description (gains, ``compensate``, ``paper_D``)
+    as the ideal run's does; only ``cond_limit`` is left out."""
+    plant = mp.build_mujoco(paper)
+    law = DecouplingController(paper, Line(SIMULATION_I.line_start, SIMULATION_I.line_velocity),
+                               kp=(9.0, 9.0, 16.0, 16.0), kv=(6.0, 6.0, 8.0, 8.0), compensate=False)
+    res = mp.simulate_mujoco(plant, law, initial_coordinates=SIMULATION_I.initial_coordinates, duration=0.005,
+                             dt=0.005, announce=False)
+    meta = res.metadata
+    assert meta["kp"] == [9.0, 9.0, 16.0, 16.0] and meta["kv"] == [6.0, 6.0, 8.0, 8.0]
+    assert meta["compensate"] is False and meta["paper_D"] == law.paper_D
+    assert "cond_limit" not in meta
