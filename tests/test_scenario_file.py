@@ -629,3 +629,44 @@ def test_line_of_finds_the_key_then_its_table_then_nothing():
     nested = text.replace("[", "[scenario.")
     assert line_of(nested, "gains.kp", prefix="scenario.") == 6
     assert line_of(nested, "gains.posture", prefix="scenario.") == 4
+
+
+def test_a_robot_error_no_key_explains_is_placed_at_the_robot_table(tmp_path, monkeypatch):
+    """A robot-building failure whose message names none of ``[robot]``'s keys is reported at the
+    ``robot`` table itself (key ``robot``, the line of its ``[robot]`` header)."""
+    from mm_pin.errors import MmPinError
+
+    def fail(*args, **kwargs):
+        raise MmPinError("the model's total mass is not positive")
+
+    monkeypatch.setattr(MobileManipulator, "from_name", fail)
+    path = _write(tmp_path, "[task]\nvelocity = [0.1, 0.0]\n\n[robot]\npreset = \"paper\"\n")
+    with pytest.raises(ScenarioError, match="total mass is not positive") as info:
+        load_scenario(path).build_robot()
+    assert info.value.key == "robot" and info.value.line == 4
+
+
+def test_the_document_of_an_arm_on_platform_run_keeps_its_own_platform_params():
+    """``scenario_from_run`` of an arm mounted on a platform of non-default parameters writes them under
+    ``params``, so the document builds that same platform again (not the default one)."""
+    from mm_pin.params import PaperParams
+    from mm_pin.scenario_file import scenario_from_run
+
+    params = PaperParams(mc=PaperParams().mc * 1.5, xb=PaperParams().xb + 0.02)
+    robot = MobileManipulator.from_name("ur5-on-platform", params)
+    doc = scenario_from_run(robot, scenario_for(robot))
+    assert doc["robot"]["preset"] == "ur5-on-platform" and doc["robot"]["params"]["mc"] == params.mc
+    again = parse_scenario(doc).build_robot()
+    assert again.params == params
+
+
+def test_a_urdf_robot_without_named_arm_joints_takes_the_paper_arms_joint_names(tmp_path):
+    """``[robot] urdf`` with no ``arm_joints`` (and no wheel joints or end frame) uses the paper URDF's
+    names (``arm_joint1``, ``arm_joint2``, ``end_point``): the paper's own URDF builds from the path alone."""
+    from mm_pin.params import PaperParams
+    from mm_pin.urdf import build_urdf
+
+    (tmp_path / "paper.urdf").write_text(build_urdf(PaperParams()), encoding="utf-8")
+    robot = load_scenario(_write(tmp_path, "[robot]\nurdf = \"paper.urdf\"\n")).build_robot()
+    assert tuple(robot.arm_joints) == ("arm_joint1", "arm_joint2")
+    assert tuple(robot.wheel_joints) == ("wheel_right_joint", "wheel_left_joint") and robot.end_frame == "end_point"
