@@ -1044,3 +1044,45 @@ def test_the_unconstrained_optimum_past_a_bound_by_at_most_the_tolerance_is_take
     x, held = found
     assert list(held.at_lo) == [True, False] and list(held.at_hi) == [False, True]
     assert x[0] == lo[0] and x[1] == hi[1]
+
+
+@pytest.mark.parametrize("bound", ["lower", "upper"])
+def test_the_dual_tolerance_is_the_same_at_a_lower_and_an_upper_bound(bound) -> None:
+    """``min 1/2 x^2 + g x`` with ``x`` held at a bound at 0: the held row's multiplier is ``g`` pulling
+    the row toward the bound by ``|g|``. Pulling by 3/4 of DUAL_TOLERANCE (scale 1) keeps the row held
+    (x = 0 on the bound); by 3/2 of it the row leaves (x = -g, off it). Both bounds use the same band:
+    a sign, or a factor on one side's multipliers, shows as one bound keeping or freeing the wrong row."""
+    from mm_pin.qp import DUAL_TOLERANCE, _active_set_solve, _Held
+
+    at_lo = bound == "lower"
+    C, lo, hi = np.eye(1), np.array([0.0 if at_lo else -1.0]), np.array([1.0 if at_lo else 0.0])
+    none = (np.zeros((0, 1)), np.zeros(0))
+    guess = _Held(np.array([at_lo]), np.array([not at_lo]))
+    pull = -1.0 if at_lo else 1.0  # the sign of g whose unconstrained optimum -g is inside the box
+    for fraction, kept in ((0.75, True), (1.5, False)):
+        g = np.array([pull * fraction * DUAL_TOLERANCE])
+        found = _active_set_solve(np.eye(1), g, *none, C, lo, hi, guess)
+        assert found is not None
+        x, held = found
+        assert held.m == (1 if kept else 0) and bool(held.at_lo[0]) == (kept and at_lo)
+        assert x[0] == (0.0 if kept else -g[0])
+    found = _active_set_solve(np.eye(1), np.array([-pull]), *none, C, lo, hi, guess)  # a bound that binds
+    assert found is not None and found[1].m == 1 and found[0][0] == 0.0
+
+
+def test_a_kkt_solve_holds_each_row_at_its_own_bound_with_its_own_multiplier() -> None:
+    """Row 0 held at its lower bound 0.2 and row 1 at its upper bound -0.3 of ``min 1/2 |x|^2 + g x``
+    (``g = (1, -1)``: both pushed out of the box): the solve puts each coordinate on its own bound, the
+    multipliers in ``held.index`` order balance the gradient there (``H x + g + C_w^T mu = 0``)."""
+    from mm_pin.qp import _active_set_solve, _Held, _kkt
+
+    H, g, C = np.eye(2), np.array([1.0, -1.0]), np.eye(2)
+    lo, hi = np.array([0.2, -1.0]), np.array([1.0, -0.3])
+    none = (np.zeros((0, 2)), np.zeros(0))
+    held = _Held(np.array([True, False]), np.array([False, True]))
+    x, mu = _kkt(H, g, *none, C, lo, hi, held)
+    # the KKT matrix is of identity blocks (condition number about 3): a few ulp of 0.3 at most
+    assert x is not None and np.allclose(x, [0.2, -0.3], rtol=0, atol=1e-15)
+    assert np.allclose(H @ x + g + C[held.index].T @ mu, 0.0, rtol=0, atol=1e-15)
+    found = _active_set_solve(H, g, *none, C, lo, hi, held)
+    assert found is not None and np.allclose(found[0], [0.2, -0.3], rtol=0, atol=1e-15) and found[1].m == 2
