@@ -35,9 +35,7 @@ COLUMNS: tuple[str, ...] = (
 
 def columns_for(names: RobotNames) -> tuple[str, ...]:
     """The table columns of a robot with these vector names (:data:`COLUMNS` for the paper's)."""
-    m = len(names.outputs)
-    return ("t", *names.coordinates, *names.zeta, *names.outputs, *(f"yd{k + 1}" for k in range(m)),
-            *(f"e{k + 1}" for k in range(m)), *names.inputs, *names.disturbance)
+    return tuple(column for column, _ in names.column_uses())
 
 
 def names_of(metadata: dict) -> RobotNames:

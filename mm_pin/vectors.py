@@ -86,24 +86,31 @@ class RobotNames:
     disturbance: tuple[str, ...]
 
     def __post_init__(self) -> None:
-        """Each name is a result column of its own, beside ``t``, ``yd<k>`` and ``e<k>``: a name used
-        twice would make one column overwrite the other in a result's table and files.
+        """Each name is a result column of its own (:meth:`column_uses`): a name used twice would make
+        one column overwrite the other in a result's table and files.
 
         Raises:
             InputError: a name used twice, naming the column and both of its uses.
         """
-        uses = {"t": "the time"}
-        for k in range(len(self.outputs)):
-            uses[f"yd{k + 1}"] = f"the reference of output {k + 1}"
-            uses[f"e{k + 1}"] = f"the error of output {k + 1}"
-        for field_name, what in (("coordinates", "coordinate"), ("zeta", "velocity"), ("inputs", "input"),
-                                 ("outputs", "output"), ("disturbance", "disturbance")):
-            for k, name in enumerate(getattr(self, field_name), start=1):
-                use = f"{what} {k}"
-                if name in uses:
-                    raise InputError(f"result column {name!r} would be both {uses[name]} and {use}: each name of "
-                                     "a robot's vectors must be a column of its own")
-                uses[name] = use
+        uses: dict[str, str] = {}
+        for name, use in self.column_uses():
+            if name in uses:
+                raise InputError(f"result column {name!r} would be both {uses[name]} and {use}: each name of "
+                                 "a robot's vectors must be a column of its own")
+            uses[name] = use
+
+    def column_uses(self) -> tuple[tuple[str, str], ...]:
+        """The result table's columns in order, each with what it holds: ``t``, the coordinates, ``zeta``,
+        the outputs, their references ``yd<k>`` and errors ``e<k>``, the inputs, the disturbance."""
+        m = len(self.outputs)
+
+        def of(names: Sequence[str], what: str) -> list[tuple[str, str]]:
+            return [(name, f"{what} {k}") for k, name in enumerate(names, start=1)]
+
+        return (("t", "the time"), *of(self.coordinates, "coordinate"), *of(self.zeta, "velocity"),
+                *of(self.outputs, "output"), *((f"yd{k}", f"the reference of output {k}") for k in range(1, m + 1)),
+                *((f"e{k}", f"the error of output {k}") for k in range(1, m + 1)), *of(self.inputs, "input"),
+                *of(self.disturbance, "disturbance"))
 
     @classmethod
     def for_arm(cls, arm: Sequence[str], n_outputs: int, n_disturbance: int) -> RobotNames:
