@@ -213,9 +213,11 @@ def _link_of(model: pin.Model, joint: int) -> str | None:
     return None
 
 
-def _inertial(body: ET.Element, inertia: pin.Inertia, name: str, link: str | None = None) -> None:
+def _inertial(body: ET.Element, model: pin.Model, joint: int, name: str) -> None:
+    inertia = model.inertias[joint]
     mass = float(inertia.mass)
     if not mass > 0:
+        link = _link_of(model, joint)
         which = f"{name!r} (link {link!r})" if link is not None else repr(name)
         raise InputError(f"MuJoCo needs a positive mass for every moving body; {which} has {mass} kg "
                          "(give the link a mass, or lock its joint)")
@@ -267,7 +269,7 @@ def build_mujoco(robot: MobileManipulator, settings: ContactSettings | None = No
     # The platform: Pinocchio's root body (every link fixed to it merged in), free in MuJoCo.
     platform = ET.SubElement(world, "body", name="platform", pos=_num(-p0))
     ET.SubElement(platform, "freejoint", name="platform")
-    _inertial(platform, model.inertias[root], "platform", _link_of(model, root))
+    _inertial(platform, model, root, "platform")
     body_of[root] = platform
     ET.SubElement(platform, "site", name="P0", pos=_num(p0), size="0.01")
     for side, x in (("front", caster_offset), ("back", -caster_offset)):
@@ -290,7 +292,7 @@ def build_mujoco(robot: MobileManipulator, settings: ContactSettings | None = No
         axis, prismatic = joint_motion(model, j)
         ET.SubElement(body, "joint", name=model.names[j], type="slide" if prismatic else "hinge", axis=_num(axis),
                       damping="0", armature="0", frictionloss="0")
-        _inertial(body, model.inertias[j], model.names[j], _link_of(model, j))
+        _inertial(body, model, j, model.names[j])
         if j in wheel_ids:
             common = dict(contype="0", conaffinity="1", condim="3", priority="1",
                           friction=_num([settings.friction, 0, 0]), solref=_num(settings.wheel_solref),
