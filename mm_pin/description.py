@@ -425,7 +425,7 @@ def resolve_meshes(xml: str, package_dirs: Sequence[str], packages: PackageIndex
                 continue
             if not mesh.get("filename"):  # urdfdom would drop the visual, or the loader name the URDF's folder
                 raise UrdfError(f"link {link.get('name')!r}: a visual <mesh> names no file (give it a filename)")
-            filename = mesh.get("filename", "")
+            filename = mesh.attrib["filename"]  # present and not empty (above)
             found = mesh_file(filename, package_dirs, packages)
             if found is not None:
                 mesh.set("filename", str(found))

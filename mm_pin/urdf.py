@@ -332,7 +332,7 @@ def inertial_problems(inertial: ET.Element) -> list[str]:
         return [f"<inertia> lacks {', '.join(absent)} (a URDF inertia has all six entries)"]
     try:
         mass = float(mass_el.get("value", "nan"))
-        ixx, ixy, ixz, iyy, iyz, izz = (float(inertia_el.get(k, "0")) for k in _INERTIA_KEYS)
+        ixx, ixy, ixz, iyy, iyz, izz = (float(inertia_el.attrib[k]) for k in _INERTIA_KEYS)  # all six present
     except ValueError as exc:
         return [f"mass or inertia is not a number ({exc})"]
     problems = []
